@@ -1,0 +1,136 @@
+//! Which balls a leaf must duplicate, and the conservative tests that drop the others.
+//!
+//! A leaf's list must make the field exact wherever its own balls can produce surface, that is
+//! inside the union `U` of its own supports. Two tests cut the candidates handed down the tree:
+//!
+//! 1. **Sphere–sphere**: a ball whose support does not overlap the support of any own ball is
+//!    zero everywhere in `U`, so it changes nothing there. (Interior nodes apply the cheaper
+//!    sphere–box version of this test against the child's box, which contains `U`.)
+//! 2. **Maximum combined spheres** (the paper's MCS test): a candidate `d` only changes the field
+//!    inside its own support `S_d`. If even the largest value the *combined* field could take
+//!    anywhere in `S_d` stays below the threshold `T`, no point of `S_d` is inside the surface,
+//!    with or without `d` — so dropping `d` cannot move the surface. The bound sums, over every
+//!    positive ball `k` of the leaf (own and candidates, before culling), the largest value `k`
+//!    alone takes in `S_d`: `s_k·K((|c_k − c_d| − R_d)₊² / R_k²)`, since all kernels decrease with
+//!    distance. Every ball that is non-zero at a point of `S_d ∩ U` overlaps an own support and
+//!    so is among those candidates; a sum of per-ball maxima bounds the maximum of the sum.
+//!
+//! Consequently, inside `U` the leaf field equals the full field exactly, except at points where
+//! both are below `T` (where only a dropped candidate's contribution is missing): inside/outside is
+//! never changed, which is what the tests check.
+
+use crate::kernel::Kernel;
+use crate::model::Ball;
+
+/// Upper bound on the combined field of `neighbours` anywhere inside the support of `ball`.
+pub fn max_field_in_support(balls: &[Ball], kernel: Kernel, ball: &Ball, neighbours: &[u32]) -> f32 {
+    let center = ball.center();
+    let mut bound = 0.0;
+    for &k in neighbours {
+        let other = &balls[k as usize];
+        if other.strength <= 0.0 {
+            continue;
+        }
+        let gap = ((other.center() - center).length() - ball.support_radius).max(0.0);
+        let r = other.support_radius;
+        bound += other.strength * kernel.value(gap * gap / (r * r));
+    }
+    bound
+}
+
+/// The duplicates of a leaf with the given own balls, chosen among `candidates` (balls that are
+/// not own and whose support may overlap the leaf's box).
+pub fn leaf_duplicates(
+    balls: &[Ball],
+    kernel: Kernel,
+    threshold: f32,
+    own: &[u32],
+    candidates: &[u32],
+    cull_mcs: bool,
+) -> Vec<u32> {
+    let overlaps_own = |j: u32| {
+        let b = &balls[j as usize];
+        own.iter().any(|&i| {
+            let a = &balls[i as usize];
+            let reach = a.support_radius + b.support_radius;
+            (a.center() - b.center()).length_squared() < reach * reach
+        })
+    };
+    let touching: Vec<u32> = candidates.iter().copied().filter(|&j| overlaps_own(j)).collect();
+    if !cull_mcs || touching.is_empty() {
+        return touching;
+    }
+    // The bound must see every ball that can be non-zero in the leaf's region: own and touching.
+    let mut neighbourhood = Vec::with_capacity(own.len() + touching.len());
+    neighbourhood.extend_from_slice(own);
+    neighbourhood.extend_from_slice(&touching);
+    touching
+        .iter()
+        .copied()
+        .filter(|&j| {
+            let ball = &balls[j as usize];
+            // Only balls near the candidate can matter for its bound; the sum skips the rest
+            // implicitly because their kernel value at the gap is zero.
+            max_field_in_support(balls, kernel, ball, &neighbourhood) >= threshold
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::brute_force_field;
+    use glam::Vec3;
+
+    /// The MCS bound really bounds: sample the support of a ball densely and compare.
+    #[test]
+    fn mcs_bound_is_conservative() {
+        let mut seed = 12345u64;
+        let mut next = move || {
+            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            ((seed >> 33) as f32) / (1u64 << 31) as f32
+        };
+        for kernel in Kernel::ALL {
+            for _ in 0..20 {
+                let balls: Vec<Ball> = (0..12)
+                    .map(|_| {
+                        Ball::new(
+                            Vec3::new(next() * 4.0, next() * 4.0, next() * 4.0),
+                            0.5 + next() * 1.5,
+                            next() * 1.5 - 0.3,
+                        )
+                    })
+                    .collect();
+                let all: Vec<u32> = (0..balls.len() as u32).collect();
+                for ball in &balls {
+                    let bound = max_field_in_support(&balls, kernel, ball, &all);
+                    for _ in 0..400 {
+                        let dir = Vec3::new(next() - 0.5, next() - 0.5, next() - 0.5).normalize_or_zero();
+                        let p = ball.center() + dir * ball.support_radius * next();
+                        let f = brute_force_field(&balls, kernel, p);
+                        assert!(f <= bound + 1e-5, "{kernel:?}: field {f} above bound {bound}");
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn far_and_weak_candidates_are_dropped() {
+        let kernel = Kernel::Povray;
+        let balls = vec![
+            Ball::new(Vec3::ZERO, 1.0, 1.0),
+            // Overlaps own support, strong: kept.
+            Ball::new(Vec3::new(1.2, 0.0, 0.0), 1.0, 1.0),
+            // Does not reach the own support: dropped by sphere–sphere.
+            Ball::new(Vec3::new(5.0, 0.0, 0.0), 1.0, 1.0),
+            // Reaches the own support but is so weak, and so far from the others, that no point
+            // of its support can reach T = 0.5: dropped by MCS.
+            Ball::new(Vec3::new(0.0, 1.9, 0.0), 1.0, 0.1),
+        ];
+        let dups = leaf_duplicates(&balls, kernel, 0.5, &[0], &[1, 2, 3], true);
+        assert_eq!(dups, vec![1]);
+        let no_mcs = leaf_duplicates(&balls, kernel, 0.5, &[0], &[1, 2, 3], false);
+        assert_eq!(no_mcs, vec![1, 3]);
+    }
+}

@@ -1,0 +1,231 @@
+//! The per-frame BVH over metaballs, in one flat plain-data format shared by every backend.
+//!
+//! Following Gourmel et al., "BVH for efficient raytracing of dynamic metaballs on GPU"
+//! (SIGGRAPH 2009), each leaf lists its *own* balls (every ball is owned by exactly one leaf) and
+//! the *duplicates*: the other balls that change the field where the own balls can make surface.
+//! Inside the union of a leaf's own supports the field computed from the leaf's list alone is
+//! therefore the field of the whole scene, and a ray can be intersected leaf by leaf.
+//!
+//! Layout (all `#[repr(C)]`, `Pod`, 16-byte multiples, indices instead of pointers):
+//! - `nodes`: depth-first; an interior node's left child is the next node, its right child is
+//!   `first`; a leaf's references are `leaf_refs[first .. first + own + duplicates]`, own first.
+//! - `leaf_refs`: indices into `balls`.
+//! - `balls`: the scene's balls in input order.
+
+mod build;
+mod dup;
+mod stats;
+mod validate;
+
+pub use build::build;
+pub use dup::{leaf_duplicates, max_field_in_support};
+pub use stats::BuildStats;
+pub use validate::validate;
+
+use crate::geometry::Aabb;
+use crate::kernel::Kernel;
+use crate::model::Ball;
+use bytemuck::{Pod, Zeroable};
+use glam::Vec3;
+
+/// Most own balls in one leaf. The tracer keeps a leaf's candidates in fixed arrays of this size
+/// (the GPU cannot allocate), and the node packs the own count into 8 bits.
+pub const MAX_LEAF_SIZE: usize = 16;
+
+/// Deepest tree the builder produces; traversal stacks have this many entries, so they cannot
+/// overflow.
+pub const MAX_DEPTH: usize = 64;
+
+/// One BVH node: two 16-byte vectors.
+///
+/// Keep in sync with `crates/metaray-gpu/shaders/` once the GPU backend exists.
+#[derive(Clone, Copy, Debug, PartialEq, Pod, Zeroable)]
+#[repr(C, align(16))]
+pub struct BvhNode {
+    /// Lower corner of the box around the node's own balls' supports.
+    pub bounds_min: [f32; 3],
+    /// Interior: index of the right child. Leaf: offset of its references in `leaf_refs`.
+    pub first: u32,
+    /// Upper corner of the box.
+    pub bounds_max: [f32; 3],
+    /// 0 for an interior node; for a leaf `own | duplicates << 8` (own ≥ 1).
+    pub counts: u32,
+}
+
+impl BvhNode {
+    /// True for leaves.
+    #[inline]
+    pub fn is_leaf(&self) -> bool {
+        self.counts != 0
+    }
+
+    /// Own balls of a leaf.
+    #[inline]
+    pub fn own_count(&self) -> usize {
+        (self.counts & 0xFF) as usize
+    }
+
+    /// Duplicated balls of a leaf.
+    #[inline]
+    pub fn duplicate_count(&self) -> usize {
+        (self.counts >> 8) as usize
+    }
+
+    /// The node's box.
+    #[inline]
+    pub fn bounds(&self) -> Aabb {
+        Aabb { min: Vec3::from_array(self.bounds_min), max: Vec3::from_array(self.bounds_max) }
+    }
+
+    pub(crate) fn interior(bounds: Aabb, right_child: u32) -> BvhNode {
+        BvhNode {
+            bounds_min: bounds.min.to_array(),
+            first: right_child,
+            bounds_max: bounds.max.to_array(),
+            counts: 0,
+        }
+    }
+
+    pub(crate) fn leaf(bounds: Aabb, first: u32, own: usize, duplicates: usize) -> BvhNode {
+        debug_assert!((1..=MAX_LEAF_SIZE).contains(&own));
+        BvhNode {
+            bounds_min: bounds.min.to_array(),
+            first,
+            bounds_max: bounds.max.to_array(),
+            counts: own as u32 | (duplicates as u32) << 8,
+        }
+    }
+}
+
+/// How to build. Start from a preset: [`BuildParams::fast`] or [`BuildParams::quality`].
+#[derive(Clone, Debug)]
+pub struct BuildParams {
+    /// Most own balls per leaf (1..=[`MAX_LEAF_SIZE`]).
+    pub max_leaf_size: usize,
+    /// SAH bins per axis (Wald 2007 uses 16–32).
+    pub bins: usize,
+    /// Subtrees with more balls than this are built in parallel.
+    pub parallel_cutoff: usize,
+    /// Apply the maximum-combined-spheres test at the leaves (the sphere–sphere test always runs).
+    pub cull_mcs: bool,
+    /// Fail cleanly rather than let the duplicated lists outgrow this many bytes.
+    pub memory_budget_bytes: u64,
+}
+
+impl BuildParams {
+    /// 16 bins: the per-frame default.
+    pub fn fast() -> BuildParams {
+        BuildParams {
+            max_leaf_size: 4,
+            bins: 16,
+            parallel_cutoff: 2048,
+            cull_mcs: true,
+            memory_budget_bytes: default_memory_budget(),
+        }
+    }
+
+    /// 32 bins: a slightly better tree for a little more build time.
+    pub fn quality() -> BuildParams {
+        BuildParams { bins: 32, ..BuildParams::fast() }
+    }
+}
+
+impl Default for BuildParams {
+    fn default() -> Self {
+        BuildParams::fast()
+    }
+}
+
+/// A quarter of physical memory (from `/proc/meminfo`), or 4 GiB where that cannot be read.
+pub fn default_memory_budget() -> u64 {
+    let total_kib = std::fs::read_to_string("/proc/meminfo").ok().and_then(|text| {
+        text.lines()
+            .find(|l| l.starts_with("MemTotal:"))
+            .and_then(|l| l.split_whitespace().nth(1))
+            .and_then(|v| v.parse::<u64>().ok())
+    });
+    total_kib.map(|kib| kib * 1024 / 4).unwrap_or(4 << 30)
+}
+
+/// A built BVH: flat arrays plus what the tracer needs to interpret them.
+#[derive(Clone, Debug)]
+pub struct Bvh {
+    /// Nodes, depth-first, root at 0 (empty when there are no balls).
+    pub nodes: Vec<BvhNode>,
+    /// Per-leaf ball indices: own, then duplicates.
+    pub leaf_refs: Vec<u32>,
+    /// The balls, in input order.
+    pub balls: Vec<Ball>,
+    /// The falloff function.
+    pub kernel: Kernel,
+    /// The iso-value of the surface.
+    pub threshold: f32,
+    /// Box around all supports.
+    pub bounds: Aabb,
+    /// What the build produced and how long it took.
+    pub stats: BuildStats,
+}
+
+impl Bvh {
+    /// A leaf's own balls.
+    #[inline]
+    pub fn own_refs(&self, leaf: &BvhNode) -> &[u32] {
+        let first = leaf.first as usize;
+        &self.leaf_refs[first..first + leaf.own_count()]
+    }
+
+    /// A leaf's own balls followed by its duplicates.
+    #[inline]
+    pub fn all_refs(&self, leaf: &BvhNode) -> &[u32] {
+        let first = leaf.first as usize;
+        &self.leaf_refs[first..first + leaf.own_count() + leaf.duplicate_count()]
+    }
+
+    /// A scale for tolerances: the diagonal of the scene's box (at least 1e-3).
+    pub fn scene_scale(&self) -> f32 {
+        self.bounds.diagonal().max(1e-3)
+    }
+
+    /// Indices of the leaves whose own supports contain `p`.
+    pub fn leaves_owning_point(&self, p: Vec3) -> Vec<u32> {
+        let mut found = Vec::new();
+        if self.nodes.is_empty() {
+            return found;
+        }
+        let mut stack = vec![0u32];
+        while let Some(index) = stack.pop() {
+            let node = &self.nodes[index as usize];
+            if !node.bounds().contains(p) {
+                continue;
+            }
+            if node.is_leaf() {
+                let owns = self.own_refs(node).iter().any(|&i| {
+                    let b = &self.balls[i as usize];
+                    (p - b.center()).length_squared() < b.support_radius * b.support_radius
+                });
+                if owns {
+                    found.push(index);
+                }
+            } else {
+                stack.push(index + 1);
+                stack.push(node.first);
+            }
+        }
+        found
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn node_layout_is_two_vec4() {
+        assert_eq!(std::mem::size_of::<BvhNode>(), 32);
+        assert_eq!(std::mem::align_of::<BvhNode>(), 16);
+        let leaf = BvhNode::leaf(Aabb::EMPTY, 7, 3, 1000);
+        assert!(leaf.is_leaf());
+        assert_eq!((leaf.own_count(), leaf.duplicate_count()), (3, 1000));
+        assert!(!BvhNode::interior(Aabb::EMPTY, 5).is_leaf());
+    }
+}

@@ -1,0 +1,79 @@
+//! The library's error type. Each variant names what was wrong, so the CLI can print it as one line.
+
+use std::path::PathBuf;
+
+/// Everything the library can refuse or fail at.
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    /// A ball with a non-finite coordinate, a radius ≤ 0, or a non-finite strength or color.
+    #[error("ball {index}: {reason}")]
+    InvalidBall {
+        /// Position of the ball in the input.
+        index: usize,
+        /// What is wrong with it.
+        reason: String,
+    },
+    /// A scene parameter (threshold, camera, light…) that cannot be rendered.
+    #[error("{name} = {value}: {reason}")]
+    InvalidParameter {
+        /// The parameter's name as the user spelt it (a flag or a key).
+        name: String,
+        /// The offending value.
+        value: String,
+        /// Why it is refused.
+        reason: String,
+    },
+    /// A malformed input file; `line` is 1-based.
+    #[error("{}:{line}: {reason}", path.display())]
+    Parse {
+        /// The file.
+        path: PathBuf,
+        /// 1-based line number.
+        line: usize,
+        /// What is wrong on that line.
+        reason: String,
+    },
+    /// A file that could not be read or written.
+    #[error("{}: {source}", path.display())]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The underlying error.
+        source: std::io::Error,
+    },
+    /// The duplicated leaf lists would exceed the memory budget.
+    #[error(
+        "the BVH's duplicated ball lists need more than the memory budget of {budget_bytes} bytes \
+         ({refs} leaf references so far); lower the support radii or raise the budget"
+    )]
+    MemoryBudget {
+        /// The budget in force.
+        budget_bytes: u64,
+        /// References counted when the budget ran out.
+        refs: u64,
+    },
+    /// A failure writing an image.
+    #[error("{}: {reason}", path.display())]
+    Image {
+        /// The file.
+        path: PathBuf,
+        /// What went wrong.
+        reason: String,
+    },
+}
+
+/// The library's result type.
+pub type Result<T, E = Error> = std::result::Result<T, E>;
+
+impl Error {
+    /// True for errors caused by the user's input (the CLI maps them to exit code 2).
+    pub fn is_bad_input(&self) -> bool {
+        matches!(
+            self,
+            Error::InvalidBall { .. }
+                | Error::InvalidParameter { .. }
+                | Error::Parse { .. }
+                | Error::MemoryBudget { .. }
+        ) || matches!(self, Error::Io { source, .. } if source.kind() == std::io::ErrorKind::NotFound)
+    }
+}

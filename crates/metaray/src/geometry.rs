@@ -1,0 +1,160 @@
+//! Rays and axis-aligned boxes.
+
+use glam::Vec3;
+
+/// An axis-aligned bounding box. An empty box has `min > max`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Aabb {
+    /// Lower corner.
+    pub min: Vec3,
+    /// Upper corner.
+    pub max: Vec3,
+}
+
+impl Default for Aabb {
+    fn default() -> Self {
+        Aabb::EMPTY
+    }
+}
+
+impl Aabb {
+    /// The box that contains nothing; the identity of [`Aabb::union`].
+    pub const EMPTY: Aabb = Aabb { min: Vec3::splat(f32::INFINITY), max: Vec3::splat(f32::NEG_INFINITY) };
+
+    /// The box around a sphere.
+    #[inline]
+    pub fn around_sphere(center: Vec3, radius: f32) -> Aabb {
+        Aabb { min: center - Vec3::splat(radius), max: center + Vec3::splat(radius) }
+    }
+
+    /// True when the box holds no point.
+    #[inline]
+    pub fn is_empty(&self) -> bool {
+        self.min.x > self.max.x || self.min.y > self.max.y || self.min.z > self.max.z
+    }
+
+    /// Smallest box holding both.
+    #[inline]
+    pub fn union(&self, other: &Aabb) -> Aabb {
+        Aabb { min: self.min.min(other.min), max: self.max.max(other.max) }
+    }
+
+    /// Grows the box to hold a point.
+    #[inline]
+    pub fn grow(&mut self, p: Vec3) {
+        self.min = self.min.min(p);
+        self.max = self.max.max(p);
+    }
+
+    /// Edge lengths (zero for an empty box).
+    #[inline]
+    pub fn extent(&self) -> Vec3 {
+        (self.max - self.min).max(Vec3::ZERO)
+    }
+
+    /// Center point.
+    #[inline]
+    pub fn center(&self) -> Vec3 {
+        (self.min + self.max) * 0.5
+    }
+
+    /// Length of the diagonal (zero for an empty box).
+    #[inline]
+    pub fn diagonal(&self) -> f32 {
+        if self.is_empty() {
+            0.0
+        } else {
+            self.extent().length()
+        }
+    }
+
+    /// Surface area, the SAH's measure of how likely a ray is to hit the box.
+    #[inline]
+    pub fn surface_area(&self) -> f32 {
+        if self.is_empty() {
+            return 0.0;
+        }
+        let e = self.extent();
+        2.0 * (e.x * e.y + e.y * e.z + e.z * e.x)
+    }
+
+    /// True when the point lies in the closed box.
+    #[inline]
+    pub fn contains(&self, p: Vec3) -> bool {
+        p.cmpge(self.min).all() && p.cmple(self.max).all()
+    }
+
+    /// True when `other` lies inside this box.
+    #[inline]
+    pub fn contains_box(&self, other: &Aabb) -> bool {
+        other.is_empty() || (other.min.cmpge(self.min).all() && other.max.cmple(self.max).all())
+    }
+
+    /// True when the open ball of `radius` around `center` meets the box (closest-point test).
+    #[inline]
+    pub fn overlaps_sphere(&self, center: Vec3, radius: f32) -> bool {
+        let closest = center.clamp(self.min, self.max);
+        (closest - center).length_squared() < radius * radius
+    }
+
+    /// Slab test: the parametric interval `[t_enter, t_exit]` of the ray inside the box, clipped
+    /// to `[t_min, t_max]`, or `None`.
+    #[inline]
+    pub fn ray_interval(&self, ray: &Ray, t_min: f32, t_max: f32) -> Option<(f32, f32)> {
+        let t0 = (self.min - ray.origin) * ray.inv_direction;
+        let t1 = (self.max - ray.origin) * ray.inv_direction;
+        let enter = t0.min(t1).max_element().max(t_min);
+        let exit = t0.max(t1).min_element().min(t_max);
+        (enter <= exit).then_some((enter, exit))
+    }
+}
+
+/// A ray `origin + t·direction` with a unit direction.
+#[derive(Clone, Copy, Debug)]
+pub struct Ray {
+    /// Start point.
+    pub origin: Vec3,
+    /// Unit direction.
+    pub direction: Vec3,
+    /// Component-wise reciprocal of the direction, for slab tests.
+    pub inv_direction: Vec3,
+}
+
+impl Ray {
+    /// A ray; `direction` is normalized here.
+    #[inline]
+    pub fn new(origin: Vec3, direction: Vec3) -> Ray {
+        let direction = direction.normalize();
+        Ray { origin, direction, inv_direction: direction.recip() }
+    }
+
+    /// The point at parameter `t`.
+    #[inline]
+    pub fn at(&self, t: f32) -> Vec3 {
+        self.origin + self.direction * t
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn slab_test_handles_axis_parallel_rays() {
+        let b = Aabb { min: Vec3::splat(-1.0), max: Vec3::splat(1.0) };
+        let r = Ray::new(Vec3::new(-5.0, 0.0, 0.0), Vec3::X);
+        assert_eq!(b.ray_interval(&r, 0.0, f32::INFINITY), Some((4.0, 6.0)));
+        let miss = Ray::new(Vec3::new(-5.0, 2.0, 0.0), Vec3::X);
+        assert_eq!(b.ray_interval(&miss, 0.0, f32::INFINITY), None);
+        let inside = Ray::new(Vec3::ZERO, Vec3::Y);
+        assert_eq!(b.ray_interval(&inside, 0.0, f32::INFINITY), Some((0.0, 1.0)));
+    }
+
+    #[test]
+    fn sphere_box_overlap() {
+        let b = Aabb { min: Vec3::ZERO, max: Vec3::ONE };
+        assert!(b.overlaps_sphere(Vec3::new(1.5, 0.5, 0.5), 0.6));
+        assert!(!b.overlaps_sphere(Vec3::new(1.5, 1.5, 1.5), 0.8));
+        assert!(b.overlaps_sphere(Vec3::new(1.5, 1.5, 1.5), 0.9));
+    }
+}

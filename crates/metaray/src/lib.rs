@@ -1,0 +1,34 @@
+//! metaray: direct ray tracing of large, changing sets of metaballs.
+//!
+//! Implements Gourmel et al., "BVH for efficient raytracing of dynamic metaballs on GPU"
+//! (SIGGRAPH 2009): a BVH rebuilt every frame (binned SAH after Wald 2007) whose leaves also hold
+//! duplicates of the neighbouring balls that reach them, so that a leaf alone gives the exact
+//! field; per ray, the projections of a leaf's own centers are candidates for a point inside the
+//! surface, refined by a bracketing secant. Kernels include Wyvill's soft objects (1986).
+//!
+//! ```
+//! use metaray::{bvh, model::Ball, kernel::Kernel, geometry::Ray, trace};
+//! use glam::Vec3;
+//!
+//! let balls = vec![Ball::new(Vec3::ZERO, 2.0, 1.0), Ball::new(Vec3::new(1.5, 0.0, 0.0), 2.0, 1.0)];
+//! let bvh = bvh::build(balls, Kernel::Povray, 0.5, &bvh::BuildParams::fast()).unwrap();
+//! let ray = Ray::new(Vec3::new(0.0, 0.0, 10.0), Vec3::NEG_Z);
+//! let hit = trace::closest_hit(&bvh, &ray, 0.0, f32::INFINITY, false).unwrap();
+//! assert!(hit.t > 8.0 && hit.t < 10.0);
+//! ```
+
+pub mod bvh;
+pub mod camera;
+pub mod error;
+pub mod geometry;
+pub mod image;
+pub mod kernel;
+pub mod model;
+pub mod particles;
+pub mod povray;
+pub mod render;
+pub mod scene;
+pub mod shade;
+pub mod trace;
+
+pub use error::{Error, Result};

@@ -1,0 +1,190 @@
+//! Metaballs and their summed field.
+
+use crate::error::{Error, Result};
+use crate::kernel::Kernel;
+use bytemuck::{Pod, Zeroable};
+use glam::Vec3;
+
+/// One metaball, exactly as the BVH stores it and the GPU reads it.
+///
+/// Two 16-byte vectors: `(center, support_radius)` and `(color, strength)`.
+/// Keep in sync with `crates/metaray-gpu/shaders/` once the GPU backend exists.
+#[derive(Clone, Copy, Debug, PartialEq, Pod, Zeroable)]
+#[repr(C, align(16))]
+pub struct Ball {
+    /// Center in world space.
+    pub center: [f32; 3],
+    /// Radius of the support: the ball contributes nothing at distance ≥ this.
+    pub support_radius: f32,
+    /// Linear RGB color, blended by contribution at a hit.
+    pub color: [f32; 3],
+    /// Field at the center; negative values carve the surface.
+    pub strength: f32,
+}
+
+impl Ball {
+    /// A ball with the default (white) color.
+    pub fn new(center: Vec3, support_radius: f32, strength: f32) -> Ball {
+        Ball { center: center.to_array(), support_radius, color: [1.0; 3], strength }
+    }
+
+    /// The same ball with another color.
+    pub fn with_color(mut self, color: [f32; 3]) -> Ball {
+        self.color = color;
+        self
+    }
+
+    /// Center as a vector.
+    #[inline]
+    pub fn center(&self) -> Vec3 {
+        Vec3::from_array(self.center)
+    }
+
+    /// Refuses what cannot be rendered: non-finite values and radii ≤ 0.
+    pub fn validate(&self, index: usize) -> Result<()> {
+        let bad = |reason: String| Err(Error::InvalidBall { index, reason });
+        if !self.center.iter().all(|c| c.is_finite()) {
+            return bad(format!("center {:?} is not finite", self.center));
+        }
+        if !self.support_radius.is_finite() || self.support_radius <= 0.0 {
+            return bad(format!("radius {} must be a finite number > 0", self.support_radius));
+        }
+        if !self.strength.is_finite() {
+            return bad(format!("strength {} is not finite", self.strength));
+        }
+        if !self.color.iter().all(|c| c.is_finite() && *c >= 0.0) {
+            return bad(format!("color {:?} must be finite and ≥ 0", self.color));
+        }
+        Ok(())
+    }
+
+    /// This ball's contribution `s·K(|p − c|²/R²)` at `p`.
+    #[inline]
+    pub fn field_at(&self, kernel: Kernel, p: Vec3) -> f32 {
+        let q = (p - self.center()).length_squared() / (self.support_radius * self.support_radius);
+        self.strength * kernel.value(q)
+    }
+}
+
+/// Checks every ball; the first bad one is reported with its index.
+pub fn validate_balls(balls: &[Ball]) -> Result<()> {
+    balls.iter().enumerate().try_for_each(|(i, b)| b.validate(i))
+}
+
+/// Checks the iso-value: the surface needs a finite threshold above zero (the field is zero far
+/// away, so a threshold ≤ 0 would put all of space inside).
+pub fn validate_threshold(threshold: f32) -> Result<()> {
+    if threshold.is_finite() && threshold > 0.0 {
+        Ok(())
+    } else {
+        Err(Error::InvalidParameter {
+            name: "threshold".into(),
+            value: threshold.to_string(),
+            reason: "must be a finite number > 0".into(),
+        })
+    }
+}
+
+/// The field over *all* balls, by brute force: the reference every fast path is tested against.
+pub fn brute_force_field(balls: &[Ball], kernel: Kernel, p: Vec3) -> f32 {
+    balls.iter().map(|b| b.field_at(kernel, p)).sum()
+}
+
+/// Field, gradient and contribution-weighted color at `p` over the given balls.
+///
+/// The color weights are the positive contributions; where none is positive the result is white.
+#[derive(Clone, Copy, Debug)]
+pub struct FieldSample {
+    /// Σ s·K.
+    pub value: f32,
+    /// ∇ of the field (points towards increasing field, i.e. inwards).
+    pub gradient: Vec3,
+    /// Contribution-weighted color.
+    pub color: Vec3,
+}
+
+/// Evaluates value, gradient and color over `balls` selected by `indices`.
+pub fn field_sample<'a>(
+    balls: &'a [Ball],
+    indices: impl IntoIterator<Item = &'a u32>,
+    kernel: Kernel,
+    p: Vec3,
+) -> FieldSample {
+    let mut value = 0.0;
+    let mut gradient = Vec3::ZERO;
+    let mut color = Vec3::ZERO;
+    let mut weight = 0.0;
+    for &i in indices {
+        let ball = &balls[i as usize];
+        let offset = p - ball.center();
+        let inv_r2 = 1.0 / (ball.support_radius * ball.support_radius);
+        let q = offset.length_squared() * inv_r2;
+        if q >= 1.0 {
+            continue;
+        }
+        let (k, slope) = kernel.value_and_slope(q);
+        let contribution = ball.strength * k;
+        value += contribution;
+        gradient += offset * (ball.strength * slope * 2.0 * inv_r2);
+        if contribution > 0.0 {
+            color += Vec3::from_array(ball.color) * contribution;
+            weight += contribution;
+        }
+    }
+    let color = if weight > 0.0 { color / weight } else { Vec3::ONE };
+    FieldSample { value, gradient, color }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ball_layout_is_two_vec4() {
+        assert_eq!(std::mem::size_of::<Ball>(), 32);
+        assert_eq!(std::mem::align_of::<Ball>(), 16);
+    }
+
+    #[test]
+    fn validation_rejects_bad_balls() {
+        let good = Ball::new(Vec3::ZERO, 1.0, 1.0);
+        assert!(good.validate(0).is_ok());
+        let mut b = good;
+        b.center[1] = f32::NAN;
+        assert!(b.validate(0).is_err());
+        let mut b = good;
+        b.support_radius = -1.0;
+        assert!(b.validate(3).unwrap_err().to_string().contains("ball 3"));
+        let mut b = good;
+        b.support_radius = 0.0;
+        assert!(b.validate(0).is_err());
+        assert!(validate_threshold(0.0).is_err());
+        assert!(validate_threshold(f32::NAN).is_err());
+        assert!(validate_threshold(0.5).is_ok());
+    }
+
+    #[test]
+    fn gradient_matches_finite_differences() {
+        let balls = [
+            Ball::new(Vec3::new(0.0, 0.0, 0.0), 1.5, 1.0),
+            Ball::new(Vec3::new(0.7, 0.2, -0.1), 1.0, -0.5),
+            Ball::new(Vec3::new(-0.3, 0.6, 0.4), 2.0, 0.8),
+        ];
+        let idx: Vec<u32> = (0..3).collect();
+        for kernel in Kernel::ALL {
+            let p = Vec3::new(0.21, 0.33, -0.17);
+            let s = field_sample(&balls, &idx, kernel, p);
+            let h = 1e-3;
+            let numeric = Vec3::new(
+                brute_force_field(&balls, kernel, p + Vec3::X * h)
+                    - brute_force_field(&balls, kernel, p - Vec3::X * h),
+                brute_force_field(&balls, kernel, p + Vec3::Y * h)
+                    - brute_force_field(&balls, kernel, p - Vec3::Y * h),
+                brute_force_field(&balls, kernel, p + Vec3::Z * h)
+                    - brute_force_field(&balls, kernel, p - Vec3::Z * h),
+            ) / (2.0 * h);
+            assert!((s.gradient - numeric).length() < 1e-2, "{kernel:?}: {} vs {numeric}", s.gradient);
+            assert!((s.value - brute_force_field(&balls, kernel, p)).abs() < 1e-6);
+        }
+    }
+}

@@ -1,0 +1,262 @@
+//! Frames: the backend trait, the pixel sampler, and the CPU backend (rayon over rows).
+
+use crate::bvh::Bvh;
+use crate::error::{Error, Result};
+use crate::scene::Scene;
+use crate::shade::{radiance, ShadeContext};
+use crate::trace::{closest_hit, is_inside, surface_sample};
+use glam::Vec3;
+use rayon::prelude::*;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::Instant;
+
+/// An auxiliary buffer written instead of the shaded image, from one ray per pixel center.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Aov {
+    /// 255 where the primary ray hits a metaball, 0 elsewhere.
+    Mask,
+    /// Distance along the primary ray (+inf for a miss).
+    Depth,
+    /// Outward unit normal at the primary hit.
+    Normal,
+}
+
+impl Aov {
+    /// Parses `mask`, `depth` or `normal`.
+    pub fn from_name(name: &str) -> Option<Aov> {
+        match name {
+            "mask" => Some(Aov::Mask),
+            "depth" => Some(Aov::Depth),
+            "normal" => Some(Aov::Normal),
+            _ => None,
+        }
+    }
+}
+
+/// How to render a frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RenderSettings {
+    /// Pixels across.
+    pub width: u32,
+    /// Pixels down.
+    pub height: u32,
+    /// Rays per pixel (stratified jitter; 1 means the pixel center).
+    pub spp: u32,
+    /// Mirror/refraction bounces after the primary hit.
+    pub max_depth: u32,
+    /// Write this buffer instead of the shaded image.
+    pub aov: Option<Aov>,
+}
+
+impl RenderSettings {
+    /// Refuses empty images and absurd sample counts.
+    pub fn validate(&self) -> Result<()> {
+        let bad = |name: &str, value: u32, reason: &str| {
+            Err(Error::InvalidParameter { name: name.into(), value: value.to_string(), reason: reason.into() })
+        };
+        if self.width == 0 || self.width > 32768 {
+            return bad("width", self.width, "must be between 1 and 32768");
+        }
+        if self.height == 0 || self.height > 32768 {
+            return bad("height", self.height, "must be between 1 and 32768");
+        }
+        if self.spp == 0 || self.spp > 4096 {
+            return bad("spp", self.spp, "must be between 1 and 4096");
+        }
+        if self.max_depth > 64 {
+            return bad("max-depth", self.max_depth, "must be at most 64");
+        }
+        Ok(())
+    }
+}
+
+/// Pixel data of a rendered frame, row-major from the top-left.
+#[derive(Clone, Debug)]
+pub enum FrameImage {
+    /// Linear RGB radiance.
+    Shaded(Vec<Vec3>),
+    /// 0 or 255 per pixel.
+    Mask(Vec<u8>),
+    /// Distance along the primary ray, +inf for a miss.
+    Depth(Vec<f32>),
+    /// Outward unit normals (zero for a miss).
+    Normal(Vec<Vec3>),
+}
+
+/// A rendered frame and what it cost.
+#[derive(Clone, Debug)]
+pub struct Frame {
+    /// Pixels across.
+    pub width: u32,
+    /// Pixels down.
+    pub height: u32,
+    /// The pixels.
+    pub image: FrameImage,
+    /// Rays traced (primary, secondary and shadow).
+    pub rays: u64,
+    /// Milliseconds spent tracing.
+    pub trace_ms: f64,
+}
+
+/// A renderer of frames; the CLI only talks to this trait, so backends are chosen at run time.
+pub trait Backend {
+    /// Human-readable name (for the CPU: thread count; for a GPU: adapter and API).
+    fn name(&self) -> String;
+    /// Renders one frame. `progress` is called with the number of rows completed so far.
+    fn render_frame(
+        &self,
+        scene: &Scene,
+        bvh: &Bvh,
+        settings: &RenderSettings,
+        progress: &(dyn Fn(u32) + Sync),
+    ) -> Result<Frame>;
+}
+
+/// The CPU backend: rayon over image rows.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct CpuBackend;
+
+/// Sub-pixel position of sample `index` of `spp` in pixel `(x, y)`: stratified on a grid with
+/// a hashed jitter inside each cell, so that frames are reproducible. One sample is the center.
+pub fn pixel_sample(x: u32, y: u32, index: u32, spp: u32) -> (f32, f32) {
+    if spp == 1 {
+        return (0.5, 0.5);
+    }
+    let columns = (spp as f32).sqrt().ceil() as u32;
+    let rows = spp.div_ceil(columns);
+    let (cx, cy) = (index % columns, index / columns);
+    let h = hash3(x, y, index);
+    let jx = (h & 0xFFFF) as f32 / 65536.0;
+    let jy = (h >> 16) as f32 / 65536.0;
+    ((cx as f32 + jx) / columns as f32, (cy as f32 + jy) / rows as f32)
+}
+
+/// A 32-bit integer hash of three values (a PCG output permutation over a combined seed).
+fn hash3(x: u32, y: u32, z: u32) -> u32 {
+    let mut v = x.wrapping_mul(0x8da6_b343) ^ y.wrapping_mul(0xd816_3841) ^ z.wrapping_mul(0xcb1a_b31f);
+    v = v.wrapping_mul(747_796_405).wrapping_add(2_891_336_453);
+    let word = ((v >> ((v >> 28) + 4)) ^ v).wrapping_mul(277_803_737);
+    (word >> 22) ^ word
+}
+
+impl Backend for CpuBackend {
+    fn name(&self) -> String {
+        format!("cpu ({} threads)", rayon::current_num_threads())
+    }
+
+    fn render_frame(
+        &self,
+        scene: &Scene,
+        bvh: &Bvh,
+        settings: &RenderSettings,
+        progress: &(dyn Fn(u32) + Sync),
+    ) -> Result<Frame> {
+        settings.validate()?;
+        scene.validate()?;
+        let start = Instant::now();
+        let (width, height) = (settings.width, settings.height);
+        let frame = scene.camera.frame(width, height);
+        let camera_inside = is_inside(bvh, frame.origin());
+        let ctx = ShadeContext::new(scene, bvh, settings.max_depth);
+        let rows_done = AtomicU64::new(0);
+        let ray_count = AtomicU64::new(0);
+        let finish_row = |rays: u64| {
+            ray_count.fetch_add(rays, Ordering::Relaxed);
+            progress(rows_done.fetch_add(1, Ordering::Relaxed) as u32 + 1);
+        };
+        let per_row = |render_pixel: &(dyn Fn(u32, u32, &mut u64) -> PixelValue + Sync)| -> Vec<PixelValue> {
+            (0..height)
+                .into_par_iter()
+                .flat_map_iter(|y| {
+                    let mut rays = 0;
+                    let row: Vec<PixelValue> = (0..width).map(|x| render_pixel(x, y, &mut rays)).collect();
+                    finish_row(rays);
+                    row
+                })
+                .collect()
+        };
+        let image = match settings.aov {
+            None => {
+                let pixels = per_row(&|x, y, rays| {
+                    let mut sum = Vec3::ZERO;
+                    for s in 0..settings.spp {
+                        let (dx, dy) = pixel_sample(x, y, s, settings.spp);
+                        let ray = frame.ray(x as f32 + dx, y as f32 + dy);
+                        sum += radiance(&ctx, &ray, 0, camera_inside, rays);
+                    }
+                    PixelValue::Color(sum / settings.spp as f32)
+                });
+                FrameImage::Shaded(pixels.into_iter().map(PixelValue::color).collect())
+            }
+            Some(aov) => {
+                let pixels = per_row(&|x, y, rays| {
+                    *rays += 1;
+                    let ray = frame.ray(x as f32 + 0.5, y as f32 + 0.5);
+                    match closest_hit(bvh, &ray, 0.0, f32::INFINITY, camera_inside) {
+                        Some(hit) => {
+                            let p = ray.at(hit.t);
+                            let normal = (-surface_sample(bvh, &hit, p).gradient).normalize_or_zero();
+                            PixelValue::Hit(hit.t, normal)
+                        }
+                        None => PixelValue::Miss,
+                    }
+                });
+                match aov {
+                    Aov::Mask => FrameImage::Mask(
+                        pixels.iter().map(|p| if matches!(p, PixelValue::Hit(..)) { 255 } else { 0 }).collect(),
+                    ),
+                    Aov::Depth => FrameImage::Depth(
+                        pixels.iter().map(|p| if let PixelValue::Hit(t, _) = p { *t } else { f32::INFINITY }).collect(),
+                    ),
+                    Aov::Normal => FrameImage::Normal(
+                        pixels.iter().map(|p| if let PixelValue::Hit(_, n) = p { *n } else { Vec3::ZERO }).collect(),
+                    ),
+                }
+            }
+        };
+        Ok(Frame {
+            width,
+            height,
+            image,
+            rays: ray_count.load(Ordering::Relaxed),
+            trace_ms: start.elapsed().as_secs_f64() * 1e3,
+        })
+    }
+}
+
+/// One pixel's result before it is sorted into a buffer.
+#[derive(Clone, Copy)]
+enum PixelValue {
+    Color(Vec3),
+    Hit(f32, Vec3),
+    Miss,
+}
+
+impl PixelValue {
+    fn color(self) -> Vec3 {
+        match self {
+            PixelValue::Color(c) => c,
+            _ => Vec3::ZERO,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn samples_are_stratified_inside_the_pixel() {
+        for spp in [1u32, 2, 4, 9, 16] {
+            let mut cells = std::collections::HashSet::new();
+            let columns = (spp as f32).sqrt().ceil() as u32;
+            let rows = spp.div_ceil(columns);
+            for s in 0..spp {
+                let (dx, dy) = pixel_sample(3, 7, s, spp);
+                assert!((0.0..1.0).contains(&dx) && (0.0..1.0).contains(&dy));
+                assert!(cells.insert(((dx * columns as f32) as u32, (dy * rows as f32) as u32)));
+            }
+        }
+        assert_eq!(pixel_sample(0, 0, 0, 1), (0.5, 0.5));
+    }
+}

@@ -1,0 +1,360 @@
+//! What is rendered: balls, kernel and threshold, camera, lights, material, ground, background;
+//! and the built-in demo scenes after the paper's figures.
+
+use crate::camera::Camera;
+use crate::error::{Error, Result};
+use crate::geometry::Aabb;
+use crate::kernel::Kernel;
+use crate::model::{validate_threshold, Ball};
+use glam::Vec3;
+
+/// A point light with hard shadows.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PointLight {
+    /// Position in world space.
+    pub position: Vec3,
+    /// Linear RGB intensity (not attenuated with distance, as in classic Whitted scenes).
+    pub intensity: Vec3,
+}
+
+/// The metaballs' surface material; the diffuse color comes from the balls.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Material {
+    /// Weight of the Blinn–Phong highlight.
+    pub specular: f32,
+    /// Blinn–Phong exponent.
+    pub shininess: f32,
+    /// Mirror reflectance in [0, 1].
+    pub mirror: f32,
+    /// Fraction of light refracted through the surface, in [0, 1]; 0 disables refraction.
+    pub transparency: f32,
+    /// Index of refraction used when `transparency > 0` (Fresnel by Schlick's approximation).
+    pub ior: f32,
+    /// Ambient term, so that shadowed parts are not black.
+    pub ambient: f32,
+}
+
+impl Default for Material {
+    fn default() -> Self {
+        Material { specular: 0.5, shininess: 60.0, mirror: 0.35, transparency: 0.0, ior: 1.33, ambient: 0.12 }
+    }
+}
+
+/// A checkered ground plane `y = height`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Ground {
+    /// Height of the plane.
+    pub height: f32,
+    /// Edge length of one check.
+    pub check_size: f32,
+    /// The two check colors (linear RGB).
+    pub colors: [Vec3; 2],
+    /// Mirror reflectance of the ground.
+    pub mirror: f32,
+}
+
+impl Ground {
+    /// Checks scaled to the scene's size.
+    pub fn at(height: f32, scene_size: f32) -> Ground {
+        Ground {
+            height,
+            check_size: (scene_size / 12.0).max(1e-3),
+            colors: [Vec3::new(0.75, 0.75, 0.72), Vec3::new(0.25, 0.27, 0.3)],
+            mirror: 0.15,
+        }
+    }
+}
+
+/// What a ray that leaves the scene sees.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Background {
+    /// A vertical gradient from `horizon` to `zenith` (below the horizon: `horizon`).
+    Sky {
+        /// Color at the horizon.
+        horizon: Vec3,
+        /// Color straight up.
+        zenith: Vec3,
+    },
+    /// One color everywhere.
+    Constant(Vec3),
+}
+
+impl Default for Background {
+    fn default() -> Self {
+        Background::Sky { horizon: Vec3::new(0.85, 0.9, 1.0), zenith: Vec3::new(0.25, 0.45, 0.85) }
+    }
+}
+
+impl Background {
+    /// Radiance seen along `direction`.
+    pub fn radiance(&self, direction: Vec3) -> Vec3 {
+        match *self {
+            Background::Constant(c) => c,
+            Background::Sky { horizon, zenith } => horizon.lerp(zenith, direction.y.clamp(0.0, 1.0)),
+        }
+    }
+}
+
+/// A complete scene.
+#[derive(Clone, Debug)]
+pub struct Scene {
+    /// The metaballs.
+    pub balls: Vec<Ball>,
+    /// Their falloff function.
+    pub kernel: Kernel,
+    /// Iso-value of the surface (> 0).
+    pub threshold: f32,
+    /// The view.
+    pub camera: Camera,
+    /// Point lights.
+    pub lights: Vec<PointLight>,
+    /// Material of the metaballs.
+    pub material: Material,
+    /// Optional ground plane.
+    pub ground: Option<Ground>,
+    /// What rays escaping the scene see.
+    pub background: Background,
+}
+
+impl Scene {
+    /// A scene around `balls` with a framing camera, two lights above the front, and a ground
+    /// plane just under the lowest support.
+    pub fn around(balls: Vec<Ball>, kernel: Kernel, threshold: f32, aspect: f32) -> Scene {
+        let bounds = support_bounds(&balls);
+        let (bounds, size) = if bounds.is_empty() {
+            (Aabb { min: Vec3::splat(-1.0), max: Vec3::splat(1.0) }, 2.0)
+        } else {
+            (bounds, bounds.diagonal().max(1e-3))
+        };
+        let camera = Camera::framing(&bounds, aspect);
+        Scene {
+            lights: default_lights(&bounds),
+            camera,
+            ground: Some(Ground::at(bounds.min.y, size)),
+            balls,
+            kernel,
+            threshold,
+            material: Material::default(),
+            background: Background::default(),
+        }
+    }
+
+    /// Refuses scenes that cannot be rendered, naming the offending value.
+    pub fn validate(&self) -> Result<()> {
+        validate_threshold(self.threshold)?;
+        crate::model::validate_balls(&self.balls)?;
+        self.camera.validate()?;
+        for light in &self.lights {
+            if !light.position.is_finite() || !light.intensity.is_finite() {
+                return Err(Error::InvalidParameter {
+                    name: "light".into(),
+                    value: format!("{}", light.position),
+                    reason: "must be finite".into(),
+                });
+            }
+        }
+        if let Some(ground) = &self.ground {
+            if !ground.height.is_finite() {
+                return Err(Error::InvalidParameter {
+                    name: "ground".into(),
+                    value: ground.height.to_string(),
+                    reason: "must be finite".into(),
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Box around all supports (empty without balls).
+pub fn support_bounds(balls: &[Ball]) -> Aabb {
+    balls
+        .iter()
+        .fold(Aabb::EMPTY, |acc, b| acc.union(&Aabb::around_sphere(b.center(), b.support_radius)))
+}
+
+/// A key light up and to the right of the camera side, and a dimmer fill light on the left.
+pub fn default_lights(bounds: &Aabb) -> Vec<PointLight> {
+    let center = bounds.center();
+    let size = bounds.diagonal().max(1.0);
+    vec![
+        PointLight { position: center + Vec3::new(0.6, 1.2, 0.9) * size, intensity: Vec3::splat(0.8) },
+        PointLight { position: center + Vec3::new(-1.0, 0.8, 0.4) * size, intensity: Vec3::splat(0.3) },
+    ]
+}
+
+/// SplitMix64: a tiny, fixed generator so that demo frames are reproducible across versions and
+/// platforms (a library RNG's stream may change between releases).
+#[derive(Clone, Debug)]
+pub struct SplitMix64(pub u64);
+
+impl SplitMix64 {
+    /// Next 64 random bits.
+    pub fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+
+    /// Uniform in [0, 1).
+    pub fn next_f32(&mut self) -> f32 {
+        (self.next_u64() >> 40) as f32 / (1u64 << 24) as f32
+    }
+
+    /// Uniform in [lo, hi).
+    pub fn range(&mut self, lo: f32, hi: f32) -> f32 {
+        lo + (hi - lo) * self.next_f32()
+    }
+}
+
+/// The built-in demos, after the three figures of Gourmel et al. 2009.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Demo {
+    /// 1000 balls, 640×480, shadows and 3 mirror levels, 1 ray per pixel.
+    Paper1k,
+    /// 3000 balls, 1600×1200, 4 rays per pixel.
+    Paper3k,
+    /// 200 000 balls, 1600×1200, 4 rays per pixel.
+    Paper200k,
+}
+
+/// Image settings a demo is meant to be rendered with.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct DemoSettings {
+    /// Pixels across.
+    pub width: u32,
+    /// Pixels down.
+    pub height: u32,
+    /// Rays per pixel.
+    pub spp: u32,
+    /// Mirror/refraction depth.
+    pub max_depth: u32,
+}
+
+impl Demo {
+    /// All demos.
+    pub const ALL: [Demo; 3] = [Demo::Paper1k, Demo::Paper3k, Demo::Paper200k];
+
+    /// Name on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Demo::Paper1k => "paper-1k",
+            Demo::Paper3k => "paper-3k",
+            Demo::Paper200k => "paper-200k",
+        }
+    }
+
+    /// Parses a name printed by [`Demo::name`].
+    pub fn from_name(name: &str) -> Option<Demo> {
+        Demo::ALL.into_iter().find(|d| d.name() == name)
+    }
+
+    /// Number of balls.
+    pub fn ball_count(self) -> usize {
+        match self {
+            Demo::Paper1k => 1000,
+            Demo::Paper3k => 3000,
+            Demo::Paper200k => 200_000,
+        }
+    }
+
+    /// The paper's image settings for this figure.
+    pub fn settings(self) -> DemoSettings {
+        match self {
+            Demo::Paper1k => DemoSettings { width: 640, height: 480, spp: 1, max_depth: 3 },
+            Demo::Paper3k | Demo::Paper200k => DemoSettings { width: 1600, height: 1200, spp: 4, max_depth: 3 },
+        }
+    }
+
+    /// The scene at `time` seconds: deterministic, so a frame is reproducible from its time.
+    pub fn scene(self, time: f32, aspect: f32) -> Scene {
+        let balls = demo_balls(self.ball_count(), 0x6d65_7461_7261_79 ^ self.ball_count() as u64, time);
+        let mut scene = Scene::around(balls, Kernel::Povray, 0.5, aspect);
+        // Frame the blobs from a fixed, time-independent box so that animations do not jitter.
+        let bounds = demo_bounds(self.ball_count());
+        scene.camera = Camera::framing(&bounds, aspect);
+        scene.lights = default_lights(&bounds);
+        scene.ground = Some(Ground::at(bounds.min.y, bounds.diagonal()));
+        scene
+    }
+}
+
+/// Edge length of the cube the demo blobs move in; grows with the count to keep density fixed.
+fn demo_extent(count: usize) -> f32 {
+    16.0 * (count as f32 / 1000.0).cbrt()
+}
+
+fn demo_bounds(count: usize) -> Aabb {
+    let half = demo_extent(count) * 0.5 + 3.0;
+    Aabb { min: Vec3::new(-half, -1.0, -half), max: Vec3::new(half, demo_extent(count) + 4.0, half) }
+}
+
+/// Clusters of ~40 balls that swirl around centers drifting on Lissajous paths: blobs that merge
+/// and split over time. All motion is a closed form of `time`.
+fn demo_balls(count: usize, seed: u64, time: f32) -> Vec<Ball> {
+    let mut rng = SplitMix64(seed);
+    let extent = demo_extent(count);
+    let clusters = (count / 40).max(1);
+    let palette = [
+        [0.85, 0.2, 0.15],
+        [0.15, 0.55, 0.9],
+        [0.95, 0.75, 0.15],
+        [0.2, 0.75, 0.35],
+        [0.75, 0.3, 0.8],
+        [0.9, 0.9, 0.9],
+    ];
+    let centers: Vec<(Vec3, Vec3, Vec3, [f32; 3])> = (0..clusters)
+        .map(|k| {
+            let base = Vec3::new(
+                rng.range(-0.5, 0.5) * extent,
+                rng.range(0.15, 0.85) * extent,
+                rng.range(-0.5, 0.5) * extent,
+            );
+            let frequency = Vec3::new(rng.range(0.2, 0.6), rng.range(0.2, 0.6), rng.range(0.2, 0.6));
+            let phase = Vec3::new(rng.range(0.0, 6.3), rng.range(0.0, 6.3), rng.range(0.0, 6.3));
+            (base, frequency, phase, palette[k % palette.len()])
+        })
+        .collect();
+    (0..count)
+        .map(|i| {
+            let (base, frequency, phase, color) = centers[i % clusters];
+            let amplitude = 1.5;
+            let drift = Vec3::new(
+                (frequency.x * time + phase.x).sin(),
+                (frequency.y * time + phase.y).sin() * 0.5,
+                (frequency.z * time + phase.z).sin(),
+            ) * amplitude;
+            let orbit_radius = rng.range(0.2, 2.2);
+            let inclination = rng.range(0.3, 2.8);
+            let angular_speed = rng.range(0.4, 1.2) * if rng.next_f32() < 0.5 { -1.0 } else { 1.0 };
+            let azimuth = rng.range(0.0, 6.3) + angular_speed * time;
+            let offset = Vec3::new(
+                inclination.sin() * azimuth.cos(),
+                inclination.cos(),
+                inclination.sin() * azimuth.sin(),
+            ) * orbit_radius;
+            let support_radius = rng.range(0.9, 1.3);
+            let center = (base + drift + offset).max(Vec3::new(f32::MIN, 0.0, f32::MIN));
+            Ball::new(center, support_radius, 1.0).with_color(color)
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn demos_are_deterministic_and_animated() {
+        let a = Demo::Paper1k.scene(1.5, 4.0 / 3.0);
+        let b = Demo::Paper1k.scene(1.5, 4.0 / 3.0);
+        let c = Demo::Paper1k.scene(2.0, 4.0 / 3.0);
+        assert_eq!(a.balls.len(), 1000);
+        assert_eq!(a.balls, b.balls);
+        assert_ne!(a.balls, c.balls);
+        assert!(a.validate().is_ok());
+        assert_eq!(Demo::from_name("paper-200k"), Some(Demo::Paper200k));
+    }
+}

@@ -1,0 +1,185 @@
+//! Whitted ray tracing: Blinn–Phong with hard shadows from point lights, mirror reflection and
+//! Fresnel-weighted refraction to a fixed depth, a checkered ground plane and a sky.
+
+use crate::bvh::Bvh;
+use crate::geometry::Ray;
+use crate::scene::{Ground, Scene};
+use crate::trace::{any_hit, closest_hit, surface_sample};
+use glam::Vec3;
+
+/// What one radiance evaluation needs, fixed for a frame.
+pub struct ShadeContext<'a> {
+    /// The scene (lights, material, ground, background).
+    pub scene: &'a Scene,
+    /// The frame's BVH.
+    pub bvh: &'a Bvh,
+    /// Mirror/refraction bounces after the primary hit.
+    pub max_depth: u32,
+    /// Offset that moves secondary ray origins off the surface, relative to the scene size.
+    pub epsilon: f32,
+}
+
+impl<'a> ShadeContext<'a> {
+    /// A context with an epsilon of 1e-4 of the scene's size.
+    pub fn new(scene: &'a Scene, bvh: &'a Bvh, max_depth: u32) -> ShadeContext<'a> {
+        ShadeContext { scene, bvh, max_depth, epsilon: bvh.scene_scale() * 1e-4 }
+    }
+}
+
+/// The nearest thing a ray meets.
+#[derive(Clone, Copy, Debug)]
+pub enum SurfaceHit {
+    /// The metaball surface: distance and the leaf that found it.
+    Blob(crate::trace::Hit),
+    /// The ground plane at this distance.
+    Ground(f32),
+}
+
+impl SurfaceHit {
+    /// Distance along the ray.
+    pub fn t(&self) -> f32 {
+        match self {
+            SurfaceHit::Blob(h) => h.t,
+            SurfaceHit::Ground(t) => *t,
+        }
+    }
+}
+
+/// Distance to the ground plane along `ray`, if it is met beyond `t_min`.
+pub fn ground_hit(ground: &Ground, ray: &Ray, t_min: f32) -> Option<f32> {
+    if ray.direction.y == 0.0 {
+        return None;
+    }
+    let t = (ground.height - ray.origin.y) / ray.direction.y;
+    (t > t_min && t.is_finite()).then_some(t)
+}
+
+/// Nearest blob or ground hit.
+pub fn nearest_hit(ctx: &ShadeContext, ray: &Ray, starts_inside: bool) -> Option<SurfaceHit> {
+    let ground = ctx.scene.ground.as_ref().and_then(|g| ground_hit(g, ray, 0.0));
+    let blob = closest_hit(ctx.bvh, ray, 0.0, ground.unwrap_or(f32::INFINITY), starts_inside);
+    match (blob, ground) {
+        (Some(hit), _) => Some(SurfaceHit::Blob(hit)),
+        (None, Some(t)) if !starts_inside => Some(SurfaceHit::Ground(t)),
+        _ => None,
+    }
+}
+
+/// Fraction of light reflected at a dielectric boundary (Schlick's approximation).
+fn schlick(cos_incident: f32, ior: f32) -> f32 {
+    let r0 = ((1.0 - ior) / (1.0 + ior)).powi(2);
+    r0 + (1.0 - r0) * (1.0 - cos_incident.clamp(0.0, 1.0)).powi(5)
+}
+
+fn reflect(d: Vec3, n: Vec3) -> Vec3 {
+    d - n * (2.0 * d.dot(n))
+}
+
+/// Refraction of unit `d` through a surface with unit normal `n` facing the incoming side and
+/// relative index `eta = n_from / n_to`; `None` on total internal reflection.
+fn refract(d: Vec3, n: Vec3, eta: f32) -> Option<Vec3> {
+    let cos_i = -d.dot(n);
+    let k = 1.0 - eta * eta * (1.0 - cos_i * cos_i);
+    (k >= 0.0).then(|| d * eta + n * (eta * cos_i - k.sqrt()))
+}
+
+/// Direct light at a point with normal `n` (already facing the viewer) and base color `albedo`.
+fn direct_light(ctx: &ShadeContext, p: Vec3, n: Vec3, view: Vec3, albedo: Vec3, highlight: bool, rays: &mut u64) -> Vec3 {
+    let material = &ctx.scene.material;
+    let mut color = albedo * material.ambient;
+    let origin = p + n * ctx.epsilon;
+    for light in &ctx.scene.lights {
+        let to_light = light.position - origin;
+        let distance = to_light.length();
+        let l = to_light / distance;
+        let cos_light = n.dot(l);
+        if cos_light <= 0.0 {
+            continue;
+        }
+        // The ground only occludes lights on its other side.
+        if let Some(ground) = &ctx.scene.ground {
+            if (light.position.y - ground.height) * (origin.y - ground.height) < 0.0 {
+                continue;
+            }
+        }
+        *rays += 1;
+        if any_hit(ctx.bvh, &Ray::new(origin, l), 0.0, distance) {
+            continue;
+        }
+        color += albedo * light.intensity * cos_light;
+        if highlight {
+            let half = (l + view).normalize();
+            color += light.intensity * material.specular * n.dot(half).max(0.0).powf(material.shininess);
+        }
+    }
+    color
+}
+
+/// Radiance arriving along `ray`, `depth` bounces after the primary ray.
+pub fn radiance(ctx: &ShadeContext, ray: &Ray, depth: u32, starts_inside: bool, rays: &mut u64) -> Vec3 {
+    *rays += 1;
+    let Some(hit) = nearest_hit(ctx, ray, starts_inside) else {
+        return ctx.scene.background.radiance(ray.direction);
+    };
+    let p = ray.at(hit.t());
+    let view = -ray.direction;
+    let can_bounce = depth < ctx.max_depth;
+    match hit {
+        SurfaceHit::Ground(_) => {
+            let ground = ctx.scene.ground.as_ref().expect("a ground hit implies a ground");
+            let n = if ray.origin.y >= ground.height { Vec3::Y } else { Vec3::NEG_Y };
+            let cell = (p.x / ground.check_size).floor() as i64 + (p.z / ground.check_size).floor() as i64;
+            let albedo = ground.colors[cell.rem_euclid(2) as usize];
+            let local = direct_light(ctx, p, n, view, albedo, false, rays);
+            if can_bounce && ground.mirror > 0.0 {
+                let mirrored = Ray::new(p + n * ctx.epsilon, reflect(ray.direction, n));
+                local * (1.0 - ground.mirror) + radiance(ctx, &mirrored, depth + 1, false, rays) * ground.mirror
+            } else {
+                local
+            }
+        }
+        SurfaceHit::Blob(blob) => {
+            let sample = surface_sample(ctx.bvh, &blob, p);
+            let outward = (-sample.gradient).try_normalize().unwrap_or(view);
+            let material = &ctx.scene.material;
+            let from_outside = outward.dot(view) >= 0.0;
+            let n = if from_outside { outward } else { -outward };
+            if !from_outside {
+                // Leaving a transparent blob: Fresnel between the inner reflection and the exit.
+                if !can_bounce {
+                    return Vec3::ZERO;
+                }
+                let inner = Ray::new(p + n * ctx.epsilon, reflect(ray.direction, n));
+                return match refract(ray.direction, n, material.ior) {
+                    Some(exit_dir) => {
+                        // Schlick's formula takes the cosine on the optically thinner side.
+                        let f = schlick(exit_dir.dot(-n), material.ior);
+                        let exit = Ray::new(p - n * ctx.epsilon, exit_dir);
+                        radiance(ctx, &exit, depth + 1, false, rays) * (1.0 - f)
+                            + radiance(ctx, &inner, depth + 1, true, rays) * f
+                    }
+                    None => radiance(ctx, &inner, depth + 1, true, rays),
+                };
+            }
+            let local = direct_light(ctx, p, n, view, sample.color, true, rays);
+            let reflected = |rays: &mut u64| {
+                let r = Ray::new(p + n * ctx.epsilon, reflect(ray.direction, n));
+                radiance(ctx, &r, depth + 1, false, rays)
+            };
+            let opaque = if can_bounce && material.mirror > 0.0 {
+                local * (1.0 - material.mirror) + reflected(rays) * material.mirror
+            } else {
+                local
+            };
+            if material.transparency <= 0.0 || !can_bounce {
+                return opaque;
+            }
+            let f = schlick(n.dot(view), material.ior);
+            let transmitted = refract(ray.direction, n, 1.0 / material.ior)
+                .map(|d| radiance(ctx, &Ray::new(p - n * ctx.epsilon, d), depth + 1, true, rays))
+                .unwrap_or(Vec3::ZERO);
+            let through = reflected(rays) * f + transmitted * (1.0 - f);
+            opaque * (1.0 - material.transparency) + through * material.transparency
+        }
+    }
+}
