@@ -1,1 +1,361 @@
-fn main(){}
+//! `metaray`: a thin command-line layer over the metaray library.
+
+mod bench;
+
+use anyhow::Context as _;
+use clap::{Args, Parser, Subcommand};
+use glam::Vec3;
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use metaray::bvh::{self, BuildParams};
+use metaray::kernel::Kernel;
+use metaray::render::{Aov, Backend, CpuBackend, RenderSettings};
+use metaray::scene::{default_lights, support_bounds, Background, Demo, Ground, PointLight, Scene};
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+#[derive(Parser)]
+#[command(name = "metaray", version, about = "Ray traces large, changing sets of metaballs directly (Gourmel et al. 2009)")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Render one frame of a demo or a particle file to PNG (or an AOV to PNG/PFM).
+    Render(RenderArgs),
+    /// Measure BVH builds and tracing, and compare with POV-Ray; prints a table.
+    Bench(bench::BenchArgs),
+}
+
+#[derive(Args)]
+struct RenderArgs {
+    /// Built-in scene: paper-1k (the default), paper-3k or paper-200k.
+    #[arg(long, value_name = "NAME", conflicts_with = "particles")]
+    demo: Option<String>,
+    /// Animation time of the demo in seconds (frame t is reproducible).
+    #[arg(long, value_name = "SECONDS", default_value_t = 0.0, allow_negative_numbers = true)]
+    time: f32,
+    /// CSV particles: header x,y,z,radius[,strength][,r,g,b].
+    #[arg(long, value_name = "FILE.csv")]
+    particles: Option<PathBuf>,
+    /// Falloff kernel: povray, wyvill, wendland or cubic.
+    #[arg(long, value_name = "NAME")]
+    kernel: Option<String>,
+    /// Iso-value of the surface (> 0).
+    #[arg(long, value_name = "T", allow_negative_numbers = true)]
+    threshold: Option<f32>,
+    /// Image width in pixels.
+    #[arg(long, value_name = "PIXELS")]
+    width: Option<u32>,
+    /// Image height in pixels.
+    #[arg(long, value_name = "PIXELS")]
+    height: Option<u32>,
+    /// Rays per pixel (stratified jitter).
+    #[arg(long, value_name = "N")]
+    spp: Option<u32>,
+    /// Mirror/refraction bounces.
+    #[arg(long, value_name = "N")]
+    max_depth: Option<u32>,
+    /// Camera position x,y,z.
+    #[arg(long, value_name = "X,Y,Z", value_parser = parse_vec3, allow_negative_numbers = true)]
+    camera_pos: Option<Vec3>,
+    /// Point the camera looks at, x,y,z.
+    #[arg(long, value_name = "X,Y,Z", value_parser = parse_vec3, allow_negative_numbers = true)]
+    look_at: Option<Vec3>,
+    /// Camera up direction x,y,z.
+    #[arg(long, value_name = "X,Y,Z", value_parser = parse_vec3, allow_negative_numbers = true)]
+    up: Option<Vec3>,
+    /// Vertical field of view in degrees.
+    #[arg(long, value_name = "DEGREES")]
+    fov: Option<f32>,
+    /// A point light at x,y,z (repeatable; replaces the default lights).
+    #[arg(long, value_name = "X,Y,Z", value_parser = parse_vec3, allow_negative_numbers = true)]
+    light: Vec<Vec3>,
+    /// Height of the checkered ground plane (y up).
+    #[arg(long, value_name = "HEIGHT", conflicts_with = "no_ground", allow_negative_numbers = true)]
+    ground: Option<f32>,
+    /// No ground plane.
+    #[arg(long)]
+    no_ground: bool,
+    /// Constant background color r,g,b (linear, 0–1) instead of the sky gradient.
+    #[arg(long, value_name = "R,G,B", value_parser = parse_color)]
+    background: Option<Vec3>,
+    /// Mirror reflectance of the metaballs (0–1).
+    #[arg(long, value_name = "F")]
+    mirror: Option<f32>,
+    /// Fraction of light refracted through the metaballs (0–1); 0 disables refraction.
+    #[arg(long, value_name = "F")]
+    transparency: Option<f32>,
+    /// Index of refraction used with --transparency.
+    #[arg(long, value_name = "ETA")]
+    ior: Option<f32>,
+    /// Most own balls per BVH leaf (1–16).
+    #[arg(long, value_name = "N", default_value_t = BuildParams::fast().max_leaf_size)]
+    leaf_size: usize,
+    /// Write an auxiliary buffer instead: mask (PNG), depth (PFM) or normal (PNG).
+    #[arg(long, value_name = "BUFFER")]
+    aov: Option<String>,
+    /// Worker threads (default: all cores).
+    #[arg(long, value_name = "N")]
+    threads: Option<usize>,
+    /// No progress bar or informational lines (the summary line is still printed).
+    #[arg(long, short)]
+    quiet: bool,
+    /// Output file: .png, or .pfm for --aov depth.
+    #[arg(short, long, value_name = "FILE")]
+    output: PathBuf,
+}
+
+/// An error and the exit code it maps to: 2 for bad input, 1 for everything else.
+struct Failure {
+    code: u8,
+    message: String,
+}
+
+fn bad_input(message: impl Into<String>) -> Failure {
+    Failure { code: 2, message: message.into() }
+}
+
+impl From<metaray::Error> for Failure {
+    fn from(e: metaray::Error) -> Failure {
+        let code = if e.is_bad_input() { 2 } else { 1 };
+        Failure { code, message: e.to_string() }
+    }
+}
+
+impl From<anyhow::Error> for Failure {
+    fn from(e: anyhow::Error) -> Failure {
+        Failure { code: 1, message: format!("{e:#}") }
+    }
+}
+
+fn parse_components<const N: usize>(text: &str) -> Result<[f32; N], String> {
+    let parts: Vec<&str> = text.split(',').map(str::trim).collect();
+    if parts.len() != N {
+        return Err(format!("expected {N} comma-separated numbers, got {}", parts.len()));
+    }
+    let mut out = [0.0; N];
+    for (slot, part) in out.iter_mut().zip(&parts) {
+        let v: f32 = part.parse().map_err(|_| format!("'{part}' is not a number"))?;
+        if !v.is_finite() {
+            return Err(format!("'{part}' is not finite"));
+        }
+        *slot = v;
+    }
+    Ok(out)
+}
+
+fn parse_vec3(text: &str) -> Result<Vec3, String> {
+    parse_components::<3>(text).map(Vec3::from_array)
+}
+
+fn parse_color(text: &str) -> Result<Vec3, String> {
+    let c = parse_vec3(text)?;
+    if c.min_element() < 0.0 {
+        return Err("color components must be ≥ 0".into());
+    }
+    Ok(c)
+}
+
+fn main() -> ExitCode {
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) => {
+            use clap::error::ErrorKind;
+            if matches!(e.kind(), ErrorKind::DisplayHelp | ErrorKind::DisplayVersion) {
+                let _ = e.print();
+                return ExitCode::SUCCESS;
+            }
+            // One line: clap's first line names the flag and what is wrong with it.
+            let rendered = e.render().to_string();
+            let first = rendered.lines().find(|l| !l.trim().is_empty()).unwrap_or("invalid arguments");
+            eprintln!("{first}");
+            return ExitCode::from(2);
+        }
+    };
+    let result = match cli.command {
+        Command::Render(args) => render(args),
+        Command::Bench(args) => bench::run(args),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(failure) => {
+            eprintln!("error: {}", failure.message.lines().next().unwrap_or(""));
+            ExitCode::from(failure.code)
+        }
+    }
+}
+
+fn set_threads(threads: Option<usize>) -> Result<(), Failure> {
+    if let Some(n) = threads {
+        if n == 0 {
+            return Err(bad_input("--threads 0: must be at least 1"));
+        }
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build_global()
+            .context("starting the thread pool")?;
+    }
+    Ok(())
+}
+
+/// Checks that `value` lies in `[lo, hi]`, naming the flag otherwise.
+fn check_range(flag: &str, value: f32, lo: f32, hi: f32) -> Result<f32, Failure> {
+    if value.is_finite() && (lo..=hi).contains(&value) {
+        Ok(value)
+    } else {
+        Err(bad_input(format!("--{flag} {value}: must be between {lo} and {hi}")))
+    }
+}
+
+/// Builds the scene and render settings from the flags: the demo's or file's defaults, then the
+/// flags on top.
+fn scene_from_args(args: &RenderArgs) -> Result<(Scene, RenderSettings), Failure> {
+    let aov = match &args.aov {
+        None => None,
+        Some(name) => Some(
+            Aov::from_name(name).ok_or_else(|| bad_input(format!("--aov {name}: unknown buffer (expected mask, depth or normal)")))?,
+        ),
+    };
+    let kernel = match &args.kernel {
+        None => None,
+        Some(name) => Some(Kernel::from_name(name).ok_or_else(|| {
+            bad_input(format!("--kernel {name}: unknown kernel (expected povray, wyvill, wendland or cubic)"))
+        })?),
+    };
+    let (mut scene, defaults) = match &args.particles {
+        Some(path) => {
+            let balls = metaray::particles::read_csv(path)?;
+            let settings = RenderSettings { width: 640, height: 480, spp: 1, max_depth: 3, aov: None };
+            (Scene::around(balls, Kernel::Povray, 0.5, 640.0 / 480.0), settings)
+        }
+        None => {
+            let name = args.demo.as_deref().unwrap_or("paper-1k");
+            let demo = Demo::from_name(name)
+                .ok_or_else(|| bad_input(format!("--demo {name}: unknown demo (expected paper-1k, paper-3k or paper-200k)")))?;
+            if !args.time.is_finite() {
+                return Err(bad_input(format!("--time {}: must be finite", args.time)));
+            }
+            let s = demo.settings();
+            let settings = RenderSettings { width: s.width, height: s.height, spp: s.spp, max_depth: s.max_depth, aov: None };
+            let aspect = args.width.unwrap_or(s.width) as f32 / args.height.unwrap_or(s.height).max(1) as f32;
+            (demo.scene(args.time, aspect), settings)
+        }
+    };
+    let settings = RenderSettings {
+        width: args.width.unwrap_or(defaults.width),
+        height: args.height.unwrap_or(defaults.height),
+        spp: args.spp.unwrap_or(defaults.spp),
+        max_depth: args.max_depth.unwrap_or(defaults.max_depth),
+        aov,
+    };
+    settings.validate()?;
+    if args.particles.is_some() {
+        // Re-frame for the requested aspect ratio.
+        let bounds = support_bounds(&scene.balls);
+        if !bounds.is_empty() {
+            scene.camera = metaray::camera::Camera::framing(&bounds, settings.width as f32 / settings.height as f32);
+        }
+    }
+    if let Some(kernel) = kernel {
+        scene.kernel = kernel;
+    }
+    if let Some(t) = args.threshold {
+        if !(t.is_finite() && t > 0.0) {
+            return Err(bad_input(format!("--threshold {t}: must be a finite number > 0")));
+        }
+        scene.threshold = t;
+    }
+    if let Some(p) = args.camera_pos {
+        scene.camera.position = p;
+    }
+    if let Some(p) = args.look_at {
+        scene.camera.look_at = p;
+    }
+    if let Some(u) = args.up {
+        scene.camera.up = u;
+    }
+    if let Some(fov) = args.fov {
+        scene.camera.fov_y_degrees = fov;
+    }
+    if !args.light.is_empty() {
+        let intensity = Vec3::splat(1.0 / (args.light.len() as f32).sqrt());
+        scene.lights = args.light.iter().map(|&position| PointLight { position, intensity }).collect();
+    } else if args.particles.is_some() {
+        scene.lights = default_lights(&support_bounds(&scene.balls));
+    }
+    let size = support_bounds(&scene.balls).diagonal().max(1.0);
+    if args.no_ground {
+        scene.ground = None;
+    } else if let Some(h) = args.ground {
+        scene.ground = Some(Ground::at(h, size));
+    }
+    if let Some(c) = args.background {
+        scene.background = Background::Constant(c);
+    }
+    if let Some(m) = args.mirror {
+        scene.material.mirror = check_range("mirror", m, 0.0, 1.0)?;
+    }
+    if let Some(t) = args.transparency {
+        scene.material.transparency = check_range("transparency", t, 0.0, 1.0)?;
+    }
+    if let Some(ior) = args.ior {
+        scene.material.ior = check_range("ior", ior, 1.0, 4.0)?;
+    }
+    scene.validate()?;
+    Ok((scene, settings))
+}
+
+/// Refuses an output path whose folder is missing or whose extension does not fit the buffer,
+/// before any time is spent rendering.
+fn check_output(path: &Path, aov: Option<Aov>) -> Result<(), Failure> {
+    let extension = path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase);
+    let wanted = if aov == Some(Aov::Depth) { "pfm" } else { "png" };
+    if extension.as_deref() != Some(wanted) {
+        return Err(bad_input(format!("-o {}: this buffer is written as .{wanted}", path.display())));
+    }
+    let parent = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    if !parent.is_dir() {
+        return Err(bad_input(format!("-o {}: folder {} does not exist", path.display(), parent.display())));
+    }
+    Ok(())
+}
+
+fn render(args: RenderArgs) -> Result<(), Failure> {
+    set_threads(args.threads)?;
+    let (scene, settings) = scene_from_args(&args)?;
+    check_output(&args.output, settings.aov)?;
+    let params = BuildParams { max_leaf_size: args.leaf_size, ..BuildParams::fast() };
+    let bvh = bvh::build(scene.balls.clone(), scene.kernel, scene.threshold, &params)?;
+    let backend = CpuBackend;
+    let show_progress = !args.quiet && std::io::stderr().is_terminal();
+    if !args.quiet {
+        eprintln!("backend: {}", backend.name());
+    }
+    let bar = ProgressBar::with_draw_target(
+        Some(settings.height as u64),
+        if show_progress { ProgressDrawTarget::stderr() } else { ProgressDrawTarget::hidden() },
+    );
+    bar.set_style(
+        ProgressStyle::with_template("{elapsed_precise} [{bar:40}] {pos}/{len} rows, {eta} left")
+            .expect("static template")
+            .progress_chars("=> "),
+    );
+    let frame = backend.render_frame(&scene, &bvh, &settings, &|rows| bar.set_position(rows as u64))?;
+    bar.finish_and_clear();
+    metaray::image::write_frame(&args.output, &frame)?;
+    let stats = &bvh.stats;
+    eprintln!(
+        "summary: balls={} nodes={} dup_factor={:.3} build_ms={:.2} trace_ms={:.2} rays={} mrays_per_s={:.3}",
+        stats.balls,
+        stats.nodes,
+        stats.duplication_factor,
+        stats.total_ms(),
+        frame.trace_ms,
+        frame.rays,
+        frame.rays as f64 / (frame.trace_ms * 1e3).max(1e-9)
+    );
+    Ok(())
+}

@@ -19,6 +19,7 @@
 
 pub mod bvh;
 pub mod camera;
+pub mod check;
 pub mod error;
 pub mod geometry;
 pub mod image;

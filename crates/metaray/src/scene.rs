@@ -58,7 +58,7 @@ impl Ground {
     pub fn at(height: f32, scene_size: f32) -> Ground {
         Ground {
             height,
-            check_size: (scene_size / 12.0).max(1e-3),
+            check_size: (scene_size / 6.0).max(1e-3),
             colors: [Vec3::new(0.75, 0.75, 0.72), Vec3::new(0.25, 0.27, 0.3)],
             mirror: 0.15,
         }
@@ -270,7 +270,7 @@ impl Demo {
 
     /// The scene at `time` seconds: deterministic, so a frame is reproducible from its time.
     pub fn scene(self, time: f32, aspect: f32) -> Scene {
-        let balls = demo_balls(self.ball_count(), 0x6d65_7461_7261_79 ^ self.ball_count() as u64, time);
+        let balls = swirling_clusters(self.ball_count(), demo_seed(self.ball_count()), time);
         let mut scene = Scene::around(balls, Kernel::Povray, 0.5, aspect);
         // Frame the blobs from a fixed, time-independent box so that animations do not jitter.
         let bounds = demo_bounds(self.ball_count());
@@ -281,19 +281,25 @@ impl Demo {
     }
 }
 
+/// The seed the demos use for `count` balls.
+pub fn demo_seed(count: usize) -> u64 {
+    0x6d65_7461_7261_79 ^ count as u64
+}
+
 /// Edge length of the cube the demo blobs move in; grows with the count to keep density fixed.
 fn demo_extent(count: usize) -> f32 {
     16.0 * (count as f32 / 1000.0).cbrt()
 }
 
-fn demo_bounds(count: usize) -> Aabb {
+/// The fixed box a demo of `count` balls moves in (the camera frames it).
+pub fn demo_bounds(count: usize) -> Aabb {
     let half = demo_extent(count) * 0.5 + 3.0;
     Aabb { min: Vec3::new(-half, -1.0, -half), max: Vec3::new(half, demo_extent(count) + 4.0, half) }
 }
 
-/// Clusters of ~40 balls that swirl around centers drifting on Lissajous paths: blobs that merge
+/// The demos' balls: clusters of ~40 balls that swirl around centers drifting on Lissajous paths: blobs that merge
 /// and split over time. All motion is a closed form of `time`.
-fn demo_balls(count: usize, seed: u64, time: f32) -> Vec<Ball> {
+pub fn swirling_clusters(count: usize, seed: u64, time: f32) -> Vec<Ball> {
     let mut rng = SplitMix64(seed);
     let extent = demo_extent(count);
     let clusters = (count / 40).max(1);

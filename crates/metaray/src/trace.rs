@@ -152,6 +152,60 @@ fn traverse(
     }
 }
 
+/// A ball as seen along one ray: its contribution at `t` is
+/// `strength · K(((t − center_t)² + miss_sq) · inv_r2)`, a 1-D function, so the many field
+/// evaluations of a leaf search cost a few flops per ball instead of a 3-D distance.
+#[derive(Clone, Copy, Default)]
+pub struct RayBall {
+    /// Parameter of the center's projection onto the ray.
+    pub center_t: f32,
+    /// Squared distance from the center to the ray.
+    pub miss_sq: f32,
+    /// 1 / R².
+    pub inv_r2: f32,
+    /// Signed strength.
+    pub strength: f32,
+}
+
+impl RayBall {
+    /// The ball along `ray`, if its support meets the ray within `[t_min, t_max]`.
+    #[inline]
+    pub fn along(ball: &Ball, ray: &Ray, t_min: f32, t_max: f32) -> Option<RayBall> {
+        let (center_t, miss_sq, half_chord) = chord(ball, ray)?;
+        if center_t + half_chord < t_min || center_t - half_chord > t_max {
+            return None;
+        }
+        let inv_r2 = 1.0 / (ball.support_radius * ball.support_radius);
+        Some(RayBall { center_t, miss_sq, inv_r2, strength: ball.strength })
+    }
+}
+
+/// The ray's passage through a ball's support: `(center projection, squared miss distance,
+/// half chord length)`, or `None` when it passes outside.
+#[inline]
+fn chord(ball: &Ball, ray: &Ray) -> Option<(f32, f32, f32)> {
+    let to_center = ball.center() - ray.origin;
+    let center_t = to_center.dot(ray.direction);
+    // The perpendicular vector, not |oc|² − t², keeps precision far from the origin.
+    let miss_sq = (to_center - ray.direction * center_t).length_squared();
+    let r_sq = ball.support_radius * ball.support_radius;
+    (miss_sq < r_sq).then(|| (center_t, miss_sq, (r_sq - miss_sq).sqrt()))
+}
+
+/// Where `ray` runs inside the support of `ball`, clipped to `[t_min, t_max]`:
+/// `(enter, center projection, exit)`.
+#[inline]
+fn support_chord(ball: &Ball, ray: &Ray, t_min: f32, t_max: f32) -> Option<(f32, f32, f32)> {
+    let (center_t, _, half_chord) = chord(ball, ray)?;
+    let enter = (center_t - half_chord).max(t_min);
+    let exit = (center_t + half_chord).min(t_max);
+    (enter < exit).then_some((enter, center_t, exit))
+}
+
+/// Most balls of a leaf kept per ray on the stack; longer lists (very dense scenes) spill to the
+/// heap.
+pub const RAY_BALLS_INLINE: usize = 96;
+
 /// One sample position of a leaf's search: where an own support starts or ends, or where an own
 /// center projects onto the ray.
 #[derive(Clone, Copy)]
@@ -159,6 +213,20 @@ struct Event {
     t: f32,
     /// +1 entering an own support, −1 leaving one, 0 a center projection.
     coverage_change: i32,
+}
+
+/// The leaf's field along the ray at `t` from its ray-local balls.
+#[inline]
+pub fn ray_field(kernel: Kernel, balls: &[RayBall], t: f32) -> f32 {
+    let mut sum = 0.0;
+    for b in balls {
+        let dt = t - b.center_t;
+        let q = (dt * dt + b.miss_sq) * b.inv_r2;
+        if q < 1.0 {
+            sum += b.strength * kernel.value(q);
+        }
+    }
+    sum
 }
 
 /// The leaf candidate search and bracketed secant: the nearest crossing in `(t_min, t_max)`
@@ -171,31 +239,44 @@ pub fn intersect_leaf(
     t_max: f32,
     starts_inside: bool,
 ) -> Option<f32> {
+    let own_count = leaf.own_count();
+    let refs = bvh.all_refs(leaf);
+    // Own balls first: most leaves a ray's box test lets through are missed by every own
+    // support, and then the (many more) duplicates need not be looked at.
     let mut events = [Event { t: 0.0, coverage_change: 0 }; 3 * MAX_LEAF_SIZE];
     let mut count = 0;
-    for &i in bvh.own_refs(leaf) {
-        let ball = &bvh.balls[i as usize];
-        let to_center = ball.center() - ray.origin;
-        let projection = to_center.dot(ray.direction);
-        let miss_sq = to_center.length_squared() - projection * projection;
-        let r_sq = ball.support_radius * ball.support_radius;
-        if miss_sq >= r_sq {
-            continue;
+    for &i in &refs[..own_count] {
+        if let Some((enter, center_t, exit)) = support_chord(&bvh.balls[i as usize], ray, t_min, t_max) {
+            events[count] = Event { t: enter, coverage_change: 1 };
+            events[count + 1] = Event { t: center_t.clamp(enter, exit), coverage_change: 0 };
+            events[count + 2] = Event { t: exit, coverage_change: -1 };
+            count += 3;
         }
-        let half_chord = (r_sq - miss_sq).sqrt();
-        let enter = (projection - half_chord).max(t_min);
-        let exit = (projection + half_chord).min(t_max);
-        if enter >= exit {
-            continue;
-        }
-        events[count] = Event { t: enter, coverage_change: 1 };
-        events[count + 1] = Event { t: projection.clamp(enter, exit), coverage_change: 0 };
-        events[count + 2] = Event { t: exit, coverage_change: -1 };
-        count += 3;
     }
     if count == 0 {
         return None;
     }
+    // Only balls whose support the ray crosses inside the leaf's trusted span contribute there.
+    let (span_min, span_max) = events[..count]
+        .iter()
+        .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), e| (lo.min(e.t), hi.max(e.t)));
+    let mut inline = [RayBall::default(); RAY_BALLS_INLINE];
+    let mut spilled: Vec<RayBall> = Vec::new();
+    let mut kept = 0;
+    for &i in refs {
+        let ball = &bvh.balls[i as usize];
+        let Some(ray_ball) = RayBall::along(ball, ray, span_min, span_max) else { continue };
+        if kept < RAY_BALLS_INLINE {
+            inline[kept] = ray_ball;
+        } else {
+            if spilled.is_empty() {
+                spilled.extend_from_slice(&inline);
+            }
+            spilled.push(ray_ball);
+        }
+        kept += 1;
+    }
+    let ray_balls: &[RayBall] = if spilled.is_empty() { &inline[..kept] } else { &spilled };
     let events = &mut events[..count];
     // Insertion sort: at most 48 nearly sorted entries. At equal t, entries come before exits so
     // that touching supports form one run.
@@ -210,9 +291,13 @@ pub fn intersect_leaf(
         }
     }
 
-    let threshold = bvh.threshold;
-    let excess = |t: f32| leaf_field(bvh, leaf, ray.at(t)) - threshold;
-    let tolerance = bvh.scene_scale() * RELATIVE_TOLERANCE;
+    let search = LeafSearch {
+        kernel: bvh.kernel,
+        threshold: bvh.threshold,
+        balls: ray_balls,
+        starts_inside,
+        tolerance: bvh.scene_scale() * RELATIVE_TOLERANCE,
+    };
     // `previous` is the last sample of the current trusted run: (t, field − T).
     let mut previous: Option<(f32, f32)> = None;
     let mut coverage = 0;
@@ -225,12 +310,20 @@ pub fn intersect_leaf(
         }
         let g = match previous {
             Some((t, g)) if t == event.t => g,
-            _ => excess(event.t),
+            _ => search.excess(event.t),
         };
         if let Some((t_prev, g_prev)) = previous {
-            let crosses = if starts_inside { g_prev > 0.0 && g <= 0.0 } else { g_prev <= 0.0 && g > 0.0 };
-            if crosses {
-                let t = refine_root(excess, t_prev, g_prev, event.t, g, tolerance);
+            let bracket = if search.crosses(g_prev, g) {
+                Some((t_prev, g_prev, event.t, g))
+            } else if search.on_start_side(g_prev) && search.on_start_side(g) {
+                // Both samples on the starting side: the surface may still dip in between
+                // (grazing rays, negative balls). Bisect wherever a bound says it can.
+                search.hidden_bracket((t_prev, g_prev), (event.t, g), GAP_DEPTH)
+            } else {
+                None
+            };
+            if let Some((a, ga, b, gb)) = bracket {
+                let t = refine_root(|t| search.excess(t), a, ga, b, gb, search.tolerance);
                 return (t > t_min && t < t_max).then_some(t);
             }
         }
@@ -238,6 +331,73 @@ pub fn intersect_leaf(
         coverage += event.coverage_change;
     }
     None
+}
+
+/// Bisection levels spent looking for a crossing between two samples on the same side.
+pub const GAP_DEPTH: u32 = 3;
+
+/// One leaf's search along one ray.
+struct LeafSearch<'a> {
+    kernel: Kernel,
+    threshold: f32,
+    balls: &'a [RayBall],
+    starts_inside: bool,
+    tolerance: f32,
+}
+
+impl LeafSearch<'_> {
+    /// Field minus threshold at `t`: positive inside.
+    #[inline]
+    fn excess(&self, t: f32) -> f32 {
+        ray_field(self.kernel, self.balls, t) - self.threshold
+    }
+
+    #[inline]
+    fn on_start_side(&self, g: f32) -> bool {
+        (g > 0.0) == self.starts_inside
+    }
+
+    /// A crossing from the starting side to the other between two samples.
+    #[inline]
+    fn crosses(&self, ga: f32, gb: f32) -> bool {
+        self.on_start_side(ga) && !self.on_start_side(gb)
+    }
+
+    /// Conservative test: can the field cross the threshold, in the direction searched for,
+    /// anywhere on `[a, b]`? For an entry it bounds the field from above (each positive ball at
+    /// its nearest point of the segment, each negative one at its farthest, since every kernel
+    /// decreases with distance); for an exit, from below.
+    fn segment_may_cross(&self, a: f32, b: f32) -> bool {
+        let mut bound = 0.0;
+        for ball in self.balls {
+            let towards_max = (ball.strength > 0.0) != self.starts_inside;
+            let dt = if towards_max {
+                ball.center_t.clamp(a, b) - ball.center_t
+            } else {
+                (a - ball.center_t).abs().max((b - ball.center_t).abs())
+            };
+            bound += ball.strength * self.kernel.value((dt * dt + ball.miss_sq) * ball.inv_r2);
+        }
+        if self.starts_inside {
+            bound <= self.threshold
+        } else {
+            bound > self.threshold
+        }
+    }
+
+    /// Bisects `[a, b]`, whose ends are both on the starting side, where [`Self::segment_may_cross`]
+    /// allows a crossing; returns the first bracket found, in ray order.
+    fn hidden_bracket(&self, (a, ga): (f32, f32), (b, gb): (f32, f32), depth: u32) -> Option<(f32, f32, f32, f32)> {
+        if depth == 0 || b - a <= self.tolerance || !self.segment_may_cross(a, b) {
+            return None;
+        }
+        let m = 0.5 * (a + b);
+        let gm = self.excess(m);
+        if !self.on_start_side(gm) {
+            return Some((a, ga, m, gm));
+        }
+        self.hidden_bracket((a, ga), (m, gm), depth - 1).or_else(|| self.hidden_bracket((m, gm), (b, gb), depth - 1))
+    }
 }
 
 /// Illinois regula falsi on `g` over a bracket with `g(a)` and `g(b)` of opposite signs: a secant
