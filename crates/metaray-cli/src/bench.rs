@@ -15,13 +15,21 @@ use std::time::Instant;
 #[derive(Args)]
 pub struct BenchArgs {
     /// Ball counts for the build table.
-    #[arg(long, value_delimiter = ',', default_value = "1000,10000,100000,1000000")]
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "1000,10000,100000,1000000"
+    )]
     sizes: Vec<usize>,
     /// Builds per size (the median is reported).
     #[arg(long, default_value_t = 5)]
     repeats: usize,
     /// Demos for the trace table.
-    #[arg(long, value_delimiter = ',', default_value = "paper-1k,paper-3k,paper-200k")]
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "paper-1k,paper-3k,paper-200k"
+    )]
     demos: Vec<String>,
     /// Fraction of each demo's resolution to trace at (1 = the paper's sizes).
     #[arg(long, default_value_t = 1.0)]
@@ -50,7 +58,12 @@ fn demo_named(name: &str) -> Result<Demo, Failure> {
 }
 
 fn build_demo(scene: &Scene) -> Result<Bvh, Failure> {
-    Ok(bvh::build(scene.balls.clone(), scene.kernel, scene.threshold, &BuildParams::fast())?)
+    Ok(bvh::build(
+        scene.balls.clone(),
+        scene.kernel,
+        scene.threshold,
+        &BuildParams::fast(),
+    )?)
 }
 
 pub fn run(args: BenchArgs) -> Result<(), Failure> {
@@ -59,13 +72,31 @@ pub fn run(args: BenchArgs) -> Result<(), Failure> {
         return Err(bad_input("--repeats 0: must be at least 1"));
     }
     if !(args.resolution_scale > 0.0 && args.resolution_scale <= 4.0) {
-        return Err(bad_input(format!("--resolution-scale {}: must be in (0, 4]", args.resolution_scale)));
+        return Err(bad_input(format!(
+            "--resolution-scale {}: must be in (0, 4]",
+            args.resolution_scale
+        )));
     }
-    let demos: Vec<Demo> = args.demos.iter().map(|n| demo_named(n)).collect::<Result<_, _>>()?;
-    let povray_demos: Vec<Demo> = args.povray_demos.iter().map(|n| demo_named(n)).collect::<Result<_, _>>()?;
-    println!("metaray bench: {} threads, {}", rayon::current_num_threads(), CpuBackend.name());
+    let demos: Vec<Demo> = args
+        .demos
+        .iter()
+        .map(|n| demo_named(n))
+        .collect::<Result<_, _>>()?;
+    let povray_demos: Vec<Demo> = args
+        .povray_demos
+        .iter()
+        .map(|n| demo_named(n))
+        .collect::<Result<_, _>>()?;
+    println!(
+        "metaray bench: {} threads, {}",
+        rayon::current_num_threads(),
+        CpuBackend.name()
+    );
     println!();
-    println!("## BVH build (swirling-cluster demo scenes, BuildParams::fast, median of {})", args.repeats);
+    println!(
+        "## BVH build (swirling-cluster demo scenes, BuildParams::fast, median of {})",
+        args.repeats
+    );
     println!();
     println!("| balls | build ms | prepare / recurse / flatten ms | nodes | depth | dup factor | SAH cost | MiB |");
     println!("|---:|---:|---|---:|---:|---:|---:|---:|");
@@ -103,8 +134,20 @@ pub fn run(args: BenchArgs) -> Result<(), Failure> {
         let height = ((s.height as f32 * args.resolution_scale) as u32).max(1);
         let scene = demo.scene(0.0, width as f32 / height as f32);
         let bvh = build_demo(&scene)?;
-        let primary = RenderSettings { width, height, spp: 1, max_depth: 0, aov: Some(Aov::Mask) };
-        let shaded = RenderSettings { width, height, spp: s.spp, max_depth: s.max_depth, aov: None };
+        let primary = RenderSettings {
+            width,
+            height,
+            spp: 1,
+            max_depth: 0,
+            aov: Some(Aov::Mask),
+        };
+        let shaded = RenderSettings {
+            width,
+            height,
+            spp: s.spp,
+            max_depth: s.max_depth,
+            aov: None,
+        };
         let p = CpuBackend.render_frame(&scene, &bvh, &primary, &|_| {})?;
         let f = CpuBackend.render_frame(&scene, &bvh, &shaded, &|_| {})?;
         let mrays = |frame: &metaray::render::Frame| frame.rays as f64 / (frame.trace_ms * 1e3);
@@ -142,19 +185,38 @@ pub fn run(args: BenchArgs) -> Result<(), Failure> {
     }
     println!("## Against POV-Ray 3.7 on the same frame (640×480, 1 ray per pixel, shadows, 3 mirror levels)");
     println!();
-    println!("| demo | metaray ms (build + trace) | POV-Ray ms (parse + trace) | POV-Ray / metaray |");
+    println!(
+        "| demo | metaray ms (build + trace) | POV-Ray ms (parse + trace) | POV-Ray / metaray |"
+    );
     println!("|---|---:|---:|---:|");
     let dir = tempfile_dir()?;
     for &demo in &povray_demos {
-        let settings = RenderSettings { width: 640, height: 480, spp: 1, max_depth: 3, aov: None };
+        let settings = RenderSettings {
+            width: 640,
+            height: 480,
+            spp: 1,
+            max_depth: 3,
+            aov: None,
+        };
         let scene = demo.scene(0.0, 640.0 / 480.0);
         let start = Instant::now();
         let bvh = build_demo(&scene)?;
         CpuBackend.render_frame(&scene, &bvh, &settings, &|_| {})?;
         let ours = start.elapsed().as_secs_f64() * 1e3;
         let pov = scene_to_pov(&scene, &settings, PovMode::Shaded)?;
-        let theirs = run_povray(&dir, &pov, "frame.png", &settings, false, rayon::current_num_threads())? * 1e3;
-        println!("| {} | {ours:.0} | {theirs:.0} | {:.1}× |", demo.name(), theirs / ours);
+        let theirs = run_povray(
+            &dir,
+            &pov,
+            "frame.png",
+            &settings,
+            false,
+            rayon::current_num_threads(),
+        )? * 1e3;
+        println!(
+            "| {} | {ours:.0} | {theirs:.0} | {:.1}× |",
+            demo.name(),
+            theirs / ours
+        );
     }
     let _ = std::fs::remove_dir_all(&dir);
     Ok(())
@@ -162,7 +224,10 @@ pub fn run(args: BenchArgs) -> Result<(), Failure> {
 
 fn tempfile_dir() -> Result<std::path::PathBuf, Failure> {
     let dir = std::env::temp_dir().join(format!("metaray-bench-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).map_err(|e| Failure { code: 1, message: format!("{}: {e}", dir.display()) })?;
+    std::fs::create_dir_all(&dir).map_err(|e| Failure {
+        code: 1,
+        message: format!("{}: {e}", dir.display()),
+    })?;
     Ok(dir)
 }
 
@@ -173,9 +238,16 @@ pub fn intersector_agreement(scenes: usize) -> Agreement {
         let mut rng = SplitMix64(seed * 7919 + 1);
         let kernel = Kernel::ALL[seed as usize % Kernel::ALL.len()];
         let balls = random_balls(&mut rng, 60, 8.0, 0.8, 2.0, 0.1);
-        let Ok(bvh) = bvh::build(balls, kernel, 0.5, &BuildParams::fast()) else { continue };
+        let Ok(bvh) = bvh::build(balls, kernel, 0.5, &BuildParams::fast()) else {
+            continue;
+        };
         let rays = random_rays(&mut rng, &bvh.bounds, 1000);
-        total.add(compare_with_reference(&bvh, &rays, 0.004, 2e-3 * bvh.scene_scale()));
+        total.add(compare_with_reference(
+            &bvh,
+            &rays,
+            0.004,
+            2e-3 * bvh.scene_scale(),
+        ));
     }
     total
 }

@@ -15,7 +15,11 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 #[derive(Parser)]
-#[command(name = "metaray", version, about = "Ray traces large, changing sets of metaballs directly (Gourmel et al. 2009)")]
+#[command(
+    name = "metaray",
+    version,
+    about = "Ray traces large, changing sets of metaballs directly (Gourmel et al. 2009)"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -24,7 +28,7 @@ struct Cli {
 #[derive(Subcommand)]
 enum Command {
     /// Render one frame of a demo or a particle file to PNG (or an AOV to PNG/PFM).
-    Render(RenderArgs),
+    Render(Box<RenderArgs>),
     /// Measure BVH builds and tracing, and compare with POV-Ray; prints a table.
     Bench(bench::BenchArgs),
 }
@@ -35,7 +39,12 @@ struct RenderArgs {
     #[arg(long, value_name = "NAME", conflicts_with = "particles")]
     demo: Option<String>,
     /// Animation time of the demo in seconds (frame t is reproducible).
-    #[arg(long, value_name = "SECONDS", default_value_t = 0.0, allow_negative_numbers = true)]
+    #[arg(
+        long,
+        value_name = "SECONDS",
+        default_value_t = 0.0,
+        allow_negative_numbers = true
+    )]
     time: f32,
     /// CSV particles: header x,y,z,radius[,strength][,r,g,b].
     #[arg(long, value_name = "FILE.csv")]
@@ -74,7 +83,12 @@ struct RenderArgs {
     #[arg(long, value_name = "X,Y,Z", value_parser = parse_vec3, allow_negative_numbers = true)]
     light: Vec<Vec3>,
     /// Height of the checkered ground plane (y up).
-    #[arg(long, value_name = "HEIGHT", conflicts_with = "no_ground", allow_negative_numbers = true)]
+    #[arg(
+        long,
+        value_name = "HEIGHT",
+        conflicts_with = "no_ground",
+        allow_negative_numbers = true
+    )]
     ground: Option<f32>,
     /// No ground plane.
     #[arg(long)]
@@ -115,30 +129,44 @@ struct Failure {
 }
 
 fn bad_input(message: impl Into<String>) -> Failure {
-    Failure { code: 2, message: message.into() }
+    Failure {
+        code: 2,
+        message: message.into(),
+    }
 }
 
 impl From<metaray::Error> for Failure {
     fn from(e: metaray::Error) -> Failure {
         let code = if e.is_bad_input() { 2 } else { 1 };
-        Failure { code, message: e.to_string() }
+        Failure {
+            code,
+            message: e.to_string(),
+        }
     }
 }
 
 impl From<anyhow::Error> for Failure {
     fn from(e: anyhow::Error) -> Failure {
-        Failure { code: 1, message: format!("{e:#}") }
+        Failure {
+            code: 1,
+            message: format!("{e:#}"),
+        }
     }
 }
 
 fn parse_components<const N: usize>(text: &str) -> Result<[f32; N], String> {
     let parts: Vec<&str> = text.split(',').map(str::trim).collect();
     if parts.len() != N {
-        return Err(format!("expected {N} comma-separated numbers, got {}", parts.len()));
+        return Err(format!(
+            "expected {N} comma-separated numbers, got {}",
+            parts.len()
+        ));
     }
     let mut out = [0.0; N];
     for (slot, part) in out.iter_mut().zip(&parts) {
-        let v: f32 = part.parse().map_err(|_| format!("'{part}' is not a number"))?;
+        let v: f32 = part
+            .parse()
+            .map_err(|_| format!("'{part}' is not a number"))?;
         if !v.is_finite() {
             return Err(format!("'{part}' is not finite"));
         }
@@ -168,15 +196,20 @@ fn main() -> ExitCode {
                 let _ = e.print();
                 return ExitCode::SUCCESS;
             }
-            // One line: clap's first line names the flag and what is wrong with it.
+            // One line: clap's message (which names the flag) without its usage and tips.
             let rendered = e.render().to_string();
-            let first = rendered.lines().find(|l| !l.trim().is_empty()).unwrap_or("invalid arguments");
-            eprintln!("{first}");
+            let message: Vec<&str> = rendered
+                .lines()
+                .take_while(|l| !l.starts_with("Usage:") && !l.starts_with("For more information"))
+                .map(str::trim)
+                .filter(|l| !l.is_empty() && !l.starts_with("tip:"))
+                .collect();
+            eprintln!("{}", message.join(" "));
             return ExitCode::from(2);
         }
     };
     let result = match cli.command {
-        Command::Render(args) => render(args),
+        Command::Render(args) => render(*args),
         Command::Bench(args) => bench::run(args),
     };
     match result {
@@ -206,7 +239,9 @@ fn check_range(flag: &str, value: f32, lo: f32, hi: f32) -> Result<f32, Failure>
     if value.is_finite() && (lo..=hi).contains(&value) {
         Ok(value)
     } else {
-        Err(bad_input(format!("--{flag} {value}: must be between {lo} and {hi}")))
+        Err(bad_input(format!(
+            "--{flag} {value}: must be between {lo} and {hi}"
+        )))
     }
 }
 
@@ -215,32 +250,55 @@ fn check_range(flag: &str, value: f32, lo: f32, hi: f32) -> Result<f32, Failure>
 fn scene_from_args(args: &RenderArgs) -> Result<(Scene, RenderSettings), Failure> {
     let aov = match &args.aov {
         None => None,
-        Some(name) => Some(
-            Aov::from_name(name).ok_or_else(|| bad_input(format!("--aov {name}: unknown buffer (expected mask, depth or normal)")))?,
-        ),
+        Some(name) => Some(Aov::from_name(name).ok_or_else(|| {
+            bad_input(format!(
+                "--aov {name}: unknown buffer (expected mask, depth or normal)"
+            ))
+        })?),
     };
     let kernel = match &args.kernel {
         None => None,
         Some(name) => Some(Kernel::from_name(name).ok_or_else(|| {
-            bad_input(format!("--kernel {name}: unknown kernel (expected povray, wyvill, wendland or cubic)"))
+            bad_input(format!(
+                "--kernel {name}: unknown kernel (expected povray, wyvill, wendland or cubic)"
+            ))
         })?),
     };
     let (mut scene, defaults) = match &args.particles {
         Some(path) => {
             let balls = metaray::particles::read_csv(path)?;
-            let settings = RenderSettings { width: 640, height: 480, spp: 1, max_depth: 3, aov: None };
-            (Scene::around(balls, Kernel::Povray, 0.5, 640.0 / 480.0), settings)
+            let settings = RenderSettings {
+                width: 640,
+                height: 480,
+                spp: 1,
+                max_depth: 3,
+                aov: None,
+            };
+            (
+                Scene::around(balls, Kernel::Povray, 0.5, 640.0 / 480.0),
+                settings,
+            )
         }
         None => {
             let name = args.demo.as_deref().unwrap_or("paper-1k");
-            let demo = Demo::from_name(name)
-                .ok_or_else(|| bad_input(format!("--demo {name}: unknown demo (expected paper-1k, paper-3k or paper-200k)")))?;
+            let demo = Demo::from_name(name).ok_or_else(|| {
+                bad_input(format!(
+                    "--demo {name}: unknown demo (expected paper-1k, paper-3k or paper-200k)"
+                ))
+            })?;
             if !args.time.is_finite() {
                 return Err(bad_input(format!("--time {}: must be finite", args.time)));
             }
             let s = demo.settings();
-            let settings = RenderSettings { width: s.width, height: s.height, spp: s.spp, max_depth: s.max_depth, aov: None };
-            let aspect = args.width.unwrap_or(s.width) as f32 / args.height.unwrap_or(s.height).max(1) as f32;
+            let settings = RenderSettings {
+                width: s.width,
+                height: s.height,
+                spp: s.spp,
+                max_depth: s.max_depth,
+                aov: None,
+            };
+            let aspect = args.width.unwrap_or(s.width) as f32
+                / args.height.unwrap_or(s.height).max(1) as f32;
             (demo.scene(args.time, aspect), settings)
         }
     };
@@ -256,7 +314,10 @@ fn scene_from_args(args: &RenderArgs) -> Result<(Scene, RenderSettings), Failure
         // Re-frame for the requested aspect ratio.
         let bounds = support_bounds(&scene.balls);
         if !bounds.is_empty() {
-            scene.camera = metaray::camera::Camera::framing(&bounds, settings.width as f32 / settings.height as f32);
+            scene.camera = metaray::camera::Camera::framing(
+                &bounds,
+                settings.width as f32 / settings.height as f32,
+            );
         }
     }
     if let Some(kernel) = kernel {
@@ -264,7 +325,9 @@ fn scene_from_args(args: &RenderArgs) -> Result<(Scene, RenderSettings), Failure
     }
     if let Some(t) = args.threshold {
         if !(t.is_finite() && t > 0.0) {
-            return Err(bad_input(format!("--threshold {t}: must be a finite number > 0")));
+            return Err(bad_input(format!(
+                "--threshold {t}: must be a finite number > 0"
+            )));
         }
         scene.threshold = t;
     }
@@ -282,7 +345,14 @@ fn scene_from_args(args: &RenderArgs) -> Result<(Scene, RenderSettings), Failure
     }
     if !args.light.is_empty() {
         let intensity = Vec3::splat(1.0 / (args.light.len() as f32).sqrt());
-        scene.lights = args.light.iter().map(|&position| PointLight { position, intensity }).collect();
+        scene.lights = args
+            .light
+            .iter()
+            .map(|&position| PointLight {
+                position,
+                intensity,
+            })
+            .collect();
     } else if args.particles.is_some() {
         scene.lights = default_lights(&support_bounds(&scene.balls));
     }
@@ -311,14 +381,31 @@ fn scene_from_args(args: &RenderArgs) -> Result<(Scene, RenderSettings), Failure
 /// Refuses an output path whose folder is missing or whose extension does not fit the buffer,
 /// before any time is spent rendering.
 fn check_output(path: &Path, aov: Option<Aov>) -> Result<(), Failure> {
-    let extension = path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase);
-    let wanted = if aov == Some(Aov::Depth) { "pfm" } else { "png" };
+    let extension = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(str::to_ascii_lowercase);
+    let wanted = if aov == Some(Aov::Depth) {
+        "pfm"
+    } else {
+        "png"
+    };
     if extension.as_deref() != Some(wanted) {
-        return Err(bad_input(format!("-o {}: this buffer is written as .{wanted}", path.display())));
+        return Err(bad_input(format!(
+            "-o {}: this buffer is written as .{wanted}",
+            path.display()
+        )));
     }
-    let parent = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let parent = path
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
     if !parent.is_dir() {
-        return Err(bad_input(format!("-o {}: folder {} does not exist", path.display(), parent.display())));
+        return Err(bad_input(format!(
+            "-o {}: folder {} does not exist",
+            path.display(),
+            parent.display()
+        )));
     }
     Ok(())
 }
@@ -327,7 +414,10 @@ fn render(args: RenderArgs) -> Result<(), Failure> {
     set_threads(args.threads)?;
     let (scene, settings) = scene_from_args(&args)?;
     check_output(&args.output, settings.aov)?;
-    let params = BuildParams { max_leaf_size: args.leaf_size, ..BuildParams::fast() };
+    let params = BuildParams {
+        max_leaf_size: args.leaf_size,
+        ..BuildParams::fast()
+    };
     let bvh = bvh::build(scene.balls.clone(), scene.kernel, scene.threshold, &params)?;
     let backend = CpuBackend;
     let show_progress = !args.quiet && std::io::stderr().is_terminal();
@@ -336,14 +426,20 @@ fn render(args: RenderArgs) -> Result<(), Failure> {
     }
     let bar = ProgressBar::with_draw_target(
         Some(settings.height as u64),
-        if show_progress { ProgressDrawTarget::stderr() } else { ProgressDrawTarget::hidden() },
+        if show_progress {
+            ProgressDrawTarget::stderr()
+        } else {
+            ProgressDrawTarget::hidden()
+        },
     );
     bar.set_style(
         ProgressStyle::with_template("{elapsed_precise} [{bar:40}] {pos}/{len} rows, {eta} left")
             .expect("static template")
             .progress_chars("=> "),
     );
-    let frame = backend.render_frame(&scene, &bvh, &settings, &|rows| bar.set_position(rows as u64))?;
+    let frame = backend.render_frame(&scene, &bvh, &settings, &|rows| {
+        bar.set_position(rows as u64)
+    })?;
     bar.finish_and_clear();
     metaray::image::write_frame(&args.output, &frame)?;
     let stats = &bvh.stats;

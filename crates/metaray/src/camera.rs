@@ -35,22 +35,42 @@ impl Camera {
     /// to the view direction, 0 < fov < 180.
     pub fn validate(&self) -> Result<()> {
         let bad = |name: &str, value: String, reason: &str| {
-            Err(Error::InvalidParameter { name: name.into(), value, reason: reason.into() })
+            Err(Error::InvalidParameter {
+                name: name.into(),
+                value,
+                reason: reason.into(),
+            })
         };
-        for (name, v) in [("camera-pos", self.position), ("look-at", self.look_at), ("up", self.up)] {
+        for (name, v) in [
+            ("camera-pos", self.position),
+            ("look-at", self.look_at),
+            ("up", self.up),
+        ] {
             if !v.is_finite() {
                 return bad(name, format!("{v}"), "must be finite");
             }
         }
         let forward = self.look_at - self.position;
         if forward.length_squared() <= 0.0 {
-            return bad("look-at", format!("{}", self.look_at), "equals the camera position");
+            return bad(
+                "look-at",
+                format!("{}", self.look_at),
+                "equals the camera position",
+            );
         }
         if forward.normalize().cross(self.up).length_squared() < 1e-12 {
-            return bad("up", format!("{}", self.up), "is parallel to the view direction");
+            return bad(
+                "up",
+                format!("{}", self.up),
+                "is parallel to the view direction",
+            );
         }
         if !(self.fov_y_degrees > 0.0 && self.fov_y_degrees < 180.0) {
-            return bad("fov", self.fov_y_degrees.to_string(), "must be between 0 and 180 degrees");
+            return bad(
+                "fov",
+                self.fov_y_degrees.to_string(),
+                "must be between 0 and 180 degrees",
+            );
         }
         Ok(())
     }
@@ -65,7 +85,12 @@ impl Camera {
         let half_fov = half_fov_y.min(half_fov_y * aspect).atan();
         let distance = radius / half_fov.sin() * 1.05;
         let direction = Vec3::new(0.0, 0.35, 1.0).normalize();
-        Camera { position: center + direction * distance, look_at: center, up: Vec3::Y, fov_y_degrees }
+        Camera {
+            position: center + direction * distance,
+            look_at: center,
+            up: Vec3::Y,
+            fov_y_degrees,
+        }
     }
 
     /// The per-frame frame for an image of `width × height` pixels.
@@ -115,7 +140,12 @@ mod tests {
 
     #[test]
     fn center_ray_points_at_target_and_frame_is_right_handed() {
-        let camera = Camera { position: Vec3::new(0.0, 0.0, 5.0), look_at: Vec3::ZERO, up: Vec3::Y, fov_y_degrees: 60.0 };
+        let camera = Camera {
+            position: Vec3::new(0.0, 0.0, 5.0),
+            look_at: Vec3::ZERO,
+            up: Vec3::Y,
+            fov_y_degrees: 60.0,
+        };
         let frame = camera.frame(64, 32);
         let center = frame.ray(32.0, 16.0);
         assert!((center.direction - Vec3::NEG_Z).length() < 1e-6);
@@ -128,11 +158,36 @@ mod tests {
 
     #[test]
     fn degenerate_cameras_are_refused() {
-        let good = Camera { position: Vec3::Z, look_at: Vec3::ZERO, up: Vec3::Y, fov_y_degrees: 45.0 };
+        let good = Camera {
+            position: Vec3::Z,
+            look_at: Vec3::ZERO,
+            up: Vec3::Y,
+            fov_y_degrees: 45.0,
+        };
         assert!(good.validate().is_ok());
-        assert!(Camera { up: Vec3::Z, ..good }.validate().is_err());
-        assert!(Camera { look_at: Vec3::Z, ..good }.validate().is_err());
-        assert!(Camera { fov_y_degrees: 180.0, ..good }.validate().is_err());
-        assert!(Camera { position: Vec3::splat(f32::NAN), ..good }.validate().is_err());
+        assert!(Camera {
+            up: Vec3::Z,
+            ..good
+        }
+        .validate()
+        .is_err());
+        assert!(Camera {
+            look_at: Vec3::Z,
+            ..good
+        }
+        .validate()
+        .is_err());
+        assert!(Camera {
+            fov_y_degrees: 180.0,
+            ..good
+        }
+        .validate()
+        .is_err());
+        assert!(Camera {
+            position: Vec3::splat(f32::NAN),
+            ..good
+        }
+        .validate()
+        .is_err());
     }
 }

@@ -10,13 +10,28 @@ use glam::Vec3;
 
 /// Random balls in a cube of edge `extent`, radii in `[r_min, r_max)`, a fraction of them
 /// negative (strength −0.5), the rest with strengths in [0.6, 1.4).
-pub fn random_balls(rng: &mut SplitMix64, count: usize, extent: f32, r_min: f32, r_max: f32, negative_fraction: f32) -> Vec<Ball> {
+pub fn random_balls(
+    rng: &mut SplitMix64,
+    count: usize,
+    extent: f32,
+    r_min: f32,
+    r_max: f32,
+    negative_fraction: f32,
+) -> Vec<Ball> {
     (0..count)
         .map(|_| {
             let center = Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32()) * extent;
             let radius = rng.range(r_min, r_max);
-            let strength = if rng.next_f32() < negative_fraction { -0.5 } else { rng.range(0.6, 1.4) };
-            Ball::new(center, radius, strength).with_color([rng.next_f32(), rng.next_f32(), rng.next_f32()])
+            let strength = if rng.next_f32() < negative_fraction {
+                -0.5
+            } else {
+                rng.range(0.6, 1.4)
+            };
+            Ball::new(center, radius, strength).with_color([
+                rng.next_f32(),
+                rng.next_f32(),
+                rng.next_f32(),
+            ])
         })
         .collect()
 }
@@ -34,7 +49,9 @@ pub fn random_direction(rng: &mut SplitMix64) -> Vec3 {
 pub fn random_rays(rng: &mut SplitMix64, bounds: &Aabb, count: usize) -> Vec<Ray> {
     let center = bounds.center();
     let radius = bounds.diagonal() * 0.75 + 1.0;
-    let inside_point = |rng: &mut SplitMix64| bounds.min + bounds.extent() * Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32());
+    let inside_point = |rng: &mut SplitMix64| {
+        bounds.min + bounds.extent() * Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32())
+    };
     (0..count)
         .map(|i| {
             if i % 4 == 3 {
@@ -80,13 +97,24 @@ impl Agreement {
 /// disagreements; distances agree when within `tolerance`.
 pub fn compare_with_reference(bvh: &Bvh, rays: &[Ray], step: f32, tolerance: f32) -> Agreement {
     let t_far = bvh.scene_scale() * 4.0;
-    let mut tally = Agreement { rays: rays.len(), ..Agreement::default() };
+    let mut tally = Agreement {
+        rays: rays.len(),
+        ..Agreement::default()
+    };
     for ray in rays {
         let inside = brute_force_field(&bvh.balls, bvh.kernel, ray.origin) > bvh.threshold;
         // Clip the reference's march to the scene box so it costs what the scene needs.
         let span = bvh.bounds.ray_interval(ray, 0.0, t_far);
         let reference = span.and_then(|(enter, exit)| {
-            reference_closest_hit(&bvh.balls, bvh.kernel, bvh.threshold, ray, enter, exit, step)
+            reference_closest_hit(
+                &bvh.balls,
+                bvh.kernel,
+                bvh.threshold,
+                ray,
+                enter,
+                exit,
+                step,
+            )
         });
         let fast = closest_hit(bvh, ray, 0.0, f32::INFINITY, inside).map(|h| h.t);
         if reference.is_some() {

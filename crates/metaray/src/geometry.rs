@@ -19,12 +19,18 @@ impl Default for Aabb {
 
 impl Aabb {
     /// The box that contains nothing; the identity of [`Aabb::union`].
-    pub const EMPTY: Aabb = Aabb { min: Vec3::splat(f32::INFINITY), max: Vec3::splat(f32::NEG_INFINITY) };
+    pub const EMPTY: Aabb = Aabb {
+        min: Vec3::splat(f32::INFINITY),
+        max: Vec3::splat(f32::NEG_INFINITY),
+    };
 
     /// The box around a sphere.
     #[inline]
     pub fn around_sphere(center: Vec3, radius: f32) -> Aabb {
-        Aabb { min: center - Vec3::splat(radius), max: center + Vec3::splat(radius) }
+        Aabb {
+            min: center - Vec3::splat(radius),
+            max: center + Vec3::splat(radius),
+        }
     }
 
     /// True when the box holds no point.
@@ -36,7 +42,10 @@ impl Aabb {
     /// Smallest box holding both.
     #[inline]
     pub fn union(&self, other: &Aabb) -> Aabb {
-        Aabb { min: self.min.min(other.min), max: self.max.max(other.max) }
+        Aabb {
+            min: self.min.min(other.min),
+            max: self.max.max(other.max),
+        }
     }
 
     /// Grows the box to hold a point.
@@ -125,7 +134,11 @@ impl Ray {
     #[inline]
     pub fn new(origin: Vec3, direction: Vec3) -> Ray {
         let direction = direction.normalize();
-        Ray { origin, direction, inv_direction: direction.recip() }
+        Ray {
+            origin,
+            direction,
+            inv_direction: direction.recip(),
+        }
     }
 
     /// The point at parameter `t`.
@@ -141,18 +154,27 @@ mod tests {
 
     #[test]
     fn slab_test_handles_axis_parallel_rays() {
-        let b = Aabb { min: Vec3::splat(-1.0), max: Vec3::splat(1.0) };
+        let b = Aabb {
+            min: Vec3::splat(-1.0),
+            max: Vec3::splat(1.0),
+        };
         let r = Ray::new(Vec3::new(-5.0, 0.0, 0.0), Vec3::X);
         assert_eq!(b.ray_interval(&r, 0.0, f32::INFINITY), Some((4.0, 6.0)));
         let miss = Ray::new(Vec3::new(-5.0, 2.0, 0.0), Vec3::X);
         assert_eq!(b.ray_interval(&miss, 0.0, f32::INFINITY), None);
         let inside = Ray::new(Vec3::ZERO, Vec3::Y);
-        assert_eq!(b.ray_interval(&inside, 0.0, f32::INFINITY), Some((0.0, 1.0)));
+        assert_eq!(
+            b.ray_interval(&inside, 0.0, f32::INFINITY),
+            Some((0.0, 1.0))
+        );
     }
 
     #[test]
     fn sphere_box_overlap() {
-        let b = Aabb { min: Vec3::ZERO, max: Vec3::ONE };
+        let b = Aabb {
+            min: Vec3::ZERO,
+            max: Vec3::ONE,
+        };
         assert!(b.overlaps_sphere(Vec3::new(1.5, 0.5, 0.5), 0.6));
         assert!(!b.overlaps_sphere(Vec3::new(1.5, 1.5, 1.5), 0.8));
         assert!(b.overlaps_sphere(Vec3::new(1.5, 1.5, 1.5), 0.9));

@@ -10,39 +10,69 @@ use std::path::{Path, PathBuf};
 
 /// Linear radiance to an 8-bit sRGB value (clamped).
 pub fn linear_to_srgb8(v: f32) -> u8 {
-    let v = if v.is_finite() { v.clamp(0.0, 1.0) } else { 0.0 };
-    let s = if v <= 0.003_130_8 { 12.92 * v } else { 1.055 * v.powf(1.0 / 2.4) - 0.055 };
+    let v = if v.is_finite() {
+        v.clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    let s = if v <= 0.003_130_8 {
+        12.92 * v
+    } else {
+        1.055 * v.powf(1.0 / 2.4) - 0.055
+    };
     (s * 255.0 + 0.5) as u8
 }
 
 /// The temporary name a file is written under before being renamed into place.
 fn temporary_path(path: &Path) -> PathBuf {
-    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
     path.with_file_name(format!(".{name}.partial-{}", std::process::id()))
 }
 
 /// Writes `path` through `write_to_temp`, renaming only on success and removing the temporary
 /// otherwise.
-pub fn write_atomically(path: &Path, write_to_temp: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
+pub fn write_atomically(
+    path: &Path,
+    write_to_temp: impl FnOnce(&Path) -> Result<()>,
+) -> Result<()> {
     let temp = temporary_path(path);
-    let result = write_to_temp(&temp)
-        .and_then(|()| std::fs::rename(&temp, path).map_err(|source| Error::Io { path: path.to_path_buf(), source }));
+    let result = write_to_temp(&temp).and_then(|()| {
+        std::fs::rename(&temp, path).map_err(|source| Error::Io {
+            path: path.to_path_buf(),
+            source,
+        })
+    });
     if result.is_err() {
         let _ = std::fs::remove_file(&temp);
     }
     result
 }
 
-fn save_png(path: &Path, width: u32, height: u32, color: image::ExtendedColorType, bytes: &[u8]) -> Result<()> {
+fn save_png(
+    path: &Path,
+    width: u32,
+    height: u32,
+    color: image::ExtendedColorType,
+    bytes: &[u8],
+) -> Result<()> {
     write_atomically(path, |temp| {
         image::save_buffer_with_format(temp, bytes, width, height, color, image::ImageFormat::Png)
-            .map_err(|e| Error::Image { path: path.to_path_buf(), reason: e.to_string() })
+            .map_err(|e| Error::Image {
+                path: path.to_path_buf(),
+                reason: e.to_string(),
+            })
     })
 }
 
 /// Linear RGB pixels as an 8-bit sRGB PNG.
 pub fn write_srgb_png(path: &Path, width: u32, height: u32, pixels: &[Vec3]) -> Result<()> {
-    let bytes: Vec<u8> = pixels.iter().flat_map(|p| p.to_array().map(linear_to_srgb8)).collect();
+    let bytes: Vec<u8> = pixels
+        .iter()
+        .flat_map(|p| p.to_array().map(linear_to_srgb8))
+        .collect();
     save_png(path, width, height, image::ExtendedColorType::Rgb8, &bytes)
 }
 
@@ -59,7 +89,9 @@ pub fn write_normal_png(path: &Path, width: u32, height: u32, normals: &[Vec3]) 
             if *n == Vec3::ZERO {
                 [0, 0, 0]
             } else {
-                ((*n + 1.0) * 0.5).to_array().map(|c| (c.clamp(0.0, 1.0) * 255.0 + 0.5) as u8)
+                ((*n + 1.0) * 0.5)
+                    .to_array()
+                    .map(|c| (c.clamp(0.0, 1.0) * 255.0 + 0.5) as u8)
             }
         })
         .collect();
@@ -69,7 +101,10 @@ pub fn write_normal_png(path: &Path, width: u32, height: u32, normals: &[Vec3]) 
 /// A one-channel float image as PFM (`Pf`, little-endian, rows stored bottom to top).
 pub fn write_pfm(path: &Path, width: u32, height: u32, values: &[f32]) -> Result<()> {
     write_atomically(path, |temp| {
-        let io = |source| Error::Io { path: path.to_path_buf(), source };
+        let io = |source| Error::Io {
+            path: path.to_path_buf(),
+            source,
+        };
         let mut out = std::io::BufWriter::new(std::fs::File::create(temp).map_err(io)?);
         write!(out, "Pf\n{width} {height}\n-1.0\n").map_err(io)?;
         for row in (0..height as usize).rev() {
@@ -83,8 +118,14 @@ pub fn write_pfm(path: &Path, width: u32, height: u32, values: &[f32]) -> Result
 
 /// Reads a one-channel PFM written by [`write_pfm`] (or any `Pf` file), top row first.
 pub fn read_pfm(path: &Path) -> Result<(u32, u32, Vec<f32>)> {
-    let bytes = std::fs::read(path).map_err(|source| Error::Io { path: path.to_path_buf(), source })?;
-    let bad = |reason: &str| Error::Image { path: path.to_path_buf(), reason: reason.into() };
+    let bytes = std::fs::read(path).map_err(|source| Error::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let bad = |reason: &str| Error::Image {
+        path: path.to_path_buf(),
+        reason: reason.into(),
+    };
     let mut fields = Vec::new();
     let mut position = 0;
     while fields.len() < 4 {
@@ -108,11 +149,17 @@ pub fn read_pfm(path: &Path) -> Result<(u32, u32, Vec<f32>)> {
     let height: u32 = fields[2].parse().map_err(|_| bad("bad PFM height"))?;
     let scale: f32 = fields[3].parse().map_err(|_| bad("bad PFM scale"))?;
     let count = width as usize * height as usize;
-    let data = bytes.get(position..position + 4 * count).ok_or_else(|| bad("truncated PFM data"))?;
+    let data = bytes
+        .get(position..position + 4 * count)
+        .ok_or_else(|| bad("truncated PFM data"))?;
     let mut values = vec![0.0; count];
     for (i, chunk) in data.chunks_exact(4).enumerate() {
         let raw = [chunk[0], chunk[1], chunk[2], chunk[3]];
-        let v = if scale < 0.0 { f32::from_le_bytes(raw) } else { f32::from_be_bytes(raw) };
+        let v = if scale < 0.0 {
+            f32::from_le_bytes(raw)
+        } else {
+            f32::from_be_bytes(raw)
+        };
         let (row, column) = (i / width as usize, i % width as usize);
         values[(height as usize - 1 - row) * width as usize + column] = v;
     }

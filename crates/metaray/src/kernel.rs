@@ -25,7 +25,12 @@ pub enum Kernel {
 
 impl Kernel {
     /// Every kernel, in the order of their numeric codes.
-    pub const ALL: [Kernel; 4] = [Kernel::Povray, Kernel::Wyvill, Kernel::Wendland, Kernel::Cubic];
+    pub const ALL: [Kernel; 4] = [
+        Kernel::Povray,
+        Kernel::Wyvill,
+        Kernel::Wendland,
+        Kernel::Cubic,
+    ];
 
     /// The name used on the command line and in scene files.
     pub fn name(self) -> &'static str {
@@ -126,8 +131,14 @@ mod tests {
                 let x = i as f64 / 1000.0;
                 let got = kernel.value((x * x) as f32) as f64;
                 let want = reference(kernel, x);
-                assert!((got - want).abs() < 2e-6, "{kernel:?} at x={x}: {got} vs {want}");
-                assert!((-1e-6..=1.0 + 1e-6).contains(&got), "{kernel:?} leaves [0, 1]");
+                assert!(
+                    (got - want).abs() < 2e-6,
+                    "{kernel:?} at x={x}: {got} vs {want}"
+                );
+                assert!(
+                    (-1e-6..=1.0 + 1e-6).contains(&got),
+                    "{kernel:?} leaves [0, 1]"
+                );
             }
             assert_eq!(Kernel::from_name(kernel.name()), Some(kernel));
         }
@@ -140,7 +151,8 @@ mod tests {
                 let x = i as f64 / 1000.0;
                 let h = 1e-6;
                 let q = x * x;
-                let numeric = (reference(kernel, (q + h).sqrt()) - reference(kernel, (q - h).sqrt()))
+                let numeric = (reference(kernel, (q + h).sqrt())
+                    - reference(kernel, (q - h).sqrt()))
                     / (2.0 * h);
                 let (_, slope) = kernel.value_and_slope(q as f32);
                 assert!(

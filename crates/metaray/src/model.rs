@@ -25,7 +25,12 @@ pub struct Ball {
 impl Ball {
     /// A ball with the default (white) color.
     pub fn new(center: Vec3, support_radius: f32, strength: f32) -> Ball {
-        Ball { center: center.to_array(), support_radius, color: [1.0; 3], strength }
+        Ball {
+            center: center.to_array(),
+            support_radius,
+            color: [1.0; 3],
+            strength,
+        }
     }
 
     /// The same ball with another color.
@@ -47,7 +52,10 @@ impl Ball {
             return bad(format!("center {:?} is not finite", self.center));
         }
         if !self.support_radius.is_finite() || self.support_radius <= 0.0 {
-            return bad(format!("radius {} must be a finite number > 0", self.support_radius));
+            return bad(format!(
+                "radius {} must be a finite number > 0",
+                self.support_radius
+            ));
         }
         if !self.strength.is_finite() {
             return bad(format!("strength {} is not finite", self.strength));
@@ -68,7 +76,10 @@ impl Ball {
 
 /// Checks every ball; the first bad one is reported with its index.
 pub fn validate_balls(balls: &[Ball]) -> Result<()> {
-    balls.iter().enumerate().try_for_each(|(i, b)| b.validate(i))
+    balls
+        .iter()
+        .enumerate()
+        .try_for_each(|(i, b)| b.validate(i))
 }
 
 /// Checks the iso-value: the surface needs a finite threshold above zero (the field is zero far
@@ -131,8 +142,16 @@ pub fn field_sample<'a>(
             weight += contribution;
         }
     }
-    let color = if weight > 0.0 { color / weight } else { Vec3::ONE };
-    FieldSample { value, gradient, color }
+    let color = if weight > 0.0 {
+        color / weight
+    } else {
+        Vec3::ONE
+    };
+    FieldSample {
+        value,
+        gradient,
+        color,
+    }
 }
 
 #[cfg(test)]
@@ -183,7 +202,11 @@ mod tests {
                 brute_force_field(&balls, kernel, p + Vec3::Z * h)
                     - brute_force_field(&balls, kernel, p - Vec3::Z * h),
             ) / (2.0 * h);
-            assert!((s.gradient - numeric).length() < 1e-2, "{kernel:?}: {} vs {numeric}", s.gradient);
+            assert!(
+                (s.gradient - numeric).length() < 1e-2,
+                "{kernel:?}: {} vs {numeric}",
+                s.gradient
+            );
             assert!((s.value - brute_force_field(&balls, kernel, p)).abs() < 1e-6);
         }
     }

@@ -7,10 +7,16 @@ use std::path::Path;
 
 /// Reads balls from a CSV file.
 pub fn read_csv(path: &Path) -> Result<Vec<Ball>> {
-    let text = std::fs::read(path).map_err(|source| Error::Io { path: path.to_path_buf(), source })?;
+    let text = std::fs::read(path).map_err(|source| Error::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
     let text = String::from_utf8(text).map_err(|e| Error::Parse {
         path: path.to_path_buf(),
-        line: 1 + e.as_bytes()[..e.utf8_error().valid_up_to()].iter().filter(|&&b| b == b'\n').count(),
+        line: 1 + e.as_bytes()[..e.utf8_error().valid_up_to()]
+            .iter()
+            .filter(|&&b| b == b'\n')
+            .count(),
         reason: "not UTF-8 text".into(),
     })?;
     parse_csv(&text, path)
@@ -18,43 +24,77 @@ pub fn read_csv(path: &Path) -> Result<Vec<Ball>> {
 
 /// Parses CSV text; `path` is only used in error messages.
 pub fn parse_csv(text: &str, path: &Path) -> Result<Vec<Ball>> {
-    let error = |line: usize, reason: String| Error::Parse { path: path.to_path_buf(), line, reason };
+    let error = |line: usize, reason: String| Error::Parse {
+        path: path.to_path_buf(),
+        line,
+        reason,
+    };
     let mut lines = text
         .lines()
         .enumerate()
         .map(|(i, l)| (i + 1, l.trim()))
         .filter(|(_, l)| !l.is_empty() && !l.starts_with('#'));
-    let (header_line, header) = lines.next().ok_or_else(|| error(1, "empty file: expected a header row x,y,z,radius".into()))?;
-    let names: Vec<String> = header.split(',').map(|n| n.trim().to_ascii_lowercase()).collect();
+    let (header_line, header) = lines
+        .next()
+        .ok_or_else(|| error(1, "empty file: expected a header row x,y,z,radius".into()))?;
+    let names: Vec<String> = header
+        .split(',')
+        .map(|n| n.trim().to_ascii_lowercase())
+        .collect();
     let column = |name: &str| names.iter().position(|n| n == name);
     let mut required = [0usize; 4];
     for (slot, name) in required.iter_mut().zip(["x", "y", "z", "radius"]) {
-        *slot = column(name)
-            .ok_or_else(|| error(header_line, format!("missing column '{name}' in header (need x,y,z,radius)")))?;
+        *slot = column(name).ok_or_else(|| {
+            error(
+                header_line,
+                format!("missing column '{name}' in header (need x,y,z,radius)"),
+            )
+        })?;
     }
     let strength = column("strength");
     let rgb = match (column("r"), column("g"), column("b")) {
         (Some(r), Some(g), Some(b)) => Some([r, g, b]),
         (None, None, None) => None,
-        _ => return Err(error(header_line, "columns r,g,b must come together".into())),
+        _ => {
+            return Err(error(
+                header_line,
+                "columns r,g,b must come together".into(),
+            ))
+        }
     };
     let mut balls = Vec::new();
     for (line, row) in lines {
         let fields: Vec<&str> = row.split(',').map(str::trim).collect();
         if fields.len() != names.len() {
-            return Err(error(line, format!("expected {} fields, found {}", names.len(), fields.len())));
+            return Err(error(
+                line,
+                format!("expected {} fields, found {}", names.len(), fields.len()),
+            ));
         }
         let number = |index: usize| -> Result<f32> {
-            let value: f32 = fields[index]
-                .parse()
-                .map_err(|_| error(line, format!("column '{}': '{}' is not a number", names[index], fields[index])))?;
+            let value: f32 = fields[index].parse().map_err(|_| {
+                error(
+                    line,
+                    format!(
+                        "column '{}': '{}' is not a number",
+                        names[index], fields[index]
+                    ),
+                )
+            })?;
             if value.is_finite() {
                 Ok(value)
             } else {
-                Err(error(line, format!("column '{}': {} is not finite", names[index], fields[index])))
+                Err(error(
+                    line,
+                    format!("column '{}': {} is not finite", names[index], fields[index]),
+                ))
             }
         };
-        let center = [number(required[0])?, number(required[1])?, number(required[2])?];
+        let center = [
+            number(required[0])?,
+            number(required[1])?,
+            number(required[2])?,
+        ];
         let support_radius = number(required[3])?;
         if support_radius <= 0.0 {
             return Err(error(line, format!("radius {support_radius} must be > 0")));
@@ -64,13 +104,21 @@ pub fn parse_csv(text: &str, path: &Path) -> Result<Vec<Ball>> {
             Some([r, g, b]) => {
                 let color = [number(r)?, number(g)?, number(b)?];
                 if color.iter().any(|c| *c < 0.0) {
-                    return Err(error(line, format!("color {color:?} has a negative component")));
+                    return Err(error(
+                        line,
+                        format!("color {color:?} has a negative component"),
+                    ));
                 }
                 color
             }
             None => [1.0; 3],
         };
-        balls.push(Ball { center, support_radius, color, strength });
+        balls.push(Ball {
+            center,
+            support_radius,
+            color,
+            strength,
+        });
     }
     Ok(balls)
 }
@@ -81,7 +129,14 @@ pub fn to_csv(balls: &[Ball]) -> String {
     for b in balls {
         out.push_str(&format!(
             "{},{},{},{},{},{},{},{}\n",
-            b.center[0], b.center[1], b.center[2], b.support_radius, b.strength, b.color[0], b.color[1], b.color[2]
+            b.center[0],
+            b.center[1],
+            b.center[2],
+            b.support_radius,
+            b.strength,
+            b.color[0],
+            b.color[1],
+            b.color[2]
         ));
     }
     out
@@ -98,13 +153,19 @@ mod tests {
         assert_eq!(balls.len(), 2);
         assert_eq!(balls[1].center, [1.0, 2.0, 3.0]);
         assert_eq!(balls[1].support_radius, 2.0);
-        let err = parse_csv("x,y,z,radius\n0,0,0,1\n0,0,nan,1\n", p).unwrap_err().to_string();
+        let err = parse_csv("x,y,z,radius\n0,0,0,1\n0,0,nan,1\n", p)
+            .unwrap_err()
+            .to_string();
         assert_eq!(err, "s.csv:3: column 'z': nan is not finite");
         let err = parse_csv("x,y,z\n", p).unwrap_err().to_string();
         assert!(err.starts_with("s.csv:1: missing column 'radius'"), "{err}");
-        let err = parse_csv("x,y,z,radius\n0,0,0,-1\n", p).unwrap_err().to_string();
+        let err = parse_csv("x,y,z,radius\n0,0,0,-1\n", p)
+            .unwrap_err()
+            .to_string();
         assert_eq!(err, "s.csv:2: radius -1 must be > 0");
-        let err = parse_csv("x,y,z,radius\n0,0,0\n", p).unwrap_err().to_string();
+        let err = parse_csv("x,y,z,radius\n0,0,0\n", p)
+            .unwrap_err()
+            .to_string();
         assert_eq!(err, "s.csv:2: expected 4 fields, found 3");
         let round = parse_csv(&to_csv(&balls), p).unwrap();
         assert_eq!(round, balls);

@@ -46,7 +46,11 @@ pub fn scene_to_pov(scene: &Scene, settings: &RenderSettings, mode: PovMode) -> 
     let mut pov = String::new();
     let trace_level = settings.max_depth + 1;
     writeln!(pov, "#version 3.7;").ok();
-    writeln!(pov, "global_settings {{ assumed_gamma 1.0 max_trace_level {trace_level} }}").ok();
+    writeln!(
+        pov,
+        "global_settings {{ assumed_gamma 1.0 max_trace_level {trace_level} }}"
+    )
+    .ok();
     writeln!(
         pov,
         "camera {{ perspective location {} right -x*{aspect} up y sky {} angle {} look_at {} }}",
@@ -82,7 +86,13 @@ pub fn scene_to_pov(scene: &Scene, settings: &RenderSettings, mode: PovMode) -> 
                 .ok(),
             };
             for light in &scene.lights {
-                writeln!(pov, "light_source {{ {} color rgb {} }}", vector(light.position), vector(light.intensity)).ok();
+                writeln!(
+                    pov,
+                    "light_source {{ {} color rgb {} }}",
+                    vector(light.position),
+                    vector(light.intensity)
+                )
+                .ok();
             }
             if let Some(g) = &scene.ground {
                 writeln!(
@@ -111,9 +121,17 @@ pub fn scene_to_pov(scene: &Scene, settings: &RenderSettings, mode: PovMode) -> 
         match mode {
             PovMode::Shaded => {
                 let [r, g, b] = ball.color;
-                writeln!(pov, "  sphere {{ <{x}, {y}, {z}>, {}, {} pigment {{ rgb <{r}, {g}, {b}> }} }}", ball.support_radius, ball.strength)
+                writeln!(
+                    pov,
+                    "  sphere {{ <{x}, {y}, {z}>, {}, {} pigment {{ rgb <{r}, {g}, {b}> }} }}",
+                    ball.support_radius, ball.strength
+                )
             }
-            _ => writeln!(pov, "  sphere {{ <{x}, {y}, {z}>, {}, {} }}", ball.support_radius, ball.strength),
+            _ => writeln!(
+                pov,
+                "  sphere {{ <{x}, {y}, {z}>, {}, {} }}",
+                ball.support_radius, ball.strength
+            ),
         }
         .ok();
     }
@@ -141,9 +159,19 @@ pub fn povray_available() -> bool {
 
 /// Renders `scene.pov` in `dir` to `output` (a file name inside `dir`) with POV-Ray, without
 /// antialiasing for `spp = 1` and with 4-ray supersampling otherwise. Returns the wall seconds.
-pub fn run_povray(dir: &Path, pov_source: &str, output: &str, settings: &RenderSettings, sixteen_bit_gray: bool, threads: usize) -> Result<f64> {
+pub fn run_povray(
+    dir: &Path,
+    pov_source: &str,
+    output: &str,
+    settings: &RenderSettings,
+    sixteen_bit_gray: bool,
+    threads: usize,
+) -> Result<f64> {
     let scene_path = dir.join("scene.pov");
-    std::fs::write(&scene_path, pov_source).map_err(|source| Error::Io { path: scene_path.clone(), source })?;
+    std::fs::write(&scene_path, pov_source).map_err(|source| Error::Io {
+        path: scene_path.clone(),
+        source,
+    })?;
     let mut command = Command::new("povray");
     command
         .current_dir(dir)
@@ -152,7 +180,17 @@ pub fn run_povray(dir: &Path, pov_source: &str, output: &str, settings: &RenderS
         .arg(format!("+W{}", settings.width))
         .arg(format!("+H{}", settings.height))
         .arg(format!("+WT{threads}"))
-        .args(["-D", "-P", "-V", "-GS", "-GR", "-GW", "+FN", "Display_Gamma=1.0", "File_Gamma=1.0"]);
+        .args([
+            "-D",
+            "-P",
+            "-V",
+            "-GS",
+            "-GR",
+            "-GW",
+            "+FN",
+            "Display_Gamma=1.0",
+            "File_Gamma=1.0",
+        ]);
     if sixteen_bit_gray {
         command.args(["+FN16", "Grayscale_Output=true"]);
     }
@@ -162,12 +200,21 @@ pub fn run_povray(dir: &Path, pov_source: &str, output: &str, settings: &RenderS
         command.arg("-A");
     }
     let start = std::time::Instant::now();
-    let result = command.output().map_err(|source| Error::Io { path: "povray".into(), source })?;
+    let result = command.output().map_err(|source| Error::Io {
+        path: "povray".into(),
+        source,
+    })?;
     let seconds = start.elapsed().as_secs_f64();
     if !result.status.success() {
         return Err(Error::Image {
             path: dir.join(output),
-            reason: format!("povray failed: {}", String::from_utf8_lossy(&result.stderr).lines().last().unwrap_or("")),
+            reason: format!(
+                "povray failed: {}",
+                String::from_utf8_lossy(&result.stderr)
+                    .lines()
+                    .last()
+                    .unwrap_or("")
+            ),
         });
     }
     Ok(seconds)

@@ -52,7 +52,11 @@ impl RenderSettings {
     /// Refuses empty images and absurd sample counts.
     pub fn validate(&self) -> Result<()> {
         let bad = |name: &str, value: u32, reason: &str| {
-            Err(Error::InvalidParameter { name: name.into(), value: value.to_string(), reason: reason.into() })
+            Err(Error::InvalidParameter {
+                name: name.into(),
+                value: value.to_string(),
+                reason: reason.into(),
+            })
         };
         if self.width == 0 || self.width > 32768 {
             return bad("width", self.width, "must be between 1 and 32768");
@@ -128,12 +132,16 @@ pub fn pixel_sample(x: u32, y: u32, index: u32, spp: u32) -> (f32, f32) {
     let h = hash3(x, y, index);
     let jx = (h & 0xFFFF) as f32 / 65536.0;
     let jy = (h >> 16) as f32 / 65536.0;
-    ((cx as f32 + jx) / columns as f32, (cy as f32 + jy) / rows as f32)
+    (
+        (cx as f32 + jx) / columns as f32,
+        (cy as f32 + jy) / rows as f32,
+    )
 }
 
 /// A 32-bit integer hash of three values (a PCG output permutation over a combined seed).
 fn hash3(x: u32, y: u32, z: u32) -> u32 {
-    let mut v = x.wrapping_mul(0x8da6_b343) ^ y.wrapping_mul(0xd816_3841) ^ z.wrapping_mul(0xcb1a_b31f);
+    let mut v =
+        x.wrapping_mul(0x8da6_b343) ^ y.wrapping_mul(0xd816_3841) ^ z.wrapping_mul(0xcb1a_b31f);
     v = v.wrapping_mul(747_796_405).wrapping_add(2_891_336_453);
     let word = ((v >> ((v >> 28) + 4)) ^ v).wrapping_mul(277_803_737);
     (word >> 22) ^ word
@@ -164,17 +172,19 @@ impl Backend for CpuBackend {
             ray_count.fetch_add(rays, Ordering::Relaxed);
             progress(rows_done.fetch_add(1, Ordering::Relaxed) as u32 + 1);
         };
-        let per_row = |render_pixel: &(dyn Fn(u32, u32, &mut u64) -> PixelValue + Sync)| -> Vec<PixelValue> {
-            (0..height)
-                .into_par_iter()
-                .flat_map_iter(|y| {
-                    let mut rays = 0;
-                    let row: Vec<PixelValue> = (0..width).map(|x| render_pixel(x, y, &mut rays)).collect();
-                    finish_row(rays);
-                    row
-                })
-                .collect()
-        };
+        let per_row =
+            |render_pixel: &(dyn Fn(u32, u32, &mut u64) -> PixelValue + Sync)| -> Vec<PixelValue> {
+                (0..height)
+                    .into_par_iter()
+                    .flat_map_iter(|y| {
+                        let mut rays = 0;
+                        let row: Vec<PixelValue> =
+                            (0..width).map(|x| render_pixel(x, y, &mut rays)).collect();
+                        finish_row(rays);
+                        row
+                    })
+                    .collect()
+            };
         let image = match settings.aov {
             None => {
                 let pixels = per_row(&|x, y, rays| {
@@ -195,7 +205,8 @@ impl Backend for CpuBackend {
                     match closest_hit(bvh, &ray, 0.0, f32::INFINITY, camera_inside) {
                         Some(hit) => {
                             let p = ray.at(hit.t);
-                            let normal = (-surface_sample(bvh, &hit, p).gradient).normalize_or_zero();
+                            let normal =
+                                (-surface_sample(bvh, &hit, p).gradient).normalize_or_zero();
                             PixelValue::Hit(hit.t, normal)
                         }
                         None => PixelValue::Miss,
@@ -203,13 +214,40 @@ impl Backend for CpuBackend {
                 });
                 match aov {
                     Aov::Mask => FrameImage::Mask(
-                        pixels.iter().map(|p| if matches!(p, PixelValue::Hit(..)) { 255 } else { 0 }).collect(),
+                        pixels
+                            .iter()
+                            .map(|p| {
+                                if matches!(p, PixelValue::Hit(..)) {
+                                    255
+                                } else {
+                                    0
+                                }
+                            })
+                            .collect(),
                     ),
                     Aov::Depth => FrameImage::Depth(
-                        pixels.iter().map(|p| if let PixelValue::Hit(t, _) = p { *t } else { f32::INFINITY }).collect(),
+                        pixels
+                            .iter()
+                            .map(|p| {
+                                if let PixelValue::Hit(t, _) = p {
+                                    *t
+                                } else {
+                                    f32::INFINITY
+                                }
+                            })
+                            .collect(),
                     ),
                     Aov::Normal => FrameImage::Normal(
-                        pixels.iter().map(|p| if let PixelValue::Hit(_, n) = p { *n } else { Vec3::ZERO }).collect(),
+                        pixels
+                            .iter()
+                            .map(|p| {
+                                if let PixelValue::Hit(_, n) = p {
+                                    *n
+                                } else {
+                                    Vec3::ZERO
+                                }
+                            })
+                            .collect(),
                     ),
                 }
             }

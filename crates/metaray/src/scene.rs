@@ -36,7 +36,14 @@ pub struct Material {
 
 impl Default for Material {
     fn default() -> Self {
-        Material { specular: 0.5, shininess: 60.0, mirror: 0.35, transparency: 0.0, ior: 1.33, ambient: 0.12 }
+        Material {
+            specular: 0.5,
+            shininess: 60.0,
+            mirror: 0.35,
+            transparency: 0.0,
+            ior: 1.33,
+            ambient: 0.12,
+        }
     }
 }
 
@@ -81,7 +88,10 @@ pub enum Background {
 
 impl Default for Background {
     fn default() -> Self {
-        Background::Sky { horizon: Vec3::new(0.85, 0.9, 1.0), zenith: Vec3::new(0.25, 0.45, 0.85) }
+        Background::Sky {
+            horizon: Vec3::new(0.85, 0.9, 1.0),
+            zenith: Vec3::new(0.25, 0.45, 0.85),
+        }
     }
 }
 
@@ -90,7 +100,9 @@ impl Background {
     pub fn radiance(&self, direction: Vec3) -> Vec3 {
         match *self {
             Background::Constant(c) => c,
-            Background::Sky { horizon, zenith } => horizon.lerp(zenith, direction.y.clamp(0.0, 1.0)),
+            Background::Sky { horizon, zenith } => {
+                horizon.lerp(zenith, direction.y.clamp(0.0, 1.0))
+            }
         }
     }
 }
@@ -122,7 +134,13 @@ impl Scene {
     pub fn around(balls: Vec<Ball>, kernel: Kernel, threshold: f32, aspect: f32) -> Scene {
         let bounds = support_bounds(&balls);
         let (bounds, size) = if bounds.is_empty() {
-            (Aabb { min: Vec3::splat(-1.0), max: Vec3::splat(1.0) }, 2.0)
+            (
+                Aabb {
+                    min: Vec3::splat(-1.0),
+                    max: Vec3::splat(1.0),
+                },
+                2.0,
+            )
         } else {
             (bounds, bounds.diagonal().max(1e-3))
         };
@@ -168,9 +186,9 @@ impl Scene {
 
 /// Box around all supports (empty without balls).
 pub fn support_bounds(balls: &[Ball]) -> Aabb {
-    balls
-        .iter()
-        .fold(Aabb::EMPTY, |acc, b| acc.union(&Aabb::around_sphere(b.center(), b.support_radius)))
+    balls.iter().fold(Aabb::EMPTY, |acc, b| {
+        acc.union(&Aabb::around_sphere(b.center(), b.support_radius))
+    })
 }
 
 /// A key light up and to the right of the camera side, and a dimmer fill light on the left.
@@ -178,8 +196,14 @@ pub fn default_lights(bounds: &Aabb) -> Vec<PointLight> {
     let center = bounds.center();
     let size = bounds.diagonal().max(1.0);
     vec![
-        PointLight { position: center + Vec3::new(0.6, 1.2, 0.9) * size, intensity: Vec3::splat(0.8) },
-        PointLight { position: center + Vec3::new(-1.0, 0.8, 0.4) * size, intensity: Vec3::splat(0.3) },
+        PointLight {
+            position: center + Vec3::new(0.6, 1.2, 0.9) * size,
+            intensity: Vec3::splat(0.8),
+        },
+        PointLight {
+            position: center + Vec3::new(-1.0, 0.8, 0.4) * size,
+            intensity: Vec3::splat(0.3),
+        },
     ]
 }
 
@@ -263,8 +287,18 @@ impl Demo {
     /// The paper's image settings for this figure.
     pub fn settings(self) -> DemoSettings {
         match self {
-            Demo::Paper1k => DemoSettings { width: 640, height: 480, spp: 1, max_depth: 3 },
-            Demo::Paper3k | Demo::Paper200k => DemoSettings { width: 1600, height: 1200, spp: 4, max_depth: 3 },
+            Demo::Paper1k => DemoSettings {
+                width: 640,
+                height: 480,
+                spp: 1,
+                max_depth: 3,
+            },
+            Demo::Paper3k | Demo::Paper200k => DemoSettings {
+                width: 1600,
+                height: 1200,
+                spp: 4,
+                max_depth: 3,
+            },
         }
     }
 
@@ -283,7 +317,7 @@ impl Demo {
 
 /// The seed the demos use for `count` balls.
 pub fn demo_seed(count: usize) -> u64 {
-    0x6d65_7461_7261_79 ^ count as u64
+    0x006d_6574_6172_6179 ^ count as u64
 }
 
 /// Edge length of the cube the demo blobs move in; grows with the count to keep density fixed.
@@ -294,7 +328,10 @@ fn demo_extent(count: usize) -> f32 {
 /// The fixed box a demo of `count` balls moves in (the camera frames it).
 pub fn demo_bounds(count: usize) -> Aabb {
     let half = demo_extent(count) * 0.5 + 3.0;
-    Aabb { min: Vec3::new(-half, -1.0, -half), max: Vec3::new(half, demo_extent(count) + 4.0, half) }
+    Aabb {
+        min: Vec3::new(-half, -1.0, -half),
+        max: Vec3::new(half, demo_extent(count) + 4.0, half),
+    }
 }
 
 /// The demos' balls: clusters of ~40 balls that swirl around centers drifting on Lissajous paths: blobs that merge
@@ -318,8 +355,16 @@ pub fn swirling_clusters(count: usize, seed: u64, time: f32) -> Vec<Ball> {
                 rng.range(0.15, 0.85) * extent,
                 rng.range(-0.5, 0.5) * extent,
             );
-            let frequency = Vec3::new(rng.range(0.2, 0.6), rng.range(0.2, 0.6), rng.range(0.2, 0.6));
-            let phase = Vec3::new(rng.range(0.0, 6.3), rng.range(0.0, 6.3), rng.range(0.0, 6.3));
+            let frequency = Vec3::new(
+                rng.range(0.2, 0.6),
+                rng.range(0.2, 0.6),
+                rng.range(0.2, 0.6),
+            );
+            let phase = Vec3::new(
+                rng.range(0.0, 6.3),
+                rng.range(0.0, 6.3),
+                rng.range(0.0, 6.3),
+            );
             (base, frequency, phase, palette[k % palette.len()])
         })
         .collect();

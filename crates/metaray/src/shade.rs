@@ -22,7 +22,12 @@ pub struct ShadeContext<'a> {
 impl<'a> ShadeContext<'a> {
     /// A context with an epsilon of 1e-4 of the scene's size.
     pub fn new(scene: &'a Scene, bvh: &'a Bvh, max_depth: u32) -> ShadeContext<'a> {
-        ShadeContext { scene, bvh, max_depth, epsilon: bvh.scene_scale() * 1e-4 }
+        ShadeContext {
+            scene,
+            bvh,
+            max_depth,
+            epsilon: bvh.scene_scale() * 1e-4,
+        }
     }
 }
 
@@ -56,8 +61,18 @@ pub fn ground_hit(ground: &Ground, ray: &Ray, t_min: f32) -> Option<f32> {
 
 /// Nearest blob or ground hit.
 pub fn nearest_hit(ctx: &ShadeContext, ray: &Ray, starts_inside: bool) -> Option<SurfaceHit> {
-    let ground = ctx.scene.ground.as_ref().and_then(|g| ground_hit(g, ray, 0.0));
-    let blob = closest_hit(ctx.bvh, ray, 0.0, ground.unwrap_or(f32::INFINITY), starts_inside);
+    let ground = ctx
+        .scene
+        .ground
+        .as_ref()
+        .and_then(|g| ground_hit(g, ray, 0.0));
+    let blob = closest_hit(
+        ctx.bvh,
+        ray,
+        0.0,
+        ground.unwrap_or(f32::INFINITY),
+        starts_inside,
+    );
     match (blob, ground) {
         (Some(hit), _) => Some(SurfaceHit::Blob(hit)),
         (None, Some(t)) if !starts_inside => Some(SurfaceHit::Ground(t)),
@@ -84,7 +99,15 @@ fn refract(d: Vec3, n: Vec3, eta: f32) -> Option<Vec3> {
 }
 
 /// Direct light at a point with normal `n` (already facing the viewer) and base color `albedo`.
-fn direct_light(ctx: &ShadeContext, p: Vec3, n: Vec3, view: Vec3, albedo: Vec3, highlight: bool, rays: &mut u64) -> Vec3 {
+fn direct_light(
+    ctx: &ShadeContext,
+    p: Vec3,
+    n: Vec3,
+    view: Vec3,
+    albedo: Vec3,
+    highlight: bool,
+    rays: &mut u64,
+) -> Vec3 {
     let material = &ctx.scene.material;
     let mut color = albedo * material.ambient;
     let origin = p + n * ctx.epsilon;
@@ -109,14 +132,21 @@ fn direct_light(ctx: &ShadeContext, p: Vec3, n: Vec3, view: Vec3, albedo: Vec3, 
         color += albedo * light.intensity * cos_light;
         if highlight {
             let half = (l + view).normalize();
-            color += light.intensity * material.specular * n.dot(half).max(0.0).powf(material.shininess);
+            color +=
+                light.intensity * material.specular * n.dot(half).max(0.0).powf(material.shininess);
         }
     }
     color
 }
 
 /// Radiance arriving along `ray`, `depth` bounces after the primary ray.
-pub fn radiance(ctx: &ShadeContext, ray: &Ray, depth: u32, starts_inside: bool, rays: &mut u64) -> Vec3 {
+pub fn radiance(
+    ctx: &ShadeContext,
+    ray: &Ray,
+    depth: u32,
+    starts_inside: bool,
+    rays: &mut u64,
+) -> Vec3 {
     *rays += 1;
     let Some(hit) = nearest_hit(ctx, ray, starts_inside) else {
         return ctx.scene.background.radiance(ray.direction);
@@ -126,14 +156,24 @@ pub fn radiance(ctx: &ShadeContext, ray: &Ray, depth: u32, starts_inside: bool, 
     let can_bounce = depth < ctx.max_depth;
     match hit {
         SurfaceHit::Ground(_) => {
-            let ground = ctx.scene.ground.as_ref().expect("a ground hit implies a ground");
-            let n = if ray.origin.y >= ground.height { Vec3::Y } else { Vec3::NEG_Y };
-            let cell = (p.x / ground.check_size).floor() as i64 + (p.z / ground.check_size).floor() as i64;
+            let ground = ctx
+                .scene
+                .ground
+                .as_ref()
+                .expect("a ground hit implies a ground");
+            let n = if ray.origin.y >= ground.height {
+                Vec3::Y
+            } else {
+                Vec3::NEG_Y
+            };
+            let cell =
+                (p.x / ground.check_size).floor() as i64 + (p.z / ground.check_size).floor() as i64;
             let albedo = ground.colors[cell.rem_euclid(2) as usize];
             let local = direct_light(ctx, p, n, view, albedo, false, rays);
             if can_bounce && ground.mirror > 0.0 {
                 let mirrored = Ray::new(p + n * ctx.epsilon, reflect(ray.direction, n));
-                local * (1.0 - ground.mirror) + radiance(ctx, &mirrored, depth + 1, false, rays) * ground.mirror
+                local * (1.0 - ground.mirror)
+                    + radiance(ctx, &mirrored, depth + 1, false, rays) * ground.mirror
             } else {
                 local
             }
@@ -176,7 +216,15 @@ pub fn radiance(ctx: &ShadeContext, ray: &Ray, depth: u32, starts_inside: bool, 
             }
             let f = schlick(n.dot(view), material.ior);
             let transmitted = refract(ray.direction, n, 1.0 / material.ior)
-                .map(|d| radiance(ctx, &Ray::new(p - n * ctx.epsilon, d), depth + 1, true, rays))
+                .map(|d| {
+                    radiance(
+                        ctx,
+                        &Ray::new(p - n * ctx.epsilon, d),
+                        depth + 1,
+                        true,
+                        rays,
+                    )
+                })
                 .unwrap_or(Vec3::ZERO);
             let through = reflected(rays) * f + transmitted * (1.0 - f);
             opaque * (1.0 - material.transparency) + through * material.transparency

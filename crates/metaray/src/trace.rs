@@ -62,12 +62,21 @@ pub fn is_inside(bvh: &Bvh, p: Vec3) -> bool {
 ///
 /// `starts_inside` says on which side the ray starts (a refracted ray, or a camera inside a
 /// blob): the crossing searched for is then the exit.
-pub fn closest_hit(bvh: &Bvh, ray: &Ray, t_min: f32, t_max: f32, starts_inside: bool) -> Option<Hit> {
+pub fn closest_hit(
+    bvh: &Bvh,
+    ray: &Ray,
+    t_min: f32,
+    t_max: f32,
+    starts_inside: bool,
+) -> Option<Hit> {
     let mut best: Option<Hit> = None;
     let mut best_t = t_max;
     traverse(bvh, ray, t_min, &mut best_t, |node_index, node, t_limit| {
         if let Some(t) = intersect_leaf(bvh, node, ray, t_min, t_limit, starts_inside) {
-            best = Some(Hit { t, leaf: node_index });
+            best = Some(Hit {
+                t,
+                leaf: node_index,
+            });
             return Visit::Shrink(t);
         }
         Visit::Continue
@@ -107,8 +116,12 @@ fn traverse(
     t_max: &mut f32,
     mut visit_leaf: impl FnMut(u32, &BvhNode, f32) -> Visit,
 ) {
-    let Some(root) = bvh.nodes.first() else { return };
-    let Some((root_entry, _)) = root.bounds().ray_interval(ray, t_min, *t_max) else { return };
+    let Some(root) = bvh.nodes.first() else {
+        return;
+    };
+    let Some((root_entry, _)) = root.bounds().ray_interval(ray, t_min, *t_max) else {
+        return;
+    };
     // Depth-first with the far child pushed first: at most one entry per level, and the builder
     // bounds the depth by MAX_DEPTH, so this stack cannot overflow.
     let mut stack = [(0u32, 0.0f32); MAX_DEPTH + 1];
@@ -130,11 +143,19 @@ fn traverse(
             continue;
         }
         let (left, right) = (index + 1, node.first);
-        let left_hit = bvh.nodes[left as usize].bounds().ray_interval(ray, t_min, *t_max);
-        let right_hit = bvh.nodes[right as usize].bounds().ray_interval(ray, t_min, *t_max);
+        let left_hit = bvh.nodes[left as usize]
+            .bounds()
+            .ray_interval(ray, t_min, *t_max);
+        let right_hit = bvh.nodes[right as usize]
+            .bounds()
+            .ray_interval(ray, t_min, *t_max);
         match (left_hit, right_hit) {
             (Some((l, _)), Some((r, _))) => {
-                let (near, far) = if l <= r { ((left, l), (right, r)) } else { ((right, r), (left, l)) };
+                let (near, far) = if l <= r {
+                    ((left, l), (right, r))
+                } else {
+                    ((right, r), (left, l))
+                };
                 stack[size] = far;
                 stack[size + 1] = near;
                 size += 2;
@@ -176,7 +197,12 @@ impl RayBall {
             return None;
         }
         let inv_r2 = 1.0 / (ball.support_radius * ball.support_radius);
-        Some(RayBall { center_t, miss_sq, inv_r2, strength: ball.strength })
+        Some(RayBall {
+            center_t,
+            miss_sq,
+            inv_r2,
+            strength: ball.strength,
+        })
     }
 }
 
@@ -243,13 +269,27 @@ pub fn intersect_leaf(
     let refs = bvh.all_refs(leaf);
     // Own balls first: most leaves a ray's box test lets through are missed by every own
     // support, and then the (many more) duplicates need not be looked at.
-    let mut events = [Event { t: 0.0, coverage_change: 0 }; 3 * MAX_LEAF_SIZE];
+    let mut events = [Event {
+        t: 0.0,
+        coverage_change: 0,
+    }; 3 * MAX_LEAF_SIZE];
     let mut count = 0;
     for &i in &refs[..own_count] {
-        if let Some((enter, center_t, exit)) = support_chord(&bvh.balls[i as usize], ray, t_min, t_max) {
-            events[count] = Event { t: enter, coverage_change: 1 };
-            events[count + 1] = Event { t: center_t.clamp(enter, exit), coverage_change: 0 };
-            events[count + 2] = Event { t: exit, coverage_change: -1 };
+        if let Some((enter, center_t, exit)) =
+            support_chord(&bvh.balls[i as usize], ray, t_min, t_max)
+        {
+            events[count] = Event {
+                t: enter,
+                coverage_change: 1,
+            };
+            events[count + 1] = Event {
+                t: center_t.clamp(enter, exit),
+                coverage_change: 0,
+            };
+            events[count + 2] = Event {
+                t: exit,
+                coverage_change: -1,
+            };
             count += 3;
         }
     }
@@ -259,13 +299,17 @@ pub fn intersect_leaf(
     // Only balls whose support the ray crosses inside the leaf's trusted span contribute there.
     let (span_min, span_max) = events[..count]
         .iter()
-        .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), e| (lo.min(e.t), hi.max(e.t)));
+        .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), e| {
+            (lo.min(e.t), hi.max(e.t))
+        });
     let mut inline = [RayBall::default(); RAY_BALLS_INLINE];
     let mut spilled: Vec<RayBall> = Vec::new();
     let mut kept = 0;
     for &i in refs {
         let ball = &bvh.balls[i as usize];
-        let Some(ray_ball) = RayBall::along(ball, ray, span_min, span_max) else { continue };
+        let Some(ray_ball) = RayBall::along(ball, ray, span_min, span_max) else {
+            continue;
+        };
         if kept < RAY_BALLS_INLINE {
             inline[kept] = ray_ball;
         } else {
@@ -276,7 +320,11 @@ pub fn intersect_leaf(
         }
         kept += 1;
     }
-    let ray_balls: &[RayBall] = if spilled.is_empty() { &inline[..kept] } else { &spilled };
+    let ray_balls: &[RayBall] = if spilled.is_empty() {
+        &inline[..kept]
+    } else {
+        &spilled
+    };
     let events = &mut events[..count];
     // Insertion sort: at most 48 nearly sorted entries. At equal t, entries come before exits so
     // that touching supports form one run.
@@ -387,7 +435,12 @@ impl LeafSearch<'_> {
 
     /// Bisects `[a, b]`, whose ends are both on the starting side, where [`Self::segment_may_cross`]
     /// allows a crossing; returns the first bracket found, in ray order.
-    fn hidden_bracket(&self, (a, ga): (f32, f32), (b, gb): (f32, f32), depth: u32) -> Option<(f32, f32, f32, f32)> {
+    fn hidden_bracket(
+        &self,
+        (a, ga): (f32, f32),
+        (b, gb): (f32, f32),
+        depth: u32,
+    ) -> Option<(f32, f32, f32, f32)> {
         if depth == 0 || b - a <= self.tolerance || !self.segment_may_cross(a, b) {
             return None;
         }
@@ -396,20 +449,32 @@ impl LeafSearch<'_> {
         if !self.on_start_side(gm) {
             return Some((a, ga, m, gm));
         }
-        self.hidden_bracket((a, ga), (m, gm), depth - 1).or_else(|| self.hidden_bracket((m, gm), (b, gb), depth - 1))
+        self.hidden_bracket((a, ga), (m, gm), depth - 1)
+            .or_else(|| self.hidden_bracket((m, gm), (b, gb), depth - 1))
     }
 }
 
 /// Illinois regula falsi on `g` over a bracket with `g(a)` and `g(b)` of opposite signs: a secant
 /// that keeps the root bracketed and halves the stale end's value so it converges superlinearly.
-pub fn refine_root(g: impl Fn(f32) -> f32, a: f32, ga: f32, b: f32, gb: f32, tolerance: f32) -> f32 {
+pub fn refine_root(
+    g: impl Fn(f32) -> f32,
+    a: f32,
+    ga: f32,
+    b: f32,
+    gb: f32,
+    tolerance: f32,
+) -> f32 {
     let (mut a, mut ga, mut b, mut gb) = (a, ga, b, gb);
     for _ in 0..MAX_SECANT_STEPS {
         if (b - a).abs() <= tolerance {
             break;
         }
         let denominator = gb - ga;
-        let mut c = if denominator != 0.0 { (a * gb - b * ga) / denominator } else { 0.5 * (a + b) };
+        let mut c = if denominator != 0.0 {
+            (a * gb - b * ga) / denominator
+        } else {
+            0.5 * (a + b)
+        };
         let (lo, hi) = if a < b { (a, b) } else { (b, a) };
         if !(c > lo && c < hi) {
             c = 0.5 * (a + b);

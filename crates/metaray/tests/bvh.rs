@@ -18,10 +18,15 @@ fn check_field_invariant(bvh: &Bvh, rng: &mut SplitMix64, points_per_ball: usize
             let ball = bvh.balls[own as usize];
             for _ in 0..points_per_ball {
                 let direction = metaray::check::random_direction(rng);
-                let p = ball.center() + direction * ball.support_radius * rng.next_f32().cbrt() * 0.999;
+                let p =
+                    ball.center() + direction * ball.support_radius * rng.next_f32().cbrt() * 0.999;
                 let leaf = leaf_field(bvh, node, p);
                 let full = brute_force_field(&bvh.balls, bvh.kernel, p);
-                let magnitude: f32 = bvh.balls.iter().map(|b| b.field_at(bvh.kernel, p).abs()).sum();
+                let magnitude: f32 = bvh
+                    .balls
+                    .iter()
+                    .map(|b| b.field_at(bvh.kernel, p).abs())
+                    .sum();
                 let equal = (leaf - full).abs() <= 1e-5 * magnitude.max(1e-6);
                 let both_below = leaf < bvh.threshold && full < bvh.threshold;
                 assert!(
@@ -72,9 +77,21 @@ fn mcs_drops_some_balls_but_never_changes_inside() {
     for b in balls.iter_mut().step_by(2) {
         b.strength = 0.3;
     }
-    let plain = bvh::build(balls.clone(), Kernel::Povray, 0.8, &BuildParams { cull_mcs: false, ..BuildParams::fast() }).unwrap();
+    let plain = bvh::build(
+        balls.clone(),
+        Kernel::Povray,
+        0.8,
+        &BuildParams {
+            cull_mcs: false,
+            ..BuildParams::fast()
+        },
+    )
+    .unwrap();
     let culled = bvh::build(balls, Kernel::Povray, 0.8, &BuildParams::fast()).unwrap();
-    assert!(culled.stats.duplicate_refs < plain.stats.duplicate_refs, "MCS culled nothing");
+    assert!(
+        culled.stats.duplicate_refs < plain.stats.duplicate_refs,
+        "MCS culled nothing"
+    );
     check_field_invariant(&culled, &mut rng, 20, false);
 }
 
@@ -86,11 +103,19 @@ fn degenerate_inputs_build() {
     assert!(empty.nodes.is_empty());
     bvh::validate(&empty).unwrap();
     // One ball.
-    let one = bvh::build(vec![Ball::new(Vec3::ONE, 1.0, 1.0)], Kernel::Povray, 0.5, &params).unwrap();
+    let one = bvh::build(
+        vec![Ball::new(Vec3::ONE, 1.0, 1.0)],
+        Kernel::Povray,
+        0.5,
+        &params,
+    )
+    .unwrap();
     bvh::validate(&one).unwrap();
     assert_eq!(one.stats.leaves, 1);
     // Many coincident centers: split by count, leaves stay within the size limit.
-    let same: Vec<Ball> = (0..1000).map(|_| Ball::new(Vec3::splat(3.0), 1.0, 1.0)).collect();
+    let same: Vec<Ball> = (0..1000)
+        .map(|_| Ball::new(Vec3::splat(3.0), 1.0, 1.0))
+        .collect();
     let bvh = bvh::build(same, Kernel::Wendland, 0.5, &params).unwrap();
     bvh::validate(&bvh).unwrap();
     check_field_invariant(&bvh, &mut SplitMix64(1), 2, false);
@@ -109,12 +134,24 @@ fn degenerate_inputs_build() {
 fn bad_balls_and_budget_are_reported() {
     let params = BuildParams::fast();
     let nan = vec![Ball::new(Vec3::new(f32::NAN, 0.0, 0.0), 1.0, 1.0)];
-    assert!(bvh::build(nan, Kernel::Povray, 0.5, &params).unwrap_err().to_string().starts_with("ball 0: center"));
-    let negative = vec![Ball::new(Vec3::ZERO, 1.0, 1.0), Ball::new(Vec3::ZERO, -2.0, 1.0)];
-    assert!(bvh::build(negative, Kernel::Povray, 0.5, &params).unwrap_err().to_string().starts_with("ball 1: radius"));
+    assert!(bvh::build(nan, Kernel::Povray, 0.5, &params)
+        .unwrap_err()
+        .to_string()
+        .starts_with("ball 0: center"));
+    let negative = vec![
+        Ball::new(Vec3::ZERO, 1.0, 1.0),
+        Ball::new(Vec3::ZERO, -2.0, 1.0),
+    ];
+    assert!(bvh::build(negative, Kernel::Povray, 0.5, &params)
+        .unwrap_err()
+        .to_string()
+        .starts_with("ball 1: radius"));
     // Densely overlapping balls with a tiny budget: a clean error, not an abort.
     let dense = scene(3, 2000, 3.0, 0.0);
-    let tight = BuildParams { memory_budget_bytes: 64 * 1024, ..params };
+    let tight = BuildParams {
+        memory_budget_bytes: 64 * 1024,
+        ..params
+    };
     let err = bvh::build(dense, Kernel::Povray, 0.5, &tight).unwrap_err();
     assert!(matches!(err, metaray::Error::MemoryBudget { .. }), "{err}");
 }
@@ -122,8 +159,26 @@ fn bad_balls_and_budget_are_reported() {
 #[test]
 fn parallel_and_serial_builds_agree() {
     let balls = scene(11, 20_000, 60.0, 0.05);
-    let serial = bvh::build(balls.clone(), Kernel::Povray, 0.5, &BuildParams { parallel_cutoff: usize::MAX, ..BuildParams::fast() }).unwrap();
-    let parallel = bvh::build(balls, Kernel::Povray, 0.5, &BuildParams { parallel_cutoff: 256, ..BuildParams::fast() }).unwrap();
+    let serial = bvh::build(
+        balls.clone(),
+        Kernel::Povray,
+        0.5,
+        &BuildParams {
+            parallel_cutoff: usize::MAX,
+            ..BuildParams::fast()
+        },
+    )
+    .unwrap();
+    let parallel = bvh::build(
+        balls,
+        Kernel::Povray,
+        0.5,
+        &BuildParams {
+            parallel_cutoff: 256,
+            ..BuildParams::fast()
+        },
+    )
+    .unwrap();
     bvh::validate(&parallel).unwrap();
     assert_eq!(serial.nodes, parallel.nodes);
     assert_eq!(serial.leaf_refs, parallel.leaf_refs);

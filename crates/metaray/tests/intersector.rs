@@ -17,7 +17,10 @@ fn fast_intersector_agrees_with_reference_on_random_scenes() {
         let kernel = Kernel::ALL[seed as usize % 4];
         let count = 10 + (seed as usize * 7) % 60;
         let balls = random_balls(&mut rng, count, 8.0, 0.8, 2.0, 0.1);
-        let params = BuildParams { max_leaf_size: 1 + seed as usize % 8, ..BuildParams::fast() };
+        let params = BuildParams {
+            max_leaf_size: 1 + seed as usize % 8,
+            ..BuildParams::fast()
+        };
         let bvh = bvh::build(balls, kernel, 0.5, &params).unwrap();
         let rays = random_rays(&mut rng, &bvh.bounds, 400);
         let tally = compare_with_reference(&bvh, &rays, 0.004, 2e-3 * bvh.scene_scale());
@@ -32,8 +35,15 @@ fn fast_intersector_agrees_with_reference_on_random_scenes() {
         total.distance_mismatches,
         total.reference_hits
     );
-    assert!(total.reference_hits > total.rays / 5, "scenes too sparse to test anything");
-    assert!(total.disagreement_rate() <= 0.005, "disagreement {:.3} % > 0.5 %", 100.0 * total.disagreement_rate());
+    assert!(
+        total.reference_hits > total.rays / 5,
+        "scenes too sparse to test anything"
+    );
+    assert!(
+        total.disagreement_rate() <= 0.005,
+        "disagreement {:.3} % > 0.5 %",
+        100.0 * total.disagreement_rate()
+    );
 }
 
 #[test]
@@ -46,7 +56,11 @@ fn rays_starting_inside_find_the_exit() {
     for direction in [Vec3::X, Vec3::NEG_Y, Vec3::new(1.0, 2.0, -3.0)] {
         let ray = Ray::new(Vec3::ZERO, direction);
         let hit = closest_hit(&bvh, &ray, 0.0, f32::INFINITY, true).expect("exit");
-        assert!((hit.t - surface).abs() < 1e-4, "exit at {} vs {surface}", hit.t);
+        assert!(
+            (hit.t - surface).abs() < 1e-4,
+            "exit at {} vs {surface}",
+            hit.t
+        );
         // Searching for an entry from inside finds nothing in front.
         assert!(closest_hit(&bvh, &ray, 0.0, f32::INFINITY, false).is_none());
     }
@@ -69,7 +83,10 @@ fn any_hit_agrees_with_closest_hit() {
         let limit = closest.map_or(50.0, |h| h.t + 1e-3);
         assert_eq!(any_hit(&bvh, ray, 0.0, limit), closest.is_some());
         if let Some(h) = closest {
-            assert!(!any_hit(&bvh, ray, 0.0, h.t * 0.999 - 1e-4) || h.t < 1e-3, "any-hit before the closest hit");
+            assert!(
+                !any_hit(&bvh, ray, 0.0, h.t * 0.999 - 1e-4) || h.t < 1e-3,
+                "any-hit before the closest hit"
+            );
         }
     }
 }
@@ -88,15 +105,41 @@ fn edge_case_scenes_trace() {
     let p = ray.at(hit.t);
     assert!((brute_force_field(&bvh.balls, bvh.kernel, p) - 20.0).abs() < 1e-2);
     // A negative ball carves a hole through the middle of a positive one.
-    let carved = vec![Ball::new(Vec3::ZERO, 3.0, 1.0), Ball::new(Vec3::ZERO, 1.5, -1.0)];
+    let carved = vec![
+        Ball::new(Vec3::ZERO, 3.0, 1.0),
+        Ball::new(Vec3::ZERO, 1.5, -1.0),
+    ];
     let bvh = bvh::build(carved, Kernel::Wendland, 0.3, &BuildParams::fast()).unwrap();
-    let hit = closest_hit(&bvh, &Ray::new(Vec3::new(0.0, 0.0, 10.0), Vec3::NEG_Z), 0.0, f32::INFINITY, false).unwrap();
-    let after = closest_hit(&bvh, &Ray::new(Vec3::new(0.0, 0.0, 10.0 - hit.t - 1e-3), Vec3::NEG_Z), 0.0, f32::INFINITY, true)
-        .expect("the ray leaves the shell into the carved hole");
+    let hit = closest_hit(
+        &bvh,
+        &Ray::new(Vec3::new(0.0, 0.0, 10.0), Vec3::NEG_Z),
+        0.0,
+        f32::INFINITY,
+        false,
+    )
+    .unwrap();
+    let after = closest_hit(
+        &bvh,
+        &Ray::new(Vec3::new(0.0, 0.0, 10.0 - hit.t - 1e-3), Vec3::NEG_Z),
+        0.0,
+        f32::INFINITY,
+        true,
+    )
+    .expect("the ray leaves the shell into the carved hole");
     assert!(after.t < 3.0);
     // Tiny and huge radii in one scene.
-    let mixed = vec![Ball::new(Vec3::ZERO, 1e-3, 1.0), Ball::new(Vec3::new(500.0, 0.0, 0.0), 1e3, 1.0)];
+    let mixed = vec![
+        Ball::new(Vec3::ZERO, 1e-3, 1.0),
+        Ball::new(Vec3::new(500.0, 0.0, 0.0), 1e3, 1.0),
+    ];
     let bvh = bvh::build(mixed, Kernel::Cubic, 0.5, &BuildParams::fast()).unwrap();
     bvh::validate(&bvh).unwrap();
-    assert!(closest_hit(&bvh, &Ray::new(Vec3::new(500.0, 0.0, 2000.0), Vec3::NEG_Z), 0.0, f32::INFINITY, false).is_some());
+    assert!(closest_hit(
+        &bvh,
+        &Ray::new(Vec3::new(500.0, 0.0, 2000.0), Vec3::NEG_Z),
+        0.0,
+        f32::INFINITY,
+        false
+    )
+    .is_some());
 }

@@ -14,7 +14,10 @@ const WIDTH: u32 = 200;
 const HEIGHT: u32 = 150;
 
 fn pov_gray(dir: &std::path::Path, name: &str) -> Vec<u16> {
-    image::open(dir.join(name)).expect("POV-Ray output").to_luma16().into_raw()
+    image::open(dir.join(name))
+        .expect("POV-Ray output")
+        .to_luma16()
+        .into_raw()
 }
 
 #[test]
@@ -32,7 +35,12 @@ fn masks_and_depths_match_povray() {
             // A lone ball: the exact sphere of radius R·√(1 − √T′) with T′ = T/s.
             balls = vec![metaray::model::Ball::new(Vec3::splat(5.0), 6.0, 1.0)];
         }
-        let mut scene = Scene::around(balls, Kernel::Povray, 0.5 + 0.1 * seed as f32, WIDTH as f32 / HEIGHT as f32);
+        let mut scene = Scene::around(
+            balls,
+            Kernel::Povray,
+            0.5 + 0.1 * seed as f32,
+            WIDTH as f32 / HEIGHT as f32,
+        );
         // An oblique camera with a tilted up vector checks handedness and orientation too.
         let bounds = support_bounds(&scene.balls);
         scene.camera = Camera {
@@ -41,24 +49,62 @@ fn masks_and_depths_match_povray() {
             up: Vec3::new(0.2 * seed as f32, 1.0, 0.0),
             fov_y_degrees: 45.0,
         };
-        let bvh = bvh::build(scene.balls.clone(), scene.kernel, scene.threshold, &BuildParams::fast()).unwrap();
-        let settings = |aov| RenderSettings { width: WIDTH, height: HEIGHT, spp: 1, max_depth: 0, aov: Some(aov) };
-        let ours_mask = match CpuBackend.render_frame(&scene, &bvh, &settings(Aov::Mask), &|_| {}).unwrap().image {
+        let bvh = bvh::build(
+            scene.balls.clone(),
+            scene.kernel,
+            scene.threshold,
+            &BuildParams::fast(),
+        )
+        .unwrap();
+        let settings = |aov| RenderSettings {
+            width: WIDTH,
+            height: HEIGHT,
+            spp: 1,
+            max_depth: 0,
+            aov: Some(aov),
+        };
+        let ours_mask = match CpuBackend
+            .render_frame(&scene, &bvh, &settings(Aov::Mask), &|_| {})
+            .unwrap()
+            .image
+        {
             FrameImage::Mask(m) => m,
             _ => unreachable!(),
         };
-        let ours_depth = match CpuBackend.render_frame(&scene, &bvh, &settings(Aov::Depth), &|_| {}).unwrap().image {
+        let ours_depth = match CpuBackend
+            .render_frame(&scene, &bvh, &settings(Aov::Depth), &|_| {})
+            .unwrap()
+            .image
+        {
             FrameImage::Depth(d) => d,
             _ => unreachable!(),
         };
         let pov = scene_to_pov(&scene, &settings(Aov::Mask), PovMode::Mask).unwrap();
         run_povray(dir.path(), &pov, "mask.png", &settings(Aov::Mask), true, 2).unwrap();
         let max_distance = (scene.camera.position - bounds.center()).length() + bounds.diagonal();
-        let pov = scene_to_pov(&scene, &settings(Aov::Depth), PovMode::Depth { max_distance }).unwrap();
-        run_povray(dir.path(), &pov, "depth.png", &settings(Aov::Depth), true, 2).unwrap();
-        let their_mask: Vec<bool> = pov_gray(dir.path(), "mask.png").iter().map(|&v| v > 32768).collect();
-        let their_depth: Vec<f32> =
-            pov_gray(dir.path(), "depth.png").iter().map(|&v| v as f32 / 65535.0 * max_distance).collect();
+        let pov = scene_to_pov(
+            &scene,
+            &settings(Aov::Depth),
+            PovMode::Depth { max_distance },
+        )
+        .unwrap();
+        run_povray(
+            dir.path(),
+            &pov,
+            "depth.png",
+            &settings(Aov::Depth),
+            true,
+            2,
+        )
+        .unwrap();
+        let their_mask: Vec<bool> = pov_gray(dir.path(), "mask.png")
+            .iter()
+            .map(|&v| v > 32768)
+            .collect();
+        let their_depth: Vec<f32> = pov_gray(dir.path(), "depth.png")
+            .iter()
+            .map(|&v| v as f32 / 65535.0 * max_distance)
+            .collect();
 
         let (mut both, mut either) = (0usize, 0usize);
         let (mut compared, mut close) = (0usize, 0usize);
@@ -74,9 +120,19 @@ fn masks_and_depths_match_povray() {
         }
         let iou = both as f64 / either.max(1) as f64;
         let close_fraction = close as f64 / compared.max(1) as f64;
-        println!("seed {seed}: {either} pixels covered, IoU {iou:.5}, depth within 0.2 % on {:.3} %", 100.0 * close_fraction);
-        assert!(either > 500, "seed {seed}: the blobs cover only {either} pixels; the test would prove little");
+        println!(
+            "seed {seed}: {either} pixels covered, IoU {iou:.5}, depth within 0.2 % on {:.3} %",
+            100.0 * close_fraction
+        );
+        assert!(
+            either > 500,
+            "seed {seed}: the blobs cover only {either} pixels; the test would prove little"
+        );
         assert!(iou >= 0.995, "seed {seed}: mask IoU {iou:.5} < 0.995");
-        assert!(close_fraction >= 0.99, "seed {seed}: depth agrees on only {:.3} % of pixels", 100.0 * close_fraction);
+        assert!(
+            close_fraction >= 0.99,
+            "seed {seed}: depth agrees on only {:.3} % of pixels",
+            100.0 * close_fraction
+        );
     }
 }

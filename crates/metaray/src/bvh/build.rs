@@ -34,12 +34,21 @@ struct Chunk {
 
 /// The top of the tree, built in parallel, above serially built chunks.
 enum Partial {
-    Interior { bounds: Aabb, left: Box<Partial>, right: Box<Partial> },
+    Interior {
+        bounds: Aabb,
+        left: Box<Partial>,
+        right: Box<Partial>,
+    },
     Chunk(Chunk),
 }
 
 /// Builds the BVH of `balls` for one frame.
-pub fn build(balls: Vec<Ball>, kernel: Kernel, threshold: f32, params: &BuildParams) -> Result<Bvh> {
+pub fn build(
+    balls: Vec<Ball>,
+    kernel: Kernel,
+    threshold: f32,
+    params: &BuildParams,
+) -> Result<Bvh> {
     let start = Instant::now();
     validate_threshold(threshold)?;
     validate_balls(&balls)?;
@@ -57,9 +66,14 @@ pub fn build(balls: Vec<Ball>, kernel: Kernel, threshold: f32, params: &BuildPar
             reason: "must be between 2 and 256".into(),
         });
     }
-    let boxes: Vec<Aabb> =
-        balls.par_iter().map(|b| Aabb::around_sphere(b.center(), b.support_radius)).collect();
-    let bounds = boxes.par_iter().copied().reduce(|| Aabb::EMPTY, |a, b| a.union(&b));
+    let boxes: Vec<Aabb> = balls
+        .par_iter()
+        .map(|b| Aabb::around_sphere(b.center(), b.support_radius))
+        .collect();
+    let bounds = boxes
+        .par_iter()
+        .copied()
+        .reduce(|| Aabb::EMPTY, |a, b| a.union(&b));
     let prepare_ms = ms_since(start);
 
     let recursion_start = Instant::now();
@@ -84,11 +98,32 @@ pub fn build(balls: Vec<Ball>, kernel: Kernel, threshold: f32, params: &BuildPar
         leaf_refs.reserve(total_refs);
         flatten(top, &mut nodes, &mut leaf_refs);
         let flatten_ms = ms_since(flatten_start);
-        let stats = BuildStats::measure(&nodes, &leaf_refs, balls.len(), [prepare_ms, build_ms, flatten_ms]);
-        return Ok(Bvh { nodes, leaf_refs, balls, kernel, threshold, bounds, stats });
+        let stats = BuildStats::measure(
+            &nodes,
+            &leaf_refs,
+            balls.len(),
+            [prepare_ms, build_ms, flatten_ms],
+        );
+        return Ok(Bvh {
+            nodes,
+            leaf_refs,
+            balls,
+            kernel,
+            threshold,
+            bounds,
+            stats,
+        });
     }
     let stats = BuildStats::measure(&nodes, &leaf_refs, 0, [prepare_ms, 0.0, 0.0]);
-    Ok(Bvh { nodes, leaf_refs, balls, kernel, threshold, bounds, stats })
+    Ok(Bvh {
+        nodes,
+        leaf_refs,
+        balls,
+        kernel,
+        threshold,
+        bounds,
+        stats,
+    })
 }
 
 fn ms_since(start: Instant) -> f64 {
@@ -120,7 +155,11 @@ fn build_subtree(
         || build_subtree(ctx, left_items, left_candidates, left_bounds, depth + 1),
         || build_subtree(ctx, right_items, right_candidates, right_bounds, depth + 1),
     );
-    Ok(Partial::Interior { bounds, left: Box::new(left?), right: Box::new(right?) })
+    Ok(Partial::Interior {
+        bounds,
+        left: Box::new(left?),
+        right: Box::new(right?),
+    })
 }
 
 /// The serial recursion: appends the subtree depth-first to `out` with chunk-local indices.
@@ -142,22 +181,56 @@ fn build_serial(
     let right_candidates = child_candidates(ctx, candidates, left_items, &right_bounds);
     let index = out.nodes.len();
     out.nodes.push(BvhNode::interior(bounds, 0));
-    build_serial(ctx, left_items, &left_candidates, left_bounds, depth + 1, out)?;
+    build_serial(
+        ctx,
+        left_items,
+        &left_candidates,
+        left_bounds,
+        depth + 1,
+        out,
+    )?;
     drop(left_candidates);
     out.nodes[index].first = out.nodes.len() as u32;
-    build_serial(ctx, right_items, &right_candidates, right_bounds, depth + 1, out)
+    build_serial(
+        ctx,
+        right_items,
+        &right_candidates,
+        right_bounds,
+        depth + 1,
+        out,
+    )
 }
 
 /// A leaf: own balls, then the duplicates that survive the conservative tests.
-fn make_leaf(ctx: &Context, own: &[u32], candidates: &[u32], bounds: Aabb, out: &mut Chunk) -> Result<()> {
-    let duplicates =
-        leaf_duplicates(ctx.balls, ctx.kernel, ctx.threshold, own, candidates, ctx.params.cull_mcs);
+fn make_leaf(
+    ctx: &Context,
+    own: &[u32],
+    candidates: &[u32],
+    bounds: Aabb,
+    out: &mut Chunk,
+) -> Result<()> {
+    let duplicates = leaf_duplicates(
+        ctx.balls,
+        ctx.kernel,
+        ctx.threshold,
+        own,
+        candidates,
+        ctx.params.cull_mcs,
+    );
     let added = (own.len() + duplicates.len()) as u64;
     let so_far = ctx.refs.fetch_add(added, Ordering::Relaxed) + added;
     if so_far > ctx.max_refs || duplicates.len() >= 1 << 24 {
-        return Err(Error::MemoryBudget { budget_bytes: ctx.params.memory_budget_bytes, refs: so_far });
+        return Err(Error::MemoryBudget {
+            budget_bytes: ctx.params.memory_budget_bytes,
+            refs: so_far,
+        });
     }
-    out.nodes.push(BvhNode::leaf(bounds, out.refs.len() as u32, own.len(), duplicates.len()));
+    out.nodes.push(BvhNode::leaf(
+        bounds,
+        out.refs.len() as u32,
+        own.len(),
+        duplicates.len(),
+    ));
     out.refs.extend_from_slice(own);
     out.refs.extend_from_slice(&duplicates);
     Ok(())
@@ -166,7 +239,12 @@ fn make_leaf(ctx: &Context, own: &[u32], candidates: &[u32], bounds: Aabb, out: 
 /// Candidates of a child: the parent's candidates and the sibling's balls whose support reaches
 /// the child's box (the sphere–box form of the sphere–sphere test; conservative because the box
 /// holds every own support of the child).
-fn child_candidates(ctx: &Context, parent: &[u32], sibling: &[u32], child_bounds: &Aabb) -> Vec<u32> {
+fn child_candidates(
+    ctx: &Context,
+    parent: &[u32],
+    sibling: &[u32],
+    child_bounds: &Aabb,
+) -> Vec<u32> {
     parent
         .iter()
         .chain(sibling.iter())
@@ -179,7 +257,9 @@ fn child_candidates(ctx: &Context, parent: &[u32], sibling: &[u32], child_bounds
 }
 
 fn bounds_of(ctx: &Context, items: &[u32]) -> Aabb {
-    items.iter().fold(Aabb::EMPTY, |acc, &i| acc.union(&ctx.boxes[i as usize]))
+    items
+        .iter()
+        .fold(Aabb::EMPTY, |acc, &i| acc.union(&ctx.boxes[i as usize]))
 }
 
 /// Partitions `items` in place and returns the size of the left part (never 0 or all).
@@ -279,7 +359,11 @@ fn find_split(ctx: &Context, items: &[u32]) -> Option<(usize, f32)> {
 /// Splices the parallel top and its chunks into one depth-first array, fixing indices once.
 fn flatten(partial: Partial, nodes: &mut Vec<BvhNode>, refs: &mut Vec<u32>) {
     match partial {
-        Partial::Interior { bounds, left, right } => {
+        Partial::Interior {
+            bounds,
+            left,
+            right,
+        } => {
             let index = nodes.len();
             nodes.push(BvhNode::interior(bounds, 0));
             flatten(*left, nodes, refs);
@@ -297,4 +381,3 @@ fn flatten(partial: Partial, nodes: &mut Vec<BvhNode>, refs: &mut Vec<u32>) {
         }
     }
 }
-

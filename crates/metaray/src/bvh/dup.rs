@@ -23,7 +23,12 @@ use crate::kernel::Kernel;
 use crate::model::Ball;
 
 /// Upper bound on the combined field of `neighbours` anywhere inside the support of `ball`.
-pub fn max_field_in_support(balls: &[Ball], kernel: Kernel, ball: &Ball, neighbours: &[u32]) -> f32 {
+pub fn max_field_in_support(
+    balls: &[Ball],
+    kernel: Kernel,
+    ball: &Ball,
+    neighbours: &[u32],
+) -> f32 {
     let center = ball.center();
     let mut bound = 0.0;
     for &k in neighbours {
@@ -56,7 +61,11 @@ pub fn leaf_duplicates(
             (a.center() - b.center()).length_squared() < reach * reach
         })
     };
-    let touching: Vec<u32> = candidates.iter().copied().filter(|&j| overlaps_own(j)).collect();
+    let touching: Vec<u32> = candidates
+        .iter()
+        .copied()
+        .filter(|&j| overlaps_own(j))
+        .collect();
     if !cull_mcs || touching.is_empty() {
         return touching;
     }
@@ -87,7 +96,9 @@ mod tests {
     fn mcs_bound_is_conservative() {
         let mut seed = 12345u64;
         let mut next = move || {
-            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             ((seed >> 33) as f32) / (1u64 << 31) as f32
         };
         for kernel in Kernel::ALL {
@@ -105,10 +116,14 @@ mod tests {
                 for ball in &balls {
                     let bound = max_field_in_support(&balls, kernel, ball, &all);
                     for _ in 0..400 {
-                        let dir = Vec3::new(next() - 0.5, next() - 0.5, next() - 0.5).normalize_or_zero();
+                        let dir =
+                            Vec3::new(next() - 0.5, next() - 0.5, next() - 0.5).normalize_or_zero();
                         let p = ball.center() + dir * ball.support_radius * next();
                         let f = brute_force_field(&balls, kernel, p);
-                        assert!(f <= bound + 1e-5, "{kernel:?}: field {f} above bound {bound}");
+                        assert!(
+                            f <= bound + 1e-5,
+                            "{kernel:?}: field {f} above bound {bound}"
+                        );
                     }
                 }
             }

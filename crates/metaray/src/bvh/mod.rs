@@ -74,7 +74,10 @@ impl BvhNode {
     /// The node's box.
     #[inline]
     pub fn bounds(&self) -> Aabb {
-        Aabb { min: Vec3::from_array(self.bounds_min), max: Vec3::from_array(self.bounds_max) }
+        Aabb {
+            min: Vec3::from_array(self.bounds_min),
+            max: Vec3::from_array(self.bounds_max),
+        }
     }
 
     pub(crate) fn interior(bounds: Aabb, right_child: u32) -> BvhNode {
@@ -126,7 +129,10 @@ impl BuildParams {
 
     /// 32 bins: a slightly better tree for a little more build time.
     pub fn quality() -> BuildParams {
-        BuildParams { bins: 32, ..BuildParams::fast() }
+        BuildParams {
+            bins: 32,
+            ..BuildParams::fast()
+        }
     }
 }
 
@@ -138,12 +144,14 @@ impl Default for BuildParams {
 
 /// A quarter of physical memory (from `/proc/meminfo`), or 4 GiB where that cannot be read.
 pub fn default_memory_budget() -> u64 {
-    let total_kib = std::fs::read_to_string("/proc/meminfo").ok().and_then(|text| {
-        text.lines()
-            .find(|l| l.starts_with("MemTotal:"))
-            .and_then(|l| l.split_whitespace().nth(1))
-            .and_then(|v| v.parse::<u64>().ok())
-    });
+    let total_kib = std::fs::read_to_string("/proc/meminfo")
+        .ok()
+        .and_then(|text| {
+            text.lines()
+                .find(|l| l.starts_with("MemTotal:"))
+                .and_then(|l| l.split_whitespace().nth(1))
+                .and_then(|v| v.parse::<u64>().ok())
+        });
     total_kib.map(|kib| kib * 1024 / 4).unwrap_or(4 << 30)
 }
 

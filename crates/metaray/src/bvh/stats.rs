@@ -37,7 +37,12 @@ impl BuildStats {
         self.prepare_ms + self.build_ms + self.flatten_ms
     }
 
-    pub(crate) fn measure(nodes: &[BvhNode], refs: &[u32], balls: usize, ms: [f64; 3]) -> BuildStats {
+    pub(crate) fn measure(
+        nodes: &[BvhNode],
+        refs: &[u32],
+        balls: usize,
+        ms: [f64; 3],
+    ) -> BuildStats {
         let mut stats = BuildStats {
             balls,
             nodes: nodes.len(),
@@ -60,7 +65,8 @@ impl BuildStats {
                 stats.leaves += 1;
                 stats.own_refs += node.own_count();
                 stats.duplicate_refs += node.duplicate_count();
-                stats.sah_cost += relative_area * (node.own_count() + node.duplicate_count()) as f64;
+                stats.sah_cost +=
+                    relative_area * (node.own_count() + node.duplicate_count()) as f64;
             } else {
                 stats.sah_cost += relative_area;
                 stack.push((index + 1, depth + 1));

@@ -9,13 +9,20 @@ use crate::geometry::Aabb;
 pub fn validate(bvh: &Bvh) -> Result<(), String> {
     let mut owner = vec![u32::MAX; bvh.balls.len()];
     if bvh.nodes.is_empty() {
-        return if bvh.balls.is_empty() { Ok(()) } else { Err("no nodes but balls".into()) };
+        return if bvh.balls.is_empty() {
+            Ok(())
+        } else {
+            Err("no nodes but balls".into())
+        };
     }
     let mut stack = vec![(0usize, 0usize, None::<Aabb>)];
     let mut visited = 0;
     while let Some((index, depth, parent_bounds)) = stack.pop() {
         visited += 1;
-        let node = bvh.nodes.get(index).ok_or(format!("node index {index} out of range"))?;
+        let node = bvh
+            .nodes
+            .get(index)
+            .ok_or(format!("node index {index} out of range"))?;
         let bounds = node.bounds();
         if depth >= MAX_DEPTH {
             return Err(format!("node {index} at depth {depth} ≥ {MAX_DEPTH}"));
@@ -36,13 +43,21 @@ pub fn validate(bvh: &Bvh) -> Result<(), String> {
             }
             let own_refs = bvh.own_refs(node);
             for &ball_index in own_refs {
-                let ball = bvh.balls.get(ball_index as usize).ok_or("ball index out of range")?;
+                let ball = bvh
+                    .balls
+                    .get(ball_index as usize)
+                    .ok_or("ball index out of range")?;
                 if owner[ball_index as usize] != u32::MAX {
-                    return Err(format!("ball {ball_index} owned by leaves {} and {index}", owner[ball_index as usize]));
+                    return Err(format!(
+                        "ball {ball_index} owned by leaves {} and {index}",
+                        owner[ball_index as usize]
+                    ));
                 }
                 owner[ball_index as usize] = index as u32;
                 if !bounds.contains_box(&Aabb::around_sphere(ball.center(), ball.support_radius)) {
-                    return Err(format!("leaf {index} box misses the support of ball {ball_index}"));
+                    return Err(format!(
+                        "leaf {index} box misses the support of ball {ball_index}"
+                    ));
                 }
             }
             for &dup in &bvh.all_refs(node)[own..] {
@@ -55,14 +70,20 @@ pub fn validate(bvh: &Bvh) -> Result<(), String> {
             }
         } else {
             if node.first as usize <= index + 1 {
-                return Err(format!("interior node {index} has right child {}", node.first));
+                return Err(format!(
+                    "interior node {index} has right child {}",
+                    node.first
+                ));
             }
             stack.push((index + 1, depth + 1, Some(bounds)));
             stack.push((node.first as usize, depth + 1, Some(bounds)));
         }
     }
     if visited != bvh.nodes.len() {
-        return Err(format!("{} nodes stored but {visited} reachable", bvh.nodes.len()));
+        return Err(format!(
+            "{} nodes stored but {visited} reachable",
+            bvh.nodes.len()
+        ));
     }
     if let Some(orphan) = owner.iter().position(|&o| o == u32::MAX) {
         return Err(format!("ball {orphan} is owned by no leaf"));

@@ -1,0 +1,274 @@
+//! The `metaray` binary end to end: outputs, the summary line, and bad input (exit 2, one line,
+//! no panic, no file left behind).
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn metaray(args: &[&str], cwd: &Path) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_metaray"))
+        .args(args)
+        .current_dir(cwd)
+        .output()
+        .expect("run metaray")
+}
+
+fn stderr(output: &Output) -> String {
+    String::from_utf8_lossy(&output.stderr).into_owned()
+}
+
+/// Asserts exit code 2, exactly one line on stderr containing `needle`, and an empty folder
+/// apart from `keep`.
+fn assert_bad_input(args: &[&str], needle: &str, setup: impl FnOnce(&Path)) {
+    let dir = tempfile::tempdir().unwrap();
+    setup(dir.path());
+    let before: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    let output = metaray(args, dir.path());
+    let err = stderr(&output);
+    assert_eq!(output.status.code(), Some(2), "{args:?}: {err}");
+    assert_eq!(
+        err.trim_end().lines().count(),
+        1,
+        "{args:?}: not one line: {err}"
+    );
+    assert!(
+        err.contains(needle),
+        "{args:?}: {err:?} does not mention {needle:?}"
+    );
+    assert!(!err.contains("panicked"), "{err}");
+    let after: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert_eq!(before, after, "{args:?} left files behind");
+}
+
+fn write(dir: &Path, name: &str, text: &str) {
+    std::fs::write(dir.join(name), text).unwrap();
+}
+
+#[test]
+fn bad_input_exits_2_with_one_line_and_no_output() {
+    let none = |_: &Path| {};
+    assert_bad_input(&["render", "--bogus", "-o", "x.png"], "--bogus", none);
+    assert_bad_input(&["render"], "--output", none);
+    assert_bad_input(
+        &["render", "--width", "abc", "-o", "x.png"],
+        "--width",
+        none,
+    );
+    assert_bad_input(
+        &["render", "--width", "0", "-o", "x.png"],
+        "width = 0",
+        none,
+    );
+    assert_bad_input(
+        &["render", "--demo", "nope", "-o", "x.png"],
+        "--demo nope",
+        none,
+    );
+    assert_bad_input(
+        &["render", "--kernel", "gauss", "-o", "x.png"],
+        "--kernel gauss",
+        none,
+    );
+    assert_bad_input(
+        &["render", "--threshold", "-1", "-o", "x.png"],
+        "--threshold -1",
+        none,
+    );
+    assert_bad_input(
+        &["render", "--camera-pos", "1,nan,2", "-o", "x.png"],
+        "--camera-pos",
+        none,
+    );
+    assert_bad_input(
+        &["render", "--camera-pos", "1,2", "-o", "x.png"],
+        "--camera-pos",
+        none,
+    );
+    assert_bad_input(
+        &["render", "--aov", "albedo", "-o", "x.png"],
+        "--aov albedo",
+        none,
+    );
+    assert_bad_input(&["render", "--aov", "depth", "-o", "x.png"], ".pfm", none);
+    assert_bad_input(&["render", "-o", "missing/x.png"], "does not exist", none);
+    assert_bad_input(
+        &["render", "--particles", "absent.csv", "-o", "x.png"],
+        "absent.csv",
+        none,
+    );
+    assert_bad_input(
+        &[
+            "render",
+            "--up",
+            "0,0,1",
+            "--look-at",
+            "0,0,0",
+            "--camera-pos",
+            "0,0,5",
+            "-o",
+            "x.png",
+        ],
+        "parallel",
+        none,
+    );
+    let csv_cases = [
+        ("nan.csv", "x,y,z,radius\n0,0,0,1\n1,nan,0,1\n", "nan.csv:3"),
+        (
+            "negative.csv",
+            "x,y,z,radius\n0,0,0,-1\n",
+            "negative.csv:2: radius -1",
+        ),
+        (
+            "zero.csv",
+            "x,y,z,radius\n0,0,0,0\n",
+            "zero.csv:2: radius 0",
+        ),
+        (
+            "columns.csv",
+            "x,y,radius\n0,0,1\n",
+            "columns.csv:1: missing column 'z'",
+        ),
+        (
+            "short.csv",
+            "x,y,z,radius\n0,0,0\n",
+            "short.csv:2: expected 4 fields",
+        ),
+        (
+            "text.csv",
+            "x,y,z,radius\n0,zero,0,1\n",
+            "text.csv:2: column 'y'",
+        ),
+        ("empty.csv", "", "empty.csv:1"),
+    ];
+    for (name, text, needle) in csv_cases {
+        assert_bad_input(
+            &["render", "--particles", name, "-o", "x.png"],
+            needle,
+            |d| write(d, name, text),
+        );
+    }
+}
+
+#[test]
+fn renders_demo_csv_and_aovs() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let output = metaray(
+        &[
+            "render", "--width", "64", "--height", "48", "-o", "demo.png",
+        ],
+        d,
+    );
+    assert!(output.status.success(), "{}", stderr(&output));
+    let err = stderr(&output);
+    let summary = err.lines().last().unwrap();
+    for key in [
+        "summary: balls=1000 ",
+        "nodes=",
+        "dup_factor=",
+        "build_ms=",
+        "trace_ms=",
+        "rays=",
+        "mrays_per_s=",
+    ] {
+        assert!(summary.contains(key), "{summary}");
+    }
+    let image = image::open(d.join("demo.png")).unwrap().to_rgb8();
+    assert_eq!(image.dimensions(), (64, 48));
+
+    write(
+        d,
+        "two.csv",
+        "x,y,z,radius,strength,r,g,b\n0,1,0,2,1,1,0,0\n1.2,1.5,0,2,1,0,0,1\n",
+    );
+    for (aov, file) in [("mask", "m.png"), ("normal", "n.png"), ("depth", "d.pfm")] {
+        let output = metaray(
+            &[
+                "render",
+                "--particles",
+                "two.csv",
+                "--width",
+                "40",
+                "--height",
+                "30",
+                "--aov",
+                aov,
+                "-q",
+                "-o",
+                file,
+            ],
+            d,
+        );
+        assert!(output.status.success(), "{aov}: {}", stderr(&output));
+        assert_eq!(
+            stderr(&output).lines().count(),
+            1,
+            "--quiet prints only the summary"
+        );
+    }
+    let mask = image::open(d.join("m.png")).unwrap().to_luma8();
+    let hits = mask.pixels().filter(|p| p.0[0] == 255).count();
+    assert!(hits > 50 && hits < 40 * 30, "mask has {hits} hit pixels");
+    assert!(mask.pixels().all(|p| p.0[0] == 0 || p.0[0] == 255));
+    let (w, h, depth) = metaray::image::read_pfm(&d.join("d.pfm")).unwrap();
+    assert_eq!((w, h), (40, 30));
+    assert_eq!(depth.iter().filter(|v| v.is_finite()).count(), hits);
+    // Shaded with every effect on, and a different kernel.
+    let output = metaray(
+        &[
+            "render",
+            "--particles",
+            "two.csv",
+            "--width",
+            "40",
+            "--height",
+            "30",
+            "--spp",
+            "4",
+            "--transparency",
+            "0.5",
+            "--kernel",
+            "wyvill",
+            "--light",
+            "5,10,5",
+            "--no-ground",
+            "--background",
+            "0,0,0",
+            "-q",
+            "-o",
+            "s.png",
+        ],
+        d,
+    );
+    assert!(output.status.success(), "{}", stderr(&output));
+}
+
+#[test]
+fn demo_time_is_reproducible() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    for name in ["a.png", "b.png"] {
+        let output = metaray(
+            &[
+                "render", "--time", "2.5", "--width", "48", "--height", "36", "-q", "-o", name,
+            ],
+            d,
+        );
+        assert!(output.status.success(), "{}", stderr(&output));
+    }
+    let output = metaray(
+        &[
+            "render", "--time", "3.5", "--width", "48", "--height", "36", "-q", "-o", "c.png",
+        ],
+        d,
+    );
+    assert!(output.status.success());
+    let read = |n: &str| std::fs::read(d.join(n)).unwrap();
+    assert_eq!(read("a.png"), read("b.png"));
+    assert_ne!(read("a.png"), read("c.png"));
+}
