@@ -181,5 +181,21 @@ fn parallel_and_serial_builds_agree() {
     .unwrap();
     bvh::validate(&parallel).unwrap();
     assert_eq!(serial.nodes, parallel.nodes);
-    assert_eq!(serial.leaf_refs, parallel.leaf_refs);
+    // The same duplicates per leaf; their order may differ (the serial build partitions a
+    // sibling's balls before listing them).
+    let sorted_refs = |bvh: &Bvh| -> Vec<Vec<u32>> {
+        bvh.nodes
+            .iter()
+            .filter(|n| n.is_leaf())
+            .map(|n| {
+                let mut refs = bvh.all_refs(n).to_vec();
+                refs[n.own_count()..].sort_unstable();
+                refs
+            })
+            .collect()
+    };
+    assert!(
+        sorted_refs(&serial) == sorted_refs(&parallel),
+        "leaf lists differ"
+    );
 }

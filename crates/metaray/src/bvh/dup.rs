@@ -23,15 +23,23 @@ use crate::kernel::Kernel;
 use crate::model::Ball;
 
 /// Upper bound on the combined field of `neighbours` anywhere inside the support of `ball`.
+///
+/// The sum only grows, so it stops as soon as it reaches `stop_at` (pass infinity for the full
+/// bound): the culling test only asks whether the bound reaches the threshold, and in dense
+/// scenes the first terms already do.
 pub fn max_field_in_support(
     balls: &[Ball],
     kernel: Kernel,
     ball: &Ball,
     neighbours: &[u32],
+    stop_at: f32,
 ) -> f32 {
     let center = ball.center();
     let mut bound = 0.0;
     for &k in neighbours {
+        if bound >= stop_at {
+            break;
+        }
         let other = &balls[k as usize];
         if other.strength <= 0.0 {
             continue;
@@ -43,8 +51,13 @@ pub fn max_field_in_support(
     bound
 }
 
-/// The duplicates of a leaf with the given own balls, chosen among `candidates` (balls that are
-/// not own and whose support may overlap the leaf's box).
+/// Appends to `out` the duplicates of a leaf with the given own balls, chosen among
+/// `candidates` (balls that are not own and whose support may overlap the leaf's box).
+/// `scratch` is working memory, reused between calls.
+#[expect(
+    clippy::too_many_arguments,
+    reason = "the build's hot path writes into reused buffers"
+)]
 pub fn leaf_duplicates(
     balls: &[Ball],
     kernel: Kernel,
@@ -52,7 +65,9 @@ pub fn leaf_duplicates(
     own: &[u32],
     candidates: &[u32],
     cull_mcs: bool,
-) -> Vec<u32> {
+    scratch: &mut Vec<u32>,
+    out: &mut Vec<u32>,
+) {
     let overlaps_own = |j: u32| {
         let b = &balls[j as usize];
         own.iter().any(|&i| {
@@ -61,28 +76,45 @@ pub fn leaf_duplicates(
             (a.center() - b.center()).length_squared() < reach * reach
         })
     };
-    let touching: Vec<u32> = candidates
-        .iter()
-        .copied()
-        .filter(|&j| overlaps_own(j))
-        .collect();
-    if !cull_mcs || touching.is_empty() {
-        return touching;
+    if !cull_mcs {
+        out.extend(candidates.iter().copied().filter(|&j| overlaps_own(j)));
+        return;
     }
     // The bound must see every ball that can be non-zero in the leaf's region: own and touching.
-    let mut neighbourhood = Vec::with_capacity(own.len() + touching.len());
-    neighbourhood.extend_from_slice(own);
-    neighbourhood.extend_from_slice(&touching);
-    touching
-        .iter()
-        .copied()
-        .filter(|&j| {
-            let ball = &balls[j as usize];
-            // Only balls near the candidate can matter for its bound; the sum skips the rest
-            // implicitly because their kernel value at the gap is zero.
-            max_field_in_support(balls, kernel, ball, &neighbourhood) >= threshold
-        })
-        .collect()
+    scratch.clear();
+    scratch.extend_from_slice(own);
+    scratch.extend(candidates.iter().copied().filter(|&j| overlaps_own(j)));
+    let neighbourhood: &[u32] = scratch;
+    out.extend(neighbourhood[own.len()..].iter().copied().filter(|&j| {
+        let ball = &balls[j as usize];
+        // A ball at least as strong as the threshold reaches it alone, at its center (its own
+        // term of the bound); only weaker ones need the sum over the neighbourhood.
+        ball.strength >= threshold
+            || max_field_in_support(balls, kernel, ball, neighbourhood, threshold) >= threshold
+    }));
+}
+
+/// Convenience form of [`leaf_duplicates`] that returns a new list.
+pub fn leaf_duplicate_list(
+    balls: &[Ball],
+    kernel: Kernel,
+    threshold: f32,
+    own: &[u32],
+    candidates: &[u32],
+    cull_mcs: bool,
+) -> Vec<u32> {
+    let mut out = Vec::new();
+    leaf_duplicates(
+        balls,
+        kernel,
+        threshold,
+        own,
+        candidates,
+        cull_mcs,
+        &mut Vec::new(),
+        &mut out,
+    );
+    out
 }
 
 #[cfg(test)]
@@ -114,7 +146,7 @@ mod tests {
                     .collect();
                 let all: Vec<u32> = (0..balls.len() as u32).collect();
                 for ball in &balls {
-                    let bound = max_field_in_support(&balls, kernel, ball, &all);
+                    let bound = max_field_in_support(&balls, kernel, ball, &all, f32::INFINITY);
                     for _ in 0..400 {
                         let dir =
                             Vec3::new(next() - 0.5, next() - 0.5, next() - 0.5).normalize_or_zero();
@@ -143,9 +175,9 @@ mod tests {
             // of its support can reach T = 0.5: dropped by MCS.
             Ball::new(Vec3::new(0.0, 1.9, 0.0), 1.0, 0.1),
         ];
-        let dups = leaf_duplicates(&balls, kernel, 0.5, &[0], &[1, 2, 3], true);
+        let dups = leaf_duplicate_list(&balls, kernel, 0.5, &[0], &[1, 2, 3], true);
         assert_eq!(dups, vec![1]);
-        let no_mcs = leaf_duplicates(&balls, kernel, 0.5, &[0], &[1, 2, 3], false);
+        let no_mcs = leaf_duplicate_list(&balls, kernel, 0.5, &[0], &[1, 2, 3], false);
         assert_eq!(no_mcs, vec![1, 3]);
     }
 }

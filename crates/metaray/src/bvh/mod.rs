@@ -18,7 +18,8 @@ mod stats;
 mod validate;
 
 pub use build::build;
-pub use dup::{leaf_duplicates, max_field_in_support};
+pub use build::MAX_BINS;
+pub use dup::{leaf_duplicate_list, leaf_duplicates, max_field_in_support};
 pub use stats::BuildStats;
 pub use validate::validate;
 
