@@ -1,16 +1,18 @@
 //! Top-down binned-SAH build (Wald 2007) that hands each node's duplicate candidates down to its
 //! children. One recursion over a split strategy: [`find_split`] does the binning maths,
-//! [`make_leaf`] the leaf creation, [`build_subtree`] the recursion, parallel above a cutoff.
+//! [`make_leaf`] the leaf creation, [`build_serial`] / [`build_subtree`] the recursion, parallel
+//! above a cutoff.
 
 use super::dup::leaf_duplicates;
 use super::stats::BuildStats;
-use super::{BuildParams, Bvh, BvhNode, MAX_DEPTH, MAX_LEAF_SIZE};
+use super::{BallRef, BuildParams, Bvh, BvhNode, MAX_DEPTH, MAX_LEAF_SIZE};
 use crate::error::{Error, Result};
 use crate::geometry::Aabb;
 use crate::kernel::Kernel;
 use crate::model::{validate_balls, validate_threshold, Ball};
-use glam::Vec3;
+use glam::{UVec3, Vec3};
 use rayon::prelude::*;
+use std::ops::Range;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Instant;
 
@@ -19,29 +21,12 @@ pub const MAX_BINS: usize = 64;
 
 /// Everything the recursion reads, shared by all threads.
 struct Context<'a> {
-    balls: &'a [Ball],
     kernel: Kernel,
     threshold: f32,
     params: &'a BuildParams,
     /// Leaf references handed out so far, checked against `max_refs`.
     refs: AtomicU64,
     max_refs: u64,
-}
-
-/// A ball as the builder moves it around: its support sphere and its index, stored inline so
-/// that binning and partitioning read contiguous memory instead of gathering from `balls`.
-#[derive(Clone, Copy, Debug)]
-struct PrimRef {
-    center: Vec3,
-    radius: f32,
-    index: u32,
-}
-
-impl PrimRef {
-    #[inline]
-    fn bounds(&self) -> Aabb {
-        Aabb::around_sphere(self.center, self.radius)
-    }
 }
 
 /// A serially built subtree with local indices, spliced in once by [`flatten`].
@@ -52,28 +37,23 @@ struct Chunk {
     /// Candidate lists of the nodes on the current recursion path, used as a stack: a child's
     /// list is pushed on top of its parent's and popped when the child is done, so the serial
     /// build allocates nothing per node.
-    candidates: Vec<u32>,
+    candidates: Vec<BallRef>,
     /// Reused by the leaf duplicate tests.
-    scratch: Vec<u32>,
+    scratch: Vec<BallRef>,
 }
 
 /// The top of the tree, built in parallel, above serially built chunks.
 enum Partial {
-    Interior {
-        bounds: Aabb,
-        left: Box<Partial>,
-        right: Box<Partial>,
-    },
+    Interior { bounds: Aabb, left: Box<Partial>, right: Box<Partial> },
     Chunk(Chunk),
 }
 
+fn ms_since(start: Instant) -> f64 {
+    start.elapsed().as_secs_f64() * 1e3
+}
+
 /// Builds the BVH of `balls` for one frame.
-pub fn build(
-    balls: Vec<Ball>,
-    kernel: Kernel,
-    threshold: f32,
-    params: &BuildParams,
-) -> Result<Bvh> {
+pub fn build(balls: Vec<Ball>, kernel: Kernel, threshold: f32, params: &BuildParams) -> Result<Bvh> {
     let start = Instant::now();
     validate_threshold(threshold)?;
     validate_balls(&balls)?;
@@ -91,121 +71,70 @@ pub fn build(
             reason: format!("must be between 2 and {MAX_BINS}"),
         });
     }
-    let boxes: Vec<Aabb> = balls
-        .par_iter()
-        .map(|b| Aabb::around_sphere(b.center(), b.support_radius))
-        .collect();
-    let bounds = boxes
-        .par_iter()
-        .copied()
-        .reduce(|| Aabb::EMPTY, |a, b| a.union(&b));
+    let mut items: Vec<BallRef> = balls.par_iter().enumerate().map(|(i, b)| BallRef::new(b, i as u32)).collect();
+    let bounds = items.par_iter().map(BallRef::bounds).reduce(|| Aabb::EMPTY, |a, b| a.union(&b));
     let prepare_ms = ms_since(start);
 
-    let recursion_start = Instant::now();
     let mut nodes = Vec::new();
     let mut leaf_refs = Vec::new();
-    if !balls.is_empty() {
+    let (mut build_ms, mut flatten_ms) = (0.0, 0.0);
+    if !items.is_empty() {
+        let recursion_start = Instant::now();
         let ctx = Context {
-            balls: &balls,
             kernel,
             threshold,
             params,
             refs: AtomicU64::new(0),
             max_refs: params.memory_budget_bytes / std::mem::size_of::<u32>() as u64,
         };
-        let mut items: Vec<PrimRef> = balls
-            .iter()
-            .enumerate()
-            .map(|(i, b)| PrimRef {
-                center: b.center(),
-                radius: b.support_radius,
-                index: i as u32,
-            })
-            .collect();
         let top = build_subtree(&ctx, &mut items, Vec::new(), bounds, 0)?;
-        let build_ms = ms_since(recursion_start);
+        build_ms = ms_since(recursion_start);
         let flatten_start = Instant::now();
-        let total_refs = ctx.refs.load(Ordering::Relaxed) as usize;
         nodes.reserve(2 * balls.len());
-        leaf_refs.reserve(total_refs);
+        leaf_refs.reserve(ctx.refs.load(Ordering::Relaxed) as usize);
         flatten(top, &mut nodes, &mut leaf_refs);
-        let flatten_ms = ms_since(flatten_start);
-        let stats = BuildStats::measure(
-            &nodes,
-            &leaf_refs,
-            balls.len(),
-            [prepare_ms, build_ms, flatten_ms],
-        );
-        return Ok(Bvh {
-            nodes,
-            leaf_refs,
-            balls,
-            kernel,
-            threshold,
-            bounds,
-            stats,
-        });
+        flatten_ms = ms_since(flatten_start);
     }
-    let stats = BuildStats::measure(&nodes, &leaf_refs, 0, [prepare_ms, 0.0, 0.0]);
-    Ok(Bvh {
-        nodes,
-        leaf_refs,
-        balls,
-        kernel,
-        threshold,
-        bounds,
-        stats,
-    })
-}
-
-fn ms_since(start: Instant) -> f64 {
-    start.elapsed().as_secs_f64() * 1e3
+    let stats = BuildStats::measure(&nodes, &leaf_refs, balls.len(), [prepare_ms, build_ms, flatten_ms]);
+    Ok(Bvh { nodes, leaf_refs, balls, kernel, threshold, bounds, stats })
 }
 
 /// The recursion above the parallel cutoff: splits, then builds both halves with `rayon::join`.
 fn build_subtree(
     ctx: &Context,
-    items: &mut [PrimRef],
-    candidates: Vec<u32>,
+    items: &mut [BallRef],
+    candidates: Vec<BallRef>,
     bounds: Aabb,
     depth: usize,
 ) -> Result<Partial> {
     if items.len() <= ctx.params.parallel_cutoff || items.len() <= ctx.params.max_leaf_size {
         let count = candidates.len();
-        let mut chunk = Chunk {
-            candidates,
-            ..Chunk::default()
-        };
+        let mut chunk = Chunk { candidates, ..Chunk::default() };
         build_serial(ctx, items, 0..count, bounds, depth, &mut chunk)?;
         chunk.candidates = Vec::new();
         chunk.scratch = Vec::new();
         return Ok(Partial::Chunk(chunk));
     }
-    let split = split_items(ctx, items, depth);
+    let (split, left_bounds, right_bounds) = split_items(ctx, items, depth);
     let (left_items, right_items) = items.split_at_mut(split);
-    let (left_bounds, right_bounds) = (bounds_of(left_items), bounds_of(right_items));
     let (left_candidates, right_candidates) = rayon::join(
-        || child_candidates(ctx, &candidates, right_items, &left_bounds),
-        || child_candidates(ctx, &candidates, left_items, &right_bounds),
+        || child_candidates(&candidates, right_items, &left_bounds),
+        || child_candidates(&candidates, left_items, &right_bounds),
     );
     drop(candidates);
     let (left, right) = rayon::join(
         || build_subtree(ctx, left_items, left_candidates, left_bounds, depth + 1),
         || build_subtree(ctx, right_items, right_candidates, right_bounds, depth + 1),
     );
-    Ok(Partial::Interior {
-        bounds,
-        left: Box::new(left?),
-        right: Box::new(right?),
-    })
+    Ok(Partial::Interior { bounds, left: Box::new(left?), right: Box::new(right?) })
 }
 
 /// The serial recursion: appends the subtree depth-first to `out` with chunk-local indices.
 /// `candidates` is this node's range of `out.candidates`.
 fn build_serial(
     ctx: &Context,
-    items: &mut [PrimRef],
-    candidates: std::ops::Range<usize>,
+    items: &mut [BallRef],
+    candidates: Range<usize>,
     bounds: Aabb,
     depth: usize,
     out: &mut Chunk,
@@ -213,46 +142,18 @@ fn build_serial(
     if items.len() <= ctx.params.max_leaf_size {
         return make_leaf(ctx, items, candidates, bounds, out);
     }
-    let split = split_items(ctx, items, depth);
+    let (split, left_bounds, right_bounds) = split_items(ctx, items, depth);
     let (left_items, right_items) = items.split_at_mut(split);
-    let (left_bounds, right_bounds) = (bounds_of(left_items), bounds_of(right_items));
     let index = out.nodes.len();
     out.nodes.push(BvhNode::interior(bounds, 0));
-    let left_candidates = push_child_candidates(
-        ctx,
-        &mut out.candidates,
-        candidates.clone(),
-        right_items,
-        &left_bounds,
-    );
-    let mark = left_candidates.start;
-    build_serial(
-        ctx,
-        left_items,
-        left_candidates,
-        left_bounds,
-        depth + 1,
-        out,
-    )?;
-    out.candidates.truncate(mark);
+    // Both children's lists are taken before either child reorders its items.
+    let left_candidates = push_child_candidates(&mut out.candidates, candidates.clone(), right_items, &left_bounds);
+    let right_candidates = push_child_candidates(&mut out.candidates, candidates, left_items, &right_bounds);
+    build_serial(ctx, left_items, left_candidates.clone(), left_bounds, depth + 1, out)?;
+    out.candidates.truncate(right_candidates.end);
     out.nodes[index].first = out.nodes.len() as u32;
-    let right_candidates = push_child_candidates(
-        ctx,
-        &mut out.candidates,
-        candidates,
-        left_items,
-        &right_bounds,
-    );
-    let mark = right_candidates.start;
-    build_serial(
-        ctx,
-        right_items,
-        right_candidates,
-        right_bounds,
-        depth + 1,
-        out,
-    )?;
-    out.candidates.truncate(mark);
+    build_serial(ctx, right_items, right_candidates, right_bounds, depth + 1, out)?;
+    out.candidates.truncate(left_candidates.start);
     Ok(())
 }
 
@@ -260,50 +161,32 @@ fn build_serial(
 /// parent's candidates (`parent`, a range lower in the stack) and the sibling's balls whose
 /// support reaches the child's box (the sphere–box form of the sphere–sphere test; conservative
 /// because the box holds every own support of the child).
-fn push_child_candidates(
-    ctx: &Context,
-    arena: &mut Vec<u32>,
-    parent: std::ops::Range<usize>,
-    sibling: &[PrimRef],
-    child_bounds: &Aabb,
-) -> std::ops::Range<usize> {
+fn push_child_candidates(arena: &mut Vec<BallRef>, parent: Range<usize>, sibling: &[BallRef], child_bounds: &Aabb) -> Range<usize> {
     let start = arena.len();
-    let reaches = |j: u32| {
-        let ball = &ctx.balls[j as usize];
-        child_bounds.overlaps_sphere(ball.center(), ball.support_radius)
-    };
+    let reaches = |b: &BallRef| child_bounds.overlaps_sphere(b.center, b.radius);
     for k in parent {
-        let j = arena[k];
-        if reaches(j) {
-            arena.push(j);
+        let candidate = arena[k];
+        if reaches(&candidate) {
+            arena.push(candidate);
         }
     }
-    arena.extend(
-        sibling
-            .iter()
-            .filter(|p| child_bounds.overlaps_sphere(p.center, p.radius))
-            .map(|p| p.index),
-    );
+    arena.extend(sibling.iter().filter(|b| reaches(b)));
     start..arena.len()
 }
 
+/// [`push_child_candidates`] into a list of its own, for the parallel top of the tree.
+fn child_candidates(parent: &[BallRef], sibling: &[BallRef], child_bounds: &Aabb) -> Vec<BallRef> {
+    let mut arena = parent.to_vec();
+    let range = push_child_candidates(&mut arena, 0..parent.len(), sibling, child_bounds);
+    arena.drain(..range.start);
+    arena
+}
+
 /// A leaf: own balls, then the duplicates that survive the conservative tests.
-fn make_leaf(
-    ctx: &Context,
-    items: &[PrimRef],
-    candidates: std::ops::Range<usize>,
-    bounds: Aabb,
-    out: &mut Chunk,
-) -> Result<()> {
-    let mut own_indices = [0u32; MAX_LEAF_SIZE];
-    for (slot, p) in own_indices.iter_mut().zip(items) {
-        *slot = p.index;
-    }
-    let own = &own_indices[..items.len()];
+fn make_leaf(ctx: &Context, own: &[BallRef], candidates: Range<usize>, bounds: Aabb, out: &mut Chunk) -> Result<()> {
     let first = out.refs.len();
-    out.refs.extend_from_slice(own);
+    out.refs.extend(own.iter().map(|b| b.index));
     leaf_duplicates(
-        ctx.balls,
         ctx.kernel,
         ctx.threshold,
         own,
@@ -316,55 +199,38 @@ fn make_leaf(
     let added = (own.len() + duplicates) as u64;
     let so_far = ctx.refs.fetch_add(added, Ordering::Relaxed) + added;
     if so_far > ctx.max_refs || duplicates >= 1 << 24 {
-        return Err(Error::MemoryBudget {
-            budget_bytes: ctx.params.memory_budget_bytes,
-            refs: so_far,
-        });
+        return Err(Error::MemoryBudget { budget_bytes: ctx.params.memory_budget_bytes, refs: so_far });
     }
-    out.nodes
-        .push(BvhNode::leaf(bounds, first as u32, own.len(), duplicates));
+    out.nodes.push(BvhNode::leaf(bounds, first as u32, own.len(), duplicates));
     Ok(())
 }
 
-/// Candidates of a child: the parent's candidates and the sibling's balls whose support reaches
-/// the child's box (the sphere–box form of the sphere–sphere test; conservative because the box
-/// holds every own support of the child).
-fn child_candidates(
-    ctx: &Context,
-    parent: &[u32],
-    sibling: &[PrimRef],
-    child_bounds: &Aabb,
-) -> Vec<u32> {
-    let mut arena = parent.to_vec();
-    let range = push_child_candidates(ctx, &mut arena, 0..parent.len(), sibling, child_bounds);
-    arena.drain(..range.start);
-    arena
-}
-
-fn bounds_of(items: &[PrimRef]) -> Aabb {
-    items
-        .iter()
-        .fold(Aabb::EMPTY, |acc, p| acc.union(&p.bounds()))
-}
-
-/// Partitions `items` in place and returns the size of the left part (never 0 or all).
-fn split_items(ctx: &Context, items: &mut [PrimRef], depth: usize) -> usize {
+/// Partitions `items` in place; returns the size of the left part (never 0 or all) and the
+/// bounds of both parts.
+fn split_items(ctx: &Context, items: &mut [BallRef], depth: usize) -> (usize, Aabb, Aabb) {
     // Guarantee the depth bound: once a SAH split could no longer finish within MAX_DEPTH, split
     // at the median, which halves the count every level.
     let levels_needed = (items.len() as f64).log2().ceil() as usize + 1;
     if depth + levels_needed < MAX_DEPTH {
-        if let Some((axis, position)) = find_split(ctx, items) {
-            let left = partition(items, |p| p.center[axis] < position);
+        if let Some(split) = find_split(ctx.params.bins, ctx.params.all_axes, items) {
+            // Partition by the very bin computation that produced the costs, so that the bins'
+            // boxes are exactly the children's boxes.
+            let left = partition(items, |b| split.bin_of(b) < split.bin);
             if left > 0 && left < items.len() {
-                return left;
+                return (left, split.left_bounds, split.right_bounds);
             }
         }
     }
-    median_split(items)
+    let mid = median_split(items);
+    (mid, bounds_of(&items[..mid]), bounds_of(&items[mid..]))
+}
+
+fn bounds_of(items: &[BallRef]) -> Aabb {
+    items.iter().fold(Aabb::EMPTY, |acc, b| acc.union(&b.bounds()))
 }
 
 /// In-place partition; returns the number of items for which `goes_left` holds.
-fn partition(items: &mut [PrimRef], goes_left: impl Fn(&PrimRef) -> bool) -> usize {
+fn partition(items: &mut [BallRef], goes_left: impl Fn(&BallRef) -> bool) -> usize {
     let mut left = 0;
     for i in 0..items.len() {
         if goes_left(&items[i]) {
@@ -376,60 +242,85 @@ fn partition(items: &mut [PrimRef], goes_left: impl Fn(&PrimRef) -> bool) -> usi
 }
 
 /// Splits at the median centroid along the widest centroid axis (also handles coincident centers).
-fn median_split(items: &mut [PrimRef]) -> usize {
+fn median_split(items: &mut [BallRef]) -> usize {
     let axis = centroid_bounds(items).extent().max_position();
     let mid = items.len() / 2;
     items.select_nth_unstable_by(mid, |a, b| a.center[axis].total_cmp(&b.center[axis]));
     mid
 }
 
-fn centroid_bounds(items: &[PrimRef]) -> Aabb {
+fn centroid_bounds(items: &[BallRef]) -> Aabb {
     let mut bounds = Aabb::EMPTY;
-    for p in items {
-        bounds.grow(p.center);
+    for b in items {
+        bounds.grow(b.center);
     }
     bounds
 }
 
-/// Binned SAH over the centroids: returns the axis and the plane `center[axis] < position` of the
-/// cheapest split, or `None` when every centroid coincides. All three axes are binned in one pass
-/// over the items.
-fn find_split(ctx: &Context, items: &[PrimRef]) -> Option<(usize, f32)> {
-    let bins = ctx.params.bins;
+/// The cheapest binned split: items whose bin on `axis` is below `bin` go left.
+struct Split {
+    axis: usize,
+    bin: u32,
+    origin: f32,
+    scale: f32,
+    bins: u32,
+    left_bounds: Aabb,
+    right_bounds: Aabb,
+}
+
+impl Split {
+    #[inline]
+    fn bin_of(&self, b: &BallRef) -> u32 {
+        (((b.center[self.axis] - self.origin) * self.scale) as u32).min(self.bins - 1)
+    }
+}
+
+/// Binned SAH over the centroids, in one pass over the items: along all three axes, or (the fast
+/// preset) only along the widest centroid extent. `None` when every centroid coincides.
+fn find_split(bins: usize, all_axes: bool, items: &[BallRef]) -> Option<Split> {
     let centroids = centroid_bounds(items);
     let extent = centroids.extent();
     let origin = centroids.min;
-    let scale = Vec3::select(
-        extent.cmpgt(Vec3::ZERO),
-        Vec3::splat(bins as f32) / extent,
-        Vec3::ZERO,
-    );
+    let widest = extent.max_position();
+    let axes = if all_axes { 0..3 } else { widest..widest + 1 };
+    let scale = Vec3::select(extent.cmpgt(Vec3::ZERO), Vec3::splat(bins as f32) / extent, Vec3::ZERO);
     let mut bin_bounds = [[Aabb::EMPTY; MAX_BINS]; 3];
     let mut bin_counts = [[0u32; MAX_BINS]; 3];
-    for p in items {
-        let bin = ((p.center - origin) * scale)
-            .as_uvec3()
-            .min(glam::UVec3::splat(bins as u32 - 1));
-        let b = p.bounds();
-        for axis in 0..3 {
-            let k = bin[axis] as usize;
-            bin_bounds[axis][k] = bin_bounds[axis][k].union(&b);
-            bin_counts[axis][k] += 1;
+    let last = UVec3::splat(bins as u32 - 1);
+    if all_axes {
+        for item in items {
+            // Same arithmetic as `Split::bin_of`, so the partition matches the counts exactly.
+            let bin = ((item.center - origin) * scale).as_uvec3().min(last);
+            let b = item.bounds();
+            for axis in 0..3 {
+                let k = bin[axis] as usize;
+                bin_bounds[axis][k] = bin_bounds[axis][k].union(&b);
+                bin_counts[axis][k] += 1;
+            }
+        }
+    } else {
+        let (o, sc, last) = (origin[widest], scale[widest], bins as u32 - 1);
+        for item in items {
+            let k = (((item.center[widest] - o) * sc) as u32).min(last) as usize;
+            bin_bounds[widest][k] = bin_bounds[widest][k].union(&item.bounds());
+            bin_counts[widest][k] += 1;
         }
     }
-    let mut best: Option<(f32, usize, f32)> = None;
+    let mut best: Option<(f32, Split)> = None;
     let mut right_cost = [0.0f32; MAX_BINS];
-    for axis in 0..3 {
+    let mut right_box = [Aabb::EMPTY; MAX_BINS];
+    for axis in axes {
         if extent[axis] <= 0.0 {
             continue;
         }
-        // Sweep from the right, storing the cost of everything right of each plane.
+        // Sweep from the right, storing the cost and box of everything right of each plane.
         let mut acc = Aabb::EMPTY;
         let mut count = 0u32;
         for b in (1..bins).rev() {
             acc = acc.union(&bin_bounds[axis][b]);
             count += bin_counts[axis][b];
             right_cost[b] = acc.surface_area() * count as f32;
+            right_box[b] = acc;
         }
         let mut acc = Aabb::EMPTY;
         let mut count = 0u32;
@@ -440,22 +331,27 @@ fn find_split(ctx: &Context, items: &[PrimRef]) -> Option<(usize, f32)> {
                 continue;
             }
             let cost = acc.surface_area() * count as f32 + right_cost[b + 1];
-            if best.is_none_or(|(c, _, _)| cost < c) {
-                best = Some((cost, axis, origin[axis] + (b + 1) as f32 / scale[axis]));
+            if best.as_ref().is_none_or(|(c, _)| cost < *c) {
+                let split = Split {
+                    axis,
+                    bin: b as u32 + 1,
+                    origin: origin[axis],
+                    scale: scale[axis],
+                    bins: bins as u32,
+                    left_bounds: acc,
+                    right_bounds: right_box[b + 1],
+                };
+                best = Some((cost, split));
             }
         }
     }
-    best.map(|(_, axis, position)| (axis, position))
+    best.map(|(_, split)| split)
 }
 
 /// Splices the parallel top and its chunks into one depth-first array, fixing indices once.
 fn flatten(partial: Partial, nodes: &mut Vec<BvhNode>, refs: &mut Vec<u32>) {
     match partial {
-        Partial::Interior {
-            bounds,
-            left,
-            right,
-        } => {
+        Partial::Interior { bounds, left, right } => {
             let index = nodes.len();
             nodes.push(BvhNode::interior(bounds, 0));
             flatten(*left, nodes, refs);

@@ -19,6 +19,7 @@
 //! both are below `T` (where only a dropped candidate's contribution is missing): inside/outside is
 //! never changed, which is what the tests check.
 
+use super::BallRef;
 use crate::kernel::Kernel;
 use crate::model::Ball;
 
@@ -27,74 +28,59 @@ use crate::model::Ball;
 /// The sum only grows, so it stops as soon as it reaches `stop_at` (pass infinity for the full
 /// bound): the culling test only asks whether the bound reaches the threshold, and in dense
 /// scenes the first terms already do.
-pub fn max_field_in_support(
-    balls: &[Ball],
-    kernel: Kernel,
-    ball: &Ball,
-    neighbours: &[u32],
-    stop_at: f32,
-) -> f32 {
-    let center = ball.center();
+pub fn max_field_in_support(kernel: Kernel, ball: &BallRef, neighbours: &[BallRef], stop_at: f32) -> f32 {
     let mut bound = 0.0;
-    for &k in neighbours {
+    for other in neighbours {
         if bound >= stop_at {
             break;
         }
-        let other = &balls[k as usize];
         if other.strength <= 0.0 {
             continue;
         }
-        let gap = ((other.center() - center).length() - ball.support_radius).max(0.0);
-        let r = other.support_radius;
-        bound += other.strength * kernel.value(gap * gap / (r * r));
+        let gap = ((other.center - ball.center).length() - ball.radius).max(0.0);
+        bound += other.strength * kernel.value(gap * gap / (other.radius * other.radius));
     }
     bound
 }
 
-/// Appends to `out` the duplicates of a leaf with the given own balls, chosen among
-/// `candidates` (balls that are not own and whose support may overlap the leaf's box).
+/// Appends to `out` the indices of the duplicates of a leaf with the given own balls, chosen
+/// among `candidates` (balls that are not own and whose support may overlap the leaf's box).
 /// `scratch` is working memory, reused between calls.
-#[expect(
-    clippy::too_many_arguments,
-    reason = "the build's hot path writes into reused buffers"
-)]
 pub fn leaf_duplicates(
-    balls: &[Ball],
     kernel: Kernel,
     threshold: f32,
-    own: &[u32],
-    candidates: &[u32],
+    own: &[BallRef],
+    candidates: &[BallRef],
     cull_mcs: bool,
-    scratch: &mut Vec<u32>,
+    scratch: &mut Vec<BallRef>,
     out: &mut Vec<u32>,
 ) {
-    let overlaps_own = |j: u32| {
-        let b = &balls[j as usize];
-        own.iter().any(|&i| {
-            let a = &balls[i as usize];
-            let reach = a.support_radius + b.support_radius;
-            (a.center() - b.center()).length_squared() < reach * reach
+    let overlaps_own = |b: &BallRef| {
+        own.iter().any(|a| {
+            let reach = a.radius + b.radius;
+            (a.center - b.center).length_squared() < reach * reach
         })
     };
     if !cull_mcs {
-        out.extend(candidates.iter().copied().filter(|&j| overlaps_own(j)));
+        out.extend(candidates.iter().filter(|b| overlaps_own(b)).map(|b| b.index));
         return;
     }
     // The bound must see every ball that can be non-zero in the leaf's region: own and touching.
     scratch.clear();
     scratch.extend_from_slice(own);
-    scratch.extend(candidates.iter().copied().filter(|&j| overlaps_own(j)));
-    let neighbourhood: &[u32] = scratch;
-    out.extend(neighbourhood[own.len()..].iter().copied().filter(|&j| {
-        let ball = &balls[j as usize];
-        // A ball at least as strong as the threshold reaches it alone, at its center (its own
-        // term of the bound); only weaker ones need the sum over the neighbourhood.
-        ball.strength >= threshold
-            || max_field_in_support(balls, kernel, ball, neighbourhood, threshold) >= threshold
-    }));
+    scratch.extend(candidates.iter().filter(|b| overlaps_own(b)));
+    let neighbourhood: &[BallRef] = scratch;
+    out.extend(
+        neighbourhood[own.len()..]
+            .iter()
+            // A ball at least as strong as the threshold reaches it alone, at its center (its
+            // own term of the bound); only weaker ones need the sum over the neighbourhood.
+            .filter(|b| b.strength >= threshold || max_field_in_support(kernel, b, neighbourhood, threshold) >= threshold)
+            .map(|b| b.index),
+    );
 }
 
-/// Convenience form of [`leaf_duplicates`] that returns a new list.
+/// [`leaf_duplicates`] on ball indices, returning a new list (for tests and tools).
 pub fn leaf_duplicate_list(
     balls: &[Ball],
     kernel: Kernel,
@@ -103,17 +89,9 @@ pub fn leaf_duplicate_list(
     candidates: &[u32],
     cull_mcs: bool,
 ) -> Vec<u32> {
+    let refs = |indices: &[u32]| -> Vec<BallRef> { indices.iter().map(|&i| BallRef::new(&balls[i as usize], i)).collect() };
     let mut out = Vec::new();
-    leaf_duplicates(
-        balls,
-        kernel,
-        threshold,
-        own,
-        candidates,
-        cull_mcs,
-        &mut Vec::new(),
-        &mut out,
-    );
+    leaf_duplicates(kernel, threshold, &refs(own), &refs(candidates), cull_mcs, &mut Vec::new(), &mut out);
     out
 }
 
@@ -144,9 +122,9 @@ mod tests {
                         )
                     })
                     .collect();
-                let all: Vec<u32> = (0..balls.len() as u32).collect();
-                for ball in &balls {
-                    let bound = max_field_in_support(&balls, kernel, ball, &all, f32::INFINITY);
+                let all: Vec<BallRef> = balls.iter().zip(0..).map(|(b, i)| BallRef::new(b, i)).collect();
+                for (ball, reference) in balls.iter().zip(&all) {
+                    let bound = max_field_in_support(kernel, reference, &all, f32::INFINITY);
                     for _ in 0..400 {
                         let dir =
                             Vec3::new(next() - 0.5, next() - 0.5, next() - 0.5).normalize_or_zero();

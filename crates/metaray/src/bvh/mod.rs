@@ -101,6 +101,35 @@ impl BvhNode {
     }
 }
 
+/// A ball as the builder moves it around: its support sphere, strength and index, stored inline
+/// so that binning, partitioning and the duplicate tests read contiguous memory instead of
+/// gathering from the ball array.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BallRef {
+    /// Center.
+    pub center: Vec3,
+    /// Support radius.
+    pub radius: f32,
+    /// Signed strength.
+    pub strength: f32,
+    /// Index into the scene's balls.
+    pub index: u32,
+}
+
+impl BallRef {
+    /// The reference to `ball`, which is `balls[index]`.
+    #[inline]
+    pub fn new(ball: &Ball, index: u32) -> BallRef {
+        BallRef { center: ball.center(), radius: ball.support_radius, strength: ball.strength, index }
+    }
+
+    /// Box around the support.
+    #[inline]
+    pub fn bounds(&self) -> Aabb {
+        Aabb::around_sphere(self.center, self.radius)
+    }
+}
+
 /// How to build. Start from a preset: [`BuildParams::fast`] or [`BuildParams::quality`].
 #[derive(Clone, Debug)]
 pub struct BuildParams {
@@ -108,6 +137,9 @@ pub struct BuildParams {
     pub max_leaf_size: usize,
     /// SAH bins per axis (Wald 2007 uses 16–32).
     pub bins: usize,
+    /// Bin all three axes; otherwise only the widest centroid axis (a third of the binning work
+    /// for a slightly worse tree).
+    pub all_axes: bool,
     /// Subtrees with more balls than this are built in parallel.
     pub parallel_cutoff: usize,
     /// Apply the maximum-combined-spheres test at the leaves (the sphere–sphere test always runs).
@@ -117,21 +149,23 @@ pub struct BuildParams {
 }
 
 impl BuildParams {
-    /// 16 bins: the per-frame default.
+    /// 16 bins along the widest axis: the per-frame default.
     pub fn fast() -> BuildParams {
         BuildParams {
             max_leaf_size: 4,
             bins: 16,
+            all_axes: false,
             parallel_cutoff: 2048,
             cull_mcs: true,
             memory_budget_bytes: default_memory_budget(),
         }
     }
 
-    /// 32 bins: a slightly better tree for a little more build time.
+    /// 32 bins on all three axes: a better tree for more build time.
     pub fn quality() -> BuildParams {
         BuildParams {
             bins: 32,
+            all_axes: true,
             ..BuildParams::fast()
         }
     }
