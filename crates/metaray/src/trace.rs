@@ -72,7 +72,8 @@ pub fn closest_hit(
     let mut best: Option<Hit> = None;
     let mut best_t = t_max;
     traverse(bvh, ray, t_min, &mut best_t, |node_index, node, t_limit| {
-        if let Some(t) = intersect_leaf(bvh, node, ray, t_min, t_limit, starts_inside) {
+        if let Some(t) = intersect_leaf(bvh, node, ray, t_min, t_limit, starts_inside, Refine::Yes)
+        {
             best = Some(Hit {
                 t,
                 leaf: node_index,
@@ -90,7 +91,7 @@ pub fn any_hit(bvh: &Bvh, ray: &Ray, t_min: f32, t_max: f32) -> bool {
     let mut hit = false;
     let mut limit = t_max;
     traverse(bvh, ray, t_min, &mut limit, |_, node, t_limit| {
-        if intersect_leaf(bvh, node, ray, t_min, t_limit, false).is_some() {
+        if intersect_leaf(bvh, node, ray, t_min, t_limit, false, Refine::No).is_some() {
             hit = true;
             return Visit::Stop;
         }
@@ -255,6 +256,16 @@ pub fn ray_field(kernel: Kernel, balls: &[RayBall], t: f32) -> f32 {
     sum
 }
 
+/// Whether a leaf search refines the root it brackets (closest hit) or stops at the bracket (any
+/// hit, where the position does not matter).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Refine {
+    /// Run the secant to the tolerance and return the root.
+    Yes,
+    /// Return the far end of the first bracket.
+    No,
+}
+
 /// The leaf candidate search and bracketed secant: the nearest crossing in `(t_min, t_max)`
 /// inside this leaf's own supports, in the direction given by `starts_inside`.
 pub fn intersect_leaf(
@@ -264,6 +275,7 @@ pub fn intersect_leaf(
     t_min: f32,
     t_max: f32,
     starts_inside: bool,
+    refine: Refine,
 ) -> Option<f32> {
     let own_count = leaf.own_count();
     let refs = bvh.all_refs(leaf);
@@ -371,6 +383,10 @@ pub fn intersect_leaf(
                 None
             };
             if let Some((a, ga, b, gb)) = bracket {
+                if refine == Refine::No {
+                    // A bracket inside [t_min, t_max] proves a crossing: enough for a shadow ray.
+                    return Some(b);
+                }
                 let t = refine_root(|t| search.excess(t), a, ga, b, gb, search.tolerance);
                 return (t > t_min && t < t_max).then_some(t);
             }

@@ -44,7 +44,11 @@ struct Chunk {
 
 /// The top of the tree, built in parallel, above serially built chunks.
 enum Partial {
-    Interior { bounds: Aabb, left: Box<Partial>, right: Box<Partial> },
+    Interior {
+        bounds: Aabb,
+        left: Box<Partial>,
+        right: Box<Partial>,
+    },
     Chunk(Chunk),
 }
 
@@ -53,7 +57,12 @@ fn ms_since(start: Instant) -> f64 {
 }
 
 /// Builds the BVH of `balls` for one frame.
-pub fn build(balls: Vec<Ball>, kernel: Kernel, threshold: f32, params: &BuildParams) -> Result<Bvh> {
+pub fn build(
+    balls: Vec<Ball>,
+    kernel: Kernel,
+    threshold: f32,
+    params: &BuildParams,
+) -> Result<Bvh> {
     let start = Instant::now();
     validate_threshold(threshold)?;
     validate_balls(&balls)?;
@@ -71,8 +80,15 @@ pub fn build(balls: Vec<Ball>, kernel: Kernel, threshold: f32, params: &BuildPar
             reason: format!("must be between 2 and {MAX_BINS}"),
         });
     }
-    let mut items: Vec<BallRef> = balls.par_iter().enumerate().map(|(i, b)| BallRef::new(b, i as u32)).collect();
-    let bounds = items.par_iter().map(BallRef::bounds).reduce(|| Aabb::EMPTY, |a, b| a.union(&b));
+    let mut items: Vec<BallRef> = balls
+        .par_iter()
+        .enumerate()
+        .map(|(i, b)| BallRef::new(b, i as u32))
+        .collect();
+    let bounds = items
+        .par_iter()
+        .map(BallRef::bounds)
+        .reduce(|| Aabb::EMPTY, |a, b| a.union(&b));
     let prepare_ms = ms_since(start);
 
     let mut nodes = Vec::new();
@@ -95,8 +111,21 @@ pub fn build(balls: Vec<Ball>, kernel: Kernel, threshold: f32, params: &BuildPar
         flatten(top, &mut nodes, &mut leaf_refs);
         flatten_ms = ms_since(flatten_start);
     }
-    let stats = BuildStats::measure(&nodes, &leaf_refs, balls.len(), [prepare_ms, build_ms, flatten_ms]);
-    Ok(Bvh { nodes, leaf_refs, balls, kernel, threshold, bounds, stats })
+    let stats = BuildStats::measure(
+        &nodes,
+        &leaf_refs,
+        balls.len(),
+        [prepare_ms, build_ms, flatten_ms],
+    );
+    Ok(Bvh {
+        nodes,
+        leaf_refs,
+        balls,
+        kernel,
+        threshold,
+        bounds,
+        stats,
+    })
 }
 
 /// The recursion above the parallel cutoff: splits, then builds both halves with `rayon::join`.
@@ -109,7 +138,10 @@ fn build_subtree(
 ) -> Result<Partial> {
     if items.len() <= ctx.params.parallel_cutoff || items.len() <= ctx.params.max_leaf_size {
         let count = candidates.len();
-        let mut chunk = Chunk { candidates, ..Chunk::default() };
+        let mut chunk = Chunk {
+            candidates,
+            ..Chunk::default()
+        };
         build_serial(ctx, items, 0..count, bounds, depth, &mut chunk)?;
         chunk.candidates = Vec::new();
         chunk.scratch = Vec::new();
@@ -126,7 +158,11 @@ fn build_subtree(
         || build_subtree(ctx, left_items, left_candidates, left_bounds, depth + 1),
         || build_subtree(ctx, right_items, right_candidates, right_bounds, depth + 1),
     );
-    Ok(Partial::Interior { bounds, left: Box::new(left?), right: Box::new(right?) })
+    Ok(Partial::Interior {
+        bounds,
+        left: Box::new(left?),
+        right: Box::new(right?),
+    })
 }
 
 /// The serial recursion: appends the subtree depth-first to `out` with chunk-local indices.
@@ -147,12 +183,32 @@ fn build_serial(
     let index = out.nodes.len();
     out.nodes.push(BvhNode::interior(bounds, 0));
     // Both children's lists are taken before either child reorders its items.
-    let left_candidates = push_child_candidates(&mut out.candidates, candidates.clone(), right_items, &left_bounds);
-    let right_candidates = push_child_candidates(&mut out.candidates, candidates, left_items, &right_bounds);
-    build_serial(ctx, left_items, left_candidates.clone(), left_bounds, depth + 1, out)?;
+    let left_candidates = push_child_candidates(
+        &mut out.candidates,
+        candidates.clone(),
+        right_items,
+        &left_bounds,
+    );
+    let right_candidates =
+        push_child_candidates(&mut out.candidates, candidates, left_items, &right_bounds);
+    build_serial(
+        ctx,
+        left_items,
+        left_candidates.clone(),
+        left_bounds,
+        depth + 1,
+        out,
+    )?;
     out.candidates.truncate(right_candidates.end);
     out.nodes[index].first = out.nodes.len() as u32;
-    build_serial(ctx, right_items, right_candidates, right_bounds, depth + 1, out)?;
+    build_serial(
+        ctx,
+        right_items,
+        right_candidates,
+        right_bounds,
+        depth + 1,
+        out,
+    )?;
     out.candidates.truncate(left_candidates.start);
     Ok(())
 }
@@ -161,7 +217,12 @@ fn build_serial(
 /// parent's candidates (`parent`, a range lower in the stack) and the sibling's balls whose
 /// support reaches the child's box (the sphere–box form of the sphere–sphere test; conservative
 /// because the box holds every own support of the child).
-fn push_child_candidates(arena: &mut Vec<BallRef>, parent: Range<usize>, sibling: &[BallRef], child_bounds: &Aabb) -> Range<usize> {
+fn push_child_candidates(
+    arena: &mut Vec<BallRef>,
+    parent: Range<usize>,
+    sibling: &[BallRef],
+    child_bounds: &Aabb,
+) -> Range<usize> {
     let start = arena.len();
     let reaches = |b: &BallRef| child_bounds.overlaps_sphere(b.center, b.radius);
     for k in parent {
@@ -183,7 +244,13 @@ fn child_candidates(parent: &[BallRef], sibling: &[BallRef], child_bounds: &Aabb
 }
 
 /// A leaf: own balls, then the duplicates that survive the conservative tests.
-fn make_leaf(ctx: &Context, own: &[BallRef], candidates: Range<usize>, bounds: Aabb, out: &mut Chunk) -> Result<()> {
+fn make_leaf(
+    ctx: &Context,
+    own: &[BallRef],
+    candidates: Range<usize>,
+    bounds: Aabb,
+    out: &mut Chunk,
+) -> Result<()> {
     let first = out.refs.len();
     out.refs.extend(own.iter().map(|b| b.index));
     leaf_duplicates(
@@ -199,9 +266,13 @@ fn make_leaf(ctx: &Context, own: &[BallRef], candidates: Range<usize>, bounds: A
     let added = (own.len() + duplicates) as u64;
     let so_far = ctx.refs.fetch_add(added, Ordering::Relaxed) + added;
     if so_far > ctx.max_refs || duplicates >= 1 << 24 {
-        return Err(Error::MemoryBudget { budget_bytes: ctx.params.memory_budget_bytes, refs: so_far });
+        return Err(Error::MemoryBudget {
+            budget_bytes: ctx.params.memory_budget_bytes,
+            refs: so_far,
+        });
     }
-    out.nodes.push(BvhNode::leaf(bounds, first as u32, own.len(), duplicates));
+    out.nodes
+        .push(BvhNode::leaf(bounds, first as u32, own.len(), duplicates));
     Ok(())
 }
 
@@ -226,7 +297,9 @@ fn split_items(ctx: &Context, items: &mut [BallRef], depth: usize) -> (usize, Aa
 }
 
 fn bounds_of(items: &[BallRef]) -> Aabb {
-    items.iter().fold(Aabb::EMPTY, |acc, b| acc.union(&b.bounds()))
+    items
+        .iter()
+        .fold(Aabb::EMPTY, |acc, b| acc.union(&b.bounds()))
 }
 
 /// In-place partition; returns the number of items for which `goes_left` holds.
@@ -283,7 +356,11 @@ fn find_split(bins: usize, all_axes: bool, items: &[BallRef]) -> Option<Split> {
     let origin = centroids.min;
     let widest = extent.max_position();
     let axes = if all_axes { 0..3 } else { widest..widest + 1 };
-    let scale = Vec3::select(extent.cmpgt(Vec3::ZERO), Vec3::splat(bins as f32) / extent, Vec3::ZERO);
+    let scale = Vec3::select(
+        extent.cmpgt(Vec3::ZERO),
+        Vec3::splat(bins as f32) / extent,
+        Vec3::ZERO,
+    );
     let mut bin_bounds = [[Aabb::EMPTY; MAX_BINS]; 3];
     let mut bin_counts = [[0u32; MAX_BINS]; 3];
     let last = UVec3::splat(bins as u32 - 1);
@@ -351,7 +428,11 @@ fn find_split(bins: usize, all_axes: bool, items: &[BallRef]) -> Option<Split> {
 /// Splices the parallel top and its chunks into one depth-first array, fixing indices once.
 fn flatten(partial: Partial, nodes: &mut Vec<BvhNode>, refs: &mut Vec<u32>) {
     match partial {
-        Partial::Interior { bounds, left, right } => {
+        Partial::Interior {
+            bounds,
+            left,
+            right,
+        } => {
             let index = nodes.len();
             nodes.push(BvhNode::interior(bounds, 0));
             flatten(*left, nodes, refs);

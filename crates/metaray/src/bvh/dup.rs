@@ -28,7 +28,12 @@ use crate::model::Ball;
 /// The sum only grows, so it stops as soon as it reaches `stop_at` (pass infinity for the full
 /// bound): the culling test only asks whether the bound reaches the threshold, and in dense
 /// scenes the first terms already do.
-pub fn max_field_in_support(kernel: Kernel, ball: &BallRef, neighbours: &[BallRef], stop_at: f32) -> f32 {
+pub fn max_field_in_support(
+    kernel: Kernel,
+    ball: &BallRef,
+    neighbours: &[BallRef],
+    stop_at: f32,
+) -> f32 {
     let mut bound = 0.0;
     for other in neighbours {
         if bound >= stop_at {
@@ -62,7 +67,12 @@ pub fn leaf_duplicates(
         })
     };
     if !cull_mcs {
-        out.extend(candidates.iter().filter(|b| overlaps_own(b)).map(|b| b.index));
+        out.extend(
+            candidates
+                .iter()
+                .filter(|b| overlaps_own(b))
+                .map(|b| b.index),
+        );
         return;
     }
     // The bound must see every ball that can be non-zero in the leaf's region: own and touching.
@@ -75,7 +85,10 @@ pub fn leaf_duplicates(
             .iter()
             // A ball at least as strong as the threshold reaches it alone, at its center (its
             // own term of the bound); only weaker ones need the sum over the neighbourhood.
-            .filter(|b| b.strength >= threshold || max_field_in_support(kernel, b, neighbourhood, threshold) >= threshold)
+            .filter(|b| {
+                b.strength >= threshold
+                    || max_field_in_support(kernel, b, neighbourhood, threshold) >= threshold
+            })
             .map(|b| b.index),
     );
 }
@@ -89,9 +102,22 @@ pub fn leaf_duplicate_list(
     candidates: &[u32],
     cull_mcs: bool,
 ) -> Vec<u32> {
-    let refs = |indices: &[u32]| -> Vec<BallRef> { indices.iter().map(|&i| BallRef::new(&balls[i as usize], i)).collect() };
+    let refs = |indices: &[u32]| -> Vec<BallRef> {
+        indices
+            .iter()
+            .map(|&i| BallRef::new(&balls[i as usize], i))
+            .collect()
+    };
     let mut out = Vec::new();
-    leaf_duplicates(kernel, threshold, &refs(own), &refs(candidates), cull_mcs, &mut Vec::new(), &mut out);
+    leaf_duplicates(
+        kernel,
+        threshold,
+        &refs(own),
+        &refs(candidates),
+        cull_mcs,
+        &mut Vec::new(),
+        &mut out,
+    );
     out
 }
 
@@ -122,7 +148,11 @@ mod tests {
                         )
                     })
                     .collect();
-                let all: Vec<BallRef> = balls.iter().zip(0..).map(|(b, i)| BallRef::new(b, i)).collect();
+                let all: Vec<BallRef> = balls
+                    .iter()
+                    .zip(0..)
+                    .map(|(b, i)| BallRef::new(b, i))
+                    .collect();
                 for (ball, reference) in balls.iter().zip(&all) {
                     let bound = max_field_in_support(kernel, reference, &all, f32::INFINITY);
                     for _ in 0..400 {

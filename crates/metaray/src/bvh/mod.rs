@@ -120,7 +120,12 @@ impl BallRef {
     /// The reference to `ball`, which is `balls[index]`.
     #[inline]
     pub fn new(ball: &Ball, index: u32) -> BallRef {
-        BallRef { center: ball.center(), radius: ball.support_radius, strength: ball.strength, index }
+        BallRef {
+            center: ball.center(),
+            radius: ball.support_radius,
+            strength: ball.strength,
+            index,
+        }
     }
 
     /// Box around the support.
