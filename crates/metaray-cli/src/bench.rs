@@ -46,6 +46,10 @@ pub struct BenchArgs {
     /// Worker threads (default: all cores).
     #[arg(long)]
     threads: Option<usize>,
+    /// Embree 3 reference harness built by bench/embree.sh: adds its binned-SAH build of the
+    /// bare support boxes of the same balls, measured in the same run.
+    #[arg(long, value_name = "PATH")]
+    embree: Option<std::path::PathBuf>,
 }
 
 fn median(mut values: Vec<f64>) -> f64 {
@@ -98,8 +102,9 @@ pub fn run(args: BenchArgs) -> Result<(), Failure> {
         args.repeats
     );
     println!();
-    println!("| balls | build ms | prepare / recurse / flatten ms | nodes | depth | dup factor | SAH cost | MiB |");
-    println!("|---:|---:|---|---:|---:|---:|---:|---:|");
+    println!("| balls | build ms | prepare / recurse / flatten ms | nodes | depth | dup factor | SAH cost | MiB | Embree 3 ms (bare boxes) |");
+    println!("|---:|---:|---|---:|---:|---:|---:|---:|---:|");
+    let dir = tempfile_dir()?;
     for &count in &args.sizes {
         let balls = swirling_clusters(count, demo_seed(count), 0.0);
         let mut times = Vec::new();
@@ -110,8 +115,15 @@ pub fn run(args: BenchArgs) -> Result<(), Failure> {
             last = Some(bvh.stats);
         }
         let s = last.expect("repeats ≥ 1");
+        let embree = match &args.embree {
+            Some(harness) => format!(
+                "{:.2}",
+                embree_build_ms(harness, &dir, &balls, args.repeats)?
+            ),
+            None => "–".to_string(),
+        };
         println!(
-            "| {count} | {:.2} | {:.1} / {:.1} / {:.1} | {} | {} | {:.2} | {:.1} | {:.1} |",
+            "| {count} | {:.2} | {:.1} / {:.1} / {:.1} | {} | {} | {:.2} | {:.1} | {:.1} | {embree} |",
             median(times),
             s.prepare_ms,
             s.build_ms,
@@ -123,6 +135,7 @@ pub fn run(args: BenchArgs) -> Result<(), Failure> {
             s.bytes as f64 / (1 << 20) as f64
         );
     }
+    let _ = std::fs::remove_dir_all(&dir);
     println!();
     println!("## Trace (CPU backend; the build is included in fps)");
     println!();
@@ -220,6 +233,30 @@ pub fn run(args: BenchArgs) -> Result<(), Failure> {
     }
     let _ = std::fs::remove_dir_all(&dir);
     Ok(())
+}
+
+/// Runs the Embree harness on `balls` (written as CSV) and returns its median build time.
+fn embree_build_ms(
+    harness: &std::path::Path,
+    dir: &std::path::Path,
+    balls: &[metaray::model::Ball],
+    repeats: usize,
+) -> Result<f64, Failure> {
+    let csv = dir.join("balls.csv");
+    std::fs::write(&csv, metaray::particles::to_csv(balls)).map_err(|e| Failure {
+        code: 1,
+        message: format!("{}: {e}", csv.display()),
+    })?;
+    let output = std::process::Command::new(harness)
+        .arg(&csv)
+        .arg(repeats.to_string())
+        .output()
+        .map_err(|e| bad_input(format!("--embree {}: {e}", harness.display())))?;
+    let text = String::from_utf8_lossy(&output.stdout);
+    text.trim().parse().map_err(|_| Failure {
+        code: 1,
+        message: format!("{}: unexpected output '{}'", harness.display(), text.trim()),
+    })
 }
 
 fn tempfile_dir() -> Result<std::path::PathBuf, Failure> {

@@ -50,7 +50,7 @@ pub fn random_rays(rng: &mut SplitMix64, bounds: &Aabb, count: usize) -> Vec<Ray
     let center = bounds.center();
     let radius = bounds.diagonal() * 0.75 + 1.0;
     let inside_point = |rng: &mut SplitMix64| {
-        bounds.min + bounds.extent() * Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32())
+        bounds.lower() + bounds.extent() * Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32())
     };
     (0..count)
         .map(|i| {

@@ -1,14 +1,15 @@
 //! Rays and axis-aligned boxes.
 
-use glam::Vec3;
+use glam::{Vec3, Vec3A};
 
-/// An axis-aligned bounding box. An empty box has `min > max`.
+/// An axis-aligned bounding box. An empty box has `min > max`. The corners are SIMD vectors:
+/// the builder unions millions of boxes and traversal slab-tests them.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Aabb {
     /// Lower corner.
-    pub min: Vec3,
+    pub min: Vec3A,
     /// Upper corner.
-    pub max: Vec3,
+    pub max: Vec3A,
 }
 
 impl Default for Aabb {
@@ -20,23 +21,33 @@ impl Default for Aabb {
 impl Aabb {
     /// The box that contains nothing; the identity of [`Aabb::union`].
     pub const EMPTY: Aabb = Aabb {
-        min: Vec3::splat(f32::INFINITY),
-        max: Vec3::splat(f32::NEG_INFINITY),
+        min: Vec3A::splat(f32::INFINITY),
+        max: Vec3A::splat(f32::NEG_INFINITY),
     };
+
+    /// The box between two corners.
+    #[inline]
+    pub fn new(min: Vec3, max: Vec3) -> Aabb {
+        Aabb {
+            min: min.into(),
+            max: max.into(),
+        }
+    }
 
     /// The box around a sphere.
     #[inline]
-    pub fn around_sphere(center: Vec3, radius: f32) -> Aabb {
+    pub fn around_sphere(center: impl Into<Vec3A>, radius: f32) -> Aabb {
+        let center = center.into();
         Aabb {
-            min: center - Vec3::splat(radius),
-            max: center + Vec3::splat(radius),
+            min: center - Vec3A::splat(radius),
+            max: center + Vec3A::splat(radius),
         }
     }
 
     /// True when the box holds no point.
     #[inline]
     pub fn is_empty(&self) -> bool {
-        self.min.x > self.max.x || self.min.y > self.max.y || self.min.z > self.max.z
+        self.min.cmpgt(self.max).any()
     }
 
     /// Smallest box holding both.
@@ -50,7 +61,8 @@ impl Aabb {
 
     /// Grows the box to hold a point.
     #[inline]
-    pub fn grow(&mut self, p: Vec3) {
+    pub fn grow(&mut self, p: impl Into<Vec3A>) {
+        let p = p.into();
         self.min = self.min.min(p);
         self.max = self.max.max(p);
     }
@@ -58,13 +70,25 @@ impl Aabb {
     /// Edge lengths (zero for an empty box).
     #[inline]
     pub fn extent(&self) -> Vec3 {
-        (self.max - self.min).max(Vec3::ZERO)
+        (self.max - self.min).max(Vec3A::ZERO).into()
     }
 
     /// Center point.
     #[inline]
     pub fn center(&self) -> Vec3 {
-        (self.min + self.max) * 0.5
+        ((self.min + self.max) * 0.5).into()
+    }
+
+    /// Lower corner as a plain vector.
+    #[inline]
+    pub fn lower(&self) -> Vec3 {
+        self.min.into()
+    }
+
+    /// Upper corner as a plain vector.
+    #[inline]
+    pub fn upper(&self) -> Vec3 {
+        self.max.into()
     }
 
     /// Length of the diagonal (zero for an empty box).
@@ -83,13 +107,14 @@ impl Aabb {
         if self.is_empty() {
             return 0.0;
         }
-        let e = self.extent();
+        let e = self.max - self.min;
         2.0 * (e.x * e.y + e.y * e.z + e.z * e.x)
     }
 
     /// True when the point lies in the closed box.
     #[inline]
-    pub fn contains(&self, p: Vec3) -> bool {
+    pub fn contains(&self, p: impl Into<Vec3A>) -> bool {
+        let p = p.into();
         p.cmpge(self.min).all() && p.cmple(self.max).all()
     }
 
@@ -101,7 +126,8 @@ impl Aabb {
 
     /// True when the open ball of `radius` around `center` meets the box (closest-point test).
     #[inline]
-    pub fn overlaps_sphere(&self, center: Vec3, radius: f32) -> bool {
+    pub fn overlaps_sphere(&self, center: impl Into<Vec3A>, radius: f32) -> bool {
+        let center = center.into();
         let closest = center.clamp(self.min, self.max);
         (closest - center).length_squared() < radius * radius
     }
@@ -110,8 +136,8 @@ impl Aabb {
     /// to `[t_min, t_max]`, or `None`.
     #[inline]
     pub fn ray_interval(&self, ray: &Ray, t_min: f32, t_max: f32) -> Option<(f32, f32)> {
-        let t0 = (self.min - ray.origin) * ray.inv_direction;
-        let t1 = (self.max - ray.origin) * ray.inv_direction;
+        let t0 = (self.min - ray.origin_simd) * ray.inv_direction;
+        let t1 = (self.max - ray.origin_simd) * ray.inv_direction;
         let enter = t0.min(t1).max_element().max(t_min);
         let exit = t0.max(t1).min_element().min(t_max);
         (enter <= exit).then_some((enter, exit))
@@ -126,7 +152,9 @@ pub struct Ray {
     /// Unit direction.
     pub direction: Vec3,
     /// Component-wise reciprocal of the direction, for slab tests.
-    pub inv_direction: Vec3,
+    pub inv_direction: Vec3A,
+    /// The origin as a SIMD vector, for slab tests.
+    pub origin_simd: Vec3A,
 }
 
 impl Ray {
@@ -137,7 +165,8 @@ impl Ray {
         Ray {
             origin,
             direction,
-            inv_direction: direction.recip(),
+            inv_direction: Vec3A::from(direction).recip(),
+            origin_simd: origin.into(),
         }
     }
 
@@ -154,10 +183,7 @@ mod tests {
 
     #[test]
     fn slab_test_handles_axis_parallel_rays() {
-        let b = Aabb {
-            min: Vec3::splat(-1.0),
-            max: Vec3::splat(1.0),
-        };
+        let b = Aabb::new(Vec3::splat(-1.0), Vec3::splat(1.0));
         let r = Ray::new(Vec3::new(-5.0, 0.0, 0.0), Vec3::X);
         assert_eq!(b.ray_interval(&r, 0.0, f32::INFINITY), Some((4.0, 6.0)));
         let miss = Ray::new(Vec3::new(-5.0, 2.0, 0.0), Vec3::X);
@@ -171,10 +197,7 @@ mod tests {
 
     #[test]
     fn sphere_box_overlap() {
-        let b = Aabb {
-            min: Vec3::ZERO,
-            max: Vec3::ONE,
-        };
+        let b = Aabb::new(Vec3::ZERO, Vec3::ONE);
         assert!(b.overlaps_sphere(Vec3::new(1.5, 0.5, 0.5), 0.6));
         assert!(!b.overlaps_sphere(Vec3::new(1.5, 1.5, 1.5), 0.8));
         assert!(b.overlaps_sphere(Vec3::new(1.5, 1.5, 1.5), 0.9));

@@ -134,13 +134,7 @@ impl Scene {
     pub fn around(balls: Vec<Ball>, kernel: Kernel, threshold: f32, aspect: f32) -> Scene {
         let bounds = support_bounds(&balls);
         let (bounds, size) = if bounds.is_empty() {
-            (
-                Aabb {
-                    min: Vec3::splat(-1.0),
-                    max: Vec3::splat(1.0),
-                },
-                2.0,
-            )
+            (Aabb::new(Vec3::splat(-1.0), Vec3::splat(1.0)), 2.0)
         } else {
             (bounds, bounds.diagonal().max(1e-3))
         };
@@ -328,10 +322,10 @@ fn demo_extent(count: usize) -> f32 {
 /// The fixed box a demo of `count` balls moves in (the camera frames it).
 pub fn demo_bounds(count: usize) -> Aabb {
     let half = demo_extent(count) * 0.5 + 3.0;
-    Aabb {
-        min: Vec3::new(-half, -1.0, -half),
-        max: Vec3::new(half, demo_extent(count) + 4.0, half),
-    }
+    Aabb::new(
+        Vec3::new(-half, -1.0, -half),
+        Vec3::new(half, demo_extent(count) + 4.0, half),
+    )
 }
 
 /// The demos' balls: clusters of ~40 balls that swirl around centers drifting on Lissajous paths: blobs that merge

@@ -10,7 +10,7 @@ use crate::error::{Error, Result};
 use crate::geometry::Aabb;
 use crate::kernel::Kernel;
 use crate::model::{validate_balls, validate_threshold, Ball};
-use glam::{UVec3, Vec3};
+use glam::Vec3A;
 use rayon::prelude::*;
 use std::ops::Range;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -348,62 +348,81 @@ impl Split {
     }
 }
 
-/// Binned SAH over the centroids, in one pass over the items: along all three axes, or (the fast
-/// preset) only along the widest centroid extent. `None` when every centroid coincides.
+/// Binned SAH over the centroids: along all three axes, or (the fast preset) only along the widest
+/// centroid extent. `None` when every centroid coincides.
 fn find_split(bins: usize, all_axes: bool, items: &[BallRef]) -> Option<Split> {
+    thread_local! {
+        // Per-thread bin storage: most splits are of small nodes, where initialising fixed
+        // arrays of MAX_BINS boxes would cost more than the binning itself.
+        static SCRATCH: std::cell::RefCell<BinScratch> = std::cell::RefCell::new(BinScratch::default());
+    }
+    SCRATCH.with(|scratch| find_split_with(&mut scratch.borrow_mut(), bins, all_axes, items))
+}
+
+/// Working memory of [`find_split`].
+#[derive(Default)]
+struct BinScratch {
+    bounds: Vec<Aabb>,
+    counts: Vec<u32>,
+    right_box: Vec<Aabb>,
+    right_cost: Vec<f32>,
+}
+
+fn find_split_with(
+    scratch: &mut BinScratch,
+    bins: usize,
+    all_axes: bool,
+    items: &[BallRef],
+) -> Option<Split> {
     let centroids = centroid_bounds(items);
-    let extent = centroids.extent();
+    let extent = Vec3A::from(centroids.extent());
     let origin = centroids.min;
     let widest = extent.max_position();
     let axes = if all_axes { 0..3 } else { widest..widest + 1 };
-    let scale = Vec3::select(
-        extent.cmpgt(Vec3::ZERO),
-        Vec3::splat(bins as f32) / extent,
-        Vec3::ZERO,
+    let scale = Vec3A::select(
+        extent.cmpgt(Vec3A::ZERO),
+        Vec3A::splat(bins as f32) / extent,
+        Vec3A::ZERO,
     );
-    let mut bin_bounds = [[Aabb::EMPTY; MAX_BINS]; 3];
-    let mut bin_counts = [[0u32; MAX_BINS]; 3];
-    let last = UVec3::splat(bins as u32 - 1);
-    if all_axes {
-        for item in items {
-            // Same arithmetic as `Split::bin_of`, so the partition matches the counts exactly.
-            let bin = ((item.center - origin) * scale).as_uvec3().min(last);
-            let b = item.bounds();
-            for axis in 0..3 {
-                let k = bin[axis] as usize;
-                bin_bounds[axis][k] = bin_bounds[axis][k].union(&b);
-                bin_counts[axis][k] += 1;
-            }
-        }
-    } else {
-        let (o, sc, last) = (origin[widest], scale[widest], bins as u32 - 1);
-        for item in items {
-            let k = (((item.center[widest] - o) * sc) as u32).min(last) as usize;
-            bin_bounds[widest][k] = bin_bounds[widest][k].union(&item.bounds());
-            bin_counts[widest][k] += 1;
-        }
-    }
     let mut best: Option<(f32, Split)> = None;
-    let mut right_cost = [0.0f32; MAX_BINS];
-    let mut right_box = [Aabb::EMPTY; MAX_BINS];
     for axis in axes {
         if extent[axis] <= 0.0 {
             continue;
+        }
+        let (o, sc, last) = (origin[axis], scale[axis], bins as u32 - 1);
+        let bin_of = |item: &BallRef| (((item.center[axis] - o) * sc) as u32).min(last) as usize;
+        let BinScratch {
+            bounds,
+            counts,
+            right_box,
+            right_cost,
+        } = scratch;
+        bounds.clear();
+        bounds.resize(bins, Aabb::EMPTY);
+        counts.clear();
+        counts.resize(bins, 0);
+        right_box.resize(bins, Aabb::EMPTY);
+        right_cost.resize(bins, 0.0);
+        for item in items {
+            // Same arithmetic as `Split::bin_of`, so the partition matches the counts exactly.
+            let k = bin_of(item);
+            bounds[k] = bounds[k].union(&item.bounds());
+            counts[k] += 1;
         }
         // Sweep from the right, storing the cost and box of everything right of each plane.
         let mut acc = Aabb::EMPTY;
         let mut count = 0u32;
         for b in (1..bins).rev() {
-            acc = acc.union(&bin_bounds[axis][b]);
-            count += bin_counts[axis][b];
+            acc = acc.union(&bounds[b]);
+            count += counts[b];
             right_cost[b] = acc.surface_area() * count as f32;
             right_box[b] = acc;
         }
         let mut acc = Aabb::EMPTY;
         let mut count = 0u32;
         for b in 0..bins - 1 {
-            acc = acc.union(&bin_bounds[axis][b]);
-            count += bin_counts[axis][b];
+            acc = acc.union(&bounds[b]);
+            count += counts[b];
             if count == 0 || count as usize == items.len() {
                 continue;
             }
@@ -412,8 +431,8 @@ fn find_split(bins: usize, all_axes: bool, items: &[BallRef]) -> Option<Split> {
                 let split = Split {
                     axis,
                     bin: b as u32 + 1,
-                    origin: origin[axis],
-                    scale: scale[axis],
+                    origin: o,
+                    scale: sc,
                     bins: bins as u32,
                     left_bounds: acc,
                     right_bounds: right_box[b + 1],

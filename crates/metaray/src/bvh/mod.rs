@@ -75,10 +75,10 @@ impl BvhNode {
     /// The node's box.
     #[inline]
     pub fn bounds(&self) -> Aabb {
-        Aabb {
-            min: Vec3::from_array(self.bounds_min),
-            max: Vec3::from_array(self.bounds_max),
-        }
+        Aabb::new(
+            Vec3::from_array(self.bounds_min),
+            Vec3::from_array(self.bounds_max),
+        )
     }
 
     pub(crate) fn interior(bounds: Aabb, right_child: u32) -> BvhNode {
@@ -105,9 +105,10 @@ impl BvhNode {
 /// so that binning, partitioning and the duplicate tests read contiguous memory instead of
 /// gathering from the ball array.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[repr(C, align(16))]
 pub struct BallRef {
-    /// Center.
-    pub center: Vec3,
+    /// Center (a SIMD vector: the duplicate tests run millions of sphere tests).
+    pub center: glam::Vec3A,
     /// Support radius.
     pub radius: f32,
     /// Signed strength.
@@ -121,7 +122,7 @@ impl BallRef {
     #[inline]
     pub fn new(ball: &Ball, index: u32) -> BallRef {
         BallRef {
-            center: ball.center(),
+            center: ball.center().into(),
             radius: ball.support_radius,
             strength: ball.strength,
             index,
@@ -157,7 +158,7 @@ impl BuildParams {
     /// 16 bins along the widest axis: the per-frame default.
     pub fn fast() -> BuildParams {
         BuildParams {
-            max_leaf_size: 4,
+            max_leaf_size: 12,
             bins: 16,
             all_axes: false,
             parallel_cutoff: 2048,
