@@ -155,6 +155,8 @@ pub struct Ray {
     pub inv_direction: Vec3A,
     /// The origin as a SIMD vector, for slab tests.
     pub origin_simd: Vec3A,
+    /// The direction as a SIMD vector, for the per-ball chord tests.
+    pub direction_simd: Vec3A,
 }
 
 impl Ray {
@@ -167,6 +169,7 @@ impl Ray {
             direction,
             inv_direction: Vec3A::from(direction).recip(),
             origin_simd: origin.into(),
+            direction_simd: direction.into(),
         }
     }
 

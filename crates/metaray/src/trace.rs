@@ -211,10 +211,10 @@ impl RayBall {
 /// half chord length)`, or `None` when it passes outside.
 #[inline]
 fn chord(ball: &Ball, ray: &Ray) -> Option<(f32, f32, f32)> {
-    let to_center = ball.center() - ray.origin;
-    let center_t = to_center.dot(ray.direction);
+    let to_center = glam::Vec3A::from_array(ball.center) - ray.origin_simd;
+    let center_t = to_center.dot(ray.direction_simd);
     // The perpendicular vector, not |oc|² − t², keeps precision far from the origin.
-    let miss_sq = (to_center - ray.direction * center_t).length_squared();
+    let miss_sq = (to_center - ray.direction_simd * center_t).length_squared();
     let r_sq = ball.support_radius * ball.support_radius;
     (miss_sq < r_sq).then(|| (center_t, miss_sq, (r_sq - miss_sq).sqrt()))
 }
