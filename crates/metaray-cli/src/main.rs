@@ -108,6 +108,10 @@ struct RenderArgs {
     /// Most own balls per BVH leaf (1–16).
     #[arg(long, value_name = "N", default_value_t = BuildParams::fast().max_leaf_size)]
     leaf_size: usize,
+    /// Most memory for the BVH's duplicated leaf lists, in MiB (default: a quarter of RAM); a
+    /// denser scene fails with a clear message instead of exhausting memory.
+    #[arg(long, value_name = "MIB")]
+    memory_budget: Option<u64>,
     /// Write an auxiliary buffer instead: mask (PNG), depth (PFM) or normal (PNG).
     #[arg(long, value_name = "BUFFER")]
     aov: Option<String>,
@@ -414,10 +418,13 @@ fn render(args: RenderArgs) -> Result<(), Failure> {
     set_threads(args.threads)?;
     let (scene, settings) = scene_from_args(&args)?;
     check_output(&args.output, settings.aov)?;
-    let params = BuildParams {
+    let mut params = BuildParams {
         max_leaf_size: args.leaf_size,
         ..BuildParams::fast()
     };
+    if let Some(mib) = args.memory_budget {
+        params.memory_budget_bytes = mib.saturating_mul(1 << 20);
+    }
     let bvh = bvh::build(scene.balls.clone(), scene.kernel, scene.threshold, &params)?;
     let backend = CpuBackend;
     let show_progress = !args.quiet && std::io::stderr().is_terminal();
