@@ -18,7 +18,7 @@ pub struct BenchArgs {
     #[arg(
         long,
         value_delimiter = ',',
-        default_value = "1000,10000,100000,1000000"
+        default_value = "1000,10000,100000,200000,1000000"
     )]
     sizes: Vec<usize>,
     /// Builds per size (the median is reported).

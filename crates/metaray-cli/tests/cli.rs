@@ -116,7 +116,24 @@ fn bad_input_exits_2_with_one_line_and_no_output() {
         "parallel",
         none,
     );
-    assert_bad_input(&["render", "--demo", "paper-3k", "--memory-budget", "0", "-o", "x.png"], "memory budget", none);
+    assert_bad_input(
+        &[
+            "render",
+            "--demo",
+            "paper-3k",
+            "--memory-budget",
+            "0",
+            "-o",
+            "x.png",
+        ],
+        "memory budget",
+        none,
+    );
+    assert_bad_input(
+        &["render", "--particles", ".", "-o", "x.png"],
+        "directory",
+        none,
+    );
     let csv_cases = [
         ("nan.csv", "x,y,z,radius\n0,0,0,1\n1,nan,0,1\n", "nan.csv:3"),
         (

@@ -66,7 +66,8 @@ pub enum Error {
 pub type Result<T, E = Error> = std::result::Result<T, E>;
 
 impl Error {
-    /// True for errors caused by the user's input (the CLI maps them to exit code 2).
+    /// True for errors caused by the user's input (the CLI maps them to exit code 2): bad
+    /// values, malformed or unreadable files (the paths are the user's), an over-budget scene.
     pub fn is_bad_input(&self) -> bool {
         matches!(
             self,
@@ -74,6 +75,7 @@ impl Error {
                 | Error::InvalidParameter { .. }
                 | Error::Parse { .. }
                 | Error::MemoryBudget { .. }
-        ) || matches!(self, Error::Io { source, .. } if source.kind() == std::io::ErrorKind::NotFound)
+                | Error::Io { .. }
+        )
     }
 }
