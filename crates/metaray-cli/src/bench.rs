@@ -62,12 +62,7 @@ fn demo_named(name: &str) -> Result<Demo, Failure> {
 }
 
 fn build_demo(scene: &Scene) -> Result<Bvh, Failure> {
-    Ok(bvh::build(
-        scene.balls.clone(),
-        scene.kernel,
-        scene.threshold,
-        &BuildParams::fast(),
-    )?)
+    Ok(scene.build_bvh(&BuildParams::fast())?)
 }
 
 pub fn run(args: BenchArgs) -> Result<(), Failure> {
@@ -204,13 +199,7 @@ pub fn run(args: BenchArgs) -> Result<(), Failure> {
     println!("|---|---:|---:|---:|");
     let dir = tempfile_dir()?;
     for &demo in &povray_demos {
-        let settings = RenderSettings {
-            width: 640,
-            height: 480,
-            spp: 1,
-            max_depth: 3,
-            aov: None,
-        };
+        let settings = RenderSettings::new(640, 480);
         let scene = demo.scene(0.0, 640.0 / 480.0);
         let start = Instant::now();
         let bvh = build_demo(&scene)?;

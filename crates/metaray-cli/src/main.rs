@@ -6,7 +6,7 @@ use anyhow::Context as _;
 use clap::{Args, Parser, Subcommand};
 use glam::Vec3;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
-use metaray::bvh::{self, BuildParams};
+use metaray::bvh::BuildParams;
 use metaray::kernel::Kernel;
 use metaray::render::{Aov, Backend, CpuBackend, RenderSettings};
 use metaray::scene::{default_lights, support_bounds, Background, Demo, Ground, PointLight, Scene};
@@ -271,13 +271,7 @@ fn scene_from_args(args: &RenderArgs) -> Result<(Scene, RenderSettings), Failure
     let (mut scene, defaults) = match &args.particles {
         Some(path) => {
             let balls = metaray::particles::read_csv(path)?;
-            let settings = RenderSettings {
-                width: 640,
-                height: 480,
-                spp: 1,
-                max_depth: 3,
-                aov: None,
-            };
+            let settings = RenderSettings::new(640, 480);
             (
                 Scene::around(balls, Kernel::Povray, 0.5, 640.0 / 480.0),
                 settings,
@@ -425,7 +419,7 @@ fn render(args: RenderArgs) -> Result<(), Failure> {
     if let Some(mib) = args.memory_budget {
         params.memory_budget_bytes = mib.saturating_mul(1 << 20);
     }
-    let bvh = bvh::build(scene.balls.clone(), scene.kernel, scene.threshold, &params)?;
+    let bvh = scene.build_bvh(&params)?;
     let backend = CpuBackend;
     let show_progress = !args.quiet && std::io::stderr().is_terminal();
     if !args.quiet {

@@ -24,13 +24,7 @@ fn trace(c: &mut Criterion) {
     let mut group = c.benchmark_group("trace_paper_1k_320x240");
     group.sample_size(10);
     let scene = Demo::Paper1k.scene(0.0, 4.0 / 3.0);
-    let bvh = bvh::build(
-        scene.balls.clone(),
-        scene.kernel,
-        scene.threshold,
-        &BuildParams::fast(),
-    )
-    .unwrap();
+    let bvh = scene.build_bvh(&BuildParams::fast()).unwrap();
     for (name, aov, depth) in [("primary", Some(Aov::Mask), 0), ("shaded", None, 3)] {
         let settings = RenderSettings {
             width: 320,

@@ -49,6 +49,17 @@ pub struct RenderSettings {
 }
 
 impl RenderSettings {
+    /// A shaded image of `width × height` with one ray per pixel and 3 mirror levels.
+    pub fn new(width: u32, height: u32) -> RenderSettings {
+        RenderSettings {
+            width,
+            height,
+            spp: 1,
+            max_depth: 3,
+            aov: None,
+        }
+    }
+
     /// Refuses empty images and absurd sample counts.
     pub fn validate(&self) -> Result<()> {
         let bad = |name: &str, value: u32, reason: &str| {
@@ -172,81 +183,40 @@ impl Backend for CpuBackend {
             ray_count.fetch_add(rays, Ordering::Relaxed);
             progress(rows_done.fetch_add(1, Ordering::Relaxed) as u32 + 1);
         };
-        let per_row =
-            |render_pixel: &(dyn Fn(u32, u32, &mut u64) -> PixelValue + Sync)| -> Vec<PixelValue> {
-                (0..height)
-                    .into_par_iter()
-                    .flat_map_iter(|y| {
-                        let mut rays = 0;
-                        let row: Vec<PixelValue> =
-                            (0..width).map(|x| render_pixel(x, y, &mut rays)).collect();
-                        finish_row(rays);
-                        row
-                    })
-                    .collect()
-            };
         let image = match settings.aov {
-            None => {
-                let pixels = per_row(&|x, y, rays| {
-                    let mut sum = Vec3::ZERO;
-                    for s in 0..settings.spp {
-                        let (dx, dy) = pixel_sample(x, y, s, settings.spp);
-                        let ray = frame.ray(x as f32 + dx, y as f32 + dy);
-                        sum += radiance(&ctx, &ray, 0, camera_inside, rays);
-                    }
-                    PixelValue::Color(sum / settings.spp as f32)
-                });
-                FrameImage::Shaded(pixels.into_iter().map(PixelValue::color).collect())
-            }
+            None => FrameImage::Shaded(render_rows(width, height, &finish_row, &|x, y, rays| {
+                let mut sum = Vec3::ZERO;
+                for s in 0..settings.spp {
+                    let (dx, dy) = pixel_sample(x, y, s, settings.spp);
+                    let ray = frame.ray(x as f32 + dx, y as f32 + dy);
+                    sum += radiance(&ctx, &ray, 0, camera_inside, rays);
+                }
+                sum / settings.spp as f32
+            })),
             Some(aov) => {
-                let pixels = per_row(&|x, y, rays| {
+                let hits = render_rows(width, height, &finish_row, &|x, y, rays| {
                     *rays += 1;
                     let ray = frame.ray(x as f32 + 0.5, y as f32 + 0.5);
-                    match closest_hit(bvh, &ray, 0.0, f32::INFINITY, camera_inside) {
-                        Some(hit) => {
-                            let p = ray.at(hit.t);
-                            let normal =
-                                (-surface_sample(bvh, &hit, p).gradient).normalize_or_zero();
-                            PixelValue::Hit(hit.t, normal)
-                        }
-                        None => PixelValue::Miss,
-                    }
+                    closest_hit(bvh, &ray, 0.0, f32::INFINITY, camera_inside).map(|hit| {
+                        let p = ray.at(hit.t);
+                        let normal = (-surface_sample(bvh, &hit, p).gradient).normalize_or_zero();
+                        (hit.t, normal)
+                    })
                 });
                 match aov {
                     Aov::Mask => FrameImage::Mask(
-                        pixels
-                            .iter()
-                            .map(|p| {
-                                if matches!(p, PixelValue::Hit(..)) {
-                                    255
-                                } else {
-                                    0
-                                }
-                            })
+                        hits.iter()
+                            .map(|h| if h.is_some() { 255 } else { 0 })
                             .collect(),
                     ),
                     Aov::Depth => FrameImage::Depth(
-                        pixels
-                            .iter()
-                            .map(|p| {
-                                if let PixelValue::Hit(t, _) = p {
-                                    *t
-                                } else {
-                                    f32::INFINITY
-                                }
-                            })
+                        hits.iter()
+                            .map(|h| h.map_or(f32::INFINITY, |(t, _)| t))
                             .collect(),
                     ),
                     Aov::Normal => FrameImage::Normal(
-                        pixels
-                            .iter()
-                            .map(|p| {
-                                if let PixelValue::Hit(_, n) = p {
-                                    *n
-                                } else {
-                                    Vec3::ZERO
-                                }
-                            })
+                        hits.iter()
+                            .map(|h| h.map_or(Vec3::ZERO, |(_, n)| n))
                             .collect(),
                     ),
                 }
@@ -262,21 +232,23 @@ impl Backend for CpuBackend {
     }
 }
 
-/// One pixel's result before it is sorted into a buffer.
-#[derive(Clone, Copy)]
-enum PixelValue {
-    Color(Vec3),
-    Hit(f32, Vec3),
-    Miss,
-}
-
-impl PixelValue {
-    fn color(self) -> Vec3 {
-        match self {
-            PixelValue::Color(c) => c,
-            _ => Vec3::ZERO,
-        }
-    }
+/// Renders every pixel with `render_pixel(x, y, &mut rays)`, rows in parallel, calling
+/// `finish_row(rays)` after each row.
+fn render_rows<T: Send>(
+    width: u32,
+    height: u32,
+    finish_row: &(dyn Fn(u64) + Sync),
+    render_pixel: &(dyn Fn(u32, u32, &mut u64) -> T + Sync),
+) -> Vec<T> {
+    (0..height)
+        .into_par_iter()
+        .flat_map_iter(|y| {
+            let mut rays = 0;
+            let row: Vec<T> = (0..width).map(|x| render_pixel(x, y, &mut rays)).collect();
+            finish_row(rays);
+            row
+        })
+        .collect()
 }
 
 #[cfg(test)]

@@ -151,6 +151,11 @@ impl Scene {
         }
     }
 
+    /// Builds this frame's BVH over the scene's balls, kernel and threshold.
+    pub fn build_bvh(&self, params: &crate::bvh::BuildParams) -> Result<crate::bvh::Bvh> {
+        crate::bvh::build(self.balls.clone(), self.kernel, self.threshold, params)
+    }
+
     /// Refuses scenes that cannot be rendered, naming the offending value.
     pub fn validate(&self) -> Result<()> {
         validate_threshold(self.threshold)?;

@@ -2,7 +2,7 @@
 //! quartic solver: masks and depths of seeded random scenes must agree.
 
 use glam::Vec3;
-use metaray::bvh::{self, BuildParams};
+use metaray::bvh::BuildParams;
 use metaray::camera::Camera;
 use metaray::check::random_balls;
 use metaray::kernel::Kernel;
@@ -49,13 +49,7 @@ fn masks_and_depths_match_povray() {
             up: Vec3::new(0.2 * seed as f32, 1.0, 0.0),
             fov_y_degrees: 45.0,
         };
-        let bvh = bvh::build(
-            scene.balls.clone(),
-            scene.kernel,
-            scene.threshold,
-            &BuildParams::fast(),
-        )
-        .unwrap();
+        let bvh = scene.build_bvh(&BuildParams::fast()).unwrap();
         let settings = |aov| RenderSettings {
             width: WIDTH,
             height: HEIGHT,
