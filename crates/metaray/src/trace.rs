@@ -286,10 +286,12 @@ pub fn intersect_leaf(
         coverage_change: 0,
     }; 3 * MAX_LEAF_SIZE];
     let mut count = 0;
-    for &i in &refs[..own_count] {
+    let mut hit_own = 0u16;
+    for (k, &i) in refs[..own_count].iter().enumerate() {
         if let Some((enter, center_t, exit)) =
             support_chord(&bvh.balls[i as usize], ray, t_min, t_max)
         {
+            hit_own |= 1 << k;
             events[count] = Event {
                 t: enter,
                 coverage_change: 1,
@@ -308,7 +310,8 @@ pub fn intersect_leaf(
     if count == 0 {
         return None;
     }
-    // Only balls whose support the ray crosses inside the leaf's trusted span contribute there.
+    // Only balls whose support the ray crosses inside the leaf's trusted span contribute there,
+    // and those overlap an own ball the ray meets: the masks skip the rest unread.
     let (span_min, span_max) = events[..count]
         .iter()
         .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), e| {
@@ -317,7 +320,10 @@ pub fn intersect_leaf(
     let mut inline = [RayBall::default(); RAY_BALLS_INLINE];
     let mut spilled: Vec<RayBall> = Vec::new();
     let mut kept = 0;
-    for &i in refs {
+    for (&i, &mask) in refs.iter().zip(bvh.all_masks(leaf)) {
+        if mask & hit_own == 0 {
+            continue;
+        }
         let ball = &bvh.balls[i as usize];
         let Some(ray_ball) = RayBall::along(ball, ray, span_min, span_max) else {
             continue;

@@ -3,7 +3,7 @@
 //! [`make_leaf`] the leaf creation, [`build_serial`] / [`build_subtree`] the recursion, parallel
 //! above a cutoff.
 
-use super::dup::leaf_duplicates;
+use super::dup::{leaf_duplicates, DuplicateScratch};
 use super::stats::BuildStats;
 use super::{BallRef, BuildParams, Bvh, BvhNode, MAX_DEPTH, MAX_LEAF_SIZE};
 use crate::error::{Error, Result};
@@ -34,12 +34,13 @@ struct Context<'a> {
 struct Chunk {
     nodes: Vec<BvhNode>,
     refs: Vec<u32>,
+    masks: Vec<u16>,
     /// Candidate lists of the nodes on the current recursion path, used as a stack: a child's
     /// list is pushed on top of its parent's and popped when the child is done, so the serial
     /// build allocates nothing per node.
     candidates: Vec<BallRef>,
     /// Reused by the leaf duplicate tests.
-    scratch: Vec<BallRef>,
+    scratch: DuplicateScratch,
 }
 
 /// The top of the tree, built in parallel, above serially built chunks.
@@ -93,6 +94,7 @@ pub fn build(
 
     let mut nodes = Vec::new();
     let mut leaf_refs = Vec::new();
+    let mut leaf_masks = Vec::new();
     let (mut build_ms, mut flatten_ms) = (0.0, 0.0);
     if !items.is_empty() {
         let recursion_start = Instant::now();
@@ -108,7 +110,8 @@ pub fn build(
         let flatten_start = Instant::now();
         nodes.reserve(2 * balls.len());
         leaf_refs.reserve(ctx.refs.load(Ordering::Relaxed) as usize);
-        flatten(top, &mut nodes, &mut leaf_refs);
+        leaf_masks.reserve(ctx.refs.load(Ordering::Relaxed) as usize);
+        flatten(top, &mut nodes, &mut leaf_refs, &mut leaf_masks);
         flatten_ms = ms_since(flatten_start);
     }
     let stats = BuildStats::measure(
@@ -120,6 +123,7 @@ pub fn build(
     Ok(Bvh {
         nodes,
         leaf_refs,
+        leaf_masks,
         balls,
         kernel,
         threshold,
@@ -144,7 +148,7 @@ fn build_subtree(
         };
         build_serial(ctx, items, 0..count, bounds, depth, &mut chunk)?;
         chunk.candidates = Vec::new();
-        chunk.scratch = Vec::new();
+        chunk.scratch = DuplicateScratch::default();
         return Ok(Partial::Chunk(chunk));
     }
     let (split, left_bounds, right_bounds) = split_items(ctx, items, depth);
@@ -253,6 +257,7 @@ fn make_leaf(
 ) -> Result<()> {
     let first = out.refs.len();
     out.refs.extend(own.iter().map(|b| b.index));
+    out.masks.extend((0..own.len()).map(|k| 1u16 << k));
     leaf_duplicates(
         ctx.kernel,
         ctx.threshold,
@@ -261,6 +266,7 @@ fn make_leaf(
         ctx.params.cull_mcs,
         &mut out.scratch,
         &mut out.refs,
+        &mut out.masks,
     );
     let duplicates = out.refs.len() - first - own.len();
     let added = (own.len() + duplicates) as u64;
@@ -445,7 +451,7 @@ fn find_split_with(
 }
 
 /// Splices the parallel top and its chunks into one depth-first array, fixing indices once.
-fn flatten(partial: Partial, nodes: &mut Vec<BvhNode>, refs: &mut Vec<u32>) {
+fn flatten(partial: Partial, nodes: &mut Vec<BvhNode>, refs: &mut Vec<u32>, masks: &mut Vec<u16>) {
     match partial {
         Partial::Interior {
             bounds,
@@ -454,9 +460,9 @@ fn flatten(partial: Partial, nodes: &mut Vec<BvhNode>, refs: &mut Vec<u32>) {
         } => {
             let index = nodes.len();
             nodes.push(BvhNode::interior(bounds, 0));
-            flatten(*left, nodes, refs);
+            flatten(*left, nodes, refs, masks);
             nodes[index].first = nodes.len() as u32;
-            flatten(*right, nodes, refs);
+            flatten(*right, nodes, refs, masks);
         }
         Partial::Chunk(chunk) => {
             let node_offset = nodes.len() as u32;
@@ -466,6 +472,7 @@ fn flatten(partial: Partial, nodes: &mut Vec<BvhNode>, refs: &mut Vec<u32>) {
                 n
             }));
             refs.extend_from_slice(&chunk.refs);
+            masks.extend_from_slice(&chunk.masks);
         }
     }
 }

@@ -48,49 +48,67 @@ pub fn max_field_in_support(
     bound
 }
 
-/// Appends to `out` the indices of the duplicates of a leaf with the given own balls, chosen
-/// among `candidates` (balls that are not own and whose support may overlap the leaf's box).
-/// `scratch` is working memory, reused between calls.
+/// Working memory of [`leaf_duplicates`], reused between leaves.
+#[derive(Default)]
+pub struct DuplicateScratch {
+    neighbourhood: Vec<BallRef>,
+    masks: Vec<u16>,
+}
+
+/// Appends to `out_refs` the indices of the duplicates of a leaf with the given own balls,
+/// chosen among `candidates` (balls that are not own and whose support may overlap the leaf's
+/// box), and to `out_masks` for each the set of own balls (bit k: `own[k]`) whose support it
+/// overlaps. A ray that misses every own ball of a duplicate's mask cannot meet it inside the
+/// leaf's trusted region, so the tracer skips it without reading the ball.
+#[expect(
+    clippy::too_many_arguments,
+    reason = "the build's hot path writes into reused buffers"
+)]
 pub fn leaf_duplicates(
     kernel: Kernel,
     threshold: f32,
     own: &[BallRef],
     candidates: &[BallRef],
     cull_mcs: bool,
-    scratch: &mut Vec<BallRef>,
-    out: &mut Vec<u32>,
+    scratch: &mut DuplicateScratch,
+    out_refs: &mut Vec<u32>,
+    out_masks: &mut Vec<u16>,
 ) {
-    let overlaps_own = |b: &BallRef| {
-        own.iter().any(|a| {
+    let overlap_mask = |b: &BallRef| {
+        own.iter().enumerate().fold(0u16, |mask, (k, a)| {
             let reach = a.radius + b.radius;
-            (a.center - b.center).length_squared() < reach * reach
+            let overlaps = (a.center - b.center).length_squared() < reach * reach;
+            mask | (u16::from(overlaps) << k)
         })
     };
-    if !cull_mcs {
-        out.extend(
-            candidates
-                .iter()
-                .filter(|b| overlaps_own(b))
-                .map(|b| b.index),
-        );
-        return;
+    // The MCS bound must see every ball that can be non-zero in the leaf's region: own and
+    // touching.
+    let DuplicateScratch {
+        neighbourhood,
+        masks,
+    } = scratch;
+    neighbourhood.clear();
+    neighbourhood.extend_from_slice(own);
+    masks.clear();
+    for candidate in candidates {
+        let mask = overlap_mask(candidate);
+        if mask != 0 {
+            neighbourhood.push(*candidate);
+            masks.push(mask);
+        }
     }
-    // The bound must see every ball that can be non-zero in the leaf's region: own and touching.
-    scratch.clear();
-    scratch.extend_from_slice(own);
-    scratch.extend(candidates.iter().filter(|b| overlaps_own(b)));
-    let neighbourhood: &[BallRef] = scratch;
-    out.extend(
-        neighbourhood[own.len()..]
-            .iter()
-            // A ball at least as strong as the threshold reaches it alone, at its center (its
-            // own term of the bound); only weaker ones need the sum over the neighbourhood.
-            .filter(|b| {
-                b.strength >= threshold
-                    || max_field_in_support(kernel, b, neighbourhood, threshold) >= threshold
-            })
-            .map(|b| b.index),
-    );
+    let neighbourhood: &[BallRef] = neighbourhood;
+    for (b, &mask) in neighbourhood[own.len()..].iter().zip(masks.iter()) {
+        // A ball at least as strong as the threshold reaches it alone, at its center (its own
+        // term of the bound); only weaker ones need the sum over the neighbourhood.
+        let keep = !cull_mcs
+            || b.strength >= threshold
+            || max_field_in_support(kernel, b, neighbourhood, threshold) >= threshold;
+        if keep {
+            out_refs.push(b.index);
+            out_masks.push(mask);
+        }
+    }
 }
 
 /// [`leaf_duplicates`] on ball indices, returning a new list (for tests and tools).
@@ -108,15 +126,17 @@ pub fn leaf_duplicate_list(
             .map(|&i| BallRef::new(&balls[i as usize], i))
             .collect()
     };
-    let mut out = Vec::new();
+    let (mut out, mut masks) = (Vec::new(), Vec::new());
+    let mut scratch = DuplicateScratch::default();
     leaf_duplicates(
         kernel,
         threshold,
         &refs(own),
         &refs(candidates),
         cull_mcs,
-        &mut Vec::new(),
+        &mut scratch,
         &mut out,
+        &mut masks,
     );
     out
 }

@@ -9,7 +9,8 @@
 //! Layout (all `#[repr(C)]`, `Pod`, 16-byte multiples, indices instead of pointers):
 //! - `nodes`: depth-first; an interior node's left child is the next node, its right child is
 //!   `first`; a leaf's references are `leaf_refs[first .. first + own + duplicates]`, own first.
-//! - `leaf_refs`: indices into `balls`.
+//! - `leaf_refs`: indices into `balls`; `leaf_masks`, parallel to it, which own balls of the
+//!   leaf each reference overlaps.
 //! - `balls`: the scene's balls in input order.
 
 mod build;
@@ -19,7 +20,7 @@ mod validate;
 
 pub use build::build;
 pub use build::MAX_BINS;
-pub use dup::{leaf_duplicate_list, leaf_duplicates, max_field_in_support};
+pub use dup::{leaf_duplicate_list, leaf_duplicates, max_field_in_support, DuplicateScratch};
 pub use stats::BuildStats;
 pub use validate::validate;
 
@@ -203,6 +204,10 @@ pub struct Bvh {
     pub nodes: Vec<BvhNode>,
     /// Per-leaf ball indices: own, then duplicates.
     pub leaf_refs: Vec<u32>,
+    /// Parallel to `leaf_refs`: bit k set when the ball's support overlaps that of the leaf's
+    /// k-th own ball (an own ball has its own bit only). Lets a ray skip the duplicates of own
+    /// balls it misses.
+    pub leaf_masks: Vec<u16>,
     /// The balls, in input order.
     pub balls: Vec<Ball>,
     /// The falloff function.
@@ -221,6 +226,13 @@ impl Bvh {
     pub fn own_refs(&self, leaf: &BvhNode) -> &[u32] {
         let first = leaf.first as usize;
         &self.leaf_refs[first..first + leaf.own_count()]
+    }
+
+    /// The overlap masks of [`Bvh::all_refs`], in the same order.
+    #[inline]
+    pub fn all_masks(&self, leaf: &BvhNode) -> &[u16] {
+        let first = leaf.first as usize;
+        &self.leaf_masks[first..first + leaf.own_count() + leaf.duplicate_count()]
     }
 
     /// A leaf's own balls followed by its duplicates.

@@ -21,7 +21,7 @@ pub struct BuildStats {
     pub duplication_factor: f64,
     /// SAH cost with unit traversal and per-reference costs, relative to the root's area.
     pub sah_cost: f64,
-    /// Bytes of the three arrays.
+    /// Bytes of the flat arrays (nodes, leaf references and masks, balls).
     pub bytes: usize,
     /// Milliseconds computing support boxes and the scene box.
     pub prepare_ms: f64,
@@ -46,7 +46,8 @@ impl BuildStats {
         let mut stats = BuildStats {
             balls,
             nodes: nodes.len(),
-            bytes: std::mem::size_of_val(nodes) + std::mem::size_of_val(refs) + balls * 32,
+            // Nodes, references with their 16-bit overlap masks, and balls.
+            bytes: std::mem::size_of_val(nodes) + refs.len() * 6 + balls * 32,
             prepare_ms: ms[0],
             build_ms: ms[1],
             flatten_ms: ms[2],

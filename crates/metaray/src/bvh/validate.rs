@@ -8,6 +8,13 @@ use crate::geometry::Aabb;
 /// Returns a description of the first violation.
 pub fn validate(bvh: &Bvh) -> Result<(), String> {
     let mut owner = vec![u32::MAX; bvh.balls.len()];
+    if bvh.leaf_masks.len() != bvh.leaf_refs.len() {
+        return Err(format!(
+            "{} masks for {} references",
+            bvh.leaf_masks.len(),
+            bvh.leaf_refs.len()
+        ));
+    }
     if bvh.nodes.is_empty() {
         return if bvh.balls.is_empty() {
             Ok(())
@@ -60,12 +67,31 @@ pub fn validate(bvh: &Bvh) -> Result<(), String> {
                     ));
                 }
             }
-            for &dup in &bvh.all_refs(node)[own..] {
-                if dup as usize >= bvh.balls.len() {
-                    return Err(format!("leaf {index} duplicate {dup} out of range"));
+            let masks = bvh.all_masks(node);
+            for (k, (&ball_index, &mask)) in bvh.all_refs(node).iter().zip(masks).enumerate() {
+                let ball = bvh
+                    .balls
+                    .get(ball_index as usize)
+                    .ok_or(format!("leaf {index} reference {ball_index} out of range"))?;
+                if k < own {
+                    if mask != 1 << k {
+                        return Err(format!(
+                            "leaf {index} own ball {ball_index} has mask {mask:#x}"
+                        ));
+                    }
+                    continue;
                 }
-                if own_refs.contains(&dup) {
-                    return Err(format!("leaf {index} duplicates its own ball {dup}"));
+                if own_refs.contains(&ball_index) {
+                    return Err(format!("leaf {index} duplicates its own ball {ball_index}"));
+                }
+                let expected = own_refs.iter().enumerate().fold(0u16, |m, (j, &o)| {
+                    let a = &bvh.balls[o as usize];
+                    let reach = a.support_radius + ball.support_radius;
+                    m | (u16::from((a.center() - ball.center()).length_squared() < reach * reach)
+                        << j)
+                });
+                if mask != expected || mask == 0 {
+                    return Err(format!("leaf {index} duplicate {ball_index} has mask {mask:#x}, expected {expected:#x}"));
                 }
             }
         } else {
