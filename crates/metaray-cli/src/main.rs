@@ -310,7 +310,7 @@ fn scene_from_args(args: &RenderArgs) -> Result<(Scene, RenderSettings), Failure
     settings.validate()?;
     if args.particles.is_some() {
         // Re-frame for the requested aspect ratio.
-        let bounds = support_bounds(&scene.balls);
+        let bounds = metaray::scene::framing_bounds(&scene.balls);
         if !bounds.is_empty() {
             scene.camera = metaray::camera::Camera::framing(
                 &bounds,

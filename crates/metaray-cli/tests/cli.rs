@@ -267,6 +267,43 @@ fn renders_demo_csv_and_aovs() {
 }
 
 #[test]
+fn renders_the_committed_examples() {
+    let examples = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../examples");
+    let dir = tempfile::tempdir().unwrap();
+    for entry in std::fs::read_dir(&examples).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().is_none_or(|e| e != "csv") {
+            continue;
+        }
+        let file = path.to_str().unwrap();
+        let output = metaray(
+            &[
+                "render",
+                "--particles",
+                file,
+                "--width",
+                "64",
+                "--height",
+                "48",
+                "--aov",
+                "mask",
+                "-q",
+                "-o",
+                "m.png",
+            ],
+            dir.path(),
+        );
+        assert!(output.status.success(), "{file}: {}", stderr(&output));
+        let mask = image::open(dir.path().join("m.png")).unwrap().to_luma8();
+        let hits = mask.pixels().filter(|p| p.0[0] == 255).count();
+        assert!(
+            hits > 64 * 48 / 20,
+            "{file}: the framed blobs cover only {hits} pixels"
+        );
+    }
+}
+
+#[test]
 fn demo_time_is_reproducible() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();

@@ -138,7 +138,11 @@ impl Scene {
         } else {
             (bounds, bounds.diagonal().max(1e-3))
         };
-        let camera = Camera::framing(&bounds, aspect);
+        let camera = if balls.is_empty() {
+            Camera::framing(&bounds, aspect)
+        } else {
+            Camera::framing(&framing_bounds(&balls), aspect)
+        };
         Scene {
             lights: default_lights(&bounds),
             camera,
@@ -181,6 +185,15 @@ impl Scene {
         }
         Ok(())
     }
+}
+
+/// The box a default camera frames: each center ± 0.6 of its support radius. A lone ball's
+/// surface lies at 0.54 R for the default threshold, and supports reach well past the surface,
+/// so framing the supports would leave the blobs small in the picture.
+pub fn framing_bounds(balls: &[Ball]) -> Aabb {
+    balls.iter().fold(Aabb::EMPTY, |acc, b| {
+        acc.union(&Aabb::around_sphere(b.center(), 0.6 * b.support_radius))
+    })
 }
 
 /// Box around all supports (empty without balls).
