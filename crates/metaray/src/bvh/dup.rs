@@ -74,12 +74,28 @@ pub fn leaf_duplicates(
     out_refs: &mut Vec<u32>,
     out_masks: &mut Vec<u16>,
 ) {
+    // The own balls as fixed-width lanes (unused lanes at infinity never overlap), so that the
+    // sphere–sphere tests of one candidate against all own balls compile to SIMD.
+    const LANES: usize = super::MAX_LEAF_SIZE;
+    let mut own_x = [f32::INFINITY; LANES];
+    let mut own_y = [f32::INFINITY; LANES];
+    let mut own_z = [f32::INFINITY; LANES];
+    let mut own_r = [0.0f32; LANES];
+    for (k, a) in own.iter().enumerate() {
+        (own_x[k], own_y[k], own_z[k], own_r[k]) = (a.center.x, a.center.y, a.center.z, a.radius);
+    }
     let overlap_mask = |b: &BallRef| {
-        own.iter().enumerate().fold(0u16, |mask, (k, a)| {
-            let reach = a.radius + b.radius;
-            let overlaps = (a.center - b.center).length_squared() < reach * reach;
-            mask | (u16::from(overlaps) << k)
-        })
+        let mut mask = 0u32;
+        for k in 0..LANES {
+            let (dx, dy, dz) = (
+                own_x[k] - b.center.x,
+                own_y[k] - b.center.y,
+                own_z[k] - b.center.z,
+            );
+            let reach = own_r[k] + b.radius;
+            mask |= u32::from(dx * dx + dy * dy + dz * dz < reach * reach) << k;
+        }
+        mask as u16
     };
     // The MCS bound must see every ball that can be non-zero in the leaf's region: own and
     // touching.
