@@ -97,7 +97,7 @@ pub fn run(args: BenchArgs) -> Result<(), Failure> {
         args.repeats
     );
     println!();
-    println!("| balls | build ms | prepare / recurse / flatten ms | nodes | depth | dup factor | SAH cost | MiB | Embree 3 ms (bare boxes) |");
+    println!("| balls | build ms | prepare / recurse / flatten ms (last run) | nodes | depth | dup factor | SAH cost | MiB | Embree 3 ms (bare boxes) |");
     println!("|---:|---:|---|---:|---:|---:|---:|---:|---:|");
     let dir = tempfile_dir()?;
     for &count in &args.sizes {

@@ -5,9 +5,16 @@
 //! are merged into *trusted runs*, and in each run the field is sampled at the run's ends and at
 //! the projections of the own balls' centers (where each ball's contribution peaks along the ray).
 //! The first pair of consecutive samples that goes from outside to inside (or, for a ray that
-//! starts inside, from inside to outside) brackets a root, which a bracketing secant refines.
-//! Leaves overlap, so traversal keeps the nearest root found and visits only nodes entered
-//! before it.
+//! starts inside, from inside to outside) brackets a root, which a bracketing secant (Illinois)
+//! refines. Where two consecutive samples lie on the starting side, the paper's method would
+//! move on and miss a surface that dips in between (grazing rays, balls carved by negative ones);
+//! here a conservative bound on the field over the segment decides whether a short bisection
+//! must look (see [`GAP_DEPTH`]). Leaves overlap, so traversal keeps the nearest root found and
+//! visits only nodes entered before it.
+//!
+//! Along one ray every ball is a 1-D function of `t` ([`RayBall`]), computed once per leaf for
+//! the balls whose support the ray crosses in the leaf's trusted span; the per-reference overlap
+//! masks skip the duplicates of own balls the ray misses without reading them.
 
 use crate::bvh::{Bvh, BvhNode, MAX_DEPTH, MAX_LEAF_SIZE};
 use crate::geometry::Ray;
