@@ -52,88 +52,69 @@ fn write(dir: &Path, name: &str, text: &str) {
 #[test]
 fn bad_input_exits_2_with_one_line_and_no_output() {
     let none = |_: &Path| {};
-    assert_bad_input(&["render", "--bogus", "-o", "x.png"], "--bogus", none);
-    assert_bad_input(&["render"], "--output", none);
-    assert_bad_input(
-        &["render", "--width", "abc", "-o", "x.png"],
-        "--width",
-        none,
-    );
-    assert_bad_input(
-        &["render", "--width", "0", "-o", "x.png"],
-        "width = 0",
-        none,
-    );
-    assert_bad_input(
-        &["render", "--demo", "nope", "-o", "x.png"],
-        "--demo nope",
-        none,
-    );
-    assert_bad_input(
-        &["render", "--kernel", "gauss", "-o", "x.png"],
-        "--kernel gauss",
-        none,
-    );
-    assert_bad_input(
-        &["render", "--threshold", "-1", "-o", "x.png"],
-        "--threshold -1",
-        none,
-    );
-    assert_bad_input(
-        &["render", "--camera-pos", "1,nan,2", "-o", "x.png"],
-        "--camera-pos",
-        none,
-    );
-    assert_bad_input(
-        &["render", "--camera-pos", "1,2", "-o", "x.png"],
-        "--camera-pos",
-        none,
-    );
-    assert_bad_input(
-        &["render", "--aov", "albedo", "-o", "x.png"],
-        "--aov albedo",
-        none,
-    );
-    assert_bad_input(&["render", "--aov", "depth", "-o", "x.png"], ".pfm", none);
-    assert_bad_input(&["render", "-o", "missing/x.png"], "does not exist", none);
-    assert_bad_input(
-        &["render", "--particles", "absent.csv", "-o", "x.png"],
-        "absent.csv",
-        none,
-    );
-    assert_bad_input(
-        &[
-            "render",
-            "--up",
-            "0,0,1",
-            "--look-at",
-            "0,0,0",
+    let flag_cases: [(&[&str], &str); 16] = [
+        (&["render", "--bogus", "-o", "x.png"], "--bogus"),
+        (&["render"], "--output"),
+        (&["render", "--width", "abc", "-o", "x.png"], "--width"),
+        (&["render", "--width", "0", "-o", "x.png"], "width = 0"),
+        (&["render", "--demo", "nope", "-o", "x.png"], "--demo nope"),
+        (
+            &["render", "--kernel", "gauss", "-o", "x.png"],
+            "--kernel gauss",
+        ),
+        (
+            &["render", "--threshold", "-1", "-o", "x.png"],
+            "--threshold -1",
+        ),
+        (
+            &["render", "--camera-pos", "1,nan,2", "-o", "x.png"],
             "--camera-pos",
-            "0,0,5",
-            "-o",
-            "x.png",
-        ],
-        "parallel",
-        none,
-    );
-    assert_bad_input(
-        &[
-            "render",
-            "--demo",
-            "paper-3k",
-            "--memory-budget",
-            "0",
-            "-o",
-            "x.png",
-        ],
-        "memory budget",
-        none,
-    );
-    assert_bad_input(
-        &["render", "--particles", ".", "-o", "x.png"],
-        "directory",
-        none,
-    );
+        ),
+        (
+            &["render", "--camera-pos", "1,2", "-o", "x.png"],
+            "--camera-pos",
+        ),
+        (
+            &["render", "--aov", "albedo", "-o", "x.png"],
+            "--aov albedo",
+        ),
+        (&["render", "--aov", "depth", "-o", "x.png"], ".pfm"),
+        (&["render", "-o", "missing/x.png"], "does not exist"),
+        (
+            &["render", "--particles", "absent.csv", "-o", "x.png"],
+            "absent.csv",
+        ),
+        (
+            &[
+                "render",
+                "--up",
+                "0,0,1",
+                "--look-at",
+                "0,0,0",
+                "--camera-pos",
+                "0,0,5",
+                "-o",
+                "x.png",
+            ],
+            "parallel",
+        ),
+        (
+            &[
+                "render",
+                "--demo",
+                "paper-3k",
+                "--memory-budget",
+                "0",
+                "-o",
+                "x.png",
+            ],
+            "memory budget",
+        ),
+        (&["render", "--particles", ".", "-o", "x.png"], "directory"),
+    ];
+    for (args, needle) in flag_cases {
+        assert_bad_input(args, needle, none);
+    }
     let csv_cases = [
         ("nan.csv", "x,y,z,radius\n0,0,0,1\n1,nan,0,1\n", "nan.csv:3"),
         (
