@@ -14,4 +14,6 @@ if [ ${#need[@]} -gt 0 ]; then
   DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -qq "${need[@]}" >/dev/null
 fi
 
-cargo test --workspace --release --locked
+# --show-output prints what the passing tests report: the intersector's disagreement rate and the
+# POV-Ray agreement per scene.
+cargo test --workspace --release --locked -- --show-output
