@@ -9,7 +9,7 @@ use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use metaray::bvh::BuildParams;
 use metaray::kernel::Kernel;
 use metaray::render::{Aov, Backend, CpuBackend, RenderSettings};
-use metaray::scene::{default_lights, support_bounds, Background, Demo, Ground, PointLight, Scene};
+use metaray::scene::{support_bounds, Background, Demo, Ground, PointLight, Scene};
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -351,8 +351,6 @@ fn scene_from_args(args: &RenderArgs) -> Result<(Scene, RenderSettings), Failure
                 intensity,
             })
             .collect();
-    } else if args.particles.is_some() {
-        scene.lights = default_lights(&support_bounds(&scene.balls));
     }
     let size = support_bounds(&scene.balls).diagonal().max(1.0);
     if args.no_ground {

@@ -142,6 +142,11 @@ fn bad_input_exits_2_with_one_line_and_no_output() {
             "x,y,z,radius\n0,zero,0,1\n",
             "text.csv:2: column 'y'",
         ),
+        (
+            "huge.csv",
+            "x,y,z,radius\n0,0,0,1e30\n",
+            "huge.csv:2: center",
+        ),
         ("empty.csv", "", "empty.csv:1"),
     ];
     for (name, text, needle) in csv_cases {
@@ -217,6 +222,24 @@ fn renders_demo_csv_and_aovs() {
     let (w, h, depth) = metaray::image::read_pfm(&d.join("d.pfm")).unwrap();
     assert_eq!((w, h), (40, 30));
     assert_eq!(depth.iter().filter(|v| v.is_finite()).count(), hits);
+    // A frame with no particles (header only) is an empty scene, not an error.
+    write(d, "none.csv", "x,y,z,radius\n");
+    let output = metaray(
+        &[
+            "render",
+            "--particles",
+            "none.csv",
+            "--width",
+            "16",
+            "--height",
+            "12",
+            "-q",
+            "-o",
+            "e.png",
+        ],
+        d,
+    );
+    assert!(output.status.success(), "{}", stderr(&output));
     // Shaded with every effect on, and a different kernel.
     let output = metaray(
         &[

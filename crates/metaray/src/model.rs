@@ -45,7 +45,8 @@ impl Ball {
         Vec3::from_array(self.center)
     }
 
-    /// Refuses what cannot be rendered: non-finite values and radii ≤ 0.
+    /// Refuses what cannot be rendered: non-finite values, radii ≤ 0, and magnitudes beyond
+    /// [`MAX_MAGNITUDE`] (their squares would overflow `f32`).
     pub fn validate(&self, index: usize) -> Result<()> {
         let bad = |reason: String| Err(Error::InvalidBall { index, reason });
         if !self.center.iter().all(|c| c.is_finite()) {
@@ -55,6 +56,14 @@ impl Ball {
             return bad(format!(
                 "radius {} must be a finite number > 0",
                 self.support_radius
+            ));
+        }
+        if self.center.iter().any(|c| c.abs() > MAX_MAGNITUDE)
+            || self.support_radius > MAX_MAGNITUDE
+        {
+            return bad(format!(
+                "center {:?} or radius {:e} is beyond ±{MAX_MAGNITUDE:e}",
+                self.center, self.support_radius
             ));
         }
         if !self.strength.is_finite() {
@@ -73,6 +82,9 @@ impl Ball {
         self.strength * kernel.value(q)
     }
 }
+
+/// Largest coordinate or radius accepted: distances squared must stay far inside `f32`'s range.
+pub const MAX_MAGNITUDE: f32 = 1e15;
 
 /// Checks every ball; the first bad one is reported with its index.
 pub fn validate_balls(balls: &[Ball]) -> Result<()> {
@@ -176,6 +188,9 @@ mod tests {
         assert!(b.validate(3).unwrap_err().to_string().contains("ball 3"));
         let mut b = good;
         b.support_radius = 0.0;
+        assert!(b.validate(0).is_err());
+        let mut b = good;
+        b.center[2] = 2e15;
         assert!(b.validate(0).is_err());
         assert!(validate_threshold(0.0).is_err());
         assert!(validate_threshold(f32::NAN).is_err());

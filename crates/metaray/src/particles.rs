@@ -113,12 +113,17 @@ pub fn parse_csv(text: &str, path: &Path) -> Result<Vec<Ball>> {
             }
             None => [1.0; 3],
         };
-        balls.push(Ball {
+        let ball = Ball {
             center,
             support_radius,
             color,
             strength,
-        });
+        };
+        // The model's own checks (magnitudes, …), reported at this line.
+        if let Err(Error::InvalidBall { reason, .. }) = ball.validate(balls.len()) {
+            return Err(error(line, reason));
+        }
+        balls.push(ball);
     }
     Ok(balls)
 }
