@@ -222,6 +222,36 @@ fn renders_demo_csv_and_aovs() {
     let (w, h, depth) = metaray::image::read_pfm(&d.join("d.pfm")).unwrap();
     assert_eq!((w, h), (40, 30));
     assert_eq!(depth.iter().filter(|v| v.is_finite()).count(), hits);
+    // A camera inside a blob sees its inner wall: every primary ray exits the surface.
+    let inside = [
+        "render",
+        "--particles",
+        "two.csv",
+        "--camera-pos",
+        "0,1,0",
+        "--look-at",
+        "1,1,0",
+        "--width",
+        "16",
+        "--height",
+        "12",
+        "-q",
+    ];
+    let output = metaray(
+        &[&inside[..], &["--aov", "mask", "-o", "in.png"]].concat(),
+        d,
+    );
+    assert!(output.status.success(), "{}", stderr(&output));
+    let mask = image::open(d.join("in.png")).unwrap().to_luma8();
+    assert!(
+        mask.pixels().all(|p| p.0[0] == 255),
+        "some rays from inside found no exit"
+    );
+    assert!(
+        metaray(&[&inside[..], &["-o", "in_shaded.png"]].concat(), d)
+            .status
+            .success()
+    );
     // A frame with no particles (header only) is an empty scene, not an error.
     write(d, "none.csv", "x,y,z,radius\n");
     let output = metaray(

@@ -184,6 +184,17 @@ pub fn radiance(
             let material = &ctx.scene.material;
             let from_outside = outward.dot(view) >= 0.0;
             let n = if from_outside { outward } else { -outward };
+            if !from_outside && material.transparency <= 0.0 {
+                // The camera is inside an opaque blob: show the inner wall lit by the lights'
+                // cosine alone (shadow rays would start inside the surface).
+                let lit: Vec3 = ctx
+                    .scene
+                    .lights
+                    .iter()
+                    .map(|l| l.intensity * n.dot((l.position - p).normalize()).max(0.0))
+                    .sum();
+                return sample.color * (material.ambient + lit);
+            }
             if !from_outside {
                 // Leaving a transparent blob: Fresnel between the inner reflection and the exit.
                 if !can_bounce {
