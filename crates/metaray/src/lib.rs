@@ -17,6 +17,8 @@
 //! assert!(hit.t > 8.0 && hit.t < 10.0);
 //! ```
 
+#![warn(missing_docs)]
+
 pub mod bvh;
 pub mod camera;
 pub mod check;
