@@ -249,25 +249,33 @@ fn check_range(flag: &str, value: f32, lo: f32, hi: f32) -> Result<f32, Failure>
     }
 }
 
+/// Looks up an optional named value of flag `--flag`, refusing unknown names with the list of
+/// known ones.
+fn parse_named<T>(
+    flag: &str,
+    name: &Option<String>,
+    lookup: impl Fn(&str) -> Option<T>,
+    known: &str,
+) -> Result<Option<T>, Failure> {
+    name.as_deref()
+        .map(|n| {
+            lookup(n).ok_or_else(|| {
+                bad_input(format!("--{flag} {n}: unknown {flag} (expected {known})"))
+            })
+        })
+        .transpose()
+}
+
 /// Builds the scene and render settings from the flags: the demo's or file's defaults, then the
 /// flags on top.
 fn scene_from_args(args: &RenderArgs) -> Result<(Scene, RenderSettings), Failure> {
-    let aov = match &args.aov {
-        None => None,
-        Some(name) => Some(Aov::from_name(name).ok_or_else(|| {
-            bad_input(format!(
-                "--aov {name}: unknown buffer (expected mask, depth or normal)"
-            ))
-        })?),
-    };
-    let kernel = match &args.kernel {
-        None => None,
-        Some(name) => Some(Kernel::from_name(name).ok_or_else(|| {
-            bad_input(format!(
-                "--kernel {name}: unknown kernel (expected povray, wyvill, wendland or cubic)"
-            ))
-        })?),
-    };
+    let aov = parse_named("aov", &args.aov, Aov::from_name, "mask, depth or normal")?;
+    let kernel = parse_named(
+        "kernel",
+        &args.kernel,
+        Kernel::from_name,
+        "povray, wyvill, wendland or cubic",
+    )?;
     let (mut scene, defaults) = match &args.particles {
         Some(path) => {
             let balls = metaray::particles::read_csv(path)?;
