@@ -128,6 +128,31 @@ impl CameraFrame {
         self.origin
     }
 
+    /// Unit view direction.
+    pub fn forward(&self) -> Vec3 {
+        self.forward
+    }
+
+    /// Unit right vector of the image plane.
+    pub fn right(&self) -> Vec3 {
+        self.right
+    }
+
+    /// Unit up vector of the image plane.
+    pub fn up(&self) -> Vec3 {
+        self.up
+    }
+
+    /// tan(fov_x / 2): the image plane's half width at distance 1.
+    pub fn half_width(&self) -> f32 {
+        self.half_width
+    }
+
+    /// tan(fov_y / 2): the image plane's half height at distance 1.
+    pub fn half_height(&self) -> f32 {
+        self.half_height
+    }
+
     /// Horizontal field of view in degrees (POV-Ray's `angle`).
     pub fn fov_x_degrees(&self) -> f32 {
         2.0 * self.half_width.atan().to_degrees()

@@ -52,6 +52,28 @@ pub enum Error {
         /// References counted when the budget ran out.
         refs: u64,
     },
+    /// The GPU could not be used: no adapter, a failed device request, a lost device, a shader
+    /// or validation error.
+    #[error("GPU: {reason}")]
+    Device {
+        /// What failed, with the adapter's name where known.
+        reason: String,
+    },
+    /// A buffer of the scene exceeds what the device can bind.
+    #[error(
+        "GPU: the scene's {buffer} needs {bytes} bytes but {adapter} binds at most {limit} bytes \
+         per storage buffer; use the CPU backend or fewer balls"
+    )]
+    DeviceLimit {
+        /// Which array (nodes, leaf_refs, …).
+        buffer: String,
+        /// Its size.
+        bytes: u64,
+        /// The device's `max_storage_buffer_binding_size` (or `max_buffer_size`).
+        limit: u64,
+        /// The adapter's name.
+        adapter: String,
+    },
     /// A failure writing an image.
     #[error("{}: {reason}", path.display())]
     Image {
@@ -75,6 +97,7 @@ impl Error {
                 | Error::InvalidParameter { .. }
                 | Error::Parse { .. }
                 | Error::MemoryBudget { .. }
+                | Error::DeviceLimit { .. }
                 | Error::Io { .. }
         )
     }

@@ -19,6 +19,7 @@
 
 #![warn(missing_docs)]
 
+pub mod animation;
 pub mod bvh;
 pub mod camera;
 pub mod check;
@@ -31,6 +32,7 @@ pub mod particles;
 pub mod povray;
 pub mod render;
 pub mod scene;
+pub mod sequence;
 pub mod shade;
 pub mod trace;
 

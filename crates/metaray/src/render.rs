@@ -137,7 +137,7 @@ pub fn pixel_sample(x: u32, y: u32, index: u32, spp: u32) -> (f32, f32) {
     if spp == 1 {
         return (0.5, 0.5);
     }
-    let columns = (spp as f32).sqrt().ceil() as u32;
+    let columns = sample_columns(spp);
     let rows = spp.div_ceil(columns);
     let (cx, cy) = (index % columns, index / columns);
     let h = hash3(x, y, index);
@@ -150,6 +150,16 @@ pub fn pixel_sample(x: u32, y: u32, index: u32, spp: u32) -> (f32, f32) {
 }
 
 /// A 32-bit integer hash of three values (a PCG output permutation over a combined seed).
+/// Columns of the sample grid: the smallest c with c² ≥ spp (an integer search, not a float
+/// square root, so that the GPU twin gets the same grid).
+pub fn sample_columns(spp: u32) -> u32 {
+    let mut columns = 1;
+    while columns * columns < spp {
+        columns += 1;
+    }
+    columns
+}
+
 fn hash3(x: u32, y: u32, z: u32) -> u32 {
     let mut v =
         x.wrapping_mul(0x8da6_b343) ^ y.wrapping_mul(0xd816_3841) ^ z.wrapping_mul(0xcb1a_b31f);

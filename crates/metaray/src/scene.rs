@@ -317,6 +317,16 @@ impl Demo {
     /// The scene at `time` seconds: deterministic, so a frame is reproducible from its time.
     pub fn scene(self, time: f32, aspect: f32) -> Scene {
         let balls = swirling_clusters(self.ball_count(), demo_seed(self.ball_count()), time);
+        self.scene_with_balls(balls, aspect)
+    }
+
+    /// The demo's motion parameters (animated by [`animate_swirl`] or on the GPU).
+    pub fn swirl(self) -> Vec<SwirlBall> {
+        swirl_parameters(self.ball_count(), demo_seed(self.ball_count()))
+    }
+
+    /// The demo's scene (camera, lights, ground) around balls animated elsewhere.
+    pub fn scene_with_balls(self, balls: Vec<Ball>, aspect: f32) -> Scene {
         let mut scene = Scene::around(balls, Kernel::Povray, 0.5, aspect);
         // Frame the blobs from a fixed, time-independent box so that animations do not jitter.
         let bounds = demo_bounds(self.ball_count());
@@ -346,9 +356,44 @@ pub fn demo_bounds(count: usize) -> Aabb {
     )
 }
 
-/// The demos' balls: clusters of ~40 balls that swirl around centers drifting on Lissajous paths: blobs that merge
-/// and split over time. All motion is a closed form of `time`.
-pub fn swirling_clusters(count: usize, seed: u64, time: f32) -> Vec<Ball> {
+/// One demo ball's motion: a closed form of time, evaluated by [`animate_swirl`] on the CPU and
+/// by `shaders/animate.wgsl` on the GPU.
+///
+/// Keep in sync with crates/metaray-gpu/shaders/animate.wgsl (`SwirlBall`); the GPU crate's
+/// layout test checks it through naga.
+#[derive(Clone, Copy, Debug, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+#[repr(C, align(16))]
+pub struct SwirlBall {
+    /// The cluster's resting center.
+    pub base: [f32; 3],
+    /// Support radius of the ball.
+    pub support_radius: f32,
+    /// Angular frequencies of the cluster's Lissajous drift per axis.
+    pub frequency: [f32; 3],
+    /// Radius of the ball's orbit around the cluster center.
+    pub orbit_radius: f32,
+    /// Phases of the drift per axis.
+    pub phase: [f32; 3],
+    /// Polar angle of the orbit.
+    pub inclination: f32,
+    /// Linear RGB color.
+    pub color: [f32; 3],
+    /// Signed angular speed of the orbit (radians per second).
+    pub angular_speed: f32,
+    /// Azimuth at time 0.
+    pub azimuth: f32,
+    /// Signed strength.
+    pub strength: f32,
+    /// Padding to a multiple of 16 bytes.
+    pub padding: [f32; 2],
+}
+
+/// Amplitude of the clusters' drift.
+const DRIFT_AMPLITUDE: f32 = 1.5;
+
+/// The motion of the demos' balls: clusters of ~40 balls that swirl around centers drifting on
+/// Lissajous paths, so blobs merge and split over time.
+pub fn swirl_parameters(count: usize, seed: u64) -> Vec<SwirlBall> {
     let mut rng = SplitMix64(seed);
     let extent = demo_extent(count);
     let clusters = (count / 40).max(1);
@@ -360,49 +405,81 @@ pub fn swirling_clusters(count: usize, seed: u64, time: f32) -> Vec<Ball> {
         [0.75, 0.3, 0.8],
         [0.9, 0.9, 0.9],
     ];
-    let centers: Vec<(Vec3, Vec3, Vec3, [f32; 3])> = (0..clusters)
+    // Per cluster: base, frequency, phase, color.
+    type Cluster = ([f32; 3], [f32; 3], [f32; 3], [f32; 3]);
+    let centers: Vec<Cluster> = (0..clusters)
         .map(|k| {
-            let base = Vec3::new(
+            let base = [
                 rng.range(-0.5, 0.5) * extent,
                 rng.range(0.15, 0.85) * extent,
                 rng.range(-0.5, 0.5) * extent,
-            );
-            let frequency = Vec3::new(
+            ];
+            let frequency = [
                 rng.range(0.2, 0.6),
                 rng.range(0.2, 0.6),
                 rng.range(0.2, 0.6),
-            );
-            let phase = Vec3::new(
+            ];
+            let phase = [
                 rng.range(0.0, 6.3),
                 rng.range(0.0, 6.3),
                 rng.range(0.0, 6.3),
-            );
+            ];
             (base, frequency, phase, palette[k % palette.len()])
         })
         .collect();
     (0..count)
         .map(|i| {
             let (base, frequency, phase, color) = centers[i % clusters];
-            let amplitude = 1.5;
-            let drift = Vec3::new(
-                (frequency.x * time + phase.x).sin(),
-                (frequency.y * time + phase.y).sin() * 0.5,
-                (frequency.z * time + phase.z).sin(),
-            ) * amplitude;
             let orbit_radius = rng.range(0.2, 2.2);
             let inclination = rng.range(0.3, 2.8);
             let angular_speed = rng.range(0.4, 1.2) * if rng.next_f32() < 0.5 { -1.0 } else { 1.0 };
-            let azimuth = rng.range(0.0, 6.3) + angular_speed * time;
-            let offset = Vec3::new(
-                inclination.sin() * azimuth.cos(),
-                inclination.cos(),
-                inclination.sin() * azimuth.sin(),
-            ) * orbit_radius;
+            let azimuth = rng.range(0.0, 6.3);
             let support_radius = rng.range(0.9, 1.3);
-            let center = (base + drift + offset).max(Vec3::new(f32::MIN, 0.0, f32::MIN));
-            Ball::new(center, support_radius, 1.0).with_color(color)
+            SwirlBall {
+                base,
+                support_radius,
+                frequency,
+                orbit_radius,
+                phase,
+                inclination,
+                color,
+                angular_speed,
+                azimuth,
+                strength: 1.0,
+                padding: [0.0; 2],
+            }
         })
         .collect()
+}
+
+/// The balls of a swirl at `time`: the CPU reference of the GPU's `animate` shader.
+pub fn animate_swirl(swirl: &[SwirlBall], time: f32) -> Vec<Ball> {
+    swirl.iter().map(|s| swirl_ball_at(s, time)).collect()
+}
+
+/// One ball of a swirl at `time`.
+#[inline]
+pub fn swirl_ball_at(s: &SwirlBall, time: f32) -> Ball {
+    let drift = Vec3::new(
+        (s.frequency[0] * time + s.phase[0]).sin(),
+        (s.frequency[1] * time + s.phase[1]).sin() * 0.5,
+        (s.frequency[2] * time + s.phase[2]).sin(),
+    ) * DRIFT_AMPLITUDE;
+    let azimuth = s.azimuth + s.angular_speed * time;
+    let offset = Vec3::new(
+        s.inclination.sin() * azimuth.cos(),
+        s.inclination.cos(),
+        s.inclination.sin() * azimuth.sin(),
+    ) * s.orbit_radius;
+    // Balls stay above the ground plane at y = 0 (their centers, not their supports).
+    let center =
+        (Vec3::from_array(s.base) + drift + offset).max(Vec3::new(f32::MIN, 0.0, f32::MIN));
+    Ball::new(center, s.support_radius, s.strength).with_color(s.color)
+}
+
+/// The demos' balls at `time` (see [`swirl_parameters`]).
+pub fn swirling_clusters(count: usize, seed: u64, time: f32) -> Vec<Ball> {
+    animate_swirl(&swirl_parameters(count, seed), time)
 }
 
 #[cfg(test)]

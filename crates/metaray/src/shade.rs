@@ -7,6 +7,22 @@ use crate::scene::{Ground, Scene};
 use crate::trace::{any_hit, closest_hit, surface_sample};
 use glam::Vec3;
 
+/// Offset of secondary ray origins from a surface, as a fraction of the scene's diagonal.
+pub const EPSILON_FRACTION: f32 = 1e-4;
+
+/// How far secondary rays start off a surface: [`EPSILON_FRACTION`] of the scene's size, where
+/// the size is at least the camera's distance to its target, so that a scene of tiny or no
+/// blobs (ground and sky only) still offsets by more than the rounding of its hit points.
+pub fn shading_epsilon(scene: &Scene, bvh: &Bvh) -> f32 {
+    let view_distance = (scene.camera.look_at - scene.camera.position).length();
+    let scale = bvh.scene_scale().max(view_distance);
+    if scale.is_finite() {
+        scale * EPSILON_FRACTION
+    } else {
+        bvh.scene_scale() * EPSILON_FRACTION
+    }
+}
+
 /// What one radiance evaluation needs, fixed for a frame.
 pub struct ShadeContext<'a> {
     /// The scene (lights, material, ground, background).
@@ -20,13 +36,13 @@ pub struct ShadeContext<'a> {
 }
 
 impl<'a> ShadeContext<'a> {
-    /// A context with an epsilon of 1e-4 of the scene's size.
+    /// A context with an epsilon of [`EPSILON_FRACTION`] of the scene's size.
     pub fn new(scene: &'a Scene, bvh: &'a Bvh, max_depth: u32) -> ShadeContext<'a> {
         ShadeContext {
             scene,
             bvh,
             max_depth,
-            epsilon: bvh.scene_scale() * 1e-4,
+            epsilon: shading_epsilon(scene, bvh),
         }
     }
 }
@@ -213,16 +229,21 @@ pub fn radiance(
                 };
             }
             let local = direct_light(ctx, p, n, view, sample.color, true, rays);
-            let reflected = |rays: &mut u64| {
+            let transparent = material.transparency > 0.0 && can_bounce;
+            let mirrored = can_bounce && material.mirror > 0.0;
+            // The mirror ray serves both the mirror term and the Fresnel reflection: traced once.
+            let reflected = if mirrored || transparent {
                 let r = Ray::new(p + n * ctx.epsilon, reflect(ray.direction, n));
                 radiance(ctx, &r, depth + 1, false, rays)
+            } else {
+                Vec3::ZERO
             };
-            let opaque = if can_bounce && material.mirror > 0.0 {
-                local * (1.0 - material.mirror) + reflected(rays) * material.mirror
+            let opaque = if mirrored {
+                local * (1.0 - material.mirror) + reflected * material.mirror
             } else {
                 local
             };
-            if material.transparency <= 0.0 || !can_bounce {
+            if !transparent {
                 return opaque;
             }
             let f = schlick(n.dot(view), material.ior);
@@ -237,7 +258,7 @@ pub fn radiance(
                     )
                 })
                 .unwrap_or(Vec3::ZERO);
-            let through = reflected(rays) * f + transmitted * (1.0 - f);
+            let through = reflected * f + transmitted * (1.0 - f);
             opaque * (1.0 - material.transparency) + through * material.transparency
         }
     }

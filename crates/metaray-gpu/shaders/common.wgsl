@@ -1,0 +1,179 @@
+// Shared declarations of the trace shader: the flat BVH arrays exactly as the CPU builder lays
+// them out, the per-frame parameters, and the kernels.
+//
+// Keep in sync with crates/metaray/src/bvh/mod.rs (BvhNode), crates/metaray/src/model.rs (Ball),
+// crates/metaray-gpu/src/layout.rs (FrameParams, GpuLight) and crates/metaray/src/kernel.rs.
+// The test `layouts_match_wgsl` checks sizes and offsets through naga.
+
+// Interior node: counts == 0, left child at index + 1, right child at `first`.
+// Leaf: counts = own | duplicates << 8, references at leaf_refs[first ..].
+struct BvhNode {
+    bounds_min: vec3<f32>,
+    first: u32,
+    bounds_max: vec3<f32>,
+    counts: u32,
+}
+
+struct Ball {
+    center: vec3<f32>,
+    support_radius: f32,
+    color: vec3<f32>,
+    strength: f32,
+}
+
+struct GpuLight {
+    position: vec3<f32>,
+    _pad0: f32,
+    intensity: vec3<f32>,
+    _pad1: f32,
+}
+
+struct FrameParams {
+    camera_origin: vec3<f32>,
+    width: u32,
+    camera_forward: vec3<f32>,
+    height: u32,
+    camera_right: vec3<f32>,
+    half_width: f32,
+    camera_up: vec3<f32>,
+    half_height: f32,
+    sky_horizon: vec3<f32>,
+    // 0: sky gradient from horizon to zenith, 1: constant `sky_horizon`.
+    background_kind: u32,
+    sky_zenith: vec3<f32>,
+    spp: u32,
+    ground_color0: vec3<f32>,
+    ground_height: f32,
+    ground_color1: vec3<f32>,
+    ground_check_size: f32,
+    ground_mirror: f32,
+    has_ground: u32,
+    light_count: u32,
+    node_count: u32,
+    threshold: f32,
+    kernel: u32,
+    epsilon: f32,
+    tolerance: f32,
+    max_depth: u32,
+    // 0: shaded radiance, 1: first hit only (mask, depth and normal AOVs).
+    output_mode: u32,
+    camera_inside: u32,
+    band_first_row: u32,
+    specular: f32,
+    shininess: f32,
+    mirror: f32,
+    transparency: f32,
+    ior: f32,
+    ambient: f32,
+    band_rows: u32,
+    _pad: u32,
+    // The dispatch adds samples [sample_first, sample_first + sample_count) to the pixel's sum.
+    sample_first: u32,
+    sample_count: u32,
+    // Loop iterations an invocation may run before its result is flagged as untrustworthy
+    // (llvmpipe stops loops after 65535 iterations per invocation; unlimited on hardware).
+    loop_budget: u32,
+    _pad3: u32,
+}
+
+@group(0) @binding(0) var<uniform> params: FrameParams;
+@group(0) @binding(1) var<storage, read> nodes: array<BvhNode>;
+@group(0) @binding(2) var<storage, read> leaf_refs: array<u32>;
+// The CPU's u16 masks, two per word (little-endian: the even reference is the low half).
+@group(0) @binding(3) var<storage, read> leaf_masks: array<u32>;
+@group(0) @binding(4) var<storage, read> balls: array<Ball>;
+@group(0) @binding(5) var<storage, read> lights: array<GpuLight>;
+// Shaded: (sum of the samples' rgb, rays traced for the pixel); the host divides by spp. First hit: (normal, t) with t < 0 for a miss.
+@group(0) @binding(6) var<storage, read_write> output: array<vec4<f32>>;
+// status[0]: bit flags of overflowed fixed-size stacks and budgets (STATUS_*), never silently
+// ignored; status[1]: the most loop iterations any invocation ran.
+@group(0) @binding(7) var<storage, read_write> status: array<atomic<u32>>;
+
+const STATUS_TRAVERSAL_OVERFLOW: u32 = 1u;
+const STATUS_PENDING_OVERFLOW: u32 = 2u;
+const STATUS_GAP_OVERFLOW: u32 = 4u;
+const STATUS_LOOP_BUDGET: u32 = 8u;
+
+var<private> loop_iterations: u32;
+
+fn report_loop_iterations() {
+    atomicMax(&status[1], loop_iterations);
+    if loop_iterations > params.loop_budget {
+        report_overflow(STATUS_LOOP_BUDGET);
+    }
+}
+
+// Stands in for f32::INFINITY: WGSL has no infinity literal.
+const T_INFINITY: f32 = 3.0e38;
+
+fn report_overflow(flag: u32) {
+    atomicOr(&status[0], flag);
+}
+
+// ---- kernel.rs ------------------------------------------------------------------------------
+
+// Value and slope dK/dq of the kernel at q = x² (x in support radii); zero outside.
+fn value_and_slope(kernel: u32, q: f32) -> vec2<f32> {
+    var result = vec2<f32>(0.0, 0.0);
+    if q < 1.0 {
+        if kernel == 0u {
+            let u = 1.0 - q;
+            result = vec2<f32>(u * u, -2.0 * u);
+        } else if kernel == 1u {
+            let value = 1.0 + q * (-22.0 / 9.0 + q * (17.0 / 9.0 - q * (4.0 / 9.0)));
+            let slope = -22.0 / 9.0 + q * (34.0 / 9.0 - q * (4.0 / 3.0));
+            result = vec2<f32>(value, slope);
+        } else if kernel == 2u {
+            let x = sqrt(q);
+            let u = 1.0 - x;
+            let u3 = u * u * u;
+            result = vec2<f32>(u3 * u * (4.0 * x + 1.0), -10.0 * u3);
+        } else {
+            let x = sqrt(q);
+            if x < 0.5 {
+                result = vec2<f32>(1.0 - 6.0 * q + 6.0 * q * x, -6.0 + 9.0 * x);
+            } else {
+                let u = 1.0 - x;
+                result = vec2<f32>(2.0 * u * u * u, -3.0 * u * u / x);
+            }
+        }
+    }
+    return result;
+}
+
+fn kernel_value(kernel: u32, q: f32) -> f32 {
+    return value_and_slope(kernel, q).x;
+}
+
+// ---- geometry.rs ----------------------------------------------------------------------------
+
+struct Ray {
+    origin: vec3<f32>,
+    direction: vec3<f32>,
+    inv_direction: vec3<f32>,
+}
+
+fn make_ray(origin: vec3<f32>, direction: vec3<f32>) -> Ray {
+    let d = normalize(direction);
+    // The CPU divides by zero into ±inf; WGSL leaves that undefined, so zero components become
+    // ±1e-30 (their inverse, ±1e30, orders the slab distances the same way).
+    let tiny = vec3<f32>(1e-30);
+    let away_from_zero = select(-tiny, tiny, d >= vec3<f32>(0.0));
+    let safe = select(d, away_from_zero, abs(d) < tiny);
+    return Ray(origin, d, 1.0 / safe);
+}
+
+fn ray_at(ray: Ray, t: f32) -> vec3<f32> {
+    return ray.origin + ray.direction * t;
+}
+
+// (enter, exit) of the ray in the box, clipped to [t_min, t_max]; empty when enter > exit.
+fn ray_interval(bounds_min: vec3<f32>, bounds_max: vec3<f32>, ray: Ray, t_min: f32, t_max: f32) -> vec2<f32> {
+    let t0 = (bounds_min - ray.origin) * ray.inv_direction;
+    let t1 = (bounds_max - ray.origin) * ray.inv_direction;
+    let lo = min(t0, t1);
+    let hi = max(t0, t1);
+    let enter = max(max(max(lo.x, lo.y), lo.z), t_min);
+    let exit = min(min(min(hi.x, hi.y), hi.z), t_max);
+    return vec2<f32>(enter, exit);
+}

@@ -1,0 +1,79 @@
+// Frames: the pixel sampler and the entry point, twins of crates/metaray/src/render.rs and
+// camera.rs. One invocation per pixel, 8×8 tiles, rows [band_first_row, + band_rows); each
+// dispatch adds a range of samples (one per dispatch for spp ≤ 256 / bands), so that no
+// invocation carries one radiance evaluation into the next: on llvmpipe (Mesa 22.3) a pixel's
+// later samples came out wrong when one invocation looped over several (measured, not
+// explained; each sample alone matched the CPU).
+
+fn hash3(x: u32, y: u32, z: u32) -> u32 {
+    var v = (x * 0x8da6b343u) ^ (y * 0xd8163841u) ^ (z * 0xcb1ab31fu);
+    v = v * 747796405u + 2891336453u;
+    let word = ((v >> ((v >> 28u) + 4u)) ^ v) * 277803737u;
+    return (word >> 22u) ^ word;
+}
+
+fn sample_columns(spp: u32) -> u32 {
+    var columns = 1u;
+    while columns * columns < spp {
+        columns += 1u;
+    }
+    return columns;
+}
+
+fn pixel_sample(x: u32, y: u32, index: u32, spp: u32) -> vec2<f32> {
+    if spp == 1u {
+        return vec2<f32>(0.5, 0.5);
+    }
+    let columns = sample_columns(spp);
+    let rows = (spp + columns - 1u) / columns;
+    let cx = index % columns;
+    let cy = index / columns;
+    let h = hash3(x, y, index);
+    let jx = f32(h & 0xFFFFu) / 65536.0;
+    let jy = f32(h >> 16u) / 65536.0;
+    return vec2<f32>((f32(cx) + jx) / f32(columns), (f32(cy) + jy) / f32(rows));
+}
+
+fn camera_ray(x: f32, y: f32) -> Ray {
+    let u = (2.0 * x / f32(params.width) - 1.0) * params.half_width;
+    let v = (1.0 - 2.0 * y / f32(params.height)) * params.half_height;
+    return make_ray(params.camera_origin, params.camera_forward + params.camera_right * u + params.camera_up * v);
+}
+
+@compute @workgroup_size(8, 8, 1)
+fn render_pixels(@builtin(global_invocation_id) id: vec3<u32>) {
+    let x = id.x;
+    let y = params.band_first_row + id.y;
+    if x >= params.width || id.y >= params.band_rows || y >= params.height {
+        return;
+    }
+    let pixel = y * params.width + x;
+    let camera_inside = params.camera_inside != 0u;
+    if params.output_mode == 1u {
+        let ray = camera_ray(f32(x) + 0.5, f32(y) + 0.5);
+        let hit = closest_hit(ray, 0.0, T_INFINITY, camera_inside);
+        if hit.found {
+            let p = ray_at(ray, hit.t);
+            let normal = normalize_or(-surface_sample(hit, p).gradient, vec3<f32>(0.0));
+            output[pixel] = vec4<f32>(normal, hit.t);
+        } else {
+            output[pixel] = vec4<f32>(0.0, 0.0, 0.0, -1.0);
+        }
+        report_loop_iterations();
+        return;
+    }
+    rays_traced = 0u;
+    var sum = vec3<f32>(0.0);
+    let last = min(params.sample_first + params.sample_count, params.spp);
+    for (var s = params.sample_first; s < last; s += 1u) {
+        loop_iterations += 1u;
+        let offset = pixel_sample(x, y, s, params.spp);
+        sum += radiance(camera_ray(f32(x) + offset.x, f32(y) + offset.y), camera_inside);
+    }
+    var prior = vec4<f32>(0.0);
+    if params.sample_first > 0u {
+        prior = output[pixel];
+    }
+    output[pixel] = prior + vec4<f32>(sum, f32(rays_traced));
+    report_loop_iterations();
+}

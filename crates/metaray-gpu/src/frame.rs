@@ -1,0 +1,474 @@
+//! One frame on the GPU: the BVH arrays uploaded as they are, the trace dispatched in bands of
+//! rows over 8×8 tiles, the image read back.
+
+use crate::animate::map_and_wait;
+use crate::context::GpuContext;
+use crate::layout::{gpu_lights, FrameParams};
+use glam::Vec3;
+use metaray::bvh::Bvh;
+use metaray::render::{Aov, Frame, FrameImage, RenderSettings};
+use metaray::scene::Scene;
+use metaray::{Error, Result};
+
+/// Stride of the per-band copies of the frame parameters (the dynamic-offset alignment).
+const PARAMS_STRIDE: u64 = 256;
+/// Most bands a frame is split into.
+const MAX_BANDS: u32 = 64;
+/// Most dispatches (band × sample range) a frame is split into: entries of the parameter buffer.
+const MAX_DISPATCHES: u32 = 256;
+/// Samples a band aims at: small enough that progress moves and no dispatch runs for long.
+const SAMPLES_PER_BAND: u64 = 1 << 20;
+/// The workgroup's edge (`@workgroup_size(8, 8)`).
+const TILE: u32 = 8;
+
+/// A buffer that grows (never shrinks) as frames need more.
+struct GrowableBuffer {
+    label: &'static str,
+    usage: wgpu::BufferUsages,
+    buffer: wgpu::Buffer,
+    capacity: u64,
+}
+
+impl GrowableBuffer {
+    fn new(ctx: &GpuContext, label: &'static str, usage: wgpu::BufferUsages) -> Self {
+        let capacity = 256;
+        GrowableBuffer {
+            label,
+            usage,
+            buffer: create_buffer(ctx, label, capacity, usage),
+            capacity,
+        }
+    }
+
+    /// Makes room for `bytes`; true when the buffer was replaced (bind groups must be rebuilt).
+    fn reserve(&mut self, ctx: &GpuContext, bytes: u64) -> bool {
+        if bytes <= self.capacity {
+            return false;
+        }
+        // Grow by half again so that slowly growing scenes do not reallocate every frame.
+        let capacity = (bytes + bytes / 2)
+            .next_multiple_of(256)
+            .min(ctx.limits.max_buffer_size.max(bytes));
+        self.buffer = create_buffer(ctx, self.label, capacity, self.usage);
+        self.capacity = capacity;
+        true
+    }
+}
+
+fn create_buffer(
+    ctx: &GpuContext,
+    label: &str,
+    size: u64,
+    usage: wgpu::BufferUsages,
+) -> wgpu::Buffer {
+    ctx.device.create_buffer(&wgpu::BufferDescriptor {
+        label: Some(label),
+        size,
+        usage,
+        mapped_at_creation: false,
+    })
+}
+
+/// The bands of rows one frame is dispatched in.
+fn bands(settings: &RenderSettings) -> Vec<(u32, u32)> {
+    let samples_per_row = settings.width as u64
+        * if settings.aov.is_some() {
+            1
+        } else {
+            settings.spp as u64
+        };
+    let rows = (SAMPLES_PER_BAND / samples_per_row.max(1)).max(TILE as u64) as u32;
+    let rows = rows
+        .max(settings.height.div_ceil(MAX_BANDS))
+        .next_multiple_of(TILE)
+        .min(settings.height.next_multiple_of(TILE));
+    (0..settings.height.div_ceil(rows))
+        .map(|b| (b * rows, rows.min(settings.height - b * rows)))
+        .collect()
+}
+
+/// The sample ranges each band is dispatched in: one sample per dispatch while the parameter
+/// buffer has room, else even chunks.
+fn sample_ranges(settings: &RenderSettings, bands: u32) -> Vec<(u32, u32)> {
+    if settings.aov.is_some() {
+        return vec![(0, 1)];
+    }
+    let chunks = settings.spp.min((MAX_DISPATCHES / bands.max(1)).max(1));
+    let per_chunk = settings.spp.div_ceil(chunks);
+    (0..settings.spp.div_ceil(per_chunk))
+        .map(|c| (c * per_chunk, per_chunk.min(settings.spp - c * per_chunk)))
+        .collect()
+}
+
+/// The GPU-side state of one frame in flight: the scene arrays, parameters, output and its
+/// readback. The animation pipeline keeps two, so that one uploads while the other traces.
+pub struct FrameBuffers {
+    params: wgpu::Buffer,
+    nodes: GrowableBuffer,
+    leaf_refs: GrowableBuffer,
+    leaf_masks: GrowableBuffer,
+    balls: GrowableBuffer,
+    lights: GrowableBuffer,
+    output: GrowableBuffer,
+    status: wgpu::Buffer,
+    readback: GrowableBuffer,
+    status_readback: wgpu::Buffer,
+    bind_group: Option<wgpu::BindGroup>,
+    bands: Vec<(u32, u32)>,
+    /// Per band, the sample ranges dispatched one after another: (first, count).
+    sample_ranges: Vec<(u32, u32)>,
+    settings: RenderSettings,
+    output_bytes: u64,
+    loop_iterations: std::cell::Cell<u32>,
+}
+
+/// Bytes of the uploaded arrays, for the size checks and the summary.
+fn check_binding(ctx: &GpuContext, buffer: &str, bytes: u64) -> Result<()> {
+    let limit = ctx.max_binding_bytes();
+    if bytes > limit {
+        return Err(Error::DeviceLimit {
+            buffer: buffer.into(),
+            bytes,
+            limit,
+            adapter: ctx.adapter_description(),
+        });
+    }
+    Ok(())
+}
+
+impl FrameBuffers {
+    /// Empty buffers; they grow on the first upload.
+    pub fn new(ctx: &GpuContext) -> FrameBuffers {
+        use wgpu::BufferUsages as U;
+        let storage = U::STORAGE | U::COPY_DST;
+        FrameBuffers {
+            params: create_buffer(
+                ctx,
+                "metaray frame params",
+                PARAMS_STRIDE * MAX_DISPATCHES as u64,
+                U::UNIFORM | U::COPY_DST,
+            ),
+            nodes: GrowableBuffer::new(ctx, "metaray nodes", storage),
+            leaf_refs: GrowableBuffer::new(ctx, "metaray leaf_refs", storage),
+            leaf_masks: GrowableBuffer::new(ctx, "metaray leaf_masks", storage),
+            balls: GrowableBuffer::new(ctx, "metaray balls", storage),
+            lights: GrowableBuffer::new(ctx, "metaray lights", storage),
+            output: GrowableBuffer::new(ctx, "metaray output", U::STORAGE | U::COPY_SRC),
+            status: create_buffer(
+                ctx,
+                "metaray status",
+                16,
+                U::STORAGE | U::COPY_SRC | U::COPY_DST,
+            ),
+            readback: GrowableBuffer::new(
+                ctx,
+                "metaray output readback",
+                U::MAP_READ | U::COPY_DST,
+            ),
+            status_readback: create_buffer(
+                ctx,
+                "metaray status readback",
+                16,
+                U::MAP_READ | U::COPY_DST,
+            ),
+            bind_group: None,
+            bands: Vec::new(),
+            sample_ranges: Vec::new(),
+            settings: RenderSettings::new(1, 1),
+            output_bytes: 0,
+            loop_iterations: std::cell::Cell::new(0),
+        }
+    }
+
+    /// Writes the frame's arrays exactly as the CPU built them (no re-encoding) and its
+    /// parameters; the copies run on the queue before the next submission.
+    pub fn upload(
+        &mut self,
+        ctx: &GpuContext,
+        scene: &Scene,
+        bvh: &Bvh,
+        settings: &RenderSettings,
+        camera_inside: bool,
+    ) -> Result<()> {
+        settings.validate()?;
+        if scene.material.transparency > 0.0 && settings.max_depth + 1 > 16 {
+            return Err(Error::InvalidParameter {
+                name: "max-depth".into(),
+                value: settings.max_depth.to_string(),
+                reason:
+                    "the GPU backend traces at most 15 bounces with transparency (16 pending rays)"
+                        .into(),
+            });
+        }
+        let nodes: &[u8] = bytemuck::cast_slice(&bvh.nodes);
+        let refs: &[u8] = bytemuck::cast_slice(&bvh.leaf_refs);
+        let masks: &[u8] = bytemuck::cast_slice(&bvh.leaf_masks);
+        let balls: &[u8] = bytemuck::cast_slice(&bvh.balls);
+        let lights = gpu_lights(scene);
+        let lights: &[u8] = bytemuck::cast_slice(&lights);
+        let output_bytes = settings.width as u64 * settings.height as u64 * 16;
+        for (name, bytes) in [
+            ("nodes", nodes.len() as u64),
+            ("leaf_refs", refs.len() as u64),
+            ("leaf_masks", masks.len().next_multiple_of(4) as u64),
+            ("balls", balls.len() as u64),
+            ("image", output_bytes),
+        ] {
+            check_binding(ctx, name, bytes)?;
+        }
+        let mut replaced = self.bind_group.is_none();
+        replaced |= self.nodes.reserve(ctx, nodes.len() as u64);
+        replaced |= self.leaf_refs.reserve(ctx, refs.len() as u64);
+        replaced |= self
+            .leaf_masks
+            .reserve(ctx, masks.len().next_multiple_of(4) as u64);
+        replaced |= self.balls.reserve(ctx, balls.len() as u64);
+        replaced |= self.lights.reserve(ctx, lights.len() as u64);
+        replaced |= self.output.reserve(ctx, output_bytes);
+        self.readback.reserve(ctx, output_bytes);
+        let queue = &ctx.queue;
+        queue.write_buffer(&self.nodes.buffer, 0, nodes);
+        queue.write_buffer(&self.leaf_refs.buffer, 0, refs);
+        // Copies go in whole words: the odd last mask is written padded with a zero half.
+        let even = masks.len() / 4 * 4;
+        queue.write_buffer(&self.leaf_masks.buffer, 0, &masks[..even]);
+        if even < masks.len() {
+            let mut word = [0u8; 4];
+            word[..masks.len() - even].copy_from_slice(&masks[even..]);
+            queue.write_buffer(&self.leaf_masks.buffer, even as u64, &word);
+        }
+        queue.write_buffer(&self.balls.buffer, 0, balls);
+        queue.write_buffer(&self.lights.buffer, 0, lights);
+        queue.write_buffer(&self.status, 0, &[0u8; 16]);
+        let mut base = FrameParams::new(scene, bvh, settings, camera_inside);
+        if ctx.is_software() {
+            base.loop_budget = crate::layout::SOFTWARE_LOOP_BUDGET;
+        }
+        self.bands = bands(settings);
+        self.sample_ranges = sample_ranges(settings, self.bands.len() as u32);
+        let mut params =
+            vec![0u8; PARAMS_STRIDE as usize * self.bands.len() * self.sample_ranges.len()];
+        for (b, &(first, rows)) in self.bands.iter().enumerate() {
+            for (r, &(sample_first, sample_count)) in self.sample_ranges.iter().enumerate() {
+                let dispatch = FrameParams {
+                    band_first_row: first,
+                    band_rows: rows,
+                    sample_first,
+                    sample_count,
+                    ..base
+                };
+                let at = (b * self.sample_ranges.len() + r) * PARAMS_STRIDE as usize;
+                params[at..at + size_of::<FrameParams>()]
+                    .copy_from_slice(bytemuck::bytes_of(&dispatch));
+            }
+        }
+        queue.write_buffer(&self.params, 0, &params);
+        if replaced {
+            self.bind_group = Some(self.bind(ctx));
+        }
+        self.settings = *settings;
+        self.output_bytes = output_bytes;
+        Ok(())
+    }
+
+    fn bind(&self, ctx: &GpuContext) -> wgpu::BindGroup {
+        fn entry(binding: u32, buffer: &wgpu::Buffer) -> wgpu::BindGroupEntry<'_> {
+            wgpu::BindGroupEntry {
+                binding,
+                resource: buffer.as_entire_binding(),
+            }
+        }
+        ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("metaray trace bind group"),
+            layout: &ctx.trace_layout,
+            entries: &[
+                wgpu::BindGroupEntry {
+                    binding: 0,
+                    resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
+                        buffer: &self.params,
+                        offset: 0,
+                        size: wgpu::BufferSize::new(size_of::<FrameParams>() as u64),
+                    }),
+                },
+                entry(1, &self.nodes.buffer),
+                entry(2, &self.leaf_refs.buffer),
+                entry(3, &self.leaf_masks.buffer),
+                entry(4, &self.balls.buffer),
+                entry(5, &self.lights.buffer),
+                entry(6, &self.output.buffer),
+                entry(7, &self.status),
+            ],
+        })
+    }
+
+    /// The most loop iterations one invocation ran in the last frame read back (what the
+    /// software adapter's loop budget is compared with).
+    pub fn max_loop_iterations(&self) -> u32 {
+        self.loop_iterations.get()
+    }
+
+    /// Number of bands of the uploaded frame.
+    pub fn band_count(&self) -> usize {
+        self.bands.len()
+    }
+
+    /// Records the trace of bands `range` and, after the last band, the copies to the readback
+    /// buffers.
+    pub fn encode(
+        &self,
+        ctx: &GpuContext,
+        encoder: &mut wgpu::CommandEncoder,
+        range: std::ops::Range<usize>,
+    ) {
+        let Some(bind_group) = &self.bind_group else {
+            return;
+        };
+        {
+            let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                label: Some("metaray trace pass"),
+                timestamp_writes: None,
+            });
+            pass.set_pipeline(&ctx.trace_pipeline);
+            for band in range.clone() {
+                let (_, rows) = self.bands[band];
+                for r in 0..self.sample_ranges.len() {
+                    let entry = (band * self.sample_ranges.len() + r) as u64;
+                    pass.set_bind_group(0, bind_group, &[(entry * PARAMS_STRIDE) as u32]);
+                    pass.dispatch_workgroups(
+                        self.settings.width.div_ceil(TILE),
+                        rows.div_ceil(TILE),
+                        1,
+                    );
+                }
+            }
+        }
+        if range.end == self.bands.len() {
+            encoder.copy_buffer_to_buffer(
+                &self.output.buffer,
+                0,
+                &self.readback.buffer,
+                0,
+                self.output_bytes,
+            );
+            encoder.copy_buffer_to_buffer(&self.status, 0, &self.status_readback, 0, 16);
+        }
+    }
+
+    /// Submits the whole trace (all bands) and its readback copies.
+    pub fn submit(&self, ctx: &GpuContext) -> wgpu::SubmissionIndex {
+        let mut encoder = ctx
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("metaray frame"),
+            });
+        self.encode(ctx, &mut encoder, 0..self.bands.len());
+        ctx.queue.submit([encoder.finish()])
+    }
+
+    /// Maps the readback of a submitted frame once it has finished (waiting for that submission
+    /// alone) and turns it into an image.
+    pub fn read(&self, ctx: &GpuContext, submission: wgpu::SubmissionIndex) -> Result<Frame> {
+        let output = self.readback.buffer.slice(..self.output_bytes);
+        let status = self.status_readback.slice(..);
+        status.map_async(wgpu::MapMode::Read, |_| {});
+        map_and_wait(ctx, &output, submission)?;
+        let map_error = |e: wgpu::MapRangeError| Error::Device {
+            reason: format!(
+                "{}: reading the frame back failed: {e}",
+                ctx.adapter_description()
+            ),
+        };
+        let (flags, loop_iterations) = {
+            let view = status.get_mapped_range().map_err(map_error)?;
+            let word = |i: usize| {
+                u32::from_le_bytes([
+                    view[4 * i],
+                    view[4 * i + 1],
+                    view[4 * i + 2],
+                    view[4 * i + 3],
+                ])
+            };
+            (word(0), word(1))
+        };
+        let pixels: Vec<[f32; 4]> = {
+            let view = output.get_mapped_range().map_err(map_error)?;
+            bytemuck::cast_slice(&view).to_vec()
+        };
+        self.readback.buffer.unmap();
+        self.status_readback.unmap();
+        if flags != 0 {
+            return Err(Error::Device {
+                reason: format!(
+                    "{}: a fixed-size shader resource ran out ({}); the frame is not trustworthy",
+                    ctx.adapter_description(),
+                    overflow_names(flags)
+                ),
+            });
+        }
+        self.loop_iterations.set(loop_iterations);
+        Ok(frame_from_pixels(&self.settings, &pixels))
+    }
+}
+
+fn overflow_names(flags: u32) -> String {
+    let names = [
+        (1, "BVH traversal stack: the tree is deeper than 64 levels"),
+        (2, "pending-ray stack of the shading loop"),
+        (4, "gap bisection stack"),
+        (
+            8,
+            "loop budget of the software adapter (llvmpipe silently ends loops after 65 535 \
+             iterations per SIMD vector); render this scene with --backend cpu or on a hardware GPU",
+        ),
+    ];
+    names
+        .iter()
+        .filter(|(bit, _)| flags & bit != 0)
+        .map(|(_, name)| *name)
+        .collect::<Vec<_>>()
+        .join("; ")
+}
+
+/// The shader's output words as the CPU backend's frame: shaded pixels carry the sum of their
+/// samples and their ray count in w; first-hit pixels carry the normal and t (negative for a miss).
+fn frame_from_pixels(settings: &RenderSettings, pixels: &[[f32; 4]]) -> Frame {
+    let (image, rays) = match settings.aov {
+        None => (
+            FrameImage::Shaded(
+                pixels
+                    .iter()
+                    .map(|p| Vec3::new(p[0], p[1], p[2]) / settings.spp as f32)
+                    .collect(),
+            ),
+            pixels.iter().map(|p| p[3] as u64).sum(),
+        ),
+        Some(aov) => {
+            let rays = pixels.len() as u64;
+            let image = match aov {
+                Aov::Mask => FrameImage::Mask(
+                    pixels
+                        .iter()
+                        .map(|p| if p[3] >= 0.0 { 255 } else { 0 })
+                        .collect(),
+                ),
+                Aov::Depth => FrameImage::Depth(
+                    pixels
+                        .iter()
+                        .map(|p| if p[3] >= 0.0 { p[3] } else { f32::INFINITY })
+                        .collect(),
+                ),
+                Aov::Normal => {
+                    FrameImage::Normal(pixels.iter().map(|p| Vec3::new(p[0], p[1], p[2])).collect())
+                }
+            };
+            (image, rays)
+        }
+    };
+    Frame {
+        width: settings.width,
+        height: settings.height,
+        image,
+        rays,
+        trace_ms: 0.0,
+    }
+}

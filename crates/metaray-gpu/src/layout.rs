@@ -1,0 +1,206 @@
+//! Host-side twins of the WGSL structs that are not already the CPU's own arrays.
+//!
+//! Keep in sync with `shaders/common.wgsl` (`FrameParams`, `GpuLight`) and `shaders/animate.wgsl`
+//! (`AnimateParams`); `tests/layout.rs` checks every size and offset through naga.
+
+use bytemuck::{Pod, Zeroable};
+use metaray::bvh::Bvh;
+use metaray::render::RenderSettings;
+use metaray::scene::{Background, Scene};
+
+/// A point light as the shader reads it (two vec4s).
+#[derive(Clone, Copy, Debug, PartialEq, Pod, Zeroable)]
+#[repr(C, align(16))]
+pub struct GpuLight {
+    /// World position.
+    pub position: [f32; 3],
+    /// Padding.
+    pub pad0: f32,
+    /// Linear RGB intensity.
+    pub intensity: [f32; 3],
+    /// Padding.
+    pub pad1: f32,
+}
+
+/// Everything a frame's trace needs besides the arrays: camera, shading, ground, sky, and the band
+/// of rows a dispatch covers.
+#[derive(Clone, Copy, Debug, PartialEq, Pod, Zeroable)]
+#[repr(C, align(16))]
+pub struct FrameParams {
+    /// Camera position.
+    pub camera_origin: [f32; 3],
+    /// Image width in pixels.
+    pub width: u32,
+    /// Unit view direction.
+    pub camera_forward: [f32; 3],
+    /// Image height in pixels.
+    pub height: u32,
+    /// Unit right vector.
+    pub camera_right: [f32; 3],
+    /// tan(fov_x / 2).
+    pub half_width: f32,
+    /// Unit up vector of the image plane.
+    pub camera_up: [f32; 3],
+    /// tan(fov_y / 2).
+    pub half_height: f32,
+    /// Sky color at the horizon, or the constant background.
+    pub sky_horizon: [f32; 3],
+    /// 0: sky gradient, 1: constant.
+    pub background_kind: u32,
+    /// Sky color at the zenith.
+    pub sky_zenith: [f32; 3],
+    /// Samples per pixel.
+    pub spp: u32,
+    /// First checker color.
+    pub ground_color0: [f32; 3],
+    /// Height of the ground plane.
+    pub ground_height: f32,
+    /// Second checker color.
+    pub ground_color1: [f32; 3],
+    /// Checker cell size.
+    pub ground_check_size: f32,
+    /// Ground reflectivity.
+    pub ground_mirror: f32,
+    /// 1 when there is a ground plane.
+    pub has_ground: u32,
+    /// Entries of the light buffer in use.
+    pub light_count: u32,
+    /// Entries of the node buffer in use (0: empty scene).
+    pub node_count: u32,
+    /// Iso-surface threshold.
+    pub threshold: f32,
+    /// `Kernel as u32`.
+    pub kernel: u32,
+    /// Offset of secondary ray origins (1e-4 of the scene diagonal).
+    pub epsilon: f32,
+    /// Root tolerance (RELATIVE_TOLERANCE of the scene diagonal).
+    pub tolerance: f32,
+    /// Bounces.
+    pub max_depth: u32,
+    /// 0: shaded, 1: first hit (AOVs).
+    pub output_mode: u32,
+    /// 1 when the camera is inside the surface.
+    pub camera_inside: u32,
+    /// First row of the band a dispatch covers.
+    pub band_first_row: u32,
+    /// Material: Blinn–Phong specular weight.
+    pub specular: f32,
+    /// Material: Blinn–Phong exponent.
+    pub shininess: f32,
+    /// Material: mirror reflectivity.
+    pub mirror: f32,
+    /// Material: transparency.
+    pub transparency: f32,
+    /// Material: index of refraction.
+    pub ior: f32,
+    /// Material: ambient term.
+    pub ambient: f32,
+    /// Rows the dispatch covers.
+    pub band_rows: u32,
+    /// Padding.
+    pub pad: u32,
+    /// First sample the dispatch adds to each pixel's sum.
+    pub sample_first: u32,
+    /// Samples the dispatch adds.
+    pub sample_count: u32,
+    /// Loop iterations an invocation may run before its pixel is flagged (see
+    /// [`SOFTWARE_LOOP_BUDGET`]).
+    pub loop_budget: u32,
+    /// Padding.
+    pub pad3: u32,
+}
+
+/// Loop iterations one invocation may run on llvmpipe. Mesa's gallivm ends a shader's loops,
+/// silently, once a SIMD vector of invocations has run 65 535 iterations in all
+/// (`LP_MAX_TGSI_LOOP_ITERATIONS`), and a vector runs the union of its lanes' iterations: the
+/// shader counts each invocation's own iterations, and a frame where one exceeds a quarter of the
+/// limit is reported instead of returned (measured: a lane at 40 861 came back wrong, lanes below
+/// 28 128 right).
+pub const SOFTWARE_LOOP_BUDGET: u32 = 16_384;
+
+/// Parameters of the animation shader.
+#[derive(Clone, Copy, Debug, PartialEq, Pod, Zeroable)]
+#[repr(C, align(16))]
+pub struct AnimateParams {
+    /// Seconds.
+    pub time: f32,
+    /// Balls to animate.
+    pub count: u32,
+    /// Invocations per row of the dispatch grid.
+    pub row_length: u32,
+    /// Padding.
+    pub pad: u32,
+}
+
+impl FrameParams {
+    /// The parameters of one frame; `camera_inside` comes from the CPU's point query.
+    pub fn new(scene: &Scene, bvh: &Bvh, settings: &RenderSettings, camera_inside: bool) -> Self {
+        let frame = scene.camera.frame(settings.width, settings.height);
+        let (sky_horizon, sky_zenith, background_kind) = match scene.background {
+            Background::Sky { horizon, zenith } => (horizon, zenith, 0),
+            Background::Constant(c) => (c, c, 1),
+        };
+        let ground = scene.ground.unwrap_or(metaray::scene::Ground::at(0.0, 1.0));
+        let material = scene.material;
+        FrameParams {
+            camera_origin: frame.origin().to_array(),
+            width: settings.width,
+            camera_forward: frame.forward().to_array(),
+            height: settings.height,
+            camera_right: frame.right().to_array(),
+            half_width: frame.half_width(),
+            camera_up: frame.up().to_array(),
+            half_height: frame.half_height(),
+            sky_horizon: sky_horizon.to_array(),
+            background_kind,
+            sky_zenith: sky_zenith.to_array(),
+            spp: settings.spp,
+            ground_color0: ground.colors[0].to_array(),
+            ground_height: ground.height,
+            ground_color1: ground.colors[1].to_array(),
+            ground_check_size: ground.check_size,
+            ground_mirror: ground.mirror,
+            has_ground: scene.ground.is_some() as u32,
+            light_count: scene.lights.len() as u32,
+            node_count: bvh.nodes.len() as u32,
+            threshold: bvh.threshold,
+            kernel: bvh.kernel as u32,
+            epsilon: metaray::shade::shading_epsilon(scene, bvh),
+            tolerance: bvh.scene_scale() * metaray::trace::RELATIVE_TOLERANCE,
+            max_depth: settings.max_depth,
+            output_mode: settings.aov.is_some() as u32,
+            camera_inside: camera_inside as u32,
+            band_first_row: 0,
+            specular: material.specular,
+            shininess: material.shininess,
+            mirror: material.mirror,
+            transparency: material.transparency,
+            ior: material.ior,
+            ambient: material.ambient,
+            band_rows: settings.height,
+            pad: 0,
+            sample_first: 0,
+            sample_count: settings.spp,
+            loop_budget: u32::MAX,
+            pad3: 0,
+        }
+    }
+}
+
+/// The scene's lights in the shader's layout (at least one entry: bindings cannot be empty).
+pub fn gpu_lights(scene: &Scene) -> Vec<GpuLight> {
+    let mut lights: Vec<GpuLight> = scene
+        .lights
+        .iter()
+        .map(|l| GpuLight {
+            position: l.position.to_array(),
+            pad0: 0.0,
+            intensity: l.intensity.to_array(),
+            pad1: 0.0,
+        })
+        .collect();
+    if lights.is_empty() {
+        lights.push(GpuLight::zeroed());
+    }
+    lights
+}

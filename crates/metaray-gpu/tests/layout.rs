@@ -1,0 +1,102 @@
+//! Rust and WGSL struct layouts in lock-step: every struct the two share is parsed from the
+//! shaders with naga and its size and member offsets compared with the Rust type's.
+
+use metaray::bvh::BvhNode;
+use metaray::model::Ball;
+use metaray::scene::SwirlBall;
+use metaray_gpu::context::{ANIMATE_SHADER, TRACE_SHADER};
+use metaray_gpu::layout::{AnimateParams, FrameParams, GpuLight};
+use std::mem::{offset_of, size_of};
+
+/// (name, size, [(member, offset)]) of a struct in a WGSL module.
+fn wgsl_struct(source: &str, name: &str) -> (u32, Vec<(String, u32)>) {
+    let module = naga::front::wgsl::parse_str(source).expect("the WGSL parses");
+    let mut layouter = naga::proc::Layouter::default();
+    layouter
+        .update(module.to_ctx())
+        .expect("the WGSL types lay out");
+    for (handle, ty) in module.types.iter() {
+        if ty.name.as_deref() != Some(name) {
+            continue;
+        }
+        let naga::TypeInner::Struct { members, span } = &ty.inner else {
+            panic!("{name} is not a struct");
+        };
+        assert_eq!(layouter[handle].size, *span);
+        return (
+            *span,
+            members
+                .iter()
+                .map(|m| (m.name.clone().unwrap_or_default(), m.offset))
+                .collect(),
+        );
+    }
+    panic!("struct {name} not found in the WGSL");
+}
+
+macro_rules! check_layout {
+    ($source:expr, $wgsl:literal, $rust:ty, [$($wgsl_field:literal => $rust_field:ident),* $(,)?]) => {{
+        let (size, members) = wgsl_struct($source, $wgsl);
+        assert_eq!(size as usize, size_of::<$rust>(), "size of {}", $wgsl);
+        let expected: Vec<(String, u32)> = vec![$(($wgsl_field.to_string(), offset_of!($rust, $rust_field) as u32)),*];
+        assert_eq!(members, expected, "members of {}", $wgsl);
+    }};
+}
+
+#[test]
+fn layouts_match_wgsl() {
+    check_layout!(TRACE_SHADER, "BvhNode", BvhNode, [
+        "bounds_min" => bounds_min, "first" => first, "bounds_max" => bounds_max, "counts" => counts,
+    ]);
+    for source in [TRACE_SHADER, ANIMATE_SHADER] {
+        check_layout!(source, "Ball", Ball, [
+            "center" => center, "support_radius" => support_radius, "color" => color, "strength" => strength,
+        ]);
+    }
+    check_layout!(TRACE_SHADER, "GpuLight", GpuLight, [
+        "position" => position, "_pad0" => pad0, "intensity" => intensity, "_pad1" => pad1,
+    ]);
+    check_layout!(TRACE_SHADER, "FrameParams", FrameParams, [
+        "camera_origin" => camera_origin, "width" => width,
+        "camera_forward" => camera_forward, "height" => height,
+        "camera_right" => camera_right, "half_width" => half_width,
+        "camera_up" => camera_up, "half_height" => half_height,
+        "sky_horizon" => sky_horizon, "background_kind" => background_kind,
+        "sky_zenith" => sky_zenith, "spp" => spp,
+        "ground_color0" => ground_color0, "ground_height" => ground_height,
+        "ground_color1" => ground_color1, "ground_check_size" => ground_check_size,
+        "ground_mirror" => ground_mirror, "has_ground" => has_ground,
+        "light_count" => light_count, "node_count" => node_count,
+        "threshold" => threshold, "kernel" => kernel, "epsilon" => epsilon, "tolerance" => tolerance,
+        "max_depth" => max_depth, "output_mode" => output_mode,
+        "camera_inside" => camera_inside, "band_first_row" => band_first_row,
+        "specular" => specular, "shininess" => shininess, "mirror" => mirror,
+        "transparency" => transparency, "ior" => ior, "ambient" => ambient,
+        "band_rows" => band_rows, "_pad" => pad,
+        "sample_first" => sample_first, "sample_count" => sample_count, "loop_budget" => loop_budget, "_pad3" => pad3,
+    ]);
+    check_layout!(ANIMATE_SHADER, "SwirlBall", SwirlBall, [
+        "base" => base, "support_radius" => support_radius,
+        "frequency" => frequency, "orbit_radius" => orbit_radius,
+        "phase" => phase, "inclination" => inclination,
+        "color" => color, "angular_speed" => angular_speed,
+        "azimuth" => azimuth, "strength" => strength, "padding" => padding,
+    ]);
+    check_layout!(ANIMATE_SHADER, "AnimateParams", AnimateParams, [
+        "time" => time, "count" => count, "row_length" => row_length, "_pad" => pad,
+    ]);
+}
+
+#[test]
+fn shaders_validate() {
+    for (name, source) in [("trace", TRACE_SHADER), ("animate", ANIMATE_SHADER)] {
+        let module = naga::front::wgsl::parse_str(source)
+            .unwrap_or_else(|e| panic!("{name}: {}", e.emit_to_string(source)));
+        naga::valid::Validator::new(
+            naga::valid::ValidationFlags::all(),
+            naga::valid::Capabilities::default(),
+        )
+        .validate(&module)
+        .unwrap_or_else(|e| panic!("{name}: {e:?}"));
+    }
+}

@@ -1,0 +1,348 @@
+//! The GPU against its specification, the CPU tracer: the same scenes on both backends must give
+//! the same masks (all but 0.1 % of pixels), depths and normals within tolerance, and shaded
+//! images within a mean absolute difference of 1/255. Runs on whatever adapter there is
+//! (llvmpipe in CI); skipped only when there is none, unless METARAY_REQUIRE_GPU is set (as
+//! scripts/test.sh does), in which case a missing adapter fails.
+
+use glam::Vec3;
+use metaray::animation::AnimationJob;
+use metaray::bvh::{BuildParams, Bvh, BvhNode};
+use metaray::camera::Camera;
+use metaray::check::random_balls;
+use metaray::image::linear_to_srgb8;
+use metaray::kernel::Kernel;
+use metaray::model::Ball;
+use metaray::render::{Aov, Backend, CpuBackend, Frame, FrameImage, RenderSettings};
+use metaray::scene::{animate_swirl, support_bounds, Demo, Scene, SplitMix64};
+use metaray_gpu::{AdapterChoice, GpuAnimator, GpuBackend};
+
+fn gpu() -> Option<GpuBackend> {
+    match GpuBackend::new(AdapterChoice::Any) {
+        Ok(backend) => {
+            eprintln!("GPU parity on {}", backend.context().adapter_description());
+            Some(backend)
+        }
+        Err(e) if std::env::var_os("METARAY_REQUIRE_GPU").is_none() => {
+            eprintln!("skipped: {e}");
+            None
+        }
+        Err(e) => panic!("METARAY_REQUIRE_GPU is set but {e}"),
+    }
+}
+
+const W: u32 = 96;
+const H: u32 = 72;
+
+fn settings(aov: Option<Aov>, spp: u32, max_depth: u32) -> RenderSettings {
+    RenderSettings {
+        width: W,
+        height: H,
+        spp,
+        max_depth,
+        aov,
+    }
+}
+
+fn render(backend: &dyn Backend, scene: &Scene, bvh: &Bvh, settings: RenderSettings) -> Frame {
+    backend
+        .render_frame(scene, bvh, &settings, &|_| {})
+        .unwrap_or_else(|e| panic!("{}: {e}", backend.name()))
+}
+
+/// Compares both backends on one scene in every output; returns the shaded mean difference.
+fn compare(gpu: &GpuBackend, name: &str, scene: &Scene, spp: u32, max_depth: u32) -> f64 {
+    let bvh = scene.build_bvh(&BuildParams::fast()).unwrap();
+    let cpu = CpuBackend;
+    let (FrameImage::Mask(cm), FrameImage::Mask(gm)) = (
+        render(&cpu, scene, &bvh, settings(Some(Aov::Mask), 1, 0)).image,
+        render(gpu, scene, &bvh, settings(Some(Aov::Mask), 1, 0)).image,
+    ) else {
+        panic!("mask frames")
+    };
+    let mask_mismatch = cm.iter().zip(&gm).filter(|(a, b)| a != b).count();
+    assert!(
+        mask_mismatch as f64 <= 0.001 * cm.len() as f64,
+        "{name}: masks differ on {mask_mismatch} of {} pixels",
+        cm.len()
+    );
+    let (FrameImage::Depth(cd), FrameImage::Depth(gd)) = (
+        render(&cpu, scene, &bvh, settings(Some(Aov::Depth), 1, 0)).image,
+        render(gpu, scene, &bvh, settings(Some(Aov::Depth), 1, 0)).image,
+    ) else {
+        panic!("depth frames")
+    };
+    let tolerance = 1e-3 * bvh.scene_scale();
+    let depth_off = cd
+        .iter()
+        .zip(&gd)
+        .filter(|(a, b)| a.is_finite() && b.is_finite() && (*a - *b).abs() > tolerance)
+        .count();
+    assert!(
+        depth_off as f64 <= 0.001 * cd.len() as f64,
+        "{name}: depths differ by more than {tolerance} on {depth_off} pixels"
+    );
+    let (FrameImage::Normal(cn), FrameImage::Normal(gn)) = (
+        render(&cpu, scene, &bvh, settings(Some(Aov::Normal), 1, 0)).image,
+        render(gpu, scene, &bvh, settings(Some(Aov::Normal), 1, 0)).image,
+    ) else {
+        panic!("normal frames")
+    };
+    let normals_off = cn
+        .iter()
+        .zip(&gn)
+        .filter(|(a, b)| (**a - **b).length() > 1e-2)
+        .count();
+    assert!(
+        normals_off as f64 <= 0.002 * cn.len() as f64,
+        "{name}: normals differ on {normals_off} pixels"
+    );
+    let aov_loops = gpu.max_loop_iterations();
+    let cpu_frame = render(&cpu, scene, &bvh, settings(None, spp, max_depth));
+    let gpu_frame = render(gpu, scene, &bvh, settings(None, spp, max_depth));
+    println!(
+        "{name}: at most {aov_loops} loop iterations per invocation (normals), {} (shaded)",
+        gpu.max_loop_iterations()
+    );
+    let (FrameImage::Shaded(cs), FrameImage::Shaded(gs)) = (cpu_frame.image, gpu_frame.image)
+    else {
+        panic!("shaded frames")
+    };
+    let to8 = |c: &Vec3| {
+        [
+            linear_to_srgb8(c.x),
+            linear_to_srgb8(c.y),
+            linear_to_srgb8(c.z),
+        ]
+    };
+    let total: u64 = cs
+        .iter()
+        .zip(&gs)
+        .map(|(a, b)| {
+            let (a, b) = (to8(a), to8(b));
+            (0..3)
+                .map(|i| (a[i] as i32 - b[i] as i32).unsigned_abs() as u64)
+                .sum::<u64>()
+        })
+        .sum();
+    let mean = total as f64 / (3 * cs.len()) as f64;
+    println!(
+        "{name}: masks differ on {mask_mismatch}/{} px, depths on {depth_off}, normals on {normals_off}, \
+         shaded mean |Δ| = {mean:.4}/255; rays cpu {} gpu {}",
+        cm.len(),
+        cpu_frame.rays,
+        gpu_frame.rays
+    );
+    assert!(
+        mean <= 1.0,
+        "{name}: shaded images differ by {mean:.3}/255 on average"
+    );
+    // The same ray trees (pixels whose hits differ change a few counts).
+    let (cr, gr) = (cpu_frame.rays as f64, gpu_frame.rays as f64);
+    assert!(
+        (gr - cr).abs() <= 0.01 * cr,
+        "{name}: ray counts {cr} vs {gr}"
+    );
+    mean
+}
+
+fn random_scene(seed: u64, kernel: Kernel, count: usize, negative: f32) -> Scene {
+    let mut rng = SplitMix64(seed);
+    let balls = random_balls(&mut rng, count, 10.0, 1.0, 2.5, negative);
+    let mut scene = Scene::around(balls, kernel, 0.5, W as f32 / H as f32);
+    let bounds = support_bounds(&scene.balls);
+    scene.camera = Camera {
+        position: bounds.center() + Vec3::new(12.0, 8.0, 20.0),
+        look_at: bounds.center(),
+        up: Vec3::Y,
+        fov_y_degrees: 45.0,
+    };
+    scene
+}
+
+#[test]
+fn backends_agree_on_random_scenes_in_every_kernel() {
+    let Some(gpu) = gpu() else { return };
+    for (i, kernel) in Kernel::ALL.into_iter().enumerate() {
+        let scene = random_scene(40 + i as u64, kernel, 60, 0.15);
+        compare(&gpu, kernel.name(), &scene, 1, 3);
+    }
+}
+
+fn dense_scene(count: usize) -> Scene {
+    // Overlapping balls in a small cube: every leaf lists far more than RAY_BALLS_INLINE (32)
+    // balls along a ray, so the shader's recomputing path is what runs.
+    let mut rng = SplitMix64(99);
+    let balls = random_balls(&mut rng, count, 4.0, 2.0, 3.0, 0.2);
+    let mut scene = Scene::around(balls, Kernel::Wendland, 0.9, W as f32 / H as f32);
+    scene.camera.fov_y_degrees = 30.0;
+    scene
+}
+
+#[test]
+fn backends_agree_where_leaves_hold_more_balls_than_the_shader_keeps_inline() {
+    let Some(gpu) = gpu() else { return };
+    compare(&gpu, "dense leaves", &dense_scene(60), 1, 0);
+}
+
+#[test]
+fn the_software_adapters_loop_limit_is_reported_not_rendered() {
+    let Some(gpu) = gpu() else { return };
+    if !gpu.context().is_software() {
+        return;
+    }
+    let scene = dense_scene(400);
+    let bvh = scene.build_bvh(&BuildParams::fast()).unwrap();
+    let err = gpu
+        .render_frame(&scene, &bvh, &settings(None, 1, 3), &|_| {})
+        .map(|f| f.rays)
+        .expect_err("a frame past llvmpipe's loop limit must be refused");
+    assert!(err.to_string().contains("loop budget"), "{err}");
+}
+
+#[test]
+fn backends_agree_on_the_demos_with_supersampling() {
+    let Some(gpu) = gpu() else { return };
+    let scene = Demo::Paper1k.scene(1.0, W as f32 / H as f32);
+    compare(&gpu, "paper-1k", &scene, 4, 3);
+}
+
+#[test]
+fn backends_agree_with_refraction_and_inside_cameras() {
+    let Some(gpu) = gpu() else { return };
+    let mut glass = random_scene(7, Kernel::Wyvill, 40, 0.0);
+    glass.material.transparency = 0.7;
+    glass.material.ior = 1.45;
+    compare(&gpu, "refraction", &glass, 1, 5);
+
+    // A camera inside one big ball sees its inner wall.
+    let mut inside = Scene::around(
+        vec![
+            Ball::new(Vec3::ZERO, 10.0, 1.0),
+            Ball::new(Vec3::new(3.0, 1.0, 0.0), 4.0, 1.0),
+        ],
+        Kernel::Povray,
+        0.5,
+        W as f32 / H as f32,
+    );
+    inside.camera.position = Vec3::new(0.5, 0.3, 0.2);
+    inside.camera.look_at = Vec3::new(3.0, 0.0, -4.0);
+    compare(&gpu, "camera inside", &inside, 1, 3);
+
+    let empty = Scene::around(Vec::new(), Kernel::Povray, 0.5, W as f32 / H as f32);
+    compare(&gpu, "empty", &empty, 1, 3);
+}
+
+#[test]
+fn gpu_motion_matches_the_cpu_closed_form() {
+    let Some(gpu) = gpu() else { return };
+    let swirl = Demo::Paper3k.swirl();
+    let animator = GpuAnimator::new(gpu.context(), &swirl).unwrap();
+    for time in [0.0f32, 1.25, 7.5] {
+        let on_gpu = animator.animate(gpu.context(), time).unwrap();
+        let on_cpu = animate_swirl(&swirl, time);
+        assert_eq!(on_gpu.len(), on_cpu.len());
+        let worst = on_gpu
+            .iter()
+            .zip(&on_cpu)
+            .map(|(g, c)| {
+                assert_eq!(
+                    (g.support_radius, g.strength, g.color),
+                    (c.support_radius, c.strength, c.color)
+                );
+                (g.center() - c.center()).length()
+            })
+            .fold(0.0f32, f32::max);
+        println!("motion at t = {time}: largest center difference {worst:e}");
+        assert!(worst < 2e-3, "GPU motion differs by {worst} at t = {time}");
+    }
+}
+
+#[test]
+fn pipelined_animation_renders_the_same_frames_as_sequential_and_cpu() {
+    let Some(gpu) = gpu() else { return };
+    let job = AnimationJob {
+        demo: Demo::Paper1k,
+        frames: vec![0, 5, 10, 11],
+        fps: 24.0,
+        settings: settings(Some(Aov::Depth), 1, 0),
+        build: BuildParams::fast(),
+    };
+    let collect = |pipelined: bool| {
+        let mut frames = Vec::new();
+        let report = metaray_gpu::render_animation(&gpu, &job, pipelined, &mut |n, f| {
+            frames.push((n, f));
+            Ok(())
+        })
+        .unwrap();
+        println!("{}", report.summary());
+        assert_eq!(report.frames, 4);
+        frames
+    };
+    let pipelined = collect(true);
+    let sequential = collect(false);
+    let mut on_cpu = Vec::new();
+    metaray::animation::render_animation(&CpuBackend, &job, &mut |n, f| {
+        on_cpu.push((n, f));
+        Ok(())
+    })
+    .unwrap();
+    let depth = |f: &Frame| match &f.image {
+        FrameImage::Depth(d) => d.clone(),
+        _ => panic!("depth"),
+    };
+    for ((a, b), c) in pipelined.iter().zip(&sequential).zip(&on_cpu) {
+        assert_eq!(a.0, b.0);
+        assert_eq!(a.0, c.0);
+        assert_eq!(
+            depth(&a.1),
+            depth(&b.1),
+            "frame {}: pipelining changed the image",
+            a.0
+        );
+        let (da, dc) = (depth(&a.1), depth(&c.1));
+        let misses = da
+            .iter()
+            .zip(&dc)
+            .filter(|(x, y)| x.is_finite() != y.is_finite())
+            .count();
+        assert!(
+            misses as f64 <= 0.001 * da.len() as f64,
+            "frame {}: {misses} mask pixels differ from the CPU",
+            a.0
+        );
+    }
+    // Consecutive frames move.
+    assert_ne!(depth(&pipelined[0].1), depth(&pipelined[1].1));
+}
+
+#[test]
+fn a_traversal_stack_overflow_is_reported() {
+    let Some(gpu) = gpu() else { return };
+    // A hand-made caterpillar tree 80 levels deep (the builder never makes one deeper than 64):
+    // interior node i has the next interior node as its left (near) child and a leaf as its
+    // right one, and every box holds the ray, so each level leaves one entry on the stack.
+    let balls = vec![Ball::new(Vec3::ZERO, 1.0, 1.0)];
+    let mut scene = Scene::around(balls.clone(), Kernel::Povray, 0.5, 1.0);
+    scene.camera = Camera {
+        position: Vec3::new(0.0, 0.0, 10.0),
+        look_at: Vec3::ZERO,
+        up: Vec3::Y,
+        fov_y_degrees: 10.0,
+    };
+    let mut bvh = scene.build_bvh(&BuildParams::fast()).unwrap();
+    let node = |first: u32, counts: u32| BvhNode {
+        bounds_min: [-1.0; 3],
+        first,
+        bounds_max: [1.0; 3],
+        counts,
+    };
+    let levels = 80u32;
+    let mut nodes: Vec<BvhNode> = (0..levels).map(|i| node(levels + 1 + i, 0)).collect();
+    nodes.extend((0..=levels).map(|_| node(0, 1)));
+    bvh.nodes = nodes;
+    let err = gpu
+        .render_frame(&scene, &bvh, &RenderSettings::new(8, 8), &|_| {})
+        .map(|f| f.rays)
+        .expect_err("an overflow must not pass silently");
+    assert!(err.to_string().contains("traversal stack"), "{err}");
+}
