@@ -1,15 +1,20 @@
 //! `metaray`: a thin command-line layer over the metaray library.
 
+mod backend;
 mod bench;
+mod gpu_bench;
 
 use anyhow::Context as _;
+use backend::{is_device_failure, BackendChoice, ChosenBackend};
 use clap::{Args, Parser, Subcommand};
 use glam::Vec3;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use metaray::animation::{AnimationJob, AnimationReport};
 use metaray::bvh::BuildParams;
 use metaray::kernel::Kernel;
-use metaray::render::{Aov, Backend, CpuBackend, RenderSettings};
+use metaray::render::{Aov, Backend, CpuBackend, Frame, RenderSettings};
 use metaray::scene::{support_bounds, Background, Demo, Ground, PointLight, Scene};
+use metaray::sequence::{FrameRange, OutputPattern};
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -31,6 +36,8 @@ enum Command {
     Render(Box<RenderArgs>),
     /// Measure BVH builds and tracing, and compare with POV-Ray; prints a table.
     Bench(bench::BenchArgs),
+    /// Animate the paper's demos on the GPU for a fixed number of frames; prints a table.
+    BenchGpu(gpu_bench::GpuBenchArgs),
 }
 
 #[derive(Args)]
@@ -43,9 +50,25 @@ struct RenderArgs {
         long,
         value_name = "SECONDS",
         default_value_t = 0.0,
-        allow_negative_numbers = true
+        allow_negative_numbers = true,
+        conflicts_with = "frames"
     )]
     time: f32,
+    /// Render an animation of the demo: frames A..B (B excluded) or A..B:STEP; frame n shows
+    /// time n / fps. The output needs a {} or {:04} for the frame number.
+    #[arg(long, value_name = "A..B[:STEP]", conflicts_with = "particles")]
+    frames: Option<String>,
+    /// Frames per second of the animation's clock.
+    #[arg(long, value_name = "FPS", default_value_t = 24.0)]
+    fps: f32,
+    /// With the GPU backend, run the stages of each frame one after another instead of building
+    /// frame N+1 on the CPU while the GPU traces frame N (for comparison).
+    #[arg(long)]
+    no_pipeline: bool,
+    /// Renderer: cpu, gpu (any adapter, software ones included) or auto (a hardware GPU if
+    /// there is one, else the CPU).
+    #[arg(long, value_name = "NAME", default_value = "auto")]
+    backend: String,
     /// CSV particles: header x,y,z,radius[,strength][,r,g,b].
     #[arg(long, value_name = "FILE.csv")]
     particles: Option<PathBuf>,
@@ -121,9 +144,10 @@ struct RenderArgs {
     /// No progress bar or informational lines (the summary line is still printed).
     #[arg(long, short)]
     quiet: bool,
-    /// Output file: .png, or .pfm for --aov depth.
+    /// Output file: .png, or .pfm for --aov depth; with --frames a pattern such as
+    /// frames/f_{:04}.png.
     #[arg(short, long, value_name = "FILE")]
-    output: PathBuf,
+    output: String,
 }
 
 /// An error and the exit code it maps to: 2 for bad input, 1 for everything else.
@@ -192,6 +216,12 @@ fn parse_color(text: &str) -> Result<Vec3, String> {
 }
 
 fn main() -> ExitCode {
+    // Mesa's Vulkan device-select layer probes for a Wayland display and prints an error line
+    // where there is none (servers, CI); it only reorders adapters, which metaray ranks itself.
+    // Set before any thread starts.
+    if std::env::var_os("NODEVICE_SELECT").is_none() {
+        std::env::set_var("NODEVICE_SELECT", "1");
+    }
     let cli = match Cli::try_parse() {
         Ok(cli) => cli,
         Err(e) => {
@@ -215,6 +245,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Render(args) => render(*args),
         Command::Bench(args) => bench::run(args),
+        Command::BenchGpu(args) => gpu_bench::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -414,10 +445,7 @@ fn check_output(path: &Path, aov: Option<Aov>) -> Result<(), Failure> {
     Ok(())
 }
 
-fn render(args: RenderArgs) -> Result<(), Failure> {
-    set_threads(args.threads)?;
-    let (scene, settings) = scene_from_args(&args)?;
-    check_output(&args.output, settings.aov)?;
+fn build_params(args: &RenderArgs) -> BuildParams {
     let mut params = BuildParams {
         max_leaf_size: args.leaf_size,
         ..BuildParams::fast()
@@ -425,30 +453,62 @@ fn render(args: RenderArgs) -> Result<(), Failure> {
     if let Some(mib) = args.memory_budget {
         params.memory_budget_bytes = mib.saturating_mul(1 << 20);
     }
-    let bvh = scene.build_bvh(&params)?;
-    let backend = CpuBackend;
-    let show_progress = !args.quiet && std::io::stderr().is_terminal();
-    if !args.quiet {
-        eprintln!("backend: {}", backend.name());
-    }
+    params
+}
+
+fn progress_bar(len: u64, unit: &str, visible: bool) -> ProgressBar {
     let bar = ProgressBar::with_draw_target(
-        Some(settings.height as u64),
-        if show_progress {
+        Some(len),
+        if visible {
             ProgressDrawTarget::stderr()
         } else {
             ProgressDrawTarget::hidden()
         },
     );
     bar.set_style(
-        ProgressStyle::with_template("{elapsed_precise} [{bar:40}] {pos}/{len} rows, {eta} left")
-            .expect("static template")
-            .progress_chars("=> "),
+        ProgressStyle::with_template(&format!(
+            "{{elapsed_precise}} [{{bar:40}}] {{pos}}/{{len}} {unit}, {{eta}} left"
+        ))
+        .expect("static template")
+        .progress_chars("=> "),
     );
-    let frame = backend.render_frame(&scene, &bvh, &settings, &|rows| {
-        bar.set_position(rows as u64)
-    })?;
+    bar
+}
+
+fn render(args: RenderArgs) -> Result<(), Failure> {
+    set_threads(args.threads)?;
+    let choice = BackendChoice::parse(&args.backend)?;
+    let (scene, settings) = scene_from_args(&args)?;
+    let pattern = OutputPattern::parse(&args.output)?;
+    if let Some(frames) = &args.frames {
+        let range = FrameRange::parse(frames)?;
+        return render_animation(&args, choice, &pattern, range, settings);
+    }
+    if pattern.is_numbered() {
+        return Err(bad_input(format!(
+            "-o {}: a frame-number pattern needs --frames",
+            args.output
+        )));
+    }
+    let output = pattern.path(0);
+    check_output(&output, settings.aov)?;
+    let bvh = scene.build_bvh(&build_params(&args))?;
+    let chosen = backend::open(choice, args.quiet)?;
+    let show_progress = !args.quiet && std::io::stderr().is_terminal();
+    let bar = progress_bar(settings.height as u64, "rows", show_progress);
+    let progress = |rows: u32| bar.set_position(rows as u64);
+    let frame = match chosen
+        .as_backend()
+        .render_frame(&scene, &bvh, &settings, &progress)
+    {
+        Err(e) if choice == BackendChoice::Auto && is_device_failure(&e) => {
+            eprintln!("backend auto: {e}; rendering on the CPU instead");
+            CpuBackend.render_frame(&scene, &bvh, &settings, &progress)?
+        }
+        result => result?,
+    };
     bar.finish_and_clear();
-    metaray::image::write_frame(&args.output, &frame)?;
+    metaray::image::write_frame(&output, &frame)?;
     let stats = &bvh.stats;
     eprintln!(
         "summary: balls={} nodes={} dup_factor={:.3} build_ms={:.2} trace_ms={:.2} rays={} mrays_per_s={:.3}",
@@ -459,6 +519,149 @@ fn render(args: RenderArgs) -> Result<(), Failure> {
         frame.trace_ms,
         frame.rays,
         frame.rays as f64 / (frame.trace_ms * 1e3).max(1e-9)
+    );
+    Ok(())
+}
+
+/// Frames go to a writer thread through a short queue, so that encoding and writing overlap
+/// the next frame's work; each file is written to a temporary name and renamed.
+struct FrameWriter {
+    sender: Option<std::sync::mpsc::SyncSender<(PathBuf, Frame)>>,
+    thread: Option<std::thread::JoinHandle<Result<u32, metaray::Error>>>,
+}
+
+impl FrameWriter {
+    fn start(bar: ProgressBar) -> FrameWriter {
+        let (sender, receiver) = std::sync::mpsc::sync_channel::<(PathBuf, Frame)>(2);
+        let thread = std::thread::spawn(move || {
+            let mut written = 0;
+            for (path, frame) in receiver {
+                metaray::image::write_frame(&path, &frame)?;
+                written += 1;
+                bar.inc(1);
+            }
+            Ok(written)
+        });
+        FrameWriter {
+            sender: Some(sender),
+            thread: Some(thread),
+        }
+    }
+
+    fn send(&self, path: PathBuf, frame: Frame) -> metaray::Result<()> {
+        let sender = self.sender.as_ref().expect("sender lives until finish");
+        sender
+            .send((path.clone(), frame))
+            .map_err(|_| metaray::Error::Image {
+                path,
+                reason: "the frame writer stopped after an earlier error".into(),
+            })
+    }
+
+    /// Waits for the queue to drain; the first write error, if any.
+    fn finish(mut self) -> Result<u32, Failure> {
+        drop(self.sender.take());
+        match self.thread.take().map(|t| t.join()) {
+            Some(Ok(result)) => Ok(result?),
+            Some(Err(_)) => Err(Failure {
+                code: 1,
+                message: "the frame writer panicked".into(),
+            }),
+            None => Ok(0),
+        }
+    }
+}
+
+fn render_animation(
+    args: &RenderArgs,
+    choice: BackendChoice,
+    pattern: &OutputPattern,
+    range: FrameRange,
+    settings: RenderSettings,
+) -> Result<(), Failure> {
+    if args.particles.is_some() {
+        return Err(bad_input(
+            "--frames animates a --demo (particle sequences are not read yet)",
+        ));
+    }
+    if !(args.fps.is_finite() && args.fps > 0.0) {
+        return Err(bad_input(format!(
+            "--fps {}: must be a number > 0",
+            args.fps
+        )));
+    }
+    let frames = range.frames();
+    if frames.len() > 1 && !pattern.is_numbered() {
+        return Err(bad_input(format!(
+            "-o {}: {} frames need a {{}} or {{:04}} in the output name for the frame number",
+            args.output,
+            frames.len()
+        )));
+    }
+    check_output(&pattern.path(frames[0]), settings.aov)?;
+    let name = args.demo.as_deref().unwrap_or("paper-1k");
+    let demo =
+        Demo::from_name(name).ok_or_else(|| bad_input(format!("--demo {name}: unknown demo")))?;
+    let job = AnimationJob {
+        demo,
+        frames,
+        fps: args.fps,
+        settings,
+        build: build_params(args),
+    };
+    let chosen = backend::open(choice, args.quiet)?;
+    let show_progress = !args.quiet && std::io::stderr().is_terminal();
+    let bar = progress_bar(job.frames.len() as u64, "frames", show_progress);
+    let writer = FrameWriter::start(bar.clone());
+    let done = std::cell::RefCell::new(Vec::<u32>::new());
+    let mut sink = |number: u32, frame: Frame| {
+        done.borrow_mut().push(number);
+        writer.send(pattern.path(number), frame)
+    };
+    let pipelined = !args.no_pipeline;
+    let result = match &chosen {
+        ChosenBackend::Cpu(cpu) => metaray::animation::render_animation(cpu, &job, &mut sink),
+        ChosenBackend::Gpu(gpu) => metaray_gpu::render_animation(gpu, &job, pipelined, &mut sink),
+    };
+    let report = match result {
+        Err(e) if choice == BackendChoice::Auto && is_device_failure(&e) => {
+            eprintln!("backend auto: {e}; rendering the remaining frames on the CPU");
+            let remaining = AnimationJob {
+                frames: job
+                    .frames
+                    .iter()
+                    .copied()
+                    .filter(|n| !done.borrow().contains(n))
+                    .collect(),
+                ..job.clone()
+            };
+            metaray::animation::render_animation(&CpuBackend, &remaining, &mut sink)
+        }
+        other => other,
+    };
+    // Frames already handed over are written even when a later one failed.
+    let written = writer.finish();
+    let report: AnimationReport = report?;
+    let written = written?;
+    bar.finish_and_clear();
+    if !args.quiet {
+        eprintln!("{}", report.summary());
+    }
+    let n = report.frames.max(1) as f64;
+    let st = &report.stages;
+    eprintln!(
+        "summary: frames={written} fps={:.3} animate_ms={:.3} build_ms={:.3} upload_ms={:.3} trace_ms={:.3} \
+         readback_ms={:.3} output_ms={:.3} rays={} mrays_per_s={:.3} pipelined={}",
+        report.fps(),
+        st.animate_ms / n,
+        st.build_ms / n,
+        st.upload_ms / n,
+        st.trace_ms / n,
+        st.readback_ms / n,
+        st.output_ms / n,
+        report.rays,
+        report.mrays_per_s(),
+        report.pipelined
     );
     Ok(())
 }

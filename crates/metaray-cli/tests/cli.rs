@@ -52,7 +52,33 @@ fn write(dir: &Path, name: &str, text: &str) {
 #[test]
 fn bad_input_exits_2_with_one_line_and_no_output() {
     let none = |_: &Path| {};
-    let flag_cases: [(&[&str], &str); 16] = [
+    let flag_cases: [(&[&str], &str); 24] = [
+        (
+            &["render", "--backend", "fpga", "-o", "x.png"],
+            "--backend fpga",
+        ),
+        (
+            &["render", "--frames", "5..5", "-o", "f{}.png"],
+            "frames = 5..5",
+        ),
+        (
+            &["render", "--frames", "0..x", "-o", "f{}.png"],
+            "frames = 0..x",
+        ),
+        (&["render", "--frames", "0..3", "-o", "f.png"], "need a {}"),
+        (
+            &["render", "--frames", "0..3", "--fps", "0", "-o", "f{}.png"],
+            "--fps 0",
+        ),
+        (&["render", "-o", "f_{:04}.png"], "needs --frames"),
+        (
+            &["render", "--frames", "0..2", "-o", "f{:4}.png"],
+            "output = f{:4}.png",
+        ),
+        (
+            &["render", "--frames", "0..2", "--time", "1", "-o", "f{}.png"],
+            "--time",
+        ),
         (&["render", "--bogus", "-o", "x.png"], "--bogus"),
         (&["render"], "--output"),
         (&["render", "--width", "abc", "-o", "x.png"], "--width"),
@@ -360,4 +386,115 @@ fn demo_time_is_reproducible() {
     let read = |n: &str| std::fs::read(d.join(n)).unwrap();
     assert_eq!(read("a.png"), read("b.png"));
     assert_ne!(read("a.png"), read("c.png"));
+}
+
+#[test]
+fn animations_write_numbered_frames_on_both_backends() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    // --backend gpu needs an adapter; scripts/test.sh installs Mesa's software one, and without
+    // any adapter the run must fail with one clear line (exit 1), never a panic.
+    for (backend, prefix) in [("cpu", "c"), ("gpu", "g")] {
+        let pattern = format!("{prefix}_{{:03}}.png");
+        let output = metaray(
+            &[
+                "render",
+                "--frames",
+                "3..9:3",
+                "--backend",
+                backend,
+                "--width",
+                "32",
+                "--height",
+                "24",
+                "--spp",
+                "1",
+                "-o",
+                &pattern,
+            ],
+            d,
+        );
+        let err = stderr(&output);
+        if backend == "gpu" && !output.status.success() {
+            assert!(std::env::var_os("METARAY_REQUIRE_GPU").is_none(), "{err}");
+            assert_eq!(output.status.code(), Some(1), "{err}");
+            assert!(err.contains("GPU"), "{err}");
+            continue;
+        }
+        assert!(output.status.success(), "{backend}: {err}");
+        let summary = err.lines().last().unwrap();
+        for key in [
+            "summary: frames=2 ",
+            "fps=",
+            "animate_ms=",
+            "build_ms=",
+            "upload_ms=",
+            "trace_ms=",
+            "readback_ms=",
+        ] {
+            assert!(summary.contains(key), "{summary}");
+        }
+        assert!(err.contains(&format!("backend: {backend}")), "{err}");
+        for n in ["003", "006"] {
+            let image = image::open(d.join(format!("{prefix}_{n}.png")))
+                .unwrap()
+                .to_rgb8();
+            assert_eq!(image.dimensions(), (32, 24));
+        }
+        assert!(!d.join(format!("{prefix}_009.png")).exists());
+    }
+    // The two backends draw the same frames (within the parity tolerance of the GPU tests).
+    if d.join("g_003.png").exists() {
+        let a = image::open(d.join("c_003.png")).unwrap().to_rgb8();
+        let b = image::open(d.join("g_003.png")).unwrap().to_rgb8();
+        let total: u64 = a
+            .as_raw()
+            .iter()
+            .zip(b.as_raw())
+            .map(|(x, y)| x.abs_diff(*y) as u64)
+            .sum();
+        assert!(
+            total as f64 / a.as_raw().len() as f64 <= 1.0,
+            "cpu and gpu frames differ"
+        );
+    }
+    // Pipelined and sequential GPU runs write the same files.
+    if d.join("g_003.png").exists() {
+        let output = metaray(
+            &[
+                "render",
+                "--frames",
+                "3..4",
+                "--backend",
+                "gpu",
+                "--no-pipeline",
+                "--width",
+                "32",
+                "--height",
+                "24",
+                "-q",
+                "-o",
+                "s_{:03}.png",
+            ],
+            d,
+        );
+        assert!(output.status.success(), "{}", stderr(&output));
+        assert_eq!(
+            std::fs::read(d.join("s_003.png")).unwrap(),
+            std::fs::read(d.join("g_003.png")).unwrap()
+        );
+    }
+}
+
+#[test]
+fn auto_falls_back_to_the_cpu_without_a_hardware_gpu() {
+    let dir = tempfile::tempdir().unwrap();
+    let output = metaray(
+        &["render", "--width", "16", "--height", "12", "-o", "a.png"],
+        dir.path(),
+    );
+    let err = stderr(&output);
+    assert!(output.status.success(), "{err}");
+    // Whatever this machine has, the run names the backend it used.
+    assert!(err.lines().any(|l| l.starts_with("backend: ")), "{err}");
 }

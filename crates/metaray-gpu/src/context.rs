@@ -205,7 +205,9 @@ impl GpuContext {
 
     /// The largest storage buffer the device binds, in bytes.
     pub fn max_binding_bytes(&self) -> u64 {
-        self.limits.max_storage_buffer_binding_size.min(self.limits.max_buffer_size)
+        self.limits
+            .max_storage_buffer_binding_size
+            .min(self.limits.max_buffer_size)
     }
 
     /// Fails with the first error the device reported since the last check (validation errors,

@@ -182,8 +182,11 @@ pub fn render_animation(
         if pipelined {
             // The next frame's motion goes first so that the CPU can build it while this frame
             // traces (the queue runs submissions in order).
+            let t = Instant::now();
             let next_motion = next.map(|n| animator.submit(ctx, job.time(n)));
             let trace = sets[set].submit(ctx);
+            // Submitting is asynchronous on hardware; a software driver may run the work here.
+            stages.trace_ms += ms_since(t);
             if let Some((previous_set, previous_number, submission)) = in_flight.take() {
                 rays += finish(
                     &mut stages,

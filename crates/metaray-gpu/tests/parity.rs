@@ -346,3 +346,23 @@ fn a_traversal_stack_overflow_is_reported() {
         .expect_err("an overflow must not pass silently");
     assert!(err.to_string().contains("traversal stack"), "{err}");
 }
+
+#[test]
+fn buffers_over_the_devices_limits_are_refused_with_the_limit() {
+    let Some(gpu) = gpu() else { return };
+    let scene = Demo::Paper1k.scene(0.0, 1.0);
+    let bvh = scene.build_bvh(&BuildParams::fast()).unwrap();
+    // A 32768² image needs 16 GiB of output words: more than any device binds.
+    let err = gpu
+        .render_frame(&scene, &bvh, &RenderSettings::new(32768, 32768), &|_| {})
+        .map(|f| f.rays)
+        .expect_err("an image beyond the binding limit must be refused");
+    assert!(matches!(err, metaray::Error::DeviceLimit { .. }), "{err}");
+    let message = err.to_string();
+    assert!(
+        message.contains("image") && message.contains("binds at most"),
+        "{message}"
+    );
+    // The backend stays usable after the refusal.
+    render(&gpu, &scene, &bvh, settings(Some(Aov::Mask), 1, 0));
+}

@@ -16,7 +16,8 @@ pub struct StageTimes {
     pub build_ms: f64,
     /// Copying the arrays to the device (0 on the CPU).
     pub upload_ms: f64,
-    /// Tracing (for a pipelined GPU run: the time the CPU waited for the GPU).
+    /// Tracing (for a pipelined GPU run: the time the CPU spent submitting and waiting for the
+    /// GPU, beyond what overlapped with its own work).
     pub trace_ms: f64,
     /// Copying the image back (0 on the CPU).
     pub readback_ms: f64,

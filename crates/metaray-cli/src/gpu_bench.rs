@@ -1,0 +1,132 @@
+//! `metaray bench-gpu`: the paper's demos animated on the GPU backend for a fixed number of
+//! frames, pipelined and not, printed as one Markdown table (fps, milliseconds per stage,
+//! Mrays/s) for docs/performance.md. Frames are read back but not written.
+
+use crate::{bad_input, set_threads, Failure};
+use clap::Args;
+use metaray::animation::{AnimationJob, AnimationReport};
+use metaray::bvh::BuildParams;
+use metaray::render::{Backend, RenderSettings};
+use metaray::scene::Demo;
+use metaray_gpu::{AdapterChoice, GpuBackend};
+
+#[derive(Args)]
+pub struct GpuBenchArgs {
+    /// Demos to animate.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "paper-1k,paper-3k,paper-200k"
+    )]
+    demos: Vec<String>,
+    /// Frames per demo and mode (the first frame, which warms up the device, is included).
+    #[arg(long, default_value_t = 60)]
+    frames: u32,
+    /// Fraction of each demo's resolution (1 = the paper's sizes and effects).
+    #[arg(long, default_value_t = 1.0)]
+    resolution_scale: f32,
+    /// Also accept a software adapter (llvmpipe): for trying the script without a GPU.
+    #[arg(long)]
+    allow_software: bool,
+    /// Worker threads of the CPU build (default: all cores).
+    #[arg(long)]
+    threads: Option<usize>,
+}
+
+fn row(demo: Demo, settings: &RenderSettings, report: &AnimationReport) -> String {
+    let n = report.frames.max(1) as f64;
+    let s = &report.stages;
+    let frame_ms = report.wall_ms / n;
+    let cpu_ms = (s.animate_ms + s.build_ms) / n;
+    // Pipelined, a frame costs the larger of the CPU's build and the GPU's trace; the CPU is the
+    // bottleneck when its own work fills most of the frame time.
+    let bottleneck = if report.pipelined && cpu_ms >= 0.8 * frame_ms {
+        "CPU build"
+    } else if report.pipelined {
+        "GPU trace"
+    } else {
+        "—"
+    };
+    format!(
+        "| {} | {} | {}×{}, {} spp, depth {} | {} | {} | {:.1} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {} |",
+        demo.name(),
+        demo.ball_count(),
+        settings.width,
+        settings.height,
+        settings.spp,
+        settings.max_depth,
+        if report.pipelined { "pipelined" } else { "sequential" },
+        report.frames,
+        report.fps(),
+        s.animate_ms / n,
+        s.build_ms / n,
+        s.upload_ms / n,
+        s.trace_ms / n,
+        s.readback_ms / n,
+        report.mrays_per_s(),
+        bottleneck
+    )
+}
+
+pub fn run(args: GpuBenchArgs) -> Result<(), Failure> {
+    set_threads(args.threads)?;
+    if args.frames == 0 {
+        return Err(bad_input("--frames 0: must be at least 1"));
+    }
+    if !(args.resolution_scale > 0.0 && args.resolution_scale <= 4.0) {
+        return Err(bad_input(format!(
+            "--resolution-scale {}: must be in (0, 4]",
+            args.resolution_scale
+        )));
+    }
+    let demos = args
+        .demos
+        .iter()
+        .map(|name| {
+            Demo::from_name(name).ok_or_else(|| bad_input(format!("--demos {name}: unknown demo")))
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    let choice = if args.allow_software {
+        AdapterChoice::Any
+    } else {
+        AdapterChoice::Hardware
+    };
+    let gpu = GpuBackend::new(choice)?;
+    println!(
+        "GPU: {}; CPU build on {} threads",
+        gpu.context().adapter_description(),
+        rayon::current_num_threads()
+    );
+    println!();
+    println!("| demo | balls | frame | mode | frames | fps | animate ms | build ms | upload ms | trace ms | readback ms | Mrays/s | bottleneck |");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    for demo in demos {
+        let d = demo.settings();
+        let scale = |v: u32| ((v as f32 * args.resolution_scale).round() as u32).max(8);
+        let settings = RenderSettings {
+            width: scale(d.width),
+            height: scale(d.height),
+            spp: d.spp,
+            max_depth: d.max_depth,
+            aov: None,
+        };
+        let job = AnimationJob {
+            demo,
+            frames: (0..args.frames).collect(),
+            fps: 24.0,
+            settings,
+            build: BuildParams::fast(),
+        };
+        for pipelined in [true, false] {
+            let report = metaray_gpu::render_animation(&gpu, &job, pipelined, &mut |_, _| Ok(()))?;
+            println!("{}", row(demo, &settings, &report));
+        }
+    }
+    println!();
+    println!(
+        "trace ms: pipelined, the time the CPU spent submitting and waiting for the GPU beyond its own \
+         work; sequential, the GPU's trace itself. backend: {}",
+        gpu.name()
+    );
+    Ok(())
+}
