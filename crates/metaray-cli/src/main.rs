@@ -598,7 +598,25 @@ fn render_animation(
             frames.len()
         )));
     }
-    check_output(&pattern.path(frames[0]), settings.aov)?;
+    // A sequence's folder is created (as renderers do for their frame folders); its parent must
+    // exist.
+    let first = pattern.path(frames[0]);
+    if let Some(folder) = first.parent().filter(|p| !p.as_os_str().is_empty()) {
+        if !folder.is_dir()
+            && folder
+                .parent()
+                .is_none_or(|p| p.as_os_str().is_empty() || p.is_dir())
+        {
+            std::fs::create_dir(folder).map_err(|e| {
+                bad_input(format!(
+                    "-o {}: cannot create folder {}: {e}",
+                    args.output,
+                    folder.display()
+                ))
+            })?;
+        }
+    }
+    check_output(&first, settings.aov)?;
     let name = args.demo.as_deref().unwrap_or("paper-1k");
     let demo =
         Demo::from_name(name).ok_or_else(|| bad_input(format!("--demo {name}: unknown demo")))?;

@@ -396,6 +396,13 @@ fn animations_write_numbered_frames_on_both_backends() {
     // any adapter the run must fail with one clear line (exit 1), never a panic.
     for (backend, prefix) in [("cpu", "c"), ("gpu", "g")] {
         let pattern = format!("{prefix}_{{:03}}.png");
+        let pattern = if backend == "cpu" {
+            // A sequence's (missing) folder is created.
+            format!("seq/{pattern}")
+        } else {
+            pattern
+        };
+        let prefix = if backend == "cpu" { "seq/c" } else { prefix };
         let output = metaray(
             &[
                 "render",
@@ -445,7 +452,7 @@ fn animations_write_numbered_frames_on_both_backends() {
     }
     // The two backends draw the same frames (within the parity tolerance of the GPU tests).
     if d.join("g_003.png").exists() {
-        let a = image::open(d.join("c_003.png")).unwrap().to_rgb8();
+        let a = image::open(d.join("seq/c_003.png")).unwrap().to_rgb8();
         let b = image::open(d.join("g_003.png")).unwrap().to_rgb8();
         let total: u64 = a
             .as_raw()
