@@ -69,9 +69,30 @@ struct RenderArgs {
     /// there is one, else the CPU).
     #[arg(long, value_name = "NAME", default_value = "auto")]
     backend: String,
-    /// CSV particles: header x,y,z,radius[,strength][,r,g,b].
-    #[arg(long, value_name = "FILE.csv")]
+    /// Particle file: .csv, .ply, .vtk/.vtp/.vtu, .bgeo[.gz], .pdb/.cif (see --format).
+    #[arg(long, value_name = "FILE")]
     particles: Option<PathBuf>,
+    /// Particle format when the extension does not say: csv, ply, vtk, bgeo or pdb.
+    #[arg(long, value_name = "NAME", requires = "particles")]
+    format: Option<String>,
+    /// Radius for particle files that carry none.
+    #[arg(long, value_name = "R", requires = "particles")]
+    radius: Option<f32>,
+    /// Attribute that holds the radii (default: radius, then pscale).
+    #[arg(long, value_name = "NAME", requires = "particles")]
+    radius_attr: Option<String>,
+    /// Multiplier on every radius (default 1; 2 for PDB/mmCIF atoms).
+    #[arg(long, value_name = "S", requires = "particles")]
+    radius_scale: Option<f32>,
+    /// Color the balls by this attribute (vectors by their length) through --colormap.
+    #[arg(long, value_name = "NAME", requires = "particles")]
+    color_by: Option<String>,
+    /// Colormap of --color-by: viridis (default), magma, coolwarm or gray.
+    #[arg(long, value_name = "NAME", requires = "color_by")]
+    colormap: Option<String>,
+    /// Attribute values at the colormap's ends (default: the data's range).
+    #[arg(long, value_name = "A,B", value_parser = parse_range, requires = "color_by", allow_negative_numbers = true)]
+    range: Option<(f32, f32)>,
     /// Falloff kernel: povray, wyvill, wendland or cubic.
     #[arg(long, value_name = "NAME")]
     kernel: Option<String>,
@@ -207,6 +228,14 @@ fn parse_vec3(text: &str) -> Result<Vec3, String> {
     parse_components::<3>(text).map(Vec3::from_array)
 }
 
+fn parse_range(text: &str) -> Result<(f32, f32), String> {
+    let [a, b] = parse_components::<2>(text)?;
+    if a >= b {
+        return Err(format!("{a} is not below {b}"));
+    }
+    Ok((a, b))
+}
+
 fn parse_color(text: &str) -> Result<Vec3, String> {
     let c = parse_vec3(text)?;
     if c.min_element() < 0.0 {
@@ -297,6 +326,39 @@ fn parse_named<T>(
         .transpose()
 }
 
+/// Reads a particle file and turns it into balls by the radius and color flags.
+fn read_particle_file(
+    args: &RenderArgs,
+    path: &Path,
+) -> Result<Vec<metaray::model::Ball>, Failure> {
+    use metaray::particles::{colormap::Colormap, BallOptions, Format};
+    let format = parse_named("format", &args.format, Format::from_name, Format::NAMES)?;
+    let colormap = parse_named(
+        "colormap",
+        &args.colormap,
+        Colormap::from_name,
+        Colormap::NAMES,
+    )?;
+    let positive = |flag: &str, v: Option<f32>| -> Result<Option<f32>, Failure> {
+        match v {
+            Some(x) if !(x.is_finite() && x > 0.0) => Err(bad_input(format!(
+                "--{flag} {x}: must be a finite number > 0"
+            ))),
+            other => Ok(other),
+        }
+    };
+    let options = BallOptions {
+        radius_attr: args.radius_attr.clone(),
+        radius: positive("radius", args.radius)?,
+        radius_scale: positive("radius-scale", args.radius_scale)?,
+        color_by: args.color_by.clone(),
+        colormap: colormap.unwrap_or(Colormap::Viridis),
+        range: args.range,
+    };
+    let particles = metaray::particles::read_particles(path, format)?;
+    Ok(metaray::particles::to_balls(path, &particles, &options)?)
+}
+
 /// Builds the scene and render settings from the flags: the demo's or file's defaults, then the
 /// flags on top.
 fn scene_from_args(args: &RenderArgs) -> Result<(Scene, RenderSettings), Failure> {
@@ -309,7 +371,7 @@ fn scene_from_args(args: &RenderArgs) -> Result<(Scene, RenderSettings), Failure
     )?;
     let (mut scene, defaults) = match &args.particles {
         Some(path) => {
-            let balls = metaray::particles::read_csv(path)?;
+            let balls = read_particle_file(args, path)?;
             let settings = RenderSettings::new(640, 480);
             (
                 Scene::around(balls, Kernel::Povray, 0.5, 640.0 / 480.0),

@@ -52,6 +52,24 @@ pub enum Error {
         /// References counted when the budget ran out.
         refs: u64,
     },
+    /// A particle file that cannot be read as a whole (bad header, wrong counts, truncated).
+    #[error("{}: {reason}", path.display())]
+    Particles {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        reason: String,
+    },
+    /// One particle of a file is unusable (NaN position, radius ≤ 0, …).
+    #[error("{}: particle {index}: {reason}", path.display())]
+    Particle {
+        /// The file.
+        path: PathBuf,
+        /// The particle's index in the file (from 0).
+        index: usize,
+        /// What is wrong.
+        reason: String,
+    },
     /// The GPU could not be used: no adapter, a failed device request, a lost device, a shader
     /// or validation error.
     #[error("GPU: {reason}")]
@@ -96,6 +114,8 @@ impl Error {
             Error::InvalidBall { .. }
                 | Error::InvalidParameter { .. }
                 | Error::Parse { .. }
+                | Error::Particles { .. }
+                | Error::Particle { .. }
                 | Error::MemoryBudget { .. }
                 | Error::DeviceLimit { .. }
                 | Error::Io { .. }

@@ -1,5 +1,5 @@
-//! Particle files. CSV: a header row naming the columns `x,y,z,radius` and optionally
-//! `strength` (default 1) and `r,g,b` (0–1, default white), in any order; `#` starts a comment line.
+//! CSV particles: a header row naming the columns `x,y,z,radius` and optionally `strength`
+//! (default 1) and `r,g,b` (0–1, default white), in any order; `#` starts a comment line.
 
 use crate::error::{Error, Result};
 use crate::model::Ball;

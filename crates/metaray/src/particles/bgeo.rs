@@ -1,0 +1,272 @@
+//! partio's BGEO particle format, the `BGEOV` variant that SPlisHSPlasH (through partio) writes,
+//! plain or gzip-compressed. A small reader of our own; no C++ dependency.
+//!
+//! Layout (all numbers big-endian):
+//!
+//! | field | type |
+//! |---|---|
+//! | magic `Bgeo` | 4 bytes |
+//! | version tag `V` | 1 byte |
+//! | version (5) | i32 |
+//! | points, primitives, point groups, primitive groups | 4 × i32 |
+//! | point, vertex, primitive and detail attribute counts | 4 × i32 |
+//! | per point attribute: name length, name, components, type, defaults | u16, bytes, u16, i32, … |
+//! | per point: x, y, z, w, then each attribute's components | f32 × 4, f32/i32 … |
+//! | primitives, detail data, footer | (not read) |
+//!
+//! Attribute types: 0 float, 1 int, 2 string (an index into a table that follows the type), 5
+//! vector (floats). Integer attributes are read as numbers; string attributes are skipped.
+
+use super::{bad_file, read_bytes, Attribute, Particles};
+use crate::error::Result;
+use glam::Vec3;
+use std::io::Read;
+use std::path::Path;
+
+const MAGIC: &[u8; 4] = b"Bgeo";
+const TYPE_FLOAT: i32 = 0;
+const TYPE_INT: i32 = 1;
+const TYPE_STRING: i32 = 2;
+const TYPE_VECTOR: i32 = 5;
+
+/// Reads a BGEO file (gzip-compressed or not).
+pub fn read(path: &Path) -> Result<Particles> {
+    let raw = read_bytes(path)?;
+    let bytes = if raw.starts_with(&[0x1f, 0x8b]) {
+        let mut out = Vec::new();
+        flate2::read::MultiGzDecoder::new(&raw[..])
+            .read_to_end(&mut out)
+            .map_err(|e| bad_file(path, format!("gzip data is corrupt: {e}")))?;
+        out
+    } else {
+        raw
+    };
+    parse(&bytes).map_err(|reason| bad_file(path, reason))
+}
+
+/// A cursor over big-endian fields that names what it was reading when the data ran out.
+struct Cursor<'a> {
+    bytes: &'a [u8],
+    at: usize,
+}
+
+impl Cursor<'_> {
+    fn take(&mut self, n: usize, what: &str) -> Result<&[u8], String> {
+        let end = self.at.checked_add(n).filter(|&e| e <= self.bytes.len());
+        let Some(end) = end else {
+            return Err(format!(
+                "truncated: the file ends inside {what} (at byte {})",
+                self.at
+            ));
+        };
+        let slice = &self.bytes[self.at..end];
+        self.at = end;
+        Ok(slice)
+    }
+    fn i32(&mut self, what: &str) -> Result<i32, String> {
+        let b = self.take(4, what)?;
+        Ok(i32::from_be_bytes([b[0], b[1], b[2], b[3]]))
+    }
+    fn f32(&mut self, what: &str) -> Result<f32, String> {
+        let b = self.take(4, what)?;
+        Ok(f32::from_be_bytes([b[0], b[1], b[2], b[3]]))
+    }
+    fn u16(&mut self, what: &str) -> Result<u16, String> {
+        let b = self.take(2, what)?;
+        Ok(u16::from_be_bytes([b[0], b[1]]))
+    }
+    fn count(&mut self, what: &str) -> Result<usize, String> {
+        let n = self.i32(what)?;
+        usize::try_from(n).map_err(|_| format!("{what} is negative ({n})"))
+    }
+}
+
+struct AttributeDefinition {
+    name: String,
+    components: usize,
+    kind: i32,
+}
+
+fn parse(bytes: &[u8]) -> Result<Particles, String> {
+    let mut c = Cursor { bytes, at: 0 };
+    if c.take(4, "the magic number")? != MAGIC {
+        return Err("not a BGEO file (no 'Bgeo' magic number)".into());
+    }
+    let tag = c.take(1, "the version tag")?[0];
+    if tag != b'V' {
+        return Err(format!(
+            "unsupported BGEO variant '{}' (only BGEOV is read)",
+            tag as char
+        ));
+    }
+    let version = c.i32("the version")?;
+    if version != 5 {
+        return Err(format!(
+            "unsupported BGEO version {version} (only 5 is read)"
+        ));
+    }
+    let points = c.count("the point count")?;
+    let _primitives = c.count("the primitive count")?;
+    let _point_groups = c.count("the point group count")?;
+    let _primitive_groups = c.count("the primitive group count")?;
+    let point_attributes = c.count("the point attribute count")?;
+    let _vertex_attributes = c.count("the vertex attribute count")?;
+    let _primitive_attributes = c.count("the primitive attribute count")?;
+    let _detail_attributes = c.count("the detail attribute count")?;
+    // Each point takes at least 16 bytes: refuse absurd counts before allocating for them.
+    if points > bytes.len() / 16 {
+        return Err(format!(
+            "the header announces {points} points but the file has room for at most {}",
+            bytes.len() / 16
+        ));
+    }
+    let mut definitions = Vec::with_capacity(point_attributes.min(1024));
+    for k in 0..point_attributes {
+        let what = format!("point attribute {k}'s definition");
+        let name_length = c.u16(&what)? as usize;
+        let name = String::from_utf8_lossy(c.take(name_length, &what)?).into_owned();
+        let components = c.u16(&what)? as usize;
+        let kind = c.i32(&what)?;
+        match kind {
+            TYPE_FLOAT | TYPE_VECTOR | TYPE_INT => {
+                c.take(4 * components, &what)?; // defaults
+            }
+            TYPE_STRING => {
+                let strings = c.count(&what)?;
+                for _ in 0..strings {
+                    let length = c.u16(&what)? as usize;
+                    c.take(length, &what)?;
+                }
+            }
+            other => return Err(format!("attribute '{name}' has unknown type {other}")),
+        }
+        if components == 0 {
+            return Err(format!("attribute '{name}' has no components"));
+        }
+        definitions.push(AttributeDefinition {
+            name,
+            components,
+            kind,
+        });
+    }
+    let mut positions = Vec::with_capacity(points);
+    let mut values: Vec<Vec<f32>> = definitions
+        .iter()
+        .map(|d| Vec::with_capacity(points * d.components))
+        .collect();
+    for p in 0..points {
+        let what = format!("point {p}");
+        let (x, y, z) = (c.f32(&what)?, c.f32(&what)?, c.f32(&what)?);
+        let _w = c.f32(&what)?;
+        positions.push(Vec3::new(x, y, z));
+        for (d, out) in definitions.iter().zip(values.iter_mut()) {
+            for _ in 0..d.components {
+                match d.kind {
+                    TYPE_INT | TYPE_STRING => out.push(c.i32(&what)? as f32),
+                    _ => out.push(c.f32(&what)?),
+                }
+            }
+        }
+    }
+    let attributes = definitions
+        .into_iter()
+        .zip(values)
+        .filter(|(d, _)| d.kind != TYPE_STRING)
+        .map(|(d, values)| Attribute {
+            name: d.name,
+            components: d.components,
+            values,
+        })
+        .collect();
+    Ok(Particles {
+        positions,
+        attributes,
+        default_radius_scale: 1.0,
+    })
+}
+
+/// Writes particles as BGEOV version 5 the way partio does (one particle-system primitive
+/// listing every point, then the footer); float attributes with three components are written
+/// as vectors. Used by the tests and to make the committed fixture.
+pub fn write(particles: &Particles) -> Vec<u8> {
+    let mut out = Vec::new();
+    let i32be = |out: &mut Vec<u8>, v: i32| out.extend_from_slice(&v.to_be_bytes());
+    out.extend_from_slice(MAGIC);
+    out.push(b'V');
+    let n = particles.positions.len() as i32;
+    for v in [5, n, 1, 0, 0, particles.attributes.len() as i32, 0, 0, 0] {
+        i32be(&mut out, v);
+    }
+    for a in &particles.attributes {
+        out.extend_from_slice(&(a.name.len() as u16).to_be_bytes());
+        out.extend_from_slice(a.name.as_bytes());
+        out.extend_from_slice(&(a.components as u16).to_be_bytes());
+        i32be(
+            &mut out,
+            if a.components == 3 {
+                TYPE_VECTOR
+            } else {
+                TYPE_FLOAT
+            },
+        );
+        for _ in 0..a.components {
+            out.extend_from_slice(&0f32.to_be_bytes());
+        }
+    }
+    for (i, p) in particles.positions.iter().enumerate() {
+        for v in [p.x, p.y, p.z, 1.0] {
+            out.extend_from_slice(&v.to_be_bytes());
+        }
+        for a in &particles.attributes {
+            for v in &a.values[i * a.components..(i + 1) * a.components] {
+                out.extend_from_slice(&v.to_be_bytes());
+            }
+        }
+    }
+    // The particle-system primitive (type 0x8000) with its vertex list, then the footer.
+    i32be(&mut out, 0x8000);
+    i32be(&mut out, n);
+    for i in 0..n {
+        i32be(&mut out, i);
+    }
+    out.extend_from_slice(&[0x00, 0xff]);
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sample() -> Particles {
+        Particles {
+            positions: vec![Vec3::new(1.0, 2.0, 3.0), Vec3::new(-1.0, 0.5, 0.0)],
+            attributes: vec![
+                Attribute::scalar("pscale", vec![0.5, 0.75]),
+                Attribute {
+                    name: "v".into(),
+                    components: 3,
+                    values: vec![1.0, 0.0, 0.0, 0.0, 2.0, 0.0],
+                },
+            ],
+            default_radius_scale: 1.0,
+        }
+    }
+
+    #[test]
+    fn round_trips_plain_and_every_truncation_is_an_error() {
+        let bytes = write(&sample());
+        assert_eq!(parse(&bytes).unwrap(), sample());
+        // The reader stops after the points: any cut before their end must fail cleanly.
+        let points_end = bytes.len() - (4 + 4 + 2 * 4 + 2);
+        for cut in 0..points_end {
+            let err = parse(&bytes[..cut]).expect_err("truncated data must fail");
+            assert!(!err.is_empty());
+        }
+        let mut wrong = bytes.clone();
+        wrong[0] = b'X';
+        assert!(parse(&wrong).unwrap_err().contains("magic"));
+        let mut huge = bytes;
+        huge[9..13].copy_from_slice(&i32::MAX.to_be_bytes());
+        assert!(parse(&huge).unwrap_err().contains("room for"));
+    }
+}

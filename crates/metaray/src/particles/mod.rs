@@ -1,0 +1,347 @@
+//! Particle data in: one module per file format, all producing [`Particles`] (positions plus
+//! named per-particle attributes), which [`to_balls`] turns into metaballs by radius, strength
+//! and color rules shared by every format.
+//!
+//! | format | extensions | module |
+//! |---|---|---|
+//! | CSV | `.csv` | [`csv`] (reads balls directly) |
+//! | PLY, ASCII and binary | `.ply` | [`ply`] (ply-rs-bw) |
+//! | VTK legacy and XML (PolyData, UnstructuredGrid) | `.vtk`, `.vtp`, `.vtu` | [`vtk`] (vtkio) |
+//! | partio BGEO (`BGEOV`, plain or gzip), as SPlisHSPlasH writes it | `.bgeo`, `.bgeo.gz` | [`bgeo`] |
+//! | PDB and mmCIF | `.pdb`, `.ent`, `.cif`, `.mmcif` | [`pdb`] (pdbtbx) |
+
+pub mod bgeo;
+pub mod colormap;
+pub mod csv;
+pub mod pdb;
+pub mod ply;
+pub mod vtk;
+
+pub use csv::{parse_csv, read_csv, to_csv};
+
+use crate::error::{Error, Result};
+use crate::model::Ball;
+use colormap::Colormap;
+use glam::Vec3;
+use std::path::{Path, PathBuf};
+
+/// A named per-particle attribute: `components` values per particle, particle after particle.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Attribute {
+    /// The name the file gives it (`radius`, `velocity`, `density`, …).
+    pub name: String,
+    /// Values per particle (1 for scalars, 3 for vectors).
+    pub components: usize,
+    /// `components × count` values.
+    pub values: Vec<f32>,
+}
+
+impl Attribute {
+    /// A scalar attribute.
+    pub fn scalar(name: impl Into<String>, values: Vec<f32>) -> Attribute {
+        Attribute {
+            name: name.into(),
+            components: 1,
+            values,
+        }
+    }
+
+    /// The attribute's value for particle `i` as one number: the value of a scalar, the length
+    /// of a vector (velocity → speed).
+    pub fn magnitude(&self, i: usize) -> f32 {
+        let v = &self.values[i * self.components..(i + 1) * self.components];
+        if v.len() == 1 {
+            v[0]
+        } else {
+            v.iter().map(|x| x * x).sum::<f32>().sqrt()
+        }
+    }
+}
+
+/// Particles as a file holds them.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Particles {
+    /// Centers.
+    pub positions: Vec<Vec3>,
+    /// Every other per-particle value the file has, by name.
+    pub attributes: Vec<Attribute>,
+    /// Radius multiplier the format suggests when `--radius-scale` is not given (molecules: 2, so
+    /// that a lone atom's surface sits near its van der Waals radius).
+    pub default_radius_scale: f32,
+}
+
+impl Particles {
+    /// The attribute called `name` (case-insensitive).
+    pub fn attribute(&self, name: &str) -> Option<&Attribute> {
+        self.attributes
+            .iter()
+            .find(|a| a.name.eq_ignore_ascii_case(name))
+    }
+
+    /// The attributes' names, for error messages.
+    pub fn attribute_names(&self) -> String {
+        if self.attributes.is_empty() {
+            "none".into()
+        } else {
+            self.attributes
+                .iter()
+                .map(|a| a.name.as_str())
+                .collect::<Vec<_>>()
+                .join(", ")
+        }
+    }
+}
+
+/// A file format, chosen by extension or `--format`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Format {
+    /// Comma-separated values with a header row.
+    Csv,
+    /// Stanford PLY.
+    Ply,
+    /// VTK, legacy (`.vtk`) or XML (`.vtp`, `.vtu`).
+    Vtk,
+    /// partio BGEO.
+    Bgeo,
+    /// Protein Data Bank or mmCIF.
+    Pdb,
+}
+
+impl Format {
+    /// Names accepted by `--format`.
+    pub const NAMES: &'static str = "csv, ply, vtk, bgeo or pdb";
+
+    /// The format named `name` (`--format`); mmcif and cif read as pdb, vtp and vtu as vtk.
+    pub fn from_name(name: &str) -> Option<Format> {
+        match name.to_ascii_lowercase().as_str() {
+            "csv" => Some(Format::Csv),
+            "ply" => Some(Format::Ply),
+            "vtk" | "vtp" | "vtu" => Some(Format::Vtk),
+            "bgeo" => Some(Format::Bgeo),
+            "pdb" | "cif" | "mmcif" | "ent" => Some(Format::Pdb),
+            _ => None,
+        }
+    }
+
+    /// The format a file's extension names (`.bgeo.gz` is BGEO).
+    pub fn from_path(path: &Path) -> Option<Format> {
+        let name = path.file_name()?.to_str()?.to_ascii_lowercase();
+        let name = name.strip_suffix(".gz").unwrap_or(&name);
+        Format::from_name(name.rsplit_once('.')?.1)
+    }
+}
+
+/// Reads a particle file in `format` (or the one its extension names).
+pub fn read_particles(path: &Path, format: Option<Format>) -> Result<Particles> {
+    if path.is_dir() {
+        return Err(bad_file(path, "is a directory, not a particle file"));
+    }
+    let format = match format.or_else(|| Format::from_path(path)) {
+        Some(f) => f,
+        None => {
+            return Err(Error::Particles {
+                path: path.to_path_buf(),
+                reason: format!(
+                    "unknown particle format (give --format {} or use a known extension)",
+                    Format::NAMES
+                ),
+            })
+        }
+    };
+    let particles = match format {
+        Format::Csv => {
+            let balls = read_csv(path)?;
+            particles_from_balls(&balls)
+        }
+        Format::Ply => ply::read(path)?,
+        Format::Vtk => vtk::read(path)?,
+        Format::Bgeo => bgeo::read(path)?,
+        Format::Pdb => pdb::read(path)?,
+    };
+    check_finite(path, &particles)?;
+    Ok(particles)
+}
+
+/// CSV rows as particles (the CSV reader already checked them).
+fn particles_from_balls(balls: &[Ball]) -> Particles {
+    Particles {
+        positions: balls.iter().map(Ball::center).collect(),
+        attributes: vec![
+            Attribute::scalar("radius", balls.iter().map(|b| b.support_radius).collect()),
+            Attribute::scalar("strength", balls.iter().map(|b| b.strength).collect()),
+            Attribute {
+                name: "color".into(),
+                components: 3,
+                values: balls.iter().flat_map(|b| b.color).collect(),
+            },
+        ],
+        default_radius_scale: 1.0,
+    }
+}
+
+/// NaN or infinite positions are refused where they are, with the particle's index.
+fn check_finite(path: &Path, particles: &Particles) -> Result<()> {
+    if let Some(i) = particles.positions.iter().position(|p| !p.is_finite()) {
+        return Err(Error::Particle {
+            path: path.to_path_buf(),
+            index: i,
+            reason: format!("position {} is not finite", particles.positions[i]),
+        });
+    }
+    for a in &particles.attributes {
+        if a.values.len() != a.components * particles.positions.len() {
+            return Err(Error::Particles {
+                path: path.to_path_buf(),
+                reason: format!(
+                    "attribute '{}' has {} values for {} particles",
+                    a.name,
+                    a.values.len(),
+                    particles.positions.len()
+                ),
+            });
+        }
+    }
+    Ok(())
+}
+
+/// How particles become balls.
+#[derive(Clone, Debug, PartialEq)]
+pub struct BallOptions {
+    /// Attribute holding the radii (default: `radius`, then `pscale`).
+    pub radius_attr: Option<String>,
+    /// Radius for files that carry none.
+    pub radius: Option<f32>,
+    /// Multiplier on every radius (default: the format's, 1 for particles, 2 for molecules).
+    pub radius_scale: Option<f32>,
+    /// Color by this attribute through `colormap` (vectors by their length).
+    pub color_by: Option<String>,
+    /// The colormap of `color_by`.
+    pub colormap: Colormap,
+    /// The attribute values mapped to the colormap's ends (default: the data's range).
+    pub range: Option<(f32, f32)>,
+}
+
+impl Default for BallOptions {
+    fn default() -> Self {
+        BallOptions {
+            radius_attr: None,
+            radius: None,
+            radius_scale: None,
+            color_by: None,
+            colormap: Colormap::Viridis,
+            range: None,
+        }
+    }
+}
+
+/// Turns particles into balls: radius from `--radius-attr`, the file's `radius` (or partio's
+/// `pscale`), else `--radius`; strength from a `strength` attribute (default 1); color from
+/// `--color-by` through the colormap, else the file's `color`/`Cd`, else white.
+pub fn to_balls(path: &Path, particles: &Particles, options: &BallOptions) -> Result<Vec<Ball>> {
+    let missing = |what: &str| Error::Particles {
+        path: path.to_path_buf(),
+        reason: format!("{what} (attributes: {})", particles.attribute_names()),
+    };
+    let scalar = |name: &str| -> Result<&Attribute> {
+        let a = particles
+            .attribute(name)
+            .ok_or_else(|| missing(&format!("no attribute '{name}'")))?;
+        if a.components != 1 {
+            return Err(missing(&format!(
+                "attribute '{name}' has {} components, not one",
+                a.components
+            )));
+        }
+        Ok(a)
+    };
+    let radius_attr = match &options.radius_attr {
+        Some(name) => Some(scalar(name)?),
+        None => ["radius", "pscale"]
+            .iter()
+            .find_map(|n| particles.attribute(n).filter(|a| a.components == 1)),
+    };
+    if radius_attr.is_none() && options.radius.is_none() {
+        return Err(missing(
+            "no radius: the file has no 'radius' attribute; give --radius R or --radius-attr NAME",
+        ));
+    }
+    let scale = options
+        .radius_scale
+        .unwrap_or(particles.default_radius_scale);
+    let strength = particles
+        .attribute("strength")
+        .filter(|a| a.components == 1);
+    let file_color = ["color", "cd", "rgb"]
+        .iter()
+        .find_map(|n| particles.attribute(n).filter(|a| a.components == 3));
+    let by = match &options.color_by {
+        Some(name) => {
+            let a = particles
+                .attribute(name)
+                .ok_or_else(|| missing(&format!("--color-by {name}: no such attribute")))?;
+            let values: Vec<f32> = (0..particles.positions.len())
+                .map(|i| a.magnitude(i))
+                .collect();
+            let (lo, hi) = options.range.unwrap_or_else(|| {
+                values
+                    .iter()
+                    .filter(|v| v.is_finite())
+                    .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), &v| {
+                        (lo.min(v), hi.max(v))
+                    })
+            });
+            Some((values, lo, hi))
+        }
+        None => None,
+    };
+    let balls: Vec<Ball> = (0..particles.positions.len())
+        .map(|i| {
+            let radius = radius_attr.map_or(options.radius.unwrap_or(1.0), |a| a.values[i]) * scale;
+            let color = match (&by, file_color) {
+                (Some((values, lo, hi)), _) => {
+                    let t = if hi > lo {
+                        (values[i] - lo) / (hi - lo)
+                    } else {
+                        0.5
+                    };
+                    options.colormap.sample(t)
+                }
+                (None, Some(c)) => [c.values[3 * i], c.values[3 * i + 1], c.values[3 * i + 2]],
+                (None, None) => [1.0; 3],
+            };
+            Ball::new(
+                particles.positions[i],
+                radius,
+                strength.map_or(1.0, |s| s.values[i]),
+            )
+            .with_color(color)
+        })
+        .collect();
+    for (i, b) in balls.iter().enumerate() {
+        b.validate(i).map_err(|e| Error::Particle {
+            path: path.to_path_buf(),
+            index: i,
+            reason: match e {
+                Error::InvalidBall { reason, .. } => reason,
+                other => other.to_string(),
+            },
+        })?;
+    }
+    Ok(balls)
+}
+
+/// The error for a file a reader cannot make sense of.
+pub(crate) fn bad_file(path: &Path, reason: impl Into<String>) -> Error {
+    Error::Particles {
+        path: PathBuf::from(path),
+        reason: reason.into(),
+    }
+}
+
+/// Reads a whole file, mapping failures to the file's name.
+pub(crate) fn read_bytes(path: &Path) -> Result<Vec<u8>> {
+    std::fs::read(path).map_err(|source| Error::Io {
+        path: path.to_path_buf(),
+        source,
+    })
+}

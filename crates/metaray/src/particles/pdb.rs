@@ -1,0 +1,92 @@
+//! Molecules through `pdbtbx`: PDB and mmCIF files (the first model), each atom a ball whose
+//! radius is its element's van der Waals radius (Å) times `--radius-scale` (2 by default, so that
+//! a lone atom's surface lies near its van der Waals sphere with the default kernel and
+//! threshold), colored by element (CPK). Attributes: `radius`, `color`, `b_factor`,
+//! `occupancy`.
+
+use super::{bad_file, Attribute, Particles};
+use crate::error::Result;
+use glam::Vec3;
+use std::path::Path;
+
+/// Radius for elements without a tabulated van der Waals radius (Å).
+const FALLBACK_RADIUS: f32 = 1.8;
+
+/// CPK colors (sRGB, as linear is close enough for identification) by element symbol.
+fn cpk(symbol: &str) -> [f32; 3] {
+    match symbol {
+        "H" => [0.95, 0.95, 0.95],
+        "C" => [0.35, 0.35, 0.35],
+        "N" => [0.19, 0.31, 0.97],
+        "O" => [0.9, 0.1, 0.1],
+        "S" => [0.95, 0.8, 0.2],
+        "P" => [1.0, 0.5, 0.0],
+        "FE" | "Fe" => [0.88, 0.4, 0.2],
+        "CL" | "Cl" => [0.12, 0.94, 0.12],
+        _ => [0.87, 0.45, 0.87],
+    }
+}
+
+/// Reads the first model's atoms.
+pub fn read(path: &Path) -> Result<Particles> {
+    let name = path
+        .to_str()
+        .ok_or_else(|| bad_file(path, "the path is not UTF-8 (pdbtbx needs a UTF-8 path)"))?;
+    let mut options = pdbtbx::ReadOptions::default();
+    options
+        .set_level(pdbtbx::StrictnessLevel::Loose)
+        .set_only_first_model(true);
+    let (pdb, _warnings) = options.read(name).map_err(|errors| {
+        let first = errors
+            .iter()
+            .find(|e| {
+                e.level() == pdbtbx::ErrorLevel::BreakingError
+                    || e.level() == pdbtbx::ErrorLevel::InvalidatingError
+            })
+            .or(errors.first())
+            .map_or("unreadable".to_string(), |e| {
+                e.short_description().to_string()
+            });
+        bad_file(path, format!("not a readable PDB/mmCIF file: {first}"))
+    })?;
+    let atoms: Vec<&pdbtbx::Atom> = pdb.atoms().collect();
+    if atoms.is_empty() {
+        return Err(bad_file(path, "no atoms"));
+    }
+    let mut positions = Vec::with_capacity(atoms.len());
+    let mut radius = Vec::with_capacity(atoms.len());
+    let mut color = Vec::with_capacity(3 * atoms.len());
+    let mut b_factor = Vec::with_capacity(atoms.len());
+    let mut occupancy = Vec::with_capacity(atoms.len());
+    for atom in atoms {
+        let (x, y, z) = atom.pos();
+        positions.push(Vec3::new(x as f32, y as f32, z as f32));
+        let (r, c) = match atom.element() {
+            Some(e) => (
+                e.atomic_radius()
+                    .van_der_waals
+                    .map_or(FALLBACK_RADIUS, |r| r as f32),
+                cpk(e.symbol()),
+            ),
+            None => (FALLBACK_RADIUS, cpk("")),
+        };
+        radius.push(r);
+        color.extend(c);
+        b_factor.push(atom.b_factor() as f32);
+        occupancy.push(atom.occupancy() as f32);
+    }
+    Ok(Particles {
+        positions,
+        attributes: vec![
+            Attribute::scalar("radius", radius),
+            Attribute {
+                name: "color".into(),
+                components: 3,
+                values: color,
+            },
+            Attribute::scalar("b_factor", b_factor),
+            Attribute::scalar("occupancy", occupancy),
+        ],
+        default_radius_scale: 2.0,
+    })
+}

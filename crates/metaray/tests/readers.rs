@@ -1,0 +1,290 @@
+//! Every particle reader on files the test writes (and the committed fixtures): what comes in,
+//! and that malformed files fail with an error naming the file and what is wrong.
+
+use glam::Vec3;
+use metaray::particles::{
+    bgeo, colormap::Colormap, read_particles, to_balls, Attribute, BallOptions, Format, Particles,
+};
+use metaray::Error;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+fn write(dir: &Path, name: &str, bytes: &[u8]) -> PathBuf {
+    let path = dir.join(name);
+    std::fs::write(&path, bytes).unwrap();
+    path
+}
+
+fn read(path: &Path) -> Particles {
+    read_particles(path, None).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+fn assert_fails(path: &Path, needle: &str) {
+    let err = read_particles(path, None)
+        .map(|p| p.positions.len())
+        .expect_err("a malformed file must be refused");
+    let message = err.to_string();
+    assert!(err.is_bad_input(), "{message}");
+    let name = path.file_name().unwrap().to_str().unwrap();
+    assert!(message.contains(name), "{message} does not name {name}");
+    assert!(
+        message.contains(needle),
+        "{message} does not mention {needle:?}"
+    );
+}
+
+#[test]
+fn ply_ascii_and_binary_keep_every_scalar() {
+    let dir = tempfile::tempdir().unwrap();
+    let header = |format: &str| {
+        format!(
+            "ply\nformat {format} 1.0\nelement vertex 2\nproperty float x\nproperty float y\nproperty float z\n\
+             property float radius\nproperty float density\nproperty uchar red\nproperty uchar green\nproperty uchar blue\nend_header\n"
+        )
+    };
+    let ascii = format!(
+        "{}0 1 2 0.5 1000 255 0 51\n3 4 5 0.25 998.5 0 255 0\n",
+        header("ascii")
+    );
+    let mut binary = header("binary_little_endian").into_bytes();
+    for (p, r, d, c) in [
+        ([0f32, 1.0, 2.0], 0.5f32, 1000f32, [255u8, 0, 51]),
+        ([3.0, 4.0, 5.0], 0.25, 998.5, [0, 255, 0]),
+    ] {
+        for v in p.iter().chain([r, d].iter()) {
+            binary.extend_from_slice(&v.to_le_bytes());
+        }
+        binary.extend_from_slice(&c);
+    }
+    for path in [
+        write(dir.path(), "a.ply", ascii.as_bytes()),
+        write(dir.path(), "b.ply", &binary),
+    ] {
+        let p = read(&path);
+        assert_eq!(
+            p.positions,
+            vec![Vec3::new(0.0, 1.0, 2.0), Vec3::new(3.0, 4.0, 5.0)]
+        );
+        assert_eq!(p.attribute("radius").unwrap().values, vec![0.5, 0.25]);
+        assert_eq!(p.attribute("density").unwrap().values, vec![1000.0, 998.5]);
+        let color = &p.attribute("color").unwrap().values;
+        assert!((color[0] - 1.0).abs() < 1e-6 && (color[2] - 0.2).abs() < 1e-6 && color[4] == 1.0);
+        let balls = to_balls(&path, &p, &BallOptions::default()).unwrap();
+        assert_eq!(balls[1].support_radius, 0.25);
+    }
+    // Truncated binary data, a wrong count, a bad header and a NaN.
+    let cut = write(dir.path(), "cut.ply", &binary[..binary.len() - 5]);
+    assert!(read_particles(&cut, None).is_err());
+    assert_fails(&cut, "");
+    let wrong = ascii.replace("element vertex 2", "element vertex 3");
+    assert_fails(&write(dir.path(), "count.ply", wrong.as_bytes()), "PLY");
+    assert_fails(
+        &write(
+            dir.path(),
+            "header.ply",
+            b"ply\nformat ascii 1.0\nelement vertex 1\nproperty float q\nbogus\n",
+        ),
+        "PLY",
+    );
+    let nan = ascii.replace("3 4 5", "3 nan 5");
+    assert_fails(&write(dir.path(), "nan.ply", nan.as_bytes()), "");
+    let no_xyz = "ply\nformat ascii 1.0\nelement vertex 1\nproperty float a\nend_header\n1\n";
+    assert_fails(
+        &write(dir.path(), "noxyz.ply", no_xyz.as_bytes()),
+        "x, y and z",
+    );
+}
+
+#[test]
+fn vtk_legacy_and_xml_point_data() {
+    let dir = tempfile::tempdir().unwrap();
+    let legacy = "# vtk DataFile Version 3.0\nparticles\nASCII\nDATASET POLYDATA\nPOINTS 3 float\n0 0 0 1 0 0 0 2 0\n\
+                  POINT_DATA 3\nSCALARS density float 1\nLOOKUP_TABLE default\n1000 1001 1002\n\
+                  VECTORS velocity float\n1 0 0 0 2 0 0 0 3\n";
+    let path = write(dir.path(), "fluid_0001.vtk", legacy.as_bytes());
+    let p = read(&path);
+    assert_eq!(p.positions.len(), 3);
+    assert_eq!(p.positions[2], Vec3::new(0.0, 2.0, 0.0));
+    assert_eq!(
+        p.attribute("density").unwrap().values,
+        vec![1000.0, 1001.0, 1002.0]
+    );
+    let velocity = p.attribute("velocity").unwrap();
+    assert_eq!((velocity.components, velocity.magnitude(2)), (3, 3.0));
+    // Color by speed over the data's range: the slowest particle gets the map's start.
+    let options = BallOptions {
+        radius: Some(0.5),
+        color_by: Some("velocity".into()),
+        ..BallOptions::default()
+    };
+    let balls = to_balls(&path, &p, &options).unwrap();
+    assert_eq!(balls[0].color, Colormap::Viridis.sample(0.0));
+    assert_eq!(balls[2].color, Colormap::Viridis.sample(1.0));
+    // No radius anywhere: a clear message that says how to give one.
+    let err = to_balls(&path, &p, &BallOptions::default())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("fluid_0001.vtk") && err.contains("--radius"),
+        "{err}"
+    );
+
+    // XML UnstructuredGrid, as SPlisHSPlasH and DualSPHysics write it, through vtkio's writer.
+    let xml = r#"<?xml version="1.0"?>
+<VTKFile type="UnstructuredGrid" version="0.1" byte_order="LittleEndian">
+  <UnstructuredGrid>
+    <Piece NumberOfPoints="2" NumberOfCells="2">
+      <Points>
+        <DataArray type="Float32" NumberOfComponents="3" format="ascii">0 0 0 1 1 1</DataArray>
+      </Points>
+      <PointData>
+        <DataArray type="Float32" Name="radius" format="ascii">0.5 0.75</DataArray>
+      </PointData>
+      <Cells>
+        <DataArray type="Int32" Name="connectivity" format="ascii">0 1</DataArray>
+        <DataArray type="Int32" Name="offsets" format="ascii">1 2</DataArray>
+        <DataArray type="UInt8" Name="types" format="ascii">1 1</DataArray>
+      </Cells>
+    </Piece>
+  </UnstructuredGrid>
+</VTKFile>
+"#;
+    let path = write(dir.path(), "p.vtu", xml.as_bytes());
+    let p = read(&path);
+    assert_eq!(p.positions, vec![Vec3::ZERO, Vec3::ONE]);
+    assert_eq!(p.attribute("radius").unwrap().values, vec![0.5, 0.75]);
+
+    // An empty ASCII array makes vtkio index out of bounds: still only this file's error.
+    let empty = xml.replace("0.5 0.75", "");
+    assert_fails(&write(dir.path(), "empty.vtu", empty.as_bytes()), "VTK");
+    assert_fails(
+        &write(
+            dir.path(),
+            "bad.vtk",
+            b"# vtk DataFile Version 3.0\nx\nASCII\nDATASET POLYDATA\nPOINTS 3 float\n0 0 0\n",
+        ),
+        "VTK",
+    );
+    let short = legacy.replace("1000 1001 1002", "1000 1001");
+    assert_fails(
+        &write(dir.path(), "short.vtk", short.as_bytes()),
+        "POINT_DATA",
+    );
+}
+
+#[test]
+fn bgeo_plain_and_gzip_as_splishsplash_writes_them() {
+    let dir = tempfile::tempdir().unwrap();
+    let particles = Particles {
+        positions: (0..50)
+            .map(|i| Vec3::new(i as f32 * 0.1, (i % 7) as f32, 0.5))
+            .collect(),
+        attributes: vec![
+            Attribute::scalar("id", (0..50).map(|i| i as f32).collect()),
+            Attribute {
+                name: "velocity".into(),
+                components: 3,
+                values: (0..150).map(|i| i as f32 * 0.01).collect(),
+            },
+        ],
+        default_radius_scale: 1.0,
+    };
+    let bytes = bgeo::write(&particles);
+    let plain = write(dir.path(), "ParticleData_Fluid_1.bgeo", &bytes);
+    let mut gz = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::fast());
+    gz.write_all(&bytes).unwrap();
+    let zipped = write(
+        dir.path(),
+        "ParticleData_Fluid_2.bgeo.gz",
+        &gz.finish().unwrap(),
+    );
+    for path in [&plain, &zipped] {
+        assert_eq!(read(path), particles);
+    }
+    assert_eq!(Format::from_path(&zipped), Some(Format::Bgeo));
+    assert_fails(
+        &write(dir.path(), "cut.bgeo", &bytes[..bytes.len() / 2]),
+        "truncated",
+    );
+    assert_fails(
+        &write(dir.path(), "junk.bgeo.gz", &[0x1f, 0x8b, 1, 2, 3]),
+        "gzip",
+    );
+    let mut nan = bytes.clone();
+    // The first point's x sits after the 41-byte header and both attribute definitions.
+    let x_at = bytes.len() - (50 * (16 + 4 + 12) + 4 + 4 + 50 * 4 + 2);
+    nan[x_at..x_at + 4].copy_from_slice(&f32::NAN.to_be_bytes());
+    let err = read_particles(&write(dir.path(), "nan.bgeo", &nan), None).unwrap_err();
+    assert!(matches!(err, Error::Particle { index: 0, .. }), "{err}");
+}
+
+#[test]
+fn pdb_atoms_become_balls_by_element() {
+    let dir = tempfile::tempdir().unwrap();
+    let pdb = "\
+ATOM      1  N   GLY A   1      11.104   6.134  -6.504  1.00  0.00           N
+ATOM      2  CA  GLY A   1      11.639   6.071  -5.147  1.00  0.00           C
+ATOM      3  O   GLY A   1      10.970   4.880  -3.400  1.00 12.50           O
+END
+";
+    let path = write(dir.path(), "gly.pdb", pdb.as_bytes());
+    let p = read(&path);
+    assert_eq!(p.positions.len(), 3);
+    assert!((p.positions[0] - Vec3::new(11.104, 6.134, -6.504)).length() < 1e-4);
+    let radius = &p.attribute("radius").unwrap().values;
+    assert!(radius.iter().all(|r| (1.0..2.5).contains(r)), "{radius:?}");
+    assert_eq!(p.attribute("b_factor").unwrap().values[2], 12.5);
+    let balls = to_balls(&path, &p, &BallOptions::default()).unwrap();
+    assert!(
+        (balls[0].support_radius - 2.0 * radius[0]).abs() < 1e-6,
+        "radius scale 2 by default"
+    );
+    assert_ne!(balls[0].color, balls[2].color, "N and O differ in color");
+    assert_fails(
+        &write(dir.path(), "empty.pdb", b"REMARK nothing here\nEND\n"),
+        "PDB",
+    );
+}
+
+#[test]
+fn unknown_extensions_and_radius_rules() {
+    let dir = tempfile::tempdir().unwrap();
+    assert_fails(&write(dir.path(), "points.xyz", b"1 2 3\n"), "--format");
+    let path = write(dir.path(), "p.csv", b"x,y,z,radius\n0,0,0,2\n");
+    let p = read(&path);
+    let scaled = to_balls(
+        &path,
+        &p,
+        &BallOptions {
+            radius_scale: Some(1.5),
+            ..BallOptions::default()
+        },
+    )
+    .unwrap();
+    assert_eq!(scaled[0].support_radius, 3.0);
+    let err = to_balls(
+        &path,
+        &p,
+        &BallOptions {
+            radius_attr: Some("size".into()),
+            ..BallOptions::default()
+        },
+    )
+    .unwrap_err();
+    assert!(
+        err.to_string().contains("no attribute 'size'") && err.to_string().contains("radius"),
+        "{err}"
+    );
+    let negative = Particles {
+        positions: vec![Vec3::ZERO],
+        attributes: vec![Attribute::scalar("radius", vec![-1.0])],
+        default_radius_scale: 1.0,
+    };
+    let err = to_balls(&path, &negative, &BallOptions::default())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("particle 0") && err.contains("radius"),
+        "{err}"
+    );
+}
