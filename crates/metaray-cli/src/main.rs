@@ -14,7 +14,7 @@ use metaray::bvh::BuildParams;
 use metaray::kernel::Kernel;
 use metaray::render::{Aov, Backend, CpuBackend, Frame, RenderSettings};
 use metaray::scene::{support_bounds, Background, Demo, Ground, PointLight, Scene};
-use metaray::sequence::{FrameRange, OutputPattern};
+use metaray::sequence::{FrameRange, InputSequence, OutputPattern};
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -56,7 +56,7 @@ struct RenderArgs {
     time: f32,
     /// Render an animation of the demo: frames A..B (B excluded) or A..B:STEP; frame n shows
     /// time n / fps. The output needs a {} or {:04} for the frame number.
-    #[arg(long, value_name = "A..B[:STEP]", conflicts_with = "particles")]
+    #[arg(long, value_name = "A..B[:STEP]")]
     frames: Option<String>,
     /// Frames per second of the animation's clock.
     #[arg(long, value_name = "FPS", default_value_t = 24.0)]
@@ -69,9 +69,17 @@ struct RenderArgs {
     /// there is one, else the CPU).
     #[arg(long, value_name = "NAME", default_value = "auto")]
     backend: String,
-    /// Particle file: .csv, .ply, .vtk/.vtp/.vtu, .bgeo[.gz], .pdb/.cif (see --format).
+    /// Particle file: .csv, .ply, .vtk/.vtp/.vtu, .bgeo[.gz], .pdb/.cif (see --format); a name
+    /// with {} (out/fluid_{}.vtk) is a sequence: every file with a number there is a frame.
     #[arg(long, value_name = "FILE")]
     particles: Option<PathBuf>,
+    /// In a sequence, leave frames whose output exists alone (resumes an interrupted run).
+    #[arg(long)]
+    skip_existing: bool,
+    /// In a sequence, what a missing or corrupt frame does: stop (the default) or skip it and go
+    /// on; either way the exit code is 2 and the frames already written stay.
+    #[arg(long, value_name = "POLICY", default_value = "stop")]
+    on_error: String,
     /// Particle format when the extension does not say: csv, ply, vtk, bgeo or pdb.
     #[arg(long, value_name = "NAME", requires = "particles")]
     format: Option<String>,
@@ -361,7 +369,10 @@ fn read_particle_file(
 
 /// Builds the scene and render settings from the flags: the demo's or file's defaults, then the
 /// flags on top.
-fn scene_from_args(args: &RenderArgs) -> Result<(Scene, RenderSettings), Failure> {
+fn scene_from_args(
+    args: &RenderArgs,
+    particles: Option<&Path>,
+) -> Result<(Scene, RenderSettings), Failure> {
     let aov = parse_named("aov", &args.aov, Aov::from_name, "mask, depth or normal")?;
     let kernel = parse_named(
         "kernel",
@@ -369,7 +380,7 @@ fn scene_from_args(args: &RenderArgs) -> Result<(Scene, RenderSettings), Failure
         Kernel::from_name,
         "povray, wyvill, wendland or cubic",
     )?;
-    let (mut scene, defaults) = match &args.particles {
+    let (mut scene, defaults) = match particles {
         Some(path) => {
             let balls = read_particle_file(args, path)?;
             let settings = RenderSettings::new(640, 480);
@@ -409,7 +420,7 @@ fn scene_from_args(args: &RenderArgs) -> Result<(Scene, RenderSettings), Failure
         aov,
     };
     settings.validate()?;
-    if args.particles.is_some() {
+    if particles.is_some() {
         // Re-frame for the requested aspect ratio.
         let bounds = metaray::scene::framing_bounds(&scene.balls);
         if !bounds.is_empty() {
@@ -540,8 +551,11 @@ fn progress_bar(len: u64, unit: &str, visible: bool) -> ProgressBar {
 fn render(args: RenderArgs) -> Result<(), Failure> {
     set_threads(args.threads)?;
     let choice = BackendChoice::parse(&args.backend)?;
-    let (scene, settings) = scene_from_args(&args)?;
     let pattern = OutputPattern::parse(&args.output)?;
+    if let Some(sequence) = args.particles.as_deref().and_then(sequence_pattern) {
+        return render_sequence(&args, choice, &pattern, &sequence);
+    }
+    let (scene, settings) = scene_from_args(&args, args.particles.as_deref())?;
     if let Some(frames) = &args.frames {
         let range = FrameRange::parse(frames)?;
         return render_animation(&args, choice, &pattern, range, settings);
@@ -634,6 +648,149 @@ impl FrameWriter {
     }
 }
 
+fn sequence_pattern(path: &Path) -> Option<InputSequence> {
+    InputSequence::from_path(path)
+}
+
+/// Creates the folder of a sequence's outputs when only its last component is missing.
+fn create_output_folder(args: &RenderArgs, first: &Path) -> Result<(), Failure> {
+    if let Some(folder) = first.parent().filter(|p| !p.as_os_str().is_empty()) {
+        if !folder.is_dir()
+            && folder
+                .parent()
+                .is_none_or(|p| p.as_os_str().is_empty() || p.is_dir())
+        {
+            std::fs::create_dir(folder).map_err(|e| {
+                bad_input(format!(
+                    "-o {}: cannot create folder {}: {e}",
+                    args.output,
+                    folder.display()
+                ))
+            })?;
+        }
+    }
+    Ok(())
+}
+
+/// Renders a particle sequence: one frame per numbered input file, in number order, each output
+/// written to a temporary file and renamed. The first readable frame fixes the camera, lights and
+/// ground so that the sequence does not jump. A frame that cannot be read is reported by file
+/// name; `--on-error skip` goes on without it; the frames written stay either way.
+fn render_sequence(
+    args: &RenderArgs,
+    choice: BackendChoice,
+    pattern: &OutputPattern,
+    sequence: &InputSequence,
+) -> Result<(), Failure> {
+    let skip_errors = match args.on_error.as_str() {
+        "stop" => false,
+        "skip" => true,
+        other => {
+            return Err(bad_input(format!(
+                "--on-error {other}: unknown policy (expected skip or stop)"
+            )))
+        }
+    };
+    let mut frames = sequence.find()?;
+    if let Some(text) = &args.frames {
+        let range = FrameRange::parse(text)?;
+        let wanted = range.frames();
+        frames.retain(|(n, _)| wanted.binary_search(n).is_ok());
+        if frames.is_empty() {
+            return Err(bad_input(format!(
+                "--frames {text}: no file of {} has a number in that range",
+                sequence.display()
+            )));
+        }
+    }
+    if frames.len() > 1 && !pattern.is_numbered() {
+        return Err(bad_input(format!(
+            "-o {}: {} frames need a {{}} or {{:04}} in the output name for the frame number",
+            args.output,
+            frames.len()
+        )));
+    }
+    let first_output = pattern.path(frames[0].0);
+    create_output_folder(args, &first_output)?;
+    let params = build_params(args);
+    let chosen = backend::open(choice, args.quiet)?;
+    let show_progress = !args.quiet && std::io::stderr().is_terminal();
+    let bar = progress_bar(frames.len() as u64, "frames", show_progress);
+    let mut template: Option<(Scene, RenderSettings)> = None;
+    let (mut rendered, mut existing, mut rays) = (0u32, 0u32, 0u64);
+    let mut skipped: Vec<String> = Vec::new();
+    let start = std::time::Instant::now();
+    for (number, input) in &frames {
+        let output = pattern.path(*number);
+        if args.skip_existing && output.is_file() {
+            existing += 1;
+            bar.inc(1);
+            continue;
+        }
+        let prepared = match &template {
+            None => scene_from_args(args, Some(input)).and_then(|(scene, settings)| {
+                check_output(&output, settings.aov)?;
+                Ok((scene, settings))
+            }),
+            Some((scene, settings)) => read_particle_file(args, input).map(|balls| {
+                let mut next = scene.clone();
+                next.balls = balls;
+                (next, *settings)
+            }),
+        };
+        let (scene, settings) = match prepared {
+            Ok(prepared) => prepared,
+            Err(failure) if skip_errors && failure.code == 2 => {
+                bar.suspend(|| eprintln!("skipped frame {number}: {}", failure.message));
+                skipped.push(format!("{number}"));
+                bar.inc(1);
+                continue;
+            }
+            Err(failure) => {
+                bar.finish_and_clear();
+                if rendered > 0 {
+                    eprintln!("stopped after {rendered} frames (kept); --on-error skip goes on past a bad frame");
+                }
+                return Err(failure);
+            }
+        };
+        if template.is_none() {
+            template = Some((scene.clone(), settings));
+        }
+        let bvh = scene.build_bvh(&params)?;
+        let frame = match chosen
+            .as_backend()
+            .render_frame(&scene, &bvh, &settings, &|_| {})
+        {
+            Err(e) if choice == BackendChoice::Auto && is_device_failure(&e) => {
+                bar.suspend(|| eprintln!("backend auto: {e}; rendering frame {number} on the CPU"));
+                CpuBackend.render_frame(&scene, &bvh, &settings, &|_| {})?
+            }
+            result => result?,
+        };
+        rays += frame.rays;
+        metaray::image::write_frame(&output, &frame)?;
+        rendered += 1;
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    let seconds = start.elapsed().as_secs_f64();
+    eprintln!(
+        "summary: frames={rendered} existing={existing} skipped={} seconds={seconds:.2} fps={:.3} rays={rays}",
+        skipped.len(),
+        rendered as f64 / seconds.max(1e-9)
+    );
+    if !skipped.is_empty() {
+        return Err(bad_input(format!(
+            "{} of {} frames skipped (frames {}); the others are written",
+            skipped.len(),
+            frames.len(),
+            skipped.join(", ")
+        )));
+    }
+    Ok(())
+}
+
 fn render_animation(
     args: &RenderArgs,
     choice: BackendChoice,
@@ -643,7 +800,7 @@ fn render_animation(
 ) -> Result<(), Failure> {
     if args.particles.is_some() {
         return Err(bad_input(
-            "--frames animates a --demo (particle sequences are not read yet)",
+            "--frames with --particles needs a sequence: put {} where the file names number the frames",
         ));
     }
     if !(args.fps.is_finite() && args.fps > 0.0) {
@@ -663,21 +820,7 @@ fn render_animation(
     // A sequence's folder is created (as renderers do for their frame folders); its parent must
     // exist.
     let first = pattern.path(frames[0]);
-    if let Some(folder) = first.parent().filter(|p| !p.as_os_str().is_empty()) {
-        if !folder.is_dir()
-            && folder
-                .parent()
-                .is_none_or(|p| p.as_os_str().is_empty() || p.is_dir())
-        {
-            std::fs::create_dir(folder).map_err(|e| {
-                bad_input(format!(
-                    "-o {}: cannot create folder {}: {e}",
-                    args.output,
-                    folder.display()
-                ))
-            })?;
-        }
-    }
+    create_output_folder(args, &first)?;
     check_output(&first, settings.aov)?;
     let name = args.demo.as_deref().unwrap_or("paper-1k");
     let demo =

@@ -332,7 +332,11 @@ fn renders_the_committed_examples() {
     let dir = tempfile::tempdir().unwrap();
     for entry in std::fs::read_dir(&examples).unwrap() {
         let path = entry.unwrap().path();
-        if path.extension().is_none_or(|e| e != "csv") {
+        let name = path.file_name().unwrap().to_str().unwrap().to_string();
+        if ![".csv", ".ply", ".vtk", ".bgeo.gz", ".pdb"]
+            .iter()
+            .any(|e| name.ends_with(e))
+        {
             continue;
         }
         let file = path.to_str().unwrap();
@@ -341,6 +345,9 @@ fn renders_the_committed_examples() {
                 "render",
                 "--particles",
                 file,
+                // Used only by the files that carry no radius (the BGEO splash).
+                "--radius",
+                "0.25",
                 "--width",
                 "64",
                 "--height",
@@ -504,4 +511,99 @@ fn auto_falls_back_to_the_cpu_without_a_hardware_gpu() {
     assert!(output.status.success(), "{err}");
     // Whatever this machine has, the run names the backend it used.
     assert!(err.lines().any(|l| l.starts_with("backend: ")), "{err}");
+}
+
+#[test]
+fn particle_sequences_resume_and_report_bad_frames_by_name() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    std::fs::create_dir(d.join("sim")).unwrap();
+    let frame = |k: usize| {
+        format!(
+            "# vtk DataFile Version 3.0\nf\nASCII\nDATASET POLYDATA\nPOINTS 3 float\n0 0 0 1 0 0 0 {k} 0\n\
+             POINT_DATA 3\nSCALARS radius float 1\nLOOKUP_TABLE default\n1 1 1\n"
+        )
+    };
+    // Numbered 1, 2, 10: sorted numerically, not as text.
+    for k in [1, 2, 10] {
+        write(d, &format!("sim/fluid_{k}.vtk"), &frame(k));
+    }
+    let run = |extra: &[&str]| {
+        let mut args = vec![
+            "render",
+            "--particles",
+            "sim/fluid_{}.vtk",
+            "--backend",
+            "cpu",
+            "--width",
+            "32",
+            "--height",
+            "24",
+            "-q",
+            "-o",
+            "out/f_{:04}.png",
+        ];
+        args.extend_from_slice(extra);
+        metaray(&args, d)
+    };
+    let output = run(&[]);
+    assert!(output.status.success(), "{}", stderr(&output));
+    let names = |d: &Path| {
+        let mut v: Vec<String> = std::fs::read_dir(d.join("out"))
+            .unwrap()
+            .map(|e| e.unwrap().file_name().into_string().unwrap())
+            .collect();
+        v.sort();
+        v
+    };
+    assert_eq!(names(d), ["f_0001.png", "f_0002.png", "f_0010.png"]);
+    assert!(stderr(&output).contains("summary: frames=3 "));
+
+    // Resume: frames on disk are left alone, a deleted one is rendered again.
+    let kept = std::fs::metadata(d.join("out/f_0001.png"))
+        .unwrap()
+        .modified()
+        .unwrap();
+    std::fs::remove_file(d.join("out/f_0002.png")).unwrap();
+    let output = run(&["--skip-existing"]);
+    assert!(output.status.success(), "{}", stderr(&output));
+    assert!(
+        stderr(&output).contains("frames=1 existing=2"),
+        "{}",
+        stderr(&output)
+    );
+    assert_eq!(
+        std::fs::metadata(d.join("out/f_0001.png"))
+            .unwrap()
+            .modified()
+            .unwrap(),
+        kept
+    );
+
+    // A corrupt middle frame: named; --on-error skip renders the others and exits 2.
+    write(
+        d,
+        "sim/fluid_2.vtk",
+        "# vtk DataFile Version 3.0\nf\nASCII\nDATASET POLYDATA\nPOINTS 3 float\n0 0\n",
+    );
+    std::fs::remove_dir_all(d.join("out")).unwrap();
+    let output = run(&["--on-error", "skip"]);
+    let err = stderr(&output);
+    assert_eq!(output.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("fluid_2.vtk") && err.contains("1 of 3 frames skipped"),
+        "{err}"
+    );
+    assert_eq!(names(d), ["f_0001.png", "f_0010.png"]);
+    // Stopping at it keeps what was written before.
+    std::fs::remove_dir_all(d.join("out")).unwrap();
+    let output = run(&[]);
+    assert_eq!(output.status.code(), Some(2));
+    assert!(stderr(&output).contains("fluid_2.vtk"));
+    assert_eq!(names(d), ["f_0001.png"]);
+    // --frames selects by file number.
+    std::fs::remove_dir_all(d.join("out")).unwrap();
+    let output = run(&["--frames", "5..11"]);
+    assert!(output.status.success(), "{}", stderr(&output));
+    assert_eq!(names(d), ["f_0010.png"]);
 }

@@ -122,6 +122,82 @@ impl OutputPattern {
     }
 }
 
+/// Input files numbered by a `{}` in their name (`out/fluid_{}.vtk`): the frames of a particle
+/// sequence, found on disk and sorted by their number (so `fluid_10` follows `fluid_9`).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct InputSequence {
+    folder: PathBuf,
+    prefix: String,
+    suffix: String,
+}
+
+impl InputSequence {
+    /// The sequence a path names, if its file name holds `{}`.
+    pub fn from_path(path: &std::path::Path) -> Option<InputSequence> {
+        let name = path.file_name()?.to_str()?;
+        let (prefix, suffix) = name.split_once("{}")?;
+        let folder = path
+            .parent()
+            .filter(|p| !p.as_os_str().is_empty())
+            .map_or_else(|| PathBuf::from("."), PathBuf::from);
+        Some(InputSequence {
+            folder,
+            prefix: prefix.into(),
+            suffix: suffix.into(),
+        })
+    }
+
+    /// The pattern as given, for messages.
+    pub fn display(&self) -> String {
+        self.folder
+            .join(format!("{}{{}}{}", self.prefix, self.suffix))
+            .display()
+            .to_string()
+    }
+
+    /// The numbered files there are, sorted by number.
+    pub fn find(&self) -> Result<Vec<(u32, PathBuf)>> {
+        let entries = std::fs::read_dir(&self.folder).map_err(|source| Error::Io {
+            path: self.folder.clone(),
+            source,
+        })?;
+        let mut frames: Vec<(u32, PathBuf)> = entries
+            .filter_map(|e| e.ok())
+            .filter_map(|e| {
+                let name = e.file_name().into_string().ok()?;
+                let digits = name
+                    .strip_prefix(&self.prefix)?
+                    .strip_suffix(&self.suffix)?;
+                if digits.is_empty() || !digits.bytes().all(|b| b.is_ascii_digit()) {
+                    return None;
+                }
+                Some((digits.parse().ok()?, e.path()))
+            })
+            .collect();
+        frames.sort();
+        if frames.is_empty() {
+            return Err(Error::InvalidParameter {
+                name: "particles".into(),
+                value: self.display(),
+                reason: "no file matches (the {} stands for the frame number)".into(),
+            });
+        }
+        if let Some(w) = frames.windows(2).find(|w| w[0].0 == w[1].0) {
+            return Err(Error::InvalidParameter {
+                name: "particles".into(),
+                value: self.display(),
+                reason: format!(
+                    "{} and {} both number frame {}",
+                    w[0].1.display(),
+                    w[1].1.display(),
+                    w[0].0
+                ),
+            });
+        }
+        Ok(frames)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -137,6 +213,35 @@ mod tests {
         for bad in ["", "5..5", "3..1", "a..b", "0..10:0", "-1..3", "1..2:x"] {
             assert!(FrameRange::parse(bad).is_err(), "{bad}");
         }
+    }
+
+    #[test]
+    fn input_sequences_sort_numerically() {
+        let dir = tempfile::tempdir().unwrap();
+        for name in [
+            "fluid_9.vtk",
+            "fluid_10.vtk",
+            "fluid_2.vtk",
+            "fluid_x.vtk",
+            "other_1.vtk",
+            "fluid_3.vtk.bak",
+        ] {
+            std::fs::write(dir.path().join(name), "").unwrap();
+        }
+        let sequence = InputSequence::from_path(&dir.path().join("fluid_{}.vtk")).unwrap();
+        let numbers: Vec<u32> = sequence.find().unwrap().iter().map(|f| f.0).collect();
+        assert_eq!(numbers, vec![2, 9, 10]);
+        assert!(InputSequence::from_path(&dir.path().join("none_{}.vtk"))
+            .unwrap()
+            .find()
+            .is_err());
+        std::fs::write(dir.path().join("fluid_02.vtk"), "").unwrap();
+        assert!(sequence
+            .find()
+            .unwrap_err()
+            .to_string()
+            .contains("both number frame 2"));
+        assert!(InputSequence::from_path(std::path::Path::new("plain.vtk")).is_none());
     }
 
     #[test]

@@ -288,3 +288,139 @@ fn unknown_extensions_and_radius_rules() {
         "{err}"
     );
 }
+
+/// The committed fixtures in examples/, made by this generator: a splash of SPH-like particles
+/// (BGEO, gzip, attributes `id` and `velocity`, no radius: render with `--radius`), a point cloud
+/// (binary PLY with radius and colors), a fluid column (legacy VTK with velocity and density)
+/// and a small water cluster (PDB). `METARAY_REFRESH_FIXTURES=1 cargo test -p metaray --test
+/// readers` rewrites them; otherwise the test checks that they are what the generator makes.
+#[test]
+fn committed_fixtures_match_their_generator() {
+    use metaray::scene::SplitMix64;
+    let examples = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../examples");
+    let mut rng = SplitMix64(2009);
+    // Splash: a ring of particles thrown up and out.
+    let n = 600;
+    let mut positions = Vec::new();
+    let mut velocity = Vec::new();
+    for i in 0..n {
+        let angle = i as f32 / n as f32 * std::f32::consts::TAU * 7.0;
+        let r = 1.0 + 0.6 * rng.next_f32();
+        let h = rng.next_f32() * 1.5 * (1.0 + (angle * 0.5).sin().abs());
+        positions.push(Vec3::new(r * angle.cos(), h, r * angle.sin()));
+        velocity.extend([angle.cos() * 0.8, 2.0 - h, angle.sin() * 0.8]);
+    }
+    let splash = Particles {
+        positions,
+        attributes: vec![
+            Attribute::scalar("id", (0..n).map(|i| i as f32).collect()),
+            Attribute {
+                name: "velocity".into(),
+                components: 3,
+                values: velocity,
+            },
+        ],
+        default_radius_scale: 1.0,
+    };
+    let mut gz = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::best());
+    gz.write_all(&bgeo::write(&splash)).unwrap();
+    // The gzip header carries no time stamp with GzEncoder::new, so the bytes are stable.
+    let bgeo_bytes = gz.finish().unwrap();
+
+    let mut ply = b"ply\nformat binary_little_endian 1.0\ncomment metaray fixture: a point cloud\nelement vertex 300\n\
+property float x\nproperty float y\nproperty float z\nproperty float radius\nproperty uchar red\nproperty uchar green\nproperty uchar blue\nend_header\n"
+        .to_vec();
+    for i in 0..300 {
+        let t = i as f32 / 300.0;
+        let p = [
+            (t * 25.0).cos() * (1.0 + t),
+            t * 3.0,
+            (t * 25.0).sin() * (1.0 + t),
+            0.35 + 0.2 * rng.next_f32(),
+        ];
+        for v in p {
+            ply.extend_from_slice(&v.to_le_bytes());
+        }
+        ply.extend_from_slice(&[(255.0 * t) as u8, 120, (255.0 * (1.0 - t)) as u8]);
+    }
+
+    let mut vtk = String::from(
+        "# vtk DataFile Version 3.0\nmetaray fixture: a fluid column\nASCII\nDATASET POLYDATA\n",
+    );
+    let columns: Vec<[f32; 3]> = (0..8)
+        .flat_map(|x| {
+            (0..12).flat_map(move |y| {
+                (0..3).map(move |z| [x as f32 * 0.3, y as f32 * 0.3, z as f32 * 0.3])
+            })
+        })
+        .collect();
+    vtk += &format!("POINTS {} float\n", columns.len());
+    for p in &columns {
+        vtk += &format!("{} {} {}\n", p[0], p[1], p[2]);
+    }
+    vtk += &format!(
+        "POINT_DATA {}\nSCALARS density float 1\nLOOKUP_TABLE default\n",
+        columns.len()
+    );
+    for p in &columns {
+        vtk += &format!("{}\n", 1000.0 + 30.0 * (3.6 - p[1]));
+    }
+    vtk += "VECTORS velocity float\n";
+    for p in &columns {
+        vtk += &format!("{} {} 0\n", 0.2 * p[1], -0.1 * p[0]);
+    }
+
+    let mut pdb = String::from("REMARK   1 metaray fixture: a cluster of water molecules\n");
+    let mut serial = 1;
+    for m in 0..12 {
+        let o = Vec3::new(
+            (m % 4) as f32 * 3.1,
+            (m / 4) as f32 * 3.0,
+            (m % 3) as f32 * 1.4,
+        );
+        for (name, element, offset) in [
+            ("O", "O", Vec3::ZERO),
+            ("H1", "H", Vec3::new(0.96, 0.0, 0.0)),
+            ("H2", "H", Vec3::new(-0.24, 0.93, 0.0)),
+        ] {
+            let p = o + offset;
+            pdb += &format!(
+                "HETATM{serial:>5} {name:<4} HOH A{:>4}    {:>8.3}{:>8.3}{:>8.3}  1.00  0.00          {element:>2}\n",
+                m + 1,
+                p.x,
+                p.y,
+                p.z
+            );
+            serial += 1;
+        }
+    }
+    pdb += "END\n";
+
+    let fixtures: [(&str, Vec<u8>); 4] = [
+        ("splash.bgeo.gz", bgeo_bytes),
+        ("cloud.ply", ply),
+        ("column.vtk", vtk.into_bytes()),
+        ("water.pdb", pdb.into_bytes()),
+    ];
+    for (name, bytes) in fixtures {
+        let path = examples.join(name);
+        if std::env::var_os("METARAY_REFRESH_FIXTURES").is_some() {
+            std::fs::write(&path, &bytes).unwrap();
+        }
+        let committed = std::fs::read(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        assert_eq!(
+            committed, bytes,
+            "{name} differs from its generator (METARAY_REFRESH_FIXTURES=1 rewrites it)"
+        );
+        let particles = read(&path);
+        assert!(!particles.positions.is_empty(), "{name}");
+        let options = BallOptions {
+            radius: Some(0.25),
+            ..BallOptions::default()
+        };
+        assert_eq!(
+            to_balls(&path, &particles, &options).unwrap().len(),
+            particles.positions.len()
+        );
+    }
+}
