@@ -45,5 +45,78 @@ fn trace(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, build, trace);
+/// Particle files of 1M points as simulators write them, written once to a temporary folder.
+fn load(c: &mut Criterion) {
+    use glam::Vec3;
+    use metaray::particles::{bgeo, read_particles, Attribute, Particles};
+    const N: usize = 1_000_000;
+    let dir = tempfile::tempdir().unwrap();
+    let position = |i: usize| {
+        Vec3::new(
+            (i % 100) as f32,
+            ((i / 100) % 100) as f32,
+            (i / 10_000) as f32,
+        ) * 0.1
+    };
+    // Binary PLY: x, y, z, radius, density.
+    let mut ply = format!(
+        "ply\nformat binary_little_endian 1.0\nelement vertex {N}\nproperty float x\nproperty float y\n\
+         property float z\nproperty float radius\nproperty float density\nend_header\n"
+    )
+    .into_bytes();
+    for i in 0..N {
+        let p = position(i);
+        for v in [p.x, p.y, p.z, 0.05, 1000.0] {
+            ply.extend_from_slice(&v.to_le_bytes());
+        }
+    }
+    let ply_path = dir.path().join("fluid.ply");
+    std::fs::write(&ply_path, ply).unwrap();
+    // Legacy binary VTK (big-endian): points and a density array.
+    let mut vtk =
+        format!("# vtk DataFile Version 3.0\nfluid\nBINARY\nDATASET POLYDATA\nPOINTS {N} float\n")
+            .into_bytes();
+    for i in 0..N {
+        let p = position(i);
+        for v in [p.x, p.y, p.z] {
+            vtk.extend_from_slice(&v.to_be_bytes());
+        }
+    }
+    vtk.extend_from_slice(
+        format!("\nPOINT_DATA {N}\nSCALARS density float 1\nLOOKUP_TABLE default\n").as_bytes(),
+    );
+    for _ in 0..N {
+        vtk.extend_from_slice(&1000f32.to_be_bytes());
+    }
+    vtk.push(b'\n');
+    let vtk_path = dir.path().join("fluid.vtk");
+    std::fs::write(&vtk_path, vtk).unwrap();
+    let bgeo_path = dir.path().join("fluid.bgeo");
+    let particles = Particles {
+        positions: (0..N).map(position).collect(),
+        attributes: vec![Attribute::scalar("density", vec![1000.0; N])],
+        default_radius_scale: 1.0,
+    };
+    std::fs::write(&bgeo_path, bgeo::write(&particles)).unwrap();
+
+    let mut group = c.benchmark_group("load_1m");
+    group.sample_size(10);
+    group.throughput(Throughput::Elements(N as u64));
+    for (name, path) in [
+        ("ply_binary", &ply_path),
+        ("vtk_legacy_binary", &vtk_path),
+        ("bgeo", &bgeo_path),
+    ] {
+        group.bench_function(name, |b| {
+            b.iter(|| {
+                let p = read_particles(path, None).unwrap();
+                assert_eq!(p.positions.len(), N);
+                p
+            })
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, build, trace, load);
 criterion_main!(benches);
