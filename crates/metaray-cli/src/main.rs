@@ -498,10 +498,12 @@ fn check_output(path: &Path, aov: Option<Aov>) -> Result<(), Failure> {
     } else {
         "png"
     };
-    if extension.as_deref() != Some(wanted) {
+    let exr_allowed = aov.is_none() && extension.as_deref() == Some("exr");
+    if extension.as_deref() != Some(wanted) && !exr_allowed {
         return Err(bad_input(format!(
-            "-o {}: this buffer is written as .{wanted}",
-            path.display()
+            "-o {}: this buffer is written as .{wanted}{}",
+            path.display(),
+            if aov.is_none() { " or .exr" } else { "" }
         )));
     }
     let parent = path
@@ -516,6 +518,63 @@ fn check_output(path: &Path, aov: Option<Aov>) -> Result<(), Failure> {
         )));
     }
     Ok(())
+}
+
+fn is_exr(path: &Path) -> bool {
+    path.extension()
+        .and_then(|e| e.to_str())
+        .is_some_and(|e| e.eq_ignore_ascii_case("exr"))
+}
+
+/// Writes a rendered frame: PNG/PFM as its buffer says, or OpenEXR with the depth and normal
+/// layers, which take one more first-hit pass each.
+fn write_output(
+    choice: BackendChoice,
+    chosen: &ChosenBackend,
+    scene: &Scene,
+    bvh: &metaray::bvh::Bvh,
+    settings: &RenderSettings,
+    output: &Path,
+    frame: &Frame,
+) -> Result<(), Failure> {
+    if !is_exr(output) {
+        return Ok(metaray::image::write_frame(output, frame)?);
+    }
+    let pass = |aov| -> Result<Frame, Failure> {
+        let settings = RenderSettings {
+            aov: Some(aov),
+            ..*settings
+        };
+        match chosen
+            .as_backend()
+            .render_frame(scene, bvh, &settings, &|_| {})
+        {
+            Err(e) if choice == BackendChoice::Auto && is_device_failure(&e) => {
+                Ok(CpuBackend.render_frame(scene, bvh, &settings, &|_| {})?)
+            }
+            result => Ok(result?),
+        }
+    };
+    let (depth, normal) = (pass(Aov::Depth)?, pass(Aov::Normal)?);
+    let (
+        metaray::render::FrameImage::Shaded(color),
+        metaray::render::FrameImage::Depth(depth),
+        metaray::render::FrameImage::Normal(normal),
+    ) = (&frame.image, &depth.image, &normal.image)
+    else {
+        return Err(Failure {
+            code: 1,
+            message: "internal: EXR layers of the wrong kind".into(),
+        });
+    };
+    let layers = metaray::image::ExrLayers {
+        width: frame.width,
+        height: frame.height,
+        color,
+        depth,
+        normal,
+    };
+    Ok(metaray::image::write_exr(output, &layers)?)
 }
 
 fn build_params(args: &RenderArgs) -> BuildParams {
@@ -584,7 +643,7 @@ fn render(args: RenderArgs) -> Result<(), Failure> {
         result => result?,
     };
     bar.finish_and_clear();
-    metaray::image::write_frame(&output, &frame)?;
+    write_output(choice, &chosen, &scene, &bvh, &settings, &output, &frame)?;
     let stats = &bvh.stats;
     eprintln!(
         "summary: balls={} nodes={} dup_factor={:.3} build_ms={:.2} trace_ms={:.2} rays={} mrays_per_s={:.3}",
@@ -769,7 +828,7 @@ fn render_sequence(
             result => result?,
         };
         rays += frame.rays;
-        metaray::image::write_frame(&output, &frame)?;
+        write_output(choice, &chosen, &scene, &bvh, &settings, &output, &frame)?;
         rendered += 1;
         bar.inc(1);
     }
@@ -820,6 +879,12 @@ fn render_animation(
     // A sequence's folder is created (as renderers do for their frame folders); its parent must
     // exist.
     let first = pattern.path(frames[0]);
+    if is_exr(&first) {
+        return Err(bad_input(format!(
+            "-o {}: demo animations are written as PNG (or PFM depth); OpenEXR is for single frames and particle sequences",
+            args.output
+        )));
+    }
     create_output_folder(args, &first)?;
     check_output(&first, settings.aov)?;
     let name = args.demo.as_deref().unwrap_or("paper-1k");

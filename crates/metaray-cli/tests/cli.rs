@@ -52,7 +52,9 @@ fn write(dir: &Path, name: &str, text: &str) {
 #[test]
 fn bad_input_exits_2_with_one_line_and_no_output() {
     let none = |_: &Path| {};
-    let flag_cases: [(&[&str], &str); 24] = [
+    let flag_cases: [(&[&str], &str); 26] = [
+        (&["render", "--aov", "depth", "-o", "x.exr"], ".pfm"),
+        (&["render", "--frames", "0..2", "-o", "f{}.exr"], "OpenEXR"),
         (
             &["render", "--backend", "fpga", "-o", "x.png"],
             "--backend fpga",
@@ -606,4 +608,31 @@ fn particle_sequences_resume_and_report_bad_frames_by_name() {
     let output = run(&["--frames", "5..11"]);
     assert!(output.status.success(), "{}", stderr(&output));
     assert_eq!(names(d), ["f_0010.png"]);
+}
+
+#[test]
+fn exr_output_holds_color_depth_and_normal_channels() {
+    let dir = tempfile::tempdir().unwrap();
+    let output = metaray(
+        &["render", "--backend", "cpu", "--width", "40", "--height", "30", "-q", "-o", "f.exr"],
+        dir.path(),
+    );
+    assert!(output.status.success(), "{}", stderr(&output));
+    let channels = metaray::image::read_exr_channels(&dir.path().join("f.exr")).unwrap();
+    let names: Vec<&str> = channels.iter().map(|(n, _)| n.as_str()).collect();
+    for name in ["R", "G", "B", "A", "Z", "N.X", "N.Y", "N.Z"] {
+        assert!(names.contains(&name), "{names:?}");
+    }
+    let get = |name: &str| &channels.iter().find(|(n, _)| n == name).unwrap().1;
+    assert_eq!(get("R").len(), 40 * 30);
+    let z = get("Z");
+    let hits: Vec<usize> = (0..z.len()).filter(|&i| z[i].is_finite()).collect();
+    assert!(!hits.is_empty() && hits.len() < z.len(), "the demo covers part of the frame");
+    for &i in &hits {
+        let n = [get("N.X")[i], get("N.Y")[i], get("N.Z")[i]];
+        let length = n.iter().map(|c| c * c).sum::<f32>().sqrt();
+        assert!((length - 1.0).abs() < 1e-3, "normal {n:?} at {i}");
+    }
+    assert!(get("R").iter().all(|v| v.is_finite() && *v >= 0.0));
+    assert!(get("A").iter().all(|v| *v == 1.0));
 }

@@ -60,7 +60,7 @@ fn save_png(
 ) -> Result<()> {
     write_atomically(path, |temp| {
         image::save_buffer_with_format(temp, bytes, width, height, color, image::ImageFormat::Png)
-            .map_err(|e| Error::Image {
+            .map_err(|e| crate::error::Error::Image {
                 path: path.to_path_buf(),
                 reason: e.to_string(),
             })
@@ -164,6 +164,88 @@ pub fn read_pfm(path: &Path) -> Result<(u32, u32, Vec<f32>)> {
         values[(height as usize - 1 - row) * width as usize + column] = v;
     }
     Ok((width, height, values))
+}
+
+/// A frame's layers for OpenEXR: the shaded image and, from the first hits of the pixel centers,
+/// depth and normals.
+#[derive(Clone, Debug)]
+pub struct ExrLayers<'a> {
+    /// Width in pixels.
+    pub width: u32,
+    /// Height in pixels.
+    pub height: u32,
+    /// Linear RGB, row after row from the top.
+    pub color: &'a [Vec3],
+    /// Distance along the primary ray (+inf where it misses the metaballs).
+    pub depth: &'a [f32],
+    /// Unit outward normals (0 where the ray misses).
+    pub normal: &'a [Vec3],
+}
+
+/// Writes linear float RGBA (A = 1) with a `Z` depth channel and `N.X`, `N.Y`, `N.Z` normal
+/// channels as one OpenEXR file (zip-compressed), through a temporary file.
+pub fn write_exr(path: &Path, layers: &ExrLayers) -> crate::error::Result<()> {
+    use exr::prelude::*;
+    let n = layers.width as usize * layers.height as usize;
+    if layers.color.len() != n || layers.depth.len() != n || layers.normal.len() != n {
+        return Err(crate::error::Error::Image {
+            path: path.to_path_buf(),
+            reason: "the layers do not match the image size".into(),
+        });
+    }
+    let channel = |name: &str, values: Vec<f32>| AnyChannel::new(name, FlatSamples::F32(values));
+    let component = |v: &[Vec3], k: usize| v.iter().map(|c| c[k]).collect::<Vec<f32>>();
+    let channels = AnyChannels::sort(SmallVec::from_vec(vec![
+        channel("R", component(layers.color, 0)),
+        channel("G", component(layers.color, 1)),
+        channel("B", component(layers.color, 2)),
+        channel("A", vec![1.0; n]),
+        channel("Z", layers.depth.to_vec()),
+        channel("N.X", component(layers.normal, 0)),
+        channel("N.Y", component(layers.normal, 1)),
+        channel("N.Z", component(layers.normal, 2)),
+    ]));
+    let layer = Layer::new(
+        (layers.width as usize, layers.height as usize),
+        LayerAttributes::named("metaray"),
+        Encoding::SMALL_LOSSLESS,
+        channels,
+    );
+    write_atomically(path, |temp| {
+        Image::from_layer(layer)
+            .write()
+            .to_file(temp)
+            .map_err(|e| crate::error::Error::Image {
+                path: path.to_path_buf(),
+                reason: format!("writing OpenEXR failed: {e}"),
+            })
+    })
+}
+
+/// Reads the channels of an OpenEXR file written by [`write_exr`] (for tests): name → values.
+pub fn read_exr_channels(path: &Path) -> crate::error::Result<Vec<(String, Vec<f32>)>> {
+    use exr::prelude::*;
+    let image = read()
+        .no_deep_data()
+        .largest_resolution_level()
+        .all_channels()
+        .first_valid_layer()
+        .all_attributes()
+        .from_file(path)
+        .map_err(|e| crate::error::Error::Image {
+            path: path.to_path_buf(),
+            reason: format!("reading OpenEXR failed: {e}"),
+        })?;
+    Ok(image
+        .layer_data
+        .channel_data
+        .list
+        .iter()
+        .map(|c| {
+            let values = c.sample_data.values_as_f32().collect();
+            (c.name.to_string(), values)
+        })
+        .collect())
 }
 
 /// Writes a frame in the format its buffer calls for: PNG for shaded, mask and normal, PFM for
