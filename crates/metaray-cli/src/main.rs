@@ -73,6 +73,10 @@ struct RenderArgs {
     /// with {} (out/fluid_{}.vtk) is a sequence: every file with a number there is a frame.
     #[arg(long, value_name = "FILE")]
     particles: Option<PathBuf>,
+    /// After a sequence or animation, encode its PNG frames into this video with the system's
+    /// ffmpeg (H.264 for .mp4/.mov/.mkv, VP9 for .webm) at --fps.
+    #[arg(long, value_name = "FILE")]
+    video: Option<PathBuf>,
     /// In a sequence, leave frames whose output exists alone (resumes an interrupted run).
     #[arg(long)]
     skip_existing: bool,
@@ -611,6 +615,17 @@ fn render(args: RenderArgs) -> Result<(), Failure> {
     set_threads(args.threads)?;
     let choice = BackendChoice::parse(&args.backend)?;
     let pattern = OutputPattern::parse(&args.output)?;
+    check_video(&args, &pattern)?;
+    if args.video.is_some()
+        && args.frames.is_none()
+        && args
+            .particles
+            .as_deref()
+            .and_then(sequence_pattern)
+            .is_none()
+    {
+        return Err(bad_input("--video needs --frames or a particle sequence"));
+    }
     if let Some(sequence) = args.particles.as_deref().and_then(sequence_pattern) {
         return render_sequence(&args, choice, &pattern, &sequence);
     }
@@ -707,6 +722,115 @@ impl FrameWriter {
     }
 }
 
+/// Refuses `--video` before any rendering when ffmpeg is missing or the outputs are not PNG.
+fn check_video(args: &RenderArgs, pattern: &OutputPattern) -> Result<(), Failure> {
+    let Some(video) = &args.video else {
+        return Ok(());
+    };
+    if !pattern.is_numbered()
+        || !pattern
+            .path(0)
+            .extension()
+            .is_some_and(|e| e.eq_ignore_ascii_case("png"))
+    {
+        return Err(bad_input(format!(
+            "--video {}: needs numbered PNG frames (-o 'frames/f_{{:04}}.png')",
+            video.display()
+        )));
+    }
+    let found = std::process::Command::new("ffmpeg")
+        .arg("-version")
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .status()
+        .is_ok_and(|s| s.success());
+    if !found {
+        return Err(bad_input(format!(
+            "--video {}: ffmpeg is not installed (on Debian: apt-get install ffmpeg); the frames alone can be rendered without --video",
+            video.display()
+        )));
+    }
+    Ok(())
+}
+
+/// Encodes the written frames, in order, into `--video` through ffmpeg's concat demuxer (which
+/// takes any numbering, gaps and steps included); the video is written to a temporary name and
+/// renamed.
+fn encode_video(args: &RenderArgs, frames: &[PathBuf]) -> Result<(), Failure> {
+    let Some(video) = &args.video else {
+        return Ok(());
+    };
+    let list_path = video.with_extension("frames.txt");
+    let duration = 1.0 / args.fps as f64;
+    let mut list = String::from("ffconcat version 1.0\n");
+    for f in frames {
+        let absolute = std::fs::canonicalize(f).context("finding a frame for the video")?;
+        list += &format!(
+            "file '{}'\nduration {duration}\n",
+            absolute.display().to_string().replace('\'', "'\\''")
+        );
+    }
+    std::fs::write(&list_path, list).context("writing the frame list for ffmpeg")?;
+    let result = metaray::image::write_atomically(video, |temp| {
+        let extension = video
+            .extension()
+            .and_then(|e| e.to_str())
+            .unwrap_or("mp4")
+            .to_ascii_lowercase();
+        let codec: &[&str] = if extension == "webm" {
+            &["-c:v", "libvpx-vp9", "-b:v", "0", "-crf", "32"]
+        } else {
+            &["-c:v", "libx264", "-pix_fmt", "yuv420p", "-crf", "18"]
+        };
+        let output = std::process::Command::new("ffmpeg")
+            .args([
+                "-y",
+                "-loglevel",
+                "error",
+                "-f",
+                "concat",
+                "-safe",
+                "0",
+                "-i",
+            ])
+            .arg(&list_path)
+            .args(["-r", &args.fps.to_string()])
+            .args(codec)
+            .args(["-f", if extension == "webm" { "webm" } else { "mp4" }])
+            .arg(temp)
+            .output()
+            .map_err(|e| metaray::Error::Io {
+                path: video.clone(),
+                source: e,
+            })?;
+        if output.status.success() {
+            Ok(())
+        } else {
+            Err(metaray::Error::Image {
+                path: video.clone(),
+                reason: format!(
+                    "ffmpeg failed: {}",
+                    String::from_utf8_lossy(&output.stderr)
+                        .lines()
+                        .next()
+                        .unwrap_or("no message")
+                ),
+            })
+        }
+    });
+    let _ = std::fs::remove_file(&list_path);
+    result?;
+    if !args.quiet {
+        eprintln!(
+            "video: {} ({} frames at {} fps)",
+            video.display(),
+            frames.len(),
+            args.fps
+        );
+    }
+    Ok(())
+}
+
 fn sequence_pattern(path: &Path) -> Option<InputSequence> {
     InputSequence::from_path(path)
 }
@@ -777,11 +901,13 @@ fn render_sequence(
     let bar = progress_bar(frames.len() as u64, "frames", show_progress);
     let mut template: Option<(Scene, RenderSettings)> = None;
     let (mut rendered, mut existing, mut rays) = (0u32, 0u32, 0u64);
+    let mut on_disk: Vec<PathBuf> = Vec::new();
     let mut skipped: Vec<String> = Vec::new();
     let start = std::time::Instant::now();
     for (number, input) in &frames {
         let output = pattern.path(*number);
         if args.skip_existing && output.is_file() {
+            on_disk.push(output);
             existing += 1;
             bar.inc(1);
             continue;
@@ -829,6 +955,7 @@ fn render_sequence(
         };
         rays += frame.rays;
         write_output(choice, &chosen, &scene, &bvh, &settings, &output, &frame)?;
+        on_disk.push(output);
         rendered += 1;
         bar.inc(1);
     }
@@ -839,6 +966,9 @@ fn render_sequence(
         skipped.len(),
         rendered as f64 / seconds.max(1e-9)
     );
+    if skipped.is_empty() {
+        encode_video(args, &on_disk)?;
+    }
     if !skipped.is_empty() {
         return Err(bad_input(format!(
             "{} of {} frames skipped (frames {}); the others are written",
@@ -931,6 +1061,10 @@ fn render_animation(
     let written = writer.finish();
     let report: AnimationReport = report?;
     let written = written?;
+    let mut numbers = done.borrow().clone();
+    numbers.sort_unstable();
+    numbers.dedup();
+    let files: Vec<PathBuf> = numbers.iter().map(|&n| pattern.path(n)).collect();
     bar.finish_and_clear();
     if !args.quiet {
         eprintln!("{}", report.summary());
@@ -951,5 +1085,5 @@ fn render_animation(
         report.mrays_per_s(),
         report.pipelined
     );
-    Ok(())
+    encode_video(args, &files)
 }

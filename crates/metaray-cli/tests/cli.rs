@@ -614,7 +614,18 @@ fn particle_sequences_resume_and_report_bad_frames_by_name() {
 fn exr_output_holds_color_depth_and_normal_channels() {
     let dir = tempfile::tempdir().unwrap();
     let output = metaray(
-        &["render", "--backend", "cpu", "--width", "40", "--height", "30", "-q", "-o", "f.exr"],
+        &[
+            "render",
+            "--backend",
+            "cpu",
+            "--width",
+            "40",
+            "--height",
+            "30",
+            "-q",
+            "-o",
+            "f.exr",
+        ],
         dir.path(),
     );
     assert!(output.status.success(), "{}", stderr(&output));
@@ -627,7 +638,10 @@ fn exr_output_holds_color_depth_and_normal_channels() {
     assert_eq!(get("R").len(), 40 * 30);
     let z = get("Z");
     let hits: Vec<usize> = (0..z.len()).filter(|&i| z[i].is_finite()).collect();
-    assert!(!hits.is_empty() && hits.len() < z.len(), "the demo covers part of the frame");
+    assert!(
+        !hits.is_empty() && hits.len() < z.len(),
+        "the demo covers part of the frame"
+    );
     for &i in &hits {
         let n = [get("N.X")[i], get("N.Y")[i], get("N.Z")[i]];
         let length = n.iter().map(|c| c * c).sum::<f32>().sqrt();
@@ -635,4 +649,42 @@ fn exr_output_holds_color_depth_and_normal_channels() {
     }
     assert!(get("R").iter().all(|v| v.is_finite() && *v >= 0.0));
     assert!(get("A").iter().all(|v| *v == 1.0));
+}
+
+#[test]
+fn video_goes_through_ffmpeg_or_says_it_is_missing() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let has_ffmpeg = Command::new("ffmpeg")
+        .arg("-version")
+        .output()
+        .is_ok_and(|o| o.status.success());
+    let args = [
+        "render",
+        "--frames",
+        "0..3",
+        "--backend",
+        "cpu",
+        "--width",
+        "32",
+        "--height",
+        "24",
+        "-q",
+        "--video",
+        "clip.mp4",
+        "-o",
+        "f_{:03}.png",
+    ];
+    let output = metaray(&args, d);
+    let err = stderr(&output);
+    if has_ffmpeg {
+        assert!(output.status.success(), "{err}");
+        assert!(std::fs::metadata(d.join("clip.mp4")).unwrap().len() > 0);
+    } else {
+        assert_eq!(output.status.code(), Some(2), "{err}");
+        assert!(err.contains("ffmpeg is not installed"), "{err}");
+        assert!(!d.join("f_000.png").exists(), "nothing is rendered first");
+    }
+    let output = metaray(&["render", "--video", "v.mp4", "-o", "x.png"], d);
+    assert_eq!(output.status.code(), Some(2));
 }
