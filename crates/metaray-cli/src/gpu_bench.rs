@@ -116,6 +116,7 @@ pub fn run(args: GpuBenchArgs) -> Result<(), Failure> {
             fps: 24.0,
             settings,
             build: BuildParams::fast(),
+            cameras: None,
         };
         for pipelined in [true, false] {
             let report = metaray_gpu::render_animation(&gpu, &job, pipelined, &mut |_, _| Ok(()))?;

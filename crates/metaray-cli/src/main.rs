@@ -42,6 +42,12 @@ enum Command {
 
 #[derive(Args)]
 struct RenderArgs {
+    /// A scene file (TOML, see docs/scene-format.md); flags override what it says.
+    #[arg(value_name = "SCENE.toml")]
+    scene: Option<PathBuf>,
+    /// The scene file, once read.
+    #[arg(skip)]
+    scene_file: Option<metaray::scene_file::SceneFile>,
     /// Built-in scene: paper-1k (the default), paper-3k or paper-200k.
     #[arg(long, value_name = "NAME", conflicts_with = "particles")]
     demo: Option<String>,
@@ -59,8 +65,8 @@ struct RenderArgs {
     #[arg(long, value_name = "A..B[:STEP]")]
     frames: Option<String>,
     /// Frames per second of the animation's clock.
-    #[arg(long, value_name = "FPS", default_value_t = 24.0)]
-    fps: f32,
+    #[arg(long, value_name = "FPS")]
+    fps: Option<f32>,
     /// With the GPU backend, run the stages of each frame one after another instead of building
     /// frame N+1 on the CPU while the GPU traces frame N (for comparison).
     #[arg(long)]
@@ -179,7 +185,7 @@ struct RenderArgs {
     quiet: bool,
     /// Output file: .png, or .pfm for --aov depth; with --frames a pattern such as
     /// frames/f_{:04}.png.
-    #[arg(short, long, value_name = "FILE")]
+    #[arg(short, long, value_name = "FILE", default_value = "")]
     output: String,
 }
 
@@ -486,6 +492,8 @@ fn scene_from_args(
     if let Some(ior) = args.ior {
         scene.material.ior = check_range("ior", ior, 1.0, 4.0)?;
     }
+    args.apply_scene_file_extras(&mut scene)?;
+    scene.camera = args.keyframed_camera(0, scene.camera);
     scene.validate()?;
     Ok((scene, settings))
 }
@@ -611,7 +619,163 @@ fn progress_bar(len: u64, unit: &str, visible: bool) -> ProgressBar {
     bar
 }
 
-fn render(args: RenderArgs) -> Result<(), Failure> {
+impl RenderArgs {
+    /// Frames per second of the animation clock (default 24).
+    fn fps(&self) -> f32 {
+        self.fps.unwrap_or(24.0)
+    }
+
+    /// Reads the scene file and fills every setting that no flag gave.
+    fn apply_scene_file(&mut self) -> Result<(), Failure> {
+        let Some(path) = &self.scene else {
+            return Ok(());
+        };
+        let file = metaray::scene_file::SceneFile::read(path)?;
+        let p = &file.particles;
+        if self.particles.is_none() && self.demo.is_none() {
+            self.particles = p.file.clone();
+            self.demo = p.demo.clone();
+        }
+        self.format = self.format.take().or(p.format.clone());
+        self.radius = self.radius.or(p.radius);
+        self.radius_attr = self.radius_attr.take().or(p.radius_attr.clone());
+        self.radius_scale = self.radius_scale.or(p.radius_scale);
+        self.kernel = self.kernel.take().or(file.surface.kernel.clone());
+        self.threshold = self.threshold.or(file.surface.threshold);
+        let m = &file.material;
+        self.color_by = self.color_by.take().or(m.color_by.clone());
+        self.colormap = self.colormap.take().or(m.colormap.clone());
+        self.range = self.range.or(m.range.map(|[a, b]| (a, b)));
+        self.mirror = self.mirror.or(m.mirror);
+        self.transparency = self.transparency.or(m.transparency);
+        self.ior = self.ior.or(m.ior);
+        let i = &file.image;
+        self.width = self.width.or(i.width);
+        self.height = self.height.or(i.height);
+        self.spp = self.spp.or(i.samples);
+        self.max_depth = self.max_depth.or(i.max_depth);
+        if let Some(c) = &file.camera {
+            self.camera_pos = self.camera_pos.or(c.position.map(Vec3::from_array));
+            self.look_at = self.look_at.or(c.look_at.map(Vec3::from_array));
+            self.up = self.up.or(c.up.map(Vec3::from_array));
+            self.fov = self.fov.or(c.fov);
+        }
+        if self.light.is_empty() {
+            self.light = file
+                .lights
+                .iter()
+                .map(|l| Vec3::from_array(l.position))
+                .collect();
+        }
+        if self.output.is_empty() {
+            self.output = file.output.path.clone().unwrap_or_default();
+        }
+        self.frames = self.frames.take().or(file.output.frames.clone());
+        self.fps = self.fps.or(file.output.fps);
+        if self.background.is_none() {
+            self.background = file.environment.background.map(Vec3::from_array);
+        }
+        self.scene_file = Some(file);
+        Ok(())
+    }
+
+    /// What only a scene file sets (material details, light intensities, ground and sky
+    /// settings), applied after the flags.
+    fn apply_scene_file_extras(&self, scene: &mut Scene) -> Result<(), Failure> {
+        let Some(file) = &self.scene_file else {
+            return Ok(());
+        };
+        let m = &file.material;
+        let material = &mut scene.material;
+        if let Some(v) = m.specular {
+            material.specular = check_range("specular", v, 0.0, 10.0)?;
+        }
+        if let Some(v) = m.shininess {
+            material.shininess = check_range("shininess", v, 0.0, 10_000.0)?;
+        }
+        if let Some(v) = m.ambient {
+            material.ambient = check_range("ambient", v, 0.0, 1.0)?;
+        }
+        if let Some(c) = m.color {
+            if self.color_by.is_none() {
+                for b in &mut scene.balls {
+                    b.color = c;
+                }
+            }
+        }
+        if self.light.len() == file.lights.len() {
+            for (light, section) in scene.lights.iter_mut().zip(&file.lights) {
+                if let Some(i) = section.intensity {
+                    light.intensity = Vec3::from_array(i);
+                }
+            }
+        }
+        if !self.no_ground && self.ground.is_none() {
+            use metaray::scene_file::GroundSection;
+            match &file.ground {
+                Some(GroundSection::Enabled(false)) => scene.ground = None,
+                Some(GroundSection::Plane(plane)) => {
+                    let size = support_bounds(&scene.balls).diagonal().max(1.0);
+                    let mut ground = scene.ground.unwrap_or(Ground::at(0.0, size));
+                    if let Some(h) = plane.height {
+                        ground = Ground {
+                            height: h,
+                            ..ground
+                        };
+                    }
+                    if let Some(c) = plane.check_size {
+                        ground.check_size = check_range("check_size", c, 1e-6, 1e9)?;
+                    }
+                    if let Some([a, b]) = plane.colors {
+                        ground.colors = [Vec3::from_array(a), Vec3::from_array(b)];
+                    }
+                    if let Some(m) = plane.mirror {
+                        ground.mirror = check_range("ground mirror", m, 0.0, 1.0)?;
+                    }
+                    scene.ground = Some(ground);
+                }
+                _ => {}
+            }
+        }
+        let e = &file.environment;
+        if e.background.is_none() && self.background.is_none() {
+            if let Background::Sky { horizon, zenith } = scene.background {
+                scene.background = Background::Sky {
+                    horizon: e.horizon.map_or(horizon, Vec3::from_array),
+                    zenith: e.zenith.map_or(zenith, Vec3::from_array),
+                };
+            }
+        }
+        Ok(())
+    }
+
+    /// The camera of frame `frame` when the scene file keyframes it.
+    fn keyframed_camera(
+        &self,
+        frame: u32,
+        current: metaray::camera::Camera,
+    ) -> metaray::camera::Camera {
+        match &self.scene_file {
+            Some(file)
+                if file
+                    .camera
+                    .as_ref()
+                    .is_some_and(|c| !c.keyframes.is_empty()) =>
+            {
+                file.camera_at(frame as f32, current)
+            }
+            _ => current,
+        }
+    }
+}
+
+fn render(mut args: RenderArgs) -> Result<(), Failure> {
+    args.apply_scene_file()?;
+    if args.output.is_empty() {
+        return Err(bad_input(
+            "the following required arguments were not provided: --output <FILE> (or [output] path in the scene file)",
+        ));
+    }
     set_threads(args.threads)?;
     let choice = BackendChoice::parse(&args.backend)?;
     let pattern = OutputPattern::parse(&args.output)?;
@@ -761,7 +925,7 @@ fn encode_video(args: &RenderArgs, frames: &[PathBuf]) -> Result<(), Failure> {
         return Ok(());
     };
     let list_path = video.with_extension("frames.txt");
-    let duration = 1.0 / args.fps as f64;
+    let duration = 1.0 / args.fps() as f64;
     let mut list = String::from("ffconcat version 1.0\n");
     for f in frames {
         let absolute = std::fs::canonicalize(f).context("finding a frame for the video")?;
@@ -794,7 +958,7 @@ fn encode_video(args: &RenderArgs, frames: &[PathBuf]) -> Result<(), Failure> {
                 "-i",
             ])
             .arg(&list_path)
-            .args(["-r", &args.fps.to_string()])
+            .args(["-r", &args.fps().to_string()])
             .args(codec)
             .args(["-f", if extension == "webm" { "webm" } else { "mp4" }])
             .arg(temp)
@@ -825,7 +989,7 @@ fn encode_video(args: &RenderArgs, frames: &[PathBuf]) -> Result<(), Failure> {
             "video: {} ({} frames at {} fps)",
             video.display(),
             frames.len(),
-            args.fps
+            args.fps()
         );
     }
     Ok(())
@@ -923,7 +1087,7 @@ fn render_sequence(
                 (next, *settings)
             }),
         };
-        let (scene, settings) = match prepared {
+        let (mut scene, settings) = match prepared {
             Ok(prepared) => prepared,
             Err(failure) if skip_errors && failure.code == 2 => {
                 bar.suspend(|| eprintln!("skipped frame {number}: {}", failure.message));
@@ -942,6 +1106,7 @@ fn render_sequence(
         if template.is_none() {
             template = Some((scene.clone(), settings));
         }
+        scene.camera = args.keyframed_camera(*number, scene.camera);
         let bvh = scene.build_bvh(&params)?;
         let frame = match chosen
             .as_backend()
@@ -992,10 +1157,10 @@ fn render_animation(
             "--frames with --particles needs a sequence: put {} where the file names number the frames",
         ));
     }
-    if !(args.fps.is_finite() && args.fps > 0.0) {
+    if !(args.fps().is_finite() && args.fps() > 0.0) {
         return Err(bad_input(format!(
             "--fps {}: must be a number > 0",
-            args.fps
+            args.fps()
         )));
     }
     let frames = range.frames();
@@ -1020,12 +1185,25 @@ fn render_animation(
     let name = args.demo.as_deref().unwrap_or("paper-1k");
     let demo =
         Demo::from_name(name).ok_or_else(|| bad_input(format!("--demo {name}: unknown demo")))?;
+    let aspect = settings.width as f32 / settings.height as f32;
+    let base_camera = demo.scene(0.0, aspect).camera;
+    let cameras = args
+        .scene_file
+        .as_ref()
+        .filter(|f| f.camera.as_ref().is_some_and(|c| !c.keyframes.is_empty()))
+        .map(|_| {
+            frames
+                .iter()
+                .map(|&n| args.keyframed_camera(n, base_camera))
+                .collect()
+        });
     let job = AnimationJob {
         demo,
         frames,
-        fps: args.fps,
+        fps: args.fps(),
         settings,
         build: build_params(args),
+        cameras,
     };
     let chosen = backend::open(choice, args.quiet)?;
     let show_progress = !args.quiet && std::io::stderr().is_terminal();

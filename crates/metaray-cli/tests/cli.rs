@@ -177,6 +177,25 @@ fn bad_input_exits_2_with_one_line_and_no_output() {
         ),
         ("empty.csv", "", "empty.csv:1"),
     ];
+    let scene_cases = [
+        ("typo.toml", "[image]\nwidht = 64\n", "typo.toml:2:"),
+        (
+            "value.toml",
+            "[camera]\n\nfov = \"wide\"\n",
+            "value.toml:3:",
+        ),
+        (
+            "both.toml",
+            "[particles]\nfile = \"a.csv\"\ndemo = \"paper-1k\"\n",
+            "both.toml:3:",
+        ),
+        ("bad.toml", "[image\n", "bad.toml:1:"),
+    ];
+    for (name, text, needle) in scene_cases {
+        assert_bad_input(&["render", name, "-o", "x.png"], needle, |d| {
+            write(d, name, text)
+        });
+    }
     for (name, text, needle) in csv_cases {
         assert_bad_input(
             &["render", "--particles", name, "-o", "x.png"],
@@ -687,4 +706,60 @@ fn video_goes_through_ffmpeg_or_says_it_is_missing() {
     }
     let output = metaray(&["render", "--video", "v.mp4", "-o", "x.png"], d);
     assert_eq!(output.status.code(), Some(2));
+}
+
+#[test]
+fn renders_the_committed_scene_files_with_flags_on_top() {
+    let examples = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../examples");
+    let dir = tempfile::tempdir().unwrap();
+    let mut scenes = 0;
+    for entry in std::fs::read_dir(&examples).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().is_none_or(|e| e != "toml") {
+            continue;
+        }
+        scenes += 1;
+        let text = std::fs::read_to_string(&path).unwrap();
+        let animated = text.contains("frames =");
+        let out = if animated { "s_{:02}.png" } else { "s.png" };
+        // Flags override the file: a small image, one sample, the CPU.
+        let output = metaray(
+            &[
+                "render",
+                path.to_str().unwrap(),
+                "--backend",
+                "cpu",
+                "--width",
+                "48",
+                "--height",
+                "36",
+                "--spp",
+                "1",
+                "-q",
+                "-o",
+                out,
+            ],
+            dir.path(),
+        );
+        assert!(
+            output.status.success(),
+            "{}: {}",
+            path.display(),
+            stderr(&output)
+        );
+        let first = if animated { "s_00.png" } else { "s.png" };
+        let image = image::open(dir.path().join(first)).unwrap().to_rgb8();
+        assert_eq!(image.dimensions(), (48, 36), "{}", path.display());
+        if animated {
+            // Keyframes move the camera: the frames differ.
+            assert_ne!(
+                std::fs::read(dir.path().join("s_00.png")).unwrap(),
+                std::fs::read(dir.path().join("s_02.png")).unwrap()
+            );
+        }
+        for f in std::fs::read_dir(dir.path()).unwrap() {
+            std::fs::remove_file(f.unwrap().path()).unwrap();
+        }
+    }
+    assert!(scenes >= 3);
 }

@@ -130,7 +130,6 @@ pub fn render_animation(
     let start = Instant::now();
     let settings = &job.settings;
     settings.validate()?;
-    let aspect = settings.width as f32 / settings.height as f32;
     let animator = GpuAnimator::new(ctx, &job.demo.swirl())?;
     let mut sets = [FrameBuffers::new(ctx), FrameBuffers::new(ctx)];
     let mut stages = StageTimes::default();
@@ -145,12 +144,13 @@ pub fn render_animation(
         });
     };
 
-    let animate = |stages: &mut StageTimes, submission: wgpu::SubmissionIndex| -> Result<Scene> {
-        let t = Instant::now();
-        let balls = animator.read(ctx, submission)?;
-        stages.animate_ms += ms_since(t);
-        Ok(job.demo.scene_with_balls(balls, aspect))
-    };
+    let animate =
+        |stages: &mut StageTimes, k: usize, submission: wgpu::SubmissionIndex| -> Result<Scene> {
+            let t = Instant::now();
+            let balls = animator.read(ctx, submission)?;
+            stages.animate_ms += ms_since(t);
+            Ok(job.scene(k, balls))
+        };
     let build = |stages: &mut StageTimes, scene: &Scene| -> Result<Bvh> {
         let t = Instant::now();
         let bvh = scene.build_bvh(&job.build)?;
@@ -169,7 +169,7 @@ pub fn render_animation(
             Ok(rays)
         };
 
-    let mut scene = animate(&mut stages, animator.submit(ctx, job.time(first)))?;
+    let mut scene = animate(&mut stages, 0, animator.submit(ctx, job.time(first)))?;
     let mut bvh = build(&mut stages, &scene)?;
     let mut in_flight: Option<(usize, u32, wgpu::SubmissionIndex)> = None;
     for (k, &number) in job.frames.iter().enumerate() {
@@ -196,7 +196,7 @@ pub fn render_animation(
                 )?;
             }
             if let Some(motion) = next_motion {
-                scene = animate(&mut stages, motion)?;
+                scene = animate(&mut stages, k + 1, motion)?;
                 bvh = build(&mut stages, &scene)?;
             }
             in_flight = Some((set, number, trace));
@@ -207,7 +207,7 @@ pub fn render_animation(
             stages.trace_ms += ms_since(t);
             rays += finish(&mut stages, &sets[set], number, trace)?;
             if let Some(n) = next {
-                scene = animate(&mut stages, animator.submit(ctx, job.time(n)))?;
+                scene = animate(&mut stages, k + 1, animator.submit(ctx, job.time(n)))?;
                 bvh = build(&mut stages, &scene)?;
             }
         }

@@ -266,6 +266,7 @@ fn pipelined_animation_renders_the_same_frames_as_sequential_and_cpu() {
         fps: 24.0,
         settings: settings(Some(Aov::Depth), 1, 0),
         build: BuildParams::fast(),
+        cameras: None,
     };
     let collect = |pipelined: bool| {
         let mut frames = Vec::new();

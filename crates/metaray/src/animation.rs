@@ -91,9 +91,21 @@ pub struct AnimationJob {
     pub settings: RenderSettings,
     /// BVH build preset.
     pub build: BuildParams,
+    /// Per frame (parallel to `frames`), a camera replacing the demo's (keyframed scene files).
+    pub cameras: Option<Vec<crate::camera::Camera>>,
 }
 
 impl AnimationJob {
+    /// The scene of the `k`-th frame around its balls: the demo's, with the job's camera.
+    pub fn scene(&self, k: usize, balls: Vec<crate::model::Ball>) -> crate::scene::Scene {
+        let aspect = self.settings.width as f32 / self.settings.height as f32;
+        let mut scene = self.demo.scene_with_balls(balls, aspect);
+        if let Some(camera) = self.cameras.as_ref().and_then(|c| c.get(k)) {
+            scene.camera = *camera;
+        }
+        scene
+    }
+
     /// Seconds of animation time at frame `frame`.
     pub fn time(&self, frame: u32) -> f32 {
         frame as f32 / self.fps
@@ -109,15 +121,14 @@ pub fn render_animation(
 ) -> Result<AnimationReport> {
     let start = Instant::now();
     let swirl = job.demo.swirl();
-    let aspect = job.settings.width as f32 / job.settings.height as f32;
     let mut stages = StageTimes::default();
     let mut rays = 0;
-    for &number in &job.frames {
+    for (k, &number) in job.frames.iter().enumerate() {
         let t = Instant::now();
         let balls = animate_swirl(&swirl, job.time(number));
         stages.animate_ms += ms_since(t);
         let t = Instant::now();
-        let scene = job.demo.scene_with_balls(balls, aspect);
+        let scene = job.scene(k, balls);
         let bvh = scene.build_bvh(&job.build)?;
         stages.build_ms += ms_since(t);
         let t = Instant::now();

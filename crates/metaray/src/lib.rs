@@ -32,6 +32,7 @@ pub mod particles;
 pub mod povray;
 pub mod render;
 pub mod scene;
+pub mod scene_file;
 pub mod sequence;
 pub mod shade;
 pub mod trace;
