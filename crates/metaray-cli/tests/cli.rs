@@ -191,6 +191,28 @@ fn bad_input_exits_2_with_one_line_and_no_output() {
         ),
         ("bad.toml", "[image\n", "bad.toml:1:"),
     ];
+    let particle_cases = [
+        ("bad.ply", "ply\nformat ascii 1.0\nbogus\n", "bad.ply"),
+        ("cut.vtk", "# vtk DataFile Version 3.0\nx\nASCII\nDATASET POLYDATA\nPOINTS 3 float\n0 0 0\n", "cut.vtk"),
+        ("junk.bgeo", "Bgeo", "junk.bgeo: truncated"),
+        ("none.pdb", "REMARK\nEND\n", "none.pdb"),
+        ("nan.ply", "ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float y\nproperty float z\nend_header\n0 nan 0\n", "nan.ply: not a readable PLY file: Line 8"),
+    ];
+    for (name, text, needle) in particle_cases {
+        assert_bad_input(
+            &[
+                "render",
+                "--particles",
+                name,
+                "--radius",
+                "1",
+                "-o",
+                "x.png",
+            ],
+            needle,
+            |d| write(d, name, text),
+        );
+    }
     for (name, text, needle) in scene_cases {
         assert_bad_input(&["render", name, "-o", "x.png"], needle, |d| {
             write(d, name, text)
