@@ -196,6 +196,13 @@ fn bad_input_exits_2_with_one_line_and_no_output() {
         ("cut.vtk", "# vtk DataFile Version 3.0\nx\nASCII\nDATASET POLYDATA\nPOINTS 3 float\n0 0 0\n", "cut.vtk"),
         ("junk.bgeo", "Bgeo", "junk.bgeo: truncated"),
         ("none.pdb", "REMARK\nEND\n", "none.pdb"),
+        (
+            "empty.vtu",
+            "<?xml version=\"1.0\"?><VTKFile type=\"PolyData\" version=\"0.1\"><PolyData><Piece NumberOfPoints=\"1\">\
+             <Points><DataArray type=\"Float32\" NumberOfComponents=\"3\" format=\"ascii\"></DataArray></Points>\
+             </Piece></PolyData></VTKFile>",
+            "empty.vtu",
+        ),
         ("nan.ply", "ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float y\nproperty float z\nend_header\n0 nan 0\n", "nan.ply: not a readable PLY file: Line 8"),
     ];
     for (name, text, needle) in particle_cases {
