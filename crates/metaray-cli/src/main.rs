@@ -1038,17 +1038,29 @@ fn render_sequence(
             )))
         }
     };
-    let mut frames = sequence.find()?;
+    let found = sequence.find()?;
+    // Without --frames the sequence is the files there are; with it, every number in the range
+    // is a frame, and one without a file is a missing frame (reported like a corrupt one).
+    let mut frames: Vec<(u32, Option<PathBuf>)> =
+        found.iter().map(|(n, p)| (*n, Some(p.clone()))).collect();
     if let Some(text) = &args.frames {
         let range = FrameRange::parse(text)?;
         let wanted = range.frames();
-        frames.retain(|(n, _)| wanted.binary_search(n).is_ok());
-        if frames.is_empty() {
+        if !found.iter().any(|(n, _)| wanted.binary_search(n).is_ok()) {
             return Err(bad_input(format!(
                 "--frames {text}: no file of {} has a number in that range",
                 sequence.display()
             )));
         }
+        frames = wanted
+            .iter()
+            .map(|&n| {
+                (
+                    n,
+                    found.iter().find(|(m, _)| *m == n).map(|(_, p)| p.clone()),
+                )
+            })
+            .collect();
     }
     if frames.len() > 1 && !pattern.is_numbered() {
         return Err(bad_input(format!(
@@ -1070,22 +1082,33 @@ fn render_sequence(
     let start = std::time::Instant::now();
     for (number, input) in &frames {
         let output = pattern.path(*number);
+        let missing = || {
+            bad_input(format!(
+                "frame {number}: no file {} for it",
+                sequence.display().replace("{}", &number.to_string())
+            ))
+        };
         if args.skip_existing && output.is_file() {
             on_disk.push(output);
             existing += 1;
             bar.inc(1);
             continue;
         }
-        let prepared = match &template {
-            None => scene_from_args(args, Some(input)).and_then(|(scene, settings)| {
-                check_output(&output, settings.aov)?;
-                Ok((scene, settings))
-            }),
-            Some((scene, settings)) => read_particle_file(args, input).map(|balls| {
-                let mut next = scene.clone();
-                next.balls = balls;
-                (next, *settings)
-            }),
+        let prepared = match (&template, input) {
+            (_, None) => Err(missing()),
+            (None, Some(input)) => {
+                scene_from_args(args, Some(input)).and_then(|(scene, settings)| {
+                    check_output(&output, settings.aov)?;
+                    Ok((scene, settings))
+                })
+            }
+            (Some((scene, settings)), Some(input)) => {
+                read_particle_file(args, input).map(|balls| {
+                    let mut next = scene.clone();
+                    next.balls = balls;
+                    (next, *settings)
+                })
+            }
         };
         let (mut scene, settings) = match prepared {
             Ok(prepared) => prepared,

@@ -651,11 +651,18 @@ fn particle_sequences_resume_and_report_bad_frames_by_name() {
     assert_eq!(output.status.code(), Some(2));
     assert!(stderr(&output).contains("fluid_2.vtk"));
     assert_eq!(names(d), ["f_0001.png"]);
-    // --frames selects by file number.
+    // --frames selects by file number; a number in the range without a file is a missing frame.
     std::fs::remove_dir_all(d.join("out")).unwrap();
-    let output = run(&["--frames", "5..11"]);
+    let output = run(&["--frames", "10..11"]);
     assert!(output.status.success(), "{}", stderr(&output));
     assert_eq!(names(d), ["f_0010.png"]);
+    let output = run(&["--frames", "9..11", "--on-error", "skip"]);
+    let err = stderr(&output);
+    assert_eq!(output.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("frame 9: no file") && err.contains("fluid_9.vtk"),
+        "{err}"
+    );
 }
 
 #[test]
