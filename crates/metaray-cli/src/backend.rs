@@ -73,3 +73,26 @@ pub fn is_device_failure(e: &metaray::Error) -> bool {
         metaray::Error::Device { .. } | metaray::Error::DeviceLimit { .. }
     )
 }
+
+/// Renders one frame on the chosen backend; under `auto`, a device failure is told to
+/// `on_fallback` and the CPU renders the frame instead.
+pub fn render_frame(
+    choice: BackendChoice,
+    chosen: &ChosenBackend,
+    scene: &metaray::scene::Scene,
+    bvh: &metaray::bvh::Bvh,
+    settings: &metaray::render::RenderSettings,
+    progress: &(dyn Fn(u32) + Sync),
+    on_fallback: &dyn Fn(&metaray::Error),
+) -> Result<metaray::render::Frame, Failure> {
+    match chosen
+        .as_backend()
+        .render_frame(scene, bvh, settings, progress)
+    {
+        Err(e) if choice == BackendChoice::Auto && is_device_failure(&e) => {
+            on_fallback(&e);
+            Ok(CpuBackend.render_frame(scene, bvh, settings, progress)?)
+        }
+        result => Ok(result?),
+    }
+}

@@ -12,7 +12,7 @@ use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use metaray::animation::{AnimationJob, AnimationReport};
 use metaray::bvh::BuildParams;
 use metaray::kernel::Kernel;
-use metaray::render::{Aov, Backend, CpuBackend, Frame, RenderSettings};
+use metaray::render::{Aov, CpuBackend, Frame, RenderSettings};
 use metaray::scene::{support_bounds, Background, Demo, Ground, PointLight, Scene};
 use metaray::sequence::{FrameRange, InputSequence, OutputPattern};
 use std::io::IsTerminal;
@@ -557,15 +557,7 @@ fn write_output(
             aov: Some(aov),
             ..*settings
         };
-        match chosen
-            .as_backend()
-            .render_frame(scene, bvh, &settings, &|_| {})
-        {
-            Err(e) if choice == BackendChoice::Auto && is_device_failure(&e) => {
-                Ok(CpuBackend.render_frame(scene, bvh, &settings, &|_| {})?)
-            }
-            result => Ok(result?),
-        }
+        backend::render_frame(choice, chosen, scene, bvh, &settings, &|_| {}, &|_| {})
     };
     let (depth, normal) = (pass(Aov::Depth)?, pass(Aov::Normal)?);
     let (
@@ -811,16 +803,9 @@ fn render(mut args: RenderArgs) -> Result<(), Failure> {
     let show_progress = !args.quiet && std::io::stderr().is_terminal();
     let bar = progress_bar(settings.height as u64, "rows", show_progress);
     let progress = |rows: u32| bar.set_position(rows as u64);
-    let frame = match chosen
-        .as_backend()
-        .render_frame(&scene, &bvh, &settings, &progress)
-    {
-        Err(e) if choice == BackendChoice::Auto && is_device_failure(&e) => {
-            eprintln!("backend auto: {e}; rendering on the CPU instead");
-            CpuBackend.render_frame(&scene, &bvh, &settings, &progress)?
-        }
-        result => result?,
-    };
+    let frame = backend::render_frame(choice, &chosen, &scene, &bvh, &settings, &progress, &|e| {
+        eprintln!("backend auto: {e}; rendering on the CPU instead")
+    })?;
     bar.finish_and_clear();
     write_output(choice, &chosen, &scene, &bvh, &settings, &output, &frame)?;
     let stats = &bvh.stats;
@@ -1131,16 +1116,10 @@ fn render_sequence(
         }
         scene.camera = args.keyframed_camera(*number, scene.camera);
         let bvh = scene.build_bvh(&params)?;
-        let frame = match chosen
-            .as_backend()
-            .render_frame(&scene, &bvh, &settings, &|_| {})
-        {
-            Err(e) if choice == BackendChoice::Auto && is_device_failure(&e) => {
-                bar.suspend(|| eprintln!("backend auto: {e}; rendering frame {number} on the CPU"));
-                CpuBackend.render_frame(&scene, &bvh, &settings, &|_| {})?
-            }
-            result => result?,
-        };
+        let frame =
+            backend::render_frame(choice, &chosen, &scene, &bvh, &settings, &|_| {}, &|e| {
+                bar.suspend(|| eprintln!("backend auto: {e}; rendering frame {number} on the CPU"))
+            })?;
         rays += frame.rays;
         write_output(choice, &chosen, &scene, &bvh, &settings, &output, &frame)?;
         on_disk.push(output);
