@@ -250,8 +250,15 @@ END
 fn unknown_extensions_and_radius_rules() {
     let dir = tempfile::tempdir().unwrap();
     assert_fails(&write(dir.path(), "points.xyz", b"1 2 3\n"), "--format");
-    let path = write(dir.path(), "p.csv", b"x,y,z,radius\n0,0,0,2\n");
+    let path = write(
+        dir.path(),
+        "p.csv",
+        b"x,y,z,radius,Density,label\n0,0,0,2,1000.5,a\n",
+    );
     let p = read(&path);
+    // Other numeric columns are kept by name for --color-by; text columns are not.
+    assert_eq!(p.attribute("density").unwrap().values, vec![1000.5]);
+    assert!(p.attribute("label").is_none());
     let scaled = to_balls(
         &path,
         &p,

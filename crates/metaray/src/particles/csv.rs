@@ -7,6 +7,52 @@ use std::path::Path;
 
 /// Reads balls from a CSV file.
 pub fn read_csv(path: &Path) -> Result<Vec<Ball>> {
+    read_text(path).and_then(|text| parse_csv(&text, path))
+}
+
+/// Reads a CSV file as balls plus its other numeric columns by name (`density`, `speed`, …), for
+/// `--color-by`; a column holding anything but finite numbers is left out.
+pub fn read_csv_with_columns(path: &Path) -> Result<(Vec<Ball>, Vec<super::Attribute>)> {
+    let text = read_text(path)?;
+    let balls = parse_csv(&text, path)?;
+    Ok((balls, extra_columns(&text)))
+}
+
+fn extra_columns(text: &str) -> Vec<super::Attribute> {
+    let mut rows = text
+        .lines()
+        .map(str::trim)
+        .filter(|l| !l.is_empty() && !l.starts_with('#'));
+    let Some(header) = rows.next() else {
+        return Vec::new();
+    };
+    let names: Vec<String> = header
+        .split(',')
+        .map(|n| n.trim().to_ascii_lowercase())
+        .collect();
+    let known = ["x", "y", "z", "radius", "strength", "r", "g", "b"];
+    let mut columns: Vec<Option<Vec<f32>>> = names
+        .iter()
+        .map(|n| (!known.contains(&n.as_str())).then(Vec::new))
+        .collect();
+    for row in rows {
+        for (field, column) in row.split(',').map(str::trim).zip(columns.iter_mut()) {
+            if let Some(values) = column {
+                match field.parse::<f32>() {
+                    Ok(v) if v.is_finite() => values.push(v),
+                    _ => *column = None,
+                }
+            }
+        }
+    }
+    names
+        .into_iter()
+        .zip(columns)
+        .filter_map(|(name, values)| values.map(|v| super::Attribute::scalar(name, v)))
+        .collect()
+}
+
+fn read_text(path: &Path) -> Result<String> {
     let text = std::fs::read(path).map_err(|source| Error::Io {
         path: path.to_path_buf(),
         source,
@@ -19,7 +65,7 @@ pub fn read_csv(path: &Path) -> Result<Vec<Ball>> {
             .count(),
         reason: "not UTF-8 text".into(),
     })?;
-    parse_csv(&text, path)
+    Ok(text)
 }
 
 /// Parses CSV text; `path` is only used in error messages.

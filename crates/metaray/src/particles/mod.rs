@@ -4,7 +4,7 @@
 //!
 //! | format | extensions | module |
 //! |---|---|---|
-//! | CSV | `.csv` | [`csv`] (reads balls directly) |
+//! | CSV | `.csv` | [`csv`] (balls, plus any other numeric column by name) |
 //! | PLY, ASCII and binary | `.ply` | [`ply`] (ply-rs-bw) |
 //! | VTK legacy and XML (PolyData, UnstructuredGrid) | `.vtk`, `.vtp`, `.vtu` | [`vtk`] (vtkio) |
 //! | partio BGEO (`BGEOV`, plain or gzip), as SPlisHSPlasH writes it | `.bgeo`, `.bgeo.gz` | [`bgeo`] |
@@ -150,8 +150,10 @@ pub fn read_particles(path: &Path, format: Option<Format>) -> Result<Particles> 
     };
     let particles = match format {
         Format::Csv => {
-            let balls = read_csv(path)?;
-            particles_from_balls(&balls)
+            let (balls, columns) = csv::read_csv_with_columns(path)?;
+            let mut particles = particles_from_balls(&balls);
+            particles.attributes.extend(columns);
+            particles
         }
         Format::Ply => ply::read(path)?,
         Format::Vtk => vtk::read(path)?,
