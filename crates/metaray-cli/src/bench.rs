@@ -57,7 +57,7 @@ fn median(mut values: Vec<f64>) -> f64 {
     values[values.len() / 2]
 }
 
-fn demo_named(name: &str) -> Result<Demo, Failure> {
+pub fn demo_named(name: &str) -> Result<Demo, Failure> {
     Demo::from_name(name).ok_or_else(|| bad_input(format!("--demos {name}: unknown demo")))
 }
 
@@ -65,17 +65,23 @@ fn build_demo(scene: &Scene) -> Result<Bvh, Failure> {
     Ok(scene.build_bvh(&BuildParams::fast())?)
 }
 
+/// Refuses a `--resolution-scale` outside (0, 4].
+pub fn check_resolution_scale(scale: f32) -> Result<(), Failure> {
+    if scale > 0.0 && scale <= 4.0 {
+        Ok(())
+    } else {
+        Err(bad_input(format!(
+            "--resolution-scale {scale}: must be in (0, 4]"
+        )))
+    }
+}
+
 pub fn run(args: BenchArgs) -> Result<(), Failure> {
     set_threads(args.threads)?;
     if args.repeats == 0 {
         return Err(bad_input("--repeats 0: must be at least 1"));
     }
-    if !(args.resolution_scale > 0.0 && args.resolution_scale <= 4.0) {
-        return Err(bad_input(format!(
-            "--resolution-scale {}: must be in (0, 4]",
-            args.resolution_scale
-        )));
-    }
+    check_resolution_scale(args.resolution_scale)?;
     let demos: Vec<Demo> = args
         .demos
         .iter()

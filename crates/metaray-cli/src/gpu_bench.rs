@@ -73,18 +73,11 @@ pub fn run(args: GpuBenchArgs) -> Result<(), Failure> {
     if args.frames == 0 {
         return Err(bad_input("--frames 0: must be at least 1"));
     }
-    if !(args.resolution_scale > 0.0 && args.resolution_scale <= 4.0) {
-        return Err(bad_input(format!(
-            "--resolution-scale {}: must be in (0, 4]",
-            args.resolution_scale
-        )));
-    }
+    crate::bench::check_resolution_scale(args.resolution_scale)?;
     let demos = args
         .demos
         .iter()
-        .map(|name| {
-            Demo::from_name(name).ok_or_else(|| bad_input(format!("--demos {name}: unknown demo")))
-        })
+        .map(|name| crate::bench::demo_named(name))
         .collect::<Result<Vec<_>, _>>()?;
     let choice = if args.allow_software {
         AdapterChoice::Any

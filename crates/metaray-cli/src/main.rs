@@ -772,17 +772,11 @@ fn render(mut args: RenderArgs) -> Result<(), Failure> {
     let choice = BackendChoice::parse(&args.backend)?;
     let pattern = OutputPattern::parse(&args.output)?;
     check_video(&args, &pattern)?;
-    if args.video.is_some()
-        && args.frames.is_none()
-        && args
-            .particles
-            .as_deref()
-            .and_then(sequence_pattern)
-            .is_none()
-    {
+    let sequence = args.particles.as_deref().and_then(InputSequence::from_path);
+    if args.video.is_some() && args.frames.is_none() && sequence.is_none() {
         return Err(bad_input("--video needs --frames or a particle sequence"));
     }
-    if let Some(sequence) = args.particles.as_deref().and_then(sequence_pattern) {
+    if let Some(sequence) = sequence {
         return render_sequence(&args, choice, &pattern, &sequence);
     }
     let (scene, settings) = scene_from_args(&args, args.particles.as_deref())?;
@@ -980,10 +974,6 @@ fn encode_video(args: &RenderArgs, frames: &[PathBuf]) -> Result<(), Failure> {
     Ok(())
 }
 
-fn sequence_pattern(path: &Path) -> Option<InputSequence> {
-    InputSequence::from_path(path)
-}
-
 /// Creates the folder of a sequence's outputs when only its last component is missing.
 fn create_output_folder(args: &RenderArgs, first: &Path) -> Result<(), Failure> {
     if let Some(folder) = first.parent().filter(|p| !p.as_os_str().is_empty()) {
@@ -1042,7 +1032,11 @@ fn render_sequence(
             .map(|&n| {
                 (
                     n,
-                    found.iter().find(|(m, _)| *m == n).map(|(_, p)| p.clone()),
+                    // `found` is sorted by number.
+                    found
+                        .binary_search_by_key(&n, |(m, _)| *m)
+                        .ok()
+                        .map(|i| found[i].1.clone()),
                 )
             })
             .collect();
@@ -1188,7 +1182,7 @@ fn render_animation(
     let demo =
         Demo::from_name(name).ok_or_else(|| bad_input(format!("--demo {name}: unknown demo")))?;
     let aspect = settings.width as f32 / settings.height as f32;
-    let base_camera = demo.scene(0.0, aspect).camera;
+    let base_camera = demo.camera(aspect);
     let cameras = args
         .scene_file
         .as_ref()

@@ -325,12 +325,17 @@ impl Demo {
         swirl_parameters(self.ball_count(), demo_seed(self.ball_count()))
     }
 
+    /// The demo's camera: it frames a fixed, time-independent box so that animations do not
+    /// jitter.
+    pub fn camera(self, aspect: f32) -> Camera {
+        Camera::framing(&demo_bounds(self.ball_count()), aspect)
+    }
+
     /// The demo's scene (camera, lights, ground) around balls animated elsewhere.
     pub fn scene_with_balls(self, balls: Vec<Ball>, aspect: f32) -> Scene {
         let mut scene = Scene::around(balls, Kernel::Povray, 0.5, aspect);
-        // Frame the blobs from a fixed, time-independent box so that animations do not jitter.
         let bounds = demo_bounds(self.ball_count());
-        scene.camera = Camera::framing(&bounds, aspect);
+        scene.camera = self.camera(aspect);
         scene.lights = default_lights(&bounds);
         scene.ground = Some(Ground::at(bounds.min.y, bounds.diagonal()));
         scene
