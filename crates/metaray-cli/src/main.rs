@@ -183,6 +183,11 @@ struct RenderArgs {
     /// No progress bar or informational lines (the summary line is still printed).
     #[arg(long, short)]
     quiet: bool,
+    /// Count the tracer's work and add it to the summary line: leaf_visits and ray_ball_pairs
+    /// (the (ray, ball) pairs where a ray crosses a support before its accepted hit). Counts the
+    /// CPU tracer, so `auto` renders on the CPU; single frames only.
+    #[arg(long)]
+    stats: bool,
     /// Output file: .png, or .pfm for --aov depth; with --frames a pattern such as
     /// frames/f_{:04}.png.
     #[arg(short, long, value_name = "FILE", default_value = "")]
@@ -769,12 +774,27 @@ fn render(mut args: RenderArgs) -> Result<(), Failure> {
         ));
     }
     set_threads(args.threads)?;
-    let choice = BackendChoice::parse(&args.backend)?;
+    let mut choice = BackendChoice::parse(&args.backend)?;
+    if args.stats {
+        choice = match choice {
+            BackendChoice::Gpu => {
+                return Err(bad_input(
+                    "--stats counts the CPU tracer's work: use --backend cpu or auto",
+                ))
+            }
+            _ => BackendChoice::Cpu,
+        };
+    }
     let pattern = OutputPattern::parse(&args.output)?;
     check_video(&args, &pattern)?;
     let sequence = args.particles.as_deref().and_then(InputSequence::from_path);
     if args.video.is_some() && args.frames.is_none() && sequence.is_none() {
         return Err(bad_input("--video needs --frames or a particle sequence"));
+    }
+    if args.stats && (sequence.is_some() || args.frames.is_some()) {
+        return Err(bad_input(
+            "--stats counts one frame: leave out --frames and sequence patterns",
+        ));
     }
     if let Some(sequence) = sequence {
         return render_sequence(&args, choice, &pattern, &sequence);
@@ -797,14 +817,24 @@ fn render(mut args: RenderArgs) -> Result<(), Failure> {
     let show_progress = !args.quiet && std::io::stderr().is_terminal();
     let bar = progress_bar(settings.height as u64, "rows", show_progress);
     let progress = |rows: u32| bar.set_position(rows as u64);
+    if args.stats {
+        metaray::trace::start_counting();
+    }
     let frame = backend::render_frame(choice, &chosen, &scene, &bvh, &settings, &progress, &|e| {
         eprintln!("backend auto: {e}; rendering on the CPU instead")
     })?;
+    let counts = args.stats.then(metaray::trace::stop_counting);
     bar.finish_and_clear();
     write_output(choice, &chosen, &scene, &bvh, &settings, &output, &frame)?;
     let stats = &bvh.stats;
+    let counted = counts.map_or(String::new(), |c| {
+        format!(
+            " leaf_visits={} ray_ball_pairs={}",
+            c.leaf_visits, c.ray_ball_pairs
+        )
+    });
     eprintln!(
-        "summary: balls={} nodes={} dup_factor={:.3} build_ms={:.2} trace_ms={:.2} rays={} mrays_per_s={:.3}",
+        "summary: balls={} nodes={} dup_factor={:.3} build_ms={:.2} trace_ms={:.2} rays={} mrays_per_s={:.3}{counted}",
         stats.balls,
         stats.nodes,
         stats.duplication_factor,

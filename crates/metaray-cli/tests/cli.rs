@@ -799,3 +799,43 @@ fn renders_the_committed_scene_files_with_flags_on_top() {
     }
     assert!(scenes >= 3);
 }
+
+#[test]
+fn stats_adds_the_honest_counts_to_the_summary() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let output = metaray(
+        &[
+            "render", "--width", "48", "--height", "36", "--stats", "-o", "s.png",
+        ],
+        d,
+    );
+    assert!(output.status.success(), "{}", stderr(&output));
+    let err = stderr(&output);
+    let summary = err.lines().last().unwrap();
+    let count = |key: &str| -> u64 {
+        summary
+            .split_whitespace()
+            .find_map(|kv| kv.strip_prefix(key))
+            .and_then(|v| v.parse().ok())
+            .unwrap_or_else(|| panic!("{key} missing in {summary}"))
+    };
+    let rays = count("rays=");
+    assert!(count("leaf_visits=") > rays / 10, "{summary}");
+    assert!(count("ray_ball_pairs=") > rays / 10, "{summary}");
+    assert!(
+        err.contains("backend: cpu"),
+        "--stats renders on the CPU: {err}"
+    );
+    let none = |_: &Path| {};
+    assert_bad_input(
+        &["render", "--stats", "--backend", "gpu", "-o", "x.png"],
+        "--stats",
+        none,
+    );
+    assert_bad_input(
+        &["render", "--stats", "--frames", "0..2", "-o", "f{}.png"],
+        "--stats",
+        none,
+    );
+}

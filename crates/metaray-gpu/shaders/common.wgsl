@@ -14,6 +14,15 @@ struct BvhNode {
     counts: u32,
 }
 
+// Box and mask union of BLOCK_SIZE consecutive duplicates (RefBlock in bvh/mod.rs): block b
+// describes leaf_refs[8b .. 8b + 8]; a leaf's duplicates start a block.
+struct RefBlock {
+    bounds_min: vec3<f32>,
+    own_mask: u32,
+    bounds_max: vec3<f32>,
+    count: u32,
+}
+
 struct Ball {
     center: vec3<f32>,
     support_radius: f32,
@@ -88,6 +97,7 @@ struct FrameParams {
 // status[0]: bit flags of overflowed fixed-size stacks and budgets (STATUS_*), never silently
 // ignored; status[1]: the most loop iterations any invocation ran.
 @group(0) @binding(7) var<storage, read_write> status: array<atomic<u32>>;
+@group(0) @binding(8) var<storage, read> leaf_blocks: array<RefBlock>;
 
 const STATUS_TRAVERSAL_OVERFLOW: u32 = 1u;
 const STATUS_PENDING_OVERFLOW: u32 = 2u;

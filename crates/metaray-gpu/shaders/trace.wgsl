@@ -5,6 +5,7 @@ const MAX_DEPTH: u32 = 64u;
 const STACK_SIZE: u32 = 65u; // MAX_DEPTH + 1 entries: far child pushed first, one per level.
 const MAX_LEAF_SIZE: u32 = 16u;
 const MAX_EVENTS: u32 = 48u; // 3 * MAX_LEAF_SIZE
+const BLOCK_SIZE: u32 = 8u;
 // Ray-local balls kept per leaf; a longer list switches the leaf to recomputing them from its
 // references on every evaluation (same balls, same order, same sums).
 const RAY_BALLS_INLINE: u32 = 32u;
@@ -29,6 +30,7 @@ struct RayBall {
 // array below; `spilled` says they did not fit and are recomputed from the references.
 struct LeafSearch {
     first: u32,
+    own: u32,
     total: u32,
     hit_own: u32,
     kept: u32,
@@ -77,8 +79,20 @@ fn ray_ball_along(ball: Ball, ray: Ray, t_min: f32, t_max: f32) -> RayBall {
     return result;
 }
 
-fn ray_ball_count(s: LeafSearch) -> u32 {
-    return select(s.kept, s.total, s.spilled);
+// Whether any ball of a block can contribute in the span: the block holds a duplicate of an own
+// ball the ray meets and the ray crosses its box there (exact: no contributing ball is skipped).
+fn block_may_contribute(block: RefBlock, ray: Ray, hit_own: u32, span_min: f32, span_max: f32) -> bool {
+    let span = ray_interval(block.bounds_min, block.bounds_max, ray, span_min, span_max);
+    return (block.own_mask & hit_own) != 0u && span.x <= span.y;
+}
+
+// The blocks of the leaf's duplicates: [first_block, end_block).
+fn first_block(s: LeafSearch) -> u32 {
+    return (s.first + s.own) / BLOCK_SIZE;
+}
+
+fn end_block(s: LeafSearch) -> u32 {
+    return (s.first + s.total + BLOCK_SIZE - 1u) / BLOCK_SIZE;
 }
 
 fn ray_ball_at(kept: ptr<function, RayBalls>, s: LeafSearch, ray: Ray, i: u32) -> RayBall {
@@ -108,17 +122,43 @@ fn ray_ball_term(kept: ptr<function, RayBalls>, s: LeafSearch, ray: Ray, i: u32,
     return term;
 }
 
-// Loops over balls take four per iteration (added in list order, as on the CPU): llvmpipe
-// bounds the iterations an invocation may run (see SOFTWARE_LOOP_BUDGET in layout.rs).
+// Loops over balls take four per iteration, or a whole block of eight (added in list order, as
+// on the CPU): llvmpipe bounds the iterations an invocation may run (see SOFTWARE_LOOP_BUDGET
+// in layout.rs).
 fn ray_field(kept: ptr<function, RayBalls>, s: LeafSearch, ray: Ray, t: f32) -> f32 {
     var sum = 0.0;
-    let count = ray_ball_count(s);
-    for (var i = 0u; i < count; i += 4u) {
-        loop_iterations += 1u;
-        sum += ray_ball_term(kept, s, ray, i, count, t);
-        sum += ray_ball_term(kept, s, ray, i + 1u, count, t);
-        sum += ray_ball_term(kept, s, ray, i + 2u, count, t);
-        sum += ray_ball_term(kept, s, ray, i + 3u, count, t);
+    if !s.spilled {
+        for (var i = 0u; i < s.kept; i += 4u) {
+            loop_iterations += 1u;
+            sum += ray_ball_term(kept, s, ray, i, s.kept, t);
+            sum += ray_ball_term(kept, s, ray, i + 1u, s.kept, t);
+            sum += ray_ball_term(kept, s, ray, i + 2u, s.kept, t);
+            sum += ray_ball_term(kept, s, ray, i + 3u, s.kept, t);
+        }
+    } else {
+        // Recomputed from the references: own balls, then the blocks worth reading, in the
+        // order the kept list would have had.
+        for (var i = 0u; i < s.own; i += 4u) {
+            loop_iterations += 1u;
+            sum += ray_ball_term(kept, s, ray, i, s.own, t);
+            sum += ray_ball_term(kept, s, ray, i + 1u, s.own, t);
+            sum += ray_ball_term(kept, s, ray, i + 2u, s.own, t);
+            sum += ray_ball_term(kept, s, ray, i + 3u, s.own, t);
+        }
+        for (var b = first_block(s); b < end_block(s); b += 1u) {
+            loop_iterations += 1u;
+            if block_may_contribute(leaf_blocks[b], ray, s.hit_own, s.span_min, s.span_max) {
+                let i = b * BLOCK_SIZE - s.first;
+                sum += ray_ball_term(kept, s, ray, i, s.total, t);
+                sum += ray_ball_term(kept, s, ray, i + 1u, s.total, t);
+                sum += ray_ball_term(kept, s, ray, i + 2u, s.total, t);
+                sum += ray_ball_term(kept, s, ray, i + 3u, s.total, t);
+                sum += ray_ball_term(kept, s, ray, i + 4u, s.total, t);
+                sum += ray_ball_term(kept, s, ray, i + 5u, s.total, t);
+                sum += ray_ball_term(kept, s, ray, i + 6u, s.total, t);
+                sum += ray_ball_term(kept, s, ray, i + 7u, s.total, t);
+            }
+        }
     }
     return sum;
 }
@@ -154,13 +194,36 @@ fn bound_term(kept: ptr<function, RayBalls>, s: LeafSearch, ray: Ray, i: u32, co
 
 fn segment_may_cross(kept: ptr<function, RayBalls>, s: LeafSearch, ray: Ray, a: f32, b: f32) -> bool {
     var bound = 0.0;
-    let count = ray_ball_count(s);
-    for (var i = 0u; i < count; i += 4u) {
-        loop_iterations += 1u;
-        bound += bound_term(kept, s, ray, i, count, a, b);
-        bound += bound_term(kept, s, ray, i + 1u, count, a, b);
-        bound += bound_term(kept, s, ray, i + 2u, count, a, b);
-        bound += bound_term(kept, s, ray, i + 3u, count, a, b);
+    if !s.spilled {
+        for (var i = 0u; i < s.kept; i += 4u) {
+            loop_iterations += 1u;
+            bound += bound_term(kept, s, ray, i, s.kept, a, b);
+            bound += bound_term(kept, s, ray, i + 1u, s.kept, a, b);
+            bound += bound_term(kept, s, ray, i + 2u, s.kept, a, b);
+            bound += bound_term(kept, s, ray, i + 3u, s.kept, a, b);
+        }
+    } else {
+        for (var i = 0u; i < s.own; i += 4u) {
+            loop_iterations += 1u;
+            bound += bound_term(kept, s, ray, i, s.own, a, b);
+            bound += bound_term(kept, s, ray, i + 1u, s.own, a, b);
+            bound += bound_term(kept, s, ray, i + 2u, s.own, a, b);
+            bound += bound_term(kept, s, ray, i + 3u, s.own, a, b);
+        }
+        for (var block = first_block(s); block < end_block(s); block += 1u) {
+            loop_iterations += 1u;
+            if block_may_contribute(leaf_blocks[block], ray, s.hit_own, s.span_min, s.span_max) {
+                let i = block * BLOCK_SIZE - s.first;
+                bound += bound_term(kept, s, ray, i, s.total, a, b);
+                bound += bound_term(kept, s, ray, i + 1u, s.total, a, b);
+                bound += bound_term(kept, s, ray, i + 2u, s.total, a, b);
+                bound += bound_term(kept, s, ray, i + 3u, s.total, a, b);
+                bound += bound_term(kept, s, ray, i + 4u, s.total, a, b);
+                bound += bound_term(kept, s, ray, i + 5u, s.total, a, b);
+                bound += bound_term(kept, s, ray, i + 6u, s.total, a, b);
+                bound += bound_term(kept, s, ray, i + 7u, s.total, a, b);
+            }
+        }
     }
     return select(bound > params.threshold, bound <= params.threshold, s.starts_inside);
 }
@@ -313,13 +376,28 @@ fn intersect_leaf(leaf: BvhNode, ray: Ray, t_min: f32, t_max: f32, starts_inside
     }
     var result = LeafHit(false, 0.0);
     if count > 0u {
-        var s = LeafSearch(leaf.first, all_count(leaf), hit_own, 0u, false, starts_inside, span_min, span_max);
-        for (var i = 0u; i < s.total && !s.spilled; i += 4u) {
+        var s = LeafSearch(leaf.first, own, all_count(leaf), hit_own, 0u, false, starts_inside, span_min, span_max);
+        for (var k = 0u; k < own && !s.spilled; k += 1u) {
             loop_iterations += 1u;
-            keep_ray_ball(kept, &s, ray, i);
-            keep_ray_ball(kept, &s, ray, i + 1u);
-            keep_ray_ball(kept, &s, ray, i + 2u);
-            keep_ray_ball(kept, &s, ray, i + 3u);
+            if ((hit_own >> k) & 1u) != 0u {
+                keep_ray_ball(kept, &s, ray, k);
+            }
+        }
+        // Duplicates by block, as on the CPU: a block whose box the ray misses in the span, or
+        // that overlaps no own ball the ray meets, is skipped unread.
+        for (var b = first_block(s); b < end_block(s) && !s.spilled; b += 1u) {
+            loop_iterations += 1u;
+            if block_may_contribute(leaf_blocks[b], ray, hit_own, span_min, span_max) {
+                let i = b * BLOCK_SIZE - leaf.first;
+                keep_ray_ball(kept, &s, ray, i);
+                keep_ray_ball(kept, &s, ray, i + 1u);
+                keep_ray_ball(kept, &s, ray, i + 2u);
+                keep_ray_ball(kept, &s, ray, i + 3u);
+                keep_ray_ball(kept, &s, ray, i + 4u);
+                keep_ray_ball(kept, &s, ray, i + 5u);
+                keep_ray_ball(kept, &s, ray, i + 6u);
+                keep_ray_ball(kept, &s, ray, i + 7u);
+            }
         }
         // Insertion sort; at equal t, entries before exits so that touching supports form one run.
         for (var i = 1u; i < count; i += 1u) {

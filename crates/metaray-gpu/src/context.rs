@@ -153,6 +153,7 @@ impl GpuContext {
                 storage(5, true),
                 storage(6, false),
                 storage(7, false),
+                storage(8, true),
             ],
         });
         let trace_pipeline = compute_pipeline(

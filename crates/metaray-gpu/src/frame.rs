@@ -107,6 +107,7 @@ pub struct FrameBuffers {
     nodes: GrowableBuffer,
     leaf_refs: GrowableBuffer,
     leaf_masks: GrowableBuffer,
+    leaf_blocks: GrowableBuffer,
     balls: GrowableBuffer,
     lights: GrowableBuffer,
     output: GrowableBuffer,
@@ -151,6 +152,7 @@ impl FrameBuffers {
             nodes: GrowableBuffer::new(ctx, "metaray nodes", storage),
             leaf_refs: GrowableBuffer::new(ctx, "metaray leaf_refs", storage),
             leaf_masks: GrowableBuffer::new(ctx, "metaray leaf_masks", storage),
+            leaf_blocks: GrowableBuffer::new(ctx, "metaray leaf_blocks", storage),
             balls: GrowableBuffer::new(ctx, "metaray balls", storage),
             lights: GrowableBuffer::new(ctx, "metaray lights", storage),
             output: GrowableBuffer::new(ctx, "metaray output", U::STORAGE | U::COPY_SRC),
@@ -203,6 +205,7 @@ impl FrameBuffers {
         let nodes: &[u8] = bytemuck::cast_slice(&bvh.nodes);
         let refs: &[u8] = bytemuck::cast_slice(&bvh.leaf_refs);
         let masks: &[u8] = bytemuck::cast_slice(&bvh.leaf_masks);
+        let blocks: &[u8] = bytemuck::cast_slice(&bvh.leaf_blocks);
         let balls: &[u8] = bytemuck::cast_slice(&bvh.balls);
         let lights = gpu_lights(scene);
         let lights: &[u8] = bytemuck::cast_slice(&lights);
@@ -211,6 +214,7 @@ impl FrameBuffers {
             ("nodes", nodes.len() as u64),
             ("leaf_refs", refs.len() as u64),
             ("leaf_masks", masks.len().next_multiple_of(4) as u64),
+            ("leaf_blocks", blocks.len() as u64),
             ("balls", balls.len() as u64),
             ("image", output_bytes),
         ] {
@@ -222,6 +226,7 @@ impl FrameBuffers {
         replaced |= self
             .leaf_masks
             .reserve(ctx, masks.len().next_multiple_of(4) as u64);
+        replaced |= self.leaf_blocks.reserve(ctx, blocks.len() as u64);
         replaced |= self.balls.reserve(ctx, balls.len() as u64);
         replaced |= self.lights.reserve(ctx, lights.len() as u64);
         replaced |= self.output.reserve(ctx, output_bytes);
@@ -237,6 +242,7 @@ impl FrameBuffers {
             word[..masks.len() - even].copy_from_slice(&masks[even..]);
             queue.write_buffer(&self.leaf_masks.buffer, even as u64, &word);
         }
+        queue.write_buffer(&self.leaf_blocks.buffer, 0, blocks);
         queue.write_buffer(&self.balls.buffer, 0, balls);
         queue.write_buffer(&self.lights.buffer, 0, lights);
         queue.write_buffer(&self.status, 0, &[0u8; 16]);
@@ -297,6 +303,7 @@ impl FrameBuffers {
                 entry(5, &self.lights.buffer),
                 entry(6, &self.output.buffer),
                 entry(7, &self.status),
+                entry(8, &self.leaf_blocks.buffer),
             ],
         })
     }

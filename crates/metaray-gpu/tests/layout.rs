@@ -1,7 +1,7 @@
 //! Rust and WGSL struct layouts in lock-step: every struct the two share is parsed from the
 //! shaders with naga and its size and member offsets compared with the Rust type's.
 
-use metaray::bvh::BvhNode;
+use metaray::bvh::{BvhNode, RefBlock};
 use metaray::model::Ball;
 use metaray::scene::SwirlBall;
 use metaray_gpu::context::{ANIMATE_SHADER, TRACE_SHADER};
@@ -47,6 +47,9 @@ macro_rules! check_layout {
 fn layouts_match_wgsl() {
     check_layout!(TRACE_SHADER, "BvhNode", BvhNode, [
         "bounds_min" => bounds_min, "first" => first, "bounds_max" => bounds_max, "counts" => counts,
+    ]);
+    check_layout!(TRACE_SHADER, "RefBlock", RefBlock, [
+        "bounds_min" => bounds_min, "own_mask" => own_mask, "bounds_max" => bounds_max, "count" => count,
     ]);
     for source in [TRACE_SHADER, ANIMATE_SHADER] {
         check_layout!(source, "Ball", Ball, [

@@ -36,5 +36,6 @@ pub mod scene_file;
 pub mod sequence;
 pub mod shade;
 pub mod trace;
+pub mod workload;
 
 pub use error::{Error, Result};

@@ -16,11 +16,12 @@
 //! the balls whose support the ray crosses in the leaf's trusted span; the per-reference overlap
 //! masks skip the duplicates of own balls the ray misses without reading them.
 
-use crate::bvh::{Bvh, BvhNode, MAX_DEPTH, MAX_LEAF_SIZE};
+use crate::bvh::{Bvh, BvhNode, BLOCK_SIZE, MAX_DEPTH, MAX_LEAF_SIZE};
 use crate::geometry::Ray;
 use crate::kernel::Kernel;
 use crate::model::{brute_force_field, field_sample, Ball, FieldSample};
 use glam::Vec3;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 
 /// Most secant steps per root; Illinois converges well before on smooth kernels.
 pub const MAX_SECANT_STEPS: usize = 24;
@@ -65,6 +66,70 @@ pub fn is_inside(bvh: &Bvh, p: Vec3) -> bool {
         .is_some_and(|&leaf| leaf_field(bvh, &bvh.nodes[leaf as usize], p) > bvh.threshold)
 }
 
+/// What the tracer did, counted while [`start_counting`] is in effect (process-wide: one frame
+/// at a time).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct TraceCounts {
+    /// Leaves whose box a ray entered and that the traversal visited.
+    pub leaf_visits: u64,
+    /// (ray, ball) pairs where the ray crosses the ball's support before its accepted hit (or
+    /// its end): the input any exact method must read at least once.
+    pub ray_ball_pairs: u64,
+}
+
+static COUNTING: AtomicBool = AtomicBool::new(false);
+static LEAF_VISITS: AtomicU64 = AtomicU64::new(0);
+static RAY_BALL_PAIRS: AtomicU64 = AtomicU64::new(0);
+
+/// Starts counting [`TraceCounts`] from zero. Counting costs an extra traversal per ray.
+pub fn start_counting() {
+    LEAF_VISITS.store(0, Ordering::Relaxed);
+    RAY_BALL_PAIRS.store(0, Ordering::Relaxed);
+    COUNTING.store(true, Ordering::Relaxed);
+}
+
+/// Stops counting and returns the counts since [`start_counting`].
+pub fn stop_counting() -> TraceCounts {
+    COUNTING.store(false, Ordering::Relaxed);
+    TraceCounts {
+        leaf_visits: LEAF_VISITS.load(Ordering::Relaxed),
+        ray_ball_pairs: RAY_BALL_PAIRS.load(Ordering::Relaxed),
+    }
+}
+
+/// Adds one ray's counts when counting is on.
+#[inline]
+fn count_ray(bvh: &Bvh, ray: &Ray, t_min: f32, t_end: f32, leaf_visits: u64) {
+    if COUNTING.load(Ordering::Relaxed) {
+        LEAF_VISITS.fetch_add(leaf_visits, Ordering::Relaxed);
+        RAY_BALL_PAIRS.fetch_add(ray_ball_pairs(bvh, ray, t_min, t_end), Ordering::Relaxed);
+    }
+}
+
+/// The balls whose support `ray` crosses inside `(t_min, t_end)`, each counted once (through
+/// the leaf that owns it).
+pub fn ray_ball_pairs(bvh: &Bvh, ray: &Ray, t_min: f32, t_end: f32) -> u64 {
+    let mut pairs = 0;
+    let mut limit = t_end;
+    traverse(bvh, ray, t_min, &mut limit, |_, leaf, _| {
+        pairs += bvh
+            .own_refs(leaf)
+            .iter()
+            .filter(|&&i| support_chord(&bvh.balls[i as usize], ray, t_min, t_end).is_some())
+            .count() as u64;
+        Visit::Continue
+    });
+    pairs
+}
+
+/// Slow twin of [`ray_ball_pairs`] for tests: every ball, no tree.
+pub fn reference_ray_ball_pairs(balls: &[Ball], ray: &Ray, t_min: f32, t_end: f32) -> u64 {
+    balls
+        .iter()
+        .filter(|b| support_chord(b, ray, t_min, t_end).is_some())
+        .count() as u64
+}
+
 /// The nearest crossing of the surface along `ray` in `(t_min, t_max)`.
 ///
 /// `starts_inside` says on which side the ray starts (a refracted ray, or a camera inside a
@@ -78,7 +143,9 @@ pub fn closest_hit(
 ) -> Option<Hit> {
     let mut best: Option<Hit> = None;
     let mut best_t = t_max;
+    let mut visits = 0;
     traverse(bvh, ray, t_min, &mut best_t, |node_index, node, t_limit| {
+        visits += 1;
         if let Some(t) = intersect_leaf(bvh, node, ray, t_min, t_limit, starts_inside, Refine::Yes)
         {
             best = Some(Hit {
@@ -89,6 +156,7 @@ pub fn closest_hit(
         }
         Visit::Continue
     });
+    count_ray(bvh, ray, t_min, best_t, visits);
     best
 }
 
@@ -97,13 +165,18 @@ pub fn closest_hit(
 pub fn any_hit(bvh: &Bvh, ray: &Ray, t_min: f32, t_max: f32) -> bool {
     let mut hit = false;
     let mut limit = t_max;
+    let mut visits = 0;
+    let mut proven_at = t_max;
     traverse(bvh, ray, t_min, &mut limit, |_, node, t_limit| {
-        if intersect_leaf(bvh, node, ray, t_min, t_limit, false, Refine::No).is_some() {
+        visits += 1;
+        if let Some(t) = intersect_leaf(bvh, node, ray, t_min, t_limit, false, Refine::No) {
             hit = true;
+            proven_at = t;
             return Visit::Stop;
         }
         Visit::Continue
     });
+    count_ray(bvh, ray, t_min, proven_at, visits);
     hit
 }
 
@@ -318,7 +391,8 @@ pub fn intersect_leaf(
         return None;
     }
     // Only balls whose support the ray crosses inside the leaf's trusted span contribute there,
-    // and those overlap an own ball the ray meets: the masks skip the rest unread.
+    // and those overlap an own ball the ray meets: the masks and the blocks' boxes skip the rest
+    // unread.
     let (span_min, span_max) = events[..count]
         .iter()
         .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), e| {
@@ -327,14 +401,7 @@ pub fn intersect_leaf(
     let mut inline = [RayBall::default(); RAY_BALLS_INLINE];
     let mut spilled: Vec<RayBall> = Vec::new();
     let mut kept = 0;
-    for (&i, &mask) in refs.iter().zip(bvh.all_masks(leaf)) {
-        if mask & hit_own == 0 {
-            continue;
-        }
-        let ball = &bvh.balls[i as usize];
-        let Some(ray_ball) = RayBall::along(ball, ray, span_min, span_max) else {
-            continue;
-        };
+    let mut keep = |ray_ball: RayBall| {
         if kept < RAY_BALLS_INLINE {
             inline[kept] = ray_ball;
         } else {
@@ -344,6 +411,43 @@ pub fn intersect_leaf(
             spilled.push(ray_ball);
         }
         kept += 1;
+    };
+    for (k, &i) in refs[..own_count].iter().enumerate() {
+        if hit_own & (1 << k) != 0 {
+            if let Some(ray_ball) = RayBall::along(&bvh.balls[i as usize], ray, span_min, span_max)
+            {
+                keep(ray_ball);
+            }
+        }
+    }
+    // Duplicates by block: a block none of whose balls overlaps an own ball the ray meets, or
+    // whose box the ray misses in the span, is skipped without reading its balls.
+    let dup_start = leaf.first as usize + own_count;
+    let dup_end = dup_start + leaf.duplicate_count();
+    let first_block = dup_start / BLOCK_SIZE;
+    for (b, block) in bvh.duplicate_blocks(leaf).iter().enumerate() {
+        if block.own_mask & u32::from(hit_own) == 0
+            || block
+                .bounds()
+                .ray_interval(ray, span_min, span_max)
+                .is_none()
+        {
+            continue;
+        }
+        let start = (first_block + b) * BLOCK_SIZE;
+        let range = start..(start + BLOCK_SIZE).min(dup_end);
+        for (&i, &mask) in bvh.leaf_refs[range.clone()]
+            .iter()
+            .zip(&bvh.leaf_masks[range])
+        {
+            if mask & hit_own == 0 {
+                continue;
+            }
+            if let Some(ray_ball) = RayBall::along(&bvh.balls[i as usize], ray, span_min, span_max)
+            {
+                keep(ray_ball);
+            }
+        }
     }
     let ray_balls: &[RayBall] = if spilled.is_empty() {
         &inline[..kept]

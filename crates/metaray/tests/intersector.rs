@@ -143,3 +143,66 @@ fn edge_case_scenes_trace() {
     )
     .is_some());
 }
+
+/// Dense data as users bring it (SPH fluid, duplication ≥ 30) and molecules, over thresholds
+/// 1–5: the fast intersector against dense stepping on the brute-force field.
+#[test]
+fn fast_intersector_agrees_with_reference_on_dense_scenes() {
+    use metaray::workload::{dense_fluid, molecule};
+    let mut total = Agreement::default();
+    for (seed, threshold) in [(1u64, 1.0f32), (2, 3.0), (3, 5.0)] {
+        let bvh = bvh::build(
+            dense_fluid(4000, seed),
+            Kernel::Povray,
+            threshold,
+            &BuildParams::fast(),
+        )
+        .unwrap();
+        assert!(
+            bvh.stats.duplication_factor >= 30.0,
+            "fluid duplication {}",
+            bvh.stats.duplication_factor
+        );
+        let mut rng = SplitMix64(seed);
+        let rays = random_rays(&mut rng, &bvh.bounds, 150);
+        total.add(compare_with_reference(&bvh, &rays, 0.002, 2e-3));
+    }
+    let bvh = bvh::build(molecule(800, 9), Kernel::Povray, 0.5, &BuildParams::fast()).unwrap();
+    let mut rng = SplitMix64(9);
+    let rays = random_rays(&mut rng, &bvh.bounds, 150);
+    total.add(compare_with_reference(&bvh, &rays, 0.02, 2e-2));
+    println!(
+        "dense intersector disagreement: {} of {} rays ({:.3} %), reference hits {}",
+        total.hit_mismatches + total.distance_mismatches,
+        total.rays,
+        100.0 * total.disagreement_rate(),
+        total.reference_hits
+    );
+    assert!(
+        total.reference_hits > total.rays / 5,
+        "rays miss the scenes"
+    );
+    assert!(
+        total.disagreement_rate() <= 0.005,
+        "disagreement {:.3} % > 0.5 %",
+        100.0 * total.disagreement_rate()
+    );
+}
+
+#[test]
+fn ray_ball_pairs_match_a_brute_force_count() {
+    use metaray::trace::{ray_ball_pairs, reference_ray_ball_pairs};
+    for seed in 0..6u64 {
+        let mut rng = SplitMix64(seed + 100);
+        let balls = random_balls(&mut rng, 80, 6.0, 0.5, 1.5, 0.1);
+        let bvh = bvh::build(balls.clone(), Kernel::Povray, 0.5, &BuildParams::fast()).unwrap();
+        let mut nonzero = 0;
+        for ray in random_rays(&mut rng, &bvh.bounds, 300) {
+            let t_end = rng.range(0.0, 2.0 * bvh.scene_scale());
+            let fast = ray_ball_pairs(&bvh, &ray, 0.0, t_end);
+            assert_eq!(fast, reference_ray_ball_pairs(&balls, &ray, 0.0, t_end));
+            nonzero += usize::from(fast > 0);
+        }
+        assert!(nonzero > 30, "rays cross too few balls to test anything");
+    }
+}

@@ -5,7 +5,9 @@
 
 use super::dup::{leaf_duplicates, DuplicateScratch};
 use super::stats::BuildStats;
-use super::{BallRef, BuildParams, Bvh, BvhNode, MAX_DEPTH, MAX_LEAF_SIZE};
+use super::{
+    BallRef, BuildParams, Bvh, BvhNode, RefBlock, BLOCK_SIZE, MAX_DEPTH, MAX_LEAF_SIZE, PADDING_REF,
+};
 use crate::error::{Error, Result};
 use crate::geometry::Aabb;
 use crate::kernel::Kernel;
@@ -35,12 +37,29 @@ struct Chunk {
     nodes: Vec<BvhNode>,
     refs: Vec<u32>,
     masks: Vec<u16>,
+    /// One per [`BLOCK_SIZE`] entries of `refs`.
+    blocks: Vec<RefBlock>,
     /// Candidate lists of the nodes on the current recursion path, used as a stack: a child's
     /// list is pushed on top of its parent's and popped when the child is done, so the serial
     /// build allocates nothing per node.
     candidates: Vec<BallRef>,
     /// Reused by the leaf duplicate tests.
     scratch: DuplicateScratch,
+    /// Reused for the duplicates of one leaf.
+    duplicates: Vec<(BallRef, u16)>,
+}
+
+impl Chunk {
+    /// Pads `refs` with [`PADDING_REF`] up to a multiple of [`BLOCK_SIZE`] entries minus
+    /// `before_block` and gives every block a [`RefBlock`] (unused until filled).
+    fn pad_refs(&mut self, before_block: usize) {
+        let len = self.refs.len();
+        let target = (len + before_block).next_multiple_of(BLOCK_SIZE) - before_block;
+        self.refs.resize(target, PADDING_REF);
+        self.masks.resize(target, 0);
+        self.blocks
+            .resize(self.refs.len().div_ceil(BLOCK_SIZE), RefBlock::UNUSED);
+    }
 }
 
 /// The top of the tree, built in parallel, above serially built chunks.
@@ -95,6 +114,7 @@ pub fn build(
     let mut nodes = Vec::new();
     let mut leaf_refs = Vec::new();
     let mut leaf_masks = Vec::new();
+    let mut leaf_blocks = Vec::new();
     let (mut build_ms, mut flatten_ms) = (0.0, 0.0);
     if !items.is_empty() {
         let recursion_start = Instant::now();
@@ -111,7 +131,13 @@ pub fn build(
         nodes.reserve(2 * balls.len());
         leaf_refs.reserve(ctx.refs.load(Ordering::Relaxed) as usize);
         leaf_masks.reserve(ctx.refs.load(Ordering::Relaxed) as usize);
-        flatten(top, &mut nodes, &mut leaf_refs, &mut leaf_masks);
+        flatten(
+            top,
+            &mut nodes,
+            &mut leaf_refs,
+            &mut leaf_masks,
+            &mut leaf_blocks,
+        );
         flatten_ms = ms_since(flatten_start);
     }
     let stats = BuildStats::measure(
@@ -124,6 +150,7 @@ pub fn build(
         nodes,
         leaf_refs,
         leaf_masks,
+        leaf_blocks,
         balls,
         kernel,
         threshold,
@@ -149,6 +176,7 @@ fn build_subtree(
         build_serial(ctx, items, 0..count, bounds, depth, &mut chunk)?;
         chunk.candidates = Vec::new();
         chunk.scratch = DuplicateScratch::default();
+        chunk.duplicates = Vec::new();
         return Ok(Partial::Chunk(chunk));
     }
     let (split, left_bounds, right_bounds) = split_items(ctx, items, depth);
@@ -247,7 +275,8 @@ fn child_candidates(parent: &[BallRef], sibling: &[BallRef], child_bounds: &Aabb
     arena
 }
 
-/// A leaf: own balls, then the duplicates that survive the conservative tests.
+/// A leaf: own balls, then the duplicates that survive the conservative tests, starting a block
+/// and in Morton order, with their blocks' boxes and masks.
 fn make_leaf(
     ctx: &Context,
     own: &[BallRef],
@@ -255,9 +284,12 @@ fn make_leaf(
     bounds: Aabb,
     out: &mut Chunk,
 ) -> Result<()> {
+    out.pad_refs(own.len());
     let first = out.refs.len();
     out.refs.extend(own.iter().map(|b| b.index));
     out.masks.extend((0..own.len()).map(|k| 1u16 << k));
+    let mut duplicates = std::mem::take(&mut out.duplicates);
+    duplicates.clear();
     leaf_duplicates(
         ctx.kernel,
         ctx.threshold,
@@ -265,21 +297,82 @@ fn make_leaf(
         &out.candidates[candidates],
         ctx.params.cull_mcs,
         &mut out.scratch,
-        &mut out.refs,
-        &mut out.masks,
+        &mut duplicates,
     );
-    let duplicates = out.refs.len() - first - own.len();
-    let added = (own.len() + duplicates) as u64;
+    sort_morton(&mut duplicates);
+    let dup_start = out.refs.len();
+    debug_assert_eq!(dup_start % BLOCK_SIZE, 0);
+    out.refs.extend(duplicates.iter().map(|(b, _)| b.index));
+    out.masks.extend(duplicates.iter().map(|&(_, mask)| mask));
+    out.blocks
+        .resize(out.refs.len().div_ceil(BLOCK_SIZE), RefBlock::UNUSED);
+    for (k, group) in duplicates.chunks(BLOCK_SIZE).enumerate() {
+        let block_bounds = group
+            .iter()
+            .fold(Aabb::EMPTY, |acc, (b, _)| acc.union(&b.bounds()));
+        out.blocks[dup_start / BLOCK_SIZE + k] = RefBlock {
+            bounds_min: block_bounds.min.to_array(),
+            own_mask: group.iter().fold(0u32, |m, &(_, mask)| m | u32::from(mask)),
+            bounds_max: block_bounds.max.to_array(),
+            count: group.len() as u32,
+        };
+    }
+    let duplicate_count = duplicates.len();
+    out.duplicates = duplicates;
+    // Every leaf ends a block too, so that the layout does not depend on where the parallel
+    // build cut the tree into chunks, and chunks splice at block boundaries.
+    out.pad_refs(0);
+    let added = (own.len() + duplicate_count) as u64;
     let so_far = ctx.refs.fetch_add(added, Ordering::Relaxed) + added;
-    if so_far > ctx.max_refs || duplicates >= 1 << 24 {
+    if so_far > ctx.max_refs || duplicate_count >= 1 << 24 {
         return Err(Error::MemoryBudget {
             budget_bytes: ctx.params.memory_budget_bytes,
             refs: so_far,
         });
     }
-    out.nodes
-        .push(BvhNode::leaf(bounds, first as u32, own.len(), duplicates));
+    out.nodes.push(BvhNode::leaf(
+        bounds,
+        first as u32,
+        own.len(),
+        duplicate_count,
+    ));
     Ok(())
+}
+
+/// Sorts a leaf's duplicates along the Morton curve of their centers (10 bits per axis over the
+/// box of those centers), so that each block of [`BLOCK_SIZE`] is spatially compact.
+fn sort_morton(duplicates: &mut [(BallRef, u16)]) {
+    if duplicates.len() <= BLOCK_SIZE {
+        return;
+    }
+    let mut centers = Aabb::EMPTY;
+    for (b, _) in duplicates.iter() {
+        centers.grow(b.center);
+    }
+    let origin = centers.min;
+    let extent = Vec3A::from(centers.extent());
+    let scale = Vec3A::select(
+        extent.cmpgt(Vec3A::ZERO),
+        Vec3A::splat(1023.0) / extent,
+        Vec3A::ZERO,
+    );
+    duplicates.sort_unstable_by_key(|(b, _)| {
+        let cell = ((b.center - origin) * scale)
+            .as_uvec3()
+            .min(glam::UVec3::splat(1023));
+        spread_bits(cell.x) | spread_bits(cell.y) << 1 | spread_bits(cell.z) << 2
+    });
+}
+
+/// Spreads the low 10 bits of `v` to every third bit (the Morton code's interleaving).
+#[inline]
+fn spread_bits(v: u32) -> u32 {
+    let mut x = v & 0x3FF;
+    x = (x | x << 16) & 0x030000FF;
+    x = (x | x << 8) & 0x0300F00F;
+    x = (x | x << 4) & 0x030C30C3;
+    x = (x | x << 2) & 0x09249249;
+    x
 }
 
 /// Partitions `items` in place; returns the size of the left part (never 0 or all) and the
@@ -451,7 +544,13 @@ fn find_split_with(
 }
 
 /// Splices the parallel top and its chunks into one depth-first array, fixing indices once.
-fn flatten(partial: Partial, nodes: &mut Vec<BvhNode>, refs: &mut Vec<u32>, masks: &mut Vec<u16>) {
+fn flatten(
+    partial: Partial,
+    nodes: &mut Vec<BvhNode>,
+    refs: &mut Vec<u32>,
+    masks: &mut Vec<u16>,
+    blocks: &mut Vec<RefBlock>,
+) {
     match partial {
         Partial::Interior {
             bounds,
@@ -460,9 +559,9 @@ fn flatten(partial: Partial, nodes: &mut Vec<BvhNode>, refs: &mut Vec<u32>, mask
         } => {
             let index = nodes.len();
             nodes.push(BvhNode::interior(bounds, 0));
-            flatten(*left, nodes, refs, masks);
+            flatten(*left, nodes, refs, masks, blocks);
             nodes[index].first = nodes.len() as u32;
-            flatten(*right, nodes, refs, masks);
+            flatten(*right, nodes, refs, masks, blocks);
         }
         Partial::Chunk(chunk) => {
             let node_offset = nodes.len() as u32;
@@ -473,6 +572,7 @@ fn flatten(partial: Partial, nodes: &mut Vec<BvhNode>, refs: &mut Vec<u32>, mask
             }));
             refs.extend_from_slice(&chunk.refs);
             masks.extend_from_slice(&chunk.masks);
+            blocks.extend_from_slice(&chunk.blocks);
         }
     }
 }

@@ -55,15 +55,10 @@ pub struct DuplicateScratch {
     masks: Vec<u16>,
 }
 
-/// Appends to `out_refs` the indices of the duplicates of a leaf with the given own balls,
-/// chosen among `candidates` (balls that are not own and whose support may overlap the leaf's
-/// box), and to `out_masks` for each the set of own balls (bit k: `own[k]`) whose support it
-/// overlaps. A ray that misses every own ball of a duplicate's mask cannot meet it inside the
+/// Appends to `out` the duplicates of a leaf with the given own balls, chosen among
+/// `candidates` (balls that are not own and whose support may overlap the leaf's box), each with
+/// the set of own balls (bit k: `own[k]`) whose support it overlaps. A ray that misses every own ball of a duplicate's mask cannot meet it inside the
 /// leaf's trusted region, so the tracer skips it without reading the ball.
-#[expect(
-    clippy::too_many_arguments,
-    reason = "the build's hot path writes into reused buffers"
-)]
 pub fn leaf_duplicates(
     kernel: Kernel,
     threshold: f32,
@@ -71,8 +66,7 @@ pub fn leaf_duplicates(
     candidates: &[BallRef],
     cull_mcs: bool,
     scratch: &mut DuplicateScratch,
-    out_refs: &mut Vec<u32>,
-    out_masks: &mut Vec<u16>,
+    out: &mut Vec<(BallRef, u16)>,
 ) {
     // The own balls as fixed-width lanes (unused lanes at infinity never overlap), so that the
     // sphere–sphere tests of one candidate against all own balls compile to SIMD.
@@ -121,8 +115,7 @@ pub fn leaf_duplicates(
             || b.strength >= threshold
             || max_field_in_support(kernel, b, neighbourhood, threshold) >= threshold;
         if keep {
-            out_refs.push(b.index);
-            out_masks.push(mask);
+            out.push((*b, mask));
         }
     }
 }
@@ -142,7 +135,7 @@ pub fn leaf_duplicate_list(
             .map(|&i| BallRef::new(&balls[i as usize], i))
             .collect()
     };
-    let (mut out, mut masks) = (Vec::new(), Vec::new());
+    let mut out = Vec::new();
     let mut scratch = DuplicateScratch::default();
     leaf_duplicates(
         kernel,
@@ -152,9 +145,8 @@ pub fn leaf_duplicate_list(
         cull_mcs,
         &mut scratch,
         &mut out,
-        &mut masks,
     );
-    out
+    out.iter().map(|(b, _)| b.index).collect()
 }
 
 #[cfg(test)]

@@ -10,7 +10,13 @@
 //! - `nodes`: depth-first; an interior node's left child is the next node, its right child is
 //!   `first`; a leaf's references are `leaf_refs[first .. first + own + duplicates]`, own first.
 //! - `leaf_refs`: indices into `balls`; `leaf_masks`, parallel to it, which own balls of the
-//!   leaf each reference overlaps.
+//!   leaf each reference overlaps. A leaf's duplicates start at a multiple of [`BLOCK_SIZE`]
+//!   (the entries in between are padding, never read) and are sorted in Morton order, so that
+//!   consecutive duplicates lie close together.
+//! - `leaf_blocks`: one [`RefBlock`] per [`BLOCK_SIZE`] entries of `leaf_refs` (block `b`
+//!   describes `leaf_refs[8b .. 8b + 8]`): the box around those duplicates' supports and the
+//!   union of their masks. In dense data a leaf holds hundreds of duplicates of which a ray
+//!   crosses a tenth; one box test skips eight of them unread.
 //! - `balls`: the scene's balls in input order.
 
 mod build;
@@ -37,6 +43,47 @@ pub const MAX_LEAF_SIZE: usize = 16;
 /// Deepest tree the builder produces; traversal stacks have this many entries, so they cannot
 /// overflow.
 pub const MAX_DEPTH: usize = 64;
+
+/// Leaf references per [`RefBlock`].
+pub const BLOCK_SIZE: usize = 8;
+
+/// Stored in `leaf_refs` where a leaf's list is padded so that its duplicates start a block.
+pub const PADDING_REF: u32 = u32::MAX;
+
+/// The box and masks of [`BLOCK_SIZE`] consecutive duplicates of one leaf: two 16-byte vectors.
+///
+/// Keep in sync with `crates/metaray-gpu/shaders/common.wgsl`.
+#[derive(Clone, Copy, Debug, PartialEq, Pod, Zeroable)]
+#[repr(C, align(16))]
+pub struct RefBlock {
+    /// Lower corner of the box around the block's supports.
+    pub bounds_min: [f32; 3],
+    /// Union of the block's overlap masks (0 for blocks that hold no duplicates).
+    pub own_mask: u32,
+    /// Upper corner of the box.
+    pub bounds_max: [f32; 3],
+    /// Duplicates in the block (0..=[`BLOCK_SIZE`]).
+    pub count: u32,
+}
+
+impl RefBlock {
+    /// A block that holds no duplicates (own references and padding).
+    pub const UNUSED: RefBlock = RefBlock {
+        bounds_min: [f32::INFINITY; 3],
+        own_mask: 0,
+        bounds_max: [f32::NEG_INFINITY; 3],
+        count: 0,
+    };
+
+    /// The block's box.
+    #[inline]
+    pub fn bounds(&self) -> Aabb {
+        Aabb::new(
+            Vec3::from_array(self.bounds_min),
+            Vec3::from_array(self.bounds_max),
+        )
+    }
+}
 
 /// One BVH node: two 16-byte vectors.
 ///
@@ -208,6 +255,9 @@ pub struct Bvh {
     /// k-th own ball (an own ball has its own bit only). Lets a ray skip the duplicates of own
     /// balls it misses.
     pub leaf_masks: Vec<u16>,
+    /// One block per [`BLOCK_SIZE`] entries of `leaf_refs`; `leaf_refs.len()` is a multiple of
+    /// [`BLOCK_SIZE`].
+    pub leaf_blocks: Vec<RefBlock>,
     /// The balls, in input order.
     pub balls: Vec<Ball>,
     /// The falloff function.
@@ -240,6 +290,14 @@ impl Bvh {
     pub fn all_refs(&self, leaf: &BvhNode) -> &[u32] {
         let first = leaf.first as usize;
         &self.leaf_refs[first..first + leaf.own_count() + leaf.duplicate_count()]
+    }
+
+    /// The blocks of a leaf's duplicates, in order.
+    #[inline]
+    pub fn duplicate_blocks(&self, leaf: &BvhNode) -> &[RefBlock] {
+        let start = leaf.first as usize + leaf.own_count();
+        let end = start + leaf.duplicate_count();
+        &self.leaf_blocks[start / BLOCK_SIZE..end.div_ceil(BLOCK_SIZE)]
     }
 
     /// A scale for tolerances: the diagonal of the scene's box (at least 1e-3).

@@ -1,6 +1,6 @@
 //! Structural checks of a built BVH, used by the tests on every random scene.
 
-use super::{Bvh, MAX_DEPTH, MAX_LEAF_SIZE};
+use super::{Bvh, BLOCK_SIZE, MAX_DEPTH, MAX_LEAF_SIZE};
 use crate::geometry::Aabb;
 
 /// Checks that every ball is owned by exactly one leaf, children lie inside their parents, leaf
@@ -12,6 +12,15 @@ pub fn validate(bvh: &Bvh) -> Result<(), String> {
         return Err(format!(
             "{} masks for {} references",
             bvh.leaf_masks.len(),
+            bvh.leaf_refs.len()
+        ));
+    }
+    if bvh.leaf_refs.len() % BLOCK_SIZE != 0
+        || bvh.leaf_blocks.len() != bvh.leaf_refs.len() / BLOCK_SIZE
+    {
+        return Err(format!(
+            "{} blocks for {} references",
+            bvh.leaf_blocks.len(),
             bvh.leaf_refs.len()
         ));
     }
@@ -92,6 +101,31 @@ pub fn validate(bvh: &Bvh) -> Result<(), String> {
                 });
                 if mask != expected || mask == 0 {
                     return Err(format!("leaf {index} duplicate {ball_index} has mask {mask:#x}, expected {expected:#x}"));
+                }
+                let position = node.first as usize + k;
+                let block = &bvh.leaf_blocks[position / BLOCK_SIZE];
+                let support = Aabb::around_sphere(ball.center(), ball.support_radius);
+                if !block.bounds().contains_box(&support)
+                    || block.own_mask & u32::from(mask) != u32::from(mask)
+                {
+                    return Err(format!(
+                        "leaf {index} duplicate {ball_index} is outside its block's box or mask"
+                    ));
+                }
+            }
+            let dup_start = node.first as usize + own;
+            if node.duplicate_count() > 0 && dup_start % BLOCK_SIZE != 0 {
+                return Err(format!(
+                    "leaf {index} duplicates start at {dup_start}, not a block"
+                ));
+            }
+            for (b, block) in bvh.duplicate_blocks(node).iter().enumerate() {
+                let expected = (node.duplicate_count() - b * BLOCK_SIZE).min(BLOCK_SIZE);
+                if block.count as usize != expected {
+                    return Err(format!(
+                        "leaf {index} block {b} counts {} duplicates, expected {expected}",
+                        block.count
+                    ));
                 }
             }
         } else {

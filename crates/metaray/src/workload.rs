@@ -1,0 +1,254 @@
+//! Synthetic scenes shaped like the data users bring, for benchmarks and correctness tests.
+//!
+//! The paper's demos are sparse (duplication factor ≈ 7–9). Particle simulations and molecules
+//! are dense: an SPH fluid is rendered with supports of about 4 particle radii, so each support
+//! holds ≈ 45 neighbours (duplication factor ≈ 40), and a protein's atoms overlap ≈ 15 others.
+//! These generators produce such scenes deterministically from a seed, at any size.
+
+use crate::kernel::Kernel;
+use crate::model::Ball;
+use crate::scene::{Scene, SplitMix64};
+use glam::Vec3;
+
+/// Particle radius of [`dense_fluid`], as in SPlisHSPlasH's examples.
+pub const FLUID_PARTICLE_RADIUS: f32 = 0.025;
+
+/// Lattice spacing of [`dense_fluid`] in particle radii (SPlisHSPlasH: ≈ 1.8).
+pub const FLUID_SPACING_RADII: f32 = 1.8;
+
+/// Support radius of [`dense_fluid`] in particle radii, as users render SPH fluids.
+pub const FLUID_SUPPORT_RADII: f32 = 4.0;
+
+/// Iso-value that puts the surface of [`dense_fluid`] about one particle radius outside the
+/// outermost particles (the field inside the bulk is ≈ 10 with the `povray` kernel).
+pub const FLUID_THRESHOLD: f32 = 3.0;
+
+/// Radius multiplier of [`molecule`]: support = van der Waals radius × this, which gives a
+/// duplication factor of ≈ 14 as measured on PDB proteins.
+pub const MOLECULE_RADIUS_SCALE: f32 = 1.4;
+
+/// Iso-value of [`molecule`].
+pub const MOLECULE_THRESHOLD: f32 = 0.5;
+
+/// A splash of SPH fluid with `count` particles: a pool (a jittered lattice, three quarters of
+/// the particles), a falling drop above it (a fifth) and a crown of spray droplets around the
+/// impact point (the rest). Spacing, support and threshold as the constants above.
+pub fn dense_fluid(count: usize, seed: u64) -> Vec<Ball> {
+    let mut rng = SplitMix64(seed);
+    let spacing = FLUID_PARTICLE_RADIUS * FLUID_SPACING_RADII;
+    let support = FLUID_PARTICLE_RADIUS * FLUID_SUPPORT_RADII;
+    let water = [0.35, 0.55, 0.9];
+    let mut balls = Vec::with_capacity(count);
+    let jittered = |rng: &mut SplitMix64, p: Vec3| {
+        let j = 0.15 * spacing;
+        Ball::new(
+            p + Vec3::new(rng.range(-j, j), rng.range(-j, j), rng.range(-j, j)),
+            support,
+            1.0,
+        )
+        .with_color(water)
+    };
+    let pool = count * 3 / 4;
+    // A slab four times as wide and deep as it is thick.
+    let layers = ((pool as f32 / 16.0).cbrt().round() as usize).max(1);
+    let side = ((pool as f32 / layers as f32).sqrt().ceil() as usize).max(1);
+    'pool: for y in 0..layers {
+        for x in 0..side {
+            for z in 0..side {
+                if balls.len() == pool {
+                    break 'pool;
+                }
+                let p = Vec3::new(x as f32, y as f32, z as f32) * spacing;
+                balls.push(jittered(&mut rng, p));
+            }
+        }
+    }
+    let width = side as f32 * spacing;
+    let depth = layers as f32 * spacing;
+    let impact = Vec3::new(0.5 * width, depth, 0.5 * width);
+    // The drop: lattice points inside a sphere, well above the pool.
+    let drop = count / 5;
+    let drop_radius = (drop as f32 * spacing.powi(3) * 3.0 / (4.0 * std::f32::consts::PI)).cbrt();
+    let drop_center = impact + Vec3::Y * (2.5 * drop_radius + 4.0 * support);
+    let cells = (drop_radius / spacing).ceil() as i32 + 1;
+    let mut drop_points = Vec::new();
+    for x in -cells..=cells {
+        for y in -cells..=cells {
+            for z in -cells..=cells {
+                let offset = Vec3::new(x as f32, y as f32, z as f32) * spacing;
+                drop_points.push(offset);
+            }
+        }
+    }
+    drop_points.sort_by(|a, b| a.length_squared().total_cmp(&b.length_squared()));
+    for offset in drop_points.into_iter().take(drop) {
+        balls.push(jittered(&mut rng, drop_center + offset));
+    }
+    // The crown: droplets of 1–7 particles on a ring around the impact, thrown up and out.
+    let ring = 0.3 * width.min(8.0 * drop_radius + 8.0 * support);
+    while balls.len() < count {
+        let angle = rng.range(0.0, std::f32::consts::TAU);
+        let r = ring * rng.range(0.8, 1.2);
+        let center = impact
+            + Vec3::new(
+                r * angle.cos(),
+                rng.range(1.0, 3.0) * drop_radius,
+                r * angle.sin(),
+            );
+        let size = 1 + (rng.next_u64() % 7) as usize;
+        for k in 0..size.min(count - balls.len()) {
+            let offset = Vec3::new((k % 2) as f32, ((k / 2) % 2) as f32, (k / 4) as f32) * spacing;
+            balls.push(jittered(&mut rng, center + offset));
+        }
+    }
+    balls
+}
+
+/// A globular molecule of `count` heavy atoms: a self-avoiding-ish random walk with a bond
+/// length of 1.5 Å folded into a sphere of protein density (≈ 17 Å³ per heavy atom), elements
+/// in protein proportions with their van der Waals radii × [`MOLECULE_RADIUS_SCALE`] and CPK
+/// colors.
+pub fn molecule(count: usize, seed: u64) -> Vec<Ball> {
+    // (van der Waals radius in Å, CPK color, share in per mille): C, N, O, S.
+    const ELEMENTS: [(f32, [f32; 3], u64); 4] = [
+        (1.70, [0.56, 0.56, 0.56], 630),
+        (1.55, [0.19, 0.31, 0.97], 170),
+        (1.52, [1.0, 0.05, 0.05], 180),
+        (1.80, [1.0, 1.0, 0.19], 20),
+    ];
+    let mut rng = SplitMix64(seed);
+    let globule = (count as f32 * 17.0 * 3.0 / (4.0 * std::f32::consts::PI)).cbrt();
+    let mut balls = Vec::with_capacity(count);
+    let mut position = Vec3::ZERO;
+    let mut direction = Vec3::X;
+    for _ in 0..count {
+        let draw = rng.next_u64() % 1000;
+        let mut acc = 0;
+        let (radius, color, _) = ELEMENTS
+            .iter()
+            .copied()
+            .find(|&(_, _, share)| {
+                acc += share;
+                draw < acc
+            })
+            .unwrap_or(ELEMENTS[0]);
+        balls.push(Ball::new(position, radius * MOLECULE_RADIUS_SCALE, 1.0).with_color(color));
+        // A bond angle of about 110°: the next direction stays within 70° of the last one,
+        // turned back towards the center once the walk leaves the globule.
+        let turn = Vec3::new(
+            rng.range(-1.0, 1.0),
+            rng.range(-1.0, 1.0),
+            rng.range(-1.0, 1.0),
+        );
+        direction = (direction + 1.2 * turn).normalize_or(Vec3::Y);
+        if position.length() > globule {
+            direction = (direction - position.normalize()).normalize_or(Vec3::Y);
+        }
+        position += direction * 1.5;
+    }
+    balls
+}
+
+/// The benchmark scenes beyond the demos, each as the user would render it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Workload {
+    /// [`dense_fluid`] with this many particles.
+    DenseFluid(usize),
+    /// [`molecule`] with this many atoms.
+    Molecule(usize),
+}
+
+impl Workload {
+    /// A name for tables: `fluid-20k`, `molecule-50k`.
+    pub fn name(self) -> String {
+        let (kind, count) = match self {
+            Workload::DenseFluid(n) => ("fluid", n),
+            Workload::Molecule(n) => ("molecule", n),
+        };
+        if count % 1_000_000 == 0 {
+            format!("{kind}-{}m", count / 1_000_000)
+        } else if count % 1000 == 0 {
+            format!("{kind}-{}k", count / 1000)
+        } else {
+            format!("{kind}-{count}")
+        }
+    }
+
+    /// Parses a name as printed by [`Workload::name`].
+    pub fn from_name(name: &str) -> Option<Workload> {
+        let (kind, size) = name.split_once('-')?;
+        let (digits, scale) = match size.as_bytes().last()? {
+            b'k' => (&size[..size.len() - 1], 1000),
+            b'm' => (&size[..size.len() - 1], 1_000_000),
+            _ => (size, 1),
+        };
+        let count = digits.parse::<usize>().ok()?.checked_mul(scale)?;
+        if count == 0 {
+            return None;
+        }
+        match kind {
+            "fluid" => Some(Workload::DenseFluid(count)),
+            "molecule" => Some(Workload::Molecule(count)),
+            _ => None,
+        }
+    }
+
+    /// The scene: the balls with their kernel and threshold, a framing camera, lights and
+    /// ground.
+    pub fn scene(self, aspect: f32) -> Scene {
+        match self {
+            Workload::DenseFluid(n) => Scene::around(
+                dense_fluid(n, 0xF1D0 + n as u64),
+                Kernel::Povray,
+                FLUID_THRESHOLD,
+                aspect,
+            ),
+            Workload::Molecule(n) => Scene::around(
+                molecule(n, 0xA70 + n as u64),
+                Kernel::Povray,
+                MOLECULE_THRESHOLD,
+                aspect,
+            ),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::bvh::{build, BuildParams};
+
+    #[test]
+    fn names_round_trip() {
+        for w in [
+            Workload::DenseFluid(20_000),
+            Workload::DenseFluid(1_000_000),
+            Workload::Molecule(1234),
+        ] {
+            assert_eq!(Workload::from_name(&w.name()), Some(w));
+        }
+        assert_eq!(Workload::from_name("fluid-0k"), None);
+        assert_eq!(Workload::from_name("gas-1k"), None);
+    }
+
+    #[test]
+    fn generators_are_deterministic_and_dense() {
+        let fluid = dense_fluid(20_000, 7);
+        assert_eq!(fluid.len(), 20_000);
+        assert_eq!(fluid, dense_fluid(20_000, 7));
+        let bvh = build(fluid, Kernel::Povray, FLUID_THRESHOLD, &BuildParams::fast()).unwrap();
+        let dup = bvh.stats.duplication_factor;
+        assert!((30.0..60.0).contains(&dup), "fluid duplication {dup}");
+        let atoms = molecule(5000, 7);
+        assert_eq!(atoms.len(), 5000);
+        let bvh = build(
+            atoms,
+            Kernel::Povray,
+            MOLECULE_THRESHOLD,
+            &BuildParams::fast(),
+        )
+        .unwrap();
+        let dup = bvh.stats.duplication_factor;
+        assert!((9.0..20.0).contains(&dup), "molecule duplication {dup}");
+    }
+}
