@@ -10,6 +10,7 @@ use metaray::kernel::Kernel;
 use metaray::povray::{povray_available, run_povray, scene_to_pov, PovMode};
 use metaray::render::{Aov, Backend, CpuBackend, RenderSettings};
 use metaray::scene::{demo_seed, swirling_clusters, Demo, Scene, SplitMix64};
+use metaray::workload::Workload;
 use std::time::Instant;
 
 #[derive(Args)]
@@ -37,6 +38,17 @@ pub struct BenchArgs {
     /// Demos rendered by POV-Ray too, at 640×480, 1 ray per pixel, shadows and 3 mirror levels.
     #[arg(long, value_delimiter = ',', default_value = "paper-1k,paper-200k")]
     povray_demos: Vec<String>,
+    /// Scenes shaped like users' data (`fluid-N`, `molecule-N`, with k/m suffixes) for the
+    /// workload table: a 480×360 shaded frame of each.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "fluid-20k,fluid-200k,fluid-1m,molecule-50k"
+    )]
+    workloads: Vec<String>,
+    /// Workloads rendered by POV-Ray too (same frame, same run).
+    #[arg(long, value_delimiter = ',', default_value = "fluid-20k,molecule-20k")]
+    povray_workloads: Vec<String>,
     /// Skip the POV-Ray comparison.
     #[arg(long)]
     no_povray: bool,
@@ -76,6 +88,136 @@ pub fn check_resolution_scale(scale: f32) -> Result<(), Failure> {
     }
 }
 
+fn workload_named(name: &str) -> Result<Workload, Failure> {
+    Workload::from_name(name).ok_or_else(|| {
+        bad_input(format!(
+            "--workloads {name}: unknown workload (expected fluid-N or molecule-N, N with k/m)"
+        ))
+    })
+}
+
+/// Nanoseconds a tight loop needs to evaluate `kernel` once per (ray, ball) pair: the floor of
+/// any exact method that reads each pair once, measured in this binary on this machine.
+fn kernel_floor_ns_per_pair(kernel: Kernel) -> f64 {
+    const PAIRS: usize = 1 << 20;
+    let mut rng = SplitMix64(5);
+    let (mut dt, mut miss, mut strength) = (
+        vec![0.0f32; PAIRS],
+        vec![0.0f32; PAIRS],
+        vec![0.0f32; PAIRS],
+    );
+    for i in 0..PAIRS {
+        dt[i] = rng.range(-1.0, 1.0);
+        miss[i] = rng.range(0.0, 1.0);
+        strength[i] = rng.range(0.5, 1.5);
+    }
+    let mut sum = 0.0f32;
+    let repeats = 16;
+    let start = Instant::now();
+    for r in 0..repeats {
+        let shift = r as f32 * 1e-3;
+        sum += dt
+            .iter()
+            .zip(&miss)
+            .zip(&strength)
+            .map(|((&d, &m), &s)| {
+                let d = d + shift;
+                let q = d * d + m;
+                if q < 1.0 {
+                    s * kernel.value(q)
+                } else {
+                    0.0
+                }
+            })
+            .sum::<f32>();
+    }
+    let ns = start.elapsed().as_secs_f64() * 1e9 / (PAIRS * repeats) as f64;
+    std::hint::black_box(sum);
+    ns
+}
+
+/// Peak resident memory of this process so far (VmHWM), in bytes.
+fn peak_resident_bytes() -> Option<u64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib * 1024)
+}
+
+/// The workload table: build, trace, duplication, memory, the honest pair count against the
+/// kernel floor, and POV-Ray on the same frame where asked.
+fn workload_table(
+    args: &BenchArgs,
+    workloads: &[Workload],
+    povray: &[Workload],
+) -> Result<(), Failure> {
+    let settings = RenderSettings::new(480, 360);
+    let pov_available = !args.no_povray && povray_available();
+    println!("## Workloads (480×360, 1 ray per pixel, shadows, 3 mirror levels, CPU backend)");
+    println!();
+    println!(
+        "| scene | balls | build ms | trace ms | Mrays/s | dup factor | BVH bytes / ball | leaf visits / ray | pairs / ray | kernel floor ms | trace / floor | POV-Ray ms | POV-Ray / metaray |"
+    );
+    println!("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
+    let dir = tempfile_dir()?;
+    for &workload in workloads {
+        let scene = workload.scene(settings.width as f32 / settings.height as f32);
+        let start = Instant::now();
+        let bvh = build_demo(&scene)?;
+        let frame = CpuBackend.render_frame(&scene, &bvh, &settings, &|_| {})?;
+        let ours_ms = start.elapsed().as_secs_f64() * 1e3;
+        metaray::trace::start_counting();
+        let counted = CpuBackend.render_frame(&scene, &bvh, &settings, &|_| {})?;
+        let counts = metaray::trace::stop_counting();
+        let floor_ms = counts.ray_ball_pairs as f64 * kernel_floor_ns_per_pair(scene.kernel) * 1e-6
+            / rayon::current_num_threads() as f64;
+        let balls = scene.balls.len() as f64;
+        let (pov_ms, ratio) = if pov_available && povray.contains(&workload) {
+            let pov = scene_to_pov(&scene, &settings, PovMode::Shaded)?;
+            let theirs = run_povray(
+                &dir,
+                &pov,
+                "frame.png",
+                &settings,
+                false,
+                rayon::current_num_threads(),
+            )? * 1e3;
+            (format!("{theirs:.0}"), format!("{:.1}×", theirs / ours_ms))
+        } else {
+            ("–".into(), "–".into())
+        };
+        println!(
+            "| {} | {} | {:.1} | {:.0} | {:.2} | {:.1} | {:.0} | {:.2} | {:.1} | {floor_ms:.1} | {:.1}× | {pov_ms} | {ratio} |",
+            workload.name(),
+            scene.balls.len(),
+            bvh.stats.total_ms(),
+            frame.trace_ms,
+            frame.rays as f64 / (frame.trace_ms * 1e3),
+            bvh.stats.duplication_factor,
+            bvh.stats.bytes as f64 / balls,
+            counts.leaf_visits as f64 / counted.rays as f64,
+            counts.ray_ball_pairs as f64 / counted.rays as f64,
+            frame.trace_ms / floor_ms.max(1e-9),
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+    println!();
+    if let (Some(peak), Some(largest)) = (
+        peak_resident_bytes(),
+        workloads.iter().map(|w| w.ball_count()).max(),
+    ) {
+        println!(
+            "Peak resident memory of the whole run: {:.0} MiB ({:.0} bytes per ball of the largest scene, {largest} balls).",
+            peak as f64 / (1 << 20) as f64,
+            peak as f64 / largest as f64
+        );
+        println!();
+    }
+    println!("The kernel floor is the ray–ball pair count times the time a tight loop in this binary needs per kernel evaluation, over all threads: no exact method that reads each pair once can trace faster. POV-Ray / metaray compares whole frames (build + trace against parse + trace).");
+    println!();
+    Ok(())
+}
+
 pub fn run(args: BenchArgs) -> Result<(), Failure> {
     set_threads(args.threads)?;
     if args.repeats == 0 {
@@ -91,6 +233,16 @@ pub fn run(args: BenchArgs) -> Result<(), Failure> {
         .povray_demos
         .iter()
         .map(|n| demo_named(n))
+        .collect::<Result<_, _>>()?;
+    let workloads: Vec<Workload> = args
+        .workloads
+        .iter()
+        .map(|n| workload_named(n))
+        .collect::<Result<_, _>>()?;
+    let povray_workloads: Vec<Workload> = args
+        .povray_workloads
+        .iter()
+        .map(|n| workload_named(n))
         .collect::<Result<_, _>>()?;
     println!(
         "metaray bench: {} threads, {}",
@@ -177,6 +329,13 @@ pub fn run(args: BenchArgs) -> Result<(), Failure> {
         );
     }
     println!();
+    let mut workload_rows = workloads.clone();
+    for w in &povray_workloads {
+        if !workload_rows.contains(w) {
+            workload_rows.push(*w);
+        }
+    }
+    workload_table(&args, &workload_rows, &povray_workloads)?;
     let agreement = intersector_agreement(args.agreement_scenes);
     println!("## Intersector against the dense-stepping reference");
     println!();

@@ -1,4 +1,5 @@
-//! Criterion benchmarks: BVH build by ball count, and tracing of the paper-1k demo.
+//! Criterion benchmarks: BVH build by ball count, tracing of the paper-1k demo, and users' dense
+//! data (SPH fluid, molecule): build and shaded trace.
 //! `metaray bench` prints the fuller table recorded in docs/performance.md.
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
@@ -6,6 +7,7 @@ use metaray::bvh::{self, BuildParams};
 use metaray::kernel::Kernel;
 use metaray::render::{Aov, Backend, CpuBackend, RenderSettings};
 use metaray::scene::{demo_seed, swirling_clusters, Demo};
+use metaray::workload::Workload;
 
 fn build(c: &mut Criterion) {
     let mut group = c.benchmark_group("bvh_build");
@@ -35,6 +37,31 @@ fn trace(c: &mut Criterion) {
         };
         group.throughput(Throughput::Elements(320 * 240));
         group.bench_function(name, |b| {
+            b.iter(|| {
+                CpuBackend
+                    .render_frame(&scene, &bvh, &settings, &|_| {})
+                    .unwrap()
+            })
+        });
+    }
+    group.finish();
+}
+
+/// Dense data as users bring it: the build with duplicates, and a shaded 240×180 frame.
+fn dense(c: &mut Criterion) {
+    let mut group = c.benchmark_group("dense");
+    group.sample_size(10);
+    for workload in [Workload::DenseFluid(20_000), Workload::Molecule(20_000)] {
+        let scene = workload.scene(4.0 / 3.0);
+        let params = BuildParams::fast();
+        group.throughput(Throughput::Elements(scene.balls.len() as u64));
+        group.bench_function(format!("build/{}", workload.name()), |b| {
+            b.iter(|| scene.build_bvh(&params).unwrap())
+        });
+        let bvh = scene.build_bvh(&params).unwrap();
+        let settings = RenderSettings::new(240, 180);
+        group.throughput(Throughput::Elements(240 * 180));
+        group.bench_function(format!("shaded_240x180/{}", workload.name()), |b| {
             b.iter(|| {
                 CpuBackend
                     .render_frame(&scene, &bvh, &settings, &|_| {})
@@ -118,5 +145,5 @@ fn load(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, build, trace, load);
+criterion_group!(benches, build, trace, dense, load);
 criterion_main!(benches);

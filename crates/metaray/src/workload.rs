@@ -25,7 +25,7 @@ pub const FLUID_THRESHOLD: f32 = 3.0;
 
 /// Radius multiplier of [`molecule`]: support = van der Waals radius × this, which gives a
 /// duplication factor of ≈ 14 as measured on PDB proteins.
-pub const MOLECULE_RADIUS_SCALE: f32 = 1.4;
+pub const MOLECULE_RADIUS_SCALE: f32 = 1.6;
 
 /// Iso-value of [`molecule`].
 pub const MOLECULE_THRESHOLD: f32 = 0.5;
@@ -174,6 +174,13 @@ impl Workload {
         }
     }
 
+    /// Balls in the scene.
+    pub fn ball_count(self) -> usize {
+        match self {
+            Workload::DenseFluid(n) | Workload::Molecule(n) => n,
+        }
+    }
+
     /// Parses a name as printed by [`Workload::name`].
     pub fn from_name(name: &str) -> Option<Workload> {
         let (kind, size) = name.split_once('-')?;
@@ -249,6 +256,6 @@ mod tests {
         )
         .unwrap();
         let dup = bvh.stats.duplication_factor;
-        assert!((9.0..20.0).contains(&dup), "molecule duplication {dup}");
+        assert!((10.0..20.0).contains(&dup), "molecule duplication {dup}");
     }
 }
