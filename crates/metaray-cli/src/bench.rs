@@ -88,6 +88,14 @@ pub fn check_resolution_scale(scale: f32) -> Result<(), Failure> {
     }
 }
 
+/// Every name of a list flag parsed, or the first bad one's error.
+fn parse_all<T>(
+    names: &[String],
+    parse: impl Fn(&str) -> Result<T, Failure>,
+) -> Result<Vec<T>, Failure> {
+    names.iter().map(|n| parse(n)).collect()
+}
+
 fn workload_named(name: &str) -> Result<Workload, Failure> {
     Workload::from_name(name).ok_or_else(|| {
         bad_input(format!(
@@ -224,26 +232,10 @@ pub fn run(args: BenchArgs) -> Result<(), Failure> {
         return Err(bad_input("--repeats 0: must be at least 1"));
     }
     check_resolution_scale(args.resolution_scale)?;
-    let demos: Vec<Demo> = args
-        .demos
-        .iter()
-        .map(|n| demo_named(n))
-        .collect::<Result<_, _>>()?;
-    let povray_demos: Vec<Demo> = args
-        .povray_demos
-        .iter()
-        .map(|n| demo_named(n))
-        .collect::<Result<_, _>>()?;
-    let workloads: Vec<Workload> = args
-        .workloads
-        .iter()
-        .map(|n| workload_named(n))
-        .collect::<Result<_, _>>()?;
-    let povray_workloads: Vec<Workload> = args
-        .povray_workloads
-        .iter()
-        .map(|n| workload_named(n))
-        .collect::<Result<_, _>>()?;
+    let demos = parse_all(&args.demos, demo_named)?;
+    let povray_demos = parse_all(&args.povray_demos, demo_named)?;
+    let workloads = parse_all(&args.workloads, workload_named)?;
+    let povray_workloads = parse_all(&args.povray_workloads, workload_named)?;
     println!(
         "metaray bench: {} threads, {}",
         rayon::current_num_threads(),
