@@ -839,3 +839,12 @@ fn stats_adds_the_honest_counts_to_the_summary() {
         none,
     );
 }
+
+#[test]
+fn bench_refuses_unknown_workloads() {
+    assert_bad_input(
+        &["bench", "--workloads", "fluid-20k,gas-1k"],
+        "--workloads gas-1k",
+        |_: &Path| {},
+    );
+}
