@@ -275,8 +275,8 @@ fn child_candidates(parent: &[BallRef], sibling: &[BallRef], child_bounds: &Aabb
     arena
 }
 
-/// A leaf: own balls, then the duplicates that survive the conservative tests, starting a block
-/// and in Morton order, with their blocks' boxes and masks.
+/// A leaf: own balls, then the duplicates that survive the conservative tests (in Morton order,
+/// as [`leaf_duplicates`] gives them), starting a block, with their blocks' boxes and masks.
 fn make_leaf(
     ctx: &Context,
     own: &[BallRef],
@@ -299,7 +299,6 @@ fn make_leaf(
         &mut out.scratch,
         &mut duplicates,
     );
-    sort_morton(&mut duplicates);
     let dup_start = out.refs.len();
     debug_assert_eq!(dup_start % BLOCK_SIZE, 0);
     out.refs.extend(duplicates.iter().map(|(b, _)| b.index));
@@ -337,42 +336,6 @@ fn make_leaf(
         duplicate_count,
     ));
     Ok(())
-}
-
-/// Sorts a leaf's duplicates along the Morton curve of their centers (10 bits per axis over the
-/// box of those centers), so that each block of [`BLOCK_SIZE`] is spatially compact.
-fn sort_morton(duplicates: &mut [(BallRef, u16)]) {
-    if duplicates.len() <= BLOCK_SIZE {
-        return;
-    }
-    let mut centers = Aabb::EMPTY;
-    for (b, _) in duplicates.iter() {
-        centers.grow(b.center);
-    }
-    let origin = centers.min;
-    let extent = Vec3A::from(centers.extent());
-    let scale = Vec3A::select(
-        extent.cmpgt(Vec3A::ZERO),
-        Vec3A::splat(1023.0) / extent,
-        Vec3A::ZERO,
-    );
-    duplicates.sort_unstable_by_key(|(b, _)| {
-        let cell = ((b.center - origin) * scale)
-            .as_uvec3()
-            .min(glam::UVec3::splat(1023));
-        spread_bits(cell.x) | spread_bits(cell.y) << 1 | spread_bits(cell.z) << 2
-    });
-}
-
-/// Spreads the low 10 bits of `v` to every third bit (the Morton code's interleaving).
-#[inline]
-fn spread_bits(v: u32) -> u32 {
-    let mut x = v & 0x3FF;
-    x = (x | x << 16) & 0x030000FF;
-    x = (x | x << 8) & 0x0300F00F;
-    x = (x | x << 4) & 0x030C30C3;
-    x = (x | x << 2) & 0x09249249;
-    x
 }
 
 /// Partitions `items` in place; returns the size of the left part (never 0 or all) and the

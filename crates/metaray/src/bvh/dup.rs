@@ -39,25 +39,107 @@ pub fn max_field_in_support(
         if bound >= stop_at {
             break;
         }
-        if other.strength <= 0.0 {
-            continue;
-        }
-        let gap = ((other.center - ball.center).length() - ball.radius).max(0.0);
-        bound += other.strength * kernel.value(gap * gap / (other.radius * other.radius));
+        bound += max_term_in_support(kernel, ball, other);
     }
     bound
+}
+
+/// The largest value `other` alone takes inside the support of `ball` (0 for negative balls,
+/// which can only lower the field).
+#[inline]
+fn max_term_in_support(kernel: Kernel, ball: &BallRef, other: &BallRef) -> f32 {
+    if other.strength <= 0.0 {
+        return 0.0;
+    }
+    let gap = ((other.center - ball.center).length() - ball.radius).max(0.0);
+    other.strength * kernel.value(gap * gap / (other.radius * other.radius))
+}
+
+/// [`max_field_in_support`] of `candidates[i]` over `own` and all `candidates`, summed nearest
+/// first: the own balls, then the candidates outward from `i` in their (Morton) order, where the
+/// largest terms are. Most candidates of dense data are kept, and this order proves it after a
+/// few terms instead of hundreds; a candidate that is dropped still sums every term.
+fn max_field_nearest_first(
+    kernel: Kernel,
+    own: &[BallRef],
+    candidates: &[BallRef],
+    i: usize,
+    stop_at: f32,
+) -> f32 {
+    let ball = &candidates[i];
+    let mut bound = max_term_in_support(kernel, ball, ball);
+    for other in own {
+        if bound >= stop_at {
+            return bound;
+        }
+        bound += max_term_in_support(kernel, ball, other);
+    }
+    for step in 1..candidates.len() {
+        if bound >= stop_at {
+            break;
+        }
+        let (below, above) = (i.checked_sub(step), i + step);
+        if below.is_none() && above >= candidates.len() {
+            break;
+        }
+        if let Some(k) = below {
+            bound += max_term_in_support(kernel, ball, &candidates[k]);
+        }
+        if above < candidates.len() {
+            bound += max_term_in_support(kernel, ball, &candidates[above]);
+        }
+    }
+    bound
+}
+
+/// Sorts balls (with their masks) along the Morton curve of their centers (10 bits per axis over
+/// the box of those centers): neighbours in the list are neighbours in space. The first field
+/// of each entry receives its key, computed once.
+fn sort_morton(balls: &mut [(u32, BallRef, u16)]) {
+    if balls.len() <= 2 {
+        return;
+    }
+    let mut centers = crate::geometry::Aabb::EMPTY;
+    for (_, b, _) in balls.iter() {
+        centers.grow(b.center);
+    }
+    let origin = centers.min;
+    let extent = glam::Vec3A::from(centers.extent());
+    let scale = glam::Vec3A::select(
+        extent.cmpgt(glam::Vec3A::ZERO),
+        glam::Vec3A::splat(1023.0) / extent,
+        glam::Vec3A::ZERO,
+    );
+    for (key, b, _) in balls.iter_mut() {
+        let cell = ((b.center - origin) * scale)
+            .as_uvec3()
+            .min(glam::UVec3::splat(1023));
+        *key = spread_bits(cell.x) | spread_bits(cell.y) << 1 | spread_bits(cell.z) << 2;
+    }
+    balls.sort_unstable_by_key(|&(key, _, _)| key);
+}
+
+/// Spreads the low 10 bits of `v` to every third bit (the Morton code's interleaving).
+#[inline]
+fn spread_bits(v: u32) -> u32 {
+    let mut x = v & 0x3FF;
+    x = (x | x << 16) & 0x030000FF;
+    x = (x | x << 8) & 0x0300F00F;
+    x = (x | x << 4) & 0x030C30C3;
+    x = (x | x << 2) & 0x09249249;
+    x
 }
 
 /// Working memory of [`leaf_duplicates`], reused between leaves.
 #[derive(Default)]
 pub struct DuplicateScratch {
-    neighbourhood: Vec<BallRef>,
-    masks: Vec<u16>,
+    touching: Vec<(u32, BallRef, u16)>,
+    balls: Vec<BallRef>,
 }
 
 /// Appends to `out` the duplicates of a leaf with the given own balls, chosen among
-/// `candidates` (balls that are not own and whose support may overlap the leaf's box), each with
-/// the set of own balls (bit k: `own[k]`) whose support it overlaps. A ray that misses every own ball of a duplicate's mask cannot meet it inside the
+/// `candidates` (balls that are not own and whose support may overlap the leaf's box), in Morton
+/// order, each with the set of own balls (bit k: `own[k]`) whose support it overlaps. A ray that misses every own ball of a duplicate's mask cannot meet it inside the
 /// leaf's trusted region, so the tracer skips it without reading the ball.
 pub fn leaf_duplicates(
     kernel: Kernel,
@@ -92,30 +174,26 @@ pub fn leaf_duplicates(
         mask as u16
     };
     // The MCS bound must see every ball that can be non-zero in the leaf's region: own and
-    // touching.
-    let DuplicateScratch {
-        neighbourhood,
-        masks,
-    } = scratch;
-    neighbourhood.clear();
-    neighbourhood.extend_from_slice(own);
-    masks.clear();
+    // touching. The touching ones go in Morton order, the order the leaf stores them in.
+    let DuplicateScratch { touching, balls } = scratch;
+    touching.clear();
     for candidate in candidates {
         let mask = overlap_mask(candidate);
         if mask != 0 {
-            neighbourhood.push(*candidate);
-            masks.push(mask);
+            touching.push((0, *candidate, mask));
         }
     }
-    let neighbourhood: &[BallRef] = neighbourhood;
-    for (b, &mask) in neighbourhood[own.len()..].iter().zip(masks.iter()) {
+    sort_morton(touching);
+    balls.clear();
+    balls.extend(touching.iter().map(|&(_, b, _)| b));
+    for (i, &(_, b, mask)) in touching.iter().enumerate() {
         // A ball at least as strong as the threshold reaches it alone, at its center (its own
         // term of the bound); only weaker ones need the sum over the neighbourhood.
         let keep = !cull_mcs
             || b.strength >= threshold
-            || max_field_in_support(kernel, b, neighbourhood, threshold) >= threshold;
+            || max_field_nearest_first(kernel, own, balls, i, threshold) >= threshold;
         if keep {
-            out.push((*b, mask));
+            out.push((b, mask));
         }
     }
 }
@@ -196,6 +274,70 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// The nearest-first early exit keeps exactly the candidates whose full bound (summed in
+    /// list order, no early exit) reaches the threshold.
+    #[test]
+    fn nearest_first_culling_matches_the_full_bound() {
+        let mut rng = crate::scene::SplitMix64(99);
+        let (mut culled, mut kept_total) = (0, 0);
+        for _ in 0..40 {
+            let balls: Vec<Ball> = (0..150)
+                .map(|_| {
+                    Ball::new(
+                        Vec3::new(
+                            rng.range(0.0, 6.0),
+                            rng.range(0.0, 6.0),
+                            rng.range(0.0, 6.0),
+                        ),
+                        rng.range(0.4, 1.2),
+                        rng.range(-0.3, 0.9),
+                    )
+                })
+                .collect();
+            let refs: Vec<BallRef> = balls
+                .iter()
+                .zip(0..)
+                .map(|(b, i)| BallRef::new(b, i))
+                .collect();
+            let (own, candidates) = refs.split_at(8);
+            let threshold = rng.range(0.3, 2.0);
+            let own_indices: Vec<u32> = (0..8).collect();
+            let candidate_indices: Vec<u32> = (8..150).collect();
+            let mut kept = leaf_duplicate_list(
+                &balls,
+                Kernel::Wyvill,
+                threshold,
+                &own_indices,
+                &candidate_indices,
+                true,
+            );
+            kept.sort_unstable();
+            let touches = |c: &BallRef| {
+                own.iter()
+                    .any(|o| (o.center - c.center).length() < o.radius + c.radius)
+            };
+            let neighbourhood: Vec<BallRef> = own
+                .iter()
+                .chain(candidates.iter().filter(|c| touches(c)))
+                .copied()
+                .collect();
+            let expected: Vec<u32> = candidates
+                .iter()
+                .filter(|c| touches(c))
+                .filter(|c| {
+                    c.strength >= threshold
+                        || max_field_in_support(Kernel::Wyvill, c, &neighbourhood, f32::INFINITY)
+                            >= threshold
+                })
+                .map(|c| c.index)
+                .collect();
+            culled += candidates.iter().filter(|c| touches(c)).count() - expected.len();
+            kept_total += expected.len();
+            assert_eq!(kept, expected);
+        }
+        assert!(culled > 20 && kept_total > 20, "culled {culled}, kept {kept_total}");
     }
 
     #[test]
