@@ -99,7 +99,7 @@ fn parse_all<T>(
 fn workload_named(name: &str) -> Result<Workload, Failure> {
     Workload::from_name(name).ok_or_else(|| {
         bad_input(format!(
-            "--workloads {name}: unknown workload (expected fluid-N or molecule-N, N with k/m)"
+            "--workloads {name}: unknown workload (expected fluid-N, molecule-N or sparse-N, N with k/m)"
         ))
     })
 }

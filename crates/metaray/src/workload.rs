@@ -149,13 +149,17 @@ pub fn molecule(count: usize, seed: u64) -> Vec<Ball> {
     balls
 }
 
-/// The benchmark scenes beyond the demos, each as the user would render it.
+/// The benchmark scenes beyond the demos, each as the user would render it (names `fluid-20k`,
+/// `molecule-50k`, `sparse-10m`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Workload {
     /// [`dense_fluid`] with this many particles.
     DenseFluid(usize),
     /// [`molecule`] with this many atoms.
     Molecule(usize),
+    /// The demos' sparse swirling clusters ([`crate::scene::swirling_clusters`]) with this many
+    /// balls, for sizes past the demos (10 M).
+    Sparse(usize),
 }
 
 impl Workload {
@@ -164,6 +168,7 @@ impl Workload {
         let (kind, count) = match self {
             Workload::DenseFluid(n) => ("fluid", n),
             Workload::Molecule(n) => ("molecule", n),
+            Workload::Sparse(n) => ("sparse", n),
         };
         if count % 1_000_000 == 0 {
             format!("{kind}-{}m", count / 1_000_000)
@@ -177,7 +182,7 @@ impl Workload {
     /// Balls in the scene.
     pub fn ball_count(self) -> usize {
         match self {
-            Workload::DenseFluid(n) | Workload::Molecule(n) => n,
+            Workload::DenseFluid(n) | Workload::Molecule(n) | Workload::Sparse(n) => n,
         }
     }
 
@@ -196,6 +201,7 @@ impl Workload {
         match kind {
             "fluid" => Some(Workload::DenseFluid(count)),
             "molecule" => Some(Workload::Molecule(count)),
+            "sparse" => Some(Workload::Sparse(count)),
             _ => None,
         }
     }
@@ -216,6 +222,12 @@ impl Workload {
                 MOLECULE_THRESHOLD,
                 aspect,
             ),
+            Workload::Sparse(n) => Scene::around(
+                crate::scene::swirling_clusters(n, crate::scene::demo_seed(n), 0.0),
+                Kernel::Povray,
+                0.5,
+                aspect,
+            ),
         }
     }
 }
@@ -231,6 +243,7 @@ mod tests {
             Workload::DenseFluid(20_000),
             Workload::DenseFluid(1_000_000),
             Workload::Molecule(1234),
+            Workload::Sparse(10_000_000),
         ] {
             assert_eq!(Workload::from_name(&w.name()), Some(w));
         }

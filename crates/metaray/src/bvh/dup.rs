@@ -337,7 +337,10 @@ mod tests {
             kept_total += expected.len();
             assert_eq!(kept, expected);
         }
-        assert!(culled > 20 && kept_total > 20, "culled {culled}, kept {kept_total}");
+        assert!(
+            culled > 20 && kept_total > 20,
+            "culled {culled}, kept {kept_total}"
+        );
     }
 
     #[test]
