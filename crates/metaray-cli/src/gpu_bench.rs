@@ -103,14 +103,13 @@ pub fn run(args: GpuBenchArgs) -> Result<(), Failure> {
             max_depth: d.max_depth,
             aov: None,
         };
-        let job = AnimationJob {
+        let job = AnimationJob::of_demo(
             demo,
-            frames: (0..args.frames).collect(),
-            fps: 24.0,
+            (0..args.frames).collect(),
+            24.0,
             settings,
-            build: BuildParams::fast(),
-            cameras: None,
-        };
+            BuildParams::fast(),
+        );
         for pipelined in [true, false] {
             let report = metaray_gpu::render_animation(&gpu, &job, pipelined, &mut |_, _| Ok(()))?;
             println!("{}", row(demo, &settings, &report));

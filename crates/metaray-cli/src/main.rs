@@ -479,11 +479,15 @@ fn scene_from_args(
             })
             .collect();
     }
-    let size = support_bounds(&scene.balls).diagonal().max(1.0);
     if args.no_ground {
         scene.ground = None;
-    } else if let Some(h) = args.ground {
-        scene.ground = Some(Ground::at(h, size));
+    } else if let Some(height) = args.ground {
+        // The height moves; the checks keep the scene's size (a demo's is time-independent, so
+        // an animation's frames match single frames at their times).
+        scene.ground = Some(match scene.ground {
+            Some(ground) => Ground { height, ..ground },
+            None => Ground::at(height, support_bounds(&scene.balls).diagonal().max(1.0)),
+        });
     }
     if let Some(c) = args.background {
         scene.background = Background::Constant(c);
@@ -498,7 +502,6 @@ fn scene_from_args(
         scene.material.ior = check_range("ior", ior, 1.0, 4.0)?;
     }
     args.apply_scene_file_extras(&mut scene)?;
-    scene.camera = args.keyframed_camera(0, scene.camera);
     scene.validate()?;
     Ok((scene, settings))
 }
@@ -749,7 +752,7 @@ impl RenderArgs {
     /// The camera of frame `frame` when the scene file keyframes it.
     fn keyframed_camera(
         &self,
-        frame: u32,
+        frame: f32,
         current: metaray::camera::Camera,
     ) -> metaray::camera::Camera {
         match &self.scene_file {
@@ -759,7 +762,7 @@ impl RenderArgs {
                     .as_ref()
                     .is_some_and(|c| !c.keyframes.is_empty()) =>
             {
-                file.camera_at(frame as f32, current)
+                file.camera_at(frame, current)
             }
             _ => current,
         }
@@ -799,11 +802,13 @@ fn render(mut args: RenderArgs) -> Result<(), Failure> {
     if let Some(sequence) = sequence {
         return render_sequence(&args, choice, &pattern, &sequence);
     }
-    let (scene, settings) = scene_from_args(&args, args.particles.as_deref())?;
+    let (mut scene, settings) = scene_from_args(&args, args.particles.as_deref())?;
     if let Some(frames) = &args.frames {
         let range = FrameRange::parse(frames)?;
-        return render_animation(&args, choice, &pattern, range, settings);
+        return render_animation(&args, choice, &pattern, range, scene, settings);
     }
+    // A keyframed camera at this time's frame, as an animation's frame at the same time.
+    scene.camera = args.keyframed_camera(args.time * args.fps(), scene.camera);
     if pattern.is_numbered() {
         return Err(bad_input(format!(
             "-o {}: a frame-number pattern needs --frames",
@@ -1138,7 +1143,7 @@ fn render_sequence(
         if template.is_none() {
             template = Some((scene.clone(), settings));
         }
-        scene.camera = args.keyframed_camera(*number, scene.camera);
+        scene.camera = args.keyframed_camera(*number as f32, scene.camera);
         let bvh = scene.build_bvh(&params)?;
         let frame =
             backend::render_frame(choice, &chosen, &scene, &bvh, &settings, &|_| {}, &|e| {
@@ -1176,6 +1181,7 @@ fn render_animation(
     choice: BackendChoice,
     pattern: &OutputPattern,
     range: FrameRange,
+    mut template: Scene,
     settings: RenderSettings,
 ) -> Result<(), Failure> {
     if args.particles.is_some() {
@@ -1211,8 +1217,14 @@ fn render_animation(
     let name = args.demo.as_deref().unwrap_or("paper-1k");
     let demo =
         Demo::from_name(name).ok_or_else(|| bad_input(format!("--demo {name}: unknown demo")))?;
-    let aspect = settings.width as f32 / settings.height as f32;
-    let base_camera = demo.camera(aspect);
+    // The template is the single frame's scene, resolved from the same flags and scene file;
+    // each frame puts the demo's balls at its time into it.
+    let ball_color = args
+        .scene_file
+        .as_ref()
+        .and_then(|f| f.material.color)
+        .filter(|_| args.color_by.is_none());
+    template.balls = Vec::new();
     let cameras = args
         .scene_file
         .as_ref()
@@ -1220,11 +1232,13 @@ fn render_animation(
         .map(|_| {
             frames
                 .iter()
-                .map(|&n| args.keyframed_camera(n, base_camera))
+                .map(|&n| args.keyframed_camera(n as f32, template.camera))
                 .collect()
         });
     let job = AnimationJob {
         demo,
+        template,
+        ball_color,
         frames,
         fps: args.fps(),
         settings,

@@ -848,3 +848,108 @@ fn bench_refuses_unknown_workloads() {
         |_: &Path| {},
     );
 }
+
+/// Frame n of `--frames` is the single frame at the same time with the same flags, bit for bit
+/// on the CPU, for every flag and scene-file section that shapes a demo frame; and each of them
+/// is shown to change the image.
+#[test]
+fn animation_frames_equal_single_frames_for_every_flag() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    write(
+        d,
+        "material.toml",
+        "[particles]\ndemo = \"paper-1k\"\n[material]\ncolor = [0.9, 0.2, 0.1]\nspecular = 0.1\nshininess = 5\nambient = 0.3\n",
+    );
+    write(
+        d,
+        "environment.toml",
+        "ground = false\n[particles]\ndemo = \"paper-1k\"\n[environment]\nhorizon = [0.1, 0.9, 0.1]\nzenith = [0.9, 0.1, 0.9]\n",
+    );
+    write(
+        d,
+        "ground.toml",
+        "[particles]\ndemo = \"paper-1k\"\n[ground]\nheight = 2.0\ncheck_size = 0.5\ncolors = [[1, 0, 0], [0, 0, 1]]\nmirror = 0.4\n",
+    );
+    write(
+        d,
+        "lights.toml",
+        "[particles]\ndemo = \"paper-1k\"\n[[lights]]\nposition = [10, 20, 10]\nintensity = [1.5, 0.2, 0.2]\n",
+    );
+    write(
+        d,
+        "keyframes.toml",
+        "[particles]\ndemo = \"paper-1k\"\n[[camera.keyframes]]\nframe = 0\nposition = [0, 14, 40]\nlook_at = [0, 8, 0]\n[[camera.keyframes]]\nframe = 4\nposition = [40, 18, 0]\nlook_at = [0, 8, 0]\nfov = 30\n",
+    );
+    let cases: &[&[&str]] = &[
+        &[],
+        &["--kernel", "wyvill"],
+        &["--threshold", "0.3"],
+        &["--light", "5,30,10"],
+        &["--light", "5,30,10", "--light=-20,10,0"],
+        &["--mirror", "0.8"],
+        &["--transparency", "0.6", "--ior", "1.3"],
+        &["--ground", "3"],
+        &["--no-ground"],
+        &["--background", "1,0,0"],
+        &["--camera-pos", "0,10,30", "--look-at", "0,5,0"],
+        &["--up", "1,1,0"],
+        &["--fov", "25"],
+        &["--spp", "2"],
+        &["--max-depth", "0"],
+        &["--leaf-size", "3"],
+        &["--aov", "mask"],
+        &["--aov", "normal"],
+        &["material.toml"],
+        &["environment.toml"],
+        &["ground.toml"],
+        &["lights.toml"],
+        &["keyframes.toml"],
+    ];
+    let render = |extra: &[&str], animated: bool, name: &str| -> Vec<u8> {
+        let mut args: Vec<&str> = vec![
+            "render",
+            "--backend",
+            "cpu",
+            "-q",
+            "--width",
+            "48",
+            "--height",
+            "36",
+            "--fps",
+            "1",
+        ];
+        args.extend_from_slice(extra);
+        let file = if animated {
+            format!("{name}_{{}}.png")
+        } else {
+            format!("{name}.png")
+        };
+        if animated {
+            args.extend_from_slice(&["--frames", "2..3"]);
+        } else {
+            args.extend_from_slice(&["--time", "2"]);
+        }
+        args.extend_from_slice(&["-o", &file]);
+        let output = metaray(&args, d);
+        assert!(output.status.success(), "{args:?}: {}", stderr(&output));
+        let written = if animated {
+            format!("{name}_2.png")
+        } else {
+            file
+        };
+        image::open(d.join(written)).unwrap().to_rgba8().into_raw()
+    };
+    let baseline = render(&[], false, "baseline");
+    for (k, extra) in cases.iter().enumerate() {
+        let single = render(extra, false, &format!("single{k}"));
+        let frame = render(extra, true, &format!("anim{k}"));
+        assert!(
+            single == frame,
+            "{extra:?}: frame 2 of --frames differs from --time 2"
+        );
+        if !extra.is_empty() && !extra.contains(&"--leaf-size") {
+            assert!(single != baseline, "{extra:?} does not change the image");
+        }
+    }
+}

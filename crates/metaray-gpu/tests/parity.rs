@@ -260,14 +260,13 @@ fn gpu_motion_matches_the_cpu_closed_form() {
 #[test]
 fn pipelined_animation_renders_the_same_frames_as_sequential_and_cpu() {
     let Some(gpu) = gpu() else { return };
-    let job = AnimationJob {
-        demo: Demo::Paper1k,
-        frames: vec![0, 5, 10, 11],
-        fps: 24.0,
-        settings: settings(Some(Aov::Depth), 1, 0),
-        build: BuildParams::fast(),
-        cameras: None,
-    };
+    let job = AnimationJob::of_demo(
+        Demo::Paper1k,
+        vec![0, 5, 10, 11],
+        24.0,
+        settings(Some(Aov::Depth), 1, 0),
+        BuildParams::fast(),
+    );
     let collect = |pipelined: bool| {
         let mut frames = Vec::new();
         let report = metaray_gpu::render_animation(&gpu, &job, pipelined, &mut |n, f| {

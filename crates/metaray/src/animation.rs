@@ -4,7 +4,7 @@
 use crate::bvh::BuildParams;
 use crate::error::Result;
 use crate::render::{Backend, Frame, RenderSettings};
-use crate::scene::{animate_swirl, Demo};
+use crate::scene::{animate_swirl, Demo, Scene};
 use std::time::Instant;
 
 /// Milliseconds spent per stage, summed over frames.
@@ -79,10 +79,19 @@ impl AnimationReport {
 }
 
 /// An animation of a demo: which frames, at what rate, rendered how.
+///
+/// Every frame is [`AnimationJob::template`] around the demo's balls at the frame's time, so
+/// that what the flags and the scene file resolved (kernel, threshold, material, lights, ground,
+/// background, camera) holds for every frame exactly as for a single frame.
 #[derive(Clone, Debug)]
 pub struct AnimationJob {
     /// The demo whose motion is rendered.
     pub demo: Demo,
+    /// The scene of every frame; its balls are replaced by the frame's (keep it empty: it is
+    /// cloned per frame).
+    pub template: Scene,
+    /// A color given to every ball (a scene file's material color); `None` keeps the demo's.
+    pub ball_color: Option<[f32; 3]>,
     /// Frame numbers; frame n shows time n / fps.
     pub frames: Vec<u32>,
     /// Frames per second of the animation's clock.
@@ -96,10 +105,37 @@ pub struct AnimationJob {
 }
 
 impl AnimationJob {
-    /// The scene of the `k`-th frame around its balls: the demo's, with the job's camera.
-    pub fn scene(&self, k: usize, balls: Vec<crate::model::Ball>) -> crate::scene::Scene {
-        let aspect = self.settings.width as f32 / self.settings.height as f32;
-        let mut scene = self.demo.scene_with_balls(balls, aspect);
+    /// The demo's own animation (its scene, camera, lights and ground) of `frames`.
+    pub fn of_demo(
+        demo: Demo,
+        frames: Vec<u32>,
+        fps: f32,
+        settings: RenderSettings,
+        build: BuildParams,
+    ) -> AnimationJob {
+        let aspect = settings.width as f32 / settings.height as f32;
+        AnimationJob {
+            demo,
+            template: demo.scene_with_balls(Vec::new(), aspect),
+            ball_color: None,
+            frames,
+            fps,
+            settings,
+            build,
+            cameras: None,
+        }
+    }
+
+    /// The scene of the `k`-th frame around its balls: the template, with the job's camera of
+    /// that frame.
+    pub fn scene(&self, k: usize, mut balls: Vec<crate::model::Ball>) -> Scene {
+        if let Some(color) = self.ball_color {
+            for ball in &mut balls {
+                ball.color = color;
+            }
+        }
+        let mut scene = self.template.clone();
+        scene.balls = balls;
         if let Some(camera) = self.cameras.as_ref().and_then(|c| c.get(k)) {
             scene.camera = *camera;
         }
