@@ -422,11 +422,14 @@ fn intersect_leaf(leaf: BvhNode, ray: Ray, t_min: f32, t_max: f32, starts_inside
                 j -= 1u;
             }
         }
+        // One bound over the whole trusted span first (intersect_leaf in trace.rs): most
+        // leaves hold no crossing for the ray.
+        let may_cross = segment_may_cross(kept, s, ray, span_min, min(span_max, t_max));
         var has_previous = false;
         var t_prev = 0.0;
         var g_prev = 0.0;
         var coverage = 0;
-        for (var e = 0u; e < count; e += 1u) {
+        for (var e = 0u; e < count && may_cross; e += 1u) {
             loop_iterations += 1u;
             let t = event_t[e];
             if t > t_max {

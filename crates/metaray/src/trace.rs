@@ -16,7 +16,7 @@
 //! the balls whose support the ray crosses in the leaf's trusted span; the per-reference overlap
 //! masks skip the duplicates of own balls the ray misses without reading them.
 
-use crate::bvh::{Bvh, BvhNode, BLOCK_SIZE, MAX_DEPTH, MAX_LEAF_SIZE};
+use crate::bvh::{BlockBalls, Bvh, BvhNode, BLOCK_SIZE, MAX_DEPTH, MAX_LEAF_SIZE};
 use crate::geometry::Ray;
 use crate::kernel::Kernel;
 use crate::model::{brute_force_field, field_sample, Ball, FieldSample};
@@ -309,6 +309,54 @@ fn support_chord(ball: &Ball, ray: &Ray, t_min: f32, t_max: f32) -> Option<(f32,
     (enter < exit).then_some((enter, center_t, exit))
 }
 
+/// The ray's chords through the eight supports of one block, computed four lanes at a time.
+struct BlockChords {
+    /// Bit per lane: the ray crosses that support within the span.
+    hits: u32,
+    center_t: [f32; BLOCK_SIZE],
+    miss_sq: [f32; BLOCK_SIZE],
+}
+
+/// [`RayBall::along`] for the eight balls of a block at once, on the block's lanes.
+#[inline]
+fn block_chords(lanes: &BlockBalls, ray: &Ray, t_min: f32, t_max: f32) -> BlockChords {
+    use glam::Vec4;
+    let mut out = BlockChords {
+        hits: 0,
+        center_t: [0.0; BLOCK_SIZE],
+        miss_sq: [0.0; BLOCK_SIZE],
+    };
+    let (o, d) = (ray.origin, ray.direction);
+    for half in 0..BLOCK_SIZE / 4 {
+        let at = |a: &[f32; BLOCK_SIZE]| Vec4::from_slice(&a[4 * half..4 * half + 4]);
+        let tx = at(&lanes.x) - Vec4::splat(o.x);
+        let ty = at(&lanes.y) - Vec4::splat(o.y);
+        let tz = at(&lanes.z) - Vec4::splat(o.z);
+        let center_t = tx * d.x + ty * d.y + tz * d.z;
+        // The perpendicular vector, as in `chord`, keeps precision far from the origin.
+        let (px, py, pz) = (
+            tx - center_t * d.x,
+            ty - center_t * d.y,
+            tz - center_t * d.z,
+        );
+        let miss_sq = px * px + py * py + pz * pz;
+        let radius_sq = at(&lanes.radius_sq);
+        let half_chord = Vec4::from_array(
+            (radius_sq - miss_sq)
+                .max(Vec4::ZERO)
+                .to_array()
+                .map(f32::sqrt),
+        );
+        let crossed = miss_sq.cmplt(radius_sq)
+            & (center_t + half_chord).cmpge(Vec4::splat(t_min))
+            & (center_t - half_chord).cmple(Vec4::splat(t_max));
+        out.hits |= crossed.bitmask() << (4 * half);
+        center_t.write_to_slice(&mut out.center_t[4 * half..4 * half + 4]);
+        miss_sq.write_to_slice(&mut out.miss_sq[4 * half..4 * half + 4]);
+    }
+    out
+}
+
 /// Most balls of a leaf kept per ray on the stack; longer lists (very dense scenes) spill to the
 /// heap.
 pub const RAY_BALLS_INLINE: usize = 96;
@@ -435,18 +483,19 @@ pub fn intersect_leaf(
             continue;
         }
         let start = (first_block + b) * BLOCK_SIZE;
-        let range = start..(start + BLOCK_SIZE).min(dup_end);
-        for (&i, &mask) in bvh.leaf_refs[range.clone()]
-            .iter()
-            .zip(&bvh.leaf_masks[range])
-        {
-            if mask & hit_own == 0 {
+        let lanes = &bvh.block_balls[first_block + b];
+        let crossed = block_chords(lanes, ray, span_min, span_max);
+        let count = BLOCK_SIZE.min(dup_end - start);
+        for lane in 0..count {
+            if crossed.hits & (1 << lane) == 0 || bvh.leaf_masks[start + lane] & hit_own == 0 {
                 continue;
             }
-            if let Some(ray_ball) = RayBall::along(&bvh.balls[i as usize], ray, span_min, span_max)
-            {
-                keep(ray_ball);
-            }
+            keep(RayBall {
+                center_t: crossed.center_t[lane],
+                miss_sq: crossed.miss_sq[lane],
+                inv_r2: 1.0 / lanes.radius_sq[lane],
+                strength: bvh.balls[bvh.leaf_refs[start + lane] as usize].strength,
+            });
         }
     }
     let ray_balls: &[RayBall] = if spilled.is_empty() {
@@ -454,6 +503,19 @@ pub fn intersect_leaf(
     } else {
         &spilled
     };
+    let search = LeafSearch {
+        kernel: bvh.kernel,
+        threshold: bvh.threshold,
+        balls: ray_balls,
+        starts_inside,
+        tolerance: bvh.scene_scale() * RELATIVE_TOLERANCE,
+    };
+    // Most leaves a ray reaches hold no crossing for it (rays leaving the surface, leaves behind
+    // the hit): one bound over the whole trusted span proves that for a third of them in dense
+    // data, before any sample is taken.
+    if !search.segment_may_cross(span_min, span_max.min(t_max)) {
+        return None;
+    }
     let events = &mut events[..count];
     // Insertion sort: at most 48 nearly sorted entries. At equal t, entries come before exits so
     // that touching supports form one run.
@@ -468,13 +530,6 @@ pub fn intersect_leaf(
         }
     }
 
-    let search = LeafSearch {
-        kernel: bvh.kernel,
-        threshold: bvh.threshold,
-        balls: ray_balls,
-        starts_inside,
-        tolerance: bvh.scene_scale() * RELATIVE_TOLERANCE,
-    };
     // `previous` is the last sample of the current trusted run: (t, field − T).
     let mut previous: Option<(f32, f32)> = None;
     let mut coverage = 0;

@@ -6,7 +6,8 @@
 use super::dup::{leaf_duplicates, DuplicateScratch};
 use super::stats::BuildStats;
 use super::{
-    BallRef, BuildParams, Bvh, BvhNode, RefBlock, BLOCK_SIZE, MAX_DEPTH, MAX_LEAF_SIZE, PADDING_REF,
+    BallRef, BlockBalls, BuildParams, Bvh, BvhNode, RefBlock, BLOCK_SIZE, MAX_DEPTH, MAX_LEAF_SIZE,
+    PADDING_REF,
 };
 use crate::error::{Error, Result};
 use crate::geometry::Aabb;
@@ -39,6 +40,8 @@ struct Chunk {
     masks: Vec<u16>,
     /// One per [`BLOCK_SIZE`] entries of `refs`.
     blocks: Vec<RefBlock>,
+    /// Parallel to `blocks`.
+    block_balls: Vec<BlockBalls>,
     /// Candidate lists of the nodes on the current recursion path, used as a stack: a child's
     /// list is pushed on top of its parent's and popped when the child is done, so the serial
     /// build allocates nothing per node.
@@ -59,6 +62,8 @@ impl Chunk {
         self.masks.resize(target, 0);
         self.blocks
             .resize(self.refs.len().div_ceil(BLOCK_SIZE), RefBlock::UNUSED);
+        self.block_balls
+            .resize(self.blocks.len(), BlockBalls::default());
     }
 }
 
@@ -115,6 +120,7 @@ pub fn build(
     let mut leaf_refs = Vec::new();
     let mut leaf_masks = Vec::new();
     let mut leaf_blocks = Vec::new();
+    let mut block_balls = Vec::new();
     let (mut build_ms, mut flatten_ms) = (0.0, 0.0);
     if !items.is_empty() {
         let recursion_start = Instant::now();
@@ -137,6 +143,7 @@ pub fn build(
             &mut leaf_refs,
             &mut leaf_masks,
             &mut leaf_blocks,
+            &mut block_balls,
         );
         flatten_ms = ms_since(flatten_start);
     }
@@ -151,6 +158,7 @@ pub fn build(
         leaf_refs,
         leaf_masks,
         leaf_blocks,
+        block_balls,
         balls,
         kernel,
         threshold,
@@ -305,7 +313,16 @@ fn make_leaf(
     out.masks.extend(duplicates.iter().map(|&(_, mask)| mask));
     out.blocks
         .resize(out.refs.len().div_ceil(BLOCK_SIZE), RefBlock::UNUSED);
+    out.block_balls
+        .resize(out.blocks.len(), BlockBalls::default());
     for (k, group) in duplicates.chunks(BLOCK_SIZE).enumerate() {
+        let lanes = &mut out.block_balls[dup_start / BLOCK_SIZE + k];
+        for (lane, (b, _)) in group.iter().enumerate() {
+            lanes.x[lane] = b.center.x;
+            lanes.y[lane] = b.center.y;
+            lanes.z[lane] = b.center.z;
+            lanes.radius_sq[lane] = b.radius * b.radius;
+        }
         let block_bounds = group
             .iter()
             .fold(Aabb::EMPTY, |acc, (b, _)| acc.union(&b.bounds()));
@@ -513,6 +530,7 @@ fn flatten(
     refs: &mut Vec<u32>,
     masks: &mut Vec<u16>,
     blocks: &mut Vec<RefBlock>,
+    block_balls: &mut Vec<BlockBalls>,
 ) {
     match partial {
         Partial::Interior {
@@ -522,9 +540,9 @@ fn flatten(
         } => {
             let index = nodes.len();
             nodes.push(BvhNode::interior(bounds, 0));
-            flatten(*left, nodes, refs, masks, blocks);
+            flatten(*left, nodes, refs, masks, blocks, block_balls);
             nodes[index].first = nodes.len() as u32;
-            flatten(*right, nodes, refs, masks, blocks);
+            flatten(*right, nodes, refs, masks, blocks, block_balls);
         }
         Partial::Chunk(chunk) => {
             let node_offset = nodes.len() as u32;
@@ -536,6 +554,7 @@ fn flatten(
             refs.extend_from_slice(&chunk.refs);
             masks.extend_from_slice(&chunk.masks);
             blocks.extend_from_slice(&chunk.blocks);
+            block_balls.extend_from_slice(&chunk.block_balls);
         }
     }
 }
