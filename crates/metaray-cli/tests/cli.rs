@@ -953,3 +953,29 @@ fn animation_frames_equal_single_frames_for_every_flag() {
         }
     }
 }
+
+/// `auto` takes a hardware GPU or the CPU, never a software adapter such as llvmpipe (which CI
+/// has): the run names what rendered.
+#[test]
+fn backend_auto_renders_on_the_cpu_without_a_hardware_gpu() {
+    let dir = tempfile::tempdir().unwrap();
+    let output = metaray(
+        &["render", "--width", "32", "--height", "24", "-o", "a.png"],
+        dir.path(),
+    );
+    assert!(output.status.success(), "{}", stderr(&output));
+    let err = stderr(&output);
+    let line = err
+        .lines()
+        .find(|l| l.starts_with("backend: "))
+        .unwrap_or_else(|| panic!("no backend line in {err}"));
+    if line.starts_with("backend: gpu") {
+        assert!(
+            !line.contains(", Cpu)"),
+            "auto chose a software adapter: {line}"
+        );
+        println!("auto rendered on a hardware GPU here: {line}");
+    } else {
+        assert!(line.starts_with("backend: cpu"), "{line}");
+    }
+}

@@ -123,22 +123,28 @@ fn report_overflow(flag: u32) {
 // ---- kernel.rs ------------------------------------------------------------------------------
 
 // Value and slope dK/dq of the kernel at q = x² (x in support radii); zero outside.
+// Kernel codes: the discriminants of `Kernel` in kernel.rs.
+const KERNEL_POVRAY: u32 = 0u;
+const KERNEL_WYVILL: u32 = 1u;
+const KERNEL_WENDLAND: u32 = 2u;
+const KERNEL_CUBIC: u32 = 3u;
+
 fn value_and_slope(kernel: u32, q: f32) -> vec2<f32> {
     var result = vec2<f32>(0.0, 0.0);
     if q < 1.0 {
-        if kernel == 0u {
+        if kernel == KERNEL_POVRAY {
             let u = 1.0 - q;
             result = vec2<f32>(u * u, -2.0 * u);
-        } else if kernel == 1u {
+        } else if kernel == KERNEL_WYVILL {
             let value = 1.0 + q * (-22.0 / 9.0 + q * (17.0 / 9.0 - q * (4.0 / 9.0)));
             let slope = -22.0 / 9.0 + q * (34.0 / 9.0 - q * (4.0 / 3.0));
             result = vec2<f32>(value, slope);
-        } else if kernel == 2u {
+        } else if kernel == KERNEL_WENDLAND {
             let x = sqrt(q);
             let u = 1.0 - x;
             let u3 = u * u * u;
             result = vec2<f32>(u3 * u * (4.0 * x + 1.0), -10.0 * u3);
-        } else {
+        } else { // KERNEL_CUBIC
             let x = sqrt(q);
             if x < 0.5 {
                 result = vec2<f32>(1.0 - 6.0 * q + 6.0 * q * x, -6.0 + 9.0 * x);

@@ -193,7 +193,8 @@ impl FrameBuffers {
         camera_inside: bool,
     ) -> Result<()> {
         settings.validate()?;
-        if scene.material.transparency > 0.0 && settings.max_depth + 1 > 16 {
+        if scene.material.transparency > 0.0 && settings.max_depth + 1 > crate::layout::MAX_PENDING
+        {
             return Err(Error::InvalidParameter {
                 name: "max-depth".into(),
                 value: settings.max_depth.to_string(),
@@ -418,12 +419,18 @@ impl FrameBuffers {
 }
 
 fn overflow_names(flags: u32) -> String {
+    use crate::layout::{
+        STATUS_GAP_OVERFLOW, STATUS_LOOP_BUDGET, STATUS_PENDING_OVERFLOW, STATUS_TRAVERSAL_OVERFLOW,
+    };
     let names = [
-        (1, "BVH traversal stack: the tree is deeper than 64 levels"),
-        (2, "pending-ray stack of the shading loop"),
-        (4, "gap bisection stack"),
         (
-            8,
+            STATUS_TRAVERSAL_OVERFLOW,
+            "BVH traversal stack: the tree is deeper than 64 levels",
+        ),
+        (STATUS_PENDING_OVERFLOW, "pending-ray stack of the shading loop"),
+        (STATUS_GAP_OVERFLOW, "gap bisection stack"),
+        (
+            STATUS_LOOP_BUDGET,
             "loop budget of the software adapter (llvmpipe silently ends loops after 65 535 \
              iterations per SIMD vector); render this scene with --backend cpu or on a hardware GPU",
         ),

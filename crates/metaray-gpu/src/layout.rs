@@ -118,6 +118,18 @@ pub struct FrameParams {
 /// 28 128 right).
 pub const SOFTWARE_LOOP_BUDGET: u32 = 16_384;
 
+/// Status bit: the traversal stack overflowed. Keep in sync with `shaders/common.wgsl` (the
+/// layout test compares every shared constant through naga).
+pub const STATUS_TRAVERSAL_OVERFLOW: u32 = 1;
+/// Status bit: the shading loop's pending-ray stack overflowed.
+pub const STATUS_PENDING_OVERFLOW: u32 = 2;
+/// Status bit: the gap bisection stack overflowed.
+pub const STATUS_GAP_OVERFLOW: u32 = 4;
+/// Status bit: an invocation ran past the software adapter's loop budget.
+pub const STATUS_LOOP_BUDGET: u32 = 8;
+/// Rays the shader's shading loop keeps pending (a transparent surface adds two per bounce).
+pub const MAX_PENDING: u32 = 16;
+
 /// Parameters of the animation shader.
 #[derive(Clone, Copy, Debug, PartialEq, Pod, Zeroable)]
 #[repr(C, align(16))]

@@ -90,6 +90,69 @@ fn layouts_match_wgsl() {
     ]);
 }
 
+/// The shader's named constants that evaluate to a number, by name.
+fn wgsl_constants(source: &str) -> std::collections::HashMap<String, f64> {
+    let module = naga::front::wgsl::parse_str(source).expect("the WGSL parses");
+    module
+        .constants
+        .iter()
+        .filter_map(|(_, constant)| {
+            let value = match module.global_expressions[constant.init] {
+                naga::Expression::Literal(naga::Literal::U32(v)) => v as f64,
+                naga::Expression::Literal(naga::Literal::I32(v)) => v as f64,
+                naga::Expression::Literal(naga::Literal::F32(v)) => v as f64,
+                _ => return None,
+            };
+            Some((constant.name.clone()?, value))
+        })
+        .collect()
+}
+
+/// Constants the shaders repeat from the Rust side, compared by value (stack sizes derived from
+/// them must be large enough).
+#[test]
+fn shared_constants_match_wgsl() {
+    use metaray::bvh::{BLOCK_SIZE, MAX_DEPTH, MAX_LEAF_SIZE};
+    use metaray::kernel::Kernel;
+    use metaray::trace::{GAP_DEPTH, MAX_SECANT_STEPS};
+    use metaray_gpu::layout::*;
+    let trace = wgsl_constants(TRACE_SHADER);
+    let expected: Vec<(&str, f64)> = vec![
+        ("MAX_DEPTH", MAX_DEPTH as f64),
+        ("STACK_SIZE", (MAX_DEPTH + 1) as f64),
+        ("MAX_LEAF_SIZE", MAX_LEAF_SIZE as f64),
+        ("MAX_EVENTS", (3 * MAX_LEAF_SIZE) as f64),
+        ("BLOCK_SIZE", BLOCK_SIZE as f64),
+        ("MAX_SECANT_STEPS", MAX_SECANT_STEPS as f64),
+        ("GAP_DEPTH", GAP_DEPTH as f64),
+        ("MAX_PENDING", MAX_PENDING as f64),
+        (
+            "STATUS_TRAVERSAL_OVERFLOW",
+            STATUS_TRAVERSAL_OVERFLOW as f64,
+        ),
+        ("STATUS_PENDING_OVERFLOW", STATUS_PENDING_OVERFLOW as f64),
+        ("STATUS_GAP_OVERFLOW", STATUS_GAP_OVERFLOW as f64),
+        ("STATUS_LOOP_BUDGET", STATUS_LOOP_BUDGET as f64),
+        ("KERNEL_POVRAY", Kernel::Povray as u32 as f64),
+        ("KERNEL_WYVILL", Kernel::Wyvill as u32 as f64),
+        ("KERNEL_WENDLAND", Kernel::Wendland as u32 as f64),
+        ("KERNEL_CUBIC", Kernel::Cubic as u32 as f64),
+    ];
+    for (name, value) in expected {
+        assert_eq!(trace.get(name), Some(&value), "{name} in the trace shader");
+    }
+    assert!(
+        trace["GAP_STACK"] >= (GAP_DEPTH + 1) as f64,
+        "GAP_STACK too small"
+    );
+    let animate = wgsl_constants(ANIMATE_SHADER);
+    assert_eq!(
+        animate.get("DRIFT_AMPLITUDE"),
+        Some(&(metaray::scene::DRIFT_AMPLITUDE as f64)),
+        "DRIFT_AMPLITUDE in the animation shader"
+    );
+}
+
 #[test]
 fn shaders_validate() {
     for (name, source) in [("trace", TRACE_SHADER), ("animate", ANIMATE_SHADER)] {

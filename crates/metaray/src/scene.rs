@@ -394,7 +394,7 @@ pub struct SwirlBall {
 }
 
 /// Amplitude of the clusters' drift.
-const DRIFT_AMPLITUDE: f32 = 1.5;
+pub const DRIFT_AMPLITUDE: f32 = 1.5;
 
 /// The motion of the demos' balls: clusters of ~40 balls that swirl around centers drifting on
 /// Lissajous paths, so blobs merge and split over time.

@@ -20,6 +20,7 @@ fn read(path: &Path) -> Particles {
 }
 
 fn assert_fails(path: &Path, needle: &str) {
+    assert!(!needle.is_empty(), "say what the message must mention");
     let err = read_particles(path, None)
         .map(|p| p.positions.len())
         .expect_err("a malformed file must be refused");
@@ -74,8 +75,7 @@ fn ply_ascii_and_binary_keep_every_scalar() {
     }
     // Truncated binary data, a wrong count, a bad header and a NaN.
     let cut = write(dir.path(), "cut.ply", &binary[..binary.len() - 5]);
-    assert!(read_particles(&cut, None).is_err());
-    assert_fails(&cut, "");
+    assert_fails(&cut, "PLY");
     let wrong = ascii.replace("element vertex 2", "element vertex 3");
     assert_fails(&write(dir.path(), "count.ply", wrong.as_bytes()), "PLY");
     assert_fails(
@@ -87,7 +87,10 @@ fn ply_ascii_and_binary_keep_every_scalar() {
         "PLY",
     );
     let nan = ascii.replace("3 4 5", "3 nan 5");
-    assert_fails(&write(dir.path(), "nan.ply", nan.as_bytes()), "");
+    assert_fails(
+        &write(dir.path(), "nan.ply", nan.as_bytes()),
+        "not a readable PLY file",
+    );
     let no_xyz = "ply\nformat ascii 1.0\nelement vertex 1\nproperty float a\nend_header\n1\n";
     assert_fails(
         &write(dir.path(), "noxyz.ply", no_xyz.as_bytes()),
