@@ -108,59 +108,86 @@ fn ray_ball_at(kept: ptr<function, RayBalls>, s: LeafSearch, ray: Ray, i: u32) -
     return result;
 }
 
+// Ball b's contribution at t.
+fn field_term(b: RayBall, t: f32) -> f32 {
+    var term = 0.0;
+    let dt = t - b.center_t;
+    let q = (dt * dt + b.miss_sq) * b.inv_r2;
+    if q < 1.0 {
+        term = b.strength * kernel_value(params.kernel, q);
+    }
+    return term;
+}
+
 // Ball i's contribution at t (0 past the end of the list).
 fn ray_ball_term(kept: ptr<function, RayBalls>, s: LeafSearch, ray: Ray, i: u32, count: u32, t: f32) -> f32 {
     var term = 0.0;
     if i < count {
-        let b = ray_ball_at(kept, s, ray, i);
-        let dt = t - b.center_t;
-        let q = (dt * dt + b.miss_sq) * b.inv_r2;
-        if q < 1.0 {
-            term = b.strength * kernel_value(params.kernel, q);
-        }
+        term = field_term(ray_ball_at(kept, s, ray, i), t);
     }
     return term;
+}
+
+// Sums over the ray balls go in four lanes, as the CPU's RayBallLanes: the ball at position k of
+// the kept list adds to lane k % 4, and the lanes are added as (0 + 1) + (2 + 3).
+alias Lanes = array<f32, 4>;
+
+fn lanes_total(l: Lanes) -> f32 {
+    return (l[0] + l[1]) + (l[2] + l[3]);
+}
+
+// In the spilled path, reference i adds its term to the lane of its position among the kept
+// balls, when it is one (`n` counts them).
+fn add_spilled_field(lanes: ptr<function, Lanes>, n: ptr<function, u32>, kept: ptr<function, RayBalls>, s: LeafSearch, ray: Ray, i: u32, count: u32, t: f32) {
+    if i < count {
+        let b = ray_ball_at(kept, s, ray, i);
+        if b.inv_r2 != 0.0 {
+            (*lanes)[*n & 3u] += field_term(b, t);
+            *n += 1u;
+        }
+    }
 }
 
 // Loops over balls take four per iteration, or a whole block of eight (added in list order, as
 // on the CPU): llvmpipe bounds the iterations an invocation may run (see SOFTWARE_LOOP_BUDGET
 // in layout.rs).
 fn ray_field(kept: ptr<function, RayBalls>, s: LeafSearch, ray: Ray, t: f32) -> f32 {
-    var sum = 0.0;
+    var lanes = Lanes(0.0, 0.0, 0.0, 0.0);
     if !s.spilled {
         for (var i = 0u; i < s.kept; i += 4u) {
             loop_iterations += 1u;
-            sum += ray_ball_term(kept, s, ray, i, s.kept, t);
-            sum += ray_ball_term(kept, s, ray, i + 1u, s.kept, t);
-            sum += ray_ball_term(kept, s, ray, i + 2u, s.kept, t);
-            sum += ray_ball_term(kept, s, ray, i + 3u, s.kept, t);
+            lanes[0] += ray_ball_term(kept, s, ray, i, s.kept, t);
+            lanes[1] += ray_ball_term(kept, s, ray, i + 1u, s.kept, t);
+            lanes[2] += ray_ball_term(kept, s, ray, i + 2u, s.kept, t);
+            lanes[3] += ray_ball_term(kept, s, ray, i + 3u, s.kept, t);
         }
     } else {
         // Recomputed from the references: own balls, then the blocks worth reading, in the
         // order the kept list would have had.
+        var n = 0u;
         for (var i = 0u; i < s.own; i += 4u) {
             loop_iterations += 1u;
-            sum += ray_ball_term(kept, s, ray, i, s.own, t);
-            sum += ray_ball_term(kept, s, ray, i + 1u, s.own, t);
-            sum += ray_ball_term(kept, s, ray, i + 2u, s.own, t);
-            sum += ray_ball_term(kept, s, ray, i + 3u, s.own, t);
+            add_spilled_field(&lanes, &n, kept, s, ray, i, s.own, t);
+            add_spilled_field(&lanes, &n, kept, s, ray, i + 1u, s.own, t);
+            add_spilled_field(&lanes, &n, kept, s, ray, i + 2u, s.own, t);
+            add_spilled_field(&lanes, &n, kept, s, ray, i + 3u, s.own, t);
         }
         for (var b = first_block(s); b < end_block(s); b += 1u) {
             loop_iterations += 1u;
             if block_may_contribute(leaf_blocks[b], ray, s.hit_own, s.span_min, s.span_max) {
                 let i = b * BLOCK_SIZE - s.first;
-                sum += ray_ball_term(kept, s, ray, i, s.total, t);
-                sum += ray_ball_term(kept, s, ray, i + 1u, s.total, t);
-                sum += ray_ball_term(kept, s, ray, i + 2u, s.total, t);
-                sum += ray_ball_term(kept, s, ray, i + 3u, s.total, t);
-                sum += ray_ball_term(kept, s, ray, i + 4u, s.total, t);
-                sum += ray_ball_term(kept, s, ray, i + 5u, s.total, t);
-                sum += ray_ball_term(kept, s, ray, i + 6u, s.total, t);
-                sum += ray_ball_term(kept, s, ray, i + 7u, s.total, t);
+                add_spilled_field(&lanes, &n, kept, s, ray, i, s.total, t);
+                add_spilled_field(&lanes, &n, kept, s, ray, i + 1u, s.total, t);
+                add_spilled_field(&lanes, &n, kept, s, ray, i + 2u, s.total, t);
+                add_spilled_field(&lanes, &n, kept, s, ray, i + 3u, s.total, t);
+                add_spilled_field(&lanes, &n, kept, s, ray, i + 4u, s.total, t);
+                add_spilled_field(&lanes, &n, kept, s, ray, i + 5u, s.total, t);
+                add_spilled_field(&lanes, &n, kept, s, ray, i + 6u, s.total, t);
+                add_spilled_field(&lanes, &n, kept, s, ray, i + 7u, s.total, t);
             }
         }
     }
-    return sum;
+    return lanes_total(lanes);
 }
 
 fn excess(kept: ptr<function, RayBalls>, s: LeafSearch, ray: Ray, t: f32) -> f32 {
@@ -175,56 +202,72 @@ fn crosses(s: LeafSearch, ga: f32, gb: f32) -> bool {
     return on_start_side(s, ga) && !on_start_side(s, gb);
 }
 
-// Ball i's term of the bound of segment_may_cross (0 past the end of the list).
+// Ball `ball`'s term of the bound of segment_may_cross on [a, b].
+fn bound_term_of(ball: RayBall, s: LeafSearch, a: f32, b: f32) -> f32 {
+    let towards_max = (ball.strength > 0.0) != s.starts_inside;
+    var dt: f32;
+    if towards_max {
+        dt = clamp(ball.center_t, a, b) - ball.center_t;
+    } else {
+        dt = max(abs(a - ball.center_t), abs(b - ball.center_t));
+    }
+    return ball.strength * kernel_value(params.kernel, (dt * dt + ball.miss_sq) * ball.inv_r2);
+}
+
+// Ball i's term of the bound (0 past the end of the list).
 fn bound_term(kept: ptr<function, RayBalls>, s: LeafSearch, ray: Ray, i: u32, count: u32, a: f32, b: f32) -> f32 {
     var term = 0.0;
     if i < count {
-        let ball = ray_ball_at(kept, s, ray, i);
-        let towards_max = (ball.strength > 0.0) != s.starts_inside;
-        var dt: f32;
-        if towards_max {
-            dt = clamp(ball.center_t, a, b) - ball.center_t;
-        } else {
-            dt = max(abs(a - ball.center_t), abs(b - ball.center_t));
-        }
-        term = ball.strength * kernel_value(params.kernel, (dt * dt + ball.miss_sq) * ball.inv_r2);
+        term = bound_term_of(ray_ball_at(kept, s, ray, i), s, a, b);
     }
     return term;
 }
 
+fn add_spilled_bound(lanes: ptr<function, Lanes>, n: ptr<function, u32>, kept: ptr<function, RayBalls>, s: LeafSearch, ray: Ray, i: u32, count: u32, a: f32, b: f32) {
+    if i < count {
+        let ball = ray_ball_at(kept, s, ray, i);
+        if ball.inv_r2 != 0.0 {
+            (*lanes)[*n & 3u] += bound_term_of(ball, s, a, b);
+            *n += 1u;
+        }
+    }
+}
+
 fn segment_may_cross(kept: ptr<function, RayBalls>, s: LeafSearch, ray: Ray, a: f32, b: f32) -> bool {
-    var bound = 0.0;
+    var lanes = Lanes(0.0, 0.0, 0.0, 0.0);
     if !s.spilled {
         for (var i = 0u; i < s.kept; i += 4u) {
             loop_iterations += 1u;
-            bound += bound_term(kept, s, ray, i, s.kept, a, b);
-            bound += bound_term(kept, s, ray, i + 1u, s.kept, a, b);
-            bound += bound_term(kept, s, ray, i + 2u, s.kept, a, b);
-            bound += bound_term(kept, s, ray, i + 3u, s.kept, a, b);
+            lanes[0] += bound_term(kept, s, ray, i, s.kept, a, b);
+            lanes[1] += bound_term(kept, s, ray, i + 1u, s.kept, a, b);
+            lanes[2] += bound_term(kept, s, ray, i + 2u, s.kept, a, b);
+            lanes[3] += bound_term(kept, s, ray, i + 3u, s.kept, a, b);
         }
     } else {
+        var n = 0u;
         for (var i = 0u; i < s.own; i += 4u) {
             loop_iterations += 1u;
-            bound += bound_term(kept, s, ray, i, s.own, a, b);
-            bound += bound_term(kept, s, ray, i + 1u, s.own, a, b);
-            bound += bound_term(kept, s, ray, i + 2u, s.own, a, b);
-            bound += bound_term(kept, s, ray, i + 3u, s.own, a, b);
+            add_spilled_bound(&lanes, &n, kept, s, ray, i, s.own, a, b);
+            add_spilled_bound(&lanes, &n, kept, s, ray, i + 1u, s.own, a, b);
+            add_spilled_bound(&lanes, &n, kept, s, ray, i + 2u, s.own, a, b);
+            add_spilled_bound(&lanes, &n, kept, s, ray, i + 3u, s.own, a, b);
         }
         for (var block = first_block(s); block < end_block(s); block += 1u) {
             loop_iterations += 1u;
             if block_may_contribute(leaf_blocks[block], ray, s.hit_own, s.span_min, s.span_max) {
                 let i = block * BLOCK_SIZE - s.first;
-                bound += bound_term(kept, s, ray, i, s.total, a, b);
-                bound += bound_term(kept, s, ray, i + 1u, s.total, a, b);
-                bound += bound_term(kept, s, ray, i + 2u, s.total, a, b);
-                bound += bound_term(kept, s, ray, i + 3u, s.total, a, b);
-                bound += bound_term(kept, s, ray, i + 4u, s.total, a, b);
-                bound += bound_term(kept, s, ray, i + 5u, s.total, a, b);
-                bound += bound_term(kept, s, ray, i + 6u, s.total, a, b);
-                bound += bound_term(kept, s, ray, i + 7u, s.total, a, b);
+                add_spilled_bound(&lanes, &n, kept, s, ray, i, s.total, a, b);
+                add_spilled_bound(&lanes, &n, kept, s, ray, i + 1u, s.total, a, b);
+                add_spilled_bound(&lanes, &n, kept, s, ray, i + 2u, s.total, a, b);
+                add_spilled_bound(&lanes, &n, kept, s, ray, i + 3u, s.total, a, b);
+                add_spilled_bound(&lanes, &n, kept, s, ray, i + 4u, s.total, a, b);
+                add_spilled_bound(&lanes, &n, kept, s, ray, i + 5u, s.total, a, b);
+                add_spilled_bound(&lanes, &n, kept, s, ray, i + 6u, s.total, a, b);
+                add_spilled_bound(&lanes, &n, kept, s, ray, i + 7u, s.total, a, b);
             }
         }
     }
+    let bound = lanes_total(lanes);
     return select(bound > params.threshold, bound <= params.threshold, s.starts_inside);
 }
 

@@ -370,8 +370,8 @@ struct Event {
     coverage_change: i32,
 }
 
-/// The leaf's field along the ray at `t` from its ray-local balls.
-#[inline]
+/// The leaf's field along the ray at `t` from its ray-local balls, one ball after another: the
+/// slow twin of the four-lane sums the leaf search uses (compared in the tests below).
 pub fn ray_field(kernel: Kernel, balls: &[RayBall], t: f32) -> f32 {
     let mut sum = 0.0;
     for b in balls {
@@ -503,20 +503,43 @@ pub fn intersect_leaf(
     } else {
         &spilled
     };
-    let search = LeafSearch {
-        kernel: bvh.kernel,
-        threshold: bvh.threshold,
-        balls: ray_balls,
-        starts_inside,
-        tolerance: bvh.scene_scale() * RELATIVE_TOLERANCE,
-    };
+    LANES.with_borrow_mut(|lanes| {
+        lanes.fill(ray_balls);
+        let search = LeafSearch {
+            kernel: bvh.kernel,
+            threshold: bvh.threshold,
+            lanes,
+            starts_inside,
+            tolerance: bvh.scene_scale() * RELATIVE_TOLERANCE,
+        };
+        search_leaf(
+            &search,
+            &mut events[..count],
+            span_min,
+            span_max,
+            t_min,
+            t_max,
+            refine,
+        )
+    })
+}
+
+/// The sample walk of [`intersect_leaf`] over its sorted events.
+fn search_leaf(
+    search: &LeafSearch,
+    events: &mut [Event],
+    span_min: f32,
+    span_max: f32,
+    t_min: f32,
+    t_max: f32,
+    refine: Refine,
+) -> Option<f32> {
     // Most leaves a ray reaches hold no crossing for it (rays leaving the surface, leaves behind
     // the hit): one bound over the whole trusted span proves that for a third of them in dense
     // data, before any sample is taken.
     if !search.segment_may_cross(span_min, span_max.min(t_max)) {
         return None;
     }
-    let events = &mut events[..count];
     // Insertion sort: at most 48 nearly sorted entries. At equal t, entries come before exits so
     // that touching supports form one run.
     for i in 1..events.len() {
@@ -572,11 +595,157 @@ pub fn intersect_leaf(
 /// Bisection levels spent looking for a crossing between two samples on the same side.
 pub const GAP_DEPTH: u32 = 3;
 
+thread_local! {
+    /// Per-thread lanes of the current leaf search (reused: no allocation per leaf).
+    static LANES: std::cell::RefCell<RayBallLanes> = std::cell::RefCell::new(RayBallLanes::default());
+}
+
+/// A leaf search's ray balls as four-wide lanes (structure of arrays, padded with zero-strength
+/// balls), so that each sample and each bound sums four balls per step. Lane k sums the balls
+/// at positions k, k + 4, …; the four partial sums are added at the end.
+#[derive(Default)]
+struct RayBallLanes {
+    center_t: Vec<glam::Vec4>,
+    miss_sq: Vec<glam::Vec4>,
+    inv_r2: Vec<glam::Vec4>,
+    strength: Vec<glam::Vec4>,
+}
+
+impl RayBallLanes {
+    fn fill(&mut self, balls: &[RayBall]) {
+        use glam::Vec4;
+        self.center_t.clear();
+        self.miss_sq.clear();
+        self.inv_r2.clear();
+        self.strength.clear();
+        for group in balls.chunks(4) {
+            let lane = |f: fn(&RayBall) -> f32| {
+                let mut v = [0.0; 4];
+                for (slot, b) in v.iter_mut().zip(group) {
+                    *slot = f(b);
+                }
+                Vec4::from_array(v)
+            };
+            self.center_t.push(lane(|b| b.center_t));
+            self.miss_sq.push(lane(|b| b.miss_sq));
+            self.inv_r2.push(lane(|b| b.inv_r2));
+            self.strength.push(lane(|b| b.strength));
+        }
+    }
+
+    /// The field at `t` ([`ray_field`], four balls at a time).
+    #[inline]
+    fn field(&self, kernel: Kernel, t: f32) -> f32 {
+        match kernel {
+            Kernel::Povray => self.field_with(t, kernel_lanes::povray),
+            Kernel::Wyvill => self.field_with(t, kernel_lanes::wyvill),
+            Kernel::Wendland => self.field_with(t, kernel_lanes::wendland),
+            Kernel::Cubic => self.field_with(t, kernel_lanes::cubic),
+        }
+    }
+
+    #[inline(always)]
+    fn field_with(&self, t: f32, k: impl Fn(glam::Vec4) -> glam::Vec4) -> f32 {
+        use glam::Vec4;
+        let t = Vec4::splat(t);
+        let mut sum = Vec4::ZERO;
+        for i in 0..self.center_t.len() {
+            let dt = t - self.center_t[i];
+            let q = (dt * dt + self.miss_sq[i]) * self.inv_r2[i];
+            sum += self.strength[i] * kernel_lanes::inside(q, k(q));
+        }
+        sum.element_sum()
+    }
+
+    /// The bound of [`LeafSearch::segment_may_cross`] on `[a, b]`: each ball at its nearest
+    /// point of the segment when it pushes the field towards the crossing searched for, at its
+    /// farthest otherwise.
+    #[inline]
+    fn bound(&self, kernel: Kernel, a: f32, b: f32, starts_inside: bool) -> f32 {
+        match kernel {
+            Kernel::Povray => self.bound_with(a, b, starts_inside, kernel_lanes::povray),
+            Kernel::Wyvill => self.bound_with(a, b, starts_inside, kernel_lanes::wyvill),
+            Kernel::Wendland => self.bound_with(a, b, starts_inside, kernel_lanes::wendland),
+            Kernel::Cubic => self.bound_with(a, b, starts_inside, kernel_lanes::cubic),
+        }
+    }
+
+    #[inline(always)]
+    fn bound_with(
+        &self,
+        a: f32,
+        b: f32,
+        starts_inside: bool,
+        k: impl Fn(glam::Vec4) -> glam::Vec4,
+    ) -> f32 {
+        use glam::{BVec4A, Vec4};
+        let (va, vb) = (Vec4::splat(a), Vec4::splat(b));
+        let inside = BVec4A::splat(starts_inside);
+        let mut bound = Vec4::ZERO;
+        for i in 0..self.center_t.len() {
+            let c = self.center_t[i];
+            let towards_max = self.strength[i].cmpgt(Vec4::ZERO) ^ inside;
+            let nearest = c.max(va).min(vb) - c;
+            let farthest = (va - c).abs().max((vb - c).abs());
+            let dt = Vec4::select(towards_max, nearest, farthest);
+            let q = (dt * dt + self.miss_sq[i]) * self.inv_r2[i];
+            bound += self.strength[i] * kernel_lanes::inside(q, k(q));
+        }
+        bound.element_sum()
+    }
+}
+
+/// The kernels of [`Kernel::value_and_slope`] on four lanes, written with the same operations in
+/// the same order.
+mod kernel_lanes {
+    use glam::Vec4;
+
+    /// `value` where `q < 1`, else 0.
+    #[inline(always)]
+    pub fn inside(q: Vec4, value: Vec4) -> Vec4 {
+        Vec4::select(q.cmplt(Vec4::ONE), value, Vec4::ZERO)
+    }
+
+    fn sqrt(v: Vec4) -> Vec4 {
+        Vec4::from_array(v.max(Vec4::ZERO).to_array().map(f32::sqrt))
+    }
+
+    #[inline(always)]
+    pub fn povray(q: Vec4) -> Vec4 {
+        let u = Vec4::ONE - q;
+        u * u
+    }
+
+    #[inline(always)]
+    pub fn wyvill(q: Vec4) -> Vec4 {
+        Vec4::ONE
+            + q * (Vec4::splat(-22.0 / 9.0)
+                + q * (Vec4::splat(17.0 / 9.0) - q * Vec4::splat(4.0 / 9.0)))
+    }
+
+    #[inline(always)]
+    pub fn wendland(q: Vec4) -> Vec4 {
+        let x = sqrt(q);
+        let u = Vec4::ONE - x;
+        let u3 = u * u * u;
+        u3 * u * (Vec4::splat(4.0) * x + Vec4::ONE)
+    }
+
+    #[inline(always)]
+    pub fn cubic(q: Vec4) -> Vec4 {
+        let x = sqrt(q);
+        let near = Vec4::ONE - Vec4::splat(6.0) * q + Vec4::splat(6.0) * q * x;
+        let u = Vec4::ONE - x;
+        let far = Vec4::splat(2.0) * u * u * u;
+        Vec4::select(x.cmplt(Vec4::splat(0.5)), near, far)
+    }
+}
+
 /// One leaf's search along one ray.
 struct LeafSearch<'a> {
     kernel: Kernel,
     threshold: f32,
-    balls: &'a [RayBall],
+    lanes: &'a RayBallLanes,
     starts_inside: bool,
     tolerance: f32,
 }
@@ -585,7 +754,7 @@ impl LeafSearch<'_> {
     /// Field minus threshold at `t`: positive inside.
     #[inline]
     fn excess(&self, t: f32) -> f32 {
-        ray_field(self.kernel, self.balls, t) - self.threshold
+        self.lanes.field(self.kernel, t) - self.threshold
     }
 
     #[inline]
@@ -604,16 +773,7 @@ impl LeafSearch<'_> {
     /// its nearest point of the segment, each negative one at its farthest, since every kernel
     /// decreases with distance); for an exit, from below.
     fn segment_may_cross(&self, a: f32, b: f32) -> bool {
-        let mut bound = 0.0;
-        for ball in self.balls {
-            let towards_max = (ball.strength > 0.0) != self.starts_inside;
-            let dt = if towards_max {
-                ball.center_t.clamp(a, b) - ball.center_t
-            } else {
-                (a - ball.center_t).abs().max((b - ball.center_t).abs())
-            };
-            bound += ball.strength * self.kernel.value((dt * dt + ball.miss_sq) * ball.inv_r2);
-        }
+        let bound = self.lanes.bound(self.kernel, a, b, self.starts_inside);
         if self.starts_inside {
             bound <= self.threshold
         } else {
@@ -716,4 +876,60 @@ pub fn reference_closest_hit(
         g0 = g1;
     }
     None
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scene::SplitMix64;
+
+    /// The four-lane field and bound equal the one-ball-at-a-time sums, up to the order of the
+    /// additions.
+    #[test]
+    fn lanes_match_the_scalar_sums() {
+        let mut rng = SplitMix64(3);
+        for kernel in Kernel::ALL {
+            for count in [0usize, 1, 3, 4, 7, 33] {
+                let balls: Vec<RayBall> = (0..count)
+                    .map(|_| RayBall {
+                        center_t: rng.range(0.0, 4.0),
+                        miss_sq: rng.range(0.0, 0.8),
+                        inv_r2: 1.0 / rng.range(0.5, 1.5).powi(2),
+                        strength: rng.range(-0.3, 1.0),
+                    })
+                    .collect();
+                let mut lanes = RayBallLanes::default();
+                lanes.fill(&balls);
+                for _ in 0..50 {
+                    let t = rng.range(-0.5, 4.5);
+                    let scalar = ray_field(kernel, &balls, t);
+                    let four = lanes.field(kernel, t);
+                    assert!(
+                        (scalar - four).abs() <= 1e-5,
+                        "{kernel:?} {count}: {scalar} vs {four}"
+                    );
+                    let (a, b) = (t, t + rng.range(0.0, 1.0));
+                    for starts_inside in [false, true] {
+                        let scalar: f32 = balls
+                            .iter()
+                            .map(|ball| {
+                                let towards_max = (ball.strength > 0.0) != starts_inside;
+                                let dt = if towards_max {
+                                    ball.center_t.clamp(a, b) - ball.center_t
+                                } else {
+                                    (a - ball.center_t).abs().max((b - ball.center_t).abs())
+                                };
+                                ball.strength * kernel.value((dt * dt + ball.miss_sq) * ball.inv_r2)
+                            })
+                            .sum();
+                        let four = lanes.bound(kernel, a, b, starts_inside);
+                        assert!(
+                            (scalar - four).abs() <= 1e-5,
+                            "{kernel:?} bound: {scalar} vs {four}"
+                        );
+                    }
+                }
+            }
+        }
+    }
 }
