@@ -16,7 +16,7 @@
 //! the balls whose support the ray crosses in the leaf's trusted span; the per-reference overlap
 //! masks skip the duplicates of own balls the ray misses without reading them.
 
-use crate::bvh::{BlockBalls, Bvh, BvhNode, BLOCK_SIZE, MAX_DEPTH, MAX_LEAF_SIZE};
+use crate::bvh::{Bvh, BvhNode, BLOCK_SIZE, MAX_DEPTH, MAX_LEAF_SIZE};
 use crate::geometry::Ray;
 use crate::kernel::Kernel;
 use crate::model::{brute_force_field, field_sample, Ball, FieldSample};
@@ -309,6 +309,33 @@ fn support_chord(ball: &Ball, ray: &Ray, t_min: f32, t_max: f32) -> Option<(f32,
     (enter < exit).then_some((enter, center_t, exit))
 }
 
+/// The balls of one block as lanes (unused lanes have `radius_sq = 0`, which no ray crosses).
+#[derive(Default)]
+struct BlockLanes {
+    x: [f32; BLOCK_SIZE],
+    y: [f32; BLOCK_SIZE],
+    z: [f32; BLOCK_SIZE],
+    radius_sq: [f32; BLOCK_SIZE],
+    strength: [f32; BLOCK_SIZE],
+}
+
+impl BlockLanes {
+    /// The `count` balls referenced from `leaf_refs[start ..]`.
+    #[inline]
+    fn gather(bvh: &Bvh, start: usize, count: usize) -> BlockLanes {
+        let mut lanes = BlockLanes::default();
+        for (lane, &i) in bvh.leaf_refs[start..start + count].iter().enumerate() {
+            let ball = &bvh.balls[i as usize];
+            lanes.x[lane] = ball.center[0];
+            lanes.y[lane] = ball.center[1];
+            lanes.z[lane] = ball.center[2];
+            lanes.radius_sq[lane] = ball.support_radius * ball.support_radius;
+            lanes.strength[lane] = ball.strength;
+        }
+        lanes
+    }
+}
+
 /// The ray's chords through the eight supports of one block, computed four lanes at a time.
 struct BlockChords {
     /// Bit per lane: the ray crosses that support within the span.
@@ -319,7 +346,7 @@ struct BlockChords {
 
 /// [`RayBall::along`] for the eight balls of a block at once, on the block's lanes.
 #[inline]
-fn block_chords(lanes: &BlockBalls, ray: &Ray, t_min: f32, t_max: f32) -> BlockChords {
+fn block_chords(lanes: &BlockLanes, ray: &Ray, t_min: f32, t_max: f32) -> BlockChords {
     use glam::Vec4;
     let mut out = BlockChords {
         hits: 0,
@@ -483,9 +510,9 @@ pub fn intersect_leaf(
             continue;
         }
         let start = (first_block + b) * BLOCK_SIZE;
-        let lanes = &bvh.block_balls[first_block + b];
-        let crossed = block_chords(lanes, ray, span_min, span_max);
         let count = BLOCK_SIZE.min(dup_end - start);
+        let lanes = BlockLanes::gather(bvh, start, count);
+        let crossed = block_chords(&lanes, ray, span_min, span_max);
         for lane in 0..count {
             if crossed.hits & (1 << lane) == 0 || bvh.leaf_masks[start + lane] & hit_own == 0 {
                 continue;
@@ -494,7 +521,7 @@ pub fn intersect_leaf(
                 center_t: crossed.center_t[lane],
                 miss_sq: crossed.miss_sq[lane],
                 inv_r2: 1.0 / lanes.radius_sq[lane],
-                strength: bvh.balls[bvh.leaf_refs[start + lane] as usize].strength,
+                strength: lanes.strength[lane],
             });
         }
     }

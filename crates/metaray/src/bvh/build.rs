@@ -6,8 +6,7 @@
 use super::dup::{leaf_duplicates, DuplicateScratch};
 use super::stats::BuildStats;
 use super::{
-    BallRef, BlockBalls, BuildParams, Bvh, BvhNode, RefBlock, BLOCK_SIZE, MAX_DEPTH, MAX_LEAF_SIZE,
-    PADDING_REF,
+    BallRef, BuildParams, Bvh, BvhNode, RefBlock, BLOCK_SIZE, MAX_DEPTH, MAX_LEAF_SIZE, PADDING_REF,
 };
 use crate::error::{Error, Result};
 use crate::geometry::Aabb;
@@ -40,8 +39,6 @@ struct Chunk {
     masks: Vec<u16>,
     /// One per [`BLOCK_SIZE`] entries of `refs`.
     blocks: Vec<RefBlock>,
-    /// Parallel to `blocks`.
-    block_balls: Vec<BlockBalls>,
     /// Candidate lists of the nodes on the current recursion path, used as a stack: a child's
     /// list is pushed on top of its parent's and popped when the child is done, so the serial
     /// build allocates nothing per node.
@@ -62,8 +59,6 @@ impl Chunk {
         self.masks.resize(target, 0);
         self.blocks
             .resize(self.refs.len().div_ceil(BLOCK_SIZE), RefBlock::UNUSED);
-        self.block_balls
-            .resize(self.blocks.len(), BlockBalls::default());
     }
 }
 
@@ -120,7 +115,6 @@ pub fn build(
     let mut leaf_refs = Vec::new();
     let mut leaf_masks = Vec::new();
     let mut leaf_blocks = Vec::new();
-    let mut block_balls = Vec::new();
     let (mut build_ms, mut flatten_ms) = (0.0, 0.0);
     if !items.is_empty() {
         let recursion_start = Instant::now();
@@ -134,16 +128,19 @@ pub fn build(
         let top = build_subtree(&ctx, &mut items, Vec::new(), bounds, 0)?;
         build_ms = ms_since(recursion_start);
         let flatten_start = Instant::now();
-        nodes.reserve(2 * balls.len());
-        leaf_refs.reserve(ctx.refs.load(Ordering::Relaxed) as usize);
-        leaf_masks.reserve(ctx.refs.load(Ordering::Relaxed) as usize);
+        // Exact sizes (padding included): the arrays are large in dense data, and growing them
+        // by doubling would copy them and hold up to twice their size.
+        let (node_count, ref_count) = sizes(&top);
+        nodes.reserve_exact(node_count);
+        leaf_refs.reserve_exact(ref_count);
+        leaf_masks.reserve_exact(ref_count);
+        leaf_blocks.reserve_exact(ref_count / BLOCK_SIZE);
         flatten(
             top,
             &mut nodes,
             &mut leaf_refs,
             &mut leaf_masks,
             &mut leaf_blocks,
-            &mut block_balls,
         );
         flatten_ms = ms_since(flatten_start);
     }
@@ -158,7 +155,6 @@ pub fn build(
         leaf_refs,
         leaf_masks,
         leaf_blocks,
-        block_balls,
         balls,
         kernel,
         threshold,
@@ -313,16 +309,7 @@ fn make_leaf(
     out.masks.extend(duplicates.iter().map(|&(_, mask)| mask));
     out.blocks
         .resize(out.refs.len().div_ceil(BLOCK_SIZE), RefBlock::UNUSED);
-    out.block_balls
-        .resize(out.blocks.len(), BlockBalls::default());
     for (k, group) in duplicates.chunks(BLOCK_SIZE).enumerate() {
-        let lanes = &mut out.block_balls[dup_start / BLOCK_SIZE + k];
-        for (lane, (b, _)) in group.iter().enumerate() {
-            lanes.x[lane] = b.center.x;
-            lanes.y[lane] = b.center.y;
-            lanes.z[lane] = b.center.z;
-            lanes.radius_sq[lane] = b.radius * b.radius;
-        }
         let block_bounds = group
             .iter()
             .fold(Aabb::EMPTY, |acc, (b, _)| acc.union(&b.bounds()));
@@ -523,6 +510,17 @@ fn find_split_with(
     best.map(|(_, split)| split)
 }
 
+/// Nodes and leaf references (padding included) of a partial tree.
+fn sizes(partial: &Partial) -> (usize, usize) {
+    match partial {
+        Partial::Interior { left, right, .. } => {
+            let (l, r) = (sizes(left), sizes(right));
+            (1 + l.0 + r.0, l.1 + r.1)
+        }
+        Partial::Chunk(chunk) => (chunk.nodes.len(), chunk.refs.len()),
+    }
+}
+
 /// Splices the parallel top and its chunks into one depth-first array, fixing indices once.
 fn flatten(
     partial: Partial,
@@ -530,7 +528,6 @@ fn flatten(
     refs: &mut Vec<u32>,
     masks: &mut Vec<u16>,
     blocks: &mut Vec<RefBlock>,
-    block_balls: &mut Vec<BlockBalls>,
 ) {
     match partial {
         Partial::Interior {
@@ -540,9 +537,9 @@ fn flatten(
         } => {
             let index = nodes.len();
             nodes.push(BvhNode::interior(bounds, 0));
-            flatten(*left, nodes, refs, masks, blocks, block_balls);
+            flatten(*left, nodes, refs, masks, blocks);
             nodes[index].first = nodes.len() as u32;
-            flatten(*right, nodes, refs, masks, blocks, block_balls);
+            flatten(*right, nodes, refs, masks, blocks);
         }
         Partial::Chunk(chunk) => {
             let node_offset = nodes.len() as u32;
@@ -554,7 +551,6 @@ fn flatten(
             refs.extend_from_slice(&chunk.refs);
             masks.extend_from_slice(&chunk.masks);
             blocks.extend_from_slice(&chunk.blocks);
-            block_balls.extend_from_slice(&chunk.block_balls);
         }
     }
 }

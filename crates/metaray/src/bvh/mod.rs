@@ -85,22 +85,6 @@ impl RefBlock {
     }
 }
 
-/// The supports of one block's duplicates as structure-of-arrays lanes, for the CPU tracer's
-/// vectorised chord tests (the GPU reads the balls through `leaf_refs` and does not need it).
-/// Unused lanes have `radius_sq = 0`, which no ray crosses.
-#[derive(Clone, Copy, Debug, PartialEq, Default)]
-#[repr(C, align(32))]
-pub struct BlockBalls {
-    /// Center x of each lane.
-    pub x: [f32; BLOCK_SIZE],
-    /// Center y.
-    pub y: [f32; BLOCK_SIZE],
-    /// Center z.
-    pub z: [f32; BLOCK_SIZE],
-    /// Squared support radius.
-    pub radius_sq: [f32; BLOCK_SIZE],
-}
-
 /// One BVH node: two 16-byte vectors.
 ///
 /// Keep in sync with `crates/metaray-gpu/shaders/` once the GPU backend exists.
@@ -274,8 +258,6 @@ pub struct Bvh {
     /// One block per [`BLOCK_SIZE`] entries of `leaf_refs`; `leaf_refs.len()` is a multiple of
     /// [`BLOCK_SIZE`].
     pub leaf_blocks: Vec<RefBlock>,
-    /// Parallel to `leaf_blocks`: the blocks' supports as lanes (CPU only).
-    pub block_balls: Vec<BlockBalls>,
     /// The balls, in input order.
     pub balls: Vec<Ball>,
     /// The falloff function.

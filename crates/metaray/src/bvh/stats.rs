@@ -47,8 +47,8 @@ impl BuildStats {
             balls,
             nodes: nodes.len(),
             // Nodes, references with their 16-bit overlap masks, and balls.
-            // 4 B index + 2 B mask + a 32 B block and 128 B of block lanes per 8 references.
-            bytes: std::mem::size_of_val(nodes) + refs.len() * 26 + balls * 32,
+            // 4 B index + 2 B mask + a 32 B block per 8 references.
+            bytes: std::mem::size_of_val(nodes) + refs.len() * 10 + balls * 32,
             prepare_ms: ms[0],
             build_ms: ms[1],
             flatten_ms: ms[2],

@@ -17,7 +17,6 @@ pub fn validate(bvh: &Bvh) -> Result<(), String> {
     }
     if bvh.leaf_refs.len() % BLOCK_SIZE != 0
         || bvh.leaf_blocks.len() != bvh.leaf_refs.len() / BLOCK_SIZE
-        || bvh.block_balls.len() != bvh.leaf_blocks.len()
     {
         return Err(format!(
             "{} blocks for {} references",
