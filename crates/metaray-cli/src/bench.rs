@@ -181,15 +181,7 @@ fn workload_table(
             / rayon::current_num_threads() as f64;
         let balls = scene.balls.len() as f64;
         let (pov_ms, ratio) = if pov_available && povray.contains(&workload) {
-            let pov = scene_to_pov(&scene, &settings, PovMode::Shaded)?;
-            let theirs = run_povray(
-                &dir,
-                &pov,
-                "frame.png",
-                &settings,
-                false,
-                rayon::current_num_threads(),
-            )? * 1e3;
+            let theirs = povray_shaded_ms(&dir, &scene, &settings)?;
             (format!("{theirs:.0}"), format!("{:.1}×", theirs / ours_ms))
         } else {
             ("–".into(), "–".into())
@@ -362,15 +354,7 @@ pub fn run(args: BenchArgs) -> Result<(), Failure> {
         let bvh = build_demo(&scene)?;
         CpuBackend.render_frame(&scene, &bvh, &settings, &|_| {})?;
         let ours = start.elapsed().as_secs_f64() * 1e3;
-        let pov = scene_to_pov(&scene, &settings, PovMode::Shaded)?;
-        let theirs = run_povray(
-            &dir,
-            &pov,
-            "frame.png",
-            &settings,
-            false,
-            rayon::current_num_threads(),
-        )? * 1e3;
+        let theirs = povray_shaded_ms(&dir, &scene, &settings)?;
         println!(
             "| {} | {ours:.0} | {theirs:.0} | {:.1}× |",
             demo.name(),
@@ -379,6 +363,23 @@ pub fn run(args: BenchArgs) -> Result<(), Failure> {
     }
     let _ = std::fs::remove_dir_all(&dir);
     Ok(())
+}
+
+/// Milliseconds POV-Ray needs to parse and trace the shaded frame, on as many threads as ours.
+fn povray_shaded_ms(
+    dir: &std::path::Path,
+    scene: &Scene,
+    settings: &RenderSettings,
+) -> Result<f64, Failure> {
+    let pov = scene_to_pov(scene, settings, PovMode::Shaded)?;
+    Ok(run_povray(
+        dir,
+        &pov,
+        "frame.png",
+        settings,
+        false,
+        rayon::current_num_threads(),
+    )? * 1e3)
 }
 
 /// Runs the Embree harness on `balls` (written as CSV) and returns its median build time.

@@ -551,7 +551,8 @@ pub fn intersect_leaf(
     })
 }
 
-/// The sample walk of [`intersect_leaf`] over its sorted events.
+/// The search of [`intersect_leaf`] once its ray balls are in lanes: the whole-span bound, then
+/// the events in ray order.
 fn search_leaf(
     search: &LeafSearch,
     events: &mut [Event],
