@@ -13,8 +13,48 @@ use metaray::scene::{demo_seed, swirling_clusters, Demo, Scene, SplitMix64};
 use metaray::workload::Workload;
 use std::time::Instant;
 
+/// What `bench` and `bench-gpu` share: which demos, at what size, on how many threads.
+#[derive(Args)]
+pub struct DemoBenchArgs {
+    /// Demos to trace (bench) or animate (bench-gpu).
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "paper-1k,paper-3k,paper-200k"
+    )]
+    pub demos: Vec<String>,
+    /// Fraction of each demo's resolution (1 = the paper's sizes).
+    #[arg(long, default_value_t = 1.0)]
+    pub resolution_scale: f32,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+}
+
+impl DemoBenchArgs {
+    /// Sets the threads and checks the scale; returns the demos.
+    pub fn resolve(&self) -> Result<Vec<Demo>, Failure> {
+        set_threads(self.threads)?;
+        check_resolution_scale(self.resolution_scale)?;
+        parse_all(&self.demos, demo_named)
+    }
+
+    /// A demo's own settings at `resolution_scale` (at least `min` pixels a side).
+    pub fn settings(&self, demo: Demo, min: u32) -> RenderSettings {
+        let s = demo.render_settings();
+        let scale = |v: u32| ((v as f32 * self.resolution_scale).round() as u32).max(min);
+        RenderSettings {
+            width: scale(s.width),
+            height: scale(s.height),
+            ..s
+        }
+    }
+}
+
 #[derive(Args)]
 pub struct BenchArgs {
+    #[command(flatten)]
+    demo: DemoBenchArgs,
     /// Ball counts for the build table.
     #[arg(
         long,
@@ -25,16 +65,6 @@ pub struct BenchArgs {
     /// Builds per size (the median is reported).
     #[arg(long, default_value_t = 5)]
     repeats: usize,
-    /// Demos for the trace table.
-    #[arg(
-        long,
-        value_delimiter = ',',
-        default_value = "paper-1k,paper-3k,paper-200k"
-    )]
-    demos: Vec<String>,
-    /// Fraction of each demo's resolution to trace at (1 = the paper's sizes).
-    #[arg(long, default_value_t = 1.0)]
-    resolution_scale: f32,
     /// Demos rendered by POV-Ray too, at 640×480, 1 ray per pixel, shadows and 3 mirror levels.
     #[arg(long, value_delimiter = ',', default_value = "paper-1k,paper-200k")]
     povray_demos: Vec<String>,
@@ -55,9 +85,6 @@ pub struct BenchArgs {
     /// Random scenes for the intersector agreement figure (1000 rays each).
     #[arg(long, default_value_t = 20)]
     agreement_scenes: usize,
-    /// Worker threads (default: all cores).
-    #[arg(long)]
-    threads: Option<usize>,
     /// Embree 3 reference harness built by bench/embree.sh: adds its binned-SAH build of the
     /// bare support boxes of the same balls, measured in the same run.
     #[arg(long, value_name = "PATH")]
@@ -219,12 +246,10 @@ fn workload_table(
 }
 
 pub fn run(args: BenchArgs) -> Result<(), Failure> {
-    set_threads(args.threads)?;
+    let demos = args.demo.resolve()?;
     if args.repeats == 0 {
         return Err(bad_input("--repeats 0: must be at least 1"));
     }
-    check_resolution_scale(args.resolution_scale)?;
-    let demos = parse_all(&args.demos, demo_named)?;
     let povray_demos = parse_all(&args.povray_demos, demo_named)?;
     let workloads = parse_all(&args.workloads, workload_named)?;
     let povray_workloads = parse_all(&args.povray_workloads, workload_named)?;
@@ -279,9 +304,8 @@ pub fn run(args: BenchArgs) -> Result<(), Failure> {
     println!("| demo | image | spp | build ms | primary Mrays/s | shaded Mrays/s | shaded frame ms | fps |");
     println!("|---|---|---:|---:|---:|---:|---:|---:|");
     for &demo in &demos {
-        let s = demo.settings();
-        let width = ((s.width as f32 * args.resolution_scale) as u32).max(1);
-        let height = ((s.height as f32 * args.resolution_scale) as u32).max(1);
+        let s = args.demo.settings(demo, 1);
+        let (width, height) = (s.width, s.height);
         let scene = demo.scene(0.0, width as f32 / height as f32);
         let bvh = build_demo(&scene)?;
         let primary = RenderSettings {

@@ -2,7 +2,7 @@
 //! frames, pipelined and not, printed as one Markdown table (fps, milliseconds per stage,
 //! Mrays/s) for docs/performance.md. Frames are read back but not written.
 
-use crate::{bad_input, set_threads, Failure};
+use crate::{bad_input, Failure};
 use clap::Args;
 use metaray::animation::{AnimationJob, AnimationReport};
 use metaray::bvh::BuildParams;
@@ -12,25 +12,14 @@ use metaray_gpu::{AdapterChoice, GpuBackend};
 
 #[derive(Args)]
 pub struct GpuBenchArgs {
-    /// Demos to animate.
-    #[arg(
-        long,
-        value_delimiter = ',',
-        default_value = "paper-1k,paper-3k,paper-200k"
-    )]
-    demos: Vec<String>,
+    #[command(flatten)]
+    demo: crate::bench::DemoBenchArgs,
     /// Frames per demo and mode (the first frame, which warms up the device, is included).
     #[arg(long, default_value_t = 60)]
     frames: u32,
-    /// Fraction of each demo's resolution (1 = the paper's sizes and effects).
-    #[arg(long, default_value_t = 1.0)]
-    resolution_scale: f32,
     /// Also accept a software adapter (llvmpipe): for trying the script without a GPU.
     #[arg(long)]
     allow_software: bool,
-    /// Worker threads of the CPU build (default: all cores).
-    #[arg(long)]
-    threads: Option<usize>,
 }
 
 fn row(demo: Demo, settings: &RenderSettings, report: &AnimationReport) -> String {
@@ -69,16 +58,10 @@ fn row(demo: Demo, settings: &RenderSettings, report: &AnimationReport) -> Strin
 }
 
 pub fn run(args: GpuBenchArgs) -> Result<(), Failure> {
-    set_threads(args.threads)?;
+    let demos = args.demo.resolve()?;
     if args.frames == 0 {
         return Err(bad_input("--frames 0: must be at least 1"));
     }
-    crate::bench::check_resolution_scale(args.resolution_scale)?;
-    let demos = args
-        .demos
-        .iter()
-        .map(|name| crate::bench::demo_named(name))
-        .collect::<Result<Vec<_>, _>>()?;
     let choice = if args.allow_software {
         AdapterChoice::Any
     } else {
@@ -94,15 +77,7 @@ pub fn run(args: GpuBenchArgs) -> Result<(), Failure> {
     println!("| demo | balls | frame | mode | frames | fps | animate ms | build ms | upload ms | trace ms | readback ms | Mrays/s | bottleneck |");
     println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     for demo in demos {
-        let d = demo.settings();
-        let scale = |v: u32| ((v as f32 * args.resolution_scale).round() as u32).max(8);
-        let settings = RenderSettings {
-            width: scale(d.width),
-            height: scale(d.height),
-            spp: d.spp,
-            max_depth: d.max_depth,
-            aov: None,
-        };
+        let settings = args.demo.settings(demo, 8);
         let job = AnimationJob::of_demo(
             demo,
             (0..args.frames).collect(),

@@ -338,12 +338,15 @@ fn parse_named<T>(
     flag: &str,
     name: &Option<String>,
     lookup: impl Fn(&str) -> Option<T>,
-    known: &str,
+    known: &[&str],
 ) -> Result<Option<T>, Failure> {
     name.as_deref()
         .map(|n| {
             lookup(n).ok_or_else(|| {
-                bad_input(format!("--{flag} {n}: unknown {flag} (expected {known})"))
+                bad_input(format!(
+                    "--{flag} {n}: unknown {flag} (expected {})",
+                    metaray::one_of(known)
+                ))
             })
         })
         .transpose()
@@ -355,12 +358,12 @@ fn read_particle_file(
     path: &Path,
 ) -> Result<Vec<metaray::model::Ball>, Failure> {
     use metaray::particles::{colormap::Colormap, BallOptions, Format};
-    let format = parse_named("format", &args.format, Format::from_name, Format::NAMES)?;
+    let format = parse_named("format", &args.format, Format::from_name, &Format::NAMES)?;
     let colormap = parse_named(
         "colormap",
         &args.colormap,
         Colormap::from_name,
-        Colormap::NAMES,
+        &Colormap::NAMES,
     )?;
     let positive = |flag: &str, v: Option<f32>| -> Result<Option<f32>, Failure> {
         match v {
@@ -388,13 +391,8 @@ fn scene_from_args(
     args: &RenderArgs,
     particles: Option<&Path>,
 ) -> Result<(Scene, RenderSettings), Failure> {
-    let aov = parse_named("aov", &args.aov, Aov::from_name, "mask, depth or normal")?;
-    let kernel = parse_named(
-        "kernel",
-        &args.kernel,
-        Kernel::from_name,
-        "povray, wyvill, wendland or cubic",
-    )?;
+    let aov = parse_named("aov", &args.aov, Aov::from_name, &Aov::NAMES)?;
+    let kernel = parse_named("kernel", &args.kernel, Kernel::from_name, &Kernel::NAMES)?;
     let (mut scene, defaults) = match particles {
         Some(path) => {
             let balls = read_particle_file(args, path)?;
@@ -408,22 +406,16 @@ fn scene_from_args(
             let name = args.demo.as_deref().unwrap_or("paper-1k");
             let demo = Demo::from_name(name).ok_or_else(|| {
                 bad_input(format!(
-                    "--demo {name}: unknown demo (expected paper-1k, paper-3k or paper-200k)"
+                    "--demo {name}: unknown demo (expected {})",
+                    metaray::one_of(&Demo::NAMES)
                 ))
             })?;
             if !args.time.is_finite() {
                 return Err(bad_input(format!("--time {}: must be finite", args.time)));
             }
-            let s = demo.settings();
-            let settings = RenderSettings {
-                width: s.width,
-                height: s.height,
-                spp: s.spp,
-                max_depth: s.max_depth,
-                aov: None,
-            };
-            let aspect = args.width.unwrap_or(s.width) as f32
-                / args.height.unwrap_or(s.height).max(1) as f32;
+            let settings = demo.render_settings();
+            let aspect = args.width.unwrap_or(settings.width) as f32
+                / args.height.unwrap_or(settings.height).max(1) as f32;
             (demo.scene(args.time, aspect), settings)
         }
     };

@@ -32,14 +32,12 @@ impl Kernel {
         Kernel::Cubic,
     ];
 
+    /// Their names, in the order of [`Kernel::ALL`] (for messages: see [`crate::one_of`]).
+    pub const NAMES: [&'static str; 4] = ["povray", "wyvill", "wendland", "cubic"];
+
     /// The name used on the command line and in scene files.
     pub fn name(self) -> &'static str {
-        match self {
-            Kernel::Povray => "povray",
-            Kernel::Wyvill => "wyvill",
-            Kernel::Wendland => "wendland",
-            Kernel::Cubic => "cubic",
-        }
+        Kernel::NAMES[self as usize]
     }
 
     /// Parses a kernel name as printed by [`Kernel::name`].

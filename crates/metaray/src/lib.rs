@@ -39,3 +39,17 @@ pub mod trace;
 pub mod workload;
 
 pub use error::{Error, Result};
+
+/// A list of names for a message: `"a, b or c"`.
+///
+/// ```
+/// assert_eq!(metaray::one_of(&["povray", "wyvill", "cubic"]), "povray, wyvill or cubic");
+/// assert_eq!(metaray::one_of(&["mask"]), "mask");
+/// ```
+pub fn one_of(names: &[&str]) -> String {
+    match names {
+        [] => String::new(),
+        [only] => only.to_string(),
+        [init @ .., last] => format!("{} or {last}", init.join(", ")),
+    }
+}

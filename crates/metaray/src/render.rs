@@ -31,6 +31,9 @@ impl Aov {
             _ => None,
         }
     }
+
+    /// The names [`Aov::from_name`] takes.
+    pub const NAMES: [&'static str; 3] = ["mask", "depth", "normal"];
 }
 
 /// How to render a frame.

@@ -256,30 +256,16 @@ pub enum Demo {
     Paper200k,
 }
 
-/// Image settings a demo is meant to be rendered with.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct DemoSettings {
-    /// Pixels across.
-    pub width: u32,
-    /// Pixels down.
-    pub height: u32,
-    /// Rays per pixel.
-    pub spp: u32,
-    /// Mirror/refraction depth.
-    pub max_depth: u32,
-}
-
 impl Demo {
     /// All demos.
     pub const ALL: [Demo; 3] = [Demo::Paper1k, Demo::Paper3k, Demo::Paper200k];
 
+    /// Their names, in the order of [`Demo::ALL`] (for messages: see [`crate::one_of`]).
+    pub const NAMES: [&'static str; 3] = ["paper-1k", "paper-3k", "paper-200k"];
+
     /// Name on the command line.
     pub fn name(self) -> &'static str {
-        match self {
-            Demo::Paper1k => "paper-1k",
-            Demo::Paper3k => "paper-3k",
-            Demo::Paper200k => "paper-200k",
-        }
+        Demo::NAMES[self as usize]
     }
 
     /// Parses a name printed by [`Demo::name`].
@@ -296,21 +282,18 @@ impl Demo {
         }
     }
 
-    /// The paper's image settings for this figure.
-    pub fn settings(self) -> DemoSettings {
-        match self {
-            Demo::Paper1k => DemoSettings {
-                width: 640,
-                height: 480,
-                spp: 1,
-                max_depth: 3,
-            },
-            Demo::Paper3k | Demo::Paper200k => DemoSettings {
-                width: 1600,
-                height: 1200,
-                spp: 4,
-                max_depth: 3,
-            },
+    /// The paper's image settings for this figure (shaded, no AOV).
+    pub fn render_settings(self) -> crate::render::RenderSettings {
+        let (width, height, spp) = match self {
+            Demo::Paper1k => (640, 480, 1),
+            Demo::Paper3k | Demo::Paper200k => (1600, 1200, 4),
+        };
+        crate::render::RenderSettings {
+            width,
+            height,
+            spp,
+            max_depth: 3,
+            aov: None,
         }
     }
 

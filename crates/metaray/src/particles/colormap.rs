@@ -51,7 +51,7 @@ const COOLWARM: [[f32; 3]; 9] = [
 
 impl Colormap {
     /// Names accepted by `--colormap`.
-    pub const NAMES: &'static str = "viridis, magma, coolwarm or gray";
+    pub const NAMES: [&'static str; 4] = ["viridis", "magma", "coolwarm", "gray"];
 
     /// The map named `name`.
     pub fn from_name(name: &str) -> Option<Colormap> {

@@ -109,7 +109,7 @@ pub enum Format {
 
 impl Format {
     /// Names accepted by `--format`.
-    pub const NAMES: &'static str = "csv, ply, vtk, bgeo or pdb";
+    pub const NAMES: [&'static str; 5] = ["csv", "ply", "vtk", "bgeo", "pdb"];
 
     /// The format named `name` (`--format`); mmcif and cif read as pdb, vtp and vtu as vtk.
     pub fn from_name(name: &str) -> Option<Format> {
@@ -143,7 +143,7 @@ pub fn read_particles(path: &Path, format: Option<Format>) -> Result<Particles> 
                 path: path.to_path_buf(),
                 reason: format!(
                     "unknown particle format (give --format {} or use a known extension)",
-                    Format::NAMES
+                    crate::one_of(&Format::NAMES)
                 ),
             })
         }
