@@ -13,8 +13,12 @@
 //! visits only nodes entered before it.
 //!
 //! Along one ray every ball is a 1-D function of `t` ([`RayBall`]), computed once per leaf for
-//! the balls whose support the ray crosses in the leaf's trusted span; the per-reference overlap
-//! masks skip the duplicates of own balls the ray misses without reading them.
+//! the balls whose support the ray crosses in the leaf's trusted span. The duplicates are read
+//! by blocks of eight: a block whose mask union misses the own balls the ray meets, or whose box
+//! the ray misses in the span, is skipped unread, and the others are tested four lanes at a
+//! time. Before any sample, one bound over the whole span rules most leaves out; samples and
+//! bounds then sum the ray balls four lanes at a time (structure of arrays), in the order the WGSL
+//! twin uses.
 
 use crate::bvh::{Bvh, BvhNode, BLOCK_SIZE, MAX_DEPTH, MAX_LEAF_SIZE};
 use crate::geometry::Ray;
