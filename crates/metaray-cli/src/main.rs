@@ -688,11 +688,9 @@ impl RenderArgs {
         if let Some(v) = m.ambient {
             material.ambient = check_range("ambient", v, 0.0, 1.0)?;
         }
-        if let Some(c) = m.color {
-            if self.color_by.is_none() {
-                for b in &mut scene.balls {
-                    b.color = c;
-                }
+        if let Some(c) = self.ball_color() {
+            for b in &mut scene.balls {
+                b.color = c;
             }
         }
         if self.light.len() == file.lights.len() {
@@ -739,6 +737,14 @@ impl RenderArgs {
             }
         }
         Ok(())
+    }
+
+    /// The color a scene file's `[material] color` gives every ball (unless `--color-by`).
+    fn ball_color(&self) -> Option<[f32; 3]> {
+        self.scene_file
+            .as_ref()
+            .and_then(|f| f.material.color)
+            .filter(|_| self.color_by.is_none())
     }
 
     /// The camera of frame `frame` when the scene file keyframes it.
@@ -1109,7 +1115,13 @@ fn render_sequence(
                 })
             }
             (Some((scene, settings)), Some(input)) => {
-                read_particle_file(args, input).map(|balls| {
+                read_particle_file(args, input).map(|mut balls| {
+                    // The first frame's scene was colored by the scene file; so is every frame.
+                    if let Some(color) = args.ball_color() {
+                        for ball in &mut balls {
+                            ball.color = color;
+                        }
+                    }
                     let mut next = scene.clone();
                     next.balls = balls;
                     (next, *settings)
@@ -1211,11 +1223,7 @@ fn render_animation(
         Demo::from_name(name).ok_or_else(|| bad_input(format!("--demo {name}: unknown demo")))?;
     // The template is the single frame's scene, resolved from the same flags and scene file;
     // each frame puts the demo's balls at its time into it.
-    let ball_color = args
-        .scene_file
-        .as_ref()
-        .and_then(|f| f.material.color)
-        .filter(|_| args.color_by.is_none());
+    let ball_color = args.ball_color();
     template.balls = Vec::new();
     let cameras = args
         .scene_file

@@ -979,3 +979,35 @@ fn backend_auto_renders_on_the_cpu_without_a_hardware_gpu() {
         assert!(line.starts_with("backend: cpu"), "{line}");
     }
 }
+
+/// A scene file's material color holds for every frame of a particle sequence, not only the
+/// first (the later frames once kept their files' white).
+#[test]
+fn sequences_keep_the_scene_files_ball_color_on_every_frame() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let balls = "x,y,z,radius\n0,1,0,2\n1.2,1.5,0,2\n";
+    write(d, "f_1.csv", balls);
+    write(d, "f_2.csv", balls);
+    write(
+        d,
+        "red.toml",
+        "[particles]\nfile = \"f_{}.csv\"\n[material]\ncolor = [0.9, 0.1, 0.1]\n",
+    );
+    let size = ["--width", "40", "--height", "30", "-q", "--backend", "cpu"];
+    let run = |extra: &[&str]| {
+        let mut args = vec!["render", "red.toml"];
+        args.extend_from_slice(&size);
+        args.extend_from_slice(extra);
+        let output = metaray(&args, d);
+        assert!(output.status.success(), "{args:?}: {}", stderr(&output));
+    };
+    run(&["-o", "seq_{}.png"]);
+    run(&["--particles", "f_2.csv", "-o", "single.png"]);
+    let read = |name: &str| image::open(d.join(name)).unwrap().to_rgb8().into_raw();
+    assert!(
+        read("seq_2.png") == read("single.png"),
+        "frame 2 lost the material color"
+    );
+    assert!(read("seq_1.png") == read("seq_2.png"));
+}
