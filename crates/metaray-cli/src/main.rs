@@ -559,26 +559,11 @@ fn write_output(
         };
         backend::render_frame(choice, chosen, scene, bvh, &settings, &|_| {}, &|_| {})
     };
-    let (depth, normal) = (pass(Aov::Depth)?, pass(Aov::Normal)?);
-    let (
-        metaray::render::FrameImage::Shaded(color),
-        metaray::render::FrameImage::Depth(depth),
-        metaray::render::FrameImage::Normal(normal),
-    ) = (&frame.image, &depth.image, &normal.image)
-    else {
-        return Err(Failure {
-            code: 1,
-            message: "internal: EXR layers of the wrong kind".into(),
-        });
+    let layered = Frame {
+        layers: Some(Box::new((pass(Aov::Depth)?, pass(Aov::Normal)?))),
+        ..frame.clone()
     };
-    let layers = metaray::image::ExrLayers {
-        width: frame.width,
-        height: frame.height,
-        color,
-        depth,
-        normal,
-    };
-    Ok(metaray::image::write_exr(output, &layers)?)
+    Ok(metaray::image::write_frame(output, &layered)?)
 }
 
 fn build_params(args: &RenderArgs) -> BuildParams {
@@ -1210,12 +1195,6 @@ fn render_animation(
     // A sequence's folder is created (as renderers do for their frame folders); its parent must
     // exist.
     let first = pattern.path(frames[0]);
-    if is_exr(&first) {
-        return Err(bad_input(format!(
-            "-o {}: demo animations are written as PNG (or PFM depth); OpenEXR is for single frames and particle sequences",
-            args.output
-        )));
-    }
     create_output_folder(args, &first)?;
     check_output(&first, settings.aov)?;
     let name = args.demo.as_deref().unwrap_or("paper-1k");
@@ -1244,6 +1223,7 @@ fn render_animation(
         settings,
         build: build_params(args),
         cameras,
+        exr_layers: is_exr(&first),
     };
     let chosen = backend::open(choice, args.quiet)?;
     let show_progress = !args.quiet && std::io::stderr().is_terminal();

@@ -52,9 +52,8 @@ fn write(dir: &Path, name: &str, text: &str) {
 #[test]
 fn bad_input_exits_2_with_one_line_and_no_output() {
     let none = |_: &Path| {};
-    let flag_cases: [(&[&str], &str); 26] = [
+    let flag_cases: [(&[&str], &str); 25] = [
         (&["render", "--aov", "depth", "-o", "x.exr"], ".pfm"),
-        (&["render", "--frames", "0..2", "-o", "f{}.exr"], "OpenEXR"),
         (
             &["render", "--backend", "fpga", "-o", "x.png"],
             "--backend fpga",
@@ -1010,4 +1009,45 @@ fn sequences_keep_the_scene_files_ball_color_on_every_frame() {
         "frame 2 lost the material color"
     );
     assert!(read("seq_1.png") == read("seq_2.png"));
+}
+
+/// Demo animations write OpenEXR too (color, depth and normal layers), and frame n equals the
+/// single frame at the same time, byte for byte on the CPU.
+#[test]
+fn animations_write_exr_equal_to_single_frames() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let common = [
+        "render",
+        "--backend",
+        "cpu",
+        "-q",
+        "--width",
+        "40",
+        "--height",
+        "30",
+        "--fps",
+        "1",
+    ];
+    let run = |extra: &[&str]| {
+        let mut args = common.to_vec();
+        args.extend_from_slice(extra);
+        let output = metaray(&args, d);
+        assert!(output.status.success(), "{args:?}: {}", stderr(&output));
+    };
+    run(&["--frames", "1..3", "-o", "anim_{}.exr"]);
+    run(&["--time", "2", "-o", "single.exr"]);
+    let anim = std::fs::read(d.join("anim_2.exr")).unwrap();
+    assert!(
+        anim == std::fs::read(d.join("single.exr")).unwrap(),
+        "frame 2 differs"
+    );
+    assert!(
+        anim != std::fs::read(d.join("anim_1.exr")).unwrap(),
+        "the demo did not move"
+    );
+    let text = String::from_utf8_lossy(&anim);
+    for channel in ["Z", "N.X", "N.Y", "N.Z"] {
+        assert!(text.contains(channel), "no {channel} channel");
+    }
 }

@@ -484,5 +484,6 @@ fn frame_from_pixels(settings: &RenderSettings, pixels: &[[f32; 4]]) -> Frame {
         image,
         rays,
         trace_ms: 0.0,
+        layers: None,
     }
 }

@@ -126,6 +126,11 @@ pub fn render_animation(
     pipelined: bool,
     sink: &mut dyn FnMut(u32, Frame) -> Result<()>,
 ) -> Result<AnimationReport> {
+    if job.exr_layers {
+        // Each frame takes two more passes on the same scene and BVH: the serial frame loop,
+        // traced on this GPU.
+        return metaray::animation::render_animation(backend, job, sink);
+    }
     let ctx = &backend.ctx;
     let start = Instant::now();
     let settings = &job.settings;

@@ -102,6 +102,9 @@ pub struct AnimationJob {
     pub build: BuildParams,
     /// Per frame (parallel to `frames`), a camera replacing the demo's (keyframed scene files).
     pub cameras: Option<Vec<crate::camera::Camera>>,
+    /// Also render each frame's depth and normal passes ([`crate::render::with_exr_layers`]),
+    /// for OpenEXR output (the GPU's pipelined loop hands such a job to the serial one).
+    pub exr_layers: bool,
 }
 
 impl AnimationJob {
@@ -123,6 +126,7 @@ impl AnimationJob {
             settings,
             build,
             cameras: None,
+            exr_layers: false,
         }
     }
 
@@ -168,7 +172,10 @@ pub fn render_animation(
         let bvh = scene.build_bvh(&job.build)?;
         stages.build_ms += ms_since(t);
         let t = Instant::now();
-        let frame = backend.render_frame(&scene, &bvh, &job.settings, &|_| {})?;
+        let mut frame = backend.render_frame(&scene, &bvh, &job.settings, &|_| {})?;
+        if job.exr_layers {
+            frame = crate::render::with_exr_layers(backend, &scene, &bvh, &job.settings, frame)?;
+        }
         stages.trace_ms += ms_since(t);
         rays += frame.rays;
         let t = Instant::now();

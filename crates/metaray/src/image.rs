@@ -249,8 +249,39 @@ pub fn read_exr_channels(path: &Path) -> crate::error::Result<Vec<(String, Vec<f
 }
 
 /// Writes a frame in the format its buffer calls for: PNG for shaded, mask and normal, PFM for
-/// depth.
+/// depth; a shaded frame with its depth and normal layers goes to OpenEXR when `path` ends in
+/// `.exr`.
 pub fn write_frame(path: &Path, frame: &Frame) -> Result<()> {
+    let is_exr = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .is_some_and(|e| e.eq_ignore_ascii_case("exr"));
+    if is_exr {
+        let layers = frame.layers.as_deref();
+        let (FrameImage::Shaded(color), Some((depth, normal))) = (&frame.image, layers) else {
+            return Err(Error::Image {
+                path: path.to_path_buf(),
+                reason: "OpenEXR needs a shaded frame with its depth and normal layers".into(),
+            });
+        };
+        let (FrameImage::Depth(depth), FrameImage::Normal(normal)) = (&depth.image, &normal.image)
+        else {
+            return Err(Error::Image {
+                path: path.to_path_buf(),
+                reason: "OpenEXR layers of the wrong kind".into(),
+            });
+        };
+        return write_exr(
+            path,
+            &ExrLayers {
+                width: frame.width,
+                height: frame.height,
+                color,
+                depth,
+                normal,
+            },
+        );
+    }
     let (w, h) = (frame.width, frame.height);
     match &frame.image {
         FrameImage::Shaded(pixels) => write_srgb_png(path, w, h, pixels),

@@ -114,6 +114,29 @@ pub struct Frame {
     pub rays: u64,
     /// Milliseconds spent tracing.
     pub trace_ms: f64,
+    /// The depth and normal passes of the same frame, for OpenEXR output (see
+    /// [`with_exr_layers`]).
+    pub layers: Option<Box<(Frame, Frame)>>,
+}
+
+/// Renders the depth and normal passes of a shaded frame and attaches them, so that the frame
+/// can be written as OpenEXR with `Z` and `N.*` channels.
+pub fn with_exr_layers(
+    backend: &dyn Backend,
+    scene: &Scene,
+    bvh: &Bvh,
+    settings: &RenderSettings,
+    mut frame: Frame,
+) -> Result<Frame> {
+    let pass = |aov| {
+        let settings = RenderSettings {
+            aov: Some(aov),
+            ..*settings
+        };
+        backend.render_frame(scene, bvh, &settings, &|_| {})
+    };
+    frame.layers = Some(Box::new((pass(Aov::Depth)?, pass(Aov::Normal)?)));
+    Ok(frame)
 }
 
 /// A renderer of frames; the CLI only talks to this trait, so backends are chosen at run time.
@@ -241,6 +264,7 @@ impl Backend for CpuBackend {
             image,
             rays: ray_count.load(Ordering::Relaxed),
             trace_ms: start.elapsed().as_secs_f64() * 1e3,
+            layers: None,
         })
     }
 }
