@@ -552,17 +552,9 @@ fn write_output(
     if !is_exr(output) {
         return Ok(metaray::image::write_frame(output, frame)?);
     }
-    let pass = |aov| -> Result<Frame, Failure> {
-        let settings = RenderSettings {
-            aov: Some(aov),
-            ..*settings
-        };
-        backend::render_frame(choice, chosen, scene, bvh, &settings, &|_| {}, &|_| {})
-    };
-    let layered = Frame {
-        layers: Some(Box::new((pass(Aov::Depth)?, pass(Aov::Normal)?))),
-        ..frame.clone()
-    };
+    let layered = metaray::render::with_exr_layers(frame.clone(), settings, |settings| {
+        backend::render_frame(choice, chosen, scene, bvh, settings, &|_| {}, &|_| {})
+    })?;
     Ok(metaray::image::write_frame(output, &layered)?)
 }
 

@@ -174,7 +174,9 @@ pub fn render_animation(
         let t = Instant::now();
         let mut frame = backend.render_frame(&scene, &bvh, &job.settings, &|_| {})?;
         if job.exr_layers {
-            frame = crate::render::with_exr_layers(backend, &scene, &bvh, &job.settings, frame)?;
+            frame = crate::render::with_exr_layers(frame, &job.settings, |settings| {
+                backend.render_frame(&scene, &bvh, settings, &|_| {})
+            })?;
         }
         stages.trace_ms += ms_since(t);
         rays += frame.rays;

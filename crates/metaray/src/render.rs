@@ -119,21 +119,19 @@ pub struct Frame {
     pub layers: Option<Box<(Frame, Frame)>>,
 }
 
-/// Renders the depth and normal passes of a shaded frame and attaches them, so that the frame
-/// can be written as OpenEXR with `Z` and `N.*` channels.
-pub fn with_exr_layers(
-    backend: &dyn Backend,
-    scene: &Scene,
-    bvh: &Bvh,
-    settings: &RenderSettings,
+/// Renders the depth and normal passes of a shaded frame with `render` (the frame's settings
+/// with that AOV) and attaches them, so that the frame can be written as OpenEXR with `Z` and
+/// `N.*` channels.
+pub fn with_exr_layers<E>(
     mut frame: Frame,
-) -> Result<Frame> {
+    settings: &RenderSettings,
+    render: impl Fn(&RenderSettings) -> std::result::Result<Frame, E>,
+) -> std::result::Result<Frame, E> {
     let pass = |aov| {
-        let settings = RenderSettings {
+        render(&RenderSettings {
             aov: Some(aov),
             ..*settings
-        };
-        backend.render_frame(scene, bvh, &settings, &|_| {})
+        })
     };
     frame.layers = Some(Box::new((pass(Aov::Depth)?, pass(Aov::Normal)?)));
     Ok(frame)

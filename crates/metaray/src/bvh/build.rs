@@ -307,8 +307,9 @@ fn make_leaf(
     debug_assert_eq!(dup_start % BLOCK_SIZE, 0);
     out.refs.extend(duplicates.iter().map(|(b, _)| b.index));
     out.masks.extend(duplicates.iter().map(|&(_, mask)| mask));
-    out.blocks
-        .resize(out.refs.len().div_ceil(BLOCK_SIZE), RefBlock::UNUSED);
+    // Every leaf ends a block too, so that the layout does not depend on where the parallel
+    // build cut the tree into chunks, and chunks splice at block boundaries.
+    out.pad_refs(0);
     for (k, group) in duplicates.chunks(BLOCK_SIZE).enumerate() {
         let block_bounds = group
             .iter()
@@ -322,9 +323,6 @@ fn make_leaf(
     }
     let duplicate_count = duplicates.len();
     out.duplicates = duplicates;
-    // Every leaf ends a block too, so that the layout does not depend on where the parallel
-    // build cut the tree into chunks, and chunks splice at block boundaries.
-    out.pad_refs(0);
     let added = (own.len() + duplicate_count) as u64;
     let so_far = ctx.refs.fetch_add(added, Ordering::Relaxed) + added;
     if so_far > ctx.max_refs || duplicate_count >= 1 << 24 {
