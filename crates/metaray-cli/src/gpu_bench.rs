@@ -4,8 +4,8 @@
 
 use crate::{bad_input, Failure};
 use clap::Args;
-use metaray::animation::{AnimationJob, AnimationReport};
 use metaray::bvh::BuildParams;
+use metaray::job::{FnSink, JobReport, RenderJob};
 use metaray::render::{Backend, RenderSettings};
 use metaray::scene::Demo;
 use metaray_gpu::{AdapterChoice, GpuBackend};
@@ -22,8 +22,8 @@ pub struct GpuBenchArgs {
     allow_software: bool,
 }
 
-fn row(demo: Demo, settings: &RenderSettings, report: &AnimationReport) -> String {
-    let n = report.frames.max(1) as f64;
+fn row(demo: Demo, settings: &RenderSettings, report: &JobReport) -> String {
+    let n = report.rendered.len().max(1) as f64;
     let s = &report.stages;
     let frame_ms = report.wall_ms / n;
     let cpu_ms = (s.animate_ms + s.build_ms) / n;
@@ -45,7 +45,7 @@ fn row(demo: Demo, settings: &RenderSettings, report: &AnimationReport) -> Strin
         settings.spp,
         settings.max_depth,
         if report.pipelined { "pipelined" } else { "sequential" },
-        report.frames,
+        report.rendered.len(),
         report.fps(),
         s.animate_ms / n,
         s.build_ms / n,
@@ -78,7 +78,7 @@ pub fn run(args: GpuBenchArgs) -> Result<(), Failure> {
     println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     for demo in demos {
         let settings = args.demo.settings(demo, 8);
-        let job = AnimationJob::of_demo(
+        let mut job = RenderJob::of_demo(
             demo,
             (0..args.frames).collect(),
             24.0,
@@ -86,7 +86,8 @@ pub fn run(args: GpuBenchArgs) -> Result<(), Failure> {
             BuildParams::fast(),
         );
         for pipelined in [true, false] {
-            let report = metaray_gpu::render_animation(&gpu, &job, pipelined, &mut |_, _| Ok(()))?;
+            job.pipeline = pipelined;
+            let report = gpu.render_frames(&job, &mut FnSink(|_, _| Ok(())))?;
             println!("{}", row(demo, &settings, &report));
         }
     }

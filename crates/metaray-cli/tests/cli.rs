@@ -60,11 +60,11 @@ fn bad_input_exits_2_with_one_line_and_no_output() {
         ),
         (
             &["render", "--frames", "5..5", "-o", "f{}.png"],
-            "frames = 5..5",
+            "--frames 5..5",
         ),
         (
             &["render", "--frames", "0..x", "-o", "f{}.png"],
-            "frames = 0..x",
+            "--frames 0..x",
         ),
         (&["render", "--frames", "0..3", "-o", "f.png"], "need a {}"),
         (
@@ -74,7 +74,7 @@ fn bad_input_exits_2_with_one_line_and_no_output() {
         (&["render", "-o", "f_{:04}.png"], "needs --frames"),
         (
             &["render", "--frames", "0..2", "-o", "f{:4}.png"],
-            "output = f{:4}.png",
+            "-o f{:4}.png",
         ),
         (
             &["render", "--frames", "0..2", "--time", "1", "-o", "f{}.png"],
@@ -83,7 +83,7 @@ fn bad_input_exits_2_with_one_line_and_no_output() {
         (&["render", "--bogus", "-o", "x.png"], "--bogus"),
         (&["render"], "--output"),
         (&["render", "--width", "abc", "-o", "x.png"], "--width"),
-        (&["render", "--width", "0", "-o", "x.png"], "width = 0"),
+        (&["render", "--width", "0", "-o", "x.png"], "--width 0"),
         (&["render", "--demo", "nope", "-o", "x.png"], "--demo nope"),
         (
             &["render", "--kernel", "gauss", "-o", "x.png"],
@@ -189,6 +189,21 @@ fn bad_input_exits_2_with_one_line_and_no_output() {
             "both.toml:3:",
         ),
         ("bad.toml", "[image\n", "bad.toml:1:"),
+        (
+            "mirror.toml",
+            "[material]\nmirror = 2\n",
+            "mirror.toml: [material] mirror = 2: must be between 0 and 1",
+        ),
+        (
+            "samples.toml",
+            "[image]\nsamples = 0\n",
+            "samples.toml: [image] samples = 0",
+        ),
+        (
+            "light.toml",
+            "[[lights]]\nposition = [0, 5, 0]\nintensity = [1, -1, 1]\n",
+            "light.toml: [[lights]]",
+        ),
     ];
     let particle_cases = [
         ("bad.ply", "ply\nformat ascii 1.0\nbogus\n", "bad.ply"),
@@ -1050,4 +1065,37 @@ fn animations_write_exr_equal_to_single_frames() {
     for channel in ["Z", "N.X", "N.Y", "N.Z"] {
         assert!(text.contains(channel), "no {channel} channel");
     }
+}
+
+/// `--skip-existing` holds for demo animations as for sequences: frames on disk stay untouched
+/// and are not rendered again.
+#[test]
+fn animations_skip_existing_frames() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let run = |frames: &str| {
+        let args = [
+            "render",
+            "--backend",
+            "cpu",
+            "--width",
+            "32",
+            "--height",
+            "24",
+            "--frames",
+            frames,
+            "--skip-existing",
+            "-o",
+            "f_{}.png",
+        ];
+        let output = metaray(&args, d);
+        assert!(output.status.success(), "{}", stderr(&output));
+        stderr(&output)
+    };
+    run("0..2");
+    std::fs::write(d.join("f_1.png"), "kept").unwrap();
+    let err = run("0..3");
+    assert!(err.contains("summary: frames=1 existing=2"), "{err}");
+    assert_eq!(std::fs::read(d.join("f_1.png")).unwrap(), b"kept");
+    assert!(image::open(d.join("f_2.png")).is_ok());
 }

@@ -5,7 +5,7 @@
 //! `any_hit`, `intersect_leaf`, `radiance`, `pixel_sample`, …), so the CPU code is their
 //! specification and the parity tests compare the two. As in Gourmel et al. 2009, the demos'
 //! motion is computed on the GPU and read back for the build, and the CPU builds frame N+1 while
-//! the GPU traces frame N ([`render_animation`]).
+//! the GPU traces frame N (`Backend::render_frames` on a demo animation).
 //!
 //! ```no_run
 //! use metaray::render::{Backend, RenderSettings};
@@ -30,14 +30,68 @@ pub use animate::GpuAnimator;
 pub use context::{AdapterChoice, GpuContext};
 pub use frame::FrameBuffers;
 
-use metaray::animation::{ms_since, AnimationJob, AnimationReport, StageTimes};
 use metaray::bvh::Bvh;
-use metaray::render::{Backend, Frame, RenderSettings};
-use metaray::scene::Scene;
+use metaray::job::{ms_since, FrameSink, JobReport, RenderJob, Source, StageTimes};
+use metaray::render::{Backend, CpuBackend, CpuFallback, Frame, RenderSettings};
+use metaray::scene::{Demo, Scene};
 use metaray::trace::is_inside;
 use metaray::Result;
 use std::sync::Mutex;
 use std::time::Instant;
+
+/// What a front end's `backend` setting asks for.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum BackendChoice {
+    /// The CPU (rayon).
+    Cpu,
+    /// Any GPU adapter, software ones included; failing without one.
+    Gpu,
+    /// A hardware GPU when there is one, else the CPU; device failures fall back to the CPU.
+    Auto,
+}
+
+impl BackendChoice {
+    /// Names, for messages.
+    pub const NAMES: [&'static str; 3] = ["cpu", "gpu", "auto"];
+
+    /// The choice of a name.
+    pub fn from_name(name: &str) -> Option<BackendChoice> {
+        match name {
+            "cpu" => Some(BackendChoice::Cpu),
+            "gpu" => Some(BackendChoice::Gpu),
+            "auto" => Some(BackendChoice::Auto),
+            _ => None,
+        }
+    }
+}
+
+/// The backend a [`BackendChoice`] opened.
+pub type OpenedBackend = Box<dyn Backend + Send + Sync>;
+
+/// Opens the backend `choice` names, and under `auto` why it is the CPU (no hardware adapter).
+/// Under `auto` a hardware GPU is wrapped in [`CpuFallback`], which tells `notice` of each
+/// device failure before the CPU takes over.
+pub fn open_backend(
+    choice: BackendChoice,
+    notice: Box<dyn Fn(&metaray::Error) + Send + Sync>,
+) -> Result<(OpenedBackend, Option<metaray::Error>)> {
+    let mut why_cpu = None;
+    let backend: OpenedBackend = match choice {
+        BackendChoice::Cpu => Box::new(CpuBackend),
+        BackendChoice::Gpu => Box::new(GpuBackend::new(AdapterChoice::Any)?),
+        BackendChoice::Auto => match GpuBackend::new(AdapterChoice::Hardware) {
+            Ok(gpu) => Box::new(CpuFallback {
+                primary: gpu,
+                notice,
+            }),
+            Err(e) => {
+                why_cpu = Some(e);
+                Box::new(CpuBackend)
+            }
+        },
+    };
+    Ok((backend, why_cpu))
+}
 
 /// A [`Backend`] that traces on a GPU.
 pub struct GpuBackend {
@@ -114,120 +168,128 @@ impl Backend for GpuBackend {
         frame.trace_ms = ms_since(start);
         Ok(frame)
     }
+
+    /// A demo animation (more than one frame, no EXR layers) runs the pipelined animator; the
+    /// rest the serial loop, traced here.
+    fn render_frames(&self, job: &RenderJob, sink: &mut dyn FrameSink) -> Result<JobReport> {
+        match job.source {
+            Source::Demo(demo) if job.frames.len() > 1 && !job.exr_layers => {
+                render_demo_animation(self, job, demo, sink)
+            }
+            _ => metaray::job::render_serially(self, job, sink),
+        }
+    }
 }
 
-/// Renders an animation of a demo on the GPU: motion on the GPU, build on the CPU, trace on the
-/// GPU. With `pipelined`, the CPU builds frame N+1 while the GPU traces frame N (uploads go to
-/// the other of two buffer sets) and frame N−1 is read back and handed to `sink` meanwhile;
-/// without, the stages run one after another, for comparison.
-pub fn render_animation(
+/// Renders a demo animation on the GPU: motion on the GPU, build on the CPU, trace on the GPU.
+/// With `job.pipeline`, the CPU builds frame N+1 while the GPU traces frame N (uploads go to the
+/// other of two buffer sets) and frame N−1 is read back and handed to `sink` meanwhile; without,
+/// the stages run one after another, for comparison. Frames the sink has are left out.
+fn render_demo_animation(
     backend: &GpuBackend,
-    job: &AnimationJob,
-    pipelined: bool,
-    sink: &mut dyn FnMut(u32, Frame) -> Result<()>,
-) -> Result<AnimationReport> {
-    if job.exr_layers {
-        // Each frame takes two more passes on the same scene and BVH: the serial frame loop,
-        // traced on this GPU.
-        return metaray::animation::render_animation(backend, job, sink);
-    }
+    job: &RenderJob,
+    demo: Demo,
+    sink: &mut dyn FrameSink,
+) -> Result<JobReport> {
     let ctx = &backend.ctx;
     let start = Instant::now();
+    let pipelined = job.pipeline;
     let settings = &job.settings;
     settings.validate()?;
-    let animator = GpuAnimator::new(ctx, &job.demo.swirl())?;
-    let mut sets = [FrameBuffers::new(ctx), FrameBuffers::new(ctx)];
-    let mut stages = StageTimes::default();
-    let mut rays = 0;
-    let Some(&first) = job.frames.first() else {
-        return Ok(AnimationReport {
-            frames: 0,
-            wall_ms: 0.0,
-            stages,
-            rays,
-            pipelined,
-        });
+    let mut report = JobReport {
+        pipelined,
+        ..JobReport::default()
     };
+    let mut todo: Vec<usize> = Vec::with_capacity(job.frames.len());
+    for (k, frame) in job.frames.iter().enumerate() {
+        if sink.exists(frame.number) {
+            report.existing.push(frame.number);
+        } else {
+            todo.push(k);
+        }
+    }
+    let Some(&first) = todo.first() else {
+        return Ok(report);
+    };
+    let animator = GpuAnimator::new(ctx, &demo.swirl())?;
+    let mut sets = [FrameBuffers::new(ctx), FrameBuffers::new(ctx)];
+    let template = job.template_scene(&[])?;
+    let stages = std::cell::RefCell::new(StageTimes::default());
+    let time_of = |k: usize| job.frames[k].time;
 
-    let animate =
-        |stages: &mut StageTimes, k: usize, submission: wgpu::SubmissionIndex| -> Result<Scene> {
-            let t = Instant::now();
-            let balls = animator.read(ctx, submission)?;
-            stages.animate_ms += ms_since(t);
-            Ok(job.scene(k, balls))
-        };
-    let build = |stages: &mut StageTimes, scene: &Scene| -> Result<Bvh> {
+    let animate = |k: usize, submission: wgpu::SubmissionIndex| -> Result<Scene> {
+        let t = Instant::now();
+        let balls = animator.read(ctx, submission)?;
+        stages.borrow_mut().animate_ms += ms_since(t);
+        Ok(job.frame_scene(&template, k, balls))
+    };
+    let build = |scene: &Scene| -> Result<Bvh> {
         let t = Instant::now();
         let bvh = scene.build_bvh(&job.build)?;
-        stages.build_ms += ms_since(t);
+        stages.borrow_mut().build_ms += ms_since(t);
         Ok(bvh)
     };
-    let mut finish =
-        |stages: &mut StageTimes, set: &FrameBuffers, number: u32, submission| -> Result<u64> {
-            let t = Instant::now();
-            let frame = set.read(ctx, submission)?;
-            stages.readback_ms += ms_since(t);
-            let rays = frame.rays;
-            let t = Instant::now();
-            sink(number, frame)?;
-            stages.output_ms += ms_since(t);
-            Ok(rays)
-        };
+    let mut scene = animate(first, animator.submit(ctx, time_of(first)))?;
+    let mut bvh = build(&scene)?;
+    sink.starting(job.frames[first].number);
+    let mut finish = |set: &FrameBuffers, k: usize, submission| -> Result<u64> {
+        let t = Instant::now();
+        let frame = set.read(ctx, submission)?;
+        stages.borrow_mut().readback_ms += ms_since(t);
+        let rays = frame.rays;
+        let t = Instant::now();
+        sink.frame(job.frames[k].number, frame)?;
+        stages.borrow_mut().output_ms += ms_since(t);
+        Ok(rays)
+    };
 
-    let mut scene = animate(&mut stages, 0, animator.submit(ctx, job.time(first)))?;
-    let mut bvh = build(&mut stages, &scene)?;
-    let mut in_flight: Option<(usize, u32, wgpu::SubmissionIndex)> = None;
-    for (k, &number) in job.frames.iter().enumerate() {
-        let set = k % 2;
+    let mut in_flight: Option<(usize, usize, wgpu::SubmissionIndex)> = None;
+    for (i, &k) in todo.iter().enumerate() {
+        let set = i % 2;
         let t = Instant::now();
         let camera_inside = is_inside(&bvh, scene.camera.position);
         sets[set].upload(ctx, &scene, &bvh, settings, camera_inside)?;
-        stages.upload_ms += ms_since(t);
-        let next = job.frames.get(k + 1).copied();
+        stages.borrow_mut().upload_ms += ms_since(t);
+        report.last_bvh = Some(bvh.stats.clone());
+        let next = todo.get(i + 1).copied();
         if pipelined {
             // The next frame's motion goes first so that the CPU can build it while this frame
             // traces (the queue runs submissions in order).
             let t = Instant::now();
-            let next_motion = next.map(|n| animator.submit(ctx, job.time(n)));
+            let next_motion = next.map(|n| animator.submit(ctx, time_of(n)));
             let trace = sets[set].submit(ctx);
             // Submitting is asynchronous on hardware; a software driver may run the work here.
-            stages.trace_ms += ms_since(t);
-            if let Some((previous_set, previous_number, submission)) = in_flight.take() {
-                rays += finish(
-                    &mut stages,
-                    &sets[previous_set],
-                    previous_number,
-                    submission,
-                )?;
+            stages.borrow_mut().trace_ms += ms_since(t);
+            if let Some((previous_set, previous_k, submission)) = in_flight.take() {
+                report.rays += finish(&sets[previous_set], previous_k, submission)?;
+                report.rendered.push(job.frames[previous_k].number);
             }
-            if let Some(motion) = next_motion {
-                scene = animate(&mut stages, k + 1, motion)?;
-                bvh = build(&mut stages, &scene)?;
+            if let (Some(n), Some(motion)) = (next, next_motion) {
+                scene = animate(n, motion)?;
+                bvh = build(&scene)?;
             }
-            in_flight = Some((set, number, trace));
+            in_flight = Some((set, k, trace));
         } else {
             let t = Instant::now();
             let trace = sets[set].submit(ctx);
             ctx.wait(trace.clone())?;
-            stages.trace_ms += ms_since(t);
-            rays += finish(&mut stages, &sets[set], number, trace)?;
+            stages.borrow_mut().trace_ms += ms_since(t);
+            report.rays += finish(&sets[set], k, trace)?;
+            report.rendered.push(job.frames[k].number);
             if let Some(n) = next {
-                scene = animate(&mut stages, k + 1, animator.submit(ctx, job.time(n)))?;
-                bvh = build(&mut stages, &scene)?;
+                scene = animate(n, animator.submit(ctx, time_of(n)))?;
+                bvh = build(&scene)?;
             }
         }
     }
-    if let Some((set, number, submission)) = in_flight.take() {
+    if let Some((set, k, submission)) = in_flight.take() {
         let t = Instant::now();
         ctx.wait(submission.clone())?;
-        stages.trace_ms += ms_since(t);
-        rays += finish(&mut stages, &sets[set], number, submission)?;
+        stages.borrow_mut().trace_ms += ms_since(t);
+        report.rays += finish(&sets[set], k, submission)?;
+        report.rendered.push(job.frames[k].number);
     }
-    Ok(AnimationReport {
-        frames: job.frames.len() as u32,
-        wall_ms: ms_since(start),
-        stages,
-        rays,
-        pipelined,
-    })
+    report.stages = stages.into_inner();
+    report.wall_ms = ms_since(start);
+    Ok(report)
 }

@@ -5,11 +5,11 @@
 //! scripts/test.sh does), in which case a missing adapter fails.
 
 use glam::Vec3;
-use metaray::animation::AnimationJob;
 use metaray::bvh::{BuildParams, Bvh, BvhNode};
 use metaray::camera::Camera;
 use metaray::check::random_balls;
 use metaray::image::linear_to_srgb8;
+use metaray::job::{FnSink, RenderJob};
 use metaray::kernel::Kernel;
 use metaray::model::Ball;
 use metaray::render::{Aov, Backend, CpuBackend, Frame, FrameImage, RenderSettings};
@@ -260,32 +260,33 @@ fn gpu_motion_matches_the_cpu_closed_form() {
 #[test]
 fn pipelined_animation_renders_the_same_frames_as_sequential_and_cpu() {
     let Some(gpu) = gpu() else { return };
-    let job = AnimationJob::of_demo(
+    let mut job = RenderJob::of_demo(
         Demo::Paper1k,
         vec![0, 5, 10, 11],
         24.0,
         settings(Some(Aov::Depth), 1, 0),
         BuildParams::fast(),
     );
-    let collect = |pipelined: bool| {
+    let mut collect = |backend: &dyn Backend, pipelined: bool| {
+        job.pipeline = pipelined;
         let mut frames = Vec::new();
-        let report = metaray_gpu::render_animation(&gpu, &job, pipelined, &mut |n, f| {
-            frames.push((n, f));
-            Ok(())
-        })
-        .unwrap();
+        let report = backend
+            .render_frames(
+                &job,
+                &mut FnSink(|n, f| {
+                    frames.push((n, f));
+                    Ok(())
+                }),
+            )
+            .unwrap();
         println!("{}", report.summary());
-        assert_eq!(report.frames, 4);
+        assert_eq!(report.rendered, vec![0, 5, 10, 11]);
+        assert_eq!(report.pipelined, pipelined);
         frames
     };
-    let pipelined = collect(true);
-    let sequential = collect(false);
-    let mut on_cpu = Vec::new();
-    metaray::animation::render_animation(&CpuBackend, &job, &mut |n, f| {
-        on_cpu.push((n, f));
-        Ok(())
-    })
-    .unwrap();
+    let pipelined = collect(&gpu, true);
+    let sequential = collect(&gpu, false);
+    let on_cpu = collect(&CpuBackend, false);
     let depth = |f: &Frame| match &f.image {
         FrameImage::Depth(d) => d.clone(),
         _ => panic!("depth"),

@@ -23,6 +23,26 @@ pub enum Error {
         /// Why it is refused.
         reason: String,
     },
+    /// A setting of a render job that cannot be used, with where it came from.
+    #[error("{}", describe_setting(name, origin, value, reason))]
+    Setting {
+        /// The setting's name (`radius`, `max_depth`).
+        name: String,
+        /// Where the value came from.
+        origin: crate::job::Origin,
+        /// The offending value.
+        value: String,
+        /// Why it is refused.
+        reason: String,
+    },
+    /// A frame of a sequence without a file.
+    #[error("frame {number}: no file {expected} for it")]
+    MissingFrame {
+        /// The frame's number.
+        number: u32,
+        /// The file it would be.
+        expected: String,
+    },
     /// A malformed input file; `line` is 1-based.
     #[error("{}:{line}: {reason}", path.display())]
     Parse {
@@ -105,7 +125,26 @@ pub enum Error {
 /// The library's result type.
 pub type Result<T, E = Error> = std::result::Result<T, E>;
 
+/// `radius = -1: must be > 0`, or for a scene file's value
+/// `s.toml: [particles] radius = -1: must be > 0`.
+fn describe_setting(name: &str, origin: &crate::job::Origin, value: &str, reason: &str) -> String {
+    match origin {
+        crate::job::Origin::Given => format!("{name} = {value}: {reason}"),
+        crate::job::Origin::SceneFile(path) => format!(
+            "{}: {} = {value}: {reason}",
+            path.display(),
+            crate::job::scene_file_key(name)
+        ),
+    }
+}
+
 impl Error {
+    /// True for errors after which a GPU backend should hand the work to the CPU: the device
+    /// failed, or the scene exceeds its limits.
+    pub fn is_device_failure(&self) -> bool {
+        matches!(self, Error::Device { .. } | Error::DeviceLimit { .. })
+    }
+
     /// True for errors caused by the user's input (the CLI maps them to exit code 2): bad
     /// values, malformed or unreadable files (the paths are the user's), an over-budget scene.
     pub fn is_bad_input(&self) -> bool {
@@ -113,6 +152,8 @@ impl Error {
             self,
             Error::InvalidBall { .. }
                 | Error::InvalidParameter { .. }
+                | Error::Setting { .. }
+                | Error::MissingFrame { .. }
                 | Error::Parse { .. }
                 | Error::Particles { .. }
                 | Error::Particle { .. }

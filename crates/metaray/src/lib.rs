@@ -19,13 +19,13 @@
 
 #![warn(missing_docs)]
 
-pub mod animation;
 pub mod bvh;
 pub mod camera;
 pub mod check;
 pub mod error;
 pub mod geometry;
 pub mod image;
+pub mod job;
 pub mod kernel;
 pub mod model;
 pub mod particles;

@@ -82,7 +82,7 @@ impl RenderSettings {
             return bad("spp", self.spp, "must be between 1 and 4096");
         }
         if self.max_depth > 64 {
-            return bad("max-depth", self.max_depth, "must be at most 64");
+            return bad("max_depth", self.max_depth, "must be at most 64");
         }
         Ok(())
     }
@@ -149,6 +149,96 @@ pub trait Backend {
         settings: &RenderSettings,
         progress: &(dyn Fn(u32) + Sync),
     ) -> Result<Frame>;
+
+    /// Renders every frame of `job` into `sink`, in order. The default is the serial loop
+    /// ([`crate::job::render_serially`]); a GPU backend pipelines demo animations.
+    fn render_frames(
+        &self,
+        job: &crate::job::RenderJob,
+        sink: &mut dyn crate::job::FrameSink,
+    ) -> Result<crate::job::JobReport> {
+        crate::job::render_serially(self, job, sink)
+    }
+}
+
+/// A backend that hands a frame, or the rest of a job, to the CPU when it fails on the device
+/// (`--backend auto`); `notice` is told why.
+pub struct CpuFallback<B> {
+    /// The backend tried first.
+    pub primary: B,
+    /// Told of each device failure before the CPU takes over.
+    pub notice: Box<dyn Fn(&crate::Error) + Send + Sync>,
+}
+
+impl<B: Backend> Backend for CpuFallback<B> {
+    fn name(&self) -> String {
+        self.primary.name()
+    }
+
+    fn render_frame(
+        &self,
+        scene: &Scene,
+        bvh: &Bvh,
+        settings: &RenderSettings,
+        progress: &(dyn Fn(u32) + Sync),
+    ) -> Result<Frame> {
+        match self.primary.render_frame(scene, bvh, settings, progress) {
+            Err(e) if e.is_device_failure() => {
+                (self.notice)(&e);
+                CpuBackend.render_frame(scene, bvh, settings, progress)
+            }
+            result => result,
+        }
+    }
+
+    fn render_frames(
+        &self,
+        job: &crate::job::RenderJob,
+        sink: &mut dyn crate::job::FrameSink,
+    ) -> Result<crate::job::JobReport> {
+        let mut tracked = TrackingSink {
+            inner: sink,
+            delivered: Vec::new(),
+        };
+        match self.primary.render_frames(job, &mut tracked) {
+            Err(e) if e.is_device_failure() => {
+                (self.notice)(&e);
+                let delivered = tracked.delivered;
+                let rest = job.with_frames(|f| !delivered.contains(&f.number));
+                let mut report = CpuBackend.render_frames(&rest, tracked.inner)?;
+                let mut rendered = delivered;
+                rendered.append(&mut report.rendered);
+                report.rendered = rendered;
+                Ok(report)
+            }
+            result => result,
+        }
+    }
+}
+
+/// Passes frames on and remembers which.
+struct TrackingSink<'a> {
+    inner: &'a mut dyn crate::job::FrameSink,
+    delivered: Vec<u32>,
+}
+
+impl crate::job::FrameSink for TrackingSink<'_> {
+    fn exists(&self, number: u32) -> bool {
+        self.inner.exists(number)
+    }
+    fn starting(&mut self, number: u32) {
+        self.inner.starting(number)
+    }
+    fn rows_done(&self, rows: u32) {
+        self.inner.rows_done(rows)
+    }
+    fn frame(&mut self, number: u32, frame: Frame) -> Result<()> {
+        self.delivered.push(number);
+        self.inner.frame(number, frame)
+    }
+    fn skipped(&mut self, number: u32, error: &crate::Error) {
+        self.inner.skipped(number, error)
+    }
 }
 
 /// The CPU backend: rayon over image rows.

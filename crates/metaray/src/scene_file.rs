@@ -37,6 +37,9 @@ pub struct SceneFile {
     /// Where frames go.
     #[serde(default)]
     pub output: OutputSection,
+    /// The file it was read from (names it in messages).
+    #[serde(skip)]
+    pub path: PathBuf,
 }
 
 /// `[particles]`.
@@ -220,7 +223,7 @@ impl SceneFile {
 
     /// Parses scene-file text; `path` names it in errors.
     pub fn parse(text: &str, path: &Path) -> Result<SceneFile> {
-        let scene: SceneFile = toml::from_str(text).map_err(|e| {
+        let mut scene: SceneFile = toml::from_str(text).map_err(|e| {
             let line = e.span().map_or(1, |s| {
                 1 + text[..s.start.min(text.len())].matches('\n').count()
             });
@@ -230,6 +233,7 @@ impl SceneFile {
                 reason: e.message().trim().replace('\n', " "),
             }
         })?;
+        scene.path = path.to_path_buf();
         if scene.particles.file.is_some() && scene.particles.demo.is_some() {
             return Err(Error::Parse {
                 path: path.to_path_buf(),
@@ -263,31 +267,38 @@ impl SceneFile {
             up: section.up.map_or(default.up, Vec3::from_array),
             fov_y_degrees: section.fov.unwrap_or(default.fov_y_degrees),
         };
-        let mut keys = section.keyframes.clone();
-        if keys.is_empty() {
-            return fixed;
-        }
-        keys.sort_by_key(|k| k.frame);
-        let camera_of = |k: &CameraKeyframe| Camera {
-            position: Vec3::from_array(k.position),
-            look_at: Vec3::from_array(k.look_at),
-            up: k.up.map_or(fixed.up, Vec3::from_array),
-            fov_y_degrees: k.fov.unwrap_or(fixed.fov_y_degrees),
-        };
-        let after = keys.iter().position(|k| k.frame as f32 > frame);
-        match after {
-            Some(0) => camera_of(&keys[0]),
-            None => camera_of(keys.last().expect("keyframes are not empty")),
-            Some(i) => {
-                let (a, b) = (&keys[i - 1], &keys[i]);
-                let t = (frame - a.frame as f32) / (b.frame - a.frame) as f32;
-                let (ca, cb) = (camera_of(a), camera_of(b));
-                Camera {
-                    position: ca.position.lerp(cb.position, t),
-                    look_at: ca.look_at.lerp(cb.look_at, t),
-                    up: ca.up.lerp(cb.up, t),
-                    fov_y_degrees: ca.fov_y_degrees + (cb.fov_y_degrees - ca.fov_y_degrees) * t,
-                }
+        interpolate_keyframes(&section.keyframes, frame, fixed)
+    }
+}
+
+/// The camera at (fractional) frame `frame` of `keyframes`: interpolated linearly between two,
+/// held before the first and after the last; `fixed` without keyframes, and for the up vector
+/// and field of view a keyframe leaves out.
+pub fn interpolate_keyframes(keyframes: &[CameraKeyframe], frame: f32, fixed: Camera) -> Camera {
+    if keyframes.is_empty() {
+        return fixed;
+    }
+    let mut keys = keyframes.to_vec();
+    keys.sort_by_key(|k| k.frame);
+    let camera_of = |k: &CameraKeyframe| Camera {
+        position: Vec3::from_array(k.position),
+        look_at: Vec3::from_array(k.look_at),
+        up: k.up.map_or(fixed.up, Vec3::from_array),
+        fov_y_degrees: k.fov.unwrap_or(fixed.fov_y_degrees),
+    };
+    let after = keys.iter().position(|k| k.frame as f32 > frame);
+    match after {
+        Some(0) => camera_of(&keys[0]),
+        None => camera_of(keys.last().expect("keyframes are not empty")),
+        Some(i) => {
+            let (a, b) = (&keys[i - 1], &keys[i]);
+            let t = (frame - a.frame as f32) / (b.frame - a.frame) as f32;
+            let (ca, cb) = (camera_of(a), camera_of(b));
+            Camera {
+                position: ca.position.lerp(cb.position, t),
+                look_at: ca.look_at.lerp(cb.look_at, t),
+                up: ca.up.lerp(cb.up, t),
+                fov_y_degrees: ca.fov_y_degrees + (cb.fov_y_degrees - ca.fov_y_degrees) * t,
             }
         }
     }
@@ -320,7 +331,13 @@ mod tests {
         assert!(err.starts_with("s.toml:2:"), "{err}");
         let err = SceneFile::parse("[bogus]\n", path).unwrap_err().to_string();
         assert!(err.contains("bogus"), "{err}");
-        assert!(SceneFile::parse("", path).unwrap() == SceneFile::default());
+        assert!(
+            SceneFile::parse("", path).unwrap()
+                == SceneFile {
+                    path: path.into(),
+                    ..SceneFile::default()
+                }
+        );
         assert!(matches!(
             SceneFile::parse("ground = false\n", path).unwrap().ground,
             Some(GroundSection::Enabled(false))

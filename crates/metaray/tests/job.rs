@@ -1,0 +1,335 @@
+//! The render job: resolution (flags over scene file over defaults, with where each value came
+//! from), the frame loop, and the CPU fallback after a device failure.
+
+use glam::Vec3;
+use metaray::bvh::Bvh;
+use metaray::job::{FnSink, FrameSink, OnError, Origin, Overrides, RenderJob, Source};
+use metaray::model::Ball;
+use metaray::render::{Backend, CpuBackend, CpuFallback, Frame, FrameImage, RenderSettings};
+use metaray::scene::Scene;
+use metaray::scene_file::SceneFile;
+use metaray::Error;
+use std::path::Path;
+use std::sync::atomic::{AtomicU32, Ordering};
+use std::sync::{Arc, Mutex};
+
+fn small(overrides: Overrides) -> Overrides {
+    Overrides {
+        width: Some(24),
+        height: Some(18),
+        ..overrides
+    }
+}
+
+fn pixels(frame: &Frame) -> Vec<[f32; 3]> {
+    match &frame.image {
+        FrameImage::Shaded(c) => c.iter().map(|p| p.to_array()).collect(),
+        _ => panic!("a color frame"),
+    }
+}
+
+fn render_all(backend: &dyn Backend, job: &RenderJob) -> Vec<(u32, Frame)> {
+    let frames = Mutex::new(Vec::new());
+    backend
+        .render_frames(
+            job,
+            &mut FnSink(|n, f| {
+                frames.lock().unwrap().push((n, f));
+                Ok(())
+            }),
+        )
+        .unwrap();
+    frames.into_inner().unwrap()
+}
+
+#[test]
+fn given_values_beat_the_scene_file_which_beats_the_defaults() {
+    let text = "[surface]\nthreshold = 0.4\nkernel = \"wyvill\"\n[material]\nmirror = 0.2\n[image]\nsamples = 2\n";
+    let file = SceneFile::parse(text, Path::new("look.toml")).unwrap();
+    let job = RenderJob::resolve(
+        Some(&file),
+        &small(Overrides {
+            threshold: Some(0.7),
+            ..Overrides::default()
+        }),
+    )
+    .unwrap();
+    assert_eq!(job.look.threshold, Some(0.7));
+    assert_eq!(job.origins["threshold"], Origin::Given);
+    assert_eq!(job.look.kernel, Some(metaray::kernel::Kernel::Wyvill));
+    assert_eq!(job.origins["kernel"], Origin::SceneFile("look.toml".into()));
+    assert_eq!(job.settings.spp, 2);
+    assert_eq!(job.look.mirror, Some(0.2));
+    assert!(!job.origins.contains_key("ior"));
+    assert_eq!(job.look.ior, None);
+    let scene = job.template_scene(&[]).unwrap();
+    assert_eq!(scene.threshold, 0.7);
+    assert_eq!(scene.material.mirror, 0.2);
+    assert!(matches!(job.source, Source::Demo(_)));
+}
+
+#[test]
+fn errors_name_the_setting_and_where_it_came_from() {
+    let file = SceneFile::parse("[material]\nior = 9\n", Path::new("glass.toml")).unwrap();
+    let err = RenderJob::resolve(Some(&file), &Overrides::default()).unwrap_err();
+    assert_eq!(
+        err.to_string(),
+        "glass.toml: [material] ior = 9: must be between 1 and 4"
+    );
+    let err = RenderJob::resolve(
+        Some(&file),
+        &Overrides {
+            ior: Some(0.5),
+            ..Overrides::default()
+        },
+    )
+    .unwrap_err();
+    match err {
+        Error::Setting {
+            name,
+            origin: Origin::Given,
+            value,
+            ..
+        } => assert_eq!((name.as_str(), value.as_str()), ("ior", "0.5")),
+        other => panic!("{other}"),
+    }
+    // Checks made by the settings themselves are attributed too.
+    let file = SceneFile::parse("[image]\nmax_depth = 99\n", Path::new("deep.toml")).unwrap();
+    let err = RenderJob::resolve(Some(&file), &Overrides::default()).unwrap_err();
+    assert!(
+        err.to_string()
+            .starts_with("deep.toml: [image] max_depth = 99"),
+        "{err}"
+    );
+    for (overrides, needle) in [
+        (
+            Overrides {
+                kernel: Some("gauss".into()),
+                ..Overrides::default()
+            },
+            "kernel = gauss: unknown kernel (expected povray",
+        ),
+        (
+            Overrides {
+                on_error: Some("retry".into()),
+                ..Overrides::default()
+            },
+            "on_error = retry",
+        ),
+        (
+            Overrides {
+                frames: Some("0..2".into()),
+                time: Some(1.0),
+                ..Overrides::default()
+            },
+            "time = 1",
+        ),
+        (
+            Overrides {
+                up: Some(Vec3::Z),
+                camera_pos: Some(Vec3::new(0.0, 0.0, 5.0)),
+                look_at: Some(Vec3::ZERO),
+                ..Overrides::default()
+            },
+            "parallel",
+        ),
+    ] {
+        let err = RenderJob::resolve(None, &overrides)
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains(needle), "{err} lacks {needle}");
+    }
+}
+
+#[test]
+fn frame_n_of_an_animation_is_the_single_frame_at_its_time() {
+    let animation = RenderJob::resolve(
+        None,
+        &small(Overrides {
+            frames: Some("0..6:3".into()),
+            fps: Some(2.0),
+            mirror: Some(0.5),
+            ..Overrides::default()
+        }),
+    )
+    .unwrap();
+    let frames = render_all(&CpuBackend, &animation);
+    assert_eq!(frames.iter().map(|f| f.0).collect::<Vec<_>>(), vec![0, 3]);
+    let single = RenderJob::resolve(
+        None,
+        &small(Overrides {
+            time: Some(1.5),
+            fps: Some(2.0),
+            mirror: Some(0.5),
+            ..Overrides::default()
+        }),
+    )
+    .unwrap();
+    let one = render_all(&CpuBackend, &single);
+    assert_eq!(pixels(&frames[1].1), pixels(&one[0].1));
+    assert_ne!(pixels(&frames[0].1), pixels(&frames[1].1), "the demo moved");
+}
+
+#[test]
+fn given_balls_render_as_a_scene_around_them() {
+    let balls = vec![
+        Ball::new(Vec3::ZERO, 2.0, 1.0),
+        Ball::new(Vec3::new(1.2, 0.4, 0.0), 2.0, 1.0),
+    ];
+    let job = RenderJob::resolve(
+        None,
+        &small(Overrides {
+            balls: Some(balls.clone()),
+            ..Overrides::default()
+        }),
+    )
+    .unwrap();
+    let frame = &render_all(&CpuBackend, &job)[0].1;
+    let scene = Scene::around(balls, metaray::kernel::Kernel::Povray, 0.5, 24.0 / 18.0);
+    let bvh = scene.build_bvh(&metaray::bvh::BuildParams::fast()).unwrap();
+    let direct = CpuBackend
+        .render_frame(&scene, &bvh, &RenderSettings::new(24, 18), &|_| {})
+        .unwrap();
+    assert_eq!(pixels(frame), pixels(&direct));
+    let bad = vec![Ball::new(Vec3::ZERO, -1.0, 1.0)];
+    assert!(RenderJob::resolve(
+        None,
+        &Overrides {
+            balls: Some(bad),
+            ..Overrides::default()
+        }
+    )
+    .is_err());
+}
+
+/// A device that fails on its third frame.
+struct FlakyDevice {
+    frames: AtomicU32,
+}
+
+impl Backend for FlakyDevice {
+    fn name(&self) -> String {
+        "flaky".into()
+    }
+
+    fn render_frame(
+        &self,
+        scene: &Scene,
+        bvh: &Bvh,
+        settings: &RenderSettings,
+        progress: &(dyn Fn(u32) + Sync),
+    ) -> metaray::Result<Frame> {
+        if self.frames.fetch_add(1, Ordering::SeqCst) == 2 {
+            return Err(Error::Device {
+                reason: "lost".into(),
+            });
+        }
+        CpuBackend.render_frame(scene, bvh, settings, progress)
+    }
+}
+
+#[test]
+fn after_a_device_failure_the_cpu_renders_the_remaining_frames() {
+    let job = RenderJob::resolve(
+        None,
+        &small(Overrides {
+            frames: Some("0..5".into()),
+            ..Overrides::default()
+        }),
+    )
+    .unwrap();
+    let told = Arc::new(AtomicU32::new(0));
+    let counter = told.clone();
+    let backend = CpuFallback {
+        primary: FlakyDevice {
+            frames: AtomicU32::new(0),
+        },
+        notice: Box::new(move |e| {
+            assert!(e.is_device_failure());
+            counter.fetch_add(1, Ordering::SeqCst);
+        }),
+    };
+    let frames = render_all(&backend, &job);
+    assert_eq!(
+        frames.iter().map(|f| f.0).collect::<Vec<_>>(),
+        vec![0, 1, 2, 3, 4]
+    );
+    assert_eq!(told.load(Ordering::SeqCst), 1);
+    let reference = render_all(&CpuBackend, &job);
+    for ((n, a), (_, b)) in frames.iter().zip(&reference) {
+        assert_eq!(pixels(a), pixels(b), "frame {n}");
+    }
+    // Without the fallback, the failure ends the job.
+    let bare = FlakyDevice {
+        frames: AtomicU32::new(0),
+    };
+    let err = bare
+        .render_frames(&job, &mut FnSink(|_, _| Ok(())))
+        .unwrap_err();
+    assert!(err.is_device_failure());
+}
+
+/// A sink that already has some frames and records what it is told.
+struct Recorder {
+    have: Vec<u32>,
+    got: Vec<u32>,
+    skipped: Vec<u32>,
+}
+
+impl FrameSink for Recorder {
+    fn exists(&self, number: u32) -> bool {
+        self.have.contains(&number)
+    }
+    fn frame(&mut self, number: u32, _frame: Frame) -> metaray::Result<()> {
+        self.got.push(number);
+        Ok(())
+    }
+    fn skipped(&mut self, number: u32, _error: &Error) {
+        self.skipped.push(number);
+    }
+}
+
+#[test]
+fn sequences_skip_what_exists_and_bad_frames_by_policy() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let ball = |x: f32| format!("x,y,z,radius\n{x},0,0,1\n0,1,0,1\n");
+    std::fs::write(d.join("s_1.csv"), ball(0.0)).unwrap();
+    std::fs::write(d.join("s_2.csv"), "x,y,z,radius\n0,nan,0,1\n").unwrap();
+    std::fs::write(d.join("s_3.csv"), ball(0.5)).unwrap();
+    std::fs::write(d.join("s_4.csv"), ball(1.0)).unwrap();
+    let overrides = |on_error: &str| {
+        small(Overrides {
+            particles: Some(d.join("s_{}.csv")),
+            on_error: Some(on_error.into()),
+            frames: Some("1..6".into()),
+            ..Overrides::default()
+        })
+    };
+    let job = RenderJob::resolve(None, &overrides("skip")).unwrap();
+    assert_eq!(job.on_error, OnError::Skip);
+    let mut sink = Recorder {
+        have: vec![1, 4],
+        got: Vec::new(),
+        skipped: Vec::new(),
+    };
+    let report = CpuBackend.render_frames(&job, &mut sink).unwrap();
+    assert_eq!(sink.got, vec![3]);
+    // Frame 2 is corrupt, frame 5 has no file.
+    assert_eq!(sink.skipped, vec![2, 5]);
+    assert_eq!(report.existing, vec![1, 4]);
+    assert!(
+        report.skipped[1].1.contains("no file"),
+        "{:?}",
+        report.skipped
+    );
+    let job = RenderJob::resolve(None, &overrides("stop")).unwrap();
+    let mut sink = Recorder {
+        have: vec![],
+        got: Vec::new(),
+        skipped: Vec::new(),
+    };
+    let err = CpuBackend.render_frames(&job, &mut sink).unwrap_err();
+    assert!(err.to_string().contains("s_2.csv"), "{err}");
+    assert_eq!(sink.got, vec![1]);
+}
