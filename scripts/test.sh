@@ -26,3 +26,20 @@ export NODEVICE_SELECT=1
 # --show-output prints what the passing tests report: the intersector's disagreement rate, the
 # POV-Ray agreement per scene and the CPU–GPU parity per scene.
 cargo test --workspace --release --locked -- --show-output
+
+# The Python package: built into a virtual environment of its own (maturin through pip, with the
+# workspace's cargo and target folder), then its tests, which compare it with the CLI and run
+# sequences on a local Dask cluster of worker processes.
+if ! python3 -m venv --help >/dev/null 2>&1 || ! python3 -c "import ensurepip" >/dev/null 2>&1; then
+  sudo=""
+  [ "$(id -u)" -eq 0 ] || sudo="sudo"
+  $sudo apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -qq python3-venv >/dev/null
+fi
+venv=target/python-venv
+[ -x "$venv/bin/python" ] || python3 -m venv "$venv"
+"$venv/bin/python" -m pip install -q --disable-pip-version-check \
+  "maturin>=1.5,<2" numpy pytest "dask[distributed]" pillow tqdm
+"$venv/bin/python" -m pip install -q --disable-pip-version-check --no-build-isolation --force-reinstall --no-deps ./python
+# From the repository root, so that `import metaray` finds the installed package, not python/metaray.
+"$venv/bin/python" -m pytest -q python/tests

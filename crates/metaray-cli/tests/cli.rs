@@ -1099,3 +1099,45 @@ fn animations_skip_existing_frames() {
     assert_eq!(std::fs::read(d.join("f_1.png")).unwrap(), b"kept");
     assert!(image::open(d.join("f_2.png")).is_ok());
 }
+
+/// A range of a sequence, rendered apart (a Slurm array task, a Dask task), frames the camera
+/// from the sequence's first file as the whole run does, so the chunks do not jump.
+#[test]
+fn a_range_of_a_sequence_matches_the_same_frames_of_the_whole_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    for n in 0..4 {
+        let spread = 1.0 + n as f32;
+        write(
+            d,
+            &format!("g_{n}.csv"),
+            &format!("x,y,z,radius\n0,0,0,1.5\n{spread},0.5,0,1.5\n0,{spread},0,1.5\n"),
+        );
+    }
+    let run = |extra: &[&str]| {
+        let mut args = vec![
+            "render",
+            "--particles",
+            "g_{}.csv",
+            "--backend",
+            "cpu",
+            "-q",
+            "--width",
+            "40",
+            "--height",
+            "30",
+        ];
+        args.extend_from_slice(extra);
+        let output = metaray(&args, d);
+        assert!(output.status.success(), "{args:?}: {}", stderr(&output));
+    };
+    run(&["-o", "all_{}.png"]);
+    run(&["--frames", "2..4", "-o", "part_{}.png"]);
+    let read = |name: &str| std::fs::read(d.join(name)).unwrap();
+    for n in [2, 3] {
+        assert!(
+            read(&format!("all_{n}.png")) == read(&format!("part_{n}.png")),
+            "frame {n} of the range differs from the whole run's"
+        );
+    }
+}

@@ -36,6 +36,7 @@ use metaray::render::{Backend, CpuBackend, CpuFallback, Frame, RenderSettings};
 use metaray::scene::{Demo, Scene};
 use metaray::trace::is_inside;
 use metaray::Result;
+use std::sync::atomic::AtomicBool;
 use std::sync::Mutex;
 use std::time::Instant;
 
@@ -133,6 +134,17 @@ impl Backend for GpuBackend {
         settings: &RenderSettings,
         progress: &(dyn Fn(u32) + Sync),
     ) -> Result<Frame> {
+        self.render_frame_until(scene, bvh, settings, progress, &AtomicBool::new(false))
+    }
+
+    fn render_frame_until(
+        &self,
+        scene: &Scene,
+        bvh: &Bvh,
+        settings: &RenderSettings,
+        progress: &(dyn Fn(u32) + Sync),
+        cancel: &AtomicBool,
+    ) -> Result<Frame> {
         settings.validate()?;
         scene.validate()?;
         let start = Instant::now();
@@ -153,6 +165,7 @@ impl Backend for GpuBackend {
             let submission = self.ctx.queue.submit([encoder.finish()]);
             if band + 1 < bands {
                 self.ctx.wait(submission)?;
+                metaray::render::check_cancel(cancel)?;
                 progress(((band + 1) as u64 * settings.height as u64 / bands as u64) as u32);
             } else {
                 last = Some(submission);
@@ -245,6 +258,7 @@ fn render_demo_animation(
 
     let mut in_flight: Option<(usize, usize, wgpu::SubmissionIndex)> = None;
     for (i, &k) in todo.iter().enumerate() {
+        metaray::render::check_cancel(&job.cancel)?;
         let set = i % 2;
         let t = Instant::now();
         let camera_inside = is_inside(&bvh, scene.camera.position);

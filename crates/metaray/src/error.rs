@@ -112,6 +112,9 @@ pub enum Error {
         /// The adapter's name.
         adapter: String,
     },
+    /// The caller asked the render to stop (Ctrl-C in Python).
+    #[error("cancelled")]
+    Cancelled,
     /// A failure writing an image.
     #[error("{}: {reason}", path.display())]
     Image {

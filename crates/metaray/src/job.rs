@@ -30,6 +30,8 @@ use crate::sequence::{FrameRange, InputSequence};
 use glam::Vec3;
 use std::collections::BTreeMap;
 use std::path::PathBuf;
+use std::sync::atomic::AtomicBool;
+use std::sync::Arc;
 use std::time::Instant;
 
 /// Where a setting's value came from, so that a message can name it as the user wrote it.
@@ -301,6 +303,12 @@ pub struct RenderJob {
     pub pipeline: bool,
     /// Where each setting that was set came from.
     pub origins: BTreeMap<&'static str, Origin>,
+    /// The frame whose balls make the template (a sequence's first file, so that any range of
+    /// it, rendered apart, frames the camera alike); `None`: the job's first readable frame.
+    pub template_from: Option<JobFrame>,
+    /// Set it to stop the job soon (within a row on the CPU); the loop then fails with
+    /// [`Error::Cancelled`]. Shared by clones of the job.
+    pub cancel: Arc<AtomicBool>,
 }
 
 /// Looks values up in the caller's overrides first, then the scene file, and remembers which.
@@ -512,6 +520,7 @@ impl RenderJob {
             camera_frame: time * fps,
             file,
         };
+        let mut template_from = None;
         let (source, frames) = if let Some(balls) = &o.balls {
             if frames_text.is_some() {
                 return Err(r.bad(
@@ -555,6 +564,10 @@ impl RenderJob {
                                 .map(|i| found[i].1.clone());
                         }
                     }
+                    template_from = found.first().map(|(n, p)| JobFrame {
+                        file: Some(p.clone()),
+                        ..numbered(vec![*n]).remove(0)
+                    });
                     (Source::Sequence(sequence), frames)
                 }
                 None => {
@@ -565,9 +578,8 @@ impl RenderJob {
                             "frames of a particle file need a sequence: put {} where the file names number the frames",
                         ));
                     }
-                    let particles = crate::particles::read_particles(&path, format)?;
-                    let balls = crate::particles::to_balls(&path, &particles, &ball_options)?;
-                    (Source::Balls(balls), vec![single(Some(path))])
+                    // Read once every setting is checked (the file may be large).
+                    (Source::Balls(Vec::new()), vec![single(Some(path))])
                 }
             }
         } else {
@@ -629,6 +641,11 @@ impl RenderJob {
                 &OnError::NAMES,
             )?
             .unwrap_or(OnError::Stop);
+        let mut source = source;
+        if let (Source::Balls(balls), Some(path)) = (&mut source, &frames[0].file) {
+            let particles = crate::particles::read_particles(path, format)?;
+            *balls = crate::particles::to_balls(path, &particles, &ball_options)?;
+        }
         let job = RenderJob {
             source,
             ball_options,
@@ -644,6 +661,8 @@ impl RenderJob {
             exr_layers: false,
             pipeline: true,
             origins: r.origins.clone(),
+            cancel: Arc::new(AtomicBool::new(false)),
+            template_from,
         };
         // Demos and given balls make their template now, so that a camera or light that cannot
         // be rendered is refused before any work (a sequence's waits for its first frame).
@@ -851,7 +870,15 @@ impl RenderJob {
     /// The balls of frame `k`: the demo's motion at its time (from `swirl`, the demo's motion
     /// parameters), its particle file read, or the given balls.
     pub fn frame_balls(&self, k: usize, swirl: &[crate::scene::SwirlBall]) -> Result<Vec<Ball>> {
-        let frame = &self.frames[k];
+        self.balls_of(&self.frames[k], swirl)
+    }
+
+    /// The balls of `frame` (see [`RenderJob::frame_balls`]).
+    pub fn balls_of(
+        &self,
+        frame: &JobFrame,
+        swirl: &[crate::scene::SwirlBall],
+    ) -> Result<Vec<Ball>> {
         match &self.source {
             Source::Demo(_) => Ok(animate_swirl(swirl, frame.time)),
             Source::Balls(balls) => Ok(balls.clone()),
@@ -1076,8 +1103,9 @@ impl JobReport {
 /// The frame loop, one frame after another: balls, scene, BVH, trace (and the EXR layers), sink.
 /// Every [`Backend`]'s `render_frames` defaults to it.
 ///
-/// A frame the sink already has is not rendered (though the first one may still be read: the
-/// template is always made from the first frame, so that a resumed sequence does not jump). An
+/// A frame the sink already has is not rendered (though it may still be read for the template:
+/// a sequence's template is made from its first file, so that a resumed sequence, or any range of
+/// it rendered apart, does not jump). An
 /// unreadable input frame ends the job, or with [`OnError::Skip`] is reported and passed.
 pub fn render_serially<B: Backend + ?Sized>(
     backend: &B,
@@ -1088,8 +1116,17 @@ pub fn render_serially<B: Backend + ?Sized>(
     job.settings.validate()?;
     let swirl = job.swirl();
     let mut report = JobReport::default();
-    let mut template: Option<Scene> = None;
+    // A template frame that reads gives the template; one that does not leaves it to the
+    // job's first readable frame (whose own error, if any, is reported by the loop).
+    let mut template: Option<Scene> = match &job.template_from {
+        Some(frame) => match job.balls_of(frame, &swirl) {
+            Ok(balls) => Some(job.template_scene(&balls)?),
+            Err(_) => None,
+        },
+        None => None,
+    };
     for (k, frame) in job.frames.iter().enumerate() {
+        crate::render::check_cancel(&job.cancel)?;
         let exists = sink.exists(frame.number);
         if exists && template.is_some() {
             report.existing.push(frame.number);
@@ -1125,11 +1162,12 @@ pub fn render_serially<B: Backend + ?Sized>(
         sink.starting(frame.number);
         let t = Instant::now();
         let rows = |rows: u32| sink.rows_done(rows);
-        let mut image = backend.render_frame(&scene, &bvh, &job.settings, &rows)?;
+        let mut image =
+            backend.render_frame_until(&scene, &bvh, &job.settings, &rows, &job.cancel)?;
         report.last_trace_ms = image.trace_ms;
         if job.exr_layers {
             image = crate::render::with_exr_layers(image, &job.settings, |settings| {
-                backend.render_frame(&scene, &bvh, settings, &|_| {})
+                backend.render_frame_until(&scene, &bvh, settings, &|_| {}, &job.cancel)
             })?;
         }
         report.stages.trace_ms += ms_since(t);

@@ -7,7 +7,7 @@ use crate::shade::{radiance, ShadeContext};
 use crate::trace::{closest_hit, is_inside, surface_sample};
 use glam::Vec3;
 use rayon::prelude::*;
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::Instant;
 
 /// An auxiliary buffer written instead of the shaded image, from one ray per pixel center.
@@ -150,6 +150,21 @@ pub trait Backend {
         progress: &(dyn Fn(u32) + Sync),
     ) -> Result<Frame>;
 
+    /// [`Backend::render_frame`] that stops soon after `cancel` is set, with
+    /// [`crate::Error::Cancelled`] (the CPU checks it per row, a GPU per band). The default
+    /// checks it only before starting.
+    fn render_frame_until(
+        &self,
+        scene: &Scene,
+        bvh: &Bvh,
+        settings: &RenderSettings,
+        progress: &(dyn Fn(u32) + Sync),
+        cancel: &AtomicBool,
+    ) -> Result<Frame> {
+        check_cancel(cancel)?;
+        self.render_frame(scene, bvh, settings, progress)
+    }
+
     /// Renders every frame of `job` into `sink`, in order. The default is the serial loop
     /// ([`crate::job::render_serially`]); a GPU backend pipelines demo animations.
     fn render_frames(
@@ -158,6 +173,15 @@ pub trait Backend {
         sink: &mut dyn crate::job::FrameSink,
     ) -> Result<crate::job::JobReport> {
         crate::job::render_serially(self, job, sink)
+    }
+}
+
+/// `Err(Cancelled)` once `cancel` is set.
+pub fn check_cancel(cancel: &AtomicBool) -> Result<()> {
+    if cancel.load(Ordering::Relaxed) {
+        Err(crate::Error::Cancelled)
+    } else {
+        Ok(())
     }
 }
 
@@ -186,6 +210,26 @@ impl<B: Backend> Backend for CpuFallback<B> {
             Err(e) if e.is_device_failure() => {
                 (self.notice)(&e);
                 CpuBackend.render_frame(scene, bvh, settings, progress)
+            }
+            result => result,
+        }
+    }
+
+    fn render_frame_until(
+        &self,
+        scene: &Scene,
+        bvh: &Bvh,
+        settings: &RenderSettings,
+        progress: &(dyn Fn(u32) + Sync),
+        cancel: &AtomicBool,
+    ) -> Result<Frame> {
+        match self
+            .primary
+            .render_frame_until(scene, bvh, settings, progress, cancel)
+        {
+            Err(e) if e.is_device_failure() => {
+                (self.notice)(&e);
+                CpuBackend.render_frame_until(scene, bvh, settings, progress, cancel)
             }
             result => result,
         }
@@ -294,6 +338,17 @@ impl Backend for CpuBackend {
         settings: &RenderSettings,
         progress: &(dyn Fn(u32) + Sync),
     ) -> Result<Frame> {
+        self.render_frame_until(scene, bvh, settings, progress, &AtomicBool::new(false))
+    }
+
+    fn render_frame_until(
+        &self,
+        scene: &Scene,
+        bvh: &Bvh,
+        settings: &RenderSettings,
+        progress: &(dyn Fn(u32) + Sync),
+        cancel: &AtomicBool,
+    ) -> Result<Frame> {
         settings.validate()?;
         scene.validate()?;
         let start = Instant::now();
@@ -308,17 +363,23 @@ impl Backend for CpuBackend {
             progress(rows_done.fetch_add(1, Ordering::Relaxed) as u32 + 1);
         };
         let image = match settings.aov {
-            None => FrameImage::Shaded(render_rows(width, height, &finish_row, &|x, y, rays| {
-                let mut sum = Vec3::ZERO;
-                for s in 0..settings.spp {
-                    let (dx, dy) = pixel_sample(x, y, s, settings.spp);
-                    let ray = frame.ray(x as f32 + dx, y as f32 + dy);
-                    sum += radiance(&ctx, &ray, 0, camera_inside, rays);
-                }
-                sum / settings.spp as f32
-            })),
+            None => FrameImage::Shaded(render_rows(
+                width,
+                height,
+                cancel,
+                &finish_row,
+                &|x, y, rays| {
+                    let mut sum = Vec3::ZERO;
+                    for s in 0..settings.spp {
+                        let (dx, dy) = pixel_sample(x, y, s, settings.spp);
+                        let ray = frame.ray(x as f32 + dx, y as f32 + dy);
+                        sum += radiance(&ctx, &ray, 0, camera_inside, rays);
+                    }
+                    sum / settings.spp as f32
+                },
+            )),
             Some(aov) => {
-                let hits = render_rows(width, height, &finish_row, &|x, y, rays| {
+                let hits = render_rows(width, height, cancel, &finish_row, &|x, y, rays| {
                     *rays += 1;
                     let ray = frame.ray(x as f32 + 0.5, y as f32 + 0.5);
                     closest_hit(bvh, &ray, 0.0, f32::INFINITY, camera_inside).map(|hit| {
@@ -346,6 +407,8 @@ impl Backend for CpuBackend {
                 }
             }
         };
+        // Rows after a cancel were left black: the frame is not handed out.
+        check_cancel(cancel)?;
         Ok(Frame {
             width,
             height,
@@ -358,10 +421,12 @@ impl Backend for CpuBackend {
 }
 
 /// Renders every pixel with `render_pixel(x, y, &mut rays)`, rows in parallel, calling
-/// `finish_row(rays)` after each row.
-fn render_rows<T: Send>(
+/// `finish_row(rays)` after each row; once `cancel` is set, rows not yet started are filled with
+/// `T::default()` instead (and not reported).
+fn render_rows<T: Send + Default>(
     width: u32,
     height: u32,
+    cancel: &AtomicBool,
     finish_row: &(dyn Fn(u64) + Sync),
     render_pixel: &(dyn Fn(u32, u32, &mut u64) -> T + Sync),
 ) -> Vec<T> {
@@ -369,6 +434,9 @@ fn render_rows<T: Send>(
         .into_par_iter()
         .flat_map_iter(|y| {
             let mut rays = 0;
+            if cancel.load(Ordering::Relaxed) {
+                return (0..width).map(|_| T::default()).collect();
+            }
             let row: Vec<T> = (0..width).map(|x| render_pixel(x, y, &mut rays)).collect();
             finish_row(rays);
             row

@@ -333,3 +333,53 @@ fn sequences_skip_what_exists_and_bad_frames_by_policy() {
     assert!(err.to_string().contains("s_2.csv"), "{err}");
     assert_eq!(sink.got, vec![1]);
 }
+
+#[test]
+fn a_cancelled_job_stops_within_the_frame() {
+    let job = RenderJob::resolve(
+        None,
+        &small(Overrides {
+            frames: Some("0..4".into()),
+            ..Overrides::default()
+        }),
+    )
+    .unwrap();
+    let rows_after_cancel = AtomicU32::new(0);
+    struct CancelAfterRows<'a> {
+        job: &'a RenderJob,
+        rows_after_cancel: &'a AtomicU32,
+        frames: Vec<u32>,
+    }
+    impl FrameSink for CancelAfterRows<'_> {
+        fn rows_done(&self, rows: u32) {
+            if self.job.cancel.load(Ordering::SeqCst) {
+                self.rows_after_cancel.fetch_add(1, Ordering::SeqCst);
+            }
+            if rows == 2 && !self.frames.is_empty() {
+                self.job.cancel.store(true, Ordering::SeqCst);
+            }
+        }
+        fn frame(&mut self, number: u32, _frame: Frame) -> metaray::Result<()> {
+            self.frames.push(number);
+            Ok(())
+        }
+    }
+    let mut sink = CancelAfterRows {
+        job: &job,
+        rows_after_cancel: &rows_after_cancel,
+        frames: Vec::new(),
+    };
+    let err = CpuBackend.render_frames(&job, &mut sink).unwrap_err();
+    assert!(matches!(err, Error::Cancelled), "{err}");
+    assert_eq!(
+        sink.frames,
+        vec![0],
+        "the cancelled frame is not handed out"
+    );
+    // Rows already running finish (one per thread at most); the others are never traced.
+    assert!(
+        rows_after_cancel.load(Ordering::SeqCst) as usize <= rayon::current_num_threads(),
+        "{} rows after the cancel",
+        rows_after_cancel.load(Ordering::SeqCst)
+    );
+}

@@ -1,0 +1,161 @@
+"""metaray: ray traces large, changing sets of metaballs directly (Gourmel et al. 2009).
+
+numpy in, numpy out. Every keyword of :func:`render` means what the ``metaray render`` flag of the
+same name means (``camera_pos`` is ``--camera-pos``), with the same defaults, because both go
+through the library's one render job.
+
+>>> import numpy as np, metaray
+>>> image = metaray.render(np.zeros((1, 3)), 1.0, width=64, height=48)
+>>> image.shape, image.dtype
+((48, 64, 4), dtype('float32'))
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from typing import Any, Dict, Optional
+
+import numpy as np
+
+from . import _metaray
+
+__version__ = _metaray.__version__
+
+__all__ = [
+    "Particles",
+    "read_particles",
+    "render",
+    "render_file",
+    "to_srgb8",
+    "write_image",
+]
+
+
+@dataclass
+class Particles:
+    """Particles read from a file: centers, support radii, colors (or None) and every attribute."""
+
+    positions: np.ndarray
+    """(N, 3) float32 centers."""
+    radii: np.ndarray
+    """(N,) float32 support radii (the file's radius attribute, or ``radius``, times the scale)."""
+    colors: Optional[np.ndarray] = None
+    """(N, 3) float32 linear RGB when the file has colors, else None."""
+    attributes: Dict[str, np.ndarray] = field(default_factory=dict)
+    """Every per-particle value of the file by name: (N,) or (N, k) float32."""
+
+    def __len__(self) -> int:
+        return len(self.positions)
+
+
+def read_particles(
+    path: "os.PathLike[str] | str",
+    *,
+    format: Optional[str] = None,
+    radius: Optional[float] = None,
+    radius_attr: Optional[str] = None,
+    radius_scale: Optional[float] = None,
+) -> Particles:
+    """Reads a particle file in any format the CLI reads (CSV, PLY, VTK legacy/XML, BGEO, PDB/mmCIF).
+
+    Raises FileNotFoundError for a missing file and ValueError (naming the file and line) for a
+    malformed one.
+    """
+    positions, radii, colors, attributes = _metaray.read_particles(
+        os.fspath(path), format, radius, radius_attr, radius_scale
+    )
+    return Particles(positions, radii, colors, dict(attributes))
+
+
+def _floats(name: str, value: Any, ndim: int) -> np.ndarray:
+    try:
+        array = np.asarray(value, dtype=np.float32)
+    except (TypeError, ValueError) as e:
+        raise ValueError(f"{name}: not an array of numbers ({e})") from None
+    if array.ndim != ndim:
+        raise ValueError(f"{name}: expected {ndim} dimensions, got shape {array.shape}")
+    return np.ascontiguousarray(array)
+
+
+def render(
+    positions: "np.ndarray | Particles",
+    radii: "np.ndarray | float | None" = None,
+    *,
+    strength: Optional[np.ndarray] = None,
+    colors: Optional[np.ndarray] = None,
+    backend: str = "auto",
+    threads: Optional[int] = None,
+    **keywords: Any,
+) -> np.ndarray:
+    """Renders one frame of metaballs and returns it as a numpy array.
+
+    ``positions`` (N, 3) and ``radii`` (N,) or a scalar (support radii), float32 or float64, any
+    strides; or a :class:`Particles` as the only argument. Keywords as the CLI's flags:
+    ``kernel="povray"``, ``threshold=0.5``, ``width=640``, ``height=480``, ``spp=1``,
+    ``max_depth=3``, ``camera_pos``, ``look_at``, ``up=(0, 1, 0)``, ``fov`` (framed to fit when
+    not given), ``lights`` (a list of positions), ``ground="auto"`` (under the balls; None for
+    none, or a height), ``background`` (r, g, b), ``mirror``, ``transparency``, ``ior``,
+    ``aov`` (``"depth"``, ``"mask"``, ``"normal"``), ``leaf_size``, ``memory_budget`` (MiB).
+
+    Returns (H, W, 4) float32 linear RGBA; with ``aov="depth"`` (H, W) float32 (+inf on a miss),
+    ``"mask"`` (H, W) bool, ``"normal"`` (H, W, 3) float32. The GIL is released while rendering;
+    Ctrl-C stops it within a second (KeyboardInterrupt). Bad input raises ValueError with the
+    CLI's message.
+    """
+    if isinstance(positions, Particles):
+        if radii is not None:
+            raise TypeError("render(particles): the radii come from the particles")
+        particles = positions
+        positions, radii = particles.positions, particles.radii
+        if colors is None:
+            colors = particles.colors
+        if strength is None:
+            # As the CLI: a `strength` attribute weights each ball (negative ones carve).
+            strength = particles.attributes.get("strength")
+    if radii is None:
+        raise TypeError("render() needs radii (an array or one number)")
+    points = _floats("positions", positions, 2)
+    if np.ndim(radii) == 0:
+        sizes = np.full(len(points), radii, dtype=np.float32)
+    else:
+        sizes = _floats("radii", radii, 1)
+    strengths = None if strength is None else _floats("strength", strength, 1)
+    rgb = None if colors is None else _floats("colors", colors, 2)
+    return _metaray.render_arrays(points, sizes, strengths, rgb, keywords, backend, threads)
+
+
+def render_file(
+    path: "os.PathLike[str] | str",
+    *,
+    backend: str = "auto",
+    threads: Optional[int] = None,
+    **overrides: Any,
+) -> "np.ndarray | Dict[int, np.ndarray]":
+    """Renders a scene file (``.toml``) or a particle file through the same job as the CLI;
+    keywords override the file as the CLI's flags do (``particles``, ``frames``, ``fps``, every
+    keyword of :func:`render`). One frame comes back as an array, several as a dict of frame
+    number to array."""
+    return _metaray.render_file(os.fspath(path), overrides, backend, threads)
+
+
+def to_srgb8(image: np.ndarray) -> np.ndarray:
+    """(H, W, 3|4) linear float to uint8 sRGB (alpha kept linear): the bytes of the CLI's PNG."""
+    return _metaray.to_srgb8(np.ascontiguousarray(image, dtype=np.float32))
+
+
+def write_image(
+    path: "os.PathLike[str] | str",
+    image: np.ndarray,
+    *,
+    aov: Optional[str] = None,
+    depth: Optional[np.ndarray] = None,
+    normal: Optional[np.ndarray] = None,
+) -> None:
+    """Writes an image as the CLI does, to a temporary name and renamed: (H, W, 3|4) shaded to
+    .png or .exr (with ``depth`` (H, W) and ``normal`` (H, W, 3) layers when given), (H, W)
+    depth to .pfm, (H, W) ``aov="mask"`` or (H, W, 3) ``aov="normal"`` to .png."""
+    array = np.ascontiguousarray(image, dtype=np.float32)
+    d = None if depth is None else np.ascontiguousarray(depth, dtype=np.float32)
+    n = None if normal is None else np.ascontiguousarray(normal, dtype=np.float32)
+    _metaray.write_image(os.fspath(path), array, aov, d, n)

@@ -1,0 +1,74 @@
+import os
+from typing import Any, Dict, Optional, Sequence, Tuple, Union, overload
+
+import numpy as np
+import numpy.typing as npt
+
+__version__: str
+
+class Particles:
+    positions: npt.NDArray[np.float32]
+    radii: npt.NDArray[np.float32]
+    colors: Optional[npt.NDArray[np.float32]]
+    attributes: Dict[str, npt.NDArray[np.float32]]
+    def __init__(
+        self,
+        positions: npt.NDArray[np.float32],
+        radii: npt.NDArray[np.float32],
+        colors: Optional[npt.NDArray[np.float32]] = ...,
+        attributes: Dict[str, npt.NDArray[np.float32]] = ...,
+    ) -> None: ...
+    def __len__(self) -> int: ...
+
+def read_particles(
+    path: Union[str, os.PathLike[str]],
+    *,
+    format: Optional[str] = ...,
+    radius: Optional[float] = ...,
+    radius_attr: Optional[str] = ...,
+    radius_scale: Optional[float] = ...,
+) -> Particles: ...
+def render(
+    positions: Union[npt.ArrayLike, Particles],
+    radii: Union[npt.ArrayLike, float, None] = ...,
+    *,
+    strength: Optional[npt.ArrayLike] = ...,
+    colors: Optional[npt.ArrayLike] = ...,
+    kernel: str = ...,
+    threshold: float = ...,
+    width: int = ...,
+    height: int = ...,
+    spp: int = ...,
+    max_depth: int = ...,
+    camera_pos: Optional[Sequence[float]] = ...,
+    look_at: Optional[Sequence[float]] = ...,
+    up: Optional[Sequence[float]] = ...,
+    fov: Optional[float] = ...,
+    lights: Optional[Sequence[Sequence[float]]] = ...,
+    ground: Union[str, float, bool, None] = ...,
+    background: Optional[Sequence[float]] = ...,
+    mirror: Optional[float] = ...,
+    transparency: Optional[float] = ...,
+    ior: Optional[float] = ...,
+    aov: Optional[str] = ...,
+    leaf_size: Optional[int] = ...,
+    memory_budget: Optional[int] = ...,
+    backend: str = ...,
+    threads: Optional[int] = ...,
+) -> np.ndarray: ...
+def render_file(
+    path: Union[str, os.PathLike[str]],
+    *,
+    backend: str = ...,
+    threads: Optional[int] = ...,
+    **overrides: Any,
+) -> Union[np.ndarray, Dict[int, np.ndarray]]: ...
+def to_srgb8(image: npt.ArrayLike) -> npt.NDArray[np.uint8]: ...
+def write_image(
+    path: Union[str, os.PathLike[str]],
+    image: npt.ArrayLike,
+    *,
+    aov: Optional[str] = ...,
+    depth: Optional[npt.ArrayLike] = ...,
+    normal: Optional[npt.ArrayLike] = ...,
+) -> None: ...

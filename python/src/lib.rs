@@ -1,0 +1,645 @@
+//! `metaray._metaray`: the Python package's native half, a thin layer over the library's render
+//! job (`metaray::job`), like the CLI. Keywords become `Overrides`; the job resolves and checks
+//! them; the frame loop runs with the GIL released, on the backend `backend` names. The Python
+//! half (`python/metaray/__init__.py`) turns array-likes into contiguous float32 arrays.
+
+use glam::Vec3;
+use metaray::job::{FnSink, FrameSink, Overrides, RenderJob};
+use metaray::model::Ball;
+use metaray::render::{Frame, FrameImage};
+use metaray::Error;
+use metaray_gpu::{BackendChoice, OpenedBackend};
+use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
+use pyo3::exceptions::{
+    PyFileNotFoundError, PyKeyboardInterrupt, PyRuntimeError, PyTypeError, PyValueError,
+};
+use pyo3::prelude::*;
+use pyo3::types::{PyDict, PyList, PyTuple};
+use std::path::PathBuf;
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+/// A library error as the Python exception a user expects: bad input is `ValueError` with the
+/// CLI's message, a missing file `FileNotFoundError`, a cancel `KeyboardInterrupt`.
+fn to_py_err(e: Error) -> PyErr {
+    match &e {
+        Error::Io { source, .. } if source.kind() == std::io::ErrorKind::NotFound => {
+            PyFileNotFoundError::new_err(e.to_string())
+        }
+        Error::Cancelled => PyKeyboardInterrupt::new_err("render cancelled"),
+        _ if e.is_bad_input() => PyValueError::new_err(e.to_string()),
+        _ => PyRuntimeError::new_err(e.to_string()),
+    }
+}
+
+fn bad(message: impl Into<String>) -> PyErr {
+    PyValueError::new_err(message.into())
+}
+
+fn vec3(key: &str, value: &Bound<'_, PyAny>) -> PyResult<Vec3> {
+    let v: Vec<f32> = value
+        .extract()
+        .map_err(|_| bad(format!("{key}: expected 3 numbers")))?;
+    match v.as_slice() {
+        [x, y, z] if v.iter().all(|c| c.is_finite()) => Ok(Vec3::new(*x, *y, *z)),
+        [_, _, _] => Err(bad(format!("{key} = {v:?}: must be finite"))),
+        _ => Err(bad(format!("{key}: expected 3 numbers, got {}", v.len()))),
+    }
+}
+
+fn number<'py, T: FromPyObjectOwned<'py>>(key: &str, value: &Bound<'py, PyAny>) -> PyResult<T> {
+    value.extract().map_err(|_| {
+        bad(format!(
+            "{key} = {}: expected a {}",
+            value.repr().map_or("?".into(), |r| r.to_string()),
+            std::any::type_name::<T>()
+        ))
+    })
+}
+
+/// Keywords (as the CLI's flags, `_` for `-`) into job overrides; `None` leaves a value unset.
+fn overrides_from(keywords: Option<&Bound<'_, PyDict>>) -> PyResult<Overrides> {
+    let mut o = Overrides::default();
+    let Some(keywords) = keywords else {
+        return Ok(o);
+    };
+    for (key, value) in keywords.iter() {
+        let key: String = key.extract()?;
+        if value.is_none() && key != "ground" {
+            continue;
+        }
+        let text = || -> PyResult<String> { number::<String>(&key, &value) };
+        match key.as_str() {
+            "demo" => o.demo = Some(text()?),
+            "time" => o.time = Some(number(&key, &value)?),
+            "particles" => o.particles = Some(number::<PathBuf>(&key, &value)?),
+            "format" => o.format = Some(text()?),
+            "radius" => o.radius = Some(number(&key, &value)?),
+            "radius_attr" => o.radius_attr = Some(text()?),
+            "radius_scale" => o.radius_scale = Some(number(&key, &value)?),
+            "color_by" => o.color_by = Some(text()?),
+            "colormap" => o.colormap = Some(text()?),
+            "range" => o.range = Some(number(&key, &value)?),
+            "kernel" => o.kernel = Some(text()?),
+            "threshold" => o.threshold = Some(number(&key, &value)?),
+            "width" => o.width = Some(number(&key, &value)?),
+            "height" => o.height = Some(number(&key, &value)?),
+            "spp" => o.spp = Some(number(&key, &value)?),
+            "max_depth" => o.max_depth = Some(number(&key, &value)?),
+            "aov" => o.aov = Some(text()?),
+            "camera_pos" => o.camera_pos = Some(vec3(&key, &value)?),
+            "look_at" => o.look_at = Some(vec3(&key, &value)?),
+            "up" => o.up = Some(vec3(&key, &value)?),
+            "fov" => o.fov = Some(number(&key, &value)?),
+            "lights" => {
+                let list = value
+                    .cast::<PyList>()
+                    .map(|l| l.iter().collect::<Vec<_>>())
+                    .or_else(|_| value.cast::<PyTuple>().map(|t| t.iter().collect()))
+                    .map_err(|_| bad("lights: expected a list of (x, y, z) positions"))?;
+                o.lights = list
+                    .iter()
+                    .map(|l| vec3("lights", l))
+                    .collect::<PyResult<_>>()?;
+            }
+            // "auto": the source's ground (under the balls); None or False: none; a number:
+            // its height.
+            "ground" => {
+                if value.is_none() || value.extract::<bool>().is_ok_and(|b| !b) {
+                    o.no_ground = true;
+                } else if value.extract::<String>().is_ok_and(|s| s == "auto") {
+                } else {
+                    o.ground =
+                        Some(number(&key, &value).map_err(|_| {
+                            bad("ground: expected \"auto\", None/False or a height")
+                        })?);
+                }
+            }
+            "background" => o.background = Some(vec3(&key, &value)?),
+            "mirror" => o.mirror = Some(number(&key, &value)?),
+            "transparency" => o.transparency = Some(number(&key, &value)?),
+            "ior" => o.ior = Some(number(&key, &value)?),
+            "frames" => o.frames = Some(text()?),
+            "fps" => o.fps = Some(number(&key, &value)?),
+            "leaf_size" => o.leaf_size = Some(number(&key, &value)?),
+            "memory_budget" => o.memory_budget_mib = Some(number(&key, &value)?),
+            "on_error" => o.on_error = Some(text()?),
+            other => return Err(PyTypeError::new_err(format!("unknown keyword '{other}'"))),
+        }
+    }
+    Ok(o)
+}
+
+/// Opened backends, kept for the process: a GPU device takes long to open.
+static BACKENDS: Mutex<Vec<(BackendChoice, Arc<OpenedBackend>)>> = Mutex::new(Vec::new());
+
+fn backend(name: &str) -> PyResult<Arc<OpenedBackend>> {
+    let choice = BackendChoice::from_name(name).ok_or_else(|| {
+        bad(format!(
+            "backend = {name}: unknown backend (expected {})",
+            metaray::one_of(&BackendChoice::NAMES)
+        ))
+    })?;
+    let mut opened = BACKENDS.lock().unwrap_or_else(|p| p.into_inner());
+    if let Some((_, b)) = opened.iter().find(|(c, _)| *c == choice) {
+        return Ok(b.clone());
+    }
+    let (b, _) = metaray_gpu::open_backend(choice, Box::new(|_| {})).map_err(to_py_err)?;
+    let b = Arc::new(b);
+    opened.push((choice, b.clone()));
+    Ok(b)
+}
+
+/// Runs `job` into `sink` with the GIL released, on `threads` worker threads (default: all
+/// cores); checks for Ctrl-C every 50 ms and then cancels the job (it stops within a row) and
+/// raises KeyboardInterrupt.
+fn run_job_into(
+    py: Python<'_>,
+    job: &RenderJob,
+    backend_name: &str,
+    threads: Option<usize>,
+    sink: &mut (dyn FrameSink + Send),
+) -> PyResult<()> {
+    let backend = backend(backend_name)?;
+    let pool = match threads {
+        Some(0) => return Err(bad("threads = 0: must be at least 1")),
+        Some(n) => Some(
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(n)
+                .build()
+                .map_err(|e| PyRuntimeError::new_err(e.to_string()))?,
+        ),
+        None => None,
+    };
+    let mut interrupt: Option<PyErr> = None;
+    let result = py.detach(|| {
+        std::thread::scope(|scope| {
+            let worker = scope.spawn(|| {
+                let mut run = move || backend.render_frames(job, sink);
+                match &pool {
+                    Some(pool) => pool.install(run),
+                    None => run(),
+                }
+            });
+            while !worker.is_finished() {
+                std::thread::sleep(Duration::from_millis(50));
+                if interrupt.is_none() {
+                    if let Err(e) = Python::attach(|py| py.check_signals()) {
+                        job.cancel.store(true, std::sync::atomic::Ordering::SeqCst);
+                        interrupt = Some(e);
+                    }
+                }
+            }
+            worker.join().unwrap_or_else(|_| {
+                Err(Error::Device {
+                    reason: "the render thread panicked".into(),
+                })
+            })
+        })
+    });
+    if let Some(e) = interrupt {
+        return Err(e);
+    }
+    result.map(drop).map_err(to_py_err)
+}
+
+/// Runs `job` and returns its frames.
+fn run_job(
+    py: Python<'_>,
+    job: RenderJob,
+    backend_name: &str,
+    threads: Option<usize>,
+) -> PyResult<Vec<(u32, Frame)>> {
+    let frames = Mutex::new(Vec::new());
+    let mut sink = FnSink(|n, f| {
+        frames
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .push((n, f));
+        Ok(())
+    });
+    run_job_into(py, &job, backend_name, threads, &mut sink)?;
+    Ok(frames.into_inner().unwrap_or_else(|p| p.into_inner()))
+}
+
+/// A frame as numpy: shaded (H, W, 4) float32 linear RGBA (alpha 1), depth (H, W) float32,
+/// mask (H, W) bool, normal (H, W, 3) float32.
+fn frame_to_numpy<'py>(py: Python<'py>, frame: Frame) -> PyResult<Bound<'py, PyAny>> {
+    let (h, w) = (frame.height as usize, frame.width as usize);
+    Ok(match frame.image {
+        FrameImage::Shaded(pixels) => {
+            let flat: Vec<f32> = pixels.iter().flat_map(|p| [p.x, p.y, p.z, 1.0]).collect();
+            PyArray1::from_vec(py, flat).reshape([h, w, 4])?.into_any()
+        }
+        FrameImage::Depth(depth) => PyArray1::from_vec(py, depth).reshape([h, w])?.into_any(),
+        FrameImage::Mask(mask) => {
+            let flat: Vec<bool> = mask.iter().map(|&m| m != 0).collect();
+            PyArray1::from_vec(py, flat).reshape([h, w])?.into_any()
+        }
+        FrameImage::Normal(normals) => {
+            let flat: Vec<f32> = normals.iter().flat_map(|n| n.to_array()).collect();
+            PyArray1::from_vec(py, flat).reshape([h, w, 3])?.into_any()
+        }
+    })
+}
+
+/// Balls from the arrays: `positions` (N, 3), `radii` (N,) support radii, optional `strength`
+/// (N,) and `colors` (N, 3) linear RGB.
+fn balls_from_arrays(
+    positions: PyReadonlyArray2<'_, f32>,
+    radii: PyReadonlyArray1<'_, f32>,
+    strength: Option<PyReadonlyArray1<'_, f32>>,
+    colors: Option<PyReadonlyArray2<'_, f32>>,
+) -> PyResult<Vec<Ball>> {
+    let shape = positions.shape();
+    if shape[1] != 3 {
+        return Err(bad(format!(
+            "positions: expected shape (N, 3), got ({}, {})",
+            shape[0], shape[1]
+        )));
+    }
+    let n = shape[0];
+    let check_len = |name: &str, len: usize| {
+        if len == n {
+            Ok(())
+        } else {
+            Err(bad(format!(
+                "{name}: {len} values for {n} positions (expected one per position)"
+            )))
+        }
+    };
+    check_len("radii", radii.len())?;
+    let p = positions.as_array();
+    let r = radii.as_array();
+    let s = strength.as_ref().map(|s| s.as_array());
+    if let Some(s) = &s {
+        check_len("strength", s.len())?;
+    }
+    let c = colors.as_ref().map(|c| c.as_array());
+    if let Some(c) = &c {
+        if c.shape() != [n, 3] {
+            return Err(bad(format!(
+                "colors: expected shape ({n}, 3), got {:?}",
+                c.shape()
+            )));
+        }
+    }
+    let balls: Vec<Ball> = (0..n)
+        .map(|i| {
+            let ball = Ball::new(
+                Vec3::new(p[[i, 0]], p[[i, 1]], p[[i, 2]]),
+                r[i],
+                s.as_ref().map_or(1.0, |s| s[i]),
+            );
+            match &c {
+                Some(c) => ball.with_color([c[[i, 0]], c[[i, 1]], c[[i, 2]]]),
+                None => ball,
+            }
+        })
+        .collect();
+    for (i, ball) in balls.iter().enumerate() {
+        ball.validate(i).map_err(|e| match e {
+            Error::InvalidBall { index, reason } => bad(format!("ball {index}: {reason}")),
+            other => to_py_err(other),
+        })?;
+    }
+    Ok(balls)
+}
+
+/// Renders balls given as arrays with the keywords of `metaray.render`.
+#[pyfunction]
+#[pyo3(signature = (positions, radii, strength, colors, keywords, backend, threads))]
+#[allow(clippy::too_many_arguments)]
+fn render_arrays<'py>(
+    py: Python<'py>,
+    positions: PyReadonlyArray2<'py, f32>,
+    radii: PyReadonlyArray1<'py, f32>,
+    strength: Option<PyReadonlyArray1<'py, f32>>,
+    colors: Option<PyReadonlyArray2<'py, f32>>,
+    keywords: Option<&Bound<'py, PyDict>>,
+    backend: &str,
+    threads: Option<usize>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let balls = balls_from_arrays(positions, radii, strength, colors)?;
+    let overrides = Overrides {
+        balls: Some(balls),
+        ..overrides_from(keywords)?
+    };
+    let job = RenderJob::resolve(None, &overrides).map_err(to_py_err)?;
+    let mut frames = run_job(py, job, backend, threads)?;
+    let (_, frame) = frames
+        .pop()
+        .ok_or_else(|| PyRuntimeError::new_err("no frame rendered"))?;
+    frame_to_numpy(py, frame)
+}
+
+/// Renders a scene file (`.toml`) or a particle file or sequence through the same job as the
+/// CLI: one frame as an array, several as a dict of frame number → array.
+#[pyfunction]
+#[pyo3(signature = (path, keywords, backend, threads))]
+fn render_file<'py>(
+    py: Python<'py>,
+    path: PathBuf,
+    keywords: Option<&Bound<'py, PyDict>>,
+    backend: &str,
+    threads: Option<usize>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let job = job_of_path(path, keywords)?;
+    let many = job.animated || matches!(job.source, metaray::job::Source::Sequence(_));
+    let frames = run_job(py, job, backend, threads)?;
+    if !many {
+        let (_, frame) = frames
+            .into_iter()
+            .next()
+            .ok_or_else(|| PyRuntimeError::new_err("no frame rendered"))?;
+        return frame_to_numpy(py, frame);
+    }
+    let out = PyDict::new(py);
+    for (n, frame) in frames {
+        out.set_item(n, frame_to_numpy(py, frame)?)?;
+    }
+    Ok(out.into_any())
+}
+
+/// The job of a scene file (`.toml`) or a particle file or sequence, with keywords over it.
+fn job_of_path(path: PathBuf, keywords: Option<&Bound<'_, PyDict>>) -> PyResult<RenderJob> {
+    let mut overrides = overrides_from(keywords)?;
+    let is_scene = path
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("toml"));
+    let file = if is_scene {
+        Some(metaray::scene_file::SceneFile::read(&path).map_err(to_py_err)?)
+    } else {
+        overrides.particles = Some(path);
+        None
+    };
+    RenderJob::resolve(file.as_ref(), &overrides).map_err(to_py_err)
+}
+
+/// The frame numbers of a job (checks it, reads nothing but a sequence's folder).
+#[pyfunction]
+#[pyo3(signature = (path, keywords))]
+fn job_frames(path: PathBuf, keywords: Option<&Bound<'_, PyDict>>) -> PyResult<Vec<u32>> {
+    Ok(job_of_path(path, keywords)?
+        .frames
+        .iter()
+        .map(|f| f.number)
+        .collect())
+}
+
+/// Writes frames straight to files (each to a temporary name, renamed).
+struct DirectFileSink {
+    pattern: metaray::sequence::OutputPattern,
+    skip_existing: bool,
+    written: Vec<u32>,
+}
+
+impl FrameSink for DirectFileSink {
+    fn exists(&self, number: u32) -> bool {
+        self.skip_existing && self.pattern.path(number).is_file()
+    }
+
+    fn frame(&mut self, number: u32, frame: Frame) -> metaray::Result<()> {
+        metaray::image::write_frame(&self.pattern.path(number), &frame)?;
+        self.written.push(number);
+        Ok(())
+    }
+}
+
+/// Renders the frames `numbers` of the job of `path` into `output` (a `{}` pattern), as the
+/// CLI's frames of the same job (a sequence's template comes from its first file, whichever
+/// frames a task renders). Returns the frames written.
+#[pyfunction]
+#[pyo3(signature = (path, numbers, output, keywords, backend, threads, skip_existing))]
+#[allow(clippy::too_many_arguments)]
+fn render_to_files(
+    py: Python<'_>,
+    path: PathBuf,
+    numbers: Vec<u32>,
+    output: String,
+    keywords: Option<&Bound<'_, PyDict>>,
+    backend: &str,
+    threads: Option<usize>,
+    skip_existing: bool,
+) -> PyResult<Vec<u32>> {
+    let pattern = metaray::sequence::OutputPattern::parse(&output).map_err(to_py_err)?;
+    let mut job = job_of_path(path, keywords)?.with_frames(|f| numbers.contains(&f.number));
+    job.exr_layers = output.to_ascii_lowercase().ends_with(".exr");
+    let mut sink = DirectFileSink {
+        pattern,
+        skip_existing,
+        written: Vec::new(),
+    };
+    run_job_into(py, &job, backend, threads, &mut sink)?;
+    Ok(sink.written)
+}
+
+/// Reads a particle file: (positions (N, 3), radii (N,), colors (N, 3) or None, attributes).
+#[pyfunction]
+#[pyo3(signature = (path, format=None, radius=None, radius_attr=None, radius_scale=None))]
+fn read_particles<'py>(
+    py: Python<'py>,
+    path: PathBuf,
+    format: Option<String>,
+    radius: Option<f32>,
+    radius_attr: Option<String>,
+    radius_scale: Option<f32>,
+) -> PyResult<Bound<'py, PyTuple>> {
+    use metaray::particles::{to_balls, BallOptions, Format};
+    let format = format
+        .map(|name| {
+            Format::from_name(&name).ok_or_else(|| {
+                bad(format!(
+                    "format = {name}: unknown format (expected {})",
+                    metaray::one_of(&Format::NAMES)
+                ))
+            })
+        })
+        .transpose()?;
+    for (name, v) in [("radius", radius), ("radius_scale", radius_scale)] {
+        if let Some(v) = v.filter(|v| !(v.is_finite() && *v > 0.0)) {
+            return Err(bad(format!("{name} = {v}: must be a finite number > 0")));
+        }
+    }
+    let (particles, balls) = py
+        .detach(|| {
+            let particles = metaray::particles::read_particles(&path, format)?;
+            let options = BallOptions {
+                radius,
+                radius_attr,
+                radius_scale,
+                ..BallOptions::default()
+            };
+            let balls = to_balls(&path, &particles, &options)?;
+            Ok((particles, balls))
+        })
+        .map_err(to_py_err)?;
+    let n = balls.len();
+    let positions: Vec<f32> = balls.iter().flat_map(|b| b.center).collect();
+    let radii: Vec<f32> = balls.iter().map(|b| b.support_radius).collect();
+    let has_color = ["color", "cd", "rgb"]
+        .iter()
+        .any(|c| particles.attribute(c).is_some_and(|a| a.components == 3));
+    let colors = if has_color {
+        let flat: Vec<f32> = balls.iter().flat_map(|b| b.color).collect();
+        PyArray1::from_vec(py, flat).reshape([n, 3])?.into_any()
+    } else {
+        py.None().into_bound(py)
+    };
+    let attributes = PyDict::new(py);
+    for a in &particles.attributes {
+        let values = PyArray1::from_vec(py, a.values.clone());
+        let array = if a.components == 1 {
+            values.into_any()
+        } else {
+            values.reshape([n, a.components])?.into_any()
+        };
+        attributes.set_item(&a.name, array)?;
+    }
+    PyTuple::new(
+        py,
+        [
+            PyArray1::from_vec(py, positions)
+                .reshape([n, 3])?
+                .into_any(),
+            PyArray1::from_vec(py, radii).into_any(),
+            colors,
+            attributes.into_any(),
+        ],
+    )
+}
+
+/// Linear float RGB(A) (H, W, 3|4) to 8-bit sRGB, exactly as the CLI's PNG (alpha linear).
+#[pyfunction]
+fn to_srgb8<'py>(
+    py: Python<'py>,
+    image: numpy::PyReadonlyArray3<'py, f32>,
+) -> PyResult<Bound<'py, PyAny>> {
+    let shape = image.shape().to_vec();
+    if shape[2] != 3 && shape[2] != 4 {
+        return Err(bad(format!(
+            "image: expected shape (H, W, 3) or (H, W, 4), got {shape:?}"
+        )));
+    }
+    let view = image.as_array();
+    let bytes: Vec<u8> = view
+        .indexed_iter()
+        .map(|((_, _, c), &v)| {
+            if c < 3 {
+                metaray::image::linear_to_srgb8(v)
+            } else {
+                (v.clamp(0.0, 1.0) * 255.0 + 0.5) as u8
+            }
+        })
+        .collect();
+    Ok(PyArray1::from_vec(py, bytes)
+        .reshape([shape[0], shape[1], shape[2]])?
+        .into_any())
+}
+
+/// Writes an image as the CLI does (atomically): shaded (H, W, 3|4) float to PNG or OpenEXR (with
+/// `depth` and `normal` layers when given), depth (H, W) float to PFM, mask (H, W) to PNG,
+/// normals (H, W, 3) to PNG with `aov="normal"`.
+#[pyfunction]
+#[pyo3(signature = (path, image, aov=None, depth=None, normal=None))]
+fn write_image(
+    py: Python<'_>,
+    path: PathBuf,
+    image: numpy::PyReadonlyArrayDyn<'_, f32>,
+    aov: Option<String>,
+    depth: Option<PyReadonlyArray2<'_, f32>>,
+    normal: Option<numpy::PyReadonlyArray3<'_, f32>>,
+) -> PyResult<()> {
+    let shape = image.shape().to_vec();
+    let view = image.as_array();
+    let values: Vec<f32> = view.iter().copied().collect();
+    let (h, w) = match shape.as_slice() {
+        [h, w] | [h, w, _] => (*h, *w),
+        _ => {
+            return Err(bad(format!(
+                "image: expected 2 or 3 dimensions, got {shape:?}"
+            )))
+        }
+    };
+    let vectors = |values: &[f32], channels: usize| -> Vec<Vec3> {
+        values
+            .chunks(channels)
+            .map(|c| Vec3::new(c[0], c[1], c[2]))
+            .collect()
+    };
+    let kind = match (shape.len(), aov.as_deref()) {
+        (2, Some("mask")) => FrameImage::Mask(values.iter().map(|&v| if v > 0.0 { 255 } else { 0 }).collect()),
+        (2, None | Some("depth")) => FrameImage::Depth(values),
+        (3, Some("normal")) if shape[2] == 3 => FrameImage::Normal(vectors(&values, 3)),
+        (3, None) if shape[2] == 3 || shape[2] == 4 => {
+            FrameImage::Shaded(vectors(&values, shape[2]))
+        }
+        _ => {
+            return Err(bad(format!(
+                "image of shape {shape:?} with aov = {aov:?}: expected (H, W, 3|4) shaded, (H, W) depth or mask, (H, W, 3) with aov=\"normal\""
+            )))
+        }
+    };
+    let frame_of = |image| Frame {
+        width: w as u32,
+        height: h as u32,
+        image,
+        rays: 0,
+        trace_ms: 0.0,
+        layers: None,
+    };
+    let mut frame = frame_of(kind);
+    let exr = path
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("exr"));
+    if exr {
+        let depth = match depth {
+            Some(d) if d.shape() == [h, w] => d.as_array().iter().copied().collect(),
+            Some(d) => {
+                return Err(bad(format!(
+                    "depth: expected shape ({h}, {w}), got {:?}",
+                    d.shape()
+                )))
+            }
+            None => vec![f32::INFINITY; h * w],
+        };
+        let normal = match normal {
+            Some(n) if n.shape() == [h, w, 3] => {
+                vectors(&n.as_array().iter().copied().collect::<Vec<_>>(), 3)
+            }
+            Some(n) => {
+                return Err(bad(format!(
+                    "normal: expected shape ({h}, {w}, 3), got {:?}",
+                    n.shape()
+                )))
+            }
+            None => vec![Vec3::ZERO; h * w],
+        };
+        frame.layers = Some(Box::new((
+            frame_of(FrameImage::Depth(depth)),
+            frame_of(FrameImage::Normal(normal)),
+        )));
+    }
+    py.detach(|| metaray::image::write_frame(&path, &frame))
+        .map_err(to_py_err)
+}
+
+/// The `metaray` command line (the console script): returns its exit code.
+#[pyfunction]
+fn cli_main(py: Python<'_>, argv: Vec<String>) -> u8 {
+    py.detach(|| metaray_cli::run(argv))
+}
+
+#[pymodule]
+fn _metaray(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(render_arrays, m)?)?;
+    m.add_function(wrap_pyfunction!(render_file, m)?)?;
+    m.add_function(wrap_pyfunction!(read_particles, m)?)?;
+    m.add_function(wrap_pyfunction!(to_srgb8, m)?)?;
+    m.add_function(wrap_pyfunction!(write_image, m)?)?;
+    m.add_function(wrap_pyfunction!(cli_main, m)?)?;
+    m.add_function(wrap_pyfunction!(job_frames, m)?)?;
+    m.add_function(wrap_pyfunction!(render_to_files, m)?)?;
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    Ok(())
+}

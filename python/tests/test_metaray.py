@@ -1,0 +1,219 @@
+"""The Python package against the CLI it shares the render job with."""
+
+import os
+import shutil
+import signal
+import struct
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image
+
+import metaray
+
+ROOT = Path(__file__).resolve().parents[2]
+EXAMPLES = ROOT / "examples"
+FIXTURES = ["droplets.csv", "cloud.ply", "column.vtk", "splash.bgeo.gz", "water.pdb"]
+
+
+def cli(*args, cwd):
+    """The console script the package installs (the same command line as the native binary)."""
+    exe = shutil.which("metaray", path=os.path.dirname(sys.executable))
+    assert exe, "the metaray console script is not installed next to python"
+    out = subprocess.run([exe, *map(str, args)], cwd=cwd, capture_output=True, text=True)
+    return out
+
+
+def png(path):
+    return np.asarray(Image.open(path))
+
+
+def read_pfm(path):
+    data = Path(path).read_bytes()
+    header, rest = data.split(b"\n", 3)[:3], data.split(b"\n", 3)[3]
+    width, height = map(int, header[1].split())
+    scale = float(header[2])
+    values = np.frombuffer(rest, dtype="<f4" if scale < 0 else ">f4", count=width * height)
+    return values.reshape(height, width)[::-1]
+
+
+def seeded_scene(seed=7, n=40):
+    rng = np.random.default_rng(seed)
+    positions = rng.uniform(-1.5, 1.5, size=(n, 3))
+    radii = rng.uniform(0.6, 1.2, size=n)
+    return positions, radii
+
+
+def write_csv(path, positions, radii):
+    with open(path, "w") as f:
+        f.write("x,y,z,radius\n")
+        for p, r in zip(positions, radii):
+            f.write(f"{p[0]:.9g},{p[1]:.9g},{p[2]:.9g},{r:.9g}\n")
+
+
+SIZE = dict(width=64, height=48)
+
+
+def test_render_equals_the_clis_png_for_the_same_flags(tmp_path):
+    positions, radii = seeded_scene()
+    write_csv(tmp_path / "scene.csv", positions, radii)
+    for flags, keywords in [
+        ([], {}),
+        (["--mirror", "0.6", "--kernel", "wyvill", "--threshold", "0.4"], dict(mirror=0.6, kernel="wyvill", threshold=0.4)),
+        (["--light", "5,9,4", "--no-ground", "--background", "0.2,0.1,0.3", "--spp", "2"],
+         dict(lights=[(5, 9, 4)], ground=None, background=(0.2, 0.1, 0.3), spp=2)),
+        (["--camera-pos", "0,2,9", "--look-at", "0,0,0", "--fov", "35", "--ground", "-2"],
+         dict(camera_pos=(0, 2, 9), look_at=(0, 0, 0), fov=35, ground=-2.0)),
+    ]:
+        out = cli("render", "--particles", "scene.csv", "--backend", "cpu", "-q",
+                  "--width", 64, "--height", 48, *flags, "-o", "cli.png", cwd=tmp_path)
+        assert out.returncode == 0, out.stderr
+        image = metaray.render(positions, radii, backend="cpu", **SIZE, **keywords)
+        assert image.shape == (48, 64, 4) and image.dtype == np.float32
+        ours = metaray.to_srgb8(image)[..., :3].astype(int)
+        theirs = png(tmp_path / "cli.png").astype(int)
+        assert np.abs(ours - theirs).max() <= 1, flags
+        assert (ours == theirs).mean() > 0.99, flags
+
+
+def test_aovs_equal_the_clis_pfm_and_mask(tmp_path):
+    positions, radii = seeded_scene(3)
+    write_csv(tmp_path / "scene.csv", positions, radii)
+    common = ["render", "--particles", "scene.csv", "--backend", "cpu", "-q", "--width", 64, "--height", 48]
+    assert cli(*common, "--aov", "depth", "-o", "d.pfm", cwd=tmp_path).returncode == 0
+    assert cli(*common, "--aov", "mask", "-o", "m.png", cwd=tmp_path).returncode == 0
+    depth = metaray.render(positions, radii, aov="depth", backend="cpu", **SIZE)
+    assert depth.shape == (48, 64) and depth.dtype == np.float32
+    np.testing.assert_array_equal(depth, read_pfm(tmp_path / "d.pfm"))
+    assert np.isinf(depth).any() and np.isfinite(depth).any()
+    mask = metaray.render(positions, radii, aov="mask", backend="cpu", **SIZE)
+    assert mask.dtype == np.bool_
+    np.testing.assert_array_equal(mask, png(tmp_path / "m.png") == 255)
+    normal = metaray.render(positions, radii, aov="normal", backend="cpu", **SIZE)
+    assert normal.shape == (48, 64, 3)
+    lengths = np.linalg.norm(normal[mask], axis=1)
+    assert np.allclose(lengths, 1, atol=1e-4)
+
+
+def test_float64_strided_and_scalar_inputs_render_the_same(tmp_path):
+    positions, radii = seeded_scene(11)
+    base = metaray.render(positions.astype(np.float32), radii.astype(np.float32), backend="cpu", **SIZE)
+    wide = np.zeros((len(positions), 6))
+    wide[:, ::2] = positions
+    strided = wide[:, ::2]
+    assert not strided.flags["C_CONTIGUOUS"]
+    fortran = np.asfortranarray(positions)
+    for p in (positions, strided, fortran):
+        np.testing.assert_array_equal(metaray.render(p, radii, backend="cpu", **SIZE), base)
+    one = metaray.render(positions, 0.9, backend="cpu", **SIZE)
+    np.testing.assert_array_equal(one, metaray.render(positions, np.full(len(positions), 0.9), backend="cpu", **SIZE))
+
+
+@pytest.mark.parametrize("name", FIXTURES)
+def test_read_particles_matches_the_rust_readers(tmp_path, name):
+    particles = metaray.read_particles(EXAMPLES / name, radius=0.5)
+    n = len(particles)
+    assert particles.positions.shape == (n, 3) and particles.positions.dtype == np.float32
+    assert particles.radii.shape == (n,) and (particles.radii > 0).all()
+    # The CLI reads the same file into the same balls: same count, and the same picture from
+    # the particles read here.
+    out = cli("render", "--particles", EXAMPLES / name, "--radius", "0.5", "--backend", "cpu",
+              "--width", 48, "--height", 36, "-o", "cli.png", cwd=tmp_path)
+    assert out.returncode == 0, out.stderr
+    assert f"balls={n} " in out.stderr
+    image = metaray.render(particles, backend="cpu", width=48, height=36)
+    assert np.abs(metaray.to_srgb8(image)[..., :3].astype(int) - png(tmp_path / "cli.png").astype(int)).max() <= 1
+
+
+def test_read_particles_values_match_the_csv_text():
+    rows = [line.split(",") for line in (EXAMPLES / "droplets.csv").read_text().splitlines()
+            if line.strip() and not line.startswith("#")]
+    header = [h.strip() for h in rows[0]]
+    values = np.array(rows[1:], dtype=np.float64)
+    particles = metaray.read_particles(EXAMPLES / "droplets.csv")
+    column = {name: values[:, i] for i, name in enumerate(header)}
+    np.testing.assert_allclose(particles.positions, np.stack([column["x"], column["y"], column["z"]], 1), rtol=1e-6)
+    np.testing.assert_allclose(particles.radii, column["radius"], rtol=1e-6)
+    np.testing.assert_allclose(particles.colors, np.stack([column["r"], column["g"], column["b"]], 1), rtol=1e-6)
+    np.testing.assert_allclose(particles.attributes["strength"], column["strength"], rtol=1e-6)
+
+
+@pytest.mark.parametrize(
+    "call, needle",
+    [
+        (lambda: metaray.render(np.array([[0, np.nan, 0]]), 1.0), "not finite"),
+        (lambda: metaray.render(np.zeros((1, 3)), -1.0), "radius -1"),
+        (lambda: metaray.render(np.zeros((3, 2)), 1.0), "expected shape (N, 3)"),
+        (lambda: metaray.render(np.zeros((3, 3)), np.ones(2)), "radii: 2 values for 3 positions"),
+        (lambda: metaray.render(np.zeros((1, 3)), 1.0, kernel="gauss"), "kernel = gauss: unknown kernel"),
+        (lambda: metaray.render(np.zeros((1, 3)), 1.0, mirror=2), "mirror = 2: must be between 0 and 1"),
+        (lambda: metaray.render(np.zeros((1, 3)), 1.0, width=0), "width = 0"),
+        (lambda: metaray.render(np.zeros((1, 3)), 1.0, backend="fpga"), "backend = fpga"),
+        (lambda: metaray.render_file(EXAMPLES / "droplets.csv", threshold=-1), "threshold = -1"),
+        (lambda: metaray.read_particles(EXAMPLES / "droplets.csv", format="xyz"), "format = xyz"),
+    ],
+)
+def test_bad_input_raises_value_error_naming_the_problem(call, needle):
+    with pytest.raises(ValueError) as raised:
+        call()
+    assert needle in str(raised.value)
+
+
+def test_files_bad_or_missing_raise_and_write_nothing(tmp_path):
+    (tmp_path / "bad.csv").write_text("x,y,z,radius\n0,0,0,1\n1,nan,0,1\n")
+    with pytest.raises(ValueError, match="bad.csv:3"):
+        metaray.read_particles(tmp_path / "bad.csv")
+    scene = tmp_path / "glass.toml"
+    scene.write_text('[particles]\nfile = "bad.csv"\n[material]\nior = 9\n')
+    with pytest.raises(ValueError, match=r"glass.toml: \[material\] ior = 9"):
+        metaray.render_file(scene)
+    with pytest.raises(FileNotFoundError):
+        metaray.read_particles(tmp_path / "absent.csv")
+    with pytest.raises(ValueError):
+        metaray.write_image(tmp_path / "x.png", np.zeros((4, 4, 5)))
+    with pytest.raises(TypeError, match="unknown keyword 'bogus'"):
+        metaray.render(np.zeros((1, 3)), 1.0, bogus=1)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.csv", "glass.toml"]
+
+
+def test_write_image_writes_what_the_cli_writes(tmp_path):
+    out = cli("render", "--particles", EXAMPLES / "droplets.csv", "--backend", "cpu", "-q",
+              "--width", 40, "--height", 30, "-o", "cli.png", cwd=tmp_path)
+    assert out.returncode == 0, out.stderr
+    image = metaray.render_file(EXAMPLES / "droplets.csv", backend="cpu", width=40, height=30)
+    metaray.write_image(tmp_path / "py.png", image)
+    np.testing.assert_array_equal(png(tmp_path / "py.png"), png(tmp_path / "cli.png"))
+    frames = metaray.render_file(EXAMPLES / "orbit.toml", backend="cpu", width=40, height=30, frames="0..2")
+    assert sorted(frames) == [0, 1] and frames[0].shape == (30, 40, 4)
+    depth = metaray.render(np.zeros((1, 3)), 2.0, aov="depth", backend="cpu", width=16, height=12)
+    metaray.write_image(tmp_path / "d.pfm", depth)
+    np.testing.assert_array_equal(read_pfm(tmp_path / "d.pfm"), depth)
+    metaray.write_image(tmp_path / "e.exr", image, depth=np.ones((30, 40)), normal=np.zeros((30, 40, 3)))
+    assert b"N.X" in (tmp_path / "e.exr").read_bytes()
+
+
+def test_ctrl_c_stops_a_render_within_a_second():
+    main = threading.get_ident()
+    def interrupt():
+        time.sleep(0.5)
+        signal.pthread_kill(main, signal.SIGINT)
+    threading.Thread(target=interrupt, daemon=True).start()
+    positions, radii = seeded_scene(5, 400)
+    start = time.monotonic()
+    with pytest.raises(KeyboardInterrupt):
+        # Far more than a second of work on any CPU.
+        metaray.render(positions, radii, backend="cpu", width=1600, height=1200, spp=16, max_depth=8)
+    elapsed = time.monotonic() - start
+    assert elapsed < 1.5, f"stopped {elapsed:.2f} s after the start (interrupt at 0.5 s)"
+
+
+def test_the_console_script_is_the_cli(tmp_path):
+    out = cli("render", "--bogus", cwd=tmp_path)
+    assert out.returncode == 2 and "--bogus" in out.stderr
+    out = cli("--version", cwd=tmp_path)
+    assert out.returncode == 0 and metaray.__version__ in out.stdout
