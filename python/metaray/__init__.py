@@ -93,7 +93,9 @@ def render(
     ``positions`` (N, 3) and ``radii`` (N,) or a scalar (support radii), float32 or float64, any
     strides; or a :class:`Particles` as the only argument. Keywords as the CLI's flags:
     ``kernel="povray"``, ``threshold=0.5``, ``width=640``, ``height=480``, ``spp=1``,
-    ``max_depth=3``, ``camera_pos``, ``look_at``, ``up=(0, 1, 0)``, ``fov`` (framed to fit when
+    ``max_depth=3``, ``particle_radius`` with ``smoothing_length=2`` and
+    ``surface_threshold=0.6`` (SPH data in splashsurf's units: support 2·S·r, cubic kernel,
+    threshold in units of the rest field), ``camera_pos``, ``look_at``, ``up=(0, 1, 0)``, ``fov`` (framed to fit when
     not given), ``lights`` (a list of positions), ``ground="auto"`` (under the balls; None for
     none, or a height), ``background`` (r, g, b), ``mirror``, ``transparency``, ``ior``,
     ``aov`` (``"depth"``, ``"mask"``, ``"normal"``), ``leaf_size``, ``memory_budget`` (MiB).
@@ -114,7 +116,10 @@ def render(
             # As the CLI: a `strength` attribute weights each ball (negative ones carve).
             strength = particles.attributes.get("strength")
     if radii is None:
-        raise TypeError("render() needs radii (an array or one number)")
+        if keywords.get("particle_radius") is None:
+            raise TypeError("render() needs radii (an array or one number) or particle_radius")
+        # SPH units: every support is 2 × smoothing_length × particle_radius.
+        radii = keywords["particle_radius"]
     points = _floats("positions", positions, 2)
     if np.ndim(radii) == 0:
         sizes = np.full(len(points), radii, dtype=np.float32)

@@ -2,13 +2,12 @@
 
 Each worker reads its own input files and writes its frames atomically (a temporary name, then a
 rename), so a worker killed mid-frame leaves no half-written frame: Dask runs the lost task again
-elsewhere. Frames rendered apart match the CLI's frames of the same sequence: every task takes the
+elsewhere, and that write removes the dead worker's temporary file. Frames rendered apart match the CLI's frames of the same sequence: every task takes the
 template (camera framing, lights, ground) from the sequence's first frame, as the CLI does.
 """
 
 from __future__ import annotations
 
-import glob
 import os
 from typing import Any, Dict, List, Optional, Sequence
 
@@ -41,17 +40,6 @@ def _render_chunk(
     return _metaray.render_to_files(
         source, list(numbers), output_pattern, keywords, backend, threads, skip_existing
     )
-
-
-def _remove_partial_files(paths: Sequence[str]) -> None:
-    # A worker killed while writing leaves its temporary file (".NAME.partial-PID") behind.
-    for path in paths:
-        folder, name = os.path.split(path)
-        for partial in glob.glob(os.path.join(folder or ".", f".{glob.escape(name)}.partial-*")):
-            try:
-                os.remove(partial)
-            except OSError:
-                pass
 
 
 def render_sequence(
@@ -147,7 +135,6 @@ def render_sequence(
         if own:
             client.close()
             cluster.close()
-    _remove_partial_files(list(paths.values()))
     if failures:
         raise FramesFailed(failures)
     missing = [n for n in numbers if not os.path.isfile(paths[n])]

@@ -217,3 +217,27 @@ def test_the_console_script_is_the_cli(tmp_path):
     assert out.returncode == 2 and "--bogus" in out.stderr
     out = cli("--version", cwd=tmp_path)
     assert out.returncode == 0 and metaray.__version__ in out.stdout
+
+
+def test_sph_units_as_splashsurf_gives_them():
+    fluid = metaray.read_particles(ROOT / "tests" / "data" / "ParticleData_Fluid_50.bgeo", radius=1.0)
+    sph = metaray.render(fluid.positions, particle_radius=0.025, backend="cpu", **SIZE)
+    # The same picture in plain units: support 2 × 2 × 0.025, cubic kernel, 0.6 of the rest field.
+    plain = metaray.render(fluid.positions, 0.1, kernel="cubic", backend="cpu",
+                           threshold=0.6 * _rest_field_cubic(0.1, 0.05), **SIZE)
+    assert np.abs(metaray.to_srgb8(sph).astype(int) - metaray.to_srgb8(plain).astype(int)).max() <= 1
+
+
+def _rest_field_cubic(support, spacing):
+    # The M4 cubic spline scaled to K(0) = 1, summed over a cubic lattice (independent of Rust).
+    total = 0.0
+    n = int(np.ceil(support / spacing))
+    for i in range(-n, n + 1):
+        for j in range(-n, n + 1):
+            for k in range(-n, n + 1):
+                x = 2.0 * spacing * np.sqrt(i * i + j * j + k * k) / support  # x in [0, 2): q = r / h
+                if x < 1.0:
+                    total += 1.0 - 1.5 * x * x + 0.75 * x ** 3
+                elif x < 2.0:
+                    total += 0.25 * (2.0 - x) ** 3
+    return total

@@ -96,10 +96,22 @@ struct RenderArgs {
     /// Multiplier on every radius (default 1; 2 for PDB/mmCIF atoms).
     #[arg(long, value_name = "S", requires = "particles")]
     radius_scale: Option<f32>,
+    /// SPH data (splashsurf's convention): the particle radius r; every support becomes
+    /// 2 × --smoothing-length × r, the kernel defaults to cubic and the threshold is
+    /// --surface-threshold times the field of a particle in the bulk at rest spacing 2r.
+    #[arg(long, value_name = "R", conflicts_with_all = ["radius", "threshold"])]
+    particle_radius: Option<f32>,
+    /// With --particle-radius: the smoothing length in particle radii (default 2).
+    #[arg(long, value_name = "S", requires = "particle_radius")]
+    smoothing_length: Option<f32>,
+    /// With --particle-radius: the surface's threshold in units of the rest field (default 0.6).
+    #[arg(long, value_name = "T", requires = "particle_radius")]
+    surface_threshold: Option<f32>,
     /// Color the balls by this attribute (vectors by their length) through --colormap.
     #[arg(long, value_name = "NAME", requires = "particles")]
     color_by: Option<String>,
-    /// Colormap of --color-by: viridis (default), magma, coolwarm or gray.
+    /// Colormap of --color-by: viridis (default), magma, inferno, plasma, cividis, turbo,
+    /// coolwarm (blue to red), rdbu or gray.
     #[arg(long, value_name = "NAME", requires = "color_by")]
     colormap: Option<String>,
     /// Attribute values at the colormap's ends (default: the data's range).
@@ -348,6 +360,9 @@ impl RenderArgs {
             radius: self.radius,
             radius_attr: self.radius_attr.clone(),
             radius_scale: self.radius_scale,
+            particle_radius: self.particle_radius,
+            smoothing_length: self.smoothing_length,
+            surface_threshold: self.surface_threshold,
             color_by: self.color_by.clone(),
             colormap: self.colormap.clone(),
             range: self.range,
@@ -479,7 +494,10 @@ fn render(args: RenderArgs) -> Result<(), Failure> {
     let report = match result {
         Ok(report) => report,
         Err(e) => {
-            let kept = written.as_ref().map_or(0, |w| w.len());
+            // When the writer failed (disk full), its error is the cause; the loop only saw the
+            // writer gone.
+            let written = written?;
+            let kept = written.len();
             if many && kept > 0 && e.is_bad_input() {
                 eprintln!(
                     "stopped after {kept} frames (kept); --on-error skip goes on past a bad frame"

@@ -131,6 +131,12 @@ pub fn check_output(path: &Path, aov: Option<Aov>) -> Result<(), Failure> {
             if aov.is_none() { " or .exr" } else { "" }
         )));
     }
+    if path.is_dir() {
+        return Err(bad_input(format!(
+            "-o {}: is a folder; name the file to write",
+            path.display()
+        )));
+    }
     let parent = path
         .parent()
         .filter(|p| !p.as_os_str().is_empty())
@@ -186,6 +192,17 @@ pub fn check_video(args: &RenderArgs, pattern: &OutputPattern) -> Result<(), Fai
             video.display()
         )));
     }
+    let folder = video
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    if !folder.is_dir() {
+        return Err(bad_input(format!(
+            "--video {}: folder {} does not exist",
+            video.display(),
+            folder.display()
+        )));
+    }
     let found = std::process::Command::new("ffmpeg")
         .arg("-version")
         .stdout(std::process::Stdio::null())
@@ -208,7 +225,14 @@ pub fn encode_video(args: &RenderArgs, fps: f32, frames: &[PathBuf]) -> Result<(
     let Some(video) = &args.video else {
         return Ok(());
     };
-    let list_path = video.with_extension("frames.txt");
+    // The frame list goes to a hidden name of this process (a user's `movie.frames.txt` stays).
+    let list_path = video.with_file_name(format!(
+        ".{}.frames-{}.txt",
+        video
+            .file_name()
+            .map_or("video".into(), |n| n.to_string_lossy().into_owned()),
+        std::process::id()
+    ));
     let duration = 1.0 / fps as f64;
     let mut list = String::from("ffconcat version 1.0\n");
     for f in frames {

@@ -52,7 +52,7 @@ fn write(dir: &Path, name: &str, text: &str) {
 #[test]
 fn bad_input_exits_2_with_one_line_and_no_output() {
     let none = |_: &Path| {};
-    let flag_cases: [(&[&str], &str); 25] = [
+    let flag_cases: [(&[&str], &str); 26] = [
         (&["render", "--aov", "depth", "-o", "x.exr"], ".pfm"),
         (
             &["render", "--backend", "fpga", "-o", "x.png"],
@@ -67,6 +67,11 @@ fn bad_input_exits_2_with_one_line_and_no_output() {
             "--frames 0..x",
         ),
         (&["render", "--frames", "0..3", "-o", "f.png"], "need a {}"),
+        // Regression: the whole list of 4 294 967 295 frames was built (and the process aborted).
+        (
+            &["render", "--frames", "0..4294967295", "-o", "f{}.png"],
+            "--frames 0..4294967295: 4294967295 frames; one job renders at most 1000000",
+        ),
         (
             &["render", "--frames", "0..3", "--fps", "0", "-o", "f{}.png"],
             "--fps 0",
@@ -142,6 +147,51 @@ fn bad_input_exits_2_with_one_line_and_no_output() {
     for (args, needle) in flag_cases {
         assert_bad_input(args, needle, none);
     }
+    // Regressions of checks that came only after rendering, or named the wrong thing.
+    assert_bad_input(
+        &["render", "--camera-pos", "1e30,0,0", "-o", "x.png"],
+        "is too far from the origin",
+        none,
+    );
+    assert_bad_input(&["render", "-o", "out.png"], "is a folder", |d| {
+        std::fs::create_dir(d.join("out.png")).unwrap()
+    });
+    assert_bad_input(
+        &[
+            "render",
+            "--frames",
+            "0..2",
+            "-o",
+            "f{}.png",
+            "--video",
+            "missing/m.mp4",
+        ],
+        "folder missing does not exist",
+        none,
+    );
+    assert_bad_input(
+        &["render", "zoom.toml", "--frames", "0..10", "-o", "z{}.png"],
+        "zoom.toml: [camera] keyframes = frame 5: its camera cannot be used",
+        |d| {
+            write(
+                d,
+                "zoom.toml",
+                "[[camera.keyframes]]\nframe = 0\nposition = [0, 10, 40]\nlook_at = [0, 8, 0]\nfov = 40\n\
+                 [[camera.keyframes]]\nframe = 9\nposition = [0, 10, 40]\nlook_at = [0, 8, 0]\nfov = 300\n",
+            )
+        },
+    );
+    assert_bad_input(
+        &["render", "checks.toml", "-o", "x.png"],
+        "checks.toml: [ground] colors",
+        |d| {
+            write(
+                d,
+                "checks.toml",
+                "[ground]\ncolors = [[nan, 0, 0], [0, 0, 1]]\n",
+            )
+        },
+    );
     let csv_cases = [
         ("nan.csv", "x,y,z,radius\n0,0,0,1\n1,nan,0,1\n", "nan.csv:3"),
         (
@@ -218,6 +268,36 @@ fn bad_input_exits_2_with_one_line_and_no_output() {
             "empty.vtu",
         ),
         ("nan.ply", "ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float y\nproperty float z\nend_header\n0 nan 0\n", "nan.ply: not a readable PLY file: Line 8"),
+        // Regression: an element without properties and a huge count grew memory without bound.
+        (
+            "endless.ply",
+            "ply\nformat binary_little_endian 1.0\nelement vertex 4000000000\nend_header\n",
+            "endless.ply: the header declares 4000000000 'vertex' elements",
+        ),
+        // Regressions: pdbtbx panicked (exit 101) on each of these.
+        (
+            "unknown.cif",
+            "data_x\nloop_\n_atom_site.group_PDB\n_atom_site.id\n_atom_site.type_symbol\n_atom_site.label_atom_id\n\
+             _atom_site.label_comp_id\n_atom_site.label_asym_id\n_atom_site.label_seq_id\n_atom_site.Cartn_x\n\
+             _atom_site.Cartn_y\n_atom_site.Cartn_z\n_atom_site.occupancy\n_atom_site.B_iso_or_equiv\n\
+             ATOM 1 C CA ALA A 1 ? ? ? 1.0 0.0\n",
+            "unknown.cif: not a readable PDB/mmCIF file",
+        ),
+        (
+            "cryst.pdb",
+            "CRYST1 abc\nATOM      1  CA  ALA A   1      11.104   6.134  -6.504  1.00  0.00           C\nEND\n",
+            "cryst.pdb: not a readable PDB/mmCIF file",
+        ),
+        (
+            "nan.pdb",
+            "ATOM      1  CA  ALA A   1         nan   6.134  -6.504  1.00  0.00           C\nEND\n",
+            "nan.pdb: not a readable PDB/mmCIF file",
+        ),
+        (
+            "accent.pdb",
+            "ATOM      1  C\u{c4}  ALA A   1      11.104   6.134  -6.504  1.00  0.00           C\nEND\n",
+            "accent.pdb: not a readable PDB/mmCIF file",
+        ),
     ];
     for (name, text, needle) in particle_cases {
         assert_bad_input(
@@ -1140,4 +1220,67 @@ fn a_range_of_a_sequence_matches_the_same_frames_of_the_whole_run() {
             "frame {n} of the range differs from the whole run's"
         );
     }
+}
+
+/// A SPlisHSPlasH frame in splashsurf's units: `--particle-radius` is the same picture as the
+/// support, kernel and threshold it stands for, and a file without radii suggests it.
+#[test]
+fn sph_flags_render_a_splishsplash_frame_as_its_units_say() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let file =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/data/ParticleData_Fluid_50.bgeo");
+    let file = file.to_str().unwrap();
+    let common = [
+        "render",
+        "--particles",
+        file,
+        "--backend",
+        "cpu",
+        "-q",
+        "--width",
+        "64",
+        "--height",
+        "48",
+    ];
+    let run = |extra: &[&str]| {
+        let mut args = common.to_vec();
+        args.extend_from_slice(extra);
+        let output = metaray(&args, d);
+        assert!(output.status.success(), "{args:?}: {}", stderr(&output));
+    };
+    run(&[
+        "--particle-radius",
+        "0.025",
+        "--surface-threshold",
+        "0.5",
+        "-o",
+        "sph.png",
+    ]);
+    let threshold = 0.5 * metaray::job::rest_field(metaray::kernel::Kernel::Cubic, 0.1, 0.05);
+    let threshold = threshold.to_string();
+    run(&[
+        "--radius",
+        "0.1",
+        "--kernel",
+        "cubic",
+        "--threshold",
+        &threshold,
+        "-o",
+        "plain.png",
+    ]);
+    let read = |name: &str| std::fs::read(d.join(name)).unwrap();
+    assert!(
+        read("sph.png") == read("plain.png"),
+        "--particle-radius is not the support it stands for"
+    );
+    let mut args = common.to_vec();
+    args.extend_from_slice(&["-o", "none.png"]);
+    let output = metaray(&args, d);
+    assert_eq!(output.status.code(), Some(2));
+    assert!(
+        stderr(&output).contains("--particle-radius R"),
+        "{}",
+        stderr(&output)
+    );
 }

@@ -42,18 +42,27 @@ impl Camera {
             })
         };
         for (name, v) in [
-            ("camera-pos", self.position),
-            ("look-at", self.look_at),
+            ("camera_pos", self.position),
+            ("look_at", self.look_at),
             ("up", self.up),
         ] {
             if !v.is_finite() {
                 return bad(name, format!("{v}"), "must be finite");
             }
+            // Beyond this, squared lengths overflow f32 and the view direction is lost (1e30
+            // was reported as "up is parallel").
+            if v.abs().max_element() > 1e15 {
+                return bad(
+                    name,
+                    format!("{v}"),
+                    "is too far from the origin (at most 1e15)",
+                );
+            }
         }
         let forward = self.look_at - self.position;
         if forward.length_squared() <= 0.0 {
             return bad(
-                "look-at",
+                "look_at",
                 format!("{}", self.look_at),
                 "equals the camera position",
             );

@@ -47,8 +47,41 @@ pub fn write_atomically(
     });
     if result.is_err() {
         let _ = std::fs::remove_file(&temp);
+    } else {
+        remove_stale_temporaries(path);
     }
     result
+}
+
+/// Removes the temporary files of `path` left by writers that were killed (their process is
+/// gone), once `path` itself is written. Linux only: elsewhere there is no `/proc` to ask.
+fn remove_stale_temporaries(path: &Path) {
+    if !cfg!(target_os = "linux") {
+        return;
+    }
+    let Some(name) = path.file_name().map(|n| n.to_string_lossy().into_owned()) else {
+        return;
+    };
+    let folder = match path.parent().filter(|p| !p.as_os_str().is_empty()) {
+        Some(p) => p.to_path_buf(),
+        None => PathBuf::from("."),
+    };
+    let prefix = format!(".{name}.partial-");
+    let Ok(entries) = std::fs::read_dir(&folder) else {
+        return;
+    };
+    for entry in entries.flatten() {
+        let file = entry.file_name().to_string_lossy().into_owned();
+        let Some(pid) = file
+            .strip_prefix(&prefix)
+            .and_then(|p| p.parse::<u32>().ok())
+        else {
+            continue;
+        };
+        if pid != std::process::id() && !Path::new(&format!("/proc/{pid}")).exists() {
+            let _ = std::fs::remove_file(entry.path());
+        }
+    }
 }
 
 fn save_png(
@@ -101,9 +134,10 @@ pub fn write_normal_png(path: &Path, width: u32, height: u32, normals: &[Vec3]) 
 /// A one-channel float image as PFM (`Pf`, little-endian, rows stored bottom to top).
 pub fn write_pfm(path: &Path, width: u32, height: u32, values: &[f32]) -> Result<()> {
     write_atomically(path, |temp| {
-        let io = |source| Error::Io {
+        // A write failure is the machine's (disk full, permissions), exit 1 as for PNG and EXR.
+        let io = |e: std::io::Error| Error::Image {
             path: path.to_path_buf(),
-            source,
+            reason: e.to_string(),
         };
         let mut out = std::io::BufWriter::new(std::fs::File::create(temp).map_err(io)?);
         write!(out, "Pf\n{width} {height}\n-1.0\n").map_err(io)?;
@@ -309,5 +343,24 @@ mod tests {
         assert_eq!(linear_to_srgb8(0.5), 188);
         // Nothing but the final file is left behind.
         assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
+    }
+
+    /// A writer killed mid-frame leaves its temporary file; the next successful write of the
+    /// same frame removes it (its process is gone), and leaves live writers' files alone.
+    #[test]
+    fn stale_temporaries_of_dead_writers_are_removed() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("f_0001.png");
+        // Above Linux's largest pid (2^22): never a live process.
+        let dead = dir.path().join(".f_0001.png.partial-4194399");
+        let alive = dir.path().join(".f_0001.png.partial-1");
+        std::fs::write(&dead, "half").unwrap();
+        std::fs::write(&alive, "half").unwrap();
+        write_srgb_png(&path, 1, 1, &[Vec3::ONE]).unwrap();
+        assert!(path.is_file());
+        if cfg!(target_os = "linux") {
+            assert!(!dead.exists(), "the dead writer's file stayed");
+            assert!(alive.exists(), "a live process's file was removed");
+        }
     }
 }

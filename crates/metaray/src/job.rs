@@ -47,13 +47,15 @@ pub enum Origin {
 pub fn scene_file_key(setting: &str) -> String {
     let (section, key) = match setting {
         "particles" => ("particles", "file"),
-        "demo" | "format" | "radius" | "radius_attr" | "radius_scale" => ("particles", setting),
-        "kernel" | "threshold" => ("surface", setting),
+        "demo" | "format" | "radius" | "radius_attr" | "radius_scale" | "particle_radius"
+        | "smoothing_length" => ("particles", setting),
+        "kernel" | "threshold" | "surface_threshold" => ("surface", setting),
         "camera_pos" => ("camera", "position"),
         "look_at" | "up" | "fov" | "keyframes" => ("camera", setting),
         "lights" | "light" => return "[[lights]]".into(),
         "ground" | "check_size" => ("ground", setting),
         "ground_mirror" => ("ground", "mirror"),
+        "ground_colors" => ("ground", "colors"),
         "background" | "horizon" | "zenith" => ("environment", setting),
         "width" | "height" | "max_depth" => ("image", setting),
         "spp" => ("image", "samples"),
@@ -83,6 +85,14 @@ pub struct Overrides {
     pub radius_attr: Option<String>,
     /// Multiplier on every radius.
     pub radius_scale: Option<f32>,
+    /// SPH particle radius r (splashsurf's convention): every support becomes 2·S·r, the kernel
+    /// defaults to `cubic` and the threshold is `surface_threshold` of the rest field.
+    pub particle_radius: Option<f32>,
+    /// SPH smoothing length S in particle radii (default 2): the support is 2·S·r.
+    pub smoothing_length: Option<f32>,
+    /// SPH surface threshold in units of the field of a particle in the bulk at rest spacing 2r
+    /// (default 0.6).
+    pub surface_threshold: Option<f32>,
     /// Color the balls by this attribute.
     pub color_by: Option<String>,
     /// Colormap of `color_by`.
@@ -136,6 +146,35 @@ pub struct Overrides {
     pub memory_budget_mib: Option<u64>,
     /// What a missing or corrupt frame of a sequence does: `stop` (default) or `skip`.
     pub on_error: Option<String>,
+}
+
+/// splashsurf's units, resolved: every ball's support, the rest spacing, the threshold in units
+/// of the rest field.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct SphUnits {
+    support: f32,
+    spacing: f32,
+    surface_threshold: f32,
+}
+
+/// The field at a particle in the bulk of a fluid at rest: `kernel` with support `support`
+/// summed over a cubic lattice of spacing `spacing` (splashsurf's particle volume (2r)³), the
+/// particle itself included. An SPH threshold of 1 is the surface through such particles' field.
+pub fn rest_field(kernel: Kernel, support: f32, spacing: f32) -> f32 {
+    let n = (support / spacing).ceil() as i32;
+    let mut sum = 0.0f64;
+    for i in -n..=n {
+        for j in -n..=n {
+            for k in -n..=n {
+                let d2 = (spacing * spacing) as f64 * (i * i + j * j + k * k) as f64;
+                let q = d2 / (support * support) as f64;
+                if q < 1.0 {
+                    sum += kernel.value(q as f32) as f64;
+                }
+            }
+        }
+    }
+    sum as f32
 }
 
 /// Where a job's balls come from.
@@ -484,9 +523,14 @@ impl RenderJob {
                 return Err(r.bad("range", format!("{a},{b}"), "needs finite A < B"));
             }
         }
+        let sph = Self::resolve_sph(r, o, radius)?;
         let ball_options = BallOptions {
             radius_attr,
-            radius: r.positive("radius", radius)?,
+            radius: match sph {
+                Some(sph) => Some(sph.support),
+                None => r.positive("radius", radius)?,
+            },
+            force_radius: sph.is_some(),
             radius_scale: r.positive("radius_scale", radius_scale)?,
             color_by: color_by.clone(),
             colormap: colormap.unwrap_or(Colormap::Viridis),
@@ -502,7 +546,21 @@ impl RenderJob {
             return Err(r.bad("time", time, "must be finite"));
         }
         let frames_text = r.pick("frames", o.frames.clone(), |f| f.output.frames.clone());
-        let range_of = |text: &String| FrameRange::parse(text);
+        let range_of = |text: &String| -> Result<FrameRange> {
+            let range = FrameRange::parse(text)?;
+            if range.count() > crate::sequence::MAX_FRAMES {
+                return Err(Error::InvalidParameter {
+                    name: "frames".into(),
+                    value: text.clone(),
+                    reason: format!(
+                        "{} frames; one job renders at most {} (split the range)",
+                        range.count(),
+                        crate::sequence::MAX_FRAMES
+                    ),
+                });
+            }
+            Ok(range)
+        };
         let numbered = |numbers: Vec<u32>| -> Vec<JobFrame> {
             numbers
                 .into_iter()
@@ -530,7 +588,13 @@ impl RenderJob {
                 ));
             }
             crate::model::validate_balls(balls)?;
-            (Source::Balls(balls.clone()), vec![single(None)])
+            let mut balls = balls.clone();
+            if let Some(sph) = sph {
+                for ball in &mut balls {
+                    ball.support_radius = sph.support;
+                }
+            }
+            (Source::Balls(balls), vec![single(None)])
         } else if let Some(path) = particles {
             match InputSequence::from_path(&path) {
                 Some(sequence) => {
@@ -623,7 +687,7 @@ impl RenderJob {
         };
         settings.validate()?;
 
-        let look = Self::resolve_look(r, o, color_by.is_some())?;
+        let look = Self::resolve_look(r, o, color_by.is_some(), sph)?;
         let camera = Self::resolve_camera(r, o);
         let mut build = BuildParams::fast();
         if let Some(n) = r.pick("leaf_size", o.leaf_size, |_| None) {
@@ -674,16 +738,75 @@ impl RenderJob {
         Ok(job)
     }
 
-    fn resolve_look(r: &mut Resolver<'_>, o: &Overrides, colored_by: bool) -> Result<Look> {
+    /// splashsurf's particle radius, smoothing length and surface threshold, when given.
+    fn resolve_sph(
+        r: &mut Resolver<'_>,
+        o: &Overrides,
+        radius: Option<f32>,
+    ) -> Result<Option<SphUnits>> {
+        let particle_radius = r.pick("particle_radius", o.particle_radius, |f| {
+            f.particles.particle_radius
+        });
+        let smoothing = r.pick("smoothing_length", o.smoothing_length, |f| {
+            f.particles.smoothing_length
+        });
+        let surface = r.pick("surface_threshold", o.surface_threshold, |f| {
+            f.surface.surface_threshold
+        });
+        let Some(particle_radius) = r.positive("particle_radius", particle_radius)? else {
+            for (name, v) in [
+                ("smoothing_length", smoothing),
+                ("surface_threshold", surface),
+            ] {
+                if let Some(v) = v {
+                    return Err(r.bad(name, v, "is an SPH setting: give particle_radius too"));
+                }
+            }
+            return Ok(None);
+        };
+        if radius.is_some() {
+            return Err(r.bad(
+                "particle_radius",
+                particle_radius,
+                "give either particle_radius (SPH: the support is 2 × smoothing_length × it) or radius (the support itself), not both",
+            ));
+        }
+        let smoothing = r.positive("smoothing_length", smoothing)?.unwrap_or(2.0);
+        let surface = r.positive("surface_threshold", surface)?.unwrap_or(0.6);
+        Ok(Some(SphUnits {
+            support: 2.0 * smoothing * particle_radius,
+            spacing: 2.0 * particle_radius,
+            surface_threshold: surface,
+        }))
+    }
+
+    fn resolve_look(
+        r: &mut Resolver<'_>,
+        o: &Overrides,
+        colored_by: bool,
+        sph: Option<SphUnits>,
+    ) -> Result<Look> {
         let kernel_name = r.pick("kernel", o.kernel.clone(), |f| f.surface.kernel.clone());
-        let kernel = r.named(
+        let mut kernel = r.named(
             "kernel",
             kernel_name.as_ref(),
             Kernel::from_name,
             &Kernel::NAMES,
         )?;
         let threshold = r.pick("threshold", o.threshold, |f| f.surface.threshold);
-        let threshold = r.positive("threshold", threshold)?;
+        let mut threshold = r.positive("threshold", threshold)?;
+        if let Some(sph) = sph {
+            if let Some(t) = threshold {
+                return Err(r.bad(
+                    "threshold",
+                    t,
+                    "with particle_radius the threshold is surface_threshold × the rest field; give surface_threshold",
+                ));
+            }
+            // SPH data: the SPH cubic spline unless another kernel is asked for.
+            let k = *kernel.get_or_insert(Kernel::Cubic);
+            threshold = Some(sph.surface_threshold * rest_field(k, sph.support, sph.spacing));
+        }
         let file = r.file;
         let lights = if !o.lights.is_empty() {
             r.origins.insert("lights", Origin::Given);
@@ -758,6 +881,18 @@ impl RenderJob {
                     }
                     if let Some(h) = plane.height.filter(|h| !h.is_finite()) {
                         return Err(r.bad("ground", h, "must be finite"));
+                    }
+                    if let Some([a, b]) = plane.colors {
+                        let bad_color =
+                            |c: [f32; 3]| c.iter().any(|x| !(x.is_finite() && *x >= 0.0));
+                        if bad_color(a) || bad_color(b) {
+                            r.mark_file("ground_colors");
+                            return Err(r.bad(
+                                "ground_colors",
+                                format!("{a:?}, {b:?}"),
+                                "color components must be finite and ≥ 0",
+                            ));
+                        }
                     }
                     GroundChoice::Plane {
                         height: plane.height,
@@ -969,6 +1104,23 @@ impl RenderJob {
         checked
             .validate()
             .map_err(|e| attribute(&self.origins, e))?;
+        // Every frame's keyframed camera, before any frame is rendered (an interpolated field of
+        // view of 270° once failed after frames were written).
+        if !self.camera.keyframes.is_empty() {
+            for frame in &self.frames {
+                let camera = self.camera.at(frame.camera_frame, scene.camera);
+                camera.validate().map_err(|e| Error::Setting {
+                    name: "keyframes".into(),
+                    origin: self
+                        .origins
+                        .get("keyframes")
+                        .cloned()
+                        .unwrap_or(Origin::Given),
+                    value: format!("frame {}", frame.number),
+                    reason: format!("its camera cannot be used: {e}"),
+                })?;
+            }
+        }
         Ok(scene)
     }
 

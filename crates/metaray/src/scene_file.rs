@@ -58,6 +58,10 @@ pub struct ParticlesSection {
     pub radius_attr: Option<String>,
     /// Multiplier on every radius.
     pub radius_scale: Option<f32>,
+    /// SPH particle radius (splashsurf's `--particle-radius`).
+    pub particle_radius: Option<f32>,
+    /// SPH smoothing length in particle radii (default 2).
+    pub smoothing_length: Option<f32>,
 }
 
 /// `[surface]`.
@@ -68,6 +72,8 @@ pub struct SurfaceSection {
     pub kernel: Option<String>,
     /// Iso-value.
     pub threshold: Option<f32>,
+    /// SPH surface threshold in units of the rest field (with `particle_radius`; default 0.6).
+    pub surface_threshold: Option<f32>,
 }
 
 /// `[camera]`: a fixed camera, or keyframes interpolated over the frames.

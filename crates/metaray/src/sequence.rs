@@ -4,6 +4,10 @@
 use crate::error::{Error, Result};
 use std::path::PathBuf;
 
+/// The most frames one job lists (a million: 11.6 hours at 24 fps); a longer range is split
+/// into jobs (`--frames 0..1000000`, `--frames 1000000..2000000`, …).
+pub const MAX_FRAMES: u64 = 1_000_000;
+
 /// A half-open range of frame numbers with a step, as `--frames A..B[:STEP]` gives it.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct FrameRange {
@@ -54,7 +58,12 @@ impl FrameRange {
         Ok(FrameRange { start, end, step })
     }
 
-    /// The frame numbers, in order.
+    /// How many frames the range holds (without listing them).
+    pub fn count(&self) -> u64 {
+        (self.end - self.start).div_ceil(self.step) as u64
+    }
+
+    /// The frame numbers, in order (see [`MAX_FRAMES`]: a job checks the count first).
     pub fn frames(&self) -> Vec<u32> {
         (self.start..self.end).step_by(self.step as usize).collect()
     }

@@ -383,3 +383,70 @@ fn a_cancelled_job_stops_within_the_frame() {
         rows_after_cancel.load(Ordering::SeqCst)
     );
 }
+
+#[test]
+fn sph_units_follow_splashsurf() {
+    use metaray::kernel::Kernel;
+    // A particle in the bulk of a cubic lattice at rest spacing 2r: its field, summed by brute
+    // force over a block of the lattice, is what a surface threshold of 1 stands for.
+    let r = 0.025f32;
+    let support = 2.0 * 2.0 * r;
+    let mut balls = Vec::new();
+    for i in -4..=4 {
+        for j in -4..=4 {
+            for k in -4..=4 {
+                let p = Vec3::new(i as f32, j as f32, k as f32) * 2.0 * r;
+                balls.push(Ball::new(p, support, 1.0));
+            }
+        }
+    }
+    let brute = metaray::model::brute_force_field(&balls, Kernel::Cubic, Vec3::ZERO);
+    let rest = metaray::job::rest_field(Kernel::Cubic, support, 2.0 * r);
+    assert!((brute - rest).abs() < 1e-4 * rest, "{brute} vs {rest}");
+
+    let job = RenderJob::resolve(
+        None,
+        &small(Overrides {
+            balls: Some(vec![Ball::new(Vec3::ZERO, 1.0, 1.0)]),
+            particle_radius: Some(r),
+            ..Overrides::default()
+        }),
+    )
+    .unwrap();
+    assert_eq!(job.look.kernel, Some(Kernel::Cubic));
+    assert!((job.look.threshold.unwrap() - 0.6 * rest).abs() < 1e-6);
+    match &job.source {
+        Source::Balls(b) => assert_eq!(b[0].support_radius, support),
+        other => panic!("{other:?}"),
+    }
+    for (overrides, needle) in [
+        (
+            Overrides {
+                particle_radius: Some(r),
+                radius: Some(0.1),
+                ..Overrides::default()
+            },
+            "not both",
+        ),
+        (
+            Overrides {
+                smoothing_length: Some(3.0),
+                ..Overrides::default()
+            },
+            "smoothing_length = 3: is an SPH setting",
+        ),
+        (
+            Overrides {
+                particle_radius: Some(r),
+                threshold: Some(2.0),
+                ..Overrides::default()
+            },
+            "give surface_threshold",
+        ),
+    ] {
+        let err = RenderJob::resolve(None, &overrides)
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains(needle), "{err}");
+    }
+}

@@ -434,3 +434,14 @@ property float x\nproperty float y\nproperty float z\nproperty float radius\npro
         );
     }
 }
+
+/// Regression: spreadsheet programs start UTF-8 CSV files with a byte-order mark, which was read
+/// as part of the first column's name ("missing column 'x'").
+#[test]
+fn csv_with_a_byte_order_mark_reads() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("excel.csv");
+    std::fs::write(&path, "\u{feff}x,y,z,radius\n0,0,0,1\n1,2,3,0.5\n").unwrap();
+    let particles = read_particles(&path, None).unwrap();
+    assert_eq!(particles.positions.len(), 2);
+}

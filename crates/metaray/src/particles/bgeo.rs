@@ -149,6 +149,15 @@ fn parse(bytes: &[u8]) -> Result<Particles, String> {
             kind,
         });
     }
+    // Now that the attributes are known: each point takes 16 bytes and 4 per component; the
+    // count is checked against the bytes left before anything is allocated for it.
+    let per_point = 16 + 4 * definitions.iter().map(|d| d.components).sum::<usize>();
+    let left = bytes.len().saturating_sub(c.at);
+    if points.checked_mul(per_point).is_none_or(|need| need > left) {
+        return Err(format!(
+            "truncated: the header announces {points} points of {per_point} bytes but only {left} bytes follow"
+        ));
+    }
     let mut positions = Vec::with_capacity(points);
     let mut values: Vec<Vec<f32>> = definitions
         .iter()
@@ -268,5 +277,28 @@ mod tests {
         let mut huge = bytes;
         huge[9..13].copy_from_slice(&i32::MAX.to_be_bytes());
         assert!(parse(&huge).unwrap_err().contains("room for"));
+    }
+
+    /// Regression: a small file announcing 1 M points of a 65 535-component attribute passed
+    /// the 16-bytes-a-point check and aborted allocating 1 M × 65 535 floats.
+    #[test]
+    fn a_count_beyond_the_bytes_left_is_refused_before_allocating() {
+        let wide = Particles {
+            positions: vec![Vec3::ZERO],
+            attributes: vec![Attribute {
+                name: "w".into(),
+                components: 65_535,
+                values: vec![0.0; 65_535],
+            }],
+            default_radius_scale: 1.0,
+        };
+        let mut bytes = write(&wide);
+        bytes[9..13].copy_from_slice(&1_000_000i32.to_be_bytes());
+        bytes.resize(17_000_000, 0);
+        let err = parse(&bytes).unwrap_err();
+        assert!(
+            err.contains("only") && err.contains("bytes follow"),
+            "{err}"
+        );
     }
 }

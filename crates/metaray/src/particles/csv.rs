@@ -75,6 +75,8 @@ pub fn parse_csv(text: &str, path: &Path) -> Result<Vec<Ball>> {
         line,
         reason,
     };
+    // Spreadsheet programs start UTF-8 CSV files with a byte-order mark.
+    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
     let mut lines = text
         .lines()
         .enumerate()

@@ -213,6 +213,8 @@ pub struct BallOptions {
     pub radius_attr: Option<String>,
     /// Radius for files that carry none.
     pub radius: Option<f32>,
+    /// Use `radius` for every particle even when the file has radii (SPH units).
+    pub force_radius: bool,
     /// Multiplier on every radius (default: the format's, 1 for particles, 2 for molecules).
     pub radius_scale: Option<f32>,
     /// Color by this attribute through `colormap` (vectors by their length).
@@ -228,6 +230,7 @@ impl Default for BallOptions {
         BallOptions {
             radius_attr: None,
             radius: None,
+            force_radius: false,
             radius_scale: None,
             color_by: None,
             colormap: Colormap::Viridis,
@@ -257,15 +260,24 @@ pub fn to_balls(path: &Path, particles: &Particles, options: &BallOptions) -> Re
         Ok(a)
     };
     let radius_attr = match &options.radius_attr {
+        _ if options.force_radius => None,
         Some(name) => Some(scalar(name)?),
         None => ["radius", "pscale"]
             .iter()
             .find_map(|n| particles.attribute(n).filter(|a| a.components == 1)),
     };
     if radius_attr.is_none() && options.radius.is_none() {
-        return Err(missing(
-            "no radius: the file has no 'radius' attribute; give --radius R or --radius-attr NAME",
-        ));
+        let spacing = typical_spacing(&particles.positions);
+        let hint = match spacing {
+            Some(d) => format!(
+                "; for SPH data give --particle-radius R (the particles' spacing {d:.4} suggests R ≈ {:.4})",
+                d / 2.0
+            ),
+            None => String::new(),
+        };
+        return Err(missing(&format!(
+            "no radius: the file has no 'radius' attribute; give --radius R (the support) or --radius-attr NAME{hint}"
+        )));
     }
     let scale = options
         .radius_scale
@@ -332,12 +344,55 @@ pub fn to_balls(path: &Path, particles: &Particles, options: &BallOptions) -> Re
     Ok(balls)
 }
 
+/// The median distance from a sample of particles to their nearest neighbour (for the hint of a
+/// missing radius); `None` for fewer than two particles.
+pub fn typical_spacing(positions: &[Vec3]) -> Option<f32> {
+    if positions.len() < 2 {
+        return None;
+    }
+    // 64 samples against every particle: a fraction of a second even for 10 M particles.
+    let step = (positions.len() / 64).max(1);
+    let mut nearest: Vec<f32> = positions
+        .iter()
+        .step_by(step)
+        .take(64)
+        .enumerate()
+        .map(|(k, p)| {
+            positions
+                .iter()
+                .enumerate()
+                .filter(|(i, _)| *i != k * step)
+                .map(|(_, q)| p.distance_squared(*q))
+                .fold(f32::INFINITY, f32::min)
+                .sqrt()
+        })
+        .filter(|d| d.is_finite() && *d > 0.0)
+        .collect();
+    if nearest.is_empty() {
+        return None;
+    }
+    nearest.sort_by(f32::total_cmp);
+    Some(nearest[nearest.len() / 2])
+}
+
 /// The error for a file a reader cannot make sense of.
 pub(crate) fn bad_file(path: &Path, reason: impl Into<String>) -> Error {
     Error::Particles {
         path: PathBuf::from(path),
         reason: reason.into(),
     }
+}
+
+/// Runs a third-party parser that can panic on malformed input (vtkio, pdbtbx): a panic there is
+/// this file's error (`reason`), not the program's end. The default hook would print the panic
+/// as if metaray had crashed, so it is silenced for the call (process-wide: a panic elsewhere in
+/// that instant would go unprinted, not unseen).
+pub(crate) fn without_panics<T>(path: &Path, reason: &str, parse: impl FnOnce() -> T) -> Result<T> {
+    let hook = std::panic::take_hook();
+    std::panic::set_hook(Box::new(|_| {}));
+    let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(parse));
+    std::panic::set_hook(hook);
+    result.map_err(|_| bad_file(path, reason))
 }
 
 /// Reads a whole file, mapping failures to the file's name.

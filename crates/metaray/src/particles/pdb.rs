@@ -36,7 +36,14 @@ pub fn read(path: &Path) -> Result<Particles> {
     options
         .set_level(pdbtbx::StrictnessLevel::Loose)
         .set_only_first_model(true);
-    let (pdb, _warnings) = options.read(name).map_err(|errors| {
+    // pdbtbx panics on some malformed files (`?` coordinates in mmCIF, a bad CRYST1, non-ASCII
+    // atom names, truncations).
+    let read = super::without_panics(
+        path,
+        "not a readable PDB/mmCIF file: the parser failed on malformed records",
+        || options.read(name),
+    )?;
+    let (pdb, _warnings) = read.map_err(|errors| {
         let first = errors
             .iter()
             .find(|e| {

@@ -76,17 +76,67 @@ impl PropertyAccess for VertexRow {
     }
 }
 
+/// Refuses element counts that the file cannot hold before the parser allocates for them: an
+/// element takes at least one byte (ASCII: its line; binary: its scalars and list counts).
+fn check_counts(path: &Path, header: &ply_rs_bw::ply::Header, file_bytes: u64) -> Result<()> {
+    use ply_rs_bw::ply::{Encoding, PropertyType, ScalarType};
+    let size = |t: &ScalarType| -> u64 {
+        match t {
+            ScalarType::Char | ScalarType::UChar => 1,
+            ScalarType::Short | ScalarType::UShort => 2,
+            ScalarType::Int | ScalarType::UInt | ScalarType::Float => 4,
+            ScalarType::Double => 8,
+        }
+    };
+    let ascii = header.encoding == Encoding::Ascii;
+    let mut needed: u64 = 0;
+    for (name, element) in &header.elements {
+        let per_element: u64 = element
+            .properties
+            .values()
+            .map(|p| match (&p.data_type, ascii) {
+                (_, true) => 1,
+                (PropertyType::Scalar(t), false) => size(t),
+                (PropertyType::List(count, _), false) => size(count),
+            })
+            .sum::<u64>()
+            .max(1);
+        needed = (element.count as u64)
+            .checked_mul(per_element)
+            .and_then(|n| n.checked_add(needed))
+            .ok_or_else(|| bad_file(path, format!("element '{name}': count too large")))?;
+        if needed > file_bytes {
+            return Err(bad_file(
+                path,
+                format!(
+                    "the header declares {} '{name}' elements of at least {per_element} bytes, more than the file's {file_bytes} bytes",
+                    element.count
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
 /// Reads a PLY file's vertices as particles.
 pub fn read(path: &Path) -> Result<Particles> {
     let file = std::fs::File::open(path).map_err(|source| Error::Io {
         path: path.to_path_buf(),
         source,
     })?;
-    let mut reader = std::io::BufReader::with_capacity(1 << 20, file);
+    let file_bytes = file.metadata().map_or(u64::MAX, |m| m.len());
+    let mut reader =
+        ply_rs_bw::parser::Reader::new(std::io::BufReader::with_capacity(1 << 20, file));
     PROPERTY_NAMES.with(|names| names.borrow_mut().clear());
-    let ply = ply_rs_bw::parser::Parser::<VertexRow>::new()
-        .read_ply(&mut reader)
-        .map_err(|e| bad_file(path, format!("not a readable PLY file: {e}")))?;
+    let unreadable =
+        |e: ply_rs_bw::parser::ParseError| bad_file(path, format!("not a readable PLY file: {e}"));
+    let parser = ply_rs_bw::parser::Parser::<VertexRow>::new();
+    let header = parser.read_header(&mut reader).map_err(unreadable)?;
+    check_counts(path, &header, file_bytes)?;
+    let payload = parser
+        .read_payload(&mut reader, &header)
+        .map_err(unreadable)?;
+    let ply = ply_rs_bw::ply::Ply { header, payload };
     let names = PROPERTY_NAMES.with(|names| std::mem::take(&mut *names.borrow_mut()));
     let vertices = ply
         .payload

@@ -10,16 +10,12 @@ use vtkio::model::{Attribute as VtkAttribute, DataSet, IOBuffer, Piece};
 
 /// Reads a VTK file's points and point data.
 pub fn read(path: &Path) -> Result<Particles> {
-    // vtkio indexes into some malformed XML without checking (an empty ASCII array panics): a
-    // panic there is this file's error, not the program's end.
-    // The default hook would print the panic as if metaray had crashed, so it is silenced for
-    // the call (process-wide: a panic elsewhere in that instant would go unprinted, not unseen).
-    let hook = std::panic::take_hook();
-    std::panic::set_hook(Box::new(|_| {}));
-    let imported = std::panic::catch_unwind(|| vtkio::Vtk::import(path));
-    std::panic::set_hook(hook);
-    let imported = imported
-        .map_err(|_| bad_file(path, "not a readable VTK file: malformed XML data array"))?;
+    // vtkio indexes into some malformed XML without checking (an empty ASCII array panics).
+    let imported = super::without_panics(
+        path,
+        "not a readable VTK file: malformed XML data array",
+        || vtkio::Vtk::import(path),
+    )?;
     let vtk = imported.map_err(|e| bad_file(path, format!("not a readable VTK file: {e}")))?;
     let mut pieces: Vec<(IOBuffer, Vec<VtkAttribute>)> = Vec::new();
     let load = |what: &str| bad_file(path, format!("cannot load a {what} piece"));
