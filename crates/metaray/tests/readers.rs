@@ -445,3 +445,51 @@ fn csv_with_a_byte_order_mark_reads() {
     let particles = read_particles(&path, None).unwrap();
     assert_eq!(particles.positions.len(), 2);
 }
+
+/// ParaView's appended, base64, zlib-compressed VTU: our XML reader gives what vtkio gives.
+#[test]
+fn paraview_vtu_reads_as_vtkio_reads_it() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../tests/data/fluid_encoded_250_particles.vtu");
+    let ours = metaray::particles::vtk_xml::read(&path).unwrap();
+    let theirs = metaray::particles::vtk::read(&path).unwrap();
+    assert_eq!(ours.positions.len(), 250);
+    assert_eq!(ours.positions, theirs.positions);
+    for a in &theirs.attributes {
+        let b = ours
+            .attribute(&a.name)
+            .unwrap_or_else(|| panic!("no {}", a.name));
+        assert_eq!(
+            (b.components, &b.values),
+            (a.components, &a.values),
+            "{}",
+            a.name
+        );
+    }
+}
+
+/// Raw appended data, VTK 9's default (vtkio cannot read it): uncompressed and zlib blocks.
+#[test]
+fn raw_appended_vtu_as_vtk_9_writes_it_reads() {
+    use metaray::particles::{vtk_xml, Attribute, Particles};
+    let dir = tempfile::tempdir().unwrap();
+    let particles = Particles {
+        positions: vec![
+            glam::Vec3::new(0.0, 1.0, 2.0),
+            glam::Vec3::new(-1.0, 0.5, 3.0),
+        ],
+        attributes: vec![Attribute::scalar("radius", vec![0.5, 0.7])],
+        default_radius_scale: 1.0,
+    };
+    for (name, block) in [("raw.vtu", None), ("raw_zlib.vtu", Some(16))] {
+        let path = dir.path().join(name);
+        std::fs::write(&path, vtk_xml::write(&particles, "raw", block)).unwrap();
+        assert!(
+            metaray::particles::vtk::read(&path).is_err() || block.is_some(),
+            "vtkio reads raw now?"
+        );
+        let read = read_particles(&path, None).unwrap();
+        assert_eq!(read.positions, particles.positions, "{name}");
+        assert_eq!(read.attribute("radius").unwrap().values, vec![0.5, 0.7]);
+    }
+}

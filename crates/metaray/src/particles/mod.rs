@@ -16,6 +16,7 @@ pub mod csv;
 pub mod pdb;
 pub mod ply;
 pub mod vtk;
+pub mod vtk_xml;
 
 pub use csv::{parse_csv, read_csv, to_csv};
 
@@ -156,6 +157,9 @@ pub fn read_particles(path: &Path, format: Option<Format>) -> Result<Particles> 
             particles
         }
         Format::Ply => ply::read(path)?,
+        // XML files through our reader (vtkio cannot read raw appended data, VTK's default);
+        // legacy files through vtkio.
+        Format::Vtk if is_vtk_xml(path)? => vtk_xml::read(path)?,
         Format::Vtk => vtk::read(path)?,
         Format::Bgeo => bgeo::read(path)?,
         Format::Pdb => pdb::read(path)?,
@@ -381,6 +385,23 @@ pub(crate) fn bad_file(path: &Path, reason: impl Into<String>) -> Error {
         path: PathBuf::from(path),
         reason: reason.into(),
     }
+}
+
+/// True for VTK XML (`<?xml` or `<VTKFile` at the start), whatever the extension says.
+fn is_vtk_xml(path: &Path) -> Result<bool> {
+    use std::io::Read as _;
+    let mut start = [0u8; 256];
+    let mut file = std::fs::File::open(path).map_err(|source| Error::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let n = file.read(&mut start).map_err(|source| Error::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let text = String::from_utf8_lossy(&start[..n]);
+    let text = text.trim_start_matches('\u{feff}').trim_start();
+    Ok(text.starts_with("<?xml") || text.starts_with("<VTKFile"))
 }
 
 /// Runs a third-party parser that can panic on malformed input (vtkio, pdbtbx): a panic there is
