@@ -171,7 +171,7 @@ fn vtk_legacy_and_xml_point_data() {
     let short = legacy.replace("1000 1001 1002", "1000 1001");
     assert_fails(
         &write(dir.path(), "short.vtk", short.as_bytes()),
-        "POINT_DATA",
+        "truncated: 2 of 3 values",
     );
 }
 
@@ -492,4 +492,48 @@ fn raw_appended_vtu_as_vtk_9_writes_it_reads() {
         assert_eq!(read.positions, particles.positions, "{name}");
         assert_eq!(read.attribute("radius").unwrap().values, vec![0.5, 0.7]);
     }
+}
+
+/// The legacy reader against vtkio on the real SPlisHSPlasH file (binary, big-endian, 4.1) and
+/// the committed ASCII fixture; and the cases vtkio could not read or aborted on.
+#[test]
+fn legacy_vtk_reads_as_vtkio_and_past_it() {
+    use metaray::particles::{vtk, vtk_legacy};
+    let data = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    for path in [
+        data.join("tests/data/ParticleData_Fluid_5.vtk"),
+        data.join("examples/column.vtk"),
+    ] {
+        let ours = vtk_legacy::read(&path).unwrap();
+        let theirs = vtk::read(&path).unwrap();
+        assert_eq!(ours.positions, theirs.positions, "{}", path.display());
+        for a in &theirs.attributes {
+            let b = ours
+                .attribute(&a.name)
+                .unwrap_or_else(|| panic!("no {}", a.name));
+            assert_eq!(
+                (b.components, &b.values),
+                (a.components, &a.values),
+                "{}",
+                a.name
+            );
+        }
+    }
+    let dir = tempfile::tempdir().unwrap();
+    // VTK 9's 5.1 layout: CELLS with OFFSETS and CONNECTIVITY (vtkio: "Parse error: Alt").
+    let v51 = "# vtk DataFile Version 5.1\nvtk output\nASCII\nDATASET UNSTRUCTURED_GRID\nPOINTS 3 float\n\
+               0 0 0 1 0 0 0 1 0\nMETADATA\nINFORMATION 0\n\nCELLS 4 3\nOFFSETS vtktypeint64\n0 1 2 3\n\
+               CONNECTIVITY vtktypeint64\n0 1 2\nCELL_TYPES 3\n1\n1\n1\n\nPOINT_DATA 3\n\
+               SCALARS radius float\nLOOKUP_TABLE default\n0.5 0.6 0.7\n";
+    let path = write(dir.path(), "v51.vtk", v51.as_bytes());
+    assert!(vtk::read(&path).is_err(), "vtkio reads 5.1 now?");
+    let p = read_particles(&path, None).unwrap();
+    assert_eq!(p.positions.len(), 3);
+    assert_eq!(p.attribute("radius").unwrap().values, vec![0.5, 0.6, 0.7]);
+    // Regression: an 85-byte file announcing 4 000 000 000 points aborted inside vtkio.
+    let huge = b"# vtk DataFile Version 3.0\nx\nBINARY\nDATASET POLYDATA\nPOINTS 4000000000 float\n\0\0\0\0";
+    assert_fails(
+        &write(dir.path(), "huge.vtk", huge),
+        "truncated: 12000000000 values",
+    );
 }

@@ -16,6 +16,7 @@ pub mod csv;
 pub mod pdb;
 pub mod ply;
 pub mod vtk;
+pub mod vtk_legacy;
 pub mod vtk_xml;
 
 pub use csv::{parse_csv, read_csv, to_csv};
@@ -157,10 +158,10 @@ pub fn read_particles(path: &Path, format: Option<Format>) -> Result<Particles> 
             particles
         }
         Format::Ply => ply::read(path)?,
-        // XML files through our reader (vtkio cannot read raw appended data, VTK's default);
-        // legacy files through vtkio.
+        // Our readers: vtkio cannot read raw appended XML data (VTK's default) nor legacy 5.1,
+        // and aborts on huge legacy counts; it stays as the tests' independent reference.
         Format::Vtk if is_vtk_xml(path)? => vtk_xml::read(path)?,
-        Format::Vtk => vtk::read(path)?,
+        Format::Vtk => vtk_legacy::read(path)?,
         Format::Bgeo => bgeo::read(path)?,
         Format::Pdb => pdb::read(path)?,
     };
