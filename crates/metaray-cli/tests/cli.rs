@@ -477,7 +477,7 @@ fn renders_the_committed_examples() {
     for entry in std::fs::read_dir(&examples).unwrap() {
         let path = entry.unwrap().path();
         let name = path.file_name().unwrap().to_str().unwrap().to_string();
-        if ![".csv", ".ply", ".vtk", ".bgeo.gz", ".pdb"]
+        if ![".csv", ".ply", ".vtk", ".bgeo.gz", ".pdb", ".lammpstrj"]
             .iter()
             .any(|e| name.ends_with(e))
         {

@@ -13,6 +13,7 @@
 pub mod bgeo;
 pub mod colormap;
 pub mod csv;
+pub mod lammps;
 pub mod pdb;
 pub mod ply;
 pub mod vtk;
@@ -107,11 +108,13 @@ pub enum Format {
     Bgeo,
     /// Protein Data Bank or mmCIF.
     Pdb,
+    /// LAMMPS text dump (the first timestep).
+    Lammps,
 }
 
 impl Format {
     /// Names accepted by `--format`.
-    pub const NAMES: [&'static str; 5] = ["csv", "ply", "vtk", "bgeo", "pdb"];
+    pub const NAMES: [&'static str; 6] = ["csv", "ply", "vtk", "bgeo", "pdb", "lammps"];
 
     /// The format named `name` (`--format`); mmcif and cif read as pdb, vtp and vtu as vtk.
     pub fn from_name(name: &str) -> Option<Format> {
@@ -121,6 +124,7 @@ impl Format {
             "vtk" | "vtp" | "vtu" => Some(Format::Vtk),
             "bgeo" => Some(Format::Bgeo),
             "pdb" | "cif" | "mmcif" | "ent" => Some(Format::Pdb),
+            "lammps" | "lammpstrj" | "dump" => Some(Format::Lammps),
             _ => None,
         }
     }
@@ -164,6 +168,7 @@ pub fn read_particles(path: &Path, format: Option<Format>) -> Result<Particles> 
         Format::Vtk => vtk_legacy::read(path)?,
         Format::Bgeo => bgeo::read(path)?,
         Format::Pdb => pdb::read(path)?,
+        Format::Lammps => lammps::read(path)?,
     };
     check_finite(path, &particles)?;
     Ok(particles)
