@@ -348,7 +348,7 @@ fn render_file<'py>(
     threads: Option<usize>,
 ) -> PyResult<Bound<'py, PyAny>> {
     let job = job_of_path(path, keywords)?;
-    let many = job.animated || matches!(job.source, metaray::job::Source::Sequence(_));
+    let many = job.is_series();
     let frames = run_job(py, job, backend, threads)?;
     if !many {
         let (_, frame) = frames

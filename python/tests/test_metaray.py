@@ -18,7 +18,7 @@ import metaray
 
 ROOT = Path(__file__).resolve().parents[2]
 EXAMPLES = ROOT / "examples"
-FIXTURES = ["droplets.csv", "cloud.ply", "column.vtk", "splash.bgeo.gz", "water.pdb"]
+FIXTURES = ["droplets.csv", "cloud.ply", "column.vtk", "splash.bgeo.gz", "water.pdb", "melt.lammpstrj"]
 
 
 def cli(*args, cwd):

@@ -9,7 +9,7 @@ use anyhow::Context as _;
 use clap::{Args, Parser, Subcommand};
 use glam::Vec3;
 use metaray::bvh::BuildParams;
-use metaray::job::{Origin, Overrides, RenderJob, Source};
+use metaray::job::{Origin, Overrides, RenderJob};
 use metaray::scene_file::SceneFile;
 use metaray::sequence::OutputPattern;
 use metaray_gpu::BackendChoice;
@@ -425,7 +425,7 @@ fn render(args: RenderArgs) -> Result<(), Failure> {
     let pattern = OutputPattern::parse(&output)?;
     output::check_video(&args, &pattern)?;
     let mut job = RenderJob::resolve(file.as_ref(), &args.overrides())?;
-    let many = job.animated || matches!(job.source, Source::Sequence(_));
+    let many = job.is_series();
     if args.video.is_some() && !many {
         return Err(bad_input("--video needs --frames or a particle sequence"));
     }

@@ -1284,3 +1284,73 @@ fn sph_flags_render_a_splishsplash_frame_as_its_units_say() {
         stderr(&output)
     );
 }
+
+/// A ParaView collection is a sequence: its datasets in timestep order are frames 0, 1, …; a
+/// range of it matches the whole run's frames.
+#[test]
+fn paraview_collections_render_as_sequences() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    std::fs::create_dir(d.join("data")).unwrap();
+    for (name, spread) in [("late.csv", 3.0), ("early.csv", 1.0), ("middle.csv", 2.0)] {
+        write(
+            &d.join("data"),
+            name,
+            &format!("x,y,z,radius\n0,0,0,1.5\n{spread},0.5,0,1.5\n"),
+        );
+    }
+    write(
+        d,
+        "run.pvd",
+        "<?xml version=\"1.0\"?>\n<VTKFile type=\"Collection\" version=\"0.1\">\n<Collection>\n\
+         <DataSet timestep=\"0.2\" part=\"0\" file=\"data/late.csv\"/>\n\
+         <DataSet timestep=\"0\" part=\"0\" file=\"data/early.csv\"/>\n\
+         <DataSet timestep=\"0.1\" part=\"0\" file=\"data/middle.csv\"/>\n</Collection>\n</VTKFile>\n",
+    );
+    let run = |extra: &[&str]| {
+        let mut args = vec![
+            "render",
+            "--particles",
+            "run.pvd",
+            "--backend",
+            "cpu",
+            "--width",
+            "40",
+            "--height",
+            "30",
+        ];
+        args.extend_from_slice(extra);
+        let output = metaray(&args, d);
+        assert!(output.status.success(), "{args:?}: {}", stderr(&output));
+        stderr(&output)
+    };
+    assert!(run(&["-o", "all_{}.png"]).contains("summary: frames=3 "));
+    run(&["--frames", "1..2", "-o", "part_{}.png"]);
+    let read = |name: &str| std::fs::read(d.join(name)).unwrap();
+    assert!(read("all_1.png") == read("part_1.png"));
+    assert!(
+        read("all_0.png") != read("all_2.png"),
+        "the frames did not follow the files"
+    );
+    // Frame 0 is the earliest timestep's file.
+    let output = metaray(
+        &[
+            "render",
+            "--particles",
+            "data/early.csv",
+            "--backend",
+            "cpu",
+            "--width",
+            "40",
+            "--height",
+            "30",
+            "-o",
+            "early.png",
+        ],
+        d,
+    );
+    assert!(output.status.success(), "{}", stderr(&output));
+    let single = image::open(d.join("early.png")).unwrap().to_rgb8();
+    let first = image::open(d.join("all_0.png")).unwrap().to_rgb8();
+    assert!(single == first, "frame 0 is not the earliest dataset");
+}

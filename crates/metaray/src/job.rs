@@ -184,6 +184,9 @@ pub enum Source {
     Demo(Demo),
     /// Numbered particle files, one per frame.
     Sequence(InputSequence),
+    /// A ParaView collection (`.pvd`): its datasets in timestep order are frames 0, 1, …, each
+    /// at its timestep's time.
+    Collection(PathBuf),
     /// Balls given directly, or one particle file's, read when the job is resolved (so that a
     /// bad file is refused before any work; the frame keeps the file's name).
     Balls(Vec<Ball>),
@@ -595,6 +598,39 @@ impl RenderJob {
                 }
             }
             (Source::Balls(balls), vec![single(None)])
+        } else if let Some(path) = particles
+            .clone()
+            .filter(|p| p.extension().is_some_and(|e| e.eq_ignore_ascii_case("pvd")))
+        {
+            let entries = crate::particles::pvd::read(&path)?;
+            let mut frames: Vec<JobFrame> = entries
+                .iter()
+                .enumerate()
+                .map(|(k, (time, file))| JobFrame {
+                    number: k as u32,
+                    time: *time,
+                    camera_frame: k as f32,
+                    file: Some(file.clone()),
+                })
+                .collect();
+            template_from = frames.first().cloned();
+            if let Some(text) = &frames_text {
+                let wanted = range_of(text)?.frames();
+                frames.retain(|f| wanted.binary_search(&f.number).is_ok());
+                if frames.is_empty() {
+                    return Err(r.bad(
+                        "frames",
+                        text,
+                        format!(
+                            "{} has {} datasets (frames 0..{})",
+                            path.display(),
+                            entries.len(),
+                            entries.len()
+                        ),
+                    ));
+                }
+            }
+            (Source::Collection(path), frames)
         } else if let Some(path) = particles {
             match InputSequence::from_path(&path) {
                 Some(sequence) => {
@@ -733,7 +769,7 @@ impl RenderJob {
         match &job.source {
             Source::Demo(_) => job.template_scene(&[]).map(drop)?,
             Source::Balls(balls) => job.template_scene(balls).map(drop)?,
-            Source::Sequence(_) => {}
+            Source::Sequence(_) | Source::Collection(_) => {}
         }
         Ok(job)
     }
@@ -1017,11 +1053,15 @@ impl RenderJob {
         match &self.source {
             Source::Demo(_) => Ok(animate_swirl(swirl, frame.time)),
             Source::Balls(balls) => Ok(balls.clone()),
-            Source::Sequence(sequence) => {
+            Source::Sequence(_) | Source::Collection(_) => {
                 let Some(path) = &frame.file else {
+                    let expected = match &self.source {
+                        Source::Sequence(s) => s.display().replace("{}", &frame.number.to_string()),
+                        _ => String::new(),
+                    };
                     return Err(Error::MissingFrame {
                         number: frame.number,
-                        expected: sequence.display().replace("{}", &frame.number.to_string()),
+                        expected,
                     });
                 };
                 let particles = crate::particles::read_particles(path, self.format)?;
@@ -1136,6 +1176,12 @@ impl RenderJob {
         scene.balls = balls;
         scene.camera = self.camera.at(self.frames[k].camera_frame, template.camera);
         scene
+    }
+
+    /// True when the job renders a numbered series of frames (an animation, a sequence or a
+    /// collection), so that outputs need a frame number.
+    pub fn is_series(&self) -> bool {
+        self.animated || matches!(self.source, Source::Sequence(_) | Source::Collection(_))
     }
 
     /// This job with only the frames that `keep` accepts.

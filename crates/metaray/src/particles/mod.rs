@@ -16,6 +16,7 @@ pub mod csv;
 pub mod lammps;
 pub mod pdb;
 pub mod ply;
+pub mod pvd;
 pub mod vtk;
 pub mod vtk_legacy;
 pub mod vtk_xml;
