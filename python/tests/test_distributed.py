@@ -12,10 +12,10 @@ import numpy as np
 import pytest
 from PIL import Image
 
-pytest.importorskip("dask.distributed")
-from dask.distributed import Client, LocalCluster  # noqa: E402
+# Dask is part of the test environment (scripts/test.sh installs it): no silent skip.
+from dask.distributed import Client, LocalCluster
 
-from metaray.distributed import FramesFailed, render_sequence  # noqa: E402
+from metaray.distributed import FramesFailed, render_sequence
 
 FRAMES = 6
 FLAGS = dict(width=96, height=72, spp=2)
