@@ -127,16 +127,6 @@ impl Backend for GpuBackend {
         format!("gpu: {}", self.ctx.adapter_description())
     }
 
-    fn render_frame(
-        &self,
-        scene: &Scene,
-        bvh: &Bvh,
-        settings: &RenderSettings,
-        progress: &(dyn Fn(u32) + Sync),
-    ) -> Result<Frame> {
-        self.render_frame_until(scene, bvh, settings, progress, &AtomicBool::new(false))
-    }
-
     fn render_frame_until(
         &self,
         scene: &Scene,

@@ -148,11 +148,12 @@ pub trait Backend {
         bvh: &Bvh,
         settings: &RenderSettings,
         progress: &(dyn Fn(u32) + Sync),
-    ) -> Result<Frame>;
+    ) -> Result<Frame> {
+        self.render_frame_until(scene, bvh, settings, progress, &AtomicBool::new(false))
+    }
 
-    /// [`Backend::render_frame`] that stops soon after `cancel` is set, with
-    /// [`crate::Error::Cancelled`] (the CPU checks it per row, a GPU per band). The default
-    /// checks it only before starting.
+    /// Renders one frame, stopping soon after `cancel` is set with [`crate::Error::Cancelled`]
+    /// (the CPU checks it per row, a GPU per band). What a backend implements.
     fn render_frame_until(
         &self,
         scene: &Scene,
@@ -160,10 +161,7 @@ pub trait Backend {
         settings: &RenderSettings,
         progress: &(dyn Fn(u32) + Sync),
         cancel: &AtomicBool,
-    ) -> Result<Frame> {
-        check_cancel(cancel)?;
-        self.render_frame(scene, bvh, settings, progress)
-    }
+    ) -> Result<Frame>;
 
     /// Renders every frame of `job` into `sink`, in order. The default is the serial loop
     /// ([`crate::job::render_serially`]); a GPU backend pipelines demo animations.
@@ -197,22 +195,6 @@ pub struct CpuFallback<B> {
 impl<B: Backend> Backend for CpuFallback<B> {
     fn name(&self) -> String {
         self.primary.name()
-    }
-
-    fn render_frame(
-        &self,
-        scene: &Scene,
-        bvh: &Bvh,
-        settings: &RenderSettings,
-        progress: &(dyn Fn(u32) + Sync),
-    ) -> Result<Frame> {
-        match self.primary.render_frame(scene, bvh, settings, progress) {
-            Err(e) if e.is_device_failure() => {
-                (self.notice)(&e);
-                CpuBackend.render_frame(scene, bvh, settings, progress)
-            }
-            result => result,
-        }
     }
 
     fn render_frame_until(
@@ -329,16 +311,6 @@ fn hash3(x: u32, y: u32, z: u32) -> u32 {
 impl Backend for CpuBackend {
     fn name(&self) -> String {
         format!("cpu ({} threads)", rayon::current_num_threads())
-    }
-
-    fn render_frame(
-        &self,
-        scene: &Scene,
-        bvh: &Bvh,
-        settings: &RenderSettings,
-        progress: &(dyn Fn(u32) + Sync),
-    ) -> Result<Frame> {
-        self.render_frame_until(scene, bvh, settings, progress, &AtomicBool::new(false))
     }
 
     fn render_frame_until(

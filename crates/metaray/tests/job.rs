@@ -212,19 +212,20 @@ impl Backend for FlakyDevice {
         "flaky".into()
     }
 
-    fn render_frame(
+    fn render_frame_until(
         &self,
         scene: &Scene,
         bvh: &Bvh,
         settings: &RenderSettings,
         progress: &(dyn Fn(u32) + Sync),
+        cancel: &std::sync::atomic::AtomicBool,
     ) -> metaray::Result<Frame> {
         if self.frames.fetch_add(1, Ordering::SeqCst) == 2 {
             return Err(Error::Device {
                 reason: "lost".into(),
             });
         }
-        CpuBackend.render_frame(scene, bvh, settings, progress)
+        CpuBackend.render_frame_until(scene, bvh, settings, progress, cancel)
     }
 }
 
