@@ -18,7 +18,7 @@ import metaray
 
 ROOT = Path(__file__).resolve().parents[2]
 EXAMPLES = ROOT / "examples"
-FIXTURES = ["droplets.csv", "cloud.ply", "column.vtk", "splash.bgeo.gz", "water.pdb", "melt.lammpstrj"]
+FIXTURES = ["droplets.csv", "cloud.ply", "column.vtk", "splash.bgeo.gz", "water.pdb", "melt.lammpstrj", "water.xyz"]
 
 
 def cli(*args, cwd):
@@ -155,7 +155,7 @@ def test_read_particles_values_match_the_csv_text():
         (lambda: metaray.render(np.zeros((1, 3)), 1.0, width=0), "width = 0"),
         (lambda: metaray.render(np.zeros((1, 3)), 1.0, backend="fpga"), "backend = fpga"),
         (lambda: metaray.render_file(EXAMPLES / "droplets.csv", threshold=-1), "threshold = -1"),
-        (lambda: metaray.read_particles(EXAMPLES / "droplets.csv", format="xyz"), "format = xyz"),
+        (lambda: metaray.read_particles(EXAMPLES / "droplets.csv", format="gro"), "format = gro"),
     ],
 )
 def test_bad_input_raises_value_error_naming_the_problem(call, needle):

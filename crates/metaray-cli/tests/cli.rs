@@ -477,9 +477,17 @@ fn renders_the_committed_examples() {
     for entry in std::fs::read_dir(&examples).unwrap() {
         let path = entry.unwrap().path();
         let name = path.file_name().unwrap().to_str().unwrap().to_string();
-        if ![".csv", ".ply", ".vtk", ".bgeo.gz", ".pdb", ".lammpstrj"]
-            .iter()
-            .any(|e| name.ends_with(e))
+        if ![
+            ".csv",
+            ".ply",
+            ".vtk",
+            ".bgeo.gz",
+            ".pdb",
+            ".lammpstrj",
+            ".xyz",
+        ]
+        .iter()
+        .any(|e| name.ends_with(e))
         {
             continue;
         }

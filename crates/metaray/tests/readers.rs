@@ -252,7 +252,7 @@ END
 #[test]
 fn unknown_extensions_and_radius_rules() {
     let dir = tempfile::tempdir().unwrap();
-    assert_fails(&write(dir.path(), "points.xyz", b"1 2 3\n"), "--format");
+    assert_fails(&write(dir.path(), "points.asc", b"1 2 3\n"), "--format");
     let path = write(
         dir.path(),
         "p.csv",

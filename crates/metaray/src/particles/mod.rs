@@ -20,6 +20,7 @@ pub mod pvd;
 pub mod vtk;
 pub mod vtk_legacy;
 pub mod vtk_xml;
+pub mod xyz;
 
 pub use csv::{parse_csv, read_csv, to_csv};
 
@@ -111,11 +112,13 @@ pub enum Format {
     Pdb,
     /// LAMMPS text dump (the first timestep).
     Lammps,
+    /// XYZ or extended XYZ (the first frame).
+    Xyz,
 }
 
 impl Format {
     /// Names accepted by `--format`.
-    pub const NAMES: [&'static str; 6] = ["csv", "ply", "vtk", "bgeo", "pdb", "lammps"];
+    pub const NAMES: [&'static str; 7] = ["csv", "ply", "vtk", "bgeo", "pdb", "lammps", "xyz"];
 
     /// The format named `name` (`--format`); mmcif and cif read as pdb, vtp and vtu as vtk.
     pub fn from_name(name: &str) -> Option<Format> {
@@ -126,6 +129,7 @@ impl Format {
             "bgeo" => Some(Format::Bgeo),
             "pdb" | "cif" | "mmcif" | "ent" => Some(Format::Pdb),
             "lammps" | "lammpstrj" | "dump" => Some(Format::Lammps),
+            "xyz" | "extxyz" => Some(Format::Xyz),
             _ => None,
         }
     }
@@ -170,6 +174,7 @@ pub fn read_particles(path: &Path, format: Option<Format>) -> Result<Particles> 
         Format::Bgeo => bgeo::read(path)?,
         Format::Pdb => pdb::read(path)?,
         Format::Lammps => lammps::read(path)?,
+        Format::Xyz => xyz::read(path)?,
     };
     check_finite(path, &particles)?;
     Ok(particles)

@@ -13,7 +13,7 @@ use std::path::Path;
 const FALLBACK_RADIUS: f32 = 1.8;
 
 /// CPK colors (sRGB, as linear is close enough for identification) by element symbol.
-fn cpk(symbol: &str) -> [f32; 3] {
+pub(crate) fn cpk(symbol: &str) -> [f32; 3] {
     match symbol {
         "H" => [0.95, 0.95, 0.95],
         "C" => [0.35, 0.35, 0.35],
