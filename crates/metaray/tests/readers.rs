@@ -452,13 +452,18 @@ fn paraview_vtu_reads_as_vtkio_reads_it() {
     let path = Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("../../tests/data/fluid_encoded_250_particles.vtu");
     let ours = metaray::particles::vtk_xml::read(&path).unwrap();
-    let theirs = metaray::particles::vtk::read(&path).unwrap();
     assert_eq!(ours.positions.len(), 250);
-    assert_eq!(ours.positions, theirs.positions);
+    assert_same_as_vtkio(&ours, &path);
+}
+
+/// `ours` holds the points and every point-data array vtkio reads from `path`.
+fn assert_same_as_vtkio(ours: &Particles, path: &Path) {
+    let theirs = metaray::particles::vtk::read(path).unwrap();
+    assert_eq!(ours.positions, theirs.positions, "{}", path.display());
     for a in &theirs.attributes {
         let b = ours
             .attribute(&a.name)
-            .unwrap_or_else(|| panic!("no {}", a.name));
+            .unwrap_or_else(|| panic!("{}: no {}", path.display(), a.name));
         assert_eq!(
             (b.components, &b.values),
             (a.components, &a.values),
@@ -504,20 +509,7 @@ fn legacy_vtk_reads_as_vtkio_and_past_it() {
         data.join("tests/data/ParticleData_Fluid_5.vtk"),
         data.join("examples/column.vtk"),
     ] {
-        let ours = vtk_legacy::read(&path).unwrap();
-        let theirs = vtk::read(&path).unwrap();
-        assert_eq!(ours.positions, theirs.positions, "{}", path.display());
-        for a in &theirs.attributes {
-            let b = ours
-                .attribute(&a.name)
-                .unwrap_or_else(|| panic!("no {}", a.name));
-            assert_eq!(
-                (b.components, &b.values),
-                (a.components, &a.values),
-                "{}",
-                a.name
-            );
-        }
+        assert_same_as_vtkio(&vtk_legacy::read(&path).unwrap(), &path);
     }
     let dir = tempfile::tempdir().unwrap();
     // VTK 9's 5.1 layout: CELLS with OFFSETS and CONNECTIVITY (vtkio: "Parse error: Alt").
