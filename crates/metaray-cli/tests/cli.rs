@@ -12,6 +12,14 @@ fn metaray(args: &[&str], cwd: &Path) -> Output {
         .expect("run metaray")
 }
 
+/// Runs `base` then `extra` in `cwd`, asserting success; returns what it printed on stderr.
+fn metaray_ok(base: &[&str], extra: &[&str], cwd: &Path) -> String {
+    let args: Vec<&str> = base.iter().chain(extra).copied().collect();
+    let output = metaray(&args, cwd);
+    assert!(output.status.success(), "{args:?}: {}", stderr(&output));
+    stderr(&output)
+}
+
 fn stderr(output: &Output) -> String {
     String::from_utf8_lossy(&output.stderr).into_owned()
 }
@@ -1133,10 +1141,7 @@ fn animations_write_exr_equal_to_single_frames() {
         "1",
     ];
     let run = |extra: &[&str]| {
-        let mut args = common.to_vec();
-        args.extend_from_slice(extra);
-        let output = metaray(&args, d);
-        assert!(output.status.success(), "{args:?}: {}", stderr(&output));
+        metaray_ok(&common, extra, d);
     };
     run(&["--frames", "1..3", "-o", "anim_{}.exr"]);
     run(&["--time", "2", "-o", "single.exr"]);
@@ -1252,10 +1257,7 @@ fn sph_flags_render_a_splishsplash_frame_as_its_units_say() {
         "48",
     ];
     let run = |extra: &[&str]| {
-        let mut args = common.to_vec();
-        args.extend_from_slice(extra);
-        let output = metaray(&args, d);
-        assert!(output.status.success(), "{args:?}: {}", stderr(&output));
+        metaray_ok(&common, extra, d);
     };
     run(&[
         "--particle-radius",
