@@ -1104,13 +1104,19 @@ fn sequences_keep_the_scene_files_ball_color_on_every_frame() {
         "red.toml",
         "[particles]\nfile = \"f_{}.csv\"\n[material]\ncolor = [0.9, 0.1, 0.1]\n",
     );
-    let size = ["--width", "40", "--height", "30", "-q", "--backend", "cpu"];
+    let base = [
+        "render",
+        "red.toml",
+        "--width",
+        "40",
+        "--height",
+        "30",
+        "-q",
+        "--backend",
+        "cpu",
+    ];
     let run = |extra: &[&str]| {
-        let mut args = vec!["render", "red.toml"];
-        args.extend_from_slice(&size);
-        args.extend_from_slice(extra);
-        let output = metaray(&args, d);
-        assert!(output.status.success(), "{args:?}: {}", stderr(&output));
+        metaray_ok(&base, extra, d);
     };
     run(&["-o", "seq_{}.png"]);
     run(&["--particles", "f_2.csv", "-o", "single.png"]);
@@ -1207,22 +1213,20 @@ fn a_range_of_a_sequence_matches_the_same_frames_of_the_whole_run() {
             &format!("x,y,z,radius\n0,0,0,1.5\n{spread},0.5,0,1.5\n0,{spread},0,1.5\n"),
         );
     }
+    let base = [
+        "render",
+        "--particles",
+        "g_{}.csv",
+        "--backend",
+        "cpu",
+        "-q",
+        "--width",
+        "40",
+        "--height",
+        "30",
+    ];
     let run = |extra: &[&str]| {
-        let mut args = vec![
-            "render",
-            "--particles",
-            "g_{}.csv",
-            "--backend",
-            "cpu",
-            "-q",
-            "--width",
-            "40",
-            "--height",
-            "30",
-        ];
-        args.extend_from_slice(extra);
-        let output = metaray(&args, d);
-        assert!(output.status.success(), "{args:?}: {}", stderr(&output));
+        metaray_ok(&base, extra, d);
     };
     run(&["-o", "all_{}.png"]);
     run(&["--frames", "2..4", "-o", "part_{}.png"]);
@@ -1317,23 +1321,18 @@ fn paraview_collections_render_as_sequences() {
          <DataSet timestep=\"0\" part=\"0\" file=\"data/early.csv\"/>\n\
          <DataSet timestep=\"0.1\" part=\"0\" file=\"data/middle.csv\"/>\n</Collection>\n</VTKFile>\n",
     );
-    let run = |extra: &[&str]| {
-        let mut args = vec![
-            "render",
-            "--particles",
-            "run.pvd",
-            "--backend",
-            "cpu",
-            "--width",
-            "40",
-            "--height",
-            "30",
-        ];
-        args.extend_from_slice(extra);
-        let output = metaray(&args, d);
-        assert!(output.status.success(), "{args:?}: {}", stderr(&output));
-        stderr(&output)
-    };
+    let base = [
+        "render",
+        "--particles",
+        "run.pvd",
+        "--backend",
+        "cpu",
+        "--width",
+        "40",
+        "--height",
+        "30",
+    ];
+    let run = |extra: &[&str]| metaray_ok(&base, extra, d);
     assert!(run(&["-o", "all_{}.png"]).contains("summary: frames=3 "));
     run(&["--frames", "1..2", "-o", "part_{}.png"]);
     let read = |name: &str| std::fs::read(d.join(name)).unwrap();

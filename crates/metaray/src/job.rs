@@ -1038,13 +1038,8 @@ impl RenderJob {
         job
     }
 
-    /// The balls of frame `k`: the demo's motion at its time (from `swirl`, the demo's motion
+    /// The balls of `frame`: the demo's motion at its time (from `swirl`, the demo's motion
     /// parameters), its particle file read, or the given balls.
-    pub fn frame_balls(&self, k: usize, swirl: &[crate::scene::SwirlBall]) -> Result<Vec<Ball>> {
-        self.balls_of(&self.frames[k], swirl)
-    }
-
-    /// The balls of `frame` (see [`RenderJob::frame_balls`]).
     pub fn balls_of(
         &self,
         frame: &JobFrame,
@@ -1331,7 +1326,7 @@ pub fn render_serially<B: Backend + ?Sized>(
             continue;
         }
         let t = Instant::now();
-        let balls = match job.frame_balls(k, &swirl) {
+        let balls = match job.balls_of(frame, &swirl) {
             Ok(balls) => balls,
             Err(_) if exists => {
                 report.existing.push(frame.number);
