@@ -179,7 +179,7 @@ fn peak_resident_bytes() -> Option<u64> {
     Some(kib * 1024)
 }
 
-/// The workload table: build, trace, duplication, memory, the honest pair count against the
+/// The workload table: density, build, trace, memory, the honest pair count against the
 /// kernel floor, and POV-Ray on the same frame where asked.
 fn workload_table(
     args: &BenchArgs,
@@ -191,7 +191,7 @@ fn workload_table(
     println!("## Workloads (480×360, 1 ray per pixel, shadows, 3 mirror levels, CPU backend)");
     println!();
     println!(
-        "| scene | balls | build ms | trace ms | Mrays/s | dup factor | BVH bytes / ball | leaf visits / ray | pairs / ray | kernel floor ms | trace / floor | POV-Ray ms | POV-Ray / metaray |"
+        "| scene | balls | neighbours / support | build ms | trace ms | Mrays/s | BVH bytes / ball | leaf visits / ray | pairs / ray | kernel floor ms | trace / floor | POV-Ray ms | POV-Ray / metaray |"
     );
     println!("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
     let dir = tempfile_dir()?;
@@ -214,13 +214,13 @@ fn workload_table(
             ("–".into(), "–".into())
         };
         println!(
-            "| {} | {} | {:.1} | {:.0} | {:.2} | {:.1} | {:.0} | {:.2} | {:.1} | {floor_ms:.1} | {:.1}× | {pov_ms} | {ratio} |",
+            "| {} | {} | {:.1} | {:.1} | {:.0} | {:.2} | {:.0} | {:.2} | {:.1} | {floor_ms:.1} | {:.1}× | {pov_ms} | {ratio} |",
             workload.name(),
             scene.balls.len(),
+            metaray::workload::mean_neighbours(&scene.balls),
             bvh.stats.total_ms(),
             frame.trace_ms,
             frame.rays as f64 / (frame.trace_ms * 1e3),
-            bvh.stats.duplication_factor,
             bvh.stats.bytes as f64 / balls,
             counts.leaf_visits as f64 / counted.rays as f64,
             counts.ray_ball_pairs as f64 / counted.rays as f64,
@@ -264,7 +264,7 @@ pub fn run(args: BenchArgs) -> Result<(), Failure> {
         args.repeats
     );
     println!();
-    println!("| balls | build ms | prepare / recurse / flatten ms (last run) | nodes | depth | dup factor | SAH cost | MiB | Embree 3 ms (bare boxes) |");
+    println!("| balls | build ms | prepare / recurse / flatten ms (last run) | nodes | depth | SAH cost | MiB | Embree 3 ms (bare boxes) |");
     println!("|---:|---:|---|---:|---:|---:|---:|---:|---:|");
     let dir = tempfile_dir()?;
     for &count in &args.sizes {
@@ -285,14 +285,13 @@ pub fn run(args: BenchArgs) -> Result<(), Failure> {
             None => "–".to_string(),
         };
         println!(
-            "| {count} | {:.2} | {:.1} / {:.1} / {:.1} | {} | {} | {:.2} | {:.1} | {:.1} | {embree} |",
+            "| {count} | {:.2} | {:.1} / {:.1} / {:.1} | {} | {} | {:.1} | {:.1} | {embree} |",
             median(times),
             s.prepare_ms,
             s.build_ms,
             s.flatten_ms,
             s.nodes,
             s.depth,
-            s.duplication_factor,
             s.sah_cost,
             s.bytes as f64 / (1 << 20) as f64
         );

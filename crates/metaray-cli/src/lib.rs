@@ -173,11 +173,11 @@ struct RenderArgs {
     /// Index of refraction used with --transparency.
     #[arg(long, value_name = "ETA")]
     ior: Option<f32>,
-    /// Most own balls per BVH leaf (1–16).
+    /// Most balls per BVH leaf (1–16).
     #[arg(long, value_name = "N", default_value_t = BuildParams::fast().max_leaf_size)]
     leaf_size: usize,
-    /// Most memory for the BVH's duplicated leaf lists, in MiB (default: a quarter of RAM); a
-    /// denser scene fails with a clear message instead of exhausting memory.
+    /// Most memory a frame's BVH build may need, in MiB (default: a quarter of RAM); a larger
+    /// frame fails before building with a clear message instead of exhausting memory.
     #[arg(long, value_name = "MIB")]
     memory_budget: Option<u64>,
     /// Write an auxiliary buffer instead: mask (PNG), depth (PFM) or normal (PNG).
@@ -516,10 +516,10 @@ fn render(args: RenderArgs) -> Result<(), Failure> {
             )
         });
         eprintln!(
-            "summary: balls={} nodes={} dup_factor={:.3} build_ms={:.2} trace_ms={:.2} rays={} mrays_per_s={:.3}{counted}",
+            "summary: balls={} nodes={} depth={} build_ms={:.2} trace_ms={:.2} rays={} mrays_per_s={:.3}{counted}",
             stats.balls,
             stats.nodes,
-            stats.duplication_factor,
+            stats.depth,
             stats.total_ms(),
             report.last_trace_ms,
             report.rays,

@@ -352,7 +352,7 @@ fn renders_demo_csv_and_aovs() {
     for key in [
         "summary: balls=1000 ",
         "nodes=",
-        "dup_factor=",
+        "depth=",
         "build_ms=",
         "trace_ms=",
         "rays=",

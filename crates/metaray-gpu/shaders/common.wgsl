@@ -5,20 +5,11 @@
 // crates/metaray-gpu/src/layout.rs (FrameParams, GpuLight) and crates/metaray/src/kernel.rs.
 // The test `layouts_match_wgsl` checks sizes and offsets through naga.
 
-// Interior node: counts == 0, left child at index + 1, right child at `first`.
-// Leaf: counts = own | duplicates << 8, references at leaf_refs[first ..].
+// Interior node: count == 0, left child at index + 1, right child at `first`.
+// Leaf: `count` balls, references at leaf_refs[first .. first + count].
 struct BvhNode {
     bounds_min: vec3<f32>,
     first: u32,
-    bounds_max: vec3<f32>,
-    counts: u32,
-}
-
-// Box and mask union of BLOCK_SIZE consecutive duplicates (RefBlock in bvh/mod.rs): block b
-// describes leaf_refs[8b .. 8b + 8]; a leaf's duplicates start a block.
-struct RefBlock {
-    bounds_min: vec3<f32>,
-    own_mask: u32,
     bounds_max: vec3<f32>,
     count: u32,
 }
@@ -88,8 +79,6 @@ struct FrameParams {
 @group(0) @binding(0) var<uniform> params: FrameParams;
 @group(0) @binding(1) var<storage, read> nodes: array<BvhNode>;
 @group(0) @binding(2) var<storage, read> leaf_refs: array<u32>;
-// The CPU's u16 masks, two per word (little-endian: the even reference is the low half).
-@group(0) @binding(3) var<storage, read> leaf_masks: array<u32>;
 @group(0) @binding(4) var<storage, read> balls: array<Ball>;
 @group(0) @binding(5) var<storage, read> lights: array<GpuLight>;
 // Shaded: (sum of the samples' rgb, rays traced for the pixel); the host divides by spp. First hit: (normal, t) with t < 0 for a miss.
@@ -97,12 +86,13 @@ struct FrameParams {
 // status[0]: bit flags of overflowed fixed-size stacks and budgets (STATUS_*), never silently
 // ignored; status[1]: the most loop iterations any invocation ran.
 @group(0) @binding(7) var<storage, read_write> status: array<atomic<u32>>;
-@group(0) @binding(8) var<storage, read> leaf_blocks: array<RefBlock>;
 
 const STATUS_TRAVERSAL_OVERFLOW: u32 = 1u;
 const STATUS_PENDING_OVERFLOW: u32 = 2u;
 const STATUS_GAP_OVERFLOW: u32 = 4u;
 const STATUS_LOOP_BUDGET: u32 = 8u;
+const STATUS_SWEEP_OVERFLOW: u32 = 16u;
+const STATUS_ACTIVE_OVERFLOW: u32 = 32u;
 
 var<private> loop_iterations: u32;
 

@@ -54,7 +54,7 @@ fn render_pixels(@builtin(global_invocation_id) id: vec3<u32>) {
         let hit = closest_hit(ray, 0.0, T_INFINITY, camera_inside);
         if hit.found {
             let p = ray_at(ray, hit.t);
-            let normal = normalize_or(-surface_sample(hit, p).gradient, vec3<f32>(0.0));
+            let normal = normalize_or(-surface_sample(p).gradient, vec3<f32>(0.0));
             output[pixel] = vec4<f32>(normal, hit.t);
         } else {
             output[pixel] = vec4<f32>(0.0, 0.0, 0.0, -1.0);

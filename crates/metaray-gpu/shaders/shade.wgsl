@@ -156,7 +156,7 @@ fn shade_pending(next: PendingRay, pending: ptr<function, PendingStack>) -> vec3
         }
         return weight * local;
     }
-    let sample = surface_sample(hit.blob, p);
+    let sample = surface_sample(p);
     let outward = normalize_or(-sample.gradient, view);
     let from_outside = dot(outward, view) >= 0.0;
     let n = select(-outward, outward, from_outside);

@@ -1,22 +1,25 @@
 // Ray–metaball intersection on the BVH: the twin of crates/metaray/src/trace.rs, function for
 // function and with the same names. See that file for why each step is there.
+//
+// The sweep's lists live in private arrays at module scope (one set per invocation): a ray's
+// closest_hit or any_hit runs to its end before the next query starts, so they are never shared.
 
 const MAX_DEPTH: u32 = 64u;
-const STACK_SIZE: u32 = 65u; // MAX_DEPTH + 1 entries: far child pushed first, one per level.
-const MAX_LEAF_SIZE: u32 = 16u;
-const MAX_EVENTS: u32 = 48u; // 3 * MAX_LEAF_SIZE
-const BLOCK_SIZE: u32 = 8u;
-// Ray-local balls kept per leaf; a longer list switches the leaf to recomputing them from its
-// references on every evaluation (same balls, same order, same sums).
-const RAY_BALLS_INLINE: u32 = 32u;
+const STACK_SIZE: u32 = 65u; // MAX_DEPTH + 1 entries: one per level.
 const MAX_SECANT_STEPS: u32 = 24u;
 const GAP_DEPTH: u32 = 3u;
 const GAP_STACK: u32 = 8u; // GAP_DEPTH + 1 suffice; the rest is margin, overflow is reported.
+// SWEEP_NODES and SWEEP_PENDING of trace.rs: past them the farthest entry is dropped and the
+// window ends there (the CPU does the same, so both sweep the same windows).
+const SWEEP_NODES: u32 = 32u;
+const SWEEP_PENDING: u32 = 32u;
+// Balls whose supports hold one point of a ray. The CPU's list grows; here a longer one is
+// reported (STATUS_ACTIVE_OVERFLOW) and the frame refused, never traced wrong.
+const SWEEP_ACTIVE: u32 = 96u;
 
 struct Hit {
     found: bool,
     t: f32,
-    leaf: u32,
 }
 
 struct RayBall {
@@ -24,34 +27,6 @@ struct RayBall {
     miss_sq: f32,
     inv_r2: f32,
     strength: f32,
-}
-
-// One leaf's search along one ray (LeafSearch in trace.rs). The ray balls live in the private
-// array below; `spilled` says they did not fit and are recomputed from the references.
-struct LeafSearch {
-    first: u32,
-    own: u32,
-    total: u32,
-    hit_own: u32,
-    kept: u32,
-    spilled: bool,
-    starts_inside: bool,
-    span_min: f32,
-    span_max: f32,
-}
-
-alias RayBalls = array<RayBall, RAY_BALLS_INLINE>;
-
-fn own_count(node: BvhNode) -> u32 {
-    return node.counts & 0xFFu;
-}
-
-fn all_count(node: BvhNode) -> u32 {
-    return (node.counts & 0xFFu) + (node.counts >> 8u);
-}
-
-fn leaf_mask(reference: u32) -> u32 {
-    return (leaf_masks[reference >> 1u] >> ((reference & 1u) * 16u)) & 0xFFFFu;
 }
 
 // (center projection, squared miss distance, half chord, 1 if the ray crosses the support).
@@ -68,210 +43,302 @@ fn chord(ball: Ball, ray: Ray) -> vec4<f32> {
     return result;
 }
 
-// RayBall::along: the ball as a 1-D function along the ray, or a zero-strength ball (which adds
-// nothing to any sum) when its support misses [t_min, t_max].
-fn ray_ball_along(ball: Ball, ray: Ray, t_min: f32, t_max: f32) -> RayBall {
-    let c = chord(ball, ray);
-    var result = RayBall(0.0, 0.0, 0.0, 0.0);
-    if c.w != 0.0 && c.x + c.z >= t_min && c.x - c.z <= t_max {
-        result = RayBall(c.x, c.y, 1.0 / (ball.support_radius * ball.support_radius), ball.strength);
-    }
-    return result;
-}
-
-// Whether any ball of a block can contribute in the span: the block holds a duplicate of an own
-// ball the ray meets and the ray crosses its box there (exact: no contributing ball is skipped).
-fn block_may_contribute(block: RefBlock, ray: Ray, hit_own: u32, span_min: f32, span_max: f32) -> bool {
-    let span = ray_interval(block.bounds_min, block.bounds_max, ray, span_min, span_max);
-    return (block.own_mask & hit_own) != 0u && span.x <= span.y;
-}
-
-// The blocks of the leaf's duplicates: [first_block, end_block).
-fn first_block(s: LeafSearch) -> u32 {
-    return (s.first + s.own) / BLOCK_SIZE;
-}
-
-fn end_block(s: LeafSearch) -> u32 {
-    return (s.first + s.total + BLOCK_SIZE - 1u) / BLOCK_SIZE;
-}
-
-fn ray_ball_at(kept: ptr<function, RayBalls>, s: LeafSearch, ray: Ray, i: u32) -> RayBall {
-    var result = RayBall(0.0, 0.0, 0.0, 0.0);
-    if !s.spilled {
-        result = (*kept)[i];
-    } else {
-        let reference = s.first + i;
-        if (leaf_mask(reference) & s.hit_own) != 0u {
-            result = ray_ball_along(balls[leaf_refs[reference]], ray, s.span_min, s.span_max);
-        }
-    }
-    return result;
-}
-
 // Ball b's contribution at t.
 fn field_term(b: RayBall, t: f32) -> f32 {
-    var term = 0.0;
     let dt = t - b.center_t;
     let q = (dt * dt + b.miss_sq) * b.inv_r2;
-    if q < 1.0 {
-        term = b.strength * kernel_value(params.kernel, q);
+    return b.strength * kernel_value(params.kernel, q);
+}
+
+// ---- the sweep's lists (Window in trace.rs) ---------------------------------------------------
+
+// Nodes entered but not opened, sorted by decreasing entry (the nearest last).
+var<private> node_entry: array<f32, SWEEP_NODES>;
+var<private> node_index: array<u32, SWEEP_NODES>;
+var<private> node_len: u32;
+// Balls seen but not entered, sorted by decreasing entry.
+var<private> pending_enter: array<f32, SWEEP_PENDING>;
+var<private> pending_exit: array<f32, SWEEP_PENDING>;
+var<private> pending_ball: array<RayBall, SWEEP_PENDING>;
+var<private> pending_len: u32;
+// Balls whose supports hold the sweep's position, in the order they were entered; `next` is the
+// center projection while it is ahead, then the exit.
+var<private> active_ball: array<RayBall, SWEEP_ACTIVE>;
+var<private> active_exit: array<f32, SWEEP_ACTIVE>;
+var<private> active_next: array<f32, SWEEP_ACTIVE>;
+var<private> active_len: u32;
+var<private> active_overflow: bool;
+
+struct Window {
+    w0: f32,
+    w1: f32,
+    position: f32,
+}
+
+var<private> window: Window;
+
+// insert_nearest_last for the node list; a dropped entry ends the window at its distance.
+fn queue(entry: f32, index: u32) {
+    var at = node_len;
+    var dropped = false;
+    var dropped_key = 0.0;
+    if node_len == SWEEP_NODES {
+        // Full: the farthest (index 0) goes, unless the new entry is farther still.
+        if entry >= node_entry[0] {
+            window.w1 = min(window.w1, entry);
+            return;
+        }
+        dropped_key = node_entry[0];
+        dropped = true;
+        for (var k = 1u; k < node_len; k += 1u) {
+            loop_iterations += 1u;
+            node_entry[k - 1u] = node_entry[k];
+            node_index[k - 1u] = node_index[k];
+        }
+        node_len -= 1u;
+        at = node_len;
     }
-    return term;
-}
-
-// Ball i's contribution at t (0 past the end of the list).
-fn ray_ball_term(kept: ptr<function, RayBalls>, s: LeafSearch, ray: Ray, i: u32, count: u32, t: f32) -> f32 {
-    var term = 0.0;
-    if i < count {
-        term = field_term(ray_ball_at(kept, s, ray, i), t);
+    // Shift the nearer entries up: the list stays sorted by decreasing entry.
+    while at > 0u && node_entry[at - 1u] <= entry {
+        loop_iterations += 1u;
+        node_entry[at] = node_entry[at - 1u];
+        node_index[at] = node_index[at - 1u];
+        at -= 1u;
     }
-    return term;
+    node_entry[at] = entry;
+    node_index[at] = index;
+    node_len += 1u;
+    if dropped {
+        window.w1 = min(window.w1, dropped_key);
+    }
 }
 
-// Sums over the ray balls go in four lanes, as the CPU's RayBallLanes: the ball at position k of
-// the kept list adds to lane k % 4, and the lanes are added as (0 + 1) + (2 + 3).
-alias Lanes = array<f32, 4>;
-
-fn lanes_total(l: Lanes) -> f32 {
-    return (l[0] + l[1]) + (l[2] + l[3]);
+fn queue_pending(enter: f32, exit: f32, ball: RayBall) {
+    var at = pending_len;
+    var dropped = false;
+    var dropped_key = 0.0;
+    if pending_len == SWEEP_PENDING {
+        if enter >= pending_enter[0] {
+            window.w1 = min(window.w1, enter);
+            return;
+        }
+        dropped_key = pending_enter[0];
+        dropped = true;
+        for (var k = 1u; k < pending_len; k += 1u) {
+            loop_iterations += 1u;
+            pending_enter[k - 1u] = pending_enter[k];
+            pending_exit[k - 1u] = pending_exit[k];
+            pending_ball[k - 1u] = pending_ball[k];
+        }
+        pending_len -= 1u;
+        at = pending_len;
+    }
+    while at > 0u && pending_enter[at - 1u] <= enter {
+        loop_iterations += 1u;
+        pending_enter[at] = pending_enter[at - 1u];
+        pending_exit[at] = pending_exit[at - 1u];
+        pending_ball[at] = pending_ball[at - 1u];
+        at -= 1u;
+    }
+    pending_enter[at] = enter;
+    pending_exit[at] = exit;
+    pending_ball[at] = ball;
+    pending_len += 1u;
+    if dropped {
+        window.w1 = min(window.w1, dropped_key);
+    }
 }
 
-// In the spilled path, reference i adds its term to the lane of its position among the kept
-// balls, when it is one (`n` counts them).
-fn add_spilled_field(lanes: ptr<function, Lanes>, n: ptr<function, u32>, kept: ptr<function, RayBalls>, s: LeafSearch, ray: Ray, i: u32, count: u32, t: f32) {
-    if i < count {
-        let b = ray_ball_at(kept, s, ray, i);
-        if b.inv_r2 != 0.0 {
-            (*lanes)[*n & 3u] += field_term(b, t);
-            *n += 1u;
+// Active::entered: the ball entered at `position`.
+fn activate(ball: RayBall, position: f32, exit: f32) -> f32 {
+    var next = exit;
+    if ball.center_t > position {
+        next = min(ball.center_t, exit);
+    }
+    if active_len == SWEEP_ACTIVE {
+        active_overflow = true;
+        return next;
+    }
+    active_ball[active_len] = ball;
+    active_exit[active_len] = exit;
+    active_next[active_len] = next;
+    active_len += 1u;
+    return next;
+}
+
+fn next_event() -> f32 {
+    var t = T_INFINITY;
+    if pending_len > 0u {
+        t = pending_enter[pending_len - 1u];
+    }
+    for (var k = 0u; k < active_len; k += 1u) {
+        loop_iterations += 1u;
+        if active_next[k] < t {
+            t = active_next[k];
         }
     }
+    return t;
 }
 
-// Loops over balls take four per iteration, or a whole block of eight (added in list order, as
-// on the CPU): llvmpipe bounds the iterations an invocation may run (see SOFTWARE_LOOP_BUDGET
-// in layout.rs).
-fn ray_field(kept: ptr<function, RayBalls>, s: LeafSearch, ray: Ray, t: f32) -> f32 {
-    var lanes = Lanes(0.0, 0.0, 0.0, 0.0);
-    if !s.spilled {
-        for (var i = 0u; i < s.kept; i += 4u) {
-            loop_iterations += 1u;
-            lanes[0] += ray_ball_term(kept, s, ray, i, s.kept, t);
-            lanes[1] += ray_ball_term(kept, s, ray, i + 1u, s.kept, t);
-            lanes[2] += ray_ball_term(kept, s, ray, i + 2u, s.kept, t);
-            lanes[3] += ray_ball_term(kept, s, ray, i + 3u, s.kept, t);
+// Window::open_leaf: files the leaf's balls the ray crosses in the window.
+fn open_leaf(node: BvhNode, te_in: f32) -> f32 {
+    var te = te_in;
+    for (var k = 0u; k < node.count; k += 1u) {
+        loop_iterations += 1u;
+        let ball = balls[leaf_refs[node.first + k]];
+        let c = chord(ball, ray_of_sweep);
+        if c.w == 0.0 {
+            continue;
         }
-    } else {
-        // Recomputed from the references: own balls, then the blocks worth reading, in the
-        // order the kept list would have had.
-        var n = 0u;
-        for (var i = 0u; i < s.own; i += 4u) {
-            loop_iterations += 1u;
-            add_spilled_field(&lanes, &n, kept, s, ray, i, s.own, t);
-            add_spilled_field(&lanes, &n, kept, s, ray, i + 1u, s.own, t);
-            add_spilled_field(&lanes, &n, kept, s, ray, i + 2u, s.own, t);
-            add_spilled_field(&lanes, &n, kept, s, ray, i + 3u, s.own, t);
+        let enter = c.x - c.z;
+        let exit = c.x + c.z;
+        if exit <= window.position || enter >= window.w1 {
+            continue;
         }
-        for (var b = first_block(s); b < end_block(s); b += 1u) {
+        let rb = RayBall(c.x, c.y, 1.0 / (ball.support_radius * ball.support_radius), ball.strength);
+        if enter <= window.position {
+            te = min(te, activate(rb, window.position, exit));
+        } else {
+            queue_pending(enter, exit, rb);
+            te = min(te, enter);
+        }
+    }
+    return te;
+}
+
+var<private> ray_of_sweep: Ray;
+
+// Window::open_until_next_event.
+fn open_until_next_event() -> f32 {
+    var te = next_event();
+    loop {
+        loop_iterations += 1u;
+        if node_len == 0u {
+            break;
+        }
+        let entry = node_entry[node_len - 1u];
+        if entry > te || entry >= window.w1 {
+            break;
+        }
+        node_len -= 1u;
+        var index = node_index[node_len];
+        loop {
             loop_iterations += 1u;
-            if block_may_contribute(leaf_blocks[b], ray, s.hit_own, s.span_min, s.span_max) {
-                let i = b * BLOCK_SIZE - s.first;
-                add_spilled_field(&lanes, &n, kept, s, ray, i, s.total, t);
-                add_spilled_field(&lanes, &n, kept, s, ray, i + 1u, s.total, t);
-                add_spilled_field(&lanes, &n, kept, s, ray, i + 2u, s.total, t);
-                add_spilled_field(&lanes, &n, kept, s, ray, i + 3u, s.total, t);
-                add_spilled_field(&lanes, &n, kept, s, ray, i + 4u, s.total, t);
-                add_spilled_field(&lanes, &n, kept, s, ray, i + 5u, s.total, t);
-                add_spilled_field(&lanes, &n, kept, s, ray, i + 6u, s.total, t);
-                add_spilled_field(&lanes, &n, kept, s, ray, i + 7u, s.total, t);
+            let node = nodes[index];
+            if node.count != 0u {
+                te = open_leaf(node, te);
+                break;
+            }
+            // queue_children: the farther child the ray enters is queued, the nearer returned.
+            let left = index + 1u;
+            let right = node.first;
+            let left_node = nodes[left];
+            let right_node = nodes[right];
+            let l = ray_interval(left_node.bounds_min, left_node.bounds_max, ray_of_sweep, window.w0, window.w1);
+            let r = ray_interval(right_node.bounds_min, right_node.bounds_max, ray_of_sweep, window.w0, window.w1);
+            let left_hit = l.x <= l.y;
+            let right_hit = r.x <= r.y;
+            var near_entry = 0.0;
+            var near = 0u;
+            if left_hit && right_hit {
+                if l.x <= r.x {
+                    queue(r.x, right);
+                    near_entry = l.x;
+                    near = left;
+                } else {
+                    queue(l.x, left);
+                    near_entry = r.x;
+                    near = right;
+                }
+            } else if left_hit {
+                near_entry = l.x;
+                near = left;
+            } else if right_hit {
+                near_entry = r.x;
+                near = right;
+            } else {
+                break;
+            }
+            if near_entry <= te && near_entry < window.w1 {
+                index = near;
+            } else {
+                queue(near_entry, near);
+                break;
             }
         }
     }
-    return lanes_total(lanes);
+    return te;
 }
 
-fn excess(kept: ptr<function, RayBalls>, s: LeafSearch, ray: Ray, t: f32) -> f32 {
-    return ray_field(kept, s, ray, t) - params.threshold;
+// Window::advance_to: the events at t.
+fn advance_to(t: f32) {
+    loop {
+        loop_iterations += 1u;
+        if pending_len == 0u || pending_enter[pending_len - 1u] > t {
+            break;
+        }
+        pending_len -= 1u;
+        activate(pending_ball[pending_len], pending_enter[pending_len], pending_exit[pending_len]);
+    }
+    var kept = 0u;
+    for (var k = 0u; k < active_len; k += 1u) {
+        loop_iterations += 1u;
+        var next = active_next[k];
+        if next <= t {
+            next = active_exit[k];
+        }
+        if active_exit[k] > t {
+            active_ball[kept] = active_ball[k];
+            active_exit[kept] = active_exit[k];
+            active_next[kept] = next;
+            kept += 1u;
+        }
+    }
+    active_len = kept;
+    window.position = t;
 }
 
-fn on_start_side(s: LeafSearch, g: f32) -> bool {
+// ---- the field along the ray (Sweep in trace.rs) ----------------------------------------------
+
+struct Sweep {
+    starts_inside: bool,
+    t_min: f32,
+    t_max: f32,
+    refine: bool,
+}
+
+fn excess(t: f32) -> f32 {
+    var sum = 0.0;
+    for (var k = 0u; k < active_len; k += 1u) {
+        loop_iterations += 1u;
+        sum += field_term(active_ball[k], t);
+    }
+    return sum - params.threshold;
+}
+
+fn on_start_side(s: Sweep, g: f32) -> bool {
     return (g > 0.0) == s.starts_inside;
 }
 
-fn crosses(s: LeafSearch, ga: f32, gb: f32) -> bool {
-    return on_start_side(s, ga) && !on_start_side(s, gb);
-}
-
-// Ball `ball`'s term of the bound of segment_may_cross on [a, b].
-fn bound_term_of(ball: RayBall, s: LeafSearch, a: f32, b: f32) -> f32 {
-    let towards_max = (ball.strength > 0.0) != s.starts_inside;
-    var dt: f32;
-    if towards_max {
-        dt = clamp(ball.center_t, a, b) - ball.center_t;
-    } else {
-        dt = max(abs(a - ball.center_t), abs(b - ball.center_t));
-    }
-    return ball.strength * kernel_value(params.kernel, (dt * dt + ball.miss_sq) * ball.inv_r2);
-}
-
-// Ball i's term of the bound (0 past the end of the list).
-fn bound_term(kept: ptr<function, RayBalls>, s: LeafSearch, ray: Ray, i: u32, count: u32, a: f32, b: f32) -> f32 {
-    var term = 0.0;
-    if i < count {
-        term = bound_term_of(ray_ball_at(kept, s, ray, i), s, a, b);
-    }
-    return term;
-}
-
-fn add_spilled_bound(lanes: ptr<function, Lanes>, n: ptr<function, u32>, kept: ptr<function, RayBalls>, s: LeafSearch, ray: Ray, i: u32, count: u32, a: f32, b: f32) {
-    if i < count {
-        let ball = ray_ball_at(kept, s, ray, i);
-        if ball.inv_r2 != 0.0 {
-            (*lanes)[*n & 3u] += bound_term_of(ball, s, a, b);
-            *n += 1u;
+fn segment_may_cross(s: Sweep, a: f32, b: f32) -> bool {
+    var bound = 0.0;
+    for (var k = 0u; k < active_len; k += 1u) {
+        loop_iterations += 1u;
+        let ball = active_ball[k];
+        let towards_max = (ball.strength > 0.0) != s.starts_inside;
+        var dt = max(abs(a - ball.center_t), abs(b - ball.center_t));
+        if towards_max {
+            dt = clamp(ball.center_t, a, b) - ball.center_t;
         }
+        let q = (dt * dt + ball.miss_sq) * ball.inv_r2;
+        bound += ball.strength * kernel_value(params.kernel, q);
     }
+    if s.starts_inside {
+        return bound <= params.threshold;
+    }
+    return bound > params.threshold;
 }
 
-fn segment_may_cross(kept: ptr<function, RayBalls>, s: LeafSearch, ray: Ray, a: f32, b: f32) -> bool {
-    var lanes = Lanes(0.0, 0.0, 0.0, 0.0);
-    if !s.spilled {
-        for (var i = 0u; i < s.kept; i += 4u) {
-            loop_iterations += 1u;
-            lanes[0] += bound_term(kept, s, ray, i, s.kept, a, b);
-            lanes[1] += bound_term(kept, s, ray, i + 1u, s.kept, a, b);
-            lanes[2] += bound_term(kept, s, ray, i + 2u, s.kept, a, b);
-            lanes[3] += bound_term(kept, s, ray, i + 3u, s.kept, a, b);
-        }
-    } else {
-        var n = 0u;
-        for (var i = 0u; i < s.own; i += 4u) {
-            loop_iterations += 1u;
-            add_spilled_bound(&lanes, &n, kept, s, ray, i, s.own, a, b);
-            add_spilled_bound(&lanes, &n, kept, s, ray, i + 1u, s.own, a, b);
-            add_spilled_bound(&lanes, &n, kept, s, ray, i + 2u, s.own, a, b);
-            add_spilled_bound(&lanes, &n, kept, s, ray, i + 3u, s.own, a, b);
-        }
-        for (var block = first_block(s); block < end_block(s); block += 1u) {
-            loop_iterations += 1u;
-            if block_may_contribute(leaf_blocks[block], ray, s.hit_own, s.span_min, s.span_max) {
-                let i = block * BLOCK_SIZE - s.first;
-                add_spilled_bound(&lanes, &n, kept, s, ray, i, s.total, a, b);
-                add_spilled_bound(&lanes, &n, kept, s, ray, i + 1u, s.total, a, b);
-                add_spilled_bound(&lanes, &n, kept, s, ray, i + 2u, s.total, a, b);
-                add_spilled_bound(&lanes, &n, kept, s, ray, i + 3u, s.total, a, b);
-                add_spilled_bound(&lanes, &n, kept, s, ray, i + 4u, s.total, a, b);
-                add_spilled_bound(&lanes, &n, kept, s, ray, i + 5u, s.total, a, b);
-                add_spilled_bound(&lanes, &n, kept, s, ray, i + 6u, s.total, a, b);
-                add_spilled_bound(&lanes, &n, kept, s, ray, i + 7u, s.total, a, b);
-            }
-        }
-    }
-    let bound = lanes_total(lanes);
-    return select(bound > params.threshold, bound <= params.threshold, s.starts_inside);
-}
-
-// A bracket (a, ga, b, gb); `found` false when none.
 struct Bracket {
     found: bool,
     a: f32,
@@ -281,7 +348,7 @@ struct Bracket {
 }
 
 // The recursive bisection of trace.rs as an explicit depth-first stack, left half first.
-fn hidden_bracket(kept: ptr<function, RayBalls>, s: LeafSearch, ray: Ray, a0: f32, ga0: f32, b0: f32, gb0: f32) -> Bracket {
+fn hidden_bracket(s: Sweep, a0: f32, ga0: f32, b0: f32, gb0: f32) -> Bracket {
     var seg_a: array<f32, GAP_STACK>;
     var seg_ga: array<f32, GAP_STACK>;
     var seg_b: array<f32, GAP_STACK>;
@@ -302,9 +369,9 @@ fn hidden_bracket(kept: ptr<function, RayBalls>, s: LeafSearch, ray: Ray, a0: f3
         let ga = seg_ga[size];
         let b = seg_b[size];
         let depth = seg_depth[size];
-        if depth > 0u && b - a > params.tolerance && segment_may_cross(kept, s, ray, a, b) {
+        if depth > 0u && b - a > params.tolerance && segment_may_cross(s, a, b) {
             let m = 0.5 * (a + b);
-            let gm = excess(kept, s, ray, m);
+            let gm = excess(m);
             if !on_start_side(s, gm) {
                 found = Bracket(true, a, ga, m, gm);
                 break;
@@ -327,7 +394,7 @@ fn hidden_bracket(kept: ptr<function, RayBalls>, s: LeafSearch, ray: Ray, a0: f3
     return found;
 }
 
-fn refine_root(kept: ptr<function, RayBalls>, s: LeafSearch, ray: Ray, a_in: f32, ga_in: f32, b_in: f32, gb_in: f32) -> f32 {
+fn refine_root(a_in: f32, ga_in: f32, b_in: f32, gb_in: f32) -> f32 {
     var a = a_in;
     var ga = ga_in;
     var b = b_in;
@@ -347,7 +414,7 @@ fn refine_root(kept: ptr<function, RayBalls>, s: LeafSearch, ray: Ray, a_in: f32
         if !(c > lo && c < hi) {
             c = 0.5 * (a + b);
         }
-        let gc = excess(kept, s, ray, c);
+        let gc = excess(c);
         if gc == 0.0 {
             a = c;
             b = c;
@@ -365,239 +432,117 @@ fn refine_root(kept: ptr<function, RayBalls>, s: LeafSearch, ray: Ray, a_in: f32
     return 0.5 * (a + b);
 }
 
-// Appends reference i's ball to the leaf's ray balls when the ray crosses its support in the
-// trusted span; past the inline capacity the search switches to recomputing (`spilled`).
-fn keep_ray_ball(kept: ptr<function, RayBalls>, s: ptr<function, LeafSearch>, ray: Ray, i: u32) {
-    if i < (*s).total && !(*s).spilled {
-        let reference = (*s).first + i;
-        if (leaf_mask(reference) & (*s).hit_own) != 0u {
-            let b = ray_ball_along(balls[leaf_refs[reference]], ray, (*s).span_min, (*s).span_max);
-            if b.inv_r2 != 0.0 {
-                if (*s).kept == RAY_BALLS_INLINE {
-                    (*s).spilled = true;
-                } else {
-                    (*kept)[(*s).kept] = b;
-                    (*s).kept += 1u;
-                }
-            }
-        }
+// Sweep::between: the crossing between two consecutive samples (the active balls are fixed
+// between them).
+fn between(s: Sweep, a: f32, ga: f32, b: f32, gb: f32) -> Hit {
+    var bracket = Bracket(false, 0.0, 0.0, 0.0, 0.0);
+    if on_start_side(s, ga) && !on_start_side(s, gb) {
+        bracket = Bracket(true, a, ga, b, gb);
+    } else if on_start_side(s, ga) && on_start_side(s, gb) {
+        bracket = hidden_bracket(s, a, ga, b, gb);
     }
+    if !bracket.found {
+        return Hit(false, 0.0);
+    }
+    if !s.refine {
+        return Hit(true, bracket.b);
+    }
+    let t = refine_root(bracket.a, bracket.ga, bracket.b, bracket.gb);
+    return Hit(t > s.t_min && t < s.t_max, t);
 }
 
-struct LeafHit {
-    found: bool,
-    t: f32,
-}
-
-fn intersect_leaf(leaf: BvhNode, ray: Ray, t_min: f32, t_max: f32, starts_inside: bool, refine: bool) -> LeafHit {
-    let own = own_count(leaf);
-    var event_t: array<f32, MAX_EVENTS>;
-    var event_change: array<i32, MAX_EVENTS>;
-    var ray_balls: RayBalls;
-    let kept = &ray_balls;
-    var count = 0u;
-    var hit_own = 0u;
-    var span_min = T_INFINITY;
-    var span_max = -T_INFINITY;
-    for (var k = 0u; k < own; k += 1u) {
-        loop_iterations += 1u;
-        let c = chord(balls[leaf_refs[leaf.first + k]], ray);
-        let enter = max(c.x - c.z, t_min);
-        let exit = min(c.x + c.z, t_max);
-        if c.w != 0.0 && enter < exit {
-            hit_own |= 1u << k;
-            event_t[count] = enter;
-            event_change[count] = 1;
-            event_t[count + 1u] = clamp(c.x, enter, exit);
-            event_change[count + 1u] = 0;
-            event_t[count + 2u] = exit;
-            event_change[count + 2u] = -1;
-            count += 3u;
-            span_min = min(span_min, enter);
-            span_max = max(span_max, exit);
-        }
+// sweep_hit: the first crossing in (t_min, t_max), sweeping the balls in entry order.
+fn sweep_hit(ray: Ray, t_min: f32, t_max: f32, starts_inside: bool, refine: bool) -> Hit {
+    if params.node_count == 0u {
+        return Hit(false, 0.0);
     }
-    var result = LeafHit(false, 0.0);
-    if count > 0u {
-        var s = LeafSearch(leaf.first, own, all_count(leaf), hit_own, 0u, false, starts_inside, span_min, span_max);
-        for (var k = 0u; k < own && !s.spilled; k += 1u) {
-            loop_iterations += 1u;
-            if ((hit_own >> k) & 1u) != 0u {
-                keep_ray_ball(kept, &s, ray, k);
-            }
-        }
-        // Duplicates by block, as on the CPU: a block whose box the ray misses in the span, or
-        // that overlaps no own ball the ray meets, is skipped unread.
-        for (var b = first_block(s); b < end_block(s) && !s.spilled; b += 1u) {
-            loop_iterations += 1u;
-            if block_may_contribute(leaf_blocks[b], ray, hit_own, span_min, span_max) {
-                let i = b * BLOCK_SIZE - leaf.first;
-                keep_ray_ball(kept, &s, ray, i);
-                keep_ray_ball(kept, &s, ray, i + 1u);
-                keep_ray_ball(kept, &s, ray, i + 2u);
-                keep_ray_ball(kept, &s, ray, i + 3u);
-                keep_ray_ball(kept, &s, ray, i + 4u);
-                keep_ray_ball(kept, &s, ray, i + 5u);
-                keep_ray_ball(kept, &s, ray, i + 6u);
-                keep_ray_ball(kept, &s, ray, i + 7u);
-            }
-        }
-        // Insertion sort; at equal t, entries before exits so that touching supports form one run.
-        for (var i = 1u; i < count; i += 1u) {
-            loop_iterations += 1u;
-            var j = i;
-            loop {
-                loop_iterations += 1u;
-                if j == 0u {
-                    break;
-                }
-                let at = event_t[j - 1u];
-                let bt = event_t[j];
-                let ac = event_change[j - 1u];
-                let bc = event_change[j];
-                if !(at > bt || (at == bt && ac < bc)) {
-                    break;
-                }
-                event_t[j - 1u] = bt;
-                event_t[j] = at;
-                event_change[j - 1u] = bc;
-                event_change[j] = ac;
-                j -= 1u;
-            }
-        }
-        // One bound over the whole trusted span first (intersect_leaf in trace.rs): most
-        // leaves hold no crossing for the ray.
-        let may_cross = segment_may_cross(kept, s, ray, span_min, min(span_max, t_max));
-        var has_previous = false;
-        var t_prev = 0.0;
-        var g_prev = 0.0;
-        var coverage = 0;
-        for (var e = 0u; e < count && may_cross; e += 1u) {
-            loop_iterations += 1u;
-            let t = event_t[e];
-            if t > t_max {
-                break;
-            }
-            if coverage == 0 {
-                has_previous = false;
-            }
-            var g: f32;
-            if has_previous && t_prev == t {
-                g = g_prev;
-            } else {
-                g = excess(kept, s, ray, t);
-            }
-            if has_previous {
-                var bracket = Bracket(false, 0.0, 0.0, 0.0, 0.0);
-                if crosses(s, g_prev, g) {
-                    bracket = Bracket(true, t_prev, g_prev, t, g);
-                } else if on_start_side(s, g_prev) && on_start_side(s, g) {
-                    bracket = hidden_bracket(kept, s, ray, t_prev, g_prev, t, g);
-                }
-                if bracket.found {
-                    if refine {
-                        let root = refine_root(kept, s, ray, bracket.a, bracket.ga, bracket.b, bracket.gb);
-                        result = LeafHit(root > t_min && root < t_max, root);
-                    } else {
-                        result = LeafHit(true, bracket.b);
-                    }
-                    break;
-                }
-            }
-            has_previous = true;
-            t_prev = t;
-            g_prev = g;
-            coverage += event_change[e];
-        }
-    }
-    return result;
-}
-
-// No loop in these shaders uses `continue`: with it, llvmpipe (Mesa 22.3) mis-tracked SIMD lanes
-// (measured: after earlier samples of a pixel, whole rows of 8 pixels summed wrong fields).
-// Loops leave by `break` with a result variable.
-
-// Front-to-back stack traversal; `any` stops at the first leaf with a bracket (shadow rays),
-// otherwise the nearest root found shrinks the interval (closest hit).
-fn traverse(ray: Ray, t_min: f32, t_max_in: f32, starts_inside: bool, any: bool) -> Hit {
-    var best = Hit(false, t_max_in, 0u);
-    var t_max = t_max_in;
-    let root = nodes[0];
-    let root_span = ray_interval(root.bounds_min, root.bounds_max, ray, t_min, t_max);
-    var size = 1u;
-    if params.node_count == 0u || root_span.x > root_span.y {
-        size = 0u;
-    }
-    var stack_node: array<u32, STACK_SIZE>;
-    var stack_entry: array<f32, STACK_SIZE>;
-    stack_node[0] = 0u;
-    stack_entry[0] = root_span.x;
+    ray_of_sweep = ray;
+    active_overflow = false;
+    let s = Sweep(starts_inside, t_min, t_max, refine);
+    var w0 = t_min;
+    var has_previous = false;
+    var previous_t = 0.0;
+    var previous_g = 0.0;
     loop {
         loop_iterations += 1u;
-        if size == 0u {
-            break;
+        node_len = 0u;
+        pending_len = 0u;
+        active_len = 0u;
+        window = Window(w0, t_max, w0);
+        let root = nodes[0];
+        let root_span = ray_interval(root.bounds_min, root.bounds_max, ray, w0, t_max);
+        if root_span.x <= root_span.y {
+            node_entry[0] = root_span.x;
+            node_index[0] = 0u;
+            node_len = 1u;
         }
-        size -= 1u;
-        let index = stack_node[size];
-        let entry = stack_entry[size];
-        if entry < t_max {
-            let node = nodes[index];
-            if node.counts != 0u {
-                let leaf_hit = intersect_leaf(node, ray, t_min, t_max, starts_inside, !any);
-                if leaf_hit.found {
-                    best = Hit(true, leaf_hit.t, index);
-                    if any {
+        var te = open_until_next_event();
+        if window.w1 <= w0 {
+            // The CPU doubles its lists here; these are fixed.
+            report_overflow(STATUS_SWEEP_OVERFLOW);
+            return Hit(false, 0.0);
+        }
+        if active_len == 0u {
+            has_previous = false;
+        } else if !has_previous {
+            has_previous = true;
+            previous_t = w0;
+            previous_g = excess(w0);
+        }
+        var found = Hit(false, 0.0);
+        loop {
+            loop_iterations += 1u;
+            if active_overflow {
+                report_overflow(STATUS_ACTIVE_OVERFLOW);
+                return Hit(false, 0.0);
+            }
+            let at_end = te >= window.w1;
+            if at_end {
+                te = window.w1;
+            }
+            if te >= T_INFINITY {
+                break;
+            }
+            if active_len > 0u {
+                let g = excess(te);
+                if has_previous {
+                    let hit = between(s, previous_t, previous_g, te, g);
+                    if hit.found {
+                        found = hit;
                         break;
                     }
-                    t_max = min(leaf_hit.t, t_max);
                 }
-            } else {
-                let left = index + 1u;
-                let right = node.first;
-                let left_node = nodes[left];
-                let right_node = nodes[right];
-                let l = ray_interval(left_node.bounds_min, left_node.bounds_max, ray, t_min, t_max);
-                let r = ray_interval(right_node.bounds_min, right_node.bounds_max, ray, t_min, t_max);
-                let left_hit = l.x <= l.y;
-                let right_hit = r.x <= r.y;
-                if size + 2u > STACK_SIZE {
-                    report_overflow(STATUS_TRAVERSAL_OVERFLOW);
-                    break;
-                }
-                if left_hit && right_hit {
-                    if l.x <= r.x {
-                        stack_node[size] = right;
-                        stack_entry[size] = r.x;
-                        stack_node[size + 1u] = left;
-                        stack_entry[size + 1u] = l.x;
-                    } else {
-                        stack_node[size] = left;
-                        stack_entry[size] = l.x;
-                        stack_node[size + 1u] = right;
-                        stack_entry[size + 1u] = r.x;
-                    }
-                    size += 2u;
-                } else if left_hit {
-                    stack_node[size] = left;
-                    stack_entry[size] = l.x;
-                    size += 1u;
-                } else if right_hit {
-                    stack_node[size] = right;
-                    stack_entry[size] = r.x;
-                    size += 1u;
-                }
+                has_previous = true;
+                previous_t = te;
+                previous_g = g;
             }
+            if at_end {
+                break;
+            }
+            advance_to(te);
+            if active_len == 0u {
+                has_previous = false;
+            } else if !has_previous {
+                has_previous = true;
+                previous_t = te;
+                previous_g = excess(te);
+            }
+            te = open_until_next_event();
         }
+        if found.found || window.w1 >= t_max || te >= T_INFINITY {
+            return found;
+        }
+        w0 = window.w1;
     }
-    return best;
+    return Hit(false, 0.0);
 }
 
 fn closest_hit(ray: Ray, t_min: f32, t_max: f32, starts_inside: bool) -> Hit {
-    return traverse(ray, t_min, t_max, starts_inside, false);
+    return sweep_hit(ray, t_min, t_max, starts_inside, true);
 }
 
 fn any_hit(ray: Ray, t_min: f32, t_max: f32) -> bool {
-    return traverse(ray, t_min, t_max, false, true).found;
+    return sweep_hit(ray, t_min, t_max, false, false).found;
 }
 
 struct FieldSample {
@@ -606,38 +551,55 @@ struct FieldSample {
     color: vec3<f32>,
 }
 
-// One ball's part of field_sample, added to `acc` (nothing past the end of the list).
-fn add_to_sample(acc: ptr<function, FieldSample>, weight: ptr<function, f32>, leaf: BvhNode, i: u32, total: u32, p: vec3<f32>) {
-    if i < total {
-        let ball = balls[leaf_refs[leaf.first + i]];
-        let offset = p - ball.center;
-        let inv_r2 = 1.0 / (ball.support_radius * ball.support_radius);
-        let q = dot(offset, offset) * inv_r2;
-        if q < 1.0 {
-            let ks = value_and_slope(params.kernel, q);
-            let contribution = ball.strength * ks.x;
-            (*acc).value += contribution;
-            (*acc).gradient += offset * (ball.strength * ks.y * 2.0 * inv_r2);
-            if contribution > 0.0 {
-                (*acc).color += ball.color * contribution;
-                *weight += contribution;
-            }
-        }
-    }
-}
-
-// field_sample over the leaf that found the hit (exact there).
-fn surface_sample(hit: Hit, p: vec3<f32>) -> FieldSample {
-    let leaf = nodes[hit.leaf];
-    let total = all_count(leaf);
+// field_sample at p over the balls whose supports hold it (surface_sample in trace.rs: every
+// leaf whose box holds p, Bvh::for_each_ball_at).
+fn surface_sample(p: vec3<f32>) -> FieldSample {
     var acc = FieldSample(0.0, vec3<f32>(0.0), vec3<f32>(0.0));
     var weight = 0.0;
-    for (var i = 0u; i < total; i += 4u) {
+    var stack: array<u32, STACK_SIZE>;
+    var size = 0u;
+    if params.node_count > 0u {
+        stack[0] = 0u;
+        size = 1u;
+    }
+    loop {
         loop_iterations += 1u;
-        add_to_sample(&acc, &weight, leaf, i, total, p);
-        add_to_sample(&acc, &weight, leaf, i + 1u, total, p);
-        add_to_sample(&acc, &weight, leaf, i + 2u, total, p);
-        add_to_sample(&acc, &weight, leaf, i + 3u, total, p);
+        if size == 0u {
+            break;
+        }
+        size -= 1u;
+        let index = stack[size];
+        let node = nodes[index];
+        if any(p < node.bounds_min) || any(p > node.bounds_max) {
+            continue;
+        }
+        if node.count != 0u {
+            for (var k = 0u; k < node.count; k += 1u) {
+                loop_iterations += 1u;
+                let ball = balls[leaf_refs[node.first + k]];
+                let offset = p - ball.center;
+                let inv_r2 = 1.0 / (ball.support_radius * ball.support_radius);
+                let q = dot(offset, offset) * inv_r2;
+                if q < 1.0 {
+                    let ks = value_and_slope(params.kernel, q);
+                    let contribution = ball.strength * ks.x;
+                    acc.value += contribution;
+                    acc.gradient += offset * (ball.strength * ks.y * 2.0 * inv_r2);
+                    if contribution > 0.0 {
+                        acc.color += ball.color * contribution;
+                        weight += contribution;
+                    }
+                }
+            }
+        } else {
+            if size + 2u > STACK_SIZE {
+                report_overflow(STATUS_TRAVERSAL_OVERFLOW);
+                break;
+            }
+            stack[size] = index + 1u;
+            stack[size + 1u] = node.first;
+            size += 2u;
+        }
     }
     if weight > 0.0 {
         acc.color = acc.color / weight;

@@ -148,12 +148,10 @@ impl GpuContext {
                 uniform(0, true),
                 storage(1, true),
                 storage(2, true),
-                storage(3, true),
                 storage(4, true),
                 storage(5, true),
                 storage(6, false),
                 storage(7, false),
-                storage(8, true),
             ],
         });
         let trace_pipeline = compute_pipeline(

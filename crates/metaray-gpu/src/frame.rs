@@ -106,8 +106,6 @@ pub struct FrameBuffers {
     params: wgpu::Buffer,
     nodes: GrowableBuffer,
     leaf_refs: GrowableBuffer,
-    leaf_masks: GrowableBuffer,
-    leaf_blocks: GrowableBuffer,
     balls: GrowableBuffer,
     lights: GrowableBuffer,
     output: GrowableBuffer,
@@ -151,8 +149,6 @@ impl FrameBuffers {
             ),
             nodes: GrowableBuffer::new(ctx, "metaray nodes", storage),
             leaf_refs: GrowableBuffer::new(ctx, "metaray leaf_refs", storage),
-            leaf_masks: GrowableBuffer::new(ctx, "metaray leaf_masks", storage),
-            leaf_blocks: GrowableBuffer::new(ctx, "metaray leaf_blocks", storage),
             balls: GrowableBuffer::new(ctx, "metaray balls", storage),
             lights: GrowableBuffer::new(ctx, "metaray lights", storage),
             output: GrowableBuffer::new(ctx, "metaray output", U::STORAGE | U::COPY_SRC),
@@ -205,8 +201,6 @@ impl FrameBuffers {
         }
         let nodes: &[u8] = bytemuck::cast_slice(&bvh.nodes);
         let refs: &[u8] = bytemuck::cast_slice(&bvh.leaf_refs);
-        let masks: &[u8] = bytemuck::cast_slice(&bvh.leaf_masks);
-        let blocks: &[u8] = bytemuck::cast_slice(&bvh.leaf_blocks);
         let balls: &[u8] = bytemuck::cast_slice(&bvh.balls);
         let lights = gpu_lights(scene);
         let lights: &[u8] = bytemuck::cast_slice(&lights);
@@ -214,8 +208,6 @@ impl FrameBuffers {
         for (name, bytes) in [
             ("nodes", nodes.len() as u64),
             ("leaf_refs", refs.len() as u64),
-            ("leaf_masks", masks.len().next_multiple_of(4) as u64),
-            ("leaf_blocks", blocks.len() as u64),
             ("balls", balls.len() as u64),
             ("image", output_bytes),
         ] {
@@ -224,10 +216,6 @@ impl FrameBuffers {
         let mut replaced = self.bind_group.is_none();
         replaced |= self.nodes.reserve(ctx, nodes.len() as u64);
         replaced |= self.leaf_refs.reserve(ctx, refs.len() as u64);
-        replaced |= self
-            .leaf_masks
-            .reserve(ctx, masks.len().next_multiple_of(4) as u64);
-        replaced |= self.leaf_blocks.reserve(ctx, blocks.len() as u64);
         replaced |= self.balls.reserve(ctx, balls.len() as u64);
         replaced |= self.lights.reserve(ctx, lights.len() as u64);
         replaced |= self.output.reserve(ctx, output_bytes);
@@ -235,15 +223,6 @@ impl FrameBuffers {
         let queue = &ctx.queue;
         queue.write_buffer(&self.nodes.buffer, 0, nodes);
         queue.write_buffer(&self.leaf_refs.buffer, 0, refs);
-        // Copies go in whole words: the odd last mask is written padded with a zero half.
-        let even = masks.len() / 4 * 4;
-        queue.write_buffer(&self.leaf_masks.buffer, 0, &masks[..even]);
-        if even < masks.len() {
-            let mut word = [0u8; 4];
-            word[..masks.len() - even].copy_from_slice(&masks[even..]);
-            queue.write_buffer(&self.leaf_masks.buffer, even as u64, &word);
-        }
-        queue.write_buffer(&self.leaf_blocks.buffer, 0, blocks);
         queue.write_buffer(&self.balls.buffer, 0, balls);
         queue.write_buffer(&self.lights.buffer, 0, lights);
         queue.write_buffer(&self.status, 0, &[0u8; 16]);
@@ -299,12 +278,10 @@ impl FrameBuffers {
                 },
                 entry(1, &self.nodes.buffer),
                 entry(2, &self.leaf_refs.buffer),
-                entry(3, &self.leaf_masks.buffer),
                 entry(4, &self.balls.buffer),
                 entry(5, &self.lights.buffer),
                 entry(6, &self.output.buffer),
                 entry(7, &self.status),
-                entry(8, &self.leaf_blocks.buffer),
             ],
         })
     }
@@ -420,7 +397,8 @@ impl FrameBuffers {
 
 fn overflow_names(flags: u32) -> String {
     use crate::layout::{
-        STATUS_GAP_OVERFLOW, STATUS_LOOP_BUDGET, STATUS_PENDING_OVERFLOW, STATUS_TRAVERSAL_OVERFLOW,
+        STATUS_ACTIVE_OVERFLOW, STATUS_GAP_OVERFLOW, STATUS_LOOP_BUDGET, STATUS_PENDING_OVERFLOW,
+        STATUS_SWEEP_OVERFLOW, STATUS_TRAVERSAL_OVERFLOW,
     };
     let names = [
         (
@@ -429,6 +407,15 @@ fn overflow_names(flags: u32) -> String {
         ),
         (STATUS_PENDING_OVERFLOW, "pending-ray stack of the shading loop"),
         (STATUS_GAP_OVERFLOW, "gap bisection stack"),
+        (
+            STATUS_SWEEP_OVERFLOW,
+            "sweep lists: more BVH nodes or balls meet at one point of a ray than they hold",
+        ),
+        (
+            STATUS_ACTIVE_OVERFLOW,
+            "sweep active list: more than 96 supports hold one point of a ray; render this scene \
+             with --backend cpu",
+        ),
         (
             STATUS_LOOP_BUDGET,
             "loop budget of the software adapter (llvmpipe silently ends loops after 65 535 \

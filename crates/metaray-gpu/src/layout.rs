@@ -127,6 +127,12 @@ pub const STATUS_PENDING_OVERFLOW: u32 = 2;
 pub const STATUS_GAP_OVERFLOW: u32 = 4;
 /// Status bit: an invocation ran past the software adapter's loop budget.
 pub const STATUS_LOOP_BUDGET: u32 = 8;
+/// Status bit: more nodes or balls met at one point of a ray than the sweep's lists hold.
+pub const STATUS_SWEEP_OVERFLOW: u32 = 16;
+/// Status bit: more supports held one point of a ray than the sweep's active list holds.
+pub const STATUS_ACTIVE_OVERFLOW: u32 = 32;
+/// Balls the GPU sweep keeps active at once (the CPU's list grows).
+pub const SWEEP_ACTIVE: u32 = 96;
 /// Rays the shader's shading loop keeps pending (a transparent surface adds two per bounce).
 pub const MAX_PENDING: u32 = 16;
 

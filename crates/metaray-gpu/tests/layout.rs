@@ -1,7 +1,7 @@
 //! Rust and WGSL struct layouts in lock-step: every struct the two share is parsed from the
 //! shaders with naga and its size and member offsets compared with the Rust type's.
 
-use metaray::bvh::{BvhNode, RefBlock};
+use metaray::bvh::BvhNode;
 use metaray::model::Ball;
 use metaray::scene::SwirlBall;
 use metaray_gpu::context::{ANIMATE_SHADER, TRACE_SHADER};
@@ -46,10 +46,7 @@ macro_rules! check_layout {
 #[test]
 fn layouts_match_wgsl() {
     check_layout!(TRACE_SHADER, "BvhNode", BvhNode, [
-        "bounds_min" => bounds_min, "first" => first, "bounds_max" => bounds_max, "counts" => counts,
-    ]);
-    check_layout!(TRACE_SHADER, "RefBlock", RefBlock, [
-        "bounds_min" => bounds_min, "own_mask" => own_mask, "bounds_max" => bounds_max, "count" => count,
+        "bounds_min" => bounds_min, "first" => first, "bounds_max" => bounds_max, "count" => count,
     ]);
     for source in [TRACE_SHADER, ANIMATE_SHADER] {
         check_layout!(source, "Ball", Ball, [
@@ -112,17 +109,17 @@ fn wgsl_constants(source: &str) -> std::collections::HashMap<String, f64> {
 /// them must be large enough).
 #[test]
 fn shared_constants_match_wgsl() {
-    use metaray::bvh::{BLOCK_SIZE, MAX_DEPTH, MAX_LEAF_SIZE};
+    use metaray::bvh::MAX_DEPTH;
     use metaray::kernel::Kernel;
-    use metaray::trace::{GAP_DEPTH, MAX_SECANT_STEPS};
+    use metaray::trace::{GAP_DEPTH, MAX_SECANT_STEPS, SWEEP_NODES, SWEEP_PENDING};
     use metaray_gpu::layout::*;
     let trace = wgsl_constants(TRACE_SHADER);
     let expected: Vec<(&str, f64)> = vec![
         ("MAX_DEPTH", MAX_DEPTH as f64),
         ("STACK_SIZE", (MAX_DEPTH + 1) as f64),
-        ("MAX_LEAF_SIZE", MAX_LEAF_SIZE as f64),
-        ("MAX_EVENTS", (3 * MAX_LEAF_SIZE) as f64),
-        ("BLOCK_SIZE", BLOCK_SIZE as f64),
+        ("SWEEP_NODES", SWEEP_NODES as f64),
+        ("SWEEP_PENDING", SWEEP_PENDING as f64),
+        ("SWEEP_ACTIVE", SWEEP_ACTIVE as f64),
         ("MAX_SECANT_STEPS", MAX_SECANT_STEPS as f64),
         ("GAP_DEPTH", GAP_DEPTH as f64),
         ("MAX_PENDING", MAX_PENDING as f64),
@@ -133,6 +130,8 @@ fn shared_constants_match_wgsl() {
         ("STATUS_PENDING_OVERFLOW", STATUS_PENDING_OVERFLOW as f64),
         ("STATUS_GAP_OVERFLOW", STATUS_GAP_OVERFLOW as f64),
         ("STATUS_LOOP_BUDGET", STATUS_LOOP_BUDGET as f64),
+        ("STATUS_SWEEP_OVERFLOW", STATUS_SWEEP_OVERFLOW as f64),
+        ("STATUS_ACTIVE_OVERFLOW", STATUS_ACTIVE_OVERFLOW as f64),
         ("KERNEL_POVRAY", Kernel::Povray as u32 as f64),
         ("KERNEL_WYVILL", Kernel::Wyvill as u32 as f64),
         ("KERNEL_WENDLAND", Kernel::Wendland as u32 as f64),

@@ -16,8 +16,11 @@ use metaray::render::{Aov, Backend, CpuBackend, Frame, FrameImage, RenderSetting
 use metaray::scene::{animate_swirl, support_bounds, Demo, Scene, SplitMix64};
 use metaray_gpu::{AdapterChoice, GpuAnimator, GpuBackend};
 
-fn gpu() -> Option<GpuBackend> {
-    match GpuBackend::new(AdapterChoice::Any) {
+/// One backend for every test of this file: opening one compiles the shaders, which takes
+/// llvmpipe several seconds.
+fn gpu() -> Option<&'static GpuBackend> {
+    static GPU: std::sync::OnceLock<Option<GpuBackend>> = std::sync::OnceLock::new();
+    GPU.get_or_init(|| match GpuBackend::new(AdapterChoice::Any) {
         Ok(backend) => {
             eprintln!("GPU parity on {}", backend.context().adapter_description());
             Some(backend)
@@ -27,7 +30,8 @@ fn gpu() -> Option<GpuBackend> {
             None
         }
         Err(e) => panic!("METARAY_REQUIRE_GPU is set but {e}"),
-    }
+    })
+    .as_ref()
 }
 
 const W: u32 = 96;
@@ -164,13 +168,12 @@ fn backends_agree_on_random_scenes_in_every_kernel() {
     let Some(gpu) = gpu() else { return };
     for (i, kernel) in Kernel::ALL.into_iter().enumerate() {
         let scene = random_scene(40 + i as u64, kernel, 60, 0.15);
-        compare(&gpu, kernel.name(), &scene, 1, 3);
+        compare(gpu, kernel.name(), &scene, 1, 3);
     }
 }
 
 fn dense_scene(count: usize) -> Scene {
-    // Overlapping balls in a small cube: every leaf lists far more than RAY_BALLS_INLINE (32)
-    // balls along a ray, so the shader's recomputing path is what runs.
+    // Overlapping balls in a small cube: every support overlaps all the others.
     let mut rng = SplitMix64(99);
     let balls = random_balls(&mut rng, count, 4.0, 2.0, 3.0, 0.2);
     let mut scene = Scene::around(balls, Kernel::Wendland, 0.9, W as f32 / H as f32);
@@ -178,10 +181,26 @@ fn dense_scene(count: usize) -> Scene {
     scene
 }
 
+/// Dense data as users bring it: an SPH fluid (≈ 45 neighbours per support), shaded with
+/// shadows and mirrors; and a molecule.
 #[test]
-fn backends_agree_where_leaves_hold_more_balls_than_the_shader_keeps_inline() {
+fn backends_agree_on_a_dense_fluid_and_a_molecule() {
+    use metaray::workload::{dense_fluid, molecule, FLUID_THRESHOLD, MOLECULE_THRESHOLD};
     let Some(gpu) = gpu() else { return };
-    compare(&gpu, "dense leaves", &dense_scene(60), 1, 0);
+    let fluid = Scene::around(
+        dense_fluid(3000, 5),
+        Kernel::Povray,
+        FLUID_THRESHOLD,
+        W as f32 / H as f32,
+    );
+    compare(gpu, "dense fluid", &fluid, 1, 3);
+    let atoms = Scene::around(
+        molecule(2000, 5),
+        Kernel::Povray,
+        MOLECULE_THRESHOLD,
+        W as f32 / H as f32,
+    );
+    compare(gpu, "molecule", &atoms, 1, 3);
 }
 
 #[test]
@@ -203,7 +222,7 @@ fn the_software_adapters_loop_limit_is_reported_not_rendered() {
 fn backends_agree_on_the_demos_with_supersampling() {
     let Some(gpu) = gpu() else { return };
     let scene = Demo::Paper1k.scene(1.0, W as f32 / H as f32);
-    compare(&gpu, "paper-1k", &scene, 4, 3);
+    compare(gpu, "paper-1k", &scene, 4, 3);
 }
 
 #[test]
@@ -212,7 +231,7 @@ fn backends_agree_with_refraction_and_inside_cameras() {
     let mut glass = random_scene(7, Kernel::Wyvill, 40, 0.0);
     glass.material.transparency = 0.7;
     glass.material.ior = 1.45;
-    compare(&gpu, "refraction", &glass, 1, 5);
+    compare(gpu, "refraction", &glass, 1, 5);
 
     // A camera inside one big ball sees its inner wall.
     let mut inside = Scene::around(
@@ -226,10 +245,10 @@ fn backends_agree_with_refraction_and_inside_cameras() {
     );
     inside.camera.position = Vec3::new(0.5, 0.3, 0.2);
     inside.camera.look_at = Vec3::new(3.0, 0.0, -4.0);
-    compare(&gpu, "camera inside", &inside, 1, 3);
+    compare(gpu, "camera inside", &inside, 1, 3);
 
     let empty = Scene::around(Vec::new(), Kernel::Povray, 0.5, W as f32 / H as f32);
-    compare(&gpu, "empty", &empty, 1, 3);
+    compare(gpu, "empty", &empty, 1, 3);
 }
 
 #[test]
@@ -284,8 +303,8 @@ fn pipelined_animation_renders_the_same_frames_as_sequential_and_cpu() {
         assert_eq!(report.pipelined, pipelined);
         frames
     };
-    let pipelined = collect(&gpu, true);
-    let sequential = collect(&gpu, false);
+    let pipelined = collect(gpu, true);
+    let sequential = collect(gpu, false);
     let on_cpu = collect(&CpuBackend, false);
     let depth = |f: &Frame| match &f.image {
         FrameImage::Depth(d) => d.clone(),
@@ -317,11 +336,12 @@ fn pipelined_animation_renders_the_same_frames_as_sequential_and_cpu() {
 }
 
 #[test]
-fn a_traversal_stack_overflow_is_reported() {
+fn a_sweep_list_overflow_is_reported() {
     let Some(gpu) = gpu() else { return };
     // A hand-made caterpillar tree 80 levels deep (the builder never makes one deeper than 64):
     // interior node i has the next interior node as its left (near) child and a leaf as its
-    // right one, and every box holds the ray, so each level leaves one entry on the stack.
+    // right one, and every box holds the ray at the same distance, so each level queues one
+    // leaf there: more than the sweep's node list holds at one point.
     let balls = vec![Ball::new(Vec3::ZERO, 1.0, 1.0)];
     let mut scene = Scene::around(balls.clone(), Kernel::Povray, 0.5, 1.0);
     scene.camera = Camera {
@@ -331,11 +351,11 @@ fn a_traversal_stack_overflow_is_reported() {
         fov_y_degrees: 10.0,
     };
     let mut bvh = scene.build_bvh(&BuildParams::fast()).unwrap();
-    let node = |first: u32, counts: u32| BvhNode {
+    let node = |first: u32, count: u32| BvhNode {
         bounds_min: [-1.0; 3],
         first,
         bounds_max: [1.0; 3],
-        counts,
+        count,
     };
     let levels = 80u32;
     let mut nodes: Vec<BvhNode> = (0..levels).map(|i| node(levels + 1 + i, 0)).collect();
@@ -345,7 +365,7 @@ fn a_traversal_stack_overflow_is_reported() {
         .render_frame(&scene, &bvh, &RenderSettings::new(8, 8), &|_| {})
         .map(|f| f.rays)
         .expect_err("an overflow must not pass silently");
-    assert!(err.to_string().contains("traversal stack"), "{err}");
+    assert!(err.to_string().contains("sweep lists"), "{err}");
 }
 
 #[test]
@@ -365,5 +385,5 @@ fn buffers_over_the_devices_limits_are_refused_with_the_limit() {
         "{message}"
     );
     // The backend stays usable after the refusal.
-    render(&gpu, &scene, &bvh, settings(Some(Aov::Mask), 1, 0));
+    render(gpu, &scene, &bvh, settings(Some(Aov::Mask), 1, 0));
 }

@@ -61,16 +61,18 @@ pub enum Error {
         /// The underlying error.
         source: std::io::Error,
     },
-    /// The duplicated leaf lists would exceed the memory budget.
+    /// The build would need more memory than the budget allows.
     #[error(
-        "the BVH's duplicated ball lists need more than the memory budget of {budget_bytes} bytes \
-         ({refs} leaf references so far); lower the support radii or raise the budget"
+        "{balls} balls need about {needed_bytes} bytes to build, more than the memory budget of \
+         {budget_bytes} bytes; raise the budget or render fewer balls"
     )]
     MemoryBudget {
         /// The budget in force.
         budget_bytes: u64,
-        /// References counted when the budget ran out.
-        refs: u64,
+        /// The estimate for this frame.
+        needed_bytes: u64,
+        /// Balls in the frame.
+        balls: u64,
     },
     /// A particle file that cannot be read as a whole (bad header, wrong counts, truncated).
     #[error("{}: {reason}", path.display())]

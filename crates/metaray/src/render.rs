@@ -356,7 +356,7 @@ impl Backend for CpuBackend {
                     let ray = frame.ray(x as f32 + 0.5, y as f32 + 0.5);
                     closest_hit(bvh, &ray, 0.0, f32::INFINITY, camera_inside).map(|hit| {
                         let p = ray.at(hit.t);
-                        let normal = (-surface_sample(bvh, &hit, p).gradient).normalize_or_zero();
+                        let normal = (-surface_sample(bvh, p).gradient).normalize_or_zero();
                         (hit.t, normal)
                     })
                 });

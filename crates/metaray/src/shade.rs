@@ -194,8 +194,8 @@ pub fn radiance(
                 local
             }
         }
-        SurfaceHit::Blob(blob) => {
-            let sample = surface_sample(ctx.bvh, &blob, p);
+        SurfaceHit::Blob(_) => {
+            let sample = surface_sample(ctx.bvh, p);
             let outward = (-sample.gradient).try_normalize().unwrap_or(view);
             let material = &ctx.scene.material;
             let from_outside = outward.dot(view) >= 0.0;

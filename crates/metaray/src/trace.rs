@@ -1,26 +1,24 @@
-//! Ray–metaball intersection on the BVH: the paper's candidate search, made robust.
+//! Ray–metaball intersection: a sweep over the balls along the ray, in the order it enters them.
 //!
-//! Per leaf, the field computed from the leaf's list is exact only inside the union of its own
-//! balls' supports, so the search runs only there: the ray's intervals inside each own support
-//! are merged into *trusted runs*, and in each run the field is sampled at the run's ends and at
-//! the projections of the own balls' centers (where each ball's contribution peaks along the ray).
-//! The first pair of consecutive samples that goes from outside to inside (or, for a ray that
-//! starts inside, from inside to outside) brackets a root, which a bracketing secant (Illinois)
-//! refines. Where two consecutive samples lie on the starting side, the paper's method would
-//! move on and miss a surface that dips in between (grazing rays, balls carved by negative ones);
-//! here a conservative bound on the field over the segment decides whether a short bisection
-//! must look (see [`GAP_DEPTH`]). Leaves overlap, so traversal keeps the nearest root found and
-//! visits only nodes entered before it.
+//! Along one ray every ball is a 1-D function of `t` ([`RayBall`]): its support is crossed on a
+//! chord `[enter, exit]` and its contribution peaks where its center projects. The sweep keeps
+//! the *active* balls (those whose chord holds the current position) and moves from event to
+//! event — a ball entered, a center passed, a ball left — sampling the field there. Between two
+//! events the active set is fixed, so the field there is exactly the sum over it: two samples on
+//! opposite sides bracket a root, which a bracketing secant (Illinois) refines; two samples on the
+//! starting side may still hide a dip across the surface (grazing rays, balls carved by negative
+//! ones), which a conservative bound over the segment rules out or a short bisection finds (see
+//! [`GAP_DEPTH`]). Outside every support the field is zero, below any threshold.
 //!
-//! Along one ray every ball is a 1-D function of `t` ([`RayBall`]), computed once per leaf for
-//! the balls whose support the ray crosses in the leaf's trusted span. The duplicates are read
-//! by blocks of eight: a block whose mask union misses the own balls the ray meets, or whose box
-//! the ray misses in the span, is skipped unread, and the others are tested four lanes at a
-//! time. Before any sample, one bound over the whole span rules most leaves out; samples and
-//! bounds then sum the ray balls four lanes at a time (structure of arrays), in the order the WGSL
-//! twin uses.
+//! The balls come from the BVH in entry order: a best-first traversal opens the nodes by the
+//! distance at which the ray enters their boxes, and before each sample it opens every node
+//! entered before that sample, so every ball holding the sample is known (a ball's chord starts
+//! no earlier than its leaf's box). The search stops at the first crossing, so a ray reads the
+//! balls before its hit and the nodes around them, not whole leaves' neighbourhoods as the paper's
+//! per-leaf duplicates make it do. The WGSL twin in `metaray-gpu` follows the same steps with the
+//! same fixed capacities ([`SWEEP_NODES`], [`SWEEP_PENDING`]).
 
-use crate::bvh::{Bvh, BvhNode, BLOCK_SIZE, MAX_DEPTH, MAX_LEAF_SIZE};
+use crate::bvh::{Bvh, BvhNode, MAX_DEPTH};
 use crate::geometry::Ray;
 use crate::kernel::Kernel;
 use crate::model::{brute_force_field, field_sample, Ball, FieldSample};
@@ -38,36 +36,25 @@ pub const RELATIVE_TOLERANCE: f32 = 1e-6;
 pub struct Hit {
     /// Distance along the (unit) ray direction.
     pub t: f32,
-    /// Index of the leaf that found it; its list gives the exact field around the hit.
-    pub leaf: u32,
 }
 
-/// The field at `p` from one leaf's own balls and duplicates (exact inside its own supports).
-#[inline]
-pub fn leaf_field(bvh: &Bvh, leaf: &BvhNode, p: Vec3) -> f32 {
-    let kernel = bvh.kernel;
-    let mut sum = 0.0;
-    for &i in bvh.all_refs(leaf) {
-        let ball = &bvh.balls[i as usize];
-        let q = (p - ball.center()).length_squared() / (ball.support_radius * ball.support_radius);
-        if q < 1.0 {
-            sum += ball.strength * kernel.value(q);
-        }
-    }
-    sum
+/// Value, gradient and blended color at `p`, from the balls whose supports hold it (found in the
+/// tree: every leaf whose box holds `p`).
+pub fn surface_sample(bvh: &Bvh, p: Vec3) -> FieldSample {
+    POINT_BALLS.with_borrow_mut(|found| {
+        found.clear();
+        bvh.for_each_ball_at(p, |i| found.push(i));
+        field_sample(&bvh.balls, found.iter(), bvh.kernel, p)
+    })
 }
 
-/// Value, gradient and blended color at a hit, from the leaf that found it.
-pub fn surface_sample(bvh: &Bvh, hit: &Hit, p: Vec3) -> FieldSample {
-    let leaf = &bvh.nodes[hit.leaf as usize];
-    field_sample(&bvh.balls, bvh.all_refs(leaf), bvh.kernel, p)
+thread_local! {
+    static POINT_BALLS: std::cell::RefCell<Vec<u32>> = const { std::cell::RefCell::new(Vec::new()) };
 }
 
-/// True when `p` is inside the surface (field above the threshold), using the leaf that owns it.
+/// True when `p` is inside the surface (field above the threshold).
 pub fn is_inside(bvh: &Bvh, p: Vec3) -> bool {
-    bvh.leaves_owning_point(p)
-        .first()
-        .is_some_and(|&leaf| leaf_field(bvh, &bvh.nodes[leaf as usize], p) > bvh.threshold)
+    surface_sample(bvh, p).value > bvh.threshold
 }
 
 /// What the tracer did, counted while [`start_counting`] is in effect (process-wide: one frame
@@ -111,17 +98,15 @@ fn count_ray(bvh: &Bvh, ray: &Ray, t_min: f32, t_end: f32, leaf_visits: u64) {
 }
 
 /// The balls whose support `ray` crosses inside `(t_min, t_end)`, each counted once (through
-/// the leaf that owns it).
+/// the leaf that holds it).
 pub fn ray_ball_pairs(bvh: &Bvh, ray: &Ray, t_min: f32, t_end: f32) -> u64 {
     let mut pairs = 0;
-    let mut limit = t_end;
-    traverse(bvh, ray, t_min, &mut limit, |_, leaf, _| {
+    for_each_leaf_on_ray(bvh, ray, t_min, t_end, |leaf| {
         pairs += bvh
-            .own_refs(leaf)
+            .leaf_balls(leaf)
             .iter()
             .filter(|&&i| support_chord(&bvh.balls[i as usize], ray, t_min, t_end).is_some())
             .count() as u64;
-        Visit::Continue
     });
     pairs
 }
@@ -145,122 +130,63 @@ pub fn closest_hit(
     t_max: f32,
     starts_inside: bool,
 ) -> Option<Hit> {
-    let mut best: Option<Hit> = None;
-    let mut best_t = t_max;
     let mut visits = 0;
-    traverse(bvh, ray, t_min, &mut best_t, |node_index, node, t_limit| {
-        visits += 1;
-        if let Some(t) = intersect_leaf(bvh, node, ray, t_min, t_limit, starts_inside, Refine::Yes)
-        {
-            best = Some(Hit {
-                t,
-                leaf: node_index,
-            });
-            return Visit::Shrink(t);
-        }
-        Visit::Continue
-    });
-    count_ray(bvh, ray, t_min, best_t, visits);
-    best
+    let t = sweep_hit(
+        bvh,
+        ray,
+        t_min,
+        t_max,
+        starts_inside,
+        Refine::Yes,
+        &mut visits,
+    );
+    count_ray(bvh, ray, t_min, t.unwrap_or(t_max), visits);
+    t.map(|t| Hit { t })
 }
 
 /// True when the ray (starting outside) enters the surface anywhere in `(t_min, t_max)`: the
-/// shadow-ray query, which stops at the first hit in any leaf.
+/// shadow-ray query, which stops at the first proven crossing.
 pub fn any_hit(bvh: &Bvh, ray: &Ray, t_min: f32, t_max: f32) -> bool {
-    let mut hit = false;
-    let mut limit = t_max;
     let mut visits = 0;
-    let mut proven_at = t_max;
-    traverse(bvh, ray, t_min, &mut limit, |_, node, t_limit| {
-        visits += 1;
-        if let Some(t) = intersect_leaf(bvh, node, ray, t_min, t_limit, false, Refine::No) {
-            hit = true;
-            proven_at = t;
-            return Visit::Stop;
-        }
-        Visit::Continue
-    });
-    count_ray(bvh, ray, t_min, proven_at, visits);
-    hit
+    let t = sweep_hit(bvh, ray, t_min, t_max, false, Refine::No, &mut visits);
+    count_ray(bvh, ray, t_min, t.unwrap_or(t_max), visits);
+    t.is_some()
 }
 
-/// What a leaf visit tells the traversal.
-enum Visit {
-    Continue,
-    /// A hit at this distance: skip everything entered beyond it.
-    Shrink(f32),
-    Stop,
-}
-
-/// Front-to-back stack traversal over the nodes whose boxes the ray enters before `*t_max`.
-#[inline]
-fn traverse(
+/// Every leaf whose box the ray enters in `[t_min, t_max]` (depth first, in no useful order).
+fn for_each_leaf_on_ray(
     bvh: &Bvh,
     ray: &Ray,
     t_min: f32,
-    t_max: &mut f32,
-    mut visit_leaf: impl FnMut(u32, &BvhNode, f32) -> Visit,
+    t_max: f32,
+    mut visit_leaf: impl FnMut(&BvhNode),
 ) {
-    let Some(root) = bvh.nodes.first() else {
+    if bvh.nodes.is_empty() {
         return;
-    };
-    let Some((root_entry, _)) = root.bounds().ray_interval(ray, t_min, *t_max) else {
-        return;
-    };
-    // Depth-first with the far child pushed first: at most one entry per level, and the builder
-    // bounds the depth by MAX_DEPTH, so this stack cannot overflow.
-    let mut stack = [(0u32, 0.0f32); MAX_DEPTH + 1];
-    stack[0] = (0, root_entry);
+    }
+    // One entry per level at most, and the builder bounds the depth by MAX_DEPTH.
+    let mut stack = [0u32; MAX_DEPTH + 1];
     let mut size = 1;
     while size > 0 {
         size -= 1;
-        let (index, entry) = stack[size];
-        if entry >= *t_max {
-            continue;
-        }
+        let index = stack[size];
         let node = &bvh.nodes[index as usize];
-        if node.is_leaf() {
-            match visit_leaf(index, node, *t_max) {
-                Visit::Continue => {}
-                Visit::Shrink(t) => *t_max = t.min(*t_max),
-                Visit::Stop => return,
-            }
+        if node.bounds().ray_interval(ray, t_min, t_max).is_none() {
             continue;
         }
-        let (left, right) = (index + 1, node.first);
-        let left_hit = bvh.nodes[left as usize]
-            .bounds()
-            .ray_interval(ray, t_min, *t_max);
-        let right_hit = bvh.nodes[right as usize]
-            .bounds()
-            .ray_interval(ray, t_min, *t_max);
-        match (left_hit, right_hit) {
-            (Some((l, _)), Some((r, _))) => {
-                let (near, far) = if l <= r {
-                    ((left, l), (right, r))
-                } else {
-                    ((right, r), (left, l))
-                };
-                stack[size] = far;
-                stack[size + 1] = near;
-                size += 2;
-            }
-            (Some((l, _)), None) => {
-                stack[size] = (left, l);
-                size += 1;
-            }
-            (None, Some((r, _))) => {
-                stack[size] = (right, r);
-                size += 1;
-            }
-            (None, None) => {}
+        if node.is_leaf() {
+            visit_leaf(node);
+        } else {
+            stack[size] = index + 1;
+            stack[size + 1] = node.first;
+            size += 2;
         }
     }
 }
 
 /// A ball as seen along one ray: its contribution at `t` is
-/// `strength · K(((t − center_t)² + miss_sq) · inv_r2)`, a 1-D function, so the many field
-/// evaluations of a leaf search cost a few flops per ball instead of a 3-D distance.
+/// `strength · K(((t − center_t)² + miss_sq) · inv_r2)`, a 1-D function, so the field samples
+/// of the sweep cost a few flops per ball instead of a 3-D distance.
 #[derive(Clone, Copy, Default)]
 pub struct RayBall {
     /// Parameter of the center's projection onto the ray.
@@ -271,24 +197,6 @@ pub struct RayBall {
     pub inv_r2: f32,
     /// Signed strength.
     pub strength: f32,
-}
-
-impl RayBall {
-    /// The ball along `ray`, if its support meets the ray within `[t_min, t_max]`.
-    #[inline]
-    pub fn along(ball: &Ball, ray: &Ray, t_min: f32, t_max: f32) -> Option<RayBall> {
-        let (center_t, miss_sq, half_chord) = chord(ball, ray)?;
-        if center_t + half_chord < t_min || center_t - half_chord > t_max {
-            return None;
-        }
-        let inv_r2 = 1.0 / (ball.support_radius * ball.support_radius);
-        Some(RayBall {
-            center_t,
-            miss_sq,
-            inv_r2,
-            strength: ball.strength,
-        })
-    }
 }
 
 /// The ray's passage through a ball's support: `(center projection, squared miss distance,
@@ -313,96 +221,8 @@ fn support_chord(ball: &Ball, ray: &Ray, t_min: f32, t_max: f32) -> Option<(f32,
     (enter < exit).then_some((enter, center_t, exit))
 }
 
-/// The balls of one block as lanes (unused lanes have `radius_sq = 0`, which no ray crosses).
-#[derive(Default)]
-struct BlockLanes {
-    x: [f32; BLOCK_SIZE],
-    y: [f32; BLOCK_SIZE],
-    z: [f32; BLOCK_SIZE],
-    radius_sq: [f32; BLOCK_SIZE],
-    strength: [f32; BLOCK_SIZE],
-}
-
-impl BlockLanes {
-    /// The `count` balls referenced from `leaf_refs[start ..]`.
-    #[inline]
-    fn gather(bvh: &Bvh, start: usize, count: usize) -> BlockLanes {
-        let mut lanes = BlockLanes::default();
-        for (lane, &i) in bvh.leaf_refs[start..start + count].iter().enumerate() {
-            let ball = &bvh.balls[i as usize];
-            lanes.x[lane] = ball.center[0];
-            lanes.y[lane] = ball.center[1];
-            lanes.z[lane] = ball.center[2];
-            lanes.radius_sq[lane] = ball.support_radius * ball.support_radius;
-            lanes.strength[lane] = ball.strength;
-        }
-        lanes
-    }
-}
-
-/// The ray's chords through the eight supports of one block, computed four lanes at a time.
-struct BlockChords {
-    /// Bit per lane: the ray crosses that support within the span.
-    hits: u32,
-    center_t: [f32; BLOCK_SIZE],
-    miss_sq: [f32; BLOCK_SIZE],
-}
-
-/// [`RayBall::along`] for the eight balls of a block at once, on the block's lanes.
-#[inline]
-fn block_chords(lanes: &BlockLanes, ray: &Ray, t_min: f32, t_max: f32) -> BlockChords {
-    use glam::Vec4;
-    let mut out = BlockChords {
-        hits: 0,
-        center_t: [0.0; BLOCK_SIZE],
-        miss_sq: [0.0; BLOCK_SIZE],
-    };
-    let (o, d) = (ray.origin, ray.direction);
-    for half in 0..BLOCK_SIZE / 4 {
-        let at = |a: &[f32; BLOCK_SIZE]| Vec4::from_slice(&a[4 * half..4 * half + 4]);
-        let tx = at(&lanes.x) - Vec4::splat(o.x);
-        let ty = at(&lanes.y) - Vec4::splat(o.y);
-        let tz = at(&lanes.z) - Vec4::splat(o.z);
-        let center_t = tx * d.x + ty * d.y + tz * d.z;
-        // The perpendicular vector, as in `chord`, keeps precision far from the origin.
-        let (px, py, pz) = (
-            tx - center_t * d.x,
-            ty - center_t * d.y,
-            tz - center_t * d.z,
-        );
-        let miss_sq = px * px + py * py + pz * pz;
-        let radius_sq = at(&lanes.radius_sq);
-        let half_chord = Vec4::from_array(
-            (radius_sq - miss_sq)
-                .max(Vec4::ZERO)
-                .to_array()
-                .map(f32::sqrt),
-        );
-        let crossed = miss_sq.cmplt(radius_sq)
-            & (center_t + half_chord).cmpge(Vec4::splat(t_min))
-            & (center_t - half_chord).cmple(Vec4::splat(t_max));
-        out.hits |= crossed.bitmask() << (4 * half);
-        center_t.write_to_slice(&mut out.center_t[4 * half..4 * half + 4]);
-        miss_sq.write_to_slice(&mut out.miss_sq[4 * half..4 * half + 4]);
-    }
-    out
-}
-
-/// Most balls of a leaf kept per ray on the stack; longer lists (very dense scenes) spill to the
-/// heap.
-pub const RAY_BALLS_INLINE: usize = 96;
-
-/// One sample position of a leaf's search: where an own support starts or ends, or where an own
-/// center projects onto the ray.
-#[derive(Clone, Copy)]
-struct Event {
-    t: f32,
-    /// +1 entering an own support, −1 leaving one, 0 a center projection.
-    coverage_change: i32,
-}
-
-/// The leaf's field along the ray at `t` from its ray-local balls, one ball after another: the
-/// slow twin of the four-lane sums the leaf search uses (compared in the tests below).
+/// The field along the ray at `t` from ray-local balls, one ball after another, with no shortcut:
+/// the slow twin of the sweep's sums (compared in the tests below).
 pub fn ray_field(kernel: Kernel, balls: &[RayBall], t: f32) -> f32 {
     let mut sum = 0.0;
     for b in balls {
@@ -415,8 +235,8 @@ pub fn ray_field(kernel: Kernel, balls: &[RayBall], t: f32) -> f32 {
     sum
 }
 
-/// Whether a leaf search refines the root it brackets (closest hit) or stops at the bracket (any
-/// hit, where the position does not matter).
+/// Whether the sweep refines the root it brackets (closest hit) or stops at the bracket (any hit,
+/// where the position does not matter).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Refine {
     /// Run the secant to the tolerance and return the root.
@@ -425,414 +245,8 @@ pub enum Refine {
     No,
 }
 
-/// The leaf candidate search and bracketed secant: the nearest crossing in `(t_min, t_max)`
-/// inside this leaf's own supports, in the direction given by `starts_inside`.
-pub fn intersect_leaf(
-    bvh: &Bvh,
-    leaf: &BvhNode,
-    ray: &Ray,
-    t_min: f32,
-    t_max: f32,
-    starts_inside: bool,
-    refine: Refine,
-) -> Option<f32> {
-    let own_count = leaf.own_count();
-    let refs = bvh.all_refs(leaf);
-    // Own balls first: most leaves a ray's box test lets through are missed by every own
-    // support, and then the (many more) duplicates need not be looked at.
-    let mut events = [Event {
-        t: 0.0,
-        coverage_change: 0,
-    }; 3 * MAX_LEAF_SIZE];
-    let mut count = 0;
-    let mut hit_own = 0u16;
-    for (k, &i) in refs[..own_count].iter().enumerate() {
-        if let Some((enter, center_t, exit)) =
-            support_chord(&bvh.balls[i as usize], ray, t_min, t_max)
-        {
-            hit_own |= 1 << k;
-            events[count] = Event {
-                t: enter,
-                coverage_change: 1,
-            };
-            events[count + 1] = Event {
-                t: center_t.clamp(enter, exit),
-                coverage_change: 0,
-            };
-            events[count + 2] = Event {
-                t: exit,
-                coverage_change: -1,
-            };
-            count += 3;
-        }
-    }
-    if count == 0 {
-        return None;
-    }
-    // Only balls whose support the ray crosses inside the leaf's trusted span contribute there,
-    // and those overlap an own ball the ray meets: the masks and the blocks' boxes skip the rest
-    // unread.
-    let (span_min, span_max) = events[..count]
-        .iter()
-        .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), e| {
-            (lo.min(e.t), hi.max(e.t))
-        });
-    let mut inline = [RayBall::default(); RAY_BALLS_INLINE];
-    let mut spilled: Vec<RayBall> = Vec::new();
-    let mut kept = 0;
-    let mut keep = |ray_ball: RayBall| {
-        if kept < RAY_BALLS_INLINE {
-            inline[kept] = ray_ball;
-        } else {
-            if spilled.is_empty() {
-                spilled.extend_from_slice(&inline);
-            }
-            spilled.push(ray_ball);
-        }
-        kept += 1;
-    };
-    for (k, &i) in refs[..own_count].iter().enumerate() {
-        if hit_own & (1 << k) != 0 {
-            if let Some(ray_ball) = RayBall::along(&bvh.balls[i as usize], ray, span_min, span_max)
-            {
-                keep(ray_ball);
-            }
-        }
-    }
-    // Duplicates by block: a block none of whose balls overlaps an own ball the ray meets, or
-    // whose box the ray misses in the span, is skipped without reading its balls.
-    let dup_start = leaf.first as usize + own_count;
-    let dup_end = dup_start + leaf.duplicate_count();
-    let first_block = dup_start / BLOCK_SIZE;
-    for (b, block) in bvh.duplicate_blocks(leaf).iter().enumerate() {
-        if block.own_mask & u32::from(hit_own) == 0
-            || block
-                .bounds()
-                .ray_interval(ray, span_min, span_max)
-                .is_none()
-        {
-            continue;
-        }
-        let start = (first_block + b) * BLOCK_SIZE;
-        let count = BLOCK_SIZE.min(dup_end - start);
-        let lanes = BlockLanes::gather(bvh, start, count);
-        let crossed = block_chords(&lanes, ray, span_min, span_max);
-        for lane in 0..count {
-            if crossed.hits & (1 << lane) == 0 || bvh.leaf_masks[start + lane] & hit_own == 0 {
-                continue;
-            }
-            keep(RayBall {
-                center_t: crossed.center_t[lane],
-                miss_sq: crossed.miss_sq[lane],
-                inv_r2: 1.0 / lanes.radius_sq[lane],
-                strength: lanes.strength[lane],
-            });
-        }
-    }
-    let ray_balls: &[RayBall] = if spilled.is_empty() {
-        &inline[..kept]
-    } else {
-        &spilled
-    };
-    LANES.with_borrow_mut(|lanes| {
-        lanes.fill(ray_balls);
-        let search = LeafSearch {
-            kernel: bvh.kernel,
-            threshold: bvh.threshold,
-            lanes,
-            starts_inside,
-            tolerance: bvh.scene_scale() * RELATIVE_TOLERANCE,
-        };
-        search_leaf(
-            &search,
-            &mut events[..count],
-            span_min,
-            span_max,
-            t_min,
-            t_max,
-            refine,
-        )
-    })
-}
-
-/// The search of [`intersect_leaf`] once its ray balls are in lanes: the whole-span bound, then
-/// the events in ray order.
-fn search_leaf(
-    search: &LeafSearch,
-    events: &mut [Event],
-    span_min: f32,
-    span_max: f32,
-    t_min: f32,
-    t_max: f32,
-    refine: Refine,
-) -> Option<f32> {
-    // Most leaves a ray reaches hold no crossing for it (rays leaving the surface, leaves behind
-    // the hit): one bound over the whole trusted span proves that for a third of them in dense
-    // data, before any sample is taken.
-    if !search.segment_may_cross(span_min, span_max.min(t_max)) {
-        return None;
-    }
-    // Insertion sort: at most 48 nearly sorted entries. At equal t, entries come before exits so
-    // that touching supports form one run.
-    for i in 1..events.len() {
-        let mut j = i;
-        while j > 0 && {
-            let (a, b) = (events[j - 1], events[j]);
-            a.t > b.t || (a.t == b.t && a.coverage_change < b.coverage_change)
-        } {
-            events.swap(j - 1, j);
-            j -= 1;
-        }
-    }
-
-    // `previous` is the last sample of the current trusted run: (t, field − T).
-    let mut previous: Option<(f32, f32)> = None;
-    let mut coverage = 0;
-    for event in events.iter() {
-        if event.t > t_max {
-            break;
-        }
-        if coverage == 0 {
-            previous = None;
-        }
-        let g = match previous {
-            Some((t, g)) if t == event.t => g,
-            _ => search.excess(event.t),
-        };
-        if let Some((t_prev, g_prev)) = previous {
-            let bracket = if search.crosses(g_prev, g) {
-                Some((t_prev, g_prev, event.t, g))
-            } else if search.on_start_side(g_prev) && search.on_start_side(g) {
-                // Both samples on the starting side: the surface may still dip in between
-                // (grazing rays, negative balls). Bisect wherever a bound says it can.
-                search.hidden_bracket((t_prev, g_prev), (event.t, g), GAP_DEPTH)
-            } else {
-                None
-            };
-            if let Some((a, ga, b, gb)) = bracket {
-                if refine == Refine::No {
-                    // A bracket inside [t_min, t_max] proves a crossing: enough for a shadow ray.
-                    return Some(b);
-                }
-                let t = refine_root(|t| search.excess(t), a, ga, b, gb, search.tolerance);
-                return (t > t_min && t < t_max).then_some(t);
-            }
-        }
-        previous = Some((event.t, g));
-        coverage += event.coverage_change;
-    }
-    None
-}
-
 /// Bisection levels spent looking for a crossing between two samples on the same side.
 pub const GAP_DEPTH: u32 = 3;
-
-thread_local! {
-    /// Per-thread lanes of the current leaf search (reused: no allocation per leaf).
-    static LANES: std::cell::RefCell<RayBallLanes> = std::cell::RefCell::new(RayBallLanes::default());
-}
-
-/// A leaf search's ray balls as four-wide lanes (structure of arrays, padded with zero-strength
-/// balls), so that each sample and each bound sums four balls per step. Lane k sums the balls
-/// at positions k, k + 4, …; the four partial sums are added at the end.
-#[derive(Default)]
-struct RayBallLanes {
-    center_t: Vec<glam::Vec4>,
-    miss_sq: Vec<glam::Vec4>,
-    inv_r2: Vec<glam::Vec4>,
-    strength: Vec<glam::Vec4>,
-}
-
-impl RayBallLanes {
-    fn fill(&mut self, balls: &[RayBall]) {
-        use glam::Vec4;
-        self.center_t.clear();
-        self.miss_sq.clear();
-        self.inv_r2.clear();
-        self.strength.clear();
-        for group in balls.chunks(4) {
-            let lane = |f: fn(&RayBall) -> f32| {
-                let mut v = [0.0; 4];
-                for (slot, b) in v.iter_mut().zip(group) {
-                    *slot = f(b);
-                }
-                Vec4::from_array(v)
-            };
-            self.center_t.push(lane(|b| b.center_t));
-            self.miss_sq.push(lane(|b| b.miss_sq));
-            self.inv_r2.push(lane(|b| b.inv_r2));
-            self.strength.push(lane(|b| b.strength));
-        }
-    }
-
-    /// The field at `t` ([`ray_field`], four balls at a time).
-    #[inline]
-    fn field(&self, kernel: Kernel, t: f32) -> f32 {
-        match kernel {
-            Kernel::Povray => self.field_with(t, kernel_lanes::povray),
-            Kernel::Wyvill => self.field_with(t, kernel_lanes::wyvill),
-            Kernel::Wendland => self.field_with(t, kernel_lanes::wendland),
-            Kernel::Cubic => self.field_with(t, kernel_lanes::cubic),
-        }
-    }
-
-    #[inline(always)]
-    fn field_with(&self, t: f32, k: impl Fn(glam::Vec4) -> glam::Vec4) -> f32 {
-        use glam::Vec4;
-        let t = Vec4::splat(t);
-        let mut sum = Vec4::ZERO;
-        for i in 0..self.center_t.len() {
-            let dt = t - self.center_t[i];
-            let q = (dt * dt + self.miss_sq[i]) * self.inv_r2[i];
-            sum += self.strength[i] * kernel_lanes::inside(q, k(q));
-        }
-        sum.element_sum()
-    }
-
-    /// The bound of [`LeafSearch::segment_may_cross`] on `[a, b]`: each ball at its nearest
-    /// point of the segment when it pushes the field towards the crossing searched for, at its
-    /// farthest otherwise.
-    #[inline]
-    fn bound(&self, kernel: Kernel, a: f32, b: f32, starts_inside: bool) -> f32 {
-        match kernel {
-            Kernel::Povray => self.bound_with(a, b, starts_inside, kernel_lanes::povray),
-            Kernel::Wyvill => self.bound_with(a, b, starts_inside, kernel_lanes::wyvill),
-            Kernel::Wendland => self.bound_with(a, b, starts_inside, kernel_lanes::wendland),
-            Kernel::Cubic => self.bound_with(a, b, starts_inside, kernel_lanes::cubic),
-        }
-    }
-
-    #[inline(always)]
-    fn bound_with(
-        &self,
-        a: f32,
-        b: f32,
-        starts_inside: bool,
-        k: impl Fn(glam::Vec4) -> glam::Vec4,
-    ) -> f32 {
-        use glam::{BVec4A, Vec4};
-        let (va, vb) = (Vec4::splat(a), Vec4::splat(b));
-        let inside = BVec4A::splat(starts_inside);
-        let mut bound = Vec4::ZERO;
-        for i in 0..self.center_t.len() {
-            let c = self.center_t[i];
-            let towards_max = self.strength[i].cmpgt(Vec4::ZERO) ^ inside;
-            let nearest = c.max(va).min(vb) - c;
-            let farthest = (va - c).abs().max((vb - c).abs());
-            let dt = Vec4::select(towards_max, nearest, farthest);
-            let q = (dt * dt + self.miss_sq[i]) * self.inv_r2[i];
-            bound += self.strength[i] * kernel_lanes::inside(q, k(q));
-        }
-        bound.element_sum()
-    }
-}
-
-/// The kernels of [`Kernel::value_and_slope`] on four lanes, written with the same operations in
-/// the same order.
-mod kernel_lanes {
-    use glam::Vec4;
-
-    /// `value` where `q < 1`, else 0.
-    #[inline(always)]
-    pub fn inside(q: Vec4, value: Vec4) -> Vec4 {
-        Vec4::select(q.cmplt(Vec4::ONE), value, Vec4::ZERO)
-    }
-
-    fn sqrt(v: Vec4) -> Vec4 {
-        Vec4::from_array(v.max(Vec4::ZERO).to_array().map(f32::sqrt))
-    }
-
-    #[inline(always)]
-    pub fn povray(q: Vec4) -> Vec4 {
-        let u = Vec4::ONE - q;
-        u * u
-    }
-
-    #[inline(always)]
-    pub fn wyvill(q: Vec4) -> Vec4 {
-        Vec4::ONE
-            + q * (Vec4::splat(-22.0 / 9.0)
-                + q * (Vec4::splat(17.0 / 9.0) - q * Vec4::splat(4.0 / 9.0)))
-    }
-
-    #[inline(always)]
-    pub fn wendland(q: Vec4) -> Vec4 {
-        let x = sqrt(q);
-        let u = Vec4::ONE - x;
-        let u3 = u * u * u;
-        u3 * u * (Vec4::splat(4.0) * x + Vec4::ONE)
-    }
-
-    #[inline(always)]
-    pub fn cubic(q: Vec4) -> Vec4 {
-        let x = sqrt(q);
-        let near = Vec4::ONE - Vec4::splat(6.0) * q + Vec4::splat(6.0) * q * x;
-        let u = Vec4::ONE - x;
-        let far = Vec4::splat(2.0) * u * u * u;
-        Vec4::select(x.cmplt(Vec4::splat(0.5)), near, far)
-    }
-}
-
-/// One leaf's search along one ray.
-struct LeafSearch<'a> {
-    kernel: Kernel,
-    threshold: f32,
-    lanes: &'a RayBallLanes,
-    starts_inside: bool,
-    tolerance: f32,
-}
-
-impl LeafSearch<'_> {
-    /// Field minus threshold at `t`: positive inside.
-    #[inline]
-    fn excess(&self, t: f32) -> f32 {
-        self.lanes.field(self.kernel, t) - self.threshold
-    }
-
-    #[inline]
-    fn on_start_side(&self, g: f32) -> bool {
-        (g > 0.0) == self.starts_inside
-    }
-
-    /// A crossing from the starting side to the other between two samples.
-    #[inline]
-    fn crosses(&self, ga: f32, gb: f32) -> bool {
-        self.on_start_side(ga) && !self.on_start_side(gb)
-    }
-
-    /// Conservative test: can the field cross the threshold, in the direction searched for,
-    /// anywhere on `[a, b]`? For an entry it bounds the field from above (each positive ball at
-    /// its nearest point of the segment, each negative one at its farthest, since every kernel
-    /// decreases with distance); for an exit, from below.
-    fn segment_may_cross(&self, a: f32, b: f32) -> bool {
-        let bound = self.lanes.bound(self.kernel, a, b, self.starts_inside);
-        if self.starts_inside {
-            bound <= self.threshold
-        } else {
-            bound > self.threshold
-        }
-    }
-
-    /// Bisects `[a, b]`, whose ends are both on the starting side, where [`Self::segment_may_cross`]
-    /// allows a crossing; returns the first bracket found, in ray order.
-    fn hidden_bracket(
-        &self,
-        (a, ga): (f32, f32),
-        (b, gb): (f32, f32),
-        depth: u32,
-    ) -> Option<(f32, f32, f32, f32)> {
-        if depth == 0 || b - a <= self.tolerance || !self.segment_may_cross(a, b) {
-            return None;
-        }
-        let m = 0.5 * (a + b);
-        let gm = self.excess(m);
-        if !self.on_start_side(gm) {
-            return Some((a, ga, m, gm));
-        }
-        self.hidden_bracket((a, ga), (m, gm), depth - 1)
-            .or_else(|| self.hidden_bracket((m, gm), (b, gb), depth - 1))
-    }
-}
 
 /// Illinois regula falsi on `g` over a bracket with `g(a)` and `g(b)` of opposite signs: a secant
 /// that keeps the root bracketed and halves the stale end's value so it converges superlinearly.
@@ -910,18 +324,434 @@ pub fn reference_closest_hit(
     None
 }
 
+// ---------------------------------------------------------------------------------------------
+// The sweep: every ball the ray crosses, in the order the ray enters them.
+
+/// A ball's passage along one ray, as the sweep keeps it.
+#[derive(Clone, Copy)]
+struct Chord {
+    enter: f32,
+    exit: f32,
+    ball: RayBall,
+}
+
+/// A ball whose support holds the sweep's current position.
+#[derive(Clone, Copy)]
+struct Active {
+    ball: RayBall,
+    exit: f32,
+    /// The ball's next event: where its center projects while that sample is still ahead (it
+    /// lies inside the chord), then its exit.
+    next: f32,
+}
+
+impl Active {
+    /// The ball entered at `position`, whose chord ends at `exit`.
+    #[inline]
+    fn entered(ball: RayBall, position: f32, exit: f32) -> Active {
+        let next = if ball.center_t > position {
+            ball.center_t.min(exit)
+        } else {
+            exit
+        };
+        Active { ball, exit, next }
+    }
+}
+
+/// Nodes entered but not yet opened, and balls seen but not yet entered, that the sweep keeps
+/// (the GPU's fixed arrays have these sizes). Past them the farthest is dropped and the window
+/// ends where it began; the next window starts from the root there.
+pub const SWEEP_NODES: usize = 32;
+/// See [`SWEEP_NODES`].
+pub const SWEEP_PENDING: usize = 32;
+
+/// Keeps `list` sorted by decreasing key (the nearest last) with at most `capacity` entries;
+/// returns the key of an entry dropped to make room.
+#[inline]
+fn insert_nearest_last<T: Copy>(
+    list: &mut Vec<(f32, T)>,
+    key: f32,
+    item: T,
+    capacity: usize,
+) -> Option<f32> {
+    let at = list.partition_point(|&(k, _)| k > key);
+    list.insert(at, (key, item));
+    (list.len() > capacity).then(|| list.remove(0).0)
+}
+
+/// Reused per thread: no allocation per ray.
+#[derive(Default)]
+struct SweepScratch {
+    nodes: Vec<(f32, u32)>,
+    pending: Vec<(f32, Chord)>,
+    active: Vec<Active>,
+}
+
+thread_local! {
+    static SWEEP: std::cell::RefCell<SweepScratch> = std::cell::RefCell::new(SweepScratch::default());
+}
+
+/// What the sweep knows in one window `[w0, w1)` of the ray: the nodes entered but not opened
+/// (nearest last), the balls seen but not entered (nearest last), and the active balls.
+struct Window<'a> {
+    bvh: &'a Bvh,
+    ray: &'a Ray,
+    w0: f32,
+    /// Where the window ends: lowered when a full list drops its farthest entry, since past
+    /// that entry's distance the lists no longer hold everything the ray meets.
+    w1: f32,
+    /// The sweep's position: every event before it has been applied.
+    position: f32,
+    /// Multiplies [`SWEEP_NODES`] and [`SWEEP_PENDING`].
+    capacity: usize,
+    nodes: &'a mut Vec<(f32, u32)>,
+    pending: &'a mut Vec<(f32, Chord)>,
+    active: &'a mut Vec<Active>,
+    leaf_visits: u64,
+}
+
+impl Window<'_> {
+    /// The next event: the nearest pending entry, center or exit.
+    #[inline]
+    fn next_event(&self) -> f32 {
+        let mut t = self.pending.last().map_or(f32::INFINITY, |p| p.0);
+        for a in self.active.iter() {
+            if a.next < t {
+                t = a.next;
+            }
+        }
+        t
+    }
+
+    /// Opens every node the ray enters before the next event and returns that event: then every
+    /// ball whose support holds it is known.
+    fn open_until_next_event(&mut self) -> f32 {
+        let mut te = self.next_event();
+        while let Some(&(entry, index)) = self.nodes.last() {
+            if entry > te || entry >= self.w1 {
+                break;
+            }
+            self.nodes.pop();
+            // Descend into the nearer child directly while it is due, as a depth-first
+            // traversal would, instead of queueing it.
+            let mut index = index;
+            loop {
+                let node = &self.bvh.nodes[index as usize];
+                if node.is_leaf() {
+                    self.open_leaf(node, &mut te);
+                    break;
+                }
+                match self.queue_children(index, node) {
+                    Some((entry, near)) if entry <= te && entry < self.w1 => index = near,
+                    Some((entry, near)) => {
+                        self.queue(entry, near);
+                        break;
+                    }
+                    None => break,
+                }
+            }
+        }
+        te
+    }
+
+    /// Queues the farther child the ray enters and returns the nearer one.
+    #[inline]
+    fn queue_children(&mut self, index: u32, node: &BvhNode) -> Option<(f32, u32)> {
+        let (left, right) = (index + 1, node.first);
+        let entry_of = |child: u32| {
+            self.bvh.nodes[child as usize]
+                .bounds()
+                .ray_interval(self.ray, self.w0, self.w1)
+                .map(|(entry, _)| (entry, child))
+        };
+        match (entry_of(left), entry_of(right)) {
+            (Some(l), Some(r)) => {
+                let (near, far) = if l.0 <= r.0 { (l, r) } else { (r, l) };
+                self.queue(far.0, far.1);
+                Some(near)
+            }
+            (one, None) | (None, one) => one,
+        }
+    }
+
+    #[inline]
+    fn queue(&mut self, entry: f32, node: u32) {
+        if let Some(dropped) =
+            insert_nearest_last(self.nodes, entry, node, SWEEP_NODES * self.capacity)
+        {
+            self.w1 = self.w1.min(dropped);
+        }
+    }
+
+    /// Files the leaf's balls that the ray crosses in the window: active when the sweep is
+    /// already inside their support, pending otherwise.
+    fn open_leaf(&mut self, node: &BvhNode, te: &mut f32) {
+        self.leaf_visits += 1;
+        for &i in self.bvh.leaf_balls(node) {
+            let ball = &self.bvh.balls[i as usize];
+            let Some((center_t, miss_sq, half_chord)) = chord(ball, self.ray) else {
+                continue;
+            };
+            let (enter, exit) = (center_t - half_chord, center_t + half_chord);
+            if exit <= self.position || enter >= self.w1 {
+                continue;
+            }
+            let ball = RayBall {
+                center_t,
+                miss_sq,
+                inv_r2: 1.0 / (ball.support_radius * ball.support_radius),
+                strength: ball.strength,
+            };
+            if enter <= self.position {
+                let active = Active::entered(ball, self.position, exit);
+                *te = te.min(active.next);
+                self.active.push(active);
+            } else {
+                let chord = Chord { enter, exit, ball };
+                let capacity = SWEEP_PENDING * self.capacity;
+                if let Some(dropped) = insert_nearest_last(self.pending, enter, chord, capacity) {
+                    self.w1 = self.w1.min(dropped);
+                }
+                *te = te.min(enter);
+            }
+        }
+    }
+
+    /// Applies the events at `t`: balls entered, centers passed, balls left.
+    fn advance_to(&mut self, t: f32) {
+        while self.pending.last().is_some_and(|p| p.0 <= t) {
+            let (_, c) = self.pending.pop().expect("checked");
+            self.active.push(Active::entered(c.ball, c.enter, c.exit));
+        }
+        self.active.retain_mut(|a| {
+            if a.next <= t {
+                a.next = a.exit;
+            }
+            a.exit > t
+        });
+        self.position = t;
+    }
+}
+
+/// The field minus the threshold at `t` from the balls whose supports hold the sweep's position,
+/// for the kernel `Kernel::ALL[K]` (a constant, so the kernel's `match` folds away).
+#[inline]
+fn active_excess<const K: usize>(threshold: f32, active: &[Active], t: f32) -> f32 {
+    let mut sum = 0.0;
+    for a in active {
+        let b = &a.ball;
+        let dt = t - b.center_t;
+        let q = (dt * dt + b.miss_sq) * b.inv_r2;
+        sum += b.strength * Kernel::ALL[K].value(q);
+    }
+    sum - threshold
+}
+
+struct Sweep<'a, const K: usize> {
+    threshold: f32,
+    starts_inside: bool,
+    tolerance: f32,
+    t_min: f32,
+    t_max: f32,
+    refine: Refine,
+    active: &'a [Active],
+}
+
+impl<const K: usize> Sweep<'_, K> {
+    #[inline]
+    fn excess(&self, t: f32) -> f32 {
+        active_excess::<K>(self.threshold, self.active, t)
+    }
+
+    #[inline]
+    fn on_start_side(&self, g: f32) -> bool {
+        (g > 0.0) == self.starts_inside
+    }
+
+    fn segment_may_cross(&self, a: f32, b: f32) -> bool {
+        let mut bound = 0.0;
+        for act in self.active {
+            let ball = &act.ball;
+            let towards_max = (ball.strength > 0.0) != self.starts_inside;
+            let dt = if towards_max {
+                ball.center_t.clamp(a, b) - ball.center_t
+            } else {
+                (a - ball.center_t).abs().max((b - ball.center_t).abs())
+            };
+            let q = (dt * dt + ball.miss_sq) * ball.inv_r2;
+            bound += ball.strength * Kernel::ALL[K].value(q);
+        }
+        if self.starts_inside {
+            bound <= self.threshold
+        } else {
+            bound > self.threshold
+        }
+    }
+
+    fn hidden_bracket(
+        &self,
+        (a, ga): (f32, f32),
+        (b, gb): (f32, f32),
+        depth: u32,
+    ) -> Option<(f32, f32, f32, f32)> {
+        if depth == 0 || b - a <= self.tolerance || !self.segment_may_cross(a, b) {
+            return None;
+        }
+        let m = 0.5 * (a + b);
+        let gm = self.excess(m);
+        if !self.on_start_side(gm) {
+            return Some((a, ga, m, gm));
+        }
+        self.hidden_bracket((a, ga), (m, gm), depth - 1)
+            .or_else(|| self.hidden_bracket((m, gm), (b, gb), depth - 1))
+    }
+
+    /// The crossing between two consecutive samples, over which the active balls are fixed.
+    fn between(&self, (a, ga): (f32, f32), (b, gb): (f32, f32)) -> Option<f32> {
+        let bracket = if self.on_start_side(ga) && !self.on_start_side(gb) {
+            Some((a, ga, b, gb))
+        } else if self.on_start_side(ga) && self.on_start_side(gb) {
+            self.hidden_bracket((a, ga), (b, gb), GAP_DEPTH)
+        } else {
+            None
+        };
+        let (a, ga, b, gb) = bracket?;
+        if self.refine == Refine::No {
+            return Some(b);
+        }
+        let t = refine_root(|t| self.excess(t), a, ga, b, gb, self.tolerance);
+        (t > self.t_min && t < self.t_max).then_some(t)
+    }
+}
+
+/// The first crossing along `ray` in `(t_min, t_max)`, found by sweeping every ball the ray
+/// crosses in the order it enters them.
+fn sweep_hit(
+    bvh: &Bvh,
+    ray: &Ray,
+    t_min: f32,
+    t_max: f32,
+    starts_inside: bool,
+    refine: Refine,
+    visits: &mut u64,
+) -> Option<f32> {
+    let sweep = match bvh.kernel {
+        Kernel::Povray => sweep_hit_with::<0>,
+        Kernel::Wyvill => sweep_hit_with::<1>,
+        Kernel::Wendland => sweep_hit_with::<2>,
+        Kernel::Cubic => sweep_hit_with::<3>,
+    };
+    sweep(bvh, ray, t_min, t_max, starts_inside, refine, visits)
+}
+
+/// [`sweep_hit`] for the kernel `Kernel::ALL[K]`.
+fn sweep_hit_with<const K: usize>(
+    bvh: &Bvh,
+    ray: &Ray,
+    t_min: f32,
+    t_max: f32,
+    starts_inside: bool,
+    refine: Refine,
+    leaf_visits: &mut u64,
+) -> Option<f32> {
+    let root = bvh.nodes.first()?;
+    let threshold = bvh.threshold;
+    let tolerance = bvh.scene_scale() * RELATIVE_TOLERANCE;
+    SWEEP.with_borrow_mut(|scratch| {
+        let mut capacity = 1;
+        let mut w0 = t_min;
+        // The last sample, while the sweep is inside some support: (t, field − threshold).
+        let mut previous: Option<(f32, f32)> = None;
+        loop {
+            scratch.nodes.clear();
+            scratch.pending.clear();
+            scratch.active.clear();
+            let mut window = Window {
+                bvh,
+                ray,
+                w0,
+                w1: t_max,
+                position: w0,
+                capacity,
+                nodes: &mut scratch.nodes,
+                pending: &mut scratch.pending,
+                active: &mut scratch.active,
+                leaf_visits: 0,
+            };
+            if let Some((entry, _)) = root.bounds().ray_interval(ray, w0, t_max) {
+                window.nodes.push((entry, 0));
+            }
+            // The balls whose supports hold w0 are known once the nodes before the first event
+            // are open.
+            let mut te = window.open_until_next_event();
+            if window.w1 <= w0 {
+                // More nodes or balls meet at the window's start than the lists keep.
+                *leaf_visits += window.leaf_visits;
+                capacity *= 2;
+                continue;
+            }
+            if window.active.is_empty() {
+                previous = None;
+            } else if previous.is_none() {
+                previous = Some((w0, active_excess::<K>(threshold, window.active, w0)));
+            }
+            let found = loop {
+                let at_end = te >= window.w1;
+                if at_end {
+                    te = window.w1;
+                }
+                if te == f32::INFINITY {
+                    break None;
+                }
+                if !window.active.is_empty() {
+                    let sweep = Sweep::<K> {
+                        threshold,
+                        starts_inside,
+                        tolerance,
+                        t_min,
+                        t_max,
+                        refine,
+                        active: window.active,
+                    };
+                    let g = sweep.excess(te);
+                    if let Some(t) = previous.and_then(|p| sweep.between(p, (te, g))) {
+                        break Some(t);
+                    }
+                    previous = Some((te, g));
+                }
+                if at_end {
+                    break None;
+                }
+                window.advance_to(te);
+                if window.active.is_empty() {
+                    previous = None;
+                } else if previous.is_none() {
+                    previous = Some((te, active_excess::<K>(threshold, window.active, te)));
+                }
+                te = window.open_until_next_event();
+            };
+            *leaf_visits += window.leaf_visits;
+            let w1 = window.w1;
+            if found.is_some() || w1 >= t_max || te == f32::INFINITY {
+                return found;
+            }
+            w0 = w1;
+        }
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::scene::SplitMix64;
 
-    /// The four-lane field and bound equal the one-ball-at-a-time sums, up to the order of the
-    /// additions.
+    /// The sweep's sums over its active balls equal the ball-by-ball field and bound of the
+    /// same balls, in every kernel.
     #[test]
-    fn lanes_match_the_scalar_sums() {
-        let mut rng = SplitMix64(3);
-        for kernel in Kernel::ALL {
-            for count in [0usize, 1, 3, 4, 7, 33] {
+    fn active_sums_match_the_ball_by_ball_field() {
+        fn check<const K: usize>(rng: &mut SplitMix64) {
+            let kernel = Kernel::ALL[K];
+            for count in [0usize, 1, 3, 7, 33] {
                 let balls: Vec<RayBall> = (0..count)
                     .map(|_| RayBall {
                         center_t: rng.range(0.0, 4.0),
@@ -930,19 +760,18 @@ mod tests {
                         strength: rng.range(-0.3, 1.0),
                     })
                     .collect();
-                let mut lanes = RayBallLanes::default();
-                lanes.fill(&balls);
+                let active: Vec<Active> = balls
+                    .iter()
+                    .map(|&ball| Active::entered(ball, -1.0, 10.0))
+                    .collect();
                 for _ in 0..50 {
                     let t = rng.range(-0.5, 4.5);
-                    let scalar = ray_field(kernel, &balls, t);
-                    let four = lanes.field(kernel, t);
-                    assert!(
-                        (scalar - four).abs() <= 1e-5,
-                        "{kernel:?} {count}: {scalar} vs {four}"
-                    );
+                    let slow = ray_field(kernel, &balls, t);
+                    let fast = active_excess::<K>(0.25, &active, t) + 0.25;
+                    assert!((slow - fast).abs() <= 1e-5, "{kernel:?}: {slow} vs {fast}");
                     let (a, b) = (t, t + rng.range(0.0, 1.0));
                     for starts_inside in [false, true] {
-                        let scalar: f32 = balls
+                        let bound: f32 = balls
                             .iter()
                             .map(|ball| {
                                 let towards_max = (ball.strength > 0.0) != starts_inside;
@@ -954,14 +783,26 @@ mod tests {
                                 ball.strength * kernel.value((dt * dt + ball.miss_sq) * ball.inv_r2)
                             })
                             .sum();
-                        let four = lanes.bound(kernel, a, b, starts_inside);
-                        assert!(
-                            (scalar - four).abs() <= 1e-5,
-                            "{kernel:?} bound: {scalar} vs {four}"
-                        );
+                        let sweep = Sweep::<K> {
+                            threshold: bound,
+                            starts_inside,
+                            tolerance: 1e-6,
+                            t_min: 0.0,
+                            t_max: 10.0,
+                            refine: Refine::Yes,
+                            active: &active,
+                        };
+                        // At a threshold equal to the bound, the test sits on its edge.
+                        let expected_cross = starts_inside;
+                        assert_eq!(sweep.segment_may_cross(a, b), expected_cross, "{kernel:?}");
                     }
                 }
             }
         }
+        let mut rng = SplitMix64(3);
+        check::<0>(&mut rng);
+        check::<1>(&mut rng);
+        check::<2>(&mut rng);
+        check::<3>(&mut rng);
     }
 }

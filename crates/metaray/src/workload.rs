@@ -1,8 +1,8 @@
 //! Synthetic scenes shaped like the data users bring, for benchmarks and correctness tests.
 //!
-//! The paper's demos are sparse (duplication factor ≈ 7–9). Particle simulations and molecules
-//! are dense: an SPH fluid is rendered with supports of about 4 particle radii, so each support
-//! holds ≈ 45 neighbours (duplication factor ≈ 40), and a protein's atoms overlap ≈ 15 others.
+//! The paper's demos are sparse (each support holds a few other centers). Particle simulations and
+//! molecules are dense: an SPH fluid is rendered with supports of about 4 particle radii, so each
+//! support holds ≈ 45 other particles, and a protein's atoms ≈ 15 others ([`mean_neighbours`]).
 //! These generators produce such scenes deterministically from a seed, at any size.
 
 use crate::kernel::Kernel;
@@ -23,8 +23,7 @@ pub const FLUID_SUPPORT_RADII: f32 = 4.0;
 /// outermost particles (the field inside the bulk is ≈ 10 with the `povray` kernel).
 pub const FLUID_THRESHOLD: f32 = 3.0;
 
-/// Radius multiplier of [`molecule`]: support = van der Waals radius × this, which gives a
-/// duplication factor of ≈ 14 as measured on PDB proteins.
+/// Radius multiplier of [`molecule`]: support = van der Waals radius × this.
 pub const MOLECULE_RADIUS_SCALE: f32 = 1.6;
 
 /// Iso-value of [`molecule`].
@@ -232,10 +231,82 @@ impl Workload {
     }
 }
 
+/// Balls whose neighbours [`mean_neighbours`] counts exactly; beyond, it averages over this many.
+pub const NEIGHBOUR_SAMPLE: usize = 10_000;
+
+/// How dense a scene is, as SPH codes count it: the mean number of other balls whose centers lie
+/// inside a ball's support (exact up to [`NEIGHBOUR_SAMPLE`] balls, else over that many spread
+/// evenly through the list). Found with a uniform grid of cells as wide as the largest support.
+pub fn mean_neighbours(balls: &[Ball]) -> f64 {
+    use std::collections::HashMap;
+    let Some(largest) = balls.iter().map(|b| b.support_radius).reduce(f32::max) else {
+        return 0.0;
+    };
+    let cell = largest;
+    let key = |p: Vec3| (p / cell).floor().as_ivec3();
+    let mut grid: HashMap<glam::IVec3, Vec<u32>> = HashMap::new();
+    for (i, b) in balls.iter().enumerate() {
+        grid.entry(key(b.center())).or_default().push(i as u32);
+    }
+    let step = balls.len().div_ceil(NEIGHBOUR_SAMPLE).max(1);
+    let sampled: Vec<usize> = (0..balls.len()).step_by(step).collect();
+    let total: usize = sampled
+        .iter()
+        .map(|&i| {
+            let a = &balls[i];
+            let home = key(a.center());
+            let mut count = 0;
+            for dx in -1..=1 {
+                for dy in -1..=1 {
+                    for dz in -1..=1 {
+                        let Some(list) = grid.get(&(home + glam::IVec3::new(dx, dy, dz))) else {
+                            continue;
+                        };
+                        count += list
+                            .iter()
+                            .filter(|&&j| {
+                                let b = &balls[j as usize];
+                                let r = a.support_radius;
+                                j as usize != i
+                                    && (a.center() - b.center()).length_squared() < r * r
+                            })
+                            .count();
+                    }
+                }
+            }
+            count
+        })
+        .sum();
+    total as f64 / sampled.len() as f64
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::bvh::{build, BuildParams};
+
+    #[test]
+    fn neighbours_match_a_brute_force_count() {
+        let mut balls = molecule(600, 3);
+        balls.truncate(500);
+        balls.push(Ball::new(Vec3::splat(40.0), 9.0, 1.0));
+        let pairs: usize = balls
+            .iter()
+            .enumerate()
+            .map(|(i, a)| {
+                balls
+                    .iter()
+                    .enumerate()
+                    .filter(|&(j, b)| {
+                        let r = a.support_radius;
+                        i != j && (a.center() - b.center()).length_squared() < r * r
+                    })
+                    .count()
+            })
+            .sum();
+        let expected = pairs as f64 / balls.len() as f64;
+        assert!((mean_neighbours(&balls) - expected).abs() < 1e-9);
+        assert_eq!(mean_neighbours(&[]), 0.0);
+    }
 
     #[test]
     fn names_round_trip() {
@@ -256,19 +327,17 @@ mod tests {
         let fluid = dense_fluid(20_000, 7);
         assert_eq!(fluid.len(), 20_000);
         assert_eq!(fluid, dense_fluid(20_000, 7));
-        let bvh = build(fluid, Kernel::Povray, FLUID_THRESHOLD, &BuildParams::fast()).unwrap();
-        let dup = bvh.stats.duplication_factor;
-        assert!((30.0..60.0).contains(&dup), "fluid duplication {dup}");
+        let neighbours = mean_neighbours(&fluid);
+        assert!(
+            (30.0..60.0).contains(&neighbours),
+            "fluid: {neighbours} neighbours"
+        );
         let atoms = molecule(5000, 7);
         assert_eq!(atoms.len(), 5000);
-        let bvh = build(
-            atoms,
-            Kernel::Povray,
-            MOLECULE_THRESHOLD,
-            &BuildParams::fast(),
-        )
-        .unwrap();
-        let dup = bvh.stats.duplication_factor;
-        assert!((10.0..20.0).contains(&dup), "molecule duplication {dup}");
+        let neighbours = mean_neighbours(&atoms);
+        assert!(
+            (3.0..20.0).contains(&neighbours),
+            "molecule: {neighbours} neighbours"
+        );
     }
 }

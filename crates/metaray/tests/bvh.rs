@@ -1,4 +1,4 @@
-//! BVH structure and the duplicates invariant on seeded random scenes.
+//! BVH structure and the point query on seeded random scenes.
 
 use glam::Vec3;
 use metaray::bvh::{self, BuildParams, Bvh};
@@ -6,35 +6,28 @@ use metaray::check::random_balls;
 use metaray::kernel::Kernel;
 use metaray::model::{brute_force_field, Ball};
 use metaray::scene::SplitMix64;
-use metaray::trace::leaf_field;
+use metaray::trace::surface_sample;
 use proptest::prelude::*;
 
-/// At random points inside each leaf's own supports, the leaf's own + duplicates field equals the
-/// brute-force field over all balls (relative 1e-5 of the summed magnitudes). With the MCS test on,
-/// a dropped ball may be missing only where both fields are below the threshold.
-fn check_field_invariant(bvh: &Bvh, rng: &mut SplitMix64, points_per_ball: usize, exact: bool) {
-    for node in bvh.nodes.iter().filter(|n| n.is_leaf()) {
-        for &own in bvh.own_refs(node) {
-            let ball = bvh.balls[own as usize];
-            for _ in 0..points_per_ball {
-                let direction = metaray::check::random_direction(rng);
-                let p =
-                    ball.center() + direction * ball.support_radius * rng.next_f32().cbrt() * 0.999;
-                let leaf = leaf_field(bvh, node, p);
-                let full = brute_force_field(&bvh.balls, bvh.kernel, p);
-                let magnitude: f32 = bvh
-                    .balls
-                    .iter()
-                    .map(|b| b.field_at(bvh.kernel, p).abs())
-                    .sum();
-                let equal = (leaf - full).abs() <= 1e-5 * magnitude.max(1e-6);
-                let both_below = leaf < bvh.threshold && full < bvh.threshold;
-                assert!(
-                    equal || (!exact && both_below),
-                    "leaf field {leaf} vs brute force {full} at {p} (threshold {})",
-                    bvh.threshold
-                );
-            }
+/// At random points in and around every support, the field from the balls the tree finds at the
+/// point equals the brute-force field over all balls (to 1e-5 of the summed magnitudes, plus
+/// 1e-6 for the rounding of `1/R²` against `/R²` where a kernel cancels near its edge).
+fn check_point_query(bvh: &Bvh, rng: &mut SplitMix64, points_per_ball: usize) {
+    for ball in &bvh.balls {
+        for _ in 0..points_per_ball {
+            let direction = metaray::check::random_direction(rng);
+            let p = ball.center() + direction * ball.support_radius * rng.next_f32().cbrt() * 1.1;
+            let found = surface_sample(bvh, p).value;
+            let full = brute_force_field(&bvh.balls, bvh.kernel, p);
+            let magnitude: f32 = bvh
+                .balls
+                .iter()
+                .map(|b| b.field_at(bvh.kernel, p).abs())
+                .sum();
+            assert!(
+                (found - full).abs() <= 1e-5 * magnitude + 1e-6,
+                "field from the tree {found} vs brute force {full} at {p}"
+            );
         }
     }
 }
@@ -59,40 +52,12 @@ proptest! {
     ) {
         let balls = scene(seed, count, extent, negative);
         let kernel = Kernel::ALL[kernel_index];
-        for cull_mcs in [false, true] {
-            let params = BuildParams { max_leaf_size: leaf, parallel_cutoff: cutoff, cull_mcs, ..BuildParams::fast() };
-            let bvh = bvh::build(balls.clone(), kernel, threshold, &params).unwrap();
-            bvh::validate(&bvh).map_err(TestCaseError::fail)?;
-            prop_assert_eq!(bvh.stats.own_refs, count);
-            check_field_invariant(&bvh, &mut SplitMix64(seed ^ 1), 6, !cull_mcs);
-        }
+        let params = BuildParams { max_leaf_size: leaf, parallel_cutoff: cutoff, ..BuildParams::fast() };
+        let bvh = bvh::build(balls, kernel, threshold, &params).unwrap();
+        bvh::validate(&bvh).map_err(TestCaseError::fail)?;
+        prop_assert_eq!(bvh.leaf_refs.len(), count);
+        check_point_query(&bvh, &mut SplitMix64(seed ^ 1), 6);
     }
-}
-
-#[test]
-fn mcs_drops_some_balls_but_never_changes_inside() {
-    // Sparse, weak balls: the MCS test has room to work.
-    let mut rng = SplitMix64(5);
-    let mut balls = random_balls(&mut rng, 400, 20.0, 0.8, 1.6, 0.0);
-    for b in balls.iter_mut().step_by(2) {
-        b.strength = 0.3;
-    }
-    let plain = bvh::build(
-        balls.clone(),
-        Kernel::Povray,
-        0.8,
-        &BuildParams {
-            cull_mcs: false,
-            ..BuildParams::fast()
-        },
-    )
-    .unwrap();
-    let culled = bvh::build(balls, Kernel::Povray, 0.8, &BuildParams::fast()).unwrap();
-    assert!(
-        culled.stats.duplicate_refs < plain.stats.duplicate_refs,
-        "MCS culled nothing"
-    );
-    check_field_invariant(&culled, &mut rng, 20, false);
 }
 
 #[test]
@@ -118,7 +83,7 @@ fn degenerate_inputs_build() {
         .collect();
     let bvh = bvh::build(same, Kernel::Wendland, 0.5, &params).unwrap();
     bvh::validate(&bvh).unwrap();
-    check_field_invariant(&bvh, &mut SplitMix64(1), 2, false);
+    check_point_query(&bvh, &mut SplitMix64(1), 2);
     // Tiny and huge radii together.
     let mixed = vec![
         Ball::new(Vec3::ZERO, 1e-4, 1.0),
@@ -127,7 +92,7 @@ fn degenerate_inputs_build() {
     ];
     let bvh = bvh::build(mixed, Kernel::Cubic, 0.5, &params).unwrap();
     bvh::validate(&bvh).unwrap();
-    check_field_invariant(&bvh, &mut SplitMix64(2), 50, false);
+    check_point_query(&bvh, &mut SplitMix64(2), 50);
 }
 
 #[test]
@@ -146,7 +111,7 @@ fn bad_balls_and_budget_are_reported() {
         .unwrap_err()
         .to_string()
         .starts_with("ball 1: radius"));
-    // Densely overlapping balls with a tiny budget: a clean error, not an abort.
+    // More balls than a tiny budget holds: a clean error before anything is built.
     let dense = scene(3, 2000, 3.0, 0.0);
     let tight = BuildParams {
         memory_budget_bytes: 64 * 1024,
@@ -154,6 +119,10 @@ fn bad_balls_and_budget_are_reported() {
     };
     let err = bvh::build(dense, Kernel::Povray, 0.5, &tight).unwrap_err();
     assert!(matches!(err, metaray::Error::MemoryBudget { .. }), "{err}");
+    assert!(
+        err.to_string().starts_with("2000 balls need about"),
+        "{err}"
+    );
 }
 
 #[test]
@@ -181,21 +150,5 @@ fn parallel_and_serial_builds_agree() {
     .unwrap();
     bvh::validate(&parallel).unwrap();
     assert_eq!(serial.nodes, parallel.nodes);
-    // The same duplicates per leaf; their order may differ (the serial build partitions a
-    // sibling's balls before listing them).
-    let sorted_refs = |bvh: &Bvh| -> Vec<Vec<u32>> {
-        bvh.nodes
-            .iter()
-            .filter(|n| n.is_leaf())
-            .map(|n| {
-                let mut refs = bvh.all_refs(n).to_vec();
-                refs[n.own_count()..].sort_unstable();
-                refs
-            })
-            .collect()
-    };
-    assert!(
-        sorted_refs(&serial) == sorted_refs(&parallel),
-        "leaf lists differ"
-    );
+    assert_eq!(serial.leaf_refs, parallel.leaf_refs);
 }

@@ -144,25 +144,18 @@ fn edge_case_scenes_trace() {
     .is_some());
 }
 
-/// Dense data as users bring it (SPH fluid, duplication ≥ 30) and molecules, over thresholds
+/// Dense data as users bring it (SPH fluid, ≥ 30 neighbours in each support) and molecules, over
+/// thresholds
 /// 1–5: the fast intersector against dense stepping on the brute-force field.
 #[test]
 fn fast_intersector_agrees_with_reference_on_dense_scenes() {
     use metaray::workload::{dense_fluid, molecule};
     let mut total = Agreement::default();
     for (seed, threshold) in [(1u64, 1.0f32), (2, 3.0), (3, 5.0)] {
-        let bvh = bvh::build(
-            dense_fluid(4000, seed),
-            Kernel::Povray,
-            threshold,
-            &BuildParams::fast(),
-        )
-        .unwrap();
-        assert!(
-            bvh.stats.duplication_factor >= 30.0,
-            "fluid duplication {}",
-            bvh.stats.duplication_factor
-        );
+        let fluid = dense_fluid(4000, seed);
+        let neighbours = metaray::workload::mean_neighbours(&fluid);
+        assert!(neighbours >= 30.0, "fluid: {neighbours} neighbours");
+        let bvh = bvh::build(fluid, Kernel::Povray, threshold, &BuildParams::fast()).unwrap();
         let mut rng = SplitMix64(seed);
         let rays = random_rays(&mut rng, &bvh.bounds, 150);
         total.add(compare_with_reference(&bvh, &rays, 0.002, 2e-3));
