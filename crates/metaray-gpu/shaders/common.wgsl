@@ -6,7 +6,7 @@
 // The test `layouts_match_wgsl` checks sizes and offsets through naga.
 
 // Interior node: count == 0, left child at index + 1, right child at `first`.
-// Leaf: `count` balls, references at leaf_refs[first .. first + count].
+// Leaf: `count` balls, balls[first .. first + count] (the CPU stores them leaf after leaf).
 struct BvhNode {
     bounds_min: vec3<f32>,
     first: u32,
@@ -78,7 +78,6 @@ struct FrameParams {
 
 @group(0) @binding(0) var<uniform> params: FrameParams;
 @group(0) @binding(1) var<storage, read> nodes: array<BvhNode>;
-@group(0) @binding(2) var<storage, read> leaf_refs: array<u32>;
 @group(0) @binding(4) var<storage, read> balls: array<Ball>;
 @group(0) @binding(5) var<storage, read> lights: array<GpuLight>;
 // Shaded: (sum of the samples' rgb, rays traced for the pixel); the host divides by spp. First hit: (normal, t) with t < 0 for a miss.

@@ -185,7 +185,7 @@ fn open_leaf(node: BvhNode, te_in: f32) -> f32 {
     var te = te_in;
     for (var k = 0u; k < node.count; k += 1u) {
         loop_iterations += 1u;
-        let ball = balls[leaf_refs[node.first + k]];
+        let ball = balls[node.first + k];
         let c = chord(ball, ray_of_sweep);
         if c.w == 0.0 {
             continue;
@@ -576,7 +576,7 @@ fn surface_sample(p: vec3<f32>) -> FieldSample {
         if node.count != 0u {
             for (var k = 0u; k < node.count; k += 1u) {
                 loop_iterations += 1u;
-                let ball = balls[leaf_refs[node.first + k]];
+                let ball = balls[node.first + k];
                 let offset = p - ball.center;
                 let inv_r2 = 1.0 / (ball.support_radius * ball.support_radius);
                 let q = dot(offset, offset) * inv_r2;

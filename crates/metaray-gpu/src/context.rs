@@ -147,7 +147,6 @@ impl GpuContext {
             entries: &[
                 uniform(0, true),
                 storage(1, true),
-                storage(2, true),
                 storage(4, true),
                 storage(5, true),
                 storage(6, false),

@@ -105,7 +105,6 @@ fn sample_ranges(settings: &RenderSettings, bands: u32) -> Vec<(u32, u32)> {
 pub struct FrameBuffers {
     params: wgpu::Buffer,
     nodes: GrowableBuffer,
-    leaf_refs: GrowableBuffer,
     balls: GrowableBuffer,
     lights: GrowableBuffer,
     output: GrowableBuffer,
@@ -148,7 +147,6 @@ impl FrameBuffers {
                 U::UNIFORM | U::COPY_DST,
             ),
             nodes: GrowableBuffer::new(ctx, "metaray nodes", storage),
-            leaf_refs: GrowableBuffer::new(ctx, "metaray leaf_refs", storage),
             balls: GrowableBuffer::new(ctx, "metaray balls", storage),
             lights: GrowableBuffer::new(ctx, "metaray lights", storage),
             output: GrowableBuffer::new(ctx, "metaray output", U::STORAGE | U::COPY_SRC),
@@ -200,14 +198,12 @@ impl FrameBuffers {
             });
         }
         let nodes: &[u8] = bytemuck::cast_slice(&bvh.nodes);
-        let refs: &[u8] = bytemuck::cast_slice(&bvh.leaf_refs);
         let balls: &[u8] = bytemuck::cast_slice(&bvh.balls);
         let lights = gpu_lights(scene);
         let lights: &[u8] = bytemuck::cast_slice(&lights);
         let output_bytes = settings.width as u64 * settings.height as u64 * 16;
         for (name, bytes) in [
             ("nodes", nodes.len() as u64),
-            ("leaf_refs", refs.len() as u64),
             ("balls", balls.len() as u64),
             ("image", output_bytes),
         ] {
@@ -215,14 +211,12 @@ impl FrameBuffers {
         }
         let mut replaced = self.bind_group.is_none();
         replaced |= self.nodes.reserve(ctx, nodes.len() as u64);
-        replaced |= self.leaf_refs.reserve(ctx, refs.len() as u64);
         replaced |= self.balls.reserve(ctx, balls.len() as u64);
         replaced |= self.lights.reserve(ctx, lights.len() as u64);
         replaced |= self.output.reserve(ctx, output_bytes);
         self.readback.reserve(ctx, output_bytes);
         let queue = &ctx.queue;
         queue.write_buffer(&self.nodes.buffer, 0, nodes);
-        queue.write_buffer(&self.leaf_refs.buffer, 0, refs);
         queue.write_buffer(&self.balls.buffer, 0, balls);
         queue.write_buffer(&self.lights.buffer, 0, lights);
         queue.write_buffer(&self.status, 0, &[0u8; 16]);
@@ -277,7 +271,6 @@ impl FrameBuffers {
                     }),
                 },
                 entry(1, &self.nodes.buffer),
-                entry(2, &self.leaf_refs.buffer),
                 entry(4, &self.balls.buffer),
                 entry(5, &self.lights.buffer),
                 entry(6, &self.output.buffer),

@@ -105,7 +105,7 @@ pub enum Error {
          per storage buffer; use the CPU backend or fewer balls"
     )]
     DeviceLimit {
-        /// Which array (nodes, leaf_refs, …).
+        /// Which array (nodes, balls, image).
         buffer: String,
         /// Its size.
         bytes: u64,

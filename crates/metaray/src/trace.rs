@@ -105,7 +105,7 @@ pub fn ray_ball_pairs(bvh: &Bvh, ray: &Ray, t_min: f32, t_end: f32) -> u64 {
         pairs += bvh
             .leaf_balls(leaf)
             .iter()
-            .filter(|&&i| support_chord(&bvh.balls[i as usize], ray, t_min, t_end).is_some())
+            .filter(|ball| support_chord(ball, ray, t_min, t_end).is_some())
             .count() as u64;
     });
     pairs
@@ -487,8 +487,7 @@ impl Window<'_> {
     /// already inside their support, pending otherwise.
     fn open_leaf(&mut self, node: &BvhNode, te: &mut f32) {
         self.leaf_visits += 1;
-        for &i in self.bvh.leaf_balls(node) {
-            let ball = &self.bvh.balls[i as usize];
+        for ball in self.bvh.leaf_balls(node) {
             let Some((center_t, miss_sq, half_chord)) = chord(ball, self.ray) else {
                 continue;
             };

@@ -55,7 +55,7 @@ proptest! {
         let params = BuildParams { max_leaf_size: leaf, parallel_cutoff: cutoff, ..BuildParams::fast() };
         let bvh = bvh::build(balls, kernel, threshold, &params).unwrap();
         bvh::validate(&bvh).map_err(TestCaseError::fail)?;
-        prop_assert_eq!(bvh.leaf_refs.len(), count);
+        prop_assert_eq!(bvh.input_index.len(), count);
         check_point_query(&bvh, &mut SplitMix64(seed ^ 1), 6);
     }
 }
@@ -150,5 +150,6 @@ fn parallel_and_serial_builds_agree() {
     .unwrap();
     bvh::validate(&parallel).unwrap();
     assert_eq!(serial.nodes, parallel.nodes);
-    assert_eq!(serial.leaf_refs, parallel.leaf_refs);
+    assert_eq!(serial.input_index, parallel.input_index);
+    assert_eq!(serial.balls, parallel.balls);
 }

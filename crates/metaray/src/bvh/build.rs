@@ -1,7 +1,7 @@
 //! Top-down binned-SAH build (Wald 2007) over the balls' support boxes. One recursion over a
 //! split strategy: [`find_split`] does the binning maths, [`build_serial`] / [`build_subtree`]
 //! the recursion, parallel above a cutoff. Each leaf owns a contiguous run of the partitioned
-//! balls, so a leaf's references are that run's indices.
+//! balls, and the balls are stored in that order, so a leaf's balls are one slice.
 
 use super::stats::BuildStats;
 use super::{BallRef, BuildParams, Bvh, BvhNode, MAX_DEPTH, MAX_LEAF_SIZE};
@@ -85,7 +85,7 @@ pub fn build(
     let prepare_ms = ms_since(start);
 
     let mut nodes = Vec::new();
-    let mut leaf_refs = Vec::new();
+    let mut input_index = Vec::new();
     let (mut build_ms, mut flatten_ms) = (0.0, 0.0);
     if !items.is_empty() {
         let recursion_start = Instant::now();
@@ -93,14 +93,16 @@ pub fn build(
         build_ms = ms_since(recursion_start);
         let flatten_start = Instant::now();
         nodes.reserve_exact(node_count(&top));
-        leaf_refs.reserve_exact(items.len());
-        flatten(top, &mut nodes, &mut leaf_refs);
+        input_index.reserve_exact(items.len());
+        flatten(top, &mut nodes, &mut input_index);
         flatten_ms = ms_since(flatten_start);
     }
+    // In leaf order: a leaf's balls are contiguous, and a ray reads them without an indirection.
+    let balls: Vec<Ball> = input_index.par_iter().map(|&i| balls[i as usize]).collect();
     let stats = BuildStats::measure(&nodes, balls.len(), [prepare_ms, build_ms, flatten_ms]);
     Ok(Bvh {
         nodes,
-        leaf_refs,
+        input_index,
         balls,
         kernel,
         threshold,

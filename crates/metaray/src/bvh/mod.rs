@@ -10,10 +10,10 @@
 //!
 //! Layout (all `#[repr(C)]`, `Pod`, 16-byte multiples, indices instead of pointers):
 //! - `nodes`: depth-first; an interior node's left child is the next node, its right child is
-//!   `first`; a leaf's balls are `leaf_refs[first .. first + count]`. Every box holds the
-//!   supports of the balls below it.
-//! - `leaf_refs`: indices into `balls`, leaf after leaf (a permutation of the balls).
-//! - `balls`: the scene's balls in input order.
+//!   `first`; a leaf's balls are `balls[first .. first + count]`. Every box holds the supports
+//!   of the balls below it.
+//! - `balls`: the scene's balls, leaf after leaf.
+//! - `input_index`: for each stored ball, its index in the input.
 
 mod build;
 mod stats;
@@ -45,7 +45,7 @@ pub const MAX_DEPTH: usize = 64;
 pub struct BvhNode {
     /// Lower corner of the box around the supports of the node's balls.
     pub bounds_min: [f32; 3],
-    /// Interior: index of the right child. Leaf: offset of its references in `leaf_refs`.
+    /// Interior: index of the right child. Leaf: index of its first ball in `balls`.
     pub first: u32,
     /// Upper corner of the box.
     pub bounds_max: [f32; 3],
@@ -192,9 +192,9 @@ pub fn default_memory_budget() -> u64 {
 pub struct Bvh {
     /// Nodes, depth-first, root at 0 (empty when there are no balls).
     pub nodes: Vec<BvhNode>,
-    /// Ball indices, leaf after leaf.
-    pub leaf_refs: Vec<u32>,
-    /// The balls, in input order.
+    /// For each of `balls`, its index in the input.
+    pub input_index: Vec<u32>,
+    /// The balls, leaf after leaf (see `input_index`).
     pub balls: Vec<Ball>,
     /// The falloff function.
     pub kernel: Kernel,
@@ -209,9 +209,9 @@ pub struct Bvh {
 impl Bvh {
     /// A leaf's balls.
     #[inline]
-    pub fn leaf_balls(&self, leaf: &BvhNode) -> &[u32] {
+    pub fn leaf_balls(&self, leaf: &BvhNode) -> &[Ball] {
         let first = leaf.first as usize;
-        &self.leaf_refs[first..first + leaf.ball_count()]
+        &self.balls[first..first + leaf.ball_count()]
     }
 
     /// A scale for tolerances: the diagonal of the scene's box (at least 1e-3).
@@ -219,8 +219,8 @@ impl Bvh {
         self.bounds.diagonal().max(1e-3)
     }
 
-    /// Calls `f` with the index of every ball whose support holds `p` (each once: every ball is
-    /// in one leaf).
+    /// Calls `f` with the index in `balls` of every ball whose support holds `p` (each once:
+    /// every ball is in one leaf).
     pub fn for_each_ball_at(&self, p: Vec3, mut f: impl FnMut(u32)) {
         if self.nodes.is_empty() {
             return;
@@ -235,10 +235,9 @@ impl Bvh {
                 continue;
             }
             if node.is_leaf() {
-                for &i in self.leaf_balls(node) {
-                    let b = &self.balls[i as usize];
+                for (k, b) in self.leaf_balls(node).iter().enumerate() {
                     if (p - b.center()).length_squared() < b.support_radius * b.support_radius {
-                        f(i);
+                        f(node.first + k as u32);
                     }
                 }
             } else {

@@ -3,18 +3,27 @@
 use super::{Bvh, MAX_DEPTH, MAX_LEAF_SIZE};
 use crate::geometry::Aabb;
 
-/// Checks that every ball is in exactly one leaf, children lie inside their parents, leaf boxes
-/// hold their balls' supports, references are in range, and the depth is bounded.
+/// Checks that the leaves hold every ball once, in order (leaf after leaf, `input_index` a
+/// permutation), children lie inside their parents, leaf boxes hold their balls' supports, and
+/// the depth is bounded.
 /// Returns a description of the first violation.
 pub fn validate(bvh: &Bvh) -> Result<(), String> {
-    let mut owner = vec![u32::MAX; bvh.balls.len()];
-    if bvh.leaf_refs.len() != bvh.balls.len() {
+    if bvh.input_index.len() != bvh.balls.len() {
         return Err(format!(
-            "{} references for {} balls",
-            bvh.leaf_refs.len(),
+            "{} input indices for {} balls",
+            bvh.input_index.len(),
             bvh.balls.len()
         ));
     }
+    let mut seen = vec![false; bvh.balls.len()];
+    for &i in &bvh.input_index {
+        match seen.get_mut(i as usize) {
+            Some(s) if !*s => *s = true,
+            _ => return Err(format!("input index {i} repeated or out of range")),
+        }
+    }
+    // The next ball a leaf must start at, in depth-first order.
+    let mut next_ball = 0usize;
     if bvh.nodes.is_empty() {
         return if bvh.balls.is_empty() {
             Ok(())
@@ -44,24 +53,17 @@ pub fn validate(bvh: &Bvh) -> Result<(), String> {
             if count == 0 || count > MAX_LEAF_SIZE {
                 return Err(format!("leaf {index} has {count} balls"));
             }
-            if node.first as usize + count > bvh.leaf_refs.len() {
-                return Err(format!("leaf {index} references past the end"));
+            if node.first as usize != next_ball || next_ball + count > bvh.balls.len() {
+                return Err(format!(
+                    "leaf {index} starts at ball {} instead of {next_ball} (or runs past the end)",
+                    node.first
+                ));
             }
-            for &ball_index in bvh.leaf_balls(node) {
-                let ball = bvh
-                    .balls
-                    .get(ball_index as usize)
-                    .ok_or(format!("leaf {index} reference {ball_index} out of range"))?;
-                if owner[ball_index as usize] != u32::MAX {
-                    return Err(format!(
-                        "ball {ball_index} in leaves {} and {index}",
-                        owner[ball_index as usize]
-                    ));
-                }
-                owner[ball_index as usize] = index as u32;
+            next_ball += count;
+            for (k, ball) in bvh.leaf_balls(node).iter().enumerate() {
                 if !bounds.contains_box(&Aabb::around_sphere(ball.center(), ball.support_radius)) {
                     return Err(format!(
-                        "leaf {index} box misses the support of ball {ball_index}"
+                        "leaf {index} box misses the support of its ball {k}"
                     ));
                 }
             }
@@ -72,8 +74,9 @@ pub fn validate(bvh: &Bvh) -> Result<(), String> {
                     node.first
                 ));
             }
-            stack.push((index + 1, depth + 1, Some(bounds)));
+            // Left child last, so it is checked first: leaves come in ball order.
             stack.push((node.first as usize, depth + 1, Some(bounds)));
+            stack.push((index + 1, depth + 1, Some(bounds)));
         }
     }
     if visited != bvh.nodes.len() {
@@ -82,8 +85,11 @@ pub fn validate(bvh: &Bvh) -> Result<(), String> {
             bvh.nodes.len()
         ));
     }
-    if let Some(orphan) = owner.iter().position(|&o| o == u32::MAX) {
-        return Err(format!("ball {orphan} is in no leaf"));
+    if next_ball != bvh.balls.len() {
+        return Err(format!(
+            "the leaves hold {next_ball} of {} balls",
+            bvh.balls.len()
+        ));
     }
     Ok(())
 }
