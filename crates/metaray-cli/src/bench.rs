@@ -265,7 +265,7 @@ pub fn run(args: BenchArgs) -> Result<(), Failure> {
     );
     println!();
     println!("| balls | build ms | prepare / recurse / flatten ms (last run) | nodes | depth | SAH cost | MiB | Embree 3 ms (bare boxes) |");
-    println!("|---:|---:|---|---:|---:|---:|---:|---:|---:|");
+    println!("|---:|---:|---|---:|---:|---:|---:|---:|");
     let dir = tempfile_dir()?;
     for &count in &args.sizes {
         let balls = swirling_clusters(count, demo_seed(count), 0.0);

@@ -374,8 +374,14 @@ fn insert_nearest_last<T: Copy>(
     item: T,
     capacity: usize,
 ) -> Option<f32> {
-    let at = list.partition_point(|&(k, _)| k > key);
-    list.insert(at, (key, item));
+    // From the nearest end: a newly seen node or ball is usually among the nearest. At equal
+    // keys the new entry goes before the others (the WGSL twin sorts ties alike).
+    list.push((key, item));
+    let mut at = list.len() - 1;
+    while at > 0 && list[at - 1].0 <= key {
+        list.swap(at - 1, at);
+        at -= 1;
+    }
     (list.len() > capacity).then(|| list.remove(0).0)
 }
 
@@ -488,31 +494,37 @@ impl Window<'_> {
     fn open_leaf(&mut self, node: &BvhNode, te: &mut f32) {
         self.leaf_visits += 1;
         for ball in self.bvh.leaf_balls(node) {
-            let Some((center_t, miss_sq, half_chord)) = chord(ball, self.ray) else {
-                continue;
-            };
-            let (enter, exit) = (center_t - half_chord, center_t + half_chord);
-            if exit <= self.position || enter >= self.w1 {
-                continue;
+            if let Some((center_t, miss_sq, half_chord)) = chord(ball, self.ray) {
+                self.file(ball, center_t, miss_sq, half_chord, te);
             }
-            let ball = RayBall {
-                center_t,
-                miss_sq,
-                inv_r2: 1.0 / (ball.support_radius * ball.support_radius),
-                strength: ball.strength,
-            };
-            if enter <= self.position {
-                let active = Active::entered(ball, self.position, exit);
-                *te = te.min(active.next);
-                self.active.push(active);
-            } else {
-                let chord = Chord { enter, exit, ball };
-                let capacity = SWEEP_PENDING * self.capacity;
-                if let Some(dropped) = insert_nearest_last(self.pending, enter, chord, capacity) {
-                    self.w1 = self.w1.min(dropped);
-                }
-                *te = te.min(enter);
+        }
+    }
+
+    /// Files one ball the ray crosses: active, pending, or nothing when its chord lies outside
+    /// the window or behind the position.
+    #[inline]
+    fn file(&mut self, ball: &Ball, center_t: f32, miss_sq: f32, half_chord: f32, te: &mut f32) {
+        let (enter, exit) = (center_t - half_chord, center_t + half_chord);
+        if exit <= self.position || enter >= self.w1 {
+            return;
+        }
+        let ball = RayBall {
+            center_t,
+            miss_sq,
+            inv_r2: 1.0 / (ball.support_radius * ball.support_radius),
+            strength: ball.strength,
+        };
+        if enter <= self.position {
+            let active = Active::entered(ball, self.position, exit);
+            *te = te.min(active.next);
+            self.active.push(active);
+        } else {
+            let chord = Chord { enter, exit, ball };
+            let capacity = SWEEP_PENDING * self.capacity;
+            if let Some(dropped) = insert_nearest_last(self.pending, enter, chord, capacity) {
+                self.w1 = self.w1.min(dropped);
             }
+            *te = te.min(enter);
         }
     }
 

@@ -199,3 +199,44 @@ fn ray_ball_pairs_match_a_brute_force_count() {
         assert!(nonzero > 30, "rays cross too few balls to test anything");
     }
 }
+
+/// Thousands of coincident balls (a crafted file, or particles stacked by a bad export): the
+/// build stays linear, the sweep's lists grow past their capacities where every node and ball
+/// meets the ray at one point, and the surface is that of one ball with the summed strength.
+#[test]
+fn coincident_balls_trace_like_one_ball_of_their_summed_strength() {
+    let center = Vec3::new(0.5, -0.25, 1.0);
+    let stacked: Vec<Ball> = (0..20_000)
+        .map(|_| Ball::new(center, 2.0, 1.0 / 20_000.0))
+        .collect();
+    let many = bvh::build(stacked, Kernel::Wyvill, 0.5, &BuildParams::fast()).unwrap();
+    bvh::validate(&many).unwrap();
+    let one = bvh::build(
+        vec![Ball::new(center, 2.0, 1.0)],
+        Kernel::Wyvill,
+        0.5,
+        &BuildParams::fast(),
+    )
+    .unwrap();
+    let mut rng = SplitMix64(77);
+    let rays = random_rays(&mut rng, &one.bounds, 40);
+    let mut hits = 0;
+    for ray in &rays {
+        let a = closest_hit(&many, ray, 0.0, f32::INFINITY, false).map(|h| h.t);
+        let b = closest_hit(&one, ray, 0.0, f32::INFINITY, false).map(|h| h.t);
+        match (a, b) {
+            (Some(a), Some(b)) => {
+                assert!((a - b).abs() < 1e-3, "{a} vs {b}");
+                hits += 1;
+            }
+            (None, None) => {}
+            other => panic!("hit/miss differ: {other:?}"),
+        }
+        assert_eq!(
+            any_hit(&many, ray, 0.0, f32::INFINITY),
+            b.is_some(),
+            "shadow query"
+        );
+    }
+    assert!(hits > 5, "too few rays hit the ball");
+}
