@@ -178,7 +178,7 @@ struct RenderArgs {
     leaf_size: usize,
     /// Most memory a frame's BVH build may need, in MiB (default: a quarter of RAM); a larger
     /// frame fails before building with a clear message instead of exhausting memory.
-    #[arg(long, value_name = "MIB")]
+    #[arg(long, visible_alias = "max-memory", value_name = "MIB")]
     memory_budget: Option<u64>,
     /// Write an auxiliary buffer instead: mask (PNG), depth (PFM) or normal (PNG).
     #[arg(long, value_name = "BUFFER")]

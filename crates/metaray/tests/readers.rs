@@ -247,6 +247,21 @@ END
         &write(dir.path(), "empty.pdb", b"REMARK nothing here\nEND\n"),
         "PDB",
     );
+    // Compressed: the same atoms; a decompression bomb (a few hundred KB that inflate to
+    // 300 MB of blank lines) is this file's error, decompressed no further than its bound.
+    let gz = |text: &[u8]| {
+        let mut e = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::best());
+        e.write_all(text).unwrap();
+        e.finish().unwrap()
+    };
+    let packed = read(&write(dir.path(), "gly.pdb.gz", &gz(pdb.as_bytes())));
+    assert_eq!(packed.positions, p.positions);
+    let mut bomb = pdb.as_bytes().to_vec();
+    bomb.resize(300 << 20, b' ');
+    assert_fails(
+        &write(dir.path(), "bomb.pdb.gz", &gz(&bomb)),
+        "decompresses to more than",
+    );
 }
 
 #[test]

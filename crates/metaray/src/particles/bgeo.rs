@@ -20,7 +20,6 @@
 use super::{bad_file, read_bytes, Attribute, Particles};
 use crate::error::Result;
 use glam::Vec3;
-use std::io::Read;
 use std::path::Path;
 
 const MAGIC: &[u8; 4] = b"Bgeo";
@@ -29,19 +28,43 @@ const TYPE_INT: i32 = 1;
 const TYPE_STRING: i32 = 2;
 const TYPE_VECTOR: i32 = 5;
 
+/// Decompressed bytes read first from a `.bgeo.gz`: enough for any header we accept.
+const HEADER_PREFIX: u64 = 1 << 20;
+
 /// Reads a BGEO file (gzip-compressed or not).
+///
+/// Compressed data is decompressed in two steps so that its size is bounded by what its header
+/// announces: first a prefix holding the header, then at most the bytes that header accounts for.
 pub fn read(path: &Path) -> Result<Particles> {
     let raw = read_bytes(path)?;
-    let bytes = if raw.starts_with(&[0x1f, 0x8b]) {
-        let mut out = Vec::new();
-        flate2::read::MultiGzDecoder::new(&raw[..])
-            .read_to_end(&mut out)
-            .map_err(|e| bad_file(path, format!("gzip data is corrupt: {e}")))?;
-        out
+    let bytes = if super::is_gzip(&raw) {
+        let prefix = super::gunzip_prefix(path, &raw, HEADER_PREFIX)?;
+        let announced = announced_size(&prefix).map_err(|reason| bad_file(path, reason))?;
+        let limit = announced.min(super::decompression_cap());
+        super::gunzip_bounded(
+            path,
+            &raw,
+            limit,
+            "more than its header's points and primitives can fill",
+        )?
     } else {
         raw
     };
     parse(&bytes).map_err(|reason| bad_file(path, reason))
+}
+
+/// The most bytes a BGEO file with this header can hold: the header and attribute definitions,
+/// the points, a particle-system primitive listing every point per primitive, the footer, and
+/// 64 KiB for groups and details.
+fn announced_size(bytes: &[u8]) -> Result<u64, String> {
+    let header = parse_header(bytes)?;
+    let points = header.points as u64;
+    let per_point = header.per_point() as u64;
+    let primitives = header.primitives as u64;
+    Ok((header.length as u64)
+        .saturating_add(points.saturating_mul(per_point))
+        .saturating_add(primitives.saturating_mul(points.saturating_mul(4).saturating_add(8)))
+        .saturating_add(2 + (64 << 10)))
 }
 
 /// A cursor over big-endian fields that names what it was reading when the data ran out.
@@ -87,7 +110,23 @@ struct AttributeDefinition {
     kind: i32,
 }
 
-fn parse(bytes: &[u8]) -> Result<Particles, String> {
+/// What a BGEO header says, and where the point data starts.
+struct Header {
+    points: usize,
+    primitives: usize,
+    definitions: Vec<AttributeDefinition>,
+    /// Bytes of the header and attribute definitions.
+    length: usize,
+}
+
+impl Header {
+    /// Bytes per point: its position and weight, then 4 per attribute component.
+    fn per_point(&self) -> usize {
+        16 + 4 * self.definitions.iter().map(|d| d.components).sum::<usize>()
+    }
+}
+
+fn parse_header(bytes: &[u8]) -> Result<Header, String> {
     let mut c = Cursor { bytes, at: 0 };
     if c.take(4, "the magic number")? != MAGIC {
         return Err("not a BGEO file (no 'Bgeo' magic number)".into());
@@ -106,20 +145,13 @@ fn parse(bytes: &[u8]) -> Result<Particles, String> {
         ));
     }
     let points = c.count("the point count")?;
-    let _primitives = c.count("the primitive count")?;
+    let primitives = c.count("the primitive count")?;
     let _point_groups = c.count("the point group count")?;
     let _primitive_groups = c.count("the primitive group count")?;
     let point_attributes = c.count("the point attribute count")?;
     let _vertex_attributes = c.count("the vertex attribute count")?;
     let _primitive_attributes = c.count("the primitive attribute count")?;
     let _detail_attributes = c.count("the detail attribute count")?;
-    // Each point takes at least 16 bytes: refuse absurd counts before allocating for them.
-    if points > bytes.len() / 16 {
-        return Err(format!(
-            "the header announces {points} points but the file has room for at most {}",
-            bytes.len() / 16
-        ));
-    }
     let mut definitions = Vec::with_capacity(point_attributes.min(1024));
     for k in 0..point_attributes {
         let what = format!("point attribute {k}'s definition");
@@ -149,9 +181,26 @@ fn parse(bytes: &[u8]) -> Result<Particles, String> {
             kind,
         });
     }
-    // Now that the attributes are known: each point takes 16 bytes and 4 per component; the
-    // count is checked against the bytes left before anything is allocated for it.
-    let per_point = 16 + 4 * definitions.iter().map(|d| d.components).sum::<usize>();
+    Ok(Header {
+        points,
+        primitives,
+        definitions,
+        length: c.at,
+    })
+}
+
+fn parse(bytes: &[u8]) -> Result<Particles, String> {
+    let header = parse_header(bytes)?;
+    let per_point = header.per_point();
+    let Header {
+        points,
+        primitives,
+        definitions,
+        length,
+    } = header;
+    let mut c = Cursor { bytes, at: length };
+    // Each point takes 16 bytes and 4 per component: the count is checked against the bytes
+    // left before anything is allocated for it.
     let left = bytes.len().saturating_sub(c.at);
     if points.checked_mul(per_point).is_none_or(|need| need > left) {
         return Err(format!(
@@ -177,6 +226,7 @@ fn parse(bytes: &[u8]) -> Result<Particles, String> {
             }
         }
     }
+    check_tail(&mut c, points, primitives)?;
     let attributes = definitions
         .into_iter()
         .zip(values)
@@ -192,6 +242,40 @@ fn parse(bytes: &[u8]) -> Result<Particles, String> {
         attributes,
         default_radius_scale: 1.0,
     })
+}
+
+/// After the points: the particle-system primitives partio writes (type 0x8000, a count of at
+/// most the points, the vertex indices), then the two-byte footer, then nothing. Bytes past
+/// that are an error (a file with more data than its header accounts for is damaged); other
+/// primitive types, which Houdini writes and metaray does not interpret, end the check.
+fn check_tail(c: &mut Cursor, points: usize, primitives: usize) -> Result<(), String> {
+    const PARTICLE_SYSTEM: i32 = 0x8000;
+    for k in 0..primitives {
+        if c.bytes.len() - c.at < 4 {
+            break;
+        }
+        let what = format!("primitive {k}");
+        let kind = c.i32(&what)?;
+        if kind != PARTICLE_SYSTEM {
+            return Ok(());
+        }
+        let count = c.count(&what)?;
+        if count > points {
+            return Err(format!(
+                "primitive {k} lists {count} vertices of {points} points"
+            ));
+        }
+        c.take(4 * count, &what)?;
+    }
+    let rest = &c.bytes[c.at..];
+    if rest.is_empty() || rest == [0x00, 0xff] {
+        Ok(())
+    } else {
+        Err(format!(
+            "{} bytes of trailing data after the points and primitives",
+            rest.len()
+        ))
+    }
 }
 
 /// Writes particles as BGEOV version 5 the way partio does (one particle-system primitive
@@ -274,9 +358,37 @@ mod tests {
         let mut wrong = bytes.clone();
         wrong[0] = b'X';
         assert!(parse(&wrong).unwrap_err().contains("magic"));
-        let mut huge = bytes;
+        let mut huge = bytes.clone();
         huge[9..13].copy_from_slice(&i32::MAX.to_be_bytes());
-        assert!(parse(&huge).unwrap_err().contains("room for"));
+        assert!(parse(&huge).unwrap_err().contains("bytes follow"));
+        // Data past the footer, or a primitive listing more vertices than there are points.
+        let mut trailing = bytes.clone();
+        trailing.extend_from_slice(&[0u8; 100]);
+        assert!(parse(&trailing).unwrap_err().contains("trailing data"));
+        let mut listing = bytes.clone();
+        let at = bytes.len() - (4 + 2 * 4 + 2);
+        listing[at..at + 4].copy_from_slice(&7i32.to_be_bytes());
+        assert!(parse(&listing).unwrap_err().contains("vertices"));
+    }
+
+    /// Regression: a 3 MB BGEO.gz decompressed to 3.2 GB of trailing zeros and rendered. Now
+    /// decompression stops at what the header accounts for.
+    #[test]
+    fn a_gzip_bomb_stops_at_the_size_its_header_announces() {
+        use std::io::Write;
+        let mut bomb = write(&sample());
+        bomb.resize(bomb.len() + (200 << 20), 0);
+        let mut gz = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::best());
+        gz.write_all(&bomb).unwrap();
+        let gz = gz.finish().unwrap();
+        assert!(gz.len() < 1 << 20, "{} bytes", gz.len());
+        let dir = std::env::temp_dir().join(format!("metaray-bgeo-bomb-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("bomb.bgeo.gz");
+        std::fs::write(&path, &gz).unwrap();
+        let err = read(&path).unwrap_err().to_string();
+        std::fs::remove_dir_all(&dir).unwrap();
+        assert!(err.contains("decompresses to more than"), "{err}");
     }
 
     /// Regression: a small file announcing 1 M points of a 65 535-component attribute passed

@@ -392,6 +392,47 @@ pub fn typical_spacing(positions: &[Vec3]) -> Option<f32> {
 }
 
 /// The error for a file a reader cannot make sense of.
+/// True when `bytes` start like gzip data.
+pub(crate) fn is_gzip(bytes: &[u8]) -> bool {
+    bytes.starts_with(&[0x1f, 0x8b])
+}
+
+/// Most bytes any compressed particle file may decompress to: a quarter of physical memory
+/// (the build's default budget), whatever its header says.
+pub(crate) fn decompression_cap() -> u64 {
+    crate::bvh::default_memory_budget()
+}
+
+/// Decompresses gzip data (every member), refusing to produce more than `limit` bytes: a
+/// decompression bomb, or data past what the file's header announces, is this file's error
+/// (`limit_reason` says where the limit comes from), never an exhausted machine.
+pub(crate) fn gunzip_bounded(
+    path: &Path,
+    compressed: &[u8],
+    limit: u64,
+    limit_reason: &str,
+) -> Result<Vec<u8>> {
+    let out = gunzip_prefix(path, compressed, limit.saturating_add(1))?;
+    if out.len() as u64 > limit {
+        return Err(bad_file(
+            path,
+            format!("decompresses to more than {limit} bytes ({limit_reason})"),
+        ));
+    }
+    Ok(out)
+}
+
+/// The first `length` bytes (or fewer, if it is shorter) of gzip data decompressed.
+pub(crate) fn gunzip_prefix(path: &Path, compressed: &[u8], length: u64) -> Result<Vec<u8>> {
+    use std::io::Read;
+    let mut out = Vec::new();
+    flate2::read::MultiGzDecoder::new(compressed)
+        .take(length)
+        .read_to_end(&mut out)
+        .map_err(|e| bad_file(path, format!("gzip data is corrupt: {e}")))?;
+    Ok(out)
+}
+
 pub(crate) fn bad_file(path: &Path, reason: impl Into<String>) -> Error {
     Error::Particles {
         path: PathBuf::from(path),

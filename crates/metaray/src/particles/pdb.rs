@@ -27,6 +27,9 @@ pub(crate) fn cpk(symbol: &str) -> [f32; 3] {
     }
 }
 
+/// Most decompressed bytes per compressed byte of a `.pdb.gz` / `.cif.gz`.
+const MAX_TEXT_RATIO: u64 = 100;
+
 /// Reads the first model's atoms.
 pub fn read(path: &Path) -> Result<Particles> {
     let name = path
@@ -38,11 +41,38 @@ pub fn read(path: &Path) -> Result<Particles> {
         .set_only_first_model(true);
     // pdbtbx panics on some malformed files (`?` coordinates in mmCIF, a bad CRYST1, non-ASCII
     // atom names, truncations).
-    let read = super::without_panics(
-        path,
-        "not a readable PDB/mmCIF file: the parser failed on malformed records",
-        || options.read(name),
-    )?;
+    let read = if name.ends_with(".gz") {
+        // pdbtbx would decompress without a bound; a bomb must be this file's error instead.
+        let raw = super::read_bytes(path)?;
+        let limit = (raw.len() as u64)
+            .saturating_mul(MAX_TEXT_RATIO)
+            .saturating_add(1 << 20)
+            .min(super::decompression_cap());
+        let text = super::gunzip_bounded(
+            path,
+            &raw,
+            limit,
+            "structure files compress about 5 to 10 times, not 100",
+        )?;
+        let inner = name.trim_end_matches(".gz").to_ascii_lowercase();
+        let format = if inner.ends_with(".cif") || inner.ends_with(".mmcif") {
+            pdbtbx::Format::Mmcif
+        } else {
+            pdbtbx::Format::Pdb
+        };
+        options.set_format(format);
+        super::without_panics(
+            path,
+            "not a readable PDB/mmCIF file: the parser failed on malformed records",
+            || options.read_raw(std::io::BufReader::new(std::io::Cursor::new(text))),
+        )?
+    } else {
+        super::without_panics(
+            path,
+            "not a readable PDB/mmCIF file: the parser failed on malformed records",
+            || options.read(name),
+        )?
+    };
     let (pdb, _warnings) = read.map_err(|errors| {
         let first = errors
             .iter()
