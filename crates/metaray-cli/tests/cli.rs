@@ -1363,3 +1363,53 @@ fn paraview_collections_render_as_sequences() {
     let first = image::open(d.join("all_0.png")).unwrap().to_rgb8();
     assert!(single == first, "frame 0 is not the earliest dataset");
 }
+
+/// Decompression bombs run under a 1 GiB address-space limit (`ulimit -v`): each is refused
+/// with exit 2 and one line naming the file, long before memory runs out.
+#[test]
+fn decompression_bombs_are_refused_under_a_memory_limit() {
+    use std::io::Write;
+    let dir = tempfile::tempdir().unwrap();
+    let gz = |bytes: &[u8]| {
+        let mut e = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::best());
+        e.write_all(bytes).unwrap();
+        e.finish().unwrap()
+    };
+    // A BGEO of two points followed by 1.5 GB of zeros (written in pieces: gzip members
+    // concatenate), and a PDB of one atom and 1.5 GB of blanks.
+    let two = metaray::particles::Particles {
+        positions: vec![glam::Vec3::ZERO, glam::Vec3::X],
+        attributes: vec![],
+        default_radius_scale: 1.0,
+    };
+    let zeros = gz(&vec![0u8; 100 << 20]);
+    let mut bgeo = gz(&metaray::particles::bgeo::write(&two));
+    let blanks = gz(&vec![b' '; 100 << 20]);
+    let mut pdb =
+        gz(b"ATOM      1  N   GLY A   1      11.104   6.134  -6.504  1.00  0.00           N\n");
+    for _ in 0..15 {
+        bgeo.extend_from_slice(&zeros);
+        pdb.extend_from_slice(&blanks);
+    }
+    std::fs::write(dir.path().join("bomb.bgeo.gz"), &bgeo).unwrap();
+    std::fs::write(dir.path().join("bomb.pdb.gz"), &pdb).unwrap();
+    for file in ["bomb.bgeo.gz", "bomb.pdb.gz"] {
+        let script = format!(
+            "ulimit -v 1048576; exec '{}' render --particles {file} --radius 0.5 -q -o out.png",
+            env!("CARGO_BIN_EXE_metaray")
+        );
+        let output = Command::new("sh")
+            .args(["-c", &script])
+            .current_dir(dir.path())
+            .output()
+            .unwrap();
+        let err = stderr(&output);
+        assert_eq!(output.status.code(), Some(2), "{file}: {err}");
+        assert_eq!(err.trim_end().lines().count(), 1, "{file}: {err}");
+        assert!(
+            err.contains(file) && err.contains("decompresses to more than"),
+            "{file}: {err}"
+        );
+        assert!(!dir.path().join("out.png").exists());
+    }
+}

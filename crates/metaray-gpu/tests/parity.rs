@@ -187,20 +187,14 @@ fn dense_scene(count: usize) -> Scene {
 fn backends_agree_on_a_dense_fluid_and_a_molecule() {
     use metaray::workload::{dense_fluid, molecule, FLUID_THRESHOLD, MOLECULE_THRESHOLD};
     let Some(gpu) = gpu() else { return };
-    let fluid = Scene::around(
-        dense_fluid(3000, 5),
-        Kernel::Povray,
-        FLUID_THRESHOLD,
-        W as f32 / H as f32,
-    );
-    compare(gpu, "dense fluid", &fluid, 1, 3);
-    let atoms = Scene::around(
-        molecule(2000, 5),
-        Kernel::Povray,
-        MOLECULE_THRESHOLD,
-        W as f32 / H as f32,
-    );
-    compare(gpu, "molecule", &atoms, 1, 3);
+    let scenes = [
+        ("dense fluid", dense_fluid(3000, 5), FLUID_THRESHOLD),
+        ("molecule", molecule(2000, 5), MOLECULE_THRESHOLD),
+    ];
+    for (name, balls, threshold) in scenes {
+        let scene = Scene::around(balls, Kernel::Povray, threshold, W as f32 / H as f32);
+        compare(gpu, name, &scene, 1, 3);
+    }
 }
 
 #[test]

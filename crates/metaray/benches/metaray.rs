@@ -47,7 +47,7 @@ fn trace(c: &mut Criterion) {
     group.finish();
 }
 
-/// Dense data as users bring it: the build with duplicates, and a shaded 240×180 frame.
+/// Dense data as users bring it: the build, and a shaded 240×180 frame.
 fn dense(c: &mut Criterion) {
     let mut group = c.benchmark_group("dense");
     group.sample_size(10);

@@ -140,9 +140,9 @@ pub struct Overrides {
     pub frames: Option<String>,
     /// Frames per second of the animation clock (default 24).
     pub fps: Option<f32>,
-    /// Most own balls per BVH leaf.
+    /// Most balls per BVH leaf.
     pub leaf_size: Option<usize>,
-    /// Most memory for the duplicated leaf lists, MiB.
+    /// Most memory a frame's BVH build may need, MiB.
     pub memory_budget_mib: Option<u64>,
     /// What a missing or corrupt frame of a sequence does: `stop` (default) or `skip`.
     pub on_error: Option<String>,

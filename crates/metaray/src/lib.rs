@@ -1,10 +1,12 @@
 //! metaray: direct ray tracing of large, changing sets of metaballs.
 //!
-//! Implements Gourmel et al., "BVH for efficient raytracing of dynamic metaballs on GPU"
-//! (SIGGRAPH 2009): a BVH rebuilt every frame (binned SAH after Wald 2007) whose leaves also hold
-//! duplicates of the neighbouring balls that reach them, so that a leaf alone gives the exact
-//! field; per ray, the projections of a leaf's own centers are candidates for a point inside the
-//! surface, refined by a bracketing secant. Kernels include Wyvill's soft objects (1986).
+//! Implements, and goes past, Gourmel et al., "BVH for efficient raytracing of dynamic metaballs
+//! on GPU" (SIGGRAPH 2009): a BVH rebuilt every frame (binned SAH after Wald 2007) over the balls'
+//! supports; per ray, a sweep over the balls in the order the ray enters them, sampling the
+//! field at entries, center projections (the paper's candidates) and exits, refined by a
+//! bracketing secant. Instead of the paper's per-leaf duplicates, which dominate dense data, the
+//! sweep reads only the balls before the hit ([`trace`]). Kernels include Wyvill's soft objects
+//! (1986).
 //!
 //! ```
 //! use metaray::{bvh, model::Ball, kernel::Kernel, geometry::Ray, trace};

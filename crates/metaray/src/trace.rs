@@ -18,7 +18,7 @@
 //! per-leaf duplicates make it do. The WGSL twin in `metaray-gpu` follows the same steps with the
 //! same fixed capacities ([`SWEEP_NODES`], [`SWEEP_PENDING`]).
 
-use crate::bvh::{Bvh, BvhNode, MAX_DEPTH};
+use crate::bvh::{Bvh, BvhNode};
 use crate::geometry::Ray;
 use crate::kernel::Kernel;
 use crate::model::{brute_force_field, field_sample, Ball, FieldSample};
@@ -101,7 +101,8 @@ fn count_ray(bvh: &Bvh, ray: &Ray, t_min: f32, t_end: f32, leaf_visits: u64) {
 /// the leaf that holds it).
 pub fn ray_ball_pairs(bvh: &Bvh, ray: &Ray, t_min: f32, t_end: f32) -> u64 {
     let mut pairs = 0;
-    for_each_leaf_on_ray(bvh, ray, t_min, t_end, |leaf| {
+    let enters = |bounds: &crate::geometry::Aabb| bounds.ray_interval(ray, t_min, t_end).is_some();
+    bvh.for_each_leaf_where(enters, |leaf| {
         pairs += bvh
             .leaf_balls(leaf)
             .iter()
@@ -151,37 +152,6 @@ pub fn any_hit(bvh: &Bvh, ray: &Ray, t_min: f32, t_max: f32) -> bool {
     let t = sweep_hit(bvh, ray, t_min, t_max, false, Refine::No, &mut visits);
     count_ray(bvh, ray, t_min, t.unwrap_or(t_max), visits);
     t.is_some()
-}
-
-/// Every leaf whose box the ray enters in `[t_min, t_max]` (depth first, in no useful order).
-fn for_each_leaf_on_ray(
-    bvh: &Bvh,
-    ray: &Ray,
-    t_min: f32,
-    t_max: f32,
-    mut visit_leaf: impl FnMut(&BvhNode),
-) {
-    if bvh.nodes.is_empty() {
-        return;
-    }
-    // One entry per level at most, and the builder bounds the depth by MAX_DEPTH.
-    let mut stack = [0u32; MAX_DEPTH + 1];
-    let mut size = 1;
-    while size > 0 {
-        size -= 1;
-        let index = stack[size];
-        let node = &bvh.nodes[index as usize];
-        if node.bounds().ray_interval(ray, t_min, t_max).is_none() {
-            continue;
-        }
-        if node.is_leaf() {
-            visit_leaf(node);
-        } else {
-            stack[size] = index + 1;
-            stack[size + 1] = node.first;
-            size += 2;
-        }
-    }
 }
 
 /// A ball as seen along one ray: its contribution at `t` is

@@ -222,24 +222,39 @@ impl Bvh {
     /// Calls `f` with the index in `balls` of every ball whose support holds `p` (each once:
     /// every ball is in one leaf).
     pub fn for_each_ball_at(&self, p: Vec3, mut f: impl FnMut(u32)) {
+        self.for_each_leaf_where(
+            |bounds| bounds.contains(p),
+            |leaf| {
+                for (k, b) in self.leaf_balls(leaf).iter().enumerate() {
+                    if (p - b.center()).length_squared() < b.support_radius * b.support_radius {
+                        f(leaf.first + k as u32);
+                    }
+                }
+            },
+        );
+    }
+
+    /// Depth first, every leaf whose box and whose ancestors' boxes pass `enters`.
+    pub fn for_each_leaf_where(
+        &self,
+        mut enters: impl FnMut(&Aabb) -> bool,
+        mut visit: impl FnMut(&BvhNode),
+    ) {
         if self.nodes.is_empty() {
             return;
         }
+        // One entry per level at most, and the builder bounds the depth by MAX_DEPTH.
         let mut stack = [0u32; MAX_DEPTH + 1];
         let mut size = 1;
         while size > 0 {
             size -= 1;
             let index = stack[size];
             let node = &self.nodes[index as usize];
-            if !node.bounds().contains(p) {
+            if !enters(&node.bounds()) {
                 continue;
             }
             if node.is_leaf() {
-                for (k, b) in self.leaf_balls(node).iter().enumerate() {
-                    if (p - b.center()).length_squared() < b.support_radius * b.support_radius {
-                        f(node.first + k as u32);
-                    }
-                }
+                visit(node);
             } else {
                 stack[size] = index + 1;
                 stack[size + 1] = node.first;
