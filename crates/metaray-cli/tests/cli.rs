@@ -1413,3 +1413,74 @@ fn decompression_bombs_are_refused_under_a_memory_limit() {
         assert!(!dir.path().join("out.png").exists());
     }
 }
+
+/// A LAMMPS dump of several timesteps is a trajectory: one frame per timestep, `--frames`
+/// picks among them, and frame 0 is the first timestep as a file of its own renders it.
+#[test]
+fn multi_timestep_dumps_render_as_trajectories() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let step = |t: u32, spread: f32| {
+        format!(
+            "ITEM: TIMESTEP\n{t}\nITEM: NUMBER OF ATOMS\n2\nITEM: BOX BOUNDS pp pp pp\n-5 5\n-5 5\n-5 5\n\
+             ITEM: ATOMS id type x y z\n1 1 0 0 0\n2 1 {spread} 0.5 0\n"
+        )
+    };
+    let all: String = [(0, 1.0), (100, 2.0), (200, 3.0)]
+        .iter()
+        .map(|&(t, s)| step(t, s))
+        .collect();
+    write(d, "melt.lammpstrj", &all);
+    write(d, "first.lammpstrj", &step(0, 1.0));
+    let base = |file: &str| -> Vec<String> {
+        [
+            "render",
+            "--particles",
+            file,
+            "--radius",
+            "1.5",
+            "--backend",
+            "cpu",
+            "--width",
+            "40",
+            "--height",
+            "30",
+        ]
+        .map(String::from)
+        .to_vec()
+    };
+    let run = |file: &str, extra: &[&str]| {
+        let args = base(file);
+        let args: Vec<&str> = args.iter().map(String::as_str).collect();
+        metaray_ok(&args, extra, d)
+    };
+    assert!(run("melt.lammpstrj", &["-o", "all_{}.png"]).contains("summary: frames=3 "));
+    run("melt.lammpstrj", &["--frames", "1..2", "-o", "part_{}.png"]);
+    run("first.lammpstrj", &["-o", "first.png"]);
+    let read = |name: &str| std::fs::read(d.join(name)).unwrap();
+    assert!(read("all_1.png") == read("part_1.png"));
+    assert!(!d.join("part_2.png").exists() && !d.join("part_0.png").exists());
+    assert!(
+        read("all_0.png") != read("all_2.png"),
+        "frames did not follow the timesteps"
+    );
+    let single = image::open(d.join("first.png")).unwrap().to_rgb8();
+    let first = image::open(d.join("all_0.png")).unwrap().to_rgb8();
+    assert!(single == first, "frame 0 is not the first timestep");
+    // A range past the timesteps names how many there are.
+    assert_bad_input(
+        &[
+            "render",
+            "--particles",
+            "melt.lammpstrj",
+            "--radius",
+            "1.5",
+            "--frames",
+            "5..9",
+            "-o",
+            "f_{}.png",
+        ],
+        "has 3 frames",
+        |p| write(p, "melt.lammpstrj", &all),
+    );
+}

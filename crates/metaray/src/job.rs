@@ -187,6 +187,9 @@ pub enum Source {
     /// A ParaView collection (`.pvd`): its datasets in timestep order are frames 0, 1, …, each
     /// at its timestep's time.
     Collection(PathBuf),
+    /// One file of several frames (a LAMMPS dump's timesteps, an XYZ trajectory): part k is
+    /// frame k, at the time the file gives it.
+    Trajectory(PathBuf, Vec<crate::particles::FilePart>),
     /// Balls given directly, or one particle file's, read when the job is resolved (so that a
     /// bad file is refused before any work; the frame keeps the file's name).
     Balls(Vec<Ball>),
@@ -671,15 +674,47 @@ impl RenderJob {
                     (Source::Sequence(sequence), frames)
                 }
                 None => {
-                    if let Some(text) = frames_text.clone() {
-                        return Err(r.bad(
-                            "frames",
-                            text,
-                            "frames of a particle file need a sequence: put {} where the file names number the frames",
-                        ));
+                    let parts = crate::particles::file_parts(&path, format)?;
+                    if !parts.is_empty() {
+                        let mut frames: Vec<JobFrame> = parts
+                            .iter()
+                            .enumerate()
+                            .map(|(k, part)| JobFrame {
+                                number: k as u32,
+                                time: part.time,
+                                camera_frame: k as f32,
+                                file: Some(path.clone()),
+                            })
+                            .collect();
+                        template_from = frames.first().cloned();
+                        if let Some(text) = &frames_text {
+                            let wanted = range_of(text)?.frames();
+                            frames.retain(|f| wanted.binary_search(&f.number).is_ok());
+                            if frames.is_empty() {
+                                return Err(r.bad(
+                                    "frames",
+                                    text,
+                                    format!(
+                                        "{} has {} frames (0..{})",
+                                        path.display(),
+                                        parts.len(),
+                                        parts.len()
+                                    ),
+                                ));
+                            }
+                        }
+                        (Source::Trajectory(path, parts), frames)
+                    } else {
+                        if let Some(text) = frames_text.clone() {
+                            return Err(r.bad(
+                                "frames",
+                                text,
+                                "frames of a particle file need a sequence: put {} where the file names number the frames",
+                            ));
+                        }
+                        // Read once every setting is checked (the file may be large).
+                        (Source::Balls(Vec::new()), vec![single(Some(path))])
                     }
-                    // Read once every setting is checked (the file may be large).
-                    (Source::Balls(Vec::new()), vec![single(Some(path))])
                 }
             }
         } else {
@@ -769,7 +804,7 @@ impl RenderJob {
         match &job.source {
             Source::Demo(_) => job.template_scene(&[]).map(drop)?,
             Source::Balls(balls) => job.template_scene(balls).map(drop)?,
-            Source::Sequence(_) | Source::Collection(_) => {}
+            Source::Sequence(_) | Source::Collection(_) | Source::Trajectory(..) => {}
         }
         Ok(job)
     }
@@ -1048,6 +1083,11 @@ impl RenderJob {
         match &self.source {
             Source::Demo(_) => Ok(animate_swirl(swirl, frame.time)),
             Source::Balls(balls) => Ok(balls.clone()),
+            Source::Trajectory(path, parts) => {
+                let part = &parts[frame.number as usize];
+                let particles = crate::particles::read_particles_part(path, self.format, part)?;
+                crate::particles::to_balls(path, &particles, &self.ball_options)
+            }
             Source::Sequence(_) | Source::Collection(_) => {
                 let Some(path) = &frame.file else {
                     let expected = match &self.source {
@@ -1176,7 +1216,11 @@ impl RenderJob {
     /// True when the job renders a numbered series of frames (an animation, a sequence or a
     /// collection), so that outputs need a frame number.
     pub fn is_series(&self) -> bool {
-        self.animated || matches!(self.source, Source::Sequence(_) | Source::Collection(_))
+        self.animated
+            || matches!(
+                self.source,
+                Source::Sequence(_) | Source::Collection(_) | Source::Trajectory(..)
+            )
     }
 
     /// This job with only the frames that `keep` accepts.

@@ -544,3 +544,27 @@ fn legacy_vtk_reads_as_vtkio_and_past_it() {
         "truncated: 12000000000 values",
     );
 }
+
+/// An XYZ trajectory's frames, found by their count lines and read one at a time; errors name
+/// the file's line numbers.
+#[test]
+fn xyz_trajectories_have_one_part_per_frame() {
+    use metaray::particles::{file_parts, read_particles_part};
+    let dir = tempfile::tempdir().unwrap();
+    let text =
+        "2\nfirst\nO 0 0 0\nH 1 0 0\n3\nsecond\nO 0 0 1\nH 1 0 1\nH 0 1 1\n1\nthird\nO 0 0 x\n";
+    let path = write(dir.path(), "run.xyz", text.as_bytes());
+    let parts = file_parts(&path, None).unwrap();
+    assert_eq!(parts.len(), 3);
+    assert_eq!(parts[1].first_line, 5);
+    let second = read_particles_part(&path, None, &parts[1]).unwrap();
+    assert_eq!(second.positions.len(), 3);
+    assert_eq!(second.positions[2], Vec3::new(0.0, 1.0, 1.0));
+    let err = read_particles_part(&path, None, &parts[2])
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("run.xyz:12"), "{err}");
+    // One frame: no parts, the file reads as before.
+    let one = write(dir.path(), "one.xyz", b"1\nx\nO 0 0 0\n");
+    assert!(file_parts(&one, None).unwrap().is_empty());
+}

@@ -1,8 +1,9 @@
 //! LAMMPS text dumps (`dump atom` / `dump custom`, `.lammpstrj`, `.dump`): the first timestep's
 //! atoms, positions from `x y z`, unwrapped `xu yu zu` or scaled `xs ys zs` / `xsu ysu zsu`
 //! (orthogonal boxes; a triclinic box with scaled coordinates is refused rather than guessed),
-//! every other column kept by name (`id`, `type`, `vx`, `radius`, …). A run that writes one file
-//! per timestep (`dump.*.lammpstrj`) is a sequence: `dump.{}.lammpstrj`.
+//! every other column kept by name (`id`, `type`, `vx`, `radius`, …). A file with several
+//! timesteps is a trajectory ([`timesteps`]: one frame each); a run that writes one file per
+//! timestep (`dump.*.lammpstrj`) is a sequence: `dump.{}.lammpstrj`.
 
 use super::{bad_file, Attribute, Particles};
 use crate::error::{Error, Result};
@@ -16,14 +17,41 @@ pub fn read(path: &Path) -> Result<Particles> {
     parse(text, path)
 }
 
+/// Where each timestep of a dump starts: `(byte offset, line number, timestep)` of every
+/// `ITEM: TIMESTEP` line, in file order.
+pub fn timesteps(text: &str) -> Vec<(usize, usize, f32)> {
+    let mut starts = Vec::new();
+    let mut offset = 0;
+    let mut lines = text.split_inclusive('\n').enumerate().peekable();
+    while let Some((i, line)) = lines.next() {
+        if line.trim().starts_with("ITEM: TIMESTEP") {
+            let step = lines
+                .peek()
+                .and_then(|(_, next)| next.trim().parse::<f32>().ok())
+                .unwrap_or(starts.len() as f32);
+            starts.push((offset, i + 1, step));
+        }
+        offset += line.len();
+    }
+    starts
+}
+
 /// Parses dump text; `path` names it in errors.
 pub fn parse(text: &str, path: &Path) -> Result<Particles> {
+    parse_from(text, path, 1)
+}
+
+/// [`parse`] of text that starts at line `first_line` of its file (a trajectory's timestep).
+pub fn parse_from(text: &str, path: &Path, first_line: usize) -> Result<Particles> {
     let error = |line: usize, reason: String| Error::Parse {
         path: path.to_path_buf(),
         line,
         reason,
     };
-    let mut lines = text.lines().enumerate().map(|(i, l)| (i + 1, l.trim()));
+    let mut lines = text
+        .lines()
+        .enumerate()
+        .map(|(i, l)| (i + first_line, l.trim()));
     let mut atoms: Option<usize> = None;
     let mut bounds: Vec<[f32; 2]> = Vec::new();
     let mut triclinic = false;

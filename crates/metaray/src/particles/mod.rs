@@ -9,6 +9,8 @@
 //! | VTK legacy and XML (PolyData, UnstructuredGrid) | `.vtk`, `.vtp`, `.vtu` | [`vtk`] (vtkio) |
 //! | partio BGEO (`BGEOV`, plain or gzip), as SPlisHSPlasH writes it | `.bgeo`, `.bgeo.gz` | [`bgeo`] |
 //! | PDB and mmCIF | `.pdb`, `.ent`, `.cif`, `.mmcif` | [`pdb`] (pdbtbx) |
+//! | LAMMPS text dumps (a trajectory when several timesteps) | `.lammpstrj`, `.dump` | [`lammps`] |
+//! | XYZ and extended XYZ (a trajectory when several frames) | `.xyz`, `.extxyz` | [`xyz`] |
 
 pub mod bgeo;
 pub mod colormap;
@@ -110,9 +112,9 @@ pub enum Format {
     Bgeo,
     /// Protein Data Bank or mmCIF.
     Pdb,
-    /// LAMMPS text dump (the first timestep).
+    /// LAMMPS text dump (one timestep, or each timestep a frame).
     Lammps,
-    /// XYZ or extended XYZ (the first frame).
+    /// XYZ or extended XYZ (one frame, or a trajectory).
     Xyz,
 }
 
@@ -175,6 +177,78 @@ pub fn read_particles(path: &Path, format: Option<Format>) -> Result<Particles> 
         Format::Pdb => pdb::read(path)?,
         Format::Lammps => lammps::read(path)?,
         Format::Xyz => xyz::read(path)?,
+    };
+    check_finite(path, &particles)?;
+    Ok(particles)
+}
+
+/// One frame of a file that holds several: a LAMMPS dump's timestep or an XYZ trajectory's frame.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FilePart {
+    /// Byte range of the frame in the file.
+    pub bytes: std::ops::Range<u64>,
+    /// Line of the file where the frame starts (errors name file lines).
+    pub first_line: usize,
+    /// The frame's time as the file gives it (a LAMMPS timestep; an XYZ frame's index).
+    pub time: f32,
+}
+
+/// The frames of a LAMMPS dump or XYZ file when it holds more than one; empty otherwise (and
+/// for every other format, whose files hold one frame).
+pub fn file_parts(path: &Path, format: Option<Format>) -> Result<Vec<FilePart>> {
+    let format = format.or_else(|| Format::from_path(path));
+    let scan: fn(&str) -> Vec<(usize, usize, f32)> = match format {
+        Some(Format::Lammps) => lammps::timesteps,
+        Some(Format::Xyz) => xyz::frames,
+        _ => return Ok(Vec::new()),
+    };
+    if path.is_dir() {
+        return Err(bad_file(path, "is a directory, not a particle file"));
+    }
+    let bytes = read_bytes(path)?;
+    let text = std::str::from_utf8(&bytes).map_err(|e| bad_file(path, format!("not text: {e}")))?;
+    let starts = scan(text);
+    if starts.len() < 2 {
+        return Ok(Vec::new());
+    }
+    let ends = starts
+        .iter()
+        .skip(1)
+        .map(|&(offset, _, _)| offset)
+        .chain([text.len()]);
+    Ok(starts
+        .iter()
+        .zip(ends)
+        .map(|(&(start, first_line, time), end)| FilePart {
+            bytes: start as u64..end as u64,
+            first_line,
+            time,
+        })
+        .collect())
+}
+
+/// Reads one frame of a file that holds several (see [`file_parts`]), reading only its bytes.
+pub fn read_particles_part(
+    path: &Path,
+    format: Option<Format>,
+    part: &FilePart,
+) -> Result<Particles> {
+    use std::io::{Read, Seek, SeekFrom};
+    let io = |source| Error::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    let mut file = std::fs::File::open(path).map_err(io)?;
+    file.seek(SeekFrom::Start(part.bytes.start)).map_err(io)?;
+    let mut bytes = Vec::new();
+    file.take(part.bytes.end - part.bytes.start)
+        .read_to_end(&mut bytes)
+        .map_err(io)?;
+    let text = std::str::from_utf8(&bytes).map_err(|e| bad_file(path, format!("not text: {e}")))?;
+    let particles = match format.or_else(|| Format::from_path(path)) {
+        Some(Format::Lammps) => lammps::parse_from(text, path, part.first_line)?,
+        Some(Format::Xyz) => xyz::parse_from(text, path, part.first_line)?,
+        _ => return Err(bad_file(path, "holds one frame; it has no parts")),
     };
     check_finite(path, &particles)?;
     Ok(particles)

@@ -1,4 +1,5 @@
-//! XYZ and extended XYZ files (`.xyz`, `.extxyz`: ASE, OVITO, LAMMPS `dump xyz`): the first frame.
+//! XYZ and extended XYZ files (`.xyz`, `.extxyz`: ASE, OVITO, LAMMPS `dump xyz`); a file of
+//! several frames is a trajectory ([`frames`]).
 //! Plain XYZ lines are `element x y z [more numbers]`; extended XYZ names its columns on the
 //! comment line (`Properties=species:S:1:pos:R:3:radius:R:1`). Atoms without a radius column get
 //! their element's van der Waals radius (Å) with the molecular default scale of 2, as PDB atoms
@@ -42,14 +43,46 @@ fn properties(comment: &str) -> Option<Vec<Property>> {
         .collect()
 }
 
+/// Where each frame of an XYZ trajectory starts: `(byte offset, line number, frame index)`. A
+/// frame is a count line, a comment line and that many atom lines; the scan stops at the first
+/// line that is not a count (the frame there then fails to parse with the reason).
+pub fn frames(text: &str) -> Vec<(usize, usize, f32)> {
+    let mut starts = Vec::new();
+    let mut offset = 0;
+    let mut lines = text.split_inclusive('\n').enumerate();
+    while let Some((i, line)) = lines.next() {
+        if line.trim().is_empty() {
+            offset += line.len();
+            continue;
+        }
+        starts.push((offset, i + 1, starts.len() as f32));
+        offset += line.len();
+        let Ok(count) = line.trim().parse::<usize>() else {
+            break;
+        };
+        for _ in 0..count.saturating_add(1) {
+            match lines.next() {
+                Some((_, skipped)) => offset += skipped.len(),
+                None => return starts,
+            }
+        }
+    }
+    starts
+}
+
 /// Parses XYZ text; `path` names it in errors.
 pub fn parse(text: &str, path: &Path) -> Result<Particles> {
+    parse_from(text, path, 1)
+}
+
+/// [`parse`] of text that starts at line `first_line` of its file (a trajectory's frame).
+pub fn parse_from(text: &str, path: &Path, first_line: usize) -> Result<Particles> {
     let error = |line: usize, reason: String| Error::Parse {
         path: path.to_path_buf(),
         line,
         reason,
     };
-    let mut lines = text.lines().enumerate().map(|(i, l)| (i + 1, l));
+    let mut lines = text.lines().enumerate().map(|(i, l)| (i + first_line, l));
     let (n, count_line) = lines
         .find(|(_, l)| !l.trim().is_empty())
         .ok_or_else(|| error(1, "empty file: expected the atom count".into()))?;
