@@ -568,3 +568,39 @@ fn xyz_trajectories_have_one_part_per_frame() {
     let one = write(dir.path(), "one.xyz", b"1\nx\nO 0 0 0\n");
     assert!(file_parts(&one, None).unwrap().is_empty());
 }
+
+/// A PDB file of several models (an NMR ensemble, MD snapshots): one part per model, each read
+/// as a PDB of its own; one model is no trajectory.
+#[test]
+fn pdb_models_are_parts() {
+    use metaray::particles::{file_parts, read_particles_part};
+    let dir = tempfile::tempdir().unwrap();
+    let atom = |serial: u32, x: f32| {
+        format!(
+            "ATOM  {serial:>5}  CA  GLY A   1    {x:>8.3}   6.071  -5.147  1.00  0.00           C\n"
+        )
+    };
+    let text = format!(
+        "HEADER    TEST\nMODEL        1\n{}{}ENDMDL\nMODEL        2\n{}{}ENDMDL\nEND\n",
+        atom(1, 1.0),
+        atom(2, 2.0),
+        atom(1, 5.0),
+        atom(2, 6.0)
+    );
+    let path = write(dir.path(), "ensemble.pdb", text.as_bytes());
+    let parts = file_parts(&path, None).unwrap();
+    assert_eq!(parts.len(), 2);
+    let second = read_particles_part(&path, None, &parts[1]).unwrap();
+    assert_eq!(second.positions.len(), 2);
+    assert!(
+        (second.positions[0].x - 5.0).abs() < 1e-4,
+        "{:?}",
+        second.positions
+    );
+    let first = read_particles_part(&path, None, &parts[0]).unwrap();
+    assert!((first.positions[1].x - 2.0).abs() < 1e-4);
+    let single = format!("MODEL        1\n{}ENDMDL\nEND\n", atom(1, 1.0));
+    let one = write(dir.path(), "one.pdb", single.as_bytes());
+    assert!(file_parts(&one, None).unwrap().is_empty());
+    assert_eq!(read(&one).positions.len(), 1);
+}

@@ -8,7 +8,7 @@
 //! | PLY, ASCII and binary | `.ply` | [`ply`] (ply-rs-bw) |
 //! | VTK legacy and XML (PolyData, UnstructuredGrid) | `.vtk`, `.vtp`, `.vtu` | [`vtk`] (vtkio) |
 //! | partio BGEO (`BGEOV`, plain or gzip), as SPlisHSPlasH writes it | `.bgeo`, `.bgeo.gz` | [`bgeo`] |
-//! | PDB and mmCIF | `.pdb`, `.ent`, `.cif`, `.mmcif` | [`pdb`] (pdbtbx) |
+//! | PDB and mmCIF (a PDB of several models: one frame each) | `.pdb`, `.ent`, `.cif`, `.mmcif` | [`pdb`] (pdbtbx) |
 //! | LAMMPS text dumps (a trajectory when several timesteps) | `.lammpstrj`, `.dump` | [`lammps`] |
 //! | XYZ and extended XYZ (a trajectory when several frames) | `.xyz`, `.extxyz` | [`xyz`] |
 
@@ -182,24 +182,32 @@ pub fn read_particles(path: &Path, format: Option<Format>) -> Result<Particles> 
     Ok(particles)
 }
 
-/// One frame of a file that holds several: a LAMMPS dump's timestep or an XYZ trajectory's frame.
+/// One frame of a file that holds several: a LAMMPS dump's timestep, an XYZ trajectory's frame
+/// or a PDB file's model.
 #[derive(Clone, Debug, PartialEq)]
 pub struct FilePart {
     /// Byte range of the frame in the file.
     pub bytes: std::ops::Range<u64>,
     /// Line of the file where the frame starts (errors name file lines).
     pub first_line: usize,
-    /// The frame's time as the file gives it (a LAMMPS timestep; an XYZ frame's index).
+    /// The frame's time as the file gives it (a LAMMPS timestep; an XYZ frame's or PDB model's
+    /// index).
     pub time: f32,
 }
 
-/// The frames of a LAMMPS dump or XYZ file when it holds more than one; empty otherwise (and
-/// for every other format, whose files hold one frame).
+/// The frames of a LAMMPS dump, XYZ file or PDB file when it holds more than one; empty
+/// otherwise (and for every other format, whose files hold one frame).
 pub fn file_parts(path: &Path, format: Option<Format>) -> Result<Vec<FilePart>> {
     let format = format.or_else(|| Format::from_path(path));
+    let plain_pdb = || {
+        let name = path.to_string_lossy().to_ascii_lowercase();
+        name.ends_with(".pdb") || name.ends_with(".ent")
+    };
     let scan: fn(&str) -> Vec<(usize, usize, f32)> = match format {
         Some(Format::Lammps) => lammps::timesteps,
         Some(Format::Xyz) => xyz::frames,
+        // PDB models are separate records; mmCIF numbers its models in a column instead.
+        Some(Format::Pdb) if plain_pdb() => pdb::models,
         _ => return Ok(Vec::new()),
     };
     if path.is_dir() {
@@ -248,6 +256,7 @@ pub fn read_particles_part(
     let particles = match format.or_else(|| Format::from_path(path)) {
         Some(Format::Lammps) => lammps::parse_from(text, path, part.first_line)?,
         Some(Format::Xyz) => xyz::parse_from(text, path, part.first_line)?,
+        Some(Format::Pdb) => pdb::parse_model(path, text.as_bytes())?,
         _ => return Err(bad_file(path, "holds one frame; it has no parts")),
     };
     check_finite(path, &particles)?;

@@ -1,4 +1,5 @@
-//! Molecules through `pdbtbx`: PDB and mmCIF files (the first model), each atom a ball whose
+//! Molecules through `pdbtbx`: PDB and mmCIF files (a PDB of several models is a trajectory,
+//! [`models`]; otherwise the first model is read), each atom a ball whose
 //! radius is its element's van der Waals radius (Å) times `--radius-scale` (2 by default, so that
 //! a lone atom's surface lies near its van der Waals sphere with the default kernel and
 //! threshold), colored by element (CPK). Attributes: `radius`, `color`, `b_factor`,
@@ -73,6 +74,43 @@ pub fn read(path: &Path) -> Result<Particles> {
             || options.read(name),
         )?
     };
+    atoms_of(path, read)
+}
+
+/// Where each model of a multi-model PDB file (NMR ensembles, MD snapshots) starts:
+/// `(byte offset, line number, model index)` of every `MODEL` record.
+pub fn models(text: &str) -> Vec<(usize, usize, f32)> {
+    let mut starts = Vec::new();
+    let mut offset = 0;
+    for (i, line) in text.split_inclusive('\n').enumerate() {
+        if line.starts_with("MODEL ") || line.trim_end() == "MODEL" {
+            starts.push((offset, i + 1, starts.len() as f32));
+        }
+        offset += line.len();
+    }
+    starts
+}
+
+/// One model's records (from its `MODEL` record on) as a PDB file of their own.
+pub fn parse_model(path: &Path, text: &[u8]) -> Result<Particles> {
+    let mut options = pdbtbx::ReadOptions::default();
+    options
+        .set_level(pdbtbx::StrictnessLevel::Loose)
+        .set_only_first_model(true)
+        .set_format(pdbtbx::Format::Pdb);
+    let read = super::without_panics(
+        path,
+        "not a readable PDB model: the parser failed on malformed records",
+        || options.read_raw(std::io::BufReader::new(text)),
+    )?;
+    atoms_of(path, read)
+}
+
+/// The atoms pdbtbx read, as balls' particles; its first breaking error otherwise.
+fn atoms_of(
+    path: &Path,
+    read: std::result::Result<(pdbtbx::PDB, Vec<pdbtbx::PDBError>), Vec<pdbtbx::PDBError>>,
+) -> Result<Particles> {
     let (pdb, _warnings) = read.map_err(|errors| {
         let first = errors
             .iter()
