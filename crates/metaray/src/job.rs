@@ -567,6 +567,13 @@ impl RenderJob {
             }
             Ok(range)
         };
+        // The `--frames` range as text and numbers, for the sources numbered 0, 1, ….
+        let wanted = || -> Result<Option<(&str, Vec<u32>)>> {
+            frames_text
+                .as_ref()
+                .map(|text| Ok((text.as_str(), range_of(text)?.frames())))
+                .transpose()
+        };
         let numbered = |numbers: Vec<u32>| -> Vec<JobFrame> {
             numbers
                 .into_iter()
@@ -606,33 +613,18 @@ impl RenderJob {
             .filter(|p| p.extension().is_some_and(|e| e.eq_ignore_ascii_case("pvd")))
         {
             let entries = crate::particles::pvd::read(&path)?;
-            let mut frames: Vec<JobFrame> = entries
-                .iter()
-                .enumerate()
-                .map(|(k, (time, file))| JobFrame {
-                    number: k as u32,
-                    time: *time,
-                    camera_frame: k as f32,
-                    file: Some(file.clone()),
-                })
-                .collect();
-            template_from = frames.first().cloned();
-            if let Some(text) = &frames_text {
-                let wanted = range_of(text)?.frames();
-                frames.retain(|f| wanted.binary_search(&f.number).is_ok());
-                if frames.is_empty() {
-                    return Err(r.bad(
-                        "frames",
-                        text,
-                        format!(
-                            "{} has {} datasets (frames 0..{})",
-                            path.display(),
-                            entries.len(),
-                            entries.len()
-                        ),
-                    ));
-                }
-            }
+            let (frames, first) = Self::indexed_frames(
+                r,
+                wanted()?,
+                entries.iter().map(|(time, file)| (*time, file.clone())),
+                |count| {
+                    format!(
+                        "{} has {count} datasets (frames 0..{count})",
+                        path.display()
+                    )
+                },
+            )?;
+            template_from = first;
             (Source::Collection(path), frames)
         } else if let Some(path) = particles {
             match InputSequence::from_path(&path) {
@@ -676,33 +668,13 @@ impl RenderJob {
                 None => {
                     let parts = crate::particles::file_parts(&path, format)?;
                     if !parts.is_empty() {
-                        let mut frames: Vec<JobFrame> = parts
-                            .iter()
-                            .enumerate()
-                            .map(|(k, part)| JobFrame {
-                                number: k as u32,
-                                time: part.time,
-                                camera_frame: k as f32,
-                                file: Some(path.clone()),
-                            })
-                            .collect();
-                        template_from = frames.first().cloned();
-                        if let Some(text) = &frames_text {
-                            let wanted = range_of(text)?.frames();
-                            frames.retain(|f| wanted.binary_search(&f.number).is_ok());
-                            if frames.is_empty() {
-                                return Err(r.bad(
-                                    "frames",
-                                    text,
-                                    format!(
-                                        "{} has {} frames (0..{})",
-                                        path.display(),
-                                        parts.len(),
-                                        parts.len()
-                                    ),
-                                ));
-                            }
-                        }
+                        let (frames, first) = Self::indexed_frames(
+                            r,
+                            wanted()?,
+                            parts.iter().map(|part| (part.time, path.clone())),
+                            |count| format!("{} has {count} frames (0..{count})", path.display()),
+                        )?;
+                        template_from = first;
                         (Source::Trajectory(path, parts), frames)
                     } else {
                         if let Some(text) = frames_text.clone() {
@@ -807,6 +779,34 @@ impl RenderJob {
             Source::Sequence(_) | Source::Collection(_) | Source::Trajectory(..) => {}
         }
         Ok(job)
+    }
+
+    /// Frames 0, 1, … of a collection or trajectory, one per `(time, file)`, kept to the
+    /// `--frames` range when one is given (its text and numbers; `none_left` says why it keeps
+    /// nothing), and the first of them all (the template).
+    fn indexed_frames(
+        r: &Resolver<'_>,
+        wanted: Option<(&str, Vec<u32>)>,
+        entries: impl Iterator<Item = (f32, PathBuf)>,
+        none_left: impl Fn(usize) -> String,
+    ) -> Result<(Vec<JobFrame>, Option<JobFrame>)> {
+        let mut frames: Vec<JobFrame> = entries
+            .enumerate()
+            .map(|(k, (time, file))| JobFrame {
+                number: k as u32,
+                time,
+                camera_frame: k as f32,
+                file: Some(file),
+            })
+            .collect();
+        let (count, first) = (frames.len(), frames.first().cloned());
+        if let Some((text, wanted)) = wanted {
+            frames.retain(|f| wanted.binary_search(&f.number).is_ok());
+            if frames.is_empty() {
+                return Err(r.bad("frames", text, none_left(count)));
+            }
+        }
+        Ok((frames, first))
     }
 
     /// splashsurf's particle radius, smoothing length and surface threshold, when given.

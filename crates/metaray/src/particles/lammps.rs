@@ -21,17 +21,15 @@ pub fn read(path: &Path) -> Result<Particles> {
 /// `ITEM: TIMESTEP` line, in file order.
 pub fn timesteps(text: &str) -> Vec<(usize, usize, f32)> {
     let mut starts = Vec::new();
-    let mut offset = 0;
-    let mut lines = text.split_inclusive('\n').enumerate().peekable();
-    while let Some((i, line)) = lines.next() {
+    let mut lines = super::lines_with_offsets(text).peekable();
+    while let Some((offset, number, line)) = lines.next() {
         if line.trim().starts_with("ITEM: TIMESTEP") {
             let step = lines
                 .peek()
-                .and_then(|(_, next)| next.trim().parse::<f32>().ok())
+                .and_then(|(_, _, next)| next.trim().parse::<f32>().ok())
                 .unwrap_or(starts.len() as f32);
-            starts.push((offset, i + 1, step));
+            starts.push((offset, number, step));
         }
-        offset += line.len();
     }
     starts
 }

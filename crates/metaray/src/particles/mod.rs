@@ -475,6 +475,19 @@ pub fn typical_spacing(positions: &[Vec3]) -> Option<f32> {
 }
 
 /// The error for a file a reader cannot make sense of.
+/// The lines of `text` (with their line ends), each with the byte offset where it starts and its
+/// 1-based number: what the trajectory scans record.
+pub(crate) fn lines_with_offsets(text: &str) -> impl Iterator<Item = (usize, usize, &str)> {
+    let mut offset = 0;
+    text.split_inclusive('\n')
+        .enumerate()
+        .map(move |(i, line)| {
+            let at = offset;
+            offset += line.len();
+            (at, i + 1, line)
+        })
+}
+
 /// True when `bytes` start like gzip data.
 pub(crate) fn is_gzip(bytes: &[u8]) -> bool {
     bytes.starts_with(&[0x1f, 0x8b])

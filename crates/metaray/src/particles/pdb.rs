@@ -81,12 +81,10 @@ pub fn read(path: &Path) -> Result<Particles> {
 /// `(byte offset, line number, model index)` of every `MODEL` record.
 pub fn models(text: &str) -> Vec<(usize, usize, f32)> {
     let mut starts = Vec::new();
-    let mut offset = 0;
-    for (i, line) in text.split_inclusive('\n').enumerate() {
+    for (offset, number, line) in super::lines_with_offsets(text) {
         if line.starts_with("MODEL ") || line.trim_end() == "MODEL" {
-            starts.push((offset, i + 1, starts.len() as f32));
+            starts.push((offset, number, starts.len() as f32));
         }
-        offset += line.len();
     }
     starts
 }

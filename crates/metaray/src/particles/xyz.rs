@@ -48,23 +48,18 @@ fn properties(comment: &str) -> Option<Vec<Property>> {
 /// line that is not a count (the frame there then fails to parse with the reason).
 pub fn frames(text: &str) -> Vec<(usize, usize, f32)> {
     let mut starts = Vec::new();
-    let mut offset = 0;
-    let mut lines = text.split_inclusive('\n').enumerate();
-    while let Some((i, line)) = lines.next() {
+    let mut lines = super::lines_with_offsets(text);
+    while let Some((offset, number, line)) = lines.next() {
         if line.trim().is_empty() {
-            offset += line.len();
             continue;
         }
-        starts.push((offset, i + 1, starts.len() as f32));
-        offset += line.len();
+        starts.push((offset, number, starts.len() as f32));
         let Ok(count) = line.trim().parse::<usize>() else {
             break;
         };
-        for _ in 0..count.saturating_add(1) {
-            match lines.next() {
-                Some((_, skipped)) => offset += skipped.len(),
-                None => return starts,
-            }
+        // The comment line and the atoms.
+        if lines.nth(count).is_none() {
+            break;
         }
     }
     starts
