@@ -346,12 +346,15 @@ fn insert_nearest_last<T: Copy>(
 ) -> Option<f32> {
     // From the nearest end: a newly seen node or ball is usually among the nearest. At equal
     // keys the new entry goes before the others (the WGSL twin sorts ties alike).
+    // Entries move up one slot each rather than being swapped: a swap reloads the entry it just
+    // stored, which stalls on store forwarding.
     list.push((key, item));
     let mut at = list.len() - 1;
     while at > 0 && list[at - 1].0 <= key {
-        list.swap(at - 1, at);
+        list[at] = list[at - 1];
         at -= 1;
     }
+    list[at] = (key, item);
     (list.len() > capacity).then(|| list.remove(0).0)
 }
 
@@ -436,9 +439,8 @@ impl Window<'_> {
         let (left, right) = (index + 1, node.first);
         let entry_of = |child: u32| {
             self.bvh.nodes[child as usize]
-                .bounds()
-                .ray_interval(self.ray, self.w0, self.w1)
-                .map(|(entry, _)| (entry, child))
+                .ray_entry(self.ray, self.w0, self.w1)
+                .map(|entry| (entry, child))
         };
         match (entry_of(left), entry_of(right)) {
             (Some(l), Some(r)) => {
@@ -659,7 +661,7 @@ fn sweep_hit_with<const K: usize>(
                 active: &mut scratch.active,
                 leaf_visits: 0,
             };
-            if let Some((entry, _)) = root.bounds().ray_interval(ray, w0, t_max) {
+            if let Some(entry) = root.ray_entry(ray, w0, t_max) {
                 window.nodes.push((entry, 0));
             }
             // The balls whose supports hold w0 are known once the nodes before the first event

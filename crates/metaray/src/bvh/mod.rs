@@ -75,6 +75,22 @@ impl BvhNode {
         )
     }
 
+    /// The distance at which `ray` enters the node's box inside `[t_min, t_max]`, or `None` when
+    /// it passes by: the box test of every traversal step, done on the node's two 16-byte
+    /// halves as they lie in memory (the lanes after the corners, `first` and `count`, are
+    /// ignored by the three-lane reductions).
+    #[inline]
+    pub fn ray_entry(&self, ray: &crate::geometry::Ray, t_min: f32, t_max: f32) -> Option<f32> {
+        let [lower, upper]: &[[f32; 4]; 2] = bytemuck::cast_ref(self);
+        let bounds = Aabb {
+            min: glam::Vec3A::from_vec4(glam::Vec4::from_array(*lower)),
+            max: glam::Vec3A::from_vec4(glam::Vec4::from_array(*upper)),
+        };
+        bounds
+            .ray_interval(ray, t_min, t_max)
+            .map(|(enter, _)| enter)
+    }
+
     pub(crate) fn interior(bounds: Aabb, right_child: u32) -> BvhNode {
         BvhNode {
             bounds_min: bounds.min.to_array(),
@@ -267,6 +283,42 @@ impl Bvh {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The box test on the node's raw halves equals the one on its box, whatever `first` and
+    /// `count` hold (their bits may read as NaN or infinity in the fourth lanes).
+    #[test]
+    fn the_raw_box_test_equals_the_box_test() {
+        let mut rng = crate::scene::SplitMix64(11);
+        for round in 0..2000 {
+            let a = Vec3::new(
+                rng.range(-2.0, 2.0),
+                rng.range(-2.0, 2.0),
+                rng.range(-2.0, 2.0),
+            );
+            let size = Vec3::new(
+                rng.range(0.0, 1.0),
+                rng.range(0.0, 1.0),
+                rng.range(0.0, 1.0),
+            );
+            let bounds = Aabb::new(a, a + size);
+            let garbage = [0x7fc0_0001, 0x7f80_0000, 0xffff_ffff, 0, 3, round];
+            let mut node = BvhNode::interior(bounds, garbage[round as usize % 6]);
+            node.count = garbage[(round as usize / 6) % 6];
+            let origin = Vec3::new(
+                rng.range(-4.0, 4.0),
+                rng.range(-4.0, 4.0),
+                rng.range(-4.0, 4.0),
+            );
+            let towards = Vec3::new(
+                rng.range(-1.0, 1.0),
+                rng.range(-1.0, 1.0),
+                rng.range(-1.0, 1.0),
+            );
+            let ray = crate::geometry::Ray::new(origin, towards);
+            let expected = bounds.ray_interval(&ray, 0.5, 6.0).map(|(enter, _)| enter);
+            assert_eq!(node.ray_entry(&ray, 0.5, 6.0), expected, "round {round}");
+        }
+    }
 
     #[test]
     fn node_layout_is_two_vec4() {
