@@ -604,3 +604,75 @@ fn pdb_models_are_parts() {
     assert!(file_parts(&one, None).unwrap().is_empty());
     assert_eq!(read(&one).positions.len(), 1);
 }
+
+/// An mmCIF ensemble as the wwPDB writes it: one `_atom_site` loop, atom ids running on across
+/// models, the model in `pdbx_PDB_model_num`, quoted atom names among the values.
+fn mmcif_ensemble(models: &[u32]) -> String {
+    let columns = "group_PDB id type_symbol label_atom_id label_alt_id label_comp_id label_asym_id \
+                   label_entity_id label_seq_id pdbx_PDB_ins_code Cartn_x Cartn_y Cartn_z occupancy \
+                   B_iso_or_equiv pdbx_formal_charge auth_seq_id auth_comp_id auth_asym_id \
+                   auth_atom_id pdbx_PDB_model_num";
+    let mut text = String::from("data_TEST\n#\n_entry.id TEST\n#\nloop_\n");
+    for column in columns.split_whitespace() {
+        text += &format!("_atom_site.{column}\n");
+    }
+    let mut id = 1;
+    for &model in models {
+        for (i, (element, name)) in [("N", "N"), ("C", "\"C5'\""), ("O", "O5'")]
+            .iter()
+            .enumerate()
+        {
+            let x = 10.0 * model as f32 + 1.5 * i as f32;
+            text += &format!(
+                "ATOM {id} {element} {name} . GLY A 1 1 ? {x:.3} 6.071 -5.147 1.00 {model}.00 ? 1 GLY A {name} {model}\n"
+            );
+            id += 1;
+        }
+    }
+    text + "#\n_atom_site_anisotrop.id 1\n#\n"
+}
+
+#[test]
+fn mmcif_models_are_parts() {
+    use metaray::particles::{file_parts, read_particles_part};
+    let dir = tempfile::tempdir().unwrap();
+    let path = write(
+        dir.path(),
+        "ensemble.cif",
+        mmcif_ensemble(&[1, 2, 3]).as_bytes(),
+    );
+    let parts = file_parts(&path, None).unwrap();
+    assert_eq!(parts.len(), 3);
+    for (index, part) in parts.iter().enumerate() {
+        assert_eq!(part.time, index as f32);
+        let model = read_particles_part(&path, None, part).unwrap();
+        let x: Vec<f32> = model.positions.iter().map(|p| p.x).collect();
+        let expected = 10.0 * (index + 1) as f32;
+        assert_eq!(x.len(), 3, "model {index}: {x:?}");
+        assert!(
+            (x[0] - expected).abs() < 1e-4 && (x[2] - expected - 3.0).abs() < 1e-4,
+            "{x:?}"
+        );
+        let b = model
+            .attributes
+            .iter()
+            .find(|a| a.name == "b_factor")
+            .unwrap();
+        assert!(
+            (b.values[1] - (index + 1) as f32).abs() < 1e-4,
+            "{:?}",
+            b.values
+        );
+    }
+    // Read whole, the file gives its first model.
+    assert_eq!(read(&path).positions.len(), 3);
+    // One model, or models whose rows interleave: read whole, no parts.
+    let one = write(dir.path(), "one.cif", mmcif_ensemble(&[1]).as_bytes());
+    assert!(file_parts(&one, None).unwrap().is_empty());
+    let interleaved = write(
+        dir.path(),
+        "mixed.cif",
+        mmcif_ensemble(&[1, 2, 1]).as_bytes(),
+    );
+    assert!(file_parts(&interleaved, None).unwrap().is_empty());
+}

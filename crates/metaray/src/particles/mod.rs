@@ -186,6 +186,9 @@ pub fn read_particles(path: &Path, format: Option<Format>) -> Result<Particles> 
 /// or a PDB file's model.
 #[derive(Clone, Debug, PartialEq)]
 pub struct FilePart {
+    /// Bytes every frame of the file starts with (an mmCIF file's categories and `_atom_site`
+    /// column names); empty for the other formats.
+    pub header: std::ops::Range<u64>,
     /// Byte range of the frame in the file.
     pub bytes: std::ops::Range<u64>,
     /// Line of the file where the frame starts (errors name file lines).
@@ -195,19 +198,26 @@ pub struct FilePart {
     pub time: f32,
 }
 
-/// The frames of a LAMMPS dump, XYZ file or PDB file when it holds more than one; empty
-/// otherwise (and for every other format, whose files hold one frame).
+/// Where the frames of a text lie: the end of the header they share, each frame's `(byte offset,
+/// line number, time)`, and the end of the last frame.
+type FrameLayout = (usize, Vec<(usize, usize, f32)>, usize);
+
+/// The frames of a LAMMPS dump, XYZ file, PDB or mmCIF file when it holds more than one; empty
+/// otherwise (and for every other format, whose files hold one frame). Compressed structure
+/// files are read whole, first model only.
 pub fn file_parts(path: &Path, format: Option<Format>) -> Result<Vec<FilePart>> {
     let format = format.or_else(|| Format::from_path(path));
-    let plain_pdb = || {
-        let name = path.to_string_lossy().to_ascii_lowercase();
-        name.ends_with(".pdb") || name.ends_with(".ent")
-    };
-    let scan: fn(&str) -> Vec<(usize, usize, f32)> = match format {
-        Some(Format::Lammps) => lammps::timesteps,
-        Some(Format::Xyz) => xyz::frames,
-        // PDB models are separate records; mmCIF numbers its models in a column instead.
-        Some(Format::Pdb) if plain_pdb() => pdb::models,
+    let name = path.to_string_lossy().to_ascii_lowercase();
+    let plain_pdb = name.ends_with(".pdb") || name.ends_with(".ent");
+    let plain_cif = name.ends_with(".cif") || name.ends_with(".mmcif");
+    let scan: fn(&str) -> FrameLayout = match format {
+        Some(Format::Lammps) => |text| (0, lammps::timesteps(text), text.len()),
+        Some(Format::Xyz) => |text| (0, xyz::frames(text), text.len()),
+        Some(Format::Pdb) if plain_pdb => |text| (0, pdb::models(text), text.len()),
+        Some(Format::Pdb) if plain_cif => |text| match pdb::mmcif_models(text) {
+            Some(models) => (models.rows_start, models.starts, models.rows_end),
+            None => (0, Vec::new(), text.len()),
+        },
         _ => return Ok(Vec::new()),
     };
     if path.is_dir() {
@@ -215,7 +225,7 @@ pub fn file_parts(path: &Path, format: Option<Format>) -> Result<Vec<FilePart>> 
     }
     let bytes = read_bytes(path)?;
     let text = std::str::from_utf8(&bytes).map_err(|e| bad_file(path, format!("not text: {e}")))?;
-    let starts = scan(text);
+    let (header_end, starts, end) = scan(text);
     if starts.len() < 2 {
         return Ok(Vec::new());
     }
@@ -223,11 +233,12 @@ pub fn file_parts(path: &Path, format: Option<Format>) -> Result<Vec<FilePart>> 
         .iter()
         .skip(1)
         .map(|&(offset, _, _)| offset)
-        .chain([text.len()]);
+        .chain([end]);
     Ok(starts
         .iter()
         .zip(ends)
         .map(|(&(start, first_line, time), end)| FilePart {
+            header: 0..header_end as u64,
             bytes: start as u64..end as u64,
             first_line,
             time,
@@ -247,15 +258,21 @@ pub fn read_particles_part(
         source,
     };
     let mut file = std::fs::File::open(path).map_err(io)?;
-    file.seek(SeekFrom::Start(part.bytes.start)).map_err(io)?;
     let mut bytes = Vec::new();
-    file.take(part.bytes.end - part.bytes.start)
-        .read_to_end(&mut bytes)
-        .map_err(io)?;
+    for range in [&part.header, &part.bytes] {
+        file.seek(SeekFrom::Start(range.start)).map_err(io)?;
+        (&mut file)
+            .take(range.end.saturating_sub(range.start))
+            .read_to_end(&mut bytes)
+            .map_err(io)?;
+    }
     let text = std::str::from_utf8(&bytes).map_err(|e| bad_file(path, format!("not text: {e}")))?;
     let particles = match format.or_else(|| Format::from_path(path)) {
         Some(Format::Lammps) => lammps::parse_from(text, path, part.first_line)?,
         Some(Format::Xyz) => xyz::parse_from(text, path, part.first_line)?,
+        Some(Format::Pdb) if !part.header.is_empty() => {
+            pdb::parse_mmcif_model(path, text.as_bytes())?
+        }
         Some(Format::Pdb) => pdb::parse_model(path, text.as_bytes())?,
         _ => return Err(bad_file(path, "holds one frame; it has no parts")),
     };

@@ -1,5 +1,5 @@
-//! Molecules through `pdbtbx`: PDB and mmCIF files (a PDB of several models is a trajectory,
-//! [`models`]; otherwise the first model is read), each atom a ball whose
+//! Molecules through `pdbtbx`: PDB and mmCIF files (a file of several models is a trajectory,
+//! [`models`] and [`mmcif_models`]; otherwise the first model is read), each atom a ball whose
 //! radius is its element's van der Waals radius (Å) times `--radius-scale` (2 by default, so that
 //! a lone atom's surface lies near its van der Waals sphere with the default kernel and
 //! threshold), colored by element (CPK). Attributes: `radius`, `color`, `b_factor`,
@@ -89,6 +89,144 @@ pub fn models(text: &str) -> Vec<(usize, usize, f32)> {
     starts
 }
 
+/// Where the models of a multi-model mmCIF file lie. mmCIF numbers models in the
+/// `_atom_site.pdbx_PDB_model_num` column, and atom ids run on across models (pdbtbx refuses such
+/// a file as a whole: its models' atoms do not correspond), so a model is read as the text
+/// before the `_atom_site` rows (the other categories and the loop's column names) followed by
+/// that model's rows alone.
+#[derive(Debug, PartialEq)]
+pub struct MmcifModels {
+    /// Byte offset of the first `_atom_site` row: everything before it is every model's header.
+    pub rows_start: usize,
+    /// `(byte offset, line number, model index)` of each model's first row.
+    pub starts: Vec<(usize, usize, f32)>,
+    /// Byte offset just past the last row.
+    pub rows_end: usize,
+}
+
+/// The models of an mmCIF text, or `None` when it has no `_atom_site` loop with a model column,
+/// its rows hold multi-line text fields, or a model's rows do not lie together (then the file is
+/// read whole, first model only).
+pub fn mmcif_models(text: &str) -> Option<MmcifModels> {
+    let mut lines = super::lines_with_offsets(text).peekable();
+    // The `_atom_site` loop's column names.
+    let mut columns = Vec::new();
+    while let Some((_, _, line)) = lines.next() {
+        if line.trim() != "loop_" {
+            continue;
+        }
+        while let Some(&(_, _, name)) = lines.peek() {
+            let name = name.trim();
+            if !name.starts_with('_') {
+                break;
+            }
+            columns.push(name.to_string());
+            lines.next();
+        }
+        if columns
+            .first()
+            .is_some_and(|c| c.starts_with("_atom_site."))
+        {
+            break;
+        }
+        columns.clear();
+    }
+    let model_column = columns
+        .iter()
+        .position(|c| c == "_atom_site.pdbx_PDB_model_num")?;
+    let mut rows_start = None;
+    let mut rows_end = 0;
+    let mut starts: Vec<(usize, usize, f32)> = Vec::new();
+    let mut seen = std::collections::HashSet::new();
+    let mut current: Option<String> = None;
+    // Tokens of the row being read (a row may continue on the next line).
+    let mut row = 0usize;
+    let mut row_start = (0, 0);
+    for (offset, number, line) in lines {
+        let trimmed = line.trim_start();
+        if row == 0 {
+            let ends_loop = trimmed.starts_with('#')
+                || trimmed.starts_with('_')
+                || trimmed.starts_with("loop_")
+                || trimmed.starts_with("data_");
+            if ends_loop {
+                break;
+            }
+        }
+        if trimmed.starts_with(';') {
+            return None;
+        }
+        for token in cif_tokens(line) {
+            if row == 0 {
+                row_start = (offset, number);
+            }
+            if row == model_column && current.as_deref() != Some(token) {
+                if !seen.insert(token.to_string()) {
+                    return None;
+                }
+                current = Some(token.to_string());
+                starts.push((row_start.0, row_start.1, starts.len() as f32));
+            }
+            row = (row + 1) % columns.len();
+        }
+        rows_start.get_or_insert(offset);
+        rows_end = offset + line.len();
+    }
+    Some(MmcifModels {
+        rows_start: rows_start?,
+        starts,
+        rows_end,
+    })
+}
+
+/// The values of one line of a CIF loop: bare words, or words quoted with `'` or `"` (a quote
+/// closes only before white space, so `O5'` stays one bare word); a `#` starts a comment.
+fn cif_tokens(line: &str) -> impl Iterator<Item = &str> {
+    let bytes = line.as_bytes();
+    let mut at = 0;
+    std::iter::from_fn(move || {
+        while at < bytes.len() && bytes[at].is_ascii_whitespace() {
+            at += 1;
+        }
+        if at >= bytes.len() || bytes[at] == b'#' {
+            return None;
+        }
+        let start = at;
+        if bytes[at] == b'\'' || bytes[at] == b'"' {
+            let quote = bytes[at];
+            at += 1;
+            while at < bytes.len()
+                && !(bytes[at] == quote
+                    && bytes.get(at + 1).is_none_or(|b| b.is_ascii_whitespace()))
+            {
+                at += 1;
+            }
+            let token = &line[start + 1..at.min(bytes.len())];
+            at += 1;
+            return Some(token);
+        }
+        while at < bytes.len() && !bytes[at].is_ascii_whitespace() {
+            at += 1;
+        }
+        Some(&line[start..at])
+    })
+}
+
+/// One model of an mmCIF file (its header and its `_atom_site` rows) as a file of its own.
+pub fn parse_mmcif_model(path: &Path, text: &[u8]) -> Result<Particles> {
+    let mut options = pdbtbx::ReadOptions::default();
+    options
+        .set_level(pdbtbx::StrictnessLevel::Loose)
+        .set_only_first_model(true)
+        .set_format(pdbtbx::Format::Mmcif);
+    let read = super::without_panics(
+        path,
+        "not a readable mmCIF model: the parser failed on malformed records",
+        || options.read_raw(std::io::BufReader::new(text)),
+    )?;
+    atoms_of(path, read)
+}
+
 /// One model's records (from its `MODEL` record on) as a PDB file of their own.
 pub fn parse_model(path: &Path, text: &[u8]) -> Result<Particles> {
     let mut options = pdbtbx::ReadOptions::default();
@@ -162,4 +300,32 @@ fn atoms_of(
         ],
         default_radius_scale: 2.0,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn cif_values_split_on_white_space_outside_quotes() {
+        let tokens: Vec<&str> =
+            cif_tokens("ATOM 1 'C A' \"O5'\" O5' x'y  ? # a comment\n").collect();
+        assert_eq!(tokens, ["ATOM", "1", "C A", "O5'", "O5'", "x'y", "?"]);
+        assert_eq!(cif_tokens("   \n").count(), 0);
+        // An unclosed quote runs to the end of the line.
+        assert_eq!(cif_tokens("'open").collect::<Vec<_>>(), ["open"]);
+    }
+
+    #[test]
+    fn an_atom_site_row_may_continue_on_the_next_line() {
+        let text =
+            "data_X\nloop_\n_atom_site.id\n_atom_site.Cartn_x\n_atom_site.pdbx_PDB_model_num\n\
+                    1 0.5\n1\n2 1.5 2\n#\n";
+        let models = mmcif_models(text).unwrap();
+        assert_eq!(models.starts.len(), 2);
+        assert_eq!(&text[models.starts[1].0..models.rows_end], "2 1.5 2\n");
+        assert_eq!(&text[models.rows_start..models.starts[1].0], "1 0.5\n1\n");
+        assert_eq!(models.starts[1].1, 8);
+        assert_eq!(mmcif_models("data_X\nloop_\n_cell.a\n1\n"), None);
+    }
 }
