@@ -292,11 +292,6 @@ fn bad_input_exits_2_with_one_line_and_no_output() {
             "unknown.cif: not a readable PDB/mmCIF file",
         ),
         (
-            "cryst.pdb",
-            "CRYST1 abc\nATOM      1  CA  ALA A   1      11.104   6.134  -6.504  1.00  0.00           C\nEND\n",
-            "cryst.pdb: not a readable PDB/mmCIF file",
-        ),
-        (
             "nan.pdb",
             "ATOM      1  CA  ALA A   1         nan   6.134  -6.504  1.00  0.00           C\nEND\n",
             "nan.pdb: not a readable PDB/mmCIF file",
@@ -307,6 +302,20 @@ fn bad_input_exits_2_with_one_line_and_no_output() {
             "accent.pdb: not a readable PDB/mmCIF file",
         ),
     ];
+    // pdbtbx panicked on a malformed CRYST1 too; metaray reads only the coordinate records, so
+    // such a file now renders.
+    let dir = tempfile::tempdir().unwrap();
+    write(
+        dir.path(),
+        "cryst.pdb",
+        "CRYST1 abc\nATOM      1  CA  ALA A   1      11.104   6.134  -6.504  1.00  0.00           C\nEND\n",
+    );
+    metaray_ok(
+        &["render", "--particles", "cryst.pdb", "-o", "x.png"],
+        &["--width", "16", "--height", "12", "-q"],
+        dir.path(),
+    );
+    assert!(dir.path().join("x.png").is_file());
     for (name, text, needle) in particle_cases {
         assert_bad_input(
             &[

@@ -676,3 +676,33 @@ fn mmcif_models_are_parts() {
     );
     assert!(file_parts(&interleaved, None).unwrap().is_empty());
 }
+
+/// NMR ensembles as the wwPDB distributes them: every model a frame, read whole the first model.
+#[test]
+fn real_nmr_ensembles_are_trajectories() {
+    use metaray::particles::{file_parts, read_particles_part};
+    let data = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/data");
+    // 1LCD.pdb ends with CONECT and MASTER records that count the whole file, and its models
+    // hold different numbers of atoms (counted with awk between MODEL and ENDMDL).
+    for (name, atoms) in [
+        ("1LCD.pdb", vec![1137, 1125, 1122]),
+        ("2BEG.cif", vec![1855; 10]),
+    ] {
+        let path = data.join(name);
+        let parts = file_parts(&path, None).unwrap();
+        let models = parts.len();
+        let frames: Vec<Particles> = parts
+            .iter()
+            .map(|part| read_particles_part(&path, None, part).unwrap())
+            .collect();
+        let counts: Vec<usize> = frames.iter().map(|f| f.positions.len()).collect();
+        assert_eq!(counts, atoms, "{name}");
+        let whole = read(&path);
+        assert_eq!(whole.positions, frames[0].positions, "{name}");
+        // The models differ: an ensemble, not one model read again.
+        assert_ne!(frames[0].positions, frames[models - 1].positions, "{name}");
+    }
+    let crystal = data.join("1A8O.pdb");
+    assert!(file_parts(&crystal, None).unwrap().is_empty());
+    assert_eq!(read(&crystal).positions.len(), 644);
+}

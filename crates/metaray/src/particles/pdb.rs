@@ -33,47 +33,45 @@ const MAX_TEXT_RATIO: u64 = 100;
 
 /// Reads the first model's atoms.
 pub fn read(path: &Path) -> Result<Particles> {
-    let name = path
-        .to_str()
-        .ok_or_else(|| bad_file(path, "the path is not UTF-8 (pdbtbx needs a UTF-8 path)"))?;
-    let mut options = pdbtbx::ReadOptions::default();
-    options
-        .set_level(pdbtbx::StrictnessLevel::Loose)
-        .set_only_first_model(true);
-    // pdbtbx panics on some malformed files (`?` coordinates in mmCIF, a bad CRYST1, non-ASCII
-    // atom names, truncations).
-    let read = if name.ends_with(".gz") {
+    let name = path.to_string_lossy().to_ascii_lowercase();
+    let raw = super::read_bytes(path)?;
+    let text = if name.ends_with(".gz") {
         // pdbtbx would decompress without a bound; a bomb must be this file's error instead.
-        let raw = super::read_bytes(path)?;
         let limit = (raw.len() as u64)
             .saturating_mul(MAX_TEXT_RATIO)
             .saturating_add(1 << 20)
             .min(super::decompression_cap());
-        let text = super::gunzip_bounded(
+        super::gunzip_bounded(
             path,
             &raw,
             limit,
             "structure files compress about 5 to 10 times, not 100",
-        )?;
-        let inner = name.trim_end_matches(".gz").to_ascii_lowercase();
-        let format = if inner.ends_with(".cif") || inner.ends_with(".mmcif") {
-            pdbtbx::Format::Mmcif
-        } else {
-            pdbtbx::Format::Pdb
-        };
-        options.set_format(format);
-        super::without_panics(
-            path,
-            "not a readable PDB/mmCIF file: the parser failed on malformed records",
-            || options.read_raw(std::io::BufReader::new(std::io::Cursor::new(text))),
         )?
     } else {
-        super::without_panics(
-            path,
-            "not a readable PDB/mmCIF file: the parser failed on malformed records",
-            || options.read(name),
-        )?
+        raw
     };
+    let inner = name.trim_end_matches(".gz");
+    if inner.ends_with(".cif") || inner.ends_with(".mmcif") {
+        parse_text(path, &text, pdbtbx::Format::Mmcif)
+    } else {
+        parse_model(path, &text)
+    }
+}
+
+/// The first model of a PDB or mmCIF text, through pdbtbx.
+fn parse_text(path: &Path, text: &[u8], format: pdbtbx::Format) -> Result<Particles> {
+    let mut options = pdbtbx::ReadOptions::default();
+    options
+        .set_level(pdbtbx::StrictnessLevel::Loose)
+        .set_only_first_model(true)
+        .set_format(format);
+    // pdbtbx panics on some malformed files (`?` coordinates in mmCIF, a bad CRYST1, non-ASCII
+    // atom names, truncations).
+    let read = super::without_panics(
+        path,
+        "not a readable PDB/mmCIF file: the parser failed on malformed records",
+        || options.read_raw(std::io::BufReader::new(text)),
+    )?;
     atoms_of(path, read)
 }
 
@@ -214,32 +212,27 @@ fn cif_tokens(line: &str) -> impl Iterator<Item = &str> {
 
 /// One model of an mmCIF file (its header and its `_atom_site` rows) as a file of its own.
 pub fn parse_mmcif_model(path: &Path, text: &[u8]) -> Result<Particles> {
-    let mut options = pdbtbx::ReadOptions::default();
-    options
-        .set_level(pdbtbx::StrictnessLevel::Loose)
-        .set_only_first_model(true)
-        .set_format(pdbtbx::Format::Mmcif);
-    let read = super::without_panics(
-        path,
-        "not a readable mmCIF model: the parser failed on malformed records",
-        || options.read_raw(std::io::BufReader::new(text)),
-    )?;
-    atoms_of(path, read)
+    parse_text(path, text, pdbtbx::Format::Mmcif)
 }
 
-/// One model's records (from its `MODEL` record on) as a PDB file of their own.
+/// The first model of a PDB text, from its coordinate records alone: `ATOM`, `HETATM`, `MODEL`,
+/// `ENDMDL`, `TER` and `END`, up to the first `ENDMDL`. metaray uses nothing else, and pdbtbx
+/// refuses files for records it does not need: a `DBREF` whose trailing blanks were stripped
+/// ("Line too short"), a `MASTER` that counts every model of an ensemble, a malformed `CRYST1`.
 pub fn parse_model(path: &Path, text: &[u8]) -> Result<Particles> {
-    let mut options = pdbtbx::ReadOptions::default();
-    options
-        .set_level(pdbtbx::StrictnessLevel::Loose)
-        .set_only_first_model(true)
-        .set_format(pdbtbx::Format::Pdb);
-    let read = super::without_panics(
-        path,
-        "not a readable PDB model: the parser failed on malformed records",
-        || options.read_raw(std::io::BufReader::new(text)),
-    )?;
-    atoms_of(path, read)
+    const KEPT: [&[u8]; 6] = [b"ATOM", b"HETATM", b"MODEL", b"ENDMDL", b"TER", b"END"];
+    let mut records = Vec::with_capacity(text.len());
+    for line in text.split_inclusive(|&b| b == b'\n') {
+        // The record name is columns 1–6 (a serial number may follow without a blank).
+        let word = line[..line.len().min(6)].trim_ascii_end();
+        if KEPT.contains(&word) {
+            records.extend_from_slice(line);
+        }
+        if word == b"ENDMDL" {
+            break;
+        }
+    }
+    parse_text(path, &records, pdbtbx::Format::Pdb)
 }
 
 /// The atoms pdbtbx read, as balls' particles; its first breaking error otherwise.
