@@ -27,7 +27,11 @@ export NODEVICE_SELECT=1
 # POV-Ray agreement per scene and the CPU–GPU parity per scene.
 cargo test --workspace --release --locked -- --show-output
 
-# The Python package: built into a virtual environment of its own (maturin through pip, with the
+# The crates as crates.io would get them, in dependency order: each packaged alone (no file
+# outside its folder) and built from the package against the others'.
+cargo publish --workspace --dry-run --locked --allow-dirty
+
+# The Python package: built into a virtual environment of its own (maturin, with the
 # workspace's cargo and target folder), then its tests, which compare it with the CLI and run
 # sequences on a local Dask cluster of worker processes.
 if ! python3 -m venv --help >/dev/null 2>&1 || ! python3 -c "import ensurepip" >/dev/null 2>&1; then
@@ -42,6 +46,18 @@ venv=target/python-venv
 export PATH="$PWD/$venv/bin:$PATH"
 "$venv/bin/python" -m pip install -q --disable-pip-version-check \
   "maturin>=1.5,<2" numpy pytest "dask[distributed]" pillow tqdm
-"$venv/bin/python" -m pip install -q --disable-pip-version-check --no-build-isolation --force-reinstall --no-deps ./python
+# The release wheel (abi3: one wheel for every CPython >= 3.9), installed into the test
+# environment, then into a fresh one with nothing else, where `import metaray` and the `metaray`
+# console command must work as a user's `pip install` leaves them.
+rm -rf target/wheels
+"$venv/bin/maturin" build --release --quiet --manifest-path python/Cargo.toml --out target/wheels
+wheel=$(ls target/wheels/metaray-*-abi3-*.whl)
+"$venv/bin/python" -m pip install -q --disable-pip-version-check --force-reinstall --no-deps "$wheel"
+fresh=target/wheel-check-venv
+rm -rf "$fresh"
+python3 -m venv "$fresh"
+"$fresh/bin/python" -m pip install -q --disable-pip-version-check "$wheel"
+(cd "$fresh" && bin/python -c "import metaray, numpy; print('import metaray', metaray.__version__)" && bin/metaray --version)
+rm -rf "$fresh"
 # From the repository root, so that `import metaray` finds the installed package, not python/metaray.
 "$venv/bin/python" -m pytest -q python/tests

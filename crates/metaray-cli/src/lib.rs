@@ -20,7 +20,7 @@ use std::path::PathBuf;
 #[derive(Parser)]
 #[command(
     name = "metaray",
-    version,
+    version = env!("METARAY_VERSION"),
     about = "Ray traces large, changing sets of metaballs directly (Gourmel et al. 2009)"
 )]
 struct Cli {

@@ -118,17 +118,17 @@ pub fn check_output(path: &Path, aov: Option<Aov>) -> Result<(), Failure> {
         .extension()
         .and_then(|e| e.to_str())
         .map(str::to_ascii_lowercase);
-    let wanted = if aov == Some(Aov::Depth) {
-        "pfm"
-    } else {
-        "png"
+    let allowed: &[&str] = match aov {
+        None => &["png", "exr"],
+        // PFM for the distances, PNG (normalized 16-bit) to look at.
+        Some(Aov::Depth) => &["pfm", "png"],
+        Some(_) => &["png"],
     };
-    let exr_allowed = aov.is_none() && extension.as_deref() == Some("exr");
-    if extension.as_deref() != Some(wanted) && !exr_allowed {
+    if !extension.as_deref().is_some_and(|e| allowed.contains(&e)) {
         return Err(bad_input(format!(
-            "-o {}: this buffer is written as .{wanted}{}",
+            "-o {}: this buffer is written as .{}",
             path.display(),
-            if aov.is_none() { " or .exr" } else { "" }
+            allowed.join(" or .")
         )));
     }
     if path.is_dir() {

@@ -118,7 +118,7 @@ fn bad_input_exits_2_with_one_line_and_no_output() {
             &["render", "--aov", "albedo", "-o", "x.png"],
             "--aov albedo",
         ),
-        (&["render", "--aov", "depth", "-o", "x.png"], ".pfm"),
+        (&["render", "--aov", "depth", "-o", "x.tif"], ".pfm or .png"),
         (&["render", "-o", "missing/x.png"], "does not exist"),
         (
             &["render", "--particles", "absent.csv", "-o", "x.png"],
@@ -377,7 +377,12 @@ fn renders_demo_csv_and_aovs() {
         "two.csv",
         "x,y,z,radius,strength,r,g,b\n0,1,0,2,1,1,0,0\n1.2,1.5,0,2,1,0,0,1\n",
     );
-    for (aov, file) in [("mask", "m.png"), ("normal", "n.png"), ("depth", "d.pfm")] {
+    for (aov, file) in [
+        ("mask", "m.png"),
+        ("normal", "n.png"),
+        ("depth", "d.pfm"),
+        ("depth", "d.png"),
+    ] {
         let output = metaray(
             &[
                 "render",
@@ -409,6 +414,18 @@ fn renders_demo_csv_and_aovs() {
     let (w, h, depth) = metaray::image::read_pfm(&d.join("d.pfm")).unwrap();
     assert_eq!((w, h), (40, 30));
     assert_eq!(depth.iter().filter(|v| v.is_finite()).count(), hits);
+    // The PNG of the depth: misses black, the nearest hit white, farther hits darker.
+    let shown = image::open(d.join("d.png")).unwrap().to_luma16();
+    let levels: Vec<u16> = shown.pixels().map(|p| p.0[0]).collect();
+    assert_eq!(levels.iter().filter(|&&l| l != 0).count(), hits);
+    assert_eq!(levels.iter().max(), Some(&65535));
+    let nearest = depth.iter().copied().fold(f32::INFINITY, f32::min);
+    for (level, t) in levels.iter().zip(&depth) {
+        if t.is_finite() {
+            assert_eq!(*level == 65535, *t == nearest, "{level} at depth {t}");
+            assert!(*level >= 4096);
+        }
+    }
     // A camera inside a blob sees its inner wall: every primary ray exits the surface.
     let inside = [
         "render",
@@ -1492,4 +1509,23 @@ fn multi_timestep_dumps_render_as_trajectories() {
         "has 3 frames",
         |p| write(p, "melt.lammpstrj", &all),
     );
+}
+
+/// `--version` names the workspace's version and, built from a checkout, its commit.
+#[test]
+fn version_names_the_release_and_the_commit() {
+    let dir = tempfile::tempdir().unwrap();
+    let output = metaray(&["--version"], dir.path());
+    assert!(output.status.success());
+    let printed = String::from_utf8_lossy(&output.stdout).trim().to_string();
+    let expected = format!("metaray {}", env!("CARGO_PKG_VERSION"));
+    assert!(printed.starts_with(&expected), "{printed}");
+    let head = Command::new("git")
+        .args(["rev-parse", "--short=12", "HEAD"])
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output();
+    if let Some(head) = head.ok().filter(|h| h.status.success()) {
+        let commit = String::from_utf8_lossy(&head.stdout).trim().to_string();
+        assert_eq!(printed, format!("{expected} (git {commit})"));
+    }
 }

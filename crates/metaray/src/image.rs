@@ -131,6 +131,30 @@ pub fn write_normal_png(path: &Path, width: u32, height: u32, normals: &[Vec3]) 
     save_png(path, width, height, image::ExtendedColorType::Rgb8, &bytes)
 }
 
+/// Depth as a 16-bit gray PNG for looking at: the nearest hit white (65 535), the farthest
+/// dark gray (4 096), misses black; linear in distance between the two. The PFM keeps the
+/// distances themselves.
+pub fn write_depth_png(path: &Path, width: u32, height: u32, depth: &[f32]) -> Result<()> {
+    let hits = depth.iter().copied().filter(|d| d.is_finite());
+    let (near, far) = hits.fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), d| {
+        (lo.min(d), hi.max(d))
+    });
+    let span = (far - near).max(f32::MIN_POSITIVE);
+    let bytes: Vec<u8> = depth
+        .iter()
+        .flat_map(|&d| {
+            let level = if d.is_finite() {
+                (65535.0 - (d - near) / span * (65535.0 - 4096.0)).round() as u16
+            } else {
+                0
+            };
+            // The encoder takes native-endian samples.
+            level.to_ne_bytes()
+        })
+        .collect();
+    save_png(path, width, height, image::ExtendedColorType::L16, &bytes)
+}
+
 /// A one-channel float image as PFM (`Pf`, little-endian, rows stored bottom to top).
 pub fn write_pfm(path: &Path, width: u32, height: u32, values: &[f32]) -> Result<()> {
     write_atomically(path, |temp| {
@@ -282,15 +306,17 @@ pub fn read_exr_channels(path: &Path) -> crate::error::Result<Vec<(String, Vec<f
         .collect())
 }
 
+fn has_extension(path: &Path, wanted: &str) -> bool {
+    path.extension()
+        .and_then(|e| e.to_str())
+        .is_some_and(|e| e.eq_ignore_ascii_case(wanted))
+}
+
 /// Writes a frame in the format its buffer calls for: PNG for shaded, mask and normal, PFM for
-/// depth; a shaded frame with its depth and normal layers goes to OpenEXR when `path` ends in
+/// depth (or a normalized 16-bit PNG of it to look at); a shaded frame with its depth and normal layers goes to OpenEXR when `path` ends in
 /// `.exr`.
 pub fn write_frame(path: &Path, frame: &Frame) -> Result<()> {
-    let is_exr = path
-        .extension()
-        .and_then(|e| e.to_str())
-        .is_some_and(|e| e.eq_ignore_ascii_case("exr"));
-    if is_exr {
+    if has_extension(path, "exr") {
         let layers = frame.layers.as_deref();
         let (FrameImage::Shaded(color), Some((depth, normal))) = (&frame.image, layers) else {
             return Err(Error::Image {
@@ -320,6 +346,9 @@ pub fn write_frame(path: &Path, frame: &Frame) -> Result<()> {
     match &frame.image {
         FrameImage::Shaded(pixels) => write_srgb_png(path, w, h, pixels),
         FrameImage::Mask(mask) => write_gray_png(path, w, h, mask),
+        FrameImage::Depth(depth) if has_extension(path, "png") => {
+            write_depth_png(path, w, h, depth)
+        }
         FrameImage::Depth(depth) => write_pfm(path, w, h, depth),
         FrameImage::Normal(normals) => write_normal_png(path, w, h, normals),
     }
