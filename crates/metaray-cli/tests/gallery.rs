@@ -1,0 +1,47 @@
+//! The gallery's commands keep working: `scripts/gallery.sh --small` runs every command of
+//! docs/gallery.md at 96×72 and writes the same page, which must equal the committed one.
+
+use std::path::Path;
+use std::process::Command;
+
+#[test]
+fn the_gallery_commands_render_and_match_the_page() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let script = root.join("scripts/gallery.sh");
+    if !script.is_file() {
+        // A packaged crate has no repository around it.
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let output = Command::new("bash")
+        .arg(&script)
+        .arg("--small")
+        .arg(dir.path())
+        .env("METARAY", env!("CARGO_BIN_EXE_metaray"))
+        .output()
+        .expect("run bash");
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let page = std::fs::read_to_string(dir.path().join("gallery.md")).unwrap();
+    let committed = std::fs::read_to_string(root.join("docs/gallery.md")).unwrap();
+    assert_eq!(
+        page, committed,
+        "docs/gallery.md differs from what scripts/gallery.sh writes: run scripts/gallery.sh"
+    );
+    let pictures: Vec<&str> = page
+        .lines()
+        .filter_map(|line| line.strip_prefix("![")?.split("](gallery/").nth(1))
+        .map(|rest| rest.trim_end_matches(')'))
+        .collect();
+    assert!(pictures.len() >= 9, "{pictures:?}");
+    for picture in pictures {
+        let small = image::open(dir.path().join(picture)).unwrap();
+        assert_eq!((small.width(), small.height()), (96, 72), "{picture}");
+        let full = image::image_dimensions(root.join("docs/gallery").join(picture))
+            .unwrap_or_else(|e| panic!("docs/gallery/{picture}: {e}"));
+        assert!(full.0 >= 640, "docs/gallery/{picture} is {full:?}");
+    }
+}

@@ -1,0 +1,85 @@
+#!/usr/bin/env bash
+# Renders the pictures of docs/gallery.md and writes the page, each picture under the exact
+# command that made it.
+#
+#   scripts/gallery.sh                 # docs/gallery/*.png and docs/gallery.md, full size
+#   scripts/gallery.sh --small DIR     # the same commands at 96×72, one ray per pixel, into DIR
+#                                      # (DIR/gallery.md is the same page: the test compares it
+#                                      # with docs/gallery.md, so the page's commands never rot)
+#
+# METARAY names the binary (default: `metaray` on the PATH, else target/release/metaray). Run
+# from anywhere; the commands run in the repository root.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+small=0
+out=docs/gallery
+page=docs/gallery.md
+if [ "${1:-}" = "--small" ]; then
+  [ $# -eq 2 ] || { echo "usage: scripts/gallery.sh [--small DIR]" >&2; exit 2; }
+  small=1
+  out=$2
+  page=$2/gallery.md
+elif [ $# -ne 0 ]; then
+  echo "usage: scripts/gallery.sh [--small DIR]" >&2
+  exit 2
+fi
+mkdir -p "$out"
+metaray=${METARAY:-$(command -v metaray || echo target/release/metaray)}
+
+fluid="--particles tests/data/ParticleData_Fluid_50.bgeo --particle-radius 0.025 --fov 26"
+
+# name | caption | arguments after `metaray render` (the picture's -o is added)
+entries=(
+  "paper-1k|The paper's first demo: 1 000 balls, shadows, three mirror levels (640×480, 1 ray per pixel).|--demo paper-1k"
+  "paper-3k|3 000 balls at t = 2.5 s, four rays per pixel.|--demo paper-3k --time 2.5 --width 800 --height 600"
+  "paper-200k|200 000 balls, the paper's largest scene.|--demo paper-200k --width 800 --height 600 --spp 1"
+  "paper-1k-frame-0060|One frame of the demo's animation: frame 60 of 24 fps, with a frame-number pattern as sequences use.|--demo paper-1k --frames 60..61 --fps 24"
+  "fluid-water|A SPlisHSPlasH fluid frame (4 732 particles, BGEO) as a fluid: splashsurf's particle radius convention, glassy water.|$fluid --transparency 0.85 --ior 1.33 --mirror 0.05 --spp 4 --max-depth 6"
+  "fluid-velocity|The same frame colored by its velocity attribute (viridis).|$fluid --color-by velocity --colormap viridis --spp 4"
+  "fluid-depth|Depth AOV of the frame as a 16-bit PNG (nearest white; --aov depth -o x.pfm keeps the distances).|$fluid --aov depth"
+  "fluid-normal|Normal AOV of the frame, (n + 1) / 2.|$fluid --aov normal"
+  "protein|HIV capsid C-terminal domain from the PDB (1A8O.pdb, 644 atoms): van der Waals radii, colored by element (CPK).|--particles tests/data/1A8O.pdb --mirror 0.05 --spp 4"
+)
+
+{
+  echo "# Gallery"
+  echo
+  echo "Every picture here was made by the command under it, run from the repository root; made"
+  echo "by \`scripts/gallery.sh\`, which a test runs at a small size so that these commands keep"
+  echo "working."
+  echo
+} >"$page.partial"
+
+for entry in "${entries[@]}"; do
+  IFS='|' read -r name caption arguments <<<"$entry"
+  if [[ $arguments == *--frames* ]]; then
+    # The pattern's frame number makes the file name (…-frame-0060.png).
+    picture="${name%-[0-9][0-9][0-9][0-9]}-{:04}.png"
+  else
+    picture="$name.png"
+  fi
+  shown="metaray render $arguments -o docs/gallery/$picture"
+  if [ $small -eq 1 ]; then
+    # The same command with its size and rays per pixel replaced.
+    arguments=$(echo " $arguments " | sed -E 's/ --(width|height|spp) [0-9]+/ /g')
+    arguments="$arguments --width 96 --height 72 --spp 1"
+  else
+    echo "$shown" >&2
+  fi
+  # shellcheck disable=SC2086 # the arguments are words on purpose
+  "$metaray" render $arguments -o "$out/$picture" -q
+  {
+    echo "## $name"
+    echo
+    echo "$caption"
+    echo
+    echo "![$name](gallery/$name.png)"
+    echo
+    echo '```sh'
+    echo "$shown"
+    echo '```'
+    echo
+  } >>"$page.partial"
+done
+mv "$page.partial" "$page"
