@@ -29,7 +29,9 @@ metaray=${METARAY:-$(command -v metaray || echo target/release/metaray)}
 
 fluid="--particles tests/data/ParticleData_Fluid_50.bgeo --particle-radius 0.025 --fov 26"
 
-# name | caption | arguments after `metaray render` (the picture's -o is added)
+# name | caption | arguments after `metaray render` (the picture's -o is added), or after
+# `metaray` for a viewer entry (`view …`: its window is saved with --screenshot-window; without a
+# display it runs under xvfb-run)
 entries=(
   "paper-1k|The paper's first demo: 1 000 balls, shadows, three mirror levels (640×480, 1 ray per pixel).|--demo paper-1k"
   "paper-3k|3 000 balls at t = 2.5 s, four rays per pixel.|--demo paper-3k --time 2.5 --width 800 --height 600"
@@ -39,6 +41,7 @@ entries=(
   "fluid-velocity|The same frame colored by its velocity attribute (viridis).|$fluid --color-by velocity --colormap viridis --spp 4"
   "fluid-depth|Depth AOV of the frame as a 16-bit PNG (nearest white; --aov depth -o x.pfm keeps the distances).|$fluid --aov depth"
   "fluid-normal|Normal AOV of the frame, (n + 1) / 2.|$fluid --aov normal"
+  "viewer|metaray view: the paper-1k demo in the viewer's window after a scripted orbit and zoom (examples/view-orbit.txt), with its overlay and settings panel; a window the size of the picture.|view --demo paper-1k --script examples/view-orbit.txt"
   "protein|HIV capsid C-terminal domain from the PDB (1A8O.pdb, 644 atoms): van der Waals radii, colored by element (CPK).|--particles tests/data/1A8O.pdb --mirror 0.05 --spp 4"
 )
 
@@ -59,7 +62,21 @@ for entry in "${entries[@]}"; do
   else
     picture="$name.png"
   fi
-  shown="metaray render $arguments -o docs/gallery/$picture"
+  if [[ $arguments == view* ]]; then
+    command=(view)
+    arguments=${arguments#view }
+    saves="--screenshot $out/$name-picture.png --screenshot-window $out/$picture"
+    shown="metaray view $arguments --screenshot docs/gallery/$name-picture.png --screenshot-window docs/gallery/$picture"
+    runner=()
+    if [ -z "${DISPLAY:-}" ] && [ -z "${WAYLAND_DISPLAY:-}" ]; then
+      runner=(xvfb-run -a -s "-screen 0 1280x1024x24")
+    fi
+  else
+    command=(render)
+    saves="-o $out/$picture"
+    shown="metaray render $arguments -o docs/gallery/$picture"
+    runner=()
+  fi
   if [ $small -eq 1 ]; then
     # The same command with its size and rays per pixel replaced.
     arguments=$(echo " $arguments " | sed -E 's/ --(width|height|spp) [0-9]+/ /g')
@@ -68,7 +85,7 @@ for entry in "${entries[@]}"; do
     echo "$shown" >&2
   fi
   # shellcheck disable=SC2086 # the arguments are words on purpose
-  "$metaray" render $arguments -o "$out/$picture" -q
+  "${runner[@]}" "$metaray" "${command[@]}" $arguments $saves -q
   {
     echo "## $name"
     echo

@@ -8,7 +8,9 @@ cd "$(dirname "$0")/.."
 
 need=()
 command -v povray >/dev/null 2>&1 || need+=(povray)
-for package in mesa-vulkan-drivers libvulkan1; do
+# xvfb and xauth: a virtual X server (xvfb-run) for the viewer's tests; the X libraries winit
+# loads at run time.
+for package in mesa-vulkan-drivers libvulkan1 xvfb xauth libx11-6 libxcursor1 libxrandr2 libxi6 libxkbcommon-x11-0; do
   dpkg -s "$package" >/dev/null 2>&1 || need+=("$package")
 done
 if [ ${#need[@]} -gt 0 ]; then
@@ -20,6 +22,8 @@ fi
 
 # With the driver installed there is always an adapter: the GPU tests must run, not skip.
 export METARAY_REQUIRE_GPU=1
+# Likewise a display for the viewer: Xvfb, run by the tests through xvfb-run.
+export METARAY_REQUIRE_DISPLAY=1
 # Mesa's device-select layer prints a Wayland error line on machines without a display.
 export NODEVICE_SELECT=1
 
@@ -29,7 +33,13 @@ cargo test --workspace --release --locked -- --show-output
 
 # The crates as crates.io would get them, in dependency order: each packaged alone (no file
 # outside its folder) and built from the package against the others'.
-cargo publish --workspace --dry-run --locked --allow-dirty
+# The dry run builds each package against the others' packages as registry crates, which cargo
+# takes to be immutable: an unpacking or a build of the same version left by an earlier run would
+# be used instead of the new one, so ours go first (the other crates' builds are kept).
+find "${CARGO_HOME:-$HOME/.cargo}/registry/src" -mindepth 2 -maxdepth 2 -path '*/-*/metaray*' \
+  -exec rm -rf {} +
+rm -rf target/publish-check/debug/.fingerprint/metaray* target/publish-check/debug/deps/*metaray*
+CARGO_TARGET_DIR=target/publish-check cargo publish --workspace --dry-run --locked --allow-dirty
 
 # The Python package: built into a virtual environment of its own (maturin, with the
 # workspace's cargo and target folder), then its tests, which compare it with the CLI and run

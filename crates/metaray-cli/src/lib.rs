@@ -36,6 +36,27 @@ enum Command {
     Bench(bench::BenchArgs),
     /// Animate the paper's demos on the GPU for a fixed number of frames; prints a table.
     BenchGpu(gpu_bench::GpuBenchArgs),
+    /// Open a window to fly around a demo, a particle file or a sequence: left drag orbits,
+    /// right/middle drag pans, the wheel zooms, F frames all, space plays, ←/→ step, S saves a
+    /// screenshot, Esc/Q quit. Takes render's scene flags.
+    View(Box<ViewArgs>),
+}
+
+#[derive(Args)]
+struct ViewArgs {
+    #[command(flatten)]
+    render: RenderArgs,
+    /// Where S saves the picture (default metaray-view-NNNN.png); with --frames or --script,
+    /// render, save here and exit.
+    #[arg(long, value_name = "PATH")]
+    screenshot: Option<PathBuf>,
+    /// With --screenshot: also save the window as shown, overlay included, at the end.
+    #[arg(long, value_name = "PATH", requires = "screenshot")]
+    screenshot_window: Option<PathBuf>,
+    /// Input to replay, one event per line: drag left|right|middle DX DY, wheel LINES,
+    /// key space|left|right|f|s|q|escape, wait FRAMES.
+    #[arg(long, value_name = "FILE")]
+    script: Option<PathBuf>,
 }
 
 #[derive(Args)]
@@ -325,6 +346,7 @@ where
         Command::Render(args) => render(*args),
         Command::Bench(args) => bench::run(args),
         Command::BenchGpu(args) => gpu_bench::run(args),
+        Command::View(args) => view(*args),
     };
     match result {
         Ok(()) => 0,
@@ -567,4 +589,87 @@ fn render(args: RenderArgs) -> Result<(), Failure> {
     on_disk.dedup();
     let files: Vec<PathBuf> = on_disk.iter().map(|&n| pattern.path(n)).collect();
     output::encode_video(&args, job.fps, &files)
+}
+
+/// `metaray view`: the same job as `metaray render` would resolve, shown in a window.
+fn view(args: ViewArgs) -> Result<(), Failure> {
+    let render = &args.render;
+    let unused = [
+        (!render.output.is_empty(), "-o"),
+        (render.video.is_some(), "--video"),
+        (render.skip_existing, "--skip-existing"),
+        (render.stats, "--stats"),
+    ];
+    if let Some((_, flag)) = unused.iter().find(|(given, _)| *given) {
+        return Err(bad_input(format!(
+            "{flag}: metaray view writes no frames (--screenshot saves the picture)"
+        )));
+    }
+    let frames = match &render.frames {
+        None => 1,
+        Some(text) => match text.parse::<u32>() {
+            Ok(n) if n >= 1 && args.screenshot.is_some() => n,
+            Ok(_) | Err(_) => {
+                return Err(bad_input(format!(
+                    "--frames {text}: metaray view takes a number of frames ≥ 1 to render before --screenshot saves the last"
+                )))
+            }
+        },
+    };
+    let script = match &args.script {
+        Some(path) => metaray_view::script::read(path).map_err(bad_input)?,
+        None => Vec::new(),
+    };
+    for path in args.screenshot.iter().chain(&args.screenshot_window) {
+        output::check_output(path, None)?;
+    }
+    let file = render.scene.as_deref().map(SceneFile::read).transpose()?;
+    set_threads(render.threads)?;
+    let choice = BackendChoice::from_name(&render.backend).ok_or_else(|| {
+        bad_input(format!(
+            "--backend {}: unknown backend (expected {})",
+            render.backend,
+            metaray::one_of(&BackendChoice::NAMES)
+        ))
+    })?;
+    let mut overrides = render.overrides();
+    overrides.frames = None;
+    let job = RenderJob::resolve(file.as_ref(), &overrides)?;
+    let template = job.first_template()?;
+    let quiet = render.quiet;
+    let (backend, why_cpu) = metaray_gpu::open_backend(
+        choice,
+        Box::new(move |e: &metaray::Error| {
+            if !quiet {
+                eprintln!("backend auto: {e}; rendering on the CPU instead");
+            }
+        }),
+    )?;
+    let cpu = choice == BackendChoice::Cpu || why_cpu.is_some();
+    if !quiet {
+        let why = why_cpu.map_or(String::new(), |e| {
+            format!("backend auto: {e}; using the CPU\n")
+        });
+        eprintln!("{why}backend: {}", backend.name());
+    }
+    let summary = metaray_view::run(metaray_view::ViewOptions {
+        job,
+        template,
+        backend: std::sync::Arc::from(backend),
+        cpu,
+        screenshot: args.screenshot.clone(),
+        frames,
+        window_shot: args.screenshot_window.clone(),
+        script,
+        quiet,
+    })
+    .map_err(|e| match e {
+        metaray_view::ViewError::NoDisplay(reason) => bad_input(reason),
+        metaray_view::ViewError::Failed(reason) => Failure {
+            code: 1,
+            message: reason,
+        },
+    })?;
+    eprintln!("{}", summary.line());
+    Ok(())
 }

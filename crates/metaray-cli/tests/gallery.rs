@@ -12,6 +12,18 @@ fn the_gallery_commands_render_and_match_the_page() {
         // A packaged crate has no repository around it.
         return;
     }
+    // The viewer's entry needs a display: a desktop's, or Xvfb's through xvfb-run.
+    let display = ["DISPLAY", "WAYLAND_DISPLAY"]
+        .iter()
+        .any(|v| std::env::var_os(v).is_some_and(|s| !s.is_empty()));
+    if !display && Command::new("xvfb-run").arg("--help").output().is_err() {
+        assert!(
+            std::env::var_os("METARAY_REQUIRE_DISPLAY").is_none(),
+            "xvfb-run is missing (apt-get install xvfb xauth)"
+        );
+        eprintln!("skipped: no display and no xvfb-run for the viewer's picture");
+        return;
+    }
     let dir = tempfile::tempdir().unwrap();
     let output = Command::new("bash")
         .arg(&script)

@@ -1199,6 +1199,34 @@ impl RenderJob {
         Ok(scene)
     }
 
+    /// The template scene for a viewer: from the job's template frame when it reads, else from
+    /// its first frame that reads (the error of the first frame when none does), with the first
+    /// frame's camera.
+    pub fn first_template(&self) -> Result<Scene> {
+        let swirl = self.swirl();
+        let mut first_error = None;
+        let candidates = self.template_from.iter().chain(self.frames.iter());
+        for frame in candidates {
+            match self.balls_of(frame, &swirl) {
+                Ok(balls) => {
+                    let mut template = self.template_scene(&balls)?;
+                    if let Some(first) = self.frames.first() {
+                        template.camera = self.camera.at(first.camera_frame, template.camera);
+                    }
+                    return Ok(template);
+                }
+                Err(e) => {
+                    first_error.get_or_insert(e);
+                }
+            }
+        }
+        Err(first_error.unwrap_or_else(|| Error::InvalidParameter {
+            name: "frames".into(),
+            value: "none".into(),
+            reason: "the job has no frames".into(),
+        }))
+    }
+
     /// The scene of frame `k` around its balls: the template, with the job's ball color and the
     /// frame's camera.
     pub fn frame_scene(&self, template: &Scene, k: usize, mut balls: Vec<Ball>) -> Scene {
