@@ -1,16 +1,11 @@
 //! The `metaray` binary end to end: outputs, the summary line, and bad input (exit 2, one line,
 //! no panic, no file left behind).
 
-use std::path::Path;
-use std::process::{Command, Output};
+mod common;
 
-fn metaray(args: &[&str], cwd: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_metaray"))
-        .args(args)
-        .current_dir(cwd)
-        .output()
-        .expect("run metaray")
-}
+use common::{metaray, stderr};
+use std::path::Path;
+use std::process::Command;
 
 /// Runs `base` then `extra` in `cwd`, asserting success; returns what it printed on stderr.
 fn metaray_ok(base: &[&str], extra: &[&str], cwd: &Path) -> String {
@@ -18,10 +13,6 @@ fn metaray_ok(base: &[&str], extra: &[&str], cwd: &Path) -> String {
     let output = metaray(&args, cwd);
     assert!(output.status.success(), "{args:?}: {}", stderr(&output));
     stderr(&output)
-}
-
-fn stderr(output: &Output) -> String {
-    String::from_utf8_lossy(&output.stderr).into_owned()
 }
 
 /// Asserts exit code 2, exactly one line on stderr containing `needle`, and an empty folder

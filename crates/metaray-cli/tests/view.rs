@@ -3,6 +3,9 @@
 //! `metaray_view::navigate` predicts, play advances frames, and a corrupt frame of a sequence
 //! shows its message while the view goes on.
 
+mod common;
+
+use common::{metaray, stderr};
 use metaray::camera::Camera;
 use std::path::Path;
 use std::process::{Command, Output};
@@ -29,18 +32,6 @@ fn view(args: &[&str], cwd: &Path) -> Option<Output> {
         .output()
         .expect("run xvfb-run");
     Some(output)
-}
-
-fn metaray(args: &[&str], cwd: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_metaray"))
-        .args(args)
-        .current_dir(cwd)
-        .output()
-        .expect("run metaray")
-}
-
-fn stderr(output: &Output) -> String {
-    String::from_utf8_lossy(&output.stderr).into_owned()
 }
 
 /// The `view:` summary line's `key=value` fields.

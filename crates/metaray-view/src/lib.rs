@@ -2,8 +2,9 @@
 //!
 //! The window (winit) is drawn through a wgpu surface by egui's wgpu painter: the traced picture
 //! fills it and an egui overlay shows the figures and a panel of live settings. A render thread
-//! ([`worker`]) traces with the job's backend; on the CPU it first shows a preview at a quarter
-//! of the resolution while the view changes, then the final picture, the same as
+//! ([`worker`]) traces with the job's backend; on the CPU it first shows a preview at a fraction
+//! of the resolution while the view changes (adapted so that a preview takes about 50 ms), then
+//! the final picture, the same as
 //! `metaray render` makes for that camera. A GPU backend renders the final picture at once; its
 //! pixels come back through host memory to the window's texture (the tracer's device is not
 //! the window's).
@@ -170,6 +171,8 @@ struct App {
     cancel: Arc<AtomicBool>,
     /// The stage asked for in the current generation.
     asked: Stage,
+    /// Window pixels per preview pixel, adapted to the time previews take.
+    preview_divisor: u32,
     /// The stage shown of the current generation (`None`: nothing yet).
     shown: Option<Stage>,
     picture: Option<Arc<Frame>>,
@@ -218,6 +221,7 @@ impl App {
             generation: 0,
             cancel: Arc::new(AtomicBool::new(false)),
             asked: Stage::Final,
+            preview_divisor: 4,
             shown: None,
             picture: None,
             info: FrameInfo::default(),
@@ -283,6 +287,7 @@ impl App {
                 width,
                 height,
                 stage,
+                preview_divisor: self.preview_divisor,
                 cancel: self.cancel.clone(),
             });
         }
@@ -323,9 +328,15 @@ impl App {
                 while self.shown_times.len() > 30 {
                     self.shown_times.pop_front();
                 }
-                if rendered.stage == Stage::Final {
-                    self.picture = Some(rendered.image.clone());
-                    self.pictures += 1;
+                match rendered.stage {
+                    Stage::Final => {
+                        self.picture = Some(rendered.image.clone());
+                        self.pictures += 1;
+                    }
+                    Stage::Preview => {
+                        self.preview_divisor =
+                            worker::adapt_divisor(self.preview_divisor, rendered.info.trace_ms)
+                    }
                 }
             }
             Reply::Failed {

@@ -17,10 +17,27 @@ use std::sync::{Arc, Mutex};
 /// How finished a picture is: a moving view shows previews, a still one refines to final.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
 pub enum Stage {
-    /// A quarter of the window's resolution, one ray per pixel (CPU backends only).
+    /// A fraction of the window's resolution (see [`Request::preview_divisor`]), one ray per
+    /// pixel (CPU backends only).
     Preview,
     /// The window's resolution with the job's rays per pixel: what `metaray render` makes.
     Final,
+}
+
+/// What a preview should take to trace, in milliseconds: about 20 pictures a second while the
+/// view moves.
+pub const PREVIEW_MS: f64 = 50.0;
+
+/// The preview divisor after a preview that took `trace_ms` at `divisor`: coarser when it was
+/// slow, finer when it was quick (from 2 to 16 window pixels per preview pixel).
+pub fn adapt_divisor(divisor: u32, trace_ms: f64) -> u32 {
+    if trace_ms > 2.0 * PREVIEW_MS && divisor < 16 {
+        divisor * 2
+    } else if trace_ms < PREVIEW_MS / 3.0 && divisor > 2 {
+        divisor / 2
+    } else {
+        divisor
+    }
 }
 
 /// What the panel changes live over the job's scene.
@@ -70,6 +87,9 @@ pub struct Request {
     pub height: u32,
     /// Preview or final.
     pub stage: Stage,
+    /// A preview's pixels are this many window pixels across (the viewer adapts it so that a
+    /// preview takes about [`PREVIEW_MS`]).
+    pub preview_divisor: u32,
     /// Set when a newer request replaces this one.
     pub cancel: Arc<AtomicBool>,
 }
@@ -394,8 +414,9 @@ impl RenderState {
         settings.width = request.width.max(1);
         settings.height = request.height.max(1);
         if request.stage == Stage::Preview {
-            settings.width = settings.width.div_ceil(4);
-            settings.height = settings.height.div_ceil(4);
+            let divisor = request.preview_divisor.max(1);
+            settings.width = settings.width.div_ceil(divisor);
+            settings.height = settings.height.div_ceil(divisor);
             settings.spp = 1;
         }
         if request.cancel.load(Ordering::Relaxed) {
@@ -489,5 +510,19 @@ pub fn rgba8(frame: &Frame) -> Vec<u8> {
                 [r, g, b, 255]
             })
             .collect(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn previews_get_coarser_when_slow_and_finer_when_quick() {
+        assert_eq!(adapt_divisor(4, 3.0 * PREVIEW_MS), 8);
+        assert_eq!(adapt_divisor(16, 10.0 * PREVIEW_MS), 16);
+        assert_eq!(adapt_divisor(4, PREVIEW_MS), 4);
+        assert_eq!(adapt_divisor(4, 1.0), 2);
+        assert_eq!(adapt_divisor(2, 1.0), 2);
     }
 }
