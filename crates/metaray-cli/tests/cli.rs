@@ -3,7 +3,7 @@
 
 mod common;
 
-use common::{metaray, stderr};
+use common::{mean_difference, metaray, stderr};
 use std::path::Path;
 use std::process::Command;
 
@@ -636,16 +636,8 @@ fn animations_write_numbered_frames_on_both_backends() {
     }
     // The two backends draw the same frames (within the parity tolerance of the GPU tests).
     if d.join("g_003.png").exists() {
-        let a = image::open(d.join("seq/c_003.png")).unwrap().to_rgb8();
-        let b = image::open(d.join("g_003.png")).unwrap().to_rgb8();
-        let total: u64 = a
-            .as_raw()
-            .iter()
-            .zip(b.as_raw())
-            .map(|(x, y)| x.abs_diff(*y) as u64)
-            .sum();
         assert!(
-            total as f64 / a.as_raw().len() as f64 <= 1.0,
+            mean_difference(&d.join("seq/c_003.png"), &d.join("g_003.png")) <= 1.0,
             "cpu and gpu frames differ"
         );
     }

@@ -5,7 +5,7 @@
 
 mod common;
 
-use common::{metaray, stderr};
+use common::{mean_difference, metaray, stderr};
 use metaray::camera::Camera;
 use std::path::Path;
 use std::process::{Command, Output};
@@ -60,20 +60,6 @@ fn camera_of(fields: &std::collections::HashMap<String, String>) -> Camera {
         up: vec3(&fields["up"]),
         fov_y_degrees: fields["fov"].parse().unwrap(),
     }
-}
-
-/// Mean absolute difference of two PNGs in 8-bit levels.
-fn mean_difference(a: &Path, b: &Path) -> f64 {
-    let a = image::open(a).unwrap().to_rgb8();
-    let b = image::open(b).unwrap().to_rgb8();
-    assert_eq!(a.dimensions(), b.dimensions());
-    let total: u64 = a
-        .as_raw()
-        .iter()
-        .zip(b.as_raw())
-        .map(|(x, y)| x.abs_diff(*y) as u64)
-        .sum();
-    total as f64 / a.as_raw().len() as f64
 }
 
 const SIZE: [&str; 4] = ["--width", "160", "--height", "120"];
