@@ -25,6 +25,8 @@ pub mod animate;
 pub mod context;
 pub mod frame;
 pub mod layout;
+pub mod morton;
+pub mod sort;
 
 pub use animate::GpuAnimator;
 pub use context::{AdapterChoice, GpuContext};
