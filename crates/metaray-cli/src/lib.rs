@@ -90,6 +90,10 @@ struct RenderArgs {
     /// there is one, else the CPU).
     #[arg(long, value_name = "NAME", default_value = "auto")]
     backend: String,
+    /// Where each frame's BVH is built: cpu, gpu (on the GPU backend's device) or auto (on a
+    /// hardware GPU's device, else the CPU).
+    #[arg(long, value_name = "WHERE", default_value = "auto")]
+    build: String,
     /// Particle file: .csv, .ply, .vtk/.vtp/.vtu, .bgeo[.gz], .pdb/.cif (see --format); a name
     /// with {} (out/fluid_{}.vtk) is a sequence: every file with a number there is a frame.
     #[arg(long, value_name = "FILE")]
@@ -250,6 +254,11 @@ impl From<metaray::Error> for Failure {
                 value,
                 reason,
             } if name == "output" => format!("-o {value}: {reason}"),
+            metaray::Error::InvalidParameter {
+                name,
+                value,
+                reason,
+            } if name == "build" => format!("--build {value}: {reason}"),
             _ => e.to_string(),
         };
         Failure { code, message }
@@ -371,6 +380,17 @@ fn set_threads(threads: Option<usize>) -> Result<(), Failure> {
 }
 
 impl RenderArgs {
+    /// `--build`.
+    fn build_choice(&self) -> Result<metaray_gpu::BuildChoice, Failure> {
+        metaray_gpu::BuildChoice::from_name(&self.build).ok_or_else(|| {
+            bad_input(format!(
+                "--build {}: unknown place to build (expected {})",
+                self.build,
+                metaray::one_of(&metaray_gpu::BuildChoice::NAMES)
+            ))
+        })
+    }
+
     /// What the flags set over the scene file.
     fn overrides(&self) -> Overrides {
         Overrides {
@@ -484,8 +504,9 @@ fn render(args: RenderArgs) -> Result<(), Failure> {
         progress_bar(job.settings.height as u64, "rows", show_progress)
     };
     let (notice_bar, quiet) = (bar.clone(), args.quiet);
-    let (backend, why_cpu) = metaray_gpu::open_backend(
+    let (backend, why_cpu) = metaray_gpu::open_backend_building(
         choice,
+        args.build_choice()?,
         Box::new(move |e: &metaray::Error| {
             if !quiet {
                 notice_bar.suspend(|| eprintln!("backend auto: {e}; rendering on the CPU instead"));
@@ -538,10 +559,11 @@ fn render(args: RenderArgs) -> Result<(), Failure> {
             )
         });
         eprintln!(
-            "summary: balls={} nodes={} depth={} build_ms={:.2} trace_ms={:.2} rays={} mrays_per_s={:.3}{counted}",
+            "summary: balls={} nodes={} depth={} build={} build_ms={:.2} trace_ms={:.2} rays={} mrays_per_s={:.3}{counted}",
             stats.balls,
             stats.nodes,
             stats.depth,
+            if stats.on_device { "gpu" } else { "cpu" },
             stats.total_ms(),
             report.last_trace_ms,
             report.rays,
@@ -637,8 +659,9 @@ fn view(args: ViewArgs) -> Result<(), Failure> {
     let job = RenderJob::resolve(file.as_ref(), &overrides)?;
     let template = job.first_template()?;
     let quiet = render.quiet;
-    let (backend, why_cpu) = metaray_gpu::open_backend(
+    let (backend, why_cpu) = metaray_gpu::open_backend_building(
         choice,
+        render.build_choice()?,
         Box::new(move |e: &metaray::Error| {
             if !quiet {
                 eprintln!("backend auto: {e}; rendering on the CPU instead");

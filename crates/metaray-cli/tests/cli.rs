@@ -1512,3 +1512,63 @@ fn version_names_the_release_and_the_commit() {
         assert_eq!(printed, format!("{expected} (git {commit})"));
     }
 }
+
+/// `--build gpu` builds each frame's BVH on the GPU backend's device (llvmpipe here): the same
+/// picture as the CPU's tree, `build=gpu` in the summary; with the CPU backend it is bad input.
+#[test]
+fn the_bvh_built_on_the_device_draws_the_same_picture() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let base = [
+        "render",
+        "--backend",
+        "gpu",
+        "--demo",
+        "paper-1k",
+        "--width",
+        "64",
+        "--height",
+        "48",
+    ];
+    let mut summaries = Vec::new();
+    for build in ["cpu", "gpu"] {
+        let output = metaray(
+            &[
+                &base[..],
+                &["--build", build, "-q", "-o", &format!("{build}.png")],
+            ]
+            .concat(),
+            d,
+        );
+        if !output.status.success() && std::env::var_os("METARAY_REQUIRE_GPU").is_none() {
+            eprintln!("skipped: {}", stderr(&output));
+            return;
+        }
+        assert!(output.status.success(), "{}", stderr(&output));
+        summaries.push(stderr(&output));
+    }
+    assert!(summaries[0].contains(" build=cpu "), "{}", summaries[0]);
+    assert!(summaries[1].contains(" build=gpu "), "{}", summaries[1]);
+    let difference = mean_difference(&d.join("cpu.png"), &d.join("gpu.png"));
+    assert!(difference <= 1.0, "mean difference {difference}");
+    let refused = metaray(
+        &[
+            "render",
+            "--backend",
+            "cpu",
+            "--build",
+            "gpu",
+            "-o",
+            "x.png",
+        ],
+        d,
+    );
+    assert_eq!(refused.status.code(), Some(2));
+    let text = stderr(&refused);
+    assert_eq!(text.lines().count(), 1, "{text}");
+    assert!(
+        text.contains("--build gpu: builds on the GPU backend's device"),
+        "{text}"
+    );
+    assert!(!d.join("x.png").exists());
+}

@@ -22,6 +22,7 @@
 #![warn(missing_docs)]
 
 pub mod animate;
+pub mod build;
 pub mod context;
 pub mod frame;
 pub mod layout;
@@ -32,7 +33,7 @@ pub use animate::GpuAnimator;
 pub use context::{AdapterChoice, GpuContext};
 pub use frame::FrameBuffers;
 
-use metaray::bvh::Bvh;
+use metaray::bvh::{BuildParams, Bvh};
 use metaray::job::{ms_since, FrameSink, JobReport, RenderJob, Source, StageTimes};
 use metaray::render::{Backend, CpuBackend, CpuFallback, Frame, RenderSettings};
 use metaray::scene::{Demo, Scene};
@@ -78,15 +79,77 @@ pub fn open_backend(
     choice: BackendChoice,
     notice: Box<dyn Fn(&metaray::Error) + Send + Sync>,
 ) -> Result<(OpenedBackend, Option<metaray::Error>)> {
+    open_backend_building(choice, BuildChoice::Cpu, notice)
+}
+
+/// Where each frame's BVH is built.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum BuildChoice {
+    /// On the CPU (rayon).
+    Cpu,
+    /// On the GPU backend's device; refused with the CPU backend.
+    Gpu,
+    /// On the device of a hardware GPU backend, else on the CPU.
+    Auto,
+}
+
+impl BuildChoice {
+    /// Names, for messages.
+    pub const NAMES: [&'static str; 3] = ["cpu", "gpu", "auto"];
+
+    /// The choice a name gives.
+    pub fn from_name(name: &str) -> Option<BuildChoice> {
+        match name {
+            "cpu" => Some(BuildChoice::Cpu),
+            "gpu" => Some(BuildChoice::Gpu),
+            "auto" => Some(BuildChoice::Auto),
+            _ => None,
+        }
+    }
+}
+
+/// [`open_backend`], with the BVH built where `build` says: `gpu` needs a GPU backend (else an
+/// error of bad input), `auto` builds on the device of a hardware GPU.
+pub fn open_backend_building(
+    choice: BackendChoice,
+    build: BuildChoice,
+    notice: Box<dyn Fn(&metaray::Error) + Send + Sync>,
+) -> Result<(OpenedBackend, Option<metaray::Error>)> {
+    let on_device = |gpu: &GpuBackend| match build {
+        BuildChoice::Cpu => false,
+        BuildChoice::Gpu => true,
+        BuildChoice::Auto => !gpu.context().is_software(),
+    };
     let mut why_cpu = None;
     let backend: OpenedBackend = match choice {
+        BackendChoice::Cpu if build == BuildChoice::Gpu => {
+            return Err(metaray::Error::InvalidParameter {
+                name: "build".into(),
+                value: "gpu".into(),
+                reason: "builds on the GPU backend's device: give --backend gpu (or auto on a machine with a GPU)".into(),
+            })
+        }
         BackendChoice::Cpu => Box::new(CpuBackend),
-        BackendChoice::Gpu => Box::new(GpuBackend::new(AdapterChoice::Any)?),
+        BackendChoice::Gpu => {
+            let gpu = GpuBackend::new(AdapterChoice::Any)?;
+            let device = on_device(&gpu);
+            Box::new(gpu.building_on_device(device))
+        }
         BackendChoice::Auto => match GpuBackend::new(AdapterChoice::Hardware) {
             Ok(gpu) => Box::new(CpuFallback {
-                primary: gpu,
+                primary: {
+                    let device = on_device(&gpu);
+                    gpu.building_on_device(device)
+                },
                 notice,
             }),
+            Err(e) if build == BuildChoice::Gpu => {
+                return Err(metaray::Error::InvalidParameter {
+                    name: "build".into(),
+                    value: "gpu".into(),
+                    reason: format!("needs a GPU, and {e}"),
+                })
+            }
             Err(e) => {
                 why_cpu = Some(e);
                 Box::new(CpuBackend)
@@ -100,6 +163,9 @@ pub fn open_backend(
 pub struct GpuBackend {
     ctx: GpuContext,
     buffers: Mutex<FrameBuffers>,
+    /// Build every frame's BVH on the device ([`build::GpuBuilder`]) instead of the CPU.
+    device_build: bool,
+    builder: std::sync::OnceLock<std::result::Result<build::GpuBuilder, String>>,
 }
 
 impl GpuBackend {
@@ -107,7 +173,18 @@ impl GpuBackend {
     pub fn new(choice: AdapterChoice) -> Result<GpuBackend> {
         let ctx = GpuContext::new(choice)?;
         let buffers = Mutex::new(FrameBuffers::new(&ctx));
-        Ok(GpuBackend { ctx, buffers })
+        Ok(GpuBackend {
+            ctx,
+            buffers,
+            device_build: false,
+            builder: std::sync::OnceLock::new(),
+        })
+    }
+
+    /// This backend, building its BVHs on the device when `on`.
+    pub fn building_on_device(mut self, on: bool) -> GpuBackend {
+        self.device_build = on;
+        self
     }
 
     /// The device.
@@ -174,6 +251,33 @@ impl Backend for GpuBackend {
         Ok(frame)
     }
 
+    fn build_bvh(&self, scene: &Scene, params: &BuildParams) -> Result<Bvh> {
+        if !self.device_build {
+            return scene.build_bvh(params);
+        }
+        let needed = scene.balls.len() as u64 * metaray::bvh::BUILD_BYTES_PER_BALL;
+        if needed > params.memory_budget_bytes {
+            return Err(metaray::Error::MemoryBudget {
+                budget_bytes: params.memory_budget_bytes,
+                needed_bytes: needed,
+                balls: scene.balls.len() as u64,
+            });
+        }
+        let builder = self
+            .builder
+            .get_or_init(|| build::GpuBuilder::new(&self.ctx).map_err(|e| e.to_string()));
+        let builder = builder.as_ref().map_err(|reason| metaray::Error::Device {
+            reason: reason.clone(),
+        })?;
+        builder.build(
+            &self.ctx,
+            scene.balls.clone(),
+            scene.kernel,
+            scene.threshold,
+            params.max_leaf_size,
+        )
+    }
+
     /// A demo animation (more than one frame, no EXR layers) runs the pipelined animator; the
     /// rest the serial loop, traced here.
     fn render_frames(&self, job: &RenderJob, sink: &mut dyn FrameSink) -> Result<JobReport> {
@@ -230,7 +334,7 @@ fn render_demo_animation(
     };
     let build = |scene: &Scene| -> Result<Bvh> {
         let t = Instant::now();
-        let bvh = scene.build_bvh(&job.build)?;
+        let bvh = backend.build_bvh(scene, &job.build)?;
         stages.borrow_mut().build_ms += ms_since(t);
         Ok(bvh)
     };

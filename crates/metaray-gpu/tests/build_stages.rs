@@ -117,3 +117,100 @@ fn morton_codes_match_the_cpu_code_for_code() {
         "a permutation of the balls"
     );
 }
+
+/// The device's tree in the CPU's format: `validate` accepts it, the field at random points from
+/// its leaves equals the brute-force field, and the CPU tracer draws the same mask on it as on
+/// the CPU's tree.
+#[test]
+fn the_device_builds_the_cpus_format() {
+    use glam::Vec3;
+    use metaray::bvh::{validate, BuildParams};
+    use metaray::kernel::Kernel;
+    use metaray::model::{brute_force_field, Ball};
+    use metaray::render::{Aov, Backend, CpuBackend, FrameImage, RenderSettings};
+    use metaray::scene::Scene;
+    use metaray::trace::surface_sample;
+    use metaray_gpu::build::GpuBuilder;
+    let Some(ctx) = context() else { return };
+    let builder = GpuBuilder::new(ctx).unwrap();
+    let mut rng = SplitMix64(17);
+    let coincident = vec![Ball::new(Vec3::new(1.0, 2.0, 3.0), 0.5, 1.0); 40];
+    let scenes: Vec<(&str, Vec<Ball>, usize)> = vec![
+        (
+            "one ball",
+            random_balls(&mut rng, 1, 1.0, 0.2, 0.5, 0.0),
+            12,
+        ),
+        (
+            "two balls",
+            random_balls(&mut rng, 2, 1.0, 0.2, 0.5, 0.0),
+            1,
+        ),
+        ("coincident", coincident, 12),
+        (
+            "sparse",
+            random_balls(&mut rng, 3000, 20.0, 0.2, 0.8, 0.1),
+            12,
+        ),
+        (
+            "sparse, leaves of 1",
+            random_balls(&mut rng, 500, 5.0, 0.2, 0.8, 0.1),
+            1,
+        ),
+        ("dense fluid", metaray::workload::dense_fluid(4000, 3), 16),
+        ("molecule", metaray::workload::molecule(3000, 4), 4),
+    ];
+    for (name, balls, leaf_size) in scenes {
+        let kernel = Kernel::Povray;
+        let bvh = builder
+            .build(ctx, balls.clone(), kernel, 0.5, leaf_size)
+            .unwrap_or_else(|e| panic!("{name}: {e}"));
+        validate(&bvh).unwrap_or_else(|e| panic!("{name}: {e}"));
+        assert_eq!(bvh.balls.len(), balls.len(), "{name}");
+        assert!(
+            bvh.nodes
+                .iter()
+                .all(|n| !n.is_leaf() || n.ball_count() <= leaf_size),
+            "{name}: a leaf holds more than {leaf_size}"
+        );
+        for _ in 0..200 {
+            let b = &balls[(rng.next_u64() % balls.len() as u64) as usize];
+            let p = b.center()
+                + Vec3::new(
+                    rng.range(-1.0, 1.0),
+                    rng.range(-1.0, 1.0),
+                    rng.range(-1.0, 1.0),
+                ) * b.support_radius;
+            let fast = surface_sample(&bvh, p).value;
+            let slow = brute_force_field(&balls, kernel, p);
+            assert!(
+                (fast - slow).abs() <= 1e-4 * slow.abs().max(1.0),
+                "{name}: {fast} vs {slow}"
+            );
+        }
+        let cpu_tree =
+            metaray::bvh::build(balls.clone(), kernel, 0.5, &BuildParams::fast()).unwrap();
+        let scene = Scene::around(balls, kernel, 0.5, 4.0 / 3.0);
+        let mut settings = RenderSettings::new(48, 36);
+        settings.aov = Some(Aov::Mask);
+        let mask = |tree| match CpuBackend
+            .render_frame(&scene, tree, &settings, &|_| {})
+            .unwrap()
+            .image
+        {
+            FrameImage::Mask(mask) => mask,
+            _ => unreachable!(),
+        };
+        let (on_gpu_tree, on_cpu_tree) = (mask(&bvh), mask(&cpu_tree));
+        let differing = on_gpu_tree
+            .iter()
+            .zip(&on_cpu_tree)
+            .filter(|(a, b)| a != b)
+            .count();
+        assert!(differing <= 1, "{name}: {differing} mask pixels differ");
+        eprintln!(
+            "{name}: {} nodes, depth {}, SAH {:.1} (CPU build: {:.1})",
+            bvh.stats.nodes, bvh.stats.depth, bvh.stats.sah_cost, cpu_tree.stats.sah_cost
+        );
+    }
+}

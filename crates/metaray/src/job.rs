@@ -1422,7 +1422,7 @@ pub fn render_serially<B: Backend + ?Sized>(
         }
         let t = Instant::now();
         let scene = job.frame_scene(template, k, balls);
-        let bvh = scene.build_bvh(&job.build)?;
+        let bvh = backend.build_bvh(&scene, &job.build)?;
         report.stages.build_ms += ms_since(t);
         sink.starting(frame.number);
         let t = Instant::now();

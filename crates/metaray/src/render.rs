@@ -152,6 +152,11 @@ pub trait Backend {
         self.render_frame_until(scene, bvh, settings, progress, &AtomicBool::new(false))
     }
 
+    /// Builds the BVH of `scene`: on the CPU unless the backend builds on its device.
+    fn build_bvh(&self, scene: &Scene, params: &crate::bvh::BuildParams) -> Result<Bvh> {
+        scene.build_bvh(params)
+    }
+
     /// Renders one frame, stopping soon after `cancel` is set with [`crate::Error::Cancelled`]
     /// (the CPU checks it per row, a GPU per band). What a backend implements.
     fn render_frame_until(
@@ -195,6 +200,16 @@ pub struct CpuFallback<B> {
 impl<B: Backend> Backend for CpuFallback<B> {
     fn name(&self) -> String {
         self.primary.name()
+    }
+
+    fn build_bvh(&self, scene: &Scene, params: &crate::bvh::BuildParams) -> Result<Bvh> {
+        match self.primary.build_bvh(scene, params) {
+            Err(e) if e.is_device_failure() => {
+                (self.notice)(&e);
+                scene.build_bvh(params)
+            }
+            result => result,
+        }
     }
 
     fn render_frame_until(

@@ -24,6 +24,8 @@ pub struct BuildStats {
     pub build_ms: f64,
     /// Milliseconds splicing the parallel parts into the flat array.
     pub flatten_ms: f64,
+    /// True when the GPU built the tree (`metaray-gpu`'s build), false for the CPU's.
+    pub on_device: bool,
 }
 
 impl BuildStats {
@@ -32,7 +34,9 @@ impl BuildStats {
         self.prepare_ms + self.build_ms + self.flatten_ms
     }
 
-    pub(crate) fn measure(nodes: &[BvhNode], balls: usize, ms: [f64; 3]) -> BuildStats {
+    /// The counts and quality of a built tree's `nodes` over `balls` balls, with the build's
+    /// milliseconds `[prepare, build, flatten]` (any builder's, the device's included).
+    pub fn measure(nodes: &[BvhNode], balls: usize, ms: [f64; 3]) -> BuildStats {
         let mut stats = BuildStats {
             balls,
             nodes: nodes.len(),

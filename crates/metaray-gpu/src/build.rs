@@ -1,0 +1,232 @@
+//! The BVH built on the device (`shaders/lbvh.wgsl`) in exactly the flat format the CPU builds,
+//! so that the tracers and `metaray::bvh::validate` take it as they are: the centers' Morton
+//! codes ([`crate::morton`]), sorted with the balls' indices ([`crate::sort`]), a binary radix
+//! tree over them (Karras 2012), boxes fitted bottom-up, subtrees of at most the leaf size made
+//! leaves, and every kept node written at its depth-first place.
+//!
+//! The stages still hand their results through host memory between the coding, the sort and the
+//! tree (three readbacks); the tree is read back for the tracer.
+
+use crate::context::GpuContext;
+use crate::morton::MortonCodes;
+use crate::sort::{read_back, RadixSort};
+use metaray::bvh::{BuildStats, Bvh, BvhNode, MAX_DEPTH, MAX_LEAF_SIZE};
+use metaray::geometry::Aabb;
+use metaray::kernel::Kernel;
+use metaray::model::Ball;
+use metaray::{Error, Result};
+use std::time::Instant;
+use wgpu::util::DeviceExt;
+
+/// The tree shader.
+pub const LBVH_SHADER: &str = include_str!("../shaders/lbvh.wgsl");
+
+/// Runs of the fitting step: the radix tree may be this deep (a deeper one is refused).
+pub const FIT_PASSES: u32 = 96;
+
+const WORKGROUP: u32 = 256;
+
+/// The build's pipelines, made once per device.
+pub struct GpuBuilder {
+    morton: MortonCodes,
+    sort: RadixSort,
+    layout: wgpu::BindGroupLayout,
+    hierarchy: wgpu::ComputePipeline,
+    leaf_boxes: wgpu::ComputePipeline,
+    fit: wgpu::ComputePipeline,
+    emit: wgpu::ComputePipeline,
+}
+
+impl GpuBuilder {
+    /// Compiles the build's shaders.
+    pub fn new(ctx: &GpuContext) -> Result<GpuBuilder> {
+        let device = &ctx.device;
+        let entry = |binding: u32, ty: wgpu::BufferBindingType| wgpu::BindGroupLayoutEntry {
+            binding,
+            visibility: wgpu::ShaderStages::COMPUTE,
+            ty: wgpu::BindingType::Buffer {
+                ty,
+                has_dynamic_offset: false,
+                min_binding_size: None,
+            },
+            count: None,
+        };
+        let read = wgpu::BufferBindingType::Storage { read_only: true };
+        let write = wgpu::BufferBindingType::Storage { read_only: false };
+        let mut entries = vec![
+            entry(0, wgpu::BufferBindingType::Uniform),
+            entry(1, read),
+            entry(2, read),
+            entry(3, read),
+        ];
+        entries.extend((4..=10).map(|binding| entry(binding, write)));
+        let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("metaray lbvh bindings"),
+            entries: &entries,
+        });
+        let pipeline = |entry_point: &str| {
+            crate::context::compute_pipeline(
+                device,
+                "metaray lbvh",
+                LBVH_SHADER,
+                entry_point,
+                &layout,
+            )
+        };
+        let builder = GpuBuilder {
+            morton: MortonCodes::new(ctx)?,
+            sort: RadixSort::new(ctx)?,
+            hierarchy: pipeline("hierarchy"),
+            leaf_boxes: pipeline("leaf_boxes"),
+            fit: pipeline("fit"),
+            emit: pipeline("emit"),
+            layout,
+        };
+        ctx.check()?;
+        Ok(builder)
+    }
+
+    /// Builds the BVH of `balls` on the device, leaves of at most `leaf_size` balls, and reads
+    /// it back in the CPU's format.
+    pub fn build(
+        &self,
+        ctx: &GpuContext,
+        balls: Vec<Ball>,
+        kernel: Kernel,
+        threshold: f32,
+        leaf_size: usize,
+    ) -> Result<Bvh> {
+        let start = Instant::now();
+        metaray::model::validate_threshold(threshold)?;
+        metaray::model::validate_balls(&balls)?;
+        if leaf_size == 0 || leaf_size > MAX_LEAF_SIZE {
+            return Err(Error::InvalidParameter {
+                name: "max_leaf_size".into(),
+                value: leaf_size.to_string(),
+                reason: format!("must be between 1 and {MAX_LEAF_SIZE}"),
+            });
+        }
+        let n = balls.len();
+        if n == 0 {
+            return Ok(Bvh {
+                nodes: Vec::new(),
+                input_index: Vec::new(),
+                balls,
+                kernel,
+                threshold,
+                bounds: Aabb::EMPTY,
+                stats: BuildStats {
+                    on_device: true,
+                    ..BuildStats::default()
+                },
+            });
+        }
+        let coded = self.morton.compute(ctx, &balls)?;
+        let (codes, order) = self.sort.sort_pairs(ctx, &coded.codes, &coded.indices)?;
+        let prepare_ms = start.elapsed().as_secs_f64() * 1e3;
+        let tree_start = Instant::now();
+        let device = &ctx.device;
+        let m = n - 1;
+        let storage = wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC;
+        let init = |label: &str, contents: &[u8]| {
+            device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some(label),
+                contents,
+                usage: storage,
+            })
+        };
+        let zeroed = |label: &str, bytes: usize| init(label, &vec![0u8; bytes.max(16)]);
+        let params = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("lbvh params"),
+            contents: bytemuck::cast_slice(&[n as u32, leaf_size as u32, 0, 0]),
+            usage: wgpu::BufferUsages::UNIFORM,
+        });
+        let nodes_total = m + n;
+        let buffers = [
+            init("lbvh codes", bytemuck::cast_slice(&codes)),
+            init("lbvh order", bytemuck::cast_slice(&order)),
+            init("lbvh balls", bytemuck::cast_slice(&balls)),
+            zeroed("lbvh internal", 16 * m),
+            // NONE everywhere: the root keeps it.
+            init("lbvh parents", &vec![0xffu8; 4 * nodes_total]),
+            zeroed("lbvh boxes", 32 * nodes_total),
+            zeroed("lbvh subtree sizes", 4 * nodes_total),
+            zeroed("lbvh nodes", 32 * (2 * n - 1)),
+            zeroed("lbvh balls out", 32 * n),
+            zeroed("lbvh summary", 12),
+        ];
+        let mut entries = vec![wgpu::BindGroupEntry {
+            binding: 0,
+            resource: params.as_entire_binding(),
+        }];
+        entries.extend(
+            (1..)
+                .zip(&buffers)
+                .map(|(binding, buffer)| wgpu::BindGroupEntry {
+                    binding,
+                    resource: buffer.as_entire_binding(),
+                }),
+        );
+        let group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("metaray lbvh"),
+            layout: &self.layout,
+            entries: &entries,
+        });
+        let groups = |threads: usize| (threads as u32).div_ceil(WORKGROUP);
+        let mut encoder = device.create_command_encoder(&Default::default());
+        let mut run = |pipeline: &wgpu::ComputePipeline, threads: usize| {
+            if threads == 0 {
+                return;
+            }
+            let mut pass = encoder.begin_compute_pass(&Default::default());
+            pass.set_pipeline(pipeline);
+            pass.set_bind_group(0, &group, &[]);
+            pass.dispatch_workgroups(groups(threads), 1, 1);
+        };
+        run(&self.hierarchy, m);
+        run(&self.leaf_boxes, n);
+        for _ in 0..FIT_PASSES.min(m as u32) {
+            run(&self.fit, m);
+        }
+        run(&self.emit, nodes_total);
+        let summary = read_back(ctx, encoder, &buffers[9], 3)?;
+        let (depth, node_count, tree_depth) = (summary[0], summary[1] as usize, summary[2]);
+        if tree_depth >= FIT_PASSES {
+            return Err(Error::Device {
+                reason: format!(
+                    "{}: the device's radix tree is {tree_depth} deep, more than its {FIT_PASSES} fitting runs",
+                    ctx.adapter_description()
+                ),
+            });
+        }
+        if depth as usize >= MAX_DEPTH {
+            return Err(Error::Device {
+                reason: format!(
+                    "{}: the device's tree is {depth} deep; the tracers' stacks hold {MAX_DEPTH}",
+                    ctx.adapter_description()
+                ),
+            });
+        }
+        let encoder = device.create_command_encoder(&Default::default());
+        let raw_nodes = read_back(ctx, encoder, &buffers[7], 8 * node_count as u32)?;
+        let encoder = device.create_command_encoder(&Default::default());
+        let raw_balls = read_back(ctx, encoder, &buffers[8], 8 * n as u32)?;
+        let nodes: Vec<BvhNode> = bytemuck::cast_slice(&raw_nodes).to_vec();
+        let sorted: Vec<Ball> = bytemuck::cast_slice(&raw_balls).to_vec();
+        let bounds = nodes[0].bounds();
+        let build_ms = tree_start.elapsed().as_secs_f64() * 1e3;
+        let stats = BuildStats {
+            on_device: true,
+            ..BuildStats::measure(&nodes, n, [prepare_ms, build_ms, 0.0])
+        };
+        Ok(Bvh {
+            nodes,
+            input_index: order,
+            balls: sorted,
+            kernel,
+            threshold,
+            bounds,
+            stats,
+        })
+    }
+}
