@@ -20,6 +20,64 @@ pub struct GpuBenchArgs {
     /// Also accept a software adapter (llvmpipe): for trying the script without a GPU.
     #[arg(long)]
     allow_software: bool,
+    /// Ball counts of the build table (sparse swirling clusters, as paper-200k's): the BVH
+    /// built on the device against the CPU's, in the same run; empty for none.
+    #[arg(long, value_delimiter = ',', default_value = "200000,1000000,10000000")]
+    build_sizes: Vec<usize>,
+}
+
+/// Median of `repeats` timings of `f` in milliseconds, with its last result.
+fn median_ms<T>(
+    repeats: usize,
+    mut f: impl FnMut() -> Result<T, Failure>,
+) -> Result<(f64, T), Failure> {
+    let mut times = Vec::with_capacity(repeats);
+    let mut last = None;
+    for _ in 0..repeats.max(1) {
+        let start = std::time::Instant::now();
+        last = Some(f()?);
+        times.push(start.elapsed().as_secs_f64() * 1e3);
+    }
+    times.sort_by(f64::total_cmp);
+    Ok((times[times.len() / 2], last.expect("at least one run")))
+}
+
+/// The build table: each size built on the CPU and on the device (the whole device build:
+/// upload, Morton codes, sort, tree, readback), with the trees' SAH costs.
+fn build_table(gpu: &GpuBackend, sizes: &[usize]) -> Result<(), Failure> {
+    if sizes.is_empty() {
+        return Ok(());
+    }
+    let builder = metaray_gpu::build::GpuBuilder::new(gpu.context())?;
+    println!("| balls | CPU build ms | device build ms | device M balls/s | SAH CPU | SAH device | device / CPU SAH |");
+    println!("|---:|---:|---:|---:|---:|---:|---:|");
+    for &n in sizes {
+        let balls = metaray::scene::swirling_clusters(n, metaray::scene::demo_seed(n), 0.0);
+        let kernel = metaray::kernel::Kernel::Povray;
+        let params = BuildParams::fast();
+        let repeats = if n > 2_000_000 { 1 } else { 3 };
+        let (cpu_ms, cpu) = median_ms(repeats, || {
+            Ok(metaray::bvh::build(balls.clone(), kernel, 0.5, &params)?)
+        })?;
+        let (device_ms, device) = median_ms(repeats, || {
+            Ok(builder.build(
+                gpu.context(),
+                balls.clone(),
+                kernel,
+                0.5,
+                params.max_leaf_size,
+            )?)
+        })?;
+        println!(
+            "| {n} | {cpu_ms:.1} | {device_ms:.1} | {:.1} | {:.1} | {:.1} | {:.2} |",
+            n as f64 / (device_ms * 1e3),
+            cpu.stats.sah_cost,
+            device.stats.sah_cost,
+            device.stats.sah_cost / cpu.stats.sah_cost.max(1e-9)
+        );
+    }
+    println!();
+    Ok(())
 }
 
 fn row(demo: Demo, settings: &RenderSettings, report: &JobReport) -> String {
@@ -74,6 +132,7 @@ pub fn run(args: GpuBenchArgs) -> Result<(), Failure> {
         rayon::current_num_threads()
     );
     println!();
+    build_table(&gpu, &args.build_sizes)?;
     println!("| demo | balls | frame | mode | frames | fps | animate ms | build ms | upload ms | trace ms | readback ms | Mrays/s | bottleneck |");
     println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     for demo in demos {

@@ -121,6 +121,17 @@ impl GpuBuilder {
                 },
             });
         }
+        // The boxes and the nodes are the largest buffers: two 16-byte vectors per node.
+        let largest = 32 * (2 * n as u64 - 1);
+        if largest > ctx.max_binding_bytes() {
+            return Err(Error::Device {
+                reason: format!(
+                    "{}: {n} balls need {largest} bytes in one buffer, more than the {} bytes the device binds",
+                    ctx.adapter_description(),
+                    ctx.max_binding_bytes()
+                ),
+            });
+        }
         let coded = self.morton.compute(ctx, &balls)?;
         let (codes, order) = self.sort.sort_pairs(ctx, &coded.codes, &coded.indices)?;
         let prepare_ms = start.elapsed().as_secs_f64() * 1e3;
