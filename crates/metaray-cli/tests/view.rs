@@ -22,6 +22,9 @@ fn view(args: &[&str], cwd: &Path) -> Option<Output> {
         eprintln!("skipped: no xvfb-run");
         return None;
     }
+    // xvfb-run -a picks a free display number racily: one virtual server at a time.
+    static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let output = Command::new("xvfb-run")
         .args(["-a", "-s", "-screen 0 1024x768x24"])
         .arg(env!("CARGO_BIN_EXE_metaray"))
