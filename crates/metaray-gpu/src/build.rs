@@ -4,8 +4,8 @@
 //! tree over them (Karras 2012), boxes fitted bottom-up, subtrees of at most the leaf size made
 //! leaves, and every kept node written at its depth-first place.
 //!
-//! The stages still hand their results through host memory between the coding, the sort and the
-//! tree (three readbacks); the tree is read back for the tracer.
+//! Coding, sorting and the tree run in one submission on the device's buffers; the tree, the
+//! sorted balls and their input order are read back for the tracer.
 
 use crate::context::GpuContext;
 use crate::morton::MortonCodes;
@@ -132,10 +132,8 @@ impl GpuBuilder {
                 ),
             });
         }
-        let coded = self.morton.compute(ctx, &balls)?;
-        let (codes, order) = self.sort.sort_pairs(ctx, &coded.codes, &coded.indices)?;
-        let prepare_ms = start.elapsed().as_secs_f64() * 1e3;
-        let tree_start = Instant::now();
+        MortonCodes::check_count(ctx, n)?;
+        let count = self.sort.checked_count(ctx, n)?;
         let device = &ctx.device;
         let m = n - 1;
         let storage = wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC;
@@ -146,17 +144,45 @@ impl GpuBuilder {
                 usage: storage,
             })
         };
-        let zeroed = |label: &str, bytes: usize| init(label, &vec![0u8; bytes.max(16)]);
+        let zeroed = |label: &str, bytes: usize| {
+            device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some(label),
+                size: bytes.max(16) as u64,
+                usage: storage,
+                mapped_at_creation: false,
+            })
+        };
+        // Coding, sorting and the tree run in one submission: each stage reads the buffers the
+        // one before wrote.
+        let ball_buffer = init("build balls", bytemuck::cast_slice(&balls));
+        let bounds = MortonCodes::bounds_buffer(ctx);
+        let keys = [zeroed("build codes", 4 * n), zeroed("build codes", 4 * n)];
+        let values = [zeroed("build order", 4 * n), zeroed("build order", 4 * n)];
+        let histogram = RadixSort::histogram_buffer(ctx, count);
+        let mut encoder = device.create_command_encoder(&Default::default());
+        self.morton.encode(
+            ctx,
+            &mut encoder,
+            count,
+            [&ball_buffer, &bounds, &keys[0], &values[0]],
+        );
+        self.sort.encode(
+            ctx,
+            &mut encoder,
+            count,
+            [&keys[0], &keys[1]],
+            [&values[0], &values[1]],
+            &histogram,
+        );
+        let prepare_ms = start.elapsed().as_secs_f64() * 1e3;
+        let tree_start = Instant::now();
         let params = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
             label: Some("lbvh params"),
             contents: bytemuck::cast_slice(&[n as u32, leaf_size as u32, 0, 0]),
             usage: wgpu::BufferUsages::UNIFORM,
         });
         let nodes_total = m + n;
-        let buffers = [
-            init("lbvh codes", bytemuck::cast_slice(&codes)),
-            init("lbvh order", bytemuck::cast_slice(&order)),
-            init("lbvh balls", bytemuck::cast_slice(&balls)),
+        let tree_buffers = [
             zeroed("lbvh internal", 16 * m),
             // NONE everywhere: the root keeps it.
             init("lbvh parents", &vec![0xffu8; 4 * nodes_total]),
@@ -164,8 +190,12 @@ impl GpuBuilder {
             zeroed("lbvh subtree sizes", 4 * nodes_total),
             zeroed("lbvh nodes", 32 * (2 * n - 1)),
             zeroed("lbvh balls out", 32 * n),
-            zeroed("lbvh summary", 12),
+            init("lbvh summary", &[0u8; 16]),
         ];
+        let buffers: Vec<&wgpu::Buffer> = [&keys[0], &values[0], &ball_buffer]
+            .into_iter()
+            .chain(&tree_buffers)
+            .collect();
         let mut entries = vec![wgpu::BindGroupEntry {
             binding: 0,
             resource: params.as_entire_binding(),
@@ -184,7 +214,6 @@ impl GpuBuilder {
             entries: &entries,
         });
         let groups = |threads: usize| (threads as u32).div_ceil(WORKGROUP);
-        let mut encoder = device.create_command_encoder(&Default::default());
         let mut run = |pipeline: &wgpu::ComputePipeline, threads: usize| {
             if threads == 0 {
                 return;
@@ -200,7 +229,7 @@ impl GpuBuilder {
             run(&self.fit, m);
         }
         run(&self.emit, nodes_total);
-        let summary = read_back(ctx, encoder, &buffers[9], 3)?;
+        let summary = read_back(ctx, encoder, buffers[9], 3)?;
         let (depth, node_count, tree_depth) = (summary[0], summary[1] as usize, summary[2]);
         if tree_depth >= FIT_PASSES {
             return Err(Error::Device {
@@ -218,10 +247,10 @@ impl GpuBuilder {
                 ),
             });
         }
-        let encoder = device.create_command_encoder(&Default::default());
-        let raw_nodes = read_back(ctx, encoder, &buffers[7], 8 * node_count as u32)?;
-        let encoder = device.create_command_encoder(&Default::default());
-        let raw_balls = read_back(ctx, encoder, &buffers[8], 8 * n as u32)?;
+        let new_encoder = || device.create_command_encoder(&Default::default());
+        let raw_nodes = read_back(ctx, new_encoder(), buffers[7], 8 * node_count as u32)?;
+        let raw_balls = read_back(ctx, new_encoder(), buffers[8], 8 * n as u32)?;
+        let order = read_back(ctx, new_encoder(), &values[0], count)?;
         let nodes: Vec<BvhNode> = bytemuck::cast_slice(&raw_nodes).to_vec();
         let sorted: Vec<Ball> = bytemuck::cast_slice(&raw_balls).to_vec();
         let bounds = nodes[0].bounds();

@@ -118,6 +118,72 @@ impl MortonCodes {
         })
     }
 
+    /// Checks that one dispatch codes `count` balls.
+    pub fn check_count(ctx: &GpuContext, count: usize) -> Result<()> {
+        let groups = (count as u64).div_ceil(WORKGROUP as u64);
+        let most = ctx.limits.max_compute_workgroups_per_dimension as u64;
+        if groups > most {
+            return Err(Error::Device {
+                reason: format!(
+                    "{}: {count} balls are more than one dispatch codes ({})",
+                    ctx.adapter_description(),
+                    most * WORKGROUP as u64
+                ),
+            });
+        }
+        Ok(())
+    }
+
+    /// A buffer of the centers' box as the shader accumulates it (empty until coded).
+    pub fn bounds_buffer(ctx: &GpuContext) -> wgpu::Buffer {
+        let empty_bounds = [u32::MAX, u32::MAX, u32::MAX, 0, 0, 0];
+        ctx.device
+            .create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("morton bounds"),
+                contents: bytemuck::cast_slice(&empty_bounds),
+                usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
+            })
+    }
+
+    /// Records the two dispatches that fill `codes` and `indices` for the `count` balls in
+    /// `balls` (32 bytes each), accumulating their box into `bounds` (from
+    /// [`Self::bounds_buffer`]).
+    pub fn encode(
+        &self,
+        ctx: &GpuContext,
+        encoder: &mut wgpu::CommandEncoder,
+        count: u32,
+        [balls, bounds, codes, indices]: [&wgpu::Buffer; 4],
+    ) {
+        if count == 0 {
+            return;
+        }
+        let device = &ctx.device;
+        let params = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("morton params"),
+            contents: bytemuck::cast_slice(&[count, 0, 0, 0]),
+            usage: wgpu::BufferUsages::UNIFORM,
+        });
+        let group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("metaray morton"),
+            layout: &self.layout,
+            entries: &[&params, balls, bounds, codes, indices]
+                .iter()
+                .zip(0..)
+                .map(|(buffer, binding)| wgpu::BindGroupEntry {
+                    binding,
+                    resource: buffer.as_entire_binding(),
+                })
+                .collect::<Vec<_>>(),
+        });
+        for pipeline in [&self.bounds, &self.codes] {
+            let mut pass = encoder.begin_compute_pass(&Default::default());
+            pass.set_pipeline(pipeline);
+            pass.set_bind_group(0, &group, &[]);
+            pass.dispatch_workgroups(count.div_ceil(WORKGROUP), 1, 1);
+        }
+    }
+
     /// The centers' box and the codes of `balls`, computed on the device and read back.
     pub fn compute(&self, ctx: &GpuContext, balls: &[Ball]) -> Result<Coded> {
         if balls.is_empty() {
@@ -128,62 +194,32 @@ impl MortonCodes {
                 indices: Vec::new(),
             });
         }
-        let groups = (balls.len() as u64).div_ceil(WORKGROUP as u64);
-        let most = ctx.limits.max_compute_workgroups_per_dimension as u64;
-        if groups > most {
-            return Err(Error::Device {
-                reason: format!(
-                    "{}: {} balls are more than one dispatch codes ({})",
-                    ctx.adapter_description(),
-                    balls.len(),
-                    most * WORKGROUP as u64
-                ),
-            });
-        }
+        Self::check_count(ctx, balls.len())?;
         let device = &ctx.device;
         let count = balls.len() as u32;
-        let init = |label: &str, contents: &[u8], usage: wgpu::BufferUsages| {
-            device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+        let storage = wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC;
+        let ball_buffer = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("morton balls"),
+            contents: bytemuck::cast_slice(balls),
+            usage: storage,
+        });
+        let words = |label: &str| {
+            device.create_buffer(&wgpu::BufferDescriptor {
                 label: Some(label),
-                contents,
-                usage,
+                size: 4 * count as u64,
+                usage: storage,
+                mapped_at_creation: false,
             })
         };
-        let storage = wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC;
-        let params = init(
-            "morton params",
-            bytemuck::cast_slice(&[count, 0, 0, 0]),
-            wgpu::BufferUsages::UNIFORM,
-        );
-        let ball_buffer = init("morton balls", bytemuck::cast_slice(balls), storage);
-        let empty_bounds = [u32::MAX, u32::MAX, u32::MAX, 0, 0, 0];
-        let bounds = init(
-            "morton bounds",
-            bytemuck::cast_slice(&empty_bounds),
-            storage,
-        );
-        let zeros = vec![0u32; balls.len()];
-        let codes = init("morton codes", bytemuck::cast_slice(&zeros), storage);
-        let indices = init("morton indices", bytemuck::cast_slice(&zeros), storage);
-        let group = device.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("metaray morton"),
-            layout: &self.layout,
-            entries: &[&params, &ball_buffer, &bounds, &codes, &indices]
-                .iter()
-                .zip(0..)
-                .map(|(buffer, binding)| wgpu::BindGroupEntry {
-                    binding,
-                    resource: buffer.as_entire_binding(),
-                })
-                .collect::<Vec<_>>(),
-        });
+        let (codes, indices) = (words("morton codes"), words("morton indices"));
+        let bounds = Self::bounds_buffer(ctx);
         let mut encoder = device.create_command_encoder(&Default::default());
-        for pipeline in [&self.bounds, &self.codes] {
-            let mut pass = encoder.begin_compute_pass(&Default::default());
-            pass.set_pipeline(pipeline);
-            pass.set_bind_group(0, &group, &[]);
-            pass.dispatch_workgroups(groups as u32, 1, 1);
-        }
+        self.encode(
+            ctx,
+            &mut encoder,
+            count,
+            [&ball_buffer, &bounds, &codes, &indices],
+        );
         let corner_keys = read_back(ctx, encoder, &bounds, 6)?;
         let corner = |at: usize| {
             Vec3::new(
@@ -192,18 +228,9 @@ impl MortonCodes {
                 from_order_key(corner_keys[at + 2]),
             )
         };
-        let codes = read_back(
-            ctx,
-            device.create_command_encoder(&Default::default()),
-            &codes,
-            count,
-        )?;
-        let indices = read_back(
-            ctx,
-            device.create_command_encoder(&Default::default()),
-            &indices,
-            count,
-        )?;
+        let new_encoder = || device.create_command_encoder(&Default::default());
+        let codes = read_back(ctx, new_encoder(), &codes, count)?;
+        let indices = read_back(ctx, new_encoder(), &indices, count)?;
         Ok(Coded {
             low: corner(0),
             high: corner(3),

@@ -103,7 +103,6 @@ impl RadixSort {
             return Ok((Vec::new(), Vec::new()));
         }
         let device = &ctx.device;
-        let blocks = count.div_ceil(BLOCK);
         let storage = |label: &str, contents: &[u32]| {
             device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
                 label: Some(label),
@@ -116,8 +115,50 @@ impl RadixSort {
             storage("sort values", values),
             storage("sort values", values),
         ];
-        let histogram = storage("sort histogram", &vec![0u32; (RADIX * blocks) as usize]);
+        let histogram = Self::histogram_buffer(ctx, count);
         let mut encoder = device.create_command_encoder(&Default::default());
+        self.encode(
+            ctx,
+            &mut encoder,
+            count,
+            [&keys[0], &keys[1]],
+            [&values[0], &values[1]],
+            &histogram,
+        );
+        // An even number of passes ends in the first buffers.
+        let keys = read_back(ctx, encoder, &keys[0], count)?;
+        let encoder = device.create_command_encoder(&Default::default());
+        let values = read_back(ctx, encoder, &values[0], count)?;
+        Ok((keys, values))
+    }
+
+    /// The scratch buffer a sort of `count` keys needs (a histogram per block).
+    pub fn histogram_buffer(ctx: &GpuContext, count: u32) -> wgpu::Buffer {
+        ctx.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("sort histogram"),
+            size: 4 * (RADIX * count.div_ceil(BLOCK)).max(4) as u64,
+            usage: wgpu::BufferUsages::STORAGE,
+            mapped_at_creation: false,
+        })
+    }
+
+    /// Records the sort of the `count` pairs in `keys[0]`/`values[0]`, stably by key, using
+    /// `keys[1]`/`values[1]` and `histogram` ([`Self::histogram_buffer`]) as scratch; the sorted
+    /// pairs end in `keys[0]`/`values[0]` (four passes: an even number). The count must have
+    /// passed [`Self::checked_count`].
+    pub fn encode(
+        &self,
+        ctx: &GpuContext,
+        encoder: &mut wgpu::CommandEncoder,
+        count: u32,
+        keys: [&wgpu::Buffer; 2],
+        values: [&wgpu::Buffer; 2],
+        histogram: &wgpu::Buffer,
+    ) {
+        if count == 0 {
+            return;
+        }
+        let blocks = count.div_ceil(BLOCK);
         for pass in 0..PASSES {
             let (from, to) = ((pass % 2) as usize, (1 - pass % 2) as usize);
             let params = SortParams {
@@ -129,23 +170,12 @@ impl RadixSort {
             let group = self.bind_group(
                 ctx,
                 params,
-                [
-                    &keys[from],
-                    &values[from],
-                    &keys[to],
-                    &values[to],
-                    &histogram,
-                ],
+                [keys[from], values[from], keys[to], values[to], histogram],
             );
-            self.dispatch(&mut encoder, &group, &self.count, blocks);
-            self.dispatch(&mut encoder, &group, &self.scan, 1);
-            self.dispatch(&mut encoder, &group, &self.scatter, blocks);
+            self.dispatch(encoder, &group, &self.count, blocks);
+            self.dispatch(encoder, &group, &self.scan, 1);
+            self.dispatch(encoder, &group, &self.scatter, blocks);
         }
-        // An even number of passes ends in the first buffers.
-        let keys = read_back(ctx, encoder, &keys[0], count)?;
-        let encoder = device.create_command_encoder(&Default::default());
-        let values = read_back(ctx, encoder, &values[0], count)?;
-        Ok((keys, values))
     }
 
     /// The exclusive prefix sum of `values` on the device (the sort's scan on its own).
@@ -188,7 +218,8 @@ impl RadixSort {
         read_back(ctx, encoder, &data, count)
     }
 
-    fn checked_count(&self, ctx: &GpuContext, len: usize) -> Result<u32> {
+    /// `len` as a key count, or an error when one sort cannot take that many.
+    pub fn checked_count(&self, ctx: &GpuContext, len: usize) -> Result<u32> {
         let most = Self::max_keys(ctx);
         if len as u64 > most {
             return Err(Error::Device {
