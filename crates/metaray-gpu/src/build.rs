@@ -41,29 +41,10 @@ impl GpuBuilder {
     /// Compiles the build's shaders.
     pub fn new(ctx: &GpuContext) -> Result<GpuBuilder> {
         let device = &ctx.device;
-        let entry = |binding: u32, ty: wgpu::BufferBindingType| wgpu::BindGroupLayoutEntry {
-            binding,
-            visibility: wgpu::ShaderStages::COMPUTE,
-            ty: wgpu::BindingType::Buffer {
-                ty,
-                has_dynamic_offset: false,
-                min_binding_size: None,
-            },
-            count: None,
-        };
-        let read = wgpu::BufferBindingType::Storage { read_only: true };
-        let write = wgpu::BufferBindingType::Storage { read_only: false };
-        let mut entries = vec![
-            entry(0, wgpu::BufferBindingType::Uniform),
-            entry(1, read),
-            entry(2, read),
-            entry(3, read),
-        ];
-        entries.extend((4..=10).map(|binding| entry(binding, write)));
-        let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-            label: Some("metaray lbvh bindings"),
-            entries: &entries,
-        });
+        use crate::context::{READ, UNIFORM, WRITE};
+        let mut kinds = vec![UNIFORM, READ, READ, READ];
+        kinds.extend([WRITE; 7]);
+        let layout = crate::context::buffer_layout(device, "metaray lbvh bindings", &kinds);
         let pipeline = |entry_point: &str| {
             crate::context::compute_pipeline(
                 device,

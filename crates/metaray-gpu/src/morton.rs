@@ -79,27 +79,12 @@ impl MortonCodes {
     /// Compiles the shader.
     pub fn new(ctx: &GpuContext) -> Result<MortonCodes> {
         let device = &ctx.device;
-        let entry = |binding: u32, ty: wgpu::BufferBindingType| wgpu::BindGroupLayoutEntry {
-            binding,
-            visibility: wgpu::ShaderStages::COMPUTE,
-            ty: wgpu::BindingType::Buffer {
-                ty,
-                has_dynamic_offset: false,
-                min_binding_size: None,
-            },
-            count: None,
-        };
-        let write = wgpu::BufferBindingType::Storage { read_only: false };
-        let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-            label: Some("metaray morton bindings"),
-            entries: &[
-                entry(0, wgpu::BufferBindingType::Uniform),
-                entry(1, wgpu::BufferBindingType::Storage { read_only: true }),
-                entry(2, write),
-                entry(3, write),
-                entry(4, write),
-            ],
-        });
+        use crate::context::{READ, UNIFORM, WRITE};
+        let layout = crate::context::buffer_layout(
+            device,
+            "metaray morton bindings",
+            &[UNIFORM, READ, WRITE, WRITE, WRITE],
+        );
         let pipeline = |entry_point: &str| {
             crate::context::compute_pipeline(
                 device,

@@ -40,29 +40,12 @@ impl RadixSort {
     /// Compiles the shader's three entry points.
     pub fn new(ctx: &GpuContext) -> Result<RadixSort> {
         let device = &ctx.device;
-        let entry = |binding: u32, ty: wgpu::BufferBindingType| wgpu::BindGroupLayoutEntry {
-            binding,
-            visibility: wgpu::ShaderStages::COMPUTE,
-            ty: wgpu::BindingType::Buffer {
-                ty,
-                has_dynamic_offset: false,
-                min_binding_size: None,
-            },
-            count: None,
-        };
-        let read = wgpu::BufferBindingType::Storage { read_only: true };
-        let write = wgpu::BufferBindingType::Storage { read_only: false };
-        let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-            label: Some("metaray sort bindings"),
-            entries: &[
-                entry(0, wgpu::BufferBindingType::Uniform),
-                entry(1, read),
-                entry(2, read),
-                entry(3, write),
-                entry(4, write),
-                entry(5, write),
-            ],
-        });
+        use crate::context::{READ, UNIFORM, WRITE};
+        let layout = crate::context::buffer_layout(
+            device,
+            "metaray sort bindings",
+            &[UNIFORM, READ, READ, WRITE, WRITE, WRITE],
+        );
         let pipeline = |entry_point: &str| {
             crate::context::compute_pipeline(
                 device,
