@@ -40,28 +40,24 @@ pub struct GpuBuilder {
 impl GpuBuilder {
     /// Compiles the build's shaders.
     pub fn new(ctx: &GpuContext) -> Result<GpuBuilder> {
-        let device = &ctx.device;
         use crate::context::{READ, UNIFORM, WRITE};
         let mut kinds = vec![UNIFORM, READ, READ, READ];
         kinds.extend([WRITE; 7]);
-        let layout = crate::context::buffer_layout(device, "metaray lbvh bindings", &kinds);
-        let pipeline = |entry_point: &str| {
-            crate::context::compute_pipeline(
-                device,
-                "metaray lbvh",
-                LBVH_SHADER,
-                entry_point,
-                &layout,
-            )
-        };
+        let (layout, [hierarchy, leaf_boxes, fit, emit]) = crate::context::compute_pipelines(
+            &ctx.device,
+            "metaray lbvh",
+            LBVH_SHADER,
+            &kinds,
+            ["hierarchy", "leaf_boxes", "fit", "emit"],
+        );
         let builder = GpuBuilder {
             morton: MortonCodes::new(ctx)?,
             sort: RadixSort::new(ctx)?,
-            hierarchy: pipeline("hierarchy"),
-            leaf_boxes: pipeline("leaf_boxes"),
-            fit: pipeline("fit"),
-            emit: pipeline("emit"),
             layout,
+            hierarchy,
+            leaf_boxes,
+            fit,
+            emit,
         };
         ctx.check()?;
         Ok(builder)

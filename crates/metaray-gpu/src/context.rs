@@ -275,6 +275,20 @@ pub(crate) fn buffer_layout(
     })
 }
 
+/// A [`buffer_layout`] of `kinds` and one compute pipeline per entry point of `source` on it.
+pub(crate) fn compute_pipelines<const N: usize>(
+    device: &wgpu::Device,
+    label: &str,
+    source: &str,
+    kinds: &[wgpu::BufferBindingType],
+    entry_points: [&str; N],
+) -> (wgpu::BindGroupLayout, [wgpu::ComputePipeline; N]) {
+    let layout = buffer_layout(device, &format!("{label} bindings"), kinds);
+    let pipelines =
+        entry_points.map(|entry| compute_pipeline(device, label, source, entry, &layout));
+    (layout, pipelines)
+}
+
 /// [`buffer_layout`]'s kinds.
 pub(crate) const UNIFORM: wgpu::BufferBindingType = wgpu::BufferBindingType::Uniform;
 /// See [`UNIFORM`].

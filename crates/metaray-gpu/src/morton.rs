@@ -78,23 +78,14 @@ fn from_order_key(key: u32) -> f32 {
 impl MortonCodes {
     /// Compiles the shader.
     pub fn new(ctx: &GpuContext) -> Result<MortonCodes> {
-        let device = &ctx.device;
         use crate::context::{READ, UNIFORM, WRITE};
-        let layout = crate::context::buffer_layout(
-            device,
-            "metaray morton bindings",
+        let (layout, [bounds, codes]) = crate::context::compute_pipelines(
+            &ctx.device,
+            "metaray morton",
+            MORTON_SHADER,
             &[UNIFORM, READ, WRITE, WRITE, WRITE],
+            ["center_bounds", "morton_codes"],
         );
-        let pipeline = |entry_point: &str| {
-            crate::context::compute_pipeline(
-                device,
-                "metaray morton",
-                MORTON_SHADER,
-                entry_point,
-                &layout,
-            )
-        };
-        let (bounds, codes) = (pipeline("center_bounds"), pipeline("morton_codes"));
         ctx.check()?;
         Ok(MortonCodes {
             layout,

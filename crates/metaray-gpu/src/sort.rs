@@ -39,23 +39,14 @@ struct SortParams {
 impl RadixSort {
     /// Compiles the shader's three entry points.
     pub fn new(ctx: &GpuContext) -> Result<RadixSort> {
-        let device = &ctx.device;
         use crate::context::{READ, UNIFORM, WRITE};
-        let layout = crate::context::buffer_layout(
-            device,
-            "metaray sort bindings",
+        let (layout, [count, scan, scatter]) = crate::context::compute_pipelines(
+            &ctx.device,
+            "metaray sort",
+            SORT_SHADER,
             &[UNIFORM, READ, READ, WRITE, WRITE, WRITE],
+            ["count", "scan", "scatter"],
         );
-        let pipeline = |entry_point: &str| {
-            crate::context::compute_pipeline(
-                device,
-                "metaray sort",
-                SORT_SHADER,
-                entry_point,
-                &layout,
-            )
-        };
-        let (count, scan, scatter) = (pipeline("count"), pipeline("scan"), pipeline("scatter"));
         ctx.check()?;
         Ok(RadixSort {
             layout,

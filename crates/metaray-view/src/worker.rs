@@ -446,12 +446,12 @@ impl RenderState {
         })))
     }
 
-    /// The scene of the request: the job's template with the frame's balls (the BVH holds
-    /// them), the viewer's camera and the panel's settings.
+    /// The scene of the request: the job's template (without balls: the backends trace the
+    /// BVH's, so they are not copied for every camera move), the viewer's camera and the
+    /// panel's settings.
     fn scene(&self, request: &Request, bvh: &Bvh) -> Scene {
         let look = request.look;
         let mut scene = self.template.clone();
-        scene.balls = bvh.balls.clone();
         scene.camera = request.camera;
         scene.kernel = look.kernel;
         scene.threshold = look.threshold;
