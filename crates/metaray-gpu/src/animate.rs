@@ -172,8 +172,13 @@ pub(crate) fn map_and_wait(
         Err(_) => f.store(true, Ordering::Release),
     });
     ctx.wait(submission)?;
-    // The callback runs inside a poll; one more wait covers a mapping that completed late.
-    if !mapped.load(Ordering::Acquire) && !failed.load(Ordering::Acquire) {
+    // The callback runs inside a poll, on whichever thread polls: when another thread shares the
+    // device, its poll may be the one running our callback, still after ours returned. Poll
+    // again until the callback has run (a bounded number of times).
+    for _ in 0..10_000 {
+        if mapped.load(Ordering::Acquire) || failed.load(Ordering::Acquire) {
+            break;
+        }
         ctx.device
             .poll(wgpu::PollType::wait_indefinitely())
             .map_err(|e| Error::Device {
@@ -183,6 +188,7 @@ pub(crate) fn map_and_wait(
                 ),
             })?;
         ctx.check()?;
+        std::thread::yield_now();
     }
     if !mapped.load(Ordering::Acquire) {
         return Err(Error::Device {

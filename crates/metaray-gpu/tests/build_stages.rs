@@ -9,6 +9,13 @@ use metaray_gpu::morton::{reference_codes, MortonCodes};
 use metaray_gpu::sort::RadixSort;
 use metaray_gpu::{AdapterChoice, GpuContext};
 
+/// The tests share one device; they take turns, so that one test's device error or mapping
+/// cannot land in another's.
+fn turn() -> std::sync::MutexGuard<'static, ()> {
+    static TURN: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    TURN.lock().unwrap_or_else(|e| e.into_inner())
+}
+
 fn context() -> Option<&'static GpuContext> {
     static CONTEXT: std::sync::OnceLock<Option<GpuContext>> = std::sync::OnceLock::new();
     CONTEXT
@@ -28,6 +35,7 @@ type KeyOf = dyn Fn(&mut SplitMix64, usize) -> u32;
 
 #[test]
 fn the_radix_sort_is_a_stable_sort_by_key() {
+    let _turn = turn();
     let Some(ctx) = context() else { return };
     let sort = RadixSort::new(ctx).unwrap();
     let mut rng = SplitMix64(7);
@@ -61,6 +69,7 @@ fn the_radix_sort_is_a_stable_sort_by_key() {
 
 #[test]
 fn the_prefix_sum_is_exclusive() {
+    let _turn = turn();
     let Some(ctx) = context() else { return };
     let sort = RadixSort::new(ctx).unwrap();
     let mut rng = SplitMix64(11);
@@ -84,6 +93,7 @@ fn the_prefix_sum_is_exclusive() {
 
 #[test]
 fn morton_codes_match_the_cpu_code_for_code() {
+    let _turn = turn();
     let Some(ctx) = context() else { return };
     let morton = MortonCodes::new(ctx).unwrap();
     let mut rng = SplitMix64(5);
@@ -131,6 +141,7 @@ fn the_device_builds_the_cpus_format() {
     use metaray::scene::Scene;
     use metaray::trace::surface_sample;
     use metaray_gpu::build::GpuBuilder;
+    let _turn = turn();
     let Some(ctx) = context() else { return };
     let builder = GpuBuilder::new(ctx).unwrap();
     let mut rng = SplitMix64(17);
