@@ -1,5 +1,6 @@
 //! `metaray bench-gpu`: the paper's demos animated on the GPU backend for a fixed number of
-//! frames, pipelined and not, printed as one Markdown table (fps, milliseconds per stage,
+//! frames, with the BVH built on the CPU and on the device, pipelined and not, printed as one
+//! Markdown table (fps, milliseconds per stage,
 //! Mrays/s) for docs/performance.md. Frames are read back but not written.
 
 use crate::{bad_input, Failure};
@@ -24,6 +25,11 @@ pub struct GpuBenchArgs {
     /// built on the device against the CPU's, in the same run; empty for none.
     #[arg(long, value_delimiter = ',', default_value = "200000,1000000,10000000")]
     build_sizes: Vec<usize>,
+    /// Where the animations' BVHs are built: `cpu` (the paper's split: motion read back, CPU
+    /// build, GPU trace) and `gpu` (motion, build and trace on the device; only the image comes
+    /// back). Each is timed pipelined and sequential.
+    #[arg(long, value_delimiter = ',', default_value = "cpu,gpu")]
+    builds: Vec<String>,
 }
 
 /// Median of `repeats` timings of `f` in milliseconds, with its last result.
@@ -86,8 +92,10 @@ fn row(demo: Demo, settings: &RenderSettings, report: &JobReport) -> String {
     let frame_ms = report.wall_ms / n;
     let cpu_ms = (s.animate_ms + s.build_ms) / n;
     // Pipelined, a frame costs the larger of the CPU's build and the GPU's trace; the CPU is the
-    // bottleneck when its own work fills most of the frame time.
-    let bottleneck = if report.pipelined && cpu_ms >= 0.8 * frame_ms {
+    // bottleneck when its own work fills most of the frame time. On the device, all is the GPU's.
+    let bottleneck = if report.device_resident && report.pipelined {
+        "GPU"
+    } else if report.pipelined && cpu_ms >= 0.8 * frame_ms {
         "CPU build"
     } else if report.pipelined {
         "GPU trace"
@@ -95,13 +103,14 @@ fn row(demo: Demo, settings: &RenderSettings, report: &JobReport) -> String {
         "—"
     };
     format!(
-        "| {} | {} | {}×{}, {} spp, depth {} | {} | {} | {:.1} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {} |",
+        "| {} | {} | {}×{}, {} spp, depth {} | {} | {} | {} | {:.1} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {} |",
         demo.name(),
         demo.ball_count(),
         settings.width,
         settings.height,
         settings.spp,
         settings.max_depth,
+        if report.device_resident { "gpu" } else { "cpu" },
         if report.pipelined { "pipelined" } else { "sequential" },
         report.rendered.len(),
         report.fps(),
@@ -125,7 +134,27 @@ pub fn run(args: GpuBenchArgs) -> Result<(), Failure> {
     } else {
         AdapterChoice::Hardware
     };
+    let mut on_device = None;
+    for build in &args.builds {
+        match build.as_str() {
+            "cpu" => {}
+            "gpu" => on_device = Some(GpuBackend::new(choice)?.building_on_device(true)),
+            other => {
+                return Err(bad_input(format!(
+                    "--builds {other}: must be cpu or gpu (comma-separated)"
+                )))
+            }
+        }
+    }
     let gpu = GpuBackend::new(choice)?;
+    let backends: Vec<&GpuBackend> = args
+        .builds
+        .iter()
+        .map(|b| match (b.as_str(), &on_device) {
+            ("gpu", Some(device)) => device,
+            _ => &gpu,
+        })
+        .collect();
     println!(
         "GPU: {}; CPU build on {} threads",
         gpu.context().adapter_description(),
@@ -133,8 +162,8 @@ pub fn run(args: GpuBenchArgs) -> Result<(), Failure> {
     );
     println!();
     build_table(&gpu, &args.build_sizes)?;
-    println!("| demo | balls | frame | mode | frames | fps | animate ms | build ms | upload ms | trace ms | readback ms | Mrays/s | bottleneck |");
-    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    println!("| demo | balls | frame | build | mode | frames | fps | animate ms | build ms | upload ms | trace ms | readback ms | Mrays/s | bottleneck |");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     for demo in demos {
         let settings = args.demo.settings(demo, 8);
         let mut job = RenderJob::of_demo(
@@ -144,16 +173,19 @@ pub fn run(args: GpuBenchArgs) -> Result<(), Failure> {
             settings,
             BuildParams::fast(),
         );
-        for pipelined in [true, false] {
-            job.pipeline = pipelined;
-            let report = gpu.render_frames(&job, &mut FnSink(|_, _| Ok(())))?;
-            println!("{}", row(demo, &settings, &report));
+        for backend in &backends {
+            for pipelined in [true, false] {
+                job.pipeline = pipelined;
+                let report = backend.render_frames(&job, &mut FnSink(|_, _| Ok(())))?;
+                println!("{}", row(demo, &settings, &report));
+            }
         }
     }
     println!();
     println!(
         "trace ms: pipelined, the time the CPU spent submitting and waiting for the GPU beyond its own \
-         work; sequential, the GPU's trace itself. backend: {}",
+         work (with the build on the GPU: motion, build and trace together); sequential, the GPU's \
+         trace itself. backend: {}",
         gpu.name()
     );
     Ok(())

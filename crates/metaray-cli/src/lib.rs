@@ -578,7 +578,8 @@ fn render(args: RenderArgs) -> Result<(), Failure> {
     let st = &report.stages;
     eprintln!(
         "summary: frames={} existing={} skipped={} seconds={:.2} fps={:.3} animate_ms={:.3} build_ms={:.3} \
-         upload_ms={:.3} trace_ms={:.3} readback_ms={:.3} output_ms={:.3} rays={} mrays_per_s={:.3} pipelined={}",
+         upload_ms={:.3} trace_ms={:.3} readback_ms={:.3} output_ms={:.3} rays={} mrays_per_s={:.3} pipelined={} \
+         build={}",
         written.len(),
         report.existing.len(),
         report.skipped.len(),
@@ -592,7 +593,12 @@ fn render(args: RenderArgs) -> Result<(), Failure> {
         st.output_ms / n,
         report.rays,
         report.mrays_per_s(),
-        report.pipelined
+        report.pipelined,
+        match &report.last_bvh {
+            Some(b) if b.on_device && report.device_resident => "gpu-resident",
+            Some(b) if b.on_device => "gpu",
+            _ => "cpu",
+        }
     );
     if !report.skipped.is_empty() {
         let numbers: Vec<String> = report.skipped.iter().map(|(n, _)| n.to_string()).collect();

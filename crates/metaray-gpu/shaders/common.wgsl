@@ -49,15 +49,17 @@ struct FrameParams {
     ground_mirror: f32,
     has_ground: u32,
     light_count: u32,
-    node_count: u32,
+    // |look_at - camera|, for `frame_state`'s shading epsilon.
+    view_distance: f32,
     threshold: f32,
     kernel: u32,
-    epsilon: f32,
-    tolerance: f32,
+    // shade.rs's EPSILON_FRACTION and trace.rs's RELATIVE_TOLERANCE, for `frame_state`.
+    epsilon_fraction: f32,
+    relative_tolerance: f32,
     max_depth: u32,
     // 0: shaded radiance, 1: first hit only (mask, depth and normal AOVs).
     output_mode: u32,
-    camera_inside: u32,
+    _pad2: u32,
     band_first_row: u32,
     specular: f32,
     shininess: f32,
@@ -85,6 +87,38 @@ struct FrameParams {
 // status[0]: bit flags of overflowed fixed-size stacks and budgets (STATUS_*), never silently
 // ignored; status[1]: the most loop iterations any invocation ran.
 @group(0) @binding(7) var<storage, read_write> status: array<atomic<u32>>;
+
+// What the trace takes from the frame's tree besides its arrays. The host writes it for a tree
+// the CPU built; for one built on the device, shaders/lbvh.wgsl writes the first three words
+// (its summary) and `frame_state` the rest, so that the tree never returns to the host.
+struct TreeState {
+    // Deepest node's depth (the tracers' stacks hold MAX_DEPTH).
+    depth: u32,
+    // Nodes in use (0: empty scene).
+    node_count: u32,
+    // Device builds: the radix tree's depth (the fitting runs must be as many).
+    radix_depth: u32,
+    _pad0: u32,
+    // Offset of secondary ray origins (shade::shading_epsilon).
+    epsilon: f32,
+    // Root tolerance (RELATIVE_TOLERANCE of the scene diagonal).
+    tolerance: f32,
+    // 1 when the camera is inside the surface.
+    camera_inside: u32,
+    _pad1: u32,
+}
+@group(0) @binding(8) var<storage, read_write> tree: TreeState;
+
+// The tree state's words the hot loops read, copied once per invocation.
+var<private> node_count: u32;
+var<private> epsilon: f32;
+var<private> tolerance: f32;
+
+fn load_tree_state() {
+    node_count = tree.node_count;
+    epsilon = tree.epsilon;
+    tolerance = tree.tolerance;
+}
 
 const STATUS_TRAVERSAL_OVERFLOW: u32 = 1u;
 const STATUS_PENDING_OVERFLOW: u32 = 2u;

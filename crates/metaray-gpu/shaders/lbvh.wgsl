@@ -23,8 +23,6 @@ struct BuildParams {
     _pad1: u32,
 }
 
-const NONE: u32 = 0xffffffffu;
-
 @group(0) @binding(0) var<uniform> params: BuildParams;
 @group(0) @binding(1) var<storage, read> codes: array<u32>;
 @group(0) @binding(2) var<storage, read> order: array<u32>;
@@ -42,7 +40,8 @@ const NONE: u32 = 0xffffffffu;
 @group(0) @binding(8) var<storage, read_write> nodes_out: array<vec4<f32>>;
 @group(0) @binding(9) var<storage, read_write> balls_out: array<vec4<f32>>;
 // [deepest output node's depth, output nodes, deepest ball's depth in the radix tree (the fit
-// runs must be at least as many)]
+// runs must be at least as many)]: the first words of the trace's TreeState
+// (shaders/common.wgsl), cleared by the host before each build.
 @group(0) @binding(10) var<storage, read_write> summary: array<atomic<u32>, 3>;
 
 // Length of the common prefix of the codes at sorted positions i and j (with the positions
@@ -169,21 +168,22 @@ fn emit(@builtin(global_invocation_id) id: vec3<u32>) {
     if (x >= m + params.count) {
         return;
     }
-    let up = parent[x];
-    let kept = up == NONE || balls_below(up) > params.leaf_size;
+    // Node 0 is the root (Karras's internal node 0, or the only ball's leaf); no other node
+    // has parent 0 unwritten, so `parent` needs no initial value.
+    let kept = x == 0u || balls_below(parent[x]) > params.leaf_size;
     if (!kept && x < m) {
         return;
     }
     // Depth-first place: each step up adds the parent and, from a right child, the left
-    // sibling's subtree. (The host fills `parent` with NONE, the root's.)
+    // sibling's subtree.
     var place = 0u;
     var depth = 0u;
     var y = x;
     loop {
-        let p = parent[y];
-        if (p == NONE) {
+        if (y == 0u) {
             break;
         }
+        let p = parent[y];
         let siblings = internal[p];
         place += 1u;
         if (siblings.y == y) {

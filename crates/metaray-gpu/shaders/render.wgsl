@@ -48,7 +48,8 @@ fn render_pixels(@builtin(global_invocation_id) id: vec3<u32>) {
         return;
     }
     let pixel = y * params.width + x;
-    let camera_inside = params.camera_inside != 0u;
+    load_tree_state();
+    let camera_inside = tree.camera_inside != 0u;
     if params.output_mode == 1u {
         let ray = camera_ray(f32(x) + 0.5, f32(y) + 0.5);
         let hit = closest_hit(ray, 0.0, T_INFINITY, camera_inside);
@@ -76,4 +77,27 @@ fn render_pixels(@builtin(global_invocation_id) id: vec3<u32>) {
     }
     output[pixel] = prior + vec4<f32>(sum, f32(rays_traced));
     report_loop_iterations();
+}
+
+// The tree state of a tree built on the device (one invocation, before the frame's bands): the
+// scene's scale from the root's box, as Bvh::scene_scale and shade::shading_epsilon compute it,
+// and whether the camera is inside the surface, as trace::is_inside answers it.
+@compute @workgroup_size(1, 1, 1)
+fn frame_state() {
+    load_tree_state();
+    if node_count == 0u {
+        tree.epsilon = 1e-3 * params.epsilon_fraction;
+        tree.tolerance = 1e-3 * params.relative_tolerance;
+        tree.camera_inside = 0u;
+        return;
+    }
+    let root = nodes[0];
+    let scale = max(length(root.bounds_max - root.bounds_min), 1e-3);
+    var epsilon_scale = max(scale, params.view_distance);
+    if !(epsilon_scale < T_INFINITY) {
+        epsilon_scale = scale;
+    }
+    tree.epsilon = epsilon_scale * params.epsilon_fraction;
+    tree.tolerance = scale * params.relative_tolerance;
+    tree.camera_inside = u32(surface_sample(params.camera_origin).value > params.threshold);
 }

@@ -70,7 +70,7 @@ fn background_radiance(direction: vec3<f32>) -> vec3<f32> {
 
 fn direct_light(p: vec3<f32>, n: vec3<f32>, view: vec3<f32>, albedo: vec3<f32>, highlight: bool) -> vec3<f32> {
     var color = albedo * params.ambient;
-    let origin = p + n * params.epsilon;
+    let origin = p + n * epsilon;
     for (var i = 0u; i < params.light_count; i += 1u) {
         loop_iterations += 1u;
         let light = lights[i];
@@ -151,7 +151,7 @@ fn shade_pending(next: PendingRay, pending: ptr<function, PendingStack>) -> vec3
         let albedo = select(params.ground_color0, params.ground_color1, cell == 1);
         let local = direct_light(p, n, view, albedo, false);
         if can_bounce && params.ground_mirror > 0.0 {
-            push_ray(pending, p + n * params.epsilon, reflect_direction(ray.direction, n), weight * params.ground_mirror, depth + 1u, false);
+            push_ray(pending, p + n * epsilon, reflect_direction(ray.direction, n), weight * params.ground_mirror, depth + 1u, false);
             return weight * local * (1.0 - params.ground_mirror);
         }
         return weight * local;
@@ -177,10 +177,10 @@ fn shade_pending(next: PendingRay, pending: ptr<function, PendingStack>) -> vec3
         let exit = refract_direction(ray.direction, n, params.ior);
         if exit.w != 0.0 {
             let f = schlick(dot(exit.xyz, -n), params.ior);
-            push_ray(pending, p - n * params.epsilon, exit.xyz, weight * (1.0 - f), depth + 1u, false);
-            push_ray(pending, p + n * params.epsilon, inner_direction, weight * f, depth + 1u, true);
+            push_ray(pending, p - n * epsilon, exit.xyz, weight * (1.0 - f), depth + 1u, false);
+            push_ray(pending, p + n * epsilon, inner_direction, weight * f, depth + 1u, true);
         } else {
-            push_ray(pending, p + n * params.epsilon, inner_direction, weight, depth + 1u, true);
+            push_ray(pending, p + n * epsilon, inner_direction, weight, depth + 1u, true);
         }
         return vec3<f32>(0.0);
     }
@@ -193,7 +193,7 @@ fn shade_pending(next: PendingRay, pending: ptr<function, PendingStack>) -> vec3
         local_weight = 1.0 - params.mirror;
         reflect_weight = params.mirror;
     }
-    let reflected_origin = p + n * params.epsilon;
+    let reflected_origin = p + n * epsilon;
     let reflected_direction = reflect_direction(ray.direction, n);
     if params.transparency <= 0.0 || !can_bounce {
         if reflect_weight > 0.0 {
@@ -206,7 +206,7 @@ fn shade_pending(next: PendingRay, pending: ptr<function, PendingStack>) -> vec3
     let f = schlick(dot(n, view), params.ior);
     let transmitted = refract_direction(ray.direction, n, 1.0 / params.ior);
     if transmitted.w != 0.0 {
-        push_ray(pending, p - n * params.epsilon, transmitted.xyz, weight * ((1.0 - f) * transparency), depth + 1u, true);
+        push_ray(pending, p - n * epsilon, transmitted.xyz, weight * ((1.0 - f) * transparency), depth + 1u, true);
     }
     push_ray(pending, reflected_origin, reflected_direction, weight * (reflect_weight * (1.0 - transparency) + f * transparency), depth + 1u, false);
     return weight * local * (local_weight * (1.0 - transparency));

@@ -369,7 +369,7 @@ fn hidden_bracket(s: Sweep, a0: f32, ga0: f32, b0: f32, gb0: f32) -> Bracket {
         let ga = seg_ga[size];
         let b = seg_b[size];
         let depth = seg_depth[size];
-        if depth > 0u && b - a > params.tolerance && segment_may_cross(s, a, b) {
+        if depth > 0u && b - a > tolerance && segment_may_cross(s, a, b) {
             let m = 0.5 * (a + b);
             let gm = excess(m);
             if !on_start_side(s, gm) {
@@ -401,7 +401,7 @@ fn refine_root(a_in: f32, ga_in: f32, b_in: f32, gb_in: f32) -> f32 {
     var gb = gb_in;
     for (var step = 0u; step < MAX_SECANT_STEPS; step += 1u) {
         loop_iterations += 1u;
-        if abs(b - a) <= params.tolerance {
+        if abs(b - a) <= tolerance {
             break;
         }
         let denominator = gb - ga;
@@ -453,7 +453,7 @@ fn between(s: Sweep, a: f32, ga: f32, b: f32, gb: f32) -> Hit {
 
 // sweep_hit: the first crossing in (t_min, t_max), sweeping the balls in entry order.
 fn sweep_hit(ray: Ray, t_min: f32, t_max: f32, starts_inside: bool, refine: bool) -> Hit {
-    if params.node_count == 0u {
+    if node_count == 0u {
         return Hit(false, 0.0);
     }
     ray_of_sweep = ray;
@@ -558,7 +558,7 @@ fn surface_sample(p: vec3<f32>) -> FieldSample {
     var weight = 0.0;
     var stack: array<u32, STACK_SIZE>;
     var size = 0u;
-    if params.node_count > 0u {
+    if node_count > 0u {
         stack[0] = 0u;
         size = 1u;
     }

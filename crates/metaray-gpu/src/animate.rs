@@ -1,4 +1,5 @@
-//! The demos' motion computed on the GPU (as in the paper) and read back for the CPU build.
+//! The demos' motion computed on the GPU (as in the paper): read back for a CPU build, or left
+//! on the device for its build ([`GpuAnimator::balls_buffer`]).
 
 use crate::context::GpuContext;
 use crate::layout::AnimateParams;
@@ -100,6 +101,22 @@ impl GpuAnimator {
 
     /// Dispatches the motion at `time` and the copy to the readback buffer.
     pub fn submit(&self, ctx: &GpuContext, time: f32) -> wgpu::SubmissionIndex {
+        let mut encoder = ctx
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("metaray animate"),
+            });
+        self.encode(ctx, &mut encoder, time);
+        let bytes = self.count as u64 * size_of::<Ball>() as u64;
+        if bytes > 0 {
+            encoder.copy_buffer_to_buffer(&self.animated, 0, &self.readback, 0, bytes);
+        }
+        ctx.queue.submit([encoder.finish()])
+    }
+
+    /// Records the motion at `time` into `encoder`: the balls land in [`Self::balls_buffer`]
+    /// (the parameters are written on the queue, before the next submission).
+    pub fn encode(&self, ctx: &GpuContext, encoder: &mut wgpu::CommandEncoder, time: f32) {
         let params = AnimateParams {
             time,
             count: self.count,
@@ -108,25 +125,23 @@ impl GpuAnimator {
         };
         ctx.queue
             .write_buffer(&self.params, 0, bytemuck::bytes_of(&params));
-        let mut encoder = ctx
-            .device
-            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
-                label: Some("metaray animate"),
-            });
-        {
-            let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
-                label: Some("metaray animate pass"),
-                timestamp_writes: None,
-            });
-            pass.set_pipeline(&ctx.animate_pipeline);
-            pass.set_bind_group(0, &self.bind_group, &[]);
-            pass.dispatch_workgroups(self.groups.0, self.groups.1, 1);
-        }
-        let bytes = self.count as u64 * size_of::<Ball>() as u64;
-        if bytes > 0 {
-            encoder.copy_buffer_to_buffer(&self.animated, 0, &self.readback, 0, bytes);
-        }
-        ctx.queue.submit([encoder.finish()])
+        let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+            label: Some("metaray animate pass"),
+            timestamp_writes: None,
+        });
+        pass.set_pipeline(&ctx.animate_pipeline);
+        pass.set_bind_group(0, &self.bind_group, &[]);
+        pass.dispatch_workgroups(self.groups.0, self.groups.1, 1);
+    }
+
+    /// The device buffer the animated balls land in (as `metaray::model::Ball`).
+    pub fn balls_buffer(&self) -> &wgpu::Buffer {
+        &self.animated
+    }
+
+    /// Balls animated.
+    pub fn count(&self) -> usize {
+        self.count as usize
     }
 
     /// The balls of a submitted animation step (waits for it alone).

@@ -14,6 +14,14 @@ pub const TRACE_SHADER: &str = concat!(
 /// The demo motion shader.
 pub const ANIMATE_SHADER: &str = include_str!("../shaders/animate.wgsl");
 
+/// Usage of the buffers compute passes share: bound as storage, written from the host, copied.
+pub const STORAGE_BUFFER: wgpu::BufferUsages = wgpu::BufferUsages::STORAGE
+    .union(wgpu::BufferUsages::COPY_SRC)
+    .union(wgpu::BufferUsages::COPY_DST);
+
+/// Bytes of the trace's `TreeState` (shaders/common.wgsl, [`crate::layout::TreeState`]).
+pub const TREE_STATE_BYTES: u64 = 32;
+
 /// Which adapters may be used.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum AdapterChoice {
@@ -31,6 +39,8 @@ pub struct GpuContext {
     pub(crate) limits: wgpu::Limits,
     pub(crate) trace_layout: wgpu::BindGroupLayout,
     pub(crate) trace_pipeline: wgpu::ComputePipeline,
+    /// `frame_state` of the trace shader: the tree state of a tree built on the device.
+    pub(crate) frame_state_pipeline: wgpu::ComputePipeline,
     pub(crate) animate_layout: wgpu::BindGroupLayout,
     pub(crate) animate_pipeline: wgpu::ComputePipeline,
     errors: Arc<Mutex<Vec<String>>>,
@@ -151,6 +161,7 @@ impl GpuContext {
                 storage(5, true),
                 storage(6, false),
                 storage(7, false),
+                storage(8, false),
             ],
         });
         let trace_pipeline = compute_pipeline(
@@ -158,6 +169,13 @@ impl GpuContext {
             "metaray trace",
             TRACE_SHADER,
             "render_pixels",
+            &trace_layout,
+        );
+        let frame_state_pipeline = compute_pipeline(
+            &device,
+            "metaray frame state",
+            TRACE_SHADER,
+            "frame_state",
             &trace_layout,
         );
         let animate_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
@@ -184,6 +202,7 @@ impl GpuContext {
             limits,
             trace_layout,
             trace_pipeline,
+            frame_state_pipeline,
             animate_layout,
             animate_pipeline,
             errors,
@@ -199,6 +218,11 @@ impl GpuContext {
     /// True when the adapter runs on the CPU (llvmpipe and the like).
     pub fn is_software(&self) -> bool {
         is_software(&self.info)
+    }
+
+    /// The device's limits (the adapter's own: large scenes need its largest bindings).
+    pub fn limits(&self) -> &wgpu::Limits {
+        &self.limits
     }
 
     /// The largest storage buffer the device binds, in bytes.

@@ -2,10 +2,14 @@
 //! rows over 8×8 tiles, the image read back.
 
 use crate::animate::map_and_wait;
+use crate::build::DeviceTree;
 use crate::context::GpuContext;
-use crate::layout::{gpu_lights, FrameParams};
+use crate::context::{STORAGE_BUFFER, TREE_STATE_BYTES};
+use crate::layout::{gpu_lights, FrameParams, TreeState};
+use bytemuck::Zeroable;
 use glam::Vec3;
 use metaray::bvh::Bvh;
+use metaray::kernel::Kernel;
 use metaray::render::{Aov, Frame, FrameImage, RenderSettings};
 use metaray::scene::Scene;
 use metaray::{Error, Result};
@@ -18,6 +22,8 @@ const MAX_BANDS: u32 = 64;
 const MAX_DISPATCHES: u32 = 256;
 /// Samples a band aims at: small enough that progress moves and no dispatch runs for long.
 const SAMPLES_PER_BAND: u64 = 1 << 20;
+/// Bytes of the trace's status words (`status` in shaders/common.wgsl).
+const STATUS_BYTES: u64 = 16;
 /// The workgroup's edge (`@workgroup_size(8, 8)`).
 const TILE: u32 = 8;
 
@@ -109,9 +115,18 @@ pub struct FrameBuffers {
     lights: GrowableBuffer,
     output: GrowableBuffer,
     status: wgpu::Buffer,
+    /// The tree state of a tree the CPU built (a device tree brings its own).
+    tree_state: wgpu::Buffer,
     readback: GrowableBuffer,
+    /// The status words, then the tree state the frame was traced with.
     status_readback: wgpu::Buffer,
     bind_group: Option<wgpu::BindGroup>,
+    /// The device tree the bind group holds (its generation), or `None` for the host's arrays.
+    bound_tree: Option<u64>,
+    /// The tree state the bind group holds: `tree_state` or a device tree's.
+    bound_state: wgpu::Buffer,
+    /// The tree state of the last frame read back.
+    last_tree: std::cell::Cell<TreeState>,
     bands: Vec<(u32, u32)>,
     /// Per band, the sample ranges dispatched one after another: (first, count).
     sample_ranges: Vec<(u32, u32)>,
@@ -139,6 +154,7 @@ impl FrameBuffers {
     pub fn new(ctx: &GpuContext) -> FrameBuffers {
         use wgpu::BufferUsages as U;
         let storage = U::STORAGE | U::COPY_DST;
+        let tree_state = create_buffer(ctx, "metaray tree state", TREE_STATE_BYTES, STORAGE_BUFFER);
         FrameBuffers {
             params: create_buffer(
                 ctx,
@@ -153,7 +169,7 @@ impl FrameBuffers {
             status: create_buffer(
                 ctx,
                 "metaray status",
-                16,
+                STATUS_BYTES,
                 U::STORAGE | U::COPY_SRC | U::COPY_DST,
             ),
             readback: GrowableBuffer::new(
@@ -161,13 +177,17 @@ impl FrameBuffers {
                 "metaray output readback",
                 U::MAP_READ | U::COPY_DST,
             ),
+            tree_state: tree_state.clone(),
             status_readback: create_buffer(
                 ctx,
                 "metaray status readback",
-                16,
+                STATUS_BYTES + TREE_STATE_BYTES,
                 U::MAP_READ | U::COPY_DST,
             ),
             bind_group: None,
+            bound_tree: None,
+            bound_state: tree_state,
+            last_tree: std::cell::Cell::new(TreeState::zeroed()),
             bands: Vec::new(),
             sample_ranges: Vec::new(),
             settings: RenderSettings::new(1, 1),
@@ -176,16 +196,73 @@ impl FrameBuffers {
         }
     }
 
-    /// Writes the frame's arrays exactly as the CPU built them (no re-encoding) and its
-    /// parameters; the copies run on the queue before the next submission.
+    /// Writes the frame's arrays exactly as the CPU built them (no re-encoding), their tree
+    /// state and the frame's parameters; the copies run on the queue before the next submission.
     pub fn upload(
         &mut self,
         ctx: &GpuContext,
         scene: &Scene,
         bvh: &Bvh,
         settings: &RenderSettings,
-        camera_inside: bool,
     ) -> Result<()> {
+        let nodes: &[u8] = bytemuck::cast_slice(&bvh.nodes);
+        let balls: &[u8] = bytemuck::cast_slice(&bvh.balls);
+        check_binding(ctx, "nodes", nodes.len() as u64)?;
+        check_binding(ctx, "balls", balls.len() as u64)?;
+        let mut replaced = self.prepare(ctx, scene, bvh.kernel, bvh.threshold, settings)?;
+        replaced |= self.bound_tree.is_some();
+        replaced |= self.nodes.reserve(ctx, nodes.len() as u64);
+        replaced |= self.balls.reserve(ctx, balls.len() as u64);
+        let queue = &ctx.queue;
+        queue.write_buffer(&self.nodes.buffer, 0, nodes);
+        queue.write_buffer(&self.balls.buffer, 0, balls);
+        queue.write_buffer(
+            &self.tree_state,
+            0,
+            bytemuck::bytes_of(&TreeState::of(scene, bvh)),
+        );
+        if replaced {
+            self.bind_group = Some(self.bind(
+                ctx,
+                &self.nodes.buffer,
+                &self.balls.buffer,
+                &self.tree_state,
+            ));
+            self.bound_tree = None;
+            self.bound_state = self.tree_state.clone();
+        }
+        Ok(())
+    }
+
+    /// Binds a tree built on the device ([`crate::build::GpuBuilder::encode`]) as it lies, and
+    /// writes the frame's parameters. The trace's first pass derives the tree state there
+    /// (`frame_state`), so nothing of the tree returns to the host.
+    pub fn upload_device_tree(
+        &mut self,
+        ctx: &GpuContext,
+        scene: &Scene,
+        tree: &DeviceTree,
+        settings: &RenderSettings,
+    ) -> Result<()> {
+        let replaced = self.prepare(ctx, scene, scene.kernel, scene.threshold, settings)?;
+        if replaced || self.bound_tree != Some(tree.generation) {
+            self.bind_group = Some(self.bind(ctx, &tree.nodes, &tree.balls, &tree.state));
+            self.bound_tree = Some(tree.generation);
+            self.bound_state = tree.state.clone();
+        }
+        Ok(())
+    }
+
+    /// What both uploads share: checks, lights, output, parameters. True when a buffer the bind
+    /// group holds was replaced.
+    fn prepare(
+        &mut self,
+        ctx: &GpuContext,
+        scene: &Scene,
+        kernel: Kernel,
+        threshold: f32,
+        settings: &RenderSettings,
+    ) -> Result<bool> {
         settings.validate()?;
         if scene.material.transparency > 0.0 && settings.max_depth + 1 > crate::layout::MAX_PENDING
         {
@@ -197,30 +274,18 @@ impl FrameBuffers {
                         .into(),
             });
         }
-        let nodes: &[u8] = bytemuck::cast_slice(&bvh.nodes);
-        let balls: &[u8] = bytemuck::cast_slice(&bvh.balls);
         let lights = gpu_lights(scene);
         let lights: &[u8] = bytemuck::cast_slice(&lights);
         let output_bytes = settings.width as u64 * settings.height as u64 * 16;
-        for (name, bytes) in [
-            ("nodes", nodes.len() as u64),
-            ("balls", balls.len() as u64),
-            ("image", output_bytes),
-        ] {
-            check_binding(ctx, name, bytes)?;
-        }
+        check_binding(ctx, "image", output_bytes)?;
         let mut replaced = self.bind_group.is_none();
-        replaced |= self.nodes.reserve(ctx, nodes.len() as u64);
-        replaced |= self.balls.reserve(ctx, balls.len() as u64);
         replaced |= self.lights.reserve(ctx, lights.len() as u64);
         replaced |= self.output.reserve(ctx, output_bytes);
         self.readback.reserve(ctx, output_bytes);
         let queue = &ctx.queue;
-        queue.write_buffer(&self.nodes.buffer, 0, nodes);
-        queue.write_buffer(&self.balls.buffer, 0, balls);
         queue.write_buffer(&self.lights.buffer, 0, lights);
-        queue.write_buffer(&self.status, 0, &[0u8; 16]);
-        let mut base = FrameParams::new(scene, bvh, settings, camera_inside);
+        queue.write_buffer(&self.status, 0, &[0u8; STATUS_BYTES as usize]);
+        let mut base = FrameParams::new(scene, kernel, threshold, settings);
         if ctx.is_software() {
             base.loop_budget = crate::layout::SOFTWARE_LOOP_BUDGET;
         }
@@ -243,15 +308,18 @@ impl FrameBuffers {
             }
         }
         queue.write_buffer(&self.params, 0, &params);
-        if replaced {
-            self.bind_group = Some(self.bind(ctx));
-        }
         self.settings = *settings;
         self.output_bytes = output_bytes;
-        Ok(())
+        Ok(replaced)
     }
 
-    fn bind(&self, ctx: &GpuContext) -> wgpu::BindGroup {
+    fn bind(
+        &self,
+        ctx: &GpuContext,
+        nodes: &wgpu::Buffer,
+        balls: &wgpu::Buffer,
+        tree_state: &wgpu::Buffer,
+    ) -> wgpu::BindGroup {
         fn entry(binding: u32, buffer: &wgpu::Buffer) -> wgpu::BindGroupEntry<'_> {
             wgpu::BindGroupEntry {
                 binding,
@@ -270,11 +338,12 @@ impl FrameBuffers {
                         size: wgpu::BufferSize::new(size_of::<FrameParams>() as u64),
                     }),
                 },
-                entry(1, &self.nodes.buffer),
-                entry(4, &self.balls.buffer),
+                entry(1, nodes),
+                entry(4, balls),
                 entry(5, &self.lights.buffer),
                 entry(6, &self.output.buffer),
                 entry(7, &self.status),
+                entry(8, tree_state),
             ],
         })
     }
@@ -283,6 +352,11 @@ impl FrameBuffers {
     /// software adapter's loop budget is compared with).
     pub fn max_loop_iterations(&self) -> u32 {
         self.loop_iterations.get()
+    }
+
+    /// The tree state of the last frame read back (for a device tree: its depth and nodes).
+    pub fn last_tree_state(&self) -> TreeState {
+        self.last_tree.get()
     }
 
     /// Number of bands of the uploaded frame.
@@ -306,6 +380,11 @@ impl FrameBuffers {
                 label: Some("metaray trace pass"),
                 timestamp_writes: None,
             });
+            if range.start == 0 && self.bound_tree.is_some() {
+                pass.set_pipeline(&ctx.frame_state_pipeline);
+                pass.set_bind_group(0, bind_group, &[0]);
+                pass.dispatch_workgroups(1, 1, 1);
+            }
             pass.set_pipeline(&ctx.trace_pipeline);
             for band in range.clone() {
                 let (_, rows) = self.bands[band];
@@ -328,7 +407,14 @@ impl FrameBuffers {
                 0,
                 self.output_bytes,
             );
-            encoder.copy_buffer_to_buffer(&self.status, 0, &self.status_readback, 0, 16);
+            encoder.copy_buffer_to_buffer(&self.status, 0, &self.status_readback, 0, STATUS_BYTES);
+            encoder.copy_buffer_to_buffer(
+                &self.bound_state,
+                0,
+                &self.status_readback,
+                STATUS_BYTES,
+                TREE_STATE_BYTES,
+            );
         }
     }
 
@@ -356,17 +442,13 @@ impl FrameBuffers {
                 ctx.adapter_description()
             ),
         };
-        let (flags, loop_iterations) = {
+        let (flags, loop_iterations, tree) = {
             let view = status.get_mapped_range().map_err(map_error)?;
-            let word = |i: usize| {
-                u32::from_le_bytes([
-                    view[4 * i],
-                    view[4 * i + 1],
-                    view[4 * i + 2],
-                    view[4 * i + 3],
-                ])
-            };
-            (word(0), word(1))
+            let words: &[u32] = bytemuck::cast_slice(&view);
+            let tree: TreeState = bytemuck::pod_read_unaligned(bytemuck::cast_slice(
+                &words[STATUS_BYTES as usize / 4..],
+            ));
+            (words[0], words[1], tree)
         };
         let pixels: Vec<[f32; 4]> = {
             let view = output.get_mapped_range().map_err(map_error)?;
@@ -374,6 +456,10 @@ impl FrameBuffers {
         };
         self.readback.buffer.unmap();
         self.status_readback.unmap();
+        self.last_tree.set(tree);
+        if self.bound_tree.is_some() {
+            crate::build::check_tree_depth(ctx, tree.depth, tree.radix_depth)?;
+        }
         if flags != 0 {
             return Err(Error::Device {
                 reason: format!(

@@ -1,10 +1,11 @@
 //! Host-side twins of the WGSL structs that are not already the CPU's own arrays.
 //!
-//! Keep in sync with `shaders/common.wgsl` (`FrameParams`, `GpuLight`) and `shaders/animate.wgsl`
+//! Keep in sync with `shaders/common.wgsl` (`FrameParams`, `GpuLight`, `TreeState`) and `shaders/animate.wgsl`
 //! (`AnimateParams`); `tests/layout.rs` checks every size and offset through naga.
 
 use bytemuck::{Pod, Zeroable};
 use metaray::bvh::Bvh;
+use metaray::kernel::Kernel;
 use metaray::render::RenderSettings;
 use metaray::scene::{Background, Scene};
 
@@ -65,22 +66,22 @@ pub struct FrameParams {
     pub has_ground: u32,
     /// Entries of the light buffer in use.
     pub light_count: u32,
-    /// Entries of the node buffer in use (0: empty scene).
-    pub node_count: u32,
+    /// |look_at − camera|, for the shading epsilon of a tree built on the device.
+    pub view_distance: f32,
     /// Iso-surface threshold.
     pub threshold: f32,
     /// `Kernel as u32`.
     pub kernel: u32,
-    /// Offset of secondary ray origins (1e-4 of the scene diagonal).
-    pub epsilon: f32,
-    /// Root tolerance (RELATIVE_TOLERANCE of the scene diagonal).
-    pub tolerance: f32,
+    /// `metaray::shade::EPSILON_FRACTION`, for a tree built on the device.
+    pub epsilon_fraction: f32,
+    /// `metaray::trace::RELATIVE_TOLERANCE`, for a tree built on the device.
+    pub relative_tolerance: f32,
     /// Bounces.
     pub max_depth: u32,
     /// 0: shaded, 1: first hit (AOVs).
     pub output_mode: u32,
-    /// 1 when the camera is inside the surface.
-    pub camera_inside: u32,
+    /// Padding.
+    pub pad2: u32,
     /// First row of the band a dispatch covers.
     pub band_first_row: u32,
     /// Material: Blinn–Phong specular weight.
@@ -150,9 +151,49 @@ pub struct AnimateParams {
     pub pad: u32,
 }
 
+/// What the trace takes from the frame's tree besides its arrays (`TreeState` in
+/// `shaders/common.wgsl`): written by the host for a tree the CPU built, and on the device for
+/// one built there (the build's summary, then the trace shader's `frame_state`).
+#[derive(Clone, Copy, Debug, PartialEq, Pod, Zeroable)]
+#[repr(C, align(16))]
+pub struct TreeState {
+    /// Deepest node's depth.
+    pub depth: u32,
+    /// Nodes in use (0: empty scene).
+    pub node_count: u32,
+    /// Device builds: the radix tree's depth.
+    pub radix_depth: u32,
+    /// Padding.
+    pub pad0: u32,
+    /// Offset of secondary ray origins ([`metaray::shade::shading_epsilon`]).
+    pub epsilon: f32,
+    /// Root tolerance (`RELATIVE_TOLERANCE` of the scene diagonal).
+    pub tolerance: f32,
+    /// 1 when the camera is inside the surface.
+    pub camera_inside: u32,
+    /// Padding.
+    pub pad1: u32,
+}
+
+impl TreeState {
+    /// The state of a tree the CPU built, as the CPU tracer computes it.
+    pub fn of(scene: &Scene, bvh: &Bvh) -> TreeState {
+        TreeState {
+            depth: bvh.stats.depth as u32,
+            node_count: bvh.nodes.len() as u32,
+            radix_depth: 0,
+            pad0: 0,
+            epsilon: metaray::shade::shading_epsilon(scene, bvh),
+            tolerance: bvh.scene_scale() * metaray::trace::RELATIVE_TOLERANCE,
+            camera_inside: metaray::trace::is_inside(bvh, scene.camera.position) as u32,
+            pad1: 0,
+        }
+    }
+}
+
 impl FrameParams {
-    /// The parameters of one frame; `camera_inside` comes from the CPU's point query.
-    pub fn new(scene: &Scene, bvh: &Bvh, settings: &RenderSettings, camera_inside: bool) -> Self {
+    /// The parameters of one frame whose field is `kernel` at `threshold`.
+    pub fn new(scene: &Scene, kernel: Kernel, threshold: f32, settings: &RenderSettings) -> Self {
         let frame = scene.camera.frame(settings.width, settings.height);
         let (sky_horizon, sky_zenith, background_kind) = match scene.background {
             Background::Sky { horizon, zenith } => (horizon, zenith, 0),
@@ -180,14 +221,14 @@ impl FrameParams {
             ground_mirror: ground.mirror,
             has_ground: scene.ground.is_some() as u32,
             light_count: scene.lights.len() as u32,
-            node_count: bvh.nodes.len() as u32,
-            threshold: bvh.threshold,
-            kernel: bvh.kernel as u32,
-            epsilon: metaray::shade::shading_epsilon(scene, bvh),
-            tolerance: bvh.scene_scale() * metaray::trace::RELATIVE_TOLERANCE,
+            view_distance: (scene.camera.look_at - scene.camera.position).length(),
+            threshold,
+            kernel: kernel as u32,
+            epsilon_fraction: metaray::shade::EPSILON_FRACTION,
+            relative_tolerance: metaray::trace::RELATIVE_TOLERANCE,
             max_depth: settings.max_depth,
             output_mode: settings.aov.is_some() as u32,
-            camera_inside: camera_inside as u32,
+            pad2: 0,
             band_first_row: 0,
             specular: material.specular,
             shininess: material.shininess,

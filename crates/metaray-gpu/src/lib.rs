@@ -33,11 +33,10 @@ pub use animate::GpuAnimator;
 pub use context::{AdapterChoice, GpuContext};
 pub use frame::FrameBuffers;
 
-use metaray::bvh::{BuildParams, Bvh};
+use metaray::bvh::{BuildParams, BuildStats, Bvh};
 use metaray::job::{ms_since, FrameSink, JobReport, RenderJob, Source, StageTimes};
 use metaray::render::{Backend, CpuBackend, CpuFallback, Frame, RenderSettings};
 use metaray::scene::{Demo, Scene};
-use metaray::trace::is_inside;
 use metaray::Result;
 use std::sync::atomic::AtomicBool;
 use std::sync::Mutex;
@@ -166,6 +165,8 @@ pub struct GpuBackend {
     /// Build every frame's BVH on the device ([`build::GpuBuilder`]) instead of the CPU.
     device_build: bool,
     builder: std::sync::OnceLock<std::result::Result<build::GpuBuilder, String>>,
+    /// The device build's buffers, kept from frame to frame.
+    tree: Mutex<Option<build::DeviceTree>>,
 }
 
 impl GpuBackend {
@@ -178,6 +179,7 @@ impl GpuBackend {
             buffers,
             device_build: false,
             builder: std::sync::OnceLock::new(),
+            tree: Mutex::new(None),
         })
     }
 
@@ -190,6 +192,63 @@ impl GpuBackend {
     /// The device.
     pub fn context(&self) -> &GpuContext {
         &self.ctx
+    }
+
+    /// The device build's pipelines, compiled on first use.
+    fn builder(&self) -> Result<&build::GpuBuilder> {
+        let builder = self
+            .builder
+            .get_or_init(|| build::GpuBuilder::new(&self.ctx).map_err(|e| e.to_string()));
+        builder.as_ref().map_err(|reason| metaray::Error::Device {
+            reason: reason.clone(),
+        })
+    }
+
+    /// Traces an uploaded frame: one submission per band, so that progress moves and no
+    /// dispatch runs for long.
+    fn trace_uploaded(
+        &self,
+        buffers: &FrameBuffers,
+        settings: &RenderSettings,
+        progress: &(dyn Fn(u32) + Sync),
+        cancel: &AtomicBool,
+    ) -> Result<Frame> {
+        let bands = buffers.band_count();
+        let mut last = None;
+        for band in 0..bands {
+            let mut encoder =
+                self.ctx
+                    .device
+                    .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                        label: Some("metaray frame band"),
+                    });
+            buffers.encode(&self.ctx, &mut encoder, band..band + 1);
+            let submission = self.ctx.queue.submit([encoder.finish()]);
+            if band + 1 < bands {
+                self.ctx.wait(submission)?;
+                metaray::render::check_cancel(cancel)?;
+                progress(((band + 1) as u64 * settings.height as u64 / bands as u64) as u32);
+            } else {
+                last = Some(submission);
+            }
+        }
+        let Some(last) = last else {
+            return Err(metaray::Error::Device {
+                reason: "a frame without rows".into(),
+            });
+        };
+        let frame = buffers.read(&self.ctx, last)?;
+        progress(settings.height);
+        Ok(frame)
+    }
+
+    /// The tree state the last frame was traced with: for a tree built on the device, what the
+    /// device derived there (`frame_state`); for one the CPU built, what the host uploaded.
+    pub fn last_tree_state(&self) -> layout::TreeState {
+        self.buffers
+            .lock()
+            .map(|b| b.last_tree_state())
+            .unwrap_or_else(|p| p.into_inner().last_tree_state())
     }
 
     /// The most loop iterations one shader invocation ran in the last frame.
@@ -217,59 +276,59 @@ impl Backend for GpuBackend {
         settings.validate()?;
         scene.validate()?;
         let start = Instant::now();
-        let camera_inside = is_inside(bvh, scene.camera.position);
         let mut buffers = self.buffers.lock().unwrap_or_else(|p| p.into_inner());
-        buffers.upload(&self.ctx, scene, bvh, settings, camera_inside)?;
-        // One submission per band, so that progress moves and no dispatch runs for long.
-        let bands = buffers.band_count();
-        let mut last = None;
-        for band in 0..bands {
-            let mut encoder =
-                self.ctx
-                    .device
-                    .create_command_encoder(&wgpu::CommandEncoderDescriptor {
-                        label: Some("metaray frame band"),
-                    });
-            buffers.encode(&self.ctx, &mut encoder, band..band + 1);
-            let submission = self.ctx.queue.submit([encoder.finish()]);
-            if band + 1 < bands {
-                self.ctx.wait(submission)?;
-                metaray::render::check_cancel(cancel)?;
-                progress(((band + 1) as u64 * settings.height as u64 / bands as u64) as u32);
-            } else {
-                last = Some(submission);
-            }
-        }
-        let Some(last) = last else {
-            return Err(metaray::Error::Device {
-                reason: "a frame without rows".into(),
-            });
-        };
-        let mut frame = buffers.read(&self.ctx, last)?;
-        progress(settings.height);
+        buffers.upload(&self.ctx, scene, bvh, settings)?;
+        let mut frame = self.trace_uploaded(&buffers, settings, progress, cancel)?;
         frame.trace_ms = ms_since(start);
         Ok(frame)
+    }
+
+    /// With the BVH built on the device, the tree stays there: the balls go up, the build and
+    /// the trace run on the device's buffers, and only the image (and the tree's depth and node
+    /// count) comes back. The leaves and SAH cost in the returned stats are not measured: that
+    /// would need the tree on the host.
+    fn build_and_render(
+        &self,
+        scene: &Scene,
+        params: &BuildParams,
+        settings: &RenderSettings,
+        progress: &(dyn Fn(u32) + Sync),
+        cancel: &AtomicBool,
+    ) -> Result<(Frame, BuildStats)> {
+        if !self.device_build || scene.balls.is_empty() {
+            let bvh = self.build_bvh(scene, params)?;
+            let frame = self.render_frame_until(scene, &bvh, settings, progress, cancel)?;
+            return Ok((frame, bvh.stats));
+        }
+        settings.validate()?;
+        scene.validate()?;
+        let n = scene.balls.len();
+        params.check_budget(n)?;
+        let builder = self.builder()?;
+        let ctx = &self.ctx;
+        let mut buffers = self.buffers.lock().unwrap_or_else(|p| p.into_inner());
+        let mut tree = self.tree.lock().unwrap_or_else(|p| p.into_inner());
+        let tree = tree.get_or_insert_with(|| build::DeviceTree::new(ctx, n));
+        let start = Instant::now();
+        tree.write_balls(ctx, &scene.balls);
+        let mut encoder = ctx.device.create_command_encoder(&Default::default());
+        builder.encode(ctx, &mut encoder, tree, None, n, params.max_leaf_size)?;
+        ctx.wait(ctx.queue.submit([encoder.finish()]))?;
+        let build_ms = ms_since(start);
+        let start = Instant::now();
+        buffers.upload_device_tree(ctx, scene, tree, settings)?;
+        let mut frame = self.trace_uploaded(&buffers, settings, progress, cancel)?;
+        frame.trace_ms = ms_since(start);
+        let stats = device_build_stats(n, buffers.last_tree_state(), build_ms);
+        Ok((frame, stats))
     }
 
     fn build_bvh(&self, scene: &Scene, params: &BuildParams) -> Result<Bvh> {
         if !self.device_build {
             return scene.build_bvh(params);
         }
-        let needed = scene.balls.len() as u64 * metaray::bvh::BUILD_BYTES_PER_BALL;
-        if needed > params.memory_budget_bytes {
-            return Err(metaray::Error::MemoryBudget {
-                budget_bytes: params.memory_budget_bytes,
-                needed_bytes: needed,
-                balls: scene.balls.len() as u64,
-            });
-        }
-        let builder = self
-            .builder
-            .get_or_init(|| build::GpuBuilder::new(&self.ctx).map_err(|e| e.to_string()));
-        let builder = builder.as_ref().map_err(|reason| metaray::Error::Device {
-            reason: reason.clone(),
-        })?;
-        builder.build(
+        params.check_budget(scene.balls.len())?;
+        self.builder()?.build(
             &self.ctx,
             scene.balls.clone(),
             scene.kernel,
@@ -283,10 +342,30 @@ impl Backend for GpuBackend {
     fn render_frames(&self, job: &RenderJob, sink: &mut dyn FrameSink) -> Result<JobReport> {
         match job.source {
             Source::Demo(demo) if job.frames.len() > 1 && !job.exr_layers => {
-                render_demo_animation(self, job, demo, sink)
+                if self.device_build {
+                    render_demo_animation_on_device(self, job, demo, sink)
+                } else {
+                    render_demo_animation(self, job, demo, sink)
+                }
             }
             _ => metaray::job::render_serially(self, job, sink),
         }
+    }
+}
+
+/// What is known of a tree that stayed on the device: its size and depth from the tree state
+/// read back with the frame (the leaves and the SAH cost would need the whole tree).
+fn device_build_stats(balls: usize, state: layout::TreeState, build_ms: f64) -> BuildStats {
+    let nodes = state.node_count as usize;
+    BuildStats {
+        balls,
+        nodes,
+        depth: state.depth as usize,
+        bytes: nodes * size_of::<metaray::bvh::BvhNode>()
+            + balls * (4 + size_of::<metaray::model::Ball>()),
+        build_ms,
+        on_device: true,
+        ..BuildStats::default()
     }
 }
 
@@ -309,14 +388,7 @@ fn render_demo_animation(
         pipelined,
         ..JobReport::default()
     };
-    let mut todo: Vec<usize> = Vec::with_capacity(job.frames.len());
-    for (k, frame) in job.frames.iter().enumerate() {
-        if sink.exists(frame.number) {
-            report.existing.push(frame.number);
-        } else {
-            todo.push(k);
-        }
-    }
+    let todo = frames_to_render(job, sink, &mut report);
     let Some(&first) = todo.first() else {
         return Ok(report);
     };
@@ -357,8 +429,7 @@ fn render_demo_animation(
         metaray::render::check_cancel(&job.cancel)?;
         let set = i % 2;
         let t = Instant::now();
-        let camera_inside = is_inside(&bvh, scene.camera.position);
-        sets[set].upload(ctx, &scene, &bvh, settings, camera_inside)?;
+        sets[set].upload(ctx, &scene, &bvh, settings)?;
         stages.borrow_mut().upload_ms += ms_since(t);
         report.last_bvh = Some(bvh.stats.clone());
         let next = todo.get(i + 1).copied();
@@ -400,6 +471,173 @@ fn render_demo_animation(
         report.rendered.push(job.frames[k].number);
     }
     report.stages = stages.into_inner();
+    report.wall_ms = ms_since(start);
+    Ok(report)
+}
+
+/// The indices of the job's frames that the sink lacks; the others go to `report.existing`.
+fn frames_to_render(job: &RenderJob, sink: &dyn FrameSink, report: &mut JobReport) -> Vec<usize> {
+    let mut todo = Vec::with_capacity(job.frames.len());
+    for (k, frame) in job.frames.iter().enumerate() {
+        if sink.exists(frame.number) {
+            report.existing.push(frame.number);
+        } else {
+            todo.push(k);
+        }
+    }
+    todo
+}
+
+/// Renders a demo animation with every stage on the device: each frame's motion, build and
+/// trace run on resident buffers, and only the image (with the status words and the tree's
+/// depth) comes back. With `job.pipeline` a frame is one submission, and frame N+1 is submitted
+/// before frame N is read back and handed to `sink` (two output sets; the queue runs the
+/// submissions in order, so they share the motion and build buffers). Without, each stage is
+/// submitted and waited for alone, so that the report times each one.
+fn render_demo_animation_on_device(
+    backend: &GpuBackend,
+    job: &RenderJob,
+    demo: Demo,
+    sink: &mut dyn FrameSink,
+) -> Result<JobReport> {
+    let ctx = &backend.ctx;
+    let start = Instant::now();
+    let pipelined = job.pipeline;
+    let settings = &job.settings;
+    settings.validate()?;
+    let mut report = JobReport {
+        pipelined,
+        device_resident: true,
+        ..JobReport::default()
+    };
+    let todo = frames_to_render(job, sink, &mut report);
+    if todo.is_empty() {
+        return Ok(report);
+    }
+    let mut swirl = demo.swirl();
+    if let Some(color) = job.look.ball_color {
+        // What `RenderJob::frame_scene` does to balls the host holds.
+        for ball in &mut swirl {
+            ball.color = color;
+        }
+    }
+    let balls = swirl.len();
+    job.build.check_budget(balls)?;
+    let builder = backend.builder()?;
+    builder.check(ctx, balls, job.build.max_leaf_size)?;
+    let animator = GpuAnimator::new(ctx, &swirl)?;
+    let mut tree = build::DeviceTree::new(ctx, balls);
+    let mut sets = [FrameBuffers::new(ctx), FrameBuffers::new(ctx)];
+    // The balls stay on the device: the host's scene carries the camera, lights and material.
+    let template = job.template_scene(&[])?;
+    let mut stages = StageTimes::default();
+    let build_ms = std::cell::Cell::new(0.0);
+    let new_encoder = || ctx.device.create_command_encoder(&Default::default());
+
+    // Records (and, unpipelined, submits and times stage by stage) frame k into `set`.
+    let submit = |k: usize,
+                  set: &mut FrameBuffers,
+                  tree: &mut build::DeviceTree,
+                  stages: &mut StageTimes|
+     -> Result<wgpu::SubmissionIndex> {
+        let scene = job.frame_scene(&template, k, Vec::new());
+        let mut encoder = new_encoder();
+        let t = Instant::now();
+        animator.encode(ctx, &mut encoder, job.frames[k].time);
+        if !pipelined {
+            ctx.wait(
+                ctx.queue
+                    .submit([std::mem::replace(&mut encoder, new_encoder()).finish()]),
+            )?;
+            stages.animate_ms += ms_since(t);
+        }
+        let t = Instant::now();
+        let input = Some(animator.balls_buffer());
+        builder.encode(
+            ctx,
+            &mut encoder,
+            tree,
+            input,
+            balls,
+            job.build.max_leaf_size,
+        )?;
+        if !pipelined {
+            ctx.wait(
+                ctx.queue
+                    .submit([std::mem::replace(&mut encoder, new_encoder()).finish()]),
+            )?;
+            build_ms.set(ms_since(t));
+            stages.build_ms += build_ms.get();
+        }
+        let t = Instant::now();
+        set.upload_device_tree(ctx, &scene, tree, settings)?;
+        stages.upload_ms += ms_since(t);
+        let t = Instant::now();
+        set.encode(ctx, &mut encoder, 0..set.band_count());
+        let submission = ctx.queue.submit([encoder.finish()]);
+        if !pipelined {
+            ctx.wait(submission.clone())?;
+        }
+        // Pipelined, this is the submitting alone (a software driver may run the work here).
+        stages.trace_ms += ms_since(t);
+        Ok(submission)
+    };
+    let finish = |set: &FrameBuffers,
+                  k: usize,
+                  submission: wgpu::SubmissionIndex,
+                  sink: &mut dyn FrameSink,
+                  report: &mut JobReport,
+                  stages: &mut StageTimes|
+     -> Result<()> {
+        let t = Instant::now();
+        let frame = set.read(ctx, submission)?;
+        // Pipelined, the wait for the device (motion, build and trace) is in the read.
+        let waited = ms_since(t);
+        if pipelined {
+            stages.trace_ms += waited;
+        } else {
+            stages.readback_ms += waited;
+        }
+        report.rays += frame.rays;
+        report.last_bvh = Some(device_build_stats(
+            balls,
+            set.last_tree_state(),
+            build_ms.get(),
+        ));
+        let t = Instant::now();
+        sink.frame(job.frames[k].number, frame)?;
+        stages.output_ms += ms_since(t);
+        report.rendered.push(job.frames[k].number);
+        Ok(())
+    };
+
+    let mut in_flight: Option<(usize, usize, wgpu::SubmissionIndex)> = None;
+    for (i, &k) in todo.iter().enumerate() {
+        metaray::render::check_cancel(&job.cancel)?;
+        let slot = i % 2;
+        sink.starting(job.frames[k].number);
+        let submission = submit(k, &mut sets[slot], &mut tree, &mut stages)?;
+        if let Some((previous, previous_k, previous_submission)) = in_flight.take() {
+            let set = &sets[previous];
+            finish(
+                set,
+                previous_k,
+                previous_submission,
+                sink,
+                &mut report,
+                &mut stages,
+            )?;
+        }
+        if pipelined {
+            in_flight = Some((slot, k, submission));
+        } else {
+            finish(&sets[slot], k, submission, sink, &mut report, &mut stages)?;
+        }
+    }
+    if let Some((slot, k, submission)) = in_flight.take() {
+        finish(&sets[slot], k, submission, sink, &mut report, &mut stages)?;
+    }
+    report.stages = stages;
     report.wall_ms = ms_since(start);
     Ok(report)
 }

@@ -110,9 +110,12 @@ impl MortonCodes {
         Ok(())
     }
 
+    /// The bounds buffer's initial words: the order keys of +∞ (low corner) and −∞ (high).
+    pub const EMPTY_BOUNDS: [u32; 6] = [u32::MAX, u32::MAX, u32::MAX, 0, 0, 0];
+
     /// A buffer of the centers' box as the shader accumulates it (empty until coded).
     pub fn bounds_buffer(ctx: &GpuContext) -> wgpu::Buffer {
-        let empty_bounds = [u32::MAX, u32::MAX, u32::MAX, 0, 0, 0];
+        let empty_bounds = Self::EMPTY_BOUNDS;
         ctx.device
             .create_buffer_init(&wgpu::util::BufferInitDescriptor {
                 label: Some("morton bounds"),

@@ -225,3 +225,38 @@ fn the_device_builds_the_cpus_format() {
         );
     }
 }
+
+/// A build past what the device dispatches, sorts or binds is refused before anything is
+/// dispatched, with the limit named (checked by count: such a scene would need gigabytes here).
+#[test]
+fn builds_past_the_devices_limits_are_refused_with_the_limit_named() {
+    use metaray_gpu::build::GpuBuilder;
+    let _turn = turn();
+    let Some(ctx) = context() else { return };
+    let builder = GpuBuilder::new(ctx).unwrap();
+    assert!(builder.check(ctx, 1_000_000, 12).is_ok());
+    // The most balls each limit allows: the nodes' buffer (32 × (2n − 1) bytes) in one
+    // binding, the per-ball passes in one dispatch, the keys in one sort.
+    let by_binding = (ctx.max_binding_bytes() / 32).div_ceil(2) as usize;
+    let by_dispatch = ctx.limits().max_compute_workgroups_per_dimension as usize * 256;
+    let by_sort = RadixSort::max_keys(ctx) as usize;
+    for count in [by_binding + 1, by_dispatch + 1, by_sort + 1] {
+        let err = builder
+            .check(ctx, count, 12)
+            .expect_err("a build past the device's limits must be refused");
+        assert!(matches!(err, metaray::Error::Device { .. }), "{err}");
+        // Checked in this order: the first limit the count passes is the one named.
+        let named = if count > by_binding {
+            "bytes the device binds"
+        } else if count > by_dispatch {
+            "more than one dispatch"
+        } else {
+            "more than one device sort takes"
+        };
+        let message = err.to_string();
+        println!("{count} balls: {message}");
+        assert!(message.contains(named), "{count} balls: {message}");
+    }
+    let err = builder.check(ctx, 100, 17).expect_err("leaves of 17");
+    assert!(err.to_string().contains("max_leaf_size"), "{err}");
+}

@@ -5,7 +5,7 @@ use metaray::bvh::BvhNode;
 use metaray::model::Ball;
 use metaray::scene::SwirlBall;
 use metaray_gpu::context::{ANIMATE_SHADER, TRACE_SHADER};
-use metaray_gpu::layout::{AnimateParams, FrameParams, GpuLight};
+use metaray_gpu::layout::{AnimateParams, FrameParams, GpuLight, TreeState};
 use std::mem::{offset_of, size_of};
 
 /// (name, size, [(member, offset)]) of a struct in a WGSL module.
@@ -66,15 +66,24 @@ fn layouts_match_wgsl() {
         "ground_color0" => ground_color0, "ground_height" => ground_height,
         "ground_color1" => ground_color1, "ground_check_size" => ground_check_size,
         "ground_mirror" => ground_mirror, "has_ground" => has_ground,
-        "light_count" => light_count, "node_count" => node_count,
-        "threshold" => threshold, "kernel" => kernel, "epsilon" => epsilon, "tolerance" => tolerance,
+        "light_count" => light_count, "view_distance" => view_distance,
+        "threshold" => threshold, "kernel" => kernel,
+        "epsilon_fraction" => epsilon_fraction, "relative_tolerance" => relative_tolerance,
         "max_depth" => max_depth, "output_mode" => output_mode,
-        "camera_inside" => camera_inside, "band_first_row" => band_first_row,
+        "_pad2" => pad2, "band_first_row" => band_first_row,
         "specular" => specular, "shininess" => shininess, "mirror" => mirror,
         "transparency" => transparency, "ior" => ior, "ambient" => ambient,
         "band_rows" => band_rows, "_pad" => pad,
         "sample_first" => sample_first, "sample_count" => sample_count, "loop_budget" => loop_budget, "_pad3" => pad3,
     ]);
+    check_layout!(TRACE_SHADER, "TreeState", TreeState, [
+        "depth" => depth, "node_count" => node_count, "radix_depth" => radix_depth, "_pad0" => pad0,
+        "epsilon" => epsilon, "tolerance" => tolerance, "camera_inside" => camera_inside, "_pad1" => pad1,
+    ]);
+    assert_eq!(
+        size_of::<TreeState>() as u64,
+        metaray_gpu::context::TREE_STATE_BYTES
+    );
     check_layout!(ANIMATE_SHADER, "SwirlBall", SwirlBall, [
         "base" => base, "support_radius" => support_radius,
         "frequency" => frequency, "orbit_radius" => orbit_radius,

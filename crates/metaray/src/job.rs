@@ -1321,6 +1321,8 @@ pub struct JobReport {
     pub rays: u64,
     /// Whether the stages overlapped (GPU pipeline).
     pub pipelined: bool,
+    /// Whether motion, build and trace all ran on the device (nothing but the image came back).
+    pub device_resident: bool,
     /// The last frame's BVH statistics.
     pub last_bvh: Option<BuildStats>,
     /// The last frame's trace time.
@@ -1356,10 +1358,13 @@ impl JobReport {
             if self.pipelined { " (waited)" } else { "" },
             s.readback_ms / n,
             s.output_ms / n,
-            if self.pipelined {
-                "pipelined: the CPU builds frame N+1 while the GPU traces frame N"
-            } else {
-                "stages one after another"
+            match (self.device_resident, self.pipelined) {
+                (true, true) => {
+                    "on the device: motion, build and trace of frame N+1 are submitted before frame N is read back"
+                }
+                (true, false) => "on the device, stages one after another",
+                (false, true) => "pipelined: the CPU builds frame N+1 while the GPU traces frame N",
+                (false, false) => "stages one after another",
             }
         )
     }
@@ -1422,22 +1427,30 @@ pub fn render_serially<B: Backend + ?Sized>(
         }
         let t = Instant::now();
         let scene = job.frame_scene(template, k, balls);
-        let bvh = backend.build_bvh(&scene, &job.build)?;
-        report.stages.build_ms += ms_since(t);
+        // Refused input gets its one line before the sink announces the frame.
+        job.build.check_budget(scene.balls.len())?;
         sink.starting(frame.number);
-        let t = Instant::now();
         let rows = |rows: u32| sink.rows_done(rows);
-        let mut image =
-            backend.render_frame_until(&scene, &bvh, &job.settings, &rows, &job.cancel)?;
-        report.last_trace_ms = image.trace_ms;
-        if job.exr_layers {
-            image = crate::render::with_exr_layers(image, &job.settings, |settings| {
+        let (image, build) = if job.exr_layers {
+            let bvh = backend.build_bvh(&scene, &job.build)?;
+            let image =
+                backend.render_frame_until(&scene, &bvh, &job.settings, &rows, &job.cancel)?;
+            report.last_trace_ms = image.trace_ms;
+            let image = crate::render::with_exr_layers(image, &job.settings, |settings| {
                 backend.render_frame_until(&scene, &bvh, settings, &|_| {}, &job.cancel)
             })?;
-        }
-        report.stages.trace_ms += ms_since(t);
+            (image, bvh.stats)
+        } else {
+            let (image, build) =
+                backend.build_and_render(&scene, &job.build, &job.settings, &rows, &job.cancel)?;
+            report.last_trace_ms = image.trace_ms;
+            (image, build)
+        };
+        let build_ms = build.total_ms();
+        report.stages.build_ms += build_ms;
+        report.stages.trace_ms += (ms_since(t) - build_ms).max(0.0);
         report.rays += image.rays;
-        report.last_bvh = Some(bvh.stats.clone());
+        report.last_bvh = Some(build);
         let t = Instant::now();
         sink.frame(frame.number, image)?;
         report.stages.output_ms += ms_since(t);

@@ -168,6 +168,21 @@ pub trait Backend {
         cancel: &AtomicBool,
     ) -> Result<Frame>;
 
+    /// Builds `scene`'s BVH ([`Backend::build_bvh`]) and renders it: what the job's loop does
+    /// for a frame. A backend that builds on its device overrides it to keep the tree there.
+    fn build_and_render(
+        &self,
+        scene: &Scene,
+        params: &crate::bvh::BuildParams,
+        settings: &RenderSettings,
+        progress: &(dyn Fn(u32) + Sync),
+        cancel: &AtomicBool,
+    ) -> Result<(Frame, crate::bvh::BuildStats)> {
+        let bvh = self.build_bvh(scene, params)?;
+        let frame = self.render_frame_until(scene, &bvh, settings, progress, cancel)?;
+        Ok((frame, bvh.stats))
+    }
+
     /// Renders every frame of `job` into `sink`, in order. The default is the serial loop
     /// ([`crate::job::render_serially`]); a GPU backend pipelines demo animations.
     fn render_frames(
@@ -227,6 +242,26 @@ impl<B: Backend> Backend for CpuFallback<B> {
             Err(e) if e.is_device_failure() => {
                 (self.notice)(&e);
                 CpuBackend.render_frame_until(scene, bvh, settings, progress, cancel)
+            }
+            result => result,
+        }
+    }
+
+    fn build_and_render(
+        &self,
+        scene: &Scene,
+        params: &crate::bvh::BuildParams,
+        settings: &RenderSettings,
+        progress: &(dyn Fn(u32) + Sync),
+        cancel: &AtomicBool,
+    ) -> Result<(Frame, crate::bvh::BuildStats)> {
+        match self
+            .primary
+            .build_and_render(scene, params, settings, progress, cancel)
+        {
+            Err(e) if e.is_device_failure() => {
+                (self.notice)(&e);
+                CpuBackend.build_and_render(scene, params, settings, progress, cancel)
             }
             result => result,
         }

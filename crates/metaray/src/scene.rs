@@ -254,14 +254,22 @@ pub enum Demo {
     Paper3k,
     /// 200 000 balls, 1600×1200, 4 rays per pixel.
     Paper200k,
+    /// 1 000 000 balls of the same swirling clusters, 640×480, 1 ray per pixel, shadows without
+    /// mirrors: past the paper's limit, the GPU build's target scene.
+    Sparse1m,
 }
 
 impl Demo {
     /// All demos.
-    pub const ALL: [Demo; 3] = [Demo::Paper1k, Demo::Paper3k, Demo::Paper200k];
+    pub const ALL: [Demo; 4] = [
+        Demo::Paper1k,
+        Demo::Paper3k,
+        Demo::Paper200k,
+        Demo::Sparse1m,
+    ];
 
     /// Their names, in the order of [`Demo::ALL`] (for messages: see [`crate::one_of`]).
-    pub const NAMES: [&'static str; 3] = ["paper-1k", "paper-3k", "paper-200k"];
+    pub const NAMES: [&'static str; 4] = ["paper-1k", "paper-3k", "paper-200k", "sparse-1m"];
 
     /// Name on the command line.
     pub fn name(self) -> &'static str {
@@ -279,20 +287,22 @@ impl Demo {
             Demo::Paper1k => 1000,
             Demo::Paper3k => 3000,
             Demo::Paper200k => 200_000,
+            Demo::Sparse1m => 1_000_000,
         }
     }
 
     /// The paper's image settings for this figure (shaded, no AOV).
     pub fn render_settings(self) -> crate::render::RenderSettings {
-        let (width, height, spp) = match self {
-            Demo::Paper1k => (640, 480, 1),
-            Demo::Paper3k | Demo::Paper200k => (1600, 1200, 4),
+        let (width, height, spp, max_depth) = match self {
+            Demo::Paper1k => (640, 480, 1, 3),
+            Demo::Paper3k | Demo::Paper200k => (1600, 1200, 4, 3),
+            Demo::Sparse1m => (640, 480, 1, 0),
         };
         crate::render::RenderSettings {
             width,
             height,
             spp,
-            max_depth: 3,
+            max_depth,
             aov: None,
         }
     }
@@ -484,5 +494,6 @@ mod tests {
         assert_ne!(a.balls, c.balls);
         assert!(a.validate().is_ok());
         assert_eq!(Demo::from_name("paper-200k"), Some(Demo::Paper200k));
+        assert_eq!(Demo::from_name("sparse-1m"), Some(Demo::Sparse1m));
     }
 }

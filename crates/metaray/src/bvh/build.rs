@@ -65,14 +65,7 @@ pub fn build(
             reason: format!("must be between 2 and {MAX_BINS}"),
         });
     }
-    let needed = balls.len() as u64 * BUILD_BYTES_PER_BALL;
-    if needed > params.memory_budget_bytes {
-        return Err(Error::MemoryBudget {
-            budget_bytes: params.memory_budget_bytes,
-            needed_bytes: needed,
-            balls: balls.len() as u64,
-        });
-    }
+    params.check_budget(balls.len())?;
     let mut items: Vec<BallRef> = balls
         .par_iter()
         .enumerate()

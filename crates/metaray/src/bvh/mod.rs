@@ -163,6 +163,20 @@ pub struct BuildParams {
 }
 
 impl BuildParams {
+    /// Refuses a build of `balls` balls whose estimate ([`BUILD_BYTES_PER_BALL`]) exceeds the
+    /// memory budget, before anything is allocated (every builder checks it).
+    pub fn check_budget(&self, balls: usize) -> crate::Result<()> {
+        let needed = balls as u64 * BUILD_BYTES_PER_BALL;
+        if needed > self.memory_budget_bytes {
+            return Err(crate::Error::MemoryBudget {
+                budget_bytes: self.memory_budget_bytes,
+                needed_bytes: needed,
+                balls: balls as u64,
+            });
+        }
+        Ok(())
+    }
+
     /// 16 bins along the widest axis: the per-frame default.
     pub fn fast() -> BuildParams {
         BuildParams {
