@@ -64,7 +64,7 @@ struct RenderArgs {
     /// A scene file (TOML, see docs/scene-format.md); flags override what it says.
     #[arg(value_name = "SCENE.toml")]
     scene: Option<PathBuf>,
-    /// Built-in scene: paper-1k (the default), paper-3k or paper-200k.
+    /// Built-in scene: paper-1k (the default), paper-3k, paper-200k or sparse-1m.
     #[arg(long, value_name = "NAME", conflicts_with = "particles")]
     demo: Option<String>,
     /// Animation time of the demo in seconds (frame t is reproducible).

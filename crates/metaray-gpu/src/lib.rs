@@ -383,12 +383,7 @@ fn render_demo_animation(
     let start = Instant::now();
     let pipelined = job.pipeline;
     let settings = &job.settings;
-    settings.validate()?;
-    let mut report = JobReport {
-        pipelined,
-        ..JobReport::default()
-    };
-    let todo = frames_to_render(job, sink, &mut report);
+    let (mut report, todo) = start_animation(job, sink, false)?;
     let Some(&first) = todo.first() else {
         return Ok(report);
     };
@@ -475,8 +470,19 @@ fn render_demo_animation(
     Ok(report)
 }
 
-/// The indices of the job's frames that the sink lacks; the others go to `report.existing`.
-fn frames_to_render(job: &RenderJob, sink: &dyn FrameSink, report: &mut JobReport) -> Vec<usize> {
+/// What both animation loops start from: the settings checked, the report begun, and the indices
+/// of the job's frames that the sink lacks (the others are in `report.existing`).
+fn start_animation(
+    job: &RenderJob,
+    sink: &dyn FrameSink,
+    device_resident: bool,
+) -> Result<(JobReport, Vec<usize>)> {
+    job.settings.validate()?;
+    let mut report = JobReport {
+        pipelined: job.pipeline,
+        device_resident,
+        ..JobReport::default()
+    };
     let mut todo = Vec::with_capacity(job.frames.len());
     for (k, frame) in job.frames.iter().enumerate() {
         if sink.exists(frame.number) {
@@ -485,7 +491,7 @@ fn frames_to_render(job: &RenderJob, sink: &dyn FrameSink, report: &mut JobRepor
             todo.push(k);
         }
     }
-    todo
+    Ok((report, todo))
 }
 
 /// Renders a demo animation with every stage on the device: each frame's motion, build and
@@ -504,13 +510,7 @@ fn render_demo_animation_on_device(
     let start = Instant::now();
     let pipelined = job.pipeline;
     let settings = &job.settings;
-    settings.validate()?;
-    let mut report = JobReport {
-        pipelined,
-        device_resident: true,
-        ..JobReport::default()
-    };
-    let todo = frames_to_render(job, sink, &mut report);
+    let (mut report, todo) = start_animation(job, sink, true)?;
     if todo.is_empty() {
         return Ok(report);
     }
