@@ -90,12 +90,13 @@ impl DeviceTree {
         }
     }
 
-    /// Makes room for `count` balls (half again, so that growing scenes do not reallocate every
-    /// frame).
+    /// Makes room for `count` balls: half again, so that growing scenes do not reallocate every
+    /// frame, but never past what the device binds ([`GpuBuilder::check`] refused more).
     fn reserve(&mut self, ctx: &GpuContext, count: usize) {
         if count > self.capacity {
             let generation = self.generation + 1;
-            *self = DeviceTree::new(ctx, count + count / 2);
+            let most = most_balls_bound(ctx).max(count);
+            *self = DeviceTree::new(ctx, (count + count / 2).min(most));
             self.generation = generation;
         }
     }
@@ -113,6 +114,12 @@ impl DeviceTree {
                 .write_buffer(&self.input, 0, bytemuck::cast_slice(balls));
         }
     }
+}
+
+/// The most balls whose largest build buffers (nodes and boxes, 32 × (2n − 1) bytes) the device
+/// binds.
+fn most_balls_bound(ctx: &GpuContext) -> usize {
+    (ctx.max_binding_bytes() / 32).div_ceil(2) as usize
 }
 
 /// Refuses a device tree deeper than its fitting runs made exact, or than the tracers' stacks.
@@ -185,7 +192,7 @@ impl GpuBuilder {
         }
         // The boxes and the nodes are the largest buffers: two 16-byte vectors per node.
         let largest = 32 * (2 * count.max(1) as u64 - 1);
-        if largest > ctx.max_binding_bytes() {
+        if count > most_balls_bound(ctx) {
             return Err(Error::Device {
                 reason: format!(
                     "{}: {count} balls need {largest} bytes in one buffer, more than the {} bytes the device binds",
