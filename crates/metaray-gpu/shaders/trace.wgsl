@@ -347,8 +347,9 @@ struct Bracket {
     gb: f32,
 }
 
-// The recursive bisection of trace.rs as an explicit depth-first stack, left half first.
-fn hidden_bracket(s: Sweep, a0: f32, ga0: f32, b0: f32, gb0: f32) -> Bracket {
+// The recursive bisection of trace.rs as an explicit depth-first stack, left half first
+// (`bounded`: the whole segment's bound has just been found to allow a crossing).
+fn hidden_bracket(s: Sweep, a0: f32, ga0: f32, b0: f32, gb0: f32, bounded: bool) -> Bracket {
     var seg_a: array<f32, GAP_STACK>;
     var seg_ga: array<f32, GAP_STACK>;
     var seg_b: array<f32, GAP_STACK>;
@@ -359,6 +360,7 @@ fn hidden_bracket(s: Sweep, a0: f32, ga0: f32, b0: f32, gb0: f32) -> Bracket {
     seg_depth[0] = GAP_DEPTH;
     var size = 1u;
     var found = Bracket(false, 0.0, 0.0, 0.0, 0.0);
+    var known = bounded;
     loop {
         loop_iterations += 1u;
         if size == 0u {
@@ -369,7 +371,9 @@ fn hidden_bracket(s: Sweep, a0: f32, ga0: f32, b0: f32, gb0: f32) -> Bracket {
         let ga = seg_ga[size];
         let b = seg_b[size];
         let depth = seg_depth[size];
-        if depth > 0u && b - a > tolerance && segment_may_cross(s, a, b) {
+        let first = known;
+        known = false;
+        if depth > 0u && b - a > tolerance && (first || segment_may_cross(s, a, b)) {
             let m = 0.5 * (a + b);
             let gm = excess(m);
             if !on_start_side(s, gm) {
@@ -434,12 +438,12 @@ fn refine_root(a_in: f32, ga_in: f32, b_in: f32, gb_in: f32) -> f32 {
 
 // Sweep::between: the crossing between two consecutive samples (the active balls are fixed
 // between them).
-fn between(s: Sweep, a: f32, ga: f32, b: f32, gb: f32) -> Hit {
+fn between(s: Sweep, a: f32, ga: f32, b: f32, gb: f32, bounded: bool) -> Hit {
     var bracket = Bracket(false, 0.0, 0.0, 0.0, 0.0);
     if on_start_side(s, ga) && !on_start_side(s, gb) {
         bracket = Bracket(true, a, ga, b, gb);
     } else if on_start_side(s, ga) && on_start_side(s, gb) {
-        bracket = hidden_bracket(s, a, ga, b, gb);
+        bracket = hidden_bracket(s, a, ga, b, gb, bounded);
     }
     if !bracket.found {
         return Hit(false, 0.0);
@@ -451,6 +455,28 @@ fn between(s: Sweep, a: f32, ga: f32, b: f32, gb: f32) -> Hit {
     return Hit(t > s.t_min && t < s.t_max, t);
 }
 
+// Sweep::segment: the crossing between consecutive events a and b, and the excess at b where
+// it was sampled; the segment's bound decides first, and where it proves the field stays on
+// the start side neither end is sampled (`ga_known`: ga holds the excess at a).
+struct Segment {
+    hit: Hit,
+    sampled: bool,
+    gb: f32,
+}
+
+fn segment(s: Sweep, a: f32, ga_known: bool, ga_in: f32, b: f32) -> Segment {
+    let long = b - a > tolerance;
+    if long && !segment_may_cross(s, a, b) {
+        return Segment(Hit(false, 0.0), false, 0.0);
+    }
+    var ga = ga_in;
+    if !ga_known {
+        ga = excess(a);
+    }
+    let gb = excess(b);
+    return Segment(between(s, a, ga, b, gb, long), true, gb);
+}
+
 // sweep_hit: the first crossing in (t_min, t_max), sweeping the balls in entry order.
 fn sweep_hit(ray: Ray, t_min: f32, t_max: f32, starts_inside: bool, refine: bool) -> Hit {
     if node_count == 0u {
@@ -460,8 +486,10 @@ fn sweep_hit(ray: Ray, t_min: f32, t_max: f32, starts_inside: bool, refine: bool
     active_overflow = false;
     let s = Sweep(starts_inside, t_min, t_max, refine);
     var w0 = t_min;
+    // The last event while the sweep is inside some support, and the excess there when sampled.
     var has_previous = false;
     var previous_t = 0.0;
+    var previous_sampled = false;
     var previous_g = 0.0;
     loop {
         loop_iterations += 1u;
@@ -487,7 +515,7 @@ fn sweep_hit(ray: Ray, t_min: f32, t_max: f32, starts_inside: bool, refine: bool
         } else if !has_previous {
             has_previous = true;
             previous_t = w0;
-            previous_g = excess(w0);
+            previous_sampled = false;
         }
         var found = Hit(false, 0.0);
         loop {
@@ -504,16 +532,20 @@ fn sweep_hit(ray: Ray, t_min: f32, t_max: f32, starts_inside: bool, refine: bool
                 break;
             }
             if active_len > 0u {
-                let g = excess(te);
+                var sampled = false;
+                var g = 0.0;
                 if has_previous {
-                    let hit = between(s, previous_t, previous_g, te, g);
-                    if hit.found {
-                        found = hit;
+                    let part = segment(s, previous_t, previous_sampled, previous_g, te);
+                    if part.hit.found {
+                        found = part.hit;
                         break;
                     }
+                    sampled = part.sampled;
+                    g = part.gb;
                 }
                 has_previous = true;
                 previous_t = te;
+                previous_sampled = sampled;
                 previous_g = g;
             }
             if at_end {
@@ -525,7 +557,7 @@ fn sweep_hit(ray: Ray, t_min: f32, t_max: f32, starts_inside: bool, refine: bool
             } else if !has_previous {
                 has_previous = true;
                 previous_t = te;
-                previous_g = excess(te);
+                previous_sampled = false;
             }
             te = open_until_next_event();
         }

@@ -3,12 +3,14 @@
 //! Along one ray every ball is a 1-D function of `t` ([`RayBall`]): its support is crossed on a
 //! chord `[enter, exit]` and its contribution peaks where its center projects. The sweep keeps
 //! the *active* balls (those whose chord holds the current position) and moves from event to
-//! event — a ball entered, a center passed, a ball left — sampling the field there. Between two
-//! events the active set is fixed, so the field there is exactly the sum over it: two samples on
-//! opposite sides bracket a root, which a bracketing secant (Illinois) refines; two samples on the
-//! starting side may still hide a dip across the surface (grazing rays, balls carved by negative
-//! ones), which a conservative bound over the segment rules out or a short bisection finds (see
-//! [`GAP_DEPTH`]). Outside every support the field is zero, below any threshold.
+//! event — a ball entered, a center passed, a ball left. Between two events the active set is
+//! fixed, so the field there is exactly the sum over it. A conservative bound over the segment
+//! first decides whether the field can reach the threshold there; only where it can is the field
+//! sampled at the segment's ends: two samples on opposite sides bracket a root, which a
+//! bracketing secant (Illinois) refines; two samples on the starting side may still hide a dip
+//! across the surface (grazing rays, balls carved by negative ones), which a short bisection
+//! finds or rules out (see [`GAP_DEPTH`]). Outside every support the field is zero, below any
+//! threshold.
 //!
 //! The balls come from the BVH in entry order: a best-first traversal opens the nodes by the
 //! distance at which the ray enters their boxes, and before each sample it opens every node
@@ -571,13 +573,17 @@ impl<const K: usize> Sweep<'_, K> {
         }
     }
 
+    /// A bracket of a crossing hidden between two samples on the start side: bisects while the
+    /// segment's bound says the field may reach the threshold (`bounded`: the caller has just
+    /// found so for this segment).
     fn hidden_bracket(
         &self,
         (a, ga): (f32, f32),
         (b, gb): (f32, f32),
         depth: u32,
+        bounded: bool,
     ) -> Option<(f32, f32, f32, f32)> {
-        if depth == 0 || b - a <= self.tolerance || !self.segment_may_cross(a, b) {
+        if depth == 0 || b - a <= self.tolerance || !(bounded || self.segment_may_cross(a, b)) {
             return None;
         }
         let m = 0.5 * (a + b);
@@ -585,16 +591,32 @@ impl<const K: usize> Sweep<'_, K> {
         if !self.on_start_side(gm) {
             return Some((a, ga, m, gm));
         }
-        self.hidden_bracket((a, ga), (m, gm), depth - 1)
-            .or_else(|| self.hidden_bracket((m, gm), (b, gb), depth - 1))
+        self.hidden_bracket((a, ga), (m, gm), depth - 1, false)
+            .or_else(|| self.hidden_bracket((m, gm), (b, gb), depth - 1, false))
     }
 
-    /// The crossing between two consecutive samples, over which the active balls are fixed.
-    fn between(&self, (a, ga): (f32, f32), (b, gb): (f32, f32)) -> Option<f32> {
+    /// The crossing between two consecutive events `a` and `b`, over which the active balls are
+    /// fixed, and the excess at `b` where it was needed. `ga`, the excess at `a`, is computed
+    /// only when needed too: first the segment's bound (the field's most over the segment,
+    /// each ball at its nearest point) decides, and where it proves the field stays on the start
+    /// side, neither end is sampled. Shadow rays and rays that miss pass most segments so.
+    fn segment(&self, a: f32, ga: Option<f32>, b: f32) -> (Option<f32>, Option<f32>) {
+        let long = b - a > self.tolerance;
+        if long && !self.segment_may_cross(a, b) {
+            return (None, None);
+        }
+        let ga = ga.unwrap_or_else(|| self.excess(a));
+        let gb = self.excess(b);
+        (self.between((a, ga), (b, gb), long), Some(gb))
+    }
+
+    /// The crossing between two consecutive samples, over which the active balls are fixed
+    /// (`bounded`: the segment's bound has been found to allow one).
+    fn between(&self, (a, ga): (f32, f32), (b, gb): (f32, f32), bounded: bool) -> Option<f32> {
         let bracket = if self.on_start_side(ga) && !self.on_start_side(gb) {
             Some((a, ga, b, gb))
         } else if self.on_start_side(ga) && self.on_start_side(gb) {
-            self.hidden_bracket((a, ga), (b, gb), GAP_DEPTH)
+            self.hidden_bracket((a, ga), (b, gb), GAP_DEPTH, bounded)
         } else {
             None
         };
@@ -643,8 +665,9 @@ fn sweep_hit_with<const K: usize>(
     SWEEP.with_borrow_mut(|scratch| {
         let mut capacity = 1;
         let mut w0 = t_min;
-        // The last sample, while the sweep is inside some support: (t, field − threshold).
-        let mut previous: Option<(f32, f32)> = None;
+        // The last event while the sweep is inside some support, with the field − threshold
+        // there when it was sampled.
+        let mut previous: Option<(f32, Option<f32>)> = None;
         loop {
             scratch.nodes.clear();
             scratch.pending.clear();
@@ -676,7 +699,7 @@ fn sweep_hit_with<const K: usize>(
             if window.active.is_empty() {
                 previous = None;
             } else if previous.is_none() {
-                previous = Some((w0, active_excess::<K>(threshold, window.active, w0)));
+                previous = Some((w0, None));
             }
             let found = loop {
                 let at_end = te >= window.w1;
@@ -696,11 +719,15 @@ fn sweep_hit_with<const K: usize>(
                         refine,
                         active: window.active,
                     };
-                    let g = sweep.excess(te);
-                    if let Some(t) = previous.and_then(|p| sweep.between(p, (te, g))) {
-                        break Some(t);
+                    let mut sampled = None;
+                    if let Some((a, ga)) = previous {
+                        let (crossing, gb) = sweep.segment(a, ga, te);
+                        if crossing.is_some() {
+                            break crossing;
+                        }
+                        sampled = gb;
                     }
-                    previous = Some((te, g));
+                    previous = Some((te, sampled));
                 }
                 if at_end {
                     break None;
@@ -709,7 +736,7 @@ fn sweep_hit_with<const K: usize>(
                 if window.active.is_empty() {
                     previous = None;
                 } else if previous.is_none() {
-                    previous = Some((te, active_excess::<K>(threshold, window.active, te)));
+                    previous = Some((te, None));
                 }
                 te = window.open_until_next_event();
             };
@@ -787,5 +814,93 @@ mod tests {
         check::<1>(&mut rng);
         check::<2>(&mut rng);
         check::<3>(&mut rng);
+    }
+
+    /// `Sweep::segment` against its slow twin, the field sampled densely over the segment: where
+    /// it answers "no crossing" without sampling, no dense sample may lie past the threshold, and
+    /// where the dense samples cross, it must find a crossing; in every kernel, from both sides.
+    #[test]
+    fn segments_skipped_by_their_bound_hold_no_crossing() {
+        fn check<const K: usize>(rng: &mut SplitMix64) -> (usize, usize) {
+            let kernel = Kernel::ALL[K];
+            let (mut skipped, mut crossed) = (0, 0);
+            for _ in 0..400 {
+                let count = 1 + (rng.next_u64() % 12) as usize;
+                let balls: Vec<RayBall> = (0..count)
+                    .map(|_| RayBall {
+                        center_t: rng.range(0.0, 4.0),
+                        miss_sq: rng.range(0.0, 0.8),
+                        inv_r2: 1.0 / rng.range(0.5, 1.5).powi(2),
+                        strength: rng.range(-0.3, 1.0),
+                    })
+                    .collect();
+                let active: Vec<Active> = balls
+                    .iter()
+                    .map(|&ball| Active::entered(ball, -1.0, 10.0))
+                    .collect();
+                let (a, b) = {
+                    let t = rng.range(0.0, 4.0);
+                    (t, t + rng.range(0.01, 1.5))
+                };
+                let threshold = rng.range(0.05, 1.5);
+                for starts_inside in [false, true] {
+                    let sweep = Sweep::<K> {
+                        threshold,
+                        starts_inside,
+                        tolerance: 1e-6,
+                        t_min: -1.0,
+                        t_max: 10.0,
+                        refine: Refine::No,
+                        active: &active,
+                    };
+                    let outside = |t: f32| ray_field(kernel, &balls, t) - threshold <= 0.0;
+                    // Only segments that start on the sweep's side, as the sweep makes them.
+                    if outside(a) == starts_inside {
+                        continue;
+                    }
+                    let dense_crosses = (0..=2000)
+                        .map(|i| a + (b - a) * i as f32 / 2000.0)
+                        .any(|t| outside(t) == starts_inside);
+                    let (found, sampled) = sweep.segment(a, None, b);
+                    if sampled.is_none() {
+                        skipped += 1;
+                        assert!(
+                            !dense_crosses,
+                            "{kernel:?}: skipped a crossing in [{a}, {b}]"
+                        );
+                    }
+                    if dense_crosses {
+                        crossed += 1;
+                        // A crossing dense sampling sees may still escape the bisection only when
+                        // it is a sliver; these are not.
+                        let width = (0..=2000)
+                            .map(|i| a + (b - a) * i as f32 / 2000.0)
+                            .filter(|&t| outside(t) == starts_inside)
+                            .count();
+                        if width > 200 {
+                            assert!(found.is_some(), "{kernel:?}: missed [{a}, {b}]");
+                        }
+                    }
+                }
+            }
+            (skipped, crossed)
+        }
+        let mut rng = SplitMix64(11);
+        for (k, counts) in [
+            check::<0>(&mut rng),
+            check::<1>(&mut rng),
+            check::<2>(&mut rng),
+            check::<3>(&mut rng),
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            // Both cases occur, so the test tests something.
+            assert!(
+                counts.0 > 20 && counts.1 > 20,
+                "{:?}: {counts:?}",
+                Kernel::ALL[k]
+            );
+        }
     }
 }
