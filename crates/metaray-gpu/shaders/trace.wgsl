@@ -456,8 +456,8 @@ fn between(s: Sweep, a: f32, ga: f32, b: f32, gb: f32, bounded: bool) -> Hit {
 }
 
 // Sweep::segment: the crossing between consecutive events a and b, and the excess at b where
-// it was sampled; the segment's bound decides first, and where it proves the field stays on
-// the start side neither end is sampled (`ga_known`: ga holds the excess at a).
+// it was sampled. After a segment that needed no samples (`ga_known` false) the bound decides
+// first, and where it proves the field stays on the start side neither end is sampled.
 struct Segment {
     hit: Hit,
     sampled: bool,
@@ -465,8 +465,9 @@ struct Segment {
 }
 
 fn segment(s: Sweep, a: f32, ga_known: bool, ga_in: f32, b: f32) -> Segment {
-    let long = b - a > tolerance;
-    if long && !segment_may_cross(s, a, b) {
+    // Bound first only where the last segment needed no samples.
+    let bounded = !ga_known && b - a > tolerance;
+    if bounded && !segment_may_cross(s, a, b) {
         return Segment(Hit(false, 0.0), false, 0.0);
     }
     var ga = ga_in;
@@ -474,7 +475,7 @@ fn segment(s: Sweep, a: f32, ga_known: bool, ga_in: f32, b: f32) -> Segment {
         ga = excess(a);
     }
     let gb = excess(b);
-    return Segment(between(s, a, ga, b, gb, long), true, gb);
+    return Segment(between(s, a, ga, b, gb, bounded), true, gb);
 }
 
 // sweep_hit: the first crossing in (t_min, t_max), sweeping the balls in entry order.

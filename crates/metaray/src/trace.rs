@@ -596,18 +596,20 @@ impl<const K: usize> Sweep<'_, K> {
     }
 
     /// The crossing between two consecutive events `a` and `b`, over which the active balls are
-    /// fixed, and the excess at `b` where it was needed. `ga`, the excess at `a`, is computed
-    /// only when needed too: first the segment's bound (the field's most over the segment,
-    /// each ball at its nearest point) decides, and where it proves the field stays on the start
-    /// side, neither end is sampled. Shadow rays and rays that miss pass most segments so.
+    /// fixed, and the excess at `b` where it was sampled. After a segment that needed no samples
+    /// (`ga` unknown), the segment's bound (the field's most over it, each ball at its nearest
+    /// point) decides first, and where it proves the field stays on the start side, neither end
+    /// is sampled: shadow rays and rays that pass the surface by leave most segments so.
     fn segment(&self, a: f32, ga: Option<f32>, b: f32) -> (Option<f32>, Option<f32>) {
-        let long = b - a > self.tolerance;
-        if long && !self.segment_may_cross(a, b) {
+        // Bound first only where the last segment needed no samples: near the surface, where
+        // bounds fail, the samples come first as they always did.
+        let bounded = ga.is_none() && b - a > self.tolerance;
+        if bounded && !self.segment_may_cross(a, b) {
             return (None, None);
         }
         let ga = ga.unwrap_or_else(|| self.excess(a));
         let gb = self.excess(b);
-        (self.between((a, ga), (b, gb), long), Some(gb))
+        (self.between((a, ga), (b, gb), bounded), Some(gb))
     }
 
     /// The crossing between two consecutive samples, over which the active balls are fixed
