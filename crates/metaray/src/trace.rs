@@ -757,6 +757,24 @@ mod tests {
     use super::*;
     use crate::scene::SplitMix64;
 
+    /// `count` random balls along a ray over [0, 4], all active from −1 to 10 (about a quarter
+    /// negative).
+    fn random_active(rng: &mut SplitMix64, count: usize) -> (Vec<RayBall>, Vec<Active>) {
+        let balls: Vec<RayBall> = (0..count)
+            .map(|_| RayBall {
+                center_t: rng.range(0.0, 4.0),
+                miss_sq: rng.range(0.0, 0.8),
+                inv_r2: 1.0 / rng.range(0.5, 1.5).powi(2),
+                strength: rng.range(-0.3, 1.0),
+            })
+            .collect();
+        let active = balls
+            .iter()
+            .map(|&ball| Active::entered(ball, -1.0, 10.0))
+            .collect();
+        (balls, active)
+    }
+
     /// The sweep's sums over its active balls equal the ball-by-ball field and bound of the
     /// same balls, in every kernel.
     #[test]
@@ -764,18 +782,7 @@ mod tests {
         fn check<const K: usize>(rng: &mut SplitMix64) {
             let kernel = Kernel::ALL[K];
             for count in [0usize, 1, 3, 7, 33] {
-                let balls: Vec<RayBall> = (0..count)
-                    .map(|_| RayBall {
-                        center_t: rng.range(0.0, 4.0),
-                        miss_sq: rng.range(0.0, 0.8),
-                        inv_r2: 1.0 / rng.range(0.5, 1.5).powi(2),
-                        strength: rng.range(-0.3, 1.0),
-                    })
-                    .collect();
-                let active: Vec<Active> = balls
-                    .iter()
-                    .map(|&ball| Active::entered(ball, -1.0, 10.0))
-                    .collect();
+                let (balls, active) = random_active(rng, count);
                 for _ in 0..50 {
                     let t = rng.range(-0.5, 4.5);
                     let slow = ray_field(kernel, &balls, t);
@@ -828,18 +835,7 @@ mod tests {
             let (mut skipped, mut crossed) = (0, 0);
             for _ in 0..400 {
                 let count = 1 + (rng.next_u64() % 12) as usize;
-                let balls: Vec<RayBall> = (0..count)
-                    .map(|_| RayBall {
-                        center_t: rng.range(0.0, 4.0),
-                        miss_sq: rng.range(0.0, 0.8),
-                        inv_r2: 1.0 / rng.range(0.5, 1.5).powi(2),
-                        strength: rng.range(-0.3, 1.0),
-                    })
-                    .collect();
-                let active: Vec<Active> = balls
-                    .iter()
-                    .map(|&ball| Active::entered(ball, -1.0, 10.0))
-                    .collect();
+                let (balls, active) = random_active(rng, count);
                 let (a, b) = {
                     let t = rng.range(0.0, 4.0);
                     (t, t + rng.range(0.01, 1.5))
