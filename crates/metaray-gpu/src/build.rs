@@ -53,7 +53,8 @@ pub struct DeviceTree {
     pub(crate) balls: wgpu::Buffer,
     /// The trace's `TreeState` (shaders/common.wgsl): the build's summary in its first words.
     pub(crate) state: wgpu::Buffer,
-    /// Bumped whenever the buffers are replaced, so that bind groups over them are rebuilt.
+    /// Names these buffers, unique in the process: a bind group over another tree's, or over
+    /// this tree's before it grew, has another and is rebuilt.
     pub(crate) generation: u64,
 }
 
@@ -86,7 +87,10 @@ impl DeviceTree {
             nodes: buffer("lbvh nodes", 32 * nodes),
             balls: buffer("lbvh balls", 32 * n),
             state: buffer("tree state", TREE_STATE_BYTES as usize),
-            generation: 0,
+            generation: {
+                static NEXT: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+                NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed)
+            },
         }
     }
 
@@ -94,10 +98,8 @@ impl DeviceTree {
     /// frame, but never past what the device binds ([`GpuBuilder::check`] refused more).
     fn reserve(&mut self, ctx: &GpuContext, count: usize) {
         if count > self.capacity {
-            let generation = self.generation + 1;
             let most = most_balls_bound(ctx).max(count);
             *self = DeviceTree::new(ctx, (count + count / 2).min(most));
-            self.generation = generation;
         }
     }
 
