@@ -139,11 +139,6 @@ impl GpuAnimator {
         &self.animated
     }
 
-    /// Balls animated.
-    pub fn count(&self) -> usize {
-        self.count as usize
-    }
-
     /// The balls of a submitted animation step (waits for it alone).
     pub fn read(&self, ctx: &GpuContext, submission: wgpu::SubmissionIndex) -> Result<Vec<Ball>> {
         if self.count == 0 {

@@ -39,7 +39,6 @@ pub const DEVICE_BYTES_PER_BALL: u64 = 256;
 /// The queue runs submissions in order, so one tree serves frames in flight one after another.
 pub struct DeviceTree {
     capacity: usize,
-    count: usize,
     input: wgpu::Buffer,
     bounds: wgpu::Buffer,
     keys: [wgpu::Buffer; 2],
@@ -74,7 +73,6 @@ impl DeviceTree {
         };
         DeviceTree {
             capacity,
-            count: 0,
             input: buffer("build input balls", 32 * n),
             bounds: buffer("morton bounds", 24),
             keys: [buffer("build codes", 4 * n), buffer("build codes", 4 * n)],
@@ -101,11 +99,6 @@ impl DeviceTree {
             let most = most_balls_bound(ctx).max(count);
             *self = DeviceTree::new(ctx, (count + count / 2).min(most));
         }
-    }
-
-    /// Balls of the last build encoded into this tree.
-    pub fn ball_count(&self) -> usize {
-        self.count
     }
 
     /// Writes `balls` as the next build's input (the copy runs before the next submission).
@@ -221,7 +214,6 @@ impl GpuBuilder {
     ) -> Result<()> {
         let count32 = self.check(ctx, count, leaf_size)?;
         tree.reserve(ctx, count);
-        tree.count = count;
         encoder.clear_buffer(&tree.state, 0, None);
         if count == 0 {
             return Ok(());
