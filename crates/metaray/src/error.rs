@@ -44,7 +44,7 @@ pub enum Error {
         expected: String,
     },
     /// A malformed input file; `line` is 1-based.
-    #[error("{}:{line}: {reason}", path.display())]
+    #[error("{}:{line}: {}", path.display(), printable(reason))]
     Parse {
         /// The file.
         path: PathBuf,
@@ -75,7 +75,7 @@ pub enum Error {
         balls: u64,
     },
     /// A particle file that cannot be read as a whole (bad header, wrong counts, truncated).
-    #[error("{}: {reason}", path.display())]
+    #[error("{}: {}", path.display(), printable(reason))]
     Particles {
         /// The file.
         path: PathBuf,
@@ -83,7 +83,7 @@ pub enum Error {
         reason: String,
     },
     /// One particle of a file is unusable (NaN position, radius ≤ 0, …).
-    #[error("{}: particle {index}: {reason}", path.display())]
+    #[error("{}: particle {index}: {}", path.display(), printable(reason))]
     Particle {
         /// The file.
         path: PathBuf,
@@ -166,5 +166,54 @@ impl Error {
                 | Error::DeviceLimit { .. }
                 | Error::Io { .. }
         )
+    }
+}
+
+/// Most characters of a reader's reason that an error prints: the net under [`quoted`], for a
+/// reason that quotes more of a file than it should.
+const REASON_CHARS: usize = 400;
+
+/// A reason with its control characters escaped, cut to [`REASON_CHARS`].
+fn printable(reason: &str) -> String {
+    if reason.len() <= REASON_CHARS && !reason.chars().any(char::is_control) {
+        return reason.to_string();
+    }
+    cut_and_escape(reason, REASON_CHARS)
+}
+
+/// Most characters of the user's input that an error quotes.
+pub const QUOTE_CHARS: usize = 80;
+
+/// `text` as an error quotes it: its first [`QUOTE_CHARS`] characters, control characters and
+/// NULs escaped, and `…` where it was cut, so that a 10 MB line or a binary file gives one short,
+/// printable line.
+pub fn quoted(text: &str) -> String {
+    cut_and_escape(text, QUOTE_CHARS)
+}
+
+fn cut_and_escape(text: &str, most: usize) -> String {
+    let mut out = String::new();
+    for (i, c) in text.chars().enumerate() {
+        if i == most {
+            out.push('…');
+            break;
+        }
+        if c.is_control() {
+            out.extend(c.escape_default());
+        } else {
+            out.push(c);
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn quotes_are_short_and_printable() {
+        let long = "x".repeat(10_000_000);
+        assert_eq!(super::quoted(&long).chars().count(), super::QUOTE_CHARS + 1);
+        assert_eq!(super::quoted("a\0b\n"), "a\\u{0}b\\n");
+        assert_eq!(super::quoted("1.5e3"), "1.5e3");
     }
 }

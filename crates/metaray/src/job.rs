@@ -22,6 +22,7 @@ use crate::camera::Camera;
 use crate::error::{Error, Result};
 use crate::kernel::Kernel;
 use crate::model::Ball;
+use crate::particles::input::with_memory_budget;
 use crate::particles::{colormap::Colormap, BallOptions, Format};
 use crate::render::{Aov, Backend, Frame, RenderSettings};
 use crate::scene::{animate_swirl, support_bounds, Background, Demo, Ground, PointLight, Scene};
@@ -750,8 +751,10 @@ impl RenderJob {
             .unwrap_or(OnError::Stop);
         let mut source = source;
         if let (Source::Balls(balls), Some(path)) = (&mut source, &frames[0].file) {
-            let particles = crate::particles::read_particles(path, format)?;
-            *balls = crate::particles::to_balls(path, &particles, &ball_options)?;
+            *balls = with_memory_budget(build.memory_budget_bytes, || {
+                let particles = crate::particles::read_particles(path, format)?;
+                crate::particles::to_balls(path, &particles, &ball_options)
+            })?;
         }
         let job = RenderJob {
             source,
@@ -1076,6 +1079,16 @@ impl RenderJob {
     /// The balls of `frame`: the demo's motion at its time (from `swirl`, the demo's motion
     /// parameters), its particle file read, or the given balls.
     pub fn balls_of(
+        &self,
+        frame: &JobFrame,
+        swirl: &[crate::scene::SwirlBall],
+    ) -> Result<Vec<Ball>> {
+        with_memory_budget(self.build.memory_budget_bytes, || {
+            self.balls_of_within_budget(frame, swirl)
+        })
+    }
+
+    fn balls_of_within_budget(
         &self,
         frame: &JobFrame,
         swirl: &[crate::scene::SwirlBall],

@@ -36,10 +36,13 @@ const HEADER_PREFIX: u64 = 1 << 20;
 /// Compressed data is decompressed in two steps so that its size is bounded by what its header
 /// announces: first a prefix holding the header, then at most the bytes that header accounts for.
 pub fn read(path: &Path) -> Result<Particles> {
-    let raw = read_bytes(path)?;
+    let raw = read_bytes(path, super::input::BGEO)?;
     let bytes = if super::is_gzip(&raw) {
         let prefix = super::gunzip_prefix(path, &raw, HEADER_PREFIX)?;
         let announced = announced_size(&prefix).map_err(|reason| bad_file(path, reason))?;
+        if let Ok(header) = parse_header(&prefix) {
+            super::input::check_declared_count(path, header.points as u64, "points")?;
+        }
         let limit = announced.min(super::decompression_cap());
         super::gunzip_bounded(
             path,
@@ -48,7 +51,7 @@ pub fn read(path: &Path) -> Result<Particles> {
             "more than its header's points and primitives can fill",
         )?
     } else {
-        raw
+        raw.to_vec()
     };
     parse(&bytes).map_err(|reason| bad_file(path, reason))
 }
@@ -135,7 +138,7 @@ fn parse_header(bytes: &[u8]) -> Result<Header, String> {
     if tag != b'V' {
         return Err(format!(
             "unsupported BGEO variant '{}' (only BGEOV is read)",
-            tag as char
+            (tag as char).escape_default()
         ));
     }
     let version = c.i32("the version")?;

@@ -10,12 +10,19 @@ pub fn read_csv(path: &Path) -> Result<Vec<Ball>> {
     read_text(path).and_then(|text| parse_csv(&text, path))
 }
 
-/// Reads a CSV file as balls plus its other numeric columns by name (`density`, `speed`, …), for
-/// `--color-by`; a column holding anything but finite numbers is left out.
-pub fn read_csv_with_columns(path: &Path) -> Result<(Vec<Ball>, Vec<super::Attribute>)> {
+/// Reads a CSV file as particles: positions, the `radius`, `strength` and `r,g,b` columns where
+/// the header has them, and its other numeric columns by name (`density`, `speed`, …), for
+/// `--color-by`; a column holding anything but finite numbers is left out. Without a `radius`
+/// column the radius comes from `--radius` or `--particle-radius`.
+pub fn read_csv_particles(path: &Path) -> Result<super::Particles> {
     let text = read_text(path)?;
-    let balls = parse_csv(&text, path)?;
-    Ok((balls, extra_columns(&text)))
+    let (balls, has_radius) = parse_rows(&text, path, false)?;
+    let mut particles = super::particles_from_balls(&balls);
+    if !has_radius {
+        particles.attributes.retain(|a| a.name != "radius");
+    }
+    particles.attributes.extend(extra_columns(&text));
+    Ok(particles)
 }
 
 fn extra_columns(text: &str) -> Vec<super::Attribute> {
@@ -53,10 +60,7 @@ fn extra_columns(text: &str) -> Vec<super::Attribute> {
 }
 
 fn read_text(path: &Path) -> Result<String> {
-    let text = std::fs::read(path).map_err(|source| Error::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
+    let text = super::read_bytes(path, super::input::Expect::Text)?.to_vec();
     let text = String::from_utf8(text).map_err(|e| Error::Parse {
         path: path.to_path_buf(),
         line: 1 + e.as_bytes()[..e.utf8_error().valid_up_to()]
@@ -70,6 +74,12 @@ fn read_text(path: &Path) -> Result<String> {
 
 /// Parses CSV text; `path` is only used in error messages.
 pub fn parse_csv(text: &str, path: &Path) -> Result<Vec<Ball>> {
+    parse_rows(text, path, true).map(|(balls, _)| balls)
+}
+
+/// The rows of CSV text as balls, and whether the header has a `radius` column; without one
+/// (allowed unless `require_radius`) each ball's radius is 1.
+fn parse_rows(text: &str, path: &Path, require_radius: bool) -> Result<(Vec<Ball>, bool)> {
     let error = |line: usize, reason: String| Error::Parse {
         path: path.to_path_buf(),
         line,
@@ -90,14 +100,21 @@ pub fn parse_csv(text: &str, path: &Path) -> Result<Vec<Ball>> {
         .map(|n| n.trim().to_ascii_lowercase())
         .collect();
     let column = |name: &str| names.iter().position(|n| n == name);
-    let mut required = [0usize; 4];
-    for (slot, name) in required.iter_mut().zip(["x", "y", "z", "radius"]) {
+    let mut required = [0usize; 3];
+    for (slot, name) in required.iter_mut().zip(["x", "y", "z"]) {
         *slot = column(name).ok_or_else(|| {
             error(
                 header_line,
-                format!("missing column '{name}' in header (need x,y,z,radius)"),
+                format!("missing column '{name}' in header (need x,y,z and a radius column or --radius)"),
             )
         })?;
+    }
+    let radius = column("radius");
+    if require_radius && radius.is_none() {
+        return Err(error(
+            header_line,
+            "missing column 'radius' in header (need x,y,z,radius)".into(),
+        ));
     }
     let strength = column("strength");
     let rgb = match (column("r"), column("g"), column("b")) {
@@ -125,7 +142,8 @@ pub fn parse_csv(text: &str, path: &Path) -> Result<Vec<Ball>> {
                     line,
                     format!(
                         "column '{}': '{}' is not a number",
-                        names[index], fields[index]
+                        crate::error::quoted(&names[index]),
+                        crate::error::quoted(fields[index])
                     ),
                 )
             })?;
@@ -134,7 +152,11 @@ pub fn parse_csv(text: &str, path: &Path) -> Result<Vec<Ball>> {
             } else {
                 Err(error(
                     line,
-                    format!("column '{}': {} is not finite", names[index], fields[index]),
+                    format!(
+                        "column '{}': {} is not finite",
+                        crate::error::quoted(&names[index]),
+                        crate::error::quoted(fields[index])
+                    ),
                 ))
             }
         };
@@ -143,7 +165,7 @@ pub fn parse_csv(text: &str, path: &Path) -> Result<Vec<Ball>> {
             number(required[1])?,
             number(required[2])?,
         ];
-        let support_radius = number(required[3])?;
+        let support_radius = radius.map(number).transpose()?.unwrap_or(1.0);
         if support_radius <= 0.0 {
             return Err(error(line, format!("radius {support_radius} must be > 0")));
         }
@@ -173,7 +195,7 @@ pub fn parse_csv(text: &str, path: &Path) -> Result<Vec<Ball>> {
         }
         balls.push(ball);
     }
-    Ok(balls)
+    Ok((balls, radius.is_some()))
 }
 
 /// Writes balls as CSV with every column (the inverse of [`read_csv`]).

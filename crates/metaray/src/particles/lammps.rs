@@ -12,7 +12,7 @@ use std::path::Path;
 
 /// Reads a LAMMPS dump's first timestep.
 pub fn read(path: &Path) -> Result<Particles> {
-    let bytes = super::read_bytes(path)?;
+    let bytes = super::read_bytes(path, super::input::Expect::Text)?;
     let text = std::str::from_utf8(&bytes).map_err(|e| bad_file(path, format!("not text: {e}")))?;
     parse(text, path)
 }
@@ -60,7 +60,7 @@ pub fn parse_from(text: &str, path: &Path, first_line: usize) -> Result<Particle
             if line.is_empty() {
                 continue;
             }
-            return Err(error(n, format!("expected an ITEM: line, found '{line}'")));
+            return Err(error(n, format!("expected an ITEM: line, found '{}'", crate::error::quoted(line))));
         };
         let item = item.trim();
         if item.starts_with("TIMESTEP") || item.starts_with("TIME") || item.starts_with("UNITS") {
@@ -71,7 +71,7 @@ pub fn parse_from(text: &str, path: &Path, first_line: usize) -> Result<Particle
                 .ok_or_else(|| error(n, "no atom count".into()))?;
             let count: usize = count
                 .parse()
-                .map_err(|_| error(m, format!("'{count}' is not an atom count")))?;
+                .map_err(|_| error(m, format!("'{}' is not an atom count", crate::error::quoted(count))))?;
             // Each atom's line takes at least 6 bytes ("1 1 0 0 0\n" has more): refuse counts the
             // file cannot hold before allocating for them.
             if count > text.len() / 6 {
@@ -94,9 +94,9 @@ pub fn parse_from(text: &str, path: &Path, first_line: usize) -> Result<Particle
                     .split_ascii_whitespace()
                     .map(|t| t.parse::<f32>())
                     .collect::<std::result::Result<_, _>>()
-                    .map_err(|_| error(m, format!("'{l}' are not box bounds")))?;
+                    .map_err(|_| error(m, format!("'{}' are not box bounds", crate::error::quoted(l))))?;
                 if v.len() < 2 {
-                    return Err(error(m, format!("'{l}' are not box bounds")));
+                    return Err(error(m, format!("'{}' are not box bounds", crate::error::quoted(l))));
                 }
                 bounds.push([v[0], v[1]]);
             }
@@ -167,7 +167,7 @@ fn read_atoms<'a>(
         for (c, f) in fields.iter().enumerate() {
             let v: f32 = f
                 .parse()
-                .map_err(|_| error(n, format!("column '{}': '{f}' is not a number", names[c])))?;
+                .map_err(|_| error(n, format!("column '{}': '{}' is not a number", crate::error::quoted(&names[c]), crate::error::quoted(f))))?;
             values[c].push(v);
         }
     }

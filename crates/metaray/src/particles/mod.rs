@@ -15,6 +15,7 @@
 pub mod bgeo;
 pub mod colormap;
 pub mod csv;
+pub mod input;
 pub mod lammps;
 pub mod pdb;
 pub mod ply;
@@ -162,17 +163,11 @@ pub fn read_particles(path: &Path, format: Option<Format>) -> Result<Particles> 
         }
     };
     let particles = match format {
-        Format::Csv => {
-            let (balls, columns) = csv::read_csv_with_columns(path)?;
-            let mut particles = particles_from_balls(&balls);
-            particles.attributes.extend(columns);
-            particles
-        }
+        Format::Csv => csv::read_csv_particles(path)?,
         Format::Ply => ply::read(path)?,
         // Our readers: vtkio cannot read raw appended XML data (VTK's default) nor legacy 5.1,
         // and aborts on huge legacy counts; it stays as the tests' independent reference.
-        Format::Vtk if is_vtk_xml(path)? => vtk_xml::read(path)?,
-        Format::Vtk => vtk_legacy::read(path)?,
+        Format::Vtk => read_vtk(path)?,
         Format::Bgeo => bgeo::read(path)?,
         Format::Pdb => pdb::read(path)?,
         Format::Lammps => lammps::read(path)?,
@@ -223,7 +218,7 @@ pub fn file_parts(path: &Path, format: Option<Format>) -> Result<Vec<FilePart>> 
     if path.is_dir() {
         return Err(bad_file(path, "is a directory, not a particle file"));
     }
-    let bytes = read_bytes(path)?;
+    let bytes = read_bytes(path, input::Expect::Text)?;
     let text = std::str::from_utf8(&bytes).map_err(|e| bad_file(path, format!("not text: {e}")))?;
     let (header_end, starts, end) = scan(text);
     if starts.len() < 2 {
@@ -257,14 +252,24 @@ pub fn read_particles_part(
         path: path.to_path_buf(),
         source,
     };
-    let mut file = std::fs::File::open(path).map_err(io)?;
     let mut bytes = Vec::new();
-    for range in [&part.header, &part.bytes] {
-        file.seek(SeekFrom::Start(range.start)).map_err(io)?;
-        (&mut file)
-            .take(range.end.saturating_sub(range.start))
-            .read_to_end(&mut bytes)
-            .map_err(io)?;
+    if std::fs::metadata(path).map_err(io)?.is_file() {
+        // A trajectory can be large: read only this frame's bytes.
+        let mut file = std::fs::File::open(path).map_err(io)?;
+        for range in [&part.header, &part.bytes] {
+            file.seek(SeekFrom::Start(range.start)).map_err(io)?;
+            (&mut file)
+                .take(range.end.saturating_sub(range.start))
+                .read_to_end(&mut bytes)
+                .map_err(io)?;
+        }
+    } else {
+        // A pipe was read once, when its frames were found; its bytes are kept.
+        let whole = read_bytes(path, input::Expect::Text)?;
+        for range in [&part.header, &part.bytes] {
+            let end = (range.end as usize).min(whole.len());
+            bytes.extend_from_slice(&whole[(range.start as usize).min(end)..end]);
+        }
     }
     let text = std::str::from_utf8(&bytes).map_err(|e| bad_file(path, format!("not text: {e}")))?;
     let particles = match format.or_else(|| Format::from_path(path)) {
@@ -281,7 +286,7 @@ pub fn read_particles_part(
 }
 
 /// CSV rows as particles (the CSV reader already checked them).
-fn particles_from_balls(balls: &[Ball]) -> Particles {
+pub(crate) fn particles_from_balls(balls: &[Ball]) -> Particles {
     Particles {
         positions: balls.iter().map(Ball::center).collect(),
         attributes: vec![
@@ -395,6 +400,8 @@ pub fn to_balls(path: &Path, particles: &Particles, options: &BallOptions) -> Re
             "no radius: the file has no 'radius' attribute; give --radius R (the support) or --radius-attr NAME{hint}"
         )));
     }
+    // The balls are allocated next: refused here, with the file named, when they would not fit.
+    input::check_declared_count(path, particles.positions.len() as u64, "particles")?;
     let scale = options
         .radius_scale
         .unwrap_or(particles.default_radius_scale);
@@ -510,10 +517,10 @@ pub(crate) fn is_gzip(bytes: &[u8]) -> bool {
     bytes.starts_with(&[0x1f, 0x8b])
 }
 
-/// Most bytes any compressed particle file may decompress to: a quarter of physical memory
-/// (the build's default budget), whatever its header says.
+/// Most bytes any compressed particle file may decompress to: the memory budget (by default a
+/// quarter of physical memory), whatever its header says.
 pub(crate) fn decompression_cap() -> u64 {
-    crate::bvh::default_memory_budget()
+    input::memory_budget()
 }
 
 /// Decompresses gzip data (every member), refusing to produce more than `limit` bytes: a
@@ -553,21 +560,18 @@ pub(crate) fn bad_file(path: &Path, reason: impl Into<String>) -> Error {
     }
 }
 
-/// True for VTK XML (`<?xml` or `<VTKFile` at the start), whatever the extension says.
-fn is_vtk_xml(path: &Path) -> Result<bool> {
-    use std::io::Read as _;
-    let mut start = [0u8; 256];
-    let mut file = std::fs::File::open(path).map_err(|source| Error::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
-    let n = file.read(&mut start).map_err(|source| Error::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
-    let text = String::from_utf8_lossy(&start[..n]);
-    let text = text.trim_start_matches('\u{feff}').trim_start();
-    Ok(text.starts_with("<?xml") || text.starts_with("<VTKFile"))
+/// Reads a VTK file, XML (`<?xml` or `<VTKFile` at the start) or legacy, whatever the
+/// extension says.
+fn read_vtk(path: &Path) -> Result<Particles> {
+    let bytes = read_bytes(path, input::ANY_VTK)?;
+    let start = bytes.strip_prefix("\u{feff}".as_bytes()).unwrap_or(&bytes);
+    let blank = start.iter().take_while(|b| b.is_ascii_whitespace()).count();
+    let start = &start[blank..];
+    if start.starts_with(b"<?xml") || start.starts_with(b"<VTKFile") {
+        vtk_xml::parse_bytes(path, &bytes)
+    } else {
+        vtk_legacy::parse_bytes(path, &bytes)
+    }
 }
 
 /// Runs a third-party parser that can panic on malformed input (vtkio, pdbtbx): a panic there is
@@ -582,10 +586,16 @@ pub(crate) fn without_panics<T>(path: &Path, reason: &str, parse: impl FnOnce() 
     result.map_err(|_| bad_file(path, reason))
 }
 
-/// Reads a whole file, mapping failures to the file's name.
-pub(crate) fn read_bytes(path: &Path) -> Result<Vec<u8>> {
-    std::fs::read(path).map_err(|source| Error::Io {
-        path: path.to_path_buf(),
-        source,
-    })
+/// Reads a whole file once, within the memory budget, checked as `expect` says (see [`input`]).
+pub(crate) fn read_bytes(path: &Path, expect: input::Expect) -> Result<std::sync::Arc<[u8]>> {
+    input::read_input(path, expect)
 }
+
+/// Bytes of a file quoted in an error: at most [`QUOTE_BYTES`] of them, escaped, so that a binary
+/// file or a 10 MB line gives a short, printable message.
+pub(crate) fn quote_bytes(bytes: &[u8]) -> String {
+    crate::error::quoted(&String::from_utf8_lossy(&bytes[..bytes.len().min(QUOTE_BYTES)]))
+}
+
+/// See [`quote_bytes`].
+const QUOTE_BYTES: usize = 80;

@@ -34,7 +34,7 @@ const MAX_TEXT_RATIO: u64 = 100;
 /// Reads the first model's atoms.
 pub fn read(path: &Path) -> Result<Particles> {
     let name = path.to_string_lossy().to_ascii_lowercase();
-    let raw = super::read_bytes(path)?;
+    let raw = super::read_bytes(path, super::input::Expect::TextOrGzip)?;
     let text = if name.ends_with(".gz") {
         // pdbtbx would decompress without a bound; a bomb must be this file's error instead.
         let limit = (raw.len() as u64)
@@ -48,7 +48,7 @@ pub fn read(path: &Path) -> Result<Particles> {
             "structure files compress about 5 to 10 times, not 100",
         )?
     } else {
-        raw
+        raw.to_vec()
     };
     let inner = name.trim_end_matches(".gz");
     if inner.ends_with(".cif") || inner.ends_with(".mmcif") {

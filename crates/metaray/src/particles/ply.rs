@@ -3,7 +3,7 @@
 //! …); `red, green, blue` become the `color` attribute (8-bit values divided by 255).
 
 use super::{bad_file, Attribute, Particles};
-use crate::error::{Error, Result};
+use crate::error::Result;
 use glam::Vec3;
 use ply_rs_bw::ply::{Property, PropertyAccess, PropertyAccessResult};
 use std::path::Path;
@@ -91,6 +91,9 @@ fn check_counts(path: &Path, header: &ply_rs_bw::ply::Header, file_bytes: u64) -
     let ascii = header.encoding == Encoding::Ascii;
     let mut needed: u64 = 0;
     for (name, element) in &header.elements {
+        if name == "vertex" {
+            super::input::check_declared_count(path, element.count as u64, "vertices")?;
+        }
         let per_element: u64 = element
             .properties
             .values()
@@ -120,13 +123,20 @@ fn check_counts(path: &Path, header: &ply_rs_bw::ply::Header, file_bytes: u64) -
 
 /// Reads a PLY file's vertices as particles.
 pub fn read(path: &Path) -> Result<Particles> {
-    let file = std::fs::File::open(path).map_err(|source| Error::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
-    let file_bytes = file.metadata().map_or(u64::MAX, |m| m.len());
-    let mut reader =
-        ply_rs_bw::parser::Reader::new(std::io::BufReader::with_capacity(1 << 20, file));
+    let bytes = super::read_bytes(path, super::input::PLY)?;
+    // The header is text lines that ply-rs reads whole: it must end within its first MiB.
+    let header_window = &bytes[..bytes.len().min(super::input::MAX_LINE_BYTES)];
+    if !header_window.windows(10).any(|w| w == b"end_header") {
+        return Err(bad_file(
+            path,
+            format!(
+                "not a readable PLY file: no end_header in its first {} bytes",
+                super::input::MAX_LINE_BYTES
+            ),
+        ));
+    }
+    let file_bytes = bytes.len() as u64;
+    let mut reader = ply_rs_bw::parser::Reader::new(std::io::Cursor::new(&bytes[..]));
     PROPERTY_NAMES.with(|names| names.borrow_mut().clear());
     let unreadable =
         |e: ply_rs_bw::parser::ParseError| bad_file(path, format!("not a readable PLY file: {e}"));

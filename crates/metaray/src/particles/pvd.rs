@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 /// The collection's (time, file) pairs in timestep order; files relative to the `.pvd`'s folder.
 /// A timestep with several parts takes part 0 (the others are other blocks of the same time).
 pub fn read(path: &Path) -> Result<Vec<(f32, PathBuf)>> {
-    let bytes = super::read_bytes(path)?;
+    let bytes = super::read_bytes(path, super::input::Expect::Text)?;
     let text = std::str::from_utf8(&bytes).map_err(|e| bad_file(path, format!("not text: {e}")))?;
     if !text.contains("<Collection") {
         return Err(bad_file(
@@ -24,7 +24,9 @@ pub fn read(path: &Path) -> Result<Vec<(f32, PathBuf)>> {
             .ok_or_else(|| bad_file(path, format!("DataSet {k}: unclosed tag")))?];
         let attribute = |name: &str| -> Option<String> {
             let at = tag.find(&format!("{name}="))? + name.len() + 1;
-            let quote = tag[at..].chars().next()?;
+            // XML quotes its attributes with ' or "; anything else (a multibyte character
+            // included) is no attribute value.
+            let quote = tag[at..].chars().next().filter(|c| *c == '"' || *c == '\'')?;
             let rest = &tag[at + 1..];
             Some(rest[..rest.find(quote)?].to_string())
         };

@@ -54,7 +54,7 @@ pub fn read(path: &Path) -> Result<Particles> {
         .extension()
         .is_some_and(|e| e.eq_ignore_ascii_case("vtk"));
     if legacy && pieces.iter().all(|(_, data)| data.is_empty()) {
-        let bytes = super::read_bytes(path)?;
+        let bytes = super::read_bytes(path, super::input::LEGACY_VTK)?;
         if bytes.windows(10).any(|w| w == b"POINT_DATA") {
             return Err(bad_file(
                 path,

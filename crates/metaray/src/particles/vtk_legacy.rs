@@ -14,8 +14,13 @@ use std::path::Path;
 
 /// Reads a legacy VTK file's points and point data.
 pub fn read(path: &Path) -> Result<Particles> {
-    let bytes = super::read_bytes(path)?;
-    parse(&bytes).map_err(|(line, reason)| {
+    let bytes = super::read_bytes(path, super::input::LEGACY_VTK)?;
+    parse_bytes(path, &bytes)
+}
+
+/// Parses a legacy VTK file's bytes, read from `path`.
+pub(crate) fn parse_bytes(path: &Path, bytes: &[u8]) -> Result<Particles> {
+    parse(bytes).map_err(|(line, reason)| {
         bad_file(
             path,
             format!("line {line}: not a readable legacy VTK file: {reason}"),
@@ -68,7 +73,7 @@ impl<'a> Cursor<'a> {
             "int" | "unsigned_int" | "float" => 4,
             "long" | "unsigned_long" | "double" | "vtktypeint64" | "vtktypeuint64"
             | "vtkIdType" => 8,
-            other => return self.fail(format!("unknown data type '{other}'")),
+            other => return self.fail(format!("unknown data type '{}'", crate::error::quoted(other))),
         };
         let left = self.bytes.len() - self.at;
         if self.binary {
@@ -120,11 +125,12 @@ impl<'a> Cursor<'a> {
                 let Ok(v) = token.parse::<f64>() else {
                     if token.starts_with(|ch: char| ch.is_ascii_uppercase()) {
                         return self.fail(format!(
-                            "truncated: {} of {count} values, then the next section ({token}) starts",
-                            out.len()
+                            "truncated: {} of {count} values, then the next section ({}) starts",
+                            out.len(),
+                            crate::error::quoted(token)
                         ));
                     }
-                    return self.fail(format!("'{token}' is not a number"));
+                    return self.fail(format!("'{}' is not a number", crate::error::quoted(token)));
                 };
                 out.push(v as f32);
             }
@@ -307,7 +313,7 @@ pub fn parse(bytes: &[u8]) -> std::result::Result<Particles, Failure> {
                     _ => (3, words.next().unwrap_or("float").to_string()),
                 };
                 if components == 0 || components > 1024 {
-                    return c.fail(format!("'{name}' has {components} components"));
+                    return c.fail(format!("'{}' has {components} components", crate::error::quoted(&name)));
                 }
                 let mut values = c.values(n * components, &kind)?;
                 if keyword == "COLOR_SCALARS" && c.binary {
@@ -333,7 +339,7 @@ pub fn parse(bytes: &[u8]) -> std::result::Result<Particles, Failure> {
                     let tuples = count(&c, w.next(), "the tuple count")?;
                     let kind = w.next().unwrap_or("float").to_string();
                     if components == 0 || components > 1024 {
-                        return c.fail(format!("'{name}' has {components} components"));
+                        return c.fail(format!("'{}' has {components} components", crate::error::quoted(&name)));
                     }
                     let values = c.values(
                         tuples
@@ -353,7 +359,7 @@ pub fn parse(bytes: &[u8]) -> std::result::Result<Particles, Failure> {
                 }
             }
             other => {
-                return c.fail(format!("unexpected '{other}'"));
+                return c.fail(format!("unexpected '{}'", crate::error::quoted(other)));
             }
         }
     }

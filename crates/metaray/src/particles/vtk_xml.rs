@@ -50,8 +50,13 @@ struct Layout {
 
 /// Reads a VTK XML file's points and point data.
 pub fn read(path: &Path) -> Result<Particles> {
-    let bytes = super::read_bytes(path)?;
-    parse(&bytes).map_err(|reason| bad_file(path, format!("not a readable VTK XML file: {reason}")))
+    let bytes = super::read_bytes(path, super::input::VTK_XML)?;
+    parse_bytes(path, &bytes)
+}
+
+/// Parses a VTK XML file's bytes, read from `path`.
+pub(crate) fn parse_bytes(path: &Path, bytes: &[u8]) -> Result<Particles> {
+    parse(bytes).map_err(|reason| bad_file(path, format!("not a readable VTK XML file: {reason}")))
 }
 
 fn find(haystack: &[u8], needle: &[u8]) -> Option<usize> {
@@ -461,6 +466,12 @@ fn compressed_header(
     if total != expected {
         return Err(format!(
             "holds {total} bytes where its shape needs {expected}"
+        ));
+    }
+    let budget = super::input::memory_budget();
+    if expected as u64 > budget {
+        return Err(format!(
+            "announces {expected} bytes of data, more than the memory budget of {budget} bytes (--memory-budget MIB raises it)"
         ));
     }
     // No compressor VTK offers packs more than about 1 000 bytes into one (zlib's limit is

@@ -19,7 +19,7 @@ struct Property {
 
 /// Reads an XYZ file's first frame.
 pub fn read(path: &Path) -> Result<Particles> {
-    let bytes = super::read_bytes(path)?;
+    let bytes = super::read_bytes(path, super::input::Expect::Text)?;
     let text = std::str::from_utf8(&bytes).map_err(|e| bad_file(path, format!("not text: {e}")))?;
     parse(text, path)
 }
@@ -84,7 +84,7 @@ pub fn parse_from(text: &str, path: &Path, first_line: usize) -> Result<Particle
     let count: usize = count_line
         .trim()
         .parse()
-        .map_err(|_| error(n, format!("'{}' is not an atom count", count_line.trim())))?;
+        .map_err(|_| error(n, format!("'{}' is not an atom count", crate::error::quoted(count_line.trim()))))?;
     // An atom's line takes at least 8 bytes ("H 0 0 0\n").
     let room = text.len() / 8 + 1;
     if count > room {
@@ -166,7 +166,7 @@ pub fn parse_from(text: &str, path: &Path, first_line: usize) -> Result<Particle
         let number = |i: usize| -> Result<f32> {
             fields[i]
                 .parse::<f32>()
-                .map_err(|_| error(m, format!("'{}' is not a number", fields[i])))
+                .map_err(|_| error(m, format!("'{}' is not a number", crate::error::quoted(fields[i]))))
         };
         positions.push(Vec3::new(
             number(pos_at)?,
