@@ -80,7 +80,10 @@ def render_sequence(
     paths = {n: _output_path(output_pattern, n) for n in numbers}
     if len(set(paths.values())) != len(paths):
         raise ValueError(f"output_pattern = {output_pattern}: needs {{}} or {{:04}} for the frame number")
-    todo = [n for n in numbers if not (skip_existing and os.path.isfile(paths[n]))]
+    for folder in sorted({os.path.dirname(p) for p in paths.values()}):
+        if folder:
+            os.makedirs(folder, exist_ok=True)
+    todo = [n for n in numbers if not (skip_existing and _metaray.is_complete_frame(paths[n]))]
     chunks = [todo[i : i + chunk_size] for i in range(0, len(todo), chunk_size)]
 
     own = client is None
@@ -137,7 +140,7 @@ def render_sequence(
             cluster.close()
     if failures:
         raise FramesFailed(failures)
-    missing = [n for n in numbers if not os.path.isfile(paths[n])]
+    missing = [n for n in numbers if not _metaray.is_complete_frame(paths[n])]
     if missing:
         raise FramesFailed({n: "no output after its task finished" for n in missing})
     return [paths[n] for n in numbers]

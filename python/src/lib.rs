@@ -165,7 +165,10 @@ fn run_job_into(
 ) -> PyResult<()> {
     let backend = backend(backend_name)?;
     let pool = match threads {
-        Some(0) => return Err(bad("threads = 0: must be at least 1")),
+        Some(n) if metaray::threads_problem(n).is_some() => {
+            let problem = metaray::threads_problem(n).unwrap_or_default();
+            return Err(bad(format!("threads = {n}: {problem}")));
+        }
         Some(n) => Some(
             rayon::ThreadPoolBuilder::new()
                 .num_threads(n)
@@ -379,6 +382,12 @@ fn job_of_path(path: PathBuf, keywords: Option<&Bound<'_, PyDict>>) -> PyResult<
     RenderJob::resolve(file.as_ref(), &overrides).map_err(to_py_err)
 }
 
+/// True when `path` holds a whole image (what `skip_existing` keeps): not empty, not truncated.
+#[pyfunction]
+fn is_complete_frame(path: PathBuf) -> bool {
+    metaray::image::is_complete_frame(&path)
+}
+
 /// The frame numbers of a job (checks it, reads nothing but a sequence's folder).
 #[pyfunction]
 #[pyo3(signature = (path, keywords))]
@@ -399,11 +408,19 @@ struct DirectFileSink {
 
 impl FrameSink for DirectFileSink {
     fn exists(&self, number: u32) -> bool {
-        self.skip_existing && self.pattern.path(number).is_file()
+        self.skip_existing && metaray::image::is_complete_frame(&self.pattern.path(number))
     }
 
     fn frame(&mut self, number: u32, frame: Frame) -> metaray::Result<()> {
-        metaray::image::write_frame(&self.pattern.path(number), &frame)?;
+        let path = self.pattern.path(number);
+        // A worker writes into the folder the pattern names, made if missing (as the CLI does).
+        if let Some(folder) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
+            std::fs::create_dir_all(folder).map_err(|source| metaray::Error::Io {
+                path: folder.to_path_buf(),
+                source,
+            })?;
+        }
+        metaray::image::write_frame(&path, &frame)?;
         self.written.push(number);
         Ok(())
     }
@@ -637,6 +654,7 @@ fn cli_main(py: Python<'_>, argv: Vec<String>) -> u8 {
 fn _metaray(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(render_arrays, m)?)?;
     m.add_function(wrap_pyfunction!(render_file, m)?)?;
+    m.add_function(wrap_pyfunction!(is_complete_frame, m)?)?;
     m.add_function(wrap_pyfunction!(read_particles, m)?)?;
     m.add_function(wrap_pyfunction!(to_srgb8, m)?)?;
     m.add_function(wrap_pyfunction!(write_image, m)?)?;

@@ -368,8 +368,8 @@ where
 
 fn set_threads(threads: Option<usize>) -> Result<(), Failure> {
     if let Some(n) = threads {
-        if n == 0 {
-            return Err(bad_input("--threads 0: must be at least 1"));
+        if let Some(problem) = metaray::threads_problem(n) {
+            return Err(bad_input(format!("--threads {n}: {problem}")));
         }
         rayon::ThreadPoolBuilder::new()
             .num_threads(n)
@@ -493,7 +493,11 @@ fn render(args: RenderArgs) -> Result<(), Failure> {
         // must exist.
         output::create_output_folder(&output, &first)?;
     }
-    output::check_output(&first, job.settings.aov)?;
+    let flag = match (&args.output, &args.scene) {
+        (given, Some(scene)) if given.is_empty() => format!("{}: [output] path =", scene.display()),
+        _ => "-o".to_string(),
+    };
+    output::check_output(&first, job.settings.aov, &flag)?;
     job.exr_layers = output::is_exr(&first);
     job.pipeline = !args.no_pipeline;
 
@@ -649,7 +653,7 @@ fn view(args: ViewArgs) -> Result<(), Failure> {
         None => Vec::new(),
     };
     for path in args.screenshot.iter().chain(&args.screenshot_window) {
-        output::check_output(path, None)?;
+        output::check_output(path, None, "--screenshot")?;
     }
     let file = render.scene.as_deref().map(SceneFile::read).transpose()?;
     set_threads(render.threads)?;

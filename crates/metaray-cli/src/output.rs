@@ -72,7 +72,8 @@ impl FileSink {
 
 impl FrameSink for FileSink {
     fn exists(&self, number: u32) -> bool {
-        let exists = self.skip_existing && self.pattern.path(number).is_file();
+        let exists =
+            self.skip_existing && metaray::image::is_complete_frame(&self.pattern.path(number));
         if exists && self.counts_frames {
             self.bar.inc(1);
         }
@@ -113,7 +114,7 @@ impl FrameSink for FileSink {
 
 /// Refuses an output path whose folder is missing or whose extension does not fit the buffer,
 /// before any time is spent rendering.
-pub fn check_output(path: &Path, aov: Option<Aov>) -> Result<(), Failure> {
+pub fn check_output(path: &Path, aov: Option<Aov>, flag: &str) -> Result<(), Failure> {
     let extension = path
         .extension()
         .and_then(|e| e.to_str())
@@ -126,14 +127,14 @@ pub fn check_output(path: &Path, aov: Option<Aov>) -> Result<(), Failure> {
     };
     if !extension.as_deref().is_some_and(|e| allowed.contains(&e)) {
         return Err(bad_input(format!(
-            "-o {}: this buffer is written as .{}",
+            "{flag} {}: this buffer is written as .{}",
             path.display(),
             allowed.join(" or .")
         )));
     }
     if path.is_dir() {
         return Err(bad_input(format!(
-            "-o {}: is a folder; name the file to write",
+            "{flag} {}: is a folder; name the file to write",
             path.display()
         )));
     }
@@ -143,12 +144,13 @@ pub fn check_output(path: &Path, aov: Option<Aov>) -> Result<(), Failure> {
         .unwrap_or(Path::new("."));
     if !parent.is_dir() {
         return Err(bad_input(format!(
-            "-o {}: folder {} does not exist",
+            "{flag} {}: folder {} does not exist",
             path.display(),
             parent.display()
         )));
     }
-    Ok(())
+    metaray::image::check_writable(path)
+        .map_err(|e| bad_input(format!("{flag} {}: cannot be written: {e}", path.display())))
 }
 
 pub fn is_exr(path: &Path) -> bool {

@@ -23,17 +23,30 @@ pub fn linear_to_srgb8(v: f32) -> u8 {
     (s * 255.0 + 0.5) as u8
 }
 
-/// The temporary name a file is written under before being renamed into place.
+/// The temporary name a file is written under before being renamed into place: in the same
+/// folder, short whatever the file's name (a legal name of 255 bytes still has a temporary), and
+/// unique to the file and the process: `.metaray-<hash of the name>-<pid>.partial`.
 fn temporary_path(path: &Path) -> PathBuf {
     let name = path
         .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
+        .map(|n| n.as_encoded_bytes())
         .unwrap_or_default();
-    path.with_file_name(format!(".{name}.partial-{}", std::process::id()))
+    // FNV-1a: stable across runs and builds, unlike the standard library's hasher.
+    let hash = name.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, &b| {
+        (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
+    });
+    path.with_file_name(format!(
+        "{TEMPORARY_PREFIX}{hash:016x}-{}{TEMPORARY_SUFFIX}",
+        std::process::id()
+    ))
 }
 
+const TEMPORARY_PREFIX: &str = ".metaray-";
+const TEMPORARY_SUFFIX: &str = ".partial";
+
 /// Writes `path` through `write_to_temp`, renaming only on success and removing the temporary
-/// otherwise.
+/// otherwise. The first write into a folder in this process also removes the temporaries that
+/// killed writers left there.
 pub fn write_atomically(
     path: &Path,
     write_to_temp: impl FnOnce(&Path) -> Result<()>,
@@ -48,33 +61,111 @@ pub fn write_atomically(
     if result.is_err() {
         let _ = std::fs::remove_file(&temp);
     } else {
-        remove_stale_temporaries(path);
+        remove_stale_temporaries_once(path);
     }
     result
 }
 
-/// Removes the temporary files of `path` left by writers that were killed (their process is
-/// gone), once `path` itself is written. Linux only: elsewhere there is no `/proc` to ask.
-fn remove_stale_temporaries(path: &Path) {
+/// Refuses, before any rendering, an output that cannot be written: a folder that is not
+/// writable (`/proc`, `/sys`, an immutable folder), or a name the file system does not allow.
+/// It creates the file's temporary and, when the file does not exist yet, the file itself, and
+/// removes what it created; an existing file is left as it is.
+pub fn check_writable(path: &Path) -> std::io::Result<()> {
+    let temp = temporary_path(path);
+    std::fs::OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .open(&temp)?;
+    let _ = std::fs::remove_file(&temp);
+    match std::fs::OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .open(path)
+    {
+        Ok(_) => {
+            let _ = std::fs::remove_file(path);
+            Ok(())
+        }
+        // Replaced by a rename, which its folder allows (the temporary was created there).
+        Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => Ok(()),
+        Err(e) => Err(e),
+    }
+}
+
+/// True when `path` holds a whole image that decodes (a PNG, EXR or PFM that `--skip-existing`
+/// may keep): an empty or truncated file, as a killed copy or a full disk leaves, is not done.
+pub fn is_complete_frame(path: &Path) -> bool {
+    match std::fs::metadata(path) {
+        Ok(m) if m.is_file() && m.len() > 0 => {}
+        _ => return false,
+    }
+    let extension = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(str::to_ascii_lowercase);
+    match extension.as_deref() {
+        Some("exr") => read_exr_channels(path).is_ok(),
+        Some("pfm") => read_pfm(path).is_ok(),
+        _ => image::ImageReader::open(path)
+            .and_then(|r| r.with_guessed_format())
+            .is_ok_and(|r| r.decode().is_ok()),
+    }
+}
+
+/// How often this process listed `folder` to remove stale temporaries (tests count them).
+pub fn stale_temporary_scans(folder: &Path) -> usize {
+    let folder = std::fs::canonicalize(folder).unwrap_or_else(|_| folder.to_path_buf());
+    stale_scans()
+        .lock()
+        .expect("not poisoned")
+        .get(&folder)
+        .copied()
+        .unwrap_or(0)
+}
+
+fn stale_scans() -> &'static std::sync::Mutex<std::collections::HashMap<PathBuf, usize>> {
+    static SCANS: std::sync::OnceLock<std::sync::Mutex<std::collections::HashMap<PathBuf, usize>>> =
+        std::sync::OnceLock::new();
+    SCANS.get_or_init(Default::default)
+}
+
+/// Removes, once per folder in this process, the temporaries left there by writers that were
+/// killed (their process is gone). Linux only: elsewhere there is no `/proc` to ask.
+fn remove_stale_temporaries_once(path: &Path) {
+    use std::collections::HashSet;
+    use std::sync::{Mutex, OnceLock};
+    static SWEPT: OnceLock<Mutex<HashSet<PathBuf>>> = OnceLock::new();
     if !cfg!(target_os = "linux") {
         return;
     }
-    let Some(name) = path.file_name().map(|n| n.to_string_lossy().into_owned()) else {
-        return;
-    };
     let folder = match path.parent().filter(|p| !p.as_os_str().is_empty()) {
         Some(p) => p.to_path_buf(),
         None => PathBuf::from("."),
     };
-    let prefix = format!(".{name}.partial-");
+    let folder = std::fs::canonicalize(&folder).unwrap_or(folder);
+    if !SWEPT
+        .get_or_init(Default::default)
+        .lock()
+        .expect("not poisoned")
+        .insert(folder.clone())
+    {
+        return;
+    }
+    *stale_scans()
+        .lock()
+        .expect("not poisoned")
+        .entry(folder.clone())
+        .or_default() += 1;
     let Ok(entries) = std::fs::read_dir(&folder) else {
         return;
     };
     for entry in entries.flatten() {
         let file = entry.file_name().to_string_lossy().into_owned();
         let Some(pid) = file
-            .strip_prefix(&prefix)
-            .and_then(|p| p.parse::<u32>().ok())
+            .strip_prefix(TEMPORARY_PREFIX)
+            .and_then(|rest| rest.strip_suffix(TEMPORARY_SUFFIX))
+            .and_then(|rest| rest.rsplit_once('-'))
+            .and_then(|(_, pid)| pid.parse::<u32>().ok())
         else {
             continue;
         };
@@ -374,22 +465,61 @@ mod tests {
         assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
     }
 
-    /// A writer killed mid-frame leaves its temporary file; the next successful write of the
-    /// same frame removes it (its process is gone), and leaves live writers' files alone.
+    /// A writer killed mid-frame leaves its temporary file; the first write into that folder
+    /// removes it (its process is gone), leaves live writers' files alone, and lists the folder
+    /// once however many frames follow.
     #[test]
-    fn stale_temporaries_of_dead_writers_are_removed() {
+    fn stale_temporaries_of_dead_writers_are_removed_once_per_folder() {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("f_0001.png");
+        let temporary = |pid: u32| {
+            let own = temporary_path(&path).to_string_lossy().into_owned();
+            let own_pid = format!("-{}{TEMPORARY_SUFFIX}", std::process::id());
+            PathBuf::from(own.replace(&own_pid, &format!("-{pid}{TEMPORARY_SUFFIX}")))
+        };
         // Above Linux's largest pid (2^22): never a live process.
-        let dead = dir.path().join(".f_0001.png.partial-4194399");
-        let alive = dir.path().join(".f_0001.png.partial-1");
+        let dead = temporary(4_194_399);
+        let alive = temporary(1);
         std::fs::write(&dead, "half").unwrap();
         std::fs::write(&alive, "half").unwrap();
-        write_srgb_png(&path, 1, 1, &[Vec3::ONE]).unwrap();
+        for n in 0..50 {
+            let frame = dir.path().join(format!("f_{n:04}.png"));
+            write_srgb_png(&frame, 1, 1, &[Vec3::ONE]).unwrap();
+        }
         assert!(path.is_file());
         if cfg!(target_os = "linux") {
             assert!(!dead.exists(), "the dead writer's file stayed");
             assert!(alive.exists(), "a live process's file was removed");
+            assert_eq!(
+                stale_temporary_scans(dir.path()),
+                1,
+                "one listing for 50 frames"
+            );
         }
+    }
+
+    #[test]
+    fn temporaries_of_the_longest_legal_names_are_legal() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join(format!("{}.png", "f".repeat(251)));
+        write_srgb_png(&path, 1, 1, &[Vec3::ONE]).unwrap();
+        assert!(is_complete_frame(&path));
+        assert!(check_writable(&path).is_ok());
+        let too_long = dir.path().join(format!("{}.png", "f".repeat(252)));
+        assert!(check_writable(&too_long).is_err());
+    }
+
+    #[test]
+    fn empty_or_truncated_frames_are_not_complete() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("f.png");
+        write_srgb_png(&path, 4, 4, &[Vec3::ONE; 16]).unwrap();
+        assert!(is_complete_frame(&path));
+        let bytes = std::fs::read(&path).unwrap();
+        std::fs::write(&path, &bytes[..bytes.len() / 2]).unwrap();
+        assert!(!is_complete_frame(&path));
+        std::fs::write(&path, b"").unwrap();
+        assert!(!is_complete_frame(&path));
+        assert!(!is_complete_frame(&dir.path().join("missing.png")));
     }
 }

@@ -161,22 +161,36 @@ struct SphUnits {
 /// The field at a particle in the bulk of a fluid at rest: `kernel` with support `support`
 /// summed over a cubic lattice of spacing `spacing` (splashsurf's particle volume (2r)³), the
 /// particle itself included. An SPH threshold of 1 is the surface through such particles' field.
+///
+/// Only the ratio of the two matters (the kernel takes distances over the support), and the
+/// lattice spans `support / spacing` cells each way: callers bound it by
+/// [`MAX_SMOOTHING_LENGTH`], and a larger ratio is clamped to that.
 pub fn rest_field(kernel: Kernel, support: f32, spacing: f32) -> f32 {
-    let n = (support / spacing).ceil() as i32;
+    let cells = f64::from(support) / f64::from(spacing);
+    let cells = if cells.is_finite() {
+        cells.min(2.0 * f64::from(MAX_SMOOTHING_LENGTH))
+    } else {
+        1.0
+    };
+    let n = cells.ceil() as i32;
+    let step_sq = 1.0 / (cells * cells);
     let mut sum = 0.0f64;
     for i in -n..=n {
         for j in -n..=n {
             for k in -n..=n {
-                let d2 = (spacing * spacing) as f64 * (i * i + j * j + k * k) as f64;
-                let q = d2 / (support * support) as f64;
+                let q = step_sq * f64::from(i * i + j * j + k * k);
                 if q < 1.0 {
-                    sum += kernel.value(q as f32) as f64;
+                    sum += f64::from(kernel.value(q as f32));
                 }
             }
         }
     }
     sum as f32
 }
+
+/// The largest SPH smoothing length, in particle radii, that a job takes: splashsurf's are 1.2
+/// to 4, and past this the support holds more than a quarter of a million particles.
+pub const MAX_SMOOTHING_LENGTH: f32 = 32.0;
 
 /// Where a job's balls come from.
 #[derive(Clone, Debug)]
@@ -846,6 +860,15 @@ impl RenderJob {
             ));
         }
         let smoothing = r.positive("smoothing_length", smoothing)?.unwrap_or(2.0);
+        if smoothing > MAX_SMOOTHING_LENGTH {
+            return Err(r.bad(
+                "smoothing_length",
+                smoothing,
+                format!(
+                    "at most {MAX_SMOOTHING_LENGTH} particle radii (splashsurf's are 1.2 to 4)"
+                ),
+            ));
+        }
         let surface = r.positive("surface_threshold", surface)?.unwrap_or(0.6);
         Ok(Some(SphUnits {
             support: 2.0 * smoothing * particle_radius,

@@ -42,6 +42,19 @@ pub mod workload;
 
 pub use error::{Error, Result};
 
+/// Most worker threads a render may ask for: past this a pool spends its time starting threads
+/// (10 000 took 15 s to fail) and no machine has the cores.
+pub const MAX_THREADS: usize = 1024;
+
+/// Why `threads` worker threads cannot be used, or `None` when they can (1..=[`MAX_THREADS`]).
+pub fn threads_problem(threads: usize) -> Option<String> {
+    match threads {
+        0 => Some("must be at least 1".into()),
+        n if n > MAX_THREADS => Some(format!("at most {MAX_THREADS}")),
+        _ => None,
+    }
+}
+
 /// A list of names for a message: `"a, b or c"`.
 ///
 /// ```

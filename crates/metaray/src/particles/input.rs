@@ -166,7 +166,12 @@ fn over_budget(path: &Path, budget: u64, size: u64) -> Error {
 }
 
 /// Reads `source` to its end in chunks, checking each as it comes.
-fn read_checked(path: &Path, mut source: impl Read, budget: u64, expect: Expect) -> Result<Vec<u8>> {
+fn read_checked(
+    path: &Path,
+    mut source: impl Read,
+    budget: u64,
+    expect: Expect,
+) -> Result<Vec<u8>> {
     const CHUNK: usize = 1 << 16;
     let mut out = Vec::new();
     let mut checked_start = false;
@@ -211,7 +216,10 @@ fn read_checked(path: &Path, mut source: impl Read, budget: u64, expect: Expect)
                     if !starts.iter().any(|s| start.starts_with(s)) {
                         return Err(bad_file(
                             path,
-                            format!("not a {format} file: it starts {}", super::quote_bytes(start)),
+                            format!(
+                                "not a {format} file: it starts {}",
+                                super::quote_bytes(start)
+                            ),
                         ));
                     }
                 }

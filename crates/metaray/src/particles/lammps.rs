@@ -60,7 +60,13 @@ pub fn parse_from(text: &str, path: &Path, first_line: usize) -> Result<Particle
             if line.is_empty() {
                 continue;
             }
-            return Err(error(n, format!("expected an ITEM: line, found '{}'", crate::error::quoted(line))));
+            return Err(error(
+                n,
+                format!(
+                    "expected an ITEM: line, found '{}'",
+                    crate::error::quoted(line)
+                ),
+            ));
         };
         let item = item.trim();
         if item.starts_with("TIMESTEP") || item.starts_with("TIME") || item.starts_with("UNITS") {
@@ -69,9 +75,12 @@ pub fn parse_from(text: &str, path: &Path, first_line: usize) -> Result<Particle
             let (m, count) = lines
                 .next()
                 .ok_or_else(|| error(n, "no atom count".into()))?;
-            let count: usize = count
-                .parse()
-                .map_err(|_| error(m, format!("'{}' is not an atom count", crate::error::quoted(count))))?;
+            let count: usize = count.parse().map_err(|_| {
+                error(
+                    m,
+                    format!("'{}' is not an atom count", crate::error::quoted(count)),
+                )
+            })?;
             // Each atom's line takes at least 6 bytes ("1 1 0 0 0\n" has more): refuse counts the
             // file cannot hold before allocating for them.
             if count > text.len() / 6 {
@@ -94,9 +103,17 @@ pub fn parse_from(text: &str, path: &Path, first_line: usize) -> Result<Particle
                     .split_ascii_whitespace()
                     .map(|t| t.parse::<f32>())
                     .collect::<std::result::Result<_, _>>()
-                    .map_err(|_| error(m, format!("'{}' are not box bounds", crate::error::quoted(l))))?;
+                    .map_err(|_| {
+                        error(
+                            m,
+                            format!("'{}' are not box bounds", crate::error::quoted(l)),
+                        )
+                    })?;
                 if v.len() < 2 {
-                    return Err(error(m, format!("'{}' are not box bounds", crate::error::quoted(l))));
+                    return Err(error(
+                        m,
+                        format!("'{}' are not box bounds", crate::error::quoted(l)),
+                    ));
                 }
                 bounds.push([v[0], v[1]]);
             }
@@ -165,9 +182,16 @@ fn read_atoms<'a>(
             ));
         }
         for (c, f) in fields.iter().enumerate() {
-            let v: f32 = f
-                .parse()
-                .map_err(|_| error(n, format!("column '{}': '{}' is not a number", crate::error::quoted(&names[c]), crate::error::quoted(f))))?;
+            let v: f32 = f.parse().map_err(|_| {
+                error(
+                    n,
+                    format!(
+                        "column '{}': '{}' is not a number",
+                        crate::error::quoted(&names[c]),
+                        crate::error::quoted(f)
+                    ),
+                )
+            })?;
             values[c].push(v);
         }
     }

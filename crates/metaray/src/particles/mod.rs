@@ -594,7 +594,9 @@ pub(crate) fn read_bytes(path: &Path, expect: input::Expect) -> Result<std::sync
 /// Bytes of a file quoted in an error: at most [`QUOTE_BYTES`] of them, escaped, so that a binary
 /// file or a 10 MB line gives a short, printable message.
 pub(crate) fn quote_bytes(bytes: &[u8]) -> String {
-    crate::error::quoted(&String::from_utf8_lossy(&bytes[..bytes.len().min(QUOTE_BYTES)]))
+    crate::error::quoted(&String::from_utf8_lossy(
+        &bytes[..bytes.len().min(QUOTE_BYTES)],
+    ))
 }
 
 /// See [`quote_bytes`].

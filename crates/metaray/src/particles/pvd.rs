@@ -26,7 +26,10 @@ pub fn read(path: &Path) -> Result<Vec<(f32, PathBuf)>> {
             let at = tag.find(&format!("{name}="))? + name.len() + 1;
             // XML quotes its attributes with ' or "; anything else (a multibyte character
             // included) is no attribute value.
-            let quote = tag[at..].chars().next().filter(|c| *c == '"' || *c == '\'')?;
+            let quote = tag[at..]
+                .chars()
+                .next()
+                .filter(|c| *c == '"' || *c == '\'')?;
             let rest = &tag[at + 1..];
             Some(rest[..rest.find(quote)?].to_string())
         };

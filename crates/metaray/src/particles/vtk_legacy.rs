@@ -73,7 +73,12 @@ impl<'a> Cursor<'a> {
             "int" | "unsigned_int" | "float" => 4,
             "long" | "unsigned_long" | "double" | "vtktypeint64" | "vtktypeuint64"
             | "vtkIdType" => 8,
-            other => return self.fail(format!("unknown data type '{}'", crate::error::quoted(other))),
+            other => {
+                return self.fail(format!(
+                    "unknown data type '{}'",
+                    crate::error::quoted(other)
+                ))
+            }
         };
         let left = self.bytes.len() - self.at;
         if self.binary {
@@ -313,7 +318,10 @@ pub fn parse(bytes: &[u8]) -> std::result::Result<Particles, Failure> {
                     _ => (3, words.next().unwrap_or("float").to_string()),
                 };
                 if components == 0 || components > 1024 {
-                    return c.fail(format!("'{}' has {components} components", crate::error::quoted(&name)));
+                    return c.fail(format!(
+                        "'{}' has {components} components",
+                        crate::error::quoted(&name)
+                    ));
                 }
                 let mut values = c.values(n * components, &kind)?;
                 if keyword == "COLOR_SCALARS" && c.binary {
@@ -339,7 +347,10 @@ pub fn parse(bytes: &[u8]) -> std::result::Result<Particles, Failure> {
                     let tuples = count(&c, w.next(), "the tuple count")?;
                     let kind = w.next().unwrap_or("float").to_string();
                     if components == 0 || components > 1024 {
-                        return c.fail(format!("'{}' has {components} components", crate::error::quoted(&name)));
+                        return c.fail(format!(
+                            "'{}' has {components} components",
+                            crate::error::quoted(&name)
+                        ));
                     }
                     let values = c.values(
                         tuples

@@ -81,10 +81,15 @@ pub fn parse_from(text: &str, path: &Path, first_line: usize) -> Result<Particle
     let (n, count_line) = lines
         .find(|(_, l)| !l.trim().is_empty())
         .ok_or_else(|| error(1, "empty file: expected the atom count".into()))?;
-    let count: usize = count_line
-        .trim()
-        .parse()
-        .map_err(|_| error(n, format!("'{}' is not an atom count", crate::error::quoted(count_line.trim()))))?;
+    let count: usize = count_line.trim().parse().map_err(|_| {
+        error(
+            n,
+            format!(
+                "'{}' is not an atom count",
+                crate::error::quoted(count_line.trim())
+            ),
+        )
+    })?;
     // An atom's line takes at least 8 bytes ("H 0 0 0\n").
     let room = text.len() / 8 + 1;
     if count > room {
@@ -164,9 +169,12 @@ pub fn parse_from(text: &str, path: &Path, first_line: usize) -> Result<Particle
             ));
         }
         let number = |i: usize| -> Result<f32> {
-            fields[i]
-                .parse::<f32>()
-                .map_err(|_| error(m, format!("'{}' is not a number", crate::error::quoted(fields[i]))))
+            fields[i].parse::<f32>().map_err(|_| {
+                error(
+                    m,
+                    format!("'{}' is not a number", crate::error::quoted(fields[i])),
+                )
+            })
         };
         positions.push(Vec3::new(
             number(pos_at)?,
