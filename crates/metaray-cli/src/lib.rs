@@ -31,14 +31,22 @@ struct Cli {
 #[derive(Subcommand)]
 enum Command {
     /// Render one frame of a demo or a particle file to PNG (or an AOV to PNG/PFM).
+    // A value such as -1 is the flag's value, refused by its parser with the flag named.
+    #[command(allow_negative_numbers = true)]
     Render(Box<RenderArgs>),
     /// Measure BVH builds and tracing, and compare with POV-Ray; prints a table.
+    // A value such as -1 is the flag's value, refused by its parser with the flag named.
+    #[command(allow_negative_numbers = true)]
     Bench(bench::BenchArgs),
     /// Animate the paper's demos on the GPU for a fixed number of frames; prints a table.
+    // A value such as -1 is the flag's value, refused by its parser with the flag named.
+    #[command(allow_negative_numbers = true)]
     BenchGpu(gpu_bench::GpuBenchArgs),
     /// Open a window to fly around a demo, a particle file or a sequence: left drag orbits,
     /// right/middle drag pans, the wheel zooms, F frames all, space plays, ←/→ step, S saves a
     /// screenshot, Esc/Q quit. Takes render's scene flags.
+    // A value such as -1 is the flag's value, refused by its parser with the flag named.
+    #[command(allow_negative_numbers = true)]
     View(Box<ViewArgs>),
 }
 

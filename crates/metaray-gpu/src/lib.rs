@@ -303,7 +303,7 @@ impl Backend for GpuBackend {
         settings.validate()?;
         scene.validate()?;
         let n = scene.balls.len();
-        params.check_budget(n)?;
+        params.check_budget_with(n, settings.image_bytes())?;
         let builder = self.builder()?;
         let ctx = &self.ctx;
         let mut buffers = self.buffers.lock().unwrap_or_else(|p| p.into_inner());
@@ -522,7 +522,8 @@ fn render_demo_animation_on_device(
         }
     }
     let balls = swirl.len();
-    job.build.check_budget(balls)?;
+    job.build
+        .check_budget_with(balls, job.settings.image_bytes())?;
     let builder = backend.builder()?;
     builder.check(ctx, balls, job.build.max_leaf_size)?;
     let animator = GpuAnimator::new(ctx, &swirl)?;

@@ -63,7 +63,7 @@ pub enum Error {
     },
     /// The build would need more memory than the budget allows.
     #[error(
-        "{balls} balls need about {needed_bytes} bytes to build, more than the memory budget of \
+        "{balls} balls need about {needed_bytes} bytes to build and render, more than the memory budget of \
          {budget_bytes} bytes; raise the budget or render fewer balls"
     )]
     MemoryBudget {

@@ -188,6 +188,12 @@ pub fn rest_field(kernel: Kernel, support: f32, spacing: f32) -> f32 {
     sum as f32
 }
 
+/// The fewest frames per second a job takes (one frame every 1000 s): below it a sequence's
+/// frame times, n / fps, leave any scene's scale.
+pub const MIN_FPS: f32 = 1e-3;
+/// The most frames per second a job takes.
+pub const MAX_FPS: f32 = 1e6;
+
 /// The largest SPH smoothing length, in particle radii, that a job takes: splashsurf's are 1.2
 /// to 4, and past this the support holds more than a quarter of a million particles.
 pub const MAX_SMOOTHING_LENGTH: f32 = 32.0;
@@ -514,6 +520,9 @@ impl RenderJob {
                 r.pick("demo", None, |f| f.particles.demo.clone()),
             )
         };
+        if particles.as_ref().is_some_and(|p| p.as_os_str().is_empty()) {
+            return Err(r.bad("particles", "''", "an empty file name"));
+        }
         let format_name = r.pick("format", o.format.clone(), |f| f.particles.format.clone());
         let format = r.named(
             "format",
@@ -559,8 +568,12 @@ impl RenderJob {
         };
 
         let fps = r.pick("fps", o.fps, |f| f.output.fps).unwrap_or(24.0);
-        if !(fps.is_finite() && fps > 0.0) {
-            return Err(r.bad("fps", fps, "must be a number > 0"));
+        if !(fps.is_finite() && (MIN_FPS..=MAX_FPS).contains(&fps)) {
+            return Err(r.bad(
+                "fps",
+                fps,
+                format!("must be a number from {MIN_FPS} to {MAX_FPS}"),
+            ));
         }
         let time = r.pick("time", o.time, |_| None).unwrap_or(0.0);
         if !time.is_finite() {
@@ -753,6 +766,24 @@ impl RenderJob {
         }
         if let Some(mib) = r.pick("memory_budget", o.memory_budget_mib, |_| None) {
             build.memory_budget_bytes = mib.saturating_mul(1 << 20);
+        }
+        // The image's buffers are allocated whatever the scene: refused up front when they
+        // alone pass the budget (each frame then checks them with its BVH's).
+        if settings.image_bytes() > build.memory_budget_bytes {
+            let name = if r.origins.contains_key("width") {
+                "width"
+            } else {
+                "height"
+            };
+            return Err(r.bad(
+                name,
+                format!("{} (a {}×{} image)", if name == "width" { settings.width } else { settings.height }, settings.width, settings.height),
+                format!(
+                    "the image needs about {} bytes, more than the memory budget of {} bytes (--memory-budget MIB raises it)",
+                    settings.image_bytes(),
+                    build.memory_budget_bytes
+                ),
+            ));
         }
         let on_error_name = r.pick("on_error", o.on_error.clone(), |_| None);
         let on_error = r
@@ -1464,7 +1495,8 @@ pub fn render_serially<B: Backend + ?Sized>(
         let t = Instant::now();
         let scene = job.frame_scene(template, k, balls);
         // Refused input gets its one line before the sink announces the frame.
-        job.build.check_budget(scene.balls.len())?;
+        job.build
+            .check_budget_with(scene.balls.len(), job.settings.image_bytes())?;
         sink.starting(frame.number);
         let rows = |rows: u32| sink.rows_done(rows);
         let (image, build) = if job.exr_layers {

@@ -63,6 +63,11 @@ impl RenderSettings {
         }
     }
 
+    /// Bytes the frame's image buffers take at most (see [`IMAGE_BYTES_PER_PIXEL`]).
+    pub fn image_bytes(&self) -> u64 {
+        u64::from(self.width) * u64::from(self.height) * IMAGE_BYTES_PER_PIXEL
+    }
+
     /// Refuses empty images and absurd sample counts.
     pub fn validate(&self) -> Result<()> {
         let bad = |name: &str, value: u32, reason: &str| {
@@ -87,6 +92,10 @@ impl RenderSettings {
         Ok(())
     }
 }
+
+/// Bytes per pixel of a frame's image buffers, at most: the radiance and its samples' sums
+/// (12 + 12), an AOV (12), the encoded PNG or EXR layers (up to 28).
+pub const IMAGE_BYTES_PER_PIXEL: u64 = 64;
 
 /// Pixel data of a rendered frame, row-major from the top-left.
 #[derive(Clone, Debug)]

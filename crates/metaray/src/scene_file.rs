@@ -257,6 +257,29 @@ impl SceneFile {
                     reason: "two camera keyframes have the same frame".into(),
                 });
             }
+            // TOML has nan and inf: a keyframe holding one is refused at its own table.
+            for (i, key) in camera.keyframes.iter().enumerate() {
+                let values = key
+                    .position
+                    .iter()
+                    .chain(&key.look_at)
+                    .chain(key.up.iter().flatten())
+                    .chain(&key.fov);
+                if values.clone().any(|v| !v.is_finite()) {
+                    let line = text
+                        .match_indices("[[camera.keyframes]]")
+                        .nth(i)
+                        .map_or(1, |(at, _)| 1 + text[..at].matches('\n').count());
+                    return Err(Error::Parse {
+                        path: path.to_path_buf(),
+                        line,
+                        reason: format!(
+                            "camera keyframe at frame {}: position, look_at, up and fov must be finite numbers",
+                            key.frame
+                        ),
+                    });
+                }
+            }
         }
         Ok(scene)
     }

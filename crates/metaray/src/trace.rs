@@ -17,8 +17,11 @@
 //! entered before that sample, so every ball holding the sample is known (a ball's chord starts
 //! no earlier than its leaf's box). The search stops at the first crossing, so a ray reads the
 //! balls before its hit and the nodes around them, not whole leaves' neighbourhoods as the paper's
-//! per-leaf duplicates make it do. The WGSL twin in `metaray-gpu` follows the same steps with the
-//! same fixed capacities ([`SWEEP_NODES`], [`SWEEP_PENDING`]).
+//! per-leaf duplicates make it do. The WGSL twin in `metaray-gpu` follows the same steps in fixed
+//! arrays ([`SWEEP_NODES`], [`SWEEP_PENDING`]), where the CPU keeps heaps. Where more than
+//! [`GALLOP_ACTIVE`] supports overlap, the CPU also gallops: one bound over a stretch of many
+//! events, whose length doubles while it proves the field stays on the start side, so that a ray
+//! through N overlapping supports costs O(N log N) rather than a bound per event.
 
 use crate::bvh::{Bvh, BvhNode};
 use crate::geometry::Ray;
@@ -330,41 +333,109 @@ impl Active {
     }
 }
 
-/// Nodes entered but not yet opened, and balls seen but not yet entered, that the sweep keeps
-/// (the GPU's fixed arrays have these sizes). Past them the farthest is dropped and the window
-/// ends where it began; the next window starts from the root there.
+/// Nodes entered but not yet opened, and balls seen but not yet entered, that the GPU's sweep
+/// keeps in fixed arrays. Past them it drops the farthest and its window ends where it began; the
+/// next window starts from the root there. The CPU's sweep keeps both in heaps without a bound,
+/// in one window, so that its queues cost O(log n) an entry however many supports overlap.
 pub const SWEEP_NODES: usize = 32;
 /// See [`SWEEP_NODES`].
 pub const SWEEP_PENDING: usize = 32;
 
-/// Keeps `list` sorted by decreasing key (the nearest last) with at most `capacity` entries;
-/// returns the key of an entry dropped to make room.
-#[inline]
-fn insert_nearest_last<T: Copy>(
-    list: &mut Vec<(f32, T)>,
+/// Active balls past which the CPU's sweep gallops: a step then spans several events when the
+/// segment's bound over them all proves that the field stays on the start side. Below it (dense
+/// fluids hold about 40) the sweep steps from event to event as its WGSL twin does.
+pub const GALLOP_ACTIVE: usize = 64;
+
+/// An entry of the sweep's queues: the nearest first, and at equal keys the first queued first
+/// (the WGSL twin orders ties alike).
+#[derive(Clone, Copy)]
+struct Queued<T> {
     key: f32,
+    order: u32,
     item: T,
-    capacity: usize,
-) -> Option<f32> {
-    // From the nearest end: a newly seen node or ball is usually among the nearest. At equal
-    // keys the new entry goes before the others (the WGSL twin sorts ties alike).
-    // Entries move up one slot each rather than being swapped: a swap reloads the entry it just
-    // stored, which stalls on store forwarding.
-    list.push((key, item));
-    let mut at = list.len() - 1;
-    while at > 0 && list[at - 1].0 <= key {
-        list[at] = list[at - 1];
-        at -= 1;
+}
+
+impl<T> PartialEq for Queued<T> {
+    fn eq(&self, other: &Self) -> bool {
+        self.cmp(other) == std::cmp::Ordering::Equal
     }
-    list[at] = (key, item);
-    (list.len() > capacity).then(|| list.remove(0).0)
+}
+
+impl<T> Eq for Queued<T> {}
+
+impl<T> PartialOrd for Queued<T> {
+    fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
+        Some(self.cmp(other))
+    }
+}
+
+impl<T> Ord for Queued<T> {
+    /// Reversed, so that `BinaryHeap`'s greatest is the nearest.
+    fn cmp(&self, other: &Self) -> std::cmp::Ordering {
+        other
+            .key
+            .total_cmp(&self.key)
+            .then(other.order.cmp(&self.order))
+    }
+}
+
+/// A min-queue of the sweep: the nearest key first, ties in the order queued.
+struct Queue<T> {
+    heap: std::collections::BinaryHeap<Queued<T>>,
+    queued: u32,
+}
+
+impl<T> Default for Queue<T> {
+    fn default() -> Self {
+        Queue {
+            heap: std::collections::BinaryHeap::new(),
+            queued: 0,
+        }
+    }
+}
+
+impl<T: Copy> Queue<T> {
+    fn clear(&mut self) {
+        self.heap.clear();
+        self.queued = 0;
+    }
+
+    /// The levels a push or pop walks.
+    #[inline]
+    fn levels(&self) -> u64 {
+        u64::from(usize::BITS - self.heap.len().leading_zeros())
+    }
+
+    #[inline]
+    fn push(&mut self, key: f32, item: T) -> u64 {
+        let levels = self.levels() + 1;
+        self.heap.push(Queued {
+            key,
+            order: self.queued,
+            item,
+        });
+        self.queued = self.queued.wrapping_add(1);
+        levels
+    }
+
+    #[inline]
+    fn nearest(&self) -> Option<(f32, T)> {
+        self.heap.peek().map(|q| (q.key, q.item))
+    }
+
+    /// The nearest entry, removed, and the levels its removal walked.
+    #[inline]
+    fn pop(&mut self) -> Option<((f32, T), u64)> {
+        let levels = self.levels();
+        self.heap.pop().map(|q| ((q.key, q.item), levels))
+    }
 }
 
 /// Reused per thread: no allocation per ray.
 #[derive(Default)]
 struct SweepScratch {
-    nodes: Vec<(f32, u32)>,
-    pending: Vec<(f32, Chord)>,
+    nodes: Queue<u32>,
+    pending: Queue<Chord>,
     active: Vec<Active>,
 }
 
@@ -372,47 +443,92 @@ thread_local! {
     static SWEEP: std::cell::RefCell<SweepScratch> = std::cell::RefCell::new(SweepScratch::default());
 }
 
-/// What the sweep knows in one window `[w0, w1)` of the ray: the nodes entered but not opened
-/// (nearest last), the balls seen but not entered (nearest last), and the active balls.
+/// The sweep's work, counted per thread for the tests of its cost.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct SweepWork {
+    /// Steps of the node and pending queues: each push or pop of a heap of n entries counts
+    /// its ⌈log2(n + 1)⌉ levels.
+    pub queue_steps: u64,
+    /// Balls filed: each a (ray, ball) pair read.
+    pub balls_filed: u64,
+    /// Active balls read to find the next event or drop the balls left (one each per event).
+    pub active_reads: u64,
+    /// Rays swept.
+    pub rays: u64,
+}
+
+thread_local! {
+    static WORK: std::cell::Cell<SweepWork> = const {
+        std::cell::Cell::new(SweepWork {
+            queue_steps: 0,
+            balls_filed: 0,
+            active_reads: 0,
+            rays: 0,
+        })
+    };
+}
+
+/// The sweep's work on this thread since the last call (see [`SweepWork`]).
+pub fn take_sweep_work() -> SweepWork {
+    WORK.take()
+}
+
+fn add_work(work: SweepWork) {
+    let mut total = WORK.get();
+    total.queue_steps += work.queue_steps;
+    total.balls_filed += work.balls_filed;
+    total.active_reads += work.active_reads;
+    total.rays += work.rays;
+    WORK.set(total);
+}
+
+/// What the sweep knows of the ray: the nodes entered but not opened, the balls seen but not
+/// entered, and the active balls.
 struct Window<'a> {
     bvh: &'a Bvh,
     ray: &'a Ray,
     w0: f32,
-    /// Where the window ends: lowered when a full list drops its farthest entry, since past
-    /// that entry's distance the lists no longer hold everything the ray meets.
+    /// Where the sweep ends.
     w1: f32,
     /// The sweep's position: every event before it has been applied.
     position: f32,
-    /// Multiplies [`SWEEP_NODES`] and [`SWEEP_PENDING`].
-    capacity: usize,
-    nodes: &'a mut Vec<(f32, u32)>,
-    pending: &'a mut Vec<(f32, Chord)>,
+    nodes: &'a mut Queue<u32>,
+    pending: &'a mut Queue<Chord>,
     active: &'a mut Vec<Active>,
     leaf_visits: u64,
+    work: SweepWork,
 }
 
 impl Window<'_> {
     /// The next event: the nearest pending entry, center or exit.
     #[inline]
-    fn next_event(&self) -> f32 {
-        let mut t = self.pending.last().map_or(f32::INFINITY, |p| p.0);
+    fn next_event(&mut self) -> f32 {
+        let mut t = self.pending.nearest().map_or(f32::INFINITY, |p| p.0);
         for a in self.active.iter() {
             if a.next < t {
                 t = a.next;
             }
         }
+        self.work.active_reads += self.active.len() as u64;
         t
     }
 
     /// Opens every node the ray enters before the next event and returns that event: then every
     /// ball whose support holds it is known.
     fn open_until_next_event(&mut self) -> f32 {
-        let mut te = self.next_event();
-        while let Some(&(entry, index)) = self.nodes.last() {
-            if entry > te || entry >= self.w1 {
+        let te = self.next_event();
+        self.open_nodes(te, None)
+    }
+
+    /// Opens the nodes the ray enters before `te` (lowered as balls are filed), or before
+    /// `until` when given; returns `te` as lowered.
+    fn open_nodes(&mut self, mut te: f32, until: Option<f32>) -> f32 {
+        let limit = |te: f32| until.unwrap_or(te);
+        while let Some((entry, index)) = self.nodes.nearest() {
+            if entry > limit(te) || entry >= self.w1 {
                 break;
             }
-            self.nodes.pop();
+            self.work.queue_steps += self.nodes.pop().map_or(0, |(_, levels)| levels);
             // Descend into the nearer child directly while it is due, as a depth-first
             // traversal would, instead of queueing it.
             let mut index = index;
@@ -423,7 +539,7 @@ impl Window<'_> {
                     break;
                 }
                 match self.queue_children(index, node) {
-                    Some((entry, near)) if entry <= te && entry < self.w1 => index = near,
+                    Some((entry, near)) if entry <= limit(te) && entry < self.w1 => index = near,
                     Some((entry, near)) => {
                         self.queue(entry, near);
                         break;
@@ -433,6 +549,19 @@ impl Window<'_> {
             }
         }
         te
+    }
+
+    /// Makes active, from the position on, every ball whose support the ray enters before `b`:
+    /// then the active balls are all that can contribute over `[position, b]` (those whose
+    /// chords end or start inside it add zero outside them).
+    fn activate_until(&mut self, b: f32) {
+        self.open_nodes(f32::INFINITY, Some(b));
+        while self.pending.nearest().is_some_and(|p| p.0 <= b) {
+            let ((_, c), levels) = self.pending.pop().expect("checked");
+            self.work.queue_steps += levels;
+            self.active
+                .push(Active::entered(c.ball, self.position, c.exit));
+        }
     }
 
     /// Queues the farther child the ray enters and returns the nearer one.
@@ -456,11 +585,7 @@ impl Window<'_> {
 
     #[inline]
     fn queue(&mut self, entry: f32, node: u32) {
-        if let Some(dropped) =
-            insert_nearest_last(self.nodes, entry, node, SWEEP_NODES * self.capacity)
-        {
-            self.w1 = self.w1.min(dropped);
-        }
+        self.work.queue_steps += self.nodes.push(entry, node);
     }
 
     /// Files the leaf's balls that the ray crosses in the window: active when the sweep is
@@ -482,6 +607,7 @@ impl Window<'_> {
         if exit <= self.position || enter >= self.w1 {
             return;
         }
+        self.work.balls_filed += 1;
         let ball = RayBall {
             center_t,
             miss_sq,
@@ -493,21 +619,19 @@ impl Window<'_> {
             *te = te.min(active.next);
             self.active.push(active);
         } else {
-            let chord = Chord { enter, exit, ball };
-            let capacity = SWEEP_PENDING * self.capacity;
-            if let Some(dropped) = insert_nearest_last(self.pending, enter, chord, capacity) {
-                self.w1 = self.w1.min(dropped);
-            }
+            self.work.queue_steps += self.pending.push(enter, Chord { enter, exit, ball });
             *te = te.min(enter);
         }
     }
 
     /// Applies the events at `t`: balls entered, centers passed, balls left.
     fn advance_to(&mut self, t: f32) {
-        while self.pending.last().is_some_and(|p| p.0 <= t) {
-            let (_, c) = self.pending.pop().expect("checked");
+        while self.pending.nearest().is_some_and(|p| p.0 <= t) {
+            let ((_, c), levels) = self.pending.pop().expect("checked");
+            self.work.queue_steps += levels;
             self.active.push(Active::entered(c.ball, c.enter, c.exit));
         }
+        self.work.active_reads += self.active.len() as u64;
         self.active.retain_mut(|a| {
             if a.next <= t {
                 a.next = a.exit;
@@ -665,90 +789,110 @@ fn sweep_hit_with<const K: usize>(
     let threshold = bvh.threshold;
     let tolerance = bvh.scene_scale() * RELATIVE_TOLERANCE;
     SWEEP.with_borrow_mut(|scratch| {
-        let mut capacity = 1;
-        let mut w0 = t_min;
+        scratch.nodes.clear();
+        scratch.pending.clear();
+        scratch.active.clear();
+        let mut window = Window {
+            bvh,
+            ray,
+            w0: t_min,
+            w1: t_max,
+            position: t_min,
+            nodes: &mut scratch.nodes,
+            pending: &mut scratch.pending,
+            active: &mut scratch.active,
+            leaf_visits: 0,
+            work: SweepWork {
+                rays: 1,
+                ..SweepWork::default()
+            },
+        };
+        if let Some(entry) = root.ray_entry(ray, t_min, t_max) {
+            window.queue(entry, 0);
+        }
         // The last event while the sweep is inside some support, with the field − threshold
-        // there when it was sampled.
-        let mut previous: Option<(f32, Option<f32>)> = None;
-        loop {
-            scratch.nodes.clear();
-            scratch.pending.clear();
-            scratch.active.clear();
-            let mut window = Window {
-                bvh,
-                ray,
-                w0,
-                w1: t_max,
-                position: w0,
-                capacity,
-                nodes: &mut scratch.nodes,
-                pending: &mut scratch.pending,
-                active: &mut scratch.active,
-                leaf_visits: 0,
-            };
-            if let Some(entry) = root.ray_entry(ray, w0, t_max) {
-                window.nodes.push((entry, 0));
+        // there when it was sampled. The balls whose supports hold t_min are known once the
+        // nodes before the first event are open.
+        let mut te = window.open_until_next_event();
+        let mut previous: Option<(f32, Option<f32>)> =
+            (!window.active.is_empty()).then_some((t_min, None));
+        // The length a galloping step tries next (see GALLOP_ACTIVE).
+        let mut gallop: Option<f32> = None;
+        let found = loop {
+            let at_end = te >= window.w1;
+            if at_end {
+                te = window.w1;
             }
-            // The balls whose supports hold w0 are known once the nodes before the first event
-            // are open.
-            let mut te = window.open_until_next_event();
-            if window.w1 <= w0 {
-                // More nodes or balls meet at the window's start than the lists keep.
-                *leaf_visits += window.leaf_visits;
-                capacity *= 2;
-                continue;
+            if te == f32::INFINITY {
+                break None;
             }
+            // Where more supports overlap than GALLOP_ACTIVE, a step spans as many events as
+            // one bound can clear: the reach doubles while the bound proves the field stays on
+            // the start side, so N overlapping supports cost O(N log N) samples of the bound
+            // rather than one per event.
+            if window.active.len() > GALLOP_ACTIVE && !at_end {
+                if let Some((a, _)) = previous {
+                    let reach = *gallop.get_or_insert((te - a).max(tolerance));
+                    let b = (a + reach).min(window.w1);
+                    if b > te {
+                        window.activate_until(b);
+                        let sweep = Sweep::<K> {
+                            threshold,
+                            starts_inside,
+                            tolerance,
+                            t_min,
+                            t_max,
+                            refine,
+                            active: window.active,
+                        };
+                        window.work.active_reads += window.active.len() as u64;
+                        if !sweep.segment_may_cross(a, b) {
+                            window.advance_to(b);
+                            previous = (!window.active.is_empty()).then_some((b, None));
+                            gallop = Some(2.0 * reach);
+                            te = window.open_until_next_event();
+                            continue;
+                        }
+                        gallop = Some((0.25 * reach).max(tolerance));
+                        te = window.open_until_next_event();
+                        continue;
+                    }
+                }
+            }
+            if !window.active.is_empty() {
+                let sweep = Sweep::<K> {
+                    threshold,
+                    starts_inside,
+                    tolerance,
+                    t_min,
+                    t_max,
+                    refine,
+                    active: window.active,
+                };
+                let mut sampled = None;
+                if let Some((a, ga)) = previous {
+                    let (crossing, gb) = sweep.segment(a, ga, te);
+                    if crossing.is_some() {
+                        break crossing;
+                    }
+                    sampled = gb;
+                }
+                previous = Some((te, sampled));
+            }
+            if at_end {
+                break None;
+            }
+            window.advance_to(te);
             if window.active.is_empty() {
                 previous = None;
             } else if previous.is_none() {
-                previous = Some((w0, None));
+                previous = Some((te, None));
             }
-            let found = loop {
-                let at_end = te >= window.w1;
-                if at_end {
-                    te = window.w1;
-                }
-                if te == f32::INFINITY {
-                    break None;
-                }
-                if !window.active.is_empty() {
-                    let sweep = Sweep::<K> {
-                        threshold,
-                        starts_inside,
-                        tolerance,
-                        t_min,
-                        t_max,
-                        refine,
-                        active: window.active,
-                    };
-                    let mut sampled = None;
-                    if let Some((a, ga)) = previous {
-                        let (crossing, gb) = sweep.segment(a, ga, te);
-                        if crossing.is_some() {
-                            break crossing;
-                        }
-                        sampled = gb;
-                    }
-                    previous = Some((te, sampled));
-                }
-                if at_end {
-                    break None;
-                }
-                window.advance_to(te);
-                if window.active.is_empty() {
-                    previous = None;
-                } else if previous.is_none() {
-                    previous = Some((te, None));
-                }
-                te = window.open_until_next_event();
-            };
-            *leaf_visits += window.leaf_visits;
-            let w1 = window.w1;
-            if found.is_some() || w1 >= t_max || te == f32::INFINITY {
-                return found;
-            }
-            w0 = w1;
-        }
+            te = window.open_until_next_event();
+        };
+        *leaf_visits += window.leaf_visits;
+        add_work(window.work);
+        found
     })
 }
 

@@ -46,6 +46,45 @@ fn fast_intersector_agrees_with_reference_on_random_scenes() {
     );
 }
 
+/// Scenes where a ray crosses more supports than `GALLOP_ACTIVE`, so that the CPU sweep's
+/// galloping steps (one bound over many events) are taken, against the same dense stepping.
+#[test]
+fn galloping_sweep_agrees_with_reference_where_many_supports_overlap() {
+    use metaray::trace::GALLOP_ACTIVE;
+    let mut total = Agreement::default();
+    for seed in 0..8u64 {
+        let mut rng = SplitMix64(seed * 104_729 + 3);
+        let kernel = Kernel::ALL[seed as usize % 4];
+        let count = 3 * GALLOP_ACTIVE + (seed as usize * 37) % 200;
+        let balls = random_balls(&mut rng, count, 3.0, 2.0, 4.0, 0.1);
+        // A threshold the overlap reaches only well inside the cluster.
+        let threshold = 0.05 * count as f32;
+        let bvh = bvh::build(balls, kernel, threshold, &BuildParams::fast()).unwrap();
+        let rays = random_rays(&mut rng, &bvh.bounds, 150);
+        total.add(compare_with_reference(
+            &bvh,
+            &rays,
+            0.004,
+            2e-3 * bvh.scene_scale(),
+        ));
+    }
+    println!(
+        "galloping disagreement: {} of {} rays; reference hits {}",
+        total.hit_mismatches + total.distance_mismatches,
+        total.rays,
+        total.reference_hits
+    );
+    assert!(
+        total.reference_hits > total.rays / 5,
+        "scenes too sparse to test anything"
+    );
+    assert!(
+        total.disagreement_rate() <= 0.005,
+        "disagreement {:.3} % > 0.5 %",
+        100.0 * total.disagreement_rate()
+    );
+}
+
 #[test]
 fn rays_starting_inside_find_the_exit() {
     let balls = vec![Ball::new(Vec3::ZERO, 2.0, 1.0)];

@@ -166,7 +166,14 @@ impl BuildParams {
     /// Refuses a build of `balls` balls whose estimate ([`BUILD_BYTES_PER_BALL`]) exceeds the
     /// memory budget, before anything is allocated (every builder checks it).
     pub fn check_budget(&self, balls: usize) -> crate::Result<()> {
-        let needed = balls as u64 * BUILD_BYTES_PER_BALL;
+        self.check_budget_with(balls, 0)
+    }
+
+    /// [`BuildParams::check_budget`] with `other_bytes` (a frame's image buffers) already spent.
+    pub fn check_budget_with(&self, balls: usize, other_bytes: u64) -> crate::Result<()> {
+        let needed = (balls as u64)
+            .saturating_mul(BUILD_BYTES_PER_BALL)
+            .saturating_add(other_bytes);
         if needed > self.memory_budget_bytes {
             return Err(crate::Error::MemoryBudget {
                 budget_bytes: self.memory_budget_bytes,

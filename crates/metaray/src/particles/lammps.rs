@@ -187,7 +187,7 @@ fn read_atoms<'a>(
                     n,
                     format!(
                         "column '{}': '{}' is not a number",
-                        crate::error::quoted(&names[c]),
+                        crate::error::quoted(names[c]),
                         crate::error::quoted(f)
                     ),
                 )
