@@ -51,15 +51,7 @@ fn render_pixels(@builtin(global_invocation_id) id: vec3<u32>) {
     load_tree_state();
     let camera_inside = tree.camera_inside != 0u;
     if params.output_mode == 1u {
-        let ray = camera_ray(f32(x) + 0.5, f32(y) + 0.5);
-        let hit = closest_hit(ray, 0.0, T_INFINITY, camera_inside);
-        if hit.found {
-            let p = ray_at(ray, hit.t);
-            let normal = normalize_or(-surface_sample(p).gradient, vec3<f32>(0.0));
-            output[pixel] = vec4<f32>(normal, hit.t);
-        } else {
-            output[pixel] = vec4<f32>(0.0, 0.0, 0.0, -1.0);
-        }
+        output[pixel] = trace_sample(camera_ray(f32(x) + 0.5, f32(y) + 0.5), camera_inside, true);
         report_loop_iterations();
         return;
     }
@@ -69,7 +61,7 @@ fn render_pixels(@builtin(global_invocation_id) id: vec3<u32>) {
     for (var s = params.sample_first; s < last; s += 1u) {
         loop_iterations += 1u;
         let offset = pixel_sample(x, y, s, params.spp);
-        sum += radiance(camera_ray(f32(x) + offset.x, f32(y) + offset.y), camera_inside);
+        sum += trace_sample(camera_ray(f32(x) + offset.x, f32(y) + offset.y), camera_inside, false).xyz;
     }
     var prior = vec4<f32>(0.0);
     if params.sample_first > 0u {

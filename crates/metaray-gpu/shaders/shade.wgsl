@@ -28,19 +28,6 @@ fn ground_hit(ray: Ray, t_min: f32) -> vec2<f32> {
     return vec2<f32>(0.0, 0.0);
 }
 
-fn nearest_hit(ray: Ray, starts_inside: bool) -> SurfaceHit {
-    let ground = ground_hit(ray, 0.0);
-    let blob_limit = select(T_INFINITY, ground.y, ground.x != 0.0);
-    let blob = closest_hit(ray, 0.0, blob_limit, starts_inside);
-    if blob.found {
-        return SurfaceHit(SURFACE_BLOB, blob.t, blob);
-    }
-    if ground.x != 0.0 && !starts_inside {
-        return SurfaceHit(SURFACE_GROUND, ground.y, blob);
-    }
-    return SurfaceHit(SURFACE_NONE, 0.0, blob);
-}
-
 fn schlick(cos_incident: f32, ior: f32) -> f32 {
     let r = (1.0 - ior) / (1.0 + ior);
     let r0 = r * r;
@@ -68,31 +55,59 @@ fn background_radiance(direction: vec3<f32>) -> vec3<f32> {
     return mix(params.sky_horizon, params.sky_zenith, clamp(direction.y, 0.0, 1.0));
 }
 
-fn direct_light(p: vec3<f32>, n: vec3<f32>, view: vec3<f32>, albedo: vec3<f32>, highlight: bool) -> vec3<f32> {
-    var color = albedo * params.ambient;
-    let origin = p + n * epsilon;
-    for (var i = 0u; i < params.light_count; i += 1u) {
+// A surface point whose lights are tested one shadow ray at a time (the loop of
+// shade::direct_light): `color` starts at the ambient term and gathers each unshadowed light;
+// the pixel gets weight · color · factor once the last light is done.
+struct LitPoint {
+    p: vec3<f32>,
+    n: vec3<f32>,
+    view: vec3<f32>,
+    albedo: vec3<f32>,
+    highlight: bool,
+    weight: vec3<f32>,
+    factor: f32,
+    color: vec3<f32>,
+}
+
+fn lit_point(p: vec3<f32>, n: vec3<f32>, view: vec3<f32>, albedo: vec3<f32>, highlight: bool, weight: vec3<f32>, factor: f32) -> LitPoint {
+    return LitPoint(p, n, view, albedo, highlight, weight, factor, albedo * params.ambient);
+}
+
+// The first light from `first` on that needs a shadow ray from `point` (facing it, and not
+// behind the ground), or light_count when none does.
+fn next_shadowed_light(point: LitPoint, first: u32) -> u32 {
+    let origin = point.p + point.n * epsilon;
+    var i = first;
+    loop {
         loop_iterations += 1u;
+        if i >= params.light_count {
+            break;
+        }
         let light = lights[i];
         let to_light = light.position - origin;
-        let distance = length(to_light);
-        let l = to_light / distance;
-        let cos_light = dot(n, l);
-        // The ground only occludes lights on its other side.
+        let l = to_light / length(to_light);
         let behind_ground = params.has_ground != 0u
             && (light.position.y - params.ground_height) * (origin.y - params.ground_height) < 0.0;
-        if cos_light > 0.0 && !behind_ground {
-            rays_traced += 1u;
-            if !any_hit(make_ray(origin, l), 0.0, distance) {
-                color += albedo * light.intensity * cos_light;
-                if highlight {
-                    let half_vector = normalize(l + view);
-                    color += light.intensity * params.specular * pow(max(dot(n, half_vector), 0.0), params.shininess);
-                }
-            }
+        if dot(point.n, l) > 0.0 && !behind_ground {
+            break;
         }
+        i += 1u;
     }
-    return color;
+    return i;
+}
+
+// Light `i` of `point` reaches it (its shadow ray found nothing): its diffuse and highlight.
+fn add_light(point: ptr<function, LitPoint>, i: u32) {
+    let light = lights[i];
+    let origin = (*point).p + (*point).n * epsilon;
+    let to_light = light.position - origin;
+    let l = to_light / length(to_light);
+    let cos_light = dot((*point).n, l);
+    (*point).color += (*point).albedo * light.intensity * cos_light;
+    if (*point).highlight {
+        let half_vector = normalize(l + (*point).view);
+        (*point).color += light.intensity * params.specular * pow(max(dot((*point).n, half_vector), 0.0), params.shininess);
+    }
 }
 
 struct PendingRay {
@@ -126,17 +141,44 @@ fn normalize_or(v: vec3<f32>, fallback: vec3<f32>) -> vec3<f32> {
     return v * inverseSqrt(length_sq);
 }
 
-// One pending ray: its contribution to the pixel, with the rays it spawns pushed on `pending`.
-// (A function with early returns: the caller's loop has no `continue`; see trace.wgsl.)
-fn shade_pending(next: PendingRay, pending: ptr<function, PendingStack>) -> vec3<f32> {
+// What a pending ray's hit gives the pixel: `color` now, and a surface point to light when
+// `lighting` (its shadow rays are traced next, one per loop of `radiance`).
+struct Shaded {
+    color: vec3<f32>,
+    lighting: bool,
+    point: LitPoint,
+}
+
+fn shaded_now(color: vec3<f32>) -> Shaded {
+    let none = LitPoint(vec3<f32>(0.0), vec3<f32>(0.0), vec3<f32>(0.0), vec3<f32>(0.0), false, vec3<f32>(0.0), 0.0, vec3<f32>(0.0));
+    return Shaded(color, false, none);
+}
+
+fn shaded_later(point: LitPoint) -> Shaded {
+    return Shaded(vec3<f32>(0.0), true, point);
+}
+
+// The nearest surface of a pending ray, from its blob hit and the ground (shade::nearest_hit).
+fn surface_of(blob: Hit, ground: vec2<f32>, starts_inside: bool) -> SurfaceHit {
+    if blob.found {
+        return SurfaceHit(SURFACE_BLOB, blob.t, blob);
+    }
+    if ground.x != 0.0 && !starts_inside {
+        return SurfaceHit(SURFACE_GROUND, ground.y, blob);
+    }
+    return SurfaceHit(SURFACE_NONE, 0.0, blob);
+}
+
+// One pending ray's hit: its contribution to the pixel, with the rays it spawns pushed on
+// `pending`. (A function with early returns: the caller's loop has no `continue`; see
+// trace.wgsl.)
+fn shade_pending(next: PendingRay, hit: SurfaceHit, sample: FieldSample, pending: ptr<function, PendingStack>) -> Shaded {
     let ray = make_ray(next.origin, next.direction);
     let weight = next.weight;
     let depth = next.state >> 1u;
     let starts_inside = (next.state & 1u) != 0u;
-    rays_traced += 1u;
-    let hit = nearest_hit(ray, starts_inside);
     if hit.kind == SURFACE_NONE {
-        return weight * background_radiance(ray.direction);
+        return shaded_now(weight * background_radiance(ray.direction));
     }
     let p = ray_at(ray, hit.t);
     let view = -ray.direction;
@@ -149,14 +191,12 @@ fn shade_pending(next: PendingRay, pending: ptr<function, PendingStack>) -> vec3
         // rem_euclid(floor(x) + floor(z), 2) as the parity of the two cells.
         let cell = (i32(floor(p.x / params.ground_check_size)) & 1) ^ (i32(floor(p.z / params.ground_check_size)) & 1);
         let albedo = select(params.ground_color0, params.ground_color1, cell == 1);
-        let local = direct_light(p, n, view, albedo, false);
         if can_bounce && params.ground_mirror > 0.0 {
             push_ray(pending, p + n * epsilon, reflect_direction(ray.direction, n), weight * params.ground_mirror, depth + 1u, false);
-            return weight * local * (1.0 - params.ground_mirror);
+            return shaded_later(lit_point(p, n, view, albedo, false, weight, 1.0 - params.ground_mirror));
         }
-        return weight * local;
+        return shaded_later(lit_point(p, n, view, albedo, false, weight, 1.0));
     }
-    let sample = surface_sample(p);
     let outward = normalize_or(-sample.gradient, view);
     let from_outside = dot(outward, view) >= 0.0;
     let n = select(-outward, outward, from_outside);
@@ -167,11 +207,11 @@ fn shade_pending(next: PendingRay, pending: ptr<function, PendingStack>) -> vec3
             loop_iterations += 1u;
             lit += lights[i].intensity * max(dot(n, normalize(lights[i].position - p)), 0.0);
         }
-        return weight * sample.color * (params.ambient + lit);
+        return shaded_now(weight * sample.color * (params.ambient + lit));
     }
     if !from_outside {
         if !can_bounce {
-            return vec3<f32>(0.0);
+            return shaded_now(vec3<f32>(0.0));
         }
         let inner_direction = reflect_direction(ray.direction, n);
         let exit = refract_direction(ray.direction, n, params.ior);
@@ -182,9 +222,8 @@ fn shade_pending(next: PendingRay, pending: ptr<function, PendingStack>) -> vec3
         } else {
             push_ray(pending, p + n * epsilon, inner_direction, weight, depth + 1u, true);
         }
-        return vec3<f32>(0.0);
+        return shaded_now(vec3<f32>(0.0));
     }
-    let local = direct_light(p, n, view, sample.color, true);
     var local_weight: f32;
     var reflect_weight: f32;
     local_weight = 1.0;
@@ -199,7 +238,7 @@ fn shade_pending(next: PendingRay, pending: ptr<function, PendingStack>) -> vec3
         if reflect_weight > 0.0 {
             push_ray(pending, reflected_origin, reflected_direction, weight * reflect_weight, depth + 1u, false);
         }
-        return weight * local * local_weight;
+        return shaded_later(lit_point(p, n, view, sample.color, true, weight, local_weight));
     }
     // opaque·(1 − T) + (reflected·f + transmitted·(1 − f))·T, expanded per ray.
     let transparency = params.transparency;
@@ -209,20 +248,79 @@ fn shade_pending(next: PendingRay, pending: ptr<function, PendingStack>) -> vec3
         push_ray(pending, p - n * epsilon, transmitted.xyz, weight * ((1.0 - f) * transparency), depth + 1u, true);
     }
     push_ray(pending, reflected_origin, reflected_direction, weight * (reflect_weight * (1.0 - transparency) + f * transparency), depth + 1u, false);
-    return weight * local * (local_weight * (1.0 - transparency));
+    return shaded_later(lit_point(p, n, view, sample.color, true, weight, local_weight * (1.0 - transparency)));
 }
 
-fn radiance(primary: Ray, primary_inside: bool) -> vec3<f32> {
+// A pixel sample: the Whitted recursion of shade::radiance as one loop whose every turn traces
+// one ray through the single sweep_hit call of the pipeline: a pending ray's nearest surface,
+// or one shadow ray of the point being lit. (llvmpipe inlines every call: each call site of the
+// sweep is a copy of it to compile, and the copies made the cold compile take minutes.)
+// With `normals_only`, the primary ray's hit alone: (outward normal, t), or t = −1 for a miss.
+fn trace_sample(primary: Ray, primary_inside: bool, normals_only: bool) -> vec4<f32> {
     var color = vec3<f32>(0.0);
     var pending: PendingStack;
     push_ray(&pending, primary.origin, primary.direction, vec3<f32>(1.0), 0u, primary_inside);
+    var lighting = false;
+    var point: LitPoint;
+    var light = 0u;
+    var next: PendingRay;
+    var ground = vec2<f32>(0.0);
     loop {
         loop_iterations += 1u;
-        if pending.count == 0u {
+        if lighting {
+            light = next_shadowed_light(point, light);
+            if light >= params.light_count {
+                color += point.weight * point.color * point.factor;
+                lighting = false;
+            }
+        }
+        if !lighting && pending.count == 0u {
             break;
         }
-        pending.count -= 1u;
-        color += shade_pending(pending.rays[pending.count], &pending);
+        var ray: Ray;
+        var t_max = T_INFINITY;
+        var starts_inside = false;
+        if lighting {
+            let origin = point.p + point.n * epsilon;
+            let to_light = lights[light].position - origin;
+            t_max = length(to_light);
+            ray = make_ray(origin, to_light / t_max);
+        } else {
+            pending.count -= 1u;
+            next = pending.rays[pending.count];
+            ray = make_ray(next.origin, next.direction);
+            starts_inside = (next.state & 1u) != 0u;
+            if !normals_only {
+                ground = ground_hit(ray, 0.0);
+                t_max = select(T_INFINITY, ground.y, ground.x != 0.0);
+            }
+        }
+        rays_traced += 1u;
+        let hit = sweep_hit(ray, 0.0, t_max, starts_inside, !lighting);
+        // The field at a blob hit, for its normal and color (one query site as well).
+        var sample = FieldSample(0.0, vec3<f32>(0.0), vec3<f32>(0.0));
+        if hit.found && !lighting {
+            sample = surface_sample(ray_at(ray, hit.t));
+        }
+        if lighting {
+            if !hit.found {
+                add_light(&point, light);
+            }
+            light += 1u;
+        } else if normals_only {
+            if hit.found {
+                return vec4<f32>(normalize_or(-sample.gradient, vec3<f32>(0.0)), hit.t);
+            }
+            return vec4<f32>(0.0, 0.0, 0.0, -1.0);
+        } else {
+            let shaded = shade_pending(next, surface_of(hit, ground, starts_inside), sample, &pending);
+            color += shaded.color;
+            if shaded.lighting {
+                lighting = true;
+                point = shaded.point;
+                light = 0u;
+            }
+        }
     }
-    return color;
+    return vec4<f32>(color, 0.0);
 }

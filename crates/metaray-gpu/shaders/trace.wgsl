@@ -77,75 +77,75 @@ struct Window {
 
 var<private> window: Window;
 
-// insert_nearest_last for the node list; a dropped entry ends the window at its distance.
+// insert_nearest_last for the node list; a dropped entry ends the window at its distance. One
+// loop does both cases: with room, the entries as near as the new one or nearer move up one;
+// full, the farthest (index 0) leaves and the entries farther than the new one move down one.
+// At equal keys the new entry goes before the others.
 fn queue(entry: f32, index: u32) {
-    var at = node_len;
-    var dropped = false;
-    var dropped_key = 0.0;
-    if node_len == SWEEP_NODES {
-        // Full: the farthest (index 0) goes, unless the new entry is farther still.
-        if entry >= node_entry[0] {
-            window.w1 = min(window.w1, entry);
-            return;
-        }
-        dropped_key = node_entry[0];
-        dropped = true;
-        for (var k = 1u; k < node_len; k += 1u) {
-            loop_iterations += 1u;
-            node_entry[k - 1u] = node_entry[k];
-            node_index[k - 1u] = node_index[k];
-        }
-        node_len -= 1u;
-        at = node_len;
+    let full = node_len == SWEEP_NODES;
+    if full && entry >= node_entry[0] {
+        // Full, and the new entry is the farthest: it is the one dropped.
+        window.w1 = min(window.w1, entry);
+        return;
     }
-    // Shift the nearer entries up: the list stays sorted by decreasing entry.
-    while at > 0u && node_entry[at - 1u] <= entry {
+    let dropped_key = node_entry[0];
+    var at = select(node_len, 0u, full);
+    loop {
         loop_iterations += 1u;
-        node_entry[at] = node_entry[at - 1u];
-        node_index[at] = node_index[at - 1u];
-        at -= 1u;
+        var source = at + 1u;
+        var moves = source < node_len && node_entry[source] > entry;
+        if !full {
+            source = at - 1u;
+            moves = at > 0u && node_entry[source] <= entry;
+        }
+        if !moves {
+            break;
+        }
+        node_entry[at] = node_entry[source];
+        node_index[at] = node_index[source];
+        at = source;
     }
     node_entry[at] = entry;
     node_index[at] = index;
-    node_len += 1u;
-    if dropped {
+    if full {
         window.w1 = min(window.w1, dropped_key);
+    } else {
+        node_len += 1u;
     }
 }
 
+// The same for the pending balls, by their entry.
 fn queue_pending(enter: f32, exit: f32, ball: RayBall) {
-    var at = pending_len;
-    var dropped = false;
-    var dropped_key = 0.0;
-    if pending_len == SWEEP_PENDING {
-        if enter >= pending_enter[0] {
-            window.w1 = min(window.w1, enter);
-            return;
-        }
-        dropped_key = pending_enter[0];
-        dropped = true;
-        for (var k = 1u; k < pending_len; k += 1u) {
-            loop_iterations += 1u;
-            pending_enter[k - 1u] = pending_enter[k];
-            pending_exit[k - 1u] = pending_exit[k];
-            pending_ball[k - 1u] = pending_ball[k];
-        }
-        pending_len -= 1u;
-        at = pending_len;
+    let full = pending_len == SWEEP_PENDING;
+    if full && enter >= pending_enter[0] {
+        window.w1 = min(window.w1, enter);
+        return;
     }
-    while at > 0u && pending_enter[at - 1u] <= enter {
+    let dropped_key = pending_enter[0];
+    var at = select(pending_len, 0u, full);
+    loop {
         loop_iterations += 1u;
-        pending_enter[at] = pending_enter[at - 1u];
-        pending_exit[at] = pending_exit[at - 1u];
-        pending_ball[at] = pending_ball[at - 1u];
-        at -= 1u;
+        var source = at + 1u;
+        var moves = source < pending_len && pending_enter[source] > enter;
+        if !full {
+            source = at - 1u;
+            moves = at > 0u && pending_enter[source] <= enter;
+        }
+        if !moves {
+            break;
+        }
+        pending_enter[at] = pending_enter[source];
+        pending_exit[at] = pending_exit[source];
+        pending_ball[at] = pending_ball[source];
+        at = source;
     }
     pending_enter[at] = enter;
     pending_exit[at] = exit;
     pending_ball[at] = ball;
-    pending_len += 1u;
-    if dropped {
+    if full {
         window.w1 = min(window.w1, dropped_key);
+    } else {
+        pending_len += 1u;
     }
 }
 
@@ -240,13 +240,19 @@ fn open_until_next_event() -> f32 {
             let right_hit = r.x <= r.y;
             var near_entry = 0.0;
             var near = 0u;
+            var far_entry = 0.0;
+            var far = 0u;
+            var has_far = false;
             if left_hit && right_hit {
+                has_far = true;
                 if l.x <= r.x {
-                    queue(r.x, right);
+                    far_entry = r.x;
+                    far = right;
                     near_entry = l.x;
                     near = left;
                 } else {
-                    queue(l.x, left);
+                    far_entry = l.x;
+                    far = left;
                     near_entry = r.x;
                     near = right;
                 }
@@ -259,10 +265,20 @@ fn open_until_next_event() -> f32 {
             } else {
                 break;
             }
-            if near_entry <= te && near_entry < window.w1 {
+            // The farther child is queued, then the nearer one unless it is due: through one
+            // call of `queue` (llvmpipe inlines each call site).
+            let descend = near_entry <= te && near_entry < window.w1;
+            var queued_entry = array<f32, 2>(far_entry, near_entry);
+            var queued_index = array<u32, 2>(far, near);
+            let first = select(1u, 0u, has_far);
+            let last = select(2u, 1u, descend);
+            for (var k = first; k < last; k += 1u) {
+                loop_iterations += 1u;
+                queue(queued_entry[k], queued_index[k]);
+            }
+            if descend {
                 index = near;
             } else {
-                queue(near_entry, near);
                 break;
             }
         }
@@ -470,11 +486,23 @@ fn segment(s: Sweep, a: f32, ga_known: bool, ga_in: f32, b: f32) -> Segment {
     if bounded && !segment_may_cross(s, a, b) {
         return Segment(Hit(false, 0.0), false, 0.0);
     }
+    // excess at a (when unknown), then at b, through one call site.
     var ga = ga_in;
-    if !ga_known {
-        ga = excess(a);
+    var gb = 0.0;
+    var k = select(1u, 0u, !ga_known);
+    loop {
+        loop_iterations += 1u;
+        if k >= 2u {
+            break;
+        }
+        let g = excess(select(b, a, k == 0u));
+        if k == 0u {
+            ga = g;
+        } else {
+            gb = g;
+        }
+        k += 1u;
     }
-    let gb = excess(b);
     return Segment(between(s, a, ga, b, gb, bounded), true, gb);
 }
 
@@ -505,22 +533,40 @@ fn sweep_hit(ray: Ray, t_min: f32, t_max: f32, starts_inside: bool, refine: bool
             node_index[0] = 0u;
             node_len = 1u;
         }
-        var te = open_until_next_event();
-        if window.w1 <= w0 {
-            // The CPU doubles its lists here; these are fixed.
-            report_overflow(STATUS_SWEEP_OVERFLOW);
-            return Hit(false, 0.0);
-        }
-        if active_len == 0u {
-            has_previous = false;
-        } else if !has_previous {
-            has_previous = true;
-            previous_t = w0;
-            previous_sampled = false;
-        }
+        // One call of open_until_next_event, at the top of the loop (llvmpipe inlines each
+        // call site): the first turn opens the window's start, each later one first applies
+        // the events at the last stop.
+        var te = w0;
+        var started = false;
         var found = Hit(false, 0.0);
         loop {
             loop_iterations += 1u;
+            if started {
+                advance_to(te);
+                if active_len == 0u {
+                    has_previous = false;
+                } else if !has_previous {
+                    has_previous = true;
+                    previous_t = te;
+                    previous_sampled = false;
+                }
+            }
+            te = open_until_next_event();
+            if !started {
+                started = true;
+                if window.w1 <= w0 {
+                    // The CPU's heaps have no bound; these lists are fixed.
+                    report_overflow(STATUS_SWEEP_OVERFLOW);
+                    return Hit(false, 0.0);
+                }
+                if active_len == 0u {
+                    has_previous = false;
+                } else if !has_previous {
+                    has_previous = true;
+                    previous_t = w0;
+                    previous_sampled = false;
+                }
+            }
             if active_overflow {
                 report_overflow(STATUS_ACTIVE_OVERFLOW);
                 return Hit(false, 0.0);
@@ -552,15 +598,6 @@ fn sweep_hit(ray: Ray, t_min: f32, t_max: f32, starts_inside: bool, refine: bool
             if at_end {
                 break;
             }
-            advance_to(te);
-            if active_len == 0u {
-                has_previous = false;
-            } else if !has_previous {
-                has_previous = true;
-                previous_t = te;
-                previous_sampled = false;
-            }
-            te = open_until_next_event();
         }
         if found.found || window.w1 >= t_max || te >= T_INFINITY {
             return found;
