@@ -3,7 +3,7 @@
 
 mod common;
 
-use common::{mean_difference, metaray, stderr};
+use common::{assert_bad_input, mean_difference, metaray, stderr, write};
 use std::path::Path;
 use std::process::Command;
 
@@ -13,39 +13,6 @@ fn metaray_ok(base: &[&str], extra: &[&str], cwd: &Path) -> String {
     let output = metaray(&args, cwd);
     assert!(output.status.success(), "{args:?}: {}", stderr(&output));
     stderr(&output)
-}
-
-/// Asserts exit code 2, exactly one line on stderr containing `needle`, and an empty folder
-/// apart from `keep`.
-fn assert_bad_input(args: &[&str], needle: &str, setup: impl FnOnce(&Path)) {
-    let dir = tempfile::tempdir().unwrap();
-    setup(dir.path());
-    let before: Vec<_> = std::fs::read_dir(dir.path())
-        .unwrap()
-        .map(|e| e.unwrap().file_name())
-        .collect();
-    let output = metaray(args, dir.path());
-    let err = stderr(&output);
-    assert_eq!(output.status.code(), Some(2), "{args:?}: {err}");
-    assert_eq!(
-        err.trim_end().lines().count(),
-        1,
-        "{args:?}: not one line: {err}"
-    );
-    assert!(
-        err.contains(needle),
-        "{args:?}: {err:?} does not mention {needle:?}"
-    );
-    assert!(!err.contains("panicked"), "{err}");
-    let after: Vec<_> = std::fs::read_dir(dir.path())
-        .unwrap()
-        .map(|e| e.unwrap().file_name())
-        .collect();
-    assert_eq!(before, after, "{args:?} left files behind");
-}
-
-fn write(dir: &Path, name: &str, text: &str) {
-    std::fs::write(dir.join(name), text).unwrap();
 }
 
 #[test]

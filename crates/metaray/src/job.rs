@@ -188,6 +188,16 @@ pub fn rest_field(kernel: Kernel, support: f32, spacing: f32) -> f32 {
     sum as f32
 }
 
+/// A number as an error shows it: plainly, or in exponent form when it is very large or small
+/// (`1e-40`, not forty zeros).
+fn shown(value: f32) -> String {
+    if value == 0.0 || (1e-4..1e7).contains(&value.abs()) || !value.is_finite() {
+        value.to_string()
+    } else {
+        format!("{value:e}")
+    }
+}
+
 /// The fewest frames per second a job takes (one frame every 1000 s): below it a sequence's
 /// frame times, n / fps, leave any scene's scale.
 pub const MIN_FPS: f32 = 1e-3;
@@ -558,7 +568,23 @@ impl RenderJob {
             radius_attr,
             radius: match sph {
                 Some(sph) => Some(sph.support),
-                None => r.positive("radius", radius)?,
+                None => match r.positive("radius", radius)? {
+                    Some(v)
+                        if !(crate::model::MIN_RADIUS..=crate::model::MAX_MAGNITUDE)
+                            .contains(&v) =>
+                    {
+                        return Err(r.bad(
+                            "radius",
+                            shown(v),
+                            format!(
+                                "must be from {:e} to {:e}",
+                                crate::model::MIN_RADIUS,
+                                crate::model::MAX_MAGNITUDE
+                            ),
+                        ))
+                    }
+                    v => v,
+                },
             },
             force_radius: sph.is_some(),
             radius_scale: r.positive("radius_scale", radius_scale)?,
@@ -571,7 +597,7 @@ impl RenderJob {
         if !(fps.is_finite() && (MIN_FPS..=MAX_FPS).contains(&fps)) {
             return Err(r.bad(
                 "fps",
-                fps,
+                shown(fps),
                 format!("must be a number from {MIN_FPS} to {MAX_FPS}"),
             ));
         }
@@ -894,9 +920,22 @@ impl RenderJob {
         if smoothing > MAX_SMOOTHING_LENGTH {
             return Err(r.bad(
                 "smoothing_length",
-                smoothing,
+                shown(smoothing),
                 format!(
                     "at most {MAX_SMOOTHING_LENGTH} particle radii (splashsurf's are 1.2 to 4)"
+                ),
+            ));
+        }
+        let support = 2.0 * smoothing * particle_radius;
+        if !(crate::model::MIN_RADIUS..=crate::model::MAX_MAGNITUDE).contains(&support) {
+            return Err(r.bad(
+                "particle_radius",
+                shown(particle_radius),
+                format!(
+                    "the support (2 × smoothing_length × it, {}) must be from {:e} to {:e}",
+                    shown(support),
+                    crate::model::MIN_RADIUS,
+                    crate::model::MAX_MAGNITUDE
                 ),
             ));
         }

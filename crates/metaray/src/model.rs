@@ -58,6 +58,12 @@ impl Ball {
                 self.support_radius
             ));
         }
+        if self.support_radius < MIN_RADIUS {
+            return bad(format!(
+                "radius {:e} is below {MIN_RADIUS:e}",
+                self.support_radius
+            ));
+        }
         if self.center.iter().any(|c| c.abs() > MAX_MAGNITUDE)
             || self.support_radius > MAX_MAGNITUDE
         {
@@ -85,6 +91,9 @@ impl Ball {
 
 /// Largest coordinate or radius accepted: distances squared must stay far inside `f32`'s range.
 pub const MAX_MAGNITUDE: f32 = 1e15;
+
+/// Smallest radius accepted: its square, and the inverse of that, stay inside `f32`'s range.
+pub const MIN_RADIUS: f32 = 1e-15;
 
 /// Checks every ball; the first bad one is reported with its index.
 pub fn validate_balls(balls: &[Ball]) -> Result<()> {

@@ -1,5 +1,8 @@
 //! What the binary's integration tests share.
 
+// Each test binary uses some of these helpers.
+#![allow(dead_code)]
+
 use std::path::Path;
 use std::process::{Command, Output};
 
@@ -29,4 +32,37 @@ pub fn mean_difference(a: &Path, b: &Path) -> f64 {
         .map(|(x, y)| x.abs_diff(*y) as u64)
         .sum();
     total as f64 / a.as_raw().len() as f64
+}
+
+/// Asserts exit code 2, exactly one line on stderr containing `needle`, and an empty folder
+/// apart from `keep`.
+pub fn assert_bad_input(args: &[&str], needle: &str, setup: impl FnOnce(&Path)) {
+    let dir = tempfile::tempdir().unwrap();
+    setup(dir.path());
+    let before: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    let output = metaray(args, dir.path());
+    let err = stderr(&output);
+    assert_eq!(output.status.code(), Some(2), "{args:?}: {err}");
+    assert_eq!(
+        err.trim_end().lines().count(),
+        1,
+        "{args:?}: not one line: {err}"
+    );
+    assert!(
+        err.contains(needle),
+        "{args:?}: {err:?} does not mention {needle:?}"
+    );
+    assert!(!err.contains("panicked"), "{err}");
+    let after: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert_eq!(before, after, "{args:?} left files behind");
+}
+
+pub fn write(dir: &Path, name: &str, text: &str) {
+    std::fs::write(dir.join(name), text).unwrap();
 }

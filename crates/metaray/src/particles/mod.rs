@@ -591,13 +591,14 @@ pub(crate) fn read_bytes(path: &Path, expect: input::Expect) -> Result<std::sync
     input::read_input(path, expect)
 }
 
-/// Bytes of a file quoted in an error: at most [`QUOTE_BYTES`] of them, escaped, so that a binary
-/// file or a 10 MB line gives a short, printable message.
+/// The start of a file as an error shows it: its first characters, quoted, when they are text;
+/// else its first bytes in hex (`00 00 00 00 …`), so that a binary file gives a short line.
 pub(crate) fn quote_bytes(bytes: &[u8]) -> String {
-    crate::error::quoted(&String::from_utf8_lossy(
-        &bytes[..bytes.len().min(QUOTE_BYTES)],
-    ))
+    let start = &bytes[..bytes.len().min(16)];
+    if !start.is_empty() && start.iter().all(|b| b.is_ascii_graphic() || *b == b' ') {
+        format!("'{}'", crate::error::quoted(&String::from_utf8_lossy(start)))
+    } else {
+        let hex: Vec<String> = start.iter().take(8).map(|b| format!("{b:02x}")).collect();
+        format!("with the bytes {} …", hex.join(" "))
+    }
 }
-
-/// See [`quote_bytes`].
-const QUOTE_BYTES: usize = 80;
