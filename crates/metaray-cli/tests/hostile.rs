@@ -292,11 +292,9 @@ fn unwritable_outputs_are_refused_before_rendering() {
     ] {
         assert_bad_input(&["render", "-o", path], needle, none);
     }
-    assert_bad_input(
-        &["render", "s.toml"],
-        "s.toml: [output] path",
-        |d| write(d, "s.toml", "[output]\npath = \"/proc/x.png\"\n"),
-    );
+    assert_bad_input(&["render", "s.toml"], "s.toml: [output] path", |d| {
+        write(d, "s.toml", "[output]\npath = \"/proc/x.png\"\n")
+    });
     // The longest legal name renders (its temporary is short).
     let dir = tempfile::tempdir().unwrap();
     let longest = format!("{}.png", "f".repeat(251));
@@ -355,9 +353,7 @@ fn errors_quote_at_most_a_short_escaped_piece_of_the_input() {
 #[test]
 fn a_nan_in_a_keyframe_names_the_file_and_line() {
     assert_bad_input(
-        &[
-            "render", "s.toml", "--frames", "0..2", "-o", "f{}.png",
-        ],
+        &["render", "s.toml", "--frames", "0..2", "-o", "f{}.png"],
         "s.toml:4",
         |d| {
             write(

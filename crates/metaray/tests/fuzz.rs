@@ -157,3 +157,164 @@ fn mutated_files_are_read_or_refused_never_a_panic() {
     println!("fuzz: {tried} mutated files, {refused} refused, none panicked");
     assert!(tried > 100, "the budget allowed only {tried} cases");
 }
+
+/// Ends the writer of `fifo` that [`fifo_with`] started: the reader may have refused the file
+/// before opening it, or stopped early, so the rest is drained from a reading end of our own.
+fn finish(fifo: &Path, writer: std::thread::JoinHandle<()>) {
+    use std::io::Read;
+    use std::os::unix::fs::OpenOptionsExt;
+    const O_NONBLOCK: i32 = 0o4000;
+    let mut reader = std::fs::OpenOptions::new()
+        .read(true)
+        .custom_flags(O_NONBLOCK)
+        .open(fifo)
+        .unwrap();
+    let mut buffer = vec![0u8; 1 << 16];
+    let start = Instant::now();
+    while !writer.is_finished() {
+        assert!(
+            start.elapsed() < Duration::from_secs(30),
+            "{}: the writer never ended",
+            fifo.display()
+        );
+        if !matches!(reader.read(&mut buffer), Ok(n) if n > 0) {
+            std::thread::sleep(Duration::from_millis(1));
+        }
+    }
+    writer.join().unwrap();
+}
+
+/// Writes `bytes` into a new FIFO at `path` from a thread (which gives up when the reader
+/// closes early), and returns the thread.
+fn fifo_with(path: &Path, bytes: Vec<u8>) -> std::thread::JoinHandle<()> {
+    let made = std::process::Command::new("mkfifo")
+        .arg(path)
+        .status()
+        .unwrap();
+    assert!(made.success(), "mkfifo {}", path.display());
+    let path = path.to_path_buf();
+    std::thread::spawn(move || {
+        use std::io::Write;
+        if let Ok(mut fifo) = std::fs::OpenOptions::new().write(true).open(&path) {
+            let _ = fifo.write_all(&bytes);
+        }
+    })
+}
+
+/// A VTU whose 150 M points are zlib blocks of zeros (2.7 MB): the hostile trial's VTU bomb.
+fn vtu_bomb() -> Vec<u8> {
+    use std::io::Write;
+    let bytes: u64 = 150_000_000 * 12;
+    let block: u64 = 32_768;
+    let blocks = bytes.div_ceil(block);
+    let mut e = flate2::write::ZlibEncoder::new(Vec::new(), flate2::Compression::best());
+    e.write_all(&vec![0u8; block as usize]).unwrap();
+    let zeros = e.finish().unwrap();
+    let mut out = b"<?xml version=\"1.0\"?>\n<VTKFile type=\"UnstructuredGrid\" version=\"1.0\" byte_order=\"LittleEndian\" header_type=\"UInt64\" compressor=\"vtkZLibDataCompressor\">\n<UnstructuredGrid>\n<Piece NumberOfPoints=\"150000000\" NumberOfCells=\"0\">\n<Points>\n<DataArray type=\"Float32\" Name=\"Points\" NumberOfComponents=\"3\" format=\"appended\" offset=\"0\"/>\n</Points>\n</Piece>\n</UnstructuredGrid>\n<AppendedData encoding=\"raw\">\n_".to_vec();
+    for v in [blocks, block, bytes - (blocks - 1) * block] {
+        out.extend(v.to_le_bytes());
+    }
+    for _ in 0..blocks {
+        out.extend((zeros.len() as u64).to_le_bytes());
+    }
+    for _ in 0..blocks {
+        out.extend(&zeros);
+    }
+    out.extend(b"\n</AppendedData>\n</VTKFile>\n");
+    out
+}
+
+/// The memory cap of the stream tests: the library's budget, far below what the bombs declare.
+const CAP: u64 = 64 << 20;
+
+/// The hostile trial's reproducers (tests/corpus, and the VTU bomb made here): each refused as
+/// bad input naming the file, read from disk and through a FIFO, under the cap.
+#[test]
+fn the_hostile_corpus_is_refused_from_files_and_fifos() {
+    use metaray::particles::input::with_memory_budget;
+    let dir = tempfile::tempdir().unwrap();
+    let corpus = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/corpus");
+    let mut cases: Vec<(String, Vec<u8>)> = std::fs::read_dir(&corpus)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .map(|p| {
+            let name = p.file_name().unwrap().to_string_lossy().into_owned();
+            (name, std::fs::read(&p).unwrap())
+        })
+        .collect();
+    cases.push(("bomb-150m-points.vtu".into(), vtu_bomb()));
+    cases.sort();
+    assert!(cases.len() >= 3);
+    for (name, bytes) in cases {
+        let file = dir.path().join(&name);
+        std::fs::write(&file, &bytes).unwrap();
+        let fifo = dir.path().join(format!("fifo-{name}"));
+        let writer = fifo_with(&fifo, bytes);
+        for path in [&file, &fifo] {
+            let read = if name.ends_with(".pvd") {
+                metaray::particles::pvd::read(path).map(|e| e.len())
+            } else {
+                with_memory_budget(CAP, || {
+                    read_particles(path, None).map(|p| p.positions.len())
+                })
+            };
+            let e = read.expect_err(&name);
+            assert!(e.is_bad_input(), "{name}: {e}");
+            let shown = e.to_string();
+            assert!(shown.contains(&path.display().to_string()), "{shown}");
+            assert!(shown.len() < 400, "{name}: {shown}");
+        }
+        finish(&fifo, writer);
+    }
+}
+
+/// Every reader on a FIFO holding each fixture reads what it reads from the file (the input is
+/// read once, not opened twice), and on /dev/zero and an endless FIFO stops with this file's
+/// error under the cap.
+#[test]
+fn every_reader_on_a_fifo_and_on_dev_zero_under_a_memory_cap() {
+    use metaray::particles::input::with_memory_budget;
+    use metaray::particles::Format;
+    let dir = tempfile::tempdir().unwrap();
+    for (k, original) in fixtures().into_iter().enumerate() {
+        let name = original.file_name().unwrap().to_string_lossy().into_owned();
+        let from_file = read_particles(&original, None);
+        let fifo = dir.path().join(format!("{k}-{name}"));
+        let writer = fifo_with(&fifo, std::fs::read(&original).unwrap());
+        let from_fifo = with_memory_budget(CAP, || read_particles(&fifo, None));
+        finish(&fifo, writer);
+        match (from_file, from_fifo) {
+            (Ok(a), Ok(b)) => assert_eq!(a, b, "{name}: the FIFO read differs"),
+            (Err(_), Err(e)) => assert!(e.is_bad_input(), "{name}: {e}"),
+            (a, b) => panic!("{name}: file {:?}, FIFO {:?}", a.err(), b.err()),
+        }
+    }
+    for name in Format::NAMES {
+        let format = Format::from_name(name);
+        let zero = with_memory_budget(CAP, || read_particles(Path::new("/dev/zero"), format));
+        let e = zero.expect_err(name);
+        assert!(
+            e.is_bad_input() && e.to_string().contains("/dev/zero"),
+            "{name}: {e}"
+        );
+        // An endless stream of text that could start a file of any format.
+        let endless = dir.path().join(format!("endless-{name}"));
+        let made = std::process::Command::new("mkfifo")
+            .arg(&endless)
+            .status()
+            .unwrap();
+        assert!(made.success());
+        let path = endless.clone();
+        let writer = std::thread::spawn(move || {
+            use std::io::Write;
+            if let Ok(mut fifo) = std::fs::OpenOptions::new().write(true).open(&path) {
+                let line = b"1 2 3 4 5 6 7 8\n".repeat(4096);
+                while fifo.write_all(&line).is_ok() {}
+            }
+        });
+        let e = with_memory_budget(CAP, || read_particles(&endless, format)).expect_err(name);
+        assert!(e.is_bad_input(), "{name}: {e}");
+        // The reader has closed its end: the endless writer's next write fails.
+        writer.join().unwrap();
+    }
+}

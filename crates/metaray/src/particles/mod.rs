@@ -596,7 +596,10 @@ pub(crate) fn read_bytes(path: &Path, expect: input::Expect) -> Result<std::sync
 pub(crate) fn quote_bytes(bytes: &[u8]) -> String {
     let start = &bytes[..bytes.len().min(16)];
     if !start.is_empty() && start.iter().all(|b| b.is_ascii_graphic() || *b == b' ') {
-        format!("'{}'", crate::error::quoted(&String::from_utf8_lossy(start)))
+        format!(
+            "'{}'",
+            crate::error::quoted(&String::from_utf8_lossy(start))
+        )
     } else {
         let hex: Vec<String> = start.iter().take(8).map(|b| format!("{b:02x}")).collect();
         format!("with the bytes {} …", hex.join(" "))
