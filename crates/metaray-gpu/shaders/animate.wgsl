@@ -35,7 +35,7 @@ struct AnimateParams {
 const DRIFT_AMPLITUDE: f32 = 1.5;
 const F32_MIN: f32 = -3.4028235e38;
 
-@group(0) @binding(0) var<uniform> animate_params: AnimateParams;
+@group(0) @binding(0) var<storage, read> animate_params: AnimateParams;
 @group(0) @binding(1) var<storage, read> swirl: array<SwirlBall>;
 @group(0) @binding(2) var<storage, read_write> animated: array<Ball>;
 

@@ -78,7 +78,7 @@ struct FrameParams {
     _pad3: u32,
 }
 
-@group(0) @binding(0) var<uniform> params: FrameParams;
+@group(0) @binding(0) var<storage, read> params: FrameParams;
 @group(0) @binding(1) var<storage, read> nodes: array<BvhNode>;
 @group(0) @binding(4) var<storage, read> balls: array<Ball>;
 @group(0) @binding(5) var<storage, read> lights: array<GpuLight>;

@@ -23,7 +23,7 @@ struct BuildParams {
     _pad1: u32,
 }
 
-@group(0) @binding(0) var<uniform> params: BuildParams;
+@group(0) @binding(0) var<storage, read> params: BuildParams;
 @group(0) @binding(1) var<storage, read> codes: array<u32>;
 @group(0) @binding(2) var<storage, read> order: array<u32>;
 // Input balls as (center, support radius), (color, strength).

@@ -9,7 +9,7 @@ struct MortonParams {
     _pad2: u32,
 }
 
-@group(0) @binding(0) var<uniform> params: MortonParams;
+@group(0) @binding(0) var<storage, read> params: MortonParams;
 // The balls as pairs of vec4: (center, support radius), (color, strength).
 @group(0) @binding(1) var<storage, read> balls: array<vec4<f32>>;
 // Order keys of the lower corner (0..3) and the upper corner (3..6).

@@ -25,7 +25,7 @@ const WORKGROUP: u32 = 256u;
 const ITEMS: u32 = 4u;
 const BLOCK: u32 = 1024u;
 
-@group(0) @binding(0) var<uniform> params: SortParams;
+@group(0) @binding(0) var<storage, read> params: SortParams;
 @group(0) @binding(1) var<storage, read> keys_in: array<u32>;
 @group(0) @binding(2) var<storage, read> values_in: array<u32>;
 @group(0) @binding(3) var<storage, read_write> keys_out: array<u32>;

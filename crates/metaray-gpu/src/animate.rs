@@ -51,7 +51,7 @@ impl GpuAnimator {
         let params = buffer(
             "metaray animate params",
             size_of::<AnimateParams>() as u64,
-            U::UNIFORM | U::COPY_DST,
+            U::STORAGE | U::COPY_DST,
         );
         let swirl_buffer = buffer("metaray swirl", swirl_bytes, U::STORAGE | U::COPY_DST);
         let animated = buffer(

@@ -152,8 +152,8 @@ pub struct GpuBuilder {
 impl GpuBuilder {
     /// Compiles the build's shaders.
     pub fn new(ctx: &GpuContext) -> Result<GpuBuilder> {
-        use crate::context::{READ, UNIFORM, WRITE};
-        let mut kinds = vec![UNIFORM, READ, READ, READ];
+        use crate::context::{PARAMS, READ, WRITE};
+        let mut kinds = vec![PARAMS, READ, READ, READ];
         kinds.extend([WRITE; 7]);
         let (layout, [hierarchy, leaf_boxes, fit, emit]) = crate::context::compute_pipelines(
             &ctx.device,
@@ -242,7 +242,7 @@ impl GpuBuilder {
         let params = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
             label: Some("lbvh params"),
             contents: bytemuck::cast_slice(&[count32, leaf_size as u32, 0, 0]),
-            usage: wgpu::BufferUsages::UNIFORM,
+            usage: wgpu::BufferUsages::STORAGE,
         });
         let buffers = [
             &tree.keys[0],

@@ -141,11 +141,12 @@ impl GpuContext {
             },
             count: None,
         };
-        let uniform = |binding: u32, has_dynamic_offset: bool| wgpu::BindGroupLayoutEntry {
+        // Parameters: read-only storage (see PARAMS).
+        let params = |binding: u32, has_dynamic_offset: bool| wgpu::BindGroupLayoutEntry {
             binding,
             visibility: wgpu::ShaderStages::COMPUTE,
             ty: wgpu::BindingType::Buffer {
-                ty: wgpu::BufferBindingType::Uniform,
+                ty: PARAMS,
                 has_dynamic_offset,
                 min_binding_size: None,
             },
@@ -155,7 +156,7 @@ impl GpuContext {
         let trace_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("metaray trace bindings"),
             entries: &[
-                uniform(0, true),
+                params(0, true),
                 storage(1, true),
                 storage(4, true),
                 storage(5, true),
@@ -180,7 +181,7 @@ impl GpuContext {
         );
         let animate_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("metaray animate bindings"),
-            entries: &[uniform(0, false), storage(1, true), storage(2, false)],
+            entries: &[params(0, false), storage(1, true), storage(2, false)],
         });
         let animate_pipeline = compute_pipeline(
             &device,
@@ -274,7 +275,7 @@ fn describe(info: &wgpu::AdapterInfo) -> String {
 }
 
 /// A bind group layout of buffers at bindings 0, 1, … of the compute stage, of the kinds given
-/// (uniform, read-only or read-write storage), none with a dynamic offset.
+/// (parameters, read-only or read-write storage), none with a dynamic offset.
 pub(crate) fn buffer_layout(
     device: &wgpu::Device,
     label: &str,
@@ -313,12 +314,16 @@ pub(crate) fn compute_pipelines<const N: usize>(
     (layout, pipelines)
 }
 
-/// [`buffer_layout`]'s kinds.
-pub(crate) const UNIFORM: wgpu::BufferBindingType = wgpu::BufferBindingType::Uniform;
-/// See [`UNIFORM`].
+/// [`buffer_layout`]'s kinds: a stage's parameters. They are read-only storage, not uniform
+/// buffers: Mesa's lavapipe compiles a new variant of a shader for each set of the uniform values
+/// its branches and loops read (it inlines uniforms), so each dispatch band, sample range and
+/// scene was a cold compile of its own on llvmpipe.
+pub(crate) const PARAMS: wgpu::BufferBindingType =
+    wgpu::BufferBindingType::Storage { read_only: true };
+/// See [`PARAMS`].
 pub(crate) const READ: wgpu::BufferBindingType =
     wgpu::BufferBindingType::Storage { read_only: true };
-/// See [`UNIFORM`].
+/// See [`PARAMS`].
 pub(crate) const WRITE: wgpu::BufferBindingType =
     wgpu::BufferBindingType::Storage { read_only: false };
 

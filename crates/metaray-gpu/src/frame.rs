@@ -160,7 +160,7 @@ impl FrameBuffers {
                 ctx,
                 "metaray frame params",
                 PARAMS_STRIDE * MAX_DISPATCHES as u64,
-                U::UNIFORM | U::COPY_DST,
+                U::STORAGE | U::COPY_DST,
             ),
             nodes: GrowableBuffer::new(ctx, "metaray nodes", storage),
             balls: GrowableBuffer::new(ctx, "metaray balls", storage),

@@ -78,12 +78,12 @@ fn from_order_key(key: u32) -> f32 {
 impl MortonCodes {
     /// Compiles the shader.
     pub fn new(ctx: &GpuContext) -> Result<MortonCodes> {
-        use crate::context::{READ, UNIFORM, WRITE};
+        use crate::context::{PARAMS, READ, WRITE};
         let (layout, [bounds, codes]) = crate::context::compute_pipelines(
             &ctx.device,
             "metaray morton",
             MORTON_SHADER,
-            &[UNIFORM, READ, WRITE, WRITE, WRITE],
+            &[PARAMS, READ, WRITE, WRITE, WRITE],
             ["center_bounds", "morton_codes"],
         );
         ctx.check()?;
@@ -141,7 +141,7 @@ impl MortonCodes {
         let params = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
             label: Some("morton params"),
             contents: bytemuck::cast_slice(&[count, 0, 0, 0]),
-            usage: wgpu::BufferUsages::UNIFORM,
+            usage: wgpu::BufferUsages::STORAGE,
         });
         let group = device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("metaray morton"),

@@ -39,12 +39,12 @@ struct SortParams {
 impl RadixSort {
     /// Compiles the shader's three entry points.
     pub fn new(ctx: &GpuContext) -> Result<RadixSort> {
-        use crate::context::{READ, UNIFORM, WRITE};
+        use crate::context::{PARAMS, READ, WRITE};
         let (layout, [count, scan, scatter]) = crate::context::compute_pipelines(
             &ctx.device,
             "metaray sort",
             SORT_SHADER,
-            &[UNIFORM, READ, READ, WRITE, WRITE, WRITE],
+            &[PARAMS, READ, READ, WRITE, WRITE, WRITE],
             ["count", "scan", "scatter"],
         );
         ctx.check()?;
@@ -212,16 +212,16 @@ impl RadixSort {
         params: SortParams,
         buffers: [&wgpu::Buffer; 5],
     ) -> wgpu::BindGroup {
-        let uniform = ctx
+        let params_buffer = ctx
             .device
             .create_buffer_init(&wgpu::util::BufferInitDescriptor {
                 label: Some("sort params"),
                 contents: bytemuck::bytes_of(&params),
-                usage: wgpu::BufferUsages::UNIFORM,
+                usage: wgpu::BufferUsages::STORAGE,
             });
         let mut entries = vec![wgpu::BindGroupEntry {
             binding: 0,
-            resource: uniform.as_entire_binding(),
+            resource: params_buffer.as_entire_binding(),
         }];
         for (binding, buffer) in (1..).zip(buffers) {
             entries.push(wgpu::BindGroupEntry {
