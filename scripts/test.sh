@@ -26,6 +26,9 @@ export METARAY_REQUIRE_GPU=1
 export METARAY_REQUIRE_DISPLAY=1
 # Mesa's device-select layer prints a Wayland error line on machines without a display.
 export NODEVICE_SELECT=1
+# Mesa keeps compiled shaders in ~/.cache/mesa_shader_cache, so a machine that ran the tests
+# before never compiles cold: without it the GPU tests pay what a new user's first run pays.
+export MESA_SHADER_CACHE_DISABLE=true
 
 # --show-output prints what the passing tests report: the intersector's disagreement rate, the
 # POV-Ray agreement per scene and the CPU–GPU parity per scene.
