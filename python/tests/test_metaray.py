@@ -156,6 +156,17 @@ def test_read_particles_values_match_the_csv_text():
         (lambda: metaray.render(np.zeros((1, 3)), 1.0, backend="fpga"), "backend = fpga"),
         (lambda: metaray.render_file(EXAMPLES / "droplets.csv", threshold=-1), "threshold = -1"),
         (lambda: metaray.read_particles(EXAMPLES / "droplets.csv", format="gro"), "format = gro"),
+        # Refused up front, before a thread is started or a pixel allocated.
+        (lambda: metaray.render(np.zeros((3, 3)), 1.0, threads=10**6), "threads = 1000000: at most 1024"),
+        (
+            lambda: metaray.render(np.zeros((3, 3)), 1.0, width=32768, height=32768, memory_budget=10),
+            "memory budget",
+        ),
+        (
+            lambda: metaray.render(np.zeros((3, 3)), 1.0, particle_radius=0.01, smoothing_length=1e30),
+            "smoothing_length = 1e30",
+        ),
+        (lambda: metaray.read_particles("/dev/zero", format="ply", radius=1.0), "not a PLY file"),
     ],
 )
 def test_bad_input_raises_value_error_naming_the_problem(call, needle):

@@ -1168,10 +1168,13 @@ fn animations_skip_existing_frames() {
         stderr(&output)
     };
     run("0..2");
-    std::fs::write(d.join("f_1.png"), "kept").unwrap();
+    // A whole image of its own in place of frame 1: kept as done (an empty or truncated one is
+    // rendered again: tests/hostile.rs).
+    image::RgbImage::new(2, 2).save(d.join("f_1.png")).unwrap();
+    let kept = std::fs::read(d.join("f_1.png")).unwrap();
     let err = run("0..3");
     assert!(err.contains("summary: frames=1 existing=2"), "{err}");
-    assert_eq!(std::fs::read(d.join("f_1.png")).unwrap(), b"kept");
+    assert_eq!(std::fs::read(d.join("f_1.png")).unwrap(), kept);
     assert!(image::open(d.join("f_2.png")).is_ok());
 }
 

@@ -818,6 +818,16 @@ fn sweep_hit_with<const K: usize>(
             (!window.active.is_empty()).then_some((t_min, None));
         // The length a galloping step tries next (see GALLOP_ACTIVE).
         let mut gallop: Option<f32> = None;
+        // The sweep's settings; each segment takes the active balls of its moment.
+        let settings = Sweep::<K> {
+            threshold,
+            starts_inside,
+            tolerance,
+            t_min,
+            t_max,
+            refine,
+            active: &[],
+        };
         let found = loop {
             let at_end = te >= window.w1;
             if at_end {
@@ -836,14 +846,9 @@ fn sweep_hit_with<const K: usize>(
                     let b = (a + reach).min(window.w1);
                     if b > te {
                         window.activate_until(b);
-                        let sweep = Sweep::<K> {
-                            threshold,
-                            starts_inside,
-                            tolerance,
-                            t_min,
-                            t_max,
-                            refine,
+                        let sweep = Sweep {
                             active: window.active,
+                            ..settings
                         };
                         window.work.active_reads += window.active.len() as u64;
                         if !sweep.segment_may_cross(a, b) {
@@ -860,14 +865,9 @@ fn sweep_hit_with<const K: usize>(
                 }
             }
             if !window.active.is_empty() {
-                let sweep = Sweep::<K> {
-                    threshold,
-                    starts_inside,
-                    tolerance,
-                    t_min,
-                    t_max,
-                    refine,
+                let sweep = Sweep {
                     active: window.active,
+                    ..settings
                 };
                 let mut sampled = None;
                 if let Some((a, ga)) = previous {

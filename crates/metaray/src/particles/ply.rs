@@ -91,9 +91,6 @@ fn check_counts(path: &Path, header: &ply_rs_bw::ply::Header, file_bytes: u64) -
     let ascii = header.encoding == Encoding::Ascii;
     let mut needed: u64 = 0;
     for (name, element) in &header.elements {
-        if name == "vertex" {
-            super::input::check_declared_count(path, element.count as u64, "vertices")?;
-        }
         let per_element: u64 = element
             .properties
             .values()
@@ -117,6 +114,10 @@ fn check_counts(path: &Path, header: &ply_rs_bw::ply::Header, file_bytes: u64) -
                 ),
             ));
         }
+    }
+    // Within the file, the vertices must also fit the budget once read and made into balls.
+    if let Some(vertices) = header.elements.get("vertex") {
+        super::input::check_declared_count(path, vertices.count as u64, "vertices")?;
     }
     Ok(())
 }
