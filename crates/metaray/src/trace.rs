@@ -379,15 +379,23 @@ impl<T> Ord for Queued<T> {
     }
 }
 
-/// A min-queue of the sweep: the nearest key first, ties in the order queued.
+/// A min-queue of the sweep: the nearest key first, ties in the order queued. Up to
+/// [`SMALL_QUEUE`] entries it is a sorted list, the nearest last (what a ray through a dense
+/// fluid keeps: an insertion moves a few entries); past that a binary heap, so that a queue of
+/// n entries costs O(log n) per push and pop.
 struct Queue<T> {
+    sorted: Vec<Queued<T>>,
     heap: std::collections::BinaryHeap<Queued<T>>,
     queued: u32,
 }
 
+/// See [`Queue`].
+const SMALL_QUEUE: usize = 32;
+
 impl<T> Default for Queue<T> {
     fn default() -> Self {
         Queue {
+            sorted: Vec::new(),
             heap: std::collections::BinaryHeap::new(),
             queued: 0,
         }
@@ -396,37 +404,57 @@ impl<T> Default for Queue<T> {
 
 impl<T: Copy> Queue<T> {
     fn clear(&mut self) {
+        self.sorted.clear();
         self.heap.clear();
         self.queued = 0;
     }
 
-    /// The levels a push or pop walks.
-    #[inline]
-    fn levels(&self) -> u64 {
-        u64::from(usize::BITS - self.heap.len().leading_zeros())
-    }
-
+    /// Queues `item`; returns the entries it moved or the heap levels it walked.
     #[inline]
     fn push(&mut self, key: f32, item: T) -> u64 {
-        let levels = self.levels() + 1;
-        self.heap.push(Queued {
+        let entry = Queued {
             key,
             order: self.queued,
             item,
-        });
+        };
         self.queued = self.queued.wrapping_add(1);
+        if self.heap.is_empty() && self.sorted.len() < SMALL_QUEUE {
+            // From the nearest end: a newly seen node or ball is usually among the nearest.
+            // Entries move up one slot each rather than being swapped (a swap reloads the entry
+            // it just stored, which stalls on store forwarding).
+            self.sorted.push(entry);
+            let mut at = self.sorted.len() - 1;
+            // The entries queued before it come first at equal keys: it passes those as near.
+            while at > 0 && self.sorted[at - 1].key <= key {
+                self.sorted[at] = self.sorted[at - 1];
+                at -= 1;
+            }
+            self.sorted[at] = entry;
+            return (self.sorted.len() - at) as u64;
+        }
+        if self.heap.is_empty() {
+            self.heap.extend(self.sorted.drain(..));
+        }
+        let levels = u64::from(usize::BITS - self.heap.len().leading_zeros()) + 1;
+        self.heap.push(entry);
         levels
     }
 
     #[inline]
     fn nearest(&self) -> Option<(f32, T)> {
-        self.heap.peek().map(|q| (q.key, q.item))
+        match self.heap.peek() {
+            Some(q) => Some((q.key, q.item)),
+            None => self.sorted.last().map(|q| (q.key, q.item)),
+        }
     }
 
-    /// The nearest entry, removed, and the levels its removal walked.
+    /// The nearest entry, removed, and the heap levels its removal walked (1 from the list).
     #[inline]
     fn pop(&mut self) -> Option<((f32, T), u64)> {
-        let levels = self.levels();
+        if self.heap.is_empty() {
+            return self.sorted.pop().map(|q| ((q.key, q.item), 1));
+        }
+        let levels = u64::from(usize::BITS - self.heap.len().leading_zeros());
         self.heap.pop().map(|q| ((q.key, q.item), levels))
     }
 }
@@ -447,7 +475,7 @@ thread_local! {
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct SweepWork {
     /// Steps of the node and pending queues: each push or pop of a heap of n entries counts
-    /// its ⌈log2(n + 1)⌉ levels.
+    /// its ⌈log2(n + 1)⌉ levels, an insertion into the short sorted list the entries it moves.
     pub queue_steps: u64,
     /// Balls filed: each a (ray, ball) pair read.
     pub balls_filed: u64,
