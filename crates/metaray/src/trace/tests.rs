@@ -1,0 +1,149 @@
+//! The sweep's unit tests.
+
+use super::*;
+use crate::scene::SplitMix64;
+
+/// `count` random balls along a ray over [0, 4], all active from −1 to 10 (about a quarter
+/// negative).
+fn random_active(rng: &mut SplitMix64, count: usize) -> (Vec<RayBall>, Vec<Active>) {
+    let balls: Vec<RayBall> = (0..count)
+        .map(|_| RayBall {
+            center_t: rng.range(0.0, 4.0),
+            miss_sq: rng.range(0.0, 0.8),
+            inv_r2: 1.0 / rng.range(0.5, 1.5).powi(2),
+            strength: rng.range(-0.3, 1.0),
+        })
+        .collect();
+    let active = balls
+        .iter()
+        .map(|&ball| Active::entered(ball, -1.0, 10.0))
+        .collect();
+    (balls, active)
+}
+
+/// The sweep's sums over its active balls equal the ball-by-ball field and bound of the
+/// same balls, in every kernel.
+#[test]
+fn active_sums_match_the_ball_by_ball_field() {
+    fn check<const K: usize>(rng: &mut SplitMix64) {
+        let kernel = Kernel::ALL[K];
+        for count in [0usize, 1, 3, 7, 33] {
+            let (balls, active) = random_active(rng, count);
+            for _ in 0..50 {
+                let t = rng.range(-0.5, 4.5);
+                let slow = ray_field(kernel, &balls, t);
+                let fast = active_excess::<K>(0.25, &active, t) + 0.25;
+                assert!((slow - fast).abs() <= 1e-5, "{kernel:?}: {slow} vs {fast}");
+                let (a, b) = (t, t + rng.range(0.0, 1.0));
+                for starts_inside in [false, true] {
+                    let bound: f32 = balls
+                        .iter()
+                        .map(|ball| {
+                            let towards_max = (ball.strength > 0.0) != starts_inside;
+                            let dt = if towards_max {
+                                ball.center_t.clamp(a, b) - ball.center_t
+                            } else {
+                                (a - ball.center_t).abs().max((b - ball.center_t).abs())
+                            };
+                            ball.strength * kernel.value((dt * dt + ball.miss_sq) * ball.inv_r2)
+                        })
+                        .sum();
+                    let sweep = Sweep::<K> {
+                        threshold: bound,
+                        starts_inside,
+                        tolerance: 1e-6,
+                        t_min: 0.0,
+                        t_max: 10.0,
+                        refine: Refine::Yes,
+                        active: &active,
+                    };
+                    // At a threshold equal to the bound, the test sits on its edge.
+                    let expected_cross = starts_inside;
+                    assert_eq!(sweep.segment_may_cross(a, b), expected_cross, "{kernel:?}");
+                }
+            }
+        }
+    }
+    let mut rng = SplitMix64(3);
+    check::<0>(&mut rng);
+    check::<1>(&mut rng);
+    check::<2>(&mut rng);
+    check::<3>(&mut rng);
+}
+
+/// `Sweep::segment` against its slow twin, the field sampled densely over the segment: where
+/// it answers "no crossing" without sampling, no dense sample may lie past the threshold, and
+/// where the dense samples cross, it must find a crossing; in every kernel, from both sides.
+#[test]
+fn segments_skipped_by_their_bound_hold_no_crossing() {
+    fn check<const K: usize>(rng: &mut SplitMix64) -> (usize, usize) {
+        let kernel = Kernel::ALL[K];
+        let (mut skipped, mut crossed) = (0, 0);
+        for _ in 0..400 {
+            let count = 1 + (rng.next_u64() % 12) as usize;
+            let (balls, active) = random_active(rng, count);
+            let (a, b) = {
+                let t = rng.range(0.0, 4.0);
+                (t, t + rng.range(0.01, 1.5))
+            };
+            let threshold = rng.range(0.05, 1.5);
+            for starts_inside in [false, true] {
+                let sweep = Sweep::<K> {
+                    threshold,
+                    starts_inside,
+                    tolerance: 1e-6,
+                    t_min: -1.0,
+                    t_max: 10.0,
+                    refine: Refine::No,
+                    active: &active,
+                };
+                let outside = |t: f32| ray_field(kernel, &balls, t) - threshold <= 0.0;
+                // Only segments that start on the sweep's side, as the sweep makes them.
+                if outside(a) == starts_inside {
+                    continue;
+                }
+                let dense_crosses = (0..=2000)
+                    .map(|i| a + (b - a) * i as f32 / 2000.0)
+                    .any(|t| outside(t) == starts_inside);
+                let (found, sampled) = sweep.segment(a, None, b);
+                if sampled.is_none() {
+                    skipped += 1;
+                    assert!(
+                        !dense_crosses,
+                        "{kernel:?}: skipped a crossing in [{a}, {b}]"
+                    );
+                }
+                if dense_crosses {
+                    crossed += 1;
+                    // A crossing dense sampling sees may still escape the bisection only when
+                    // it is a sliver; these are not.
+                    let width = (0..=2000)
+                        .map(|i| a + (b - a) * i as f32 / 2000.0)
+                        .filter(|&t| outside(t) == starts_inside)
+                        .count();
+                    if width > 200 {
+                        assert!(found.is_some(), "{kernel:?}: missed [{a}, {b}]");
+                    }
+                }
+            }
+        }
+        (skipped, crossed)
+    }
+    let mut rng = SplitMix64(11);
+    for (k, counts) in [
+        check::<0>(&mut rng),
+        check::<1>(&mut rng),
+        check::<2>(&mut rng),
+        check::<3>(&mut rng),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        // Both cases occur, so the test tests something.
+        assert!(
+            counts.0 > 20 && counts.1 > 20,
+            "{:?}: {counts:?}",
+            Kernel::ALL[k]
+        );
+    }
+}
