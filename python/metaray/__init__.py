@@ -91,14 +91,12 @@ def render(
     """Renders one frame of metaballs and returns it as a numpy array.
 
     ``positions`` (N, 3) and ``radii`` (N,) or a scalar (support radii), float32 or float64, any
-    strides; or a :class:`Particles` as the only argument. Keywords as the CLI's flags:
-    ``kernel="povray"``, ``threshold=0.5``, ``width=640``, ``height=480``, ``spp=1``,
-    ``max_depth=3``, ``particle_radius`` with ``smoothing_length=2`` and
-    ``surface_threshold=0.6`` (SPH data in splashsurf's units: support 2·S·r, cubic kernel,
-    threshold in units of the rest field), ``camera_pos``, ``look_at``, ``up=(0, 1, 0)``, ``fov`` (framed to fit when
-    not given), ``lights`` (a list of positions), ``ground="auto"`` (under the balls; None for
-    none, or a height), ``background`` (r, g, b), ``mirror``, ``transparency``, ``ior``,
-    ``aov`` (``"depth"``, ``"mask"``, ``"normal"``), ``leaf_size``, ``memory_budget`` (MiB).
+    strides; or a :class:`Particles` as the only argument. The keywords are the settings
+    table's (``metaray.settings()`` lists each with its doc and default; the ``.pyi`` stub gives
+    their types): every flag of ``metaray render`` that has a keyword, ``_`` for ``-``, such as
+    ``kernel``, ``threshold``, ``width``, ``particle_radius``, ``camera_pos`` or ``lights`` (a
+    list of positions). ``ground`` takes ``"auto"`` (under the balls), None or False (none), or
+    a height.
 
     Returns (H, W, 4) float32 linear RGBA; with ``aov="depth"`` (H, W) float32 (+inf on a miss),
     ``"mask"`` (H, W) bool, ``"normal"`` (H, W, 3) float32. The GIL is released while rendering;
@@ -128,6 +126,13 @@ def render(
     strengths = None if strength is None else _floats("strength", strength, 1)
     rgb = None if colors is None else _floats("colors", colors, 2)
     return _metaray.render_arrays(points, sizes, strengths, rgb, keywords, backend, threads)
+
+
+def settings() -> Dict[str, Dict[str, str]]:
+    """The keywords of :func:`render` and :func:`render_file`, from the settings table that the
+    CLI's flags and scene files share: ``{keyword: {"doc": ..., "default": ...}}``."""
+    rows, _ = _metaray.settings_table()
+    return {keyword: {"doc": doc, "default": default} for keyword, doc, default in rows}
 
 
 def render_file(

@@ -1,12 +1,14 @@
 //! `metaray._metaray`: the Python package's native half, a thin layer over the library's render
-//! job (`metaray::job`), like the CLI. Keywords become `Overrides`; the job resolves and checks
+//! job (`metaray::job`), like the CLI. Keywords become `Settings` through the settings table; the job resolves and checks
 //! them; the frame loop runs with the GIL released, on the backend `backend` names. The Python
 //! half (`python/metaray/__init__.py`) turns array-likes into contiguous float32 arrays.
 
 use glam::Vec3;
-use metaray::job::{FnSink, FrameSink, Overrides, RenderJob};
+use metaray::backend::{FnSink, FrameSink};
+use metaray::frame::{Frame, FrameImage};
+use metaray::job::RenderJob;
 use metaray::model::Ball;
-use metaray::render::{Frame, FrameImage};
+use metaray::settings::{self, Settings, Value};
 use metaray::Error;
 use metaray_gpu::{BackendChoice, OpenedBackend};
 use numpy::{PyArray1, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
@@ -14,7 +16,7 @@ use pyo3::exceptions::{
     PyFileNotFoundError, PyKeyboardInterrupt, PyRuntimeError, PyTypeError, PyValueError,
 };
 use pyo3::prelude::*;
-use pyo3::types::{PyDict, PyList, PyTuple};
+use pyo3::types::{PyBool, PyDict, PyInt, PyTuple};
 use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
@@ -36,101 +38,90 @@ fn bad(message: impl Into<String>) -> PyErr {
     PyValueError::new_err(message.into())
 }
 
-fn vec3(key: &str, value: &Bound<'_, PyAny>) -> PyResult<Vec3> {
-    let v: Vec<f32> = value
-        .extract()
-        .map_err(|_| bad(format!("{key}: expected 3 numbers")))?;
-    match v.as_slice() {
-        [x, y, z] if v.iter().all(|c| c.is_finite()) => Ok(Vec3::new(*x, *y, *z)),
-        [_, _, _] => Err(bad(format!("{key} = {v:?}: must be finite"))),
-        _ => Err(bad(format!("{key}: expected 3 numbers, got {}", v.len()))),
+/// A Python value in TOML's data model, which the settings table deserializes into each
+/// setting's type: bools, whole and real numbers, strings and paths, sequences of them.
+fn to_value(key: &str, value: &Bound<'_, PyAny>) -> PyResult<Value> {
+    if let Ok(b) = value.cast::<PyBool>() {
+        return Ok(Value::Boolean(b.is_true()));
     }
+    if value.is_instance_of::<PyInt>() {
+        if let Ok(i) = value.extract::<i64>() {
+            return Ok(Value::Integer(i));
+        }
+    }
+    if let Ok(s) = value.extract::<String>() {
+        return Ok(Value::String(s));
+    }
+    if let Ok(f) = value.extract::<f64>() {
+        return Ok(Value::Float(f));
+    }
+    if let Ok(p) = value.extract::<PathBuf>() {
+        return Ok(Value::String(p.to_string_lossy().into_owned()));
+    }
+    if let Ok(items) = value.try_iter() {
+        let items = items
+            .map(|item| to_value(key, &item?))
+            .collect::<PyResult<Vec<_>>>()?;
+        return Ok(Value::Array(items));
+    }
+    Err(PyTypeError::new_err(format!(
+        "{key} = {}: not a number, string, path or sequence",
+        repr(value)
+    )))
 }
 
-fn number<'py, T: FromPyObjectOwned<'py>>(key: &str, value: &Bound<'py, PyAny>) -> PyResult<T> {
-    value.extract().map_err(|_| {
-        bad(format!(
-            "{key} = {}: expected a {}",
-            value.repr().map_or("?".into(), |r| r.to_string()),
-            std::any::type_name::<T>()
-        ))
-    })
+fn repr(value: &Bound<'_, PyAny>) -> String {
+    value.repr().map_or("?".into(), |r| r.to_string())
 }
 
-/// Keywords (as the CLI's flags, `_` for `-`) into job overrides; `None` leaves a value unset.
-fn overrides_from(keywords: Option<&Bound<'_, PyDict>>) -> PyResult<Overrides> {
-    let mut o = Overrides::default();
+/// Keywords into job settings through the settings table ([`metaray::settings`]); `None`
+/// leaves a value unset.
+fn overrides_from(keywords: Option<&Bound<'_, PyDict>>) -> PyResult<Settings> {
+    let mut o = Settings::default();
     let Some(keywords) = keywords else {
         return Ok(o);
     };
     for (key, value) in keywords.iter() {
         let key: String = key.extract()?;
-        if value.is_none() && key != "ground" {
+        let Some(spec) = settings::by_keyword(&key) else {
+            return Err(PyTypeError::new_err(format!("unknown keyword '{key}'")));
+        };
+        // "auto": the source's ground (under the balls); None or False: none; a number: its
+        // height.
+        if spec.name == "ground" {
+            if value.is_none() || value.extract::<bool>().is_ok_and(|b| !b) {
+                o.no_ground = Some(true);
+                continue;
+            }
+            if value.extract::<String>().is_ok_and(|s| s == "auto")
+                || value.extract::<bool>().is_ok_and(|b| b)
+            {
+                continue;
+            }
+            if value.extract::<f32>().is_err() {
+                return Err(bad("ground: expected \"auto\", None/False or a height"));
+            }
+        }
+        if value.is_none() {
             continue;
         }
-        let text = || -> PyResult<String> { number::<String>(&key, &value) };
-        match key.as_str() {
-            "demo" => o.demo = Some(text()?),
-            "time" => o.time = Some(number(&key, &value)?),
-            "particles" => o.particles = Some(number::<PathBuf>(&key, &value)?),
-            "format" => o.format = Some(text()?),
-            "radius" => o.radius = Some(number(&key, &value)?),
-            "radius_attr" => o.radius_attr = Some(text()?),
-            "radius_scale" => o.radius_scale = Some(number(&key, &value)?),
-            "particle_radius" => o.particle_radius = Some(number(&key, &value)?),
-            "smoothing_length" => o.smoothing_length = Some(number(&key, &value)?),
-            "surface_threshold" => o.surface_threshold = Some(number(&key, &value)?),
-            "color_by" => o.color_by = Some(text()?),
-            "colormap" => o.colormap = Some(text()?),
-            "range" => o.range = Some(number(&key, &value)?),
-            "kernel" => o.kernel = Some(text()?),
-            "threshold" => o.threshold = Some(number(&key, &value)?),
-            "width" => o.width = Some(number(&key, &value)?),
-            "height" => o.height = Some(number(&key, &value)?),
-            "spp" => o.spp = Some(number(&key, &value)?),
-            "max_depth" => o.max_depth = Some(number(&key, &value)?),
-            "aov" => o.aov = Some(text()?),
-            "camera_pos" => o.camera_pos = Some(vec3(&key, &value)?),
-            "look_at" => o.look_at = Some(vec3(&key, &value)?),
-            "up" => o.up = Some(vec3(&key, &value)?),
-            "fov" => o.fov = Some(number(&key, &value)?),
-            "lights" => {
-                let list = value
-                    .cast::<PyList>()
-                    .map(|l| l.iter().collect::<Vec<_>>())
-                    .or_else(|_| value.cast::<PyTuple>().map(|t| t.iter().collect()))
-                    .map_err(|_| bad("lights: expected a list of (x, y, z) positions"))?;
-                o.lights = list
-                    .iter()
-                    .map(|l| vec3("lights", l))
-                    .collect::<PyResult<_>>()?;
-            }
-            // "auto": the source's ground (under the balls); None or False: none; a number:
-            // its height.
-            "ground" => {
-                if value.is_none() || value.extract::<bool>().is_ok_and(|b| !b) {
-                    o.no_ground = true;
-                } else if value.extract::<String>().is_ok_and(|s| s == "auto") {
-                } else {
-                    o.ground =
-                        Some(number(&key, &value).map_err(|_| {
-                            bad("ground: expected \"auto\", None/False or a height")
-                        })?);
-                }
-            }
-            "background" => o.background = Some(vec3(&key, &value)?),
-            "mirror" => o.mirror = Some(number(&key, &value)?),
-            "transparency" => o.transparency = Some(number(&key, &value)?),
-            "ior" => o.ior = Some(number(&key, &value)?),
-            "frames" => o.frames = Some(text()?),
-            "fps" => o.fps = Some(number(&key, &value)?),
-            "leaf_size" => o.leaf_size = Some(number(&key, &value)?),
-            "memory_budget" => o.memory_budget_mib = Some(number(&key, &value)?),
-            "on_error" => o.on_error = Some(text()?),
-            other => return Err(PyTypeError::new_err(format!("unknown keyword '{other}'"))),
-        }
+        let converted = to_value(&key, &value)?;
+        o.set_from(spec.name, converted)
+            .map_err(|e| bad(format!("{key} = {}: {}", repr(&value), e.message().trim())))?;
     }
     Ok(o)
+}
+
+/// The settings table's keywords: `(keyword, doc, default)` for each, in the table's order, and
+/// the `.pyi` lines that declare them (`metaray.settings()`, and the test of the stub).
+#[pyfunction]
+fn settings_table() -> (Vec<(&'static str, String, &'static str)>, String) {
+    let rows = settings::all()
+        .iter()
+        .filter(|s| !s.keyword.is_empty())
+        .map(|s| (s.keyword, s.doc.trim().to_string(), s.default))
+        .collect();
+    (rows, settings::python_keywords())
 }
 
 /// Opened backends, kept for the process: a GPU device takes long to open.
@@ -327,7 +318,7 @@ fn render_arrays<'py>(
     threads: Option<usize>,
 ) -> PyResult<Bound<'py, PyAny>> {
     let balls = balls_from_arrays(positions, radii, strength, colors)?;
-    let overrides = Overrides {
+    let overrides = Settings {
         balls: Some(balls),
         ..overrides_from(keywords)?
     };
@@ -661,6 +652,7 @@ fn _metaray(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(cli_main, m)?)?;
     m.add_function(wrap_pyfunction!(job_frames, m)?)?;
     m.add_function(wrap_pyfunction!(render_to_files, m)?)?;
+    m.add_function(wrap_pyfunction!(settings_table, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

@@ -4,13 +4,16 @@
 
 use crate::{bad_input, set_threads, Failure};
 use clap::Args;
+use metaray::backend::Backend;
 use metaray::bvh::{self, BuildParams, Bvh};
-use metaray::check::{compare_with_reference, random_balls, random_rays, Agreement};
+use metaray::frame::{Aov, RenderSettings};
 use metaray::kernel::Kernel;
-use metaray::povray::{povray_available, run_povray, scene_to_pov, PovMode};
-use metaray::render::{Aov, Backend, CpuBackend, RenderSettings};
-use metaray::scene::{demo_seed, swirling_clusters, Demo, Scene, SplitMix64};
-use metaray::workload::Workload;
+use metaray::random::SplitMix64;
+use metaray::render::CpuBackend;
+use metaray::scene::{demo_seed, swirling_clusters, Demo, Scene};
+use metaray::testing::check::{compare_with_reference, random_balls, random_rays, Agreement};
+use metaray::testing::povray::{povray_available, run_povray, scene_to_pov, PovMode};
+use metaray::testing::workload::Workload;
 use std::time::Instant;
 
 /// What `bench` and `bench-gpu` share: which demos, at what size, on how many threads.
@@ -217,7 +220,7 @@ fn workload_table(
             "| {} | {} | {:.1} | {:.1} | {:.0} | {:.2} | {:.0} | {:.2} | {:.1} | {floor_ms:.1} | {:.1}× | {pov_ms} | {ratio} |",
             workload.name(),
             scene.balls.len(),
-            metaray::workload::mean_neighbours(&scene.balls),
+            metaray::model::mean_neighbours(&scene.balls),
             bvh.stats.total_ms(),
             frame.trace_ms,
             frame.rays as f64 / (frame.trace_ms * 1e3),
@@ -323,7 +326,7 @@ pub fn run(args: BenchArgs) -> Result<(), Failure> {
         };
         let p = CpuBackend.render_frame(&scene, &bvh, &primary, &|_| {})?;
         let f = CpuBackend.render_frame(&scene, &bvh, &shaded, &|_| {})?;
-        let mrays = |frame: &metaray::render::Frame| frame.rays as f64 / (frame.trace_ms * 1e3);
+        let mrays = |frame: &metaray::frame::Frame| frame.rays as f64 / (frame.trace_ms * 1e3);
         println!(
             "| {} | {width}×{height} | {} | {:.1} | {:.2} | {:.2} | {:.0} | {:.2} |",
             demo.name(),

@@ -5,9 +5,11 @@
 
 use crate::{bad_input, Failure};
 use clap::Args;
+use metaray::backend::Backend;
+use metaray::backend::{FnSink, JobReport};
 use metaray::bvh::BuildParams;
-use metaray::job::{FnSink, JobReport, RenderJob};
-use metaray::render::{Backend, RenderSettings};
+use metaray::frame::RenderSettings;
+use metaray::job::RenderJob;
 use metaray::scene::Demo;
 use metaray_gpu::{AdapterChoice, GpuBackend};
 

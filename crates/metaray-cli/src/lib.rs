@@ -7,11 +7,11 @@ mod output;
 
 use anyhow::Context as _;
 use clap::{Args, Parser, Subcommand};
-use glam::Vec3;
-use metaray::bvh::BuildParams;
-use metaray::job::{Origin, Overrides, RenderJob};
+use metaray::error::SettingOrigin;
+use metaray::job::RenderJob;
 use metaray::scene_file::SceneFile;
 use metaray::sequence::OutputPattern;
+use metaray::settings::{self, Kind, Settings, Spec, Value};
 use metaray_gpu::BackendChoice;
 use output::{progress_bar, FileSink};
 use std::io::IsTerminal;
@@ -48,6 +48,17 @@ enum Command {
     // A value such as -1 is the flag's value, refused by its parser with the flag named.
     #[command(allow_negative_numbers = true)]
     View(Box<ViewArgs>),
+    /// Print the settings table as the docs show it: `flags` (README's table), `keys SECTION`
+    /// (a scene-file section's table; `top` for the top level) or `pyi` (the Python stub's
+    /// keywords).
+    Settings {
+        /// flags, keys or pyi.
+        #[arg(value_name = "TABLE")]
+        table: String,
+        /// With keys: the section.
+        #[arg(value_name = "SECTION")]
+        section: Option<String>,
+    },
 }
 
 #[derive(Args)]
@@ -72,165 +83,92 @@ struct RenderArgs {
     /// A scene file (TOML, see docs/scene-format.md); flags override what it says.
     #[arg(value_name = "SCENE.toml")]
     scene: Option<PathBuf>,
-    /// Built-in scene: paper-1k (the default), paper-3k, paper-200k or sparse-1m.
-    #[arg(long, value_name = "NAME", conflicts_with = "particles")]
-    demo: Option<String>,
-    /// Animation time of the demo in seconds (frame t is reproducible).
-    #[arg(
-        long,
-        value_name = "SECONDS",
-        allow_negative_numbers = true,
-        conflicts_with = "frames"
-    )]
-    time: Option<f32>,
-    /// Render an animation of the demo: frames A..B (B excluded) or A..B:STEP; frame n shows
-    /// time n / fps. The output needs a {} or {:04} for the frame number.
-    #[arg(long, value_name = "A..B[:STEP]")]
-    frames: Option<String>,
-    /// Frames per second of the animation's clock.
-    #[arg(long, value_name = "FPS")]
-    fps: Option<f32>,
-    /// With the GPU backend, run the stages of each frame one after another instead of building
-    /// frame N+1 on the CPU while the GPU traces frame N (for comparison).
-    #[arg(long)]
-    no_pipeline: bool,
-    /// Renderer: cpu, gpu (any adapter, software ones included) or auto (a hardware GPU if
-    /// there is one, else the CPU).
-    #[arg(long, value_name = "NAME", default_value = "auto")]
-    backend: String,
-    /// Where each frame's BVH is built: cpu, gpu (on the GPU backend's device) or auto (on a
-    /// hardware GPU's device, else the CPU).
-    #[arg(long, value_name = "WHERE", default_value = "auto")]
-    build: String,
-    /// Particle file: .csv, .ply, .vtk/.vtp/.vtu, .bgeo[.gz], .pdb/.cif (see --format); a name
-    /// with {} (out/fluid_{}.vtk) is a sequence: every file with a number there is a frame.
-    #[arg(long, value_name = "FILE")]
-    particles: Option<PathBuf>,
-    /// After a sequence or animation, encode its PNG frames into this video with the system's
-    /// ffmpeg (H.264 for .mp4/.mov/.mkv, VP9 for .webm) at --fps.
-    #[arg(long, value_name = "FILE")]
-    video: Option<PathBuf>,
-    /// In a sequence, leave frames whose output exists alone (resumes an interrupted run).
-    #[arg(long)]
-    skip_existing: bool,
-    /// In a sequence, what a missing or corrupt frame does: stop (the default) or skip it and go
-    /// on; either way the exit code is 2 and the frames already written stay.
-    #[arg(long, value_name = "POLICY")]
-    on_error: Option<String>,
-    /// Particle format when the extension does not say: csv, ply, vtk, bgeo or pdb.
-    #[arg(long, value_name = "NAME", requires = "particles")]
-    format: Option<String>,
-    /// Radius for particle files that carry none.
-    #[arg(long, value_name = "R", requires = "particles")]
-    radius: Option<f32>,
-    /// Attribute that holds the radii (default: radius, then pscale).
-    #[arg(long, value_name = "NAME", requires = "particles")]
-    radius_attr: Option<String>,
-    /// Multiplier on every radius (default 1; 2 for PDB/mmCIF atoms).
-    #[arg(long, value_name = "S", requires = "particles")]
-    radius_scale: Option<f32>,
-    /// SPH data (splashsurf's convention): the particle radius r; every support becomes
-    /// 2 × --smoothing-length × r, the kernel defaults to cubic and the threshold is
-    /// --surface-threshold times the field of a particle in the bulk at rest spacing 2r.
-    #[arg(long, value_name = "R", conflicts_with_all = ["radius", "threshold"])]
-    particle_radius: Option<f32>,
-    /// With --particle-radius: the smoothing length in particle radii (default 2).
-    #[arg(long, value_name = "S", requires = "particle_radius")]
-    smoothing_length: Option<f32>,
-    /// With --particle-radius: the surface's threshold in units of the rest field (default 0.6).
-    #[arg(long, value_name = "T", requires = "particle_radius")]
-    surface_threshold: Option<f32>,
-    /// Color the balls by this attribute (vectors by their length) through --colormap.
-    #[arg(long, value_name = "NAME", requires = "particles")]
-    color_by: Option<String>,
-    /// Colormap of --color-by: viridis (default), magma, inferno, plasma, cividis, turbo,
-    /// coolwarm (blue to red), rdbu or gray.
-    #[arg(long, value_name = "NAME", requires = "color_by")]
-    colormap: Option<String>,
-    /// Attribute values at the colormap's ends (default: the data's range).
-    #[arg(long, value_name = "A,B", value_parser = parse_range, requires = "color_by", allow_negative_numbers = true)]
-    range: Option<(f32, f32)>,
-    /// Falloff kernel: povray, wyvill, wendland or cubic.
-    #[arg(long, value_name = "NAME")]
-    kernel: Option<String>,
-    /// Iso-value of the surface (> 0).
-    #[arg(long, value_name = "T", allow_negative_numbers = true)]
-    threshold: Option<f32>,
-    /// Image width in pixels.
-    #[arg(long, value_name = "PIXELS")]
-    width: Option<u32>,
-    /// Image height in pixels.
-    #[arg(long, value_name = "PIXELS")]
-    height: Option<u32>,
-    /// Rays per pixel (stratified jitter).
-    #[arg(long, value_name = "N")]
-    spp: Option<u32>,
-    /// Mirror/refraction bounces.
-    #[arg(long, value_name = "N")]
-    max_depth: Option<u32>,
-    /// Camera position x,y,z.
-    #[arg(long, value_name = "X,Y,Z", value_parser = parse_vec3, allow_negative_numbers = true)]
-    camera_pos: Option<Vec3>,
-    /// Point the camera looks at, x,y,z.
-    #[arg(long, value_name = "X,Y,Z", value_parser = parse_vec3, allow_negative_numbers = true)]
-    look_at: Option<Vec3>,
-    /// Camera up direction x,y,z.
-    #[arg(long, value_name = "X,Y,Z", value_parser = parse_vec3, allow_negative_numbers = true)]
-    up: Option<Vec3>,
-    /// Vertical field of view in degrees.
-    #[arg(long, value_name = "DEGREES")]
-    fov: Option<f32>,
-    /// A point light at x,y,z (repeatable; replaces the default lights).
-    #[arg(long, value_name = "X,Y,Z", value_parser = parse_vec3, allow_negative_numbers = true)]
-    light: Vec<Vec3>,
-    /// Height of the checkered ground plane (y up).
-    #[arg(
-        long,
-        value_name = "HEIGHT",
-        conflicts_with = "no_ground",
-        allow_negative_numbers = true
-    )]
-    ground: Option<f32>,
-    /// No ground plane.
-    #[arg(long)]
-    no_ground: bool,
-    /// Constant background color r,g,b (linear, 0–1) instead of the sky gradient.
-    #[arg(long, value_name = "R,G,B", value_parser = parse_color)]
-    background: Option<Vec3>,
-    /// Mirror reflectance of the metaballs (0–1).
-    #[arg(long, value_name = "F")]
-    mirror: Option<f32>,
-    /// Fraction of light refracted through the metaballs (0–1); 0 disables refraction.
-    #[arg(long, value_name = "F")]
-    transparency: Option<f32>,
-    /// Index of refraction used with --transparency.
-    #[arg(long, value_name = "ETA")]
-    ior: Option<f32>,
-    /// Most balls per BVH leaf (1–16).
-    #[arg(long, value_name = "N", default_value_t = BuildParams::fast().max_leaf_size)]
-    leaf_size: usize,
-    /// Most memory a frame's BVH build may need, in MiB (default: a quarter of RAM); a larger
-    /// frame fails before building with a clear message instead of exhausting memory.
-    #[arg(long, visible_alias = "max-memory", value_name = "MIB")]
-    memory_budget: Option<u64>,
-    /// Write an auxiliary buffer instead: mask (PNG), depth (PFM) or normal (PNG).
-    #[arg(long, value_name = "BUFFER")]
-    aov: Option<String>,
-    /// Worker threads (default: all cores).
-    #[arg(long, value_name = "N")]
-    threads: Option<usize>,
-    /// No progress bar or informational lines (the summary line is still printed).
-    #[arg(long, short)]
-    quiet: bool,
-    /// Count the tracer's work and add it to the summary line: leaf_visits and ray_ball_pairs
-    /// (the (ray, ball) pairs where a ray crosses a support before its accepted hit). Counts the
-    /// CPU tracer, so `auto` renders on the CPU; single frames only.
-    #[arg(long)]
-    stats: bool,
-    /// Output file: .png, or .pfm for --aov depth; with --frames a pattern such as
-    /// frames/f_{:04}.png.
-    #[arg(short, long, value_name = "FILE", default_value = "")]
-    output: String,
+    #[command(flatten)]
+    settings: SettingArgs,
+}
+
+/// The flags of every setting in the library's table ([`metaray::settings`]), built from it:
+/// each parses its text with the table's parser, and the values land in a [`Settings`].
+#[derive(Clone, Default)]
+struct SettingArgs(Settings);
+
+impl clap::FromArgMatches for SettingArgs {
+    fn from_arg_matches(matches: &clap::ArgMatches) -> Result<Self, clap::Error> {
+        let mut args = SettingArgs::default();
+        args.update_from_arg_matches(matches)?;
+        Ok(args)
+    }
+
+    fn update_from_arg_matches(&mut self, matches: &clap::ArgMatches) -> Result<(), clap::Error> {
+        for spec in flagged() {
+            let value = match spec.kind {
+                Kind::Switch => matches.get_flag(spec.name).then_some(Value::Boolean(true)),
+                kind if kind.repeats() => matches
+                    .get_many::<Value>(spec.name)
+                    .map(|values| Value::Array(values.cloned().collect())),
+                _ => matches.get_one::<Value>(spec.name).cloned(),
+            };
+            if let Some(value) = value {
+                self.0.set_from(spec.name, value).map_err(|e| {
+                    clap::Error::raw(
+                        clap::error::ErrorKind::ValueValidation,
+                        format!("{}: {e}", spec.flag),
+                    )
+                })?;
+            }
+        }
+        Ok(())
+    }
+}
+
+impl clap::Args for SettingArgs {
+    fn augment_args(cmd: clap::Command) -> clap::Command {
+        cmd.args(flagged().map(arg_of))
+    }
+
+    fn augment_args_for_update(cmd: clap::Command) -> clap::Command {
+        Self::augment_args(cmd)
+    }
+}
+
+/// The table's entries that have a flag.
+fn flagged() -> impl Iterator<Item = &'static Spec> {
+    settings::all().iter().filter(|s| !s.flag.is_empty())
+}
+
+/// clap's argument of a table entry.
+fn arg_of(spec: &'static Spec) -> clap::Arg {
+    use clap::{Arg, ArgAction};
+    let mut arg = Arg::new(spec.name)
+        .long(spec.flag.trim_start_matches("--"))
+        .help(spec.described());
+    if let Some(c) = spec.short {
+        arg = arg.short(c);
+    }
+    if !spec.alias.is_empty() {
+        arg = arg.visible_alias(spec.alias.trim_start_matches("--"));
+    }
+    arg = match spec.kind {
+        Kind::Switch => arg.action(ArgAction::SetTrue),
+        kind => arg
+            .value_name(spec.value_name)
+            .allow_negative_numbers(true)
+            .value_parser(clap::builder::ValueParser::new(move |text: &str| {
+                settings::parse_flag(spec, text)
+            }))
+            .action(if kind.repeats() {
+                ArgAction::Append
+            } else {
+                ArgAction::Set
+            }),
+    };
+    for other in spec.requires {
+        arg = arg.requires(*other);
+    }
+    for other in spec.conflicts {
+        arg = arg.conflicts_with(*other);
+    }
+    arg
 }
 
 /// An error and the exit code it maps to: 2 for bad input, 1 for everything else.
@@ -253,10 +191,10 @@ impl From<metaray::Error> for Failure {
             // A setting the flags gave is named by its flag.
             metaray::Error::Setting {
                 name,
-                origin: Origin::Given,
+                origin: SettingOrigin::Caller,
                 value,
                 reason,
-            } => format!("{} {value}: {reason}", flag_of(name)),
+            } => format!("{} {value}: {reason}", settings::flag_of(name)),
             metaray::Error::InvalidParameter {
                 name,
                 value,
@@ -273,15 +211,6 @@ impl From<metaray::Error> for Failure {
     }
 }
 
-/// The flag that sets a library setting.
-fn flag_of(setting: &str) -> String {
-    match setting {
-        "lights" => "--light".into(),
-        "on_error" => "--on-error".into(),
-        other => format!("--{}", other.replace('_', "-")),
-    }
-}
-
 impl From<anyhow::Error> for Failure {
     fn from(e: anyhow::Error) -> Failure {
         Failure {
@@ -289,47 +218,6 @@ impl From<anyhow::Error> for Failure {
             message: format!("{e:#}"),
         }
     }
-}
-
-fn parse_components<const N: usize>(text: &str) -> Result<[f32; N], String> {
-    let parts: Vec<&str> = text.split(',').map(str::trim).collect();
-    if parts.len() != N {
-        return Err(format!(
-            "expected {N} comma-separated numbers, got {}",
-            parts.len()
-        ));
-    }
-    let mut out = [0.0; N];
-    for (slot, part) in out.iter_mut().zip(&parts) {
-        let v: f32 = part
-            .parse()
-            .map_err(|_| format!("'{part}' is not a number"))?;
-        if !v.is_finite() {
-            return Err(format!("'{part}' is not finite"));
-        }
-        *slot = v;
-    }
-    Ok(out)
-}
-
-fn parse_vec3(text: &str) -> Result<Vec3, String> {
-    parse_components::<3>(text).map(Vec3::from_array)
-}
-
-fn parse_range(text: &str) -> Result<(f32, f32), String> {
-    let [a, b] = parse_components::<2>(text)?;
-    if a >= b {
-        return Err(format!("{a} is not below {b}"));
-    }
-    Ok((a, b))
-}
-
-fn parse_color(text: &str) -> Result<Vec3, String> {
-    let c = parse_vec3(text)?;
-    if c.min_element() < 0.0 {
-        return Err("color components must be ≥ 0".into());
-    }
-    Ok(c)
 }
 
 /// Runs the command line `args` (the program name first) and returns the exit code: 0, 1 for
@@ -364,6 +252,7 @@ where
         Command::Bench(args) => bench::run(args),
         Command::BenchGpu(args) => gpu_bench::run(args),
         Command::View(args) => view(*args),
+        Command::Settings { table, section } => print_settings(&table, section.as_deref()),
     };
     match result {
         Ok(()) => 0,
@@ -388,67 +277,72 @@ fn set_threads(threads: Option<usize>) -> Result<(), Failure> {
 }
 
 impl RenderArgs {
-    /// `--build`.
-    fn build_choice(&self) -> Result<metaray_gpu::BuildChoice, Failure> {
-        metaray_gpu::BuildChoice::from_name(&self.build).ok_or_else(|| {
+    /// The flags' settings.
+    fn given(&self) -> &Settings {
+        &self.settings.0
+    }
+
+    fn is_on(&self, switch: Option<bool>) -> bool {
+        switch == Some(true)
+    }
+
+    /// `--backend`.
+    fn backend_choice(&self) -> Result<BackendChoice, Failure> {
+        let name = self.given().backend.as_deref().unwrap_or("auto");
+        BackendChoice::from_name(name).ok_or_else(|| {
             bad_input(format!(
-                "--build {}: unknown place to build (expected {})",
-                self.build,
-                metaray::one_of(&metaray_gpu::BuildChoice::NAMES)
+                "--backend {name}: unknown backend (expected {})",
+                metaray::one_of(&BackendChoice::NAMES)
             ))
         })
     }
 
-    /// What the flags set over the scene file.
-    fn overrides(&self) -> Overrides {
-        Overrides {
-            demo: self.demo.clone(),
-            time: self.time,
-            particles: self.particles.clone(),
-            balls: None,
-            format: self.format.clone(),
-            radius: self.radius,
-            radius_attr: self.radius_attr.clone(),
-            radius_scale: self.radius_scale,
-            particle_radius: self.particle_radius,
-            smoothing_length: self.smoothing_length,
-            surface_threshold: self.surface_threshold,
-            color_by: self.color_by.clone(),
-            colormap: self.colormap.clone(),
-            range: self.range,
-            kernel: self.kernel.clone(),
-            threshold: self.threshold,
-            width: self.width,
-            height: self.height,
-            spp: self.spp,
-            max_depth: self.max_depth,
-            aov: self.aov.clone(),
-            camera_pos: self.camera_pos,
-            look_at: self.look_at,
-            up: self.up,
-            fov: self.fov,
-            lights: self.light.clone(),
-            ground: self.ground,
-            no_ground: self.no_ground,
-            background: self.background,
-            mirror: self.mirror,
-            transparency: self.transparency,
-            ior: self.ior,
-            frames: self.frames.clone(),
-            fps: self.fps,
-            leaf_size: Some(self.leaf_size),
-            memory_budget_mib: self.memory_budget,
-            on_error: self.on_error.clone(),
-        }
+    /// `--build`.
+    fn build_choice(&self) -> Result<metaray_gpu::BuildChoice, Failure> {
+        let name = self.given().build.as_deref().unwrap_or("auto");
+        metaray_gpu::BuildChoice::from_name(name).ok_or_else(|| {
+            bad_input(format!(
+                "--build {name}: unknown place to build (expected {})",
+                metaray::one_of(&metaray_gpu::BuildChoice::NAMES)
+            ))
+        })
     }
+}
+
+/// `metaray settings`: the settings table as the docs show it.
+fn print_settings(table: &str, section: Option<&str>) -> Result<(), Failure> {
+    let text = match (table, section) {
+        ("flags", None) => settings::flag_table(),
+        ("pyi", None) => settings::python_keywords(),
+        ("keys", Some(section)) => {
+            let section = if section == "top" { "" } else { section };
+            if !section.is_empty() && !settings::sections().contains(&section) {
+                return Err(bad_input(format!(
+                    "metaray settings keys {section}: no such section (expected top or {})",
+                    metaray::one_of(&settings::sections())
+                )));
+            }
+            settings::key_table(section)
+        }
+        ("keys", None) => return Err(bad_input("metaray settings keys needs a SECTION")),
+        (other, _) => {
+            return Err(bad_input(format!(
+                "metaray settings {other}: unknown table (expected flags, keys SECTION or pyi)"
+            )))
+        }
+    };
+    print!("{text}");
+    Ok(())
 }
 
 /// `metaray render`: resolves the job from the scene file and flags, checks the outputs, and runs
 /// the job's frame loop on the chosen backend into the file sink.
 fn render(args: RenderArgs) -> Result<(), Failure> {
     let file = args.scene.as_deref().map(SceneFile::read).transpose()?;
-    let output = match (&args.output, file.as_ref().and_then(|f| f.output.path.clone())) {
-        (given, _) if !given.is_empty() => given.clone(),
+    let given = args.given();
+    let from_file = file.as_ref().and_then(|f| f.values.output.clone());
+    let output = match (&given.output, from_file) {
+        (Some(given), _) if !given.is_empty() => given.clone(),
         (_, Some(from_file)) => from_file,
         _ => {
             return Err(bad_input(
@@ -456,15 +350,10 @@ fn render(args: RenderArgs) -> Result<(), Failure> {
             ))
         }
     };
-    set_threads(args.threads)?;
-    let mut choice = BackendChoice::from_name(&args.backend).ok_or_else(|| {
-        bad_input(format!(
-            "--backend {}: unknown backend (expected {})",
-            args.backend,
-            metaray::one_of(&BackendChoice::NAMES)
-        ))
-    })?;
-    if args.stats {
+    let (quiet, stats) = (args.is_on(given.quiet), args.is_on(given.stats));
+    set_threads(given.threads)?;
+    let mut choice = args.backend_choice()?;
+    if stats {
         if choice == BackendChoice::Gpu {
             return Err(bad_input(
                 "--stats counts the CPU tracer's work: use --backend cpu or auto",
@@ -473,13 +362,13 @@ fn render(args: RenderArgs) -> Result<(), Failure> {
         choice = BackendChoice::Cpu;
     }
     let pattern = OutputPattern::parse(&output)?;
-    output::check_video(&args, &pattern)?;
-    let mut job = RenderJob::resolve(file.as_ref(), &args.overrides())?;
+    output::check_video(given, &pattern)?;
+    let mut job = RenderJob::resolve(file.as_ref(), given)?;
     let many = job.is_series();
-    if args.video.is_some() && !many {
+    if given.video.is_some() && !many {
         return Err(bad_input("--video needs --frames or a particle sequence"));
     }
-    if args.stats && many {
+    if stats && many {
         return Err(bad_input(
             "--stats counts one frame: leave out --frames and sequence patterns",
         ));
@@ -501,21 +390,21 @@ fn render(args: RenderArgs) -> Result<(), Failure> {
         // must exist.
         output::create_output_folder(&output, &first)?;
     }
-    let flag = match (&args.output, &args.scene) {
-        (given, Some(scene)) if given.is_empty() => format!("{}: [output] path =", scene.display()),
+    let flag = match (&given.output, &args.scene) {
+        (None, Some(scene)) => format!("{}: [output] path =", scene.display()),
         _ => "-o".to_string(),
     };
     output::check_output(&first, job.settings.aov, &flag)?;
     job.exr_layers = output::is_exr(&first);
-    job.pipeline = !args.no_pipeline;
+    job.pipeline = !args.is_on(given.no_pipeline);
 
-    let show_progress = !args.quiet && std::io::stderr().is_terminal();
+    let show_progress = !quiet && std::io::stderr().is_terminal();
     let bar = if many {
         progress_bar(job.frames.len() as u64, "frames", show_progress)
     } else {
         progress_bar(job.settings.height as u64, "rows", show_progress)
     };
-    let (notice_bar, quiet) = (bar.clone(), args.quiet);
+    let notice_bar = bar.clone();
     let (backend, why_cpu) = metaray_gpu::open_backend_building(
         choice,
         args.build_choice()?,
@@ -525,7 +414,7 @@ fn render(args: RenderArgs) -> Result<(), Failure> {
             }
         }),
     )?;
-    let announce = (!args.quiet).then(|| {
+    let announce = (!quiet).then(|| {
         let why = why_cpu.map_or(String::new(), |e| {
             format!("backend auto: {e}; using the CPU\n")
         });
@@ -534,15 +423,15 @@ fn render(args: RenderArgs) -> Result<(), Failure> {
     let mut sink = FileSink::start(
         pattern.clone(),
         bar.clone(),
-        args.skip_existing,
+        args.is_on(given.skip_existing),
         many,
         announce,
     );
-    if args.stats {
+    if stats {
         metaray::trace::start_counting();
     }
     let result = backend.render_frames(&job, &mut sink);
-    let counts = args.stats.then(metaray::trace::stop_counting);
+    let counts = stats.then(metaray::trace::stop_counting);
     // Frames already handed over are written even when a later one failed.
     let written = sink.finish();
     bar.finish_and_clear();
@@ -583,7 +472,7 @@ fn render(args: RenderArgs) -> Result<(), Failure> {
         );
         return Ok(());
     }
-    if !args.quiet {
+    if !quiet {
         eprintln!("{}", report.summary());
     }
     let n = report.rendered.len().max(1) as f64;
@@ -628,24 +517,25 @@ fn render(args: RenderArgs) -> Result<(), Failure> {
     on_disk.sort_unstable();
     on_disk.dedup();
     let files: Vec<PathBuf> = on_disk.iter().map(|&n| pattern.path(n)).collect();
-    output::encode_video(&args, job.fps, &files)
+    output::encode_video(given, job.fps, &files)
 }
 
 /// `metaray view`: the same job as `metaray render` would resolve, shown in a window.
 fn view(args: ViewArgs) -> Result<(), Failure> {
     let render = &args.render;
+    let given = render.given();
     let unused = [
-        (!render.output.is_empty(), "-o"),
-        (render.video.is_some(), "--video"),
-        (render.skip_existing, "--skip-existing"),
-        (render.stats, "--stats"),
+        (given.output.is_some(), "-o"),
+        (given.video.is_some(), "--video"),
+        (render.is_on(given.skip_existing), "--skip-existing"),
+        (render.is_on(given.stats), "--stats"),
     ];
     if let Some((_, flag)) = unused.iter().find(|(given, _)| *given) {
         return Err(bad_input(format!(
             "{flag}: metaray view writes no frames (--screenshot saves the picture)"
         )));
     }
-    let frames = match &render.frames {
+    let frames = match &given.frames {
         None => 1,
         Some(text) => match text.parse::<u32>() {
             Ok(n) if n >= 1 && args.screenshot.is_some() => n,
@@ -664,19 +554,13 @@ fn view(args: ViewArgs) -> Result<(), Failure> {
         output::check_output(path, None, "--screenshot")?;
     }
     let file = render.scene.as_deref().map(SceneFile::read).transpose()?;
-    set_threads(render.threads)?;
-    let choice = BackendChoice::from_name(&render.backend).ok_or_else(|| {
-        bad_input(format!(
-            "--backend {}: unknown backend (expected {})",
-            render.backend,
-            metaray::one_of(&BackendChoice::NAMES)
-        ))
-    })?;
-    let mut overrides = render.overrides();
+    set_threads(given.threads)?;
+    let choice = render.backend_choice()?;
+    let mut overrides = given.clone();
     overrides.frames = None;
     let job = RenderJob::resolve(file.as_ref(), &overrides)?;
     let template = job.first_template()?;
-    let quiet = render.quiet;
+    let quiet = render.is_on(given.quiet);
     let (backend, why_cpu) = metaray_gpu::open_backend_building(
         choice,
         render.build_choice()?,

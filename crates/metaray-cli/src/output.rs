@@ -1,12 +1,13 @@
 //! Where `metaray render` puts frames: checks of the output paths before any rendering, the file
 //! sink (a writer thread, atomic writes, `--skip-existing`), progress, and ffmpeg for `--video`.
 
-use crate::{bad_input, Failure, RenderArgs};
+use crate::{bad_input, Failure};
 use anyhow::Context as _;
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
-use metaray::job::FrameSink;
-use metaray::render::{Aov, Frame};
+use metaray::backend::FrameSink;
+use metaray::frame::{Aov, Frame};
 use metaray::sequence::OutputPattern;
+use metaray::settings::Settings;
 use std::path::{Path, PathBuf};
 
 /// Frames go to a writer thread through a short queue, so that encoding and writing overlap the
@@ -179,7 +180,7 @@ pub fn progress_bar(len: u64, unit: &str, visible: bool) -> ProgressBar {
 }
 
 /// Refuses `--video` before any rendering when ffmpeg is missing or the outputs are not PNG.
-pub fn check_video(args: &RenderArgs, pattern: &OutputPattern) -> Result<(), Failure> {
+pub fn check_video(args: &Settings, pattern: &OutputPattern) -> Result<(), Failure> {
     let Some(video) = &args.video else {
         return Ok(());
     };
@@ -223,7 +224,7 @@ pub fn check_video(args: &RenderArgs, pattern: &OutputPattern) -> Result<(), Fai
 /// Encodes the written frames, in order, into `--video` through ffmpeg's concat demuxer (which
 /// takes any numbering, gaps and steps included); the video is written to a temporary name and
 /// renamed.
-pub fn encode_video(args: &RenderArgs, fps: f32, frames: &[PathBuf]) -> Result<(), Failure> {
+pub fn encode_video(args: &Settings, fps: f32, frames: &[PathBuf]) -> Result<(), Failure> {
     let Some(video) = &args.video else {
         return Ok(());
     };
@@ -294,7 +295,7 @@ pub fn encode_video(args: &RenderArgs, fps: f32, frames: &[PathBuf]) -> Result<(
     });
     let _ = std::fs::remove_file(&list_path);
     result?;
-    if !args.quiet {
+    if args.quiet != Some(true) {
         eprintln!(
             "video: {} ({} frames at {} fps)",
             video.display(),

@@ -137,7 +137,7 @@ fn bad_input_exits_2_with_one_line_and_no_output() {
     );
     assert_bad_input(
         &["render", "zoom.toml", "--frames", "0..10", "-o", "z{}.png"],
-        "zoom.toml: [camera] keyframes = frame 5: its camera cannot be used",
+        "zoom.toml: [[camera.keyframes]] = frame 5: its camera cannot be used",
         |d| {
             write(
                 d,

@@ -9,8 +9,8 @@ use crate::layout::{gpu_lights, FrameParams, TreeState};
 use bytemuck::Zeroable;
 use glam::Vec3;
 use metaray::bvh::Bvh;
+use metaray::frame::{Aov, Frame, FrameImage, RenderSettings};
 use metaray::kernel::Kernel;
-use metaray::render::{Aov, Frame, FrameImage, RenderSettings};
 use metaray::scene::Scene;
 use metaray::{Error, Result};
 

@@ -5,8 +5,8 @@
 
 use bytemuck::{Pod, Zeroable};
 use metaray::bvh::Bvh;
+use metaray::frame::RenderSettings;
 use metaray::kernel::Kernel;
-use metaray::render::RenderSettings;
 use metaray::scene::{Background, Scene};
 
 /// A point light as the shader reads it (two vec4s).

@@ -8,7 +8,8 @@
 //! the GPU traces frame N (`Backend::render_frames` on a demo animation).
 //!
 //! ```no_run
-//! use metaray::render::{Backend, RenderSettings};
+//! use metaray::frame::RenderSettings;
+//! use metaray::backend::Backend;
 //! use metaray::scene::Demo;
 //! use metaray_gpu::{AdapterChoice, GpuBackend};
 //!
@@ -33,9 +34,12 @@ pub use animate::GpuAnimator;
 pub use context::{AdapterChoice, GpuContext};
 pub use frame::FrameBuffers;
 
+use metaray::backend::{ms_since, FrameSink, JobReport, StageTimes};
+use metaray::backend::{Backend, CpuFallback};
 use metaray::bvh::{BuildParams, BuildStats, Bvh};
-use metaray::job::{ms_since, FrameSink, JobReport, RenderJob, Source, StageTimes};
-use metaray::render::{Backend, CpuBackend, CpuFallback, Frame, RenderSettings};
+use metaray::frame::{Frame, RenderSettings};
+use metaray::job::{RenderJob, Source};
+use metaray::render::CpuBackend;
 use metaray::scene::{Demo, Scene};
 use metaray::Result;
 use std::sync::atomic::AtomicBool;
@@ -348,7 +352,7 @@ impl Backend for GpuBackend {
                     render_demo_animation(self, job, demo, sink)
                 }
             }
-            _ => metaray::job::render_serially(self, job, sink),
+            _ => metaray::backend::run_frames(self, job, sink),
         }
     }
 }

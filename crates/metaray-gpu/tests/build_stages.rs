@@ -3,8 +3,8 @@
 //! running sum, and the centers' bounds and Morton codes against `morton::reference_codes`.
 //! Runs on whatever adapter there is (llvmpipe in CI), as the parity tests do.
 
-use metaray::check::random_balls;
-use metaray::scene::SplitMix64;
+use metaray::random::SplitMix64;
+use metaray::testing::check::random_balls;
 use metaray_gpu::morton::{reference_codes, MortonCodes};
 use metaray_gpu::sort::RadixSort;
 use metaray_gpu::{AdapterChoice, GpuContext};
@@ -134,10 +134,12 @@ fn morton_codes_match_the_cpu_code_for_code() {
 #[test]
 fn the_device_builds_the_cpus_format() {
     use glam::Vec3;
+    use metaray::backend::Backend;
     use metaray::bvh::{validate, BuildParams};
+    use metaray::frame::{Aov, FrameImage, RenderSettings};
     use metaray::kernel::Kernel;
     use metaray::model::{brute_force_field, Ball};
-    use metaray::render::{Aov, Backend, CpuBackend, FrameImage, RenderSettings};
+    use metaray::render::CpuBackend;
     use metaray::scene::Scene;
     use metaray::trace::surface_sample;
     use metaray_gpu::build::GpuBuilder;
@@ -168,8 +170,12 @@ fn the_device_builds_the_cpus_format() {
             random_balls(&mut rng, 500, 5.0, 0.2, 0.8, 0.1),
             1,
         ),
-        ("dense fluid", metaray::workload::dense_fluid(4000, 3), 16),
-        ("molecule", metaray::workload::molecule(3000, 4), 4),
+        (
+            "dense fluid",
+            metaray::testing::workload::dense_fluid(4000, 3),
+            16,
+        ),
+        ("molecule", metaray::testing::workload::molecule(3000, 4), 4),
     ];
     for (name, balls, leaf_size) in scenes {
         let kernel = Kernel::Povray;

@@ -5,15 +5,19 @@
 //! scripts/test.sh does), in which case a missing adapter fails.
 
 use glam::Vec3;
+use metaray::backend::Backend;
+use metaray::backend::FnSink;
 use metaray::bvh::{BuildParams, Bvh, BvhNode};
 use metaray::camera::Camera;
-use metaray::check::random_balls;
+use metaray::frame::{Aov, Frame, FrameImage, RenderSettings};
 use metaray::image::linear_to_srgb8;
-use metaray::job::{FnSink, RenderJob};
+use metaray::job::RenderJob;
 use metaray::kernel::Kernel;
 use metaray::model::Ball;
-use metaray::render::{Aov, Backend, CpuBackend, Frame, FrameImage, RenderSettings};
-use metaray::scene::{animate_swirl, support_bounds, Demo, Scene, SplitMix64};
+use metaray::random::SplitMix64;
+use metaray::render::CpuBackend;
+use metaray::scene::{animate_swirl, support_bounds, Demo, Scene};
+use metaray::testing::check::random_balls;
 use metaray_gpu::{AdapterChoice, GpuAnimator, GpuBackend};
 
 /// One backend for every test of this file: opening one compiles the shaders, which takes
@@ -185,7 +189,7 @@ fn dense_scene(count: usize) -> Scene {
 /// shadows and mirrors; and a molecule.
 #[test]
 fn backends_agree_on_a_dense_fluid_and_a_molecule() {
-    use metaray::workload::{dense_fluid, molecule, FLUID_THRESHOLD, MOLECULE_THRESHOLD};
+    use metaray::testing::workload::{dense_fluid, molecule, FLUID_THRESHOLD, MOLECULE_THRESHOLD};
     let Some(gpu) = gpu() else { return };
     let scenes = [
         ("dense fluid", dense_fluid(3000, 5), FLUID_THRESHOLD),

@@ -5,14 +5,18 @@
 //! Runs on llvmpipe in CI; skipped without an adapter unless METARAY_REQUIRE_GPU is set.
 
 use glam::Vec3;
+use metaray::backend::Backend;
+use metaray::backend::FnSink;
 use metaray::bvh::BuildParams;
-use metaray::check::random_balls;
+use metaray::frame::{Aov, Frame, FrameImage, RenderSettings};
 use metaray::image::linear_to_srgb8;
-use metaray::job::{FnSink, RenderJob};
+use metaray::job::RenderJob;
 use metaray::kernel::Kernel;
 use metaray::model::Ball;
-use metaray::render::{Aov, Backend, CpuBackend, Frame, FrameImage, RenderSettings};
-use metaray::scene::{Demo, Scene, SplitMix64};
+use metaray::random::SplitMix64;
+use metaray::render::CpuBackend;
+use metaray::scene::{Demo, Scene};
+use metaray::testing::check::random_balls;
 use metaray_gpu::layout::TreeState;
 use metaray_gpu::{AdapterChoice, GpuBackend};
 use std::sync::atomic::AtomicBool;
@@ -157,7 +161,7 @@ fn random_scene(seed: u64, kernel: Kernel, count: usize, negative: f32) -> Scene
 
 #[test]
 fn trees_built_on_the_device_are_traced_where_they_lie() {
-    use metaray::workload::{dense_fluid, molecule, FLUID_THRESHOLD, MOLECULE_THRESHOLD};
+    use metaray::testing::workload::{dense_fluid, molecule, FLUID_THRESHOLD, MOLECULE_THRESHOLD};
     let Some(gpu) = device() else { return };
     // Growing scenes reallocate the resident buffers; smaller ones reuse them.
     for (i, kernel) in Kernel::ALL.into_iter().enumerate() {

@@ -18,10 +18,11 @@ pub mod navigate;
 pub mod script;
 pub mod worker;
 
+use metaray::backend::Backend;
 use metaray::camera::Camera;
+use metaray::frame::Frame;
 use metaray::job::RenderJob;
 use metaray::kernel::Kernel;
-use metaray::render::{Backend, Frame};
 use metaray::scene::Scene;
 use script::{Button, Event, Key};
 use std::path::PathBuf;
@@ -283,7 +284,7 @@ impl App {
                 generation: self.generation,
                 frame: self.frame,
                 camera: self.camera,
-                look: self.look,
+                look: self.look.clone(),
                 width,
                 height,
                 stage,
@@ -529,7 +530,7 @@ impl App {
             }
             _ => 0.0,
         };
-        let mut look = self.look;
+        let mut look = self.look.clone();
         let texture = g.texture.as_ref().map(|t| t.id());
         let info = self.info.clone();
         let message = self.message.clone();
@@ -584,13 +585,6 @@ impl App {
                 .resizable(false)
                 .show(&ctx, |ui| {
                     egui::Grid::new("settings").num_columns(2).show(ui, |ui| {
-                        ui.label("threshold");
-                        ui.add(
-                            egui::DragValue::new(&mut look.threshold)
-                                .speed(0.01)
-                                .range(0.001..=1000.0),
-                        );
-                        ui.end_row();
                         ui.label("kernel");
                         egui::ComboBox::from_id_salt("kernel")
                             .selected_text(look.kernel.name())
@@ -600,12 +594,20 @@ impl App {
                                 }
                             });
                         ui.end_row();
-                        ui.label("mirror");
-                        ui.add(egui::Slider::new(&mut look.mirror, 0.0..=1.0));
-                        ui.end_row();
-                        ui.label("transparency");
-                        ui.add(egui::Slider::new(&mut look.transparency, 0.0..=1.0));
-                        ui.end_row();
+                        // The numbers' labels and ranges are the settings table's.
+                        for (name, value) in &mut look.numbers {
+                            let Some((lo, hi)) =
+                                metaray::settings::spec(name).and_then(|s| s.panel)
+                            else {
+                                continue;
+                            };
+                            ui.label(name.replace('_', " "));
+                            ui.add(
+                                egui::Slider::new(value, lo..=hi)
+                                    .logarithmic(lo > 0.0 && hi / lo > 100.0),
+                            );
+                            ui.end_row();
+                        }
                         ui.label("light");
                         ui.add(egui::Slider::new(&mut look.light_scale, 0.0..=3.0));
                         ui.end_row();

@@ -2,12 +2,13 @@
 //! sequence while the current one shows), builds its BVH and renders it with the backend, and
 //! hands the picture to the window. A newer request cancels the one being rendered.
 
+use metaray::backend::Backend;
 use metaray::bvh::Bvh;
 use metaray::camera::Camera;
+use metaray::frame::{Frame, FrameImage};
 use metaray::job::{JobFrame, RenderJob, Source};
 use metaray::kernel::Kernel;
 use metaray::model::Ball;
-use metaray::render::{Backend, Frame, FrameImage};
 use metaray::scene::{Ground, Scene};
 use std::collections::HashMap;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -41,16 +42,13 @@ pub fn adapt_divisor(divisor: u32, trace_ms: f64) -> u32 {
 }
 
 /// What the panel changes live over the job's scene.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct LiveLook {
     /// Falloff kernel.
     pub kernel: Kernel,
-    /// Iso-value.
-    pub threshold: f32,
-    /// Mirror reflectance.
-    pub mirror: f32,
-    /// Refracted fraction.
-    pub transparency: f32,
+    /// The panel's numbers: the settings table's entries with a `panel` range
+    /// ([`metaray::settings::Spec::panel`]), by name, in the table's order.
+    pub numbers: Vec<(&'static str, f32)>,
     /// Factor on every light's intensity.
     pub light_scale: f32,
     /// Whether the ground plane shows (when the scene has one).
@@ -60,13 +58,38 @@ pub struct LiveLook {
 impl LiveLook {
     /// The look of the job's own scene.
     pub fn of(scene: &Scene) -> LiveLook {
+        let mut copy = scene.clone();
+        let numbers = metaray::settings::all()
+            .iter()
+            .filter(|spec| spec.panel.is_some())
+            .filter_map(|spec| Some((spec.name, *(spec.scene?)(&mut copy))))
+            .collect();
         LiveLook {
             kernel: scene.kernel,
-            threshold: scene.threshold,
-            mirror: scene.material.mirror,
-            transparency: scene.material.transparency,
+            numbers,
             light_scale: 1.0,
             ground: scene.ground.is_some(),
+        }
+    }
+
+    /// The panel's value of setting `name`.
+    pub fn number(&self, name: &str) -> Option<f32> {
+        self.numbers
+            .iter()
+            .find(|(n, _)| *n == name)
+            .map(|&(_, v)| v)
+    }
+
+    /// `scene` with the panel's values.
+    pub fn apply(&self, scene: &mut Scene) {
+        scene.kernel = self.kernel;
+        for &(name, value) in &self.numbers {
+            if let Some(field) = metaray::settings::spec(name).and_then(|s| s.scene) {
+                *field(scene) = value;
+            }
+        }
+        for light in &mut scene.lights {
+            light.intensity *= self.light_scale;
         }
     }
 }
@@ -103,7 +126,7 @@ pub struct FrameInfo {
     pub time: f32,
     /// Balls in the frame.
     pub balls: usize,
-    /// Mean other centers inside a ball's support ([`metaray::workload::mean_neighbours`]).
+    /// Mean other centers inside a ball's support ([`metaray::model::mean_neighbours`]).
     pub neighbours: f64,
     /// BVH build in milliseconds.
     pub build_ms: f64,
@@ -347,9 +370,10 @@ impl RenderState {
                 message,
             })
         };
-        let look = request.look;
+        let look = &request.look;
+        let threshold = look.number("threshold").unwrap_or(self.template.threshold);
         let reuse = self.bvh.as_ref().is_some_and(|b| {
-            b.frame == request.frame && b.kernel == look.kernel && b.threshold == look.threshold
+            b.frame == request.frame && b.kernel == look.kernel && b.threshold == threshold
         });
         if !reuse {
             let balls = match self.cache.get(request.frame) {
@@ -374,15 +398,13 @@ impl RenderState {
                 Err(message) => return failed(message),
             };
             let mut balls = balls.as_ref().clone();
-            if let Some(color) = self.job.look.ball_color {
-                for ball in &mut balls {
-                    ball.color = color;
-                }
-            }
-            let neighbours = metaray::workload::mean_neighbours(&balls);
+            self.job.paint_balls(&mut balls);
+            let neighbours = metaray::model::mean_neighbours(&balls);
             let count = balls.len();
-            let bvh = match metaray::bvh::build(balls, look.kernel, look.threshold, &self.job.build)
-            {
+            let mut scene = self.template.clone();
+            scene.balls = balls;
+            look.apply(&mut scene);
+            let bvh = match self.backend.build_bvh(&scene, &self.job.build) {
                 Ok(bvh) => bvh,
                 Err(e) => return failed(e.to_string()),
             };
@@ -403,7 +425,7 @@ impl RenderState {
             self.bvh = Some(BuiltFrame {
                 frame: request.frame,
                 kernel: look.kernel,
-                threshold: look.threshold,
+                threshold,
                 bvh: Arc::new(bvh),
                 info,
             });
@@ -450,16 +472,10 @@ impl RenderState {
     /// BVH's, so they are not copied for every camera move), the viewer's camera and the
     /// panel's settings.
     fn scene(&self, request: &Request, bvh: &Bvh) -> Scene {
-        let look = request.look;
+        let look = &request.look;
         let mut scene = self.template.clone();
         scene.camera = request.camera;
-        scene.kernel = look.kernel;
-        scene.threshold = look.threshold;
-        scene.material.mirror = look.mirror;
-        scene.material.transparency = look.transparency;
-        for light in &mut scene.lights {
-            light.intensity *= look.light_scale;
-        }
+        look.apply(&mut scene);
         if !look.ground {
             scene.ground = None;
         } else if scene.ground.is_none() {

@@ -3,11 +3,13 @@
 //! `metaray bench` prints the fuller table recorded in docs/performance.md.
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
+use metaray::backend::Backend;
 use metaray::bvh::{self, BuildParams};
+use metaray::frame::{Aov, RenderSettings};
 use metaray::kernel::Kernel;
-use metaray::render::{Aov, Backend, CpuBackend, RenderSettings};
+use metaray::render::CpuBackend;
 use metaray::scene::{demo_seed, swirling_clusters, Demo};
-use metaray::workload::Workload;
+use metaray::testing::workload::Workload;
 
 fn build(c: &mut Criterion) {
     let mut group = c.benchmark_group("bvh_build");

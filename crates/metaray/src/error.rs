@@ -29,7 +29,7 @@ pub enum Error {
         /// The setting's name (`radius`, `max_depth`).
         name: String,
         /// Where the value came from.
-        origin: crate::job::Origin,
+        origin: SettingOrigin,
         /// The offending value.
         value: String,
         /// Why it is refused.
@@ -130,16 +130,29 @@ pub enum Error {
 /// The library's result type.
 pub type Result<T, E = Error> = std::result::Result<T, E>;
 
+/// Where a setting's value came from, so that a message names it as the user wrote it.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum SettingOrigin {
+    /// Given by the caller: a command-line flag, a Python keyword (each front end names it
+    /// its own way).
+    Caller,
+    /// Read from a scene file, under this key (`[image] samples`).
+    SceneFile {
+        /// The scene file.
+        path: PathBuf,
+        /// The key as the file spells it.
+        key: String,
+    },
+}
+
 /// `radius = -1: must be > 0`, or for a scene file's value
 /// `s.toml: [particles] radius = -1: must be > 0`.
-fn describe_setting(name: &str, origin: &crate::job::Origin, value: &str, reason: &str) -> String {
+fn describe_setting(name: &str, origin: &SettingOrigin, value: &str, reason: &str) -> String {
     match origin {
-        crate::job::Origin::Given => format!("{name} = {value}: {reason}"),
-        crate::job::Origin::SceneFile(path) => format!(
-            "{}: {} = {value}: {reason}",
-            path.display(),
-            crate::job::scene_file_key(name)
-        ),
+        SettingOrigin::Caller => format!("{name} = {value}: {reason}"),
+        SettingOrigin::SceneFile { path, key } => {
+            format!("{}: {key} = {value}: {reason}", path.display())
+        }
     }
 }
 

@@ -3,7 +3,7 @@
 //! half-written.
 
 use crate::error::{Error, Result};
-use crate::render::{Frame, FrameImage};
+use crate::frame::{Frame, FrameImage};
 use glam::Vec3;
 use std::io::Write;
 use std::path::{Path, PathBuf};

@@ -21,24 +21,26 @@
 
 #![warn(missing_docs)]
 
+pub mod backend;
 pub mod bvh;
 pub mod camera;
-pub mod check;
 pub mod error;
+pub mod frame;
 pub mod geometry;
 pub mod image;
 pub mod job;
 pub mod kernel;
 pub mod model;
 pub mod particles;
-pub mod povray;
+pub mod random;
 pub mod render;
 pub mod scene;
 pub mod scene_file;
 pub mod sequence;
+pub mod settings;
 pub mod shade;
+pub mod testing;
 pub mod trace;
-pub mod workload;
 
 pub use error::{Error, Result};
 

@@ -6,6 +6,7 @@ use crate::error::{Error, Result};
 use crate::geometry::Aabb;
 use crate::kernel::Kernel;
 use crate::model::{validate_threshold, Ball};
+use crate::random::SplitMix64;
 use glam::Vec3;
 
 /// A point light with hard shadows.
@@ -219,32 +220,6 @@ pub fn default_lights(bounds: &Aabb) -> Vec<PointLight> {
     ]
 }
 
-/// SplitMix64: a tiny, fixed generator so that demo frames are reproducible across versions and
-/// platforms (a library RNG's stream may change between releases).
-#[derive(Clone, Debug)]
-pub struct SplitMix64(pub u64);
-
-impl SplitMix64 {
-    /// Next 64 random bits.
-    pub fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-
-    /// Uniform in [0, 1).
-    pub fn next_f32(&mut self) -> f32 {
-        (self.next_u64() >> 40) as f32 / (1u64 << 24) as f32
-    }
-
-    /// Uniform in [lo, hi).
-    pub fn range(&mut self, lo: f32, hi: f32) -> f32 {
-        lo + (hi - lo) * self.next_f32()
-    }
-}
-
 /// The built-in demos, after the three figures of Gourmel et al. 2009.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Demo {
@@ -292,13 +267,13 @@ impl Demo {
     }
 
     /// The paper's image settings for this figure (shaded, no AOV).
-    pub fn render_settings(self) -> crate::render::RenderSettings {
+    pub fn render_settings(self) -> crate::frame::RenderSettings {
         let (width, height, spp, max_depth) = match self {
             Demo::Paper1k => (640, 480, 1, 3),
             Demo::Paper3k | Demo::Paper200k => (1600, 1200, 4, 3),
             Demo::Sparse1m => (640, 480, 1, 0),
         };
-        crate::render::RenderSettings {
+        crate::frame::RenderSettings {
             width,
             height,
             spp,

@@ -1,210 +1,23 @@
-//! Scene files (`metaray render scene.toml`): the particle source, surface, camera with
-//! keyframes, lights, material, ground, environment, image and output in one TOML file, described
-//! in docs/scene-format.md. Unknown keys and bad values are errors naming the key and its line.
+//! Scene files (`metaray render scene.toml`): every setting the table ([`crate::settings`])
+//! gives a section and key, in one TOML file described in docs/scene-format.md. Unknown
+//! sections and keys, and values of the wrong type, are errors naming the key and its line.
 
-use crate::camera::Camera;
 use crate::error::{Error, Result};
-use glam::Vec3;
-use serde::Deserialize;
+use crate::settings::{self, Settings};
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
+use toml::de::{DeTable, DeValue, ValueDeserializer};
+use toml::Spanned;
 
-/// A scene file as written; every part is optional, and command-line flags override it.
-#[derive(Clone, Debug, Default, Deserialize, PartialEq)]
-#[serde(deny_unknown_fields)]
+/// A scene file as read: its settings, and the line each was given on.
+#[derive(Clone, Debug, Default, PartialEq)]
 pub struct SceneFile {
-    /// Where the balls come from.
-    #[serde(default)]
-    pub particles: ParticlesSection,
-    /// Kernel and threshold.
-    #[serde(default)]
-    pub surface: SurfaceSection,
-    /// The camera, fixed or keyframed.
-    pub camera: Option<CameraSection>,
-    /// Point lights (replace the default two).
-    #[serde(default)]
-    pub lights: Vec<LightSection>,
-    /// The metaballs' material.
-    #[serde(default)]
-    pub material: MaterialSection,
-    /// The checkered ground plane, or `false` for none.
-    pub ground: Option<GroundSection>,
-    /// Sky or constant background.
-    #[serde(default)]
-    pub environment: EnvironmentSection,
-    /// Image size and sampling.
-    #[serde(default)]
-    pub image: ImageSection,
-    /// Where frames go.
-    #[serde(default)]
-    pub output: OutputSection,
     /// The file it was read from (names it in messages).
-    #[serde(skip)]
     pub path: PathBuf,
-}
-
-/// `[particles]`.
-#[derive(Clone, Debug, Default, Deserialize, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct ParticlesSection {
-    /// A particle file or a `{}` sequence, relative to the scene file.
-    pub file: Option<PathBuf>,
-    /// A built-in demo instead of a file.
-    pub demo: Option<String>,
-    /// The file's format when its extension does not say.
-    pub format: Option<String>,
-    /// Radius for files without one.
-    pub radius: Option<f32>,
-    /// Attribute holding the radii.
-    pub radius_attr: Option<String>,
-    /// Multiplier on every radius.
-    pub radius_scale: Option<f32>,
-    /// SPH particle radius (splashsurf's `--particle-radius`).
-    pub particle_radius: Option<f32>,
-    /// SPH smoothing length in particle radii (default 2).
-    pub smoothing_length: Option<f32>,
-}
-
-/// `[surface]`.
-#[derive(Clone, Debug, Default, Deserialize, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct SurfaceSection {
-    /// `povray`, `wyvill`, `wendland` or `cubic`.
-    pub kernel: Option<String>,
-    /// Iso-value.
-    pub threshold: Option<f32>,
-    /// SPH surface threshold in units of the rest field (with `particle_radius`; default 0.6).
-    pub surface_threshold: Option<f32>,
-}
-
-/// `[camera]`: a fixed camera, or keyframes interpolated over the frames.
-#[derive(Clone, Debug, Default, Deserialize, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct CameraSection {
-    /// Position.
-    pub position: Option<[f32; 3]>,
-    /// Target.
-    pub look_at: Option<[f32; 3]>,
-    /// Up direction.
-    pub up: Option<[f32; 3]>,
-    /// Vertical field of view in degrees.
-    pub fov: Option<f32>,
-    /// Keyframes; between two, position, target, up and field of view are interpolated linearly.
-    #[serde(default)]
-    pub keyframes: Vec<CameraKeyframe>,
-}
-
-/// `[[camera.keyframes]]`.
-#[derive(Clone, Debug, Deserialize, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct CameraKeyframe {
-    /// Frame number.
-    pub frame: u32,
-    /// Position.
-    pub position: [f32; 3],
-    /// Target.
-    pub look_at: [f32; 3],
-    /// Up direction (default +y).
-    pub up: Option<[f32; 3]>,
-    /// Field of view (default: the camera's, or 40°).
-    pub fov: Option<f32>,
-}
-
-/// `[[lights]]`.
-#[derive(Clone, Debug, Deserialize, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct LightSection {
-    /// Position.
-    pub position: [f32; 3],
-    /// Linear RGB intensity (default 0.8 grey).
-    pub intensity: Option<[f32; 3]>,
-}
-
-/// `[material]`.
-#[derive(Clone, Debug, Default, Deserialize, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct MaterialSection {
-    /// One color for every ball (linear RGB), instead of the file's.
-    pub color: Option<[f32; 3]>,
-    /// Color by this attribute through `colormap`.
-    pub color_by: Option<String>,
-    /// Colormap of `color_by`.
-    pub colormap: Option<String>,
-    /// Values at the colormap's ends.
-    pub range: Option<[f32; 2]>,
-    /// Blinn–Phong weight.
-    pub specular: Option<f32>,
-    /// Blinn–Phong exponent.
-    pub shininess: Option<f32>,
-    /// Mirror reflectance (0–1).
-    pub mirror: Option<f32>,
-    /// Refracted fraction (0–1).
-    pub transparency: Option<f32>,
-    /// Index of refraction.
-    pub ior: Option<f32>,
-    /// Ambient term.
-    pub ambient: Option<f32>,
-}
-
-/// `[ground]`, or `ground = false`.
-#[derive(Clone, Debug, Deserialize, PartialEq)]
-#[serde(untagged)]
-pub enum GroundSection {
-    /// `ground = false` (or `true` for the default plane).
-    Enabled(bool),
-    /// A plane with settings.
-    Plane(GroundPlane),
-}
-
-/// `[ground]` with settings.
-#[derive(Clone, Debug, Deserialize, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct GroundPlane {
-    /// Height of the plane (y up).
-    pub height: Option<f32>,
-    /// Checker cell size.
-    pub check_size: Option<f32>,
-    /// The two checker colors.
-    pub colors: Option<[[f32; 3]; 2]>,
-    /// Reflectance.
-    pub mirror: Option<f32>,
-}
-
-/// `[environment]`.
-#[derive(Clone, Debug, Default, Deserialize, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct EnvironmentSection {
-    /// A constant background color, instead of the sky.
-    pub background: Option<[f32; 3]>,
-    /// Sky color at the horizon.
-    pub horizon: Option<[f32; 3]>,
-    /// Sky color at the zenith.
-    pub zenith: Option<[f32; 3]>,
-}
-
-/// `[image]`.
-#[derive(Clone, Debug, Default, Deserialize, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct ImageSection {
-    /// Width in pixels.
-    pub width: Option<u32>,
-    /// Height in pixels.
-    pub height: Option<u32>,
-    /// Samples per pixel.
-    pub samples: Option<u32>,
-    /// Bounces.
-    pub max_depth: Option<u32>,
-}
-
-/// `[output]`.
-#[derive(Clone, Debug, Default, Deserialize, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct OutputSection {
-    /// Output file or pattern (relative to the working directory, like `-o`).
-    pub path: Option<String>,
-    /// Frames to render (`A..B[:STEP]`).
-    pub frames: Option<String>,
-    /// Animation clock for demos and keyframes.
-    pub fps: Option<f32>,
+    /// Its settings; command-line flags and Python keywords override them.
+    pub values: Settings,
+    /// The line of each setting's key.
+    pub lines: BTreeMap<&'static str, usize>,
 }
 
 impl SceneFile {
@@ -217,11 +30,9 @@ impl SceneFile {
         })?;
         let mut scene = SceneFile::parse(&text, path)?;
         let base = path.parent().filter(|p| !p.as_os_str().is_empty());
-        if let Some(base) = base {
-            if let Some(file) = &scene.particles.file {
-                if file.is_relative() {
-                    scene.particles.file = Some(base.join(file));
-                }
+        if let (Some(base), Some(file)) = (base, &mut scene.values.particles) {
+            if file.is_relative() {
+                *file = base.join(&*file);
             }
         }
         Ok(scene)
@@ -229,115 +40,160 @@ impl SceneFile {
 
     /// Parses scene-file text; `path` names it in errors.
     pub fn parse(text: &str, path: &Path) -> Result<SceneFile> {
-        let mut scene: SceneFile = toml::from_str(text).map_err(|e| {
-            let line = e.span().map_or(1, |s| {
-                1 + text[..s.start.min(text.len())].matches('\n').count()
-            });
-            Error::Parse {
-                path: path.to_path_buf(),
-                line,
-                reason: e.message().trim().replace('\n', " "),
-            }
+        let mut scene = SceneFile {
+            path: path.to_path_buf(),
+            ..SceneFile::default()
+        };
+        let parse_error = |line: usize, reason: String| Error::Parse {
+            path: path.to_path_buf(),
+            line,
+            reason,
+        };
+        let line_at = |offset: usize| 1 + text[..offset.min(text.len())].matches('\n').count();
+        let root = DeTable::parse(text).map_err(|e| {
+            parse_error(
+                e.span().map_or(1, |s| line_at(s.start)),
+                e.message().trim().replace('\n', " "),
+            )
         })?;
-        scene.path = path.to_path_buf();
-        if scene.particles.file.is_some() && scene.particles.demo.is_some() {
-            return Err(Error::Parse {
-                path: path.to_path_buf(),
-                line: line_of(text, "demo"),
-                reason: "[particles] takes either file or demo, not both".into(),
-            });
-        }
-        if let Some(camera) = &scene.camera {
-            let mut frames: Vec<u32> = camera.keyframes.iter().map(|k| k.frame).collect();
-            frames.sort_unstable();
-            if frames.windows(2).any(|w| w[0] == w[1]) {
-                return Err(Error::Parse {
-                    path: path.to_path_buf(),
-                    line: line_of(text, "keyframes"),
-                    reason: "two camera keyframes have the same frame".into(),
-                });
-            }
-            // TOML has nan and inf: a keyframe holding one is refused at its own table.
-            for (i, key) in camera.keyframes.iter().enumerate() {
-                let values = key
-                    .position
-                    .iter()
-                    .chain(&key.look_at)
-                    .chain(key.up.iter().flatten())
-                    .chain(&key.fov);
-                if values.clone().any(|v| !v.is_finite()) {
-                    let line = text
-                        .match_indices("[[camera.keyframes]]")
-                        .nth(i)
-                        .map_or(1, |(at, _)| 1 + text[..at].matches('\n').count());
-                    return Err(Error::Parse {
-                        path: path.to_path_buf(),
+        let sections = settings::sections();
+        for (key, value) in in_file_order(root.get_ref()) {
+            let name = key.get_ref().as_ref();
+            let line = line_at(key.span().start);
+            match value.get_ref() {
+                DeValue::Table(table) if sections.contains(&name) => {
+                    for (key, value) in in_file_order(table) {
+                        scene.set(text, name, key, value)?;
+                    }
+                }
+                // `ground = false`: no plane; `ground = true`: the default one.
+                DeValue::Boolean(shown) if name == "ground" => {
+                    if !shown {
+                        scene.values.no_ground = Some(true);
+                        scene.lines.insert("no_ground", line);
+                    }
+                }
+                _ if settings::by_key("", name).is_some_and(|s| s.name != "no_ground") => {
+                    scene.set(text, "", key, value)?;
+                }
+                _ => {
+                    let mut expected: Vec<String> =
+                        sections.iter().map(|s| format!("`{s}`")).collect();
+                    expected.extend(
+                        settings::all()
+                            .iter()
+                            .filter(|s| s.in_scene_file() && s.section.is_empty())
+                            .map(|s| format!("`{}`", s.key)),
+                    );
+                    return Err(parse_error(
                         line,
-                        reason: format!(
-                            "camera keyframe at frame {}: position, look_at, up and fov must be finite numbers",
-                            key.frame
+                        format!(
+                            "unknown section or key `{name}`, expected one of {}",
+                            expected.join(", ")
                         ),
-                    });
+                    ));
                 }
             }
         }
+        scene.check(text)?;
         Ok(scene)
     }
 
-    /// The camera at `frame`: keyframes interpolated (held before the first and after the
-    /// last), else the fixed camera's fields over `default`.
-    pub fn camera_at(&self, frame: f32, default: Camera) -> Camera {
-        let Some(section) = &self.camera else {
-            return default;
+    /// Sets the setting of `key` in `section` from `value`.
+    fn set(
+        &mut self,
+        text: &str,
+        section: &str,
+        key: &Spanned<toml::de::DeString<'_>>,
+        value: &Spanned<DeValue<'_>>,
+    ) -> Result<()> {
+        let line_at = |offset: usize| 1 + text[..offset.min(text.len())].matches('\n').count();
+        let key_name = key.get_ref().as_ref();
+        let Some(spec) = settings::by_key(section, key_name) else {
+            let known: Vec<String> = settings::all()
+                .iter()
+                .filter(|s| s.in_scene_file() && s.section == section)
+                .map(|s| format!("`{}`", s.key))
+                .collect();
+            return Err(Error::Parse {
+                path: self.path.clone(),
+                line: line_at(key.span().start),
+                reason: format!(
+                    "unknown field `{key_name}`, expected one of {}",
+                    known.join(", ")
+                ),
+            });
         };
-        let fixed = Camera {
-            position: section.position.map_or(default.position, Vec3::from_array),
-            look_at: section.look_at.map_or(default.look_at, Vec3::from_array),
-            up: section.up.map_or(default.up, Vec3::from_array),
-            fov_y_degrees: section.fov.unwrap_or(default.fov_y_degrees),
-        };
-        interpolate_keyframes(&section.keyframes, frame, fixed)
+        self.values
+            .set_from(spec.name, ValueDeserializer::from(value.clone()))
+            .map_err(|e| Error::Parse {
+                path: self.path.clone(),
+                line: line_at(e.span().unwrap_or(value.span()).start),
+                reason: format!("{}: {}", spec.key, e.message().trim().replace('\n', " ")),
+            })?;
+        self.lines.insert(spec.name, line_at(key.span().start));
+        Ok(())
     }
-}
 
-/// The camera at (fractional) frame `frame` of `keyframes`: interpolated linearly between two,
-/// held before the first and after the last; `fixed` without keyframes, and for the up vector
-/// and field of view a keyframe leaves out.
-pub fn interpolate_keyframes(keyframes: &[CameraKeyframe], frame: f32, fixed: Camera) -> Camera {
-    if keyframes.is_empty() {
-        return fixed;
-    }
-    let mut keys = keyframes.to_vec();
-    keys.sort_by_key(|k| k.frame);
-    let camera_of = |k: &CameraKeyframe| Camera {
-        position: Vec3::from_array(k.position),
-        look_at: Vec3::from_array(k.look_at),
-        up: k.up.map_or(fixed.up, Vec3::from_array),
-        fov_y_degrees: k.fov.unwrap_or(fixed.fov_y_degrees),
-    };
-    let after = keys.iter().position(|k| k.frame as f32 > frame);
-    match after {
-        Some(0) => camera_of(&keys[0]),
-        None => camera_of(keys.last().expect("keyframes are not empty")),
-        Some(i) => {
-            let (a, b) = (&keys[i - 1], &keys[i]);
-            let t = (frame - a.frame as f32) / (b.frame - a.frame) as f32;
-            let (ca, cb) = (camera_of(a), camera_of(b));
-            Camera {
-                position: ca.position.lerp(cb.position, t),
-                look_at: ca.look_at.lerp(cb.look_at, t),
-                up: ca.up.lerp(cb.up, t),
-                fov_y_degrees: ca.fov_y_degrees + (cb.fov_y_degrees - ca.fov_y_degrees) * t,
+    /// The checks across keys: a file or a demo, keyframes on distinct frames and finite.
+    fn check(&self, text: &str) -> Result<()> {
+        let error = |name: &str, reason: String| Error::Parse {
+            path: self.path.clone(),
+            line: self.lines.get(name).copied().unwrap_or(1),
+            reason,
+        };
+        if self.values.particles.is_some() && self.values.demo.is_some() {
+            return Err(error(
+                "demo",
+                "[particles] takes either file or demo, not both".into(),
+            ));
+        }
+        let keyframes = self.values.keyframes.as_deref().unwrap_or_default();
+        let mut frames: Vec<u32> = keyframes.iter().map(|k| k.frame).collect();
+        frames.sort_unstable();
+        if frames.windows(2).any(|w| w[0] == w[1]) {
+            return Err(error(
+                "keyframes",
+                "two camera keyframes have the same frame".into(),
+            ));
+        }
+        // TOML has nan and inf: a keyframe holding one is refused at its own table.
+        for (i, key) in keyframes.iter().enumerate() {
+            let values = key
+                .position
+                .iter()
+                .chain(&key.look_at)
+                .chain(key.up.iter().flatten())
+                .chain(&key.fov);
+            if values.clone().any(|v| !v.is_finite()) {
+                let line = text
+                    .match_indices("[[camera.keyframes]]")
+                    .nth(i)
+                    .map_or(1, |(at, _)| 1 + text[..at].matches('\n').count());
+                return Err(Error::Parse {
+                    path: self.path.clone(),
+                    line,
+                    reason: format!(
+                        "camera keyframe at frame {}: position, look_at, up and fov must be finite numbers",
+                        key.frame
+                    ),
+                });
             }
         }
+        Ok(())
     }
 }
 
-/// The first line that mentions `key` (for checks made after parsing).
-fn line_of(text: &str, key: &str) -> usize {
-    text.lines()
-        .position(|l| l.contains(key))
-        .map_or(1, |i| i + 1)
+/// A table's entries in the order the file gives them.
+fn in_file_order<'t, 'i>(
+    table: &'t DeTable<'i>,
+) -> Vec<(
+    &'t Spanned<toml::de::DeString<'i>>,
+    &'t Spanned<DeValue<'i>>,
+)> {
+    let mut entries: Vec<_> = table.iter().collect();
+    entries.sort_by_key(|(key, _)| key.span().start);
+    entries
 }
 
 #[cfg(test)]
@@ -351,44 +207,55 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(
-            err.starts_with("s.toml:3:") && err.contains("hieght"),
+            err.starts_with("s.toml:3:") && err.contains("hieght") && err.contains("`samples`"),
             "{err}"
         );
         let err = SceneFile::parse("[camera]\nfov = \"wide\"\n", path)
             .unwrap_err()
             .to_string();
-        assert!(err.starts_with("s.toml:2:"), "{err}");
+        assert!(err.starts_with("s.toml:2:") && err.contains("fov"), "{err}");
         let err = SceneFile::parse("[bogus]\n", path).unwrap_err().to_string();
-        assert!(err.contains("bogus"), "{err}");
+        assert!(err.contains("bogus") && err.contains("`material`"), "{err}");
+        let err = SceneFile::parse("[image]\nwidth = -3\n", path)
+            .unwrap_err()
+            .to_string();
         assert!(
-            SceneFile::parse("", path).unwrap()
-                == SceneFile {
-                    path: path.into(),
-                    ..SceneFile::default()
-                }
+            err.starts_with("s.toml:2:") && err.contains("width"),
+            "{err}"
         );
-        assert!(matches!(
-            SceneFile::parse("ground = false\n", path).unwrap().ground,
-            Some(GroundSection::Enabled(false))
-        ));
+        assert_eq!(
+            SceneFile::parse("", path).unwrap(),
+            SceneFile {
+                path: path.into(),
+                ..SceneFile::default()
+            }
+        );
+        let off = SceneFile::parse("ground = false\n", path).unwrap();
+        assert_eq!(off.values.no_ground, Some(true));
+        let on = SceneFile::parse("ground = true\n[ground]\nheight = 2\n", path);
+        assert!(on.is_err(), "a key given twice is TOML's error");
     }
 
     #[test]
-    fn keyframes_interpolate_and_hold() {
-        let text = "[camera]\nfov = 30\n[[camera.keyframes]]\nframe = 0\nposition = [0, 0, 10]\nlook_at = [0, 0, 0]\n\
-                    [[camera.keyframes]]\nframe = 10\nposition = [10, 0, 0]\nlook_at = [0, 2, 0]\nfov = 50\n";
+    fn every_section_key_reaches_its_setting() {
+        let text = "[particles]\ndemo = \"paper-3k\"\n[surface]\nkernel = \"wyvill\"\n\
+                    [image]\nsamples = 4\n[ground]\nmirror = 0.5\ncolors = [[1, 0, 0], [0, 0, 1]]\n\
+                    [[lights]]\nposition = [1, 2, 3]\n[material]\nior = 1.5\n";
         let scene = SceneFile::parse(text, Path::new("k.toml")).unwrap();
-        let default = Camera::framing(&crate::geometry::Aabb::new(Vec3::ZERO, Vec3::ONE), 1.0);
-        let mid = scene.camera_at(5.0, default);
-        assert_eq!(mid.position, Vec3::new(5.0, 0.0, 5.0));
-        assert_eq!(mid.look_at, Vec3::new(0.0, 1.0, 0.0));
-        assert_eq!(mid.fov_y_degrees, 40.0);
-        assert_eq!(
-            scene.camera_at(-3.0, default).position,
-            Vec3::new(0.0, 0.0, 10.0)
-        );
-        assert_eq!(scene.camera_at(99.0, default).fov_y_degrees, 50.0);
+        let v = &scene.values;
+        assert_eq!(v.demo.as_deref(), Some("paper-3k"));
+        assert_eq!(v.kernel.as_deref(), Some("wyvill"));
+        assert_eq!(v.spp, Some(4));
+        assert_eq!(v.ground_mirror, Some(0.5));
+        assert_eq!(v.ground_colors, Some([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]));
+        assert_eq!(v.lights.as_ref().map(Vec::len), Some(1));
+        assert_eq!(scene.lines["ior"], 13);
         let twice = "[[camera.keyframes]]\nframe = 1\nposition = [0,0,1]\nlook_at = [0,0,0]\n[[camera.keyframes]]\nframe = 1\nposition = [0,0,2]\nlook_at = [0,0,0]\n";
-        assert!(SceneFile::parse(&format!("[camera]\n{twice}"), Path::new("k.toml")).is_err());
+        let err = SceneFile::parse(twice, Path::new("k.toml")).unwrap_err();
+        assert!(err.to_string().contains("same frame"), "{err}");
+        let bad =
+            "[[camera.keyframes]]\nframe = 1\nposition = [0,0,1]\nlook_at = [0,0,0]\nzoom = 2\n";
+        let err = SceneFile::parse(bad, Path::new("k.toml")).unwrap_err();
+        assert!(err.to_string().contains("zoom"), "{err}");
     }
 }

@@ -2,10 +2,10 @@
 
 use glam::Vec3;
 use metaray::bvh::{self, BuildParams, Bvh};
-use metaray::check::random_balls;
 use metaray::kernel::Kernel;
 use metaray::model::{brute_force_field, Ball};
-use metaray::scene::SplitMix64;
+use metaray::random::SplitMix64;
+use metaray::testing::check::random_balls;
 use metaray::trace::surface_sample;
 use proptest::prelude::*;
 
@@ -15,7 +15,7 @@ use proptest::prelude::*;
 fn check_point_query(bvh: &Bvh, rng: &mut SplitMix64, points_per_ball: usize) {
     for ball in &bvh.balls {
         for _ in 0..points_per_ball {
-            let direction = metaray::check::random_direction(rng);
+            let direction = metaray::testing::check::random_direction(rng);
             let p = ball.center() + direction * ball.support_radius * rng.next_f32().cbrt() * 1.1;
             let found = surface_sample(bvh, p).value;
             let full = brute_force_field(&bvh.balls, bvh.kernel, p);

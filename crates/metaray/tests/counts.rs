@@ -2,9 +2,9 @@
 //! adds the pairs before its accepted hit, as the brute-force count gives them.
 
 use metaray::bvh::{self, BuildParams};
-use metaray::check::{random_balls, random_rays};
 use metaray::kernel::Kernel;
-use metaray::scene::SplitMix64;
+use metaray::random::SplitMix64;
+use metaray::testing::check::{random_balls, random_rays};
 use metaray::trace::{
     any_hit, closest_hit, reference_ray_ball_pairs, start_counting, stop_counting,
 };

@@ -4,7 +4,7 @@
 //! A budget of seconds per file keeps the suite short; the seeds make failures reproducible.
 
 use metaray::particles::read_particles;
-use metaray::scene::SplitMix64;
+use metaray::random::SplitMix64;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 

@@ -4,13 +4,15 @@
 //! metaray --test golden`, then look at the new images before committing them.
 
 use glam::Vec3;
+use metaray::backend::Backend;
 use metaray::bvh::BuildParams;
+use metaray::frame::{FrameImage, RenderSettings};
 use metaray::image::{linear_to_srgb8, write_srgb_png};
 use metaray::kernel::Kernel;
 use metaray::model::Ball;
-use metaray::render::{Backend, CpuBackend, FrameImage, RenderSettings};
+use metaray::render::CpuBackend;
 use metaray::scene::{Background, Demo, Scene};
-use metaray::workload::Workload;
+use metaray::testing::workload::Workload;
 use std::path::PathBuf;
 
 const W: u32 = 96;

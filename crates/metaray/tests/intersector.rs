@@ -2,11 +2,11 @@
 
 use glam::Vec3;
 use metaray::bvh::{self, BuildParams};
-use metaray::check::{compare_with_reference, random_balls, random_rays, Agreement};
 use metaray::geometry::Ray;
 use metaray::kernel::Kernel;
 use metaray::model::{brute_force_field, Ball};
-use metaray::scene::SplitMix64;
+use metaray::random::SplitMix64;
+use metaray::testing::check::{compare_with_reference, random_balls, random_rays, Agreement};
 use metaray::trace::{any_hit, closest_hit, is_inside};
 
 #[test]
@@ -188,11 +188,11 @@ fn edge_case_scenes_trace() {
 /// 1–5: the fast intersector against dense stepping on the brute-force field.
 #[test]
 fn fast_intersector_agrees_with_reference_on_dense_scenes() {
-    use metaray::workload::{dense_fluid, molecule};
+    use metaray::testing::workload::{dense_fluid, molecule};
     let mut total = Agreement::default();
     for (seed, threshold) in [(1u64, 1.0f32), (2, 3.0), (3, 5.0)] {
         let fluid = dense_fluid(4000, seed);
-        let neighbours = metaray::workload::mean_neighbours(&fluid);
+        let neighbours = metaray::model::mean_neighbours(&fluid);
         assert!(neighbours >= 30.0, "fluid: {neighbours} neighbours");
         let bvh = bvh::build(fluid, Kernel::Povray, threshold, &BuildParams::fast()).unwrap();
         let mut rng = SplitMix64(seed);

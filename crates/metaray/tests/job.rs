@@ -2,10 +2,14 @@
 //! from), the frame loop, and the CPU fallback after a device failure.
 
 use glam::Vec3;
+use metaray::backend::{Backend, CpuFallback};
+use metaray::backend::{FnSink, FrameSink};
 use metaray::bvh::Bvh;
-use metaray::job::{FnSink, FrameSink, OnError, Origin, Overrides, RenderJob, Source};
+use metaray::error::SettingOrigin;
+use metaray::frame::{Frame, FrameImage, RenderSettings};
+use metaray::job::{OnError, Overrides, RenderJob, Source};
 use metaray::model::Ball;
-use metaray::render::{Backend, CpuBackend, CpuFallback, Frame, FrameImage, RenderSettings};
+use metaray::render::CpuBackend;
 use metaray::scene::Scene;
 use metaray::scene_file::SceneFile;
 use metaray::Error;
@@ -54,14 +58,20 @@ fn given_values_beat_the_scene_file_which_beats_the_defaults() {
         }),
     )
     .unwrap();
-    assert_eq!(job.look.threshold, Some(0.7));
-    assert_eq!(job.origins["threshold"], Origin::Given);
+    assert_eq!(job.look.number("threshold"), Some(0.7));
+    assert_eq!(job.origins["threshold"], SettingOrigin::Caller);
     assert_eq!(job.look.kernel, Some(metaray::kernel::Kernel::Wyvill));
-    assert_eq!(job.origins["kernel"], Origin::SceneFile("look.toml".into()));
+    assert_eq!(
+        job.origins["kernel"],
+        SettingOrigin::SceneFile {
+            path: "look.toml".into(),
+            key: "[surface] kernel".into()
+        }
+    );
     assert_eq!(job.settings.spp, 2);
-    assert_eq!(job.look.mirror, Some(0.2));
+    assert_eq!(job.look.number("mirror"), Some(0.2));
     assert!(!job.origins.contains_key("ior"));
-    assert_eq!(job.look.ior, None);
+    assert_eq!(job.look.number("ior"), None);
     let scene = job.template_scene(&[]).unwrap();
     assert_eq!(scene.threshold, 0.7);
     assert_eq!(scene.material.mirror, 0.2);
@@ -87,7 +97,7 @@ fn errors_name_the_setting_and_where_it_came_from() {
     match err {
         Error::Setting {
             name,
-            origin: Origin::Given,
+            origin: SettingOrigin::Caller,
             value,
             ..
         } => assert_eq!((name.as_str(), value.as_str()), ("ior", "0.5")),
@@ -126,9 +136,9 @@ fn errors_name_the_setting_and_where_it_came_from() {
         ),
         (
             Overrides {
-                up: Some(Vec3::Z),
-                camera_pos: Some(Vec3::new(0.0, 0.0, 5.0)),
-                look_at: Some(Vec3::ZERO),
+                up: Some([0.0, 0.0, 1.0]),
+                camera_pos: Some([0.0, 0.0, 5.0]),
+                look_at: Some([0.0; 3]),
                 ..Overrides::default()
             },
             "parallel",
@@ -415,7 +425,7 @@ fn sph_units_follow_splashsurf() {
     )
     .unwrap();
     assert_eq!(job.look.kernel, Some(Kernel::Cubic));
-    assert!((job.look.threshold.unwrap() - 0.6 * rest).abs() < 1e-6);
+    assert!((job.look.number("threshold").unwrap() - 0.6 * rest).abs() < 1e-6);
     match &job.source {
         Source::Balls(b) => assert_eq!(b[0].support_radius, support),
         other => panic!("{other:?}"),

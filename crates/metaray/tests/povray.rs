@@ -2,13 +2,16 @@
 //! quartic solver: masks and depths of seeded random scenes must agree.
 
 use glam::Vec3;
+use metaray::backend::Backend;
 use metaray::bvh::BuildParams;
 use metaray::camera::Camera;
-use metaray::check::random_balls;
+use metaray::frame::{Aov, FrameImage, RenderSettings};
 use metaray::kernel::Kernel;
-use metaray::povray::{povray_available, run_povray, scene_to_pov, PovMode};
-use metaray::render::{Aov, Backend, CpuBackend, FrameImage, RenderSettings};
-use metaray::scene::{support_bounds, Scene, SplitMix64};
+use metaray::random::SplitMix64;
+use metaray::render::CpuBackend;
+use metaray::scene::{support_bounds, Scene};
+use metaray::testing::check::random_balls;
+use metaray::testing::povray::{povray_available, run_povray, scene_to_pov, PovMode};
 
 const WIDTH: u32 = 200;
 const HEIGHT: u32 = 150;

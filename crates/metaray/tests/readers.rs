@@ -321,7 +321,7 @@ fn unknown_extensions_and_radius_rules() {
 /// readers` rewrites them; otherwise the test checks that they are what the generator makes.
 #[test]
 fn committed_fixtures_match_their_generator() {
-    use metaray::scene::SplitMix64;
+    use metaray::random::SplitMix64;
     let examples = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../examples");
     let mut rng = SplitMix64(2009);
     // Splash: a ring of particles thrown up and out.

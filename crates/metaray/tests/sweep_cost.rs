@@ -56,7 +56,7 @@ fn rays_through_coincident_supports_cost_n_log_n() {
 /// The work of rays through `count` huge supports around a small cluster of distinct centers
 /// (a real frame under `--radius 1000`): every entry is its own event.
 fn work_through_huge_supports(count: usize) -> SweepWork {
-    let mut rng = metaray::scene::SplitMix64(7);
+    let mut rng = metaray::random::SplitMix64(7);
     let balls: Vec<Ball> = (0..count)
         .map(|_| {
             let jitter = Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32()) - 0.5;

@@ -309,7 +309,7 @@ mod tests {
     /// `count` hold (their bits may read as NaN or infinity in the fourth lanes).
     #[test]
     fn the_raw_box_test_equals_the_box_test() {
-        let mut rng = crate::scene::SplitMix64(11);
+        let mut rng = crate::random::SplitMix64(11);
         for round in 0..2000 {
             let a = Vec3::new(
                 rng.range(-2.0, 2.0),

@@ -1,7 +1,7 @@
 //! The sweep's unit tests.
 
 use super::*;
-use crate::scene::SplitMix64;
+use crate::random::SplitMix64;
 
 /// `count` random balls along a ray over [0, 4], all active from −1 to 10 (about a quarter
 /// negative).

@@ -2,12 +2,13 @@
 //!
 //! The paper's demos are sparse (each support holds a few other centers). Particle simulations and
 //! molecules are dense: an SPH fluid is rendered with supports of about 4 particle radii, so each
-//! support holds ≈ 45 other particles, and a protein's atoms ≈ 15 others ([`mean_neighbours`]).
+//! support holds ≈ 45 other particles, and a protein's atoms ≈ 15 others ([`crate::model::mean_neighbours`]).
 //! These generators produce such scenes deterministically from a seed, at any size.
 
 use crate::kernel::Kernel;
 use crate::model::Ball;
-use crate::scene::{Scene, SplitMix64};
+use crate::random::SplitMix64;
+use crate::scene::Scene;
 use glam::Vec3;
 
 /// Particle radius of [`dense_fluid`], as in SPlisHSPlasH's examples.
@@ -231,58 +232,10 @@ impl Workload {
     }
 }
 
-/// Balls whose neighbours [`mean_neighbours`] counts exactly; beyond, it averages over this many.
-pub const NEIGHBOUR_SAMPLE: usize = 10_000;
-
-/// How dense a scene is, as SPH codes count it: the mean number of other balls whose centers lie
-/// inside a ball's support (exact up to [`NEIGHBOUR_SAMPLE`] balls, else over that many spread
-/// evenly through the list). Found with a uniform grid of cells as wide as the largest support.
-pub fn mean_neighbours(balls: &[Ball]) -> f64 {
-    use std::collections::HashMap;
-    let Some(largest) = balls.iter().map(|b| b.support_radius).reduce(f32::max) else {
-        return 0.0;
-    };
-    let cell = largest;
-    let key = |p: Vec3| (p / cell).floor().as_ivec3();
-    let mut grid: HashMap<glam::IVec3, Vec<u32>> = HashMap::new();
-    for (i, b) in balls.iter().enumerate() {
-        grid.entry(key(b.center())).or_default().push(i as u32);
-    }
-    let step = balls.len().div_ceil(NEIGHBOUR_SAMPLE).max(1);
-    let sampled: Vec<usize> = (0..balls.len()).step_by(step).collect();
-    let total: usize = sampled
-        .iter()
-        .map(|&i| {
-            let a = &balls[i];
-            let home = key(a.center());
-            let mut count = 0;
-            for dx in -1..=1 {
-                for dy in -1..=1 {
-                    for dz in -1..=1 {
-                        let Some(list) = grid.get(&(home + glam::IVec3::new(dx, dy, dz))) else {
-                            continue;
-                        };
-                        count += list
-                            .iter()
-                            .filter(|&&j| {
-                                let b = &balls[j as usize];
-                                let r = a.support_radius;
-                                j as usize != i
-                                    && (a.center() - b.center()).length_squared() < r * r
-                            })
-                            .count();
-                    }
-                }
-            }
-            count
-        })
-        .sum();
-    total as f64 / sampled.len() as f64
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::model::mean_neighbours;
 
     #[test]
     fn neighbours_match_a_brute_force_count() {

@@ -6,8 +6,8 @@
 //! of the distance to the camera written as a linear 16-bit grayscale PNG.
 
 use crate::error::{Error, Result};
+use crate::frame::RenderSettings;
 use crate::kernel::Kernel;
-use crate::render::RenderSettings;
 use crate::scene::{Background, Scene};
 use std::fmt::Write as _;
 use std::path::Path;

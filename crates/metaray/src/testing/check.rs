@@ -4,7 +4,7 @@
 use crate::bvh::Bvh;
 use crate::geometry::{Aabb, Ray};
 use crate::model::{brute_force_field, Ball};
-use crate::scene::SplitMix64;
+use crate::random::SplitMix64;
 use crate::trace::{closest_hit, reference_closest_hit};
 use glam::Vec3;
 

@@ -1,0 +1,406 @@
+//! The one frame loop and what it talks to: the [`Backend`] trait (one frame, or a whole job),
+//! [`FrameSink`] (where frames go), and [`JobReport`] (what a run did). The CLI, the Python
+//! package and the viewer run jobs through here; none has a loop of its own.
+//!
+//! ```text
+//!  Backend::render_frames(&job, &mut sink)     default: run_frames, frame after frame:
+//!      balls_of(frame) → frame_scene → check_budget → sink.starting
+//!      → build_and_render (+ EXR layers) → sink.frame
+//!  GPU backend: pipelined demo animations (motion, build and trace on the device)
+//!  CpuFallback: the rest of the job on the CPU after a device failure
+//! ```
+
+use crate::bvh::{BuildStats, Bvh};
+use crate::error::{Error, Result};
+use crate::frame::{Frame, RenderSettings};
+use crate::job::{OnError, RenderJob};
+use crate::render::{check_cancel, CpuBackend};
+use crate::scene::Scene;
+use std::sync::atomic::AtomicBool;
+use std::time::Instant;
+
+/// A renderer of frames; the CLI only talks to this trait, so backends are chosen at run time.
+pub trait Backend {
+    /// Human-readable name (for the CPU: thread count; for a GPU: adapter and API).
+    fn name(&self) -> String;
+    /// Renders one frame. `progress` is called with the number of rows completed so far.
+    fn render_frame(
+        &self,
+        scene: &Scene,
+        bvh: &Bvh,
+        settings: &RenderSettings,
+        progress: &(dyn Fn(u32) + Sync),
+    ) -> Result<Frame> {
+        self.render_frame_until(scene, bvh, settings, progress, &AtomicBool::new(false))
+    }
+
+    /// Builds the BVH of `scene`: on the CPU unless the backend builds on its device.
+    fn build_bvh(&self, scene: &Scene, params: &crate::bvh::BuildParams) -> Result<Bvh> {
+        scene.build_bvh(params)
+    }
+
+    /// Renders one frame, stopping soon after `cancel` is set with [`crate::Error::Cancelled`]
+    /// (the CPU checks it per row, a GPU per band). What a backend implements.
+    fn render_frame_until(
+        &self,
+        scene: &Scene,
+        bvh: &Bvh,
+        settings: &RenderSettings,
+        progress: &(dyn Fn(u32) + Sync),
+        cancel: &AtomicBool,
+    ) -> Result<Frame>;
+
+    /// Builds `scene`'s BVH ([`Backend::build_bvh`]) and renders it: what the job's loop does
+    /// for a frame. A backend that builds on its device overrides it to keep the tree there.
+    fn build_and_render(
+        &self,
+        scene: &Scene,
+        params: &crate::bvh::BuildParams,
+        settings: &RenderSettings,
+        progress: &(dyn Fn(u32) + Sync),
+        cancel: &AtomicBool,
+    ) -> Result<(Frame, crate::bvh::BuildStats)> {
+        let bvh = self.build_bvh(scene, params)?;
+        let frame = self.render_frame_until(scene, &bvh, settings, progress, cancel)?;
+        Ok((frame, bvh.stats))
+    }
+
+    /// Renders every frame of `job` into `sink`, in order. The default is the serial loop
+    /// ([`run_frames`]); a GPU backend pipelines demo animations.
+    fn render_frames(&self, job: &RenderJob, sink: &mut dyn FrameSink) -> Result<JobReport> {
+        run_frames(self, job, sink)
+    }
+}
+
+/// A backend that hands a frame, or the rest of a job, to the CPU when it fails on the device
+/// (`--backend auto`); `notice` is told why.
+pub struct CpuFallback<B> {
+    /// The backend tried first.
+    pub primary: B,
+    /// Told of each device failure before the CPU takes over.
+    pub notice: Box<dyn Fn(&crate::Error) + Send + Sync>,
+}
+
+impl<B: Backend> Backend for CpuFallback<B> {
+    fn name(&self) -> String {
+        self.primary.name()
+    }
+
+    fn build_bvh(&self, scene: &Scene, params: &crate::bvh::BuildParams) -> Result<Bvh> {
+        match self.primary.build_bvh(scene, params) {
+            Err(e) if e.is_device_failure() => {
+                (self.notice)(&e);
+                scene.build_bvh(params)
+            }
+            result => result,
+        }
+    }
+
+    fn render_frame_until(
+        &self,
+        scene: &Scene,
+        bvh: &Bvh,
+        settings: &RenderSettings,
+        progress: &(dyn Fn(u32) + Sync),
+        cancel: &AtomicBool,
+    ) -> Result<Frame> {
+        match self
+            .primary
+            .render_frame_until(scene, bvh, settings, progress, cancel)
+        {
+            Err(e) if e.is_device_failure() => {
+                (self.notice)(&e);
+                CpuBackend.render_frame_until(scene, bvh, settings, progress, cancel)
+            }
+            result => result,
+        }
+    }
+
+    fn build_and_render(
+        &self,
+        scene: &Scene,
+        params: &crate::bvh::BuildParams,
+        settings: &RenderSettings,
+        progress: &(dyn Fn(u32) + Sync),
+        cancel: &AtomicBool,
+    ) -> Result<(Frame, crate::bvh::BuildStats)> {
+        match self
+            .primary
+            .build_and_render(scene, params, settings, progress, cancel)
+        {
+            Err(e) if e.is_device_failure() => {
+                (self.notice)(&e);
+                CpuBackend.build_and_render(scene, params, settings, progress, cancel)
+            }
+            result => result,
+        }
+    }
+
+    fn render_frames(&self, job: &RenderJob, sink: &mut dyn FrameSink) -> Result<JobReport> {
+        let mut tracked = TrackingSink {
+            inner: sink,
+            delivered: Vec::new(),
+        };
+        match self.primary.render_frames(job, &mut tracked) {
+            Err(e) if e.is_device_failure() => {
+                (self.notice)(&e);
+                let delivered = tracked.delivered;
+                let rest = job.with_frames(|f| !delivered.contains(&f.number));
+                let mut report = CpuBackend.render_frames(&rest, tracked.inner)?;
+                let mut rendered = delivered;
+                rendered.append(&mut report.rendered);
+                report.rendered = rendered;
+                Ok(report)
+            }
+            result => result,
+        }
+    }
+}
+
+impl Backend for CpuBackend {
+    fn name(&self) -> String {
+        format!("cpu ({} threads)", rayon::current_num_threads())
+    }
+
+    fn render_frame_until(
+        &self,
+        scene: &Scene,
+        bvh: &Bvh,
+        settings: &RenderSettings,
+        progress: &(dyn Fn(u32) + Sync),
+        cancel: &AtomicBool,
+    ) -> Result<Frame> {
+        crate::render::render_on_cpu(scene, bvh, settings, progress, cancel)
+    }
+}
+
+/// Passes frames on and remembers which.
+struct TrackingSink<'a> {
+    inner: &'a mut dyn FrameSink,
+    delivered: Vec<u32>,
+}
+
+impl FrameSink for TrackingSink<'_> {
+    fn exists(&self, number: u32) -> bool {
+        self.inner.exists(number)
+    }
+    fn starting(&mut self, number: u32) {
+        self.inner.starting(number)
+    }
+    fn rows_done(&self, rows: u32) {
+        self.inner.rows_done(rows)
+    }
+    fn frame(&mut self, number: u32, frame: Frame) -> Result<()> {
+        self.delivered.push(number);
+        self.inner.frame(number, frame)
+    }
+    fn skipped(&mut self, number: u32, error: &crate::Error) {
+        self.inner.skipped(number, error)
+    }
+}
+
+/// Where a job's frames go. `Sync`, so that a backend may report rows from its worker threads.
+pub trait FrameSink: Sync {
+    /// True when frame `number` is already done (an output on disk that `--skip-existing`
+    /// keeps); the loop renders it not.
+    fn exists(&self, _number: u32) -> bool {
+        false
+    }
+    /// Frame `number` is built and about to be traced (its errors of input and budget are past).
+    fn starting(&mut self, _number: u32) {}
+    /// Rows of the current frame done so far.
+    fn rows_done(&self, _rows: u32) {}
+    /// Takes a rendered frame.
+    fn frame(&mut self, number: u32, frame: Frame) -> Result<()>;
+    /// Told of an input frame that was skipped under [`OnError::Skip`].
+    fn skipped(&mut self, _number: u32, _error: &Error) {}
+}
+
+/// A sink that hands each frame to a closure.
+pub struct FnSink<F>(pub F);
+
+impl<F: FnMut(u32, Frame) -> Result<()> + Sync> FrameSink for FnSink<F> {
+    fn frame(&mut self, number: u32, frame: Frame) -> Result<()> {
+        (self.0)(number, frame)
+    }
+}
+
+/// Milliseconds spent per stage, summed over frames.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct StageTimes {
+    /// Computing the demo's motion or reading the particle files.
+    pub animate_ms: f64,
+    /// Building the BVH on the CPU.
+    pub build_ms: f64,
+    /// Copying the arrays to the device (0 on the CPU).
+    pub upload_ms: f64,
+    /// Tracing (for a pipelined GPU run: the time the CPU spent submitting and waiting for the
+    /// GPU, beyond what overlapped with its own work).
+    pub trace_ms: f64,
+    /// Copying the image back (0 on the CPU).
+    pub readback_ms: f64,
+    /// Handing frames to the sink (encoding and writing files).
+    pub output_ms: f64,
+}
+
+/// What a job's run did.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct JobReport {
+    /// Frames rendered and handed to the sink, in order.
+    pub rendered: Vec<u32>,
+    /// Frames the sink already had.
+    pub existing: Vec<u32>,
+    /// Input frames skipped under [`OnError::Skip`], with why.
+    pub skipped: Vec<(u32, String)>,
+    /// Wall-clock time of the whole run.
+    pub wall_ms: f64,
+    /// Per-stage sums.
+    pub stages: StageTimes,
+    /// Rays traced over all frames.
+    pub rays: u64,
+    /// Whether the stages overlapped (GPU pipeline).
+    pub pipelined: bool,
+    /// Whether motion, build and trace all ran on the device (nothing but the image came back).
+    pub device_resident: bool,
+    /// The last frame's BVH statistics.
+    pub last_bvh: Option<BuildStats>,
+    /// The last frame's trace time.
+    pub last_trace_ms: f64,
+}
+
+impl JobReport {
+    /// Frames per second over the whole run.
+    pub fn fps(&self) -> f64 {
+        self.rendered.len() as f64 / (self.wall_ms / 1e3).max(1e-9)
+    }
+
+    /// Million rays per second over the whole run.
+    pub fn mrays_per_s(&self) -> f64 {
+        self.rays as f64 / 1e6 / (self.wall_ms / 1e3).max(1e-9)
+    }
+
+    /// One line: fps and per-frame milliseconds of each stage.
+    pub fn summary(&self) -> String {
+        let n = self.rendered.len().max(1) as f64;
+        let s = &self.stages;
+        format!(
+            "{} frames in {:.2} s: {:.2} fps, {:.1} Mrays/s; per frame: animate {:.2} ms, build {:.2} ms, \
+             upload {:.2} ms, trace {:.2} ms{}, readback {:.2} ms, output {:.2} ms ({})",
+            self.rendered.len(),
+            self.wall_ms / 1e3,
+            self.fps(),
+            self.mrays_per_s(),
+            s.animate_ms / n,
+            s.build_ms / n,
+            s.upload_ms / n,
+            s.trace_ms / n,
+            if self.pipelined { " (waited)" } else { "" },
+            s.readback_ms / n,
+            s.output_ms / n,
+            match (self.device_resident, self.pipelined) {
+                (true, true) => {
+                    "on the device: motion, build and trace of frame N+1 are submitted before frame N is read back"
+                }
+                (true, false) => "on the device, stages one after another",
+                (false, true) => "pipelined: the CPU builds frame N+1 while the GPU traces frame N",
+                (false, false) => "stages one after another",
+            }
+        )
+    }
+}
+
+/// The frame loop, one frame after another: balls, scene, BVH, trace (and the EXR layers), sink.
+/// Every [`Backend`]'s `render_frames` defaults to it.
+///
+/// A frame the sink already has is not rendered (though it may still be read for the template:
+/// a sequence's template is made from its first file, so that a resumed sequence, or any range of
+/// it rendered apart, does not jump). An
+/// unreadable input frame ends the job, or with [`OnError::Skip`] is reported and passed.
+pub fn run_frames<B: Backend + ?Sized>(
+    backend: &B,
+    job: &RenderJob,
+    sink: &mut dyn FrameSink,
+) -> Result<JobReport> {
+    let start = Instant::now();
+    job.settings.validate()?;
+    let swirl = job.swirl();
+    let mut report = JobReport::default();
+    // A template frame that reads gives the template; one that does not leaves it to the
+    // job's first readable frame (whose own error, if any, is reported by the loop).
+    let mut template: Option<Scene> = match &job.template_from {
+        Some(frame) => match job.balls_of(frame, &swirl) {
+            Ok(balls) => Some(job.template_scene(&balls)?),
+            Err(_) => None,
+        },
+        None => None,
+    };
+    for (k, frame) in job.frames.iter().enumerate() {
+        check_cancel(&job.cancel)?;
+        let exists = sink.exists(frame.number);
+        if exists && template.is_some() {
+            report.existing.push(frame.number);
+            continue;
+        }
+        let t = Instant::now();
+        let balls = match job.balls_of(frame, &swirl) {
+            Ok(balls) => balls,
+            Err(_) if exists => {
+                report.existing.push(frame.number);
+                continue;
+            }
+            Err(e) if job.on_error == OnError::Skip && e.is_bad_input() => {
+                sink.skipped(frame.number, &e);
+                report.skipped.push((frame.number, e.to_string()));
+                continue;
+            }
+            Err(e) => return Err(e),
+        };
+        report.stages.animate_ms += ms_since(t);
+        let template = match &template {
+            Some(template) => template,
+            None => template.insert(job.template_scene(&balls)?),
+        };
+        if exists {
+            report.existing.push(frame.number);
+            continue;
+        }
+        let t = Instant::now();
+        let scene = job.frame_scene(template, k, balls);
+        // Refused input gets its one line before the sink announces the frame.
+        job.build
+            .check_budget_with(scene.balls.len(), job.settings.image_bytes())?;
+        sink.starting(frame.number);
+        let rows = |rows: u32| sink.rows_done(rows);
+        let (image, build) = if job.exr_layers {
+            let bvh = backend.build_bvh(&scene, &job.build)?;
+            let image =
+                backend.render_frame_until(&scene, &bvh, &job.settings, &rows, &job.cancel)?;
+            report.last_trace_ms = image.trace_ms;
+            let image = crate::frame::with_exr_layers(image, &job.settings, |settings| {
+                backend.render_frame_until(&scene, &bvh, settings, &|_| {}, &job.cancel)
+            })?;
+            (image, bvh.stats)
+        } else {
+            let (image, build) =
+                backend.build_and_render(&scene, &job.build, &job.settings, &rows, &job.cancel)?;
+            report.last_trace_ms = image.trace_ms;
+            (image, build)
+        };
+        let build_ms = build.total_ms();
+        report.stages.build_ms += build_ms;
+        report.stages.trace_ms += (ms_since(t) - build_ms).max(0.0);
+        report.rays += image.rays;
+        report.last_bvh = Some(build);
+        let t = Instant::now();
+        sink.frame(frame.number, image)?;
+        report.stages.output_ms += ms_since(t);
+        report.rendered.push(frame.number);
+    }
+    report.wall_ms = ms_since(start);
+    Ok(report)
+}
+
+/// Milliseconds since `t`.
+pub fn ms_since(t: Instant) -> f64 {
+    t.elapsed().as_secs_f64() * 1e3
+}

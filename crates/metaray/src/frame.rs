@@ -1,0 +1,142 @@
+//! What a frame is: the settings it is rendered with ([`RenderSettings`], an [`Aov`] instead
+//! of the shaded image) and its pixels ([`Frame`]). Plain data that the tracer, the writers and
+//! every front end share.
+
+use crate::error::{Error, Result};
+use glam::Vec3;
+
+/// An auxiliary buffer written instead of the shaded image, from one ray per pixel center.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Aov {
+    /// 255 where the primary ray hits a metaball, 0 elsewhere.
+    Mask,
+    /// Distance along the primary ray (+inf for a miss).
+    Depth,
+    /// Outward unit normal at the primary hit.
+    Normal,
+}
+
+impl Aov {
+    /// Parses `mask`, `depth` or `normal`.
+    pub fn from_name(name: &str) -> Option<Aov> {
+        match name {
+            "mask" => Some(Aov::Mask),
+            "depth" => Some(Aov::Depth),
+            "normal" => Some(Aov::Normal),
+            _ => None,
+        }
+    }
+
+    /// The names [`Aov::from_name`] takes.
+    pub const NAMES: [&'static str; 3] = ["mask", "depth", "normal"];
+}
+
+/// How to render a frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RenderSettings {
+    /// Pixels across.
+    pub width: u32,
+    /// Pixels down.
+    pub height: u32,
+    /// Rays per pixel (stratified jitter; 1 means the pixel center).
+    pub spp: u32,
+    /// Mirror/refraction bounces after the primary hit.
+    pub max_depth: u32,
+    /// Write this buffer instead of the shaded image.
+    pub aov: Option<Aov>,
+}
+
+impl RenderSettings {
+    /// A shaded image of `width × height` with one ray per pixel and 3 mirror levels.
+    pub fn new(width: u32, height: u32) -> RenderSettings {
+        RenderSettings {
+            width,
+            height,
+            spp: 1,
+            max_depth: 3,
+            aov: None,
+        }
+    }
+
+    /// Bytes the frame's image buffers take at most (see [`IMAGE_BYTES_PER_PIXEL`]).
+    pub fn image_bytes(&self) -> u64 {
+        u64::from(self.width) * u64::from(self.height) * IMAGE_BYTES_PER_PIXEL
+    }
+
+    /// Refuses empty images and absurd sample counts.
+    pub fn validate(&self) -> Result<()> {
+        let bad = |name: &str, value: u32, reason: &str| {
+            Err(Error::InvalidParameter {
+                name: name.into(),
+                value: value.to_string(),
+                reason: reason.into(),
+            })
+        };
+        if self.width == 0 || self.width > 32768 {
+            return bad("width", self.width, "must be between 1 and 32768");
+        }
+        if self.height == 0 || self.height > 32768 {
+            return bad("height", self.height, "must be between 1 and 32768");
+        }
+        if self.spp == 0 || self.spp > 4096 {
+            return bad("spp", self.spp, "must be between 1 and 4096");
+        }
+        if self.max_depth > 64 {
+            return bad("max_depth", self.max_depth, "must be at most 64");
+        }
+        Ok(())
+    }
+}
+
+/// Bytes per pixel of a frame's image buffers, at most: the radiance and its samples' sums
+/// (12 + 12), an AOV (12), the encoded PNG or EXR layers (up to 28).
+pub const IMAGE_BYTES_PER_PIXEL: u64 = 64;
+
+/// Pixel data of a rendered frame, row-major from the top-left.
+#[derive(Clone, Debug)]
+pub enum FrameImage {
+    /// Linear RGB radiance.
+    Shaded(Vec<Vec3>),
+    /// 0 or 255 per pixel.
+    Mask(Vec<u8>),
+    /// Distance along the primary ray, +inf for a miss.
+    Depth(Vec<f32>),
+    /// Outward unit normals (zero for a miss).
+    Normal(Vec<Vec3>),
+}
+
+/// A rendered frame and what it cost.
+#[derive(Clone, Debug)]
+pub struct Frame {
+    /// Pixels across.
+    pub width: u32,
+    /// Pixels down.
+    pub height: u32,
+    /// The pixels.
+    pub image: FrameImage,
+    /// Rays traced (primary, secondary and shadow).
+    pub rays: u64,
+    /// Milliseconds spent tracing.
+    pub trace_ms: f64,
+    /// The depth and normal passes of the same frame, for OpenEXR output (see
+    /// [`with_exr_layers`]).
+    pub layers: Option<Box<(Frame, Frame)>>,
+}
+
+/// Renders the depth and normal passes of a shaded frame with `render` (the frame's settings
+/// with that AOV) and attaches them, so that the frame can be written as OpenEXR with `Z` and
+/// `N.*` channels.
+pub fn with_exr_layers<E>(
+    mut frame: Frame,
+    settings: &RenderSettings,
+    render: impl Fn(&RenderSettings) -> std::result::Result<Frame, E>,
+) -> std::result::Result<Frame, E> {
+    let pass = |aov| {
+        render(&RenderSettings {
+            aov: Some(aov),
+            ..*settings
+        })
+    };
+    frame.layers = Some(Box::new((pass(Aov::Depth)?, pass(Aov::Normal)?)));
+    Ok(frame)
+}

@@ -1,0 +1,410 @@
+//! One render job: where the balls come from, how every frame looks, and which frames.
+//!
+//! ```text
+//!  SceneFile ──┐                       ┌─ Source: demo over time | particle file | sequence | balls
+//!              ├─ RenderJob::resolve ──┼─ Look: kernel, lights, ground, sky, the scene's numbers
+//!  Settings  ──┘  (validation; where   ├─ CameraTrack: source framing + fields | keyframes
+//!  (caller's)     each value came from)├─ RenderSettings, BuildParams, frames (number, time)
+//!                                      └─ on_error, exr_layers, pipeline
+//! ```
+//!
+//! The frame loop that runs a job is [`crate::backend::run_frames`]. Frame n of a job is the
+//! same image, bit for bit on the CPU, as a one-frame job at frame n's time: every frame is the
+//! job's template scene (resolved once, from the first frame's balls) around that frame's
+//! balls, with that frame's camera.
+
+mod camera_track;
+mod resolve;
+mod sph;
+
+pub use camera_track::CameraTrack;
+pub use resolve::shown;
+pub use resolve::{MAX_FPS, MIN_FPS};
+pub use sph::{rest_field, MAX_SMOOTHING_LENGTH};
+
+use crate::bvh::BuildParams;
+use crate::error::{Error, Result, SettingOrigin};
+use crate::frame::RenderSettings;
+use crate::kernel::Kernel;
+use crate::model::Ball;
+use crate::particles::input::with_memory_budget;
+use crate::particles::{BallOptions, Format};
+use crate::scene::{animate_swirl, support_bounds, Background, Demo, Ground, PointLight, Scene};
+use crate::sequence::InputSequence;
+use glam::Vec3;
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::sync::atomic::AtomicBool;
+use std::sync::Arc;
+
+/// The values a caller sets over a scene file's: flags, keywords (see [`crate::settings`]).
+pub type Overrides = crate::settings::Settings;
+
+/// Where a job's balls come from.
+#[derive(Clone, Debug)]
+pub enum Source {
+    /// A built-in demo; frame n shows its motion at time n / fps.
+    Demo(Demo),
+    /// Numbered particle files, one per frame.
+    Sequence(InputSequence),
+    /// A ParaView collection (`.pvd`): its datasets in timestep order are frames 0, 1, …, each
+    /// at its timestep's time.
+    Collection(PathBuf),
+    /// One file of several frames (a LAMMPS dump's timesteps, an XYZ trajectory): part k is
+    /// frame k, at the time the file gives it.
+    Trajectory(PathBuf, Vec<crate::particles::FilePart>),
+    /// Balls given directly, or one particle file's, read when the job is resolved (so that a
+    /// bad file is refused before any work; the frame keeps the file's name).
+    Balls(Vec<Ball>),
+}
+
+/// What a missing or corrupt input frame does.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum OnError {
+    /// End the job with that frame's error (the frames written stay).
+    Stop,
+    /// Report the frame and go on.
+    Skip,
+}
+
+impl OnError {
+    /// The policy of a name.
+    pub fn from_name(name: &str) -> Option<OnError> {
+        match name {
+            "stop" => Some(OnError::Stop),
+            "skip" => Some(OnError::Skip),
+            _ => None,
+        }
+    }
+}
+
+/// A ground plane choice over the source's default.
+#[derive(Clone, Debug, PartialEq)]
+pub enum GroundChoice {
+    /// The source's ground (a demo's, or one under the lowest support).
+    Source,
+    /// None.
+    Off,
+    /// The source's ground (or a new one) with these fields replaced.
+    Plane {
+        /// Height (y up).
+        height: Option<f32>,
+        /// Checker cell size.
+        check_size: Option<f32>,
+        /// The two checker colors.
+        colors: Option<[Vec3; 2]>,
+        /// Reflectance.
+        mirror: Option<f32>,
+    },
+}
+
+/// How every frame looks beyond its balls: what the job sets over the source's default scene.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Look {
+    /// Falloff kernel.
+    pub kernel: Option<Kernel>,
+    /// Lights replacing the source's.
+    pub lights: Option<Vec<PointLight>>,
+    /// Ground plane.
+    pub ground: GroundChoice,
+    /// Constant background.
+    pub background: Option<Vec3>,
+    /// Sky color at the horizon.
+    pub horizon: Option<Vec3>,
+    /// Sky color at the zenith.
+    pub zenith: Option<Vec3>,
+    /// The scene's numbers the job sets as they are (the threshold, the material's), by
+    /// setting name: each entry's [`crate::settings::Spec::scene`] says which field.
+    pub scene_numbers: Vec<(&'static str, f32)>,
+    /// One color for every ball.
+    pub ball_color: Option<[f32; 3]>,
+}
+
+impl Look {
+    /// The number the job sets for setting `name` in the scene (`None`: the source's).
+    pub fn number(&self, name: &str) -> Option<f32> {
+        self.scene_numbers
+            .iter()
+            .find(|(n, _)| *n == name)
+            .map(|&(_, v)| v)
+    }
+}
+
+/// One frame of a job.
+#[derive(Clone, Debug, PartialEq)]
+pub struct JobFrame {
+    /// Its number (outputs are named by it).
+    pub number: u32,
+    /// Animation time in seconds (a demo's motion).
+    pub time: f32,
+    /// The (fractional) frame at which keyframed cameras are taken.
+    pub camera_frame: f32,
+    /// For files and sequences, the file of this frame; `None` when a sequence has no file for it.
+    pub file: Option<PathBuf>,
+}
+
+/// A resolved render job (see the module documentation).
+#[derive(Clone, Debug)]
+pub struct RenderJob {
+    /// Where the balls come from.
+    pub source: Source,
+    /// How particle files become balls.
+    pub ball_options: BallOptions,
+    /// The particle format, when the extension does not say.
+    pub format: Option<Format>,
+    /// What the job sets over the source's scene.
+    pub look: Look,
+    /// The camera of each frame.
+    pub camera: CameraTrack,
+    /// Image settings.
+    pub settings: RenderSettings,
+    /// BVH build preset.
+    pub build: BuildParams,
+    /// The frames, in order.
+    pub frames: Vec<JobFrame>,
+    /// True when frames were asked for (an animation or sequence), false for one frame.
+    pub animated: bool,
+    /// Frames per second of the animation clock.
+    pub fps: f32,
+    /// What a missing or corrupt input frame does.
+    pub on_error: OnError,
+    /// Also render each frame's depth and normal passes (OpenEXR output).
+    pub exr_layers: bool,
+    /// Let a GPU build frame N+1 while it traces frame N (false: stages one after another).
+    pub pipeline: bool,
+    /// Where each setting that was set came from.
+    pub origins: BTreeMap<&'static str, SettingOrigin>,
+    /// The frame whose balls make the template (a sequence's first file, so that any range of
+    /// it, rendered apart, frames the camera alike); `None`: the job's first readable frame.
+    pub template_from: Option<JobFrame>,
+    /// Set it to stop the job soon (within a row on the CPU); the loop then fails with
+    /// [`Error::Cancelled`]. Shared by clones of the job.
+    pub cancel: Arc<AtomicBool>,
+}
+
+impl RenderJob {
+    /// A job animating `demo` with its own look (the benchmarks' and tests' job).
+    pub fn of_demo(
+        demo: Demo,
+        frames: Vec<u32>,
+        fps: f32,
+        settings: RenderSettings,
+        build: BuildParams,
+    ) -> RenderJob {
+        let overrides = Overrides {
+            demo: Some(demo.name().into()),
+            fps: Some(fps),
+            ..Overrides::default()
+        };
+        let mut job = RenderJob::resolve(None, &overrides).expect("a demo's own job resolves");
+        job.frames = frames
+            .into_iter()
+            .map(|n| JobFrame {
+                number: n,
+                time: n as f32 / fps,
+                camera_frame: n as f32,
+                file: None,
+            })
+            .collect();
+        job.animated = true;
+        job.settings = settings;
+        job.build = build;
+        job
+    }
+
+    /// The balls of `frame`: the demo's motion at its time (from `swirl`, the demo's motion
+    /// parameters), its particle file read, or the given balls.
+    pub fn balls_of(
+        &self,
+        frame: &JobFrame,
+        swirl: &[crate::scene::SwirlBall],
+    ) -> Result<Vec<Ball>> {
+        with_memory_budget(self.build.memory_budget_bytes, || {
+            self.balls_of_within_budget(frame, swirl)
+        })
+    }
+
+    fn balls_of_within_budget(
+        &self,
+        frame: &JobFrame,
+        swirl: &[crate::scene::SwirlBall],
+    ) -> Result<Vec<Ball>> {
+        match &self.source {
+            Source::Demo(_) => Ok(animate_swirl(swirl, frame.time)),
+            Source::Balls(balls) => Ok(balls.clone()),
+            Source::Trajectory(path, parts) => {
+                let part = &parts[frame.number as usize];
+                let particles = crate::particles::read_particles_part(path, self.format, part)?;
+                crate::particles::to_balls(path, &particles, &self.ball_options)
+            }
+            Source::Sequence(_) | Source::Collection(_) => {
+                let Some(path) = &frame.file else {
+                    let expected = match &self.source {
+                        Source::Sequence(s) => s.display().replace("{}", &frame.number.to_string()),
+                        _ => String::new(),
+                    };
+                    return Err(Error::MissingFrame {
+                        number: frame.number,
+                        expected,
+                    });
+                };
+                let particles = crate::particles::read_particles(path, self.format)?;
+                crate::particles::to_balls(path, &particles, &self.ball_options)
+            }
+        }
+    }
+
+    /// The demo's motion parameters (empty for other sources).
+    pub fn swirl(&self) -> Vec<crate::scene::SwirlBall> {
+        match &self.source {
+            Source::Demo(demo) => demo.swirl(),
+            _ => Vec::new(),
+        }
+    }
+
+    /// The scene every frame starts from: the source's default scene around `first` (the first
+    /// frame's balls: a demo's is fixed, a file's is framed to fit them), with the job's look
+    /// and fixed camera on top; checked.
+    pub fn template_scene(&self, first: &[Ball]) -> Result<Scene> {
+        let aspect = self.settings.width as f32 / self.settings.height as f32;
+        let mut scene = match &self.source {
+            Source::Demo(demo) => demo.scene_with_balls(first.to_vec(), aspect),
+            _ => Scene::around(first.to_vec(), Kernel::Povray, 0.5, aspect),
+        };
+        let look = &self.look;
+        if let Some(kernel) = look.kernel {
+            scene.kernel = kernel;
+        }
+        scene.camera = self.camera.fixed(scene.camera);
+        if let Some(lights) = &look.lights {
+            scene.lights = lights.clone();
+        }
+        match &look.ground {
+            GroundChoice::Source => {}
+            GroundChoice::Off => scene.ground = None,
+            GroundChoice::Plane {
+                height,
+                check_size,
+                colors,
+                mirror,
+            } => {
+                // The checks keep the source's size (a demo's is time-independent, so an
+                // animation's frames match single frames at their times).
+                let size = support_bounds(first).diagonal().max(1.0);
+                let mut ground = scene.ground.unwrap_or(Ground::at(0.0, size));
+                ground.height = height.unwrap_or(ground.height);
+                ground.check_size = check_size.unwrap_or(ground.check_size);
+                ground.colors = colors.unwrap_or(ground.colors);
+                ground.mirror = mirror.unwrap_or(ground.mirror);
+                scene.ground = Some(ground);
+            }
+        }
+        if let Some(c) = look.background {
+            scene.background = Background::Constant(c);
+        } else if let Background::Sky { horizon, zenith } = scene.background {
+            scene.background = Background::Sky {
+                horizon: look.horizon.unwrap_or(horizon),
+                zenith: look.zenith.unwrap_or(zenith),
+            };
+        }
+        for &(name, value) in &look.scene_numbers {
+            if let Some(field) = crate::settings::spec(name).and_then(|s| s.scene) {
+                *field(&mut scene) = value;
+            }
+        }
+        scene.balls = Vec::new();
+        let checked = Scene {
+            camera: self.camera.at(
+                self.frames.first().map_or(0.0, |f| f.camera_frame),
+                scene.camera,
+            ),
+            ..scene.clone()
+        };
+        checked
+            .validate()
+            .map_err(|e| resolve::attribute(&self.origins, e))?;
+        // Every frame's keyframed camera is checked before any frame is rendered: an
+        // interpolated field of view can leave the valid range between two valid keyframes.
+        if !self.camera.keyframes.is_empty() {
+            for frame in &self.frames {
+                let camera = self.camera.at(frame.camera_frame, scene.camera);
+                camera.validate().map_err(|e| Error::Setting {
+                    name: "keyframes".into(),
+                    origin: self
+                        .origins
+                        .get("keyframes")
+                        .cloned()
+                        .unwrap_or(SettingOrigin::Caller),
+                    value: format!("frame {}", frame.number),
+                    reason: format!("its camera cannot be used: {e}"),
+                })?;
+            }
+        }
+        Ok(scene)
+    }
+
+    /// The template scene for a viewer: from the job's template frame when it reads, else from
+    /// its first frame that reads (the error of the first frame when none does), with the first
+    /// frame's camera.
+    pub fn first_template(&self) -> Result<Scene> {
+        let swirl = self.swirl();
+        let mut first_error = None;
+        let candidates = self.template_from.iter().chain(self.frames.iter());
+        for frame in candidates {
+            match self.balls_of(frame, &swirl) {
+                Ok(balls) => {
+                    let mut template = self.template_scene(&balls)?;
+                    if let Some(first) = self.frames.first() {
+                        template.camera = self.camera.at(first.camera_frame, template.camera);
+                    }
+                    return Ok(template);
+                }
+                Err(e) => {
+                    first_error.get_or_insert(e);
+                }
+            }
+        }
+        Err(first_error.unwrap_or_else(|| Error::InvalidParameter {
+            name: "frames".into(),
+            value: "none".into(),
+            reason: "the job has no frames".into(),
+        }))
+    }
+
+    /// `balls` in the job's one ball color, when it has one.
+    pub fn paint_balls(&self, balls: &mut [Ball]) {
+        if let Some(color) = self.look.ball_color {
+            for ball in balls {
+                ball.color = color;
+            }
+        }
+    }
+
+    /// The scene of frame `k` around its balls: the template, with the job's ball color and the
+    /// frame's camera.
+    pub fn frame_scene(&self, template: &Scene, k: usize, mut balls: Vec<Ball>) -> Scene {
+        self.paint_balls(&mut balls);
+        let mut scene = template.clone();
+        scene.balls = balls;
+        scene.camera = self.camera.at(self.frames[k].camera_frame, template.camera);
+        scene
+    }
+
+    /// True when the job renders a numbered series of frames (an animation, a sequence or a
+    /// collection), so that outputs need a frame number.
+    pub fn is_series(&self) -> bool {
+        self.animated
+            || matches!(
+                self.source,
+                Source::Sequence(_) | Source::Collection(_) | Source::Trajectory(..)
+            )
+    }
+
+    /// This job with only the frames that `keep` accepts.
+    pub fn with_frames(&self, keep: impl Fn(&JobFrame) -> bool) -> RenderJob {
+        RenderJob {
+            frames: self.frames.iter().filter(|f| keep(f)).cloned().collect(),
+            ..self.clone()
+        }
+    }
+}

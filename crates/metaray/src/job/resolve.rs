@@ -1,0 +1,652 @@
+//! Resolving a job: the caller's settings over a scene file's, every value checked against its
+//! table entry, then the source, frames, image, look and camera, each from its settings. Errors
+//! name the setting and where it came from ([`Error::Setting`]).
+
+use super::sph::SphUnits;
+use super::{CameraTrack, GroundChoice, JobFrame, Look, OnError, RenderJob, Source};
+use crate::bvh::BuildParams;
+use crate::error::{Error, Result, SettingOrigin};
+use crate::frame::{Aov, RenderSettings};
+use crate::kernel::Kernel;
+use crate::particles::input::with_memory_budget;
+use crate::particles::{colormap::Colormap, BallOptions, Format};
+use crate::scene::{Demo, PointLight};
+use crate::scene_file::SceneFile;
+use crate::sequence::{FrameRange, InputSequence};
+use crate::settings::{self, Kind, LightEntry, Settings};
+use glam::Vec3;
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::sync::atomic::AtomicBool;
+use std::sync::Arc;
+
+/// The fewest frames per second a job takes (one frame every 1000 s): below it a sequence's
+/// frame times, n / fps, leave any scene's scale.
+pub const MIN_FPS: f32 = 1e-3;
+/// The most frames per second a job takes.
+pub const MAX_FPS: f32 = 1e6;
+
+/// A number as an error shows it: plainly, or in exponent form when it is very large or small
+/// (`1e-40`, not forty zeros).
+pub fn shown(value: f32) -> String {
+    if value == 0.0 || (1e-4..1e7).contains(&value.abs()) || !value.is_finite() {
+        value.to_string()
+    } else {
+        format!("{value:e}")
+    }
+}
+
+/// A setting's value as an error shows it.
+fn shown_value(value: &toml::Value) -> String {
+    match value {
+        toml::Value::Float(v) => shown(*v as f32),
+        toml::Value::String(s) => s.clone(),
+        toml::Value::Array(items) => {
+            let items: Vec<String> = items.iter().map(shown_value).collect();
+            format!("[{}]", items.join(", "))
+        }
+        other => other.to_string(),
+    }
+}
+
+/// The merged settings of a job, and where each value came from.
+pub(super) struct Resolver {
+    /// The caller's values over the scene file's.
+    pub values: Settings,
+    origins: BTreeMap<&'static str, SettingOrigin>,
+}
+
+impl Resolver {
+    /// The caller's values over `file`'s; a source the caller gives (balls, a file, a demo)
+    /// replaces the file's source as a whole. Every value is checked against its entry.
+    fn new(file: Option<&SceneFile>, given: &Settings) -> Result<Resolver> {
+        let mut from_file = file.map(|f| f.values.clone()).unwrap_or_default();
+        if given.balls.is_some() || given.particles.is_some() || given.demo.is_some() {
+            from_file.clear("particles");
+            from_file.clear("demo");
+        }
+        // A ground height the caller gives brings back a plane the file turned off.
+        if given.ground.is_some() {
+            from_file.clear("no_ground");
+        }
+        let mut origins = BTreeMap::new();
+        for name in given.names_set() {
+            origins.insert(name, SettingOrigin::Caller);
+        }
+        if let Some(file) = file {
+            for name in from_file.names_set() {
+                origins
+                    .entry(name)
+                    .or_insert_with(|| SettingOrigin::SceneFile {
+                        path: file.path.clone(),
+                        key: settings::scene_key(name),
+                    });
+            }
+        }
+        let r = Resolver {
+            values: given.clone().over(from_file),
+            origins,
+        };
+        r.check_values()?;
+        Ok(r)
+    }
+
+    /// Every number against its entry's check, every color's components finite and ≥ 0.
+    fn check_values(&self) -> Result<()> {
+        for spec in settings::all() {
+            let Some(value) = self.values.value(spec.name) else {
+                continue;
+            };
+            let number = match &value {
+                toml::Value::Float(v) => Some(*v),
+                toml::Value::Integer(v) => Some(*v as f64),
+                _ => None,
+            };
+            if let Some(problem) = number.and_then(|v| spec.check.problem(v)) {
+                return Err(self.bad(spec.name, shown_value(&value), problem));
+            }
+            let components = |v: &toml::Value| -> Vec<f64> {
+                fn walk(v: &toml::Value, out: &mut Vec<f64>) {
+                    match v {
+                        toml::Value::Float(x) => out.push(*x),
+                        toml::Value::Integer(x) => out.push(*x as f64),
+                        toml::Value::Array(items) => items.iter().for_each(|i| walk(i, out)),
+                        _ => {}
+                    }
+                }
+                let mut out = Vec::new();
+                walk(v, &mut out);
+                out
+            };
+            if matches!(spec.kind, Kind::Color | Kind::ColorPair)
+                && components(&value)
+                    .iter()
+                    .any(|c| !(c.is_finite() && *c >= 0.0))
+            {
+                return Err(self.bad(
+                    spec.name,
+                    shown_value(&value),
+                    "color components must be finite and ≥ 0",
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    fn origin(&self, name: &str) -> SettingOrigin {
+        self.origins
+            .get(name)
+            .cloned()
+            .unwrap_or(SettingOrigin::Caller)
+    }
+
+    /// True when `name` was set (by the caller or the file).
+    fn is_set(&self, name: &str) -> bool {
+        self.origins.contains_key(name)
+    }
+
+    pub(super) fn bad(
+        &self,
+        name: &str,
+        value: impl std::fmt::Display,
+        reason: impl Into<String>,
+    ) -> Error {
+        Error::Setting {
+            name: name.into(),
+            origin: self.origin(name),
+            value: value.to_string(),
+            reason: reason.into(),
+        }
+    }
+
+    /// A named value: `lookup` of the name, or an error listing the known names.
+    fn named<T>(
+        &self,
+        name: &'static str,
+        value: Option<&String>,
+        lookup: impl Fn(&str) -> Option<T>,
+    ) -> Result<Option<T>> {
+        let known = match settings::spec(name).map(|s| s.kind) {
+            Some(Kind::Choice(names)) => names,
+            _ => &[],
+        };
+        value
+            .map(|v| {
+                lookup(v).ok_or_else(|| {
+                    self.bad(
+                        name,
+                        v,
+                        format!(
+                            "unknown {} (expected {})",
+                            name.replace('_', " "),
+                            crate::one_of(known)
+                        ),
+                    )
+                })
+            })
+            .transpose()
+    }
+}
+
+/// A library error about a setting, told with where the setting came from.
+pub(super) fn attribute(origins: &BTreeMap<&'static str, SettingOrigin>, error: Error) -> Error {
+    match error {
+        Error::InvalidParameter {
+            name,
+            value,
+            reason,
+        } => match origins.get(name.as_str()) {
+            Some(origin) => Error::Setting {
+                origin: origin.clone(),
+                name,
+                value,
+                reason,
+            },
+            None => Error::InvalidParameter {
+                name,
+                value,
+                reason,
+            },
+        },
+        other => other,
+    }
+}
+
+/// The frames of a job and the frame its template comes from.
+struct Frames {
+    source: Source,
+    frames: Vec<JobFrame>,
+    template_from: Option<JobFrame>,
+}
+
+impl RenderJob {
+    /// Resolves a job from a scene file (if any) and the caller's settings, checking every
+    /// value; errors name the setting and where it came from ([`Error::Setting`]).
+    pub fn resolve(file: Option<&SceneFile>, given: &Settings) -> Result<RenderJob> {
+        let r = Resolver::new(file, given)?;
+        Self::resolve_with(&r).map_err(|e| attribute(&r.origins, e))
+    }
+
+    fn resolve_with(r: &Resolver) -> Result<RenderJob> {
+        let v = &r.values;
+        if v.particles
+            .as_ref()
+            .is_some_and(|p| p.as_os_str().is_empty())
+        {
+            return Err(r.bad("particles", "''", "an empty file name"));
+        }
+        let format = r.named("format", v.format.as_ref(), Format::from_name)?;
+        let colormap = r.named("colormap", v.colormap.as_ref(), Colormap::from_name)?;
+        let range = v.range.map(|[a, b]| (a, b));
+        if let Some((a, b)) = range {
+            if !(a.is_finite() && b.is_finite() && a < b) {
+                return Err(r.bad("range", format!("{a},{b}"), "needs finite A < B"));
+            }
+        }
+        let sph = SphUnits::resolve(r)?;
+        let ball_options = BallOptions {
+            radius_attr: v.radius_attr.clone(),
+            radius: match sph {
+                Some(sph) => Some(sph.support),
+                None => match v.radius {
+                    Some(radius)
+                        if !(crate::model::MIN_RADIUS..=crate::model::MAX_MAGNITUDE)
+                            .contains(&radius) =>
+                    {
+                        return Err(r.bad(
+                            "radius",
+                            shown(radius),
+                            format!(
+                                "must be from {:e} to {:e}",
+                                crate::model::MIN_RADIUS,
+                                crate::model::MAX_MAGNITUDE
+                            ),
+                        ))
+                    }
+                    radius => radius,
+                },
+            },
+            force_radius: sph.is_some(),
+            radius_scale: v.radius_scale,
+            color_by: v.color_by.clone(),
+            colormap: colormap.unwrap_or(Colormap::Viridis),
+            range,
+        };
+
+        let fps = v.fps.unwrap_or(24.0);
+        if !(fps.is_finite() && (MIN_FPS..=MAX_FPS).contains(&fps)) {
+            return Err(r.bad(
+                "fps",
+                shown(fps),
+                format!("must be a number from {MIN_FPS} to {MAX_FPS}"),
+            ));
+        }
+        let time = v.time.unwrap_or(0.0);
+        let Frames {
+            source,
+            frames,
+            template_from,
+        } = Self::resolve_frames(r, sph, fps, time, format)?;
+        if r.is_set("time") && v.frames.is_some() {
+            return Err(r.bad(
+                "time",
+                time,
+                "a single frame's time; frames have theirs (n / fps)",
+            ));
+        }
+        let (settings, build) = Self::resolve_image(r, &source)?;
+        let on_error = r
+            .named("on_error", v.on_error.as_ref(), OnError::from_name)?
+            .unwrap_or(OnError::Stop);
+        let mut source = source;
+        if let (Source::Balls(balls), Some(path)) = (&mut source, &frames[0].file) {
+            *balls = with_memory_budget(build.memory_budget_bytes, || {
+                let particles = crate::particles::read_particles(path, format)?;
+                crate::particles::to_balls(path, &particles, &ball_options)
+            })?;
+        }
+        let job = RenderJob {
+            source,
+            ball_options,
+            format,
+            look: Self::resolve_look(r, sph)?,
+            camera: Self::resolve_camera(r),
+            settings,
+            build,
+            frames,
+            animated: v.frames.is_some(),
+            fps,
+            on_error,
+            exr_layers: false,
+            pipeline: true,
+            origins: r.origins.clone(),
+            cancel: Arc::new(AtomicBool::new(false)),
+            template_from,
+        };
+        // Demos and given balls make their template now, so that a camera or light that cannot
+        // be rendered is refused before any work (a sequence's waits for its first frame).
+        match &job.source {
+            Source::Demo(_) => job.template_scene(&[]).map(drop)?,
+            Source::Balls(balls) => job.template_scene(balls).map(drop)?,
+            Source::Sequence(_) | Source::Collection(_) | Source::Trajectory(..) => {}
+        }
+        Ok(job)
+    }
+
+    /// The source and its frames: the caller's balls, a collection, a sequence, a trajectory,
+    /// one particle file, or a demo (paper-1k when nothing is given).
+    fn resolve_frames(
+        r: &Resolver,
+        sph: Option<SphUnits>,
+        fps: f32,
+        time: f32,
+        format: Option<Format>,
+    ) -> Result<Frames> {
+        let v = &r.values;
+        let frames_text = v.frames.clone();
+        let range_of = |text: &String| -> Result<FrameRange> {
+            let range = FrameRange::parse(text)?;
+            if range.count() > crate::sequence::MAX_FRAMES {
+                return Err(Error::InvalidParameter {
+                    name: "frames".into(),
+                    value: text.clone(),
+                    reason: format!(
+                        "{} frames; one job renders at most {} (split the range)",
+                        range.count(),
+                        crate::sequence::MAX_FRAMES
+                    ),
+                });
+            }
+            Ok(range)
+        };
+        // The `--frames` range as text and numbers, for the sources numbered 0, 1, ….
+        let wanted = || -> Result<Option<(&str, Vec<u32>)>> {
+            frames_text
+                .as_ref()
+                .map(|text| Ok((text.as_str(), range_of(text)?.frames())))
+                .transpose()
+        };
+        let numbered = |n: u32| JobFrame {
+            number: n,
+            time: n as f32 / fps,
+            camera_frame: n as f32,
+            file: None,
+        };
+        let single = |file: Option<PathBuf>| JobFrame {
+            number: 0,
+            time,
+            camera_frame: time * fps,
+            file,
+        };
+        let done = |source, frames, template_from| {
+            Ok(Frames {
+                source,
+                frames,
+                template_from,
+            })
+        };
+        if let Some(balls) = &v.balls {
+            if let Some(text) = frames_text {
+                return Err(r.bad("frames", text, "given balls make one frame"));
+            }
+            crate::model::validate_balls(balls)?;
+            let mut balls = balls.clone();
+            if let Some(sph) = sph {
+                for ball in &mut balls {
+                    ball.support_radius = sph.support;
+                }
+            }
+            return done(Source::Balls(balls), vec![single(None)], None);
+        }
+        let Some(path) = v.particles.clone() else {
+            let name = v.demo.clone().unwrap_or_else(|| "paper-1k".into());
+            let demo = r
+                .named("demo", Some(&name), Demo::from_name)?
+                .expect("a name was given");
+            let frames = match &frames_text {
+                Some(text) => range_of(text)?.frames().into_iter().map(numbered).collect(),
+                None => vec![single(None)],
+            };
+            return done(Source::Demo(demo), frames, None);
+        };
+        if path
+            .extension()
+            .is_some_and(|e| e.eq_ignore_ascii_case("pvd"))
+        {
+            let entries = crate::particles::pvd::read(&path)?;
+            let (frames, first) = Self::indexed_frames(
+                r,
+                wanted()?,
+                entries.iter().map(|(time, file)| (*time, file.clone())),
+                |count| {
+                    format!(
+                        "{} has {count} datasets (frames 0..{count})",
+                        path.display()
+                    )
+                },
+            )?;
+            return done(Source::Collection(path), frames, first);
+        }
+        if let Some(sequence) = InputSequence::from_path(&path) {
+            let found = sequence.find()?;
+            let with_file = |(n, p): &(u32, PathBuf)| JobFrame {
+                file: Some(p.clone()),
+                ..numbered(*n)
+            };
+            let mut frames: Vec<JobFrame> = found.iter().map(with_file).collect();
+            if let Some(text) = &frames_text {
+                let wanted = range_of(text)?.frames();
+                if !found.iter().any(|(n, _)| wanted.binary_search(n).is_ok()) {
+                    return Err(r.bad(
+                        "frames",
+                        text,
+                        format!(
+                            "no file of {} has a number in that range",
+                            sequence.display()
+                        ),
+                    ));
+                }
+                // Every number in the range is a frame; one without a file is a missing
+                // frame, reported like a corrupt one.
+                frames = wanted.into_iter().map(numbered).collect();
+                for frame in &mut frames {
+                    frame.file = found
+                        .binary_search_by_key(&frame.number, |(m, _)| *m)
+                        .ok()
+                        .map(|i| found[i].1.clone());
+                }
+            }
+            let template_from = found.first().map(with_file);
+            return done(Source::Sequence(sequence), frames, template_from);
+        }
+        let parts = crate::particles::file_parts(&path, format)?;
+        if !parts.is_empty() {
+            let (frames, first) = Self::indexed_frames(
+                r,
+                wanted()?,
+                parts.iter().map(|part| (part.time, path.clone())),
+                |count| format!("{} has {count} frames (0..{count})", path.display()),
+            )?;
+            return done(Source::Trajectory(path, parts), frames, first);
+        }
+        if let Some(text) = frames_text {
+            return Err(r.bad(
+                "frames",
+                text,
+                "frames of a particle file need a sequence: put {} where the file names number the frames",
+            ));
+        }
+        // Read once every setting is checked (the file may be large).
+        done(Source::Balls(Vec::new()), vec![single(Some(path))], None)
+    }
+
+    /// The image settings and the BVH build preset, with the memory budget checked against the
+    /// image's buffers.
+    fn resolve_image(r: &Resolver, source: &Source) -> Result<(RenderSettings, BuildParams)> {
+        let v = &r.values;
+        let defaults = match source {
+            Source::Demo(demo) => demo.render_settings(),
+            _ => RenderSettings::new(640, 480),
+        };
+        let settings = RenderSettings {
+            width: v.width.unwrap_or(defaults.width),
+            height: v.height.unwrap_or(defaults.height),
+            spp: v.spp.unwrap_or(defaults.spp),
+            max_depth: v.max_depth.unwrap_or(defaults.max_depth),
+            aov: r.named("aov", v.aov.as_ref(), Aov::from_name)?,
+        };
+        settings.validate()?;
+        let mut build = BuildParams::fast();
+        if let Some(n) = v.leaf_size {
+            build.max_leaf_size = n;
+        }
+        if let Some(mib) = v.memory_budget {
+            build.memory_budget_bytes = mib.saturating_mul(1 << 20);
+        }
+        // The image's buffers are allocated whatever the scene: refused up front when they
+        // alone pass the budget (each frame then checks them with its BVH's).
+        if settings.image_bytes() > build.memory_budget_bytes {
+            let (name, size) = if r.is_set("width") {
+                ("width", settings.width)
+            } else {
+                ("height", settings.height)
+            };
+            return Err(r.bad(
+                name,
+                format!("{size} (a {}×{} image)", settings.width, settings.height),
+                format!(
+                    "the image needs about {} bytes, more than the memory budget of {} bytes (--memory-budget MIB raises it)",
+                    settings.image_bytes(),
+                    build.memory_budget_bytes
+                ),
+            ));
+        }
+        Ok((settings, build))
+    }
+
+    /// Frames 0, 1, … of a collection or trajectory, one per `(time, file)`, kept to the
+    /// `--frames` range when one is given (its text and numbers; `none_left` says why it keeps
+    /// nothing), and the first of them all (the template).
+    fn indexed_frames(
+        r: &Resolver,
+        wanted: Option<(&str, Vec<u32>)>,
+        entries: impl Iterator<Item = (f32, PathBuf)>,
+        none_left: impl Fn(usize) -> String,
+    ) -> Result<(Vec<JobFrame>, Option<JobFrame>)> {
+        let mut frames: Vec<JobFrame> = entries
+            .enumerate()
+            .map(|(k, (time, file))| JobFrame {
+                number: k as u32,
+                time,
+                camera_frame: k as f32,
+                file: Some(file),
+            })
+            .collect();
+        let (count, first) = (frames.len(), frames.first().cloned());
+        if let Some((text, wanted)) = wanted {
+            frames.retain(|f| wanted.binary_search(&f.number).is_ok());
+            if frames.is_empty() {
+                return Err(r.bad("frames", text, none_left(count)));
+            }
+        }
+        Ok((frames, first))
+    }
+
+    fn resolve_look(r: &Resolver, sph: Option<SphUnits>) -> Result<Look> {
+        let v = &r.values;
+        let mut kernel = r.named("kernel", v.kernel.as_ref(), Kernel::from_name)?;
+        let mut threshold = v.threshold;
+        if let Some(sph) = sph {
+            if let Some(t) = threshold {
+                return Err(r.bad(
+                    "threshold",
+                    t,
+                    "with particle_radius the threshold is surface_threshold × the rest field; give surface_threshold",
+                ));
+            }
+            // SPH data: the SPH cubic spline unless another kernel is asked for.
+            let k = *kernel.get_or_insert(Kernel::Cubic);
+            threshold =
+                Some(sph.surface_threshold * super::rest_field(k, sph.support, sph.spacing));
+        }
+        let lights = v.lights.as_ref().filter(|l| !l.is_empty()).map(|entries| {
+            // n lights share the energy of one: 1/√n each in the channel-wise norm.
+            let default = Vec3::splat(1.0 / (entries.len() as f32).sqrt());
+            entries
+                .iter()
+                .map(|entry| match entry {
+                    LightEntry::Position(p) => PointLight {
+                        position: Vec3::from_array(*p),
+                        intensity: default,
+                    },
+                    LightEntry::Table(t) => PointLight {
+                        position: Vec3::from_array(t.position),
+                        intensity: t.intensity.map_or(default, Vec3::from_array),
+                    },
+                })
+                .collect::<Vec<_>>()
+        });
+        if let Some(l) = lights.iter().flatten().find(|l| {
+            !(l.position.is_finite() && l.intensity.is_finite()) || l.intensity.min_element() < 0.0
+        }) {
+            return Err(r.bad(
+                "lights",
+                l.position,
+                "positions and intensities must be finite, intensities ≥ 0",
+            ));
+        }
+        let ground = if v.no_ground == Some(true) {
+            GroundChoice::Off
+        } else if ["ground", "check_size", "ground_colors", "ground_mirror"]
+            .iter()
+            .any(|name| r.is_set(name))
+        {
+            GroundChoice::Plane {
+                height: v.ground,
+                check_size: v.check_size,
+                colors: v
+                    .ground_colors
+                    .map(|[a, b]| [Vec3::from_array(a), Vec3::from_array(b)]),
+                mirror: v.ground_mirror,
+            }
+        } else {
+            GroundChoice::Source
+        };
+        let color3 = |c: Option<[f32; 3]>| c.map(Vec3::from_array);
+        let mut scene_numbers: Vec<(&'static str, f32)> = settings::all()
+            .iter()
+            .filter(|spec| spec.scene.is_some() && spec.name != "threshold")
+            .filter_map(|spec| {
+                let value = r.values.value(spec.name)?;
+                let number = value.as_float().or(value.as_integer().map(|i| i as f64))?;
+                Some((spec.name, number as f32))
+            })
+            .collect();
+        if let Some(t) = threshold {
+            scene_numbers.push(("threshold", t));
+        }
+        Ok(Look {
+            kernel,
+            lights,
+            ground,
+            background: color3(v.background),
+            horizon: color3(v.horizon),
+            zenith: color3(v.zenith),
+            scene_numbers,
+            // `color_by` colors each ball; a single material color would hide it.
+            ball_color: v.color.filter(|_| v.color_by.is_none()),
+        })
+    }
+
+    fn resolve_camera(r: &Resolver) -> CameraTrack {
+        let v = &r.values;
+        let vec3 = |c: Option<[f32; 3]>| c.map(Vec3::from_array);
+        CameraTrack {
+            position: vec3(v.camera_pos),
+            look_at: vec3(v.look_at),
+            up: vec3(v.up),
+            fov: v.fov,
+            keyframes: v.keyframes.clone().unwrap_or_default(),
+        }
+    }
+}

@@ -1,0 +1,420 @@
+//! The table of settings: one entry per setting. Adding a setting is one entry here and the code
+//! that reads its value (and, when the GPU reads it, the shader and its checked layout).
+//!
+//! Each entry is `name: Type { fields of [`Spec`] }`, its doc comment the one-line doc. The
+//! macro makes from it the [`Settings`] struct (one `Option<Type>` field per entry), the table
+//! [`SPECS`], and [`Settings::set_from`], which deserializes a value into the entry's type.
+
+use super::{CameraKeyframe, Check, Kind, LightEntry, Spec};
+use crate::frame::Aov;
+use crate::kernel::Kernel;
+use crate::model::Ball;
+use crate::particles::{colormap::Colormap, Format};
+use crate::scene::{Demo, Scene};
+use std::path::PathBuf;
+
+/// The accessor of a scene's number field, for [`Spec::scene`].
+macro_rules! scene_field {
+    ($($path:ident).+) => {{
+        fn field(scene: &mut Scene) -> &mut f32 {
+            &mut scene.$($path).+
+        }
+        Some(field as fn(&mut Scene) -> &mut f32)
+    }};
+}
+
+macro_rules! settings_table {
+    ($( $(#[doc = $doc:literal])+ $name:ident : $ty:ty { $($field:ident : $value:expr),* $(,)? } )*) => {
+        /// Every setting's value as a caller gives it or a scene file reads it; `None` leaves the
+        /// scene file's value or the default. The fields are the table's entries.
+        #[derive(Clone, Debug, Default, PartialEq)]
+        pub struct Settings {
+            $( $(#[doc = $doc])+ pub $name: Option<$ty>, )*
+            /// Balls given directly by a host program (arrays), instead of a demo or a file; no
+            /// flag, key or keyword sets it.
+            pub balls: Option<Vec<Ball>>,
+        }
+
+        /// The table: one entry per setting, in the docs' order.
+        pub(super) static SPECS: &[Spec] = &[ $(
+            Spec {
+                name: stringify!($name),
+                doc: concat!($($doc),+),
+                accepts: |value| {
+                    <$ty as serde::Deserialize>::deserialize(value.clone())
+                        .map(drop)
+                        .map_err(|e| e.to_string())
+                },
+                $($field: $value,)*
+                ..Spec::BLANK
+            },
+        )* ];
+
+        impl Settings {
+            /// Sets `name` from `value`, deserialized into the setting's type; `Ok(false)` when
+            /// there is no setting of that name.
+            pub fn set_from<'de, D: serde::Deserializer<'de>>(
+                &mut self,
+                name: &str,
+                value: D,
+            ) -> std::result::Result<bool, D::Error> {
+                match name {
+                    $( stringify!($name) => {
+                        self.$name = Some(<$ty as serde::Deserialize>::deserialize(value)?);
+                        Ok(true)
+                    } )*
+                    _ => Ok(false),
+                }
+            }
+
+            /// The value of `name`, in TOML's data model (`None` when unset).
+            pub fn value(&self, name: &str) -> Option<toml::Value> {
+                match name {
+                    $( stringify!($name) => {
+                        self.$name.as_ref().and_then(|v| toml::Value::try_from(v).ok())
+                    } )*
+                    _ => None,
+                }
+            }
+
+            /// The names of the settings that hold a value.
+            pub fn names_set(&self) -> Vec<&'static str> {
+                let mut names = Vec::new();
+                $( if self.$name.is_some() { names.push(stringify!($name)); } )*
+                names
+            }
+
+            /// Each of `self`'s values, else `under`'s.
+            pub fn over(self, under: Settings) -> Settings {
+                Settings {
+                    $( $name: self.$name.or(under.$name), )*
+                    balls: self.balls.or(under.balls),
+                }
+            }
+
+            /// Clears `name`.
+            pub fn clear(&mut self, name: &str) {
+                match name {
+                    $( stringify!($name) => self.$name = None, )*
+                    _ => {}
+                }
+            }
+        }
+    };
+}
+
+/// Demo names, for the `demo` entry.
+const DEMOS: &[&str] = &Demo::NAMES;
+
+settings_table! {
+    /// A built-in scene: `paper-1k`, `paper-3k`, `paper-200k` (procedural scenes after the
+    /// paper's figures) or `sparse-1m` (1 M balls of the same clusters at 640×480 with shadows);
+    /// not with a particle file
+    demo: String {
+        section: "particles", key: "demo", flag: "--demo", keyword: "demo", value_name: "NAME",
+        kind: Kind::Choice(DEMOS), default: "`paper-1k`", conflicts: &["particles"],
+    }
+    /// Animation time of a demo's single frame in seconds; a frame is reproducible from its
+    /// time
+    time: f32 {
+        flag: "--time", keyword: "time", value_name: "SECONDS", check: Check::Finite,
+        default: "0", conflicts: &["frames"],
+    }
+    /// Particles: a file, or a FIFO, `/dev/stdin` or `<(…)`, read once. CSV (`x,y,z`, `radius`
+    /// unless `--radius` or `--particle-radius` gives it, optional `strength`, `r,g,b`; other
+    /// numeric columns kept by name), PLY (ASCII/binary; `x,y,z`, any scalars,
+    /// `red,green,blue`), VTK legacy 2–5.1 (ASCII or binary) or XML `.vtu`/`.vtp`
+    /// PolyData/UnstructuredGrid (inline or appended, raw or base64, zlib/LZ4/LZMA, as VTK 9 and
+    /// ParaView write them), partio BGEO (`BGEOV`, plain or gzip, as SPlisHSPlasH writes it),
+    /// PDB/mmCIF (atoms, van der Waals radii, CPK colors; several models make a trajectory; `.gz`
+    /// structures give their first model), LAMMPS text dumps (`.lammpstrj`/`.dump`; `x y z`,
+    /// `xu`, scaled `xs`; several timesteps make a trajectory) or XYZ / extended XYZ
+    /// (`.xyz`/`.extxyz`; `Properties=` columns; several frames make a trajectory). A name with
+    /// `{}` is a sequence: every file with a number there is a frame, in numeric order; a
+    /// ParaView `.pvd` collection is a sequence of its datasets in timestep order (frames 0, 1,
+    /// …). In a scene file the path is relative to the scene file
+    particles: PathBuf {
+        section: "particles", key: "file", flag: "--particles", keyword: "particles",
+        value_name: "FILE", kind: Kind::Path,
+    }
+    /// The particle format when the extension does not say: `csv`, `ply`, `vtk`, `bgeo`, `pdb`,
+    /// `lammps` or `xyz`
+    format: String {
+        section: "particles", key: "format", flag: "--format", keyword: "format",
+        value_name: "NAME", kind: Kind::Choice(&Format::NAMES), requires: &["particles"],
+    }
+    /// The radius of particles whose file carries none
+    radius: f32 {
+        section: "particles", key: "radius", flag: "--radius", keyword: "radius",
+        value_name: "R", check: Check::Positive, requires: &["particles"],
+    }
+    /// The attribute that holds the radii
+    radius_attr: String {
+        section: "particles", key: "radius_attr", flag: "--radius-attr", keyword: "radius_attr",
+        value_name: "NAME", kind: Kind::Text, default: "`radius`, then `pscale`",
+        requires: &["particles"],
+    }
+    /// A factor on every radius
+    radius_scale: f32 {
+        section: "particles", key: "radius_scale", flag: "--radius-scale",
+        keyword: "radius_scale", value_name: "S", check: Check::Positive,
+        default: "1; 2 for PDB/mmCIF atoms", requires: &["particles"],
+    }
+    /// SPH data in splashsurf's units: the particle radius r. Every support becomes
+    /// 2·S·r for the smoothing length S, the kernel is `cubic` unless given, and the threshold
+    /// is the surface threshold times the field of a particle in the bulk at rest spacing 2r;
+    /// not with `radius` or `threshold`
+    particle_radius: f32 {
+        section: "particles", key: "particle_radius", flag: "--particle-radius",
+        keyword: "particle_radius", value_name: "R", check: Check::Positive,
+        conflicts: &["radius", "threshold"],
+    }
+    /// With the particle radius: the SPH smoothing length S in particle radii (at most 32)
+    smoothing_length: f32 {
+        section: "particles", key: "smoothing_length", flag: "--smoothing-length",
+        keyword: "smoothing_length", value_name: "S", check: Check::Positive, default: "2",
+        requires: &["particle_radius"],
+    }
+    /// Falloff kernel: `povray` (POV-Ray's blob), `wyvill`, `wendland` or `cubic`
+    kernel: String {
+        section: "surface", key: "kernel", flag: "--kernel", keyword: "kernel",
+        value_name: "NAME", kind: Kind::Choice(&Kernel::NAMES),
+        default: "`povray`; `cubic` with the particle radius",
+    }
+    /// Iso-value of the surface, > 0
+    threshold: f32 {
+        section: "surface", key: "threshold", flag: "--threshold", keyword: "threshold",
+        value_name: "T", check: Check::Positive, default: "0.5",
+        scene: scene_field!(threshold), panel: Some((0.001, 1000.0)),
+    }
+    /// With the particle radius: the surface's threshold in units of the field of a particle in
+    /// the bulk at rest spacing 2r (not with `threshold`)
+    surface_threshold: f32 {
+        section: "surface", key: "surface_threshold", flag: "--surface-threshold",
+        keyword: "surface_threshold", value_name: "T", check: Check::Positive, default: "0.6",
+        requires: &["particle_radius"],
+    }
+    /// Camera position; without a camera a file's balls are framed (pinhole, right-handed, y up)
+    camera_pos: [f32; 3] {
+        section: "camera", key: "position", flag: "--camera-pos", keyword: "camera_pos",
+        value_name: "X,Y,Z", kind: Kind::Vector,
+    }
+    /// The point the camera looks at
+    look_at: [f32; 3] {
+        section: "camera", key: "look_at", flag: "--look-at", keyword: "look_at",
+        value_name: "X,Y,Z", kind: Kind::Vector,
+    }
+    /// The camera's up direction
+    up: [f32; 3] {
+        section: "camera", key: "up", flag: "--up", keyword: "up", value_name: "X,Y,Z",
+        kind: Kind::Vector, default: "+y",
+    }
+    /// Vertical field of view in degrees
+    fov: f32 {
+        section: "camera", key: "fov", flag: "--fov", keyword: "fov", value_name: "DEGREES",
+    }
+    /// Keyframes (`frame`, `position`, `look_at`, optional `up` and `fov`): the camera of frame
+    /// n is interpolated linearly between the keyframes around n, held before the first and
+    /// after the last
+    keyframes: Vec<CameraKeyframe> {
+        section: "camera", key: "keyframes", kind: Kind::Keyframes,
+    }
+    /// Point lights with hard shadows, replacing the two default lights: `--light x,y,z`
+    /// (repeatable), or tables with `position` and `intensity` (linear RGB; default 1/√n in
+    /// every channel for n lights, so the total stays that of one light of 1)
+    lights: Vec<LightEntry> {
+        key: "lights", flag: "--light", keyword: "lights", value_name: "X,Y,Z",
+        kind: Kind::Lights,
+    }
+    /// No ground plane (`ground = false` at a scene file's top level)
+    no_ground: bool {
+        key: "ground", flag: "--no-ground", kind: Kind::Switch, conflicts: &["ground"],
+    }
+    /// Height of the checkered ground plane `y = HEIGHT`
+    ground: f32 {
+        section: "ground", key: "height", flag: "--ground", keyword: "ground",
+        value_name: "HEIGHT", check: Check::Finite, default: "under the balls",
+    }
+    /// The ground's checker cell size
+    check_size: f32 {
+        section: "ground", key: "check_size", check: Check::Between(1e-6, 1e9),
+    }
+    /// The ground's two checker colors (linear RGB)
+    ground_colors: [[f32; 3]; 2] {
+        section: "ground", key: "colors", kind: Kind::ColorPair,
+    }
+    /// The ground's mirror reflectance (0–1)
+    ground_mirror: f32 {
+        section: "ground", key: "mirror", check: Check::Between(0.0, 1.0),
+    }
+    /// One linear-RGB color for every ball, instead of the file's
+    color: [f32; 3] {
+        section: "material", key: "color", kind: Kind::Color,
+    }
+    /// Color the balls by this attribute (vectors by their length), e.g. `velocity`
+    color_by: String {
+        section: "material", key: "color_by", flag: "--color-by", keyword: "color_by",
+        value_name: "NAME", kind: Kind::Text, requires: &["particles"],
+    }
+    /// The colormap of the attribute (colorous's tables): `viridis`, `magma`, `inferno`,
+    /// `plasma`, `cividis`, `turbo`, `coolwarm` (blue to red), `rdbu` or `gray`
+    colormap: String {
+        section: "material", key: "colormap", flag: "--colormap", keyword: "colormap",
+        value_name: "NAME", kind: Kind::Choice(&Colormap::NAMES), default: "`viridis`",
+        requires: &["color_by"],
+    }
+    /// The attribute's values at the colormap's ends
+    range: [f32; 2] {
+        section: "material", key: "range", flag: "--range", keyword: "range", value_name: "A,B",
+        kind: Kind::Pair, default: "the data's range", requires: &["color_by"],
+    }
+    /// Weight of the Blinn–Phong highlight (0–10)
+    specular: f32 {
+        section: "material", key: "specular", check: Check::Between(0.0, 10.0),
+        scene: scene_field!(material.specular),
+    }
+    /// Blinn–Phong exponent (0–10 000)
+    shininess: f32 {
+        section: "material", key: "shininess", check: Check::Between(0.0, 10_000.0),
+        scene: scene_field!(material.shininess),
+    }
+    /// Mirror reflectance of the metaballs (0–1)
+    mirror: f32 {
+        section: "material", key: "mirror", flag: "--mirror", keyword: "mirror",
+        value_name: "F", check: Check::Between(0.0, 1.0),
+        scene: scene_field!(material.mirror), panel: Some((0.0, 1.0)),
+    }
+    /// Fraction of light refracted through the metaballs (0–1); 0 disables refraction
+    transparency: f32 {
+        section: "material", key: "transparency", flag: "--transparency",
+        keyword: "transparency", value_name: "F", check: Check::Between(0.0, 1.0),
+        scene: scene_field!(material.transparency), panel: Some((0.0, 1.0)),
+    }
+    /// Index of refraction of refracted light (1–4)
+    ior: f32 {
+        section: "material", key: "ior", flag: "--ior", keyword: "ior", value_name: "ETA",
+        check: Check::Between(1.0, 4.0), scene: scene_field!(material.ior),
+    }
+    /// Ambient term, so that shadowed parts are not black (0–1)
+    ambient: f32 {
+        section: "material", key: "ambient", check: Check::Between(0.0, 1.0),
+        scene: scene_field!(material.ambient),
+    }
+    /// A constant background color (linear RGB) instead of the sky gradient
+    background: [f32; 3] {
+        section: "environment", key: "background", flag: "--background",
+        keyword: "background", value_name: "R,G,B", kind: Kind::Color,
+    }
+    /// The sky's color at the horizon
+    horizon: [f32; 3] {
+        section: "environment", key: "horizon", kind: Kind::Color,
+    }
+    /// The sky's color at the zenith
+    zenith: [f32; 3] {
+        section: "environment", key: "zenith", kind: Kind::Color,
+    }
+    /// Image width in pixels
+    width: u32 {
+        section: "image", key: "width", flag: "--width", keyword: "width", value_name: "PIXELS",
+        kind: Kind::Count, default: "the demo's; 640 for files",
+    }
+    /// Image height in pixels
+    height: u32 {
+        section: "image", key: "height", flag: "--height", keyword: "height",
+        value_name: "PIXELS", kind: Kind::Count, default: "the demo's; 480 for files",
+    }
+    /// Rays per pixel (stratified jitter)
+    spp: u32 {
+        section: "image", key: "samples", flag: "--spp", keyword: "spp", value_name: "N",
+        kind: Kind::Count, default: "the demo's; 1 for files",
+    }
+    /// Mirror and refraction bounces
+    max_depth: u32 {
+        section: "image", key: "max_depth", flag: "--max-depth", keyword: "max_depth",
+        value_name: "N", kind: Kind::Count, default: "the demo's; 3 for files",
+    }
+    /// Write an auxiliary buffer from one ray per pixel center instead of the shaded image:
+    /// `mask` (8-bit PNG, 255 on metaballs), `depth` (PFM of float32 distance along the ray, +inf
+    /// on a miss; with `-o x.png` a 16-bit PNG to look at) or `normal` (PNG of (n + 1)/2)
+    aov: String {
+        flag: "--aov", keyword: "aov", value_name: "BUFFER", kind: Kind::Choice(&Aov::NAMES),
+    }
+    /// Output: `.png` (8-bit sRGB), `.exr` (linear float RGBA with `Z` depth and `N.X/N.Y/N.Z`
+    /// normal channels) or `.pfm` (the depth AOV), written to a temporary file and renamed; for
+    /// several frames a pattern with `{}` or `{:04}` for the frame number
+    /// (`frames/f_{:04}.png`), whose folder is created. Relative to the working directory
+    output: String {
+        section: "output", key: "path", flag: "--output", short: Some('o'), value_name: "FILE",
+        kind: Kind::Text,
+    }
+    /// Frames A to B−1 (every STEP-th): a demo's animation (frame n at time n / fps), or the
+    /// file numbers of a sequence to render
+    frames: String {
+        section: "output", key: "frames", flag: "--frames", keyword: "frames",
+        value_name: "A..B[:STEP]", kind: Kind::Text,
+    }
+    /// Frames per second of the animation clock and of `--video`
+    fps: f32 {
+        section: "output", key: "fps", flag: "--fps", keyword: "fps", value_name: "FPS",
+        default: "24",
+    }
+    /// In a sequence, leave frames whose output exists alone (resumes an interrupted run)
+    skip_existing: bool {
+        flag: "--skip-existing", kind: Kind::Switch,
+    }
+    /// In a sequence, what a missing or corrupt input frame does: `stop` there or `skip` it and
+    /// go on; either way the exit code is 2 and the frames already written stay
+    on_error: String {
+        flag: "--on-error", keyword: "on_error", value_name: "POLICY",
+        kind: Kind::Choice(&["stop", "skip"]), default: "`stop`",
+    }
+    /// After a sequence or animation, encode its PNG frames into this video with the system's
+    /// ffmpeg (H.264 for .mp4/.mov/.mkv, VP9 for .webm) at the fps; refused up front when
+    /// ffmpeg is missing
+    video: PathBuf {
+        flag: "--video", value_name: "FILE", kind: Kind::Path,
+    }
+    /// Most balls per BVH leaf (1–16)
+    leaf_size: usize {
+        flag: "--leaf-size", keyword: "leaf_size", value_name: "N", kind: Kind::Count,
+        default: "12",
+    }
+    /// Most memory a frame may take, in MiB: reading its file (a declared count, the
+    /// decompressed bytes, a stream's length), its balls, the BVH build and the image's buffers,
+    /// estimated before anything is allocated
+    memory_budget: u64 {
+        flag: "--memory-budget", alias: "--max-memory", keyword: "memory_budget",
+        value_name: "MIB", kind: Kind::Count, default: "a quarter of RAM",
+    }
+    /// Renderer: `cpu`, `gpu` (any adapter, software ones included) or `auto` (a hardware GPU
+    /// if there is one, else the CPU)
+    backend: String {
+        flag: "--backend", value_name: "NAME", kind: Kind::Choice(&["cpu", "gpu", "auto"]),
+        default: "`auto`",
+    }
+    /// Where each frame's BVH is built: `cpu`, `gpu` (on the GPU backend's device) or `auto`
+    /// (on a hardware GPU's device, else the CPU)
+    build: String {
+        flag: "--build", value_name: "WHERE", kind: Kind::Choice(&["cpu", "gpu", "auto"]),
+        default: "`auto`",
+    }
+    /// With the GPU backend, run each frame's stages one after another instead of building
+    /// frame N+1 while the GPU traces frame N (for comparison)
+    no_pipeline: bool {
+        flag: "--no-pipeline", kind: Kind::Switch,
+    }
+    /// Count the tracer's work and add it to the summary line: `leaf_visits` and
+    /// `ray_ball_pairs` (the (ray, ball) pairs where a ray crosses a support before its accepted
+    /// hit). Counts the CPU tracer, so `auto` renders on the CPU; single frames only
+    stats: bool {
+        flag: "--stats", kind: Kind::Switch,
+    }
+    /// Worker threads, 1 to 1 024
+    threads: usize {
+        flag: "--threads", value_name: "N", kind: Kind::Count, default: "all cores",
+    }
+    /// No progress bar or informational lines (the summary line is still printed)
+    quiet: bool {
+        flag: "--quiet", short: Some('q'), kind: Kind::Switch,
+    }
+}

@@ -1,0 +1,115 @@
+//! The library's modules point one way: each uses only modules below it in [`LAYERS`]. Read
+//! from the source: every `crate::name` outside comments and unit tests.
+
+use std::path::Path;
+
+/// The library's top-level modules, lowest first; docs/design.md draws the same order.
+const LAYERS: &[&str] = &[
+    "error",
+    "geometry",
+    "kernel",
+    "model",
+    "random",
+    "camera",
+    "sequence",
+    "frame",
+    "bvh",
+    "trace",
+    "image",
+    "scene",
+    "particles",
+    "shade",
+    "testing",
+    "render",
+    "settings",
+    "scene_file",
+    "job",
+    "backend",
+];
+
+/// The top-level module of a source file (`bvh/build.rs` is `bvh`).
+fn module_of(relative: &Path) -> String {
+    let first = relative.components().next().unwrap();
+    let name = first.as_os_str().to_string_lossy();
+    name.trim_end_matches(".rs").to_string()
+}
+
+/// The `crate::name` references of `text` outside comments and `#[cfg(test)]` code.
+fn references(text: &str) -> Vec<(usize, String)> {
+    let mut out = Vec::new();
+    for (number, line) in text.lines().enumerate() {
+        if line.trim_start().starts_with("#[cfg(test)]") {
+            break;
+        }
+        let code = line.split("//").next().unwrap_or("");
+        let mut rest = code;
+        while let Some(at) = rest.find("crate::") {
+            rest = &rest[at + "crate::".len()..];
+            let name: String = rest
+                .chars()
+                .take_while(|c| c.is_ascii_alphanumeric() || *c == '_')
+                .collect();
+            out.push((number + 1, name));
+        }
+    }
+    out
+}
+
+fn sources(dir: &Path, out: &mut Vec<std::path::PathBuf>) {
+    for entry in std::fs::read_dir(dir).unwrap() {
+        let path = entry.unwrap().path();
+        if path.is_dir() {
+            sources(&path, out);
+        } else if path.extension().is_some_and(|e| e == "rs") {
+            out.push(path);
+        }
+    }
+}
+
+#[test]
+fn modules_use_only_the_layers_below_them() {
+    let root = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/src"));
+    let mut files = Vec::new();
+    sources(root, &mut files);
+    let rank = |name: &str| LAYERS.iter().position(|l| *l == name);
+    let mut wrong = Vec::new();
+    for file in &files {
+        let relative = file.strip_prefix(root).unwrap();
+        let module = module_of(relative);
+        if module == "lib" || file.file_name().is_some_and(|n| n == "tests.rs") {
+            continue;
+        }
+        let own = rank(&module).unwrap_or_else(|| panic!("{module} is not in LAYERS"));
+        for (line, used) in references(&std::fs::read_to_string(file).unwrap()) {
+            // Items of the crate root (`one_of`, `Error`) sit under every module.
+            let Some(theirs) = rank(&used) else { continue };
+            if theirs > own {
+                wrong.push(format!(
+                    "{}:{line}: {module} uses {used}",
+                    relative.display()
+                ));
+            }
+        }
+    }
+    assert!(
+        wrong.is_empty(),
+        "imports that point up:\n{}",
+        wrong.join("\n")
+    );
+    let declared: Vec<String> = std::fs::read_to_string(root.join("lib.rs"))
+        .unwrap()
+        .lines()
+        .filter_map(|l| l.strip_prefix("pub mod "))
+        .map(|l| l.trim_end_matches(';').to_string())
+        .collect();
+    for module in &declared {
+        assert!(rank(module).is_some(), "{module} is not in LAYERS");
+    }
+}
+
+#[test]
+fn the_reader_sees_through_comments_and_tests() {
+    let text = "use crate::job::X; // crate::backend\n/// [`crate::render`]\n#[cfg(test)]\nuse crate::testing;\n";
+    let found: Vec<String> = references(text).into_iter().map(|(_, n)| n).collect();
+    assert_eq!(found, ["job"]);
+}
