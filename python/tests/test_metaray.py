@@ -252,3 +252,21 @@ def _rest_field_cubic(support, spacing):
                 elif x < 2.0:
                     total += 0.25 * (2.0 - x) ** 3
     return total
+
+
+def test_keywords_are_the_settings_table():
+    table = metaray.settings()
+    # Every flag of the CLI that has a keyword is one, with its doc and default.
+    for keyword in ["kernel", "threshold", "transparency", "particle_radius", "lights", "memory_budget"]:
+        assert keyword in table and table[keyword]["doc"], keyword
+    assert table["smoothing_length"]["default"] == "2"
+    # A value of the wrong type is refused in the table's words, naming the keyword.
+    with pytest.raises(ValueError, match=r"^width = 1\.5: invalid type: floating point `1\.5`, expected u32"):
+        metaray.render(np.zeros((1, 3)), 1.0, width=1.5)
+    with pytest.raises(ValueError, match=r"transparency = 2: must be between 0 and 1"):
+        metaray.render(np.zeros((1, 3)), 1.0, transparency=2.0)
+    # A number the job copies into the scene reaches the picture: glass lets the floor through.
+    opaque = metaray.render(np.zeros((1, 3)), 1.0, width=24, height=18, backend="cpu")
+    glass = metaray.render(np.zeros((1, 3)), 1.0, width=24, height=18, backend="cpu",
+                           transparency=0.9)
+    assert np.abs(opaque - glass).max() > 0.05
