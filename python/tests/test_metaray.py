@@ -204,23 +204,37 @@ def test_write_image_writes_what_the_cli_writes(tmp_path):
     depth = metaray.render(np.zeros((1, 3)), 2.0, aov="depth", backend="cpu", width=16, height=12)
     metaray.write_image(tmp_path / "d.pfm", depth)
     np.testing.assert_array_equal(read_pfm(tmp_path / "d.pfm"), depth)
-    metaray.write_image(tmp_path / "e.exr", image, depth=np.ones((30, 40)), normal=np.zeros((30, 40, 3)))
-    assert b"N.X" in (tmp_path / "e.exr").read_bytes()
+    # An EXR of the shaded image with its depth and normal layers is the file the CLI writes.
+    out = cli("render", "--particles", EXAMPLES / "droplets.csv", "--backend", "cpu", "-q",
+              "--width", 40, "--height", 30, "-o", "cli.exr", cwd=tmp_path)
+    assert out.returncode == 0, out.stderr
+    layers = {aov: metaray.render_file(EXAMPLES / "droplets.csv", backend="cpu", width=40, height=30,
+                                       aov=aov) for aov in ["depth", "normal"]}
+    metaray.write_image(tmp_path / "e.exr", image, depth=layers["depth"], normal=layers["normal"])
+    assert (tmp_path / "e.exr").read_bytes() == (tmp_path / "cli.exr").read_bytes()
 
 
-def test_ctrl_c_stops_a_render_within_a_second():
+def test_ctrl_c_stops_a_render_soon():
+    positions, radii = seeded_scene(5, 400)
+    kwargs = dict(backend="cpu", spp=16, max_depth=8)
+    # A hundredth of the interrupted render's pixels, timed on this machine in this run: the
+    # yardstick (a wall-clock limit alone fails on a slow or busy machine).
+    start = time.monotonic()
+    metaray.render(positions, radii, width=160, height=120, **kwargs)
+    hundredth = time.monotonic() - start
     main = threading.get_ident()
     def interrupt():
         time.sleep(0.5)
         signal.pthread_kill(main, signal.SIGINT)
     threading.Thread(target=interrupt, daemon=True).start()
-    positions, radii = seeded_scene(5, 400)
     start = time.monotonic()
     with pytest.raises(KeyboardInterrupt):
-        # Far more than a second of work on any CPU.
-        metaray.render(positions, radii, backend="cpu", width=1600, height=1200, spp=16, max_depth=8)
-    elapsed = time.monotonic() - start
-    assert elapsed < 1.5, f"stopped {elapsed:.2f} s after the start (interrupt at 0.5 s)"
+        metaray.render(positions, radii, width=1600, height=1200, **kwargs)
+    after_interrupt = time.monotonic() - start - 0.5
+    # Uncancelled, the render would take about 100 yardsticks after the interrupt; cancelled, it
+    # stops within a row of each thread.
+    assert after_interrupt < 0.5 + 10 * hundredth, (
+        f"stopped {after_interrupt:.2f} s after the interrupt; 1/100 of the render takes {hundredth:.2f} s")
 
 
 def test_the_console_script_is_the_cli(tmp_path):

@@ -411,21 +411,23 @@ fn render_demo_animation(
     };
     let mut scene = animate(first, animator.submit(ctx, time_of(first)))?;
     let mut bvh = build(&scene)?;
-    sink.starting(job.frames[first].number);
-    let mut finish = |set: &FrameBuffers, k: usize, submission| -> Result<u64> {
-        let t = Instant::now();
-        let frame = set.read(ctx, submission)?;
-        stages.borrow_mut().readback_ms += ms_since(t);
-        let rays = frame.rays;
-        let t = Instant::now();
-        sink.frame(job.frames[k].number, frame)?;
-        stages.borrow_mut().output_ms += ms_since(t);
-        Ok(rays)
-    };
+    let finish =
+        |sink: &mut dyn FrameSink, set: &FrameBuffers, k: usize, submission| -> Result<u64> {
+            let t = Instant::now();
+            let frame = set.read(ctx, submission)?;
+            stages.borrow_mut().readback_ms += ms_since(t);
+            let rays = frame.rays;
+            let t = Instant::now();
+            sink.frame(job.frames[k].number, frame)?;
+            stages.borrow_mut().output_ms += ms_since(t);
+            Ok(rays)
+        };
 
     let mut in_flight: Option<(usize, usize, wgpu::SubmissionIndex)> = None;
     for (i, &k) in todo.iter().enumerate() {
         metaray::render::check_cancel(&job.cancel)?;
+        // Frame k is built (its input and budget errors are past) and about to be traced.
+        sink.starting(job.frames[k].number);
         let set = i % 2;
         let t = Instant::now();
         sets[set].upload(ctx, &scene, &bvh, settings)?;
@@ -441,7 +443,7 @@ fn render_demo_animation(
             // Submitting is asynchronous on hardware; a software driver may run the work here.
             stages.borrow_mut().trace_ms += ms_since(t);
             if let Some((previous_set, previous_k, submission)) = in_flight.take() {
-                report.rays += finish(&sets[previous_set], previous_k, submission)?;
+                report.rays += finish(sink, &sets[previous_set], previous_k, submission)?;
                 report.rendered.push(job.frames[previous_k].number);
             }
             if let (Some(n), Some(motion)) = (next, next_motion) {
@@ -454,7 +456,7 @@ fn render_demo_animation(
             let trace = sets[set].submit(ctx);
             ctx.wait(trace.clone())?;
             stages.borrow_mut().trace_ms += ms_since(t);
-            report.rays += finish(&sets[set], k, trace)?;
+            report.rays += finish(sink, &sets[set], k, trace)?;
             report.rendered.push(job.frames[k].number);
             if let Some(n) = next {
                 scene = animate(n, animator.submit(ctx, time_of(n)))?;
@@ -466,7 +468,7 @@ fn render_demo_animation(
         let t = Instant::now();
         ctx.wait(submission.clone())?;
         stages.borrow_mut().trace_ms += ms_since(t);
-        report.rays += finish(&sets[set], k, submission)?;
+        report.rays += finish(sink, &sets[set], k, submission)?;
         report.rendered.push(job.frames[k].number);
     }
     report.stages = stages.into_inner();

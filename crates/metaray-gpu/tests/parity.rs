@@ -201,19 +201,24 @@ fn backends_agree_on_a_dense_fluid_and_a_molecule() {
     }
 }
 
+/// A frame whose rays pass llvmpipe's loop limit: a software adapter refuses it with the
+/// limit's name (never a wrong picture); a hardware GPU, which has no such limit, renders it as
+/// the CPU does.
 #[test]
 fn the_software_adapters_loop_limit_is_reported_not_rendered() {
     let Some(gpu) = gpu() else { return };
-    if !gpu.context().is_software() {
-        return;
-    }
     let scene = dense_scene(400);
-    let bvh = scene.build_bvh(&BuildParams::fast()).unwrap();
-    let err = gpu
-        .render_frame(&scene, &bvh, &settings(None, 1, 3), &|_| {})
-        .map(|f| f.rays)
-        .expect_err("a frame past llvmpipe's loop limit must be refused");
-    assert!(err.to_string().contains("loop budget"), "{err}");
+    if gpu.context().is_software() {
+        let bvh = scene.build_bvh(&BuildParams::fast()).unwrap();
+        let err = gpu
+            .render_frame(&scene, &bvh, &settings(None, 1, 3), &|_| {})
+            .map(|f| f.rays)
+            .expect_err("a frame past llvmpipe's loop limit must be refused");
+        assert!(err.to_string().contains("loop budget"), "{err}");
+    } else {
+        // `compare` asserts that masks, depths, normals and the shaded image agree.
+        compare(gpu, "dense-400 on hardware", &scene, 1, 3);
+    }
 }
 
 #[test]

@@ -166,21 +166,52 @@ fn edge_case_scenes_trace() {
     )
     .expect("the ray leaves the shell into the carved hole");
     assert!(after.t < 3.0);
-    // Tiny and huge radii in one scene.
+    // Tiny and huge radii: every hit is at the closed form's distance (the radius where the
+    // kernel equals the threshold) to within the tracer's tolerance, RELATIVE_TOLERANCE of the
+    // scene's size. In one scene of both, that tolerance is larger than the tiny ball (f32
+    // itself resolves 5e-4 at x = 5000), so the tiny balls are also traced in a scene of their
+    // own, where it is far below their size.
+    let (tiny, huge) = (1e-3f32, 1e3f32);
+    let (mut lo, mut hi) = (0.0f32, 1.0f32);
+    for _ in 0..60 {
+        let mid = 0.5 * (lo + hi);
+        if Kernel::Cubic.value(mid * mid) > 0.5 {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    let surface = 0.5 * (lo + hi);
     let mixed = vec![
-        Ball::new(Vec3::ZERO, 1e-3, 1.0),
-        Ball::new(Vec3::new(500.0, 0.0, 0.0), 1e3, 1.0),
+        Ball::new(Vec3::new(-5000.0, 0.0, 0.0), tiny, 1.0),
+        Ball::new(Vec3::new(500.0, 0.0, 0.0), huge, 1.0),
     ];
-    let bvh = bvh::build(mixed, Kernel::Cubic, 0.5, &BuildParams::fast()).unwrap();
-    bvh::validate(&bvh).unwrap();
-    assert!(closest_hit(
-        &bvh,
-        &Ray::new(Vec3::new(500.0, 0.0, 2000.0), Vec3::NEG_Z),
-        0.0,
-        f32::INFINITY,
-        false
-    )
-    .is_some());
+    let only_tiny = vec![
+        Ball::new(Vec3::new(-5e-3, 0.0, 0.0), tiny, 1.0),
+        Ball::new(Vec3::new(5e-3, 0.0, 0.0), tiny, 1.0),
+    ];
+    let cases = [
+        (mixed.clone(), mixed[0].center(), tiny, 0.01f32),
+        (mixed.clone(), mixed[1].center(), huge, 2000.0),
+        (only_tiny.clone(), only_tiny[1].center(), tiny, 0.01),
+    ];
+    for (balls, center, radius, start) in cases {
+        let bvh = bvh::build(balls, Kernel::Cubic, 0.5, &BuildParams::fast()).unwrap();
+        bvh::validate(&bvh).unwrap();
+        let tolerance = 2.0 * bvh.scene_scale() * metaray::trace::RELATIVE_TOLERANCE;
+        let ray = Ray::new(center + Vec3::new(0.0, 0.0, start), Vec3::NEG_Z);
+        let hit = closest_hit(&bvh, &ray, 0.0, f32::INFINITY, false)
+            .unwrap_or_else(|| panic!("the ball of radius {radius} is missed"));
+        let expected = start - surface * radius;
+        assert!(
+            (hit.t - expected).abs() <= 1e-4 * radius + tolerance,
+            "radius {radius}: hit at {}, the surface at {expected} (tolerance {tolerance})",
+            hit.t
+        );
+        // A ray beside the support misses it.
+        let beside = Ray::new(ray.origin + Vec3::new(0.0, 1.01 * radius, 0.0), Vec3::NEG_Z);
+        assert!(closest_hit(&bvh, &beside, 0.0, f32::INFINITY, false).is_none());
+    }
 }
 
 /// Dense data as users bring it (SPH fluid, ≥ 30 neighbours in each support) and molecules, over

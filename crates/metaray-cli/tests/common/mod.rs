@@ -66,3 +66,23 @@ pub fn assert_bad_input(args: &[&str], needle: &str, setup: impl FnOnce(&Path)) 
 pub fn write(dir: &Path, name: &str, text: &str) {
     std::fs::write(dir.join(name), text).unwrap();
 }
+
+/// Runs `base` then `extra` in `cwd`, asserting success; returns what it printed on stderr.
+pub fn metaray_ok(base: &[&str], extra: &[&str], cwd: &Path) -> String {
+    let args: Vec<&str> = base.iter().chain(extra).copied().collect();
+    let output = metaray(&args, cwd);
+    assert!(output.status.success(), "{args:?}: {}", stderr(&output));
+    stderr(&output)
+}
+
+/// True when a `--backend gpu` run failed only because this machine has no GPU adapter at all
+/// (not even llvmpipe): the one reason a GPU test may skip, and never under
+/// `METARAY_REQUIRE_GPU`. Any other failure is a failure.
+pub fn no_gpu_adapter(stderr: &str) -> bool {
+    let missing = stderr.contains("no GPU adapter found");
+    assert!(
+        !(missing && std::env::var_os("METARAY_REQUIRE_GPU").is_some()),
+        "METARAY_REQUIRE_GPU is set: {stderr}"
+    );
+    missing
+}
