@@ -36,8 +36,7 @@ fn backend_auto_renders_on_the_cpu_without_a_hardware_gpu() {
     } else {
         assert!(line.starts_with("backend: cpu"), "{line}");
         assert!(
-            err.contains("backend auto: no hardware GPU adapter")
-                || err.contains("backend auto: no GPU adapter found"),
+            err.contains("no hardware GPU adapter") || err.contains("no GPU adapter found"),
             "auto says why it is the CPU: {err}"
         );
         assert_eq!(

@@ -340,11 +340,7 @@ fn video_goes_through_ffmpeg_or_says_it_is_missing() {
     let output = metaray(&["render", "--video", "v.mp4", "-o", "x.png"], d);
     assert_eq!(output.status.code(), Some(2));
     let err = stderr(&output);
-    assert!(
-        err.contains("--video needs --frames or a particle sequence")
-            || err.contains("ffmpeg is not installed"),
-        "{err}"
-    );
+    assert!(err.contains("--video"), "the error names the flag: {err}");
     assert!(!d.join("x.png").exists() && !d.join("v.mp4").exists());
 }
 

@@ -241,7 +241,11 @@ impl GpuBuilder {
         );
         let params = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
             label: Some("lbvh params"),
-            contents: bytemuck::cast_slice(&[count32, leaf_size as u32, 0, 0]),
+            contents: bytemuck::bytes_of(&crate::layout::LbvhParams {
+                count: count32,
+                leaf_size: leaf_size as u32,
+                pad: [0; 2],
+            }),
             usage: wgpu::BufferUsages::STORAGE,
         });
         let buffers = [

@@ -151,6 +151,42 @@ pub struct AnimateParams {
     pub pad: u32,
 }
 
+/// Parameters of the Morton-code stage (`MortonParams` in `shaders/morton.wgsl`; keep in sync).
+#[derive(Clone, Copy, Debug, PartialEq, Pod, Zeroable)]
+#[repr(C, align(16))]
+pub struct MortonParams {
+    /// Balls.
+    pub count: u32,
+    /// Padding.
+    pub pad: [u32; 3],
+}
+
+/// Parameters of one radix-sort pass (`SortParams` in `shaders/radix_sort.wgsl`; keep in sync).
+#[derive(Clone, Copy, Debug, PartialEq, Pod, Zeroable)]
+#[repr(C, align(16))]
+pub struct SortParams {
+    /// Keys to sort.
+    pub count: u32,
+    /// The digit of this pass: bits `shift .. shift + 8`.
+    pub shift: u32,
+    /// Blocks of [`crate::sort::BLOCK`] keys (the count and scatter dispatches).
+    pub blocks: u32,
+    /// Entries of the histogram the scan sums (`RADIX × blocks`, or a plain scan's length).
+    pub scan_length: u32,
+}
+
+/// Parameters of the LBVH stages (`BuildParams` in `shaders/lbvh.wgsl`; keep in sync).
+#[derive(Clone, Copy, Debug, PartialEq, Pod, Zeroable)]
+#[repr(C, align(16))]
+pub struct LbvhParams {
+    /// Balls.
+    pub count: u32,
+    /// Most balls in one leaf.
+    pub leaf_size: u32,
+    /// Padding.
+    pub pad: [u32; 2],
+}
+
 /// What the trace takes from the frame's tree besides its arrays (`TreeState` in
 /// `shaders/common.wgsl`): written by the host for a tree the CPU built, and on the device for
 /// one built there (the build's summary, then the trace shader's `frame_state`).

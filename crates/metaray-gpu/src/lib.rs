@@ -2,7 +2,7 @@
 //! in WGSL through wgpu (Vulkan, Metal, DX12; Mesa's llvmpipe in tests).
 //!
 //! The shaders in `shaders/` mirror the CPU tracer function for function (`closest_hit`,
-//! `any_hit`, `intersect_leaf`, `radiance`, `pixel_sample`, …), so the CPU code is their
+//! `any_hit`, `sweep_hit`, `refine_root`, `radiance`, `pixel_sample`, …), so the CPU code is their
 //! specification and the parity tests compare the two. As in Gourmel et al. 2009, the demos'
 //! motion is computed on the GPU and read back for the build, and the CPU builds frame N+1 while
 //! the GPU traces frame N (`Backend::render_frames` on a demo animation).

@@ -140,7 +140,7 @@ impl MortonCodes {
         let device = &ctx.device;
         let params = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
             label: Some("morton params"),
-            contents: bytemuck::cast_slice(&[count, 0, 0, 0]),
+            contents: bytemuck::bytes_of(&crate::layout::MortonParams { count, pad: [0; 3] }),
             usage: wgpu::BufferUsages::STORAGE,
         });
         let group = device.create_bind_group(&wgpu::BindGroupDescriptor {

@@ -13,8 +13,8 @@ pub const SORT_SHADER: &str = include_str!("../shaders/radix_sort.wgsl");
 
 /// Keys a workgroup handles in one pass (`BLOCK` in the shader).
 pub const BLOCK: u32 = 1024;
-/// Buckets of one pass's digit.
-const RADIX: u32 = 256;
+/// Buckets of one pass's digit (`RADIX` in the shader).
+pub const RADIX: u32 = 256;
 /// Passes over 32-bit keys.
 const PASSES: u32 = 4;
 
@@ -26,15 +26,7 @@ pub struct RadixSort {
     scatter: wgpu::ComputePipeline,
 }
 
-/// `SortParams` of the shader.
-#[repr(C)]
-#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
-struct SortParams {
-    count: u32,
-    shift: u32,
-    blocks: u32,
-    scan_length: u32,
-}
+use crate::layout::SortParams;
 
 impl RadixSort {
     /// Compiles the shader's three entry points.

@@ -4,8 +4,13 @@
 use metaray::bvh::BvhNode;
 use metaray::model::Ball;
 use metaray::scene::SwirlBall;
+use metaray_gpu::build::LBVH_SHADER;
 use metaray_gpu::context::{ANIMATE_SHADER, TRACE_SHADER};
-use metaray_gpu::layout::{AnimateParams, FrameParams, GpuLight, TreeState};
+use metaray_gpu::layout::{
+    AnimateParams, FrameParams, GpuLight, LbvhParams, MortonParams, SortParams, TreeState,
+};
+use metaray_gpu::morton::MORTON_SHADER;
+use metaray_gpu::sort::SORT_SHADER;
 use std::mem::{offset_of, size_of};
 
 /// (name, size, [(member, offset)]) of a struct in a WGSL module.
@@ -96,6 +101,37 @@ fn layouts_match_wgsl() {
     ]);
 }
 
+/// The build stages' parameters: the Morton codes, the radix sort and the LBVH passes.
+#[test]
+fn build_stage_layouts_match_wgsl() {
+    // The padding is an array in Rust and named words in WGSL: the size and the leading
+    // members are compared.
+    let (size, members) = wgsl_struct(MORTON_SHADER, "MortonParams");
+    assert_eq!(size as usize, size_of::<MortonParams>());
+    assert_eq!(
+        members[0],
+        ("count".into(), offset_of!(MortonParams, count) as u32)
+    );
+    check_layout!(SORT_SHADER, "SortParams", SortParams, [
+        "count" => count, "shift" => shift, "blocks" => blocks, "scan_length" => scan_length,
+    ]);
+    let (size, members) = wgsl_struct(LBVH_SHADER, "BuildParams");
+    assert_eq!(size as usize, size_of::<LbvhParams>());
+    assert_eq!(
+        members[..2],
+        [
+            ("count".to_string(), offset_of!(LbvhParams, count) as u32),
+            (
+                "leaf_size".to_string(),
+                offset_of!(LbvhParams, leaf_size) as u32
+            ),
+        ]
+    );
+    let sort = wgsl_constants(SORT_SHADER);
+    assert_eq!(sort.get("BLOCK"), Some(&(metaray_gpu::sort::BLOCK as f64)));
+    assert_eq!(sort.get("RADIX"), Some(&(metaray_gpu::sort::RADIX as f64)));
+}
+
 /// The shader's named constants that evaluate to a number, by name.
 fn wgsl_constants(source: &str) -> std::collections::HashMap<String, f64> {
     let module = naga::front::wgsl::parse_str(source).expect("the WGSL parses");
@@ -163,7 +199,13 @@ fn shared_constants_match_wgsl() {
 
 #[test]
 fn shaders_validate() {
-    for (name, source) in [("trace", TRACE_SHADER), ("animate", ANIMATE_SHADER)] {
+    for (name, source) in [
+        ("trace", TRACE_SHADER),
+        ("animate", ANIMATE_SHADER),
+        ("morton", MORTON_SHADER),
+        ("sort", SORT_SHADER),
+        ("lbvh", LBVH_SHADER),
+    ] {
         let module = naga::front::wgsl::parse_str(source)
             .unwrap_or_else(|e| panic!("{name}: {}", e.emit_to_string(source)));
         naga::valid::Validator::new(
