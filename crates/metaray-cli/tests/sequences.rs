@@ -109,7 +109,7 @@ fn particle_sequences_resume_and_report_bad_frames_by_name() {
 }
 
 /// A scene file's material color holds for every frame of a particle sequence, not only the
-/// first (the later frames once kept their files' white).
+/// first.
 #[test]
 fn sequences_keep_the_scene_files_ball_color_on_every_frame() {
     let dir = tempfile::tempdir().unwrap();

@@ -44,8 +44,8 @@ pub mod trace;
 
 pub use error::{Error, Result};
 
-/// Most worker threads a render may ask for: past this a pool spends its time starting threads
-/// (10 000 took 15 s to fail) and no machine has the cores.
+/// Most worker threads a render may ask for: past this a pool spends seconds starting threads
+/// and no machine has the cores.
 pub const MAX_THREADS: usize = 1024;
 
 /// Why `threads` worker threads cannot be used, or `None` when they can (1..=[`MAX_THREADS`]).

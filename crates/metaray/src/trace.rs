@@ -606,7 +606,7 @@ impl<const K: usize> Sweep<'_, K> {
     /// is sampled: shadow rays and rays that pass the surface by leave most segments so.
     fn segment(&self, a: f32, ga: Option<f32>, b: f32) -> (Option<f32>, Option<f32>) {
         // Bound first only where the last segment needed no samples: near the surface, where
-        // bounds fail, the samples come first as they always did.
+        // bounds fail, sampling the ends first is cheaper.
         let bounded = ga.is_none() && b - a > self.tolerance;
         if bounded && !self.segment_may_cross(a, b) {
             return (None, None);
