@@ -149,7 +149,8 @@ fn endless_and_piped_inputs_are_read_once_and_bounded() {
     );
     let err = stderr(&output);
     assert_eq!(output.status.code(), Some(2), "{err}");
-    assert!(err.contains("memory budget"), "{err}");
+    // The budget the flag gives (16 MiB), not the default: the scan for frames is within it.
+    assert!(err.contains("memory budget of 16777216 bytes"), "{err}");
     // A process substitution and a FIFO holding a file render as the file does.
     let direct = metaray(
         &[
