@@ -169,7 +169,7 @@ impl GpuAnimator {
 }
 
 /// Maps `slice` for reading once `submission` has finished, failing on a device error.
-pub(crate) fn map_and_wait(
+pub fn map_and_wait(
     ctx: &GpuContext,
     slice: &wgpu::BufferSlice<'_>,
     submission: wgpu::SubmissionIndex,

@@ -216,6 +216,16 @@ impl GpuContext {
         describe(&self.info)
     }
 
+    /// The device (for tests that run one shader function alone).
+    pub fn device(&self) -> &wgpu::Device {
+        &self.device
+    }
+
+    /// The device's queue.
+    pub fn queue(&self) -> &wgpu::Queue {
+        &self.queue
+    }
+
     /// True when the adapter runs on the CPU (llvmpipe and the like).
     pub fn is_software(&self) -> bool {
         is_software(&self.info)
@@ -235,7 +245,7 @@ impl GpuContext {
 
     /// Fails with the first error the device reported since the last check (validation errors,
     /// out-of-memory, a lost device).
-    pub(crate) fn check(&self) -> Result<()> {
+    pub fn check(&self) -> Result<()> {
         if let Some(reason) = self.lost.lock().ok().and_then(|l| l.clone()) {
             return Err(device_error(format!(
                 "{}: device lost ({reason})",

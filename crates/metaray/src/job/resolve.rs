@@ -284,16 +284,16 @@ impl RenderJob {
         let time = v.time.unwrap_or(0.0);
         // Finding a file's frames reads it (a trajectory's timesteps, a stream kept for the
         // process): within the job's budget, as its frames are read later.
-        let budget = v.memory_budget.map_or(BuildParams::fast().memory_budget_bytes, |mib| {
-            mib.saturating_mul(1 << 20)
-        });
+        let budget = v
+            .memory_budget
+            .map_or(BuildParams::fast().memory_budget_bytes, |mib| {
+                mib.saturating_mul(1 << 20)
+            });
         let Frames {
             source,
             frames,
             template_from,
-        } = with_memory_budget(budget, || {
-            Self::resolve_frames(r, sph, fps, time, format)
-        })?;
+        } = with_memory_budget(budget, || Self::resolve_frames(r, sph, fps, time, format))?;
         if r.is_set("time") && v.frames.is_some() {
             return Err(r.bad(
                 "time",

@@ -1,0 +1,41 @@
+// Test entry points: single functions of the sweep (trace.wgsl) run on given inputs, so that the
+// tests compare each with its Rust twin in crates/metaray/src/trace.rs one by one
+// (crates/metaray-gpu/tests/twins.rs). Appended to common.wgsl and trace.wgsl in tests only.
+
+// One case: the balls `first .. first + count` of `twin_balls` made active, and the bracket
+// [a, b] whose ends the sweep's field is evaluated at and refined between.
+struct TwinCase {
+    a: f32,
+    b: f32,
+    first: u32,
+    count: u32,
+    tolerance: f32,
+    _pad0: u32,
+    _pad1: u32,
+    _pad2: u32,
+}
+
+@group(1) @binding(0) var<storage, read> twin_cases: array<TwinCase>;
+@group(1) @binding(1) var<storage, read> twin_balls: array<RayBall>;
+// Per case: excess(a), excess(b), refine_root over [a, b], the loop iterations spent.
+@group(1) @binding(2) var<storage, read_write> twin_out: array<vec4<f32>>;
+
+@compute @workgroup_size(64)
+fn twin_excess_and_refine_root(@builtin(global_invocation_id) id: vec3<u32>) {
+    let i = id.x;
+    if i >= arrayLength(&twin_cases) {
+        return;
+    }
+    let c = twin_cases[i];
+    active_len = 0u;
+    active_overflow = false;
+    loop_iterations = 0u;
+    tolerance = c.tolerance;
+    for (var k = c.first; k < c.first + c.count; k += 1u) {
+        activate(twin_balls[k], c.a, T_INFINITY);
+    }
+    let ga = excess(c.a);
+    let gb = excess(c.b);
+    let root = refine_root(c.a, ga, c.b, gb);
+    twin_out[i] = vec4<f32>(ga, gb, root, f32(loop_iterations));
+}
