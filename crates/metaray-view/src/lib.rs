@@ -18,6 +18,7 @@ mod events;
 pub mod navigate;
 mod overlay;
 pub mod script;
+pub mod session;
 pub mod worker;
 
 use metaray::backend::Backend;
@@ -170,14 +171,9 @@ struct App {
     look: LiveLook,
     frame: usize,
     playing: bool,
-    generation: u64,
+    /// Which picture is asked for and which is shown.
+    session: session::Session,
     cancel: Arc<AtomicBool>,
-    /// The stage asked for in the current generation.
-    asked: Stage,
-    /// Window pixels per preview pixel, adapted to the time previews take.
-    preview_divisor: u32,
-    /// The stage shown of the current generation (`None`: nothing yet).
-    shown: Option<Stage>,
     picture: Option<Arc<Frame>>,
     info: FrameInfo,
     message: Option<String>,
@@ -221,11 +217,8 @@ impl App {
             look,
             frame: 0,
             playing: false,
-            generation: 0,
+            session: session::Session::new(options.cpu),
             cancel: Arc::new(AtomicBool::new(false)),
-            asked: Stage::Final,
-            preview_divisor: 4,
-            shown: None,
             picture: None,
             info: FrameInfo::default(),
             message: None,
@@ -266,31 +259,25 @@ impl App {
     /// Asks for a new picture of the view as it is now: a preview first on the CPU (and the only
     /// picture of each frame while playing), then the final one.
     fn changed(&mut self) {
-        let stage = if self.options.cpu && self.recording.is_none() {
-            Stage::Preview
-        } else {
-            Stage::Final
-        };
-        self.generation += 1;
-        self.shown = None;
-        self.ask(stage);
+        let ask = self.session.change(self.recording.is_some());
+        self.send(ask);
     }
 
-    fn ask(&mut self, stage: Stage) {
+    /// Sends `ask` to the render thread, cancelling the picture in progress.
+    fn send(&mut self, ask: session::Ask) {
         self.cancel.store(true, Ordering::Relaxed);
         self.cancel = Arc::new(AtomicBool::new(false));
-        self.asked = stage;
         let (width, height) = self.size();
         if let Some(worker) = &self.worker {
             worker.send(Request {
-                generation: self.generation,
+                generation: ask.generation,
                 frame: self.frame,
                 camera: self.camera,
                 look: self.look.clone(),
                 width,
                 height,
-                stage,
-                preview_divisor: self.preview_divisor,
+                stage: ask.stage,
+                preview_divisor: ask.preview_divisor,
                 cancel: self.cancel.clone(),
             });
         }
@@ -302,13 +289,18 @@ impl App {
     }
 
     fn settled(&self) -> bool {
-        self.shown == Some(Stage::Final)
+        self.session.settled()
     }
 
     fn reply(&mut self, event_loop: &ActiveEventLoop, reply: Reply) {
         match reply {
             Reply::Rendered(rendered) => {
-                if rendered.generation != self.generation {
+                let current = self.session.rendered(
+                    rendered.generation,
+                    rendered.stage,
+                    rendered.info.trace_ms,
+                );
+                if !current {
                     return;
                 }
                 self.info = rendered.info.clone();
@@ -326,20 +318,13 @@ impl App {
                     }
                     g.window.request_redraw();
                 }
-                self.shown = Some(rendered.stage);
                 self.shown_times.push_back(Instant::now());
                 while self.shown_times.len() > 30 {
                     self.shown_times.pop_front();
                 }
-                match rendered.stage {
-                    Stage::Final => {
-                        self.picture = Some(rendered.image.clone());
-                        self.pictures += 1;
-                    }
-                    Stage::Preview => {
-                        self.preview_divisor =
-                            worker::adapt_divisor(self.preview_divisor, rendered.info.trace_ms)
-                    }
+                if rendered.stage == Stage::Final {
+                    self.picture = Some(rendered.image.clone());
+                    self.pictures += 1;
                 }
             }
             Reply::Failed {
@@ -348,7 +333,8 @@ impl App {
                 message,
                 ..
             } => {
-                if generation != self.generation {
+                // A failed frame counts as settled: the view goes on from it.
+                if !self.session.failed(generation) {
                     return;
                 }
                 if !self.options.quiet {
@@ -356,8 +342,6 @@ impl App {
                 }
                 self.failures.push((number, message.clone()));
                 self.message = Some(format!("frame {number}: {message}"));
-                // A failed frame counts as settled: the view goes on from it.
-                self.shown = Some(Stage::Final);
                 if let Some(g) = &self.graphics {
                     g.window.request_redraw();
                 }
@@ -395,8 +379,9 @@ impl App {
             self.changed();
             return;
         }
-        if self.shown == Some(Stage::Preview) && self.asked == Stage::Preview {
-            self.ask(Stage::Final);
+        if self.session.wants_final() {
+            let ask = self.session.ask(Stage::Final);
+            self.send(ask);
             return;
         }
         if self.settled() {
@@ -425,9 +410,8 @@ impl App {
                     } else {
                         self.recording = Some(self.options.frames.max(1));
                         // The first recorded frame is the one shown now, rendered final.
-                        self.generation += 1;
-                        self.shown = None;
-                        self.ask(Stage::Final);
+                        let ask = self.session.restart(Stage::Final);
+                        self.send(ask);
                     }
                 } else if self.playing {
                     // The script ended while playing: play on.

@@ -20,7 +20,7 @@ impl App {
         let info = self.info.clone();
         let message = self.message.clone();
         let backend = self.options.backend.name();
-        let stage = self.shown;
+        let stage = self.session.shown();
         let playing = self.playing;
         let output = self.egui.run_ui(input, |ui| {
             let ctx = ui.ctx().clone();
