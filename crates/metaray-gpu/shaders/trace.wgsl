@@ -336,12 +336,14 @@ fn on_start_side(s: Sweep, g: f32) -> bool {
     return (g > 0.0) == s.starts_inside;
 }
 
-fn segment_may_cross(s: Sweep, a: f32, b: f32) -> bool {
+// The field's bound over [a, b] (trace::segment_bound): the most from outside, the least from
+// inside.
+fn segment_bound(starts_inside: bool, a: f32, b: f32) -> f32 {
     var bound = 0.0;
     for (var k = 0u; k < active_len; k += 1u) {
         loop_iterations += 1u;
         let ball = active_ball[k];
-        let towards_max = (ball.strength > 0.0) != s.starts_inside;
+        let towards_max = (ball.strength > 0.0) != starts_inside;
         var dt = max(abs(a - ball.center_t), abs(b - ball.center_t));
         if towards_max {
             dt = clamp(ball.center_t, a, b) - ball.center_t;
@@ -349,6 +351,11 @@ fn segment_may_cross(s: Sweep, a: f32, b: f32) -> bool {
         let q = (dt * dt + ball.miss_sq) * ball.inv_r2;
         bound += ball.strength * kernel_value(params.kernel, q);
     }
+    return bound;
+}
+
+fn segment_may_cross(s: Sweep, a: f32, b: f32) -> bool {
+    let bound = segment_bound(s.starts_inside, a, b);
     if s.starts_inside {
         return bound <= params.threshold;
     }

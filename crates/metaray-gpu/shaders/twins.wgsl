@@ -39,3 +39,28 @@ fn twin_excess_and_refine_root(@builtin(global_invocation_id) id: vec3<u32>) {
     let root = refine_root(c.a, ga, c.b, gb);
     twin_out[i] = vec4<f32>(ga, gb, root, f32(loop_iterations));
 }
+
+// Per case: the segment's bound from outside and from inside over [a, b], and whether the sweep
+// may find a crossing there from each side (1 or 0).
+@compute @workgroup_size(64)
+fn twin_segment_bound(@builtin(global_invocation_id) id: vec3<u32>) {
+    let i = id.x;
+    if i >= arrayLength(&twin_cases) {
+        return;
+    }
+    let c = twin_cases[i];
+    active_len = 0u;
+    active_overflow = false;
+    loop_iterations = 0u;
+    for (var k = c.first; k < c.first + c.count; k += 1u) {
+        activate(twin_balls[k], c.a, T_INFINITY);
+    }
+    let outside = Sweep(false, c.a, c.b, true);
+    let inside = Sweep(true, c.a, c.b, true);
+    twin_out[i] = vec4<f32>(
+        segment_bound(false, c.a, c.b),
+        segment_bound(true, c.a, c.b),
+        select(0.0, 1.0, segment_may_cross(outside, c.a, c.b)),
+        select(0.0, 1.0, segment_may_cross(inside, c.a, c.b)),
+    );
+}

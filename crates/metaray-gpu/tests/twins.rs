@@ -1,13 +1,15 @@
 //! The sweep's functions in WGSL against their Rust twins, one by one (not through whole images):
-//! the field along a ray (`excess`, twin of `trace::ray_field`) and the root refinement
-//! (`refine_root`) over brackets of seeded random balls, in every kernel. The entry point is
+//! the field along a ray (`excess`, twin of `trace::ray_field`), the root refinement
+//! (`refine_root`) over brackets, and a segment's bound (`segment_bound`, with the sweep's
+//! decision `segment_may_cross` from outside and inside) over seeded random balls and segments,
+//! in every kernel. The entry point is
 //! `shaders/twins.wgsl`, appended to the tracer's WGSL in this test only. Runs on whatever adapter
 //! there is (llvmpipe in CI); skipped only when there is none, unless METARAY_REQUIRE_GPU is set.
 
 use bytemuck::{Pod, Zeroable};
 use metaray::kernel::Kernel;
 use metaray::random::SplitMix64;
-use metaray::trace::{ray_field, refine_root, RayBall};
+use metaray::trace::{ray_field, refine_root, segment_bound, RayBall};
 use metaray_gpu::layout::FrameParams;
 use metaray_gpu::{AdapterChoice, GpuContext};
 use wgpu::util::DeviceExt;
@@ -33,48 +35,78 @@ struct TwinCase {
 const THRESHOLD: f32 = 0.5;
 const TOLERANCE: f32 = 1e-5;
 
+/// A few seeded balls near a ray.
+fn random_balls(rng: &mut SplitMix64) -> Vec<RayBall> {
+    let count = 1 + (rng.next_u64() % 8) as usize;
+    (0..count)
+        .map(|_| {
+            let radius = 0.5 + 1.5 * rng.next_f32();
+            let miss = 0.9 * radius * rng.next_f32();
+            let negative = rng.next_f32() < 0.15;
+            RayBall {
+                center_t: 10.0 * rng.next_f32(),
+                miss_sq: miss * miss,
+                inv_r2: 1.0 / (radius * radius),
+                strength: if negative { -0.5 } else { 0.5 + rng.next_f32() },
+            }
+        })
+        .collect()
+}
+
+fn push_case(
+    cases: &mut Vec<TwinCase>,
+    balls: &mut Vec<RayBall>,
+    these: Vec<RayBall>,
+    a: f32,
+    b: f32,
+) {
+    cases.push(TwinCase {
+        a,
+        b,
+        first: balls.len() as u32,
+        count: these.len() as u32,
+        tolerance: TOLERANCE,
+        pad: [0; 3],
+    });
+    balls.extend(these);
+}
+
 /// Seeded cases: a few balls near a ray, and the first interval of a fine sampling where the
 /// field crosses the threshold.
 fn cases(kernel: Kernel, seed: u64) -> (Vec<TwinCase>, Vec<RayBall>) {
     let mut rng = SplitMix64(seed);
     let (mut cases, mut balls) = (Vec::new(), Vec::new());
     while cases.len() < 200 {
-        let count = 1 + (rng.next_u64() % 8) as usize;
-        let these: Vec<RayBall> = (0..count)
-            .map(|_| {
-                let radius = 0.5 + 1.5 * rng.next_f32();
-                let miss = 0.9 * radius * rng.next_f32();
-                let negative = rng.next_f32() < 0.15;
-                RayBall {
-                    center_t: 10.0 * rng.next_f32(),
-                    miss_sq: miss * miss,
-                    inv_r2: 1.0 / (radius * radius),
-                    strength: if negative { -0.5 } else { 0.5 + rng.next_f32() },
-                }
-            })
-            .collect();
+        let these = random_balls(&mut rng);
         let g = |t: f32| ray_field(kernel, &these, t) - THRESHOLD;
         let step = 0.05;
         let bracket = (0..360)
             .map(|i| -3.0 + step * i as f32)
             .find(|&t| (g(t) > 0.0) != (g(t + step) > 0.0));
-        let Some(a) = bracket else { continue };
-        cases.push(TwinCase {
-            a,
-            b: a + step,
-            first: balls.len() as u32,
-            count: count as u32,
-            tolerance: TOLERANCE,
-            pad: [0; 3],
-        });
-        balls.extend(these);
+        if let Some(a) = bracket {
+            push_case(&mut cases, &mut balls, these, a, a + step);
+        }
     }
     (cases, balls)
 }
 
-/// Runs the entry point on `cases`; one `(excess(a), excess(b), root, loop iterations)` each.
+/// Seeded segments of any length over a few balls.
+fn segment_cases(seed: u64) -> (Vec<TwinCase>, Vec<RayBall>) {
+    let mut rng = SplitMix64(seed);
+    let (mut cases, mut balls) = (Vec::new(), Vec::new());
+    for _ in 0..300 {
+        let these = random_balls(&mut rng);
+        let a = -3.0 + 15.0 * rng.next_f32();
+        let b = a + 0.01 + 3.0 * rng.next_f32();
+        push_case(&mut cases, &mut balls, these, a, b);
+    }
+    (cases, balls)
+}
+
+/// Runs `entry_point` on `cases`; four numbers a case (see `shaders/twins.wgsl`).
 fn run_on_device(
     ctx: &GpuContext,
+    entry_point: &str,
     kernel: Kernel,
     cases: &[TwinCase],
     balls: &[RayBall],
@@ -118,10 +150,10 @@ fn run_on_device(
         source: wgpu::ShaderSource::Wgsl(SHADER.into()),
     });
     let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-        label: Some("twin_excess_and_refine_root"),
+        label: Some(entry_point),
         layout: None,
         module: &module,
-        entry_point: Some("twin_excess_and_refine_root"),
+        entry_point: Some(entry_point),
         compilation_options: Default::default(),
         cache: None,
     });
@@ -164,19 +196,62 @@ fn run_on_device(
     values
 }
 
-#[test]
-fn excess_and_refine_root_match_their_rust_twins() {
-    let ctx = match GpuContext::new(AdapterChoice::Any) {
-        Ok(ctx) => ctx,
+/// The device, or `None` (skipped) when this machine has no adapter at all.
+fn context() -> Option<GpuContext> {
+    match GpuContext::new(AdapterChoice::Any) {
+        Ok(ctx) => Some(ctx),
         Err(e) if std::env::var_os("METARAY_REQUIRE_GPU").is_none() => {
             eprintln!("skipped: {e}");
-            return;
+            None
         }
         Err(e) => panic!("METARAY_REQUIRE_GPU is set but {e}"),
-    };
+    }
+}
+
+#[test]
+fn the_segment_bound_matches_its_rust_twin_from_both_sides() {
+    let Some(ctx) = context() else { return };
+    for (seed, kernel) in Kernel::ALL.into_iter().enumerate() {
+        let (cases, balls) = segment_cases(seed as u64 + 11);
+        let device = run_on_device(&ctx, "twin_segment_bound", kernel, &cases, &balls);
+        let mut decided = [0usize; 2];
+        for (case, [outside, inside, may_out, may_in]) in cases.iter().zip(device) {
+            let these = &balls[case.first as usize..(case.first + case.count) as usize];
+            for (starts_inside, gpu, may) in [(false, outside, may_out), (true, inside, may_in)] {
+                let cpu = segment_bound(kernel, these.iter(), case.a, case.b, starts_inside);
+                assert!(
+                    (gpu - cpu).abs() <= 1e-5 * (1.0 + cpu.abs()),
+                    "{kernel:?}: the bound over [{}, {}] from {} is {gpu} on the device, {cpu} on the CPU",
+                    case.a,
+                    case.b,
+                    if starts_inside { "inside" } else { "outside" }
+                );
+                // The decision, where the bound is not within rounding of the threshold.
+                if (cpu - THRESHOLD).abs() > 1e-4 {
+                    let cpu_may = if starts_inside {
+                        cpu <= THRESHOLD
+                    } else {
+                        cpu > THRESHOLD
+                    };
+                    assert_eq!(may == 1.0, cpu_may, "{kernel:?}: segment_may_cross differs");
+                    decided[usize::from(cpu_may)] += 1;
+                }
+            }
+        }
+        // The cases test both decisions.
+        assert!(
+            decided[0] > 20 && decided[1] > 20,
+            "{kernel:?}: {decided:?}"
+        );
+    }
+}
+
+#[test]
+fn excess_and_refine_root_match_their_rust_twins() {
+    let Some(ctx) = context() else { return };
     for (seed, kernel) in Kernel::ALL.into_iter().enumerate() {
         let (cases, balls) = cases(kernel, seed as u64 + 1);
-        let device = run_on_device(&ctx, kernel, &cases, &balls);
+        let device = run_on_device(&ctx, "twin_excess_and_refine_root", kernel, &cases, &balls);
         for (case, [ga, gb, root, _]) in cases.iter().zip(device) {
             let these = &balls[case.first as usize..(case.first + case.count) as usize];
             let g = |t: f32| ray_field(kernel, these, t) - THRESHOLD;

@@ -200,6 +200,33 @@ fn support_chord(ball: &Ball, ray: &Ray, t_min: f32, t_max: f32) -> Option<(f32,
     (enter < exit).then_some((enter, center_t, exit))
 }
 
+/// The field's bound over the segment `[a, b]` of a ray from ray-local balls: from outside
+/// (`starts_inside` false) the most it can be, each ball at the segment's point nearest its
+/// center (a negative ball at the farthest); from inside the least, the other way round. The
+/// sweep skips a segment whose bound stays on its start side of the threshold. Twin of
+/// `segment_bound` in shaders/trace.wgsl (compared in crates/metaray-gpu/tests/twins.rs).
+#[inline]
+pub fn segment_bound<'b>(
+    kernel: Kernel,
+    balls: impl Iterator<Item = &'b RayBall>,
+    a: f32,
+    b: f32,
+    starts_inside: bool,
+) -> f32 {
+    let mut bound = 0.0;
+    for ball in balls {
+        let towards_max = (ball.strength > 0.0) != starts_inside;
+        let dt = if towards_max {
+            ball.center_t.clamp(a, b) - ball.center_t
+        } else {
+            (a - ball.center_t).abs().max((b - ball.center_t).abs())
+        };
+        let q = (dt * dt + ball.miss_sq) * ball.inv_r2;
+        bound += ball.strength * kernel.value(q);
+    }
+    bound
+}
+
 /// The field along the ray at `t` from ray-local balls, one ball after another, with no shortcut:
 /// the slow twin of the sweep's sums (compared in the tests below).
 pub fn ray_field(kernel: Kernel, balls: &[RayBall], t: f32) -> f32 {
@@ -558,18 +585,8 @@ impl<const K: usize> Sweep<'_, K> {
     }
 
     fn segment_may_cross(&self, a: f32, b: f32) -> bool {
-        let mut bound = 0.0;
-        for act in self.active {
-            let ball = &act.ball;
-            let towards_max = (ball.strength > 0.0) != self.starts_inside;
-            let dt = if towards_max {
-                ball.center_t.clamp(a, b) - ball.center_t
-            } else {
-                (a - ball.center_t).abs().max((b - ball.center_t).abs())
-            };
-            let q = (dt * dt + ball.miss_sq) * ball.inv_r2;
-            bound += ball.strength * Kernel::ALL[K].value(q);
-        }
+        let balls = self.active.iter().map(|act| &act.ball);
+        let bound = segment_bound(Kernel::ALL[K], balls, a, b, self.starts_inside);
         if self.starts_inside {
             bound <= self.threshold
         } else {
