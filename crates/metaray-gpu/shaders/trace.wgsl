@@ -192,18 +192,28 @@ fn open_leaf(node: BvhNode, te_in: f32) -> f32 {
         }
         let enter = c.x - c.z;
         let exit = c.x + c.z;
-        if exit <= window.position || enter >= window.w1 {
+        if !holds_chord(enter, exit) {
             continue;
         }
         let rb = RayBall(c.x, c.y, 1.0 / (ball.support_radius * ball.support_radius), ball.strength);
-        if enter <= window.position {
-            te = min(te, activate(rb, window.position, exit));
-        } else {
-            queue_pending(enter, exit, rb);
-            te = min(te, enter);
-        }
+        te = file_chord(enter, exit, rb, te);
     }
     return te;
+}
+
+// Window::holds_chord: the chord reaches past the position and into the window.
+fn holds_chord(enter: f32, exit: f32) -> bool {
+    return exit > window.position && enter < window.w1;
+}
+
+// Window::file_chord: active when the position is inside the chord, else pending until its
+// entry; returns `te` lowered to the ball's next event.
+fn file_chord(enter: f32, exit: f32, rb: RayBall, te: f32) -> f32 {
+    if enter <= window.position {
+        return min(te, activate(rb, window.position, exit));
+    }
+    queue_pending(enter, exit, rb);
+    return min(te, enter);
 }
 
 var<private> ray_of_sweep: Ray;

@@ -5,7 +5,7 @@
 //! `any_hit`, `sweep_hit`, `refine_root`, `radiance`, `pixel_sample`, …), so the CPU code is their
 //! specification and the parity tests compare the two. As in Gourmel et al. 2009, the demos'
 //! motion is computed on the GPU and read back for the build, and the CPU builds frame N+1 while
-//! the GPU traces frame N (`Backend::render_frames` on a demo animation).
+//! the GPU traces frame N: the GPU's stages of the one frame loop ([`pipeline`]).
 //!
 //! ```no_run
 //! use metaray::frame::RenderSettings;
@@ -28,19 +28,21 @@ pub mod context;
 pub mod frame;
 pub mod layout;
 pub mod morton;
+pub mod pipeline;
 pub mod sort;
 
 pub use animate::GpuAnimator;
 pub use context::{AdapterChoice, GpuContext};
 pub use frame::FrameBuffers;
+pub use pipeline::{DeviceStages, HostBuildStages};
 
-use metaray::backend::{ms_since, FrameSink, JobReport, StageTimes};
+use metaray::backend::{ms_since, run_frames_with, FrameSink, JobReport};
 use metaray::backend::{Backend, CpuFallback};
 use metaray::bvh::{BuildParams, BuildStats, Bvh};
 use metaray::frame::{Frame, RenderSettings};
 use metaray::job::{RenderJob, Source};
 use metaray::render::CpuBackend;
-use metaray::scene::{Demo, Scene};
+use metaray::scene::Scene;
 use metaray::Result;
 use std::sync::atomic::AtomicBool;
 use std::sync::Mutex;
@@ -341,15 +343,15 @@ impl Backend for GpuBackend {
         )
     }
 
-    /// A demo animation (more than one frame, no EXR layers) runs the pipelined animator; the
-    /// rest the serial loop, traced here.
+    /// A demo animation (more than one frame, no EXR layers) runs the loop with the GPU's own
+    /// stages ([`pipeline`]); the rest with the serial ones, traced here.
     fn render_frames(&self, job: &RenderJob, sink: &mut dyn FrameSink) -> Result<JobReport> {
         match job.source {
             Source::Demo(demo) if job.frames.len() > 1 && !job.exr_layers => {
                 if self.device_build {
-                    render_demo_animation_on_device(self, job, demo, sink)
+                    run_frames_with(job, sink, || DeviceStages::new(self, job, demo))
                 } else {
-                    render_demo_animation(self, job, demo, sink)
+                    run_frames_with(job, sink, || HostBuildStages::new(self, job, demo))
                 }
             }
             _ => metaray::backend::run_frames(self, job, sink),
@@ -371,280 +373,4 @@ fn device_build_stats(balls: usize, state: layout::TreeState, build_ms: f64) -> 
         on_device: true,
         ..BuildStats::default()
     }
-}
-
-/// Renders a demo animation on the GPU: motion on the GPU, build on the CPU, trace on the GPU.
-/// With `job.pipeline`, the CPU builds frame N+1 while the GPU traces frame N (uploads go to the
-/// other of two buffer sets) and frame N−1 is read back and handed to `sink` meanwhile; without,
-/// the stages run one after another, for comparison. Frames the sink has are left out.
-fn render_demo_animation(
-    backend: &GpuBackend,
-    job: &RenderJob,
-    demo: Demo,
-    sink: &mut dyn FrameSink,
-) -> Result<JobReport> {
-    let ctx = &backend.ctx;
-    let start = Instant::now();
-    let pipelined = job.pipeline;
-    let settings = &job.settings;
-    let (mut report, todo) = start_animation(job, sink, false)?;
-    let Some(&first) = todo.first() else {
-        return Ok(report);
-    };
-    let animator = GpuAnimator::new(ctx, &demo.swirl())?;
-    let mut sets = [FrameBuffers::new(ctx), FrameBuffers::new(ctx)];
-    let template = job.template_scene(&[])?;
-    let stages = std::cell::RefCell::new(StageTimes::default());
-    let time_of = |k: usize| job.frames[k].time;
-
-    let animate = |k: usize, submission: wgpu::SubmissionIndex| -> Result<Scene> {
-        let t = Instant::now();
-        let balls = animator.read(ctx, submission)?;
-        stages.borrow_mut().animate_ms += ms_since(t);
-        Ok(job.frame_scene(&template, k, balls))
-    };
-    let build = |scene: &Scene| -> Result<Bvh> {
-        let t = Instant::now();
-        let bvh = backend.build_bvh(scene, &job.build)?;
-        stages.borrow_mut().build_ms += ms_since(t);
-        Ok(bvh)
-    };
-    let mut scene = animate(first, animator.submit(ctx, time_of(first)))?;
-    let mut bvh = build(&scene)?;
-    let finish =
-        |sink: &mut dyn FrameSink, set: &FrameBuffers, k: usize, submission| -> Result<u64> {
-            let t = Instant::now();
-            let frame = set.read(ctx, submission)?;
-            stages.borrow_mut().readback_ms += ms_since(t);
-            let rays = frame.rays;
-            let t = Instant::now();
-            sink.frame(job.frames[k].number, frame)?;
-            stages.borrow_mut().output_ms += ms_since(t);
-            Ok(rays)
-        };
-
-    let mut in_flight: Option<(usize, usize, wgpu::SubmissionIndex)> = None;
-    for (i, &k) in todo.iter().enumerate() {
-        metaray::render::check_cancel(&job.cancel)?;
-        // Frame k is built (its input and budget errors are past) and about to be traced.
-        sink.starting(job.frames[k].number);
-        let set = i % 2;
-        let t = Instant::now();
-        sets[set].upload(ctx, &scene, &bvh, settings)?;
-        stages.borrow_mut().upload_ms += ms_since(t);
-        report.last_bvh = Some(bvh.stats.clone());
-        let next = todo.get(i + 1).copied();
-        if pipelined {
-            // The next frame's motion goes first so that the CPU can build it while this frame
-            // traces (the queue runs submissions in order).
-            let t = Instant::now();
-            let next_motion = next.map(|n| animator.submit(ctx, time_of(n)));
-            let trace = sets[set].submit(ctx);
-            // Submitting is asynchronous on hardware; a software driver may run the work here.
-            stages.borrow_mut().trace_ms += ms_since(t);
-            if let Some((previous_set, previous_k, submission)) = in_flight.take() {
-                report.rays += finish(sink, &sets[previous_set], previous_k, submission)?;
-                report.rendered.push(job.frames[previous_k].number);
-            }
-            if let (Some(n), Some(motion)) = (next, next_motion) {
-                scene = animate(n, motion)?;
-                bvh = build(&scene)?;
-            }
-            in_flight = Some((set, k, trace));
-        } else {
-            let t = Instant::now();
-            let trace = sets[set].submit(ctx);
-            ctx.wait(trace.clone())?;
-            stages.borrow_mut().trace_ms += ms_since(t);
-            report.rays += finish(sink, &sets[set], k, trace)?;
-            report.rendered.push(job.frames[k].number);
-            if let Some(n) = next {
-                scene = animate(n, animator.submit(ctx, time_of(n)))?;
-                bvh = build(&scene)?;
-            }
-        }
-    }
-    if let Some((set, k, submission)) = in_flight.take() {
-        let t = Instant::now();
-        ctx.wait(submission.clone())?;
-        stages.borrow_mut().trace_ms += ms_since(t);
-        report.rays += finish(sink, &sets[set], k, submission)?;
-        report.rendered.push(job.frames[k].number);
-    }
-    report.stages = stages.into_inner();
-    report.wall_ms = ms_since(start);
-    Ok(report)
-}
-
-/// What both animation loops start from: the settings checked, the report begun, and the indices
-/// of the job's frames that the sink lacks (the others are in `report.existing`).
-fn start_animation(
-    job: &RenderJob,
-    sink: &dyn FrameSink,
-    device_resident: bool,
-) -> Result<(JobReport, Vec<usize>)> {
-    job.settings.validate()?;
-    let mut report = JobReport {
-        pipelined: job.pipeline,
-        device_resident,
-        ..JobReport::default()
-    };
-    let mut todo = Vec::with_capacity(job.frames.len());
-    for (k, frame) in job.frames.iter().enumerate() {
-        if sink.exists(frame.number) {
-            report.existing.push(frame.number);
-        } else {
-            todo.push(k);
-        }
-    }
-    Ok((report, todo))
-}
-
-/// Renders a demo animation with every stage on the device: each frame's motion, build and
-/// trace run on resident buffers, and only the image (with the status words and the tree's
-/// depth) comes back. With `job.pipeline` a frame is one submission, and frame N+1 is submitted
-/// before frame N is read back and handed to `sink` (two output sets; the queue runs the
-/// submissions in order, so they share the motion and build buffers). Without, each stage is
-/// submitted and waited for alone, so that the report times each one.
-fn render_demo_animation_on_device(
-    backend: &GpuBackend,
-    job: &RenderJob,
-    demo: Demo,
-    sink: &mut dyn FrameSink,
-) -> Result<JobReport> {
-    let ctx = &backend.ctx;
-    let start = Instant::now();
-    let pipelined = job.pipeline;
-    let settings = &job.settings;
-    let (mut report, todo) = start_animation(job, sink, true)?;
-    if todo.is_empty() {
-        return Ok(report);
-    }
-    let mut swirl = demo.swirl();
-    if let Some(color) = job.look.ball_color {
-        // What `RenderJob::frame_scene` does to balls the host holds.
-        for ball in &mut swirl {
-            ball.color = color;
-        }
-    }
-    let balls = swirl.len();
-    job.build
-        .check_budget_with(balls, job.settings.image_bytes())?;
-    let builder = backend.builder()?;
-    builder.check(ctx, balls, job.build.max_leaf_size)?;
-    let animator = GpuAnimator::new(ctx, &swirl)?;
-    let mut tree = build::DeviceTree::new(ctx, balls);
-    let mut sets = [FrameBuffers::new(ctx), FrameBuffers::new(ctx)];
-    // The balls stay on the device: the host's scene carries the camera, lights and material.
-    let template = job.template_scene(&[])?;
-    let mut stages = StageTimes::default();
-    let build_ms = std::cell::Cell::new(0.0);
-    let new_encoder = || ctx.device.create_command_encoder(&Default::default());
-
-    // Records (and, unpipelined, submits and times stage by stage) frame k into `set`.
-    let submit = |k: usize,
-                  set: &mut FrameBuffers,
-                  tree: &mut build::DeviceTree,
-                  stages: &mut StageTimes|
-     -> Result<wgpu::SubmissionIndex> {
-        let scene = job.frame_scene(&template, k, Vec::new());
-        let mut encoder = new_encoder();
-        let t = Instant::now();
-        animator.encode(ctx, &mut encoder, job.frames[k].time);
-        if !pipelined {
-            ctx.wait(
-                ctx.queue
-                    .submit([std::mem::replace(&mut encoder, new_encoder()).finish()]),
-            )?;
-            stages.animate_ms += ms_since(t);
-        }
-        let t = Instant::now();
-        let input = Some(animator.balls_buffer());
-        builder.encode(
-            ctx,
-            &mut encoder,
-            tree,
-            input,
-            balls,
-            job.build.max_leaf_size,
-        )?;
-        if !pipelined {
-            ctx.wait(
-                ctx.queue
-                    .submit([std::mem::replace(&mut encoder, new_encoder()).finish()]),
-            )?;
-            build_ms.set(ms_since(t));
-            stages.build_ms += build_ms.get();
-        }
-        let t = Instant::now();
-        set.upload_device_tree(ctx, &scene, tree, settings)?;
-        stages.upload_ms += ms_since(t);
-        let t = Instant::now();
-        set.encode(ctx, &mut encoder, 0..set.band_count());
-        let submission = ctx.queue.submit([encoder.finish()]);
-        if !pipelined {
-            ctx.wait(submission.clone())?;
-        }
-        // Pipelined, this is the submitting alone (a software driver may run the work here).
-        stages.trace_ms += ms_since(t);
-        Ok(submission)
-    };
-    let finish = |set: &FrameBuffers,
-                  k: usize,
-                  submission: wgpu::SubmissionIndex,
-                  sink: &mut dyn FrameSink,
-                  report: &mut JobReport,
-                  stages: &mut StageTimes|
-     -> Result<()> {
-        let t = Instant::now();
-        let frame = set.read(ctx, submission)?;
-        // Pipelined, the wait for the device (motion, build and trace) is in the read.
-        let waited = ms_since(t);
-        if pipelined {
-            stages.trace_ms += waited;
-        } else {
-            stages.readback_ms += waited;
-        }
-        report.rays += frame.rays;
-        report.last_bvh = Some(device_build_stats(
-            balls,
-            set.last_tree_state(),
-            build_ms.get(),
-        ));
-        let t = Instant::now();
-        sink.frame(job.frames[k].number, frame)?;
-        stages.output_ms += ms_since(t);
-        report.rendered.push(job.frames[k].number);
-        Ok(())
-    };
-
-    let mut in_flight: Option<(usize, usize, wgpu::SubmissionIndex)> = None;
-    for (i, &k) in todo.iter().enumerate() {
-        metaray::render::check_cancel(&job.cancel)?;
-        let slot = i % 2;
-        sink.starting(job.frames[k].number);
-        let submission = submit(k, &mut sets[slot], &mut tree, &mut stages)?;
-        if let Some((previous, previous_k, previous_submission)) = in_flight.take() {
-            let set = &sets[previous];
-            finish(
-                set,
-                previous_k,
-                previous_submission,
-                sink,
-                &mut report,
-                &mut stages,
-            )?;
-        }
-        if pipelined {
-            in_flight = Some((slot, k, submission));
-        } else {
-            finish(&sets[slot], k, submission, sink, &mut report, &mut stages)?;
-        }
-    }
-    if let Some((slot, k, submission)) = in_flight.take() {
-        finish(&sets[slot], k, submission, sink, &mut report, &mut stages)?;
-    }
-    report.stages = stages;
-    report.wall_ms = ms_since(start);
-    Ok(report)
 }

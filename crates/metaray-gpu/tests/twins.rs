@@ -2,14 +2,15 @@
 //! the field along a ray (`excess`, twin of `trace::ray_field`), the root refinement
 //! (`refine_root`) over brackets, and a segment's bound (`segment_bound`, with the sweep's
 //! decision `segment_may_cross` from outside and inside) over seeded random balls and segments,
-//! in every kernel. The entry point is
+//! in every kernel, and the order of the sweep's events (`twin_sweep_events`, twin of
+//! `trace::sweep_events`: the filing of balls, `next_event`, `advance_to`). The entry point is
 //! `shaders/twins.wgsl`, appended to the tracer's WGSL in this test only. Runs on whatever adapter
 //! there is (llvmpipe in CI); skipped only when there is none, unless METARAY_REQUIRE_GPU is set.
 
 use bytemuck::{Pod, Zeroable};
 use metaray::kernel::Kernel;
 use metaray::random::SplitMix64;
-use metaray::trace::{ray_field, refine_root, segment_bound, RayBall};
+use metaray::trace::{ray_field, refine_root, segment_bound, sweep_events, RayBall};
 use metaray_gpu::layout::FrameParams;
 use metaray_gpu::{AdapterChoice, GpuContext};
 use wgpu::util::DeviceExt;
@@ -103,13 +104,16 @@ fn segment_cases(seed: u64) -> (Vec<TwinCase>, Vec<RayBall>) {
     (cases, balls)
 }
 
-/// Runs `entry_point` on `cases`; four numbers a case (see `shaders/twins.wgsl`).
+/// Runs `entry_point` on `cases`; `per_case` times four numbers a case (see
+/// `shaders/twins.wgsl`). An entry point that reads no frame parameters (the kernel and the
+/// threshold) has an empty group 0 in its layout.
 fn run_on_device(
     ctx: &GpuContext,
     entry_point: &str,
     kernel: Kernel,
     cases: &[TwinCase],
     balls: &[RayBall],
+    per_case: usize,
 ) -> Vec<[f32; 4]> {
     let device = ctx.device();
     let params = FrameParams {
@@ -132,7 +136,7 @@ fn run_on_device(
         .map(|b| [b.center_t, b.miss_sq, b.inv_r2, b.strength])
         .collect();
     let balls_buffer = storage("twin balls", bytemuck::cast_slice(&packed), read);
-    let bytes = (cases.len() * 16) as u64;
+    let bytes = (cases.len() * per_case * 16) as u64;
     let out = device.create_buffer(&wgpu::BufferDescriptor {
         label: Some("twin out"),
         size: bytes,
@@ -171,7 +175,9 @@ fn run_on_device(
                 .collect::<Vec<_>>(),
         })
     };
-    let frame_group = group(0, &[&params_buffer]);
+    let reads_params = entry_point != "twin_sweep_events";
+    let frame_buffers = [&params_buffer];
+    let frame_group = group(0, &frame_buffers[..usize::from(reads_params)]);
     let twin_group = group(1, &[&cases_buffer, &balls_buffer, &out]);
     let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
         label: Some("twins"),
@@ -213,7 +219,7 @@ fn the_segment_bound_matches_its_rust_twin_from_both_sides() {
     let Some(ctx) = context() else { return };
     for (seed, kernel) in Kernel::ALL.into_iter().enumerate() {
         let (cases, balls) = segment_cases(seed as u64 + 11);
-        let device = run_on_device(&ctx, "twin_segment_bound", kernel, &cases, &balls);
+        let device = run_on_device(&ctx, "twin_segment_bound", kernel, &cases, &balls, 1);
         let mut decided = [0usize; 2];
         for (case, [outside, inside, may_out, may_in]) in cases.iter().zip(device) {
             let these = &balls[case.first as usize..(case.first + case.count) as usize];
@@ -251,7 +257,14 @@ fn excess_and_refine_root_match_their_rust_twins() {
     let Some(ctx) = context() else { return };
     for (seed, kernel) in Kernel::ALL.into_iter().enumerate() {
         let (cases, balls) = cases(kernel, seed as u64 + 1);
-        let device = run_on_device(&ctx, "twin_excess_and_refine_root", kernel, &cases, &balls);
+        let device = run_on_device(
+            &ctx,
+            "twin_excess_and_refine_root",
+            kernel,
+            &cases,
+            &balls,
+            1,
+        );
         for (case, [ga, gb, root, _]) in cases.iter().zip(device) {
             let these = &balls[case.first as usize..(case.first + case.count) as usize];
             let g = |t: f32| ray_field(kernel, these, t) - THRESHOLD;
@@ -275,6 +288,51 @@ fn excess_and_refine_root_match_their_rust_twins() {
             );
         }
     }
+}
+
+#[test]
+fn the_sweeps_events_match_their_rust_twin() {
+    let Some(ctx) = context() else { return };
+    let (cases, balls) = segment_cases(31);
+    let device = run_on_device(&ctx, "twin_sweep_events", Kernel::Povray, &cases, &balls, 2);
+    let mut filed = [0usize; 2];
+    for (case, pair) in cases.iter().zip(device.chunks(2)) {
+        let these = &balls[case.first as usize..(case.first + case.count) as usize];
+        let chords: Vec<(f32, f32, RayBall)> = these
+            .iter()
+            .map(|b| {
+                let half_chord = (1.0 / b.inv_r2 - b.miss_sq).max(0.0).sqrt();
+                (b.center_t - half_chord, b.center_t + half_chord, *b)
+            })
+            .collect();
+        for &(enter, exit, _) in &chords {
+            if exit > case.a {
+                filed[usize::from(enter > case.a)] += 1;
+            }
+        }
+        let cpu = sweep_events(case.a, &chords, 8);
+        let gpu: Vec<f32> = pair
+            .iter()
+            .flatten()
+            .copied()
+            .take_while(|&t| t < 1e38)
+            .collect();
+        assert_eq!(
+            gpu.len(),
+            cpu.len(),
+            "from {}: {gpu:?} on the device, {cpu:?} on the CPU",
+            case.a
+        );
+        for (g, c) in gpu.iter().zip(&cpu) {
+            assert!(
+                (g - c).abs() <= 1e-5 * (1.0 + c.abs()),
+                "from {}: {gpu:?} on the device, {cpu:?} on the CPU",
+                case.a
+            );
+        }
+    }
+    // The cases file balls both active at the start and pending.
+    assert!(filed[0] > 50 && filed[1] > 50, "{filed:?}");
 }
 
 /// The harness is WGSL the validator accepts (checked without a device).

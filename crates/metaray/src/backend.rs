@@ -3,10 +3,12 @@
 //! package and the viewer run jobs through here; none has a loop of its own.
 //!
 //! ```text
-//!  Backend::render_frames(&job, &mut sink)     default: run_frames, frame after frame:
-//!      balls_of(frame) → frame_scene → check_budget → sink.starting
-//!      → build_and_render (+ EXR layers) → sink.frame
-//!  GPU backend: pipelined demo animations (motion, build and trace on the device)
+//!  Backend::render_frames(&job, &mut sink)   default: run_frames = run_frames_with(SerialStages)
+//!  run_frames_with: for each frame the sink lacks:
+//!      stages.prepare(k) → sink.starting → stages.submit(k, next) → stages.finish → sink.frame
+//!  SerialStages: balls_of → frame_scene → check_budget | build_and_render (+ EXR layers)
+//!  GPU backend: its own FrameStages for demo animations (frame N+1 submitted before frame N
+//!               is read back; motion and build on the device, or the build on the CPU)
 //!  CpuFallback: the rest of the job on the CPU after a device failure
 //! ```
 
@@ -309,67 +311,244 @@ impl JobReport {
     }
 }
 
-/// The frame loop, one frame after another: balls, scene, BVH, trace (and the EXR layers), sink.
-/// Every [`Backend`]'s `render_frames` defaults to it.
+/// The stages of one frame as [`run_frames_with`] drives them. A backend implements them to
+/// change how a frame is made, or to overlap frames; the loop (which frames, skips, the sink, the
+/// report) stays the same. For each frame it renders, the loop calls
 ///
-/// A frame the sink already has is not rendered (though it may still be read for the template:
-/// a sequence's template is made from its first file, so that a resumed sequence, or any range of
-/// it rendered apart, does not jump). An
-/// unreadable input frame ends the job, or with [`OnError::Skip`] is reported and passed.
+/// ```text
+///  prepare(k) → sink.starting → submit(k, next) → finish (this frame's, or with `overlaps`
+///  the frame before's, so that frame k+1 is submitted while frame k is read back) → sink.frame
+/// ```
+pub trait FrameStages {
+    /// A frame ready to submit (on the CPU: its scene).
+    type Prepared;
+    /// A frame submitted and not yet finished (on the CPU: its image).
+    type InFlight;
+
+    /// Whether frame k+1 is submitted before frame k is finished.
+    fn overlaps(&self) -> bool {
+        false
+    }
+
+    /// Whether motion, build and trace all stay on the device (for the report).
+    fn device_resident(&self) -> bool {
+        false
+    }
+
+    /// Readies job frame `k`: its balls, scene and budget. [`FrameInput::Unreadable`] when its
+    /// input cannot be read (the loop ends the job with it, or skips the frame under
+    /// [`OnError::Skip`]); `Err` for what ends the job in any case.
+    fn prepare(&mut self, k: usize, report: &mut JobReport) -> Result<FrameInput<Self::Prepared>>;
+
+    /// Starts frame `k`. `next` is the frame the loop prepares after it, which a pipelined
+    /// backend may start on now; `sink` takes the rows done.
+    fn submit(
+        &mut self,
+        k: usize,
+        prepared: Self::Prepared,
+        next: Option<usize>,
+        sink: &dyn FrameSink,
+        report: &mut JobReport,
+    ) -> Result<Self::InFlight>;
+
+    /// Waits for a submitted frame and returns its image.
+    fn finish(&mut self, in_flight: Self::InFlight, report: &mut JobReport) -> Result<Frame>;
+}
+
+/// What [`FrameStages::prepare`] made of a frame's input.
+pub enum FrameInput<P> {
+    /// Read and ready to submit.
+    Ready(P),
+    /// The frame's input could not be read.
+    Unreadable(Error),
+}
+
+/// The frame loop, the one every front end and backend runs: `Backend::render_frames`
+/// defaults to it with [`SerialStages`]; the GPU backend runs it with stages of its own.
 pub fn run_frames<B: Backend + ?Sized>(
     backend: &B,
     job: &RenderJob,
     sink: &mut dyn FrameSink,
 ) -> Result<JobReport> {
+    run_frames_with(job, sink, || Ok(SerialStages::new(backend, job)))
+}
+
+/// The frame loop over stages that `stages` makes, once it is known that some frame is to be
+/// rendered (a job whose every frame exists starts nothing).
+///
+/// A frame the sink already has is not rendered. An unreadable input frame ends the job, or
+/// with [`OnError::Skip`] is reported and passed. A cancelled job ends before the next frame.
+pub fn run_frames_with<S: FrameStages>(
+    job: &RenderJob,
+    sink: &mut dyn FrameSink,
+    stages: impl FnOnce() -> Result<S>,
+) -> Result<JobReport> {
     let start = Instant::now();
     job.settings.validate()?;
-    let swirl = job.swirl();
     let mut report = JobReport::default();
-    // A template frame that reads gives the template; one that does not leaves it to the
-    // job's first readable frame (whose own error, if any, is reported by the loop).
-    let mut template: Option<Scene> = match &job.template_from {
-        Some(frame) => match job.balls_of(frame, &swirl) {
-            Ok(balls) => Some(job.template_scene(&balls)?),
-            Err(_) => None,
-        },
-        None => None,
-    };
+    let mut todo = Vec::with_capacity(job.frames.len());
     for (k, frame) in job.frames.iter().enumerate() {
-        check_cancel(&job.cancel)?;
-        let exists = sink.exists(frame.number);
-        if exists && template.is_some() {
+        if sink.exists(frame.number) {
             report.existing.push(frame.number);
-            continue;
+        } else {
+            todo.push(k);
+        }
+    }
+    if todo.is_empty() {
+        report.wall_ms = ms_since(start);
+        return Ok(report);
+    }
+    let mut stages = stages()?;
+    report.pipelined = stages.overlaps();
+    report.device_resident = stages.device_resident();
+    let mut in_flight: Option<(u32, S::InFlight)> = None;
+    for (i, &k) in todo.iter().enumerate() {
+        check_cancel(&job.cancel)?;
+        let number = job.frames[k].number;
+        let prepared = match stages.prepare(k, &mut report)? {
+            FrameInput::Ready(prepared) => prepared,
+            FrameInput::Unreadable(e) if job.on_error == OnError::Skip && e.is_bad_input() => {
+                sink.skipped(number, &e);
+                report.skipped.push((number, e.to_string()));
+                continue;
+            }
+            FrameInput::Unreadable(e) => return Err(e),
+        };
+        sink.starting(number);
+        let next = todo.get(i + 1).copied();
+        let submitted = stages.submit(k, prepared, next, &*sink, &mut report)?;
+        if stages.overlaps() {
+            if let Some((previous, submitted)) = in_flight.replace((number, submitted)) {
+                let frame = stages.finish(submitted, &mut report)?;
+                deliver(sink, previous, frame, &mut report)?;
+            }
+        } else {
+            let frame = stages.finish(submitted, &mut report)?;
+            deliver(sink, number, frame, &mut report)?;
+        }
+    }
+    if let Some((number, submitted)) = in_flight.take() {
+        let frame = stages.finish(submitted, &mut report)?;
+        deliver(sink, number, frame, &mut report)?;
+    }
+    report.wall_ms = ms_since(start);
+    Ok(report)
+}
+
+/// Hands a finished frame to the sink and counts it.
+fn deliver(
+    sink: &mut dyn FrameSink,
+    number: u32,
+    frame: Frame,
+    report: &mut JobReport,
+) -> Result<()> {
+    report.rays += frame.rays;
+    let t = Instant::now();
+    sink.frame(number, frame)?;
+    report.stages.output_ms += ms_since(t);
+    report.rendered.push(number);
+    Ok(())
+}
+
+/// The stages one after another, on any backend: balls, scene, [`Backend::build_and_render`]
+/// (or the build, the trace and the EXR layers), nothing overlapped.
+///
+/// A sequence's template (camera, ground) is made from its template frame, else from the job's
+/// first readable frame in order, frames the sink has included, so that a resumed sequence, or
+/// any range of it rendered apart, does not jump.
+pub struct SerialStages<'a, B: ?Sized> {
+    backend: &'a B,
+    job: &'a RenderJob,
+    swirl: Vec<crate::scene::SwirlBall>,
+    template: Option<Scene>,
+    /// Whether the template frame was tried.
+    template_frame_tried: bool,
+    /// Job frames before this one were looked at for the template.
+    template_scanned: usize,
+    /// Job frames found unreadable (not read again for the template).
+    unreadable: Vec<usize>,
+}
+
+impl<'a, B: Backend + ?Sized> SerialStages<'a, B> {
+    /// The stages of `job` on `backend`.
+    pub fn new(backend: &'a B, job: &'a RenderJob) -> SerialStages<'a, B> {
+        SerialStages {
+            backend,
+            job,
+            swirl: job.swirl(),
+            template: None,
+            template_frame_tried: false,
+            template_scanned: 0,
+            unreadable: Vec::new(),
+        }
+    }
+
+    /// Looks for the template among the template frame and the job's frames before `k` (those
+    /// the sink has, or that were skipped) that were not looked at yet.
+    fn look_for_template(&mut self, k: usize) -> Result<()> {
+        let job = self.job;
+        if !self.template_frame_tried {
+            self.template_frame_tried = true;
+            if let Some(frame) = &job.template_from {
+                if let Ok(balls) = job.balls_of(frame, &self.swirl) {
+                    self.template = Some(job.template_scene(&balls)?);
+                }
+            }
+        }
+        while self.template.is_none() && self.template_scanned < k {
+            let j = self.template_scanned;
+            self.template_scanned += 1;
+            if self.unreadable.contains(&j) {
+                continue;
+            }
+            if let Ok(balls) = job.balls_of(&job.frames[j], &self.swirl) {
+                self.template = Some(job.template_scene(&balls)?);
+            }
+        }
+        self.template_scanned = self.template_scanned.max(k);
+        Ok(())
+    }
+}
+
+impl<B: Backend + ?Sized> FrameStages for SerialStages<'_, B> {
+    type Prepared = Scene;
+    type InFlight = Frame;
+
+    fn prepare(&mut self, k: usize, report: &mut JobReport) -> Result<FrameInput<Scene>> {
+        let job = self.job;
+        if self.template.is_none() {
+            self.look_for_template(k)?;
         }
         let t = Instant::now();
-        let balls = match job.balls_of(frame, &swirl) {
+        let balls = match job.balls_of(&job.frames[k], &self.swirl) {
             Ok(balls) => balls,
-            Err(_) if exists => {
-                report.existing.push(frame.number);
-                continue;
+            Err(e) => {
+                self.unreadable.push(k);
+                return Ok(FrameInput::Unreadable(e));
             }
-            Err(e) if job.on_error == OnError::Skip && e.is_bad_input() => {
-                sink.skipped(frame.number, &e);
-                report.skipped.push((frame.number, e.to_string()));
-                continue;
-            }
-            Err(e) => return Err(e),
         };
         report.stages.animate_ms += ms_since(t);
-        let template = match &template {
+        let template = match &self.template {
             Some(template) => template,
-            None => template.insert(job.template_scene(&balls)?),
+            None => self.template.insert(job.template_scene(&balls)?),
         };
-        if exists {
-            report.existing.push(frame.number);
-            continue;
-        }
-        let t = Instant::now();
         let scene = job.frame_scene(template, k, balls);
         // Refused input gets its one line before the sink announces the frame.
         job.build
             .check_budget_with(scene.balls.len(), job.settings.image_bytes())?;
-        sink.starting(frame.number);
+        Ok(FrameInput::Ready(scene))
+    }
+
+    fn submit(
+        &mut self,
+        _k: usize,
+        scene: Scene,
+        _next: Option<usize>,
+        sink: &dyn FrameSink,
+        report: &mut JobReport,
+    ) -> Result<Frame> {
+        let (job, backend) = (self.job, self.backend);
+        let t = Instant::now();
         let rows = |rows: u32| sink.rows_done(rows);
         let (image, build) = if job.exr_layers {
             let bvh = backend.build_bvh(&scene, &job.build)?;
@@ -389,15 +568,13 @@ pub fn run_frames<B: Backend + ?Sized>(
         let build_ms = build.total_ms();
         report.stages.build_ms += build_ms;
         report.stages.trace_ms += (ms_since(t) - build_ms).max(0.0);
-        report.rays += image.rays;
         report.last_bvh = Some(build);
-        let t = Instant::now();
-        sink.frame(frame.number, image)?;
-        report.stages.output_ms += ms_since(t);
-        report.rendered.push(frame.number);
+        Ok(image)
     }
-    report.wall_ms = ms_since(start);
-    Ok(report)
+
+    fn finish(&mut self, image: Frame, _report: &mut JobReport) -> Result<Frame> {
+        Ok(image)
+    }
 }
 
 /// Milliseconds since `t`.

@@ -30,7 +30,9 @@ use crate::model::{brute_force_field, field_sample, Ball, FieldSample};
 use glam::Vec3;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 
+mod events;
 mod queue;
+pub use events::sweep_events;
 use queue::{add_work, Queue};
 pub use queue::{take_sweep_work, SweepWork};
 
@@ -511,16 +513,29 @@ impl Window<'_> {
     #[inline]
     fn file(&mut self, ball: &Ball, center_t: f32, miss_sq: f32, half_chord: f32, te: &mut f32) {
         let (enter, exit) = (center_t - half_chord, center_t + half_chord);
-        if exit <= self.position || enter >= self.w1 {
+        if !self.holds_chord(enter, exit) {
             return;
         }
-        self.work.balls_filed += 1;
         let ball = RayBall {
             center_t,
             miss_sq,
             inv_r2: 1.0 / (ball.support_radius * ball.support_radius),
             strength: ball.strength,
         };
+        self.file_chord(enter, exit, ball, te);
+    }
+
+    /// Whether a chord reaches past the position and into the window.
+    #[inline]
+    fn holds_chord(&self, enter: f32, exit: f32) -> bool {
+        exit > self.position && enter < self.w1
+    }
+
+    /// Files a ball whose chord the window holds: active when the position is inside it, else
+    /// pending until its entry; `te` is lowered to its next event.
+    #[inline]
+    fn file_chord(&mut self, enter: f32, exit: f32, ball: RayBall, te: &mut f32) {
+        self.work.balls_filed += 1;
         if enter <= self.position {
             let active = Active::entered(ball, self.position, exit);
             *te = te.min(active.next);

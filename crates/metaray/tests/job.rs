@@ -461,3 +461,128 @@ fn sph_units_follow_splashsurf() {
         assert!(err.contains(needle), "{err}");
     }
 }
+
+/// Stages that record what the loop asks of them, and a sink that records what it is told, in
+/// one log; frame 2 of the job is unreadable.
+struct LoggedStages<'a> {
+    job: &'a RenderJob,
+    overlaps: bool,
+    log: &'a Mutex<Vec<String>>,
+}
+
+impl metaray::backend::FrameStages for LoggedStages<'_> {
+    type Prepared = u32;
+    type InFlight = u32;
+    fn overlaps(&self) -> bool {
+        self.overlaps
+    }
+    fn prepare(
+        &mut self,
+        k: usize,
+        _: &mut metaray::backend::JobReport,
+    ) -> metaray::Result<metaray::backend::FrameInput<u32>> {
+        let number = self.job.frames[k].number;
+        self.log.lock().unwrap().push(format!("prepare {number}"));
+        Ok(if number == 2 {
+            metaray::backend::FrameInput::Unreadable(Error::InvalidParameter {
+                name: "frame".into(),
+                value: "2".into(),
+                reason: "unreadable".into(),
+            })
+        } else {
+            metaray::backend::FrameInput::Ready(number)
+        })
+    }
+    fn submit(
+        &mut self,
+        _: usize,
+        number: u32,
+        next: Option<usize>,
+        _: &dyn FrameSink,
+        _: &mut metaray::backend::JobReport,
+    ) -> metaray::Result<u32> {
+        let next = next.map(|k| self.job.frames[k].number);
+        self.log
+            .lock()
+            .unwrap()
+            .push(format!("submit {number} next {next:?}"));
+        Ok(number)
+    }
+    fn finish(
+        &mut self,
+        number: u32,
+        _: &mut metaray::backend::JobReport,
+    ) -> metaray::Result<Frame> {
+        self.log.lock().unwrap().push(format!("finish {number}"));
+        Ok(Frame {
+            width: 1,
+            height: 1,
+            image: FrameImage::Shaded(vec![Vec3::ZERO]),
+            rays: 1,
+            trace_ms: 0.0,
+            layers: None,
+        })
+    }
+}
+
+struct LoggedSink<'a> {
+    log: &'a Mutex<Vec<String>>,
+}
+
+impl FrameSink for LoggedSink<'_> {
+    fn exists(&self, number: u32) -> bool {
+        number == 0
+    }
+    fn starting(&mut self, number: u32) {
+        self.log.lock().unwrap().push(format!("starting {number}"));
+    }
+    fn frame(&mut self, number: u32, _: Frame) -> metaray::Result<()> {
+        self.log.lock().unwrap().push(format!("frame {number}"));
+        Ok(())
+    }
+    fn skipped(&mut self, number: u32, _: &Error) {
+        self.log.lock().unwrap().push(format!("skipped {number}"));
+    }
+}
+
+#[test]
+fn the_loop_drives_the_stages_in_order_and_overlapped_stages_one_frame_behind() {
+    let job = RenderJob::resolve(
+        None,
+        &small(Overrides {
+            frames: Some("0..5".into()),
+            on_error: Some("skip".into()),
+            ..Overrides::default()
+        }),
+    )
+    .unwrap();
+    let run = |overlaps: bool| {
+        let log = Mutex::new(Vec::new());
+        let report = metaray::backend::run_frames_with(&job, &mut LoggedSink { log: &log }, || {
+            Ok(LoggedStages {
+                job: &job,
+                overlaps,
+                log: &log,
+            })
+        })
+        .unwrap();
+        assert_eq!(report.existing, vec![0]);
+        assert_eq!(report.rendered, vec![1, 3, 4]);
+        assert_eq!(report.skipped.len(), 1);
+        assert_eq!(report.rays, 3);
+        assert_eq!(report.pipelined, overlaps);
+        log.into_inner().unwrap().join(", ")
+    };
+    assert_eq!(
+        run(false),
+        "prepare 1, starting 1, submit 1 next Some(2), finish 1, frame 1, prepare 2, skipped 2, \
+         prepare 3, starting 3, submit 3 next Some(4), finish 3, frame 3, \
+         prepare 4, starting 4, submit 4 next None, finish 4, frame 4"
+    );
+    assert_eq!(
+        run(true),
+        "prepare 1, starting 1, submit 1 next Some(2), prepare 2, skipped 2, \
+         prepare 3, starting 3, submit 3 next Some(4), finish 1, frame 1, \
+         prepare 4, starting 4, submit 4 next None, finish 3, frame 3, finish 4, frame 4"
+    );
+}
