@@ -28,10 +28,14 @@ use crate::geometry::Ray;
 use crate::kernel::Kernel;
 use crate::model::{brute_force_field, field_sample, Ball, FieldSample};
 use glam::Vec3;
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 
+mod counts;
 mod events;
 mod queue;
+use counts::count_ray;
+pub use counts::{
+    ray_ball_pairs, reference_ray_ball_pairs, start_counting, stop_counting, TraceCounts,
+};
 pub use events::sweep_events;
 use queue::{add_work, Queue};
 pub use queue::{take_sweep_work, SweepWork};
@@ -66,69 +70,6 @@ thread_local! {
 /// True when `p` is inside the surface (field above the threshold).
 pub fn is_inside(bvh: &Bvh, p: Vec3) -> bool {
     surface_sample(bvh, p).value > bvh.threshold
-}
-
-/// What the tracer did, counted while [`start_counting`] is in effect (process-wide: one frame
-/// at a time).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub struct TraceCounts {
-    /// Leaves whose box a ray entered and that the traversal visited.
-    pub leaf_visits: u64,
-    /// (ray, ball) pairs where the ray crosses the ball's support before its accepted hit (or
-    /// its end): the input any exact method must read at least once.
-    pub ray_ball_pairs: u64,
-}
-
-static COUNTING: AtomicBool = AtomicBool::new(false);
-static LEAF_VISITS: AtomicU64 = AtomicU64::new(0);
-static RAY_BALL_PAIRS: AtomicU64 = AtomicU64::new(0);
-
-/// Starts counting [`TraceCounts`] from zero. Counting costs an extra traversal per ray.
-pub fn start_counting() {
-    LEAF_VISITS.store(0, Ordering::Relaxed);
-    RAY_BALL_PAIRS.store(0, Ordering::Relaxed);
-    COUNTING.store(true, Ordering::Relaxed);
-}
-
-/// Stops counting and returns the counts since [`start_counting`].
-pub fn stop_counting() -> TraceCounts {
-    COUNTING.store(false, Ordering::Relaxed);
-    TraceCounts {
-        leaf_visits: LEAF_VISITS.load(Ordering::Relaxed),
-        ray_ball_pairs: RAY_BALL_PAIRS.load(Ordering::Relaxed),
-    }
-}
-
-/// Adds one ray's counts when counting is on.
-#[inline]
-fn count_ray(bvh: &Bvh, ray: &Ray, t_min: f32, t_end: f32, leaf_visits: u64) {
-    if COUNTING.load(Ordering::Relaxed) {
-        LEAF_VISITS.fetch_add(leaf_visits, Ordering::Relaxed);
-        RAY_BALL_PAIRS.fetch_add(ray_ball_pairs(bvh, ray, t_min, t_end), Ordering::Relaxed);
-    }
-}
-
-/// The balls whose support `ray` crosses inside `(t_min, t_end)`, each counted once (through
-/// the leaf that holds it).
-pub fn ray_ball_pairs(bvh: &Bvh, ray: &Ray, t_min: f32, t_end: f32) -> u64 {
-    let mut pairs = 0;
-    let enters = |bounds: &crate::geometry::Aabb| bounds.ray_interval(ray, t_min, t_end).is_some();
-    bvh.for_each_leaf_where(enters, |leaf| {
-        pairs += bvh
-            .leaf_balls(leaf)
-            .iter()
-            .filter(|ball| support_chord(ball, ray, t_min, t_end).is_some())
-            .count() as u64;
-    });
-    pairs
-}
-
-/// Slow twin of [`ray_ball_pairs`] for tests: every ball, no tree.
-pub fn reference_ray_ball_pairs(balls: &[Ball], ray: &Ray, t_min: f32, t_end: f32) -> u64 {
-    balls
-        .iter()
-        .filter(|b| support_chord(b, ray, t_min, t_end).is_some())
-        .count() as u64
 }
 
 /// The nearest crossing of the surface along `ray` in `(t_min, t_max)`.
