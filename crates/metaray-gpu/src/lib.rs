@@ -210,6 +210,20 @@ impl GpuBackend {
         })
     }
 
+    /// The WGSL tracer has spherical balls only: a tree with ellipsoid maps is refused as a
+    /// device failure, so that `--backend auto` traces it on the CPU.
+    fn check_spheres(&self, bvh: &Bvh) -> Result<()> {
+        if bvh.shapes.is_empty() {
+            return Ok(());
+        }
+        Err(metaray::Error::Device {
+            reason: format!(
+                "{}: ellipsoidal balls are traced on the CPU only for now (the WGSL tracer has spheres); use --backend cpu or auto",
+                self.ctx.adapter_description()
+            ),
+        })
+    }
+
     /// Traces an uploaded frame: one submission per band, so that progress moves and no
     /// dispatch runs for long.
     fn trace_uploaded(
@@ -281,6 +295,7 @@ impl Backend for GpuBackend {
     ) -> Result<Frame> {
         settings.validate()?;
         scene.validate()?;
+        self.check_spheres(bvh)?;
         let start = Instant::now();
         let mut buffers = self.buffers.lock().unwrap_or_else(|p| p.into_inner());
         buffers.upload(&self.ctx, scene, bvh, settings)?;
@@ -301,7 +316,7 @@ impl Backend for GpuBackend {
         progress: &(dyn Fn(u32) + Sync),
         cancel: &AtomicBool,
     ) -> Result<(Frame, BuildStats)> {
-        if !self.device_build || scene.balls.is_empty() {
+        if !self.device_build || scene.balls.is_empty() || !scene.shapes.is_empty() {
             let bvh = self.build_bvh(scene, params)?;
             let frame = self.render_frame_until(scene, &bvh, settings, progress, cancel)?;
             return Ok((frame, bvh.stats));
@@ -330,7 +345,8 @@ impl Backend for GpuBackend {
     }
 
     fn build_bvh(&self, scene: &Scene, params: &BuildParams) -> Result<Bvh> {
-        if !self.device_build {
+        // The device's build has spheres only; ellipsoids build on the CPU.
+        if !self.device_build || !scene.shapes.is_empty() {
             return scene.build_bvh(params);
         }
         params.check_budget(scene.balls.len())?;

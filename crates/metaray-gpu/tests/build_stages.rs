@@ -199,7 +199,7 @@ fn the_device_builds_the_cpus_format() {
                     rng.range(-1.0, 1.0),
                 ) * b.support_radius;
             let fast = surface_sample(&bvh, p).value;
-            let slow = brute_force_field(&balls, kernel, p);
+            let slow = brute_force_field(&balls, &[], kernel, p);
             assert!(
                 (fast - slow).abs() <= 1e-4 * slow.abs().max(1.0),
                 "{name}: {fast} vs {slow}"

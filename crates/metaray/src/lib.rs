@@ -21,6 +21,7 @@
 
 #![warn(missing_docs)]
 
+pub mod anisotropy;
 pub mod backend;
 pub mod bvh;
 pub mod camera;

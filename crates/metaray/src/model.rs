@@ -5,6 +5,9 @@ use crate::kernel::Kernel;
 use bytemuck::{Pod, Zeroable};
 use glam::Vec3;
 
+mod ellipsoid;
+pub use ellipsoid::{symmetric_eigen, AlongRay, Ellipsoid};
+
 /// One metaball, exactly as the BVH stores it and the GPU reads it.
 ///
 /// Two 16-byte vectors: `(center, support_radius)` and `(color, strength)`.
@@ -84,9 +87,85 @@ impl Ball {
     /// This ball's contribution `s·K(|p − c|²/R²)` at `p`.
     #[inline]
     pub fn field_at(&self, kernel: Kernel, p: Vec3) -> f32 {
-        let q = (p - self.center()).length_squared() / (self.support_radius * self.support_radius);
-        self.strength * kernel.value(q)
+        self.strength * kernel.value(self.q_at(None, p))
     }
+
+    /// The squared distance from the center to `p` in units of the support (below 1 inside
+    /// it): through the ellipsoid's map `shape` when the ball has one.
+    #[inline]
+    pub fn q_at(&self, shape: Option<&Ellipsoid>, p: Vec3) -> f32 {
+        let offset = p - self.center();
+        match shape {
+            Some(shape) => shape.q(offset),
+            None => offset.length_squared() / (self.support_radius * self.support_radius),
+        }
+    }
+}
+
+/// Balls and, for ellipsoidal ones, their maps: `shapes` is empty (every ball a sphere) or holds
+/// one map per ball. An ellipsoidal ball's `support_radius` is its largest semi-axis, so that
+/// every test on the sphere around a support stays conservative.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct BallSet {
+    /// The balls.
+    pub balls: Vec<Ball>,
+    /// Empty, or the map of each ball.
+    pub shapes: Vec<Ellipsoid>,
+}
+
+impl BallSet {
+    /// Spherical balls.
+    pub fn spheres(balls: Vec<Ball>) -> BallSet {
+        BallSet {
+            balls,
+            shapes: Vec::new(),
+        }
+    }
+
+    /// The map of ball `i`, when the balls have maps.
+    #[inline]
+    pub fn shape(&self, i: usize) -> Option<&Ellipsoid> {
+        self.shapes.get(i)
+    }
+
+    /// Checks every ball and map; the first bad one is reported with its index.
+    pub fn validate(&self) -> Result<()> {
+        validate_balls(&self.balls)?;
+        validate_shapes(&self.balls, &self.shapes)
+    }
+}
+
+/// Checks that `shapes` is empty or one map per ball, each sound and inside its ball's
+/// `support_radius`.
+pub fn validate_shapes(balls: &[Ball], shapes: &[Ellipsoid]) -> Result<()> {
+    if shapes.is_empty() {
+        return Ok(());
+    }
+    if shapes.len() != balls.len() {
+        return Err(Error::InvalidParameter {
+            name: "shapes".into(),
+            value: shapes.len().to_string(),
+            reason: format!(
+                "{} balls need one ellipsoid map each or none, not {}",
+                balls.len(),
+                shapes.len()
+            ),
+        });
+    }
+    for (i, (ball, shape)) in balls.iter().zip(shapes).enumerate() {
+        shape.validate(i)?;
+        let reach = shape.largest_semi_axis();
+        if reach > ball.support_radius * (1.0 + 1e-4) {
+            return Err(Error::InvalidBall {
+                index: i,
+                reason: format!(
+                    "its ellipsoid reaches {reach} from the center, beyond its support radius {}",
+                    ball.support_radius
+                ),
+            });
+        }
+    }
+    Ok(())
 }
 
 /// Largest coordinate or radius accepted: distances squared must stay far inside `f32`'s range.
@@ -117,9 +196,14 @@ pub fn validate_threshold(threshold: f32) -> Result<()> {
     }
 }
 
-/// The field over *all* balls, by brute force: the reference every fast path is tested against.
-pub fn brute_force_field(balls: &[Ball], kernel: Kernel, p: Vec3) -> f32 {
-    balls.iter().map(|b| b.field_at(kernel, p)).sum()
+/// The field over *all* balls (with their maps, when `shapes` holds them), by brute force: the
+/// reference every fast path is tested against.
+pub fn brute_force_field(balls: &[Ball], shapes: &[Ellipsoid], kernel: Kernel, p: Vec3) -> f32 {
+    balls
+        .iter()
+        .enumerate()
+        .map(|(i, b)| b.strength * kernel.value(b.q_at(shapes.get(i), p)))
+        .sum()
 }
 
 /// Field, gradient and contribution-weighted color at `p` over the given balls.
@@ -135,9 +219,11 @@ pub struct FieldSample {
     pub color: Vec3,
 }
 
-/// Evaluates value, gradient and color over `balls` selected by `indices`.
+/// Evaluates value, gradient and color over `balls` (with their maps, when `shapes` holds them)
+/// selected by `indices`.
 pub fn field_sample<'a>(
     balls: &'a [Ball],
+    shapes: &[Ellipsoid],
     indices: impl IntoIterator<Item = &'a u32>,
     kernel: Kernel,
     p: Vec3,
@@ -149,15 +235,20 @@ pub fn field_sample<'a>(
     for &i in indices {
         let ball = &balls[i as usize];
         let offset = p - ball.center();
-        let inv_r2 = 1.0 / (ball.support_radius * ball.support_radius);
-        let q = offset.length_squared() * inv_r2;
+        let (q, q_gradient) = match shapes.get(i as usize) {
+            Some(shape) => shape.q_and_gradient(offset),
+            None => {
+                let inv_r2 = 1.0 / (ball.support_radius * ball.support_radius);
+                (offset.length_squared() * inv_r2, offset * (2.0 * inv_r2))
+            }
+        };
         if q >= 1.0 {
             continue;
         }
         let (k, slope) = kernel.value_and_slope(q);
         let contribution = ball.strength * k;
         value += contribution;
-        gradient += offset * (ball.strength * slope * 2.0 * inv_r2);
+        gradient += q_gradient * (ball.strength * slope);
         if contribution > 0.0 {
             color += Vec3::from_array(ball.color) * contribution;
             weight += contribution;
@@ -263,24 +354,38 @@ mod tests {
             Ball::new(Vec3::new(-0.3, 0.6, 0.4), 2.0, 0.8),
         ];
         let idx: Vec<u32> = (0..3).collect();
-        for kernel in Kernel::ALL {
-            let p = Vec3::new(0.21, 0.33, -0.17);
-            let s = field_sample(&balls, &idx, kernel, p);
-            let h = 1e-3;
-            let numeric = Vec3::new(
-                brute_force_field(&balls, kernel, p + Vec3::X * h)
-                    - brute_force_field(&balls, kernel, p - Vec3::X * h),
-                brute_force_field(&balls, kernel, p + Vec3::Y * h)
-                    - brute_force_field(&balls, kernel, p - Vec3::Y * h),
-                brute_force_field(&balls, kernel, p + Vec3::Z * h)
-                    - brute_force_field(&balls, kernel, p - Vec3::Z * h),
-            ) / (2.0 * h);
-            assert!(
-                (s.gradient - numeric).length() < 1e-2,
-                "{kernel:?}: {} vs {numeric}",
-                s.gradient
-            );
-            assert!((s.value - brute_force_field(&balls, kernel, p)).abs() < 1e-6);
+        // Spheres, and the same balls as rotated ellipsoids (inside their support radii).
+        let ellipsoids: Vec<Ellipsoid> = balls
+            .iter()
+            .enumerate()
+            .map(|(i, b)| {
+                let rotation =
+                    glam::Quat::from_rotation_y(0.3 + i as f32) * glam::Quat::from_rotation_x(0.8);
+                Ellipsoid::new(b.support_radius, Vec3::new(1.0, 0.45, 0.7), rotation)
+            })
+            .collect();
+        for shapes in [&[][..], &ellipsoids[..]] {
+            for kernel in Kernel::ALL {
+                let p = Vec3::new(0.21, 0.33, -0.17);
+                let s = field_sample(&balls, shapes, &idx, kernel, p);
+                let field = |p: Vec3| brute_force_field(&balls, shapes, kernel, p);
+                let h = 1e-3;
+                let numeric = Vec3::new(
+                    field(p + Vec3::X * h) - field(p - Vec3::X * h),
+                    field(p + Vec3::Y * h) - field(p - Vec3::Y * h),
+                    field(p + Vec3::Z * h) - field(p - Vec3::Z * h),
+                ) / (2.0 * h);
+                assert!(
+                    (s.gradient - numeric).length() < 1e-2,
+                    "{kernel:?}: {} vs {numeric}",
+                    s.gradient
+                );
+                assert!((s.value - field(p)).abs() < 1e-6);
+                assert!(
+                    s.value.abs() > 0.05,
+                    "{kernel:?}: the point is inside supports"
+                );
+            }
         }
     }
 }

@@ -113,6 +113,9 @@ impl Background {
 pub struct Scene {
     /// The metaballs.
     pub balls: Vec<Ball>,
+    /// Empty when every ball is a sphere; else each ball's ellipsoid map
+    /// ([`crate::model::BallSet`]).
+    pub shapes: Vec<crate::model::Ellipsoid>,
     /// Their falloff function.
     pub kernel: Kernel,
     /// Iso-value of the surface (> 0).
@@ -149,6 +152,7 @@ impl Scene {
             camera,
             ground: Some(Ground::at(bounds.min.y, size)),
             balls,
+            shapes: Vec::new(),
             kernel,
             threshold,
             material: Material::default(),
@@ -158,13 +162,20 @@ impl Scene {
 
     /// Builds this frame's BVH over the scene's balls, kernel and threshold.
     pub fn build_bvh(&self, params: &crate::bvh::BuildParams) -> Result<crate::bvh::Bvh> {
-        crate::bvh::build(self.balls.clone(), self.kernel, self.threshold, params)
+        crate::bvh::build_shaped(
+            self.balls.clone(),
+            self.shapes.clone(),
+            self.kernel,
+            self.threshold,
+            params,
+        )
     }
 
     /// Refuses scenes that cannot be rendered, naming the offending value.
     pub fn validate(&self) -> Result<()> {
         validate_threshold(self.threshold)?;
         crate::model::validate_balls(&self.balls)?;
+        crate::model::validate_shapes(&self.balls, &self.shapes)?;
         self.camera.validate()?;
         for light in &self.lights {
             if !light.position.is_finite() || !light.intensity.is_finite() {

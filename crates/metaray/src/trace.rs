@@ -26,7 +26,7 @@
 use crate::bvh::{Bvh, BvhNode};
 use crate::geometry::Ray;
 use crate::kernel::Kernel;
-use crate::model::{brute_force_field, field_sample, Ball, FieldSample};
+use crate::model::{brute_force_field, field_sample, Ball, Ellipsoid, FieldSample};
 use glam::Vec3;
 
 mod counts;
@@ -59,7 +59,7 @@ pub fn surface_sample(bvh: &Bvh, p: Vec3) -> FieldSample {
     POINT_BALLS.with_borrow_mut(|found| {
         found.clear();
         bvh.for_each_ball_at(p, |i| found.push(i));
-        field_sample(&bvh.balls, found.iter(), bvh.kernel, p)
+        field_sample(&bvh.balls, &bvh.shapes, found.iter(), bvh.kernel, p)
     })
 }
 
@@ -133,11 +133,36 @@ fn chord(ball: &Ball, ray: &Ray) -> Option<(f32, f32, f32)> {
     (miss_sq < r_sq).then(|| (center_t, miss_sq, (r_sq - miss_sq).sqrt()))
 }
 
-/// Where `ray` runs inside the support of `ball`, clipped to `[t_min, t_max]`:
-/// `(enter, center projection, exit)`.
+/// The ray's passage through an ellipsoidal ball's support: the ball along the ray and the half
+/// chord length, or `None` when it passes outside.
 #[inline]
-fn support_chord(ball: &Ball, ray: &Ray, t_min: f32, t_max: f32) -> Option<(f32, f32, f32)> {
-    let (center_t, _, half_chord) = chord(ball, ray)?;
+fn ellipsoid_chord(ball: &Ball, shape: &Ellipsoid, ray: &Ray) -> Option<(RayBall, f32)> {
+    let along = shape.along(ball.center(), ray.origin, ray.direction);
+    (along.half_chord > 0.0).then_some((
+        RayBall {
+            center_t: along.center_t,
+            miss_sq: along.miss_sq,
+            inv_r2: along.inv_r2,
+            strength: ball.strength,
+        },
+        along.half_chord,
+    ))
+}
+
+/// Where `ray` runs inside the support of `ball` (through its map `shape` when it has one),
+/// clipped to `[t_min, t_max]`: `(enter, center projection, exit)`.
+#[inline]
+fn support_chord(
+    ball: &Ball,
+    shape: Option<&Ellipsoid>,
+    ray: &Ray,
+    t_min: f32,
+    t_max: f32,
+) -> Option<(f32, f32, f32)> {
+    let (center_t, half_chord) = match shape {
+        Some(shape) => ellipsoid_chord(ball, shape, ray).map(|(b, half)| (b.center_t, half))?,
+        None => chord(ball, ray).map(|(center_t, _, half)| (center_t, half))?,
+    };
     let enter = (center_t - half_chord).max(t_min);
     let exit = (center_t + half_chord).min(t_max);
     (enter < exit).then_some((enter, center_t, exit))
@@ -238,10 +263,13 @@ pub fn refine_root(
     0.5 * (a + b)
 }
 
-/// Slow, obvious twin of [`closest_hit`] for tests: the brute-force field over all balls sampled
-/// at uniform steps of `step`, then bisection. Returns the first crossing in either direction.
+/// Slow, obvious twin of [`closest_hit`] for tests: the brute-force field over all balls (with
+/// their maps, when `shapes` holds them) sampled at uniform steps of `step`, then bisection.
+/// Returns the first crossing in either direction.
+#[allow(clippy::too_many_arguments)]
 pub fn reference_closest_hit(
     balls: &[Ball],
+    shapes: &[Ellipsoid],
     kernel: Kernel,
     threshold: f32,
     ray: &Ray,
@@ -249,7 +277,7 @@ pub fn reference_closest_hit(
     t_max: f32,
     step: f32,
 ) -> Option<f32> {
-    let g = |t: f32| brute_force_field(balls, kernel, ray.at(t)) - threshold;
+    let g = |t: f32| brute_force_field(balls, shapes, kernel, ray.at(t)) - threshold;
     let mut t0 = t_min;
     let mut g0 = g(t0);
     while t0 < t_max {
@@ -442,9 +470,26 @@ impl Window<'_> {
     /// already inside their support, pending otherwise.
     fn open_leaf(&mut self, node: &BvhNode, te: &mut f32) {
         self.leaf_visits += 1;
-        for ball in self.bvh.leaf_balls(node) {
-            if let Some((center_t, miss_sq, half_chord)) = chord(ball, self.ray) {
-                self.file(ball, center_t, miss_sq, half_chord, te);
+        let balls = self.bvh.leaf_balls(node);
+        if self.bvh.shapes.is_empty() {
+            for ball in balls {
+                if let Some((center_t, miss_sq, half_chord)) = chord(ball, self.ray) {
+                    self.file(ball, center_t, miss_sq, half_chord, te);
+                }
+            }
+        } else {
+            let first = node.first as usize;
+            let shapes = &self.bvh.shapes[first..first + balls.len()];
+            for (ball, shape) in balls.iter().zip(shapes) {
+                if let Some((ray_ball, half_chord)) = ellipsoid_chord(ball, shape, self.ray) {
+                    let (enter, exit) = (
+                        ray_ball.center_t - half_chord,
+                        ray_ball.center_t + half_chord,
+                    );
+                    if self.holds_chord(enter, exit) {
+                        self.file_chord(enter, exit, ray_ball, te);
+                    }
+                }
             }
         }
     }

@@ -18,7 +18,7 @@ fn check_point_query(bvh: &Bvh, rng: &mut SplitMix64, points_per_ball: usize) {
             let direction = metaray::testing::check::random_direction(rng);
             let p = ball.center() + direction * ball.support_radius * rng.next_f32().cbrt() * 1.1;
             let found = surface_sample(bvh, p).value;
-            let full = brute_force_field(&bvh.balls, bvh.kernel, p);
+            let full = brute_force_field(&bvh.balls, &bvh.shapes, bvh.kernel, p);
             let magnitude: f32 = bvh
                 .balls
                 .iter()

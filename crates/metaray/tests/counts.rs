@@ -19,7 +19,8 @@ fn counting_adds_the_pairs_before_each_accepted_hit() {
     start_counting();
     for ray in &rays {
         let hit = closest_hit(&bvh, ray, 0.0, f32::INFINITY, false);
-        expected += reference_ray_ball_pairs(&balls, ray, 0.0, hit.map_or(f32::INFINITY, |h| h.t));
+        expected +=
+            reference_ray_ball_pairs(&balls, &[], ray, 0.0, hit.map_or(f32::INFINITY, |h| h.t));
     }
     let counts = stop_counting();
     assert_eq!(counts.ray_ball_pairs, expected);

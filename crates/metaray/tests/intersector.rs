@@ -115,7 +115,7 @@ fn any_hit_agrees_with_closest_hit() {
     let bvh = bvh::build(balls, Kernel::Wyvill, 0.5, &BuildParams::fast()).unwrap();
     let rays = random_rays(&mut rng, &bvh.bounds, 2000);
     for ray in &rays {
-        if brute_force_field(&bvh.balls, bvh.kernel, ray.origin) > bvh.threshold {
+        if brute_force_field(&bvh.balls, &bvh.shapes, bvh.kernel, ray.origin) > bvh.threshold {
             continue;
         }
         let closest = closest_hit(&bvh, ray, 0.0, f32::INFINITY, false);
@@ -142,7 +142,7 @@ fn edge_case_scenes_trace() {
     bvh::validate(&bvh).unwrap();
     let hit = closest_hit(&bvh, &ray, 0.0, f32::INFINITY, false).unwrap();
     let p = ray.at(hit.t);
-    assert!((brute_force_field(&bvh.balls, bvh.kernel, p) - 20.0).abs() < 1e-2);
+    assert!((brute_force_field(&bvh.balls, &bvh.shapes, bvh.kernel, p) - 20.0).abs() < 1e-2);
     // A negative ball carves a hole through the middle of a positive one.
     let carved = vec![
         Ball::new(Vec3::ZERO, 3.0, 1.0),
@@ -263,7 +263,10 @@ fn ray_ball_pairs_match_a_brute_force_count() {
         for ray in random_rays(&mut rng, &bvh.bounds, 300) {
             let t_end = rng.range(0.0, 2.0 * bvh.scene_scale());
             let fast = ray_ball_pairs(&bvh, &ray, 0.0, t_end);
-            assert_eq!(fast, reference_ray_ball_pairs(&balls, &ray, 0.0, t_end));
+            assert_eq!(
+                fast,
+                reference_ray_ball_pairs(&balls, &[], &ray, 0.0, t_end)
+            );
             nonzero += usize::from(fast > 0);
         }
         assert!(nonzero > 30, "rays cross too few balls to test anything");

@@ -411,7 +411,7 @@ fn sph_units_follow_splashsurf() {
             }
         }
     }
-    let brute = metaray::model::brute_force_field(&balls, Kernel::Cubic, Vec3::ZERO);
+    let brute = metaray::model::brute_force_field(&balls, &[], Kernel::Cubic, Vec3::ZERO);
     let rest = metaray::job::rest_field(Kernel::Cubic, support, 2.0 * r);
     assert!((brute - rest).abs() < 1e-4 * rest, "{brute} vs {rest}");
 

@@ -14,6 +14,7 @@ const LAYERS: &[&str] = &[
     "sequence",
     "frame",
     "bvh",
+    "anisotropy",
     "trace",
     "image",
     "scene",

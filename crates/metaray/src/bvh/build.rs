@@ -8,7 +8,7 @@ use super::{BallRef, BuildParams, Bvh, BvhNode, MAX_DEPTH, MAX_LEAF_SIZE};
 use crate::error::{Error, Result};
 use crate::geometry::Aabb;
 use crate::kernel::Kernel;
-use crate::model::{validate_balls, validate_threshold, Ball};
+use crate::model::{validate_balls, validate_shapes, validate_threshold, Ball, Ellipsoid};
 use glam::Vec3A;
 use rayon::prelude::*;
 use std::time::Instant;
@@ -41,9 +41,22 @@ fn ms_since(start: Instant) -> f64 {
     start.elapsed().as_secs_f64() * 1e3
 }
 
-/// Builds the BVH of `balls` for one frame.
+/// Builds the BVH of spherical `balls` for one frame.
 pub fn build(
     balls: Vec<Ball>,
+    kernel: Kernel,
+    threshold: f32,
+    params: &BuildParams,
+) -> Result<Bvh> {
+    build_shaped(balls, Vec::new(), kernel, threshold, params)
+}
+
+/// Builds the BVH of `balls` with their ellipsoid maps `shapes` (empty: spheres). The SAH
+/// binning runs on the spheres around the supports (`support_radius`), then the boxes are
+/// refitted to the ellipsoids' exact boxes, leaves up.
+pub fn build_shaped(
+    balls: Vec<Ball>,
+    shapes: Vec<Ellipsoid>,
     kernel: Kernel,
     threshold: f32,
     params: &BuildParams,
@@ -51,6 +64,7 @@ pub fn build(
     let start = Instant::now();
     validate_threshold(threshold)?;
     validate_balls(&balls)?;
+    validate_shapes(&balls, &shapes)?;
     if params.max_leaf_size == 0 || params.max_leaf_size > MAX_LEAF_SIZE {
         return Err(Error::InvalidParameter {
             name: "max_leaf_size".into(),
@@ -92,16 +106,53 @@ pub fn build(
     }
     // In leaf order: a leaf's balls are contiguous, and a ray reads them without an indirection.
     let balls: Vec<Ball> = input_index.par_iter().map(|&i| balls[i as usize]).collect();
+    let mut bounds = bounds;
+    let shapes: Vec<Ellipsoid> = if shapes.is_empty() {
+        shapes
+    } else {
+        let refit_start = Instant::now();
+        let shapes: Vec<Ellipsoid> = input_index
+            .par_iter()
+            .map(|&i| shapes[i as usize])
+            .collect();
+        bounds = refit_to_ellipsoids(&mut nodes, &balls, &shapes);
+        flatten_ms += ms_since(refit_start);
+        shapes
+    };
     let stats = BuildStats::measure(&nodes, balls.len(), [prepare_ms, build_ms, flatten_ms]);
     Ok(Bvh {
         nodes,
         input_index,
         balls,
+        shapes,
         kernel,
         threshold,
         bounds,
         stats,
     })
+}
+
+/// Shrinks every box to the union of its ellipsoids' exact boxes (leaves, then their parents:
+/// a child comes after its parent in the depth-first order); returns the root's box.
+fn refit_to_ellipsoids(nodes: &mut [BvhNode], balls: &[Ball], shapes: &[Ellipsoid]) -> Aabb {
+    for index in (0..nodes.len()).rev() {
+        let node = nodes[index];
+        let bounds = if node.is_leaf() {
+            let first = node.first as usize;
+            (first..first + node.ball_count()).fold(Aabb::EMPTY, |acc, k| {
+                let half = shapes[k].half_extents();
+                let center = balls[k].center();
+                acc.union(&Aabb::new(center - half, center + half))
+            })
+        } else {
+            nodes[index + 1]
+                .bounds()
+                .union(&nodes[node.first as usize].bounds())
+        };
+        nodes[index].bounds_min = bounds.min.to_array();
+        nodes[index].bounds_max = bounds.max.to_array();
+    }
+    nodes.first().map_or(Aabb::EMPTY, BvhNode::bounds)
 }
 
 /// The recursion above the parallel cutoff: splits, then builds both halves with `rayon::join`.

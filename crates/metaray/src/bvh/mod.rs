@@ -19,14 +19,14 @@ mod build;
 mod stats;
 mod validate;
 
-pub use build::build;
+pub use build::{build, build_shaped};
 pub use build::{BUILD_BYTES_PER_BALL, MAX_BINS};
 pub use stats::BuildStats;
 pub use validate::validate;
 
 use crate::geometry::Aabb;
 use crate::kernel::Kernel;
-use crate::model::Ball;
+use crate::model::{Ball, Ellipsoid};
 use bytemuck::{Pod, Zeroable};
 use glam::Vec3;
 
@@ -233,6 +233,9 @@ pub struct Bvh {
     pub input_index: Vec<u32>,
     /// The balls, leaf after leaf (see `input_index`).
     pub balls: Vec<Ball>,
+    /// Empty when every ball is a sphere; else the ellipsoid map of each of `balls`, in their
+    /// order.
+    pub shapes: Vec<Ellipsoid>,
     /// The falloff function.
     pub kernel: Kernel,
     /// The iso-value of the surface.
@@ -263,8 +266,9 @@ impl Bvh {
             |bounds| bounds.contains(p),
             |leaf| {
                 for (k, b) in self.leaf_balls(leaf).iter().enumerate() {
-                    if (p - b.center()).length_squared() < b.support_radius * b.support_radius {
-                        f(leaf.first + k as u32);
+                    let index = leaf.first + k as u32;
+                    if b.q_at(self.shapes.get(index as usize), p) < 1.0 {
+                        f(index);
                     }
                 }
             },

@@ -15,6 +15,13 @@ pub fn validate(bvh: &Bvh) -> Result<(), String> {
             bvh.balls.len()
         ));
     }
+    if !bvh.shapes.is_empty() && bvh.shapes.len() != bvh.balls.len() {
+        return Err(format!(
+            "{} ellipsoid maps for {} balls",
+            bvh.shapes.len(),
+            bvh.balls.len()
+        ));
+    }
     let mut seen = vec![false; bvh.balls.len()];
     for &i in &bvh.input_index {
         match seen.get_mut(i as usize) {
@@ -61,7 +68,14 @@ pub fn validate(bvh: &Bvh) -> Result<(), String> {
             }
             next_ball += count;
             for (k, ball) in bvh.leaf_balls(node).iter().enumerate() {
-                if !bounds.contains_box(&Aabb::around_sphere(ball.center(), ball.support_radius)) {
+                let support = match bvh.shapes.get(node.first as usize + k) {
+                    Some(shape) => {
+                        let half = shape.half_extents();
+                        Aabb::new(ball.center() - half, ball.center() + half)
+                    }
+                    None => Aabb::around_sphere(ball.center(), ball.support_radius),
+                };
+                if !bounds.contains_box(&support) {
                     return Err(format!(
                         "leaf {index} box misses the support of its ball {k}"
                     ));

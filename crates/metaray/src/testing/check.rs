@@ -3,10 +3,10 @@
 
 use crate::bvh::Bvh;
 use crate::geometry::{Aabb, Ray};
-use crate::model::{brute_force_field, Ball};
+use crate::model::{brute_force_field, Ball, BallSet, Ellipsoid};
 use crate::random::SplitMix64;
 use crate::trace::{closest_hit, reference_closest_hit};
-use glam::Vec3;
+use glam::{Quat, Vec3, Vec4};
 
 /// Random balls in a cube of edge `extent`, radii in `[r_min, r_max)`, a fraction of them
 /// negative (strength −0.5), the rest with strengths in [0.6, 1.4).
@@ -34,6 +34,51 @@ pub fn random_balls(
             ])
         })
         .collect()
+}
+
+/// Random rotated ellipsoids: [`random_balls`] whose supports are stretched by scales in
+/// `[0.3, 2.0)` along random axes; each ball's support radius becomes its largest semi-axis.
+pub fn random_ellipsoids(
+    rng: &mut SplitMix64,
+    count: usize,
+    extent: f32,
+    r_min: f32,
+    r_max: f32,
+    negative_fraction: f32,
+) -> BallSet {
+    let mut balls = random_balls(rng, count, extent, r_min, r_max, negative_fraction);
+    let shapes = balls
+        .iter_mut()
+        .map(|ball| {
+            let scales = Vec3::new(
+                rng.range(0.3, 2.0),
+                rng.range(0.3, 2.0),
+                rng.range(0.3, 2.0),
+            );
+            let rotation = random_rotation(rng);
+            let shape = Ellipsoid::new(ball.support_radius, scales, rotation);
+            ball.support_radius *= scales.max_element();
+            shape
+        })
+        .collect();
+    BallSet { balls, shapes }
+}
+
+/// A uniformly random rotation.
+pub fn random_rotation(rng: &mut SplitMix64) -> Quat {
+    // Normalised Gaussian-free: a random point in the 4-ball, rejected outside it.
+    loop {
+        let q = Vec4::new(
+            rng.range(-1.0, 1.0),
+            rng.range(-1.0, 1.0),
+            rng.range(-1.0, 1.0),
+            rng.range(-1.0, 1.0),
+        );
+        let length = q.length();
+        if (0.1..1.0).contains(&length) {
+            return Quat::from_vec4(q / length);
+        }
+    }
 }
 
 /// A uniformly random unit vector.
@@ -102,12 +147,14 @@ pub fn compare_with_reference(bvh: &Bvh, rays: &[Ray], step: f32, tolerance: f32
         ..Agreement::default()
     };
     for ray in rays {
-        let inside = brute_force_field(&bvh.balls, bvh.kernel, ray.origin) > bvh.threshold;
+        let inside =
+            brute_force_field(&bvh.balls, &bvh.shapes, bvh.kernel, ray.origin) > bvh.threshold;
         // Clip the reference's march to the scene box so it costs what the scene needs.
         let span = bvh.bounds.ray_interval(ray, 0.0, t_far);
         let reference = span.and_then(|(enter, exit)| {
             reference_closest_hit(
                 &bvh.balls,
+                &bvh.shapes,
                 bvh.kernel,
                 bvh.threshold,
                 ray,

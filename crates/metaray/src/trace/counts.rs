@@ -4,7 +4,7 @@
 use super::support_chord;
 use crate::bvh::Bvh;
 use crate::geometry::Ray;
-use crate::model::Ball;
+use crate::model::{Ball, Ellipsoid};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 
 /// What the tracer did, counted while [`start_counting`] is in effect (process-wide: one frame
@@ -53,20 +53,32 @@ pub fn ray_ball_pairs(bvh: &Bvh, ray: &Ray, t_min: f32, t_end: f32) -> u64 {
     let mut pairs = 0;
     let enters = |bounds: &crate::geometry::Aabb| bounds.ray_interval(ray, t_min, t_end).is_some();
     bvh.for_each_leaf_where(enters, |leaf| {
+        let first = leaf.first as usize;
         pairs += bvh
             .leaf_balls(leaf)
             .iter()
-            .filter(|ball| support_chord(ball, ray, t_min, t_end).is_some())
+            .enumerate()
+            .filter(|(k, ball)| {
+                let shape = bvh.shapes.get(first + k);
+                support_chord(ball, shape, ray, t_min, t_end).is_some()
+            })
             .count() as u64;
     });
     pairs
 }
 
-/// Slow twin of [`ray_ball_pairs`] for tests: every ball, no tree.
-pub fn reference_ray_ball_pairs(balls: &[Ball], ray: &Ray, t_min: f32, t_end: f32) -> u64 {
+/// Slow twin of [`ray_ball_pairs`] for tests: every ball (with its map, when `shapes` holds
+/// them), no tree.
+pub fn reference_ray_ball_pairs(
+    balls: &[Ball],
+    shapes: &[Ellipsoid],
+    ray: &Ray,
+    t_min: f32,
+    t_end: f32,
+) -> u64 {
     balls
         .iter()
-        .filter(|b| support_chord(b, ray, t_min, t_end).is_some())
+        .enumerate()
+        .filter(|(i, b)| support_chord(b, shapes.get(*i), ray, t_min, t_end).is_some())
         .count() as u64
 }
-

@@ -17,6 +17,7 @@ pub fn sweep_events(position: f32, chords: &[(f32, f32, RayBall)], count: usize)
         nodes: Vec::new(),
         input_index: Vec::new(),
         balls: Vec::new(),
+        shapes: Vec::new(),
         kernel: Kernel::Povray,
         threshold: 0.5,
         bounds: Aabb::default(),
