@@ -84,6 +84,8 @@ def render(
     *,
     strength: Optional[np.ndarray] = None,
     colors: Optional[np.ndarray] = None,
+    scales: Optional[np.ndarray] = None,
+    rotations: Optional[np.ndarray] = None,
     backend: str = "auto",
     threads: Optional[int] = None,
     **keywords: Any,
@@ -97,6 +99,10 @@ def render(
     ``kernel``, ``threshold``, ``width``, ``particle_radius``, ``camera_pos`` or ``lights`` (a
     list of positions). ``ground`` takes ``"auto"`` (under the balls), None or False (none), or
     a height.
+
+    ``scales`` (N, 3) and ``rotations`` (N, 4) make the balls ellipsoids: the semi-axes in radii
+    along each ball's own x, y and z, and unit quaternions w, x, y, z (normalised) turning the
+    ball's frame into the world, as a particle file's ``sx, sy, sz`` and ``qw, qx, qy, qz``.
 
     Returns (H, W, 4) float32 linear RGBA; with ``aov="depth"`` (H, W) float32 (+inf on a miss),
     ``"mask"`` (H, W) bool, ``"normal"`` (H, W, 3) float32. The GIL is released while rendering;
@@ -125,7 +131,11 @@ def render(
         sizes = _floats("radii", radii, 1)
     strengths = None if strength is None else _floats("strength", strength, 1)
     rgb = None if colors is None else _floats("colors", colors, 2)
-    return _metaray.render_arrays(points, sizes, strengths, rgb, keywords, backend, threads)
+    axes = None if scales is None else _floats("scales", scales, 2)
+    turns = None if rotations is None else _floats("rotations", rotations, 2)
+    return _metaray.render_arrays(
+        points, sizes, strengths, rgb, axes, turns, keywords, backend, threads
+    )
 
 
 def settings() -> Dict[str, Dict[str, str]]:

@@ -7,7 +7,7 @@ use glam::Vec3;
 use metaray::backend::{FnSink, FrameSink};
 use metaray::frame::{Frame, FrameImage};
 use metaray::job::RenderJob;
-use metaray::model::Ball;
+use metaray::model::{Ball, BallSet, Ellipsoid};
 use metaray::settings::{self, Settings, Value};
 use metaray::Error;
 use metaray_gpu::{BackendChoice, OpenedBackend};
@@ -303,9 +303,71 @@ fn balls_from_arrays(
     Ok(balls)
 }
 
+/// The balls' ellipsoids from `scales` (N, 3), the semi-axes in radii, and `rotations` (N, 4),
+/// unit quaternions w, x, y, z (normalised) turning each ball's frame into the world: the meaning
+/// of a particle file's `sx, sy, sz` and `qw, qx, qy, qz`. Neither: spheres.
+fn shapes_from_arrays(
+    balls: Vec<Ball>,
+    scales: Option<PyReadonlyArray2<'_, f32>>,
+    rotations: Option<PyReadonlyArray2<'_, f32>>,
+) -> PyResult<BallSet> {
+    if scales.is_none() && rotations.is_none() {
+        return Ok(BallSet::spheres(balls));
+    }
+    let n = balls.len();
+    fn view<'a>(
+        name: &str,
+        a: &'a Option<PyReadonlyArray2<'_, f32>>,
+        shape: [usize; 2],
+    ) -> PyResult<Option<numpy::ndarray::ArrayView2<'a, f32>>> {
+        match a {
+            Some(a) if a.shape() != shape => Err(bad(format!(
+                "{name}: expected shape ({}, {}), got {:?}",
+                shape[0],
+                shape[1],
+                a.shape()
+            ))),
+            _ => Ok(a.as_ref().map(|a| a.as_array())),
+        }
+    }
+    let s = view("scales", &scales, [n, 3])?;
+    let q = view("rotations", &rotations, [n, 4])?;
+    let mut set = BallSet {
+        balls,
+        shapes: Vec::with_capacity(n),
+    };
+    for (i, ball) in set.balls.iter_mut().enumerate() {
+        let scale = s
+            .as_ref()
+            .map_or(Vec3::ONE, |s| Vec3::new(s[[i, 0]], s[[i, 1]], s[[i, 2]]));
+        if !(scale.is_finite() && scale.min_element() > 0.0) {
+            return Err(bad(format!(
+                "scales[{i}] = {scale}: each must be a finite number > 0"
+            )));
+        }
+        let (w, x, y, z) = q.as_ref().map_or((1.0, 0.0, 0.0, 0.0), |q| {
+            (q[[i, 0]], q[[i, 1]], q[[i, 2]], q[[i, 3]])
+        });
+        let quaternion = glam::Vec4::new(x, y, z, w);
+        if !quaternion.is_finite() || quaternion.length_squared() < 1e-20 {
+            return Err(bad(format!(
+                "rotations[{i}] = ({w}, {x}, {y}, {z}): a quaternion must be finite and not zero"
+            )));
+        }
+        set.shapes.push(Ellipsoid::new(
+            ball.support_radius,
+            scale,
+            glam::Quat::from_vec4(quaternion),
+        ));
+        ball.support_radius *= scale.max_element();
+    }
+    set.validate().map_err(to_py_err)?;
+    Ok(set)
+}
+
 /// Renders balls given as arrays with the keywords of `metaray.render`.
 #[pyfunction]
-#[pyo3(signature = (positions, radii, strength, colors, keywords, backend, threads))]
+#[pyo3(signature = (positions, radii, strength, colors, scales, rotations, keywords, backend, threads))]
 #[allow(clippy::too_many_arguments)]
 fn render_arrays<'py>(
     py: Python<'py>,
@@ -313,11 +375,14 @@ fn render_arrays<'py>(
     radii: PyReadonlyArray1<'py, f32>,
     strength: Option<PyReadonlyArray1<'py, f32>>,
     colors: Option<PyReadonlyArray2<'py, f32>>,
+    scales: Option<PyReadonlyArray2<'py, f32>>,
+    rotations: Option<PyReadonlyArray2<'py, f32>>,
     keywords: Option<&Bound<'py, PyDict>>,
     backend: &str,
     threads: Option<usize>,
 ) -> PyResult<Bound<'py, PyAny>> {
     let balls = balls_from_arrays(positions, radii, strength, colors)?;
+    let balls = shapes_from_arrays(balls, scales, rotations)?;
     let overrides = Settings {
         balls: Some(balls),
         ..overrides_from(keywords)?

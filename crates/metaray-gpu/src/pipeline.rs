@@ -19,6 +19,7 @@ use metaray::backend::{ms_since, Backend, FrameInput, FrameSink, FrameStages, Jo
 use metaray::bvh::Bvh;
 use metaray::frame::Frame;
 use metaray::job::RenderJob;
+use metaray::model::BallSet;
 use metaray::scene::{Demo, Scene};
 use metaray::Result;
 use std::time::Instant;
@@ -74,7 +75,7 @@ impl FrameStages for HostBuildStages<'_> {
         let t = Instant::now();
         let balls = self.animator.read(ctx, motion)?;
         report.stages.animate_ms += ms_since(t);
-        let scene = job.frame_scene(&self.template, k, balls);
+        let scene = job.frame_scene(&self.template, k, BallSet::spheres(balls))?;
         let t = Instant::now();
         let bvh = self.backend.build_bvh(&scene, &job.build)?;
         report.stages.build_ms += ms_since(t);
@@ -205,7 +206,7 @@ impl FrameStages for DeviceStages<'_> {
             let finished = std::mem::replace(encoder, new_encoder()).finish();
             ctx.wait(ctx.queue.submit([finished]))
         };
-        let scene = job.frame_scene(&self.template, k, Vec::new());
+        let scene = job.frame_scene(&self.template, k, BallSet::default())?;
         let mut encoder = new_encoder();
         let t = Instant::now();
         self.animator.encode(ctx, &mut encoder, job.frames[k].time);

@@ -8,7 +8,7 @@ use metaray::camera::Camera;
 use metaray::frame::{Frame, FrameImage};
 use metaray::job::{JobFrame, RenderJob, Source};
 use metaray::kernel::Kernel;
-use metaray::model::Ball;
+use metaray::model::BallSet;
 use metaray::scene::{Ground, Scene};
 use std::collections::HashMap;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -221,7 +221,7 @@ impl FrameList {
     }
 }
 
-type Loaded = Result<Arc<Vec<Ball>>, String>;
+type Loaded = Result<Arc<BallSet>, String>;
 
 /// Frames loaded (or failed), shared by the render and read-ahead threads.
 #[derive(Default)]
@@ -397,12 +397,15 @@ impl RenderState {
                 Ok(balls) => balls,
                 Err(message) => return failed(message),
             };
-            let mut balls = balls.as_ref().clone();
-            self.job.paint_balls(&mut balls);
-            let neighbours = metaray::model::mean_neighbours(&balls);
-            let count = balls.len();
+            let balls = match self.job.shaped(balls.as_ref().clone()) {
+                Ok(balls) => balls,
+                Err(e) => return failed(e.to_string()),
+            };
+            let neighbours = metaray::model::mean_neighbours(&balls.balls);
+            let count = balls.balls.len();
             let mut scene = self.template.clone();
-            scene.balls = balls;
+            scene.balls = balls.balls;
+            scene.shapes = balls.shapes;
             look.apply(&mut scene);
             let bvh = match self.backend.build_bvh(&scene, &self.job.build) {
                 Ok(bvh) => bvh,

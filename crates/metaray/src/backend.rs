@@ -491,7 +491,7 @@ impl<'a, B: Backend + ?Sized> SerialStages<'a, B> {
             self.template_frame_tried = true;
             if let Some(frame) = &job.template_from {
                 if let Ok(balls) = job.balls_of(frame, &self.swirl) {
-                    self.template = Some(job.template_scene(&balls)?);
+                    self.template = Some(job.template_scene(&balls.balls)?);
                 }
             }
         }
@@ -502,7 +502,7 @@ impl<'a, B: Backend + ?Sized> SerialStages<'a, B> {
                 continue;
             }
             if let Ok(balls) = job.balls_of(&job.frames[j], &self.swirl) {
-                self.template = Some(job.template_scene(&balls)?);
+                self.template = Some(job.template_scene(&balls.balls)?);
             }
         }
         self.template_scanned = self.template_scanned.max(k);
@@ -530,9 +530,9 @@ impl<B: Backend + ?Sized> FrameStages for SerialStages<'_, B> {
         report.stages.animate_ms += ms_since(t);
         let template = match &self.template {
             Some(template) => template,
-            None => self.template.insert(job.template_scene(&balls)?),
+            None => self.template.insert(job.template_scene(&balls.balls)?),
         };
-        let scene = job.frame_scene(template, k, balls);
+        let scene = job.frame_scene(template, k, balls)?;
         // Refused input gets its one line before the sink announces the frame.
         job.build
             .check_budget_with(scene.balls.len(), job.settings.image_bytes())?;

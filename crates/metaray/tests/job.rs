@@ -189,7 +189,7 @@ fn given_balls_render_as_a_scene_around_them() {
     let job = RenderJob::resolve(
         None,
         &small(Overrides {
-            balls: Some(balls.clone()),
+            balls: Some(metaray::model::BallSet::spheres(balls.clone())),
             ..Overrides::default()
         }),
     )
@@ -205,7 +205,7 @@ fn given_balls_render_as_a_scene_around_them() {
     assert!(RenderJob::resolve(
         None,
         &Overrides {
-            balls: Some(bad),
+            balls: Some(metaray::model::BallSet::spheres(bad)),
             ..Overrides::default()
         }
     )
@@ -418,7 +418,11 @@ fn sph_units_follow_splashsurf() {
     let job = RenderJob::resolve(
         None,
         &small(Overrides {
-            balls: Some(vec![Ball::new(Vec3::ZERO, 1.0, 1.0)]),
+            balls: Some(metaray::model::BallSet::spheres(vec![Ball::new(
+                Vec3::ZERO,
+                1.0,
+                1.0,
+            )])),
             particle_radius: Some(r),
             ..Overrides::default()
         }),
@@ -427,7 +431,7 @@ fn sph_units_follow_splashsurf() {
     assert_eq!(job.look.kernel, Some(Kernel::Cubic));
     assert!((job.look.number("threshold").unwrap() - 0.6 * rest).abs() < 1e-6);
     match &job.source {
-        Source::Balls(b) => assert_eq!(b[0].support_radius, support),
+        Source::Balls(b) => assert_eq!(b.balls[0].support_radius, support),
         other => panic!("{other:?}"),
     }
     for (overrides, needle) in [

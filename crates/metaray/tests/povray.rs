@@ -133,3 +133,68 @@ fn masks_and_depths_match_povray() {
         );
     }
 }
+
+/// Random rotated ellipsoids (rotations that are not symmetric, scales 0.3 to 2): POV-Ray's blob
+/// components with the same `matrix` give the same mask.
+#[test]
+fn rotated_ellipsoids_match_povray() {
+    assert!(povray_available(), "POV-Ray is not installed");
+    let dir = tempfile::tempdir().unwrap();
+    for seed in 0..3u64 {
+        let mut rng = SplitMix64(2000 + seed);
+        let set = metaray::testing::check::random_ellipsoids(
+            &mut rng,
+            30 + 15 * seed as usize,
+            10.0,
+            1.5,
+            3.0,
+            0.08,
+        );
+        let mut scene = Scene::around(
+            set.balls,
+            Kernel::Povray,
+            0.5 + 0.1 * seed as f32,
+            WIDTH as f32 / HEIGHT as f32,
+        );
+        scene.shapes = set.shapes;
+        let bounds = support_bounds(&scene.balls);
+        scene.camera = Camera {
+            position: bounds.center() + Vec3::new(16.0, 10.0 - 5.0 * seed as f32, 24.0),
+            look_at: bounds.center(),
+            up: Vec3::new(0.15 * seed as f32, 1.0, 0.0),
+            fov_y_degrees: 45.0,
+        };
+        let bvh = scene.build_bvh(&BuildParams::fast()).unwrap();
+        let settings = RenderSettings {
+            width: WIDTH,
+            height: HEIGHT,
+            spp: 1,
+            max_depth: 0,
+            aov: Some(Aov::Mask),
+        };
+        let ours = match CpuBackend
+            .render_frame(&scene, &bvh, &settings, &|_| {})
+            .unwrap()
+            .image
+        {
+            FrameImage::Mask(m) => m,
+            _ => unreachable!(),
+        };
+        let pov = scene_to_pov(&scene, &settings, PovMode::Mask).unwrap();
+        assert!(pov.contains("matrix <"), "the export carries the maps");
+        run_povray(dir.path(), &pov, "mask.png", &settings, true, 2).unwrap();
+        let theirs: Vec<bool> = pov_gray(dir.path(), "mask.png")
+            .iter()
+            .map(|&v| v > 32768)
+            .collect();
+        let (mut both, mut either) = (0usize, 0usize);
+        for (a, &b) in ours.iter().map(|&m| m == 255).zip(&theirs) {
+            both += (a && b) as usize;
+            either += (a || b) as usize;
+        }
+        let iou = both as f64 / either.max(1) as f64;
+        println!("ellipsoids, seed {seed}: {either} pixels covered, IoU {iou:.5}");
+        assert!(either > 500, "seed {seed}: only {either} pixels covered");
+        assert!(iou >= 0.999, "seed {seed}: mask IoU {iou:.5} < 0.999");
+    }
+}

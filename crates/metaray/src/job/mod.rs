@@ -26,7 +26,7 @@ use crate::bvh::BuildParams;
 use crate::error::{Error, Result, SettingOrigin};
 use crate::frame::RenderSettings;
 use crate::kernel::Kernel;
-use crate::model::Ball;
+use crate::model::{Ball, BallSet};
 use crate::particles::input::with_memory_budget;
 use crate::particles::{BallOptions, Format};
 use crate::scene::{animate_swirl, support_bounds, Background, Demo, Ground, PointLight, Scene};
@@ -55,7 +55,7 @@ pub enum Source {
     Trajectory(PathBuf, Vec<crate::particles::FilePart>),
     /// Balls given directly, or one particle file's, read when the job is resolved (so that a
     /// bad file is refused before any work; the frame keeps the file's name).
-    Balls(Vec<Ball>),
+    Balls(BallSet),
 }
 
 /// What a missing or corrupt input frame does.
@@ -118,6 +118,8 @@ pub struct Look {
     pub scene_numbers: Vec<(&'static str, f32)>,
     /// One color for every ball.
     pub ball_color: Option<[f32; 3]>,
+    /// Yu & Turk's anisotropic kernels, made each frame for spherical balls.
+    pub anisotropy: Option<crate::anisotropy::AnisotropyParams>,
 }
 
 impl Look {
@@ -214,11 +216,7 @@ impl RenderJob {
 
     /// The balls of `frame`: the demo's motion at its time (from `swirl`, the demo's motion
     /// parameters), its particle file read, or the given balls.
-    pub fn balls_of(
-        &self,
-        frame: &JobFrame,
-        swirl: &[crate::scene::SwirlBall],
-    ) -> Result<Vec<Ball>> {
+    pub fn balls_of(&self, frame: &JobFrame, swirl: &[crate::scene::SwirlBall]) -> Result<BallSet> {
         with_memory_budget(self.build.memory_budget_bytes, || {
             self.balls_of_within_budget(frame, swirl)
         })
@@ -228,14 +226,14 @@ impl RenderJob {
         &self,
         frame: &JobFrame,
         swirl: &[crate::scene::SwirlBall],
-    ) -> Result<Vec<Ball>> {
+    ) -> Result<BallSet> {
         match &self.source {
-            Source::Demo(_) => Ok(animate_swirl(swirl, frame.time)),
+            Source::Demo(_) => Ok(BallSet::spheres(animate_swirl(swirl, frame.time))),
             Source::Balls(balls) => Ok(balls.clone()),
             Source::Trajectory(path, parts) => {
                 let part = &parts[frame.number as usize];
                 let particles = crate::particles::read_particles_part(path, self.format, part)?;
-                crate::particles::to_balls(path, &particles, &self.ball_options)
+                crate::particles::to_ball_set(path, &particles, &self.ball_options)
             }
             Source::Sequence(_) | Source::Collection(_) => {
                 let Some(path) = &frame.file else {
@@ -249,7 +247,7 @@ impl RenderJob {
                     });
                 };
                 let particles = crate::particles::read_particles(path, self.format)?;
-                crate::particles::to_balls(path, &particles, &self.ball_options)
+                crate::particles::to_ball_set(path, &particles, &self.ball_options)
             }
         }
     }
@@ -353,7 +351,7 @@ impl RenderJob {
         for frame in candidates {
             match self.balls_of(frame, &swirl) {
                 Ok(balls) => {
-                    let mut template = self.template_scene(&balls)?;
+                    let mut template = self.template_scene(&balls.balls)?;
                     if let Some(first) = self.frames.first() {
                         template.camera = self.camera.at(first.camera_frame, template.camera);
                     }
@@ -382,12 +380,26 @@ impl RenderJob {
 
     /// The scene of frame `k` around its balls: the template, with the job's ball color and the
     /// frame's camera.
-    pub fn frame_scene(&self, template: &Scene, k: usize, mut balls: Vec<Ball>) -> Scene {
-        self.paint_balls(&mut balls);
+    pub fn frame_scene(&self, template: &Scene, k: usize, balls: BallSet) -> Result<Scene> {
+        let balls = self.shaped(balls)?;
         let mut scene = template.clone();
-        scene.balls = balls;
+        scene.balls = balls.balls;
+        scene.shapes = balls.shapes;
         scene.camera = self.camera.at(self.frames[k].camera_frame, template.camera);
-        scene
+        Ok(scene)
+    }
+
+    /// A frame's balls as the job draws them: painted, and with anisotropic kernels made
+    /// for spherical balls when the job asks for them.
+    pub fn shaped(&self, mut balls: BallSet) -> Result<BallSet> {
+        self.paint_balls(&mut balls.balls);
+        match &self.look.anisotropy {
+            Some(params) if balls.shapes.is_empty() && !balls.balls.is_empty() => {
+                let (balls, shapes) = crate::anisotropy::anisotropic_kernels(&balls.balls, params)?;
+                Ok(BallSet { balls, shapes })
+            }
+            _ => Ok(balls),
+        }
     }
 
     /// True when the job renders a numbered series of frames (an animation, a sequence or a

@@ -8,6 +8,7 @@ use crate::bvh::BuildParams;
 use crate::error::{Error, Result, SettingOrigin};
 use crate::frame::{Aov, RenderSettings};
 use crate::kernel::Kernel;
+use crate::model::BallSet;
 use crate::particles::input::with_memory_budget;
 use crate::particles::{colormap::Colormap, BallOptions, Format};
 use crate::scene::{Demo, PointLight};
@@ -309,7 +310,7 @@ impl RenderJob {
         if let (Source::Balls(balls), Some(path)) = (&mut source, &frames[0].file) {
             *balls = with_memory_budget(build.memory_budget_bytes, || {
                 let particles = crate::particles::read_particles(path, format)?;
-                crate::particles::to_balls(path, &particles, &ball_options)
+                crate::particles::to_ball_set(path, &particles, &ball_options)
             })?;
         }
         let job = RenderJob {
@@ -334,7 +335,7 @@ impl RenderJob {
         // be rendered is refused before any work (a sequence's waits for its first frame).
         match &job.source {
             Source::Demo(_) => job.template_scene(&[]).map(drop)?,
-            Source::Balls(balls) => job.template_scene(balls).map(drop)?,
+            Source::Balls(balls) => job.template_scene(&balls.balls).map(drop)?,
             Source::Sequence(_) | Source::Collection(_) | Source::Trajectory(..) => {}
         }
         Ok(job)
@@ -396,10 +397,17 @@ impl RenderJob {
             if let Some(text) = frames_text {
                 return Err(r.bad("frames", text, "given balls make one frame"));
             }
-            crate::model::validate_balls(balls)?;
+            balls.validate()?;
             let mut balls = balls.clone();
             if let Some(sph) = sph {
-                for ball in &mut balls {
+                if !balls.shapes.is_empty() {
+                    return Err(r.bad(
+                        "particle_radius",
+                        sph.support,
+                        "sets the radius of spherical balls; given ellipsoids carry their own",
+                    ));
+                }
+                for ball in &mut balls.balls {
                     ball.support_radius = sph.support;
                 }
             }
@@ -484,7 +492,11 @@ impl RenderJob {
             ));
         }
         // Read once every setting is checked (the file may be large).
-        done(Source::Balls(Vec::new()), vec![single(Some(path))], None)
+        done(
+            Source::Balls(BallSet::default()),
+            vec![single(Some(path))],
+            None,
+        )
     }
 
     /// The image settings and the BVH build preset, with the memory budget checked against the
@@ -642,7 +654,26 @@ impl RenderJob {
             scene_numbers,
             // `color_by` colors each ball; a single material color would hide it.
             ball_color: v.color.filter(|_| v.color_by.is_none()),
+            anisotropy: Self::resolve_anisotropy(r)?,
         })
+    }
+
+    fn resolve_anisotropy(r: &Resolver) -> Result<Option<crate::anisotropy::AnisotropyParams>> {
+        let v = &r.values;
+        if v.anisotropic != Some(true) {
+            return Ok(None);
+        }
+        let defaults = crate::anisotropy::AnisotropyParams::default();
+        let params = crate::anisotropy::AnisotropyParams {
+            radius: v.aniso_radius,
+            max_ratio: v.aniso_max_ratio.unwrap_or(defaults.max_ratio),
+            min_neighbours: v
+                .aniso_min_neighbors
+                .map_or(defaults.min_neighbours, |n| n as usize),
+            smoothing: v.aniso_smoothing.unwrap_or(defaults.smoothing),
+        };
+        params.validate()?;
+        Ok(Some(params))
     }
 
     fn resolve_camera(r: &Resolver) -> CameraTrack {

@@ -28,7 +28,7 @@ pub mod xyz;
 pub use csv::{parse_csv, read_csv, to_csv};
 
 use crate::error::{Error, Result};
-use crate::model::Ball;
+use crate::model::{Ball, BallSet, Ellipsoid};
 use colormap::Colormap;
 use glam::Vec3;
 use std::path::{Path, PathBuf};
@@ -465,6 +465,76 @@ pub fn to_balls(path: &Path, particles: &Particles, options: &BallOptions) -> Re
         })?;
     }
     Ok(balls)
+}
+
+/// [`to_balls`] and, where the file gives them, the balls' ellipsoids: `sx, sy, sz`, the
+/// semi-axes as multiples of the radius along the ball's own x, y and z (1 where absent), and
+/// `qw, qx, qy, qz`, a rotation of the ball's frame into the world (normalised; identity where
+/// absent). An ellipsoidal ball's support radius becomes its largest semi-axis. A scale that is
+/// not a finite number > 0, or a quaternion that is zero or not finite, is refused with the file
+/// and the particle named.
+pub fn to_ball_set(path: &Path, particles: &Particles, options: &BallOptions) -> Result<BallSet> {
+    let mut balls = to_balls(path, particles, options)?;
+    let column = |name: &str| particles.attribute(name).filter(|a| a.components == 1);
+    let scales = ["sx", "sy", "sz"].map(column);
+    let quaternion = ["qw", "qx", "qy", "qz"].map(column);
+    let given = |set: &[Option<&Attribute>]| set.iter().filter(|a| a.is_some()).count();
+    let (scale_columns, rotation_columns) = (given(&scales), given(&quaternion));
+    if scale_columns == 0 && rotation_columns == 0 {
+        return Ok(BallSet::spheres(balls));
+    }
+    let incomplete = |names: &str| Error::Particles {
+        path: path.to_path_buf(),
+        reason: format!(
+            "ellipsoids need all of {names} or none (attributes: {})",
+            particles.attribute_names()
+        ),
+    };
+    if scale_columns % 3 != 0 {
+        return Err(incomplete("sx, sy, sz"));
+    }
+    if rotation_columns % 4 != 0 {
+        return Err(incomplete("qw, qx, qy, qz"));
+    }
+    let value = |a: &Option<&Attribute>, i: usize, default: f32| a.map_or(default, |a| a.values[i]);
+    let mut shapes = Vec::with_capacity(balls.len());
+    for (i, ball) in balls.iter_mut().enumerate() {
+        let bad = |reason: String| Error::Particle {
+            path: path.to_path_buf(),
+            index: i,
+            reason,
+        };
+        let s = glam::Vec3::new(
+            value(&scales[0], i, 1.0),
+            value(&scales[1], i, 1.0),
+            value(&scales[2], i, 1.0),
+        );
+        for (name, v) in ["sx", "sy", "sz"].iter().zip(s.to_array()) {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(bad(format!("{name} = {v} must be a finite number > 0")));
+            }
+        }
+        let q = glam::Vec4::new(
+            value(&quaternion[1], i, 0.0),
+            value(&quaternion[2], i, 0.0),
+            value(&quaternion[3], i, 0.0),
+            value(&quaternion[0], i, 1.0),
+        );
+        if !q.is_finite() || q.length_squared() < 1e-20 {
+            return Err(bad(format!(
+                "quaternion (qw, qx, qy, qz) = ({}, {}, {}, {}) must be finite and not zero",
+                q.w, q.x, q.y, q.z
+            )));
+        }
+        let shape = Ellipsoid::new(ball.support_radius, s, glam::Quat::from_vec4(q));
+        ball.support_radius *= s.max_element();
+        shape
+            .validate(i)
+            .and_then(|()| ball.validate(i))
+            .map_err(|e| bad(e.to_string()))?;
+        shapes.push(shape);
+    }
+    Ok(BallSet { balls, shapes })
 }
 
 /// The median distance from a sample of particles to their nearest neighbour (for the hint of a

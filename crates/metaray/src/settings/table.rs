@@ -8,7 +8,7 @@
 use super::{CameraKeyframe, Check, Kind, LightEntry, Spec};
 use crate::frame::Aov;
 use crate::kernel::Kernel;
-use crate::model::Ball;
+use crate::model::BallSet;
 use crate::particles::{colormap::Colormap, Format};
 use crate::scene::{Demo, Scene};
 use std::path::PathBuf;
@@ -32,7 +32,7 @@ macro_rules! settings_table {
             $( $(#[doc = $doc])+ pub $name: Option<$ty>, )*
             /// Balls given directly by a host program (arrays), instead of a demo or a file; no
             /// flag, key or keyword sets it.
-            pub balls: Option<Vec<Ball>>,
+            pub balls: Option<BallSet>,
         }
 
         /// The table: one entry per setting, in the docs' order.
@@ -193,6 +193,36 @@ settings_table! {
         section: "surface", key: "surface_threshold", flag: "--surface-threshold",
         keyword: "surface_threshold", value_name: "T", check: Check::Positive, default: "0.6",
         requires: &["particle_radius"],
+    }
+    /// Yu & Turk's anisotropic kernels for SPH data: each kernel stretched along its neighbours
+    /// (flat along a flat surface), its centre smoothed towards theirs; computed every frame
+    anisotropic: bool {
+        section: "surface", key: "anisotropic", flag: "--anisotropic", keyword: "anisotropic",
+        kind: Kind::Switch,
+    }
+    /// With anisotropic: the neighbourhood radius of the covariance
+    aniso_radius: f32 {
+        section: "surface", key: "aniso_radius", flag: "--aniso-radius", keyword: "aniso_radius",
+        value_name: "R", check: Check::Positive, default: "each ball's support radius",
+        requires: &["anisotropic"],
+    }
+    /// With anisotropic: the most one axis of a kernel may be longer than another (k_r, ≥ 1)
+    aniso_max_ratio: f32 {
+        section: "surface", key: "aniso_max_ratio", flag: "--aniso-max-ratio",
+        keyword: "aniso_max_ratio", value_name: "K", check: Check::Between(1.0, 1e6),
+        default: "4", requires: &["anisotropic"],
+    }
+    /// With anisotropic: a particle with fewer neighbours stays isotropic (N_ε)
+    aniso_min_neighbors: u32 {
+        section: "surface", key: "aniso_min_neighbors", flag: "--aniso-min-neighbors",
+        keyword: "aniso_min_neighbors", value_name: "N", kind: Kind::Count, default: "25",
+        requires: &["anisotropic"],
+    }
+    /// With anisotropic: how far each centre moves towards its neighbours' weighted mean (λ, 0 to 1)
+    aniso_smoothing: f32 {
+        section: "surface", key: "aniso_smoothing", flag: "--aniso-smoothing",
+        keyword: "aniso_smoothing", value_name: "L", check: Check::Between(0.0, 1.0),
+        default: "0.9", requires: &["anisotropic"],
     }
     /// Camera position; without a camera a file's balls are framed (pinhole, right-handed, y up)
     camera_pos: [f32; 3] {

@@ -116,8 +116,28 @@ pub fn scene_to_pov(scene: &Scene, settings: &RenderSettings, mode: PovMode) -> 
         }
     }
     writeln!(pov, "blob {{ threshold {}", scene.threshold).ok();
-    for ball in &scene.balls {
+    for (i, ball) in scene.balls.iter().enumerate() {
         let [x, y, z] = ball.center;
+        if let Some(shape) = scene.shapes.get(i) {
+            // The unit sphere through the ball's map: POV-Ray's `matrix` maps row vectors
+            // (P′ = P·A), so its rows are the columns of the map F = M⁻¹ to the world.
+            let f = shape.matrix().inverse();
+            let [a, b, c] = [f.x_axis, f.y_axis, f.z_axis];
+            let pigment = match mode {
+                PovMode::Shaded => {
+                    let [r, g, b] = ball.color;
+                    format!(" pigment {{ rgb <{r}, {g}, {b}> }}")
+                }
+                _ => String::new(),
+            };
+            writeln!(
+                pov,
+                "  sphere {{ <0, 0, 0>, 1, {}{pigment} matrix <{}, {}, {}, {}, {}, {}, {}, {}, {}, {x}, {y}, {z}> }}",
+                ball.strength, a.x, a.y, a.z, b.x, b.y, b.z, c.x, c.y, c.z
+            )
+            .ok();
+            continue;
+        }
         match mode {
             PovMode::Shaded => {
                 let [r, g, b] = ball.color;
