@@ -21,17 +21,22 @@ pub fn read_csv_particles(path: &Path) -> Result<super::Particles> {
     if !has_radius {
         particles.attributes.retain(|a| a.name != "radius");
     }
-    particles.attributes.extend(extra_columns(&text));
+    particles.attributes.extend(extra_columns(&text, path)?);
     Ok(particles)
 }
 
-fn extra_columns(text: &str) -> Vec<super::Attribute> {
+/// The columns an ellipsoid reads ([`super::to_ball_set`]): a value that is not a finite
+/// number there is refused with its line, not left out.
+const SHAPE_COLUMNS: [&str; 7] = ["sx", "sy", "sz", "qw", "qx", "qy", "qz"];
+
+fn extra_columns(text: &str, path: &Path) -> Result<Vec<super::Attribute>> {
     let mut rows = text
         .lines()
-        .map(str::trim)
-        .filter(|l| !l.is_empty() && !l.starts_with('#'));
-    let Some(header) = rows.next() else {
-        return Vec::new();
+        .enumerate()
+        .map(|(i, l)| (i + 1, l.trim()))
+        .filter(|(_, l)| !l.is_empty() && !l.starts_with('#'));
+    let Some((_, header)) = rows.next() else {
+        return Ok(Vec::new());
     };
     let names: Vec<String> = header
         .split(',')
@@ -42,21 +47,33 @@ fn extra_columns(text: &str) -> Vec<super::Attribute> {
         .iter()
         .map(|n| (!known.contains(&n.as_str())).then(Vec::new))
         .collect();
-    for row in rows {
-        for (field, column) in row.split(',').map(str::trim).zip(columns.iter_mut()) {
+    for (line, row) in rows {
+        for ((field, column), name) in row
+            .split(',')
+            .map(str::trim)
+            .zip(columns.iter_mut())
+            .zip(&names)
+        {
             if let Some(values) = column {
                 match field.parse::<f32>() {
                     Ok(v) if v.is_finite() => values.push(v),
+                    _ if SHAPE_COLUMNS.contains(&name.as_str()) => {
+                        return Err(Error::Parse {
+                            path: path.to_path_buf(),
+                            line,
+                            reason: format!("column '{name}': {field} is not a finite number"),
+                        })
+                    }
                     _ => *column = None,
                 }
             }
         }
     }
-    names
+    Ok(names
         .into_iter()
         .zip(columns)
         .filter_map(|(name, values)| values.map(|v| super::Attribute::scalar(name, v)))
-        .collect()
+        .collect())
 }
 
 fn read_text(path: &Path) -> Result<String> {
