@@ -3,7 +3,8 @@
 //! stretched along its neighbours, flat along a flat surface and thin along a thin sheet, and its
 //! centre is smoothed towards theirs.
 //!
-//! For particle i with neighbourhood radius rᵢ, the neighbours j within rᵢ weigh
+//! For particle i with neighbourhood radius rᵢ (twice its support radius unless given), the
+//! neighbours j within rᵢ weigh
 //! wᵢⱼ = 1 − (|xⱼ − xᵢ|/rᵢ)³. Their weighted mean x̄ᵢ and weighted covariance Cᵢ give, by an
 //! eigen-decomposition Cᵢ = R·diag(σ₁ ≥ σ₂ ≥ σ₃)·Rᵀ, the kernel's axes R. The paper's stretches
 //! σ̃ = (σ₁, max(σ₂, σ₁/k_r), max(σ₃, σ₁/k_r)) are normalised to a product of one, s = σ̃/∛(σ̃₁σ̃₂σ̃₃),
@@ -25,7 +26,9 @@ use rayon::prelude::*;
 /// How the kernels are stretched; the defaults are Yu & Turk's.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct AnisotropyParams {
-    /// The neighbourhood radius rᵢ; `None`: each ball's support radius.
+    /// The neighbourhood radius rᵢ; `None`: twice each ball's support radius (Yu & Turk's
+    /// rᵢ = 2hᵢ: within one support a particle of a fluid's top layer has about 17 neighbours
+    /// at rest, fewer than N_ε, and would stay round).
     pub radius: Option<f32>,
     /// k_r: the most one axis may be longer than another.
     pub max_ratio: f32,
@@ -136,7 +139,7 @@ pub fn anisotropic_kernels(
     params: &AnisotropyParams,
 ) -> Result<(Vec<Ball>, Vec<Ellipsoid>)> {
     params.validate()?;
-    let radius_of = |b: &Ball| params.radius.unwrap_or(b.support_radius);
+    let radius_of = |b: &Ball| params.radius.unwrap_or(2.0 * b.support_radius);
     let supports: Vec<Ball> = balls
         .iter()
         .map(|b| Ball {

@@ -194,3 +194,75 @@ fn ball_sets_reject_bad_maps() {
     };
     assert!(set.validate().unwrap_err().to_string().contains("ball 0"));
 }
+
+/// A fluid at rest: a jittered lattice at spacing 2r in a box, in splashsurf's units (support
+/// 4r, the cubic kernel, threshold 0.6 of the rest field). Vertical rays over the middle of its
+/// top face hit the surface; the RMS angle of the surface normals there from vertical is at
+/// least 3× smaller with Yu & Turk's kernels than with isotropic ones.
+#[test]
+fn anisotropic_kernels_flatten_the_top_of_a_fluid_at_rest() {
+    use metaray::anisotropy::{anisotropic_kernels, AnisotropyParams};
+    let r = 0.05f32;
+    let spacing = 2.0 * r;
+    let support = 4.0 * r;
+    let (nx, ny, nz) = (16, 6, 16);
+    let mut rng = SplitMix64(77);
+    let mut balls = Vec::new();
+    for i in 0..nx {
+        for j in 0..ny {
+            for k in 0..nz {
+                let jitter = Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32()) - 0.5;
+                let p = Vec3::new(i as f32, j as f32, k as f32) * spacing + jitter * (0.4 * r);
+                balls.push(Ball::new(p, support, 1.0));
+            }
+        }
+    }
+    let threshold = 0.6 * metaray::job::rest_field(Kernel::Cubic, support, spacing);
+    let iso = bvh::build(
+        balls.clone(),
+        Kernel::Cubic,
+        threshold,
+        &BuildParams::fast(),
+    )
+    .unwrap();
+    let (stretched, shapes) = anisotropic_kernels(&balls, &AnisotropyParams::default()).unwrap();
+    let aniso = bvh::build_shaped(
+        stretched,
+        shapes,
+        Kernel::Cubic,
+        threshold,
+        &BuildParams::fast(),
+    )
+    .unwrap();
+    let top = (ny - 1) as f32 * spacing + 2.0;
+    let rms_angle = |tree: &metaray::bvh::Bvh| {
+        let (mut sum, mut count) = (0.0f64, 0usize);
+        let (lo, hi) = (0.3 * nx as f32 * spacing, 0.6 * nx as f32 * spacing);
+        for a in 0..40 {
+            for b in 0..40 {
+                let x = lo + (hi - lo) * (a as f32 + 0.5) / 40.0;
+                let z = lo + (hi - lo) * (b as f32 + 0.5) / 40.0;
+                let ray = Ray::new(Vec3::new(x, top, z), Vec3::NEG_Y);
+                let hit = closest_hit(tree, &ray, 0.0, f32::INFINITY, false).expect("the top face");
+                let normal = -metaray::trace::surface_sample(tree, ray.at(hit.t))
+                    .gradient
+                    .normalize();
+                let angle = normal.dot(Vec3::Y).clamp(-1.0, 1.0).acos() as f64;
+                sum += angle * angle;
+                count += 1;
+            }
+        }
+        (sum / count as f64).sqrt()
+    };
+    let (iso_angle, aniso_angle) = (rms_angle(&iso), rms_angle(&aniso));
+    println!(
+        "RMS normal angle from vertical: isotropic {:.2}°, anisotropic {:.2}° ({:.1}× flatter)",
+        iso_angle.to_degrees(),
+        aniso_angle.to_degrees(),
+        iso_angle / aniso_angle
+    );
+    assert!(
+        iso_angle > 3.0 * aniso_angle,
+        "{iso_angle} against {aniso_angle}"
+    );
+}

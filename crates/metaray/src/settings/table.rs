@@ -203,7 +203,7 @@ settings_table! {
     /// With anisotropic: the neighbourhood radius of the covariance
     aniso_radius: f32 {
         section: "surface", key: "aniso_radius", flag: "--aniso-radius", keyword: "aniso_radius",
-        value_name: "R", check: Check::Positive, default: "each ball's support radius",
+        value_name: "R", check: Check::Positive, default: "twice each ball's support radius",
         requires: &["anisotropic"],
     }
     /// With anisotropic: the most one axis of a kernel may be longer than another (k_r, ≥ 1)
