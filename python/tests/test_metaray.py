@@ -284,3 +284,29 @@ def test_keywords_are_the_settings_table():
     glass = metaray.render(np.zeros((1, 3)), 1.0, width=24, height=18, backend="cpu",
                            transparency=0.9)
     assert np.abs(opaque - glass).max() > 0.05
+
+
+def test_scales_and_rotations_make_ellipsoids_as_the_clis_csv_columns(tmp_path):
+    """render(scales=, rotations=) means what a CSV's sx, sy, sz and qw, qx, qy, qz mean: the
+    same picture as the CLI's, and not the spheres'."""
+    positions = np.array([[0, 0, 0], [1.2, 0.3, 0]], dtype=np.float32)
+    radii = np.array([1.0, 1.0], dtype=np.float32)
+    scales = np.array([[2.0, 0.5, 0.7], [0.6, 1.5, 0.8]], dtype=np.float32)
+    rotations = np.array([[0.9, 0.3, 0.2, 0.1], [0.5, -0.5, 0.5, 0.5]], dtype=np.float32)
+    look = dict(width=64, height=48, camera_pos=[0, 1, 9], look_at=[0, 0, 0])
+    ours = metaray.render(positions, radii, scales=scales, rotations=rotations, backend="cpu", **look)
+    spheres = metaray.render(positions, radii, backend="cpu", **look)
+    assert np.abs(ours - spheres).mean() > 0.01
+    rows = ["x,y,z,radius,sx,sy,sz,qw,qx,qy,qz"] + [
+        ",".join(str(float(v)) for v in [*p, r, *s, *q])
+        for p, r, s, q in zip(positions, radii, scales, rotations)
+    ]
+    (tmp_path / "e.csv").write_text("\n".join(rows) + "\n")
+    out = cli("render", "--particles", "e.csv", "--backend", "cpu", "--width", 64, "--height", 48,
+              "--camera-pos", "0,1,9", "--look-at", "0,0,0", "-o", "e.png", cwd=tmp_path)
+    assert out.returncode == 0, out.stderr
+    assert np.array_equal(png(tmp_path / "e.png")[..., :3], metaray.to_srgb8(ours)[..., :3])
+    with pytest.raises(ValueError, match=r"scales\[1\]"):
+        metaray.render(positions, radii, scales=np.array([[1, 1, 1], [1, -1, 1]], dtype=np.float32))
+    with pytest.raises(ValueError, match=r"rotations\[0\]"):
+        metaray.render(positions, radii, rotations=np.zeros((2, 4), dtype=np.float32))

@@ -82,6 +82,10 @@ pub struct BenchArgs {
     /// Workloads rendered by POV-Ray too (same frame, same run).
     #[arg(long, value_delimiter = ',', default_value = "fluid-20k,molecule-20k")]
     povray_workloads: Vec<String>,
+    /// Fluid workloads for the anisotropy table: Yu & Turk's pass, and the anisotropic frame
+    /// against the isotropic one (480×360 shaded, the same run).
+    #[arg(long, value_delimiter = ',', default_value = "fluid-20k,fluid-1m")]
+    anisotropy: Vec<String>,
     /// Skip the POV-Ray comparison.
     #[arg(long)]
     no_povray: bool,
@@ -248,6 +252,44 @@ fn workload_table(
     Ok(())
 }
 
+/// Yu & Turk's pass on fluid workloads: its time, and the anisotropic frame (the pass, the
+/// ellipsoids' build and trace) against the isotropic one, measured side by side.
+fn anisotropy_table(workloads: &[Workload]) -> Result<(), Failure> {
+    use metaray::anisotropy::{anisotropic_kernels, AnisotropyParams};
+    let settings = RenderSettings::new(480, 360);
+    println!("## Anisotropic kernels (Yu & Turk, default parameters; 480×360 shaded, CPU backend)");
+    println!();
+    println!("| scene | balls | pass ms | isotropic frame ms (build + trace) | anisotropic frame ms (pass + build + trace) | pass / isotropic trace | anisotropic / isotropic frame |");
+    println!("|---|---:|---:|---:|---:|---:|---:|");
+    for &workload in workloads {
+        let scene = workload.scene(settings.width as f32 / settings.height as f32);
+        let start = Instant::now();
+        let bvh = build_demo(&scene)?;
+        let frame = CpuBackend.render_frame(&scene, &bvh, &settings, &|_| {})?;
+        let iso_ms = start.elapsed().as_secs_f64() * 1e3;
+        let start = Instant::now();
+        let (balls, shapes) = anisotropic_kernels(&scene.balls, &AnisotropyParams::default())?;
+        let pass_ms = start.elapsed().as_secs_f64() * 1e3;
+        let stretched = Scene {
+            balls,
+            shapes,
+            ..scene.clone()
+        };
+        let aniso_bvh = build_demo(&stretched)?;
+        CpuBackend.render_frame(&stretched, &aniso_bvh, &settings, &|_| {})?;
+        let aniso_ms = start.elapsed().as_secs_f64() * 1e3;
+        println!(
+            "| {} | {} | {pass_ms:.1} | {iso_ms:.0} | {aniso_ms:.0} | {:.2} | {:.2}× |",
+            workload.name(),
+            scene.balls.len(),
+            pass_ms / frame.trace_ms,
+            aniso_ms / iso_ms
+        );
+    }
+    println!();
+    Ok(())
+}
+
 pub fn run(args: BenchArgs) -> Result<(), Failure> {
     let demos = args.demo.resolve()?;
     if args.repeats == 0 {
@@ -255,6 +297,7 @@ pub fn run(args: BenchArgs) -> Result<(), Failure> {
     }
     let povray_demos = parse_all(&args.povray_demos, demo_named)?;
     let workloads = parse_all(&args.workloads, workload_named)?;
+    let anisotropy = parse_all(&args.anisotropy, workload_named)?;
     let povray_workloads = parse_all(&args.povray_workloads, workload_named)?;
     println!(
         "metaray bench: {} threads, {}",
@@ -346,6 +389,7 @@ pub fn run(args: BenchArgs) -> Result<(), Failure> {
         }
     }
     workload_table(&args, &workload_rows, &povray_workloads)?;
+    anisotropy_table(&anisotropy)?;
     let agreement = intersector_agreement(args.agreement_scenes);
     println!("## Intersector against the dense-stepping reference");
     println!();

@@ -20,7 +20,7 @@ use crate::bvh::{BuildParams, Bvh};
 use crate::error::{Error, Result};
 use crate::kernel::Kernel;
 use crate::model::{symmetric_eigen, Ball, Ellipsoid};
-use glam::{DMat3, DVec3, Mat3, Vec3};
+use glam::{Mat3, Vec3};
 use rayon::prelude::*;
 
 /// How the kernels are stretched; the defaults are Yu & Turk's.
@@ -84,32 +84,46 @@ impl AnisotropyParams {
 
 /// One particle's neighbourhood: the weighted mean offset and covariance, and the neighbour count.
 struct Neighbourhood {
-    mean: DVec3,
-    covariance: DMat3,
+    mean: Vec3,
+    covariance: Mat3,
     neighbours: usize,
 }
 
-/// The neighbourhood of `balls[i]` within `radius`, found on `tree` (whose supports have the
-/// neighbourhood radii).
+/// The neighbourhood of the particle at `center` within `radius`, found on `tree` (whose
+/// supports have the neighbourhood radii). Sums in f32 over offsets from the particle (at most
+/// `radius` long, so no cancellation), the covariance's six distinct entries.
 fn neighbourhood(tree: &Bvh, center: Vec3, radius: f32) -> Neighbourhood {
-    let (mut weight, mut first, mut second, mut neighbours) = (0.0, DVec3::ZERO, DMat3::ZERO, 0);
+    let inv_r2 = 1.0 / (radius * radius);
+    let (mut weight, mut first, mut neighbours) = (0.0f32, Vec3::ZERO, 0);
+    // xx, yy, zz, xy, xz, yz
+    let mut second = [0.0f32; 6];
     tree.for_each_ball_at(center, |j| {
-        let offset = (tree.balls[j as usize].center() - center).as_dvec3();
-        let d = offset.length() / radius as f64;
-        if d >= 1.0 {
+        let offset = tree.balls[j as usize].center() - center;
+        let d2 = offset.length_squared() * inv_r2;
+        if d2 >= 1.0 {
             return;
         }
-        if d > 0.0 {
+        if d2 > 0.0 {
             neighbours += 1;
         }
-        let w = 1.0 - d * d * d;
+        let w = 1.0 - d2 * d2.sqrt();
         weight += w;
         first += offset * w;
-        second += DMat3::from_cols(offset * offset.x, offset * offset.y, offset * offset.z) * w;
+        let wo = offset * w;
+        second[0] += wo.x * offset.x;
+        second[1] += wo.y * offset.y;
+        second[2] += wo.z * offset.z;
+        second[3] += wo.x * offset.y;
+        second[4] += wo.x * offset.z;
+        second[5] += wo.y * offset.z;
     });
     let mean = first / weight;
-    let covariance =
-        second * (1.0 / weight) - DMat3::from_cols(mean * mean.x, mean * mean.y, mean * mean.z);
+    let [xx, yy, zz, xy, xz, yz] = second.map(|v| v / weight);
+    let covariance = Mat3::from_cols(
+        Vec3::new(xx, xy, xz),
+        Vec3::new(xy, yy, yz),
+        Vec3::new(xz, yz, zz),
+    ) - Mat3::from_cols(mean * mean.x, mean * mean.y, mean * mean.z);
     Neighbourhood {
         mean,
         covariance,
@@ -117,19 +131,27 @@ fn neighbourhood(tree: &Bvh, center: Vec3, radius: f32) -> Neighbourhood {
     }
 }
 
-/// The kernel of a particle with this neighbourhood: its support radius `radius` stretched.
-fn stretched(n: &Neighbourhood, radius: f32, params: &AnisotropyParams) -> Ellipsoid {
+/// The kernel of a particle with this neighbourhood, its support radius `radius` stretched, and
+/// its largest semi-axis.
+fn stretched(n: &Neighbourhood, radius: f32, params: &AnisotropyParams) -> (Ellipsoid, f32) {
+    let round = (
+        Ellipsoid::from_axes(radius, Vec3::ONE, Mat3::IDENTITY),
+        radius,
+    );
     if n.neighbours < params.min_neighbours {
-        return Ellipsoid::from_axes(radius, Vec3::ONE, Mat3::IDENTITY);
+        return round;
     }
-    let (values, vectors) = symmetric_eigen(n.covariance.as_mat3());
+    let (values, vectors) = symmetric_eigen(n.covariance);
     let largest = values.max_element();
     if largest.is_nan() || largest <= 0.0 {
-        return Ellipsoid::from_axes(radius, Vec3::ONE, Mat3::IDENTITY);
+        return round;
     }
     let clamped = values.max(Vec3::splat(largest / params.max_ratio));
     let scales = clamped / (clamped.x * clamped.y * clamped.z).cbrt();
-    Ellipsoid::from_axes(radius, scales, vectors)
+    (
+        Ellipsoid::from_axes(radius, scales, vectors),
+        radius * scales.max_element(),
+    )
 }
 
 /// Yu & Turk's kernels for `balls` (see the module's text): the balls with smoothed centres and
@@ -153,11 +175,11 @@ pub fn anisotropic_kernels(
         .map(|ball| {
             let center = ball.center();
             let n = neighbourhood(&tree, center, radius_of(ball));
-            let shape = stretched(&n, ball.support_radius, params);
-            let smoothed = center.as_dvec3() + n.mean * params.smoothing as f64;
+            let (shape, reach) = stretched(&n, ball.support_radius, params);
+            let smoothed = center + n.mean * params.smoothing;
             let ball = Ball {
-                center: smoothed.as_vec3().to_array(),
-                support_radius: shape.largest_semi_axis(),
+                center: smoothed.to_array(),
+                support_radius: reach,
                 ..*ball
             };
             (ball, shape)
