@@ -235,11 +235,16 @@ pub fn field_sample<'a>(
     for &i in indices {
         let ball = &balls[i as usize];
         let offset = p - ball.center();
-        let (q, q_gradient) = match shapes.get(i as usize) {
-            Some(shape) => shape.q_and_gradient(offset),
+        // q and ∇q = 2·offset/R² for a sphere, 2·MᵀM·offset through a map (the sphere's
+        // factors multiplied in the order the spherical path always used).
+        let (q, q_gradient, factor) = match shapes.get(i as usize) {
+            Some(shape) => {
+                let (q, gradient) = shape.q_and_gradient(offset);
+                (q, gradient, 1.0)
+            }
             None => {
                 let inv_r2 = 1.0 / (ball.support_radius * ball.support_radius);
-                (offset.length_squared() * inv_r2, offset * (2.0 * inv_r2))
+                (offset.length_squared() * inv_r2, offset, 2.0 * inv_r2)
             }
         };
         if q >= 1.0 {
@@ -248,7 +253,7 @@ pub fn field_sample<'a>(
         let (k, slope) = kernel.value_and_slope(q);
         let contribution = ball.strength * k;
         value += contribution;
-        gradient += q_gradient * (ball.strength * slope);
+        gradient += q_gradient * (ball.strength * slope * factor);
         if contribution > 0.0 {
             color += Vec3::from_array(ball.color) * contribution;
             weight += contribution;

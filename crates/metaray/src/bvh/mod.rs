@@ -267,7 +267,13 @@ impl Bvh {
             |leaf| {
                 for (k, b) in self.leaf_balls(leaf).iter().enumerate() {
                     let index = leaf.first + k as u32;
-                    if b.q_at(self.shapes.get(index as usize), p) < 1.0 {
+                    let inside = match self.shapes.get(index as usize) {
+                        Some(shape) => shape.q(p - b.center()) < 1.0,
+                        None => {
+                            (p - b.center()).length_squared() < b.support_radius * b.support_radius
+                        }
+                    };
+                    if inside {
                         f(index);
                     }
                 }
