@@ -166,3 +166,47 @@ fn anisotropic_kernels_render_sph_data_and_change_the_surface() {
         |dir| write(dir, "fluid.csv", &csv),
     );
 }
+
+#[test]
+fn a_ply_with_the_same_columns_renders_the_same_ellipsoids() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    write(d, "e.csv", ELLIPSOIDS);
+    let rows: Vec<&str> = ELLIPSOIDS.lines().skip(1).collect();
+    let mut ply = format!("ply\nformat ascii 1.0\nelement vertex {}\n", rows.len());
+    for name in [
+        "x", "y", "z", "radius", "sx", "sy", "sz", "qw", "qx", "qy", "qz",
+    ] {
+        ply += &format!("property float {name}\n");
+    }
+    ply += "end_header\n";
+    for row in &rows {
+        ply += &row.replace(',', " ");
+        ply += "\n";
+    }
+    write(d, "e.ply", &ply);
+    let size = [
+        "--width",
+        "64",
+        "--height",
+        "48",
+        "--camera-pos",
+        "0,1,9",
+        "--look-at",
+        "0,0,0",
+    ];
+    metaray_ok(
+        &["render", "--particles", "e.csv", "-o", "csv.png"],
+        &size,
+        d,
+    );
+    metaray_ok(
+        &["render", "--particles", "e.ply", "-o", "ply.png"],
+        &size,
+        d,
+    );
+    assert_eq!(
+        std::fs::read(d.join("csv.png")).unwrap(),
+        std::fs::read(d.join("ply.png")).unwrap()
+    );
+}
