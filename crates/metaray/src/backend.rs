@@ -83,19 +83,29 @@ pub struct CpuFallback<B> {
     pub notice: Box<dyn Fn(&crate::Error) + Send + Sync>,
 }
 
+impl<B> CpuFallback<B> {
+    /// `tried` as it is, unless the device failed: then `notice` is told and the CPU's answer
+    /// (`on_cpu`) taken.
+    fn or_on_cpu<T>(&self, tried: Result<T>, on_cpu: impl FnOnce() -> Result<T>) -> Result<T> {
+        match tried {
+            Err(e) if e.is_device_failure() => {
+                (self.notice)(&e);
+                on_cpu()
+            }
+            result => result,
+        }
+    }
+}
+
 impl<B: Backend> Backend for CpuFallback<B> {
     fn name(&self) -> String {
         self.primary.name()
     }
 
     fn build_bvh(&self, scene: &Scene, params: &crate::bvh::BuildParams) -> Result<Bvh> {
-        match self.primary.build_bvh(scene, params) {
-            Err(e) if e.is_device_failure() => {
-                (self.notice)(&e);
-                scene.build_bvh(params)
-            }
-            result => result,
-        }
+        self.or_on_cpu(self.primary.build_bvh(scene, params), || {
+            scene.build_bvh(params)
+        })
     }
 
     fn render_frame_until(
@@ -106,16 +116,12 @@ impl<B: Backend> Backend for CpuFallback<B> {
         progress: &(dyn Fn(u32) + Sync),
         cancel: &AtomicBool,
     ) -> Result<Frame> {
-        match self
+        let tried = self
             .primary
-            .render_frame_until(scene, bvh, settings, progress, cancel)
-        {
-            Err(e) if e.is_device_failure() => {
-                (self.notice)(&e);
-                CpuBackend.render_frame_until(scene, bvh, settings, progress, cancel)
-            }
-            result => result,
-        }
+            .render_frame_until(scene, bvh, settings, progress, cancel);
+        self.or_on_cpu(tried, || {
+            CpuBackend.render_frame_until(scene, bvh, settings, progress, cancel)
+        })
     }
 
     fn build_and_render(
@@ -126,16 +132,12 @@ impl<B: Backend> Backend for CpuFallback<B> {
         progress: &(dyn Fn(u32) + Sync),
         cancel: &AtomicBool,
     ) -> Result<(Frame, crate::bvh::BuildStats)> {
-        match self
+        let tried = self
             .primary
-            .build_and_render(scene, params, settings, progress, cancel)
-        {
-            Err(e) if e.is_device_failure() => {
-                (self.notice)(&e);
-                CpuBackend.build_and_render(scene, params, settings, progress, cancel)
-            }
-            result => result,
-        }
+            .build_and_render(scene, params, settings, progress, cancel);
+        self.or_on_cpu(tried, || {
+            CpuBackend.build_and_render(scene, params, settings, progress, cancel)
+        })
     }
 
     fn render_frames(&self, job: &RenderJob, sink: &mut dyn FrameSink) -> Result<JobReport> {
@@ -143,19 +145,16 @@ impl<B: Backend> Backend for CpuFallback<B> {
             inner: sink,
             delivered: Vec::new(),
         };
-        match self.primary.render_frames(job, &mut tracked) {
-            Err(e) if e.is_device_failure() => {
-                (self.notice)(&e);
-                let delivered = tracked.delivered;
-                let rest = job.with_frames(|f| !delivered.contains(&f.number));
-                let mut report = CpuBackend.render_frames(&rest, tracked.inner)?;
-                let mut rendered = delivered;
-                rendered.append(&mut report.rendered);
-                report.rendered = rendered;
-                Ok(report)
-            }
-            result => result,
-        }
+        let tried = self.primary.render_frames(job, &mut tracked);
+        self.or_on_cpu(tried, || {
+            let delivered = tracked.delivered;
+            let rest = job.with_frames(|f| !delivered.contains(&f.number));
+            let mut report = CpuBackend.render_frames(&rest, tracked.inner)?;
+            let mut rendered = delivered;
+            rendered.append(&mut report.rendered);
+            report.rendered = rendered;
+            Ok(report)
+        })
     }
 }
 
