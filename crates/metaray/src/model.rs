@@ -135,8 +135,8 @@ impl BallSet {
     }
 }
 
-/// Checks that `shapes` is empty or one map per ball, each sound and inside its ball's
-/// `support_radius`.
+/// Checks that `shapes` is empty or one map per ball, each sound and with its box inside its
+/// ball's `support_radius`.
 pub fn validate_shapes(balls: &[Ball], shapes: &[Ellipsoid]) -> Result<()> {
     if shapes.is_empty() {
         return Ok(());
@@ -152,20 +152,25 @@ pub fn validate_shapes(balls: &[Ball], shapes: &[Ellipsoid]) -> Result<()> {
             ),
         });
     }
-    for (i, (ball, shape)) in balls.iter().zip(shapes).enumerate() {
-        shape.validate(i)?;
-        let reach = shape.largest_semi_axis();
-        if reach > ball.support_radius * (1.0 + 1e-4) {
-            return Err(Error::InvalidBall {
-                index: i,
-                reason: format!(
-                    "its ellipsoid reaches {reach} from the center, beyond its support radius {}",
-                    ball.support_radius
-                ),
-            });
-        }
-    }
-    Ok(())
+    // Every build checks its maps: cheap tests only (no eigen-decomposition per ball). A box
+    // half-extent past the support radius means the ellipsoid reaches past it.
+    shapes
+        .iter()
+        .zip(balls)
+        .enumerate()
+        .try_for_each(|(i, (shape, ball))| {
+            let reach = shape.checked_half_extents(i)?.max_element();
+            if reach > ball.support_radius * (1.0 + 1e-4) {
+                return Err(Error::InvalidBall {
+                    index: i,
+                    reason: format!(
+                        "its ellipsoid reaches {reach} from the center along an axis, beyond its support radius {}",
+                        ball.support_radius
+                    ),
+                });
+            }
+            Ok(())
+        })
 }
 
 /// Largest coordinate or radius accepted: distances squared must stay far inside `f32`'s range.

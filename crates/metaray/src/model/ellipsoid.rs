@@ -53,18 +53,24 @@ impl Ellipsoid {
 
     /// Refuses a map that cannot be traced: not finite, or singular (a zero or infinite axis).
     pub fn validate(&self, index: usize) -> Result<()> {
+        self.checked_half_extents(index).map(drop)
+    }
+
+    /// [`Ellipsoid::half_extents`], after the checks of [`Ellipsoid::validate`].
+    pub fn checked_half_extents(&self, index: usize) -> Result<Vec3> {
         let bad = |reason: String| Err(Error::InvalidBall { index, reason });
         if !self.to_unit.iter().flatten().all(|v| v.is_finite()) {
             return bad(format!("ellipsoid map {:?} is not finite", self.to_unit));
         }
         let det = self.matrix().determinant();
-        if !(det.abs() > 1e-30 && det.is_finite() && self.half_extents().is_finite()) {
+        let half = self.half_extents();
+        if !(det.abs() > 1e-30 && det.is_finite() && half.is_finite()) {
             return bad(format!(
                 "ellipsoid map {:?} is singular (an axis of length 0 or infinity)",
                 self.to_unit
             ));
         }
-        Ok(())
+        Ok(half)
     }
 
     /// `M` as a matrix.
