@@ -59,7 +59,8 @@ struct FrameParams {
     max_depth: u32,
     // 0: shaded radiance, 1: first hit only (mask, depth and normal AOVs).
     output_mode: u32,
-    _pad2: u32,
+    // 1 when every ball carries an ellipsoid map in `shapes`, 0 when all are spheres.
+    ellipsoids: u32,
     band_first_row: u32,
     specular: f32,
     shininess: f32,
@@ -108,6 +109,30 @@ struct TreeState {
     _pad1: u32,
 }
 @group(0) @binding(8) var<storage, read_write> tree: TreeState;
+// The balls' ellipsoid maps M (model/ellipsoid.rs) as the CPU stores them: ELLIPSOID_FLOATS
+// floats per ball, the rows of M, in the order of `balls`. With `params.ellipsoids` 0 it holds
+// one unused entry (a binding cannot be empty) and every ball is a sphere.
+@group(0) @binding(9) var<storage, read> shapes: array<f32>;
+
+const ELLIPSOID_FLOATS: u32 = 9u;
+
+// Ellipsoid::local: M·offset for ball `index`.
+fn to_unit(index: u32, offset: vec3<f32>) -> vec3<f32> {
+    let at = index * ELLIPSOID_FLOATS;
+    let r0 = vec3<f32>(shapes[at], shapes[at + 1u], shapes[at + 2u]);
+    let r1 = vec3<f32>(shapes[at + 3u], shapes[at + 4u], shapes[at + 5u]);
+    let r2 = vec3<f32>(shapes[at + 6u], shapes[at + 7u], shapes[at + 8u]);
+    return vec3<f32>(dot(r0, offset), dot(r1, offset), dot(r2, offset));
+}
+
+// Ellipsoid::q_and_gradient's gradient, 2·Mᵀ·u for u = M·offset.
+fn from_unit_gradient(index: u32, u: vec3<f32>) -> vec3<f32> {
+    let at = index * ELLIPSOID_FLOATS;
+    let r0 = vec3<f32>(shapes[at], shapes[at + 1u], shapes[at + 2u]);
+    let r1 = vec3<f32>(shapes[at + 3u], shapes[at + 4u], shapes[at + 5u]);
+    let r2 = vec3<f32>(shapes[at + 6u], shapes[at + 7u], shapes[at + 8u]);
+    return 2.0 * (r0 * u.x + r1 * u.y + r2 * u.z);
+}
 
 // The tree state's words the hot loops read, copied once per invocation.
 var<private> node_count: u32;

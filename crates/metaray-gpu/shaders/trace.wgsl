@@ -29,16 +29,41 @@ struct RayBall {
     strength: f32,
 }
 
-// (center projection, squared miss distance, half chord, 1 if the ray crosses the support).
-fn chord(ball: Ball, ray: Ray) -> vec4<f32> {
+// A ball along a ray (chord and ellipsoid_chord in trace.rs): its ray-local form and half the
+// chord inside its support; `crosses` false when the ray misses the support.
+struct Chord {
+    ball: RayBall,
+    half: f32,
+    crosses: bool,
+}
+
+// Ball `index` of the leaf order along the ray: a sphere's chord, or through its map M
+// (Ellipsoid::along) the same quadratic in t with inv_r2 = |M·d|².
+fn ball_chord(index: u32, ray: Ray) -> Chord {
+    let ball = balls[index];
+    var result = Chord(RayBall(0.0, 0.0, 0.0, ball.strength), 0.0, false);
+    if params.ellipsoids != 0u {
+        let u = to_unit(index, ray.origin - ball.center);
+        let v = to_unit(index, ray.direction);
+        let inv_r2 = dot(v, v);
+        let center_t = -dot(u, v) / inv_r2;
+        // The least squared local distance, from the offset at center_t (no cancellation).
+        let at_center = u + v * center_t;
+        let least = dot(at_center, at_center);
+        if least < 1.0 {
+            let half = sqrt((1.0 - least) / inv_r2);
+            result = Chord(RayBall(center_t, least / inv_r2, inv_r2, ball.strength), half, half > 0.0);
+        }
+        return result;
+    }
     let to_center = ball.center - ray.origin;
     let center_t = dot(to_center, ray.direction);
     let perpendicular = to_center - ray.direction * center_t;
     let miss_sq = dot(perpendicular, perpendicular);
     let r_sq = ball.support_radius * ball.support_radius;
-    var result = vec4<f32>(0.0);
     if miss_sq < r_sq {
-        result = vec4<f32>(center_t, miss_sq, sqrt(r_sq - miss_sq), 1.0);
+        let inv_r2 = 1.0 / r_sq;
+        result = Chord(RayBall(center_t, miss_sq, inv_r2, ball.strength), sqrt(r_sq - miss_sq), true);
     }
     return result;
 }
@@ -185,18 +210,16 @@ fn open_leaf(node: BvhNode, te_in: f32) -> f32 {
     var te = te_in;
     for (var k = 0u; k < node.count; k += 1u) {
         loop_iterations += 1u;
-        let ball = balls[node.first + k];
-        let c = chord(ball, ray_of_sweep);
-        if c.w == 0.0 {
+        let c = ball_chord(node.first + k, ray_of_sweep);
+        if !c.crosses {
             continue;
         }
-        let enter = c.x - c.z;
-        let exit = c.x + c.z;
+        let enter = c.ball.center_t - c.half;
+        let exit = c.ball.center_t + c.half;
         if !holds_chord(enter, exit) {
             continue;
         }
-        let rb = RayBall(c.x, c.y, 1.0 / (ball.support_radius * ball.support_radius), ball.strength);
-        te = file_chord(enter, exit, rb, te);
+        te = file_chord(enter, exit, c.ball, te);
     }
     return te;
 }
@@ -663,15 +686,27 @@ fn surface_sample(p: vec3<f32>) -> FieldSample {
         if node.count != 0u {
             for (var k = 0u; k < node.count; k += 1u) {
                 loop_iterations += 1u;
-                let ball = balls[node.first + k];
+                let index = node.first + k;
+                let ball = balls[index];
                 let offset = p - ball.center;
-                let inv_r2 = 1.0 / (ball.support_radius * ball.support_radius);
-                let q = dot(offset, offset) * inv_r2;
+                // q and ∇q: 2·offset/R² for a sphere, 2·MᵀM·offset through a map.
+                var q = 0.0;
+                var q_gradient = offset;
+                var factor = 1.0;
+                if params.ellipsoids != 0u {
+                    let u = to_unit(index, offset);
+                    q = dot(u, u);
+                    q_gradient = from_unit_gradient(index, u);
+                } else {
+                    let inv_r2 = 1.0 / (ball.support_radius * ball.support_radius);
+                    q = dot(offset, offset) * inv_r2;
+                    factor = 2.0 * inv_r2;
+                }
                 if q < 1.0 {
                     let ks = value_and_slope(params.kernel, q);
                     let contribution = ball.strength * ks.x;
                     acc.value += contribution;
-                    acc.gradient += offset * (ball.strength * ks.y * 2.0 * inv_r2);
+                    acc.gradient += q_gradient * (ball.strength * ks.y * factor);
                     if contribution > 0.0 {
                         acc.color += ball.color * contribution;
                         weight += contribution;

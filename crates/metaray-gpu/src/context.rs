@@ -163,6 +163,7 @@ impl GpuContext {
                 storage(6, false),
                 storage(7, false),
                 storage(8, false),
+                storage(9, true),
             ],
         });
         let trace_pipeline = compute_pipeline(

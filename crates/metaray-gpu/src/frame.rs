@@ -112,6 +112,8 @@ pub struct FrameBuffers {
     params: wgpu::Buffer,
     nodes: GrowableBuffer,
     balls: GrowableBuffer,
+    /// The balls' ellipsoid maps (`Bvh::shapes`), or one unused map for spheres.
+    shapes: GrowableBuffer,
     lights: GrowableBuffer,
     output: GrowableBuffer,
     status: wgpu::Buffer,
@@ -164,6 +166,7 @@ impl FrameBuffers {
             ),
             nodes: GrowableBuffer::new(ctx, "metaray nodes", storage),
             balls: GrowableBuffer::new(ctx, "metaray balls", storage),
+            shapes: GrowableBuffer::new(ctx, "metaray ellipsoid maps", storage),
             lights: GrowableBuffer::new(ctx, "metaray lights", storage),
             output: GrowableBuffer::new(ctx, "metaray output", U::STORAGE | U::COPY_SRC),
             status: create_buffer(
@@ -207,15 +210,23 @@ impl FrameBuffers {
     ) -> Result<()> {
         let nodes: &[u8] = bytemuck::cast_slice(&bvh.nodes);
         let balls: &[u8] = bytemuck::cast_slice(&bvh.balls);
+        let shapes: &[u8] = bytemuck::cast_slice(&bvh.shapes);
         check_binding(ctx, "nodes", nodes.len() as u64)?;
         check_binding(ctx, "balls", balls.len() as u64)?;
-        let mut replaced = self.prepare(ctx, scene, bvh.kernel, bvh.threshold, settings)?;
+        check_binding(ctx, "ellipsoid maps", shapes.len() as u64)?;
+        let ellipsoids = !bvh.shapes.is_empty();
+        let mut replaced =
+            self.prepare(ctx, scene, bvh.kernel, bvh.threshold, ellipsoids, settings)?;
         replaced |= self.bound_tree.is_some();
         replaced |= self.nodes.reserve(ctx, nodes.len() as u64);
         replaced |= self.balls.reserve(ctx, balls.len() as u64);
         let queue = &ctx.queue;
         queue.write_buffer(&self.nodes.buffer, 0, nodes);
         queue.write_buffer(&self.balls.buffer, 0, balls);
+        if ellipsoids {
+            replaced |= self.shapes.reserve(ctx, shapes.len() as u64);
+            queue.write_buffer(&self.shapes.buffer, 0, shapes);
+        }
         queue.write_buffer(
             &self.tree_state,
             0,
@@ -244,7 +255,8 @@ impl FrameBuffers {
         tree: &DeviceTree,
         settings: &RenderSettings,
     ) -> Result<()> {
-        let replaced = self.prepare(ctx, scene, scene.kernel, scene.threshold, settings)?;
+        // The device builds spheres only (ellipsoids build on the CPU).
+        let replaced = self.prepare(ctx, scene, scene.kernel, scene.threshold, false, settings)?;
         if replaced || self.bound_tree != Some(tree.generation) {
             self.bind_group = Some(self.bind(ctx, &tree.nodes, &tree.balls, &tree.state));
             self.bound_tree = Some(tree.generation);
@@ -261,6 +273,7 @@ impl FrameBuffers {
         scene: &Scene,
         kernel: Kernel,
         threshold: f32,
+        ellipsoids: bool,
         settings: &RenderSettings,
     ) -> Result<bool> {
         settings.validate()?;
@@ -279,6 +292,10 @@ impl FrameBuffers {
         let output_bytes = settings.width as u64 * settings.height as u64 * 16;
         check_binding(ctx, "image", output_bytes)?;
         let mut replaced = self.bind_group.is_none();
+        // A binding cannot be empty: spheres bind one unused map.
+        replaced |= self
+            .shapes
+            .reserve(ctx, size_of::<metaray::model::Ellipsoid>() as u64);
         replaced |= self.lights.reserve(ctx, lights.len() as u64);
         replaced |= self.output.reserve(ctx, output_bytes);
         self.readback.reserve(ctx, output_bytes);
@@ -286,6 +303,7 @@ impl FrameBuffers {
         queue.write_buffer(&self.lights.buffer, 0, lights);
         queue.write_buffer(&self.status, 0, &[0u8; STATUS_BYTES as usize]);
         let mut base = FrameParams::new(scene, kernel, threshold, settings);
+        base.ellipsoids = ellipsoids as u32;
         if ctx.is_software() {
             base.loop_budget = crate::layout::SOFTWARE_LOOP_BUDGET;
         }
@@ -344,6 +362,7 @@ impl FrameBuffers {
                 entry(6, &self.output.buffer),
                 entry(7, &self.status),
                 entry(8, tree_state),
+                entry(9, &self.shapes.buffer),
             ],
         })
     }
@@ -460,6 +479,7 @@ impl FrameBuffers {
         if self.bound_tree.is_some() {
             crate::build::check_tree_depth(ctx, tree.depth, tree.radix_depth)?;
         }
+        self.loop_iterations.set(loop_iterations);
         if flags != 0 {
             return Err(Error::Device {
                 reason: format!(
@@ -469,7 +489,6 @@ impl FrameBuffers {
                 ),
             });
         }
-        self.loop_iterations.set(loop_iterations);
         Ok(frame_from_pixels(&self.settings, &pixels))
     }
 }

@@ -210,20 +210,6 @@ impl GpuBackend {
         })
     }
 
-    /// The WGSL tracer has spherical balls only: a tree with ellipsoid maps is refused as a
-    /// device failure, so that `--backend auto` traces it on the CPU.
-    fn check_spheres(&self, bvh: &Bvh) -> Result<()> {
-        if bvh.shapes.is_empty() {
-            return Ok(());
-        }
-        Err(metaray::Error::Device {
-            reason: format!(
-                "{}: ellipsoidal balls are traced on the CPU only for now (the WGSL tracer has spheres); use --backend cpu or auto",
-                self.ctx.adapter_description()
-            ),
-        })
-    }
-
     /// Traces an uploaded frame: one submission per band, so that progress moves and no
     /// dispatch runs for long.
     fn trace_uploaded(
@@ -295,7 +281,6 @@ impl Backend for GpuBackend {
     ) -> Result<Frame> {
         settings.validate()?;
         scene.validate()?;
-        self.check_spheres(bvh)?;
         let start = Instant::now();
         let mut buffers = self.buffers.lock().unwrap_or_else(|p| p.into_inner());
         buffers.upload(&self.ctx, scene, bvh, settings)?;

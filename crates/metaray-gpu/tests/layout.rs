@@ -75,7 +75,7 @@ fn layouts_match_wgsl() {
         "threshold" => threshold, "kernel" => kernel,
         "epsilon_fraction" => epsilon_fraction, "relative_tolerance" => relative_tolerance,
         "max_depth" => max_depth, "output_mode" => output_mode,
-        "_pad2" => pad2, "band_first_row" => band_first_row,
+        "ellipsoids" => ellipsoids, "band_first_row" => band_first_row,
         "specular" => specular, "shininess" => shininess, "mirror" => mirror,
         "transparency" => transparency, "ior" => ior, "ambient" => ambient,
         "band_rows" => band_rows, "_pad" => pad,
@@ -181,6 +181,10 @@ fn shared_constants_match_wgsl() {
         ("KERNEL_WYVILL", Kernel::Wyvill as u32 as f64),
         ("KERNEL_WENDLAND", Kernel::Wendland as u32 as f64),
         ("KERNEL_CUBIC", Kernel::Cubic as u32 as f64),
+        (
+            "ELLIPSOID_FLOATS",
+            (size_of::<metaray::model::Ellipsoid>() / size_of::<f32>()) as f64,
+        ),
     ];
     for (name, value) in expected {
         assert_eq!(trace.get(name), Some(&value), "{name} in the trace shader");

@@ -17,7 +17,7 @@ use metaray::model::Ball;
 use metaray::random::SplitMix64;
 use metaray::render::CpuBackend;
 use metaray::scene::{animate_swirl, support_bounds, Demo, Scene};
-use metaray::testing::check::random_balls;
+use metaray::testing::check::{random_balls, random_ellipsoids};
 use metaray_gpu::{AdapterChoice, GpuAnimator, GpuBackend};
 
 /// One backend for every test of this file: opening one compiles the shaders, which takes
@@ -57,13 +57,31 @@ fn render(backend: &dyn Backend, scene: &Scene, bvh: &Bvh, settings: RenderSetti
         .unwrap_or_else(|e| panic!("{}: {e}", backend.name()))
 }
 
-/// Compares both backends on one scene in every output; returns the shaded mean difference.
-fn compare(gpu: &GpuBackend, name: &str, scene: &Scene, spp: u32, max_depth: u32) -> f64 {
-    let bvh = scene.build_bvh(&BuildParams::fast()).unwrap();
+/// [`render`] on the GPU; a refused frame names its output and the loop iterations it ran.
+fn render_gpu(gpu: &GpuBackend, scene: &Scene, bvh: &Bvh, settings: RenderSettings) -> Frame {
+    gpu.render_frame(scene, bvh, &settings, &|_| {})
+        .unwrap_or_else(|e| {
+            panic!(
+                "{:?}, {} spp: {e} (at most {} loop iterations per invocation)",
+                settings.aov,
+                settings.spp,
+                gpu.max_loop_iterations()
+            )
+        })
+}
+
+/// Masks (all but 0.1 % of pixels), depths and normals of both backends on one scene: the
+/// misfit pixel counts of each.
+fn compare_first_hits(
+    gpu: &GpuBackend,
+    name: &str,
+    scene: &Scene,
+    bvh: &Bvh,
+) -> (usize, usize, usize) {
     let cpu = CpuBackend;
     let (FrameImage::Mask(cm), FrameImage::Mask(gm)) = (
-        render(&cpu, scene, &bvh, settings(Some(Aov::Mask), 1, 0)).image,
-        render(gpu, scene, &bvh, settings(Some(Aov::Mask), 1, 0)).image,
+        render(&cpu, scene, bvh, settings(Some(Aov::Mask), 1, 0)).image,
+        render_gpu(gpu, scene, bvh, settings(Some(Aov::Mask), 1, 0)).image,
     ) else {
         panic!("mask frames")
     };
@@ -74,8 +92,8 @@ fn compare(gpu: &GpuBackend, name: &str, scene: &Scene, spp: u32, max_depth: u32
         cm.len()
     );
     let (FrameImage::Depth(cd), FrameImage::Depth(gd)) = (
-        render(&cpu, scene, &bvh, settings(Some(Aov::Depth), 1, 0)).image,
-        render(gpu, scene, &bvh, settings(Some(Aov::Depth), 1, 0)).image,
+        render(&cpu, scene, bvh, settings(Some(Aov::Depth), 1, 0)).image,
+        render_gpu(gpu, scene, bvh, settings(Some(Aov::Depth), 1, 0)).image,
     ) else {
         panic!("depth frames")
     };
@@ -90,8 +108,8 @@ fn compare(gpu: &GpuBackend, name: &str, scene: &Scene, spp: u32, max_depth: u32
         "{name}: depths differ by more than {tolerance} on {depth_off} pixels"
     );
     let (FrameImage::Normal(cn), FrameImage::Normal(gn)) = (
-        render(&cpu, scene, &bvh, settings(Some(Aov::Normal), 1, 0)).image,
-        render(gpu, scene, &bvh, settings(Some(Aov::Normal), 1, 0)).image,
+        render(&cpu, scene, bvh, settings(Some(Aov::Normal), 1, 0)).image,
+        render_gpu(gpu, scene, bvh, settings(Some(Aov::Normal), 1, 0)).image,
     ) else {
         panic!("normal frames")
     };
@@ -104,9 +122,17 @@ fn compare(gpu: &GpuBackend, name: &str, scene: &Scene, spp: u32, max_depth: u32
         normals_off as f64 <= 0.002 * cn.len() as f64,
         "{name}: normals differ on {normals_off} pixels"
     );
+    (mask_mismatch, depth_off, normals_off)
+}
+
+/// Compares both backends on one scene in every output; returns the shaded mean difference.
+fn compare(gpu: &GpuBackend, name: &str, scene: &Scene, spp: u32, max_depth: u32) -> f64 {
+    let bvh = scene.build_bvh(&BuildParams::fast()).unwrap();
+    let cpu = CpuBackend;
+    let (mask_mismatch, depth_off, normals_off) = compare_first_hits(gpu, name, scene, &bvh);
     let aov_loops = gpu.max_loop_iterations();
     let cpu_frame = render(&cpu, scene, &bvh, settings(None, spp, max_depth));
-    let gpu_frame = render(gpu, scene, &bvh, settings(None, spp, max_depth));
+    let gpu_frame = render_gpu(gpu, scene, &bvh, settings(None, spp, max_depth));
     println!(
         "{name}: at most {aov_loops} loop iterations per invocation (normals), {} (shaded)",
         gpu.max_loop_iterations()
@@ -136,7 +162,7 @@ fn compare(gpu: &GpuBackend, name: &str, scene: &Scene, spp: u32, max_depth: u32
     println!(
         "{name}: masks differ on {mask_mismatch}/{} px, depths on {depth_off}, normals on {normals_off}, \
          shaded mean |Δ| = {mean:.4}/255; rays cpu {} gpu {}",
-        cm.len(),
+        W * H,
         cpu_frame.rays,
         gpu_frame.rays
     );
@@ -156,6 +182,11 @@ fn compare(gpu: &GpuBackend, name: &str, scene: &Scene, spp: u32, max_depth: u32
 fn random_scene(seed: u64, kernel: Kernel, count: usize, negative: f32) -> Scene {
     let mut rng = SplitMix64(seed);
     let balls = random_balls(&mut rng, count, 10.0, 1.0, 2.5, negative);
+    scene_of(balls, kernel)
+}
+
+/// The balls at threshold 0.5, seen from above one corner.
+fn scene_of(balls: Vec<Ball>, kernel: Kernel) -> Scene {
     let mut scene = Scene::around(balls, kernel, 0.5, W as f32 / H as f32);
     let bounds = support_bounds(&scene.balls);
     scene.camera = Camera {
@@ -174,6 +205,52 @@ fn backends_agree_on_random_scenes_in_every_kernel() {
         let scene = random_scene(40 + i as u64, kernel, 60, 0.15);
         compare(gpu, kernel.name(), &scene, 1, 3);
     }
+}
+
+/// Rotated ellipsoids of every kernel (maps in a shapes buffer beside the balls): the WGSL
+/// chords, bounds and normals through each ball's map, against the CPU's.
+#[test]
+fn backends_agree_on_rotated_ellipsoids_in_every_kernel() {
+    let Some(gpu) = gpu() else { return };
+    for (i, kernel) in Kernel::ALL.into_iter().enumerate() {
+        let mut rng = SplitMix64(70 + i as u64);
+        let set = random_ellipsoids(&mut rng, 60, 10.0, 1.0, 2.0, 0.15);
+        let mut scene = scene_of(set.balls, kernel);
+        scene.shapes = set.shapes;
+        compare(gpu, &format!("ellipsoids, {}", kernel.name()), &scene, 1, 3);
+    }
+}
+
+/// A pool of SPH fluid at rest (a jittered lattice at spacing 2r, support 4r) with Yu & Turk's
+/// anisotropic kernels, as `--anisotropic` makes them: stretched and turned, with smoothed
+/// centres. Masks, depths and normals only, on a shallow pool: a shaded ray along its top runs
+/// through dozens of flat supports at once, past llvmpipe's loop budget (hardware has none; the
+/// rotated ellipsoids above are compared shaded).
+#[test]
+fn backends_agree_on_an_anisotropic_fluid() {
+    use metaray::anisotropy::{anisotropic_kernels, AnisotropyParams};
+    let Some(gpu) = gpu() else { return };
+    let (r, n) = (0.05f32, [6, 2, 6]);
+    let mut rng = SplitMix64(77);
+    let mut balls = Vec::new();
+    for i in 0..n[0] {
+        for j in 0..n[1] {
+            for k in 0..n[2] {
+                let jitter = Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32()) - 0.5;
+                let p = Vec3::new(i as f32, j as f32, k as f32) * 2.0 * r + jitter * (0.4 * r);
+                balls.push(Ball::new(p, 4.0 * r, 1.0));
+            }
+        }
+    }
+    let threshold = 0.6 * metaray::job::rest_field(Kernel::Cubic, 4.0 * r, 2.0 * r);
+    let (balls, shapes) = anisotropic_kernels(&balls, &AnisotropyParams::default()).unwrap();
+    let mut scene = Scene::around(balls, Kernel::Cubic, threshold, W as f32 / H as f32);
+    scene.shapes = shapes;
+    let bvh = scene.build_bvh(&BuildParams::fast()).unwrap();
+    let (masks, depths, normals) = compare_first_hits(gpu, "anisotropic fluid", &scene, &bvh);
+    println!(
+        "anisotropic fluid: masks differ on {masks} px, depths on {depths}, normals on {normals}"
+    );
 }
 
 fn dense_scene(count: usize) -> Scene {
