@@ -71,6 +71,8 @@ def render(
     height: Optional[int] = ...,
     spp: Optional[int] = ...,
     max_depth: Optional[int] = ...,
+    integrator: Optional[str] = ...,
+    seed: Optional[int] = ...,
     aov: Optional[str] = ...,
     frames: Optional[str] = ...,
     fps: Optional[float] = ...,

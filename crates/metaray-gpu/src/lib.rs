@@ -210,6 +210,20 @@ impl GpuBackend {
         })
     }
 
+    /// The WGSL tracer shades as Whitted did: a path-traced frame is refused as a device
+    /// failure, so that `--backend auto` traces it on the CPU.
+    fn check_integrator(&self, scene: &Scene) -> Result<()> {
+        if scene.integrator == metaray::scene::Integrator::Whitted {
+            return Ok(());
+        }
+        Err(metaray::Error::Device {
+            reason: format!(
+                "{}: the path integrator runs on the CPU only for now; use --backend cpu or auto",
+                self.ctx.adapter_description()
+            ),
+        })
+    }
+
     /// Traces an uploaded frame: one submission per band, so that progress moves and no
     /// dispatch runs for long.
     fn trace_uploaded(
@@ -281,6 +295,7 @@ impl Backend for GpuBackend {
     ) -> Result<Frame> {
         settings.validate()?;
         scene.validate()?;
+        self.check_integrator(scene)?;
         let start = Instant::now();
         let mut buffers = self.buffers.lock().unwrap_or_else(|p| p.into_inner());
         buffers.upload(&self.ctx, scene, bvh, settings)?;
@@ -308,6 +323,7 @@ impl Backend for GpuBackend {
         }
         settings.validate()?;
         scene.validate()?;
+        self.check_integrator(scene)?;
         let n = scene.balls.len();
         params.check_budget_with(n, settings.image_bytes())?;
         let builder = self.builder()?;
@@ -348,7 +364,11 @@ impl Backend for GpuBackend {
     /// stages ([`pipeline`]); the rest with the serial ones, traced here.
     fn render_frames(&self, job: &RenderJob, sink: &mut dyn FrameSink) -> Result<JobReport> {
         match job.source {
-            Source::Demo(demo) if job.frames.len() > 1 && !job.exr_layers => {
+            Source::Demo(demo)
+                if job.frames.len() > 1
+                    && !job.exr_layers
+                    && job.look.integrator == metaray::scene::Integrator::Whitted =>
+            {
                 if self.device_build {
                     run_frames_with(job, sink, || DeviceStages::new(self, job, demo))
                 } else {

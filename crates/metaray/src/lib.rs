@@ -33,6 +33,7 @@ pub mod job;
 pub mod kernel;
 pub mod model;
 pub mod particles;
+pub mod path;
 pub mod random;
 pub mod render;
 pub mod scene;

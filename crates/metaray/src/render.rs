@@ -3,7 +3,8 @@
 use crate::bvh::Bvh;
 use crate::error::Result;
 use crate::frame::{Aov, Frame, FrameImage, RenderSettings};
-use crate::scene::Scene;
+use crate::path::{path_radiance, Sampler};
+use crate::scene::{Integrator, Scene};
 use crate::shade::{radiance, ShadeContext};
 use crate::trace::{closest_hit, is_inside, surface_sample};
 use glam::Vec3;
@@ -92,9 +93,19 @@ pub fn render_on_cpu(
             &|x, y, rays| {
                 let mut sum = Vec3::ZERO;
                 for s in 0..settings.spp {
-                    let (dx, dy) = pixel_sample(x, y, s, settings.spp);
-                    let ray = frame.ray(x as f32 + dx, y as f32 + dy);
-                    sum += radiance(&ctx, &ray, 0, camera_inside, rays);
+                    sum += match scene.integrator {
+                        Integrator::Whitted => {
+                            let (dx, dy) = pixel_sample(x, y, s, settings.spp);
+                            let ray = frame.ray(x as f32 + dx, y as f32 + dy);
+                            radiance(&ctx, &ray, 0, camera_inside, rays)
+                        }
+                        Integrator::Path { seed } => {
+                            let mut sampler = Sampler::new(x, y, s, seed);
+                            let (dx, dy) = sampler.next_2d();
+                            let ray = frame.ray(x as f32 + dx, y as f32 + dy);
+                            path_radiance(&ctx, &ray, camera_inside, &mut sampler, rays)
+                        }
+                    };
                 }
                 sum / settings.spp as f32
             },

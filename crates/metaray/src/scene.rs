@@ -71,6 +71,21 @@ impl Ground {
             mirror: 0.15,
         }
     }
+
+    /// The plane's normal on the side of `from` (the ground is seen from below too).
+    pub fn normal_towards(&self, from: Vec3) -> Vec3 {
+        if from.y >= self.height {
+            Vec3::Y
+        } else {
+            Vec3::NEG_Y
+        }
+    }
+
+    /// The checker's color at `p` on the plane.
+    pub fn color_at(&self, p: Vec3) -> Vec3 {
+        let cell = (p.x / self.check_size).floor() as i64 + (p.z / self.check_size).floor() as i64;
+        self.colors[cell.rem_euclid(2) as usize]
+    }
 }
 
 /// What a ray that leaves the scene sees.
@@ -108,6 +123,35 @@ impl Background {
     }
 }
 
+/// How a frame's light is simulated.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Integrator {
+    /// Whitted ray tracing ([`crate::shade`]): point lights, hard shadows, mirrors, refraction;
+    /// the paper's look.
+    #[default]
+    Whitted,
+    /// Path tracing ([`crate::path`]): light from the environment and between surfaces, with
+    /// next-event estimation from the lights; its samples come from `seed`.
+    Path {
+        /// Seed of the sample sequence.
+        seed: u32,
+    },
+}
+
+impl Integrator {
+    /// The names of the `integrator` setting, in the order of the variants.
+    pub const NAMES: [&'static str; 2] = ["whitted", "path"];
+
+    /// The integrator of a name, with `seed` for `path`.
+    pub fn from_name(name: &str, seed: u32) -> Option<Integrator> {
+        match name {
+            "whitted" => Some(Integrator::Whitted),
+            "path" => Some(Integrator::Path { seed }),
+            _ => None,
+        }
+    }
+}
+
 /// A complete scene.
 #[derive(Clone, Debug)]
 pub struct Scene {
@@ -128,8 +172,11 @@ pub struct Scene {
     pub material: Material,
     /// Optional ground plane.
     pub ground: Option<Ground>,
-    /// What rays escaping the scene see.
+    /// What rays escaping the scene see (under [`Integrator::Path`], the environment's
+    /// radiance).
     pub background: Background,
+    /// How light is simulated.
+    pub integrator: Integrator,
 }
 
 impl Scene {
@@ -157,6 +204,7 @@ impl Scene {
             threshold,
             material: Material::default(),
             background: Background::default(),
+            integrator: Integrator::default(),
         }
     }
 

@@ -102,7 +102,8 @@ fn schlick(cos_incident: f32, ior: f32) -> f32 {
     r0 + (1.0 - r0) * (1.0 - cos_incident.clamp(0.0, 1.0)).powi(5)
 }
 
-fn reflect(d: Vec3, n: Vec3) -> Vec3 {
+/// `d` mirrored about the unit normal `n`.
+pub fn reflect(d: Vec3, n: Vec3) -> Vec3 {
     d - n * (2.0 * d.dot(n))
 }
 
@@ -177,14 +178,8 @@ pub fn radiance(
                 .ground
                 .as_ref()
                 .expect("a ground hit implies a ground");
-            let n = if ray.origin.y >= ground.height {
-                Vec3::Y
-            } else {
-                Vec3::NEG_Y
-            };
-            let cell =
-                (p.x / ground.check_size).floor() as i64 + (p.z / ground.check_size).floor() as i64;
-            let albedo = ground.colors[cell.rem_euclid(2) as usize];
+            let n = ground.normal_towards(ray.origin);
+            let albedo = ground.color_at(p);
             let local = direct_light(ctx, p, n, view, albedo, false, rays);
             if can_bounce && ground.mirror > 0.0 {
                 let mirrored = Ray::new(p + n * ctx.epsilon, reflect(ray.direction, n));

@@ -20,6 +20,7 @@ const LAYERS: &[&str] = &[
     "scene",
     "particles",
     "shade",
+    "path",
     "testing",
     "render",
     "settings",

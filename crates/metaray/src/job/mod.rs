@@ -120,6 +120,8 @@ pub struct Look {
     pub ball_color: Option<[f32; 3]>,
     /// Yu & Turk's anisotropic kernels, made each frame for spherical balls.
     pub anisotropy: Option<crate::anisotropy::AnisotropyParams>,
+    /// How light is simulated.
+    pub integrator: crate::scene::Integrator,
 }
 
 impl Look {
@@ -295,6 +297,21 @@ impl RenderJob {
                 ground.colors = colors.unwrap_or(ground.colors);
                 ground.mirror = mirror.unwrap_or(ground.mirror);
                 scene.ground = Some(ground);
+            }
+        }
+        scene.integrator = look.integrator;
+        if matches!(look.integrator, crate::scene::Integrator::Path { .. }) {
+            // Under path the ground is diffuse unless the settings give it a mirror (a demo's
+            // mirror floor is the Whitted look).
+            let mirror_given = matches!(
+                look.ground,
+                GroundChoice::Plane {
+                    mirror: Some(_),
+                    ..
+                }
+            );
+            if let Some(ground) = scene.ground.as_mut().filter(|_| !mirror_given) {
+                ground.mirror = 0.0;
             }
         }
         if let Some(c) = look.background {

@@ -11,6 +11,7 @@ use crate::kernel::Kernel;
 use crate::model::BallSet;
 use crate::particles::input::with_memory_budget;
 use crate::particles::{colormap::Colormap, BallOptions, Format};
+use crate::scene::Integrator;
 use crate::scene::{Demo, PointLight};
 use crate::scene_file::SceneFile;
 use crate::sequence::{FrameRange, InputSequence};
@@ -20,6 +21,12 @@ use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
+
+/// `max_depth` under the path integrator unless given.
+pub const PATH_MAX_DEPTH: u32 = 8;
+
+/// The material settings of Whitted shading alone, refused under the path integrator.
+const WHITTED_ONLY: [&str; 5] = ["specular", "shininess", "ambient", "mirror", "transparency"];
 
 /// The fewest frames per second a job takes (one frame every 1000 s): below it a sequence's
 /// frame times, n / fps, leave any scene's scale.
@@ -511,7 +518,13 @@ impl RenderJob {
             width: v.width.unwrap_or(defaults.width),
             height: v.height.unwrap_or(defaults.height),
             spp: v.spp.unwrap_or(defaults.spp),
-            max_depth: v.max_depth.unwrap_or(defaults.max_depth),
+            max_depth: v
+                .max_depth
+                .unwrap_or(if v.integrator.as_deref() == Some("path") {
+                    PATH_MAX_DEPTH
+                } else {
+                    defaults.max_depth
+                }),
             aov: r.named("aov", v.aov.as_ref(), Aov::from_name)?,
         };
         settings.validate()?;
@@ -655,7 +668,52 @@ impl RenderJob {
             // `color_by` colors each ball; a single material color would hide it.
             ball_color: v.color.filter(|_| v.color_by.is_none()),
             anisotropy: Self::resolve_anisotropy(r)?,
+            integrator: Self::resolve_integrator(r)?,
         })
+    }
+
+    /// The integrator, refusing the settings that do not apply to it: the Whitted material
+    /// keys under `path`, a seed under `whitted`.
+    fn resolve_integrator(r: &Resolver) -> Result<Integrator> {
+        let v = &r.values;
+        let seed = v.seed.unwrap_or(0);
+        let integrator = r
+            .named("integrator", v.integrator.as_ref(), |name| {
+                Integrator::from_name(name, seed)
+            })?
+            .unwrap_or_default();
+        match integrator {
+            Integrator::Path { .. } => {
+                if r.is_set("ior") {
+                    return Err(r.bad(
+                        "ior",
+                        v.ior.unwrap_or(0.0),
+                        "sets refraction, which the path integrator does not trace yet (its balls are diffuse)",
+                    ));
+                }
+                if let Some(name) = WHITTED_ONLY.iter().find(|name| r.is_set(name)) {
+                    // Every Whitted material setting is an f32: shown as given.
+                    let value = v
+                        .value(name)
+                        .and_then(|v| v.as_float())
+                        .map_or(String::new(), |f| (f as f32).to_string());
+                    return Err(r.bad(
+                        name,
+                        value,
+                        "is a Whitted shading setting: with the path integrator the balls scatter diffusely",
+                    ));
+                }
+            }
+            Integrator::Whitted if r.is_set("seed") => {
+                return Err(r.bad(
+                    "seed",
+                    seed,
+                    "seeds the path integrator's samples, and the integrator is whitted",
+                ));
+            }
+            Integrator::Whitted => {}
+        }
+        Ok(integrator)
     }
 
     fn resolve_anisotropy(r: &Resolver) -> Result<Option<crate::anisotropy::AnisotropyParams>> {

@@ -10,7 +10,7 @@ use crate::frame::Aov;
 use crate::kernel::Kernel;
 use crate::model::BallSet;
 use crate::particles::{colormap::Colormap, Format};
-use crate::scene::{Demo, Scene};
+use crate::scene::{Demo, Integrator, Scene};
 use std::path::PathBuf;
 
 /// The accessor of a scene's number field, for [`Spec::scene`].
@@ -358,10 +358,25 @@ settings_table! {
         section: "image", key: "samples", flag: "--spp", keyword: "spp", value_name: "N",
         kind: Kind::Count, default: "the demo's; 1 for files",
     }
-    /// Mirror and refraction bounces
+    /// Bounces: mirror and refraction rays (whitted), or scattering events (path: a camera ray
+    /// whose hit is lit directly is one)
     max_depth: u32 {
         section: "image", key: "max_depth", flag: "--max-depth", keyword: "max_depth",
-        value_name: "N", kind: Kind::Count, default: "the demo's; 3 for files",
+        value_name: "N", kind: Kind::Count,
+        default: "the demo's; 3 for files; 8 with the `path` integrator",
+    }
+    /// How light is simulated: `whitted` (the paper's look: point lights, hard shadows, mirrors
+    /// and refraction) or `path` (path tracing: light from the sky and between surfaces, soft
+    /// and indirect; the balls and the ground scatter diffusely, and the Whitted material keys
+    /// do not apply)
+    integrator: String {
+        section: "render", key: "integrator", flag: "--integrator", keyword: "integrator",
+        value_name: "NAME", kind: Kind::Choice(&Integrator::NAMES), default: "`whitted`",
+    }
+    /// Seed of the path tracer's samples: an image depends on it alone, not on the thread count
+    seed: u32 {
+        section: "render", key: "seed", flag: "--seed", keyword: "seed", value_name: "N",
+        kind: Kind::Count, default: "0",
     }
     /// Write an auxiliary buffer from one ray per pixel center instead of the shaded image:
     /// `mask` (8-bit PNG, 255 on metaballs), `depth` (PFM of float32 distance along the ray, +inf

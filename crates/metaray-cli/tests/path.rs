@@ -1,0 +1,54 @@
+//! The path integrator through the binary: a frame renders (on the CPU under `auto`), and the
+//! settings that do not apply to it are refused with the setting named.
+
+mod common;
+use common::{assert_bad_input, metaray_ok, write};
+
+#[test]
+fn a_path_traced_frame_renders_and_its_seed_decides_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let size = ["--width", "64", "--height", "48", "--spp", "2"];
+    for (name, seed) in [("a.png", "3"), ("b.png", "3"), ("c.png", "4")] {
+        let log = metaray_ok(
+            &["render", "--integrator", "path", "--seed", seed, "-o", name],
+            &size,
+            d,
+        );
+        assert!(log.contains("backend: cpu"), "{log}");
+    }
+    let read = |name: &str| std::fs::read(d.join(name)).unwrap();
+    assert_eq!(read("a.png"), read("b.png"), "one seed, two images");
+    assert_ne!(read("a.png"), read("c.png"), "two seeds, one image");
+}
+
+#[test]
+fn whitted_settings_are_refused_under_path() {
+    for (flag, value) in [
+        ("--transparency", "0.5"),
+        ("--mirror", "0.2"),
+        ("--ior", "1.4"),
+    ] {
+        assert_bad_input(
+            &["render", "--integrator", "path", flag, value, "-o", "x.png"],
+            &format!("{flag} {value}: "),
+            |_| {},
+        );
+    }
+    assert_bad_input(
+        &["render", "--seed", "2", "-o", "x.png"],
+        "--seed 2: seeds the path integrator",
+        |_| {},
+    );
+    assert_bad_input(
+        &["render", "s.toml", "-o", "x.png"],
+        "[material] shininess = 12: is a Whitted shading setting",
+        |d| {
+            write(
+                d,
+                "s.toml",
+                "[render]\nintegrator = \"path\"\n[material]\nshininess = 12\n",
+            )
+        },
+    );
+}

@@ -1,0 +1,188 @@
+//! The path integrator against what is known in closed form: a white furnace (albedo one under
+//! a constant environment: every pixel is the environment's radiance, whatever the surface's
+//! shape), a grey sphere under the same sky (one bounce, then the sky: albedo × radiance), a
+//! sphere lit by a point light (ρ·I·cos θ/(π·d²)), and images that depend on the seed alone.
+
+use glam::Vec3;
+use metaray::backend::Backend;
+use metaray::bvh::BuildParams;
+use metaray::camera::Camera;
+use metaray::frame::{Frame, FrameImage, RenderSettings};
+use metaray::kernel::Kernel;
+use metaray::model::Ball;
+use metaray::render::CpuBackend;
+use metaray::scene::{Background, Integrator, PointLight, Scene};
+
+const W: u32 = 48;
+const H: u32 = 36;
+
+/// Balls of one colour at threshold 0.5 (povray kernel), no ground, no lights, a constant
+/// environment of radiance `environment`, seen from +z.
+fn scene(balls: Vec<Ball>, environment: f32, seed: u32) -> Scene {
+    let mut scene = Scene::around(balls, Kernel::Povray, 0.5, W as f32 / H as f32);
+    scene.ground = None;
+    scene.lights = Vec::new();
+    scene.background = Background::Constant(Vec3::splat(environment));
+    scene.integrator = Integrator::Path { seed };
+    scene.camera = Camera {
+        position: Vec3::new(0.0, 0.0, 6.0),
+        look_at: Vec3::ZERO,
+        up: Vec3::Y,
+        fov_y_degrees: 40.0,
+    };
+    scene
+}
+
+fn render(scene: &Scene, spp: u32, max_depth: u32) -> Vec<Vec3> {
+    let bvh = scene.build_bvh(&BuildParams::fast()).unwrap();
+    let settings = RenderSettings {
+        width: W,
+        height: H,
+        spp,
+        max_depth,
+        aov: None,
+    };
+    let Frame {
+        image: FrameImage::Shaded(pixels),
+        ..
+    } = CpuBackend
+        .render_frame(scene, &bvh, &settings, &|_| {})
+        .unwrap()
+    else {
+        panic!("a shaded frame")
+    };
+    pixels
+}
+
+/// The surface radius of an isolated ball of support radius `r`, strength 1, at threshold 0.5
+/// (povray kernel: (1 − d²/r²)² = 0.5).
+fn surface_radius(r: f32) -> f32 {
+    r * (1.0 - 0.5f32.sqrt()).sqrt()
+}
+
+fn white(center: Vec3, r: f32) -> Ball {
+    Ball::new(center, r, 1.0).with_color([1.0, 1.0, 1.0])
+}
+
+#[test]
+fn a_white_furnace_is_the_environment_everywhere() {
+    // Two blended balls: the crease between them sends rays back onto the surface, several
+    // bounces deep; with albedo one no bounce may gain or lose energy.
+    let balls = vec![
+        white(Vec3::new(-0.6, 0.0, 0.0), 2.0),
+        white(Vec3::new(0.7, 0.2, 0.0), 1.8),
+    ];
+    let pixels = render(&scene(balls, 0.5, 1), 4, 64);
+    let worst = pixels
+        .iter()
+        .map(|p| (*p - Vec3::splat(0.5)).abs().max_element())
+        .fold(0.0f32, f32::max);
+    assert!(worst < 1e-4, "a pixel is off the furnace's 0.5 by {worst}");
+}
+
+#[test]
+fn a_grey_sphere_under_a_constant_sky_is_albedo_times_sky() {
+    // A convex surface: every diffuse bounce leaves it for the sky at once.
+    let ball = Ball::new(Vec3::ZERO, 2.0, 1.0).with_color([0.25, 0.5, 0.75]);
+    let pixels = render(&scene(vec![ball], 2.0, 7), 1, 8);
+    let (mut on_ball, mut sky) = (0, 0);
+    for p in &pixels {
+        if *p == Vec3::splat(2.0) {
+            sky += 1;
+        } else {
+            on_ball += 1;
+            assert!(
+                (*p - Vec3::new(0.5, 1.0, 1.5)).abs().max_element() < 1e-4,
+                "{p}"
+            );
+        }
+    }
+    assert!(
+        on_ball > 100 && sky > 100,
+        "{on_ball} on the ball, {sky} sky"
+    );
+}
+
+#[test]
+fn a_point_light_gives_lamberts_law() {
+    let r = 2.0;
+    let albedo = 0.8;
+    let ball = Ball::new(Vec3::ZERO, r, 1.0).with_color([albedo; 3]);
+    let mut scene = scene(vec![ball], 0.0, 0);
+    let light = Vec3::new(3.0, 4.0, 12.0);
+    let intensity = 50.0;
+    scene.lights = vec![PointLight {
+        position: light,
+        intensity: Vec3::splat(intensity),
+    }];
+    let pixels = render(&scene, 1, 1);
+    // The pixel at the image's centre sees the sphere's point on the +z axis.
+    let frame = scene.camera.frame(W, H);
+    let (x, y) = (W / 2, H / 2);
+    let mut sampler = metaray::path::Sampler::new(x, y, 0, 0);
+    let (dx, dy) = sampler.next_2d();
+    let ray = frame.ray(x as f32 + dx, y as f32 + dy);
+    // The ray meets the sphere of the surface radius about the centre.
+    let rs = surface_radius(r);
+    let b = ray.origin.dot(ray.direction);
+    let t = -b - (b * b - (ray.origin.length_squared() - rs * rs)).sqrt();
+    let p = ray.at(t);
+    let n = p.normalize();
+    let to_light = light - p;
+    let expected = albedo * intensity * n.dot(to_light.normalize())
+        / (std::f32::consts::PI * to_light.length_squared());
+    let got = pixels[(y * W + x) as usize];
+    assert!(
+        (got.x - expected).abs() <= 2e-3 * expected,
+        "{got} against ρI·cosθ/(πd²) = {expected}"
+    );
+}
+
+/// Two overlapping grey balls under a sky: noisy, so the seed shows.
+fn noisy_scene(seed: u32) -> Scene {
+    let balls = vec![
+        Ball::new(Vec3::new(-0.6, 0.0, 0.0), 2.0, 1.0).with_color([0.7; 3]),
+        Ball::new(Vec3::new(0.7, 0.2, 0.0), 1.8, 1.0).with_color([0.6; 3]),
+    ];
+    let mut scene = scene(balls, 1.0, seed);
+    scene.background = Background::Sky {
+        horizon: Vec3::new(0.9, 0.9, 1.0),
+        zenith: Vec3::new(0.2, 0.4, 0.9),
+    };
+    scene
+}
+
+#[test]
+fn an_image_depends_on_its_seed_alone() {
+    let one_thread = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap();
+    let two_threads = rayon::ThreadPoolBuilder::new()
+        .num_threads(2)
+        .build()
+        .unwrap();
+    let a = one_thread.install(|| render(&noisy_scene(5), 3, 8));
+    let b = two_threads.install(|| render(&noisy_scene(5), 3, 8));
+    assert_eq!(a, b, "the thread count changed the image");
+    let c = render(&noisy_scene(6), 3, 8);
+    let differing = a.iter().zip(&c).filter(|(p, q)| p != q).count();
+    assert!(
+        differing > a.len() / 4,
+        "another seed changed only {differing} pixels"
+    );
+}
+
+#[test]
+fn max_depth_counts_bounces() {
+    // Depth 0: the camera rays see the sky and nothing is lit; depth 1 lights the hits once.
+    let scene = noisy_scene(1);
+    let unlit = render(&scene, 1, 0);
+    let lit = render(&scene, 1, 1);
+    let black = unlit.iter().filter(|p| **p == Vec3::ZERO).count();
+    assert!(black > 100, "{black} black pixels at depth 0");
+    assert!(
+        lit.iter().all(|p| p.min_element() > 0.0),
+        "a pixel unlit at depth 1"
+    );
+}
