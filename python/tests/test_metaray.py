@@ -69,6 +69,7 @@ def test_render_equals_the_clis_png_for_the_same_flags(tmp_path):
          dict(lights=[(5, 9, 4)], ground=None, background=(0.2, 0.1, 0.3), spp=2)),
         (["--camera-pos", "0,2,9", "--look-at", "0,0,0", "--fov", "35", "--ground", "-2"],
          dict(camera_pos=(0, 2, 9), look_at=(0, 0, 0), fov=35, ground=-2.0)),
+        (["--integrator", "path", "--seed", "9", "--spp", "2"], dict(integrator="path", seed=9, spp=2)),
     ]:
         out = cli("render", "--particles", "scene.csv", "--backend", "cpu", "-q",
                   "--width", 64, "--height", 48, *flags, "-o", "cli.png", cwd=tmp_path)
