@@ -39,6 +39,7 @@ entries=(
   "paper-1k-frame-0060|One frame of the demo's animation: frame 60 of 24 fps, with a frame-number pattern as sequences use.|--demo paper-1k --frames 60..61 --fps 24"
   "fluid-water|A SPlisHSPlasH fluid frame (4 732 particles, BGEO) as a fluid: splashsurf's particle radius convention, glassy water.|$fluid --transparency 0.85 --ior 1.33 --mirror 0.05 --spp 4 --max-depth 6"
   "fluid-water-anisotropic|The same water with --anisotropic: Yu & Turk's kernels, stretched along each particle's neighbours, make the free surface flat instead of one bump per particle (traced exactly, as ellipsoids).|$fluid --anisotropic --transparency 0.85 --ior 1.33 --mirror 0.05 --spp 4 --max-depth 6"
+  "fluid-water-path|The same anisotropic water path-traced (--integrator path): glass of index 1.33 that absorbs red most (Beer–Lambert), lit by the sky and two point lights, so the checks show through the water, tinted blue where it is deepest.|$fluid --anisotropic --integrator path --material glass --ior 1.33 --absorption 1.6,0.5,0.25 --spp 32"
   "fluid-velocity|The same frame colored by its velocity attribute (viridis).|$fluid --color-by velocity --colormap viridis --spp 4"
   "fluid-depth|Depth AOV of the frame as a 16-bit PNG (nearest white; --aov depth -o x.pfm keeps the distances).|$fluid --aov depth"
   "fluid-normal|Normal AOV of the frame, (n + 1) / 2.|$fluid --aov normal"

@@ -66,6 +66,8 @@ def render(
     mirror: Optional[float] = ...,
     transparency: Optional[float] = ...,
     ior: Optional[float] = ...,
+    material: Optional[str] = ...,
+    absorption: Optional[Sequence[float]] = ...,
     background: Optional[Sequence[float]] = ...,
     width: Optional[int] = ...,
     height: Optional[int] = ...,

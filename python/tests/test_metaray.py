@@ -70,6 +70,8 @@ def test_render_equals_the_clis_png_for_the_same_flags(tmp_path):
         (["--camera-pos", "0,2,9", "--look-at", "0,0,0", "--fov", "35", "--ground", "-2"],
          dict(camera_pos=(0, 2, 9), look_at=(0, 0, 0), fov=35, ground=-2.0)),
         (["--integrator", "path", "--seed", "9", "--spp", "2"], dict(integrator="path", seed=9, spp=2)),
+        (["--integrator", "path", "--material", "glass", "--ior", "1.4", "--absorption", "0.3,0.1,0.05"],
+         dict(integrator="path", material="glass", ior=1.4, absorption=(0.3, 0.1, 0.05))),
     ]:
         out = cli("render", "--particles", "scene.csv", "--backend", "cpu", "-q",
                   "--width", 64, "--height", 48, *flags, "-o", "cli.png", cwd=tmp_path)

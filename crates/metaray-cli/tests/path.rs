@@ -23,7 +23,37 @@ fn a_path_traced_frame_renders_and_its_seed_decides_it() {
 }
 
 #[test]
-fn whitted_settings_are_refused_under_path() {
+fn glass_renders_under_path() {
+    let dir = tempfile::tempdir().unwrap();
+    let glass = [
+        "render",
+        "--integrator",
+        "path",
+        "--material",
+        "glass",
+        "--ior",
+        "1.33",
+        "--absorption",
+        "0.5,0.2,0.1",
+        "--width",
+        "48",
+        "--height",
+        "36",
+        "-o",
+        "g.png",
+    ];
+    metaray_ok(&glass, &[], dir.path());
+    metaray_ok(
+        &glass[..3],
+        &["--width", "48", "--height", "36", "-o", "d.png"],
+        dir.path(),
+    );
+    let read = |name: &str| std::fs::read(dir.path().join(name)).unwrap();
+    assert_ne!(read("g.png"), read("d.png"), "glass looks diffuse");
+}
+
+#[test]
+fn settings_that_do_not_apply_are_refused() {
     for (flag, value) in [
         ("--transparency", "0.5"),
         ("--mirror", "0.2"),
@@ -35,6 +65,24 @@ fn whitted_settings_are_refused_under_path() {
             |_| {},
         );
     }
+    assert_bad_input(
+        &[
+            "render",
+            "--integrator",
+            "path",
+            "--absorption",
+            "1,1,1",
+            "-o",
+            "x.png",
+        ],
+        "--absorption [1, 1, 1]: applies to the glass material only",
+        |_| {},
+    );
+    assert_bad_input(
+        &["render", "--material", "glass", "-o", "x.png"],
+        "--material glass: applies to the path integrator",
+        |_| {},
+    );
     assert_bad_input(
         &["render", "--seed", "2", "-o", "x.png"],
         "--seed 2: seeds the path integrator",

@@ -5,16 +5,19 @@
 //! roulette ends paths in proportion to their throughput, without bias. `max_depth` counts
 //! bounces: a camera ray whose hit is lit directly is one.
 //!
-//! The balls and the ground scatter diffusely (Lambert): the balls with their colours as
-//! albedos, the ground with its checker colours, and the ground as a mirror in the proportion of
-//! its `mirror` when a scene gives one.
+//! The balls scatter diffusely (Lambert, their colours as albedos) or as smooth glass (exact
+//! Fresnel, Beer–Lambert absorption inside, the radiance's η² on crossing); the ground with its
+//! checker colours, and as a mirror in the proportion of its `mirror` when a scene gives one.
+//! Shadow rays stop at glass: point lights light nothing through it (no caustics from delta
+//! lights, as in any unidirectional path tracer).
 //!
 //! Samples are Owen-scrambled Sobol points (`sobol_burley`), seeded per pixel from the pixel and
 //! the scene's `seed`: an image depends on the seed alone, not on the thread count or the order
 //! of rows. The Whitted tracer's shading ([`crate::shade`]) is the default and the paper's look.
 
 use crate::geometry::Ray;
-use crate::shade::{ground_hit, nearest_hit, reflect, ShadeContext, SurfaceHit};
+use crate::scene::MaterialKind;
+use crate::shade::{ground_hit, nearest_hit, reflect, refract, ShadeContext, SurfaceHit};
 use crate::trace::{any_hit, closest_hit, surface_sample};
 use glam::Vec3;
 
@@ -94,6 +97,9 @@ pub fn path_radiance(
     let scene = ctx.scene;
     let mut radiance = Vec3::ZERO;
     let mut throughput = Vec3::ONE;
+    // The product of the η² factors the throughput took on crossing glass, undone for roulette
+    // (pbrt's etaScale): a path inside water is not less likely to survive than outside.
+    let mut eta_scale = 1.0;
     let mut ray = *camera_ray;
     let mut starts_inside = camera_inside;
     // Scattering events so far: the vertex at the end of `ray` is bounce `bounces + 1`.
@@ -104,6 +110,10 @@ pub fn path_radiance(
             radiance += throughput * scene.background.radiance(ray.direction);
             break;
         };
+        if starts_inside && scene.material.kind == MaterialKind::Glass {
+            // Beer–Lambert along the stretch inside the glass.
+            throughput *= (-scene.material.absorption * hit.t()).exp();
+        }
         if bounces >= ctx.max_depth {
             break;
         }
@@ -118,12 +128,12 @@ pub fn path_radiance(
                 let n = ground.normal_towards(ray.origin);
                 if ground.mirror > 0.0 && sampler.next_1d() < ground.mirror {
                     // The mirror lobe, chosen in proportion to `mirror` (weight one).
+                    // (The medium stays the same: under water the ground stays under water.)
                     ray = Ray::new(p + n * ctx.epsilon, reflect(ray.direction, n));
-                    starts_inside = false;
                     bounces += 1;
                     continue;
                 }
-                (n, ground.color_at(p), false)
+                (n, ground.color_at(p), starts_inside)
             }
             SurfaceHit::Blob(_) => {
                 let sample = surface_sample(ctx.bvh, p);
@@ -131,6 +141,34 @@ pub fn path_radiance(
                 // Seen from inside (a camera in a blob): the inner wall, scattering inwards.
                 let inside = outward.dot(view) < 0.0;
                 let n = if inside { -outward } else { outward };
+                if scene.material.kind == MaterialKind::Glass {
+                    // A smooth dielectric: reflection or refraction, chosen by the exact
+                    // Fresnel reflectance (weight one but for the radiance's η² on crossing).
+                    let eta = if inside {
+                        scene.material.ior
+                    } else {
+                        1.0 / scene.material.ior
+                    };
+                    let reflectance = fresnel_dielectric(n.dot(view), eta);
+                    let crossing =
+                        refract(ray.direction, n, eta).filter(|_| sampler.next_1d() >= reflectance);
+                    (ray, starts_inside) = match crossing {
+                        Some(direction) => {
+                            throughput *= eta * eta;
+                            eta_scale /= eta * eta;
+                            (Ray::new(p - n * ctx.epsilon, direction), !inside)
+                        }
+                        None => (
+                            Ray::new(p + n * ctx.epsilon, reflect(ray.direction, n)),
+                            inside,
+                        ),
+                    };
+                    bounces += 1;
+                    if !roulette(&mut throughput, eta_scale, bounces, sampler) {
+                        break;
+                    }
+                    continue;
+                }
                 (n, sample.color, inside)
             }
         };
@@ -141,12 +179,8 @@ pub fn path_radiance(
         radiance += throughput * albedo * direct_light(ctx, origin, n, inside, rays);
         throughput *= albedo;
         bounces += 1;
-        if bounces > ROULETTE_AFTER {
-            let keep = throughput.max_element().clamp(ROULETTE_FLOOR, 1.0);
-            if sampler.next_1d() >= keep {
-                break;
-            }
-            throughput /= keep;
+        if !roulette(&mut throughput, eta_scale, bounces, sampler) {
+            break;
         }
         let (u, v) = sampler.next_2d();
         ray = Ray::new(origin, cosine_direction(n, u, v));
@@ -156,6 +190,35 @@ pub fn path_radiance(
         }
     }
     radiance
+}
+
+/// Russian roulette after [`ROULETTE_AFTER`] bounces, by the throughput without its η²
+/// factors: false when the path ends, else the survivor's throughput is divided by its
+/// probability of surviving.
+fn roulette(throughput: &mut Vec3, eta_scale: f32, bounces: u32, sampler: &mut Sampler) -> bool {
+    if bounces <= ROULETTE_AFTER {
+        return true;
+    }
+    let keep = (throughput.max_element() * eta_scale).clamp(ROULETTE_FLOOR, 1.0);
+    if sampler.next_1d() >= keep {
+        return false;
+    }
+    *throughput /= keep;
+    true
+}
+
+/// The unpolarised Fresnel reflectance of a dielectric interface for the cosine `cos_i` on the
+/// incoming side and `eta` = n_incoming / n_transmitted (1 under total internal reflection).
+pub fn fresnel_dielectric(cos_i: f32, eta: f32) -> f32 {
+    let cos_i = cos_i.clamp(0.0, 1.0);
+    let sin2_t = eta * eta * (1.0 - cos_i * cos_i);
+    if sin2_t >= 1.0 {
+        return 1.0;
+    }
+    let cos_t = (1.0 - sin2_t).sqrt();
+    let s = (eta * cos_i - cos_t) / (eta * cos_i + cos_t);
+    let p = (cos_i - eta * cos_t) / (cos_i + eta * cos_t);
+    0.5 * (s * s + p * p)
 }
 
 /// Light from every point light reaching `origin` (just off a diffuse surface of normal `n`,

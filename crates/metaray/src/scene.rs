@@ -33,6 +33,36 @@ pub struct Material {
     pub ior: f32,
     /// Ambient term, so that shadowed parts are not black.
     pub ambient: f32,
+    /// How the balls scatter under the path integrator.
+    pub kind: MaterialKind,
+    /// Beer–Lambert absorption per unit length inside [`MaterialKind::Glass`] (linear RGB).
+    pub absorption: Vec3,
+}
+
+/// How the balls scatter under [`Integrator::Path`] (Whitted shading uses the numbers of
+/// [`Material`] instead).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum MaterialKind {
+    /// Lambertian, the balls' colours as albedo.
+    #[default]
+    Diffuse,
+    /// A smooth dielectric of index `ior`: exact Fresnel reflection and refraction, absorbing
+    /// along its inside by `absorption`.
+    Glass,
+}
+
+impl MaterialKind {
+    /// The names of the `material` setting, in the order of the variants.
+    pub const NAMES: [&'static str; 2] = ["diffuse", "glass"];
+
+    /// The kind of a name.
+    pub fn from_name(name: &str) -> Option<MaterialKind> {
+        match name {
+            "diffuse" => Some(MaterialKind::Diffuse),
+            "glass" => Some(MaterialKind::Glass),
+            _ => None,
+        }
+    }
 }
 
 impl Default for Material {
@@ -44,6 +74,8 @@ impl Default for Material {
             transparency: 0.0,
             ior: 1.33,
             ambient: 0.12,
+            kind: MaterialKind::Diffuse,
+            absorption: Vec3::ZERO,
         }
     }
 }

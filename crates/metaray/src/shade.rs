@@ -109,7 +109,7 @@ pub fn reflect(d: Vec3, n: Vec3) -> Vec3 {
 
 /// Refraction of unit `d` through a surface with unit normal `n` facing the incoming side and
 /// relative index `eta = n_from / n_to`; `None` on total internal reflection.
-fn refract(d: Vec3, n: Vec3, eta: f32) -> Option<Vec3> {
+pub fn refract(d: Vec3, n: Vec3, eta: f32) -> Option<Vec3> {
     let cos_i = -d.dot(n);
     let k = 1.0 - eta * eta * (1.0 - cos_i * cos_i);
     (k >= 0.0).then(|| d * eta + n * (eta * cos_i - k.sqrt()))

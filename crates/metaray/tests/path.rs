@@ -186,3 +186,70 @@ fn max_depth_counts_bounces() {
         "a pixel unlit at depth 1"
     );
 }
+
+fn glass(scene: &mut Scene, ior: f32, absorption: Vec3) {
+    scene.material.kind = metaray::scene::MaterialKind::Glass;
+    scene.material.ior = ior;
+    scene.material.absorption = absorption;
+}
+
+#[test]
+fn clear_glass_in_a_furnace_neither_gains_nor_loses_light() {
+    // One ball: every path that enters leaves again (inside a sphere no ray is totally
+    // reflected), Fresnel splits paths without loss and the η² of entering is undone on
+    // leaving, so every pixel is the environment.
+    let mut one = scene(vec![white(Vec3::ZERO, 2.0)], 0.5, 3);
+    glass(&mut one, 1.5, Vec3::ZERO);
+    let off: Vec<(usize, Vec3)> = render(&one, 2, 64)
+        .into_iter()
+        .enumerate()
+        .filter(|(_, p)| (*p - Vec3::splat(0.5)).abs().max_element() > 1e-3)
+        .collect();
+    assert!(off.is_empty(), "pixels off the furnace's 0.5: {off:?}");
+    // Two blended balls: the crease traps some rays by total internal reflection past the
+    // depth cap (light is lost, never made), so no pixel is brighter than the environment and
+    // the image's mean is within 1 % of it.
+    let balls = vec![
+        white(Vec3::new(-0.6, 0.0, 0.0), 2.0),
+        white(Vec3::new(0.7, 0.2, 0.0), 1.8),
+    ];
+    let mut two = scene(balls, 0.5, 3);
+    glass(&mut two, 1.5, Vec3::ZERO);
+    let pixels = render(&two, 2, 64);
+    let brightest = pixels
+        .iter()
+        .map(|p| p.max_element())
+        .fold(0.0f32, f32::max);
+    let mean = pixels.iter().map(|p| p.x as f64).sum::<f64>() / pixels.len() as f64;
+    assert!(brightest <= 0.5 + 1e-3, "a pixel gained light: {brightest}");
+    assert!(mean > 0.495, "the image lost light: mean {mean}");
+}
+
+#[test]
+fn absorbing_glass_along_a_diameter_follows_beer_and_fresnel() {
+    // A ray through a glass ball's centre meets both walls at normal incidence: each exit
+    // after m inner reflections weighs (1 − F₀)²·F₀ᵐ·τᵐ⁺¹ with τ = e^(−σ·2r), so the mean is
+    // F₀ + (1 − F₀)²·τ/(1 − F₀τ) under a white environment.
+    let (r, ior) = (2.0, 1.5);
+    let sigma = Vec3::new(0.05, 0.3, 1.0);
+    let mut scene = scene(vec![white(Vec3::ZERO, r)], 1.0, 0);
+    glass(&mut scene, ior, sigma);
+    let bvh = scene.build_bvh(&BuildParams::fast()).unwrap();
+    let ctx = metaray::shade::ShadeContext::new(&scene, &bvh, 64);
+    let ray = metaray::geometry::Ray::new(Vec3::new(0.0, 0.0, 10.0), Vec3::NEG_Z);
+    let samples = 16_384;
+    let mut sum = Vec3::ZERO;
+    let mut rays = 0;
+    for s in 0..samples {
+        let mut sampler = metaray::path::Sampler::new(0, 0, s, 11);
+        sum += metaray::path::path_radiance(&ctx, &ray, false, &mut sampler, &mut rays);
+    }
+    let mean = sum / samples as f32;
+    let f0 = ((ior - 1.0) / (ior + 1.0)).powi(2);
+    let tau = (-sigma * 2.0 * surface_radius(r)).exp();
+    let expected = Vec3::splat(f0) + (1.0 - f0).powi(2) * tau / (Vec3::ONE - f0 * tau);
+    assert!(
+        (mean - expected).abs().max_element() < 4e-3,
+        "{mean} against {expected}"
+    );
+}

@@ -122,6 +122,8 @@ pub struct Look {
     pub anisotropy: Option<crate::anisotropy::AnisotropyParams>,
     /// How light is simulated.
     pub integrator: crate::scene::Integrator,
+    /// How the balls scatter under the path integrator, and the glass's absorption.
+    pub material: (crate::scene::MaterialKind, Vec3),
 }
 
 impl Look {
@@ -300,6 +302,7 @@ impl RenderJob {
             }
         }
         scene.integrator = look.integrator;
+        (scene.material.kind, scene.material.absorption) = look.material;
         if matches!(look.integrator, crate::scene::Integrator::Path { .. }) {
             // Under path the ground is diffuse unless the settings give it a mirror (a demo's
             // mirror floor is the Whitted look).

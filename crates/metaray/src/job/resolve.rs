@@ -11,8 +11,8 @@ use crate::kernel::Kernel;
 use crate::model::BallSet;
 use crate::particles::input::with_memory_budget;
 use crate::particles::{colormap::Colormap, BallOptions, Format};
-use crate::scene::Integrator;
 use crate::scene::{Demo, PointLight};
+use crate::scene::{Integrator, MaterialKind};
 use crate::scene_file::SceneFile;
 use crate::sequence::{FrameRange, InputSequence};
 use crate::settings::{self, Kind, LightEntry, Settings};
@@ -669,6 +669,11 @@ impl RenderJob {
             ball_color: v.color.filter(|_| v.color_by.is_none()),
             anisotropy: Self::resolve_anisotropy(r)?,
             integrator: Self::resolve_integrator(r)?,
+            material: (
+                r.named("material", v.material.as_ref(), MaterialKind::from_name)?
+                    .unwrap_or_default(),
+                v.absorption.map_or(Vec3::ZERO, Vec3::from_array),
+            ),
         })
     }
 
@@ -684,25 +689,36 @@ impl RenderJob {
             .unwrap_or_default();
         match integrator {
             Integrator::Path { .. } => {
-                if r.is_set("ior") {
-                    return Err(r.bad(
-                        "ior",
-                        v.ior.unwrap_or(0.0),
-                        "sets refraction, which the path integrator does not trace yet (its balls are diffuse)",
-                    ));
+                let glass = v.material.as_deref() == Some("glass");
+                for name in ["ior", "absorption"].into_iter().filter(|_| !glass) {
+                    if r.is_set(name) {
+                        return Err(r.bad(
+                            name,
+                            v.value(name).as_ref().map_or(String::new(), shown_value),
+                            "applies to the glass material only",
+                        ));
+                    }
                 }
                 if let Some(name) = WHITTED_ONLY.iter().find(|name| r.is_set(name)) {
-                    // Every Whitted material setting is an f32: shown as given.
-                    let value = v
-                        .value(name)
-                        .and_then(|v| v.as_float())
-                        .map_or(String::new(), |f| (f as f32).to_string());
+                    let value = v.value(name).as_ref().map_or(String::new(), shown_value);
                     return Err(r.bad(
                         name,
                         value,
                         "is a Whitted shading setting: with the path integrator the balls scatter diffusely",
                     ));
                 }
+            }
+            Integrator::Whitted if r.is_set("material") || r.is_set("absorption") => {
+                let name = if r.is_set("material") {
+                    "material"
+                } else {
+                    "absorption"
+                };
+                return Err(r.bad(
+                    name,
+                    v.value(name).as_ref().map_or(String::new(), shown_value),
+                    "applies to the path integrator (Whitted shading takes transparency and ior)",
+                ));
             }
             Integrator::Whitted if r.is_set("seed") => {
                 return Err(r.bad(

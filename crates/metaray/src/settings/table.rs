@@ -10,7 +10,7 @@ use crate::frame::Aov;
 use crate::kernel::Kernel;
 use crate::model::BallSet;
 use crate::particles::{colormap::Colormap, Format};
-use crate::scene::{Demo, Integrator, Scene};
+use crate::scene::{Demo, Integrator, MaterialKind, Scene};
 use std::path::PathBuf;
 
 /// The accessor of a scene's number field, for [`Spec::scene`].
@@ -320,10 +320,22 @@ settings_table! {
         keyword: "transparency", value_name: "F", check: Check::Between(0.0, 1.0),
         scene: scene_field!(material.transparency), panel: Some((0.0, 1.0)),
     }
-    /// Index of refraction of refracted light (1–4)
+    /// Index of refraction: of refracted light (whitted), of `glass` (path) (1–4)
     ior: f32 {
         section: "material", key: "ior", flag: "--ior", keyword: "ior", value_name: "ETA",
         check: Check::Between(1.0, 4.0), scene: scene_field!(material.ior),
+    }
+    /// How the balls scatter under the path integrator: `diffuse` (Lambert, their colours as
+    /// albedo) or `glass` (a smooth dielectric of index `ior`, absorbing inside by `absorption`)
+    material: String {
+        section: "material", key: "type", flag: "--material", keyword: "material",
+        value_name: "TYPE", kind: Kind::Choice(&MaterialKind::NAMES), default: "`diffuse`",
+    }
+    /// Beer–Lambert absorption per unit length inside `glass` (linear RGB): deep water blue,
+    /// shallow water clear
+    absorption: [f32; 3] {
+        section: "material", key: "absorption", flag: "--absorption", keyword: "absorption",
+        value_name: "R,G,B", kind: Kind::Color, default: "0,0,0",
     }
     /// Ambient term, so that shadowed parts are not black (0–1)
     ambient: f32 {
@@ -367,8 +379,8 @@ settings_table! {
     }
     /// How light is simulated: `whitted` (the paper's look: point lights, hard shadows, mirrors
     /// and refraction) or `path` (path tracing: light from the sky and between surfaces, soft
-    /// and indirect; the balls and the ground scatter diffusely, and the Whitted material keys
-    /// do not apply)
+    /// and indirect; `material` decides how the balls scatter, and the Whitted material keys do
+    /// not apply)
     integrator: String {
         section: "render", key: "integrator", flag: "--integrator", keyword: "integrator",
         value_name: "NAME", kind: Kind::Choice(&Integrator::NAMES), default: "`whitted`",
