@@ -86,6 +86,10 @@ pub struct BenchArgs {
     /// against the isotropic one (480×360 shaded, the same run).
     #[arg(long, value_delimiter = ',', default_value = "fluid-20k,fluid-1m")]
     anisotropy: Vec<String>,
+    /// Workloads for the path tracer's table: samples per second of a 320×240 frame at 4
+    /// samples per pixel, depth 8, against the Whitted frame at 1 (the same run).
+    #[arg(long, value_delimiter = ',', default_value = "fluid-20k,molecule-20k")]
+    path_workloads: Vec<String>,
     /// Skip the POV-Ray comparison.
     #[arg(long)]
     no_povray: bool,
@@ -290,6 +294,48 @@ fn anisotropy_table(workloads: &[Workload]) -> Result<(), Failure> {
     Ok(())
 }
 
+/// The path integrator on workloads: pixel samples per second and rays per second, with the
+/// Whitted frame of the same scene and size beside it.
+fn path_table(workloads: &[Workload]) -> Result<(), Failure> {
+    use metaray::scene::Integrator;
+    let whitted = RenderSettings::new(320, 240);
+    let path = RenderSettings {
+        spp: 4,
+        max_depth: metaray::job::PATH_MAX_DEPTH,
+        ..whitted
+    };
+    println!("## Path tracer (CPU backend; 320×240, diffuse balls, sky and two point lights)");
+    println!();
+    println!("| scene | balls | path spp | path frame ms | samples / s | path Mrays/s | Whitted frame ms (1 spp, depth 3) | Whitted Mrays/s | path / Whitted per sample |");
+    println!("|---|---:|---:|---:|---:|---:|---:|---:|---:|");
+    for &workload in workloads {
+        let scene = workload.scene(whitted.width as f32 / whitted.height as f32);
+        let bvh = build_demo(&scene)?;
+        let w = CpuBackend.render_frame(&scene, &bvh, &whitted, &|_| {})?;
+        let mut traced = scene.clone();
+        traced.integrator = Integrator::Path { seed: 0 };
+        if let Some(ground) = traced.ground.as_mut() {
+            ground.mirror = 0.0;
+        }
+        let p = CpuBackend.render_frame(&traced, &bvh, &path, &|_| {})?;
+        let samples = (path.width * path.height * path.spp) as f64;
+        let per_sample = (p.trace_ms / path.spp as f64) / w.trace_ms;
+        println!(
+            "| {} | {} | {} | {:.0} | {:.0} | {:.2} | {:.0} | {:.2} | {per_sample:.2}× |",
+            workload.name(),
+            scene.balls.len(),
+            path.spp,
+            p.trace_ms,
+            samples / (p.trace_ms / 1e3),
+            p.rays as f64 / (p.trace_ms * 1e3),
+            w.trace_ms,
+            w.rays as f64 / (w.trace_ms * 1e3),
+        );
+    }
+    println!();
+    Ok(())
+}
+
 pub fn run(args: BenchArgs) -> Result<(), Failure> {
     let demos = args.demo.resolve()?;
     if args.repeats == 0 {
@@ -298,6 +344,7 @@ pub fn run(args: BenchArgs) -> Result<(), Failure> {
     let povray_demos = parse_all(&args.povray_demos, demo_named)?;
     let workloads = parse_all(&args.workloads, workload_named)?;
     let anisotropy = parse_all(&args.anisotropy, workload_named)?;
+    let path_workloads = parse_all(&args.path_workloads, workload_named)?;
     let povray_workloads = parse_all(&args.povray_workloads, workload_named)?;
     println!(
         "metaray bench: {} threads, {}",
@@ -390,6 +437,7 @@ pub fn run(args: BenchArgs) -> Result<(), Failure> {
     }
     workload_table(&args, &workload_rows, &povray_workloads)?;
     anisotropy_table(&anisotropy)?;
+    path_table(&path_workloads)?;
     let agreement = intersector_agreement(args.agreement_scenes);
     println!("## Intersector against the dense-stepping reference");
     println!();

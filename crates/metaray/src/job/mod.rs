@@ -19,7 +19,7 @@ mod sph;
 
 pub use camera_track::CameraTrack;
 pub use resolve::shown;
-pub use resolve::{MAX_FPS, MIN_FPS};
+pub use resolve::{MAX_FPS, MIN_FPS, PATH_MAX_DEPTH};
 pub use sph::{rest_field, MAX_SMOOTHING_LENGTH};
 
 use crate::bvh::BuildParams;
