@@ -80,7 +80,8 @@ pub struct FrameParams {
     pub max_depth: u32,
     /// 0: shaded, 1: first hit (AOVs).
     pub output_mode: u32,
-    /// 1 when every ball carries an ellipsoid map in the shapes buffer, 0 for spheres.
+    /// 1 when every ball carries an ellipsoid map in the shapes buffer, 0 for spheres (set by
+    /// the upload, from the tree it binds).
     pub ellipsoids: u32,
     /// First row of the band a dispatch covers.
     pub band_first_row: u32,
@@ -264,7 +265,7 @@ impl FrameParams {
             relative_tolerance: metaray::trace::RELATIVE_TOLERANCE,
             max_depth: settings.max_depth,
             output_mode: settings.aov.is_some() as u32,
-            ellipsoids: !scene.shapes.is_empty() as u32,
+            ellipsoids: 0,
             band_first_row: 0,
             specular: material.specular,
             shininess: material.shininess,

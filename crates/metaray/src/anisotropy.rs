@@ -171,29 +171,14 @@ fn neighbourhoods(balls: &[Ball], radii: &[f32]) -> Vec<Neighbourhood> {
     let centers: Vec<Vec3> = balls.iter().map(Ball::center).collect();
     // A little wider than the largest radius: a neighbour then lies at most CELLS_PER_RADIUS
     // cells away whatever the rounding of its cell's coordinates.
-    let mut cell = most * 1.001 / CELLS_PER_RADIUS as f32;
-    // Wider cells (runs then hold more than they must, never less) where the keys of a scene
-    // spread far beyond its radii would not fit in 64 bits.
-    let (lo, hi) = centers.iter().fold(
-        (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY)),
-        |(lo, hi), &c| (lo.min(c), hi.max(c)),
-    );
-    while ((hi - lo) / cell + 8.0)
-        .to_array()
-        .iter()
-        .map(|&n| n as f64)
-        .product::<f64>()
-        > 1e18
-    {
-        cell *= 2.0;
-    }
+    let cell = most * 1.001 / CELLS_PER_RADIUS as f32;
     NeighbourGrid::new(&centers, cell).neighbourhoods(radii)
 }
 
-/// The particles sorted by the cell of a uniform grid, cells one (largest) neighbourhood radius
-/// wide, x fastest: a particle's neighbours then lie in nine runs of three consecutive cells,
-/// each contiguous in the sorted arrays, which are read as coordinate columns (the inner loop
-/// vectorises). Cells are found by binary search in the sorted keys, so the grid costs nothing
+/// The particles sorted by the cell of a uniform grid, cells 1/[`CELLS_PER_RADIUS`] of the
+/// largest neighbourhood radius wide, x fastest: a particle's neighbours then lie in 25 runs of
+/// five consecutive cells, each contiguous in the sorted arrays, which are read as coordinate
+/// columns (the distance loop vectorises). Cells are found by binary search in the sorted keys, so the grid costs nothing
 /// where it is empty (a splash's spray far from its pool).
 struct NeighbourGrid {
     cell: f32,
@@ -213,11 +198,24 @@ struct NeighbourGrid {
 const CELLS_PER_RADIUS: usize = 2;
 
 impl NeighbourGrid {
+    /// The grid of `centers` with cells at least `cell` wide.
     fn new(centers: &[Vec3], cell: f32) -> NeighbourGrid {
         let (lo, hi) = centers.iter().fold(
             (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY)),
             |(lo, hi), &c| (lo.min(c), hi.max(c)),
         );
+        // Wider cells (runs then hold more than they must, never less) where the keys of a
+        // scene spread far beyond its radii would not fit in 64 bits.
+        let mut cell = cell;
+        while ((hi - lo) / cell + 8.0)
+            .to_array()
+            .iter()
+            .map(|&n| n as f64)
+            .product::<f64>()
+            > 1e18
+        {
+            cell *= 2.0;
+        }
         // Empty cells around the particles, one more than a run reaches (the rounding of a
         // cell's coordinates may lose one), so that no run leaves the grid or wraps into the
         // next row.
@@ -267,8 +265,9 @@ impl NeighbourGrid {
         self.keys.partition_point(|&k| k < first)..self.keys.partition_point(|&k| k <= last)
     }
 
-    /// Every particle's neighbourhood within its radius (at most the cell), in input order:
-    /// cell by cell, in parallel, with the nine runs of a cell found once for all its particles.
+    /// Every particle's neighbourhood within its radius (at most CELLS_PER_RADIUS cells), in
+    /// input order: cell by cell, in parallel, with the runs of a cell found once for all its
+    /// particles.
     fn neighbourhoods(&self, radii: &[f32]) -> Vec<Neighbourhood> {
         let mut cells: Vec<std::ops::Range<usize>> = Vec::new();
         let mut start = 0;

@@ -153,6 +153,14 @@ impl Resolver {
         self.origins.contains_key(name)
     }
 
+    /// The value of `name` as an error shows it (empty when unset).
+    fn shown(&self, name: &str) -> String {
+        self.values
+            .value(name)
+            .as_ref()
+            .map_or(String::new(), shown_value)
+    }
+
     pub(super) fn bad(
         &self,
         name: &str,
@@ -694,13 +702,13 @@ impl RenderJob {
                     if r.is_set(name) {
                         return Err(r.bad(
                             name,
-                            v.value(name).as_ref().map_or(String::new(), shown_value),
+                            r.shown(name),
                             "applies to the glass material only",
                         ));
                     }
                 }
                 if let Some(name) = WHITTED_ONLY.iter().find(|name| r.is_set(name)) {
-                    let value = v.value(name).as_ref().map_or(String::new(), shown_value);
+                    let value = r.shown(name);
                     return Err(r.bad(
                         name,
                         value,
@@ -716,7 +724,7 @@ impl RenderJob {
                 };
                 return Err(r.bad(
                     name,
-                    v.value(name).as_ref().map_or(String::new(), shown_value),
+                    r.shown(name),
                     "applies to the path integrator (Whitted shading takes transparency and ior)",
                 ));
             }
