@@ -75,7 +75,7 @@ fn settings_that_do_not_apply_are_refused() {
             "-o",
             "x.png",
         ],
-        "--absorption [1, 1, 1]: applies to the glass material only",
+        "--absorption [1, 1, 1]: applies to glass only (the material is diffuse)",
         |_| {},
     );
     assert_bad_input(

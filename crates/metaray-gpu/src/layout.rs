@@ -232,9 +232,11 @@ impl FrameParams {
     /// The parameters of one frame whose field is `kernel` at `threshold`.
     pub fn new(scene: &Scene, kernel: Kernel, threshold: f32, settings: &RenderSettings) -> Self {
         let frame = scene.camera.frame(settings.width, settings.height);
-        let (sky_horizon, sky_zenith, background_kind) = match scene.background {
-            Background::Sky { horizon, zenith } => (horizon, zenith, 0),
-            Background::Constant(c) => (c, c, 1),
+        let (sky_horizon, sky_zenith, background_kind) = match &scene.background {
+            Background::Sky { horizon, zenith } => (*horizon, *zenith, 0),
+            Background::Constant(c) => (*c, *c, 1),
+            // (Refused before upload: the device shades no maps yet.)
+            Background::Map(_) => (glam::Vec3::ZERO, glam::Vec3::ZERO, 1),
         };
         let ground = scene.ground.unwrap_or(metaray::scene::Ground::at(0.0, 1.0));
         let material = scene.material;

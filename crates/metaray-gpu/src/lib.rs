@@ -213,12 +213,16 @@ impl GpuBackend {
     /// The WGSL tracer shades as Whitted did: a path-traced frame is refused as a device
     /// failure, so that `--backend auto` traces it on the CPU.
     fn check_integrator(&self, scene: &Scene) -> Result<()> {
-        if scene.integrator == metaray::scene::Integrator::Whitted {
+        let unsupported = if scene.integrator != metaray::scene::Integrator::Whitted {
+            "the path integrator runs"
+        } else if matches!(scene.background, metaray::scene::Background::Map(_)) {
+            "environment maps are shaded"
+        } else {
             return Ok(());
-        }
+        };
         Err(metaray::Error::Device {
             reason: format!(
-                "{}: the path integrator runs on the CPU only for now; use --backend cpu or auto",
+                "{}: {unsupported} on the CPU only for now; use --backend cpu or auto",
                 self.ctx.adapter_description()
             ),
         })

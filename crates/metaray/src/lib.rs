@@ -23,8 +23,10 @@
 
 pub mod anisotropy;
 pub mod backend;
+pub mod bsdf;
 pub mod bvh;
 pub mod camera;
+pub mod environment;
 pub mod error;
 pub mod frame;
 pub mod geometry;

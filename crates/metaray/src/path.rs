@@ -1,26 +1,32 @@
-//! Path tracing (`--integrator path`): unidirectional, from the camera. Each vertex adds
-//! next-event estimation from every point light (radiant intensity, 1/d² falloff) and continues
-//! along a cosine-weighted direction; rays that leave the scene see the background as an
-//! environment of constant or sky-gradient radiance. After [`ROULETTE_AFTER`] bounces Russian
-//! roulette ends paths in proportion to their throughput, without bias. `max_depth` counts
-//! bounces: a camera ray whose hit is lit directly is one.
+//! Path tracing (`--integrator path`): unidirectional, from the camera. Each vertex that is not
+//! a perfect mirror or refraction adds next-event estimation from every light: point lights
+//! (radiant intensity, 1/d² falloff), sphere lights (their cone of directions, sampled
+//! uniformly) and an environment map (sampled by luminance); then it continues along a
+//! direction drawn from its BSDF ([`crate::bsdf`]). A BSDF sample that finds a sphere light or
+//! the map is weighted against that light's own sample by the power heuristic (multiple
+//! importance sampling), so that neither a small bright light nor a sharp lobe is noisy.
+//! A constant or sky-gradient environment is found by BSDF samples alone: it varies too slowly
+//! for light samples to help. After [`ROULETTE_AFTER`] bounces Russian roulette ends paths in
+//! proportion to their throughput, without bias. `max_depth` counts bounces: a camera ray
+//! whose hit is lit directly is one.
 //!
-//! The balls scatter diffusely (Lambert, their colours as albedos) or as smooth glass (exact
-//! Fresnel, Beer–Lambert absorption inside, the radiance's η² on crossing); the ground with its
-//! checker colours, and as a mirror in the proportion of its `mirror` when a scene gives one.
-//! Shadow rays stop at glass: point lights light nothing through it (no caustics from delta
-//! lights, as in any unidirectional path tracer).
+//! The balls scatter by their material (diffuse, plastic, metal or glass; the last absorbs
+//! along its inside, Beer–Lambert); the ground is diffuse with its checker colours, and a
+//! mirror in the proportion of its `mirror` when a scene gives one. Shadow rays stop at glass:
+//! lights light nothing through it directly (no caustics from small lights, as in any
+//! unidirectional path tracer; light through glass from large lights arrives by BSDF samples).
 //!
 //! Samples are Owen-scrambled Sobol points (`sobol_burley`), seeded per pixel from the pixel and
 //! the scene's `seed`: an image depends on the seed alone, not on the thread count or the order
 //! of rows. The Whitted tracer's shading ([`crate::shade`]) is the default and the paper's look.
 
+use crate::bsdf::{alpha_of, Bsdf};
 use crate::geometry::Ray;
-use crate::scene::MaterialKind;
-use crate::shade::{ground_hit, nearest_hit, reflect, refract, ShadeContext, SurfaceHit};
+use crate::scene::{Background, MaterialKind, SphereLight};
+use crate::shade::{ground_hit, reflect, ShadeContext};
 use crate::trace::{any_hit, closest_hit, surface_sample};
 use glam::Vec3;
-
+use std::f32::consts::TAU;
 /// Bounces after which Russian roulette may end a path.
 pub const ROULETTE_AFTER: u32 = 3;
 
@@ -76,17 +82,140 @@ fn mix(mut v: u32) -> u32 {
     v ^ (v >> 15)
 }
 
-/// A direction about `n`, cosine-weighted from two uniform numbers (its pdf, cos θ/π, cancels
-/// against the Lambert BRDF's cosine and 1/π).
-pub fn cosine_direction(n: Vec3, u: f32, v: f32) -> Vec3 {
-    let r = u.sqrt();
-    let phi = std::f32::consts::TAU * v;
-    let (tangent, bitangent) = n.any_orthonormal_pair();
-    let z = (1.0 - u).max(0.0).sqrt();
-    (tangent * (r * phi.cos()) + bitangent * (r * phi.sin()) + n * z).normalize()
+/// What a ray of the path meets first.
+enum PathHit {
+    /// The metaballs' surface at this distance.
+    Blob(f32),
+    /// The ground at this distance.
+    Ground(f32),
+    /// A sphere light's surface at this distance.
+    Light(f32, usize),
 }
 
-/// Radiance along `ray` by path tracing (see the module's text); `rays` counts the rays traced.
+/// The nearest blob, ground or sphere light along `ray`. Unlike Whitted's, a ray inside the
+/// blobs meets the ground too (water on a floor that cuts its supports).
+fn path_hit(ctx: &ShadeContext, ray: &Ray, starts_inside: bool) -> Option<PathHit> {
+    let scene = ctx.scene;
+    let ground = scene.ground.as_ref().and_then(|g| ground_hit(g, ray, 0.0));
+    let light = nearest_sphere_light(&scene.sphere_lights, ray, f32::INFINITY);
+    let t_max = ground
+        .unwrap_or(f32::INFINITY)
+        .min(light.map_or(f32::INFINITY, |(t, _)| t));
+    if let Some(hit) = closest_hit(ctx.bvh, ray, 0.0, t_max, starts_inside) {
+        return Some(PathHit::Blob(hit.t));
+    }
+    match (ground, light) {
+        (Some(g), Some((l, k))) => Some(if l < g {
+            PathHit::Light(l, k)
+        } else {
+            PathHit::Ground(g)
+        }),
+        (Some(g), None) => Some(PathHit::Ground(g)),
+        (None, Some((l, k))) => Some(PathHit::Light(l, k)),
+        (None, None) => None,
+    }
+}
+
+/// The nearest sphere light `ray` meets before `t_max`, and its index.
+fn nearest_sphere_light(lights: &[SphereLight], ray: &Ray, t_max: f32) -> Option<(f32, usize)> {
+    let mut best: Option<(f32, usize)> = None;
+    for (k, light) in lights.iter().enumerate() {
+        if let Some(t) = sphere_entry(light, ray) {
+            if t < t_max && best.is_none_or(|(b, _)| t < b) {
+                best = Some((t, k));
+            }
+        }
+    }
+    best
+}
+
+/// The first distance > 0 at which `ray` (unit direction) meets the light's sphere.
+fn sphere_entry(light: &SphereLight, ray: &Ray) -> Option<f32> {
+    let oc = ray.origin - light.center;
+    let b = oc.dot(ray.direction);
+    let c = oc.length_squared() - light.radius * light.radius;
+    let discriminant = b * b - c;
+    if discriminant < 0.0 {
+        return None;
+    }
+    let root = discriminant.sqrt();
+    // The more precise of the two roots first (no cancellation), then the other.
+    let (near, far) = (-b - root, -b + root);
+    if near > 0.0 {
+        Some(near)
+    } else if far > 0.0 {
+        Some(far)
+    } else {
+        None
+    }
+}
+
+/// The solid angle a sphere light fills seen from `p`: the cone's axis, its distance and
+/// 1 − cos θ_max (`None` from inside the sphere).
+fn light_cone(light: &SphereLight, p: Vec3) -> Option<(Vec3, f32, f32)> {
+    let to_center = light.center - p;
+    let distance_sq = to_center.length_squared();
+    let r2 = light.radius * light.radius;
+    if distance_sq <= r2 {
+        return None;
+    }
+    let distance = distance_sq.sqrt();
+    let sin2_max = r2 / distance_sq;
+    let cos_max = (1.0 - sin2_max).max(0.0).sqrt();
+    // 1 − cos θ_max without cancellation for small, far lights.
+    let one_minus_cos = sin2_max / (1.0 + cos_max);
+    Some((to_center / distance, distance, one_minus_cos))
+}
+
+/// The density in solid angle with which [`sample_sphere_light`] draws a direction from `p`
+/// that meets the light.
+fn sphere_light_pdf(light: &SphereLight, p: Vec3) -> f32 {
+    light_cone(light, p).map_or(0.0, |(_, _, one_minus_cos)| 1.0 / (TAU * one_minus_cos))
+}
+
+/// A direction from `p` inside the light's cone, uniform in solid angle, its distance to the
+/// light's surface and its density.
+fn sample_sphere_light(light: &SphereLight, p: Vec3, u: (f32, f32)) -> Option<(Vec3, f32, f32)> {
+    let (axis, distance, one_minus_cos) = light_cone(light, p)?;
+    let cos_theta = 1.0 - u.0 * one_minus_cos;
+    let sin_theta = (1.0 - cos_theta * cos_theta).max(0.0).sqrt();
+    let phi = TAU * u.1;
+    let (t, b) = axis.any_orthonormal_pair();
+    let direction =
+        (axis * cos_theta + t * (sin_theta * phi.cos()) + b * (sin_theta * phi.sin())).normalize();
+    // Where it meets the sphere; a direction that grazes it by rounding takes the tangent.
+    let ray = Ray::new(p, direction);
+    let t_hit = sphere_entry(light, &ray).unwrap_or_else(|| {
+        (distance * distance - light.radius * light.radius)
+            .max(0.0)
+            .sqrt()
+    });
+    Some((direction, t_hit, 1.0 / (TAU * one_minus_cos)))
+}
+
+/// The power heuristic's weight of a sample drawn with density `pdf` against another strategy
+/// of density `other`.
+fn power_heuristic(pdf: f32, other: f32) -> f32 {
+    let (a, b) = (pdf * pdf, other * other);
+    if a + b > 0.0 {
+        a / (a + b)
+    } else {
+        0.0
+    }
+}
+
+/// What the path remembers of its last scattering, to weigh what a BSDF sample finds.
+#[derive(Clone, Copy)]
+struct LastBounce {
+    /// Where it scattered.
+    point: Vec3,
+    /// The density of the direction drawn; `None` for camera rays and delta lobes, whose
+    /// finds no light sample could have made.
+    pdf: Option<f32>,
+}
+
+/// Radiance along `camera_ray` by path tracing (see the module's text); `rays` counts the rays
+/// traced.
 pub fn path_radiance(
     ctx: &ShadeContext,
     camera_ray: &Ray,
@@ -95,6 +224,7 @@ pub fn path_radiance(
     rays: &mut u64,
 ) -> Vec3 {
     let scene = ctx.scene;
+    let material = &scene.material;
     let mut radiance = Vec3::ZERO;
     let mut throughput = Vec3::ONE;
     // The product of the η² factors the throughput took on crossing glass, undone for roulette
@@ -102,90 +232,134 @@ pub fn path_radiance(
     let mut eta_scale = 1.0;
     let mut ray = *camera_ray;
     let mut starts_inside = camera_inside;
+    let mut last = LastBounce {
+        point: ray.origin,
+        pdf: None,
+    };
     // Scattering events so far: the vertex at the end of `ray` is bounce `bounces + 1`.
     let mut bounces = 0;
     loop {
         *rays += 1;
-        let Some(hit) = nearest_hit(ctx, &ray, starts_inside) else {
-            radiance += throughput * scene.background.radiance(ray.direction);
-            break;
+        let hit = path_hit(ctx, &ray, starts_inside);
+        let t = match hit {
+            Some(PathHit::Blob(t) | PathHit::Ground(t) | PathHit::Light(t, _)) => t,
+            None => f32::INFINITY,
         };
-        if starts_inside && scene.material.kind == MaterialKind::Glass {
+        if starts_inside && material.kind == MaterialKind::Glass && t.is_finite() {
             // Beer–Lambert along the stretch inside the glass.
-            throughput *= (-scene.material.absorption * hit.t()).exp();
+            throughput *= (-material.absorption * t).exp();
         }
+        let (t, on_blob) = match hit {
+            None => {
+                let weight = match (&scene.background, last.pdf) {
+                    (Background::Map(map), Some(pdf)) => {
+                        power_heuristic(pdf, map.pdf(ray.direction))
+                    }
+                    _ => 1.0,
+                };
+                radiance += throughput * scene.background.radiance(ray.direction) * weight;
+                break;
+            }
+            Some(PathHit::Light(_, k)) => {
+                let light = &scene.sphere_lights[k];
+                let weight = last.pdf.map_or(1.0, |pdf| {
+                    power_heuristic(pdf, sphere_light_pdf(light, last.point))
+                });
+                radiance += throughput * light.radiance * weight;
+                break;
+            }
+            Some(PathHit::Blob(t)) => (t, true),
+            Some(PathHit::Ground(t)) => (t, false),
+        };
         if bounces >= ctx.max_depth {
             break;
         }
-        let p = ray.at(hit.t());
-        let view = -ray.direction;
-        let (n, albedo, inside) = match hit {
-            SurfaceHit::Ground(_) => {
-                let ground = scene
-                    .ground
-                    .as_ref()
-                    .expect("a ground hit implies a ground");
-                let n = ground.normal_towards(ray.origin);
-                if ground.mirror > 0.0 && sampler.next_1d() < ground.mirror {
-                    // The mirror lobe, chosen in proportion to `mirror` (weight one).
-                    // (The medium stays the same: under water the ground stays under water.)
-                    ray = Ray::new(p + n * ctx.epsilon, reflect(ray.direction, n));
-                    bounces += 1;
-                    continue;
-                }
-                (n, ground.color_at(p), starts_inside)
-            }
-            SurfaceHit::Blob(_) => {
-                let sample = surface_sample(ctx.bvh, p);
-                let outward = (-sample.gradient).try_normalize().unwrap_or(view);
-                // Seen from inside (a camera in a blob): the inner wall, scattering inwards.
-                let inside = outward.dot(view) < 0.0;
-                let n = if inside { -outward } else { outward };
-                if scene.material.kind == MaterialKind::Glass {
-                    // A smooth dielectric: reflection or refraction, chosen by the exact
-                    // Fresnel reflectance (weight one but for the radiance's η² on crossing).
-                    let eta = if inside {
-                        scene.material.ior
+        let p = ray.at(t);
+        let wo = -ray.direction;
+        // The surface's normal on the side of wo, which side of the blobs that is, and its
+        // scattering.
+        let (n, inside, bsdf) = if on_blob {
+            let sample = surface_sample(ctx.bvh, p);
+            let outward = (-sample.gradient).try_normalize().unwrap_or(wo);
+            // Seen from inside (a refracted ray, a camera in a blob): the inner wall.
+            let inside = outward.dot(wo) < 0.0;
+            let n = if inside { -outward } else { outward };
+            let alpha = alpha_of(material.roughness);
+            let bsdf = match material.kind {
+                MaterialKind::Diffuse => Bsdf::Diffuse {
+                    albedo: sample.color,
+                },
+                MaterialKind::Plastic => Bsdf::Plastic {
+                    albedo: sample.color,
+                    ior: material.ior,
+                    alpha,
+                },
+                MaterialKind::Metal => Bsdf::Metal {
+                    f0: sample.color,
+                    alpha,
+                },
+                MaterialKind::Glass => Bsdf::Dielectric {
+                    eta: if inside {
+                        1.0 / material.ior
                     } else {
-                        1.0 / scene.material.ior
-                    };
-                    let reflectance = fresnel_dielectric(n.dot(view), eta);
-                    let crossing =
-                        refract(ray.direction, n, eta).filter(|_| sampler.next_1d() >= reflectance);
-                    (ray, starts_inside) = match crossing {
-                        Some(direction) => {
-                            throughput *= eta * eta;
-                            eta_scale /= eta * eta;
-                            (Ray::new(p - n * ctx.epsilon, direction), !inside)
-                        }
-                        None => (
-                            Ray::new(p + n * ctx.epsilon, reflect(ray.direction, n)),
-                            inside,
-                        ),
-                    };
-                    bounces += 1;
-                    if !roulette(&mut throughput, eta_scale, bounces, sampler) {
-                        break;
-                    }
-                    continue;
-                }
-                (n, sample.color, inside)
+                        material.ior
+                    },
+                    alpha,
+                },
+            };
+            (n, inside, bsdf)
+        } else {
+            let ground = scene
+                .ground
+                .as_ref()
+                .expect("a ground hit implies a ground");
+            let n = ground.normal_towards(ray.origin);
+            if ground.mirror > 0.0 && sampler.next_1d() < ground.mirror {
+                // The mirror lobe, chosen in proportion to `mirror` (weight one).
+                // (The medium stays the same: under water the ground stays under water.)
+                ray = Ray::new(p + n * ctx.epsilon, reflect(ray.direction, n));
+                last = LastBounce {
+                    point: p,
+                    pdf: None,
+                };
+                bounces += 1;
+                continue;
             }
+            let bsdf = Bsdf::Diffuse {
+                albedo: ground.color_at(p),
+            };
+            (n, starts_inside, bsdf)
         };
-        if n.dot(view) <= 0.0 {
+        if n.dot(wo) <= 0.0 {
             break;
         }
         let origin = p + n * ctx.epsilon;
-        radiance += throughput * albedo * direct_light(ctx, origin, n, inside, rays);
-        throughput *= albedo;
-        bounces += 1;
-        if !roulette(&mut throughput, eta_scale, bounces, sampler) {
-            break;
+        if !bsdf.is_delta() {
+            radiance += throughput * direct_light(ctx, &bsdf, origin, n, wo, inside, sampler, rays);
         }
-        let (u, v) = sampler.next_2d();
-        ray = Ray::new(origin, cosine_direction(n, u, v));
-        starts_inside = inside;
-        if throughput == Vec3::ZERO {
+        let u_lobe = sampler.next_1d();
+        let u = sampler.next_2d();
+        let Some(sample) = bsdf.sample(n, wo, u_lobe, u) else {
+            break;
+        };
+        throughput *= sample.weight;
+        if sample.transmitted {
+            let Bsdf::Dielectric { eta, .. } = bsdf else {
+                unreachable!("only dielectrics transmit")
+            };
+            eta_scale *= eta * eta;
+            ray = Ray::new(p - n * ctx.epsilon, sample.wi);
+            starts_inside = !inside;
+        } else {
+            ray = Ray::new(origin, sample.wi);
+            starts_inside = inside;
+        }
+        last = LastBounce {
+            point: p,
+            pdf: (!sample.delta).then_some(sample.pdf),
+        };
+        bounces += 1;
+        if throughput == Vec3::ZERO || !roulette(&mut throughput, eta_scale, bounces, sampler) {
             break;
         }
     }
@@ -207,53 +381,138 @@ fn roulette(throughput: &mut Vec3, eta_scale: f32, bounces: u32, sampler: &mut S
     true
 }
 
-/// The unpolarised Fresnel reflectance of a dielectric interface for the cosine `cos_i` on the
-/// incoming side and `eta` = n_incoming / n_transmitted (1 under total internal reflection).
-pub fn fresnel_dielectric(cos_i: f32, eta: f32) -> f32 {
-    let cos_i = cos_i.clamp(0.0, 1.0);
-    let sin2_t = eta * eta * (1.0 - cos_i * cos_i);
-    if sin2_t >= 1.0 {
-        return 1.0;
+/// Whether `origin` (just off a surface, inside the blobs when `inside`) sees along unit
+/// `direction` as far as `distance`: no ground, no blob surface (from inside: no exit) and no
+/// other sphere light before it.
+fn unoccluded(
+    ctx: &ShadeContext,
+    origin: Vec3,
+    direction: Vec3,
+    distance: f32,
+    inside: bool,
+    rays: &mut u64,
+) -> bool {
+    *rays += 1;
+    let shadow = Ray::new(origin, direction);
+    let scene = ctx.scene;
+    if scene
+        .ground
+        .as_ref()
+        .and_then(|g| ground_hit(g, &shadow, 0.0))
+        .is_some_and(|t| t < distance)
+    {
+        return false;
     }
-    let cos_t = (1.0 - sin2_t).sqrt();
-    let s = (eta * cos_i - cos_t) / (eta * cos_i + cos_t);
-    let p = (cos_i - eta * cos_t) / (cos_i + eta * cos_t);
-    0.5 * (s * s + p * p)
+    // (A light is not its own occluder: its surface is at `distance`.)
+    if nearest_sphere_light(&scene.sphere_lights, &shadow, distance * (1.0 - 1e-4)).is_some() {
+        return false;
+    }
+    if inside {
+        closest_hit(ctx.bvh, &shadow, 0.0, distance, true).is_none()
+    } else {
+        !any_hit(ctx.bvh, &shadow, 0.0, distance)
+    }
 }
 
-/// Light from every point light reaching `origin` (just off a diffuse surface of normal `n`,
-/// inside the blobs when `inside`), over π: the Lambert BRDF without its albedo, times the
-/// cosine and the light's intensity over the squared distance, where a shadow ray reaches the
-/// light (from inside: where it meets no exit before the light).
-fn direct_light(ctx: &ShadeContext, origin: Vec3, n: Vec3, inside: bool, rays: &mut u64) -> Vec3 {
+/// Light reaching `origin` from every light and scattered by `bsdf` towards `wo`: point lights
+/// by their position, sphere lights by a direction in their cone, an environment map by a
+/// direction drawn by its luminance, the last two weighted against the BSDF's own samples.
+#[allow(clippy::too_many_arguments)]
+fn direct_light(
+    ctx: &ShadeContext,
+    bsdf: &Bsdf,
+    origin: Vec3,
+    n: Vec3,
+    wo: Vec3,
+    inside: bool,
+    sampler: &mut Sampler,
+    rays: &mut u64,
+) -> Vec3 {
+    let scene = ctx.scene;
     let mut sum = Vec3::ZERO;
-    for light in &ctx.scene.lights {
+    for light in &scene.lights {
         let to_light = light.position - origin;
         let distance_sq = to_light.length_squared();
         let distance = distance_sq.sqrt();
-        let l = to_light / distance;
-        let cosine = n.dot(l);
         // (A light on the surface itself, or a NaN distance, lights nothing.)
-        if cosine <= 0.0 || distance.is_nan() || distance <= 0.0 {
+        if distance.is_nan() || distance <= 0.0 {
             continue;
         }
-        *rays += 1;
-        let shadow = Ray::new(origin, l);
-        let blocked_by_ground = ctx
-            .scene
-            .ground
-            .as_ref()
-            .and_then(|g| ground_hit(g, &shadow, 0.0))
-            .is_some_and(|t| t < distance);
-        let blocked_by_blobs = if inside {
-            closest_hit(ctx.bvh, &shadow, 0.0, distance, true).is_some()
-        } else {
-            any_hit(ctx.bvh, &shadow, 0.0, distance)
+        let wi = to_light / distance;
+        let (f, _) = bsdf.eval(n, wo, wi);
+        if f == Vec3::ZERO || !unoccluded(ctx, origin, wi, distance, inside, rays) {
+            continue;
+        }
+        sum += f * light.intensity / distance_sq;
+    }
+    for light in &scene.sphere_lights {
+        // (Always two numbers per light, so that later dimensions do not shift.)
+        let u = sampler.next_2d();
+        let Some((wi, distance, pdf)) = sample_sphere_light(light, origin, u) else {
+            continue;
         };
-        if blocked_by_ground || blocked_by_blobs {
+        let (f, bsdf_pdf) = bsdf.eval(n, wo, wi);
+        if f == Vec3::ZERO || !unoccluded(ctx, origin, wi, distance, inside, rays) {
             continue;
         }
-        sum += light.intensity * (cosine / (distance_sq * std::f32::consts::PI));
+        sum += f * light.radiance * (power_heuristic(pdf, bsdf_pdf) / pdf);
+    }
+    if let Background::Map(map) = &scene.background {
+        let (u, v) = sampler.next_2d();
+        if let Some(s) = map.sample(u, v) {
+            let (f, bsdf_pdf) = bsdf.eval(n, wo, s.direction);
+            if f != Vec3::ZERO && unoccluded(ctx, origin, s.direction, f32::INFINITY, inside, rays)
+            {
+                sum += f * s.radiance * (power_heuristic(s.pdf, bsdf_pdf) / s.pdf);
+            }
+        }
     }
     sum
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::random::SplitMix64;
+    use std::f32::consts::PI;
+
+    /// Cone samples land on the light, and their density integrates to one over the cone: the
+    /// solid angle of the sphere seen from a point, 2π(1 − cos θ_max).
+    #[test]
+    fn sphere_light_samples_meet_the_light() {
+        let light = SphereLight {
+            center: Vec3::new(1.0, 4.0, -2.0),
+            radius: 0.7,
+            radiance: Vec3::ONE,
+        };
+        let p = Vec3::new(0.2, 0.1, 0.3);
+        let mut rng = SplitMix64(4);
+        let mut hits = 0;
+        for _ in 0..10_000 {
+            let (wi, t, pdf) =
+                sample_sphere_light(&light, p, (rng.next_f32(), rng.next_f32())).unwrap();
+            let at = p + wi * t;
+            assert!(((at - light.center).length() - light.radius).abs() < 1e-3);
+            assert!((pdf - sphere_light_pdf(&light, p)).abs() < 1e-6 * pdf);
+            hits += 1;
+        }
+        assert_eq!(hits, 10_000);
+        // Directions drawn uniformly over the sphere meet the light with probability
+        // (solid angle)/4π = 1/(4π·pdf).
+        let expected = 1.0 / (4.0 * PI * sphere_light_pdf(&light, p));
+        let trials = 200_000;
+        let mut met = 0;
+        for _ in 0..trials {
+            let z = rng.range(-1.0, 1.0);
+            let phi = rng.range(0.0, TAU);
+            let r = (1.0 - z * z).sqrt();
+            let ray = Ray::new(p, Vec3::new(r * phi.cos(), r * phi.sin(), z));
+            met += usize::from(sphere_entry(&light, &ray).is_some());
+        }
+        let fraction = met as f32 / trials as f32;
+        assert!(
+            (fraction / expected - 1.0).abs() < 0.03,
+            "{fraction} {expected}"
+        );
+    }
 }

@@ -18,6 +18,18 @@ pub struct PointLight {
     pub intensity: Vec3,
 }
 
+/// A sphere that emits `radiance` from its surface, outwards (the path integrator's area light:
+/// soft shadows, and camera rays see it).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SphereLight {
+    /// Centre in world space.
+    pub center: Vec3,
+    /// Radius (> 0).
+    pub radius: f32,
+    /// Linear RGB radiance leaving its surface.
+    pub radiance: Vec3,
+}
+
 /// The metaballs' surface material; the diffuse color comes from the balls.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Material {
@@ -37,6 +49,9 @@ pub struct Material {
     pub kind: MaterialKind,
     /// Beer–Lambert absorption per unit length inside [`MaterialKind::Glass`] (linear RGB).
     pub absorption: Vec3,
+    /// Microfacet roughness of plastic, metal and glass under the path integrator (GGX
+    /// α = roughness²; 0 is smooth).
+    pub roughness: f32,
 }
 
 /// How the balls scatter under [`Integrator::Path`] (Whitted shading uses the numbers of
@@ -46,21 +61,37 @@ pub enum MaterialKind {
     /// Lambertian, the balls' colours as albedo.
     #[default]
     Diffuse,
-    /// A smooth dielectric of index `ior`: exact Fresnel reflection and refraction, absorbing
-    /// along its inside by `absorption`.
+    /// A dielectric of index `ior`, smooth or rough: Fresnel reflection and refraction,
+    /// absorbing along its inside by `absorption`.
     Glass,
+    /// The balls' colours under a dielectric coat of index `ior`, smooth or rough.
+    Plastic,
+    /// A conductor whose normal-incidence reflectance is the balls' colour, smooth (a mirror)
+    /// or rough.
+    Metal,
 }
 
 impl MaterialKind {
     /// The names of the `material` setting, in the order of the variants.
-    pub const NAMES: [&'static str; 2] = ["diffuse", "glass"];
+    pub const NAMES: [&'static str; 4] = ["diffuse", "glass", "plastic", "metal"];
 
     /// The kind of a name.
     pub fn from_name(name: &str) -> Option<MaterialKind> {
         match name {
             "diffuse" => Some(MaterialKind::Diffuse),
             "glass" => Some(MaterialKind::Glass),
+            "plastic" => Some(MaterialKind::Plastic),
+            "metal" => Some(MaterialKind::Metal),
             _ => None,
+        }
+    }
+
+    /// The index of refraction a path-traced material takes when the scene gives none: water's
+    /// for glass, a typical varnish's for plastic.
+    pub fn default_ior(self) -> f32 {
+        match self {
+            MaterialKind::Plastic => 1.5,
+            _ => 1.33,
         }
     }
 }
@@ -76,6 +107,7 @@ impl Default for Material {
             ambient: 0.12,
             kind: MaterialKind::Diffuse,
             absorption: Vec3::ZERO,
+            roughness: 0.0,
         }
     }
 }
@@ -121,7 +153,7 @@ impl Ground {
 }
 
 /// What a ray that leaves the scene sees.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq)]
 pub enum Background {
     /// A vertical gradient from `horizon` to `zenith` (below the horizon: `horizon`).
     Sky {
@@ -132,6 +164,9 @@ pub enum Background {
     },
     /// One color everywhere.
     Constant(Vec3),
+    /// An equirectangular image, y up (under [`Integrator::Path`] it is sampled by its
+    /// luminance).
+    Map(std::sync::Arc<crate::environment::EnvironmentMap>),
 }
 
 impl Default for Background {
@@ -146,11 +181,12 @@ impl Default for Background {
 impl Background {
     /// Radiance seen along `direction`.
     pub fn radiance(&self, direction: Vec3) -> Vec3 {
-        match *self {
-            Background::Constant(c) => c,
+        match self {
+            Background::Constant(c) => *c,
             Background::Sky { horizon, zenith } => {
-                horizon.lerp(zenith, direction.y.clamp(0.0, 1.0))
+                horizon.lerp(*zenith, direction.y.clamp(0.0, 1.0))
             }
+            Background::Map(map) => map.radiance(direction),
         }
     }
 }
@@ -200,6 +236,8 @@ pub struct Scene {
     pub camera: Camera,
     /// Point lights.
     pub lights: Vec<PointLight>,
+    /// Sphere lights (the path integrator's).
+    pub sphere_lights: Vec<SphereLight>,
     /// Material of the metaballs.
     pub material: Material,
     /// Optional ground plane.
@@ -228,6 +266,7 @@ impl Scene {
         };
         Scene {
             lights: default_lights(&bounds),
+            sphere_lights: Vec::new(),
             camera,
             ground: Some(Ground::at(bounds.min.y, size)),
             balls,
@@ -263,6 +302,20 @@ impl Scene {
                     name: "light".into(),
                     value: format!("{}", light.position),
                     reason: "must be finite".into(),
+                });
+            }
+        }
+        for light in &self.sphere_lights {
+            if !(light.center.is_finite()
+                && light.radius.is_finite()
+                && light.radius > 0.0
+                && light.radiance.is_finite()
+                && light.radiance.min_element() >= 0.0)
+            {
+                return Err(Error::InvalidParameter {
+                    name: "sphere light".into(),
+                    value: format!("{} radius {}", light.center, light.radius),
+                    reason: "needs a finite centre, a radius > 0 and a finite radiance ≥ 0".into(),
                 });
             }
         }

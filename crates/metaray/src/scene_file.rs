@@ -21,8 +21,8 @@ pub struct SceneFile {
 }
 
 impl SceneFile {
-    /// Reads and checks a scene file; a relative particle path is taken from the scene file's
-    /// folder (the output path, like `-o`, from the working directory).
+    /// Reads and checks a scene file; a relative particle or environment-map path is taken from
+    /// the scene file's folder (the output path, like `-o`, from the working directory).
     pub fn read(path: &Path) -> Result<SceneFile> {
         let text = std::fs::read_to_string(path).map_err(|source| Error::Io {
             path: path.to_path_buf(),
@@ -30,8 +30,12 @@ impl SceneFile {
         })?;
         let mut scene = SceneFile::parse(&text, path)?;
         let base = path.parent().filter(|p| !p.as_os_str().is_empty());
-        if let (Some(base), Some(file)) = (base, &mut scene.values.particles) {
-            if file.is_relative() {
+        let files = [
+            scene.values.particles.as_mut(),
+            scene.values.environment_map.as_mut(),
+        ];
+        for file in files.into_iter().flatten() {
+            if let (Some(base), true) = (base, file.is_relative()) {
                 *file = base.join(&*file);
             }
         }

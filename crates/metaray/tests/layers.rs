@@ -11,6 +11,8 @@ const LAYERS: &[&str] = &[
     "model",
     "random",
     "camera",
+    "environment",
+    "bsdf",
     "sequence",
     "frame",
     "bvh",

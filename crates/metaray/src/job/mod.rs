@@ -29,7 +29,9 @@ use crate::kernel::Kernel;
 use crate::model::{Ball, BallSet};
 use crate::particles::input::with_memory_budget;
 use crate::particles::{BallOptions, Format};
-use crate::scene::{animate_swirl, support_bounds, Background, Demo, Ground, PointLight, Scene};
+use crate::scene::{
+    animate_swirl, support_bounds, Background, Demo, Ground, PointLight, Scene, SphereLight,
+};
 use crate::sequence::InputSequence;
 use glam::Vec3;
 use std::collections::BTreeMap;
@@ -103,8 +105,10 @@ pub enum GroundChoice {
 pub struct Look {
     /// Falloff kernel.
     pub kernel: Option<Kernel>,
-    /// Lights replacing the source's.
-    pub lights: Option<Vec<PointLight>>,
+    /// Lights replacing the source's (point and sphere lights together).
+    pub lights: Option<(Vec<PointLight>, Vec<SphereLight>)>,
+    /// The environment (a constant radiance or a map) replacing the background.
+    pub environment: Option<Background>,
     /// Ground plane.
     pub ground: GroundChoice,
     /// Constant background.
@@ -122,8 +126,19 @@ pub struct Look {
     pub anisotropy: Option<crate::anisotropy::AnisotropyParams>,
     /// How light is simulated.
     pub integrator: crate::scene::Integrator,
-    /// How the balls scatter under the path integrator, and the glass's absorption.
-    pub material: (crate::scene::MaterialKind, Vec3),
+    /// How the balls scatter under the path integrator.
+    pub material: PathMaterial,
+}
+
+/// The material settings of the path integrator.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct PathMaterial {
+    /// How the balls scatter.
+    pub kind: crate::scene::MaterialKind,
+    /// Beer–Lambert absorption inside glass.
+    pub absorption: Vec3,
+    /// Microfacet roughness.
+    pub roughness: f32,
 }
 
 impl Look {
@@ -278,8 +293,14 @@ impl RenderJob {
             scene.kernel = kernel;
         }
         scene.camera = self.camera.fixed(scene.camera);
-        if let Some(lights) = &look.lights {
-            scene.lights = lights.clone();
+        let path = matches!(look.integrator, crate::scene::Integrator::Path { .. });
+        if let Some((points, spheres)) = &look.lights {
+            scene.lights = points.clone();
+            scene.sphere_lights = spheres.clone();
+        } else if path && look.environment.is_some() {
+            // Under path an environment lights the scene; the default lights come only
+            // without one.
+            scene.lights.clear();
         }
         match &look.ground {
             GroundChoice::Source => {}
@@ -302,8 +323,11 @@ impl RenderJob {
             }
         }
         scene.integrator = look.integrator;
-        (scene.material.kind, scene.material.absorption) = look.material;
-        if matches!(look.integrator, crate::scene::Integrator::Path { .. }) {
+        scene.material.kind = look.material.kind;
+        scene.material.absorption = look.material.absorption;
+        scene.material.roughness = look.material.roughness;
+        if path {
+            scene.material.ior = look.material.kind.default_ior();
             // Under path the ground is diffuse unless the settings give it a mirror (a demo's
             // mirror floor is the Whitted look).
             let mirror_given = matches!(
@@ -317,7 +341,9 @@ impl RenderJob {
                 ground.mirror = 0.0;
             }
         }
-        if let Some(c) = look.background {
+        if let Some(environment) = &look.environment {
+            scene.background = environment.clone();
+        } else if let Some(c) = look.background {
             scene.background = Background::Constant(c);
         } else if let Background::Sky { horizon, zenith } = scene.background {
             scene.background = Background::Sky {

@@ -3,6 +3,7 @@
 //! name the setting and where it came from ([`Error::Setting`]).
 
 use super::sph::SphUnits;
+use super::PathMaterial;
 use super::{CameraTrack, GroundChoice, JobFrame, Look, OnError, RenderJob, Source};
 use crate::bvh::BuildParams;
 use crate::error::{Error, Result, SettingOrigin};
@@ -11,14 +12,14 @@ use crate::kernel::Kernel;
 use crate::model::BallSet;
 use crate::particles::input::with_memory_budget;
 use crate::particles::{colormap::Colormap, BallOptions, Format};
-use crate::scene::{Demo, PointLight};
+use crate::scene::{Background, Demo, PointLight, SphereLight};
 use crate::scene::{Integrator, MaterialKind};
 use crate::scene_file::SceneFile;
 use crate::sequence::{FrameRange, InputSequence};
 use crate::settings::{self, Kind, LightEntry, Settings};
 use glam::Vec3;
 use std::collections::BTreeMap;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
 
@@ -151,6 +152,14 @@ impl Resolver {
     /// True when `name` was set (by the caller or the file).
     fn is_set(&self, name: &str) -> bool {
         self.origins.contains_key(name)
+    }
+
+    /// How an error's reason names another setting: by its key when a scene file gave it.
+    fn called(&self, name: &str) -> String {
+        match self.origin(name) {
+            SettingOrigin::SceneFile { key, .. } => key,
+            SettingOrigin::Caller => name.to_string(),
+        }
     }
 
     /// The value of `name` as an error shows it (empty when unset).
@@ -609,32 +618,8 @@ impl RenderJob {
             threshold =
                 Some(sph.surface_threshold * super::rest_field(k, sph.support, sph.spacing));
         }
-        let lights = v.lights.as_ref().filter(|l| !l.is_empty()).map(|entries| {
-            // n lights share the energy of one: 1/√n each in the channel-wise norm.
-            let default = Vec3::splat(1.0 / (entries.len() as f32).sqrt());
-            entries
-                .iter()
-                .map(|entry| match entry {
-                    LightEntry::Position(p) => PointLight {
-                        position: Vec3::from_array(*p),
-                        intensity: default,
-                    },
-                    LightEntry::Table(t) => PointLight {
-                        position: Vec3::from_array(t.position),
-                        intensity: t.intensity.map_or(default, Vec3::from_array),
-                    },
-                })
-                .collect::<Vec<_>>()
-        });
-        if let Some(l) = lights.iter().flatten().find(|l| {
-            !(l.position.is_finite() && l.intensity.is_finite()) || l.intensity.min_element() < 0.0
-        }) {
-            return Err(r.bad(
-                "lights",
-                l.position,
-                "positions and intensities must be finite, intensities ≥ 0",
-            ));
-        }
+        let lights = Self::resolve_lights(r)?;
+        let environment = Self::resolve_environment(r)?;
         let ground = if v.no_ground == Some(true) {
             GroundChoice::Off
         } else if ["ground", "check_size", "ground_colors", "ground_mirror"]
@@ -668,6 +653,7 @@ impl RenderJob {
         Ok(Look {
             kernel,
             lights,
+            environment,
             ground,
             background: color3(v.background),
             horizon: color3(v.horizon),
@@ -677,12 +663,175 @@ impl RenderJob {
             ball_color: v.color.filter(|_| v.color_by.is_none()),
             anisotropy: Self::resolve_anisotropy(r)?,
             integrator: Self::resolve_integrator(r)?,
-            material: (
-                r.named("material", v.material.as_ref(), MaterialKind::from_name)?
+            material: PathMaterial {
+                kind: r
+                    .named("material", v.material.as_ref(), MaterialKind::from_name)?
                     .unwrap_or_default(),
-                v.absorption.map_or(Vec3::ZERO, Vec3::from_array),
-            ),
+                absorption: v.absorption.map_or(Vec3::ZERO, Vec3::from_array),
+                roughness: v.roughness.unwrap_or(0.0),
+            },
         })
+    }
+
+    /// The lights replacing the source's: `--light` positions and `[[lights]]` tables (a point
+    /// with `intensity`, or a sphere with `radius` and `radiance`), and `--sphere-light`s.
+    fn resolve_lights(r: &Resolver) -> Result<Option<(Vec<PointLight>, Vec<SphereLight>)>> {
+        let v = &r.values;
+        let entries = v.lights.as_deref().unwrap_or_default();
+        let flags = v.sphere_lights.as_deref().unwrap_or_default();
+        if entries.is_empty() && flags.is_empty() {
+            return Ok(None);
+        }
+        let is_sphere = |e: &LightEntry| matches!(e, LightEntry::Table(t) if t.radius.is_some() || t.radiance.is_some());
+        // n point lights share the energy of one: 1/√n each in the channel-wise norm.
+        let point_count = entries.iter().filter(|e| !is_sphere(e)).count();
+        let default = Vec3::splat(1.0 / (point_count.max(1) as f32).sqrt());
+        let (mut points, mut spheres) = (Vec::new(), Vec::new());
+        for entry in entries {
+            match entry {
+                LightEntry::Position(p) => points.push(PointLight {
+                    position: Vec3::from_array(*p),
+                    intensity: default,
+                }),
+                LightEntry::Table(t) if is_sphere(entry) => {
+                    let (Some(radius), Some(radiance)) = (t.radius, t.radiance) else {
+                        return Err(r.bad(
+                            "lights",
+                            Vec3::from_array(t.position),
+                            "a sphere light gives both radius and radiance",
+                        ));
+                    };
+                    if t.intensity.is_some() {
+                        return Err(r.bad(
+                            "lights",
+                            Vec3::from_array(t.position),
+                            "a light gives intensity (a point) or radius and radiance (a sphere), not both",
+                        ));
+                    }
+                    spheres.push(SphereLight {
+                        center: Vec3::from_array(t.position),
+                        radius,
+                        radiance: Vec3::from_array(radiance),
+                    });
+                }
+                LightEntry::Table(t) => points.push(PointLight {
+                    position: Vec3::from_array(t.position),
+                    intensity: t.intensity.map_or(default, Vec3::from_array),
+                }),
+            }
+        }
+        for &[x, y, z, radius, red, green, blue] in flags {
+            spheres.push(SphereLight {
+                center: Vec3::new(x, y, z),
+                radius,
+                radiance: Vec3::new(red, green, blue),
+            });
+        }
+        if let Some(l) = points.iter().find(|l| {
+            !(l.position.is_finite() && l.intensity.is_finite()) || l.intensity.min_element() < 0.0
+        }) {
+            return Err(r.bad(
+                "lights",
+                l.position,
+                "positions and intensities must be finite, intensities ≥ 0",
+            ));
+        }
+        let name = if flags.is_empty() {
+            "lights"
+        } else {
+            "sphere_lights"
+        };
+        if let Some(l) = spheres.iter().find(|l| {
+            !(l.center.is_finite() && l.radius.is_finite() && l.radiance.is_finite())
+                || l.radius <= 0.0
+                || l.radiance.min_element() < 0.0
+        }) {
+            return Err(r.bad(
+                name,
+                format!("{} radius {}", l.center, l.radius),
+                "a sphere light needs a finite centre, a radius > 0 and a radiance ≥ 0",
+            ));
+        }
+        if !spheres.is_empty() && !matches!(Self::resolve_integrator(r)?, Integrator::Path { .. }) {
+            return Err(r.bad(
+                name,
+                format!("{} radius {}", spheres[0].center, spheres[0].radius),
+                "sphere lights are the path integrator's (give integrator = \"path\")",
+            ));
+        }
+        Ok(Some((points, spheres)))
+    }
+
+    /// The environment: `--environment R,G,B|FILE`, `[environment] radiance` or `map`; `None`
+    /// leaves the background (the sky gradient or `background`).
+    fn resolve_environment(r: &Resolver) -> Result<Option<Background>> {
+        let v = &r.values;
+        let given: Vec<&str> = ["environment", "radiance", "environment_map"]
+            .into_iter()
+            .filter(|name| r.is_set(name))
+            .collect();
+        if given.len() > 1 {
+            return Err(r.bad(
+                given[1],
+                r.shown(given[1]),
+                format!(
+                    "conflicts with {}: give one environment",
+                    r.called(given[0])
+                ),
+            ));
+        }
+        if let Some(&name) = given.first() {
+            for other in ["background", "horizon", "zenith"] {
+                if r.is_set(other) {
+                    return Err(r.bad(
+                        other,
+                        r.shown(other),
+                        format!(
+                            "conflicts with the environment ({}): an environment is what rays that leave the scene see",
+                            r.called(name)
+                        ),
+                    ));
+                }
+            }
+        }
+        // A map that cannot be read is bad input, named by its setting.
+        let map = |name: &str, path: &Path| -> Result<Option<Background>> {
+            let map = crate::environment::EnvironmentMap::read(path).map_err(|e| {
+                let reason = match e {
+                    Error::Image { reason, .. } => reason,
+                    Error::Io { source, .. } => source.to_string(),
+                    other => other.to_string(),
+                };
+                r.bad(name, path.display(), reason)
+            })?;
+            Ok(Some(Background::Map(std::sync::Arc::new(map))))
+        };
+        if let Some(text) = &v.environment {
+            let numbers: Vec<&str> = text.split(',').map(str::trim).collect();
+            let looks_numeric = numbers.iter().all(|n| n.parse::<f32>().is_ok());
+            if !looks_numeric {
+                if text.is_empty() {
+                    return Err(r.bad("environment", "''", "give r,g,b or a map's file name"));
+                }
+                return map("environment", Path::new(text));
+            }
+            let c: Vec<f32> = numbers.iter().filter_map(|n| n.parse().ok()).collect();
+            if c.len() != 3 || c.iter().any(|x| !x.is_finite() || *x < 0.0) {
+                return Err(r.bad(
+                    "environment",
+                    text,
+                    "a radiance is three finite numbers ≥ 0",
+                ));
+            }
+            return Ok(Some(Background::Constant(Vec3::new(c[0], c[1], c[2]))));
+        }
+        if let Some(c) = v.radiance {
+            return Ok(Some(Background::Constant(Vec3::from_array(c))));
+        }
+        match &v.environment_map {
+            Some(path) => map("environment_map", path),
+            None => Ok(None),
+        }
     }
 
     /// The integrator, refusing the settings that do not apply to it: the Whitted material
@@ -697,13 +846,27 @@ impl RenderJob {
             .unwrap_or_default();
         match integrator {
             Integrator::Path { .. } => {
-                let glass = v.material.as_deref() == Some("glass");
-                for name in ["ior", "absorption"].into_iter().filter(|_| !glass) {
-                    if r.is_set(name) {
+                let kind = r
+                    .named("material", v.material.as_ref(), MaterialKind::from_name)?
+                    .unwrap_or_default();
+                let applies = |name: &str| match name {
+                    "ior" => [MaterialKind::Glass, MaterialKind::Plastic].contains(&kind),
+                    "absorption" => kind == MaterialKind::Glass,
+                    _ => kind != MaterialKind::Diffuse,
+                };
+                for (name, materials) in [
+                    ("ior", "glass and plastic"),
+                    ("absorption", "glass"),
+                    ("roughness", "plastic, metal and glass"),
+                ] {
+                    if r.is_set(name) && !applies(name) {
                         return Err(r.bad(
                             name,
                             r.shown(name),
-                            "applies to the glass material only",
+                            format!(
+                                "applies to {materials} only (the material is {})",
+                                MaterialKind::NAMES[kind as usize]
+                            ),
                         ));
                     }
                 }
@@ -712,16 +875,19 @@ impl RenderJob {
                     return Err(r.bad(
                         name,
                         value,
-                        "is a Whitted shading setting: with the path integrator the balls scatter diffusely",
+                        "is a Whitted shading setting: with the path integrator the material's type decides how the balls scatter",
                     ));
                 }
             }
-            Integrator::Whitted if r.is_set("material") || r.is_set("absorption") => {
-                let name = if r.is_set("material") {
-                    "material"
-                } else {
-                    "absorption"
-                };
+            Integrator::Whitted
+                if ["material", "absorption", "roughness"]
+                    .iter()
+                    .any(|name| r.is_set(name)) =>
+            {
+                let name = ["material", "absorption", "roughness"]
+                    .into_iter()
+                    .find(|name| r.is_set(name))
+                    .expect("one is set");
                 return Err(r.bad(
                     name,
                     r.shown(name),

@@ -50,8 +50,10 @@ pub enum Kind {
     /// On when given (a flag without a value, `true` in a file).
     Switch,
     /// Point lights: `x,y,z` positions (a repeated flag, a list of triples) or tables with
-    /// `position` and `intensity` (`[[lights]]`).
+    /// `position` and `intensity`, or `position`, `radius` and `radiance` (`[[lights]]`).
     Lights,
+    /// Sphere lights: `x,y,z,radius,r,g,b` (a repeated flag, a list of seven numbers).
+    SphereLights,
     /// Camera keyframes (`[[camera.keyframes]]`).
     Keyframes,
 }
@@ -70,12 +72,13 @@ impl Kind {
             Kind::ColorPair => "[[r, g, b], [r, g, b]]",
             Kind::Switch => "boolean",
             Kind::Lights | Kind::Keyframes => "tables",
+            Kind::SphereLights => "[[x, y, z, radius, r, g, b]]",
         }
     }
 
     /// True when a flag of this kind may be given more than once.
     pub fn repeats(self) -> bool {
-        self == Kind::Lights
+        matches!(self, Kind::Lights | Kind::SphereLights)
     }
 }
 
@@ -281,8 +284,12 @@ pub enum LightEntry {
 pub struct LightTable {
     /// Position.
     pub position: [f32; 3],
-    /// Linear RGB intensity (default 1/√n in every channel for n lights).
+    /// Linear RGB intensity of a point light (default 1/√n in every channel for n lights).
     pub intensity: Option<[f32; 3]>,
+    /// The radius of a sphere light (> 0; the path integrator's).
+    pub radius: Option<f32>,
+    /// The linear RGB radiance leaving a sphere light's surface.
+    pub radiance: Option<[f32; 3]>,
 }
 
 /// `[[camera.keyframes]]`.
@@ -346,6 +353,16 @@ pub fn parse_flag(spec: &Spec, text: &str) -> Result<toml::Value, String> {
         ),
         Kind::Text | Kind::Choice(_) | Kind::Path => toml::Value::String(text.to_string()),
         Kind::Vector | Kind::Lights => floats(&components::<3>(text)?),
+        Kind::SphereLights => {
+            let c = components::<7>(text)?;
+            if c[3].is_nan() || c[3] <= 0.0 {
+                return Err(format!("the radius {} must be > 0", c[3]));
+            }
+            if c[4..].iter().any(|&x| x < 0.0) {
+                return Err("radiance components must be ≥ 0".into());
+            }
+            floats(&c)
+        }
         Kind::Color => {
             let c = components::<3>(text)?;
             if c.iter().any(|&x| x < 0.0) {
@@ -426,7 +443,9 @@ pub fn python_keywords() -> String {
             Kind::Text | Kind::Choice(_) => "Optional[str]",
             Kind::Path => "Union[str, os.PathLike[str], None]",
             Kind::Vector | Kind::Color | Kind::Pair => "Optional[Sequence[float]]",
-            Kind::ColorPair | Kind::Lights => "Optional[Sequence[Sequence[float]]]",
+            Kind::ColorPair | Kind::Lights | Kind::SphereLights => {
+                "Optional[Sequence[Sequence[float]]]"
+            }
             Kind::Switch => "Optional[bool]",
             Kind::Keyframes => "Optional[Sequence[Dict[str, Any]]]",
         };

@@ -251,10 +251,19 @@ settings_table! {
     }
     /// Point lights with hard shadows, replacing the two default lights: `--light x,y,z`
     /// (repeatable), or tables with `position` and `intensity` (linear RGB; default 1/√n in
-    /// every channel for n lights, so the total stays that of one light of 1)
+    /// every channel for n lights, so the total stays that of one light of 1; under `path`,
+    /// radiant intensity falling off as 1/d²). A table with `radius` and `radiance` instead of
+    /// `intensity` is a sphere light
     lights: Vec<LightEntry> {
         key: "lights", flag: "--light", keyword: "lights", value_name: "X,Y,Z",
         kind: Kind::Lights,
+    }
+    /// Sphere lights of the path integrator (repeatable): centre, radius and the linear RGB
+    /// radiance of their surface; soft shadows, and camera rays see them. With `--light`
+    /// they replace the default lights together
+    sphere_lights: Vec<[f32; 7]> {
+        flag: "--sphere-light", keyword: "sphere_lights", value_name: "X,Y,Z,RADIUS,R,G,B",
+        kind: Kind::SphereLights,
     }
     /// No ground plane (`ground = false` at a scene file's top level)
     no_ground: bool {
@@ -326,7 +335,9 @@ settings_table! {
         check: Check::Between(1.0, 4.0), scene: scene_field!(material.ior),
     }
     /// How the balls scatter under the path integrator: `diffuse` (Lambert, their colours as
-    /// albedo) or `glass` (a smooth dielectric of index `ior`, absorbing inside by `absorption`)
+    /// albedo), `plastic` (their colours under a dielectric coat of index `ior`, default 1.5),
+    /// `metal` (a conductor reflecting their colours) or `glass` (a dielectric of index `ior`,
+    /// absorbing inside by `absorption`); the last three smooth or rough by `roughness`
     material: String {
         section: "material", key: "type", flag: "--material", keyword: "material",
         value_name: "TYPE", kind: Kind::Choice(&MaterialKind::NAMES), default: "`diffuse`",
@@ -337,6 +348,12 @@ settings_table! {
         section: "material", key: "absorption", flag: "--absorption", keyword: "absorption",
         value_name: "R,G,B", kind: Kind::Color, default: "0,0,0",
     }
+    /// Microfacet roughness of `plastic`, `metal` and `glass` (0–1; GGX α = roughness², 0 is
+    /// smooth)
+    roughness: f32 {
+        section: "material", key: "roughness", flag: "--roughness", keyword: "roughness",
+        value_name: "R", check: Check::Between(0.0, 1.0), default: "0",
+    }
     /// Ambient term, so that shadowed parts are not black (0–1)
     ambient: f32 {
         section: "material", key: "ambient", check: Check::Between(0.0, 1.0),
@@ -346,6 +363,21 @@ settings_table! {
     background: [f32; 3] {
         section: "environment", key: "background", flag: "--background",
         keyword: "background", value_name: "R,G,B", kind: Kind::Color,
+    }
+    /// The path integrator's environment: a constant radiance `r,g,b`, or an equirectangular
+    /// OpenEXR or Radiance `.hdr` map with y up, sampled by its luminance (camera rays and
+    /// mirrors see it under `whitted` too). Relative to the working directory
+    environment: String {
+        flag: "--environment", keyword: "environment", value_name: "R,G,B|FILE",
+        kind: Kind::Text,
+    }
+    /// A constant environment radiance (linear RGB)
+    radiance: [f32; 3] {
+        section: "environment", key: "radiance", kind: Kind::Color,
+    }
+    /// An equirectangular environment map (`.exr` or `.hdr`, y up), relative to the scene file
+    environment_map: PathBuf {
+        section: "environment", key: "map", kind: Kind::Path,
     }
     /// The sky's color at the horizon
     horizon: [f32; 3] {

@@ -75,13 +75,18 @@ pub fn scene_to_pov(scene: &Scene, settings: &RenderSettings, mode: PovMode) -> 
     };
     match mode {
         PovMode::Shaded => {
-            match scene.background {
-                Background::Constant(c) => writeln!(pov, "background {{ rgb {} }}", vector(c)).ok(),
+            match &scene.background {
+                Background::Constant(c) => writeln!(pov, "background {{ rgb {} }}", vector(*c)).ok(),
+                // (The cross-checks compare Whitted frames under a sky or a colour.)
+                Background::Map(_) => {
+                    writeln!(pov, "// the environment map is not exported\nbackground {{ rgb 0 }}")
+                        .ok()
+                }
                 Background::Sky { horizon, zenith } => writeln!(
                     pov,
                     "sky_sphere {{ pigment {{ gradient y color_map {{ [0 rgb {}] [1 rgb {}] }} }} }}",
-                    vector(horizon),
-                    vector(zenith)
+                    vector(*horizon),
+                    vector(*zenith)
                 )
                 .ok(),
             };
