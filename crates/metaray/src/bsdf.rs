@@ -2,7 +2,10 @@
 //! dielectric coat), a conductor and a dielectric, the last three smooth or rough. Rough lobes
 //! are GGX microfacets with Smith's height-correlated masking, sampled by their visible
 //! normals (Dupuy & Benyoub's spherical caps), as pbrt-v4 and Mitsuba 3 do. `roughness` r
-//! maps to GGX's α = r², and α below [`SMOOTH_ALPHA`] is a smooth (delta) interface.
+//! maps to GGX's α = r², and α below [`SMOOTH_ALPHA`] is a smooth (delta) interface. The lobes
+//! scatter once: light the microfacets send below the horizon is lost, as in pbrt-v4's and
+//! Mitsuba's rough conductors (at roughness 0.8 a white metal returns 56 % at normal
+//! incidence, 83 % at grazing).
 //!
 //! Every function takes the shading normal `n` on the side of `wo` (n·wo > 0) and unit
 //! directions pointing away from the surface. [`Bsdf::eval`] returns f·|cos θᵢ| and the density

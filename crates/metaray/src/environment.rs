@@ -5,9 +5,10 @@
 //!
 //! A direction `d` looks up the texel at `u = ½ + atan2(dₓ, −d_z)/2π` (the image's centre
 //! column looks down −z, its right half towards +x) and `v = acos(d_y)/π` (the top row is
-//! straight up), bilinearly interpolated. The sampling density follows the texels themselves:
+//! straight up), bilinearly interpolated. The sampling density is constant over each texel:
 //! the pdf in solid angle of a direction in texel (i, j) is that texel's share of
-//! Σ luminance · sin θ, over its solid angle.
+//! Σ w · sin θ over its solid angle, where w is the brightest luminance of the texel and its
+//! neighbours.
 
 use crate::error::{Error, Result};
 use glam::Vec3;
@@ -137,12 +138,26 @@ impl EnvironmentMap {
                 texels[k]
             )));
         }
-        let columns: Vec<Distribution1D> = texels
-            .chunks(width)
-            .enumerate()
-            .map(|(j, row)| {
+        // Each texel's weight is the brightest luminance of it and its eight neighbours: the
+        // bilinear lookup spreads a bright texel half a texel into its neighbours, and a
+        // density that covers them keeps L/pdf bounded there (a small sun stays quiet).
+        let lum: Vec<f32> = texels.iter().map(|&t| luminance(t)).collect();
+        let columns: Vec<Distribution1D> = (0..height)
+            .map(|j| {
                 let sin_theta = ((j as f32 + 0.5) / height as f32 * PI).sin();
-                Distribution1D::new(row.iter().map(|&t| luminance(t) * sin_theta).collect())
+                let rows = j.saturating_sub(1)..=(j + 1).min(height - 1);
+                let weights = (0..width)
+                    .map(|i| {
+                        let brightest = rows
+                            .clone()
+                            .flat_map(|jj| {
+                                [width - 1, 0, 1].map(|di| lum[jj * width + (i + di) % width])
+                            })
+                            .fold(0.0f32, f32::max);
+                        brightest * sin_theta
+                    })
+                    .collect();
+                Distribution1D::new(weights)
             })
             .collect();
         let rows = Distribution1D::new(columns.iter().map(|c| c.integral).collect());

@@ -253,3 +253,246 @@ fn absorbing_glass_along_a_diameter_follows_beer_and_fresnel() {
         "{mean} against {expected}"
     );
 }
+
+/// A floor of albedo `albedo` at y = 0, one colour, no mirror.
+fn floor(albedo: f32) -> metaray::scene::Ground {
+    metaray::scene::Ground {
+        height: 0.0,
+        check_size: 1.0,
+        colors: [Vec3::splat(albedo); 2],
+        mirror: 0.0,
+    }
+}
+
+/// A scene of a floor alone (one tiny ball far behind the camera, out of sight), seen from
+/// above.
+fn floor_scene(albedo: f32, seed: u32) -> Scene {
+    let far = Ball::new(Vec3::new(0.0, 50.0, 200.0), 0.1, 1.0);
+    let mut scene = scene(vec![far], 0.0, seed);
+    scene.ground = Some(floor(albedo));
+    scene.camera = Camera {
+        position: Vec3::new(0.0, 6.0, 0.01),
+        look_at: Vec3::ZERO,
+        up: Vec3::NEG_Z,
+        fov_y_degrees: 50.0,
+    };
+    scene
+}
+
+/// Where the ray through pixel (x, y)'s centre meets the floor.
+fn floor_point(scene: &Scene, x: u32, y: u32) -> Vec3 {
+    let ray = scene.camera.frame(W, H).ray(x as f32 + 0.5, y as f32 + 0.5);
+    ray.at(-ray.origin.y / ray.direction.y)
+}
+
+#[test]
+fn a_sphere_light_lights_a_floor_by_its_solid_angle() {
+    // A sphere of radiance L wholly above a diffuse floor gives the irradiance
+    // E = π·L·(r/D)²·cos α (D: the distance to its centre, α: the angle of that direction to
+    // the normal), so the floor's radiance is ρ·L·(r/D)²·cos α. Light samples and BSDF
+    // samples both find the light; their weights must add up to one.
+    let albedo = 0.7;
+    let (center, radius, radiance) = (Vec3::new(0.8, 2.0, -0.5), 0.6, 5.0);
+    let mut scene = floor_scene(albedo, 2);
+    scene.sphere_lights = vec![metaray::scene::SphereLight {
+        center,
+        radius,
+        radiance: Vec3::splat(radiance),
+    }];
+    let pixels = render(&scene, 256, 1);
+    let mut worst = 0.0f32;
+    let mut seen_light = 0;
+    for y in 0..H {
+        for x in 0..W {
+            let got = pixels[(y * W + x) as usize].x;
+            let p = floor_point(&scene, x, y);
+            let to_center = center - p;
+            let d = to_center.length();
+            // Which of the pixel's corners see the light.
+            let frame = scene.camera.frame(W, H);
+            let corners_on_light = [(0.0, 0.0), (1.0, 0.0), (0.0, 1.0), (1.0, 1.0)]
+                .iter()
+                .filter(|(dx, dy)| {
+                    let ray = frame.ray(x as f32 + dx, y as f32 + dy);
+                    let oc = ray.origin - center;
+                    let b = oc.dot(ray.direction);
+                    b * b - (oc.length_squared() - radius * radius) > 0.0
+                })
+                .count();
+            if corners_on_light == 4 {
+                // Camera rays see the light itself.
+                seen_light += 1;
+                assert!((got - radiance).abs() < 1e-4, "({x}, {y}): {got}");
+                continue;
+            }
+            if corners_on_light > 0 {
+                continue; // the light's silhouette: partly light, partly floor
+            }
+            let expected = albedo * radiance * (radius / d).powi(2) * (to_center.y / d);
+            worst = worst.max((got - expected).abs() / expected);
+        }
+    }
+    assert!(seen_light > 10, "{seen_light} pixels see the light");
+    assert!(
+        worst < 0.03,
+        "a floor pixel is off by {worst} of ρL(r/D)²cos α"
+    );
+}
+
+/// An environment with a small, bright sun and a dim sky that grows bluer upwards: most of its
+/// light comes from a few texels, which only luminance sampling finds at low sample counts.
+fn sunny_sky() -> metaray::environment::EnvironmentMap {
+    let (width, height) = (64, 32);
+    let texels = (0..width * height)
+        .map(|k| {
+            let (i, j) = (k % width, k / width);
+            if (20..22).contains(&i) && (9..11).contains(&j) {
+                Vec3::new(4000.0, 3600.0, 3000.0)
+            } else {
+                Vec3::new(0.3, 0.4, 0.6) * (1.0 - j as f32 / height as f32)
+            }
+        })
+        .collect();
+    metaray::environment::EnvironmentMap::new(width, height, texels, "sunny.exr".as_ref()).unwrap()
+}
+
+#[test]
+fn an_environment_map_lights_a_floor_by_its_integral() {
+    // With nothing above it, a diffuse floor's radiance is ρ/π ∫ L cos θ dω over the upper
+    // hemisphere, the same at every point.
+    let albedo = 0.5;
+    let sky = sunny_sky();
+    let n = 800;
+    let mut integral = Vec3::ZERO;
+    for a in 0..n / 2 {
+        for b in 0..2 * n {
+            let v = (a as f32 + 0.5) / n as f32;
+            let u = (b as f32 + 0.5) / (2 * n) as f32;
+            let d = metaray::environment::uv_to_direction(u, v);
+            let dw = (std::f32::consts::PI / n as f32)
+                * (std::f32::consts::TAU / (2 * n) as f32)
+                * (v * std::f32::consts::PI).sin();
+            integral += sky.radiance(d) * d.y.max(0.0) * dw;
+        }
+    }
+    let expected = integral * (albedo / std::f32::consts::PI);
+    let mut scene = floor_scene(albedo, 4);
+    scene.background = Background::Map(std::sync::Arc::new(sky));
+    let pixels = render(&scene, 16, 1);
+    let mean = pixels.iter().copied().sum::<Vec3>() / pixels.len() as f32;
+    let off = ((mean - expected) / expected).abs().max_element();
+    assert!(off < 0.01, "the floor's mean {mean} against {expected}");
+}
+
+#[test]
+fn a_constant_map_is_a_furnace() {
+    // A white diffuse pair of balls inside a map of constant radiance: light samples and
+    // BSDF samples share every direction, and the image stays the map's radiance.
+    let balls = vec![
+        white(Vec3::new(-0.6, 0.0, 0.0), 2.0),
+        white(Vec3::new(0.7, 0.2, 0.0), 1.8),
+    ];
+    let mut scene = scene(balls, 0.0, 9);
+    let texels = vec![Vec3::splat(0.5); 32 * 16];
+    let map = metaray::environment::EnvironmentMap::new(32, 16, texels, "grey.exr".as_ref());
+    scene.background = Background::Map(std::sync::Arc::new(map.unwrap()));
+    let pixels = render(&scene, 16, 64);
+    let mean = pixels.iter().map(|p| p.x as f64).sum::<f64>() / pixels.len() as f64;
+    assert!((mean - 0.5).abs() < 2e-3, "mean {mean}");
+}
+
+fn material(scene: &mut Scene, kind: metaray::scene::MaterialKind, roughness: f32) {
+    scene.material.kind = kind;
+    scene.material.roughness = roughness;
+    scene.material.ior = kind.default_ior();
+}
+
+#[test]
+fn plastic_and_metal_never_return_more_than_they_receive() {
+    use metaray::scene::MaterialKind::{Metal, Plastic};
+    let balls = vec![
+        white(Vec3::new(-0.6, 0.0, 0.0), 2.0),
+        white(Vec3::new(0.7, 0.2, 0.0), 1.8),
+    ];
+    let mask = {
+        let scene = scene(balls.clone(), 1.0, 5);
+        let bvh = scene.build_bvh(&BuildParams::fast()).unwrap();
+        let settings = RenderSettings {
+            width: W,
+            height: H,
+            spp: 1,
+            max_depth: 1,
+            aov: Some(metaray::frame::Aov::Mask),
+        };
+        let frame = CpuBackend.render_frame(&scene, &bvh, &settings, &|_| {});
+        let FrameImage::Mask(mask) = frame.unwrap().image else {
+            panic!("a mask")
+        };
+        mask
+    };
+    assert!(mask.iter().filter(|&&m| m == 255).count() > 200);
+    // (GGX's single scattering loses what it reflects below the horizon: at roughness 0.8,
+    // α = 0.64, about 45 % at normal incidence.)
+    for (kind, roughness, least) in [
+        (Metal, 0.0, 0.9999),
+        (Metal, 0.3, 0.9),
+        (Metal, 0.8, 0.5),
+        (Plastic, 0.0, 0.8),
+        (Plastic, 0.4, 0.8),
+    ] {
+        let mut furnace = scene(balls.clone(), 1.0, 5);
+        material(&mut furnace, kind, roughness);
+        let pixels = render(&furnace, 16, 64);
+        let mean = pixels.iter().map(|p| p.x as f64).sum::<f64>() / pixels.len() as f64;
+        let on_ball: Vec<f32> = pixels
+            .iter()
+            .zip(&mask)
+            .filter(|(_, &m)| m == 255)
+            .map(|(p, _)| p.x)
+            .collect();
+        let ball_mean = on_ball.iter().sum::<f32>() / on_ball.len().max(1) as f32;
+        assert!(
+            mean <= 1.0 + 1e-3 && ball_mean <= 1.0 + 1e-3,
+            "{kind:?} {roughness}: the furnace's mean {mean}, the balls' {ball_mean}"
+        );
+        assert!(
+            ball_mean >= least as f32,
+            "{kind:?} {roughness}: the balls return only {ball_mean}"
+        );
+    }
+}
+
+#[test]
+fn the_error_falls_as_the_samples_grow() {
+    // RMSE · √spp against a 4 096-spp image does not grow from 16 to 1 024 spp: the estimator
+    // converges at least as fast as independent samples (faster, with Sobol points).
+    let balls = vec![
+        Ball::new(Vec3::new(-0.6, 0.0, 0.0), 2.0, 1.0).with_color([0.8, 0.4, 0.2]),
+        Ball::new(Vec3::new(0.7, 0.2, 0.0), 1.8, 1.0).with_color([0.3, 0.6, 0.9]),
+    ];
+    let mut lit = scene(balls, 0.3, 1);
+    material(&mut lit, metaray::scene::MaterialKind::Plastic, 0.3);
+    lit.sphere_lights = vec![metaray::scene::SphereLight {
+        center: Vec3::new(3.0, 4.0, 3.0),
+        radius: 1.0,
+        radiance: Vec3::splat(6.0),
+    }];
+    let reference = render(&lit, 4096, 8);
+    let mut scaled = Vec::new();
+    for spp in [16, 64, 256, 1024] {
+        let image = render(&lit, spp, 8);
+        let mse = image
+            .iter()
+            .zip(&reference)
+            .map(|(a, b)| ((*a - *b).length_squared() / 3.0) as f64)
+            .sum::<f64>()
+            / image.len() as f64;
+        scaled.push(mse.sqrt() * f64::from(spp).sqrt());
+    }
+    for pair in scaled.windows(2) {
+        assert!(
+            pair[1] <= pair[0] * 1.1,
+            "RMSE·√spp over 16…1024 spp: {scaled:?}"
+        );
+    }
+}
