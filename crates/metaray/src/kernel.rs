@@ -90,6 +90,35 @@ impl Kernel {
     pub fn value(self, q: f32) -> f32 {
         self.value_and_slope(q).0
     }
+
+    /// The distance x (in units of the support radius) at which the kernel falls to `level`,
+    /// K(x²) = level, for 0 < level < 1: a lone ball of strength s at threshold T is an exact
+    /// sphere of radius R·x at level T/s (`None` when the ball never reaches the threshold).
+    ///
+    /// In closed form for `povray`, x = √(1 − √level), and for the cubic's outer piece
+    /// (level ≤ ¼), x = 1 − ∛(level/2); Wyvill's cubic in x² and Wendland's quintic by
+    /// bisection, each kernel being decreasing on [0, 1].
+    pub fn level_radius(self, level: f32) -> Option<f32> {
+        if !(level > 0.0 && level < 1.0) {
+            return None;
+        }
+        let level_f64 = f64::from(level);
+        match self {
+            Kernel::Povray => return Some((1.0 - level_f64.sqrt()).sqrt() as f32),
+            Kernel::Cubic if level <= 0.25 => return Some((1.0 - (level_f64 / 2.0).cbrt()) as f32),
+            _ => {}
+        }
+        let (mut inside, mut outside) = (0.0f64, 1.0f64);
+        for _ in 0..48 {
+            let x = 0.5 * (inside + outside);
+            if self.value((x * x) as f32) > level {
+                inside = x;
+            } else {
+                outside = x;
+            }
+        }
+        Some((0.5 * (inside + outside)) as f32)
+    }
 }
 
 #[cfg(test)]
@@ -116,6 +145,22 @@ mod tests {
                     0.25 * (2.0 - q).powi(3)
                 }
             }
+        }
+    }
+
+    #[test]
+    fn level_radii_invert_the_kernels() {
+        for kernel in Kernel::ALL {
+            for level in [0.01f32, 0.1, 0.25, 0.3, 0.5, 0.9, 0.999] {
+                let x = kernel.level_radius(level).unwrap();
+                let back = reference(kernel, f64::from(x));
+                assert!(
+                    (back - f64::from(level)).abs() < 2e-6,
+                    "{kernel:?} at {level}: K({x}²) = {back}"
+                );
+            }
+            assert_eq!(kernel.level_radius(1.0), None);
+            assert_eq!(kernel.level_radius(0.0), None);
         }
     }
 
