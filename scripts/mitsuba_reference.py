@@ -13,12 +13,22 @@ bounces, so Mitsuba gets one more.
     /tmp/mi/bin/python scripts/mitsuba_reference.py [--spp 4096]
 
 writes crates/metaray/tests/mitsuba/NAME.exr (linear RGB) next to each NAME.toml.
+
+    /tmp/mi/bin/python scripts/mitsuba_reference.py --bench target/release/metaray [--spp 256]
+
+measures instead: each scene rendered by Mitsuba and by metaray in turn, three rounds, on the same
+cores; it prints samples per second (the best round of each) and their ratio, and writes nothing.
+metaray's time is its trace (`trace_ms`), Mitsuba's is `mi.render`: neither counts start-up.
 """
 
 import argparse
 import csv
 import math
+import os
 import pathlib
+import re
+import subprocess
+import tempfile
 import time
 import tomllib
 
@@ -119,21 +129,53 @@ def mitsuba_scene(path, spp):
     }
 
 
+def bench(metaray, names, spp):
+    print(f"| scene | Mitsuba {mi.__version__} scalar_rgb (M samples/s) | metaray (M samples/s) | metaray / Mitsuba |")
+    print("|---|---|---|---|")
+    for name in names:
+        path = HERE / f"{name}.toml"
+        scene = mi.load_dict(mitsuba_scene(path, spp))
+        image = tomllib.loads(path.read_text())["image"]
+        samples = image["width"] * image["height"] * spp
+        best_mitsuba = best_metaray = 0.0
+        for _ in range(3):
+            start = time.perf_counter()
+            mi.render(scene, spp=spp)
+            best_mitsuba = max(best_mitsuba, samples / (time.perf_counter() - start))
+            with tempfile.TemporaryDirectory() as folder:
+                out = subprocess.run(
+                    [metaray, "render", str(path), "--spp", str(spp), "-o", os.path.join(folder, "x.exr")],
+                    capture_output=True,
+                    text=True,
+                    check=True,
+                )
+            trace_ms = float(re.search(r"trace_ms=([0-9.]+)", out.stderr + out.stdout).group(1))
+            best_metaray = max(best_metaray, samples / (trace_ms / 1e3))
+        print(
+            f"| {name} | {best_mitsuba / 1e6:.2f} | {best_metaray / 1e6:.2f} | {best_metaray / best_mitsuba:.2f} |"
+        )
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--spp", type=int, default=4096)
+    parser.add_argument("--spp", type=int, default=None, help="4096 for references, 256 for --bench")
+    parser.add_argument("--bench", metavar="METARAY", help="measure against this metaray binary")
     parser.add_argument("scenes", nargs="*", default=SCENES)
     args = parser.parse_args()
     mi.set_variant("scalar_rgb")
+    if args.bench:
+        bench(args.bench, args.scenes, args.spp or 256)
+        return
+    spp = args.spp or 4096
     for name in args.scenes:
-        scene = mi.load_dict(mitsuba_scene(HERE / f"{name}.toml", args.spp))
+        scene = mi.load_dict(mitsuba_scene(HERE / f"{name}.toml", spp))
         start = time.perf_counter()
-        image = mi.render(scene, spp=args.spp)
+        image = mi.render(scene, spp=spp)
         seconds = time.perf_counter() - start
         pixels = image.shape[0] * image.shape[1]
         print(
-            f"{name}: {args.spp} spp in {seconds:.2f} s, "
-            f"{pixels * args.spp / seconds / 1e6:.2f} M samples/s (Mitsuba {mi.__version__} scalar_rgb)"
+            f"{name}: {spp} spp in {seconds:.2f} s, "
+            f"{pixels * spp / seconds / 1e6:.2f} M samples/s (Mitsuba {mi.__version__} scalar_rgb)"
         )
         mi.Bitmap(image).write(str(HERE / f"{name}.exr"))
 

@@ -34,16 +34,21 @@ pub const ROULETTE_AFTER: u32 = 3;
 const ROULETTE_FLOOR: f32 = 0.05;
 
 /// The Sobol dimensions a sample draws, one after another: two for the pixel, then per bounce
-/// one for the lobe, two for the direction and one for roulette.
+/// those of its lights, its lobe, its direction and roulette. They come four at a time
+/// (`sobol_burley::sample_4d`, one SIMD evaluation for four dimensions).
 pub struct Sampler {
     index: u32,
     seed: u32,
-    dimension: u32,
+    /// The next set of four dimensions to draw.
+    next_set: u32,
+    /// The current set's numbers, and how many of them are used.
+    buffer: [f32; 4],
+    used: usize,
 }
 
-/// Dimensions of one `sobol_burley` sequence; past them a sample goes on in another, seeded
-/// apart (`sobol_burley`'s own way to more dimensions).
-const SOBOL_DIMENSIONS: u32 = 256;
+/// Sets of four dimensions in one `sobol_burley` sequence; past them a sample goes on in
+/// another, seeded apart (`sobol_burley`'s own way to more dimensions).
+const SOBOL_SETS: u32 = sobol_burley::NUM_DIMENSION_SETS_4D;
 
 /// Samples per `sobol_burley` sequence; sample indices past it go on in another seed.
 const SOBOL_SAMPLES: u32 = 1 << 16;
@@ -55,16 +60,23 @@ impl Sampler {
         Sampler {
             index: index % SOBOL_SAMPLES,
             seed: pixel_seed,
-            dimension: 0,
+            next_set: 0,
+            buffer: [0.0; 4],
+            used: 4,
         }
     }
 
     /// The next number in [0, 1).
     pub fn next_1d(&mut self) -> f32 {
-        let d = self.dimension;
-        self.dimension += 1;
-        let seed = self.seed ^ mix(d / SOBOL_DIMENSIONS);
-        sobol_burley::sample(self.index, d % SOBOL_DIMENSIONS, seed)
+        if self.used == 4 {
+            let set = self.next_set;
+            self.next_set += 1;
+            let seed = self.seed ^ mix(set / SOBOL_SETS);
+            self.buffer = sobol_burley::sample_4d(self.index, set % SOBOL_SETS, seed);
+            self.used = 0;
+        }
+        self.used += 1;
+        self.buffer[self.used - 1]
     }
 
     /// The next two numbers.
