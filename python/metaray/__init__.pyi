@@ -58,6 +58,8 @@ def render(
     look_at: Optional[Sequence[float]] = ...,
     up: Optional[Sequence[float]] = ...,
     fov: Optional[float] = ...,
+    aperture: Optional[float] = ...,
+    focus_distance: Optional[float] = ...,
     lights: Optional[Sequence[Sequence[float]]] = ...,
     sphere_lights: Optional[Sequence[Sequence[float]]] = ...,
     ground: Union[str, float, bool, None] = ...,

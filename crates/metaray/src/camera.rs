@@ -17,6 +17,17 @@ pub struct Camera {
     pub fov_y_degrees: f32,
 }
 
+/// A thin lens in front of the pinhole (the path integrator's depth of field): rays leave
+/// from a disc of radius `aperture` about the eye and meet where the pinhole ray through the
+/// same image point meets the plane of focus, `focus_distance` ahead along the view direction.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Lens {
+    /// The lens's radius in world units; 0 is a pinhole.
+    pub aperture: f32,
+    /// Distance to the plane in focus; `None`: the distance to `look_at`.
+    pub focus_distance: Option<f32>,
+}
+
 /// The camera's orthonormal frame and image-plane scale, computed once per frame.
 #[derive(Clone, Copy, Debug)]
 pub struct CameraFrame {
@@ -132,6 +143,34 @@ impl CameraFrame {
         Ray::new(self.origin, self.forward + self.right * u + self.up * v)
     }
 
+    /// The ray through image position `(x, y)` from the point of the thin lens that `u`
+    /// (two uniform numbers) picks, with the plane of focus at `focus_distance`: concentric
+    /// disc sampling (Shirley & Chiu), so that strata on the square stay strata on the disc.
+    pub fn lens_ray(
+        &self,
+        x: f32,
+        y: f32,
+        aperture: f32,
+        focus_distance: f32,
+        u: (f32, f32),
+    ) -> Ray {
+        let pinhole = self.ray(x, y);
+        let focus = pinhole.at(focus_distance / pinhole.direction.dot(self.forward));
+        let (a, b) = (2.0 * u.0 - 1.0, 2.0 * u.1 - 1.0);
+        let (r, phi) = if a == 0.0 && b == 0.0 {
+            (0.0, 0.0)
+        } else if a.abs() > b.abs() {
+            (a, std::f32::consts::FRAC_PI_4 * (b / a))
+        } else {
+            (
+                b,
+                std::f32::consts::FRAC_PI_2 - std::f32::consts::FRAC_PI_4 * (a / b),
+            )
+        };
+        let origin = self.origin + (self.right * phi.cos() + self.up * phi.sin()) * (r * aperture);
+        Ray::new(origin, focus - origin)
+    }
+
     /// The eye point.
     pub fn origin(&self) -> Vec3 {
         self.origin
@@ -188,6 +227,39 @@ mod tests {
         assert!(frame.ray(32.0, 0.0).direction.y > 0.0);
         let top = frame.ray(32.0, 0.0).direction;
         assert!((top.y.atan2(-top.z).to_degrees() - 30.0).abs() < 1e-3);
+    }
+
+    /// Every ray of a thin lens through an image point leaves from the lens's disc and passes
+    /// through the pinhole ray's point on the plane of focus; the lens covers its disc.
+    #[test]
+    fn lens_rays_meet_on_the_plane_of_focus() {
+        let camera = Camera {
+            position: Vec3::new(1.0, 2.0, 5.0),
+            look_at: Vec3::new(0.0, 0.5, 0.0),
+            up: Vec3::Y,
+            fov_y_degrees: 50.0,
+        };
+        let frame = camera.frame(64, 48);
+        let (aperture, focus) = (0.3, 4.0);
+        let mut rng = crate::random::SplitMix64(2);
+        let mut farthest = 0.0f32;
+        for _ in 0..500 {
+            let (x, y) = (rng.range(0.0, 64.0), rng.range(0.0, 48.0));
+            let pinhole = frame.ray(x, y);
+            let target = pinhole.at(focus / pinhole.direction.dot(frame.forward()));
+            let ray = frame.lens_ray(x, y, aperture, focus, (rng.next_f32(), rng.next_f32()));
+            let offset = ray.origin - frame.origin();
+            assert!(offset.dot(frame.forward()).abs() < 1e-5);
+            assert!(offset.length() <= aperture * (1.0 + 1e-5));
+            farthest = farthest.max(offset.length());
+            let t = (target - ray.origin).dot(ray.direction);
+            assert!(
+                (ray.at(t) - target).length() < 1e-4,
+                "{} from the focus",
+                (ray.at(t) - target).length()
+            );
+        }
+        assert!(farthest > 0.95 * aperture);
     }
 
     #[test]

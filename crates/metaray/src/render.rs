@@ -77,6 +77,10 @@ pub fn render_on_cpu(
     let (width, height) = (settings.width, settings.height);
     let frame = scene.camera.frame(width, height);
     let camera_inside = is_inside(bvh, frame.origin());
+    let focus_distance = scene
+        .lens
+        .focus_distance
+        .unwrap_or_else(|| (scene.camera.look_at - scene.camera.position).length());
     let ctx = ShadeContext::new(scene, bvh, settings.max_depth);
     let rows_done = AtomicU64::new(0);
     let ray_count = AtomicU64::new(0);
@@ -102,7 +106,13 @@ pub fn render_on_cpu(
                         Integrator::Path { seed } => {
                             let mut sampler = Sampler::new(x, y, s, seed);
                             let (dx, dy) = sampler.next_2d();
-                            let ray = frame.ray(x as f32 + dx, y as f32 + dy);
+                            let (px, py) = (x as f32 + dx, y as f32 + dy);
+                            let ray = if scene.lens.aperture > 0.0 {
+                                let u = sampler.next_2d();
+                                frame.lens_ray(px, py, scene.lens.aperture, focus_distance, u)
+                            } else {
+                                frame.ray(px, py)
+                            };
                             path_radiance(&ctx, &ray, camera_inside, &mut sampler, rays)
                         }
                     };

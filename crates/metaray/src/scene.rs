@@ -234,6 +234,8 @@ pub struct Scene {
     pub threshold: f32,
     /// The view.
     pub camera: Camera,
+    /// A thin lens before the camera's pinhole (the path integrator's depth of field).
+    pub lens: crate::camera::Lens,
     /// Point lights.
     pub lights: Vec<PointLight>,
     /// Sphere lights (the path integrator's).
@@ -268,6 +270,7 @@ impl Scene {
             lights: default_lights(&bounds),
             sphere_lights: Vec::new(),
             camera,
+            lens: crate::camera::Lens::default(),
             ground: Some(Ground::at(bounds.min.y, size)),
             balls,
             shapes: Vec::new(),

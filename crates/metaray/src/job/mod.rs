@@ -128,6 +128,8 @@ pub struct Look {
     pub integrator: crate::scene::Integrator,
     /// How the balls scatter under the path integrator.
     pub material: PathMaterial,
+    /// The thin lens (depth of field under the path integrator).
+    pub lens: crate::camera::Lens,
 }
 
 /// The material settings of the path integrator.
@@ -323,6 +325,7 @@ impl RenderJob {
             }
         }
         scene.integrator = look.integrator;
+        scene.lens = look.lens;
         scene.material.kind = look.material.kind;
         scene.material.absorption = look.material.absorption;
         scene.material.roughness = look.material.roughness;

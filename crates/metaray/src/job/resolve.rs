@@ -670,6 +670,32 @@ impl RenderJob {
                 absorption: v.absorption.map_or(Vec3::ZERO, Vec3::from_array),
                 roughness: v.roughness.unwrap_or(0.0),
             },
+            lens: Self::resolve_lens(r)?,
+        })
+    }
+
+    /// The thin lens: an aperture under the path integrator alone, a focus distance with an
+    /// aperture alone.
+    fn resolve_lens(r: &Resolver) -> Result<crate::camera::Lens> {
+        let v = &r.values;
+        let aperture = v.aperture.unwrap_or(0.0);
+        if aperture > 0.0 && !matches!(Self::resolve_integrator(r)?, Integrator::Path { .. }) {
+            return Err(r.bad(
+                "aperture",
+                r.shown("aperture"),
+                "depth of field is the path integrator's (give integrator = \"path\")",
+            ));
+        }
+        if aperture == 0.0 && r.is_set("focus_distance") {
+            return Err(r.bad(
+                "focus_distance",
+                r.shown("focus_distance"),
+                "focuses a lens: give an aperture above 0 too",
+            ));
+        }
+        Ok(crate::camera::Lens {
+            aperture,
+            focus_distance: v.focus_distance,
         })
     }
 

@@ -243,6 +243,17 @@ settings_table! {
     fov: f32 {
         section: "camera", key: "fov", flag: "--fov", keyword: "fov", value_name: "DEGREES",
     }
+    /// The thin lens's radius for depth of field under `path` (world units; 0 is a pinhole)
+    aperture: f32 {
+        section: "camera", key: "aperture", flag: "--aperture", keyword: "aperture",
+        value_name: "RADIUS", check: Check::Between(0.0, 1e9), default: "0",
+    }
+    /// The distance to the plane in focus, along the view direction (with `aperture`)
+    focus_distance: f32 {
+        section: "camera", key: "focus_distance", flag: "--focus-distance",
+        keyword: "focus_distance", value_name: "DISTANCE", check: Check::Positive,
+        default: "the distance to `look_at`",
+    }
     /// Keyframes (`frame`, `position`, `look_at`, optional `up` and `fov`): the camera of frame
     /// n is interpolated linearly between the keyframes around n, held before the first and
     /// after the last
