@@ -81,6 +81,7 @@ def render(
     integrator: Optional[str] = ...,
     seed: Optional[int] = ...,
     aov: Optional[str] = ...,
+    ao_distance: Optional[float] = ...,
     frames: Optional[str] = ...,
     fps: Optional[float] = ...,
     on_error: Optional[str] = ...,

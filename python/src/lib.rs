@@ -219,8 +219,8 @@ fn run_job(
     Ok(frames.into_inner().unwrap_or_else(|p| p.into_inner()))
 }
 
-/// A frame as numpy: shaded (H, W, 4) float32 linear RGBA (alpha 1), depth (H, W) float32,
-/// mask (H, W) bool, normal (H, W, 3) float32.
+/// A frame as numpy: shaded (H, W, 4) float32 linear RGBA (alpha 1), depth and ao (H, W)
+/// float32, mask (H, W) bool, normal and albedo (H, W, 3) float32.
 fn frame_to_numpy<'py>(py: Python<'py>, frame: Frame) -> PyResult<Bound<'py, PyAny>> {
     let (h, w) = (frame.height as usize, frame.width as usize);
     Ok(match frame.image {
@@ -233,10 +233,11 @@ fn frame_to_numpy<'py>(py: Python<'py>, frame: Frame) -> PyResult<Bound<'py, PyA
             let flat: Vec<bool> = mask.iter().map(|&m| m != 0).collect();
             PyArray1::from_vec(py, flat).reshape([h, w])?.into_any()
         }
-        FrameImage::Normal(normals) => {
+        FrameImage::Normal(normals) | FrameImage::Albedo(normals) => {
             let flat: Vec<f32> = normals.iter().flat_map(|n| n.to_array()).collect();
             PyArray1::from_vec(py, flat).reshape([h, w, 3])?.into_any()
         }
+        FrameImage::Ao(ao) => PyArray1::from_vec(py, ao).reshape([h, w])?.into_any(),
     })
 }
 
@@ -647,12 +648,14 @@ fn write_image(
         (2, Some("mask")) => FrameImage::Mask(values.iter().map(|&v| if v > 0.0 { 255 } else { 0 }).collect()),
         (2, None | Some("depth")) => FrameImage::Depth(values),
         (3, Some("normal")) if shape[2] == 3 => FrameImage::Normal(vectors(&values, 3)),
+        (2, Some("ao")) => FrameImage::Ao(values),
+        (3, Some("albedo")) if shape[2] == 3 => FrameImage::Albedo(vectors(&values, 3)),
         (3, None) if shape[2] == 3 || shape[2] == 4 => {
             FrameImage::Shaded(vectors(&values, shape[2]))
         }
         _ => {
             return Err(bad(format!(
-                "image of shape {shape:?} with aov = {aov:?}: expected (H, W, 3|4) shaded, (H, W) depth or mask, (H, W, 3) with aov=\"normal\""
+                "image of shape {shape:?} with aov = {aov:?}: expected (H, W, 3|4) shaded, (H, W) depth, mask or ao, (H, W, 3) with aov=\"normal\" or \"albedo\""
             )))
         }
     };
@@ -691,10 +694,13 @@ fn write_image(
             }
             None => vec![Vec3::ZERO; h * w],
         };
-        frame.layers = Some(Box::new((
+        // (No occlusion and a black albedo: the layers a denoiser reads are render()'s.)
+        frame.layers = Some(Box::new([
             frame_of(FrameImage::Depth(depth)),
             frame_of(FrameImage::Normal(normal)),
-        )));
+            frame_of(FrameImage::Ao(vec![1.0; h * w])),
+            frame_of(FrameImage::Albedo(vec![Vec3::ZERO; h * w])),
+        ]));
     }
     py.detach(|| metaray::image::write_frame(&path, &frame))
         .map_err(to_py_err)

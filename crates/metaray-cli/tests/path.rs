@@ -100,3 +100,118 @@ fn settings_that_do_not_apply_are_refused() {
         },
     );
 }
+
+#[test]
+fn lights_environments_lenses_and_buffers_are_checked() {
+    let path = ["render", "--integrator", "path"];
+    let refused: &[(&[&str], &str)] = &[
+        (
+            &["render", "--sphere-light", "0,4,0,1,5,5,5", "-o", "x.png"],
+            "sphere lights are the path integrator's",
+        ),
+        (
+            &["--sphere-light", "0,4,0,0,5,5,5", "-o", "x.png"],
+            "--sphere-light",
+        ),
+        (
+            &["--environment", "1,2", "-o", "x.png"],
+            "--environment 1,2: a radiance is three",
+        ),
+        (
+            &["--environment", "missing.exr", "-o", "x.png"],
+            "--environment missing.exr: ",
+        ),
+        (
+            &["--environment", "sky.txt", "-o", "x.png"],
+            "an environment map is an OpenEXR (.exr) or Radiance (.hdr) image",
+        ),
+        (
+            &[
+                "--environment",
+                "1,1,1",
+                "--background",
+                "1,0,0",
+                "-o",
+                "x.png",
+            ],
+            "--background [1, 0, 0]: conflicts with the environment",
+        ),
+        (
+            &["--roughness", "0.3", "-o", "x.png"],
+            "--roughness 0.3: applies to plastic, metal and glass",
+        ),
+        (
+            &["--focus-distance", "3", "-o", "x.png"],
+            "--focus-distance 3: focuses a lens",
+        ),
+        (
+            &["--ao-distance", "2", "-o", "x.png"],
+            "--ao-distance 2: applies to the ao buffer",
+        ),
+    ];
+    for (args, message) in refused {
+        let args: Vec<&str> = if args[0] == "render" {
+            args.to_vec()
+        } else {
+            path.iter().chain(args.iter()).copied().collect()
+        };
+        assert_bad_input(&args, message, |_| {});
+    }
+    assert_bad_input(
+        &["render", "--aperture", "0.2", "-o", "x.png"],
+        "--aperture 0.2: depth of field is the path integrator's",
+        |_| {},
+    );
+    assert_bad_input(
+        &["render", "s.toml", "-o", "x.png"],
+        "a light gives intensity (a point) or radius and radiance (a sphere), not both",
+        |d| {
+            write(
+                d,
+                "s.toml",
+                "[render]\nintegrator = \"path\"\n[[lights]]\nposition = [0, 4, 0]\nintensity = [1, 1, 1]\nradius = 1\nradiance = [2, 2, 2]\n",
+            )
+        },
+    );
+}
+
+#[test]
+fn a_scene_with_every_new_light_renders_and_writes_its_exr_layers() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    // A tiny equirectangular map (OpenEXR), relative to the scene file.
+    metaray::image::write_exr(
+        &d.join("sky.exr"),
+        &metaray::image::ExrLayers {
+            width: 8,
+            height: 4,
+            color: &[glam::Vec3::new(0.5, 0.6, 0.9); 32],
+            depth: &[0.0; 32],
+            normal: &[glam::Vec3::ZERO; 32],
+            ao: &[1.0; 32],
+            albedo: &[glam::Vec3::ZERO; 32],
+        },
+    )
+    .unwrap();
+    write(
+        d,
+        "s.toml",
+        "[render]\nintegrator = \"path\"\n[environment]\nmap = \"sky.exr\"\n[camera]\naperture = 0.05\n\
+         [material]\ntype = \"plastic\"\nroughness = 0.3\n[[lights]]\nposition = [0, 6, 2]\nradius = 1\nradiance = [4, 4, 4]\n",
+    );
+    metaray_ok(
+        &["render", "s.toml", "-o", "f.exr"],
+        &["--width", "32", "--height", "24", "--spp", "2"],
+        d,
+    );
+    let channels = metaray::image::read_exr_channels(&d.join("f.exr")).unwrap();
+    let names: Vec<&str> = channels.iter().map(|(n, _)| n.as_str()).collect();
+    for wanted in [
+        "R", "G", "B", "Z", "N.X", "AO", "albedo.R", "albedo.G", "albedo.B",
+    ] {
+        assert!(names.contains(&wanted), "no {wanted} in {names:?}");
+    }
+    let ao = &channels.iter().find(|(n, _)| n == "AO").unwrap().1;
+    assert!(ao.iter().all(|a| (0.0..=1.0).contains(a)));
+    assert!(ao.iter().any(|&a| a < 1.0), "nothing is occluded");
+}

@@ -559,6 +559,7 @@ fn frame_from_pixels(settings: &RenderSettings, pixels: &[[f32; 4]]) -> Frame {
                 Aov::Normal => {
                     FrameImage::Normal(pixels.iter().map(|p| Vec3::new(p[0], p[1], p[2])).collect())
                 }
+                Aov::Ao | Aov::Albedo => unreachable!("refused before the upload"),
             };
             (image, rays)
         }

@@ -212,11 +212,14 @@ impl GpuBackend {
 
     /// The WGSL tracer shades as Whitted did: a path-traced frame is refused as a device
     /// failure, so that `--backend auto` traces it on the CPU.
-    fn check_integrator(&self, scene: &Scene) -> Result<()> {
+    fn check_integrator(&self, scene: &Scene, settings: &RenderSettings) -> Result<()> {
+        use metaray::frame::Aov;
         let unsupported = if scene.integrator != metaray::scene::Integrator::Whitted {
             "the path integrator runs"
         } else if matches!(scene.background, metaray::scene::Background::Map(_)) {
             "environment maps are shaded"
+        } else if matches!(settings.aov, Some(Aov::Ao | Aov::Albedo)) {
+            "the ao and albedo buffers are rendered"
         } else {
             return Ok(());
         };
@@ -299,7 +302,7 @@ impl Backend for GpuBackend {
     ) -> Result<Frame> {
         settings.validate()?;
         scene.validate()?;
-        self.check_integrator(scene)?;
+        self.check_integrator(scene, settings)?;
         let start = Instant::now();
         let mut buffers = self.buffers.lock().unwrap_or_else(|p| p.into_inner());
         buffers.upload(&self.ctx, scene, bvh, settings)?;
@@ -327,7 +330,7 @@ impl Backend for GpuBackend {
         }
         settings.validate()?;
         scene.validate()?;
-        self.check_integrator(scene)?;
+        self.check_integrator(scene, settings)?;
         let n = scene.balls.len();
         params.check_budget_with(n, settings.image_bytes())?;
         let builder = self.builder()?;

@@ -494,7 +494,7 @@ impl RenderState {
 pub fn rgba8(frame: &Frame) -> Vec<u8> {
     use metaray::image::linear_to_srgb8;
     match &frame.image {
-        FrameImage::Shaded(pixels) => pixels
+        FrameImage::Shaded(pixels) | FrameImage::Albedo(pixels) => pixels
             .iter()
             .flat_map(|p| {
                 let [r, g, b] = p.to_array().map(linear_to_srgb8);
@@ -502,6 +502,14 @@ pub fn rgba8(frame: &Frame) -> Vec<u8> {
             })
             .collect(),
         FrameImage::Mask(mask) => mask.iter().flat_map(|&m| [m, m, m, 255]).collect(),
+        FrameImage::Ao(ao) => ao
+            .iter()
+            .flat_map(|&a| {
+                let v = (a.clamp(0.0, 1.0) * 255.0).round() as u8;
+                [v, v, v, 255]
+            })
+            .collect(),
+
         FrameImage::Depth(depth) => {
             let hits = depth.iter().copied().filter(|d| d.is_finite());
             let (near, far) = hits.fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), d| {

@@ -14,7 +14,7 @@
 
 use crate::bvh::{BuildStats, Bvh};
 use crate::error::{Error, Result};
-use crate::frame::{Frame, RenderSettings};
+use crate::frame::{Aov, Frame, RenderSettings};
 use crate::job::{OnError, RenderJob};
 use crate::render::{check_cancel, CpuBackend};
 use crate::scene::Scene;
@@ -555,6 +555,16 @@ impl<B: Backend + ?Sized> FrameStages for SerialStages<'_, B> {
                 backend.render_frame_until(&scene, &bvh, &job.settings, &rows, &job.cancel)?;
             report.last_trace_ms = image.trace_ms;
             let image = crate::frame::with_exr_layers(image, &job.settings, |settings| {
+                // (Occlusion and albedo are the CPU's: no device renders them yet.)
+                if matches!(settings.aov, Some(Aov::Ao | Aov::Albedo)) {
+                    return CpuBackend.render_frame_until(
+                        &scene,
+                        &bvh,
+                        settings,
+                        &|_| {},
+                        &job.cancel,
+                    );
+                }
                 backend.render_frame_until(&scene, &bvh, settings, &|_| {}, &job.cancel)
             })?;
             (image, bvh.stats)

@@ -14,21 +14,30 @@ pub enum Aov {
     Depth,
     /// Outward unit normal at the primary hit.
     Normal,
+    /// Ambient occlusion: the cosine-weighted fraction of directions from the first hit that
+    /// meet nothing within the scene's `ao_distance` (1 where the ray misses), over the
+    /// frame's samples.
+    Ao,
+    /// The first hit's albedo: the balls' colour (white for glass), the ground's checker
+    /// (black where the ray misses), over the frame's samples.
+    Albedo,
 }
 
 impl Aov {
-    /// Parses `mask`, `depth` or `normal`.
+    /// Parses one of [`Aov::NAMES`].
     pub fn from_name(name: &str) -> Option<Aov> {
         match name {
             "mask" => Some(Aov::Mask),
             "depth" => Some(Aov::Depth),
             "normal" => Some(Aov::Normal),
+            "ao" => Some(Aov::Ao),
+            "albedo" => Some(Aov::Albedo),
             _ => None,
         }
     }
 
     /// The names [`Aov::from_name`] takes.
-    pub const NAMES: [&'static str; 3] = ["mask", "depth", "normal"];
+    pub const NAMES: [&'static str; 5] = ["mask", "depth", "normal", "ao", "albedo"];
 }
 
 /// How to render a frame.
@@ -103,6 +112,10 @@ pub enum FrameImage {
     Depth(Vec<f32>),
     /// Outward unit normals (zero for a miss).
     Normal(Vec<Vec3>),
+    /// Ambient occlusion in [0, 1].
+    Ao(Vec<f32>),
+    /// Linear RGB albedo.
+    Albedo(Vec<Vec3>),
 }
 
 /// A rendered frame and what it cost.
@@ -118,14 +131,17 @@ pub struct Frame {
     pub rays: u64,
     /// Milliseconds spent tracing.
     pub trace_ms: f64,
-    /// The depth and normal passes of the same frame, for OpenEXR output (see
+    /// The passes of the same frame for OpenEXR output, in the order of [`EXR_LAYERS`] (see
     /// [`with_exr_layers`]).
-    pub layers: Option<Box<(Frame, Frame)>>,
+    pub layers: Option<Box<[Frame; 4]>>,
 }
 
-/// Renders the depth and normal passes of a shaded frame with `render` (the frame's settings
-/// with that AOV) and attaches them, so that the frame can be written as OpenEXR with `Z` and
-/// `N.*` channels.
+/// The AOVs an OpenEXR frame carries beside its colour: `Z`, `N.X/N.Y/N.Z`, `AO` and
+/// `albedo.R/G/B` (the last two for a denoiser downstream).
+pub const EXR_LAYERS: [Aov; 4] = [Aov::Depth, Aov::Normal, Aov::Ao, Aov::Albedo];
+
+/// Renders the passes of [`EXR_LAYERS`] of a shaded frame with `render` (the frame's settings
+/// with that AOV) and attaches them, so that the frame can be written as OpenEXR.
 pub fn with_exr_layers<E>(
     mut frame: Frame,
     settings: &RenderSettings,
@@ -137,6 +153,12 @@ pub fn with_exr_layers<E>(
             ..*settings
         })
     };
-    frame.layers = Some(Box::new((pass(Aov::Depth)?, pass(Aov::Normal)?)));
+    let [depth, normal, ao, albedo] = EXR_LAYERS;
+    frame.layers = Some(Box::new([
+        pass(depth)?,
+        pass(normal)?,
+        pass(ao)?,
+        pass(albedo)?,
+    ]));
     Ok(frame)
 }

@@ -329,14 +329,24 @@ pub struct ExrLayers<'a> {
     pub depth: &'a [f32],
     /// Unit outward normals (0 where the ray misses).
     pub normal: &'a [Vec3],
+    /// Ambient occlusion (1 where the ray misses).
+    pub ao: &'a [f32],
+    /// The first hits' albedo (linear RGB).
+    pub albedo: &'a [Vec3],
 }
 
-/// Writes linear float RGBA (A = 1) with a `Z` depth channel and `N.X`, `N.Y`, `N.Z` normal
-/// channels as one OpenEXR file (zip-compressed), through a temporary file.
+/// Writes linear float RGBA (A = 1) with a `Z` depth channel, `N.X`, `N.Y`, `N.Z` normal
+/// channels, an `AO` channel and `albedo.R/G/B` as one OpenEXR file (zip-compressed), through
+/// a temporary file.
 pub fn write_exr(path: &Path, layers: &ExrLayers) -> crate::error::Result<()> {
     use exr::prelude::*;
     let n = layers.width as usize * layers.height as usize;
-    if layers.color.len() != n || layers.depth.len() != n || layers.normal.len() != n {
+    if layers.color.len() != n
+        || layers.depth.len() != n
+        || layers.normal.len() != n
+        || layers.ao.len() != n
+        || layers.albedo.len() != n
+    {
         return Err(crate::error::Error::Image {
             path: path.to_path_buf(),
             reason: "the layers do not match the image size".into(),
@@ -353,6 +363,10 @@ pub fn write_exr(path: &Path, layers: &ExrLayers) -> crate::error::Result<()> {
         channel("N.X", component(layers.normal, 0)),
         channel("N.Y", component(layers.normal, 1)),
         channel("N.Z", component(layers.normal, 2)),
+        channel("AO", layers.ao.to_vec()),
+        channel("albedo.R", component(layers.albedo, 0)),
+        channel("albedo.G", component(layers.albedo, 1)),
+        channel("albedo.B", component(layers.albedo, 2)),
     ]));
     let layer = Layer::new(
         (layers.width as usize, layers.height as usize),
@@ -408,14 +422,19 @@ fn has_extension(path: &Path, wanted: &str) -> bool {
 /// `.exr`.
 pub fn write_frame(path: &Path, frame: &Frame) -> Result<()> {
     if has_extension(path, "exr") {
-        let layers = frame.layers.as_deref();
-        let (FrameImage::Shaded(color), Some((depth, normal))) = (&frame.image, layers) else {
+        let layers = frame
+            .layers
+            .as_deref()
+            .map(|l| l.each_ref().map(|f| &f.image));
+        let (FrameImage::Shaded(color), Some(layers)) = (&frame.image, layers) else {
             return Err(Error::Image {
                 path: path.to_path_buf(),
-                reason: "OpenEXR needs a shaded frame with its depth and normal layers".into(),
+                reason: "OpenEXR needs a shaded frame with its depth, normal, ao and albedo layers"
+                    .into(),
             });
         };
-        let (FrameImage::Depth(depth), FrameImage::Normal(normal)) = (&depth.image, &normal.image)
+        let [FrameImage::Depth(depth), FrameImage::Normal(normal), FrameImage::Ao(ao), FrameImage::Albedo(albedo)] =
+            layers
         else {
             return Err(Error::Image {
                 path: path.to_path_buf(),
@@ -430,6 +449,8 @@ pub fn write_frame(path: &Path, frame: &Frame) -> Result<()> {
                 color,
                 depth,
                 normal,
+                ao,
+                albedo,
             },
         );
     }
@@ -442,6 +463,15 @@ pub fn write_frame(path: &Path, frame: &Frame) -> Result<()> {
         }
         FrameImage::Depth(depth) => write_pfm(path, w, h, depth),
         FrameImage::Normal(normals) => write_normal_png(path, w, h, normals),
+        // Occlusion as linear grey (a factor, not a colour); albedo as a colour.
+        FrameImage::Ao(ao) => {
+            let bytes: Vec<u8> = ao
+                .iter()
+                .map(|&a| (a.clamp(0.0, 1.0) * 255.0).round() as u8)
+                .collect();
+            write_gray_png(path, w, h, &bytes)
+        }
+        FrameImage::Albedo(albedo) => write_srgb_png(path, w, h, albedo),
     }
 }
 

@@ -378,6 +378,79 @@ pub fn path_radiance(
     radiance
 }
 
+/// The first surface along `ray`: where, its normal on the ray's side, and which side of the
+/// blobs that is; `Err` with the sphere light's index, or `Err(None)` for a miss.
+fn first_surface(
+    ctx: &ShadeContext,
+    ray: &Ray,
+    starts_inside: bool,
+) -> Result<(Vec3, Vec3, bool, Option<Vec3>), Option<usize>> {
+    match path_hit(ctx, ray, starts_inside) {
+        None => Err(None),
+        Some(PathHit::Light(_, k)) => Err(Some(k)),
+        Some(PathHit::Blob(t)) => {
+            let p = ray.at(t);
+            let sample = surface_sample(ctx.bvh, p);
+            let outward = (-sample.gradient).try_normalize().unwrap_or(-ray.direction);
+            let inside = outward.dot(ray.direction) > 0.0;
+            let n = if inside { -outward } else { outward };
+            Ok((p, n, inside, Some(sample.color)))
+        }
+        Some(PathHit::Ground(t)) => {
+            let p = ray.at(t);
+            let ground = ctx
+                .scene
+                .ground
+                .as_ref()
+                .expect("a ground hit implies a ground");
+            Ok((p, ground.normal_towards(ray.origin), starts_inside, None))
+        }
+    }
+}
+
+/// Ambient occlusion along `ray` (the `ao` buffer): 1 when a cosine-weighted direction from
+/// its first hit meets nothing within `distance`, else 0; 1 where it misses or meets a light.
+pub fn ambient_occlusion(
+    ctx: &ShadeContext,
+    ray: &Ray,
+    camera_inside: bool,
+    distance: f32,
+    sampler: &mut Sampler,
+    rays: &mut u64,
+) -> f32 {
+    *rays += 1;
+    let Ok((p, n, inside, _)) = first_surface(ctx, ray, camera_inside) else {
+        return 1.0;
+    };
+    let (u, v) = sampler.next_2d();
+    let direction = crate::bsdf::cosine_direction(n, u, v);
+    f32::from(u8::from(unoccluded(
+        ctx,
+        p + n * ctx.epsilon,
+        direction,
+        distance,
+        inside,
+        rays,
+    )))
+}
+
+/// The albedo of `ray`'s first hit (the `albedo` buffer): the balls' colour (white for glass,
+/// whose colour is its absorption's), the ground's checker; black where it misses or meets a
+/// light.
+pub fn first_albedo(ctx: &ShadeContext, ray: &Ray, camera_inside: bool, rays: &mut u64) -> Vec3 {
+    *rays += 1;
+    match first_surface(ctx, ray, camera_inside) {
+        Err(_) => Vec3::ZERO,
+        Ok((_, _, _, Some(_))) if ctx.scene.material.kind == MaterialKind::Glass => Vec3::ONE,
+        Ok((_, _, _, Some(color))) => color,
+        Ok((p, _, _, None)) => ctx
+            .scene
+            .ground
+            .as_ref()
+            .map_or(Vec3::ZERO, |g| g.color_at(p)),
+    }
+}
+
 /// Russian roulette after [`ROULETTE_AFTER`] bounces, by the throughput without its η²
 /// factors: false when the path ends, else the survivor's throughput is divided by its
 /// probability of surviving.

@@ -3,7 +3,7 @@
 use crate::bvh::Bvh;
 use crate::error::Result;
 use crate::frame::{Aov, Frame, FrameImage, RenderSettings};
-use crate::path::{path_radiance, Sampler};
+use crate::path::{ambient_occlusion, first_albedo, path_radiance, Sampler};
 use crate::scene::{Integrator, Scene};
 use crate::shade::{radiance, ShadeContext};
 use crate::trace::{closest_hit, is_inside, surface_sample};
@@ -120,6 +120,66 @@ pub fn render_on_cpu(
                 sum / settings.spp as f32
             },
         )),
+        Some(aov @ (Aov::Ao | Aov::Albedo)) => {
+            // Over the frame's samples, jittered (and through the lens) as the path tracer's.
+            let seed = match scene.integrator {
+                Integrator::Path { seed } => seed,
+                Integrator::Whitted => 0,
+            };
+            let ao_distance = scene.ao_distance();
+            let sample_ray = |x: u32, y: u32, s: u32| {
+                let mut sampler = Sampler::new(x, y, s, seed);
+                let (dx, dy) = sampler.next_2d();
+                let (px, py) = (x as f32 + dx, y as f32 + dy);
+                let ray = if scene.lens.aperture > 0.0 {
+                    let u = sampler.next_2d();
+                    frame.lens_ray(px, py, scene.lens.aperture, focus_distance, u)
+                } else {
+                    frame.ray(px, py)
+                };
+                (ray, sampler)
+            };
+            let spp = settings.spp;
+            if aov == Aov::Ao {
+                FrameImage::Ao(render_rows(
+                    width,
+                    height,
+                    cancel,
+                    &finish_row,
+                    &|x, y, rays| {
+                        let sum: f32 = (0..spp)
+                            .map(|s| {
+                                let (ray, mut sampler) = sample_ray(x, y, s);
+                                ambient_occlusion(
+                                    &ctx,
+                                    &ray,
+                                    camera_inside,
+                                    ao_distance,
+                                    &mut sampler,
+                                    rays,
+                                )
+                            })
+                            .sum();
+                        sum / spp as f32
+                    },
+                ))
+            } else {
+                FrameImage::Albedo(render_rows(
+                    width,
+                    height,
+                    cancel,
+                    &finish_row,
+                    &|x, y, rays| {
+                        let sum: Vec3 = (0..spp)
+                            .map(|s| {
+                                first_albedo(&ctx, &sample_ray(x, y, s).0, camera_inside, rays)
+                            })
+                            .sum();
+                        sum / spp as f32
+                    },
+                ))
+            }
+        }
         Some(aov) => {
             let hits = render_rows(width, height, cancel, &finish_row, &|x, y, rays| {
                 *rays += 1;
@@ -146,6 +206,7 @@ pub fn render_on_cpu(
                         .map(|h| h.map_or(Vec3::ZERO, |(_, n)| n))
                         .collect(),
                 ),
+                Aov::Ao | Aov::Albedo => unreachable!("rendered above"),
             }
         }
     };

@@ -236,6 +236,9 @@ pub struct Scene {
     pub camera: Camera,
     /// A thin lens before the camera's pinhole (the path integrator's depth of field).
     pub lens: crate::camera::Lens,
+    /// How far the `ao` buffer looks for occluders; `None`: four times the mean support
+    /// radius ([`Scene::ao_distance`]).
+    pub ao_distance: Option<f32>,
     /// Point lights.
     pub lights: Vec<PointLight>,
     /// Sphere lights (the path integrator's).
@@ -271,6 +274,7 @@ impl Scene {
             sphere_lights: Vec::new(),
             camera,
             lens: crate::camera::Lens::default(),
+            ao_distance: None,
             ground: Some(Ground::at(bounds.min.y, size)),
             balls,
             shapes: Vec::new(),
@@ -280,6 +284,18 @@ impl Scene {
             background: Background::default(),
             integrator: Integrator::default(),
         }
+    }
+
+    /// How far the `ao` buffer looks for occluders: the scene's, else four times the balls'
+    /// mean support radius (1 without balls).
+    pub fn ao_distance(&self) -> f32 {
+        self.ao_distance.unwrap_or_else(|| {
+            if self.balls.is_empty() {
+                return 1.0;
+            }
+            let sum: f64 = self.balls.iter().map(|b| f64::from(b.support_radius)).sum();
+            (4.0 * sum / self.balls.len() as f64) as f32
+        })
     }
 
     /// Builds this frame's BVH over the scene's balls, kernel and threshold.

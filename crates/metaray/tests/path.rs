@@ -496,3 +496,84 @@ fn the_error_falls_as_the_samples_grow() {
         );
     }
 }
+
+fn render_aov(scene: &Scene, spp: u32, aov: metaray::frame::Aov) -> FrameImage {
+    let bvh = scene.build_bvh(&BuildParams::fast()).unwrap();
+    let settings = RenderSettings {
+        width: W,
+        height: H,
+        spp,
+        max_depth: 1,
+        aov: Some(aov),
+    };
+    CpuBackend
+        .render_frame(scene, &bvh, &settings, &|_| {})
+        .unwrap()
+        .image
+}
+
+#[test]
+fn ambient_occlusion_under_a_ball_is_one_minus_its_cone() {
+    // Cosine-weighted directions from a floor point meet a sphere of radius r whose centre is
+    // d straight above in the fraction sin²θ = (r/d)² of the cone it fills.
+    let (d, support) = (2.0, 1.6);
+    let r = surface_radius(support);
+    let ball = Ball::new(Vec3::new(0.0, d, 0.0), support, 1.0);
+    let mut scene = floor_scene(0.5, 3);
+    scene.balls = vec![ball];
+    scene.ao_distance = Some(10.0);
+    // From the side and above, past the ball, onto the floor point under it.
+    scene.camera = Camera {
+        position: Vec3::new(2.0, 3.0, 0.0),
+        look_at: Vec3::ZERO,
+        up: Vec3::Y,
+        fov_y_degrees: 6.0,
+    };
+    let FrameImage::Ao(ao) = render_aov(&scene, 1024, metaray::frame::Aov::Ao) else {
+        panic!("an ao buffer")
+    };
+    let centre = ao[((H / 2) * W + W / 2) as usize];
+    let expected = 1.0 - (r / d).powi(2);
+    assert!(
+        (centre - expected).abs() < 0.01,
+        "ao {centre} under the ball against 1 − (r/d)² = {expected}"
+    );
+    // Within a short reach nothing occludes the floor there.
+    scene.ao_distance = Some(0.5);
+    let FrameImage::Ao(ao) = render_aov(&scene, 64, metaray::frame::Aov::Ao) else {
+        panic!("an ao buffer")
+    };
+    assert_eq!(ao[((H / 2) * W + W / 2) as usize], 1.0);
+}
+
+#[test]
+fn the_albedo_buffer_is_the_first_hits_colour() {
+    let ball = Ball::new(Vec3::ZERO, 2.0, 1.0).with_color([0.25, 0.5, 0.75]);
+    let mut scene = scene(vec![ball], 1.0, 0);
+    scene.ground = Some(floor(0.3));
+    scene.ground.as_mut().unwrap().height = -3.0;
+    let FrameImage::Albedo(albedo) = render_aov(&scene, 4, metaray::frame::Aov::Albedo) else {
+        panic!("an albedo buffer")
+    };
+    let centre = albedo[((H / 2) * W + W / 2) as usize];
+    assert!(
+        (centre - Vec3::new(0.25, 0.5, 0.75)).abs().max_element() < 1e-6,
+        "{centre}"
+    );
+    let bottom = albedo[((H - 1) * W + W / 2) as usize];
+    assert!(
+        (bottom - Vec3::splat(0.3)).abs().max_element() < 1e-6,
+        "{bottom}"
+    );
+    let top = albedo[(W / 2) as usize];
+    assert_eq!(top, Vec3::ZERO, "the sky has no albedo");
+    glass(&mut scene, 1.5, Vec3::ONE);
+    let FrameImage::Albedo(albedo) = render_aov(&scene, 4, metaray::frame::Aov::Albedo) else {
+        panic!("an albedo buffer")
+    };
+    assert_eq!(
+        albedo[((H / 2) * W + W / 2) as usize],
+        Vec3::ONE,
+        "glass is white"
+    );
+}

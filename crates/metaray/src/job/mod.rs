@@ -130,6 +130,8 @@ pub struct Look {
     pub material: PathMaterial,
     /// The thin lens (depth of field under the path integrator).
     pub lens: crate::camera::Lens,
+    /// How far the `ao` buffer looks for occluders (`None`: the scene's default).
+    pub ao_distance: Option<f32>,
 }
 
 /// The material settings of the path integrator.
@@ -326,6 +328,7 @@ impl RenderJob {
         }
         scene.integrator = look.integrator;
         scene.lens = look.lens;
+        scene.ao_distance = look.ao_distance;
         scene.material.kind = look.material.kind;
         scene.material.absorption = look.material.absorption;
         scene.material.roughness = look.material.roughness;

@@ -671,7 +671,26 @@ impl RenderJob {
                 roughness: v.roughness.unwrap_or(0.0),
             },
             lens: Self::resolve_lens(r)?,
+            ao_distance: Self::resolve_ao_distance(r)?,
         })
+    }
+
+    /// The `ao` buffer's reach, for the `ao` AOV or an EXR output (whose `AO` layer uses it).
+    fn resolve_ao_distance(r: &Resolver) -> Result<Option<f32>> {
+        let v = &r.values;
+        let exr = v.output.as_deref().is_some_and(|o| {
+            Path::new(o)
+                .extension()
+                .is_some_and(|e| e.eq_ignore_ascii_case("exr"))
+        });
+        if r.is_set("ao_distance") && v.aov.as_deref() != Some("ao") && !exr {
+            return Err(r.bad(
+                "ao_distance",
+                r.shown("ao_distance"),
+                "applies to the ao buffer (--aov ao) and an EXR output's AO layer",
+            ));
+        }
+        Ok(v.ao_distance)
     }
 
     /// The thin lens: an aperture under the path integrator alone, a focus distance with an

@@ -433,11 +433,18 @@ settings_table! {
         section: "render", key: "seed", flag: "--seed", keyword: "seed", value_name: "N",
         kind: Kind::Count, default: "0",
     }
-    /// Write an auxiliary buffer from one ray per pixel center instead of the shaded image:
+    /// Write an auxiliary buffer instead of the shaded image, from one ray per pixel center:
     /// `mask` (8-bit PNG, 255 on metaballs), `depth` (PFM of float32 distance along the ray, +inf
-    /// on a miss; with `-o x.png` a 16-bit PNG to look at) or `normal` (PNG of (n + 1)/2)
+    /// on a miss; with `-o x.png` a 16-bit PNG to look at), `normal` (PNG of (n + 1)/2); or over
+    /// the frame's samples: `ao` (ambient occlusion within `--ao-distance`, 8-bit grey PNG) or
+    /// `albedo` (the first hit's colour, sRGB PNG)
     aov: String {
         flag: "--aov", keyword: "aov", value_name: "BUFFER", kind: Kind::Choice(&Aov::NAMES),
+    }
+    /// How far the `ao` buffer (and an EXR's `AO` layer) looks for occluders
+    ao_distance: f32 {
+        flag: "--ao-distance", keyword: "ao_distance", value_name: "DISTANCE",
+        check: Check::Positive, default: "4 × the mean support radius",
     }
     /// Output: `.png` (8-bit sRGB), `.exr` (linear float RGBA with `Z` depth and `N.X/N.Y/N.Z`
     /// normal channels) or `.pfm` (the depth AOV), written to a temporary file and renamed; for
