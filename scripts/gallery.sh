@@ -39,13 +39,15 @@ entries=(
   "paper-1k-frame-0060|One frame of the demo's animation: frame 60 of 24 fps, with a frame-number pattern as sequences use.|--demo paper-1k --frames 60..61 --fps 24"
   "fluid-water|A SPlisHSPlasH fluid frame (4 732 particles, BGEO) as a fluid: splashsurf's particle radius convention, glassy water.|$fluid --transparency 0.85 --ior 1.33 --mirror 0.05 --spp 4 --max-depth 6"
   "fluid-water-anisotropic|The same water with --anisotropic: Yu & Turk's kernels, stretched along each particle's neighbours, make the free surface flat instead of one bump per particle (traced exactly, as ellipsoids).|$fluid --anisotropic --transparency 0.85 --ior 1.33 --mirror 0.05 --spp 4 --max-depth 6"
-  "fluid-water-path|The same anisotropic water path-traced (--integrator path): glass of index 1.33 that absorbs red most (Beer–Lambert), lit by the sky and two point lights, so the checks show through the water, tinted blue where it is deepest.|$fluid --anisotropic --integrator path --material glass --ior 1.33 --absorption 1.6,0.5,0.25 --spp 32"
+  "fluid-water-path|The same anisotropic water path-traced (--integrator path): glass of index 1.33 that absorbs red most (Beer–Lambert), lit by an HDR sky (examples/sky.hdr, made by scripts/make_sky.py) whose 4° sun gives soft shadows, so the checks show through the water, tinted blue where it is deepest.|$fluid --anisotropic --integrator path --material glass --ior 1.33 --absorption 1.6,0.5,0.25 --environment examples/sky.hdr --spp 32"
   "fluid-velocity|The same frame colored by its velocity attribute (viridis).|$fluid --color-by velocity --colormap viridis --spp 4"
   "fluid-depth|Depth AOV of the frame as a 16-bit PNG (nearest white; --aov depth -o x.pfm keeps the distances).|$fluid --aov depth"
   "fluid-normal|Normal AOV of the frame, (n + 1) / 2.|$fluid --aov normal"
   "viewer|metaray view: the paper-1k demo in the viewer's window after a scripted orbit and zoom (examples/view-orbit.txt), with its overlay and settings panel; a window the size of the picture.|view --demo paper-1k --script examples/view-orbit.txt"
   "ellipsoids|Explicit ellipsoids from a CSV (examples/ellipsoids.csv): per ball the semi-axes in radii (sx, sy, sz) and a rotation (qw, qx, qy, qz), blended where they meet.|--particles examples/ellipsoids.csv --mirror 0.1 --spp 4"
   "protein|HIV capsid C-terminal domain from the PDB (1A8O.pdb, 644 atoms): van der Waals radii, colored by element (CPK).|--particles tests/data/1A8O.pdb --mirror 0.05 --spp 4"
+  "protein-path|The protein path-traced: diffuse atoms under the HDR sky and a sphere light (radius 8 Å), with soft shadows and light between the atoms.|--particles tests/data/1A8O.pdb --integrator path --environment examples/sky.hdr --sphere-light 45,80,50,8,30,30,30 --spp 64"
+  "protein-ao|Its ambient-occlusion buffer (--aov ao, within 4 × the mean support radius), as molecular viewers shade.|--particles tests/data/1A8O.pdb --aov ao --spp 64"
 )
 
 {

@@ -105,7 +105,8 @@ def render(
     ball's frame into the world, as a particle file's ``sx, sy, sz`` and ``qw, qx, qy, qz``.
 
     Returns (H, W, 4) float32 linear RGBA; with ``aov="depth"`` (H, W) float32 (+inf on a miss),
-    ``"mask"`` (H, W) bool, ``"normal"`` (H, W, 3) float32. The GIL is released while rendering;
+    ``"mask"`` (H, W) bool, ``"normal"`` (H, W, 3) float32, ``"ao"`` (H, W) float32 in [0, 1],
+    ``"albedo"`` (H, W, 3) float32 linear RGB. The GIL is released while rendering;
     Ctrl-C stops it within a second (KeyboardInterrupt). Bad input raises ValueError with the
     CLI's message.
     """
@@ -174,7 +175,8 @@ def write_image(
 ) -> None:
     """Writes an image as the CLI does, to a temporary name and renamed: (H, W, 3|4) shaded to
     .png or .exr (with ``depth`` (H, W) and ``normal`` (H, W, 3) layers when given), (H, W)
-    depth to .pfm, (H, W) ``aov="mask"`` or (H, W, 3) ``aov="normal"`` to .png."""
+    depth to .pfm, (H, W) ``aov="mask"`` or ``"ao"``, or (H, W, 3) ``aov="normal"`` or
+    ``"albedo"`` to .png. An .exr carries no occlusion (AO = 1) and a black albedo here."""
     array = np.ascontiguousarray(image, dtype=np.float32)
     d = None if depth is None else np.ascontiguousarray(depth, dtype=np.float32)
     n = None if normal is None else np.ascontiguousarray(normal, dtype=np.float32)

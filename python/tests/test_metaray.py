@@ -72,6 +72,10 @@ def test_render_equals_the_clis_png_for_the_same_flags(tmp_path):
         (["--integrator", "path", "--seed", "9", "--spp", "2"], dict(integrator="path", seed=9, spp=2)),
         (["--integrator", "path", "--material", "glass", "--ior", "1.4", "--absorption", "0.3,0.1,0.05"],
          dict(integrator="path", material="glass", ior=1.4, absorption=(0.3, 0.1, 0.05))),
+        (["--integrator", "path", "--material", "plastic", "--roughness", "0.3", "--environment", "0.4,0.5,0.6",
+          "--sphere-light", "3,8,4,1.5,6,6,5", "--aperture", "0.05", "--focus-distance", "6", "--spp", "2"],
+         dict(integrator="path", material="plastic", roughness=0.3, environment="0.4,0.5,0.6",
+              sphere_lights=[(3, 8, 4, 1.5, 6, 6, 5)], aperture=0.05, focus_distance=6.0, spp=2)),
     ]:
         out = cli("render", "--particles", "scene.csv", "--backend", "cpu", "-q",
                   "--width", 64, "--height", 48, *flags, "-o", "cli.png", cwd=tmp_path)
@@ -82,6 +86,22 @@ def test_render_equals_the_clis_png_for_the_same_flags(tmp_path):
         theirs = png(tmp_path / "cli.png").astype(int)
         assert np.abs(ours - theirs).max() <= 1, flags
         assert (ours == theirs).mean() > 0.99, flags
+
+
+def test_the_ao_and_albedo_buffers_equal_the_clis_pngs(tmp_path):
+    positions, radii = seeded_scene(4)
+    write_csv(tmp_path / "scene.csv", positions, radii)
+    common = ["render", "--particles", "scene.csv", "--backend", "cpu", "-q", "--width", 64, "--height", 48, "--spp", 4]
+    assert cli(*common, "--aov", "ao", "--ao-distance", "1.5", "-o", "ao.png", cwd=tmp_path).returncode == 0
+    assert cli(*common, "--aov", "albedo", "-o", "albedo.png", cwd=tmp_path).returncode == 0
+    ao = metaray.render(positions, radii, aov="ao", ao_distance=1.5, spp=4, backend="cpu", **SIZE)
+    assert ao.shape == (48, 64) and ao.dtype == np.float32
+    assert (ao >= 0).all() and (ao <= 1).all() and (ao < 1).any()
+    assert np.abs(np.round(ao * 255).astype(int) - png(tmp_path / "ao.png").astype(int)).max() <= 1
+    albedo = metaray.render(positions, radii, aov="albedo", spp=4, backend="cpu", **SIZE)
+    assert albedo.shape == (48, 64, 3)
+    ours = metaray.to_srgb8(albedo).astype(int)
+    assert np.abs(ours - png(tmp_path / "albedo.png").astype(int)).max() <= 1
 
 
 def test_aovs_equal_the_clis_pfm_and_mask(tmp_path):

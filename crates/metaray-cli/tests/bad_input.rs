@@ -65,8 +65,8 @@ fn bad_input_exits_2_with_one_line_and_no_output() {
             "--camera-pos",
         ),
         (
-            &["render", "--aov", "albedo", "-o", "x.png"],
-            "--aov albedo",
+            &["render", "--aov", "specular", "-o", "x.png"],
+            "--aov specular",
         ),
         (&["render", "--aov", "depth", "-o", "x.tif"], ".pfm or .png"),
         (&["render", "-o", "missing/x.png"], "does not exist"),

@@ -23,7 +23,7 @@ pub mod worker;
 
 use metaray::backend::Backend;
 use metaray::camera::Camera;
-use metaray::frame::Frame;
+use metaray::frame::{Frame, FrameImage};
 use metaray::job::RenderJob;
 use metaray::kernel::Kernel;
 use metaray::scene::Scene;
@@ -37,7 +37,10 @@ use winit::event::{ElementState, MouseButton, MouseScrollDelta, WindowEvent};
 use winit::event_loop::{ActiveEventLoop, EventLoop, EventLoopProxy};
 use winit::keyboard::{Key as WinitKey, NamedKey};
 use winit::window::{Window, WindowId};
-use worker::{FrameInfo, FrameList, LiveLook, Reply, Request, Stage, Worker};
+use worker::{FrameInfo, FrameList, LiveLook, Rendered, Reply, Request, Stage, Worker};
+
+/// A still path-traced view stops refining at this many samples per pixel.
+const MAX_SAMPLES: u32 = 4096;
 
 /// What `metaray view` was asked for.
 pub struct ViewOptions {
@@ -175,6 +178,9 @@ struct App {
     session: session::Session,
     cancel: Arc<AtomicBool>,
     picture: Option<Arc<Frame>>,
+    /// Under the path integrator: the mean of the passes shown of the current generation, and
+    /// its samples per pixel.
+    accumulated: Option<(Vec<glam::Vec3>, u32)>,
     info: FrameInfo,
     message: Option<String>,
     failures: Vec<(u32, String)>,
@@ -220,6 +226,7 @@ impl App {
             session: session::Session::new(options.cpu),
             cancel: Arc::new(AtomicBool::new(false)),
             picture: None,
+            accumulated: None,
             info: FrameInfo::default(),
             message: None,
             failures: Vec::new(),
@@ -305,12 +312,18 @@ impl App {
                 }
                 self.info = rendered.info.clone();
                 self.message = None;
+                let (image, rgba) = self.accumulate(&rendered);
+                self.info.samples = self.accumulated.as_ref().map_or(
+                    if rendered.stage == Stage::Preview {
+                        1
+                    } else {
+                        self.job.settings.spp
+                    },
+                    |(_, n)| *n,
+                );
                 if let Some(g) = &mut self.graphics {
-                    let size = [
-                        rendered.image.width as usize,
-                        rendered.image.height as usize,
-                    ];
-                    let image = egui::ColorImage::from_rgba_unmultiplied(size, &rendered.rgba);
+                    let size = [image.width as usize, image.height as usize];
+                    let image = egui::ColorImage::from_rgba_unmultiplied(size, &rgba);
                     let options = egui::TextureOptions::LINEAR;
                     match &mut g.texture {
                         Some(texture) => texture.set(image, options),
@@ -323,8 +336,10 @@ impl App {
                     self.shown_times.pop_front();
                 }
                 if rendered.stage == Stage::Final {
-                    self.picture = Some(rendered.image.clone());
                     self.pictures += 1;
+                }
+                if rendered.stage != Stage::Preview {
+                    self.picture = Some(image);
                 }
             }
             Reply::Failed {
@@ -384,9 +399,57 @@ impl App {
             self.send(ask);
             return;
         }
+        if self.settled() && !self.scripted() && self.accumulates() {
+            let samples = self.accumulated.as_ref().map_or(0, |(_, n)| *n);
+            if let (Some(stage), true) = (self.session.next_refinement(), samples < MAX_SAMPLES) {
+                let ask = self.session.ask(stage);
+                self.send(ask);
+            }
+            return;
+        }
         if self.settled() {
             self.step_script(event_loop);
         }
+    }
+
+    /// True when a still view accumulates samples: under the path integrator, interactively
+    /// (a script or a recording takes each frame's final picture as `metaray render` makes it).
+    fn accumulates(&self) -> bool {
+        matches!(
+            self.job.look.integrator,
+            metaray::scene::Integrator::Path { .. }
+        ) && self.recording.is_none()
+            && !self.playing
+    }
+
+    /// The picture to show for `rendered`, with its RGBA: under accumulation, the mean of the
+    /// generation's final picture and its refinements so far (a final picture starts over).
+    fn accumulate(&mut self, rendered: &Rendered) -> (Arc<Frame>, Vec<u8>) {
+        let FrameImage::Shaded(pixels) = &rendered.image.image else {
+            return (rendered.image.clone(), rendered.rgba.clone());
+        };
+        let spp = self.job.settings.spp;
+        match rendered.stage {
+            Stage::Preview => {
+                self.accumulated = None;
+                return (rendered.image.clone(), rendered.rgba.clone());
+            }
+            Stage::Final => self.accumulated = Some((pixels.clone(), spp)),
+            Stage::Refine(_) => match &mut self.accumulated {
+                Some((mean, n)) if mean.len() == pixels.len() => {
+                    session::add_pass(mean, n, pixels, spp)
+                }
+                _ => self.accumulated = Some((pixels.clone(), spp)),
+            },
+        }
+        let (mean, _) = self.accumulated.as_ref().expect("set above");
+        let frame = Frame {
+            image: FrameImage::Shaded(mean.clone()),
+            layers: None,
+            ..(*rendered.image).clone()
+        };
+        let rgba = worker::rgba8(&frame);
+        (Arc::new(frame), rgba)
     }
 
     /// Applies the script's next event; at its end a screenshot run starts recording.

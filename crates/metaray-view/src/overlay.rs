@@ -5,6 +5,7 @@ use super::*;
 
 impl App {
     pub(crate) fn draw(&mut self) {
+        let accumulating = self.accumulates();
         let Some(g) = &mut self.graphics else {
             return;
         };
@@ -53,9 +54,12 @@ impl App {
                             info.build_ms,
                             info.trace_ms,
                             match stage {
-                                Some(Stage::Preview) => "preview",
-                                Some(Stage::Final) => "final",
-                                None => "rendering",
+                                Some(Stage::Preview) => "preview".to_string(),
+                                Some(Stage::Final | Stage::Refine(_)) if accumulating => {
+                                    format!("{} samples per pixel", info.samples)
+                                }
+                                Some(Stage::Final | Stage::Refine(_)) => "final".to_string(),
+                                None => "rendering".to_string(),
                             }
                         ));
                         ui.label(format!("{fps:.1} pictures/s, {backend}"));

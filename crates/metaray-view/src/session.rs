@@ -94,9 +94,22 @@ impl Session {
         true
     }
 
-    /// The final picture of the current generation is shown (or its frame failed).
+    /// The final picture of the current generation is shown, or a refinement of it (or its
+    /// frame failed).
     pub fn settled(&self) -> bool {
-        self.shown == Some(Stage::Final)
+        matches!(self.shown, Some(Stage::Final | Stage::Refine(_)))
+    }
+
+    /// The next refinement pass once the last one asked for is shown, for a view that
+    /// accumulates samples while it is still (`None` while a picture is on its way).
+    pub fn next_refinement(&self) -> Option<Stage> {
+        match (self.shown, self.asked) {
+            (Some(Stage::Final), Stage::Final) => Some(Stage::Refine(1)),
+            (Some(Stage::Refine(shown)), Stage::Refine(asked)) if shown == asked => {
+                Some(Stage::Refine(asked + 1))
+            }
+            _ => None,
+        }
     }
 
     /// A preview is shown and the final picture not yet asked for: ask for it next.
@@ -110,9 +123,38 @@ impl Session {
     }
 }
 
+/// Folds a pass of `spp` samples per pixel into `mean`, the mean of `n` samples per pixel so
+/// far (a running mean: no sum grows without bound).
+pub fn add_pass(mean: &mut [glam::Vec3], n: &mut u32, pass: &[glam::Vec3], spp: u32) {
+    let weight = spp as f32 / (*n + spp) as f32;
+    for (m, p) in mean.iter_mut().zip(pass) {
+        *m += (*p - *m) * weight;
+    }
+    *n += spp;
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn passes_fold_into_the_mean_of_all_their_samples() {
+        use glam::Vec3;
+        let passes = [[1.0, 2.0], [3.0, 0.0], [8.0, 4.0]];
+        let (mut mean, mut n) = (
+            vec![Vec3::splat(passes[0][0]), Vec3::splat(passes[0][1])],
+            4,
+        );
+        for pass in &passes[1..] {
+            let pixels = [Vec3::splat(pass[0]), Vec3::splat(pass[1])];
+            add_pass(&mut mean, &mut n, &pixels, 4);
+        }
+        assert_eq!(n, 12);
+        assert!(
+            (mean[0].x - 4.0).abs() < 1e-6 && (mean[1].x - 2.0).abs() < 1e-6,
+            "{mean:?}"
+        );
+    }
 
     #[test]
     fn a_change_shows_a_preview_then_the_final_picture() {
@@ -130,6 +172,25 @@ mod tests {
         assert!(!session.wants_final());
         assert!(session.rendered(last.generation, Stage::Final, 100.0));
         assert!(session.settled());
+    }
+
+    #[test]
+    fn a_settled_view_refines_one_pass_at_a_time_until_it_changes() {
+        let mut session = Session::new(false);
+        let ask = session.change(false);
+        assert_eq!(session.next_refinement(), None, "nothing shown yet");
+        session.rendered(ask.generation, Stage::Final, 10.0);
+        assert_eq!(session.next_refinement(), Some(Stage::Refine(1)));
+        let refine = session.ask(Stage::Refine(1));
+        assert_eq!(session.next_refinement(), None, "pass 1 is on its way");
+        session.rendered(refine.generation, Stage::Refine(1), 10.0);
+        assert!(session.settled());
+        assert_eq!(session.next_refinement(), Some(Stage::Refine(2)));
+        // A change starts over from the final picture.
+        let moved = session.change(false);
+        assert!(moved.generation > refine.generation);
+        assert!(!session.rendered(refine.generation, Stage::Refine(2), 1.0));
+        assert_eq!(session.next_refinement(), None);
     }
 
     #[test]

@@ -9,7 +9,7 @@ use metaray::frame::{Frame, FrameImage};
 use metaray::job::{JobFrame, RenderJob, Source};
 use metaray::kernel::Kernel;
 use metaray::model::BallSet;
-use metaray::scene::{Ground, Scene};
+use metaray::scene::{Ground, Integrator, Scene};
 use std::collections::HashMap;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::{channel, Receiver, Sender};
@@ -23,6 +23,9 @@ pub enum Stage {
     Preview,
     /// The window's resolution with the job's rays per pixel: what `metaray render` makes.
     Final,
+    /// Under the path integrator, pass k ≥ 1 after the final picture: the job's rays per pixel
+    /// again under another seed, which the viewer averages into what it shows.
+    Refine(u32),
 }
 
 /// What a preview should take to trace, in milliseconds: about 20 pictures a second while the
@@ -132,6 +135,8 @@ pub struct FrameInfo {
     pub build_ms: f64,
     /// Trace in milliseconds.
     pub trace_ms: f64,
+    /// Samples per pixel in the picture shown (accumulated under the path integrator).
+    pub samples: u32,
     /// A camera that frames the whole frame (the `F` key).
     pub framing: Option<Camera>,
 }
@@ -423,6 +428,7 @@ impl RenderState {
                 neighbours,
                 build_ms: bvh.stats.total_ms(),
                 trace_ms: 0.0,
+                samples: 0,
                 framing,
             };
             self.bvh = Some(BuiltFrame {
@@ -434,7 +440,14 @@ impl RenderState {
             });
         }
         let built = self.bvh.as_ref().expect("built above");
-        let scene = self.scene(request, &built.bvh);
+        let mut scene = self.scene(request, &built.bvh);
+        if let (Stage::Refine(pass), Integrator::Path { seed }) = (request.stage, scene.integrator)
+        {
+            // Another seed: independent samples of the same estimator, so the mean converges.
+            scene.integrator = Integrator::Path {
+                seed: seed.wrapping_add(pass.wrapping_mul(0x9E37_79B9)),
+            };
+        }
         let mut settings = self.job.settings;
         settings.width = request.width.max(1);
         settings.height = request.height.max(1);
