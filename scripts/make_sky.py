@@ -16,7 +16,7 @@ import sys
 WIDTH, HEIGHT = 256, 128
 SUN_ELEVATION = math.radians(35.0)
 SUN_AZIMUTH = math.radians(-50.0)  # from −z towards +x
-SUN_RADIUS = math.radians(4.0)
+SUN_RADIUS = math.radians(8.0)
 
 
 def direction(u, v):
@@ -46,8 +46,9 @@ def sky(d):
     glow = 0.9 * math.exp(-angle / math.radians(12.0))
     color = [b + glow * c for b, c in zip(base, (1.0, 0.85, 0.6))]
     if angle < SUN_RADIUS:
-        # A sun of 4°: bright enough to cast shadows, wide enough for 1.4° texels and soft.
-        color = [c + s for c, s in zip(color, (100.0, 85.0, 65.0))]
+        # A sun of 8°: bright enough to cast shadows, wide enough to keep them soft and the
+        # light it sends through water (which only BSDF samples find) quiet.
+        color = [c + s for c, s in zip(color, (26.0, 22.0, 17.0))]
     return color
 
 

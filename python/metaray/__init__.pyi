@@ -79,6 +79,7 @@ def render(
     spp: Optional[int] = ...,
     max_depth: Optional[int] = ...,
     integrator: Optional[str] = ...,
+    clamp: Optional[float] = ...,
     seed: Optional[int] = ...,
     aov: Optional[str] = ...,
     ao_distance: Optional[float] = ...,

@@ -148,6 +148,11 @@ fn lights_environments_lenses_and_buffers_are_checked() {
             &["--ao-distance", "2", "-o", "x.png"],
             "--ao-distance 2: applies to the ao buffer",
         ),
+        (
+            &["render", "--clamp", "2", "-o", "x.png"],
+            "--clamp 2: clamps the path integrator's indirect light",
+        ),
+        (&["--clamp", "0", "-o", "x.png"], "--clamp"),
     ];
     for (args, message) in refused {
         let args: Vec<&str> = if args[0] == "render" {

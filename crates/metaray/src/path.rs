@@ -23,7 +23,7 @@
 use crate::bsdf::{alpha_of, Bsdf};
 use crate::geometry::Ray;
 use crate::scene::{Background, MaterialKind, SphereLight};
-use crate::shade::{ground_hit, reflect, ShadeContext};
+use crate::shade::{ground_hit, ShadeContext};
 use crate::trace::{any_hit, closest_hit, surface_sample};
 use glam::Vec3;
 use std::f32::consts::TAU;
@@ -269,7 +269,8 @@ pub fn path_radiance(
                     }
                     _ => 1.0,
                 };
-                radiance += throughput * scene.background.radiance(ray.direction) * weight;
+                let found = throughput * scene.background.radiance(ray.direction) * weight;
+                radiance += clamped(scene, found, bounces);
                 break;
             }
             Some(PathHit::Light(_, k)) => {
@@ -277,7 +278,7 @@ pub fn path_radiance(
                 let weight = last.pdf.map_or(1.0, |pdf| {
                     power_heuristic(pdf, sphere_light_pdf(light, last.point))
                 });
-                radiance += throughput * light.radiance * weight;
+                radiance += clamped(scene, throughput * light.radiance * weight, bounces);
                 break;
             }
             Some(PathHit::Blob(t)) => (t, true),
@@ -327,14 +328,29 @@ pub fn path_radiance(
                 .expect("a ground hit implies a ground");
             let n = ground.normal_towards(ray.origin);
             if ground.mirror > 0.0 && sampler.next_1d() < ground.mirror {
-                // The mirror lobe, chosen in proportion to `mirror` (weight one).
+                // The mirror lobe, chosen in proportion to `mirror`: a perfect mirror, or a
+                // white GGX conductor when rough. It takes no light samples, so what it finds
+                // weighs one: each lobe alone is unbiased.
                 // (The medium stays the same: under water the ground stays under water.)
-                ray = Ray::new(p + n * ctx.epsilon, reflect(ray.direction, n));
+                let glossy = Bsdf::Metal {
+                    f0: Vec3::ONE,
+                    alpha: alpha_of(ground.roughness),
+                };
+                let u_lobe = sampler.next_1d();
+                let u = sampler.next_2d();
+                let Some(sample) = glossy.sample(n, wo, u_lobe, u) else {
+                    break;
+                };
+                throughput *= sample.weight;
+                ray = Ray::new(p + n * ctx.epsilon, sample.wi);
                 last = LastBounce {
                     point: p,
                     pdf: None,
                 };
                 bounces += 1;
+                if !roulette(&mut throughput, eta_scale, bounces, sampler) {
+                    break;
+                }
                 continue;
             }
             let bsdf = Bsdf::Diffuse {
@@ -347,7 +363,8 @@ pub fn path_radiance(
         }
         let origin = p + n * ctx.epsilon;
         if !bsdf.is_delta() {
-            radiance += throughput * direct_light(ctx, &bsdf, origin, n, wo, inside, sampler, rays);
+            let found = throughput * direct_light(ctx, &bsdf, origin, n, wo, inside, sampler, rays);
+            radiance += clamped(scene, found, bounces + 1);
         }
         let u_lobe = sampler.next_1d();
         let u = sampler.next_2d();
@@ -448,6 +465,15 @@ pub fn first_albedo(ctx: &ShadeContext, ray: &Ray, camera_inside: bool, rays: &m
             .ground
             .as_ref()
             .map_or(Vec3::ZERO, |g| g.color_at(p)),
+    }
+}
+
+/// Light a path found after `bounces` scattering events, clamped by the scene's
+/// [`crate::scene::Scene::indirect_clamp`] from the second on.
+fn clamped(scene: &crate::scene::Scene, found: Vec3, bounces: u32) -> Vec3 {
+    match scene.indirect_clamp {
+        Some(most) if bounces >= 2 => found.min(Vec3::splat(most)),
+        _ => found,
     }
 }
 

@@ -123,6 +123,9 @@ pub struct Ground {
     pub colors: [Vec3; 2],
     /// Mirror reflectance of the ground.
     pub mirror: f32,
+    /// Under the path integrator, the roughness of the ground's mirror lobe (GGX α =
+    /// roughness²; 0 is a perfect mirror).
+    pub roughness: f32,
 }
 
 impl Ground {
@@ -133,6 +136,7 @@ impl Ground {
             check_size: (scene_size / 6.0).max(1e-3),
             colors: [Vec3::new(0.75, 0.75, 0.72), Vec3::new(0.25, 0.27, 0.3)],
             mirror: 0.15,
+            roughness: 0.0,
         }
     }
 
@@ -236,6 +240,10 @@ pub struct Scene {
     pub camera: Camera,
     /// A thin lens before the camera's pinhole (the path integrator's depth of field).
     pub lens: crate::camera::Lens,
+    /// Under the path integrator, the most any channel of light found after two or more
+    /// scattering events may add to a sample (`None`: no clamp). Biased: it trades caustics'
+    /// energy for quiet pictures, as Cycles' "clamp indirect" does.
+    pub indirect_clamp: Option<f32>,
     /// How far the `ao` buffer looks for occluders; `None`: four times the mean support
     /// radius ([`Scene::ao_distance`]).
     pub ao_distance: Option<f32>,
@@ -275,6 +283,7 @@ impl Scene {
             camera,
             lens: crate::camera::Lens::default(),
             ao_distance: None,
+            indirect_clamp: None,
             ground: Some(Ground::at(bounds.min.y, size)),
             balls,
             shapes: Vec::new(),

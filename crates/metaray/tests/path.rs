@@ -261,6 +261,7 @@ fn floor(albedo: f32) -> metaray::scene::Ground {
         check_size: 1.0,
         colors: [Vec3::splat(albedo); 2],
         mirror: 0.0,
+        roughness: 0.0,
     }
 }
 
@@ -576,4 +577,44 @@ fn the_albedo_buffer_is_the_first_hits_colour() {
         Vec3::ONE,
         "glass is white"
     );
+}
+
+#[test]
+fn a_glossy_floor_reflects_no_more_than_arrives() {
+    // A white floor under a white environment of 1: its diffuse half returns the albedo, its
+    // mirror half all (smooth) or a little less (rough: GGX's single scattering).
+    let mut scene = floor_scene(1.0, 6);
+    scene.background = Background::Constant(Vec3::ONE);
+    for (roughness, least) in [(0.0, 0.9999), (0.5, 0.9)] {
+        let ground = scene.ground.as_mut().unwrap();
+        ground.mirror = 0.5;
+        ground.roughness = roughness;
+        let pixels = render(&scene, 32, 16);
+        let mean = pixels.iter().map(|p| p.x).sum::<f32>() / pixels.len() as f32;
+        assert!(
+            mean <= 1.0 + 1e-3 && mean >= least,
+            "roughness {roughness}: {mean}"
+        );
+    }
+}
+
+#[test]
+fn the_clamp_spares_direct_light_and_caps_the_rest() {
+    // A convex grey ball under a sky: every contribution comes after one bounce, untouched.
+    let ball = Ball::new(Vec3::ZERO, 2.0, 1.0).with_color([0.25, 0.5, 0.75]);
+    let mut grey = scene(vec![ball], 2.0, 7);
+    grey.indirect_clamp = Some(0.01);
+    let pixels = render(&grey, 1, 8);
+    assert!(pixels
+        .iter()
+        .all(|p| *p == Vec3::splat(2.0)
+            || (*p - Vec3::new(0.5, 1.0, 1.5)).abs().max_element() < 1e-4));
+    // Clear glass: the sky seen through it comes after two crossings, capped at 0.1.
+    let mut clear = scene(vec![white(Vec3::ZERO, 2.0)], 0.5, 3);
+    glass(&mut clear, 1.5, Vec3::ZERO);
+    clear.indirect_clamp = Some(0.1);
+    let pixels = render(&clear, 4, 16);
+    let centre = pixels[((H / 2) * W + W / 2) as usize];
+    // Straight through: reflection F₀ = 4 % of 0.5 directly, the rest capped.
+    assert!(centre.x < 0.2, "{centre}");
 }

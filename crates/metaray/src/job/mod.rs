@@ -97,6 +97,8 @@ pub enum GroundChoice {
         colors: Option<[Vec3; 2]>,
         /// Reflectance.
         mirror: Option<f32>,
+        /// The mirror's roughness (path).
+        roughness: Option<f32>,
     },
 }
 
@@ -132,6 +134,8 @@ pub struct Look {
     pub lens: crate::camera::Lens,
     /// How far the `ao` buffer looks for occluders (`None`: the scene's default).
     pub ao_distance: Option<f32>,
+    /// The path integrator's clamp of indirect light.
+    pub indirect_clamp: Option<f32>,
 }
 
 /// The material settings of the path integrator.
@@ -314,6 +318,7 @@ impl RenderJob {
                 check_size,
                 colors,
                 mirror,
+                roughness,
             } => {
                 // The checks keep the source's size (a demo's is time-independent, so an
                 // animation's frames match single frames at their times).
@@ -323,12 +328,14 @@ impl RenderJob {
                 ground.check_size = check_size.unwrap_or(ground.check_size);
                 ground.colors = colors.unwrap_or(ground.colors);
                 ground.mirror = mirror.unwrap_or(ground.mirror);
+                ground.roughness = roughness.unwrap_or(ground.roughness);
                 scene.ground = Some(ground);
             }
         }
         scene.integrator = look.integrator;
         scene.lens = look.lens;
         scene.ao_distance = look.ao_distance;
+        scene.indirect_clamp = look.indirect_clamp;
         scene.material.kind = look.material.kind;
         scene.material.absorption = look.material.absorption;
         scene.material.roughness = look.material.roughness;
@@ -336,15 +343,15 @@ impl RenderJob {
             scene.material.ior = look.material.kind.default_ior();
             // Under path the ground is diffuse unless the settings give it a mirror (a demo's
             // mirror floor is the Whitted look).
-            let mirror_given = matches!(
-                look.ground,
+            // A roughness alone asks for a glossy floor: half of it mirrors.
+            let (mirror, roughness) = match look.ground {
                 GroundChoice::Plane {
-                    mirror: Some(_),
-                    ..
-                }
-            );
-            if let Some(ground) = scene.ground.as_mut().filter(|_| !mirror_given) {
-                ground.mirror = 0.0;
+                    mirror, roughness, ..
+                } => (mirror, roughness),
+                _ => (None, None),
+            };
+            if let Some(ground) = scene.ground.as_mut() {
+                ground.mirror = mirror.unwrap_or(if roughness.is_some() { 0.5 } else { 0.0 });
             }
         }
         if let Some(environment) = &look.environment {

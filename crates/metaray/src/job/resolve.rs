@@ -622,9 +622,15 @@ impl RenderJob {
         let environment = Self::resolve_environment(r)?;
         let ground = if v.no_ground == Some(true) {
             GroundChoice::Off
-        } else if ["ground", "check_size", "ground_colors", "ground_mirror"]
-            .iter()
-            .any(|name| r.is_set(name))
+        } else if [
+            "ground",
+            "check_size",
+            "ground_colors",
+            "ground_mirror",
+            "ground_roughness",
+        ]
+        .iter()
+        .any(|name| r.is_set(name))
         {
             GroundChoice::Plane {
                 height: v.ground,
@@ -633,6 +639,7 @@ impl RenderJob {
                     .ground_colors
                     .map(|[a, b]| [Vec3::from_array(a), Vec3::from_array(b)]),
                 mirror: v.ground_mirror,
+                roughness: v.ground_roughness,
             }
         } else {
             GroundChoice::Source
@@ -672,6 +679,7 @@ impl RenderJob {
             },
             lens: Self::resolve_lens(r)?,
             ao_distance: Self::resolve_ao_distance(r)?,
+            indirect_clamp: v.clamp,
         })
     }
 
@@ -937,6 +945,20 @@ impl RenderJob {
                     name,
                     r.shown(name),
                     "applies to the path integrator (Whitted shading takes transparency and ior)",
+                ));
+            }
+            Integrator::Whitted if r.is_set("clamp") => {
+                return Err(r.bad(
+                    "clamp",
+                    r.shown("clamp"),
+                    "clamps the path integrator's indirect light, and the integrator is whitted",
+                ));
+            }
+            Integrator::Whitted if r.is_set("ground_roughness") => {
+                return Err(r.bad(
+                    "ground_roughness",
+                    r.shown("ground_roughness"),
+                    "applies to the path integrator (Whitted's ground is a perfect mirror by its mirror)",
                 ));
             }
             Integrator::Whitted if r.is_set("seed") => {

@@ -297,6 +297,11 @@ settings_table! {
     ground_mirror: f32 {
         section: "ground", key: "mirror", check: Check::Between(0.0, 1.0),
     }
+    /// Under `path`, the roughness of the ground's mirror (0–1; GGX α = roughness²; with
+    /// `mirror`, default 0.5 without)
+    ground_roughness: f32 {
+        section: "ground", key: "roughness", check: Check::Between(0.0, 1.0), default: "0",
+    }
     /// One linear-RGB color for every ball, instead of the file's
     color: [f32; 3] {
         section: "material", key: "color", kind: Kind::Color,
@@ -427,6 +432,13 @@ settings_table! {
     integrator: String {
         section: "render", key: "integrator", flag: "--integrator", keyword: "integrator",
         value_name: "NAME", kind: Kind::Choice(&Integrator::NAMES), default: "`whitted`",
+    }
+    /// The most light found after two or more scattering events may add to a path sample, per
+    /// channel (biased: quiets the sparkles of caustics, such as sunlight through water onto
+    /// the floor, at the cost of their energy; off by default)
+    clamp: f32 {
+        section: "render", key: "clamp", flag: "--clamp", keyword: "clamp", value_name: "MAX",
+        check: Check::Positive,
     }
     /// Seed of the path tracer's samples: an image depends on it alone, not on the thread count
     seed: u32 {
