@@ -363,7 +363,7 @@ pub fn path_radiance(
         }
         let origin = p + n * ctx.epsilon;
         if !bsdf.is_delta() {
-            let found = throughput * direct_light(ctx, &bsdf, origin, n, wo, inside, sampler, rays);
+            let found = throughput * direct_light(ctx, &bsdf, p, n, wo, inside, sampler, rays);
             radiance += clamped(scene, found, bounces + 1);
         }
         let u_lobe = sampler.next_1d();
@@ -525,14 +525,16 @@ fn unoccluded(
     }
 }
 
-/// Light reaching `origin` from every light and scattered by `bsdf` towards `wo`: point lights
-/// by their position, sphere lights by a direction in their cone, an environment map by a
-/// direction drawn by its luminance, the last two weighted against the BSDF's own samples.
+/// Light reaching the surface point `p` from every light and scattered by `bsdf` towards `wo`
+/// (`n` on wo's side, which is inside the blobs when `inside`): point lights by their
+/// position, sphere lights by a direction in their cone, an environment map by a direction
+/// drawn by its luminance, the last two weighted against the BSDF's own samples. A direction
+/// through the surface (rough glass) leaves from its far side.
 #[allow(clippy::too_many_arguments)]
 fn direct_light(
     ctx: &ShadeContext,
     bsdf: &Bsdf,
-    origin: Vec3,
+    p: Vec3,
     n: Vec3,
     wo: Vec3,
     inside: bool,
@@ -541,6 +543,15 @@ fn direct_light(
 ) -> Vec3 {
     let scene = ctx.scene;
     let mut sum = Vec3::ZERO;
+    let origin = p + n * ctx.epsilon;
+    // Whether `p` sees along `wi` as far as `distance`, from the side `wi` leaves by.
+    let visible = |wi: Vec3, distance: f32, rays: &mut u64| {
+        if n.dot(wi) >= 0.0 {
+            unoccluded(ctx, origin, wi, distance, inside, rays)
+        } else {
+            unoccluded(ctx, p - n * ctx.epsilon, wi, distance, !inside, rays)
+        }
+    };
     for light in &scene.lights {
         let to_light = light.position - origin;
         let distance_sq = to_light.length_squared();
@@ -551,7 +562,7 @@ fn direct_light(
         }
         let wi = to_light / distance;
         let (f, _) = bsdf.eval(n, wo, wi);
-        if f == Vec3::ZERO || !unoccluded(ctx, origin, wi, distance, inside, rays) {
+        if f == Vec3::ZERO || !visible(wi, distance, rays) {
             continue;
         }
         sum += f * light.intensity / distance_sq;
@@ -563,7 +574,7 @@ fn direct_light(
             continue;
         };
         let (f, bsdf_pdf) = bsdf.eval(n, wo, wi);
-        if f == Vec3::ZERO || !unoccluded(ctx, origin, wi, distance, inside, rays) {
+        if f == Vec3::ZERO || !visible(wi, distance, rays) {
             continue;
         }
         sum += f * light.radiance * (power_heuristic(pdf, bsdf_pdf) / pdf);
@@ -572,8 +583,7 @@ fn direct_light(
         let (u, v) = sampler.next_2d();
         if let Some(s) = map.sample(u, v) {
             let (f, bsdf_pdf) = bsdf.eval(n, wo, s.direction);
-            if f != Vec3::ZERO && unoccluded(ctx, origin, s.direction, f32::INFINITY, inside, rays)
-            {
+            if f != Vec3::ZERO && visible(s.direction, f32::INFINITY, rays) {
                 sum += f * s.radiance * (power_heuristic(s.pdf, bsdf_pdf) / s.pdf);
             }
         }

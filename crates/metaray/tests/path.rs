@@ -618,3 +618,21 @@ fn the_clamp_spares_direct_light_and_caps_the_rest() {
     // Straight through: reflection F₀ = 4 % of 0.5 directly, the rest capped.
     assert!(centre.x < 0.2, "{centre}");
 }
+
+#[test]
+fn rough_glass_under_a_map_matches_it_under_a_constant_sky() {
+    // The same constant radiance as a background (found by BSDF samples alone) and as a map
+    // (light samples weighed against BSDF samples): light through rough glass, which shadow
+    // rays cannot follow, must come out the same.
+    let balls = vec![white(Vec3::ZERO, 2.0)];
+    let mut sky = scene(balls, 0.5, 2);
+    material(&mut sky, metaray::scene::MaterialKind::Glass, 0.4);
+    let mut map = sky.clone();
+    let texels = vec![Vec3::splat(0.5); 32 * 16];
+    let grey = metaray::environment::EnvironmentMap::new(32, 16, texels, "grey.exr".as_ref());
+    map.background = Background::Map(std::sync::Arc::new(grey.unwrap()));
+    let mean =
+        |pixels: Vec<Vec3>| pixels.iter().map(|p| p.x as f64).sum::<f64>() / pixels.len() as f64;
+    let (a, b) = (mean(render(&sky, 32, 32)), mean(render(&map, 32, 32)));
+    assert!((a - b).abs() < 3e-3, "constant sky {a}, constant map {b}");
+}
