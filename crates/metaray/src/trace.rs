@@ -19,9 +19,10 @@
 //! balls before its hit and the nodes around them, not whole leaves' neighbourhoods as the paper's
 //! per-leaf duplicates make it do. The WGSL twin in `metaray-gpu` follows the same steps in fixed
 //! arrays ([`SWEEP_NODES`], [`SWEEP_PENDING`]), where the CPU keeps heaps. Where more than
-//! [`GALLOP_ACTIVE`] supports overlap, the CPU also gallops: one bound over a stretch of many
-//! events, whose length doubles while it proves the field stays on the start side, so that a ray
-//! through N overlapping supports costs O(N log N) rather than a bound per event.
+//! [`GALLOP_ACTIVE`] supports overlap ([`GALLOP_ACTIVE_INSIDE`] for a ray that starts inside),
+//! the CPU also gallops: one bound over a stretch of many events, whose length doubles while it
+//! proves the field stays on the start side, so that a ray through N overlapping supports costs
+//! O(N log N) rather than a bound per event.
 
 use crate::bvh::{Bvh, BvhNode};
 use crate::geometry::Ray;
@@ -347,6 +348,13 @@ pub const SWEEP_PENDING: usize = 32;
 /// segment's bound over them all proves that the field stays on the start side. Below it (dense
 /// fluids hold about 40) the sweep steps from event to event as its WGSL twin does.
 pub const GALLOP_ACTIVE: usize = 64;
+
+/// [`GALLOP_ACTIVE`] for rays that start inside the surface (refracted rays in water): inside
+/// a dense fluid the field stays above the threshold over long stretches of 20–60 active
+/// supports, where one lower bound clears many events. On the SPlisHSPlasH frame as water
+/// (320×240, depth 6) 16 traced in 2.2 s against 3.6 s at 64 (8: 2.1–2.3 s, 4: 2.5 s, 32:
+/// 2.7 s); for rays from outside, lowering it changed nothing beyond the noise.
+pub const GALLOP_ACTIVE_INSIDE: usize = 16;
 
 /// Reused per thread: no allocation per ray.
 #[derive(Default)]
@@ -738,7 +746,12 @@ fn sweep_hit_with<const K: usize>(
             // one bound can clear: the reach doubles while the bound proves the field stays on
             // the start side, so N overlapping supports cost O(N log N) samples of the bound
             // rather than one per event.
-            if window.active.len() > GALLOP_ACTIVE && !at_end {
+            let gallop_above = if starts_inside {
+                GALLOP_ACTIVE_INSIDE
+            } else {
+                GALLOP_ACTIVE
+            };
+            if window.active.len() > gallop_above && !at_end {
                 if let Some((a, _)) = previous {
                     let reach = *gallop.get_or_insert((te - a).max(tolerance));
                     let b = (a + reach).min(window.w1);

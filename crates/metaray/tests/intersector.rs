@@ -313,3 +313,54 @@ fn coincident_balls_trace_like_one_ball_of_their_summed_strength() {
     }
     assert!(hits > 5, "too few rays hit the ball");
 }
+
+/// Rays that start inside dense fluid (refracted rays in water), where dozens of supports
+/// overlap and the sweep gallops from inside: their exits against dense stepping.
+#[test]
+fn rays_from_inside_dense_fluid_agree_with_reference() {
+    use metaray::testing::workload::dense_fluid;
+    let mut total = Agreement::default();
+    for (seed, threshold) in [(4u64, 1.0f32), (5, 3.0)] {
+        let fluid = dense_fluid(4000, seed);
+        let bvh = bvh::build(fluid, Kernel::Povray, threshold, &BuildParams::fast()).unwrap();
+        let mut rng = SplitMix64(seed);
+        let mut rays = Vec::new();
+        while rays.len() < 150 {
+            let ball = &bvh.balls[(rng.next_u64() % bvh.balls.len() as u64) as usize];
+            let origin = ball.center()
+                + Vec3::new(
+                    rng.range(-0.1, 0.1),
+                    rng.range(-0.1, 0.1),
+                    rng.range(-0.1, 0.1),
+                ) * ball.support_radius;
+            if !is_inside(&bvh, origin) {
+                continue;
+            }
+            let direction = Vec3::new(
+                rng.range(-1.0, 1.0),
+                rng.range(-1.0, 1.0),
+                rng.range(-1.0, 1.0),
+            );
+            if direction.length() > 0.1 {
+                rays.push(metaray::geometry::Ray::new(origin, direction));
+            }
+        }
+        total.add(compare_with_reference(&bvh, &rays, 0.002, 2e-3));
+    }
+    println!(
+        "from inside dense fluid: {} of {} rays disagree ({:.3} %), reference exits {}",
+        total.hit_mismatches + total.distance_mismatches,
+        total.rays,
+        100.0 * total.disagreement_rate(),
+        total.reference_hits
+    );
+    assert!(
+        total.reference_hits > total.rays / 2,
+        "rays do not leave the fluid"
+    );
+    assert!(
+        total.disagreement_rate() <= 0.005,
+        "disagreement {:.3} % > 0.5 %",
+        100.0 * total.disagreement_rate()
+    );
+}
