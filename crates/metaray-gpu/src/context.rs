@@ -66,6 +66,26 @@ fn preference(info: &wgpu::AdapterInfo) -> u32 {
     }
 }
 
+/// On Linux, why no hardware adapter can exist without asking Vulkan: every hardware driver
+/// opens a device node (`/dev/dri/renderD*` for Mesa's AMD and Intel drivers, `/dev/nvidia*`
+/// for NVIDIA's, `/dev/dxg` under WSL), and enumerating the adapters costs about 45 ms, which
+/// `--backend auto` then pays for nothing on a machine without a GPU. `None` elsewhere, or
+/// where a node exists.
+fn no_gpu_device_node() -> Option<String> {
+    if !cfg!(target_os = "linux") {
+        return None;
+    }
+    let exists = |path: &str| std::path::Path::new(path).exists();
+    let render_node = std::fs::read_dir("/dev/dri").is_ok_and(|entries| {
+        entries
+            .flatten()
+            .any(|e| e.file_name().to_string_lossy().starts_with("renderD"))
+    });
+    let present =
+        render_node || exists("/dev/nvidia0") || exists("/dev/nvidiactl") || exists("/dev/dxg");
+    (!present).then(|| "no GPU device node: /dev/dri/renderD*, /dev/nvidia*, /dev/dxg".to_string())
+}
+
 fn device_error(reason: impl Into<String>) -> Error {
     Error::Device {
         reason: reason.into(),
@@ -79,6 +99,11 @@ impl GpuContext {
     }
 
     async fn open(choice: AdapterChoice) -> Result<GpuContext> {
+        if choice == AdapterChoice::Hardware {
+            if let Some(why) = no_gpu_device_node() {
+                return Err(device_error(format!("no hardware GPU adapter ({why})")));
+            }
+        }
         let instance =
             wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
         let mut adapters = instance.enumerate_adapters(wgpu::Backends::all()).await;
