@@ -77,6 +77,14 @@ struct FrameParams {
     // (llvmpipe stops loops after 65535 iterations per invocation; unlimited on hardware).
     loop_budget: u32,
     _pad3: u32,
+    // The path integrator (path.wgsl): glass's Beer–Lambert absorption, the seed, and 1 when
+    // the balls are glass (0: diffuse).
+    absorption: vec3<f32>,
+    path_seed: u32,
+    path_glass: u32,
+    _pad4: u32,
+    _pad5: u32,
+    _pad6: u32,
 }
 
 @group(0) @binding(0) var<storage, read> params: FrameParams;

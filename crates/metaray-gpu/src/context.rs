@@ -11,6 +11,17 @@ pub const TRACE_SHADER: &str = concat!(
     include_str!("../shaders/render.wgsl"),
 );
 
+/// The path integrator's shader: the trace shader's functions and `path_pixels`, compiled on
+/// the first path-traced frame (llvmpipe takes long over a cold compile, and most devices never
+/// path-trace).
+pub const PATH_SHADER: &str = concat!(
+    include_str!("../shaders/common.wgsl"),
+    include_str!("../shaders/trace.wgsl"),
+    include_str!("../shaders/shade.wgsl"),
+    include_str!("../shaders/render.wgsl"),
+    include_str!("../shaders/path.wgsl"),
+);
+
 /// The demo motion shader.
 pub const ANIMATE_SHADER: &str = include_str!("../shaders/animate.wgsl");
 
@@ -43,6 +54,8 @@ pub struct GpuContext {
     pub(crate) frame_state_pipeline: wgpu::ComputePipeline,
     pub(crate) animate_layout: wgpu::BindGroupLayout,
     pub(crate) animate_pipeline: wgpu::ComputePipeline,
+    /// `path_pixels`, compiled on first use.
+    path_pipeline: std::sync::OnceLock<wgpu::ComputePipeline>,
     errors: Arc<Mutex<Vec<String>>>,
     lost: Arc<Mutex<Option<String>>>,
 }
@@ -232,8 +245,23 @@ impl GpuContext {
             frame_state_pipeline,
             animate_layout,
             animate_pipeline,
+            path_pipeline: std::sync::OnceLock::new(),
             errors,
             lost,
+        })
+    }
+
+    /// The path integrator's pipeline, compiled on its first call (validation errors surface
+    /// through the frame's error scope like any other).
+    pub(crate) fn path_pipeline(&self) -> &wgpu::ComputePipeline {
+        self.path_pipeline.get_or_init(|| {
+            compute_pipeline(
+                &self.device,
+                "metaray path",
+                PATH_SHADER,
+                "path_pixels",
+                &self.trace_layout,
+            )
         })
     }
 

@@ -133,6 +133,8 @@ pub struct FrameBuffers {
     /// Per band, the sample ranges dispatched one after another: (first, count).
     sample_ranges: Vec<(u32, u32)>,
     settings: RenderSettings,
+    /// The uploaded frame is path-traced (`path_pixels`) rather than Whitted-shaded.
+    path: bool,
     output_bytes: u64,
     loop_iterations: std::cell::Cell<u32>,
 }
@@ -194,6 +196,7 @@ impl FrameBuffers {
             bands: Vec::new(),
             sample_ranges: Vec::new(),
             settings: RenderSettings::new(1, 1),
+            path: false,
             output_bytes: 0,
             loop_iterations: std::cell::Cell::new(0),
         }
@@ -327,6 +330,8 @@ impl FrameBuffers {
         }
         queue.write_buffer(&self.params, 0, &params);
         self.settings = *settings;
+        self.path = matches!(scene.integrator, metaray::scene::Integrator::Path { .. })
+            && settings.aov.is_none();
         self.output_bytes = output_bytes;
         Ok(replaced)
     }
@@ -404,7 +409,11 @@ impl FrameBuffers {
                 pass.set_bind_group(0, bind_group, &[0]);
                 pass.dispatch_workgroups(1, 1, 1);
             }
-            pass.set_pipeline(&ctx.trace_pipeline);
+            pass.set_pipeline(if self.path {
+                ctx.path_pipeline()
+            } else {
+                &ctx.trace_pipeline
+            });
             for band in range.clone() {
                 let (_, rows) = self.bands[band];
                 for r in 0..self.sample_ranges.len() {

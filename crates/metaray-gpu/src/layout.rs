@@ -110,6 +110,18 @@ pub struct FrameParams {
     pub loop_budget: u32,
     /// Padding.
     pub pad3: u32,
+    /// Path integrator: Beer–Lambert absorption inside glass.
+    pub absorption: [f32; 3],
+    /// Path integrator: the seed of the samples.
+    pub path_seed: u32,
+    /// Path integrator: 1 when the balls are smooth glass, 0 diffuse.
+    pub path_glass: u32,
+    /// Padding.
+    pub pad4: u32,
+    /// Padding.
+    pub pad5: u32,
+    /// Padding.
+    pub pad6: u32,
 }
 
 /// Loop iterations one invocation may run on llvmpipe. Mesa's gallivm ends a shader's loops,
@@ -259,7 +271,7 @@ impl FrameParams {
             ground_check_size: ground.check_size,
             ground_mirror: ground.mirror,
             has_ground: scene.ground.is_some() as u32,
-            light_count: scene.lights.len() as u32,
+            light_count: (scene.lights.len() + scene.sphere_lights.len()) as u32,
             view_distance: (scene.camera.look_at - scene.camera.position).length(),
             threshold,
             kernel: kernel as u32,
@@ -281,22 +293,36 @@ impl FrameParams {
             sample_count: settings.spp,
             loop_budget: u32::MAX,
             pad3: 0,
+            absorption: material.absorption.to_array(),
+            path_seed: match scene.integrator {
+                metaray::scene::Integrator::Path { seed } => seed,
+                metaray::scene::Integrator::Whitted => 0,
+            },
+            path_glass: (material.kind == metaray::scene::MaterialKind::Glass) as u32,
+            pad4: 0,
+            pad5: 0,
+            pad6: 0,
         }
     }
 }
 
-/// The scene's lights in the shader's layout (at least one entry: bindings cannot be empty).
+/// The scene's lights in the shader's layout (at least one entry: bindings cannot be empty):
+/// point lights, then sphere lights with their radius in `pad0` and their radiance as the
+/// intensity (path.wgsl tells them apart by the radius).
 pub fn gpu_lights(scene: &Scene) -> Vec<GpuLight> {
-    let mut lights: Vec<GpuLight> = scene
-        .lights
-        .iter()
-        .map(|l| GpuLight {
-            position: l.position.to_array(),
-            pad0: 0.0,
-            intensity: l.intensity.to_array(),
-            pad1: 0.0,
-        })
-        .collect();
+    let points = scene.lights.iter().map(|l| GpuLight {
+        position: l.position.to_array(),
+        pad0: 0.0,
+        intensity: l.intensity.to_array(),
+        pad1: 0.0,
+    });
+    let spheres = scene.sphere_lights.iter().map(|l| GpuLight {
+        position: l.center.to_array(),
+        pad0: l.radius,
+        intensity: l.radiance.to_array(),
+        pad1: 0.0,
+    });
+    let mut lights: Vec<GpuLight> = points.chain(spheres).collect();
     if lights.is_empty() {
         lights.push(GpuLight::zeroed());
     }

@@ -80,6 +80,8 @@ fn layouts_match_wgsl() {
         "transparency" => transparency, "ior" => ior, "ambient" => ambient,
         "band_rows" => band_rows, "_pad" => pad,
         "sample_first" => sample_first, "sample_count" => sample_count, "loop_budget" => loop_budget, "_pad3" => pad3,
+        "absorption" => absorption, "path_seed" => path_seed, "path_glass" => path_glass,
+        "_pad4" => pad4, "_pad5" => pad5, "_pad6" => pad6,
     ]);
     check_layout!(TRACE_SHADER, "TreeState", TreeState, [
         "depth" => depth, "node_count" => node_count, "radix_depth" => radix_depth, "_pad0" => pad0,

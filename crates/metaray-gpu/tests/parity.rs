@@ -467,3 +467,91 @@ fn buffers_over_the_devices_limits_are_refused_with_the_limit() {
     // The backend stays usable after the refusal.
     render(gpu, &scene, &bvh, settings(Some(Aov::Mask), 1, 0));
 }
+
+/// The path integrator on both backends: different samples (Sobol points on the CPU, PCG
+/// hashes on the device), the same estimator, so the same picture within the noise. Each
+/// image's mean, and the means of 12×12 tiles, against the tiles' own sampling noise: a few
+/// balls, diffuse and then glass absorbing inside, over a floor with a mirror lobe, under a
+/// sky, a point light and a sphere light.
+#[test]
+fn backends_agree_in_mean_on_path_traced_scenes() {
+    use metaray::scene::{Background, Integrator, MaterialKind, SphereLight};
+    let Some(gpu) = gpu() else { return };
+    let mut rng = SplitMix64(21);
+    let balls = random_balls(&mut rng, 12, 6.0, 1.5, 2.5, 0.0);
+    for kind in [MaterialKind::Diffuse, MaterialKind::Glass] {
+        let mut scene = scene_of(balls.clone(), Kernel::Povray);
+        scene.integrator = Integrator::Path { seed: 3 };
+        scene.material.kind = kind;
+        scene.material.ior = 1.33;
+        scene.material.absorption = Vec3::new(0.3, 0.1, 0.05);
+        scene.background = Background::Sky {
+            horizon: Vec3::new(0.6, 0.65, 0.7),
+            zenith: Vec3::new(0.2, 0.3, 0.6),
+        };
+        let bounds = support_bounds(&scene.balls);
+        scene.lights.truncate(1);
+        scene.sphere_lights = vec![SphereLight {
+            center: bounds.center() + Vec3::new(-6.0, 12.0, 4.0),
+            radius: 2.0,
+            radiance: Vec3::new(6.0, 5.5, 5.0),
+        }];
+        if let Some(ground) = scene.ground.as_mut() {
+            ground.mirror = 0.2;
+        }
+        let bvh = scene.build_bvh(&BuildParams::fast()).unwrap();
+        let spp = 64;
+        let pixels = |frame: Frame| match frame.image {
+            FrameImage::Shaded(p) => p,
+            _ => panic!("a shaded frame"),
+        };
+        let cpu = pixels(render(&CpuBackend, &scene, &bvh, settings(None, spp, 8)));
+        let device = pixels(render_gpu(gpu, &scene, &bvh, settings(None, spp, 8)));
+        let mean = |p: &[Vec3]| p.iter().copied().sum::<Vec3>() / p.len() as f32;
+        let (a, b) = (mean(&cpu), mean(&device));
+        let off = ((a - b) / a).abs().max_element();
+        // Tiles: their difference against the spread of the pixels inside them (the noise of
+        // a tile's mean is the pixels' standard deviation over √n, twice over for two images).
+        let tile = 12usize;
+        let mut worst = 0.0f32;
+        for ty in (0..H as usize).step_by(tile) {
+            for tx in (0..W as usize).step_by(tile) {
+                let at = |y: usize, x: usize| y * W as usize + x;
+                let members: Vec<usize> = (ty..ty + tile)
+                    .flat_map(|y| (tx..tx + tile).map(move |x| at(y, x)))
+                    .collect();
+                let luminance = |p: Vec3| p.dot(Vec3::new(0.2126, 0.7152, 0.0722));
+                let tile_mean = |image: &[Vec3]| {
+                    members.iter().map(|&k| luminance(image[k])).sum::<f32>() / members.len() as f32
+                };
+                let spread = {
+                    let m = tile_mean(&cpu);
+                    let var = members
+                        .iter()
+                        .map(|&k| (luminance(cpu[k]) - m).powi(2))
+                        .sum::<f32>()
+                        / members.len() as f32;
+                    var.sqrt()
+                };
+                let noise = (2.0f32).sqrt() * spread / (members.len() as f32).sqrt()
+                    + 0.01 * tile_mean(&cpu)
+                    + 1e-4;
+                worst = worst.max((tile_mean(&cpu) - tile_mean(&device)).abs() / noise);
+            }
+        }
+        println!(
+            "path {kind:?}: image means {a} (CPU) and {b} (GPU), {:.2} % apart; worst tile {worst:.2} noise units; {} loop iterations per invocation at most",
+            off * 100.0,
+            gpu.max_loop_iterations()
+        );
+        assert!(
+            off < 0.02,
+            "{kind:?}: the means differ by {:.2} %",
+            off * 100.0
+        );
+        assert!(
+            worst < 4.0,
+            "{kind:?}: a tile differs by {worst:.2} noise units"
+        );
+    }
+}

@@ -1,0 +1,414 @@
+// The path integrator: the twin of crates/metaray/src/path.rs for what the device supports
+// (diffuse or smooth glass with Beer–Lambert absorption, point and sphere lights with MIS, the
+// sky or a constant environment, a diffuse ground with its mirror lobe). The host refuses the
+// rest (plastic, metal, roughness, maps, the lens, the clamp), so `auto` renders them on the
+// CPU. The samples are PCG hashes, not the CPU's Sobol points: the two agree in mean, within
+// the noise, not pixel by pixel.
+//
+// One loop, one sweep_hit call site (llvmpipe inlines every call: see trace_sample). Each turn
+// traces either the path's next ray or one light's shadow ray from the vertex being lit; sphere
+// lights share the lights buffer with point lights, their radius in `_pad0` (0: a point).
+
+var<private> rng_state: u32;
+
+fn rng_next() -> f32 {
+    rng_state = rng_state * 747796405u + 2891336453u;
+    let word = ((rng_state >> ((rng_state >> 28u) + 4u)) ^ rng_state) * 277803737u;
+    return f32((word >> 22u) ^ word) * (1.0 / 4294967296.0);
+}
+
+fn any_orthonormal(n: vec3<f32>) -> mat2x3<f32> {
+    // glam's any_orthonormal_pair (Duff et al.).
+    let sign = select(-1.0, 1.0, n.z >= 0.0);
+    let a = -1.0 / (sign + n.z);
+    let b = n.x * n.y * a;
+    return mat2x3<f32>(
+        vec3<f32>(1.0 + sign * n.x * n.x * a, sign * b, -sign * n.x),
+        vec3<f32>(b, sign + n.y * n.y * a, -n.y),
+    );
+}
+
+fn cosine_direction(n: vec3<f32>, u: f32, v: f32) -> vec3<f32> {
+    let r = sqrt(u);
+    let phi = 6.2831855 * v;
+    let frame = any_orthonormal(n);
+    let z = sqrt(max(1.0 - u, 0.0));
+    return normalize(frame[0] * (r * cos(phi)) + frame[1] * (r * sin(phi)) + n * z);
+}
+
+fn fresnel_dielectric(cos_i_in: f32, eta: f32) -> f32 {
+    let cos_i = clamp(cos_i_in, 0.0, 1.0);
+    let sin2_t = eta * eta * (1.0 - cos_i * cos_i);
+    if sin2_t >= 1.0 {
+        return 1.0;
+    }
+    let cos_t = sqrt(1.0 - sin2_t);
+    let s = (eta * cos_i - cos_t) / (eta * cos_i + cos_t);
+    let p = (cos_i - eta * cos_t) / (cos_i + eta * cos_t);
+    return 0.5 * (s * s + p * p);
+}
+
+fn power_heuristic(pdf: f32, other: f32) -> f32 {
+    let a = pdf * pdf;
+    let b = other * other;
+    if a + b > 0.0 {
+        return a / (a + b);
+    }
+    return 0.0;
+}
+
+// The first distance > 0 at which `ray` meets sphere light `i`, or T_INFINITY.
+fn sphere_entry(i: u32, ray: Ray) -> f32 {
+    let light = lights[i];
+    let oc = ray.origin - light.position;
+    let b = dot(oc, ray.direction);
+    let c = dot(oc, oc) - light._pad0 * light._pad0;
+    let discriminant = b * b - c;
+    if discriminant < 0.0 {
+        return T_INFINITY;
+    }
+    let root = sqrt(discriminant);
+    if -b - root > 0.0 {
+        return -b - root;
+    }
+    if -b + root > 0.0 {
+        return -b + root;
+    }
+    return T_INFINITY;
+}
+
+// The nearest sphere light along `ray` before `t_max`: (t, index) or (T_INFINITY, count).
+fn nearest_sphere_light(ray: Ray, t_max: f32) -> vec2<f32> {
+    var best = vec2<f32>(T_INFINITY, f32(params.light_count));
+    for (var i = 0u; i < params.light_count; i += 1u) {
+        loop_iterations += 1u;
+        if lights[i]._pad0 > 0.0 {
+            let t = sphere_entry(i, ray);
+            if t < t_max && t < best.x {
+                best = vec2<f32>(t, f32(i));
+            }
+        }
+    }
+    return best;
+}
+
+// 1 − cos θ_max of sphere light `i` seen from `p` (0 from inside it).
+fn light_cone(i: u32, p: vec3<f32>) -> f32 {
+    let light = lights[i];
+    let to_center = light.position - p;
+    let distance_sq = dot(to_center, to_center);
+    let r2 = light._pad0 * light._pad0;
+    if distance_sq <= r2 {
+        return 0.0;
+    }
+    let sin2_max = r2 / distance_sq;
+    let cos_max = sqrt(max(1.0 - sin2_max, 0.0));
+    return sin2_max / (1.0 + cos_max);
+}
+
+fn sphere_light_pdf(i: u32, p: vec3<f32>) -> f32 {
+    let one_minus_cos = light_cone(i, p);
+    if one_minus_cos <= 0.0 {
+        return 0.0;
+    }
+    return 1.0 / (6.2831855 * one_minus_cos);
+}
+
+// The vertex being lit: where, its normal, which side, its albedo times the throughput.
+struct Vertex {
+    p: vec3<f32>,
+    n: vec3<f32>,
+    inside: bool,
+    weight: vec3<f32>,
+}
+
+// A shadow ray towards light `i` from `vertex`: origin, direction, distance, and in `value`
+// what it adds when it arrives (zero: nothing to trace).
+struct LightSample {
+    origin: vec3<f32>,
+    direction: vec3<f32>,
+    distance: f32,
+    value: vec3<f32>,
+}
+
+fn sample_light(vertex: Vertex, i: u32) -> LightSample {
+    let origin = vertex.p + vertex.n * epsilon;
+    let light = lights[i];
+    var none = LightSample(origin, vertex.n, 0.0, vec3<f32>(0.0));
+    if light._pad0 <= 0.0 {
+        let to_light = light.position - origin;
+        let distance_sq = dot(to_light, to_light);
+        let distance = sqrt(distance_sq);
+        if !(distance > 0.0) {
+            return none;
+        }
+        let wi = to_light / distance;
+        let cosine = dot(vertex.n, wi);
+        if cosine <= 0.0 {
+            return none;
+        }
+        return LightSample(origin, wi, distance, vertex.weight * light.intensity * (cosine / (distance_sq * 3.14159265)));
+    }
+    // (Two numbers per sphere light whether or not it is visible.)
+    let u0 = rng_next();
+    let u1 = rng_next();
+    let one_minus_cos = light_cone(i, origin);
+    if one_minus_cos <= 0.0 {
+        return none;
+    }
+    let to_center = light.position - origin;
+    let distance = length(to_center);
+    let axis = to_center / distance;
+    let cos_theta = 1.0 - u0 * one_minus_cos;
+    let sin_theta = sqrt(max(1.0 - cos_theta * cos_theta, 0.0));
+    let phi = 6.2831855 * u1;
+    let frame = any_orthonormal(axis);
+    let wi = normalize(axis * cos_theta + frame[0] * (sin_theta * cos(phi)) + frame[1] * (sin_theta * sin(phi)));
+    var t_hit = sphere_entry(i, make_ray(origin, wi));
+    if t_hit >= T_INFINITY {
+        t_hit = sqrt(max(distance * distance - light._pad0 * light._pad0, 0.0));
+    }
+    let cosine = dot(vertex.n, wi);
+    if cosine <= 0.0 {
+        return none;
+    }
+    let pdf = 1.0 / (6.2831855 * one_minus_cos);
+    let bsdf_pdf = cosine / 3.14159265;
+    let f = vertex.weight * (cosine / 3.14159265);
+    return LightSample(origin, wi, t_hit, f * light.intensity * (power_heuristic(pdf, bsdf_pdf) / pdf));
+}
+
+fn path_sample(camera: Ray, camera_inside: bool) -> vec3<f32> {
+    var radiance = vec3<f32>(0.0);
+    var throughput = vec3<f32>(1.0);
+    var eta_scale = 1.0;
+    var ray = camera;
+    var starts_inside = camera_inside;
+    var last_point = camera.origin;
+    var last_pdf = 0.0; // 0: a camera ray or a delta lobe
+    var bounces = 0u;
+    // Lighting: the vertex, the light being tested and its sample.
+    var lighting = false;
+    var vertex: Vertex;
+    var light = 0u;
+    var shadow: LightSample;
+    // The path's next ray, taken up once the vertex's lights are done.
+    var next_ray = camera;
+    var next_inside = camera_inside;
+    var alive = true;
+    loop {
+        loop_iterations += 1u;
+        if lighting {
+            // The next light with something to add, its sample drawn.
+            loop {
+                loop_iterations += 1u;
+                if light >= params.light_count {
+                    break;
+                }
+                shadow = sample_light(vertex, light);
+                if any(shadow.value != vec3<f32>(0.0)) {
+                    break;
+                }
+                light += 1u;
+            }
+            if light >= params.light_count {
+                lighting = false;
+                ray = next_ray;
+                starts_inside = next_inside;
+                if !alive {
+                    break;
+                }
+            }
+        }
+        var trace_ray = ray;
+        var t_max = T_INFINITY;
+        var inside = starts_inside;
+        var ground = vec2<f32>(0.0);
+        var sphere = vec2<f32>(T_INFINITY, 0.0);
+        if lighting {
+            trace_ray = make_ray(shadow.origin, shadow.direction);
+            t_max = shadow.distance;
+            inside = vertex.inside;
+            if params.has_ground != 0u {
+                let g = ground_hit(trace_ray, 0.0);
+                if g.x != 0.0 && g.y < t_max {
+                    t_max = -1.0; // blocked by the ground: nothing to trace
+                }
+            }
+            if t_max > 0.0 && nearest_sphere_light(trace_ray, t_max * (1.0 - 1e-4)).x < T_INFINITY {
+                t_max = -1.0;
+            }
+        } else {
+            ground = ground_hit(ray, 0.0);
+            if ground.x != 0.0 {
+                t_max = ground.y;
+            }
+            sphere = nearest_sphere_light(ray, t_max);
+            t_max = min(t_max, sphere.x);
+        }
+        rays_traced += 1u;
+        var hit = Hit(false, 0.0);
+        if t_max > 0.0 {
+            // From inside a shadow ray is blocked by any exit, found as its first crossing.
+            hit = sweep_hit(trace_ray, 0.0, t_max, inside, !lighting);
+        }
+        var sample = FieldSample(0.0, vec3<f32>(0.0), vec3<f32>(0.0));
+        if hit.found && !lighting {
+            sample = surface_sample(ray_at(trace_ray, hit.t));
+        }
+        if lighting {
+            if t_max > 0.0 && !hit.found {
+                radiance += shadow.value;
+            }
+            light += 1u;
+        } else {
+            // What the path ray met: a blob, the ground, a sphere light or nothing.
+            var t = T_INFINITY;
+            var kind = 0u; // 0 nothing, 1 blob, 2 ground, 3 light
+            if hit.found {
+                t = hit.t;
+                kind = 1u;
+            } else if sphere.x < T_INFINITY && (ground.x == 0.0 || sphere.x < ground.y) {
+                t = sphere.x;
+                kind = 3u;
+            } else if ground.x != 0.0 {
+                t = ground.y;
+                kind = 2u;
+            }
+            if starts_inside && params.path_glass != 0u && t < T_INFINITY {
+                throughput *= exp(-params.absorption * t);
+            }
+            if kind == 0u {
+                radiance += throughput * background_radiance(ray.direction);
+                break;
+            }
+            if kind == 3u {
+                let i = u32(sphere.y);
+                var weight = 1.0;
+                if last_pdf > 0.0 {
+                    weight = power_heuristic(last_pdf, sphere_light_pdf(i, last_point));
+                }
+                radiance += throughput * lights[i].intensity * weight;
+                break;
+            }
+            if bounces >= params.max_depth {
+                break;
+            }
+            let p = ray_at(ray, t);
+            let wo = -ray.direction;
+            var n: vec3<f32>;
+            var vertex_inside = starts_inside;
+            var albedo: vec3<f32>;
+            var diffuse = true;
+            if kind == 2u {
+                n = vec3<f32>(0.0, -1.0, 0.0);
+                if ray.origin.y >= params.ground_height {
+                    n = vec3<f32>(0.0, 1.0, 0.0);
+                }
+                let cell = (i32(floor(p.x / params.ground_check_size)) & 1) ^ (i32(floor(p.z / params.ground_check_size)) & 1);
+                albedo = select(params.ground_color0, params.ground_color1, cell == 1);
+                if params.ground_mirror > 0.0 && rng_next() < params.ground_mirror {
+                    ray = make_ray(p + n * epsilon, reflect_direction(ray.direction, n));
+                    last_point = p;
+                    last_pdf = 0.0;
+                    bounces += 1u;
+                    continue;
+                }
+            } else {
+                let outward = normalize_or(-sample.gradient, wo);
+                vertex_inside = dot(outward, wo) < 0.0;
+                n = select(outward, -outward, vertex_inside);
+                albedo = sample.color;
+                diffuse = params.path_glass == 0u;
+            }
+            if dot(n, wo) <= 0.0 {
+                break;
+            }
+            if !diffuse {
+                // Smooth glass: reflect or refract by the exact Fresnel reflectance.
+                var eta = params.ior;
+                if vertex_inside {
+                    eta = 1.0 / params.ior;
+                }
+                let cos_o = dot(n, wo);
+                let reflectance = fresnel_dielectric(cos_o, 1.0 / eta);
+                let choose = rng_next();
+                let refracted = refract_direction(ray.direction, n, 1.0 / eta);
+                if refracted.w != 0.0 && choose >= reflectance {
+                    throughput *= 1.0 / (eta * eta);
+                    eta_scale *= eta * eta;
+                    ray = make_ray(p - n * epsilon, refracted.xyz);
+                    starts_inside = !vertex_inside;
+                } else {
+                    ray = make_ray(p + n * epsilon, reflect_direction(ray.direction, n));
+                    starts_inside = vertex_inside;
+                }
+                last_point = p;
+                last_pdf = 0.0;
+                bounces += 1u;
+            } else {
+                // Diffuse: light the vertex (its shadow rays come next), then bounce.
+                vertex = Vertex(p, n, vertex_inside, throughput * albedo);
+                lighting = params.light_count > 0u;
+                light = 0u;
+                throughput *= albedo;
+                let u = rng_next();
+                let v = rng_next();
+                let wi = cosine_direction(n, u, v);
+                next_ray = make_ray(p + n * epsilon, wi);
+                next_inside = vertex_inside;
+                last_point = p;
+                last_pdf = max(dot(n, wi), 0.0) / 3.14159265;
+                bounces += 1u;
+                if !lighting {
+                    ray = next_ray;
+                    starts_inside = next_inside;
+                }
+            }
+            // Russian roulette after three bounces (the η² of crossings undone).
+            if bounces > 3u {
+                let keep = clamp(max(max(throughput.x, throughput.y), throughput.z) * eta_scale, 0.05, 1.0);
+                if rng_next() >= keep {
+                    alive = false;
+                } else {
+                    throughput /= keep;
+                }
+            }
+            if !alive && !lighting {
+                break;
+            }
+            if all(throughput == vec3<f32>(0.0)) && !lighting {
+                break;
+            }
+        }
+    }
+    return radiance;
+}
+
+@compute @workgroup_size(8, 8, 1)
+fn path_pixels(@builtin(global_invocation_id) id: vec3<u32>) {
+    let x = id.x;
+    let y = params.band_first_row + id.y;
+    if x >= params.width || id.y >= params.band_rows || y >= params.height {
+        return;
+    }
+    let pixel = y * params.width + x;
+    load_tree_state();
+    let camera_inside = tree.camera_inside != 0u;
+    rays_traced = 0u;
+    var sum = vec3<f32>(0.0);
+    let last = min(params.sample_first + params.sample_count, params.spp);
+    for (var s = params.sample_first; s < last; s += 1u) {
+        loop_iterations += 1u;
+        rng_state = hash3(pixel, s, params.path_seed);
+        let dx = rng_next();
+        let dy = rng_next();
+        sum += path_sample(camera_ray(f32(x) + dx, f32(y) + dy), camera_inside);
+    }
+    var prior = vec4<f32>(0.0);
+    if params.sample_first > 0u {
+        prior = output[pixel];
+    }
+    output[pixel] = prior + vec4<f32>(sum, f32(rays_traced));
+    report_loop_iterations();
+}
