@@ -172,12 +172,16 @@ def write_image(
     aov: Optional[str] = None,
     depth: Optional[np.ndarray] = None,
     normal: Optional[np.ndarray] = None,
+    ao: Optional[np.ndarray] = None,
+    albedo: Optional[np.ndarray] = None,
 ) -> None:
     """Writes an image as the CLI does, to a temporary name and renamed: (H, W, 3|4) shaded to
-    .png or .exr (with ``depth`` (H, W) and ``normal`` (H, W, 3) layers when given), (H, W)
-    depth to .pfm, (H, W) ``aov="mask"`` or ``"ao"``, or (H, W, 3) ``aov="normal"`` or
-    ``"albedo"`` to .png. An .exr carries no occlusion (AO = 1) and a black albedo here."""
+    .png or .exr (with ``depth`` (H, W), ``normal`` (H, W, 3), ``ao`` (H, W) and ``albedo``
+    (H, W, 3) layers when given; absent ones are +inf, 0, 1 and 0), (H, W) depth to .pfm, (H, W)
+    ``aov="mask"`` or ``"ao"``, or (H, W, 3) ``aov="normal"`` or ``"albedo"`` to .png."""
     array = np.ascontiguousarray(image, dtype=np.float32)
-    d = None if depth is None else np.ascontiguousarray(depth, dtype=np.float32)
-    n = None if normal is None else np.ascontiguousarray(normal, dtype=np.float32)
-    _metaray.write_image(os.fspath(path), array, aov, d, n)
+
+    def layer(a: Optional[np.ndarray]) -> Optional[np.ndarray]:
+        return None if a is None else np.ascontiguousarray(a, dtype=np.float32)
+
+    _metaray.write_image(os.fspath(path), array, aov, layer(depth), layer(normal), layer(ao), layer(albedo))

@@ -108,4 +108,6 @@ def write_image(
     aov: Optional[str] = ...,
     depth: Optional[npt.ArrayLike] = ...,
     normal: Optional[npt.ArrayLike] = ...,
+    ao: Optional[npt.ArrayLike] = ...,
+    albedo: Optional[npt.ArrayLike] = ...,
 ) -> None: ...

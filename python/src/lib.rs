@@ -615,10 +615,11 @@ fn to_srgb8<'py>(
 }
 
 /// Writes an image as the CLI does (atomically): shaded (H, W, 3|4) float to PNG or OpenEXR (with
-/// `depth` and `normal` layers when given), depth (H, W) float to PFM, mask (H, W) to PNG,
-/// normals (H, W, 3) to PNG with `aov="normal"`.
+/// `depth`, `normal`, `ao` and `albedo` layers when given), depth (H, W) float to PFM, mask or
+/// ao (H, W) to PNG, normals or albedo (H, W, 3) to PNG with `aov="normal"` or `"albedo"`.
 #[pyfunction]
-#[pyo3(signature = (path, image, aov=None, depth=None, normal=None))]
+#[pyo3(signature = (path, image, aov=None, depth=None, normal=None, ao=None, albedo=None))]
+#[allow(clippy::too_many_arguments)]
 fn write_image(
     py: Python<'_>,
     path: PathBuf,
@@ -626,6 +627,8 @@ fn write_image(
     aov: Option<String>,
     depth: Option<PyReadonlyArray2<'_, f32>>,
     normal: Option<numpy::PyReadonlyArray3<'_, f32>>,
+    ao: Option<PyReadonlyArray2<'_, f32>>,
+    albedo: Option<numpy::PyReadonlyArray3<'_, f32>>,
 ) -> PyResult<()> {
     let shape = image.shape().to_vec();
     let view = image.as_array();
@@ -694,12 +697,33 @@ fn write_image(
             }
             None => vec![Vec3::ZERO; h * w],
         };
-        // (No occlusion and a black albedo: the layers a denoiser reads are render()'s.)
+        let ao = match ao {
+            Some(a) if a.shape() == [h, w] => a.as_array().iter().copied().collect(),
+            Some(a) => {
+                return Err(bad(format!(
+                    "ao: expected shape ({h}, {w}), got {:?}",
+                    a.shape()
+                )))
+            }
+            None => vec![1.0; h * w],
+        };
+        let albedo = match albedo {
+            Some(a) if a.shape() == [h, w, 3] => {
+                vectors(&a.as_array().iter().copied().collect::<Vec<_>>(), 3)
+            }
+            Some(a) => {
+                return Err(bad(format!(
+                    "albedo: expected shape ({h}, {w}, 3), got {:?}",
+                    a.shape()
+                )))
+            }
+            None => vec![Vec3::ZERO; h * w],
+        };
         frame.layers = Some(Box::new([
             frame_of(FrameImage::Depth(depth)),
             frame_of(FrameImage::Normal(normal)),
-            frame_of(FrameImage::Ao(vec![1.0; h * w])),
-            frame_of(FrameImage::Albedo(vec![Vec3::ZERO; h * w])),
+            frame_of(FrameImage::Ao(ao)),
+            frame_of(FrameImage::Albedo(albedo)),
         ]));
     }
     py.detach(|| metaray::image::write_frame(&path, &frame))

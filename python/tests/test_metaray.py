@@ -227,13 +227,14 @@ def test_write_image_writes_what_the_cli_writes(tmp_path):
     depth = metaray.render(np.zeros((1, 3)), 2.0, aov="depth", backend="cpu", width=16, height=12)
     metaray.write_image(tmp_path / "d.pfm", depth)
     np.testing.assert_array_equal(read_pfm(tmp_path / "d.pfm"), depth)
-    # An EXR of the shaded image with its depth and normal layers is the file the CLI writes.
+    # An EXR of the shaded image with its depth, normal, ao and albedo layers is the file the
+    # CLI writes.
     out = cli("render", "--particles", EXAMPLES / "droplets.csv", "--backend", "cpu", "-q",
               "--width", 40, "--height", 30, "-o", "cli.exr", cwd=tmp_path)
     assert out.returncode == 0, out.stderr
     layers = {aov: metaray.render_file(EXAMPLES / "droplets.csv", backend="cpu", width=40, height=30,
-                                       aov=aov) for aov in ["depth", "normal"]}
-    metaray.write_image(tmp_path / "e.exr", image, depth=layers["depth"], normal=layers["normal"])
+                                       aov=aov) for aov in ["depth", "normal", "ao", "albedo"]}
+    metaray.write_image(tmp_path / "e.exr", image, **layers)
     assert (tmp_path / "e.exr").read_bytes() == (tmp_path / "cli.exr").read_bytes()
 
 
