@@ -69,22 +69,25 @@ struct FrameParams {
     ior: f32,
     ambient: f32,
     band_rows: u32,
-    _pad: u32,
+    // The path integrator's thin lens: its radius (0: a pinhole).
+    aperture: f32,
     // The dispatch adds samples [sample_first, sample_first + sample_count) to the pixel's sum.
     sample_first: u32,
     sample_count: u32,
     // Loop iterations an invocation may run before its result is flagged as untrustworthy
     // (llvmpipe stops loops after 65535 iterations per invocation; unlimited on hardware).
     loop_budget: u32,
-    _pad3: u32,
-    // The path integrator (path.wgsl): glass's Beer–Lambert absorption, the seed, and 1 when
-    // the balls are glass (0: diffuse).
+    // The path integrator's plane of focus, along the view direction.
+    focus_distance: f32,
+    // The path integrator (path.wgsl): glass's Beer–Lambert absorption, the seed, the
+    // material (`MaterialKind as u32`: diffuse, glass, plastic, metal), its GGX α, the clamp
+    // (≤ 0: none) and the ground mirror's α. (256 bytes in all: the dynamic-offset stride.)
     absorption: vec3<f32>,
     path_seed: u32,
-    path_glass: u32,
-    _pad4: u32,
-    _pad5: u32,
-    _pad6: u32,
+    path_material: u32,
+    path_alpha: f32,
+    path_clamp: f32,
+    ground_alpha: f32,
 }
 
 @group(0) @binding(0) var<storage, read> params: FrameParams;

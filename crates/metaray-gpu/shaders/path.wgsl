@@ -1,9 +1,8 @@
-// The path integrator: the twin of crates/metaray/src/path.rs for what the device supports
-// (diffuse or smooth glass with Beer–Lambert absorption, point and sphere lights with MIS, the
-// sky or a constant environment, a diffuse ground with its mirror lobe). The host refuses the
-// rest (plastic, metal, roughness, maps, the lens, the clamp), so `auto` renders them on the
-// CPU. The samples are PCG hashes, not the CPU's Sobol points: the two agree in mean, within
-// the noise, not pixel by pixel.
+// The path integrator: the twin of crates/metaray/src/path.rs (every material of bsdf.wgsl,
+// point and sphere lights with MIS, the sky or a constant environment, the ground with its
+// mirror lobe, the thin lens and the clamp). Environment maps are the CPU's: the host refuses
+// them, so `auto` renders them there. The samples are PCG hashes, not the CPU's Sobol points:
+// the two agree in mean, within the noise, not pixel by pixel.
 //
 // One loop, one sweep_hit call site (llvmpipe inlines every call: see trace_sample). Each turn
 // traces either the path's next ray or one light's shadow ray from the vertex being lit; sphere
@@ -114,49 +113,70 @@ fn sphere_light_pdf(i: u32, p: vec3<f32>) -> f32 {
     return 1.0 / (6.2831855 * one_minus_cos);
 }
 
-// The vertex being lit: where, its normal, which side, its albedo times the throughput.
+// What a path found after `bounces` scattering events, clamped from the second on
+// (`[render] clamp`; path_clamp ≤ 0: no clamp).
+fn clamped(found: vec3<f32>, bounces: u32) -> vec3<f32> {
+    if params.path_clamp > 0.0 && bounces >= 2u {
+        return min(found, vec3<f32>(params.path_clamp));
+    }
+    return found;
+}
+
+// The vertex being lit: where, its normal (on wo's side), which side of the blobs that is, the
+// throughput that reached it, its scattering and the bounces its light will have taken.
 struct Vertex {
     p: vec3<f32>,
     n: vec3<f32>,
+    wo: vec3<f32>,
     inside: bool,
     weight: vec3<f32>,
+    bsdf: Bsdf,
+    bounces: u32,
 }
 
-// A shadow ray towards light `i` from `vertex`: origin, direction, distance, and in `value`
-// what it adds when it arrives (zero: nothing to trace).
+// A shadow ray towards light `i` from `vertex`: origin, direction, distance, the side it
+// starts on, and in `value` what it adds when it arrives (zero: nothing to trace).
 struct LightSample {
     origin: vec3<f32>,
     direction: vec3<f32>,
     distance: f32,
+    inside: bool,
     value: vec3<f32>,
 }
 
+// The ray leaving `vertex` along `wi` from the side `wi` leaves by (rough glass transmits).
+fn leaving(vertex: Vertex, wi: vec3<f32>, distance: f32, value: vec3<f32>) -> LightSample {
+    if dot(vertex.n, wi) >= 0.0 {
+        return LightSample(vertex.p + vertex.n * epsilon, wi, distance, vertex.inside, value);
+    }
+    return LightSample(vertex.p - vertex.n * epsilon, wi, distance, !vertex.inside, value);
+}
+
 fn sample_light(vertex: Vertex, i: u32) -> LightSample {
-    let origin = vertex.p + vertex.n * epsilon;
     let light = lights[i];
-    var none = LightSample(origin, vertex.n, 0.0, vec3<f32>(0.0));
+    let none = LightSample(vertex.p, vertex.n, 0.0, vertex.inside, vec3<f32>(0.0));
     if light._pad0 <= 0.0 {
-        let to_light = light.position - origin;
+        let to_light = light.position - (vertex.p + vertex.n * epsilon);
         let distance_sq = dot(to_light, to_light);
         let distance = sqrt(distance_sq);
         if !(distance > 0.0) {
             return none;
         }
         let wi = to_light / distance;
-        let cosine = dot(vertex.n, wi);
-        if cosine <= 0.0 {
+        let f = bsdf_eval(vertex.bsdf, vertex.n, vertex.wo, wi).xyz;
+        if all(f == vec3<f32>(0.0)) {
             return none;
         }
-        return LightSample(origin, wi, distance, vertex.weight * light.intensity * (cosine / (distance_sq * 3.14159265)));
+        return leaving(vertex, wi, distance, vertex.weight * f * light.intensity / distance_sq);
     }
     // (Two numbers per sphere light whether or not it is visible.)
     let u0 = rng_next();
     let u1 = rng_next();
-    let one_minus_cos = light_cone(i, origin);
+    let one_minus_cos = light_cone(i, vertex.p);
     if one_minus_cos <= 0.0 {
         return none;
     }
-    let to_center = light.position - origin;
+    let to_center = light.position - vertex.p;
     let distance = length(to_center);
     let axis = to_center / distance;
     let cos_theta = 1.0 - u0 * one_minus_cos;
@@ -164,18 +184,19 @@ fn sample_light(vertex: Vertex, i: u32) -> LightSample {
     let phi = 6.2831855 * u1;
     let frame = any_orthonormal(axis);
     let wi = normalize(axis * cos_theta + frame[0] * (sin_theta * cos(phi)) + frame[1] * (sin_theta * sin(phi)));
-    var t_hit = sphere_entry(i, make_ray(origin, wi));
-    if t_hit >= T_INFINITY {
-        t_hit = sqrt(max(distance * distance - light._pad0 * light._pad0, 0.0));
-    }
-    let cosine = dot(vertex.n, wi);
-    if cosine <= 0.0 {
+    let e = bsdf_eval(vertex.bsdf, vertex.n, vertex.wo, wi);
+    if all(e.xyz == vec3<f32>(0.0)) {
         return none;
     }
     let pdf = 1.0 / (6.2831855 * one_minus_cos);
-    let bsdf_pdf = cosine / 3.14159265;
-    let f = vertex.weight * (cosine / 3.14159265);
-    return LightSample(origin, wi, t_hit, f * light.intensity * (power_heuristic(pdf, bsdf_pdf) / pdf));
+    var shadow = leaving(vertex, wi, 0.0, vertex.weight * e.xyz * light.intensity * (power_heuristic(pdf, e.w) / pdf));
+    // The distance to the light from where the shadow ray starts, so that the light does not
+    // shadow itself.
+    shadow.distance = sphere_entry(i, make_ray(shadow.origin, wi));
+    if shadow.distance >= T_INFINITY {
+        shadow.distance = sqrt(max(distance * distance - light._pad0 * light._pad0, 0.0));
+    }
+    return shadow;
 }
 
 fn path_sample(camera: Ray, camera_inside: bool) -> vec3<f32> {
@@ -185,7 +206,7 @@ fn path_sample(camera: Ray, camera_inside: bool) -> vec3<f32> {
     var ray = camera;
     var starts_inside = camera_inside;
     var last_point = camera.origin;
-    var last_pdf = 0.0; // 0: a camera ray or a delta lobe
+    var last_pdf = 0.0; // 0: a camera ray, a delta lobe or a crossing
     var bounces = 0u;
     // Lighting: the vertex, the light being tested and its sample.
     var lighting = false;
@@ -228,7 +249,7 @@ fn path_sample(camera: Ray, camera_inside: bool) -> vec3<f32> {
         if lighting {
             trace_ray = make_ray(shadow.origin, shadow.direction);
             t_max = shadow.distance;
-            inside = vertex.inside;
+            inside = shadow.inside;
             if params.has_ground != 0u {
                 let g = ground_hit(trace_ray, 0.0);
                 if g.x != 0.0 && g.y < t_max {
@@ -258,7 +279,7 @@ fn path_sample(camera: Ray, camera_inside: bool) -> vec3<f32> {
         }
         if lighting {
             if t_max > 0.0 && !hit.found {
-                radiance += shadow.value;
+                radiance += clamped(shadow.value, vertex.bounces);
             }
             light += 1u;
         } else {
@@ -275,11 +296,11 @@ fn path_sample(camera: Ray, camera_inside: bool) -> vec3<f32> {
                 t = ground.y;
                 kind = 2u;
             }
-            if starts_inside && params.path_glass != 0u && t < T_INFINITY {
+            if starts_inside && params.path_material == 1u && t < T_INFINITY {
                 throughput *= exp(-params.absorption * t);
             }
             if kind == 0u {
-                radiance += throughput * background_radiance(ray.direction);
+                radiance += clamped(throughput * background_radiance(ray.direction), bounces);
                 break;
             }
             if kind == 3u {
@@ -288,7 +309,7 @@ fn path_sample(camera: Ray, camera_inside: bool) -> vec3<f32> {
                 if last_pdf > 0.0 {
                     weight = power_heuristic(last_pdf, sphere_light_pdf(i, last_point));
                 }
-                radiance += throughput * lights[i].intensity * weight;
+                radiance += clamped(throughput * lights[i].intensity * weight, bounces);
                 break;
             }
             if bounces >= params.max_depth {
@@ -298,17 +319,26 @@ fn path_sample(camera: Ray, camera_inside: bool) -> vec3<f32> {
             let wo = -ray.direction;
             var n: vec3<f32>;
             var vertex_inside = starts_inside;
-            var albedo: vec3<f32>;
-            var diffuse = true;
+            var bsdf: Bsdf;
             if kind == 2u {
                 n = vec3<f32>(0.0, -1.0, 0.0);
                 if ray.origin.y >= params.ground_height {
                     n = vec3<f32>(0.0, 1.0, 0.0);
                 }
                 let cell = (i32(floor(p.x / params.ground_check_size)) & 1) ^ (i32(floor(p.z / params.ground_check_size)) & 1);
-                albedo = select(params.ground_color0, params.ground_color1, cell == 1);
+                bsdf = Bsdf(BSDF_DIFFUSE, select(params.ground_color0, params.ground_color1, cell == 1), 1.0, 0.0);
                 if params.ground_mirror > 0.0 && rng_next() < params.ground_mirror {
-                    ray = make_ray(p + n * epsilon, reflect_direction(ray.direction, n));
+                    // The mirror lobe: a white conductor, smooth or rough; no light samples.
+                    bsdf = Bsdf(BSDF_METAL, vec3<f32>(1.0), 1.0, max(params.ground_alpha, 0.0));
+                    let u_lobe = rng_next();
+                    let u0 = rng_next();
+                    let u1 = rng_next();
+                    let s = bsdf_sample(bsdf, n, wo, u_lobe, u0, u1);
+                    if !s.found {
+                        break;
+                    }
+                    throughput *= s.weight;
+                    ray = make_ray(p + n * epsilon, s.wi);
                     last_point = p;
                     last_pdf = 0.0;
                     bounces += 1u;
@@ -318,55 +348,47 @@ fn path_sample(camera: Ray, camera_inside: bool) -> vec3<f32> {
                 let outward = normalize_or(-sample.gradient, wo);
                 vertex_inside = dot(outward, wo) < 0.0;
                 n = select(outward, -outward, vertex_inside);
-                albedo = sample.color;
-                diffuse = params.path_glass == 0u;
+                let material = params.path_material;
+                if material == 1u {
+                    bsdf = Bsdf(BSDF_DIELECTRIC, vec3<f32>(1.0), select(params.ior, 1.0 / params.ior, vertex_inside), params.path_alpha);
+                } else if material == 2u {
+                    bsdf = Bsdf(BSDF_PLASTIC, sample.color, params.ior, params.path_alpha);
+                } else if material == 3u {
+                    bsdf = Bsdf(BSDF_METAL, sample.color, 1.0, params.path_alpha);
+                } else {
+                    bsdf = Bsdf(BSDF_DIFFUSE, sample.color, 1.0, 0.0);
+                }
             }
             if dot(n, wo) <= 0.0 {
                 break;
             }
-            if !diffuse {
-                // Smooth glass: reflect or refract by the exact Fresnel reflectance.
-                var eta = params.ior;
-                if vertex_inside {
-                    eta = 1.0 / params.ior;
-                }
-                let cos_o = dot(n, wo);
-                let reflectance = fresnel_dielectric(cos_o, 1.0 / eta);
-                let choose = rng_next();
-                let refracted = refract_direction(ray.direction, n, 1.0 / eta);
-                if refracted.w != 0.0 && choose >= reflectance {
-                    throughput *= 1.0 / (eta * eta);
-                    eta_scale *= eta * eta;
-                    ray = make_ray(p - n * epsilon, refracted.xyz);
-                    starts_inside = !vertex_inside;
-                } else {
-                    ray = make_ray(p + n * epsilon, reflect_direction(ray.direction, n));
-                    starts_inside = vertex_inside;
-                }
-                last_point = p;
-                last_pdf = 0.0;
-                bounces += 1u;
-            } else {
-                // Diffuse: light the vertex (its shadow rays come next), then bounce.
-                vertex = Vertex(p, n, vertex_inside, throughput * albedo);
+            if !bsdf_is_delta(bsdf) {
+                vertex = Vertex(p, n, wo, vertex_inside, throughput, bsdf, bounces + 1u);
                 lighting = params.light_count > 0u;
                 light = 0u;
-                throughput *= albedo;
-                let u = rng_next();
-                let v = rng_next();
-                let wi = cosine_direction(n, u, v);
-                next_ray = make_ray(p + n * epsilon, wi);
-                next_inside = vertex_inside;
-                last_point = p;
-                last_pdf = max(dot(n, wi), 0.0) / 3.14159265;
-                bounces += 1u;
-                if !lighting {
-                    ray = next_ray;
-                    starts_inside = next_inside;
-                }
             }
-            // Russian roulette after three bounces (the η² of crossings undone).
-            if bounces > 3u {
+            let u_lobe = rng_next();
+            let u0 = rng_next();
+            let u1 = rng_next();
+            let s = bsdf_sample(bsdf, n, wo, u_lobe, u0, u1);
+            if !s.found {
+                alive = false;
+            } else {
+                throughput *= s.weight;
+                if s.transmitted {
+                    eta_scale *= bsdf.eta * bsdf.eta;
+                    next_ray = make_ray(p - n * epsilon, s.wi);
+                    next_inside = !vertex_inside;
+                } else {
+                    next_ray = make_ray(p + n * epsilon, s.wi);
+                    next_inside = vertex_inside;
+                }
+                last_point = p;
+                last_pdf = select(s.pdf, 0.0, s.delta || s.transmitted);
+                bounces += 1u;
+            }
+            if alive && bounces > 3u {
+                // Russian roulette after three bounces (the η² of crossings undone).
                 let keep = clamp(max(max(throughput.x, throughput.y), throughput.z) * eta_scale, 0.05, 1.0);
                 if rng_next() >= keep {
                     alive = false;
@@ -374,11 +396,15 @@ fn path_sample(camera: Ray, camera_inside: bool) -> vec3<f32> {
                     throughput /= keep;
                 }
             }
-            if !alive && !lighting {
-                break;
+            if alive && all(throughput == vec3<f32>(0.0)) {
+                alive = false;
             }
-            if all(throughput == vec3<f32>(0.0)) && !lighting {
-                break;
+            if !lighting {
+                if !alive {
+                    break;
+                }
+                ray = next_ray;
+                starts_inside = next_inside;
             }
         }
     }
@@ -403,7 +429,25 @@ fn path_pixels(@builtin(global_invocation_id) id: vec3<u32>) {
         rng_state = hash3(pixel, s, params.path_seed);
         let dx = rng_next();
         let dy = rng_next();
-        sum += path_sample(camera_ray(f32(x) + dx, f32(y) + dy), camera_inside);
+        var ray = camera_ray(f32(x) + dx, f32(y) + dy);
+        if params.aperture > 0.0 {
+            // A thin lens: concentric disc samples, meeting on the plane of focus.
+            let focus = ray_at(ray, params.focus_distance / dot(ray.direction, params.camera_forward));
+            let a = 2.0 * rng_next() - 1.0;
+            let b = 2.0 * rng_next() - 1.0;
+            var r = 0.0;
+            var phi = 0.0;
+            if abs(a) > abs(b) {
+                r = a;
+                phi = 0.7853982 * (b / a);
+            } else if b != 0.0 {
+                r = b;
+                phi = 1.5707964 - 0.7853982 * (a / b);
+            }
+            let origin = params.camera_origin + (params.camera_right * cos(phi) + params.camera_up * sin(phi)) * (r * params.aperture);
+            ray = make_ray(origin, focus - origin);
+        }
+        sum += path_sample(ray, camera_inside);
     }
     var prior = vec4<f32>(0.0);
     if params.sample_first > 0u {

@@ -19,6 +19,7 @@ pub const PATH_SHADER: &str = concat!(
     include_str!("../shaders/trace.wgsl"),
     include_str!("../shaders/shade.wgsl"),
     include_str!("../shaders/render.wgsl"),
+    include_str!("../shaders/bsdf.wgsl"),
     include_str!("../shaders/path.wgsl"),
 );
 

@@ -16,6 +16,7 @@ use metaray::{Error, Result};
 
 /// Stride of the per-band copies of the frame parameters (the dynamic-offset alignment).
 const PARAMS_STRIDE: u64 = 256;
+const _: () = assert!(size_of::<FrameParams>() as u64 <= PARAMS_STRIDE);
 /// Most bands a frame is split into.
 const MAX_BANDS: u32 = 64;
 /// Most dispatches (band × sample range) a frame is split into: entries of the parameter buffer.

@@ -99,8 +99,8 @@ pub struct FrameParams {
     pub ambient: f32,
     /// Rows the dispatch covers.
     pub band_rows: u32,
-    /// Padding.
-    pub pad: u32,
+    /// Path integrator: the thin lens's radius (0: a pinhole).
+    pub aperture: f32,
     /// First sample the dispatch adds to each pixel's sum.
     pub sample_first: u32,
     /// Samples the dispatch adds.
@@ -108,20 +108,20 @@ pub struct FrameParams {
     /// Loop iterations an invocation may run before its pixel is flagged (see
     /// [`SOFTWARE_LOOP_BUDGET`]).
     pub loop_budget: u32,
-    /// Padding.
-    pub pad3: u32,
+    /// Path integrator: the distance to the plane in focus.
+    pub focus_distance: f32,
     /// Path integrator: Beer–Lambert absorption inside glass.
     pub absorption: [f32; 3],
     /// Path integrator: the seed of the samples.
     pub path_seed: u32,
-    /// Path integrator: 1 when the balls are smooth glass, 0 diffuse.
-    pub path_glass: u32,
-    /// Padding.
-    pub pad4: u32,
-    /// Padding.
-    pub pad5: u32,
-    /// Padding.
-    pub pad6: u32,
+    /// Path integrator: `MaterialKind as u32` (diffuse, glass, plastic, metal).
+    pub path_material: u32,
+    /// Path integrator: the material's GGX α.
+    pub path_alpha: f32,
+    /// Path integrator: the clamp of indirect light (≤ 0: none).
+    pub path_clamp: f32,
+    /// Path integrator: the ground mirror's GGX α.
+    pub ground_alpha: f32,
 }
 
 /// Loop iterations one invocation may run on llvmpipe. Mesa's gallivm ends a shader's loops,
@@ -288,20 +288,20 @@ impl FrameParams {
             ior: material.ior,
             ambient: material.ambient,
             band_rows: settings.height,
-            pad: 0,
+            aperture: scene.lens.aperture,
             sample_first: 0,
             sample_count: settings.spp,
             loop_budget: u32::MAX,
-            pad3: 0,
+            focus_distance: scene.focus_distance(),
             absorption: material.absorption.to_array(),
             path_seed: match scene.integrator {
                 metaray::scene::Integrator::Path { seed } => seed,
                 metaray::scene::Integrator::Whitted => 0,
             },
-            path_glass: (material.kind == metaray::scene::MaterialKind::Glass) as u32,
-            pad4: 0,
-            pad5: 0,
-            pad6: 0,
+            path_material: material.kind as u32,
+            path_alpha: metaray::bsdf::alpha_of(material.roughness),
+            path_clamp: scene.indirect_clamp.unwrap_or(0.0),
+            ground_alpha: metaray::bsdf::alpha_of(ground.roughness),
         }
     }
 }

@@ -211,32 +211,16 @@ impl GpuBackend {
     }
 
     /// What the WGSL tracer cannot render yet is refused as a device failure, so that
-    /// `--backend auto` traces it on the CPU: under the path integrator plastic, metal,
-    /// roughness, the lens, the clamp and a glossy ground; environment maps; the ao and albedo
-    /// buffers.
+    /// `--backend auto` traces it on the CPU: environment maps, the ao and albedo buffers.
     fn check_integrator(&self, scene: &Scene, settings: &RenderSettings) -> Result<()> {
         use metaray::frame::Aov;
-        use metaray::scene::{Integrator, MaterialKind};
-        let path = matches!(scene.integrator, Integrator::Path { .. });
-        let material = &scene.material;
-        let unsupported =
-            if path && !matches!(material.kind, MaterialKind::Diffuse | MaterialKind::Glass) {
-                "plastic and metal are path-traced"
-            } else if path && material.roughness > 0.0 {
-                "rough glass is path-traced"
-            } else if path && scene.lens.aperture > 0.0 {
-                "the thin lens is path-traced"
-            } else if path && scene.indirect_clamp.is_some() {
-                "the clamp is path-traced"
-            } else if path && scene.ground.is_some_and(|g| g.roughness > 0.0) {
-                "a glossy ground is path-traced"
-            } else if matches!(scene.background, metaray::scene::Background::Map(_)) {
-                "environment maps are shaded"
-            } else if matches!(settings.aov, Some(Aov::Ao | Aov::Albedo)) {
-                "the ao and albedo buffers are rendered"
-            } else {
-                return Ok(());
-            };
+        let unsupported = if matches!(scene.background, metaray::scene::Background::Map(_)) {
+            "environment maps are shaded"
+        } else if matches!(settings.aov, Some(Aov::Ao | Aov::Albedo)) {
+            "the ao and albedo buffers are rendered"
+        } else {
+            return Ok(());
+        };
         Err(metaray::Error::Device {
             reason: format!(
                 "{}: {unsupported} on the CPU only for now; use --backend cpu or auto",

@@ -5,7 +5,7 @@ use metaray::bvh::BvhNode;
 use metaray::model::Ball;
 use metaray::scene::SwirlBall;
 use metaray_gpu::build::LBVH_SHADER;
-use metaray_gpu::context::{ANIMATE_SHADER, TRACE_SHADER};
+use metaray_gpu::context::{ANIMATE_SHADER, PATH_SHADER, TRACE_SHADER};
 use metaray_gpu::layout::{
     AnimateParams, FrameParams, GpuLight, LbvhParams, MortonParams, SortParams, TreeState,
 };
@@ -78,10 +78,11 @@ fn layouts_match_wgsl() {
         "ellipsoids" => ellipsoids, "band_first_row" => band_first_row,
         "specular" => specular, "shininess" => shininess, "mirror" => mirror,
         "transparency" => transparency, "ior" => ior, "ambient" => ambient,
-        "band_rows" => band_rows, "_pad" => pad,
-        "sample_first" => sample_first, "sample_count" => sample_count, "loop_budget" => loop_budget, "_pad3" => pad3,
-        "absorption" => absorption, "path_seed" => path_seed, "path_glass" => path_glass,
-        "_pad4" => pad4, "_pad5" => pad5, "_pad6" => pad6,
+        "band_rows" => band_rows, "aperture" => aperture,
+        "sample_first" => sample_first, "sample_count" => sample_count, "loop_budget" => loop_budget, "focus_distance" => focus_distance,
+        "absorption" => absorption, "path_seed" => path_seed, "path_material" => path_material,
+        "path_alpha" => path_alpha, "path_clamp" => path_clamp, "ground_alpha" => ground_alpha,
+
     ]);
     check_layout!(TRACE_SHADER, "TreeState", TreeState, [
         "depth" => depth, "node_count" => node_count, "radix_depth" => radix_depth, "_pad0" => pad0,
@@ -217,6 +218,22 @@ fn shaders_validate() {
         naga::valid::Validator::new(
             naga::valid::ValidationFlags::all(),
             naga::valid::Capabilities::default(),
+        )
+        .validate(&module)
+        .unwrap_or_else(|e| panic!("{name}: {e:?}"));
+    }
+}
+
+/// Every shader parses and validates with naga, without a device: the path integrator's too,
+/// which compiles only on the first path-traced frame.
+#[test]
+fn the_shaders_validate() {
+    for (name, source) in [("trace", TRACE_SHADER), ("path", PATH_SHADER)] {
+        let module = naga::front::wgsl::parse_str(source)
+            .unwrap_or_else(|e| panic!("{name}: {}", e.emit_to_string(source)));
+        naga::valid::Validator::new(
+            naga::valid::ValidationFlags::all(),
+            naga::valid::Capabilities::empty(),
         )
         .validate(&module)
         .unwrap_or_else(|e| panic!("{name}: {e:?}"));

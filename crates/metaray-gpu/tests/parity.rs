@@ -471,25 +471,43 @@ fn buffers_over_the_devices_limits_are_refused_with_the_limit() {
 /// The path integrator on both backends: different samples (Sobol points on the CPU, PCG
 /// hashes on the device), the same estimator, so the same picture within the noise. Each
 /// image's mean, and the means of 12×12 tiles, against the tiles' own sampling noise: a few
-/// balls, diffuse and then glass absorbing inside, over a floor with a mirror lobe, under a
-/// sky, a point light and a sphere light.
+/// balls over a floor with a mirror lobe, under a sky, a point light and a sphere light, in
+/// each material (diffuse, smooth and rough glass absorbing inside, rough plastic and metal),
+/// the last with a thin lens, the clamp and a glossy floor.
 #[test]
 fn backends_agree_in_mean_on_path_traced_scenes() {
     use metaray::scene::{Background, Integrator, MaterialKind, SphereLight};
     let Some(gpu) = gpu() else { return };
     let mut rng = SplitMix64(21);
     let balls = random_balls(&mut rng, 12, 6.0, 1.5, 2.5, 0.0);
-    for kind in [MaterialKind::Diffuse, MaterialKind::Glass] {
+    // (material, roughness, and for the last a lens, a clamp and a glossy ground)
+    for (kind, roughness, extras) in [
+        (MaterialKind::Diffuse, 0.0, false),
+        (MaterialKind::Glass, 0.0, false),
+        (MaterialKind::Plastic, 0.3, false),
+        (MaterialKind::Metal, 0.25, false),
+        (MaterialKind::Glass, 0.2, true),
+    ] {
         let mut scene = scene_of(balls.clone(), Kernel::Povray);
         scene.integrator = Integrator::Path { seed: 3 };
         scene.material.kind = kind;
-        scene.material.ior = 1.33;
+        scene.material.roughness = roughness;
+        scene.material.ior = kind.default_ior();
+        if extras {
+            scene.lens = metaray::camera::Lens {
+                aperture: 0.4,
+                focus_distance: None,
+            };
+            scene.indirect_clamp = Some(3.0);
+        }
         scene.material.absorption = Vec3::new(0.3, 0.1, 0.05);
         scene.background = Background::Sky {
             horizon: Vec3::new(0.6, 0.65, 0.7),
             zenith: Vec3::new(0.2, 0.3, 0.6),
         };
         let bounds = support_bounds(&scene.balls);
+        // Close enough that the balls fill most of the picture.
+        scene.camera.position = bounds.center() + Vec3::new(5.0, 3.5, 8.0);
         scene.lights.truncate(1);
         scene.sphere_lights = vec![SphereLight {
             center: bounds.center() + Vec3::new(-6.0, 12.0, 4.0),
@@ -498,6 +516,7 @@ fn backends_agree_in_mean_on_path_traced_scenes() {
         }];
         if let Some(ground) = scene.ground.as_mut() {
             ground.mirror = 0.2;
+            ground.roughness = if extras { 0.4 } else { 0.0 };
         }
         let bvh = scene.build_bvh(&BuildParams::fast()).unwrap();
         let spp = 64;
@@ -540,7 +559,7 @@ fn backends_agree_in_mean_on_path_traced_scenes() {
             }
         }
         println!(
-            "path {kind:?}: image means {a} (CPU) and {b} (GPU), {:.2} % apart; worst tile {worst:.2} noise units; {} loop iterations per invocation at most",
+            "path {kind:?} {roughness}: image means {a} (CPU) and {b} (GPU), {:.2} % apart; worst tile {worst:.2} noise units; {} loop iterations per invocation at most",
             off * 100.0,
             gpu.max_loop_iterations()
         );

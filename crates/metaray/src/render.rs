@@ -77,10 +77,7 @@ pub fn render_on_cpu(
     let (width, height) = (settings.width, settings.height);
     let frame = scene.camera.frame(width, height);
     let camera_inside = is_inside(bvh, frame.origin());
-    let focus_distance = scene
-        .lens
-        .focus_distance
-        .unwrap_or_else(|| (scene.camera.look_at - scene.camera.position).length());
+    let focus_distance = scene.focus_distance();
     let ctx = ShadeContext::new(scene, bvh, settings.max_depth);
     let rows_done = AtomicU64::new(0);
     let ray_count = AtomicU64::new(0);

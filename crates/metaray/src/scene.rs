@@ -295,6 +295,14 @@ impl Scene {
         }
     }
 
+    /// The thin lens's distance to the plane in focus: the lens's, else the camera's distance
+    /// to `look_at`.
+    pub fn focus_distance(&self) -> f32 {
+        self.lens
+            .focus_distance
+            .unwrap_or_else(|| (self.camera.look_at - self.camera.position).length())
+    }
+
     /// How far the `ao` buffer looks for occluders: the scene's, else four times the balls'
     /// mean support radius (1 without balls).
     pub fn ao_distance(&self) -> f32 {
