@@ -38,7 +38,8 @@ struct FrameParams {
     camera_up: vec3<f32>,
     half_height: f32,
     sky_horizon: vec3<f32>,
-    // 0: sky gradient from horizon to zenith, 1: constant `sky_horizon`.
+    // 0: sky gradient from horizon to zenith, 1: constant `sky_horizon`, 2: the path
+    // integrator's environment map (path.wgsl).
     background_kind: u32,
     sky_zenith: vec3<f32>,
     spp: u32,

@@ -1,8 +1,7 @@
 // The path integrator: the twin of crates/metaray/src/path.rs (every material of bsdf.wgsl,
-// point and sphere lights with MIS, the sky or a constant environment, the ground with its
-// mirror lobe, the thin lens and the clamp). Environment maps are the CPU's: the host refuses
-// them, so `auto` renders them there. The samples are PCG hashes, not the CPU's Sobol points:
-// the two agree in mean, within the noise, not pixel by pixel.
+// point and sphere lights and environment maps with MIS, the sky or a constant environment,
+// the ground with its mirror lobe, the thin lens and the clamp). The samples are PCG hashes,
+// not the CPU's Sobol points: the two agree in mean, within the noise, not pixel by pixel.
 //
 // One loop, one sweep_hit call site (llvmpipe inlines every call: see trace_sample). Each turn
 // traces either the path's next ray or one light's shadow ray from the vertex being lit; sphere
@@ -220,19 +219,25 @@ fn path_sample(camera: Ray, camera_inside: bool) -> vec3<f32> {
     loop {
         loop_iterations += 1u;
         if lighting {
-            // The next light with something to add, its sample drawn.
+            // The next light with something to add, its sample drawn (the map after the
+            // lights).
+            let light_total = params.light_count + u32(params.background_kind == BACKGROUND_MAP);
             loop {
                 loop_iterations += 1u;
-                if light >= params.light_count {
+                if light >= light_total {
                     break;
                 }
-                shadow = sample_light(vertex, light);
+                if light < params.light_count {
+                    shadow = sample_light(vertex, light);
+                } else {
+                    shadow = sample_map(vertex);
+                }
                 if any(shadow.value != vec3<f32>(0.0)) {
                     break;
                 }
                 light += 1u;
             }
-            if light >= params.light_count {
+            if light >= light_total {
                 lighting = false;
                 ray = next_ray;
                 starts_inside = next_inside;
@@ -300,7 +305,7 @@ fn path_sample(camera: Ray, camera_inside: bool) -> vec3<f32> {
                 throughput *= exp(-params.absorption * t);
             }
             if kind == 0u {
-                radiance += clamped(throughput * background_radiance(ray.direction), bounces);
+                radiance += clamped(throughput * escape_radiance(ray.direction, last_pdf), bounces);
                 break;
             }
             if kind == 3u {
@@ -364,7 +369,7 @@ fn path_sample(camera: Ray, camera_inside: bool) -> vec3<f32> {
             }
             if !bsdf_is_delta(bsdf) {
                 vertex = Vertex(p, n, wo, vertex_inside, throughput, bsdf, bounces + 1u);
-                lighting = params.light_count > 0u;
+                lighting = params.light_count > 0u || params.background_kind == BACKGROUND_MAP;
                 light = 0u;
             }
             let u_lobe = rng_next();
@@ -455,4 +460,141 @@ fn path_pixels(@builtin(global_invocation_id) id: vec3<u32>) {
     }
     output[pixel] = prior + vec4<f32>(sum, f32(rays_traced));
     report_loop_iterations();
+}
+
+// The environment map (`EnvironmentMap::packed`): width, height, 1 when it can be sampled;
+// then the texels' RGB, the rows' CDF, each row's CDF and each texel's density in (u, v).
+// With no map it holds one unused entry.
+@group(0) @binding(10) var<storage, read> environment: array<f32>;
+
+const BACKGROUND_MAP: u32 = 2u;
+
+fn env_size() -> vec2<u32> {
+    return vec2<u32>(u32(environment[0]), u32(environment[1]));
+}
+
+fn env_texel(i: u32, j: u32) -> vec3<f32> {
+    let k = 4u + 3u * (j * env_size().x + i);
+    return vec3<f32>(environment[k], environment[k + 1u], environment[k + 2u]);
+}
+
+fn direction_to_uv(d: vec3<f32>) -> vec2<f32> {
+    return vec2<f32>(0.5 + atan2(d.x, -d.z) / 6.2831855, acos(clamp(d.y, -1.0, 1.0)) / 3.14159265);
+}
+
+fn uv_to_direction(uv: vec2<f32>) -> vec3<f32> {
+    let phi = (uv.x - 0.5) * 6.2831855;
+    let theta = uv.y * 3.14159265;
+    return vec3<f32>(sin(theta) * sin(phi), cos(theta), -sin(theta) * cos(phi));
+}
+
+// The map's radiance along `d`, bilinear between texel centres, wrapping in u.
+fn env_radiance(d: vec3<f32>) -> vec3<f32> {
+    let size = env_size();
+    let uv = direction_to_uv(d);
+    let x = uv.x * f32(size.x) - 0.5;
+    let y = clamp(uv.y * f32(size.y) - 0.5, 0.0, f32(size.y - 1u));
+    let x0 = floor(x);
+    let y0 = floor(y);
+    let fx = x - x0;
+    let fy = y - y0;
+    let w = i32(size.x);
+    let i0 = u32(((i32(x0) % w) + w) % w);
+    let i1 = u32(((i32(x0) + 1) % w + w) % w);
+    let j0 = u32(y0);
+    let j1 = min(j0 + 1u, size.y - 1u);
+    let top = mix(env_texel(i0, j0), env_texel(i1, j0), fx);
+    let bottom = mix(env_texel(i0, j1), env_texel(i1, j1), fx);
+    return mix(top, bottom, fy);
+}
+
+fn env_cdf_start() -> u32 {
+    let size = env_size();
+    return 4u + 3u * size.x * size.y;
+}
+
+// The density in solid angle of drawing `d` by luminance.
+fn env_pdf(d: vec3<f32>) -> f32 {
+    if environment[2] == 0.0 {
+        return 0.0;
+    }
+    let size = env_size();
+    let uv = direction_to_uv(d);
+    let sin_theta = sin(uv.y * 3.14159265);
+    if sin_theta <= 0.0 {
+        return 0.0;
+    }
+    let i = min(u32(uv.x * f32(size.x)), size.x - 1u);
+    let j = min(u32(uv.y * f32(size.y)), size.y - 1u);
+    let densities = env_cdf_start() + (size.y + 1u) + size.y * (size.x + 1u);
+    return environment[densities + j * size.x + i] / (2.0 * 3.14159265 * 3.14159265 * sin_theta);
+}
+
+// The last k in [0, n) with cdf[k] ≤ u, the CDF at `start`, and where u falls within it.
+fn cdf_sample(start: u32, n: u32, u: f32) -> f32 {
+    var lo = 0u;
+    var hi = n;
+    loop {
+        loop_iterations += 1u;
+        if hi - lo <= 1u {
+            break;
+        }
+        let mid = (lo + hi) / 2u;
+        if environment[start + mid] <= u {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    let a = environment[start + lo];
+    let b = environment[start + lo + 1u];
+    var within = 0.5;
+    if b > a {
+        within = clamp((u - a) / (b - a), 0.0, 1.0);
+    }
+    return min((f32(lo) + within) / f32(n), 0.99999994);
+}
+
+// A direction drawn by luminance and its density (w = 0: none).
+fn env_sample(u: f32, v: f32) -> vec4<f32> {
+    if environment[2] == 0.0 {
+        return vec4<f32>(0.0);
+    }
+    let size = env_size();
+    let rows = env_cdf_start();
+    let y = cdf_sample(rows, size.y, v);
+    let j = min(u32(y * f32(size.y)), size.y - 1u);
+    let x = cdf_sample(rows + (size.y + 1u) + j * (size.x + 1u), size.x, u);
+    let d = uv_to_direction(vec2<f32>(x, y));
+    return vec4<f32>(d, env_pdf(d));
+}
+
+// The map's light sample for `vertex`, weighed against the BSDF's.
+fn sample_map(vertex: Vertex) -> LightSample {
+    let u = rng_next();
+    let v = rng_next();
+    let none = LightSample(vertex.p, vertex.n, 0.0, vertex.inside, vec3<f32>(0.0));
+    let s = env_sample(u, v);
+    if s.w <= 0.0 {
+        return none;
+    }
+    let e = bsdf_eval(vertex.bsdf, vertex.n, vertex.wo, s.xyz);
+    if all(e.xyz == vec3<f32>(0.0)) {
+        return none;
+    }
+    let value = vertex.weight * e.xyz * env_radiance(s.xyz) * (power_heuristic(s.w, e.w) / s.w);
+    return leaving(vertex, s.xyz, T_INFINITY, value);
+}
+
+// What a path that leaves the scene sees: the map (weighed against its light sample) or the
+// sky.
+fn escape_radiance(direction: vec3<f32>, last_pdf: f32) -> vec3<f32> {
+    if params.background_kind != BACKGROUND_MAP {
+        return background_radiance(direction);
+    }
+    var weight = 1.0;
+    if last_pdf > 0.0 {
+        weight = power_heuristic(last_pdf, env_pdf(direction));
+    }
+    return env_radiance(direction) * weight;
 }

@@ -203,6 +203,8 @@ impl GpuContext {
                 storage(7, false),
                 storage(8, false),
                 storage(9, true),
+                // The path integrator's environment map (path.wgsl).
+                storage(10, true),
             ],
         });
         let trace_pipeline = compute_pipeline(

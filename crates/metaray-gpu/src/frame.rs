@@ -115,6 +115,9 @@ pub struct FrameBuffers {
     balls: GrowableBuffer,
     /// The balls' ellipsoid maps (`Bvh::shapes`), or one unused map for spheres.
     shapes: GrowableBuffer,
+    /// The path integrator's environment map (`EnvironmentMap::packed`), one unused entry
+    /// without one.
+    environment: GrowableBuffer,
     lights: GrowableBuffer,
     output: GrowableBuffer,
     status: wgpu::Buffer,
@@ -171,6 +174,7 @@ impl FrameBuffers {
             balls: GrowableBuffer::new(ctx, "metaray balls", storage),
             shapes: GrowableBuffer::new(ctx, "metaray ellipsoid maps", storage),
             lights: GrowableBuffer::new(ctx, "metaray lights", storage),
+            environment: GrowableBuffer::new(ctx, "metaray environment map", storage),
             output: GrowableBuffer::new(ctx, "metaray output", U::STORAGE | U::COPY_SRC),
             status: create_buffer(
                 ctx,
@@ -301,10 +305,18 @@ impl FrameBuffers {
             .shapes
             .reserve(ctx, size_of::<metaray::model::Ellipsoid>() as u64);
         replaced |= self.lights.reserve(ctx, lights.len() as u64);
+        let environment = match &scene.background {
+            metaray::scene::Background::Map(map) => map.packed(),
+            _ => vec![0.0; 4],
+        };
+        let environment: &[u8] = bytemuck::cast_slice(&environment);
+        check_binding(ctx, "environment map", environment.len() as u64)?;
+        replaced |= self.environment.reserve(ctx, environment.len() as u64);
         replaced |= self.output.reserve(ctx, output_bytes);
         self.readback.reserve(ctx, output_bytes);
         let queue = &ctx.queue;
         queue.write_buffer(&self.lights.buffer, 0, lights);
+        queue.write_buffer(&self.environment.buffer, 0, environment);
         queue.write_buffer(&self.status, 0, &[0u8; STATUS_BYTES as usize]);
         let mut base = FrameParams::new(scene, kernel, threshold, settings);
         base.ellipsoids = ellipsoids as u32;
@@ -369,6 +381,7 @@ impl FrameBuffers {
                 entry(7, &self.status),
                 entry(8, tree_state),
                 entry(9, &self.shapes.buffer),
+                entry(10, &self.environment.buffer),
             ],
         })
     }

@@ -46,7 +46,7 @@ pub struct FrameParams {
     pub half_height: f32,
     /// Sky color at the horizon, or the constant background.
     pub sky_horizon: [f32; 3],
-    /// 0: sky gradient, 1: constant.
+    /// 0: sky gradient, 1: constant, 2: the path integrator's environment map.
     pub background_kind: u32,
     /// Sky color at the zenith.
     pub sky_zenith: [f32; 3],
@@ -247,8 +247,8 @@ impl FrameParams {
         let (sky_horizon, sky_zenith, background_kind) = match &scene.background {
             Background::Sky { horizon, zenith } => (*horizon, *zenith, 0),
             Background::Constant(c) => (*c, *c, 1),
-            // (Refused before upload: the device shades no maps yet.)
-            Background::Map(_) => (glam::Vec3::ZERO, glam::Vec3::ZERO, 1),
+            // The path integrator's map, in the environment buffer (Whitted's are refused).
+            Background::Map(_) => (glam::Vec3::ZERO, glam::Vec3::ZERO, 2),
         };
         let ground = scene.ground.unwrap_or(metaray::scene::Ground::at(0.0, 1.0));
         let material = scene.material;

@@ -211,11 +211,14 @@ impl GpuBackend {
     }
 
     /// What the WGSL tracer cannot render yet is refused as a device failure, so that
-    /// `--backend auto` traces it on the CPU: environment maps, the ao and albedo buffers.
+    /// `--backend auto` traces it on the CPU: environment maps under Whitted shading, the ao
+    /// and albedo buffers.
     fn check_integrator(&self, scene: &Scene, settings: &RenderSettings) -> Result<()> {
         use metaray::frame::Aov;
-        let unsupported = if matches!(scene.background, metaray::scene::Background::Map(_)) {
-            "environment maps are shaded"
+        let path = matches!(scene.integrator, metaray::scene::Integrator::Path { .. });
+        let map = matches!(scene.background, metaray::scene::Background::Map(_));
+        let unsupported = if map && !path {
+            "environment maps under Whitted shading are shaded"
         } else if matches!(settings.aov, Some(Aov::Ao | Aov::Albedo)) {
             "the ao and albedo buffers are rendered"
         } else {

@@ -481,12 +481,15 @@ fn backends_agree_in_mean_on_path_traced_scenes() {
     let mut rng = SplitMix64(21);
     let balls = random_balls(&mut rng, 12, 6.0, 1.5, 2.5, 0.0);
     // (material, roughness, and for the last a lens, a clamp and a glossy ground)
-    for (kind, roughness, extras) in [
-        (MaterialKind::Diffuse, 0.0, false),
-        (MaterialKind::Glass, 0.0, false),
-        (MaterialKind::Plastic, 0.3, false),
-        (MaterialKind::Metal, 0.25, false),
-        (MaterialKind::Glass, 0.2, true),
+    // (and, for the last two, an environment map with a small sun instead of the sky)
+    for (kind, roughness, extras, map) in [
+        (MaterialKind::Diffuse, 0.0, false, false),
+        (MaterialKind::Glass, 0.0, false, false),
+        (MaterialKind::Plastic, 0.3, false, false),
+        (MaterialKind::Metal, 0.25, false, false),
+        (MaterialKind::Glass, 0.2, true, false),
+        (MaterialKind::Diffuse, 0.0, false, true),
+        (MaterialKind::Plastic, 0.2, false, true),
     ] {
         let mut scene = scene_of(balls.clone(), Kernel::Povray);
         scene.integrator = Integrator::Path { seed: 3 };
@@ -505,15 +508,39 @@ fn backends_agree_in_mean_on_path_traced_scenes() {
             horizon: Vec3::new(0.6, 0.65, 0.7),
             zenith: Vec3::new(0.2, 0.3, 0.6),
         };
+        if map {
+            let (width, height) = (48, 24);
+            let texels = (0..width * height)
+                .map(|k| {
+                    let (i, j) = (k % width, k / width);
+                    if (30..32).contains(&i) && (7..9).contains(&j) {
+                        Vec3::new(300.0, 280.0, 250.0)
+                    } else {
+                        Vec3::new(0.3, 0.4, 0.6) * (1.0 - j as f32 / height as f32)
+                    }
+                })
+                .collect();
+            let sky = metaray::environment::EnvironmentMap::new(
+                width,
+                height,
+                texels,
+                "sky.exr".as_ref(),
+            );
+            scene.background = Background::Map(std::sync::Arc::new(sky.unwrap()));
+        }
         let bounds = support_bounds(&scene.balls);
         // Close enough that the balls fill most of the picture.
         scene.camera.position = bounds.center() + Vec3::new(5.0, 3.5, 8.0);
         scene.lights.truncate(1);
-        scene.sphere_lights = vec![SphereLight {
-            center: bounds.center() + Vec3::new(-6.0, 12.0, 4.0),
-            radius: 2.0,
-            radiance: Vec3::new(6.0, 5.5, 5.0),
-        }];
+        scene.sphere_lights = if map {
+            Vec::new()
+        } else {
+            vec![SphereLight {
+                center: bounds.center() + Vec3::new(-6.0, 12.0, 4.0),
+                radius: 2.0,
+                radiance: Vec3::new(6.0, 5.5, 5.0),
+            }]
+        };
         if let Some(ground) = scene.ground.as_mut() {
             ground.mirror = 0.2;
             ground.roughness = if extras { 0.4 } else { 0.0 };
@@ -559,7 +586,7 @@ fn backends_agree_in_mean_on_path_traced_scenes() {
             }
         }
         println!(
-            "path {kind:?} {roughness}: image means {a} (CPU) and {b} (GPU), {:.2} % apart; worst tile {worst:.2} noise units; {} loop iterations per invocation at most",
+            "path {kind:?} {roughness} (map {map}): image means {a} (CPU) and {b} (GPU), {:.2} % apart; worst tile {worst:.2} noise units; {} loop iterations per invocation at most",
             off * 100.0,
             gpu.max_loop_iterations()
         );

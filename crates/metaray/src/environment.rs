@@ -195,6 +195,26 @@ impl EnvironmentMap {
         (self.width, self.height)
     }
 
+    /// The map as one array of floats, as the GPU's path tracer reads it: width, height, 1 when
+    /// it can be sampled (0: all black) and an unused word; the texels' RGB row after row; the rows' CDF (height + 1 entries); each
+    /// row's CDF over its texels (width + 1 entries each); each texel's density in (u, v), the
+    /// row's density times the texel's within it.
+    pub fn packed(&self) -> Vec<f32> {
+        let (w, h) = (self.width, self.height);
+        let mut out = Vec::with_capacity(4 + 4 * w * h + (h + 1) + h * (w + 1));
+        let sampled = if self.rows.integral > 0.0 { 1.0 } else { 0.0 };
+        out.extend([w as f32, h as f32, sampled, 0.0]);
+        out.extend(self.texels.iter().flat_map(|t| t.to_array()));
+        out.extend(&self.rows.cdf);
+        for column in &self.columns {
+            out.extend(&column.cdf);
+        }
+        for (j, column) in self.columns.iter().enumerate() {
+            out.extend((0..w).map(|i| self.rows.density(j) * column.density(i)));
+        }
+        out
+    }
+
     /// Radiance arriving along `direction` (unit), bilinear between texel centres, wrapping
     /// around in u.
     pub fn radiance(&self, direction: Vec3) -> Vec3 {
