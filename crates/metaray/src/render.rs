@@ -78,6 +78,20 @@ pub fn render_on_cpu(
     let frame = scene.camera.frame(width, height);
     let camera_inside = is_inside(bvh, frame.origin());
     let focus_distance = scene.focus_distance();
+    // Sample `s` of pixel (x, y) under the path sampler: its jitter, its point on the lens, and
+    // the sampler drawn that far (the path integrator's and the ao and albedo buffers' rays).
+    let sample_ray = |x: u32, y: u32, s: u32, seed: u32| {
+        let mut sampler = Sampler::new(x, y, s, seed);
+        let (dx, dy) = sampler.next_2d();
+        let (px, py) = (x as f32 + dx, y as f32 + dy);
+        let ray = if scene.lens.aperture > 0.0 {
+            let u = sampler.next_2d();
+            frame.lens_ray(px, py, scene.lens.aperture, focus_distance, u)
+        } else {
+            frame.ray(px, py)
+        };
+        (ray, sampler)
+    };
     let ctx = ShadeContext::new(scene, bvh, settings.max_depth);
     let rows_done = AtomicU64::new(0);
     let ray_count = AtomicU64::new(0);
@@ -101,15 +115,7 @@ pub fn render_on_cpu(
                             radiance(&ctx, &ray, 0, camera_inside, rays)
                         }
                         Integrator::Path { seed } => {
-                            let mut sampler = Sampler::new(x, y, s, seed);
-                            let (dx, dy) = sampler.next_2d();
-                            let (px, py) = (x as f32 + dx, y as f32 + dy);
-                            let ray = if scene.lens.aperture > 0.0 {
-                                let u = sampler.next_2d();
-                                frame.lens_ray(px, py, scene.lens.aperture, focus_distance, u)
-                            } else {
-                                frame.ray(px, py)
-                            };
+                            let (ray, mut sampler) = sample_ray(x, y, s, seed);
                             path_radiance(&ctx, &ray, camera_inside, &mut sampler, rays)
                         }
                     };
@@ -124,18 +130,6 @@ pub fn render_on_cpu(
                 Integrator::Whitted => 0,
             };
             let ao_distance = scene.ao_distance();
-            let sample_ray = |x: u32, y: u32, s: u32| {
-                let mut sampler = Sampler::new(x, y, s, seed);
-                let (dx, dy) = sampler.next_2d();
-                let (px, py) = (x as f32 + dx, y as f32 + dy);
-                let ray = if scene.lens.aperture > 0.0 {
-                    let u = sampler.next_2d();
-                    frame.lens_ray(px, py, scene.lens.aperture, focus_distance, u)
-                } else {
-                    frame.ray(px, py)
-                };
-                (ray, sampler)
-            };
             let spp = settings.spp;
             if aov == Aov::Ao {
                 FrameImage::Ao(render_rows(
@@ -146,7 +140,7 @@ pub fn render_on_cpu(
                     &|x, y, rays| {
                         let sum: f32 = (0..spp)
                             .map(|s| {
-                                let (ray, mut sampler) = sample_ray(x, y, s);
+                                let (ray, mut sampler) = sample_ray(x, y, s, seed);
                                 ambient_occlusion(
                                     &ctx,
                                     &ray,
@@ -169,7 +163,12 @@ pub fn render_on_cpu(
                     &|x, y, rays| {
                         let sum: Vec3 = (0..spp)
                             .map(|s| {
-                                first_albedo(&ctx, &sample_ray(x, y, s).0, camera_inside, rays)
+                                first_albedo(
+                                    &ctx,
+                                    &sample_ray(x, y, s, seed).0,
+                                    camera_inside,
+                                    rays,
+                                )
                             })
                             .sum();
                         sum / spp as f32

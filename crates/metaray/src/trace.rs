@@ -27,12 +27,14 @@
 use crate::bvh::{Bvh, BvhNode};
 use crate::geometry::Ray;
 use crate::kernel::Kernel;
-use crate::model::{brute_force_field, field_sample, Ball, Ellipsoid, FieldSample};
+use crate::model::{field_sample, Ball, Ellipsoid, FieldSample};
 use glam::Vec3;
 
 mod counts;
 mod events;
 mod queue;
+mod reference;
+
 use counts::count_ray;
 pub use counts::{
     ray_ball_pairs, reference_ray_ball_pairs, start_counting, stop_counting, TraceCounts,
@@ -40,6 +42,7 @@ pub use counts::{
 pub use events::sweep_events;
 use queue::{add_work, Queue};
 pub use queue::{take_sweep_work, SweepWork};
+pub use reference::{ray_field, reference_closest_hit};
 
 /// Most secant steps per root; Illinois converges well before on smooth kernels.
 pub const MAX_SECANT_STEPS: usize = 24;
@@ -196,20 +199,6 @@ pub fn segment_bound<'b>(
     bound
 }
 
-/// The field along the ray at `t` from ray-local balls, one ball after another, with no shortcut:
-/// the slow twin of the sweep's sums (compared in the tests below).
-pub fn ray_field(kernel: Kernel, balls: &[RayBall], t: f32) -> f32 {
-    let mut sum = 0.0;
-    for b in balls {
-        let dt = t - b.center_t;
-        let q = (dt * dt + b.miss_sq) * b.inv_r2;
-        if q < 1.0 {
-            sum += b.strength * kernel.value(q);
-        }
-    }
-    sum
-}
-
 /// Whether the sweep refines the root it brackets (closest hit) or stops at the bracket (any hit,
 /// where the position does not matter).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -262,44 +251,6 @@ pub fn refine_root(
         gb = gc;
     }
     0.5 * (a + b)
-}
-
-/// Slow, obvious twin of [`closest_hit`] for tests: the brute-force field over all balls (with
-/// their maps, when `shapes` holds them) sampled at uniform steps of `step`, then bisection.
-/// Returns the first crossing in either direction.
-#[allow(clippy::too_many_arguments)]
-pub fn reference_closest_hit(
-    balls: &[Ball],
-    shapes: &[Ellipsoid],
-    kernel: Kernel,
-    threshold: f32,
-    ray: &Ray,
-    t_min: f32,
-    t_max: f32,
-    step: f32,
-) -> Option<f32> {
-    let g = |t: f32| brute_force_field(balls, shapes, kernel, ray.at(t)) - threshold;
-    let mut t0 = t_min;
-    let mut g0 = g(t0);
-    while t0 < t_max {
-        let t1 = (t0 + step).min(t_max);
-        let g1 = g(t1);
-        if (g0 > 0.0) != (g1 > 0.0) {
-            let (mut lo, mut hi) = (t0, t1);
-            for _ in 0..48 {
-                let mid = 0.5 * (lo + hi);
-                if (g(mid) > 0.0) == (g0 > 0.0) {
-                    lo = mid;
-                } else {
-                    hi = mid;
-                }
-            }
-            return Some(0.5 * (lo + hi));
-        }
-        t0 = t1;
-        g0 = g1;
-    }
-    None
 }
 
 // ---------------------------------------------------------------------------------------------

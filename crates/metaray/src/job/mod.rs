@@ -14,6 +14,7 @@
 //! balls, with that frame's camera.
 
 mod camera_track;
+mod lighting;
 mod resolve;
 mod sph;
 

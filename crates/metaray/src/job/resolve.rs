@@ -12,22 +12,19 @@ use crate::kernel::Kernel;
 use crate::model::BallSet;
 use crate::particles::input::with_memory_budget;
 use crate::particles::{colormap::Colormap, BallOptions, Format};
-use crate::scene::{Background, Demo, PointLight, SphereLight};
-use crate::scene::{Integrator, MaterialKind};
+use crate::scene::Demo;
+use crate::scene::MaterialKind;
 use crate::scene_file::SceneFile;
 use crate::sequence::{FrameRange, InputSequence};
-use crate::settings::{self, Kind, LightEntry, Settings};
+use crate::settings::{self, Kind, Settings};
 use glam::Vec3;
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
 
 /// `max_depth` under the path integrator unless given.
 pub const PATH_MAX_DEPTH: u32 = 8;
-
-/// The material settings of Whitted shading alone, refused under the path integrator.
-const WHITTED_ONLY: [&str; 5] = ["specular", "shininess", "ambient", "mirror", "transparency"];
 
 /// The fewest frames per second a job takes (one frame every 1000 s): below it a sequence's
 /// frame times, n / fps, leave any scene's scale.
@@ -142,7 +139,7 @@ impl Resolver {
         Ok(())
     }
 
-    fn origin(&self, name: &str) -> SettingOrigin {
+    pub(super) fn origin(&self, name: &str) -> SettingOrigin {
         self.origins
             .get(name)
             .cloned()
@@ -150,12 +147,12 @@ impl Resolver {
     }
 
     /// True when `name` was set (by the caller or the file).
-    fn is_set(&self, name: &str) -> bool {
+    pub(super) fn is_set(&self, name: &str) -> bool {
         self.origins.contains_key(name)
     }
 
     /// How an error's reason names another setting: by its key when a scene file gave it.
-    fn called(&self, name: &str) -> String {
+    pub(super) fn called(&self, name: &str) -> String {
         match self.origin(name) {
             SettingOrigin::SceneFile { key, .. } => key,
             SettingOrigin::Caller => name.to_string(),
@@ -163,7 +160,7 @@ impl Resolver {
     }
 
     /// The value of `name` as an error shows it (empty when unset).
-    fn shown(&self, name: &str) -> String {
+    pub(super) fn shown(&self, name: &str) -> String {
         self.values
             .value(name)
             .as_ref()
@@ -185,7 +182,7 @@ impl Resolver {
     }
 
     /// A named value: `lookup` of the name, or an error listing the known names.
-    fn named<T>(
+    pub(super) fn named<T>(
         &self,
         name: &'static str,
         value: Option<&String>,
@@ -681,296 +678,6 @@ impl RenderJob {
             ao_distance: Self::resolve_ao_distance(r)?,
             indirect_clamp: v.clamp,
         })
-    }
-
-    /// The `ao` buffer's reach, for the `ao` AOV or an EXR output (whose `AO` layer uses it).
-    fn resolve_ao_distance(r: &Resolver) -> Result<Option<f32>> {
-        let v = &r.values;
-        let exr = v.output.as_deref().is_some_and(|o| {
-            Path::new(o)
-                .extension()
-                .is_some_and(|e| e.eq_ignore_ascii_case("exr"))
-        });
-        if r.is_set("ao_distance") && v.aov.as_deref() != Some("ao") && !exr {
-            return Err(r.bad(
-                "ao_distance",
-                r.shown("ao_distance"),
-                "applies to the ao buffer (--aov ao) and an EXR output's AO layer",
-            ));
-        }
-        Ok(v.ao_distance)
-    }
-
-    /// The thin lens: an aperture under the path integrator alone, a focus distance with an
-    /// aperture alone.
-    fn resolve_lens(r: &Resolver) -> Result<crate::camera::Lens> {
-        let v = &r.values;
-        let aperture = v.aperture.unwrap_or(0.0);
-        if aperture > 0.0 && !matches!(Self::resolve_integrator(r)?, Integrator::Path { .. }) {
-            return Err(r.bad(
-                "aperture",
-                r.shown("aperture"),
-                "depth of field is the path integrator's (give integrator = \"path\")",
-            ));
-        }
-        if aperture == 0.0 && r.is_set("focus_distance") {
-            return Err(r.bad(
-                "focus_distance",
-                r.shown("focus_distance"),
-                "focuses a lens: give an aperture above 0 too",
-            ));
-        }
-        Ok(crate::camera::Lens {
-            aperture,
-            focus_distance: v.focus_distance,
-        })
-    }
-
-    /// The lights replacing the source's: `--light` positions and `[[lights]]` tables (a point
-    /// with `intensity`, or a sphere with `radius` and `radiance`), and `--sphere-light`s.
-    fn resolve_lights(r: &Resolver) -> Result<Option<(Vec<PointLight>, Vec<SphereLight>)>> {
-        let v = &r.values;
-        let entries = v.lights.as_deref().unwrap_or_default();
-        let flags = v.sphere_lights.as_deref().unwrap_or_default();
-        if entries.is_empty() && flags.is_empty() {
-            return Ok(None);
-        }
-        let is_sphere = |e: &LightEntry| matches!(e, LightEntry::Table(t) if t.radius.is_some() || t.radiance.is_some());
-        // n point lights share the energy of one: 1/√n each in the channel-wise norm.
-        let point_count = entries.iter().filter(|e| !is_sphere(e)).count();
-        let default = Vec3::splat(1.0 / (point_count.max(1) as f32).sqrt());
-        let (mut points, mut spheres) = (Vec::new(), Vec::new());
-        for entry in entries {
-            match entry {
-                LightEntry::Position(p) => points.push(PointLight {
-                    position: Vec3::from_array(*p),
-                    intensity: default,
-                }),
-                LightEntry::Table(t) if is_sphere(entry) => {
-                    let (Some(radius), Some(radiance)) = (t.radius, t.radiance) else {
-                        return Err(r.bad(
-                            "lights",
-                            Vec3::from_array(t.position),
-                            "a sphere light gives both radius and radiance",
-                        ));
-                    };
-                    if t.intensity.is_some() {
-                        return Err(r.bad(
-                            "lights",
-                            Vec3::from_array(t.position),
-                            "a light gives intensity (a point) or radius and radiance (a sphere), not both",
-                        ));
-                    }
-                    spheres.push(SphereLight {
-                        center: Vec3::from_array(t.position),
-                        radius,
-                        radiance: Vec3::from_array(radiance),
-                    });
-                }
-                LightEntry::Table(t) => points.push(PointLight {
-                    position: Vec3::from_array(t.position),
-                    intensity: t.intensity.map_or(default, Vec3::from_array),
-                }),
-            }
-        }
-        for &[x, y, z, radius, red, green, blue] in flags {
-            spheres.push(SphereLight {
-                center: Vec3::new(x, y, z),
-                radius,
-                radiance: Vec3::new(red, green, blue),
-            });
-        }
-        if let Some(l) = points.iter().find(|l| {
-            !(l.position.is_finite() && l.intensity.is_finite()) || l.intensity.min_element() < 0.0
-        }) {
-            return Err(r.bad(
-                "lights",
-                l.position,
-                "positions and intensities must be finite, intensities ≥ 0",
-            ));
-        }
-        let name = if flags.is_empty() {
-            "lights"
-        } else {
-            "sphere_lights"
-        };
-        if let Some(l) = spheres.iter().find(|l| {
-            !(l.center.is_finite() && l.radius.is_finite() && l.radiance.is_finite())
-                || l.radius <= 0.0
-                || l.radiance.min_element() < 0.0
-        }) {
-            return Err(r.bad(
-                name,
-                format!("{} radius {}", l.center, l.radius),
-                "a sphere light needs a finite centre, a radius > 0 and a radiance ≥ 0",
-            ));
-        }
-        if !spheres.is_empty() && !matches!(Self::resolve_integrator(r)?, Integrator::Path { .. }) {
-            return Err(r.bad(
-                name,
-                format!("{} radius {}", spheres[0].center, spheres[0].radius),
-                "sphere lights are the path integrator's (give integrator = \"path\")",
-            ));
-        }
-        Ok(Some((points, spheres)))
-    }
-
-    /// The environment: `--environment R,G,B|FILE`, `[environment] radiance` or `map`; `None`
-    /// leaves the background (the sky gradient or `background`).
-    fn resolve_environment(r: &Resolver) -> Result<Option<Background>> {
-        let v = &r.values;
-        let given: Vec<&str> = ["environment", "radiance", "environment_map"]
-            .into_iter()
-            .filter(|name| r.is_set(name))
-            .collect();
-        if given.len() > 1 {
-            return Err(r.bad(
-                given[1],
-                r.shown(given[1]),
-                format!(
-                    "conflicts with {}: give one environment",
-                    r.called(given[0])
-                ),
-            ));
-        }
-        if let Some(&name) = given.first() {
-            for other in ["background", "horizon", "zenith"] {
-                if r.is_set(other) {
-                    return Err(r.bad(
-                        other,
-                        r.shown(other),
-                        format!(
-                            "conflicts with the environment ({}): an environment is what rays that leave the scene see",
-                            r.called(name)
-                        ),
-                    ));
-                }
-            }
-        }
-        // A map that cannot be read is bad input, named by its setting.
-        let map = |name: &str, path: &Path| -> Result<Option<Background>> {
-            let map = crate::environment::EnvironmentMap::read(path).map_err(|e| {
-                let reason = match e {
-                    Error::Image { reason, .. } => reason,
-                    Error::Io { source, .. } => source.to_string(),
-                    other => other.to_string(),
-                };
-                r.bad(name, path.display(), reason)
-            })?;
-            Ok(Some(Background::Map(std::sync::Arc::new(map))))
-        };
-        if let Some(text) = &v.environment {
-            let numbers: Vec<&str> = text.split(',').map(str::trim).collect();
-            let looks_numeric = numbers.iter().all(|n| n.parse::<f32>().is_ok());
-            if !looks_numeric {
-                if text.is_empty() {
-                    return Err(r.bad("environment", "''", "give r,g,b or a map's file name"));
-                }
-                return map("environment", Path::new(text));
-            }
-            let c: Vec<f32> = numbers.iter().filter_map(|n| n.parse().ok()).collect();
-            if c.len() != 3 || c.iter().any(|x| !x.is_finite() || *x < 0.0) {
-                return Err(r.bad(
-                    "environment",
-                    text,
-                    "a radiance is three finite numbers ≥ 0",
-                ));
-            }
-            return Ok(Some(Background::Constant(Vec3::new(c[0], c[1], c[2]))));
-        }
-        if let Some(c) = v.radiance {
-            return Ok(Some(Background::Constant(Vec3::from_array(c))));
-        }
-        match &v.environment_map {
-            Some(path) => map("environment_map", path),
-            None => Ok(None),
-        }
-    }
-
-    /// The integrator, refusing the settings that do not apply to it: the Whitted material
-    /// keys under `path`, a seed under `whitted`.
-    fn resolve_integrator(r: &Resolver) -> Result<Integrator> {
-        let v = &r.values;
-        let seed = v.seed.unwrap_or(0);
-        let integrator = r
-            .named("integrator", v.integrator.as_ref(), |name| {
-                Integrator::from_name(name, seed)
-            })?
-            .unwrap_or_default();
-        match integrator {
-            Integrator::Path { .. } => {
-                let kind = r
-                    .named("material", v.material.as_ref(), MaterialKind::from_name)?
-                    .unwrap_or_default();
-                let applies = |name: &str| match name {
-                    "ior" => [MaterialKind::Glass, MaterialKind::Plastic].contains(&kind),
-                    "absorption" => kind == MaterialKind::Glass,
-                    _ => kind != MaterialKind::Diffuse,
-                };
-                for (name, materials) in [
-                    ("ior", "glass and plastic"),
-                    ("absorption", "glass"),
-                    ("roughness", "plastic, metal and glass"),
-                ] {
-                    if r.is_set(name) && !applies(name) {
-                        return Err(r.bad(
-                            name,
-                            r.shown(name),
-                            format!(
-                                "applies to {materials} only (the material is {})",
-                                MaterialKind::NAMES[kind as usize]
-                            ),
-                        ));
-                    }
-                }
-                if let Some(name) = WHITTED_ONLY.iter().find(|name| r.is_set(name)) {
-                    let value = r.shown(name);
-                    return Err(r.bad(
-                        name,
-                        value,
-                        "is a Whitted shading setting: with the path integrator the material's type decides how the balls scatter",
-                    ));
-                }
-            }
-            Integrator::Whitted
-                if ["material", "absorption", "roughness"]
-                    .iter()
-                    .any(|name| r.is_set(name)) =>
-            {
-                let name = ["material", "absorption", "roughness"]
-                    .into_iter()
-                    .find(|name| r.is_set(name))
-                    .expect("one is set");
-                return Err(r.bad(
-                    name,
-                    r.shown(name),
-                    "applies to the path integrator (Whitted shading takes transparency and ior)",
-                ));
-            }
-            Integrator::Whitted if r.is_set("clamp") => {
-                return Err(r.bad(
-                    "clamp",
-                    r.shown("clamp"),
-                    "clamps the path integrator's indirect light, and the integrator is whitted",
-                ));
-            }
-            Integrator::Whitted if r.is_set("ground_roughness") => {
-                return Err(r.bad(
-                    "ground_roughness",
-                    r.shown("ground_roughness"),
-                    "applies to the path integrator (Whitted's ground is a perfect mirror by its mirror)",
-                ));
-            }
-            Integrator::Whitted if r.is_set("seed") => {
-                return Err(r.bad(
-                    "seed",
-                    seed,
-                    "seeds the path integrator's samples, and the integrator is whitted",
-                ));
-            }
-            Integrator::Whitted => {}
-        }
-        Ok(integrator)
     }
 
     fn resolve_anisotropy(r: &Resolver) -> Result<Option<crate::anisotropy::AnisotropyParams>> {
