@@ -34,10 +34,13 @@ impl RenderJob {
 
     /// The thin lens: an aperture under the path integrator alone, a focus distance with an
     /// aperture alone.
-    pub(super) fn resolve_lens(r: &Resolver) -> Result<crate::camera::Lens> {
+    pub(super) fn resolve_lens(
+        r: &Resolver,
+        integrator: Integrator,
+    ) -> Result<crate::camera::Lens> {
         let v = &r.values;
         let aperture = v.aperture.unwrap_or(0.0);
-        if aperture > 0.0 && !matches!(Self::resolve_integrator(r)?, Integrator::Path { .. }) {
+        if aperture > 0.0 && !matches!(integrator, Integrator::Path { .. }) {
             return Err(r.bad(
                 "aperture",
                 r.shown("aperture"),
@@ -61,6 +64,7 @@ impl RenderJob {
     /// with `intensity`, or a sphere with `radius` and `radiance`), and `--sphere-light`s.
     pub(super) fn resolve_lights(
         r: &Resolver,
+        integrator: Integrator,
     ) -> Result<Option<(Vec<PointLight>, Vec<SphereLight>)>> {
         let v = &r.values;
         let entries = v.lights.as_deref().unwrap_or_default();
@@ -138,7 +142,7 @@ impl RenderJob {
                 "a sphere light needs a finite centre, a radius > 0 and a radiance ≥ 0",
             ));
         }
-        if !spheres.is_empty() && !matches!(Self::resolve_integrator(r)?, Integrator::Path { .. }) {
+        if !spheres.is_empty() && !matches!(integrator, Integrator::Path { .. }) {
             return Err(r.bad(
                 name,
                 format!("{} radius {}", spheres[0].center, spheres[0].radius),

@@ -615,7 +615,8 @@ impl RenderJob {
             threshold =
                 Some(sph.surface_threshold * super::rest_field(k, sph.support, sph.spacing));
         }
-        let lights = Self::resolve_lights(r)?;
+        let integrator = Self::resolve_integrator(r)?;
+        let lights = Self::resolve_lights(r, integrator)?;
         let environment = Self::resolve_environment(r)?;
         let ground = if v.no_ground == Some(true) {
             GroundChoice::Off
@@ -666,7 +667,7 @@ impl RenderJob {
             // `color_by` colors each ball; a single material color would hide it.
             ball_color: v.color.filter(|_| v.color_by.is_none()),
             anisotropy: Self::resolve_anisotropy(r)?,
-            integrator: Self::resolve_integrator(r)?,
+            integrator,
             material: PathMaterial {
                 kind: r
                     .named("material", v.material.as_ref(), MaterialKind::from_name)?
@@ -674,7 +675,7 @@ impl RenderJob {
                 absorption: v.absorption.map_or(Vec3::ZERO, Vec3::from_array),
                 roughness: v.roughness.unwrap_or(0.0),
             },
-            lens: Self::resolve_lens(r)?,
+            lens: Self::resolve_lens(r, integrator)?,
             ao_distance: Self::resolve_ao_distance(r)?,
             indirect_clamp: v.clamp,
         })
