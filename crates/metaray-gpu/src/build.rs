@@ -325,6 +325,7 @@ impl GpuBuilder {
                     on_device: true,
                     ..BuildStats::default()
                 },
+                wide: Default::default(),
             });
         }
         let mut tree = DeviceTree::new(ctx, n);
@@ -357,6 +358,7 @@ impl GpuBuilder {
             threshold,
             bounds,
             stats,
+            wide: Default::default(),
         })
     }
 }

@@ -24,17 +24,20 @@
 //! proves the field stays on the start side, so that a ray through N overlapping supports costs
 //! O(N log N) rather than a bound per event.
 
-use crate::bvh::{Bvh, BvhNode};
+use crate::bvh::wide::{Lanes4, RayLanes, Slot, WideNode};
+use crate::bvh::Bvh;
 use crate::geometry::Ray;
 use crate::kernel::Kernel;
 use crate::model::{field_sample, Ball, Ellipsoid, FieldSample};
 use glam::Vec3;
 
+mod active;
 mod counts;
 mod events;
 mod queue;
 mod reference;
 
+use active::ActiveSet;
 use counts::count_ray;
 pub use counts::{
     ray_ball_pairs, reference_ray_ball_pairs, start_counting, stop_counting, TraceCounts,
@@ -264,26 +267,14 @@ struct Chord {
     ball: RayBall,
 }
 
-/// A ball whose support holds the sweep's current position.
-#[derive(Clone, Copy)]
-struct Active {
-    ball: RayBall,
-    exit: f32,
-    /// The ball's next event: where its center projects while that sample is still ahead (it
-    /// lies inside the chord), then its exit.
-    next: f32,
-}
-
-impl Active {
-    /// The ball entered at `position`, whose chord ends at `exit`.
-    #[inline]
-    fn entered(ball: RayBall, position: f32, exit: f32) -> Active {
-        let next = if ball.center_t > position {
-            ball.center_t.min(exit)
-        } else {
-            exit
-        };
-        Active { ball, exit, next }
+/// The next event of a ball entered at `position`, whose chord ends at `exit`: where its
+/// center projects while that sample is still ahead (it lies inside the chord), then its exit.
+#[inline]
+fn first_event(ball: &RayBall, position: f32, exit: f32) -> f32 {
+    if ball.center_t > position {
+        ball.center_t.min(exit)
+    } else {
+        exit
     }
 }
 
@@ -310,9 +301,9 @@ pub const GALLOP_ACTIVE_INSIDE: usize = 16;
 /// Reused per thread: no allocation per ray.
 #[derive(Default)]
 struct SweepScratch {
-    nodes: Queue<u32>,
+    nodes: Queue<Slot>,
     pending: Queue<Chord>,
-    active: Vec<Active>,
+    active: ActiveSet,
 }
 
 thread_local! {
@@ -323,15 +314,19 @@ thread_local! {
 /// entered, and the active balls.
 struct Window<'a> {
     bvh: &'a Bvh,
+    /// The tree the sweep walks: the CPU's wide layout of `bvh`.
+    wide: &'a [WideNode],
     ray: &'a Ray,
+    /// The ray in four lanes, for the wide nodes' and the leaves' tests.
+    lanes: RayLanes,
     w0: f32,
     /// Where the sweep ends.
     w1: f32,
     /// The sweep's position: every event before it has been applied.
     position: f32,
-    nodes: &'a mut Queue<u32>,
+    nodes: &'a mut Queue<Slot>,
     pending: &'a mut Queue<Chord>,
-    active: &'a mut Vec<Active>,
+    active: &'a mut ActiveSet,
     leaf_visits: u64,
     work: SweepWork,
 }
@@ -340,14 +335,9 @@ impl Window<'_> {
     /// The next event: the nearest pending entry, center or exit.
     #[inline]
     fn next_event(&mut self) -> f32 {
-        let mut t = self.pending.nearest().map_or(f32::INFINITY, |p| p.0);
-        for a in self.active.iter() {
-            if a.next < t {
-                t = a.next;
-            }
-        }
+        let t = self.pending.nearest().map_or(f32::INFINITY, |p| p.0);
         self.work.active_reads += self.active.len() as u64;
-        t
+        t.min(self.active.next_event())
     }
 
     /// Opens every node the ray enters before the next event and returns that event: then every
@@ -361,22 +351,21 @@ impl Window<'_> {
     /// `until` when given; returns `te` as lowered.
     fn open_nodes(&mut self, mut te: f32, until: Option<f32>) -> f32 {
         let limit = |te: f32| until.unwrap_or(te);
-        while let Some((entry, index)) = self.nodes.nearest() {
+        while let Some((entry, slot)) = self.nodes.nearest() {
             if entry > limit(te) || entry >= self.w1 {
                 break;
             }
             self.work.queue_steps += self.nodes.pop().map_or(0, |(_, levels)| levels);
-            // Descend into the nearer child directly while it is due, as a depth-first
+            // Descend into the nearest child directly while it is due, as a depth-first
             // traversal would, instead of queueing it.
-            let mut index = index;
+            let mut slot = slot;
             loop {
-                let node = &self.bvh.nodes[index as usize];
-                if node.is_leaf() {
-                    self.open_leaf(node, &mut te);
+                if slot.is_leaf() {
+                    self.open_leaf(slot, &mut te);
                     break;
                 }
-                match self.queue_children(index, node) {
-                    Some((entry, near)) if entry <= limit(te) && entry < self.w1 => index = near,
+                match self.queue_children(slot.first) {
+                    Some((entry, near)) if entry <= limit(te) && entry < self.w1 => slot = near,
                     Some((entry, near)) => {
                         self.queue(entry, near);
                         break;
@@ -396,48 +385,60 @@ impl Window<'_> {
         while self.pending.nearest().is_some_and(|p| p.0 <= b) {
             let ((_, c), levels) = self.pending.pop().expect("checked");
             self.work.queue_steps += levels;
-            self.active
-                .push(Active::entered(c.ball, self.position, c.exit));
+            let next = first_event(&c.ball, self.position, c.exit);
+            self.active.push(c.ball, c.exit, next);
         }
     }
 
-    /// Queues the farther child the ray enters and returns the nearer one.
+    /// Tests the ray against the wide node's children at once, queues all it enters but the
+    /// nearest, and returns that one.
     #[inline]
-    fn queue_children(&mut self, index: u32, node: &BvhNode) -> Option<(f32, u32)> {
-        let (left, right) = (index + 1, node.first);
-        let entry_of = |child: u32| {
-            self.bvh.nodes[child as usize]
-                .ray_entry(self.ray, self.w0, self.w1)
-                .map(|entry| (entry, child))
-        };
-        match (entry_of(left), entry_of(right)) {
-            (Some(l), Some(r)) => {
-                let (near, far) = if l.0 <= r.0 { (l, r) } else { (r, l) };
-                self.queue(far.0, far.1);
-                Some(near)
-            }
-            (one, None) | (None, one) => one,
+    fn queue_children(&mut self, index: u32) -> Option<(f32, Slot)> {
+        let node = &self.wide[index as usize];
+        let (entered, enter) = node.entries(&self.lanes, self.w0, self.w1);
+        if entered == 0 {
+            return None;
         }
+        let enter = enter.to_array();
+        let mut nearest = entered.trailing_zeros() as usize;
+        let mut rest = entered & (entered - 1);
+        while rest != 0 {
+            let k = rest.trailing_zeros() as usize;
+            rest &= rest - 1;
+            let (near, far) = if enter[k] < enter[nearest] {
+                (k, nearest)
+            } else {
+                (nearest, k)
+            };
+            self.queue(enter[far], node.slot(far));
+            nearest = near;
+        }
+        Some((enter[nearest], node.slot(nearest)))
     }
 
     #[inline]
-    fn queue(&mut self, entry: f32, node: u32) {
-        self.work.queue_steps += self.nodes.push(entry, node);
+    fn queue(&mut self, entry: f32, slot: Slot) {
+        self.work.queue_steps += self.nodes.push(entry, slot);
     }
 
     /// Files the leaf's balls that the ray crosses in the window: active when the sweep is
-    /// already inside their support, pending otherwise.
-    fn open_leaf(&mut self, node: &BvhNode, te: &mut f32) {
+    /// already inside their support, pending otherwise. Spheres are tested four at a time.
+    fn open_leaf(&mut self, leaf: Slot, te: &mut f32) {
         self.leaf_visits += 1;
-        let balls = self.bvh.leaf_balls(node);
+        let first = leaf.first as usize;
+        let balls = &self.bvh.balls[first..first + leaf.count as usize];
         if self.bvh.shapes.is_empty() {
-            for ball in balls {
-                if let Some((center_t, miss_sq, half_chord)) = chord(ball, self.ray) {
-                    self.file(ball, center_t, miss_sq, half_chord, te);
+            for four in balls.chunks(4) {
+                let lanes = Lanes4::chords(four, &self.lanes);
+                let mut crossed = lanes.crossed;
+                while crossed != 0 {
+                    let j = crossed.trailing_zeros() as usize;
+                    crossed &= crossed - 1;
+                    let (center_t, miss_sq) = (lanes.center_t[j], lanes.miss_sq[j]);
+                    self.file(&four[j], center_t, miss_sq, lanes.half_chord(j), te);
                 }
             }
         } else {
-            let first = node.first as usize;
             let shapes = &self.bvh.shapes[first..first + balls.len()];
             for (ball, shape) in balls.iter().zip(shapes) {
                 if let Some((ray_ball, half_chord)) = ellipsoid_chord(ball, shape, self.ray) {
@@ -482,9 +483,9 @@ impl Window<'_> {
     fn file_chord(&mut self, enter: f32, exit: f32, ball: RayBall, te: &mut f32) {
         self.work.balls_filed += 1;
         if enter <= self.position {
-            let active = Active::entered(ball, self.position, exit);
-            *te = te.min(active.next);
-            self.active.push(active);
+            let next = first_event(&ball, self.position, exit);
+            *te = te.min(next);
+            self.active.push(ball, exit, next);
         } else {
             self.work.queue_steps += self.pending.push(enter, Chord { enter, exit, ball });
             *te = te.min(enter);
@@ -496,31 +497,13 @@ impl Window<'_> {
         while self.pending.nearest().is_some_and(|p| p.0 <= t) {
             let ((_, c), levels) = self.pending.pop().expect("checked");
             self.work.queue_steps += levels;
-            self.active.push(Active::entered(c.ball, c.enter, c.exit));
+            let next = first_event(&c.ball, c.enter, c.exit);
+            self.active.push(c.ball, c.exit, next);
         }
         self.work.active_reads += self.active.len() as u64;
-        self.active.retain_mut(|a| {
-            if a.next <= t {
-                a.next = a.exit;
-            }
-            a.exit > t
-        });
+        self.active.advance(t);
         self.position = t;
     }
-}
-
-/// The field minus the threshold at `t` from the balls whose supports hold the sweep's position,
-/// for the kernel `Kernel::ALL[K]` (a constant, so the kernel's `match` folds away).
-#[inline]
-fn active_excess<const K: usize>(threshold: f32, active: &[Active], t: f32) -> f32 {
-    let mut sum = 0.0;
-    for a in active {
-        let b = &a.ball;
-        let dt = t - b.center_t;
-        let q = (dt * dt + b.miss_sq) * b.inv_r2;
-        sum += b.strength * Kernel::ALL[K].value(q);
-    }
-    sum - threshold
 }
 
 struct Sweep<'a, const K: usize> {
@@ -530,13 +513,14 @@ struct Sweep<'a, const K: usize> {
     t_min: f32,
     t_max: f32,
     refine: Refine,
-    active: &'a [Active],
+    /// The balls whose supports hold the segment at hand.
+    active: &'a ActiveSet,
 }
 
 impl<const K: usize> Sweep<'_, K> {
     #[inline]
     fn excess(&self, t: f32) -> f32 {
-        active_excess::<K>(self.threshold, self.active, t)
+        self.active.field::<K>(t) - self.threshold
     }
 
     #[inline]
@@ -545,8 +529,7 @@ impl<const K: usize> Sweep<'_, K> {
     }
 
     fn segment_may_cross(&self, a: f32, b: f32) -> bool {
-        let balls = self.active.iter().map(|act| &act.ball);
-        let bound = segment_bound(Kernel::ALL[K], balls, a, b, self.starts_inside);
+        let bound = self.active.bound::<K>(a, b, self.starts_inside);
         if self.starts_inside {
             bound <= self.threshold
         } else {
@@ -651,7 +634,9 @@ fn sweep_hit_with<const K: usize>(
         scratch.active.clear();
         let mut window = Window {
             bvh,
+            wide: bvh.wide.get(&bvh.nodes),
             ray,
+            lanes: RayLanes::new(ray),
             w0: t_min,
             w1: t_max,
             position: t_min,
@@ -665,7 +650,7 @@ fn sweep_hit_with<const K: usize>(
             },
         };
         if let Some(entry) = root.ray_entry(ray, t_min, t_max) {
-            window.queue(entry, 0);
+            window.queue(entry, Slot::ROOT);
         }
         // The last event while the sweep is inside some support, with the field − threshold
         // there when it was sampled. The balls whose supports hold t_min are known once the
@@ -683,7 +668,7 @@ fn sweep_hit_with<const K: usize>(
             t_min,
             t_max,
             refine,
-            active: &[],
+            active: &ActiveSet::EMPTY,
         };
         let found = loop {
             let at_end = te >= window.w1;

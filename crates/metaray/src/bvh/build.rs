@@ -17,8 +17,9 @@ use std::time::Instant;
 pub const MAX_BINS: usize = 64;
 
 /// Bytes a build needs per ball at its peak: the ball (32), its build reference (32), its leaf
-/// reference (4) and its share of the nodes (two per leaf of a few balls, 32 each).
-pub const BUILD_BYTES_PER_BALL: u64 = 32 + 32 + 4 + 24;
+/// reference (4), its share of the nodes (two per leaf of a few balls, 32 each) and of the CPU
+/// tracer's wide nodes (one of 128 bytes per three leaves).
+pub const BUILD_BYTES_PER_BALL: u64 = 32 + 32 + 4 + 24 + 8;
 
 /// A serially built subtree with local indices, spliced in once by [`flatten`].
 #[derive(Default)]
@@ -120,7 +121,7 @@ pub fn build_shaped(
         shapes
     };
     let stats = BuildStats::measure(&nodes, balls.len(), [prepare_ms, build_ms, flatten_ms]);
-    Ok(Bvh {
+    let mut bvh = Bvh {
         nodes,
         input_index,
         balls,
@@ -129,7 +130,14 @@ pub fn build_shaped(
         threshold,
         bounds,
         stats,
-    })
+        wide: Default::default(),
+    };
+    // The CPU tracer's wide tree is part of the build's time and memory.
+    let collapse_start = Instant::now();
+    bvh.wide.get(&bvh.nodes);
+    bvh.stats.collapse_ms = ms_since(collapse_start);
+    bvh.stats.bytes += bvh.wide.bytes();
+    Ok(bvh)
 }
 
 /// Shrinks every box to the union of its ellipsoids' exact boxes (leaves, then their parents:

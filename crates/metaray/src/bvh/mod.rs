@@ -18,6 +18,7 @@
 mod build;
 mod stats;
 mod validate;
+pub mod wide;
 
 pub use build::{build, build_shaped};
 pub use build::{BUILD_BYTES_PER_BALL, MAX_BINS};
@@ -244,6 +245,8 @@ pub struct Bvh {
     pub bounds: Aabb,
     /// What the build produced and how long it took.
     pub stats: BuildStats,
+    /// The CPU tracer's 4-wide tree, derived from `nodes` ([`wide`]).
+    pub wide: wide::WideTree,
 }
 
 impl Bvh {

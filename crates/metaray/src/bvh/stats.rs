@@ -24,6 +24,8 @@ pub struct BuildStats {
     pub build_ms: f64,
     /// Milliseconds splicing the parallel parts into the flat array.
     pub flatten_ms: f64,
+    /// Milliseconds collapsing the binary tree into the CPU tracer's wide tree.
+    pub collapse_ms: f64,
     /// True when the GPU built the tree (`metaray-gpu`'s build), false for the CPU's.
     pub on_device: bool,
 }
@@ -31,7 +33,7 @@ pub struct BuildStats {
 impl BuildStats {
     /// Total build milliseconds.
     pub fn total_ms(&self) -> f64 {
-        self.prepare_ms + self.build_ms + self.flatten_ms
+        self.prepare_ms + self.build_ms + self.flatten_ms + self.collapse_ms
     }
 
     /// The counts and quality of a built tree's `nodes` over `balls` balls, with the build's

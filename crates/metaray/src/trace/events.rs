@@ -22,12 +22,15 @@ pub fn sweep_events(position: f32, chords: &[(f32, f32, RayBall)], count: usize)
         threshold: 0.5,
         bounds: Aabb::default(),
         stats: Default::default(),
+        wide: Default::default(),
     };
     let ray = Ray::new(Vec3::ZERO, Vec3::X);
     let (mut nodes, mut pending, mut active) = Default::default();
     let mut window = Window {
         bvh: &bvh,
+        wide: &[],
         ray: &ray,
+        lanes: crate::bvh::wide::RayLanes::new(&ray),
         w0: position,
         w1: f32::INFINITY,
         position,

@@ -5,7 +5,7 @@ use crate::random::SplitMix64;
 
 /// `count` random balls along a ray over [0, 4], all active from −1 to 10 (about a quarter
 /// negative).
-fn random_active(rng: &mut SplitMix64, count: usize) -> (Vec<RayBall>, Vec<Active>) {
+fn random_active(rng: &mut SplitMix64, count: usize) -> (Vec<RayBall>, ActiveSet) {
     let balls: Vec<RayBall> = (0..count)
         .map(|_| RayBall {
             center_t: rng.range(0.0, 4.0),
@@ -14,10 +14,10 @@ fn random_active(rng: &mut SplitMix64, count: usize) -> (Vec<RayBall>, Vec<Activ
             strength: rng.range(-0.3, 1.0),
         })
         .collect();
-    let active = balls
-        .iter()
-        .map(|&ball| Active::entered(ball, -1.0, 10.0))
-        .collect();
+    let mut active = ActiveSet::default();
+    for ball in &balls {
+        active.push(*ball, 10.0, first_event(ball, -1.0, 10.0));
+    }
     (balls, active)
 }
 
@@ -32,7 +32,7 @@ fn active_sums_match_the_ball_by_ball_field() {
             for _ in 0..50 {
                 let t = rng.range(-0.5, 4.5);
                 let slow = ray_field(kernel, &balls, t);
-                let fast = active_excess::<K>(0.25, &active, t) + 0.25;
+                let fast = active.field::<K>(t);
                 assert!((slow - fast).abs() <= 1e-5, "{kernel:?}: {slow} vs {fast}");
                 let (a, b) = (t, t + rng.range(0.0, 1.0));
                 for starts_inside in [false, true] {
@@ -48,18 +48,30 @@ fn active_sums_match_the_ball_by_ball_field() {
                             ball.strength * kernel.value((dt * dt + ball.miss_sq) * ball.inv_r2)
                         })
                         .sum();
-                    let sweep = Sweep::<K> {
-                        threshold: bound,
-                        starts_inside,
-                        tolerance: 1e-6,
-                        t_min: 0.0,
-                        t_max: 10.0,
-                        refine: Refine::Yes,
-                        active: &active,
-                    };
-                    // At a threshold equal to the bound, the test sits on its edge.
-                    let expected_cross = starts_inside;
-                    assert_eq!(sweep.segment_may_cross(a, b), expected_cross, "{kernel:?}");
+                    let cpu = segment_bound(kernel, balls.iter(), a, b, starts_inside);
+                    assert!((bound - cpu).abs() <= 1e-6, "{kernel:?}: {bound} vs {cpu}");
+                    let lanes = active.bound::<K>(a, b, starts_inside);
+                    assert!(
+                        (bound - lanes).abs() <= 1e-5,
+                        "{kernel:?}: {bound} vs {lanes}"
+                    );
+                    // Just past the bound on either side, the test answers each way.
+                    let margin = 1e-4 * (1.0 + bound.abs());
+                    for (threshold, crosses) in [
+                        (bound - margin, !starts_inside),
+                        (bound + margin, starts_inside),
+                    ] {
+                        let sweep = Sweep::<K> {
+                            threshold,
+                            starts_inside,
+                            tolerance: 1e-6,
+                            t_min: 0.0,
+                            t_max: 10.0,
+                            refine: Refine::Yes,
+                            active: &active,
+                        };
+                        assert_eq!(sweep.segment_may_cross(a, b), crosses, "{kernel:?}");
+                    }
                 }
             }
         }

@@ -1,0 +1,426 @@
+//! The CPU tracer's 4-wide tree, collapsed from the flat binary BVH every frame.
+//!
+//! The flat binary format ([`super::BvhNode`]) stays what the build produces and the GPU reads.
+//! The CPU's sweep instead walks this derived layout (Embree's BVH4, tinybvh's `BVH4_CPU`): each
+//! node holds up to four children's boxes, one SIMD vector per axis and corner, so one slab test
+//! ([`WideNode::entries`]) tests a ray against all four children at once. A binary tree of n
+//! leaves becomes about n/3 wide nodes, so a ray takes about half as many steps from the root to
+//! a leaf, and each step is one 4-lane test instead of two scalar ones. Leaves are the binary
+//! tree's leaves, unchanged: a slot names its first ball and its count in [`super::Bvh::balls`].
+//! The same lanes test four of a leaf's balls at once ([`Lanes4`]).
+
+use super::BvhNode;
+use crate::geometry::{Aabb, Ray};
+use crate::model::Ball;
+use glam::{Mat4, Vec3, Vec4};
+
+/// Children per wide node.
+pub const WIDTH: usize = 4;
+
+/// A child of a wide node (or the root): a wide node, or a leaf of the binary tree.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub struct Slot {
+    /// Interior: the wide node's index. Leaf: its first ball in `balls`.
+    pub first: u32,
+    /// 0 for a wide node; for a leaf its ball count (≥ 1).
+    pub count: u32,
+}
+
+impl Slot {
+    /// The tree's root (wide node 0).
+    pub const ROOT: Slot = Slot { first: 0, count: 0 };
+
+    /// True for a leaf.
+    #[inline]
+    pub fn is_leaf(self) -> bool {
+        self.count != 0
+    }
+}
+
+/// Up to four children: their boxes per axis (lane k is child k), and what each is.
+///
+/// 128 bytes, two cache lines: the six corner vectors, then the children.
+#[derive(Clone, Copy, Debug)]
+#[repr(C, align(64))]
+pub struct WideNode {
+    /// Lower corners: x, y and z of the four children.
+    pub lower: [Vec4; 3],
+    /// Upper corners.
+    pub upper: [Vec4; 3],
+    /// Interior child: its wide node. Leaf child: its first ball.
+    pub first: [u32; WIDTH],
+    /// 0 for an interior child, else the leaf's ball count.
+    pub count: [u16; WIDTH],
+    /// Bit k set when child k exists.
+    pub valid: u32,
+    _pad: u32,
+}
+
+impl WideNode {
+    const EMPTY: WideNode = WideNode {
+        lower: [Vec4::ZERO; 3],
+        upper: [Vec4::ZERO; 3],
+        first: [0; WIDTH],
+        count: [0; WIDTH],
+        valid: 0,
+        _pad: 0,
+    };
+
+    /// Child `k`.
+    #[inline]
+    pub fn slot(&self, k: usize) -> Slot {
+        Slot {
+            first: self.first[k],
+            count: u32::from(self.count[k]),
+        }
+    }
+
+    /// Child `k`'s box.
+    pub fn bounds(&self, k: usize) -> Aabb {
+        let corner = |c: &[Vec4; 3]| Vec3::new(c[0][k], c[1][k], c[2][k]);
+        Aabb::new(corner(&self.lower), corner(&self.upper))
+    }
+
+    /// The children `ray` enters inside `[t_min, t_max]` (bit k for child k) and where it enters
+    /// each: the slab test of [`Aabb::ray_interval`] in four lanes, the same arithmetic per lane.
+    #[inline]
+    pub fn entries(&self, ray: &RayLanes, t_min: f32, t_max: f32) -> (u32, Vec4) {
+        let t0x = (self.lower[0] - ray.origin[0]) * ray.inv_direction[0];
+        let t1x = (self.upper[0] - ray.origin[0]) * ray.inv_direction[0];
+        let t0y = (self.lower[1] - ray.origin[1]) * ray.inv_direction[1];
+        let t1y = (self.upper[1] - ray.origin[1]) * ray.inv_direction[1];
+        let t0z = (self.lower[2] - ray.origin[2]) * ray.inv_direction[2];
+        let t1z = (self.upper[2] - ray.origin[2]) * ray.inv_direction[2];
+        let enter = t0x
+            .min(t1x)
+            .max(t0y.min(t1y))
+            .max(t0z.min(t1z))
+            .max(Vec4::splat(t_min));
+        let exit = t0x
+            .max(t1x)
+            .min(t0y.max(t1y))
+            .min(t0z.max(t1z))
+            .min(Vec4::splat(t_max));
+        (enter.cmple(exit).bitmask() & self.valid, enter)
+    }
+
+    /// The children whose boxes hold `p` (bit k for child k).
+    #[inline]
+    pub fn holding(&self, p: Vec3) -> u32 {
+        let inside = |axis: usize, v: f32| {
+            let v = Vec4::splat(v);
+            self.lower[axis].cmple(v) & v.cmple(self.upper[axis])
+        };
+        (inside(0, p.x) & inside(1, p.y) & inside(2, p.z)).bitmask() & self.valid
+    }
+}
+
+/// A ray's origin and reciprocal direction, each component splat over four lanes.
+#[derive(Clone, Copy, Debug)]
+pub struct RayLanes {
+    origin: [Vec4; 3],
+    inv_direction: [Vec4; 3],
+    direction: [Vec4; 3],
+}
+
+impl RayLanes {
+    /// The lanes of `ray`.
+    #[inline]
+    pub fn new(ray: &Ray) -> RayLanes {
+        let splat = |v: glam::Vec3A| [Vec4::splat(v.x), Vec4::splat(v.y), Vec4::splat(v.z)];
+        RayLanes {
+            origin: splat(ray.origin_simd),
+            inv_direction: splat(ray.inv_direction),
+            direction: splat(ray.direction_simd),
+        }
+    }
+}
+
+/// Four balls' passages along one ray, lane j for ball j: what [`crate::trace`]'s scalar chord
+/// computes for one ball, in the same order of operations, so the results are the same bits.
+pub struct Lanes4 {
+    /// Bit j set when the ray passes inside ball j's support.
+    pub crossed: u32,
+    /// The parameter of each center's projection.
+    pub center_t: Vec4,
+    /// The squared distance from each center to the ray.
+    pub miss_sq: Vec4,
+    /// Each support radius squared.
+    pub r_sq: Vec4,
+}
+
+impl Lanes4 {
+    /// The passages of `balls` (1 to 4) along `ray`.
+    #[inline]
+    pub fn chords(balls: &[Ball], ray: &RayLanes) -> Lanes4 {
+        debug_assert!((1..=4).contains(&balls.len()));
+        let n = balls.len();
+        // Each ball's first 16 bytes are (center, support radius): four aligned loads and a
+        // transpose give the lanes (a missing ball repeats the last and is masked off).
+        let column = |j: usize| -> Vec4 {
+            let halves: &[Vec4; 2] = bytemuck::cast_ref(&balls[j.min(n - 1)]);
+            halves[0]
+        };
+        let rows = Mat4::from_cols(column(0), column(1), column(2), column(3)).transpose();
+        let to_x = rows.x_axis - ray.origin[0];
+        let to_y = rows.y_axis - ray.origin[1];
+        let to_z = rows.z_axis - ray.origin[2];
+        let [dx, dy, dz] = ray.direction;
+        let center_t = to_x * dx + to_y * dy + to_z * dz;
+        let px = to_x - dx * center_t;
+        let py = to_y - dy * center_t;
+        let pz = to_z - dz * center_t;
+        let miss_sq = px * px + py * py + pz * pz;
+        let r_sq = rows.w_axis * rows.w_axis;
+        let lanes = (1u32 << n) - 1;
+        let crossed = miss_sq.cmplt(r_sq).bitmask() & lanes;
+        Lanes4 {
+            crossed,
+            center_t,
+            miss_sq,
+            r_sq,
+        }
+    }
+
+    /// Half the chord of ball `j`, which the ray crosses.
+    #[inline]
+    pub fn half_chord(&self, j: usize) -> f32 {
+        (self.r_sq[j] - self.miss_sq[j]).sqrt()
+    }
+}
+
+/// The wide tree of a [`super::Bvh`], collapsed once: by the CPU build (and timed there), or on
+/// first use for a tree that came from elsewhere (the GPU's build), so that a tree only the GPU
+/// traces never pays for it.
+#[derive(Clone, Debug, Default)]
+pub struct WideTree(std::sync::OnceLock<Vec<WideNode>>);
+
+impl WideTree {
+    /// The wide nodes of the binary tree `nodes`, collapsing them on the first call.
+    #[inline]
+    pub fn get(&self, nodes: &[BvhNode]) -> &[WideNode] {
+        self.0.get_or_init(|| collapse(nodes))
+    }
+
+    /// Bytes of the wide nodes, once collapsed.
+    pub fn bytes(&self) -> usize {
+        self.0
+            .get()
+            .map_or(0, |w| std::mem::size_of_val(w.as_slice()))
+    }
+}
+
+/// The 4-wide tree of the binary tree `nodes` (depth-first, root at 0): wide node 0 is the root.
+/// Each wide node takes its binary node's two children and, while it has fewer than four, opens
+/// the interior child of the largest surface area (the greedy collapse of Embree and tinybvh).
+/// A tree whose root is a leaf becomes one wide node with that one child.
+pub fn collapse(nodes: &[BvhNode]) -> Vec<WideNode> {
+    let mut wide = Vec::with_capacity(nodes.len() / 3 + 1);
+    if !nodes.is_empty() {
+        collapse_into(nodes, 0, &mut wide);
+    }
+    wide
+}
+
+/// Appends the wide node of binary node `index` and its subtree; returns its index.
+fn collapse_into(nodes: &[BvhNode], index: u32, wide: &mut Vec<WideNode>) -> u32 {
+    let at = wide.len();
+    wide.push(WideNode::EMPTY);
+    let node = &nodes[index as usize];
+    let mut children = [index; WIDTH];
+    let mut n = 1;
+    if !node.is_leaf() {
+        children[0] = index + 1;
+        children[1] = node.first;
+        n = 2;
+        while n < WIDTH {
+            let widest = (0..n)
+                .filter(|&k| !nodes[children[k] as usize].is_leaf())
+                .max_by(|&a, &b| {
+                    let area = |k: usize| nodes[children[k] as usize].bounds().surface_area();
+                    area(a).total_cmp(&area(b))
+                });
+            let Some(k) = widest else { break };
+            let opened = &nodes[children[k] as usize];
+            children[n] = opened.first;
+            children[k] += 1;
+            n += 1;
+        }
+    }
+    let mut built = WideNode::EMPTY;
+    for (k, &child) in children[..n].iter().enumerate() {
+        let c = &nodes[child as usize];
+        for axis in 0..3 {
+            built.lower[axis][k] = c.bounds_min[axis];
+            built.upper[axis][k] = c.bounds_max[axis];
+        }
+        if c.is_leaf() {
+            built.first[k] = c.first;
+            built.count[k] = c.count as u16;
+        } else {
+            built.first[k] = collapse_into(nodes, child, wide);
+        }
+        built.valid |= 1 << k;
+    }
+    wide[at] = built;
+    at as u32
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::bvh::{build, BuildParams};
+    use crate::kernel::Kernel;
+    use crate::random::SplitMix64;
+
+    fn random_balls(rng: &mut SplitMix64, n: usize) -> Vec<Ball> {
+        (0..n)
+            .map(|_| {
+                let c = Vec3::new(
+                    rng.range(-3.0, 3.0),
+                    rng.range(-3.0, 3.0),
+                    rng.range(-3.0, 3.0),
+                );
+                Ball::new(c, rng.range(0.05, 0.6), 1.0)
+            })
+            .collect()
+    }
+
+    /// Every binary leaf appears once among the wide slots, with its box, and every wide
+    /// node's box holds its children's.
+    #[test]
+    fn the_collapse_keeps_every_leaf_and_box() {
+        let mut rng = SplitMix64(3);
+        for n in [1, 2, 5, 13, 200, 3000] {
+            let balls = random_balls(&mut rng, n);
+            let bvh = build(balls.clone(), Kernel::Wyvill, 0.5, &BuildParams::fast()).unwrap();
+            let wide = collapse(&bvh.nodes);
+            let mut leaves: Vec<(u32, u32, [f32; 6])> = Vec::new();
+            let mut stack = vec![0u32];
+            let mut visited = 0;
+            while let Some(index) = stack.pop() {
+                visited += 1;
+                let node = &wide[index as usize];
+                assert!(node.valid != 0 && node.valid < 1 << WIDTH);
+                for k in 0..WIDTH {
+                    if node.valid & (1 << k) == 0 {
+                        continue;
+                    }
+                    let slot = node.slot(k);
+                    let b = node.bounds(k);
+                    if slot.is_leaf() {
+                        let (lo, hi) = (b.min, b.max);
+                        leaves.push((slot.first, slot.count, [lo.x, lo.y, lo.z, hi.x, hi.y, hi.z]));
+                    } else {
+                        let child = &wide[slot.first as usize];
+                        for j in 0..WIDTH {
+                            if child.valid & (1 << j) != 0 {
+                                let cb = child.bounds(j);
+                                assert!(b.min.cmple(cb.min).all());
+                                assert!(cb.max.cmple(b.max).all());
+                            }
+                        }
+                        stack.push(slot.first);
+                    }
+                }
+            }
+            assert_eq!(visited, wide.len(), "{n} balls: every wide node is reached");
+            let mut expected: Vec<(u32, u32, [f32; 6])> = bvh
+                .nodes
+                .iter()
+                .filter(|node| node.is_leaf())
+                .map(|node| {
+                    let (lo, hi) = (node.bounds_min, node.bounds_max);
+                    (
+                        node.first,
+                        node.count,
+                        [lo[0], lo[1], lo[2], hi[0], hi[1], hi[2]],
+                    )
+                })
+                .collect();
+            expected.sort_by_key(|l| l.0);
+            leaves.sort_by_key(|l| l.0);
+            assert_eq!(leaves, expected, "{n} balls");
+            if n > 200 {
+                // Every wide node but the root is a slot, as is every leaf.
+                let slots = (wide.len() - 1 + leaves.len()) as f64;
+                let per_node = slots / wide.len() as f64;
+                assert!(per_node > 2.8, "{n} balls: {per_node} children per node");
+            }
+        }
+    }
+
+    /// The four-lane slab test gives, per child, what the scalar test gives on its box.
+    #[test]
+    fn the_lane_box_test_equals_the_box_test() {
+        let mut rng = SplitMix64(5);
+        let balls = random_balls(&mut rng, 400);
+        let bvh = build(balls.clone(), Kernel::Wyvill, 0.5, &BuildParams::fast()).unwrap();
+        let wide = collapse(&bvh.nodes);
+        for round in 0..300 {
+            let origin = Vec3::new(
+                rng.range(-5.0, 5.0),
+                rng.range(-5.0, 5.0),
+                rng.range(-5.0, 5.0),
+            );
+            let mut towards = Vec3::new(
+                rng.range(-1.0, 1.0),
+                rng.range(-1.0, 1.0),
+                rng.range(-1.0, 1.0),
+            );
+            if round % 7 == 0 {
+                towards.y = 0.0;
+            }
+            let ray = Ray::new(origin, towards);
+            let lanes = RayLanes::new(&ray);
+            for node in &wide {
+                let (hits, enter) = node.entries(&lanes, 0.25, 9.0);
+                for k in 0..WIDTH {
+                    if node.valid & (1 << k) == 0 {
+                        assert_eq!(hits & (1 << k), 0);
+                        continue;
+                    }
+                    let expected = node.bounds(k).ray_interval(&ray, 0.25, 9.0);
+                    let got = (hits & (1 << k) != 0).then(|| enter[k]);
+                    assert_eq!(got, expected.map(|e| e.0), "round {round} child {k}");
+                }
+                let p = origin + towards;
+                for k in 0..WIDTH {
+                    let holds = node.holding(p) & (1 << k) != 0;
+                    let valid = node.valid & (1 << k) != 0;
+                    assert_eq!(holds, valid && node.bounds(k).contains(p));
+                }
+            }
+        }
+    }
+
+    /// Four balls' lanes give the scalar chord's numbers to the bit.
+    #[test]
+    fn the_ball_lanes_equal_the_scalar_chords() {
+        let mut rng = SplitMix64(8);
+        for round in 0..500 {
+            let balls = random_balls(&mut rng, 1 + round % 4);
+            let origin = Vec3::new(
+                rng.range(-5.0, 5.0),
+                rng.range(-5.0, 5.0),
+                rng.range(-5.0, 5.0),
+            );
+            let ray = Ray::new(origin, -origin + Vec3::splat(rng.range(-1.0, 1.0)));
+            let lanes = Lanes4::chords(&balls, &RayLanes::new(&ray));
+            for (j, ball) in balls.iter().enumerate() {
+                let to_center = glam::Vec3A::from_array(ball.center) - ray.origin_simd;
+                let center_t = to_center.dot(ray.direction_simd);
+                let miss_sq = (to_center - ray.direction_simd * center_t).length_squared();
+                let r_sq = ball.support_radius * ball.support_radius;
+                assert_eq!(lanes.crossed & (1 << j) != 0, miss_sq < r_sq);
+                assert_eq!(lanes.center_t[j].to_bits(), center_t.to_bits());
+                assert_eq!(lanes.miss_sq[j].to_bits(), miss_sq.to_bits());
+                if miss_sq < r_sq {
+                    let half = (r_sq - miss_sq).sqrt();
+                    assert_eq!(lanes.half_chord(j).to_bits(), half.to_bits());
+                }
+            }
+            assert_eq!(lanes.crossed >> balls.len(), 0);
+        }
+    }
+}

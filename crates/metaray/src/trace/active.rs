@@ -1,0 +1,333 @@
+//! The sweep's active balls, four to a block of SIMD lanes.
+//!
+//! Between two events the sweep reads every active ball once for each sample of the field, for
+//! each bound over a segment, and to find the next event; in a dense fluid about 40 are active,
+//! so these loops are most of a ray's cost. Stored as blocks of four lanes per field (an
+//! array of structures of arrays), each loop runs a quarter of the iterations with one kernel
+//! evaluation for four balls ([`Lanes`]). The lanes of the last block past the set's length
+//! hold a neutral ball: zero strength and no event.
+
+use super::RayBall;
+use crate::kernel::Kernel;
+use glam::{BVec4A, Vec4};
+
+/// Four active balls, lane j for ball j.
+#[derive(Clone, Copy)]
+struct Block {
+    center_t: Vec4,
+    miss_sq: Vec4,
+    inv_r2: Vec4,
+    strength: Vec4,
+    exit: Vec4,
+    /// Each ball's next event: its center's projection while that is still ahead, then its
+    /// exit.
+    next: Vec4,
+}
+
+impl Block {
+    /// Four neutral balls: they add nothing and have no event.
+    const NEUTRAL: Block = Block {
+        center_t: Vec4::ZERO,
+        miss_sq: Vec4::ZERO,
+        inv_r2: Vec4::ZERO,
+        strength: Vec4::ZERO,
+        exit: Vec4::INFINITY,
+        next: Vec4::INFINITY,
+    };
+
+    #[inline]
+    fn set(&mut self, lane: usize, ball: RayBall, exit: f32, next: f32) {
+        self.center_t[lane] = ball.center_t;
+        self.miss_sq[lane] = ball.miss_sq;
+        self.inv_r2[lane] = ball.inv_r2;
+        self.strength[lane] = ball.strength;
+        self.exit[lane] = exit;
+        self.next[lane] = next;
+    }
+
+    #[inline]
+    fn ball(&self, lane: usize) -> RayBall {
+        RayBall {
+            center_t: self.center_t[lane],
+            miss_sq: self.miss_sq[lane],
+            inv_r2: self.inv_r2[lane],
+            strength: self.strength[lane],
+        }
+    }
+}
+
+/// The balls whose supports hold the sweep's position.
+#[derive(Default)]
+pub(super) struct ActiveSet {
+    blocks: Vec<Block>,
+    len: usize,
+}
+
+impl ActiveSet {
+    /// No balls.
+    pub(super) const EMPTY: ActiveSet = ActiveSet {
+        blocks: Vec::new(),
+        len: 0,
+    };
+
+    pub(super) fn clear(&mut self) {
+        self.blocks.clear();
+        self.len = 0;
+    }
+
+    #[inline]
+    pub(super) fn len(&self) -> usize {
+        self.len
+    }
+
+    #[inline]
+    pub(super) fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// Adds a ball whose chord ends at `exit` and whose next event is at `next`.
+    #[inline]
+    pub(super) fn push(&mut self, ball: RayBall, exit: f32, next: f32) {
+        if self.len % 4 == 0 {
+            self.blocks.push(Block::NEUTRAL);
+        }
+        let block = self.blocks.last_mut().expect("pushed");
+        block.set(self.len % 4, ball, exit, next);
+        self.len += 1;
+    }
+
+    /// The active balls (for the tests).
+    #[cfg(test)]
+    pub(super) fn balls(&self) -> impl Iterator<Item = RayBall> + '_ {
+        (0..self.len).map(|i| self.blocks[i / 4].ball(i % 4))
+    }
+
+    /// The nearest event of any active ball.
+    #[inline]
+    pub(super) fn next_event(&self) -> f32 {
+        let mut nearest = Vec4::INFINITY;
+        for block in &self.blocks {
+            nearest = nearest.min(block.next);
+        }
+        nearest.min_element()
+    }
+
+    /// Applies the events at `t`: a center passed makes the exit the ball's next event, and the
+    /// balls whose chords end by `t` leave (the last ball takes a leaving one's place).
+    #[inline]
+    pub(super) fn advance(&mut self, t: f32) {
+        let t4 = Vec4::splat(t);
+        let mut leaving = false;
+        for block in &mut self.blocks {
+            block.next = Vec4::select(block.next.cmple(t4), block.exit, block.next);
+            leaving |= block.exit.cmple(t4).any();
+        }
+        if leaving {
+            self.remove_left(t4);
+        }
+    }
+
+    /// Drops the balls whose chords end by `t` (the neutral lanes never do: they exit at
+    /// infinity).
+    fn remove_left(&mut self, t4: Vec4) {
+        let mut b = 0;
+        while b < self.blocks.len() {
+            let leaving = self.blocks[b].exit.cmple(t4).bitmask();
+            if leaving == 0 {
+                b += 1;
+                continue;
+            }
+            let lane = leaving.trailing_zeros() as usize;
+            let last = self.len - 1;
+            let tail = &self.blocks[last / 4];
+            let (ball, exit, next) = (
+                tail.ball(last % 4),
+                tail.exit[last % 4],
+                tail.next[last % 4],
+            );
+            self.blocks[b].set(lane, ball, exit, next);
+            if last % 4 == 0 {
+                self.blocks.pop();
+            } else {
+                let neutral = Block::NEUTRAL;
+                let tail = &mut self.blocks[last / 4];
+                tail.set(last % 4, neutral.ball(0), f32::INFINITY, f32::INFINITY);
+            }
+            self.len = last;
+        }
+    }
+
+    /// The field at `t` from the active balls, for the kernel `Kernel::ALL[K]`.
+    #[inline]
+    pub(super) fn field<const K: usize>(&self, t: f32) -> f32 {
+        let t4 = Vec4::splat(t);
+        let mut sum = Vec4::ZERO;
+        for block in &self.blocks {
+            let dt = t4 - block.center_t;
+            let q = (dt * dt + block.miss_sq) * block.inv_r2;
+            sum += block.strength * Lanes::value::<K>(q);
+        }
+        sum.element_sum()
+    }
+
+    /// The field's bound over `[a, b]` from the active balls, as [`super::segment_bound`] computes
+    /// it ball by ball: from outside the most it can be, from inside the least.
+    #[inline]
+    pub(super) fn bound<const K: usize>(&self, a: f32, b: f32, starts_inside: bool) -> f32 {
+        let (a4, b4) = (Vec4::splat(a), Vec4::splat(b));
+        let inside = BVec4A::splat(starts_inside);
+        let mut sum = Vec4::ZERO;
+        for block in &self.blocks {
+            let c = block.center_t;
+            let positive = block.strength.cmpgt(Vec4::ZERO);
+            // The ball at its nearest point of the segment where it raises the bound, at the
+            // farthest where it lowers it.
+            let towards_max = positive ^ inside;
+            let nearest = c.clamp(a4, b4) - c;
+            let farthest = (a4 - c).abs().max((b4 - c).abs());
+            let dt = Vec4::select(towards_max, nearest, farthest);
+            let q = (dt * dt + block.miss_sq) * block.inv_r2;
+            sum += block.strength * Lanes::value::<K>(q);
+        }
+        sum.element_sum()
+    }
+}
+
+/// Kernels evaluated on four values of `q` at once.
+pub struct Lanes;
+
+impl Lanes {
+    /// `Kernel::ALL[K].value` of each lane: the same polynomials, zero where `q ≥ 1`.
+    #[inline]
+    pub fn value<const K: usize>(q: Vec4) -> Vec4 {
+        let value = match Kernel::ALL[K] {
+            Kernel::Povray => {
+                let u = Vec4::ONE - q;
+                u * u
+            }
+            Kernel::Wyvill => {
+                Vec4::ONE
+                    + q * (Vec4::splat(-22.0 / 9.0)
+                        + q * (Vec4::splat(17.0 / 9.0) - q * Vec4::splat(4.0 / 9.0)))
+            }
+            Kernel::Wendland => {
+                let x = sqrt(q.min(Vec4::ONE));
+                let u = Vec4::ONE - x;
+                let u3 = u * u * u;
+                u3 * u * (Vec4::splat(4.0) * x + Vec4::ONE)
+            }
+            Kernel::Cubic => {
+                let x = sqrt(q.min(Vec4::ONE));
+                let inner = Vec4::ONE - Vec4::splat(6.0) * q + Vec4::splat(6.0) * q * x;
+                let u = Vec4::ONE - x;
+                let outer = Vec4::splat(2.0) * u * u * u;
+                Vec4::select(x.cmplt(Vec4::splat(0.5)), inner, outer)
+            }
+        };
+        Vec4::select(q.cmplt(Vec4::ONE), value, Vec4::ZERO)
+    }
+}
+
+/// The square root of each lane (the optimiser makes it one `sqrtps`; glam has no lane-wise
+/// root, and the crate takes no `unsafe` for the intrinsic).
+#[inline]
+fn sqrt(v: Vec4) -> Vec4 {
+    Vec4::from_array(v.to_array().map(f32::sqrt))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::random::SplitMix64;
+
+    /// The lanes give each kernel's scalar value, over and past the support.
+    #[test]
+    fn lane_kernels_equal_the_scalar_kernels() {
+        fn check<const K: usize>(rng: &mut SplitMix64) {
+            let kernel = Kernel::ALL[K];
+            for _ in 0..5000 {
+                let q = Vec4::from_array([(); 4].map(|_| rng.range(0.0, 1.3)));
+                let lanes = Lanes::value::<K>(q);
+                for j in 0..4 {
+                    let scalar = kernel.value(q[j]);
+                    assert!(
+                        (lanes[j] - scalar).abs() <= 1e-6,
+                        "{kernel:?} at q = {}: {} vs {scalar}",
+                        q[j],
+                        lanes[j]
+                    );
+                }
+            }
+            assert_eq!(Lanes::value::<K>(Vec4::ONE), Vec4::ZERO);
+            assert_eq!(Lanes::value::<K>(Vec4::ZERO), Vec4::ONE);
+        }
+        let mut rng = SplitMix64(21);
+        check::<0>(&mut rng);
+        check::<1>(&mut rng);
+        check::<2>(&mut rng);
+        check::<3>(&mut rng);
+    }
+
+    /// Pushes and removals keep the set equal to a plain list under the same events.
+    #[test]
+    fn the_blocks_follow_a_plain_list() {
+        let mut rng = SplitMix64(4);
+        let mut set = ActiveSet::default();
+        let mut list: Vec<(RayBall, f32, f32)> = Vec::new();
+        let mut t = 0.0;
+        for round in 0..3000 {
+            if rng.next_u64() % 3 != 0 {
+                let ball = RayBall {
+                    center_t: t + rng.range(-0.5, 1.0),
+                    miss_sq: rng.range(0.0, 0.5),
+                    inv_r2: rng.range(0.5, 2.0),
+                    strength: rng.range(-0.5, 1.0),
+                };
+                let exit = t + rng.range(0.01, 2.0);
+                let next = if ball.center_t > t {
+                    ball.center_t.min(exit)
+                } else {
+                    exit
+                };
+                set.push(ball, exit, next);
+                list.push((ball, exit, next));
+            } else {
+                let nearest = list.iter().map(|e| e.2).fold(f32::INFINITY, f32::min);
+                assert_eq!(set.next_event(), nearest, "round {round}");
+                if nearest.is_finite() {
+                    t = nearest;
+                    set.advance(t);
+                    for e in &mut list {
+                        if e.2 <= t {
+                            e.2 = e.1;
+                        }
+                    }
+                    // The set's order: the last ball takes each leaving one's place.
+                    let mut i = 0;
+                    while i < list.len() {
+                        if list[i].1 <= t {
+                            list.swap_remove(i);
+                        } else {
+                            i += 1;
+                        }
+                    }
+                }
+            }
+            assert_eq!(set.len(), list.len());
+            let balls: Vec<(f32, f32)> = set.balls().map(|b| (b.center_t, b.strength)).collect();
+            let expected: Vec<(f32, f32)> =
+                list.iter().map(|e| (e.0.center_t, e.0.strength)).collect();
+            assert_eq!(balls, expected, "round {round}");
+            let field = set.field::<0>(t + 0.1);
+            let slow: f32 = list
+                .iter()
+                .map(|e| {
+                    let dt = t + 0.1 - e.0.center_t;
+                    e.0.strength * Kernel::Povray.value((dt * dt + e.0.miss_sq) * e.0.inv_r2)
+                })
+                .sum();
+            let close = (field - slow).abs() <= 1e-5 * (1.0 + slow.abs());
+            assert!(close, "round {round}: {field} vs {slow}");
+        }
+    }
+}
