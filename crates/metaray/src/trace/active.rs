@@ -57,10 +57,18 @@ impl Block {
 }
 
 /// The balls whose supports hold the sweep's position.
-#[derive(Default)]
 pub(super) struct ActiveSet {
     blocks: Vec<Block>,
     len: usize,
+    /// The nearest `next` of any ball, kept as balls come and go so that finding the next
+    /// event reads no block.
+    nearest: f32,
+}
+
+impl Default for ActiveSet {
+    fn default() -> Self {
+        ActiveSet::EMPTY
+    }
 }
 
 impl ActiveSet {
@@ -68,11 +76,13 @@ impl ActiveSet {
     pub(super) const EMPTY: ActiveSet = ActiveSet {
         blocks: Vec::new(),
         len: 0,
+        nearest: f32::INFINITY,
     };
 
     pub(super) fn clear(&mut self) {
         self.blocks.clear();
         self.len = 0;
+        self.nearest = f32::INFINITY;
     }
 
     #[inline]
@@ -94,6 +104,7 @@ impl ActiveSet {
         let block = self.blocks.last_mut().expect("pushed");
         block.set(self.len % 4, ball, exit, next);
         self.len += 1;
+        self.nearest = self.nearest.min(next);
     }
 
     /// The active balls (for the tests).
@@ -105,11 +116,7 @@ impl ActiveSet {
     /// The nearest event of any active ball.
     #[inline]
     pub(super) fn next_event(&self) -> f32 {
-        let mut nearest = Vec4::INFINITY;
-        for block in &self.blocks {
-            nearest = nearest.min(block.next);
-        }
-        nearest.min_element()
+        self.nearest
     }
 
     /// Applies the events at `t`: a center passed makes the exit the ball's next event, and the
@@ -118,10 +125,14 @@ impl ActiveSet {
     pub(super) fn advance(&mut self, t: f32) {
         let t4 = Vec4::splat(t);
         let mut leaving = false;
+        let mut nearest = Vec4::INFINITY;
         for block in &mut self.blocks {
             block.next = Vec4::select(block.next.cmple(t4), block.exit, block.next);
-            leaving |= block.exit.cmple(t4).any();
+            let left = block.exit.cmple(t4);
+            leaving |= left.any();
+            nearest = nearest.min(Vec4::select(left, Vec4::INFINITY, block.next));
         }
+        self.nearest = nearest.min_element();
         if leaving {
             self.remove_left(t4);
         }
