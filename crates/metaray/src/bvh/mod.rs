@@ -263,13 +263,31 @@ impl Bvh {
     }
 
     /// Calls `f` with the index in `balls` of every ball whose support holds `p` (each once:
-    /// every ball is in one leaf).
+    /// every ball is in one leaf). The walk is on the wide tree, four boxes per test.
     pub fn for_each_ball_at(&self, p: Vec3, mut f: impl FnMut(u32)) {
-        self.for_each_leaf_where(
-            |bounds| bounds.contains(p),
-            |leaf| {
-                for (k, b) in self.leaf_balls(leaf).iter().enumerate() {
-                    let index = leaf.first + k as u32;
+        let wide = self.wide.get(&self.nodes);
+        if wide.is_empty() {
+            return;
+        }
+        // At most three children queued per level, and the collapse keeps the binary depth's
+        // bound on its levels.
+        let mut stack = [0u32; 3 * MAX_DEPTH + 1];
+        let mut size = 1;
+        while size > 0 {
+            size -= 1;
+            let node = &wide[stack[size] as usize];
+            let mut holding = node.holding(p);
+            while holding != 0 {
+                let k = holding.trailing_zeros() as usize;
+                holding &= holding - 1;
+                let slot = node.slot(k);
+                if !slot.is_leaf() {
+                    stack[size] = slot.first;
+                    size += 1;
+                    continue;
+                }
+                for index in slot.first..slot.first + slot.count {
+                    let b = &self.balls[index as usize];
                     let inside = match self.shapes.get(index as usize) {
                         Some(shape) => shape.q(p - b.center()) < 1.0,
                         None => {
@@ -280,8 +298,8 @@ impl Bvh {
                         f(index);
                     }
                 }
-            },
-        );
+            }
+        }
     }
 
     /// Depth first, every leaf whose box and whose ancestors' boxes pass `enters`.
