@@ -142,11 +142,11 @@ pub struct Lanes4 {
     /// Bit j set when the ray passes inside ball j's support.
     pub crossed: u32,
     /// The parameter of each center's projection.
-    pub center_t: Vec4,
+    pub center_t: [f32; 4],
     /// The squared distance from each center to the ray.
-    pub miss_sq: Vec4,
+    pub miss_sq: [f32; 4],
     /// Each support radius squared.
-    pub r_sq: Vec4,
+    pub r_sq: [f32; 4],
 }
 
 impl Lanes4 {
@@ -174,11 +174,12 @@ impl Lanes4 {
         let r_sq = rows.w_axis * rows.w_axis;
         let lanes = (1u32 << n) - 1;
         let crossed = miss_sq.cmplt(r_sq).bitmask() & lanes;
+        // Arrays, not vectors, for the per-lane reads: glam's lane index is a jump table.
         Lanes4 {
             crossed,
-            center_t,
-            miss_sq,
-            r_sq,
+            center_t: center_t.to_array(),
+            miss_sq: miss_sq.to_array(),
+            r_sq: r_sq.to_array(),
         }
     }
 

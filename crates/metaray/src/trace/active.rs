@@ -12,27 +12,31 @@ use crate::kernel::Kernel;
 use glam::{BVec4A, Vec4};
 
 /// Four active balls, lane j for ball j.
+///
+/// Plain arrays, loaded into SIMD vectors by the loops: glam's lane index is a `match`, which
+/// compiles to a jump table that mispredicts when the lane varies.
 #[derive(Clone, Copy)]
+#[repr(C, align(16))]
 struct Block {
-    center_t: Vec4,
-    miss_sq: Vec4,
-    inv_r2: Vec4,
-    strength: Vec4,
-    exit: Vec4,
+    center_t: [f32; 4],
+    miss_sq: [f32; 4],
+    inv_r2: [f32; 4],
+    strength: [f32; 4],
+    exit: [f32; 4],
     /// Each ball's next event: its center's projection while that is still ahead, then its
     /// exit.
-    next: Vec4,
+    next: [f32; 4],
 }
 
 impl Block {
     /// Four neutral balls: they add nothing and have no event.
     const NEUTRAL: Block = Block {
-        center_t: Vec4::ZERO,
-        miss_sq: Vec4::ZERO,
-        inv_r2: Vec4::ZERO,
-        strength: Vec4::ZERO,
-        exit: Vec4::INFINITY,
-        next: Vec4::INFINITY,
+        center_t: [0.0; 4],
+        miss_sq: [0.0; 4],
+        inv_r2: [0.0; 4],
+        strength: [0.0; 4],
+        exit: [f32::INFINITY; 4],
+        next: [f32::INFINITY; 4],
     };
 
     #[inline]
@@ -127,10 +131,12 @@ impl ActiveSet {
         let mut leaving = false;
         let mut nearest = Vec4::INFINITY;
         for block in &mut self.blocks {
-            block.next = Vec4::select(block.next.cmple(t4), block.exit, block.next);
-            let left = block.exit.cmple(t4);
+            let (exit, next) = (Vec4::from_array(block.exit), Vec4::from_array(block.next));
+            let next = Vec4::select(next.cmple(t4), exit, next);
+            block.next = next.to_array();
+            let left = exit.cmple(t4);
             leaving |= left.any();
-            nearest = nearest.min(Vec4::select(left, Vec4::INFINITY, block.next));
+            nearest = nearest.min(Vec4::select(left, Vec4::INFINITY, next));
         }
         self.nearest = nearest.min_element();
         if leaving {
@@ -143,7 +149,7 @@ impl ActiveSet {
     fn remove_left(&mut self, t4: Vec4) {
         let mut b = 0;
         while b < self.blocks.len() {
-            let leaving = self.blocks[b].exit.cmple(t4).bitmask();
+            let leaving = Vec4::from_array(self.blocks[b].exit).cmple(t4).bitmask();
             if leaving == 0 {
                 b += 1;
                 continue;
@@ -174,9 +180,9 @@ impl ActiveSet {
         let t4 = Vec4::splat(t);
         let mut sum = Vec4::ZERO;
         for block in &self.blocks {
-            let dt = t4 - block.center_t;
-            let q = (dt * dt + block.miss_sq) * block.inv_r2;
-            sum += block.strength * Lanes::value::<K>(q);
+            let dt = t4 - Vec4::from_array(block.center_t);
+            let q = (dt * dt + Vec4::from_array(block.miss_sq)) * Vec4::from_array(block.inv_r2);
+            sum += Vec4::from_array(block.strength) * Lanes::value::<K>(q);
         }
         sum.element_sum()
     }
@@ -189,16 +195,17 @@ impl ActiveSet {
         let inside = BVec4A::splat(starts_inside);
         let mut sum = Vec4::ZERO;
         for block in &self.blocks {
-            let c = block.center_t;
-            let positive = block.strength.cmpgt(Vec4::ZERO);
+            let c = Vec4::from_array(block.center_t);
+            let strength = Vec4::from_array(block.strength);
+            let positive = strength.cmpgt(Vec4::ZERO);
             // The ball at its nearest point of the segment where it raises the bound, at the
             // farthest where it lowers it.
             let towards_max = positive ^ inside;
             let nearest = c.clamp(a4, b4) - c;
             let farthest = (a4 - c).abs().max((b4 - c).abs());
             let dt = Vec4::select(towards_max, nearest, farthest);
-            let q = (dt * dt + block.miss_sq) * block.inv_r2;
-            sum += block.strength * Lanes::value::<K>(q);
+            let q = (dt * dt + Vec4::from_array(block.miss_sq)) * Vec4::from_array(block.inv_r2);
+            sum += strength * Lanes::value::<K>(q);
         }
         sum.element_sum()
     }
