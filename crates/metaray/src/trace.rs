@@ -18,11 +18,11 @@
 //! no earlier than its leaf's box). The search stops at the first crossing, so a ray reads the
 //! balls before its hit and the nodes around them, not whole leaves' neighbourhoods as the paper's
 //! per-leaf duplicates make it do. The WGSL twin in `metaray-gpu` follows the same steps in fixed
-//! arrays ([`SWEEP_NODES`], [`SWEEP_PENDING`]), where the CPU keeps heaps. Where more than
-//! [`GALLOP_ACTIVE`] supports overlap ([`GALLOP_ACTIVE_INSIDE`] for a ray that starts inside),
-//! the CPU also gallops: one bound over a stretch of many events, whose length doubles while it
-//! proves the field stays on the start side, so that a ray through N overlapping supports costs
-//! O(N log N) rather than a bound per event.
+//! arrays ([`SWEEP_NODES`], [`SWEEP_PENDING`]), where the CPU keeps heaps. The CPU also
+//! gallops: one bound over a stretch of many events, whose length doubles while it proves the
+//! field stays on the start side, so that a ray through N overlapping supports costs
+//! O(N log N) rather than a bound per event. It walks a 4-wide tree derived from the flat one
+//! ([`crate::bvh::wide`]) and keeps its active balls in blocks of four SIMD lanes.
 
 use crate::bvh::wide::{Lanes4, RayLanes, Slot, WideNode};
 use crate::bvh::Bvh;
@@ -285,18 +285,6 @@ fn first_event(ball: &RayBall, position: f32, exit: f32) -> f32 {
 pub const SWEEP_NODES: usize = 32;
 /// See [`SWEEP_NODES`].
 pub const SWEEP_PENDING: usize = 32;
-
-/// Active balls past which the CPU's sweep gallops: a step then spans several events when the
-/// segment's bound over them all proves that the field stays on the start side. Below it (dense
-/// fluids hold about 40) the sweep steps from event to event as its WGSL twin does.
-pub const GALLOP_ACTIVE: usize = 64;
-
-/// [`GALLOP_ACTIVE`] for rays that start inside the surface (refracted rays in water): inside
-/// a dense fluid the field stays above the threshold over long stretches of 20–60 active
-/// supports, where one lower bound clears many events. On the SPlisHSPlasH frame as water
-/// (320×240, depth 6) 16 traced in 2.2 s against 3.6 s at 64 (8: 2.1–2.3 s, 4: 2.5 s, 32:
-/// 2.7 s); for rays from outside, lowering it changed nothing beyond the noise.
-pub const GALLOP_ACTIVE_INSIDE: usize = 16;
 
 /// Reused per thread: no allocation per ray.
 #[derive(Default)]
@@ -658,8 +646,9 @@ fn sweep_hit_with<const K: usize>(
         let mut te = window.open_until_next_event();
         let mut previous: Option<(f32, Option<f32>)> =
             (!window.active.is_empty()).then_some((t_min, None));
-        // The length a galloping step tries next (see GALLOP_ACTIVE).
+        // The length a galloping step tries next, and whether the last try failed.
         let mut gallop: Option<f32> = None;
+        let mut gallop_failed = false;
         // The sweep's settings; each segment takes the active balls of its moment.
         let settings = Sweep::<K> {
             threshold,
@@ -678,16 +667,12 @@ fn sweep_hit_with<const K: usize>(
             if te == f32::INFINITY {
                 break None;
             }
-            // Where more supports overlap than GALLOP_ACTIVE, a step spans as many events as
-            // one bound can clear: the reach doubles while the bound proves the field stays on
-            // the start side, so N overlapping supports cost O(N log N) samples of the bound
-            // rather than one per event.
-            let gallop_above = if starts_inside {
-                GALLOP_ACTIVE_INSIDE
-            } else {
-                GALLOP_ACTIVE
-            };
-            if window.active.len() > gallop_above && !at_end {
+            // A step spans as many events as one bound can clear: the reach doubles while the
+            // bound proves the field stays on the start side, so N overlapping supports cost
+            // O(N log N) samples of the bound rather than one per event.
+            // After a failed try the next step goes event by event, so that the sweep advances
+            // even where events lie closer together than the shortest reach.
+            if !window.active.is_empty() && !at_end && !gallop_failed {
                 if let Some((a, _)) = previous {
                     let reach = *gallop.get_or_insert((te - a).max(tolerance));
                     let b = (a + reach).min(window.w1);
@@ -706,11 +691,13 @@ fn sweep_hit_with<const K: usize>(
                             continue;
                         }
                         gallop = Some((0.25 * reach).max(tolerance));
+                        gallop_failed = true;
                         te = window.open_until_next_event();
                         continue;
                     }
                 }
             }
+            gallop_failed = false;
             if !window.active.is_empty() {
                 let sweep = Sweep {
                     active: window.active,

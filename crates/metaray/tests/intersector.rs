@@ -46,16 +46,15 @@ fn fast_intersector_agrees_with_reference_on_random_scenes() {
     );
 }
 
-/// Scenes where a ray crosses more supports than `GALLOP_ACTIVE`, so that the CPU sweep's
-/// galloping steps (one bound over many events) are taken, against the same dense stepping.
+/// Scenes where a ray crosses hundreds of supports at once, so that the CPU sweep's galloping
+/// steps (one bound over many events) span long stretches, against the same dense stepping.
 #[test]
 fn galloping_sweep_agrees_with_reference_where_many_supports_overlap() {
-    use metaray::trace::GALLOP_ACTIVE;
     let mut total = Agreement::default();
     for seed in 0..8u64 {
         let mut rng = SplitMix64(seed * 104_729 + 3);
         let kernel = Kernel::ALL[seed as usize % 4];
-        let count = 3 * GALLOP_ACTIVE + (seed as usize * 37) % 200;
+        let count = 192 + (seed as usize * 37) % 200;
         let balls = random_balls(&mut rng, count, 3.0, 2.0, 4.0, 0.1);
         // A threshold the overlap reaches only well inside the cluster.
         let threshold = 0.05 * count as f32;
