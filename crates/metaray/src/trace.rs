@@ -352,7 +352,7 @@ impl Window<'_> {
                     self.open_leaf(slot, &mut te);
                     break;
                 }
-                match self.queue_children(slot.first) {
+                match self.queue_children(slot.first, &mut te, until) {
                     Some((entry, near)) if entry <= limit(te) && entry < self.w1 => slot = near,
                     Some((entry, near)) => {
                         self.queue(entry, near);
@@ -378,16 +378,34 @@ impl Window<'_> {
         }
     }
 
-    /// Tests the ray against the wide node's children at once, queues all it enters but the
+    /// Tests the ray against the wide node's children at once, opens the leaves among them
+    /// that are due (entered before `te`, or `until`), queues the others it enters but the
     /// nearest, and returns that one.
     #[inline]
-    fn queue_children(&mut self, index: u32) -> Option<(f32, Slot)> {
-        let node = &self.wide[index as usize];
-        let (entered, enter) = node.entries(&self.lanes, self.w0, self.w1);
+    fn queue_children(
+        &mut self,
+        index: u32,
+        te: &mut f32,
+        until: Option<f32>,
+    ) -> Option<(f32, Slot)> {
+        let wide = self.wide;
+        let node = &wide[index as usize];
+        let (mut entered, enter) = node.entries(&self.lanes, self.w0, self.w1);
+        let enter = enter.to_array();
+        // A due leaf is opened at once rather than queued and popped: filing its balls early
+        // is harmless (the pending queue orders them), and it lowers `te` for the rest.
+        let mut leaves = entered & node.leaves;
+        while leaves != 0 {
+            let k = leaves.trailing_zeros() as usize;
+            leaves &= leaves - 1;
+            if enter[k] <= until.unwrap_or(*te) && enter[k] < self.w1 {
+                self.open_leaf(node.slot(k), te);
+                entered &= !(1 << k);
+            }
+        }
         if entered == 0 {
             return None;
         }
-        let enter = enter.to_array();
         let mut nearest = entered.trailing_zeros() as usize;
         let mut rest = entered & (entered - 1);
         while rest != 0 {

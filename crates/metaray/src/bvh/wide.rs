@@ -53,7 +53,8 @@ pub struct WideNode {
     pub count: [u16; WIDTH],
     /// Bit k set when child k exists.
     pub valid: u32,
-    _pad: u32,
+    /// Bit k set when child k is a leaf.
+    pub leaves: u32,
 }
 
 impl WideNode {
@@ -63,7 +64,7 @@ impl WideNode {
         first: [0; WIDTH],
         count: [0; WIDTH],
         valid: 0,
-        _pad: 0,
+        leaves: 0,
     };
 
     /// Child `k`.
@@ -258,6 +259,7 @@ fn collapse_into(nodes: &[BvhNode], index: u32, wide: &mut Vec<WideNode>) -> u32
         if c.is_leaf() {
             built.first[k] = c.first;
             built.count[k] = c.count as u16;
+            built.leaves |= 1 << k;
         } else {
             built.first[k] = collapse_into(nodes, child, wide);
         }
