@@ -24,7 +24,7 @@
 //! O(N log N) rather than a bound per event. It walks a 4-wide tree derived from the flat one
 //! ([`crate::bvh::wide`]) and keeps its active balls in blocks of four SIMD lanes.
 
-use crate::bvh::wide::{Lanes4, RayLanes, Slot, WideNode};
+use crate::bvh::wide::{EllipsoidLanes4, Lanes4, RayLanes, Slot, WideNode};
 use crate::bvh::Bvh;
 use crate::geometry::Ray;
 use crate::kernel::Kernel;
@@ -304,7 +304,6 @@ struct Window<'a> {
     bvh: &'a Bvh,
     /// The tree the sweep walks: the CPU's wide layout of `bvh`.
     wide: &'a [WideNode],
-    ray: &'a Ray,
     /// The ray in four lanes, for the wide nodes' and the leaves' tests.
     lanes: RayLanes,
     w0: f32,
@@ -446,14 +445,22 @@ impl Window<'_> {
             }
         } else {
             let shapes = &self.bvh.shapes[first..first + balls.len()];
-            for (ball, shape) in balls.iter().zip(shapes) {
-                if let Some((ray_ball, half_chord)) = ellipsoid_chord(ball, shape, self.ray) {
-                    let (enter, exit) = (
-                        ray_ball.center_t - half_chord,
-                        ray_ball.center_t + half_chord,
-                    );
+            for (four, shapes) in balls.chunks(4).zip(shapes.chunks(4)) {
+                let lanes = EllipsoidLanes4::chords(four, shapes, &self.lanes);
+                let mut crossed = lanes.crossed;
+                while crossed != 0 {
+                    let j = crossed.trailing_zeros() as usize;
+                    crossed &= crossed - 1;
+                    let (center_t, miss_sq, inv_r2, half_chord) = lanes.along(j);
+                    let (enter, exit) = (center_t - half_chord, center_t + half_chord);
                     if self.holds_chord(enter, exit) {
-                        self.file_chord(enter, exit, ray_ball, te);
+                        let ball = RayBall {
+                            center_t,
+                            miss_sq,
+                            inv_r2,
+                            strength: four[j].strength,
+                        };
+                        self.file_chord(enter, exit, ball, te);
                     }
                 }
             }
@@ -641,7 +648,6 @@ fn sweep_hit_with<const K: usize>(
         let mut window = Window {
             bvh,
             wide: bvh.wide.get(&bvh.nodes),
-            ray,
             lanes: RayLanes::new(ray),
             w0: t_min,
             w1: t_max,

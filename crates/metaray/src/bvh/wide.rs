@@ -11,7 +11,7 @@
 
 use super::BvhNode;
 use crate::geometry::{Aabb, Ray};
-use crate::model::Ball;
+use crate::model::{Ball, Ellipsoid};
 use glam::{Mat4, Vec3, Vec4};
 
 /// Children per wide node.
@@ -188,6 +188,67 @@ impl Lanes4 {
     #[inline]
     pub fn half_chord(&self, j: usize) -> f32 {
         (self.r_sq[j] - self.miss_sq[j]).sqrt()
+    }
+}
+
+/// Four ellipsoidal balls' supports along one ray, lane j for ball j: what
+/// [`Ellipsoid::along`] computes for one ball, in the same order of operations.
+pub struct EllipsoidLanes4 {
+    /// Bit j set when the ray passes inside ball j's support.
+    pub crossed: u32,
+    /// Where each ball's squared local distance is least.
+    pub center_t: [f32; 4],
+    /// That least squared local distance.
+    pub least: [f32; 4],
+    /// `|M·d|²` of each ball.
+    pub inv_r2: [f32; 4],
+}
+
+impl EllipsoidLanes4 {
+    /// The supports of `balls` (1 to 4) with their maps `shapes` along `ray`.
+    #[inline]
+    pub fn chords(balls: &[Ball], shapes: &[Ellipsoid], ray: &RayLanes) -> EllipsoidLanes4 {
+        debug_assert!((1..=4).contains(&balls.len()) && shapes.len() == balls.len());
+        let n = balls.len();
+        // Gathered lane by lane (a missing ball repeats the last and is masked off).
+        let lanes = |f: &dyn Fn(usize) -> f32| {
+            Vec4::new(
+                f(0),
+                f((1).min(n - 1)),
+                f((2).min(n - 1)),
+                f((3).min(n - 1)),
+            )
+        };
+        let offset = |axis: usize| ray.origin[axis] - lanes(&|j| balls[j].center[axis]);
+        let (ox, oy, oz) = (offset(0), offset(1), offset(2));
+        let [dx, dy, dz] = ray.direction;
+        let mut u = [Vec4::ZERO; 3];
+        let mut v = [Vec4::ZERO; 3];
+        for row in 0..3 {
+            let m = |col: usize| lanes(&|j| shapes[j].to_unit[row][col]);
+            let (m0, m1, m2) = (m(0), m(1), m(2));
+            u[row] = m0 * ox + m1 * oy + m2 * oz;
+            v[row] = m0 * dx + m1 * dy + m2 * dz;
+        }
+        let inv_r2 = v[0] * v[0] + v[1] * v[1] + v[2] * v[2];
+        let center_t = -(u[0] * v[0] + u[1] * v[1] + u[2] * v[2]) / inv_r2;
+        let w = [0, 1, 2].map(|row| u[row] + v[row] * center_t);
+        let least = w[0] * w[0] + w[1] * w[1] + w[2] * w[2];
+        let crossed = least.cmplt(Vec4::ONE).bitmask() & ((1u32 << n) - 1);
+        EllipsoidLanes4 {
+            crossed,
+            center_t: center_t.to_array(),
+            least: least.to_array(),
+            inv_r2: inv_r2.to_array(),
+        }
+    }
+
+    /// Ball `j`, which the ray crosses, as the sweep files it, and half its chord.
+    #[inline]
+    pub fn along(&self, j: usize) -> (f32, f32, f32, f32) {
+        let (least, inv_r2) = (self.least[j], self.inv_r2[j]);
+        let half_chord = ((1.0 - least) / inv_r2).sqrt();
+        (self.center_t[j], least / inv_r2, inv_r2, half_chord)
     }
 }
 
@@ -395,6 +456,58 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// Four ellipsoids' lanes give `Ellipsoid::along`'s numbers to the bit.
+    #[test]
+    fn the_ellipsoid_lanes_equal_the_scalar_supports() {
+        let mut rng = SplitMix64(12);
+        let mut crossed = 0;
+        for round in 0..2000 {
+            let balls = random_balls(&mut rng, 1 + round % 4);
+            let shapes: Vec<Ellipsoid> = balls
+                .iter()
+                .map(|ball| {
+                    let axis = Vec3::new(
+                        rng.range(-1.0, 1.0),
+                        rng.range(-1.0, 1.0),
+                        rng.range(-1.0, 1.0),
+                    );
+                    let rotation = glam::Quat::from_axis_angle(
+                        axis.try_normalize().unwrap_or(Vec3::X),
+                        rng.range(0.0, 6.0),
+                    );
+                    let scales = Vec3::new(
+                        rng.range(0.3, 2.0),
+                        rng.range(0.3, 2.0),
+                        rng.range(0.3, 2.0),
+                    );
+                    Ellipsoid::new(ball.support_radius, scales, rotation)
+                })
+                .collect();
+            let origin = Vec3::new(
+                rng.range(-5.0, 5.0),
+                rng.range(-5.0, 5.0),
+                rng.range(-5.0, 5.0),
+            );
+            let towards = balls[0].center() + Vec3::splat(rng.range(-0.5, 0.5)) - origin;
+            let ray = Ray::new(origin, towards);
+            let lanes = EllipsoidLanes4::chords(&balls, &shapes, &RayLanes::new(&ray));
+            for (j, (ball, shape)) in balls.iter().zip(&shapes).enumerate() {
+                let along = shape.along(ball.center(), ray.origin, ray.direction);
+                let hit = along.half_chord > 0.0;
+                assert_eq!(lanes.crossed & (1 << j) != 0, hit, "round {round} ball {j}");
+                if hit {
+                    crossed += 1;
+                    let (center_t, miss_sq, inv_r2, half) = lanes.along(j);
+                    assert_eq!(center_t.to_bits(), along.center_t.to_bits());
+                    assert_eq!(miss_sq.to_bits(), along.miss_sq.to_bits());
+                    assert_eq!(inv_r2.to_bits(), along.inv_r2.to_bits());
+                    assert_eq!(half.to_bits(), along.half_chord.to_bits());
+                }
+            }
+        }
+        assert!(crossed > 1000, "{crossed} crossings");
     }
 
     /// Four balls' lanes give the scalar chord's numbers to the bit.

@@ -29,7 +29,6 @@ pub fn sweep_events(position: f32, chords: &[(f32, f32, RayBall)], count: usize)
     let mut window = Window {
         bvh: &bvh,
         wide: &[],
-        ray: &ray,
         lanes: crate::bvh::wide::RayLanes::new(&ray),
         w0: position,
         w1: f32::INFINITY,
