@@ -357,7 +357,7 @@ pub fn run(args: BenchArgs) -> Result<(), Failure> {
         args.repeats
     );
     println!();
-    println!("| balls | build ms | prepare / recurse / flatten ms (last run) | nodes | depth | SAH cost | MiB | Embree 3 ms (bare boxes) |");
+    println!("| balls | build ms | prepare / recurse / flatten / wide collapse ms (last run) | nodes | depth | SAH cost | MiB | Embree 3 ms (bare boxes) |");
     println!("|---:|---:|---|---:|---:|---:|---:|---:|");
     let dir = tempfile_dir()?;
     for &count in &args.sizes {
@@ -378,11 +378,12 @@ pub fn run(args: BenchArgs) -> Result<(), Failure> {
             None => "–".to_string(),
         };
         println!(
-            "| {count} | {:.2} | {:.1} / {:.1} / {:.1} | {} | {} | {:.1} | {:.1} | {embree} |",
+            "| {count} | {:.2} | {:.1} / {:.1} / {:.1} / {:.1} | {} | {} | {:.1} | {:.1} | {embree} |",
             median(times),
             s.prepare_ms,
             s.build_ms,
             s.flatten_ms,
+            s.collapse_ms,
             s.nodes,
             s.depth,
             s.sah_cost,
