@@ -323,7 +323,6 @@ impl Window<'_> {
     #[inline]
     fn next_event(&mut self) -> f32 {
         let t = self.pending.nearest().map_or(f32::INFINITY, |p| p.0);
-        self.work.active_reads += self.active.len() as u64;
         t.min(self.active.next_event())
     }
 
@@ -435,53 +434,43 @@ impl Window<'_> {
         if self.bvh.shapes.is_empty() {
             for four in balls.chunks(4) {
                 let lanes = Lanes4::chords(four, &self.lanes);
-                let mut crossed = lanes.crossed;
-                while crossed != 0 {
-                    let j = crossed.trailing_zeros() as usize;
-                    crossed &= crossed - 1;
-                    let (center_t, miss_sq) = (lanes.center_t[j], lanes.miss_sq[j]);
-                    self.file(&four[j], center_t, miss_sq, lanes.half_chord(j), te);
-                }
+                self.file_crossed(four, lanes.crossed, |j| lanes.along(j), te);
             }
         } else {
             let shapes = &self.bvh.shapes[first..first + balls.len()];
             for (four, shapes) in balls.chunks(4).zip(shapes.chunks(4)) {
                 let lanes = EllipsoidLanes4::chords(four, shapes, &self.lanes);
-                let mut crossed = lanes.crossed;
-                while crossed != 0 {
-                    let j = crossed.trailing_zeros() as usize;
-                    crossed &= crossed - 1;
-                    let (center_t, miss_sq, inv_r2, half_chord) = lanes.along(j);
-                    let (enter, exit) = (center_t - half_chord, center_t + half_chord);
-                    if self.holds_chord(enter, exit) {
-                        let ball = RayBall {
-                            center_t,
-                            miss_sq,
-                            inv_r2,
-                            strength: four[j].strength,
-                        };
-                        self.file_chord(enter, exit, ball, te);
-                    }
-                }
+                self.file_crossed(four, lanes.crossed, |j| lanes.along(j), te);
             }
         }
     }
 
-    /// Files one ball the ray crosses: active, pending, or nothing when its chord lies outside
-    /// the window or behind the position.
+    /// Files the balls of `four` whose bits `crossed` holds, each given by `along` as
+    /// `(center_t, miss_sq, inv_r2, half chord)`: nothing when its chord lies outside the window
+    /// or behind the position.
     #[inline]
-    fn file(&mut self, ball: &Ball, center_t: f32, miss_sq: f32, half_chord: f32, te: &mut f32) {
-        let (enter, exit) = (center_t - half_chord, center_t + half_chord);
-        if !self.holds_chord(enter, exit) {
-            return;
+    fn file_crossed(
+        &mut self,
+        four: &[Ball],
+        mut crossed: u32,
+        along: impl Fn(usize) -> (f32, f32, f32, f32),
+        te: &mut f32,
+    ) {
+        while crossed != 0 {
+            let j = crossed.trailing_zeros() as usize;
+            crossed &= crossed - 1;
+            let (center_t, miss_sq, inv_r2, half_chord) = along(j);
+            let (enter, exit) = (center_t - half_chord, center_t + half_chord);
+            if self.holds_chord(enter, exit) {
+                let ball = RayBall {
+                    center_t,
+                    miss_sq,
+                    inv_r2,
+                    strength: four[j].strength,
+                };
+                self.file_chord(enter, exit, ball, te);
+            }
         }
-        let ball = RayBall {
-            center_t,
-            miss_sq,
-            inv_r2: 1.0 / (ball.support_radius * ball.support_radius),
-            strength: ball.strength,
-        };
-        self.file_chord(enter, exit, ball, te);
     }
 
     /// Whether a chord reaches past the position and into the window.

@@ -53,7 +53,7 @@ pub struct WideNode {
     pub count: [u16; WIDTH],
     /// Bit k set when child k exists.
     pub valid: u32,
-    /// Bit k set when child k is a leaf.
+    /// Bit k set when child k is a leaf (`count[k] != 0`, kept as a mask for the traversal).
     pub leaves: u32,
 }
 
@@ -184,10 +184,17 @@ impl Lanes4 {
         }
     }
 
-    /// Half the chord of ball `j`, which the ray crosses.
+    /// Ball `j`, which the ray crosses, as the sweep files it: `(center_t, miss_sq, 1/R²,
+    /// half its chord)`, as [`EllipsoidLanes4::along`] gives it for an ellipsoid.
     #[inline]
-    pub fn half_chord(&self, j: usize) -> f32 {
-        (self.r_sq[j] - self.miss_sq[j]).sqrt()
+    pub fn along(&self, j: usize) -> (f32, f32, f32, f32) {
+        let (r_sq, miss_sq) = (self.r_sq[j], self.miss_sq[j]);
+        (
+            self.center_t[j],
+            miss_sq,
+            1.0 / r_sq,
+            (r_sq - miss_sq).sqrt(),
+        )
     }
 }
 
@@ -210,22 +217,13 @@ impl EllipsoidLanes4 {
     pub fn chords(balls: &[Ball], shapes: &[Ellipsoid], ray: &RayLanes) -> EllipsoidLanes4 {
         debug_assert!((1..=4).contains(&balls.len()) && shapes.len() == balls.len());
         let n = balls.len();
-        // Gathered lane by lane (a missing ball repeats the last and is masked off).
-        let lanes = |f: &dyn Fn(usize) -> f32| {
-            Vec4::new(
-                f(0),
-                f((1).min(n - 1)),
-                f((2).min(n - 1)),
-                f((3).min(n - 1)),
-            )
-        };
-        let offset = |axis: usize| ray.origin[axis] - lanes(&|j| balls[j].center[axis]);
+        let offset = |axis: usize| ray.origin[axis] - gather(n, |j| balls[j].center[axis]);
         let (ox, oy, oz) = (offset(0), offset(1), offset(2));
         let [dx, dy, dz] = ray.direction;
         let mut u = [Vec4::ZERO; 3];
         let mut v = [Vec4::ZERO; 3];
         for row in 0..3 {
-            let m = |col: usize| lanes(&|j| shapes[j].to_unit[row][col]);
+            let m = |col: usize| gather(n, |j| shapes[j].to_unit[row][col]);
             let (m0, m1, m2) = (m(0), m(1), m(2));
             u[row] = m0 * ox + m1 * oy + m2 * oz;
             v[row] = m0 * dx + m1 * dy + m2 * dz;
@@ -243,13 +241,21 @@ impl EllipsoidLanes4 {
         }
     }
 
-    /// Ball `j`, which the ray crosses, as the sweep files it, and half its chord.
+    /// Ball `j`, which the ray crosses, as the sweep files it: `(center_t, miss_sq, inv_r2,
+    /// half its chord)`.
     #[inline]
     pub fn along(&self, j: usize) -> (f32, f32, f32, f32) {
         let (least, inv_r2) = (self.least[j], self.inv_r2[j]);
         let half_chord = ((1.0 - least) / inv_r2).sqrt();
         (self.center_t[j], least / inv_r2, inv_r2, half_chord)
     }
+}
+
+/// `f` of lanes 0 to 3, gathered one by one, where a lane past `n` repeats the last (its ball is
+/// masked off).
+#[inline]
+fn gather(n: usize, f: impl Fn(usize) -> f32) -> Vec4 {
+    Vec4::new(f(0), f(1.min(n - 1)), f(2.min(n - 1)), f(3.min(n - 1)))
 }
 
 /// The wide tree of a [`super::Bvh`], collapsed once: by the CPU build (and timed there), or on
@@ -533,7 +539,9 @@ mod tests {
                 assert_eq!(lanes.miss_sq[j].to_bits(), miss_sq.to_bits());
                 if miss_sq < r_sq {
                     let half = (r_sq - miss_sq).sqrt();
-                    assert_eq!(lanes.half_chord(j).to_bits(), half.to_bits());
+                    let (_, _, inv_r2, half_chord) = lanes.along(j);
+                    assert_eq!(half_chord.to_bits(), half.to_bits());
+                    assert_eq!(inv_r2.to_bits(), (1.0 / r_sq).to_bits());
                 }
             }
             assert_eq!(lanes.crossed >> balls.len(), 0);

@@ -49,6 +49,13 @@ impl Block {
         self.next[lane] = next;
     }
 
+    /// Makes lane `lane` neutral.
+    #[inline]
+    fn clear(&mut self, lane: usize) {
+        let neutral = Block::NEUTRAL;
+        self.set(lane, neutral.ball(lane), f32::INFINITY, f32::INFINITY);
+    }
+
     #[inline]
     fn ball(&self, lane: usize) -> RayBall {
         RayBall {
@@ -166,9 +173,7 @@ impl ActiveSet {
             if last % 4 == 0 {
                 self.blocks.pop();
             } else {
-                let neutral = Block::NEUTRAL;
-                let tail = &mut self.blocks[last / 4];
-                tail.set(last % 4, neutral.ball(0), f32::INFINITY, f32::INFINITY);
+                self.blocks[last / 4].clear(last % 4);
             }
             self.len = last;
         }

@@ -121,7 +121,8 @@ pub struct SweepWork {
     pub queue_steps: u64,
     /// Balls filed: each a (ray, ball) pair read.
     pub balls_filed: u64,
-    /// Active balls read to find the next event or drop the balls left (one each per event).
+    /// Active balls read to apply an event (one each per event) and by galloping bounds (the
+    /// nearest event of the active set is kept, not searched).
     pub active_reads: u64,
     /// Rays swept.
     pub rays: u64,
