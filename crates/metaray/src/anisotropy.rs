@@ -13,15 +13,15 @@
 //! semi-axes are R·sₖ for the ball's support radius R; the strength is not scaled. A particle with
 //! fewer than N_ε neighbours stays isotropic. Its centre moves to (1 − λ)·xᵢ + λ·x̄ᵢ.
 //!
-//! The neighbours are found on a uniform grid of cells half the largest radius wide, the
-//! particles sorted by cell ([`NeighbourGrid`]), cell by cell in parallel. A BVH point query, the
+//! The neighbours are found in columns along x of a uniform grid over y and z, the particles
+//! sorted by column and x ([`NeighbourGrid`]), column by column in parallel. A BVH point query, the
 //! first way, finds the supports that hold a particle rather than the particles within its own
 //! radius (the same only where all radii are equal) and took twice as long on a million
 //! particles. The tests compare the grid with a brute-force twin.
 
 use crate::error::{Error, Result};
 use crate::model::{symmetric_eigen, Ball, Ellipsoid};
-use glam::{Mat3, Vec3};
+use glam::{Mat3, Vec3, Vec4};
 use rayon::prelude::*;
 
 /// How the kernels are stretched; the defaults are Yu & Turk's.
@@ -169,23 +169,27 @@ fn neighbourhoods(balls: &[Ball], radii: &[f32]) -> Vec<Neighbourhood> {
     }
     let most = radii.iter().fold(0.0f32, |most, &r| most.max(r));
     let centers: Vec<Vec3> = balls.iter().map(Ball::center).collect();
-    // A little wider than the largest radius: a neighbour then lies at most CELLS_PER_RADIUS
-    // cells away whatever the rounding of its cell's coordinates.
-    let cell = most * 1.001 / CELLS_PER_RADIUS as f32;
-    NeighbourGrid::new(&centers, cell).neighbourhoods(radii)
+    NeighbourGrid::new(&centers, most).neighbourhoods(radii)
 }
 
-/// The particles sorted by the cell of a uniform grid, cells 1/[`CELLS_PER_RADIUS`] of the
-/// largest neighbourhood radius wide, x fastest: a particle's neighbours then lie in 25 runs of
-/// five consecutive cells, each contiguous in the sorted arrays, which are read as coordinate
-/// columns (the distance loop vectorises). Cells are found by binary search in the sorted keys, so the grid costs nothing
-/// where it is empty (a splash's spray far from its pool).
+/// The particles in columns along x, a uniform grid over y and z of cells
+/// 1/[`COLUMNS_PER_RADIUS`] of the largest neighbourhood radius wide, sorted by column and, within
+/// a column, by x. A particle's neighbours then lie in the (2·C + 1)² columns around its own, in
+/// one contiguous window of each: the x within the radius shortened by the columns' distance in
+/// y and z, so that the windows hold about 2.1 times the particles within the radius (cells of
+/// half the radius, the first way, held 3.8 times). A column's particles are taken in x order, so
+/// every window only moves forward. Columns are found by binary search in the sorted keys, so the
+/// grid costs nothing where it is empty (a splash's spray far from its pool).
 struct NeighbourGrid {
-    cell: f32,
-    origin: Vec3,
-    /// Cells along x and y (z is unbounded).
-    dims: [u64; 2],
-    /// Each sorted particle's cell key, ascending.
+    /// The columns' width along y and z.
+    width: f32,
+    /// The largest neighbourhood radius.
+    reach: f32,
+    /// The y and z of the first column's corner.
+    origin: [f32; 2],
+    /// Columns along y (z is unbounded).
+    rows: u64,
+    /// Each sorted particle's column key, ascending.
     keys: Vec<u64>,
     /// The particles' indices in sorted order.
     order: Vec<u32>,
@@ -194,193 +198,250 @@ struct NeighbourGrid {
     zs: Vec<f32>,
 }
 
-/// Cells across one neighbourhood radius: finer cells hold fewer particles outside the radius.
-const CELLS_PER_RADIUS: usize = 2;
+/// Columns across one neighbourhood radius: thinner columns fit the sphere of neighbours more
+/// closely, and cost a window each (3: 49 windows, 2.1 candidates per neighbour; 2 and 4 took
+/// 1.02× and 1.06× as long on a million particles, 6 took 1.4×).
+const COLUMNS_PER_RADIUS: i64 = 3;
+
+/// One column's window of candidates for the particles of another column.
+struct Window {
+    /// The column's sorted positions.
+    end: usize,
+    /// The window's first and one-past-last sorted positions.
+    first: usize,
+    last: usize,
+    /// How far along x from the particle the window reaches.
+    half_width: f32,
+}
+
+/// Particles whose neighbourhoods one pass over their windows sums, one per lane.
+const LANES: usize = 4;
 
 impl NeighbourGrid {
-    /// The grid of `centers` with cells at least `cell` wide.
-    fn new(centers: &[Vec3], cell: f32) -> NeighbourGrid {
+    /// The grid of `centers` for neighbourhoods of radius at most `reach`.
+    fn new(centers: &[Vec3], reach: f32) -> NeighbourGrid {
         let (lo, hi) = centers.iter().fold(
             (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY)),
             |(lo, hi), &c| (lo.min(c), hi.max(c)),
         );
-        // Wider cells (runs then hold more than they must, never less) where the keys of a
-        // scene spread far beyond its radii would not fit in 64 bits.
-        let mut cell = cell;
-        while ((hi - lo) / cell + 8.0)
-            .to_array()
-            .iter()
-            .map(|&n| n as f64)
-            .product::<f64>()
+        // A little wider than the radius's share, so that a neighbour lies at most C columns
+        // away whatever the rounding of its column's coordinates; wider still (the windows then
+        // hold more than they must, never less) where the keys of a scene spread far beyond its
+        // radii would not fit in 64 bits.
+        let mut width = reach * 1.001 / COLUMNS_PER_RADIUS as f32;
+        while ((hi.y - lo.y) as f64 / width as f64 + 16.0)
+            * ((hi.z - lo.z) as f64 / width as f64 + 16.0)
             > 1e18
         {
-            cell *= 2.0;
+            width *= 2.0;
         }
-        // Empty cells around the particles, one more than a run reaches (the rounding of a
-        // cell's coordinates may lose one), so that no run leaves the grid or wraps into the
-        // next row.
-        let margin = CELLS_PER_RADIUS as u64 + 1;
-        let origin = lo - Vec3::splat(cell * margin as f32);
-        let cells_along = |extent: f32| ((extent / cell) as u64).saturating_add(2 * margin + 1);
-        let dims = [cells_along(hi.x - lo.x), cells_along(hi.y - lo.y)];
+        // Empty columns around the particles, one more than a window reaches, so that no
+        // neighbour column leaves the grid or wraps into the next row.
+        let margin = (COLUMNS_PER_RADIUS + 1) as f32;
+        let origin = [lo.y - width * margin, lo.z - width * margin];
+        let rows = ((hi.y - lo.y) / width) as u64 + 2 * margin as u64 + 1;
         let mut grid = NeighbourGrid {
-            cell,
+            width,
+            reach,
             origin,
-            dims,
+            rows,
             keys: Vec::new(),
             order: Vec::new(),
             xs: Vec::new(),
             ys: Vec::new(),
             zs: Vec::new(),
         };
-        let mut keyed: Vec<(u64, u32)> = centers
+        let mut keyed: Vec<(u64, f32, u32)> = centers
             .par_iter()
             .enumerate()
-            .map(|(i, &c)| (grid.key(grid.cell_of(c)), i as u32))
+            .map(|(i, &c)| (grid.key(grid.column_of(c)), c.x, i as u32))
             .collect();
-        keyed.par_sort_unstable();
-        grid.keys = keyed.iter().map(|&(k, _)| k).collect();
-        grid.order = keyed.iter().map(|&(_, i)| i).collect();
-        let column = |axis: usize| {
-            keyed
-                .iter()
-                .map(|&(_, i)| centers[i as usize][axis])
-                .collect()
-        };
+        keyed.par_sort_unstable_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)));
+        grid.keys = keyed.iter().map(|k| k.0).collect();
+        grid.order = keyed.iter().map(|k| k.2).collect();
+        let column = |axis: usize| keyed.iter().map(|k| centers[k.2 as usize][axis]).collect();
         (grid.xs, grid.ys, grid.zs) = (column(0), column(1), column(2));
         grid
     }
 
-    fn cell_of(&self, p: Vec3) -> [u64; 3] {
-        let c = (p - self.origin) / self.cell;
-        [c.x as u64, c.y as u64, c.z as u64]
+    fn column_of(&self, p: Vec3) -> [u64; 2] {
+        let at = |v: f32, origin: f32| ((v - origin) / self.width) as u64;
+        [at(p.y, self.origin[0]), at(p.z, self.origin[1])]
     }
 
-    fn key(&self, [x, y, z]: [u64; 3]) -> u64 {
-        (z * self.dims[1] + y) * self.dims[0] + x
+    fn key(&self, [y, z]: [u64; 2]) -> u64 {
+        z * self.rows + y
     }
 
-    /// The sorted positions of the particles whose cells' keys lie in `first..=last`.
-    fn run(&self, first: u64, last: u64) -> std::ops::Range<usize> {
-        self.keys.partition_point(|&k| k < first)..self.keys.partition_point(|&k| k <= last)
+    /// The sorted positions of the particles in the column with this key.
+    fn column(&self, key: u64) -> std::ops::Range<usize> {
+        self.keys.partition_point(|&k| k < key)..self.keys.partition_point(|&k| k <= key)
     }
 
-    /// Every particle's neighbourhood within its radius (at most CELLS_PER_RADIUS cells), in
-    /// input order: cell by cell, in parallel, with the runs of a cell found once for all its
-    /// particles.
+    /// Every particle's neighbourhood within its radius, in input order: column by column, in
+    /// parallel, with the windows of a column's neighbours found once for all its particles.
     fn neighbourhoods(&self, radii: &[f32]) -> Vec<Neighbourhood> {
-        let mut cells: Vec<std::ops::Range<usize>> = Vec::new();
+        let mut columns: Vec<std::ops::Range<usize>> = Vec::new();
         let mut start = 0;
         while start < self.keys.len() {
             let end = start + self.keys[start..].partition_point(|&k| k == self.keys[start]);
-            cells.push(start..end);
+            columns.push(start..end);
             start = end;
         }
-        let per_cell: Vec<Vec<(u32, Neighbourhood)>> = cells
+        let per_column: Vec<Vec<(u32, Neighbourhood)>> = columns
             .par_iter()
             .map(|members| {
-                let [x, y, z] = self.cell_of(Vec3::new(
-                    self.xs[members.start],
-                    self.ys[members.start],
-                    self.zs[members.start],
-                ));
-                let reach = CELLS_PER_RADIUS as u64;
-                let mut runs = Vec::with_capacity((2 * CELLS_PER_RADIUS + 1).pow(2));
-                // (Saturating only for a non-finite centre, which validation refuses first.)
-                for cz in z.saturating_sub(reach)..=z + reach {
-                    for cy in y.saturating_sub(reach)..=y + reach {
-                        let row = |x| self.key([x, cy, cz]);
-                        runs.push(self.run(row(x.saturating_sub(reach)), row(x + reach)));
+                let mut windows = self.windows_around(self.keys[members.start]);
+                let mut found = Vec::with_capacity(members.len());
+                for group in members.clone().step_by(LANES) {
+                    let group = group..(group + LANES).min(members.end);
+                    let sums = self.group_sums(&mut windows, group.clone(), radii);
+                    for (l, at) in group.enumerate() {
+                        found.push((self.order[at], sums.neighbourhood(l)));
                     }
                 }
-                members
-                    .clone()
-                    .map(|at| {
-                        let i = self.order[at];
-                        let center = Vec3::new(self.xs[at], self.ys[at], self.zs[at]);
-                        (i, self.neighbourhood(&runs, center, radii[i as usize]))
-                    })
-                    .collect()
+                found
             })
             .collect();
         let mut out: Vec<Option<Neighbourhood>> = (0..radii.len()).map(|_| None).collect();
-        for (i, n) in per_cell.into_iter().flatten() {
+        for (i, n) in per_column.into_iter().flatten() {
             out[i as usize] = Some(n);
         }
         out.into_iter()
-            .map(|n| n.expect("every particle is in a cell"))
+            .map(|n| n.expect("every particle is in a column"))
             .collect()
     }
 
-    /// The neighbourhood of the particle at `center` from the particles in `runs`.
-    fn neighbourhood(
-        &self,
-        runs: &[std::ops::Range<usize>],
-        center: Vec3,
-        radius: f32,
-    ) -> Neighbourhood {
-        let inv_r2 = 1.0 / (radius * radius);
-        let (mut weight, mut first, mut neighbours) = (0.0f32, Vec3::ZERO, 0);
-        let mut second = [0.0f32; 6];
-        for run in runs {
-            let (xs, ys, zs) = (
-                &self.xs[run.clone()],
-                &self.ys[run.clone()],
-                &self.zs[run.clone()],
-            );
-            // Chunks of CHUNK candidates: their distances side by side (this loop vectorises),
-            // then the sums over those within the radius (about a sixth), one by one.
-            for start in (0..xs.len()).step_by(CHUNK) {
-                let len = CHUNK.min(xs.len() - start);
-                let mut offsets = [[0.0f32; CHUNK]; 3];
-                let mut d2 = [f32::INFINITY; CHUNK];
-                let mut fill = |n: usize| {
-                    for (axis, coords) in [xs, ys, zs].into_iter().enumerate() {
-                        let lanes = offsets[axis][..n].iter_mut();
-                        for (o, &c) in lanes.zip(&coords[start..start + n]) {
-                            *o = c - center[axis];
-                        }
-                    }
-                    for (l, d) in d2[..n].iter_mut().enumerate() {
-                        let [ox, oy, oz] = [offsets[0][l], offsets[1][l], offsets[2][l]];
-                        *d = (ox * ox + oy * oy + oz * oz) * inv_r2;
-                    }
-                };
-                // A whole chunk through a constant length, so that the loops above unroll.
-                if len == CHUNK {
-                    fill(CHUNK)
-                } else {
-                    fill(len)
+    /// The windows of the columns around the column with this key that can hold neighbours,
+    /// at their columns' starts.
+    fn windows_around(&self, key: u64) -> Vec<Window> {
+        let (y, z) = ((key % self.rows) as i64, (key / self.rows) as i64);
+        let reach = COLUMNS_PER_RADIUS;
+        let mut windows = Vec::with_capacity((2 * reach as usize + 1).pow(2));
+        for dz in -reach..=reach {
+            for dy in -reach..=reach {
+                // The least distance in y and z between points of the two columns (a hair less,
+                // for the rounding of the columns' coordinates).
+                let apart = |d: i64| (d.abs() - 1).max(0) as f32 * self.width * 0.999;
+                let gap2 = apart(dy).powi(2) + apart(dz).powi(2);
+                if gap2 >= self.reach * self.reach {
+                    continue;
                 }
-                let mut within = 0u32;
-                for (l, &d) in d2.iter().enumerate() {
-                    within |= ((d < 1.0) as u32) << l;
-                }
-                while within != 0 {
-                    let l = within.trailing_zeros() as usize;
-                    within &= within - 1;
-                    let offset = Vec3::new(offsets[0][l], offsets[1][l], offsets[2][l]);
-                    let d2 = d2[l];
-                    neighbours += (d2 > 0.0) as usize;
-                    let w = 1.0 - d2 * d2.sqrt();
-                    weight += w;
-                    first += offset * w;
-                    let wo = offset * w;
-                    second[0] += wo.x * offset.x;
-                    second[1] += wo.y * offset.y;
-                    second[2] += wo.z * offset.z;
-                    second[3] += wo.x * offset.y;
-                    second[4] += wo.x * offset.z;
-                    second[5] += wo.y * offset.z;
-                }
+                // (In the grid's margin for a finite centre: validation refuses others.)
+                let range = self.column(self.key([(y + dy) as u64, (z + dz) as u64]));
+                windows.push(Window {
+                    end: range.end,
+                    first: range.start,
+                    last: range.start,
+                    half_width: (self.reach * self.reach - gap2).sqrt() * 1.0001,
+                });
             }
         }
-        moments_to_neighbourhood(weight, first, second, neighbours)
+        windows
+    }
+
+    /// The neighbour sums of the particles at the sorted positions `group` (at most LANES
+    /// consecutive ones of one column, so in x order), one particle per lane: every candidate
+    /// of the windows, moved forward to the group's x, is weighed against all of them at once
+    /// (this loop vectorises). Lanes past the group repeat its last particle.
+    fn group_sums(
+        &self,
+        windows: &mut [Window],
+        group: std::ops::Range<usize>,
+        radii: &[f32],
+    ) -> GroupSums {
+        let lane_at = |l: usize| (group.start + l).min(group.end - 1);
+        let lanes = |value: &dyn Fn(usize) -> f32| {
+            Vec4::from_array(std::array::from_fn(|l| value(lane_at(l))))
+        };
+        let center = [&self.xs, &self.ys, &self.zs].map(|coords| lanes(&|at| coords[at]));
+        // (1/r² as the brute-force twin takes it, so that a neighbour at the radius falls alike.)
+        let inv_r2 =
+            lanes(&|at| 1.0 / (radii[self.order[at] as usize] * radii[self.order[at] as usize]));
+        let (lowest, highest) = (self.xs[lane_at(0)], self.xs[lane_at(LANES - 1)]);
+        let mut sums = GroupSums::ZERO;
+        for w in windows.iter_mut() {
+            let (from, to) = (lowest - w.half_width, highest + w.half_width);
+            while w.first < w.end && self.xs[w.first] < from {
+                w.first += 1;
+            }
+            w.last = w.last.max(w.first);
+            while w.last < w.end && self.xs[w.last] <= to {
+                w.last += 1;
+            }
+            let candidates = (w.first..w.last).map(|c| [self.xs[c], self.ys[c], self.zs[c]]);
+            for [x, y, z] in candidates {
+                let offset = [
+                    Vec4::splat(x) - center[0],
+                    Vec4::splat(y) - center[1],
+                    Vec4::splat(z) - center[2],
+                ];
+                sums.add(offset, inv_r2);
+            }
+        }
+        sums
     }
 }
 
-/// Candidates whose distances the neighbour loop takes side by side.
-const CHUNK: usize = 16;
+/// The sums of LANES particles' neighbourhoods, one particle per lane: the weights, the
+/// weighted offsets, and the weighted products of offsets (xx, yy, zz, xy, xz, yz), and the
+/// neighbours counted (exactly, in f32, below 2²⁴).
+struct GroupSums {
+    weight: Vec4,
+    first: [Vec4; 3],
+    second: [Vec4; 6],
+    neighbours: Vec4,
+}
+
+impl GroupSums {
+    const ZERO: GroupSums = GroupSums {
+        weight: Vec4::ZERO,
+        first: [Vec4::ZERO; 3],
+        second: [Vec4::ZERO; 6],
+        neighbours: Vec4::ZERO,
+    };
+
+    /// One candidate at `offset` from each lane's particle, weighed where it lies within that
+    /// particle's radius (its squared distance times `inv_r2` below one).
+    #[inline(always)]
+    fn add(&mut self, [x, y, z]: [Vec4; 3], inv_r2: Vec4) {
+        let d2 = (x * x + y * y + z * z) * inv_r2;
+        let within = d2.cmplt(Vec4::ONE);
+        let w = Vec4::select(
+            within,
+            Vec4::ONE - d2 * Vec4::from_array(d2.to_array().map(f32::sqrt)),
+            Vec4::ZERO,
+        );
+        let counted = within & d2.cmpgt(Vec4::ZERO);
+        self.neighbours += Vec4::select(counted, Vec4::ONE, Vec4::ZERO);
+        self.weight += w;
+        let (wx, wy, wz) = (w * x, w * y, w * z);
+        self.first[0] += wx;
+        self.first[1] += wy;
+        self.first[2] += wz;
+        self.second[0] += wx * x;
+        self.second[1] += wy * y;
+        self.second[2] += wz * z;
+        self.second[3] += wx * y;
+        self.second[4] += wx * z;
+        self.second[5] += wy * z;
+    }
+
+    /// Lane `l`'s neighbourhood.
+    fn neighbourhood(&self, l: usize) -> Neighbourhood {
+        let lane = |v: Vec4| v.to_array()[l];
+        moments_to_neighbourhood(
+            lane(self.weight),
+            Vec3::new(
+                lane(self.first[0]),
+                lane(self.first[1]),
+                lane(self.first[2]),
+            ),
+            self.second.map(lane),
+            lane(self.neighbours) as usize,
+        )
+    }
+}
 
 #[cfg(test)]
 mod tests {
@@ -475,5 +536,33 @@ mod tests {
                 "seed {seed}: only {crowded} particles crowded"
             );
         }
+    }
+
+    /// A lattice whose spacing divides the radius: many neighbours lie exactly at a column's
+    /// edge or at the radius, and the grid still finds the brute-force neighbours.
+    #[test]
+    fn the_grid_finds_lattice_neighbours_at_column_edges() {
+        let spacing = 0.05;
+        let balls: Vec<Ball> = (0..14 * 14 * 14)
+            .map(|i| {
+                let (x, y, z) = (i % 14, (i / 14) % 14, i / 196);
+                Ball::new(
+                    Vec3::new(x as f32, y as f32, z as f32) * spacing,
+                    2.0 * spacing,
+                    1.0,
+                )
+            })
+            .collect();
+        let radii: Vec<f32> = balls.iter().map(|b| 2.0 * b.support_radius).collect();
+        let fast = neighbourhoods(&balls, &radii);
+        for (i, (ball, n)) in balls.iter().zip(&fast).enumerate() {
+            let slow = brute_force_neighbourhood(&balls, ball.center(), radii[i]);
+            assert_eq!(n.neighbours, slow.neighbours, "particle {i}");
+            assert!(
+                (n.mean - slow.mean).length() <= 1e-4 * radii[i],
+                "particle {i}"
+            );
+        }
+        assert!(fast.iter().any(|n| n.neighbours > 200));
     }
 }

@@ -165,8 +165,11 @@ pub fn symmetric_eigen(matrix: Mat3) -> (Vec3, Mat3) {
             // J is the identity but for J[p][p] = J[q][q] = c, J[p][q] = s, J[q][p] = −s, with
             // the angle that zeroes the (p, q) entry of Jᵀ·A·J.
             let theta = (a[q][q] - a[p][p]) / (2.0 * a[p][q]);
-            let t = if theta >= 0.0 { 1.0 } else { -1.0 } / (theta.abs() + theta.hypot(1.0));
-            let c = 1.0 / t.hypot(1.0);
+            // (√(θ² + 1) rather than hypot, a libm call that took half the decomposition's time;
+            // where θ² overflows, t is 0 instead of below 1e−154, the same rotation.)
+            let t = if theta >= 0.0 { 1.0 } else { -1.0 }
+                / (theta.abs() + (theta * theta + 1.0).sqrt());
+            let c = 1.0 / (t * t + 1.0).sqrt();
             let s = t * c;
             for row in a.iter_mut() {
                 let (kp, kq) = (row[p], row[q]);
