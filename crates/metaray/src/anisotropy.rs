@@ -178,7 +178,10 @@ fn neighbourhoods(balls: &[Ball], radii: &[f32]) -> Vec<Neighbourhood> {
 /// one contiguous window of each: the x within the radius shortened by the columns' distance in
 /// y and z, so that the windows hold about 2.1 times the particles within the radius (cells of
 /// half the radius, the first way, held 3.8 times). A column's particles are taken in x order, so
-/// every window only moves forward. Columns are found by binary search in the sorted keys, so the
+/// every window only moves forward, and four consecutive ones are weighed against each candidate
+/// of their windows at once, one particle per SIMD lane: the lanes' sums need no gathering of the
+/// neighbours, and this took half the time of one particle against a chunk of candidates.
+/// Columns are found by binary search in the sorted keys, so the
 /// grid costs nothing where it is empty (a splash's spray far from its pool).
 struct NeighbourGrid {
     /// The columns' width along y and z.
