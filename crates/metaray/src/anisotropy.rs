@@ -19,6 +19,7 @@
 //! radius (the same only where all radii are equal) and took twice as long on a million
 //! particles. The tests compare the grid with a brute-force twin.
 
+use crate::bvh::wide::sqrt4;
 use crate::error::{Error, Result};
 use crate::model::{symmetric_eigen, Ball, Ellipsoid};
 use glam::{Mat3, Vec3, Vec4};
@@ -410,11 +411,7 @@ impl GroupSums {
     fn add(&mut self, [x, y, z]: [Vec4; 3], inv_r2: Vec4) {
         let d2 = (x * x + y * y + z * z) * inv_r2;
         let within = d2.cmplt(Vec4::ONE);
-        let w = Vec4::select(
-            within,
-            Vec4::ONE - d2 * Vec4::from_array(d2.to_array().map(f32::sqrt)),
-            Vec4::ZERO,
-        );
+        let w = Vec4::select(within, Vec4::ONE - d2 * sqrt4(d2), Vec4::ZERO);
         let counted = within & d2.cmpgt(Vec4::ZERO);
         self.neighbours += Vec4::select(counted, Vec4::ONE, Vec4::ZERO);
         self.weight += w;

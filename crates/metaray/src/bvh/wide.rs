@@ -146,8 +146,10 @@ pub struct Lanes4 {
     pub center_t: [f32; 4],
     /// The squared distance from each center to the ray.
     pub miss_sq: [f32; 4],
-    /// Each support radius squared.
-    pub r_sq: [f32; 4],
+    /// One over each support radius squared.
+    pub inv_r2: [f32; 4],
+    /// Half of each chord (of a lane not crossed: 0).
+    pub half_chord: [f32; 4],
 }
 
 impl Lanes4 {
@@ -175,12 +177,15 @@ impl Lanes4 {
         let r_sq = rows.w_axis * rows.w_axis;
         let lanes = (1u32 << n) - 1;
         let crossed = miss_sq.cmplt(r_sq).bitmask() & lanes;
-        // Arrays, not vectors, for the per-lane reads: glam's lane index is a jump table.
+        // Arrays, not vectors, for the per-lane reads: glam's lane index is a jump table. The
+        // division and the root in lanes (correctly rounded, so the scalar code's bits): one by
+        // one, their latency was a sixth of the leaves' time.
         Lanes4 {
             crossed,
             center_t: center_t.to_array(),
             miss_sq: miss_sq.to_array(),
-            r_sq: r_sq.to_array(),
+            inv_r2: (Vec4::ONE / r_sq).to_array(),
+            half_chord: sqrt4((r_sq - miss_sq).max(Vec4::ZERO)).to_array(),
         }
     }
 
@@ -188,12 +193,11 @@ impl Lanes4 {
     /// half its chord)`, as [`EllipsoidLanes4::along`] gives it for an ellipsoid.
     #[inline]
     pub fn along(&self, j: usize) -> (f32, f32, f32, f32) {
-        let (r_sq, miss_sq) = (self.r_sq[j], self.miss_sq[j]);
         (
             self.center_t[j],
-            miss_sq,
-            1.0 / r_sq,
-            (r_sq - miss_sq).sqrt(),
+            self.miss_sq[j],
+            self.inv_r2[j],
+            self.half_chord[j],
         )
     }
 }
@@ -205,10 +209,12 @@ pub struct EllipsoidLanes4 {
     pub crossed: u32,
     /// Where each ball's squared local distance is least.
     pub center_t: [f32; 4],
-    /// That least squared local distance.
-    pub least: [f32; 4],
+    /// That least squared local distance over `inv_r2`.
+    pub miss_sq: [f32; 4],
     /// `|M·d|²` of each ball.
     pub inv_r2: [f32; 4],
+    /// Half of each chord (of a lane not crossed: 0).
+    pub half_chord: [f32; 4],
 }
 
 impl EllipsoidLanes4 {
@@ -236,8 +242,9 @@ impl EllipsoidLanes4 {
         EllipsoidLanes4 {
             crossed,
             center_t: center_t.to_array(),
-            least: least.to_array(),
+            miss_sq: (least / inv_r2).to_array(),
             inv_r2: inv_r2.to_array(),
+            half_chord: sqrt4((Vec4::ONE - least).max(Vec4::ZERO) / inv_r2).to_array(),
         }
     }
 
@@ -245,10 +252,20 @@ impl EllipsoidLanes4 {
     /// half its chord)`.
     #[inline]
     pub fn along(&self, j: usize) -> (f32, f32, f32, f32) {
-        let (least, inv_r2) = (self.least[j], self.inv_r2[j]);
-        let half_chord = ((1.0 - least) / inv_r2).sqrt();
-        (self.center_t[j], least / inv_r2, inv_r2, half_chord)
+        (
+            self.center_t[j],
+            self.miss_sq[j],
+            self.inv_r2[j],
+            self.half_chord[j],
+        )
     }
+}
+
+/// The square roots of four lanes, correctly rounded as `f32::sqrt` is (glam has no lane root;
+/// this compiles to one SIMD root).
+#[inline]
+pub fn sqrt4(v: Vec4) -> Vec4 {
+    Vec4::from_array(v.to_array().map(f32::sqrt))
 }
 
 /// `f` of lanes 0 to 3, gathered one by one, where a lane past `n` repeats the last (its ball is
