@@ -78,6 +78,7 @@ def render(
     height: Optional[int] = ...,
     spp: Optional[int] = ...,
     max_depth: Optional[int] = ...,
+    min_ray_weight: Optional[float] = ...,
     integrator: Optional[str] = ...,
     clamp: Optional[float] = ...,
     seed: Optional[int] = ...,

@@ -82,13 +82,16 @@ struct FrameParams {
     focus_distance: f32,
     // The path integrator (path.wgsl): glass's Beer–Lambert absorption, the seed, the
     // material (`MaterialKind as u32`: diffuse, glass, plastic, metal), its GGX α, the clamp
-    // (≤ 0: none) and the ground mirror's α. (256 bytes in all: the dynamic-offset stride.)
+    // (≤ 0: none) and the ground mirror's α. Then the whitted integrator's least weight of a
+    // traced secondary ray. (272 bytes in all, within the dynamic-offset stride.)
     absorption: vec3<f32>,
     path_seed: u32,
     path_material: u32,
     path_alpha: f32,
     path_clamp: f32,
     ground_alpha: f32,
+    min_ray_weight: f32,
+    pad_end: array<u32, 3>,
 }
 
 @group(0) @binding(0) var<storage, read> params: FrameParams;

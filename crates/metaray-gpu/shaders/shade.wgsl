@@ -124,6 +124,11 @@ struct PendingStack {
 }
 
 fn push_ray(stack: ptr<function, PendingStack>, origin: vec3<f32>, direction: vec3<f32>, weight: vec3<f32>, depth: u32, starts_inside: bool) {
+    // A ray that adds too little to its pixel is not traced (POV-Ray's adc_bailout), as the
+    // CPU's radiance decides it.
+    if max(weight.x, max(weight.y, weight.z)) < params.min_ray_weight {
+        return;
+    }
     if (*stack).count == MAX_PENDING {
         report_overflow(STATUS_PENDING_OVERFLOW);
         return;

@@ -15,7 +15,7 @@ use metaray::scene::Scene;
 use metaray::{Error, Result};
 
 /// Stride of the per-band copies of the frame parameters (the dynamic-offset alignment).
-const PARAMS_STRIDE: u64 = 256;
+const PARAMS_STRIDE: u64 = 512;
 const _: () = assert!(size_of::<FrameParams>() as u64 <= PARAMS_STRIDE);
 /// Most bands a frame is split into.
 const MAX_BANDS: u32 = 64;

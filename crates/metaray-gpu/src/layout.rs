@@ -122,6 +122,10 @@ pub struct FrameParams {
     pub path_clamp: f32,
     /// Path integrator: the ground mirror's GGX α.
     pub ground_alpha: f32,
+    /// Whitted: the least weight of a traced secondary ray.
+    pub min_ray_weight: f32,
+    /// To a whole number of 16 bytes.
+    pub pad_end: [u32; 3],
 }
 
 /// Loop iterations one invocation may run on llvmpipe. Mesa's gallivm ends a shader's loops,
@@ -302,6 +306,8 @@ impl FrameParams {
             path_alpha: metaray::bsdf::alpha_of(material.roughness),
             path_clamp: scene.indirect_clamp.unwrap_or(0.0),
             ground_alpha: metaray::bsdf::alpha_of(ground.roughness),
+            min_ray_weight: scene.min_ray_weight,
+            pad_end: [0; 3],
         }
     }
 }

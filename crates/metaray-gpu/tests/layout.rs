@@ -82,6 +82,7 @@ fn layouts_match_wgsl() {
         "sample_first" => sample_first, "sample_count" => sample_count, "loop_budget" => loop_budget, "focus_distance" => focus_distance,
         "absorption" => absorption, "path_seed" => path_seed, "path_material" => path_material,
         "path_alpha" => path_alpha, "path_clamp" => path_clamp, "ground_alpha" => ground_alpha,
+        "min_ray_weight" => min_ray_weight, "pad_end" => pad_end,
 
     ]);
     check_layout!(TRACE_SHADER, "TreeState", TreeState, [

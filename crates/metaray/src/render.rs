@@ -112,7 +112,7 @@ pub fn render_on_cpu(
                         Integrator::Whitted => {
                             let (dx, dy) = pixel_sample(x, y, s, settings.spp);
                             let ray = frame.ray(x as f32 + dx, y as f32 + dy);
-                            radiance(&ctx, &ray, 0, camera_inside, rays)
+                            radiance(&ctx, &ray, 0, camera_inside, 1.0, rays)
                         }
                         Integrator::Path { seed } => {
                             let (ray, mut sampler) = sample_ray(x, y, s, seed);

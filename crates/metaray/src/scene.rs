@@ -244,6 +244,9 @@ pub struct Scene {
     /// scattering events may add to a sample (`None`: no clamp). Biased: it trades caustics'
     /// energy for quiet pictures, as Cycles' "clamp indirect" does.
     pub indirect_clamp: Option<f32>,
+    /// Under the whitted integrator, the least weight in the pixel of a traced mirror or
+    /// refraction ray (POV-Ray's `adc_bailout`; 0: every ray to the depth limit).
+    pub min_ray_weight: f32,
     /// How far the `ao` buffer looks for occluders; `None`: four times the mean support
     /// radius ([`Scene::ao_distance`]).
     pub ao_distance: Option<f32>,
@@ -261,6 +264,10 @@ pub struct Scene {
     /// How light is simulated.
     pub integrator: Integrator,
 }
+
+/// The default [`Scene::min_ray_weight`]: POV-Ray's default `adc_bailout`, one level of an
+/// 8-bit pixel.
+pub const MIN_RAY_WEIGHT: f32 = 1.0 / 255.0;
 
 impl Scene {
     /// A scene around `balls` with a framing camera, two lights above the front, and a ground
@@ -284,6 +291,7 @@ impl Scene {
             lens: crate::camera::Lens::default(),
             ao_distance: None,
             indirect_clamp: None,
+            min_ray_weight: MIN_RAY_WEIGHT,
             ground: Some(Ground::at(bounds.min.y, size)),
             balls,
             shapes: Vec::new(),

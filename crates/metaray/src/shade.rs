@@ -33,6 +33,10 @@ pub struct ShadeContext<'a> {
     pub max_depth: u32,
     /// Offset that moves secondary ray origins off the surface, relative to the scene size.
     pub epsilon: f32,
+    /// A secondary ray is traced only where its weight in the pixel (the product of the
+    /// mirror, Fresnel and transparency factors above it) reaches this: POV-Ray's
+    /// `adc_bailout`.
+    pub min_ray_weight: f32,
 }
 
 impl<'a> ShadeContext<'a> {
@@ -43,6 +47,7 @@ impl<'a> ShadeContext<'a> {
             bvh,
             max_depth,
             epsilon: shading_epsilon(scene, bvh),
+            min_ray_weight: scene.min_ray_weight,
         }
     }
 }
@@ -162,9 +167,19 @@ pub fn radiance(
     ray: &Ray,
     depth: u32,
     starts_inside: bool,
+    weight: f32,
     rays: &mut u64,
 ) -> Vec3 {
     *rays += 1;
+    // The radiance along a secondary ray of this weight in the pixel, or none where that is
+    // below the context's least.
+    let mut traced = |ray: &Ray, starts_inside: bool, child: f32, rays: &mut u64| {
+        if child >= ctx.min_ray_weight {
+            radiance(ctx, ray, depth + 1, starts_inside, child, rays)
+        } else {
+            Vec3::ZERO
+        }
+    };
     let Some(hit) = nearest_hit(ctx, ray, starts_inside) else {
         return ctx.scene.background.radiance(ray.direction);
     };
@@ -184,7 +199,7 @@ pub fn radiance(
             if can_bounce && ground.mirror > 0.0 {
                 let mirrored = Ray::new(p + n * ctx.epsilon, reflect(ray.direction, n));
                 local * (1.0 - ground.mirror)
-                    + radiance(ctx, &mirrored, depth + 1, false, rays) * ground.mirror
+                    + traced(&mirrored, false, weight * ground.mirror, rays) * ground.mirror
             } else {
                 local
             }
@@ -217,19 +232,28 @@ pub fn radiance(
                         // Schlick's formula takes the cosine on the optically thinner side.
                         let f = schlick(exit_dir.dot(-n), material.ior);
                         let exit = Ray::new(p - n * ctx.epsilon, exit_dir);
-                        radiance(ctx, &exit, depth + 1, false, rays) * (1.0 - f)
-                            + radiance(ctx, &inner, depth + 1, true, rays) * f
+                        traced(&exit, false, weight * (1.0 - f), rays) * (1.0 - f)
+                            + traced(&inner, true, weight * f, rays) * f
                     }
-                    None => radiance(ctx, &inner, depth + 1, true, rays),
+                    None => traced(&inner, true, weight, rays),
                 };
             }
             let local = direct_light(ctx, p, n, view, sample.color, true, rays);
             let transparent = material.transparency > 0.0 && can_bounce;
             let mirrored = can_bounce && material.mirror > 0.0;
             // The mirror ray serves both the mirror term and the Fresnel reflection: traced once.
+            let f = schlick(n.dot(view), material.ior);
             let reflected = if mirrored || transparent {
                 let r = Ray::new(p + n * ctx.epsilon, reflect(ray.direction, n));
-                radiance(ctx, &r, depth + 1, false, rays)
+                // Its weight: the mirror's share of the opaque part and the Fresnel share of
+                // the transparent one (in the WGSL twin's order of operations).
+                let mirror = if mirrored { material.mirror } else { 0.0 };
+                let share = if transparent {
+                    mirror * (1.0 - material.transparency) + f * material.transparency
+                } else {
+                    mirror
+                };
+                traced(&r, false, weight * share, rays)
             } else {
                 Vec3::ZERO
             };
@@ -241,14 +265,13 @@ pub fn radiance(
             if !transparent {
                 return opaque;
             }
-            let f = schlick(n.dot(view), material.ior);
             let transmitted = refract(ray.direction, n, 1.0 / material.ior)
                 .map(|d| {
-                    radiance(
-                        ctx,
+                    let share = (1.0 - f) * material.transparency;
+                    traced(
                         &Ray::new(p - n * ctx.epsilon, d),
-                        depth + 1,
                         true,
+                        weight * share,
                         rays,
                     )
                 })

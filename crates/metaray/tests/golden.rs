@@ -109,3 +109,56 @@ fn shading_matches_the_golden_images() {
         );
     }
 }
+
+/// The whitted integrator's bailout (`min_ray_weight`, POV-Ray's `adc_bailout`): on water it
+/// skips many rays, and the image moves by no more than the weights it drops allow.
+#[test]
+fn the_ray_bailout_skips_rays_that_add_little() {
+    let mut water = Workload::DenseFluid(4000).scene(W as f32 / H as f32);
+    water.material.transparency = 0.85;
+    water.material.ior = 1.33;
+    let settings = RenderSettings {
+        max_depth: 6,
+        ..RenderSettings::new(W, H)
+    };
+    let bvh = water.build_bvh(&BuildParams::fast()).unwrap();
+    let render = |min_ray_weight: f32| {
+        let scene = Scene {
+            min_ray_weight,
+            ..water.clone()
+        };
+        let frame = CpuBackend
+            .render_frame(&scene, &bvh, &settings, &|_| {})
+            .unwrap();
+        let FrameImage::Shaded(pixels) = &frame.image else {
+            panic!("not a shaded frame");
+        };
+        (srgb(pixels), frame.rays)
+    };
+    let (every, every_rays) = render(0.0);
+    let (pruned, pruned_rays) = render(metaray::scene::MIN_RAY_WEIGHT);
+    assert!(
+        (pruned_rays as f64) < 0.9 * every_rays as f64,
+        "{pruned_rays} rays against {every_rays}"
+    );
+    let diffs: Vec<u32> = pruned
+        .iter()
+        .zip(&every)
+        .map(|(&a, &b)| (a as i32 - b as i32).unsigned_abs())
+        .collect();
+    let mean = diffs.iter().sum::<u32>() as f64 / diffs.len() as f64;
+    let most = diffs.iter().max().copied().unwrap_or(0);
+    println!(
+        "bailout: {pruned_rays} rays against {every_rays}, mean |Δ| {mean:.4}/255, most {most}"
+    );
+    assert!(
+        mean <= 0.25 && most <= 8,
+        "mean |Δ| {mean:.3}/255, most {most}"
+    );
+    // A bailout of one keeps little more than the camera rays and their shadow rays.
+    let (_, camera_only) = render(1.0);
+    assert!(
+        camera_only < pruned_rays,
+        "{camera_only} against {pruned_rays}"
+    );
+}

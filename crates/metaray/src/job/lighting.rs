@@ -235,6 +235,13 @@ impl RenderJob {
             })?
             .unwrap_or_default();
         match integrator {
+            Integrator::Path { .. } if r.is_set("min_ray_weight") => {
+                return Err(r.bad(
+                    "min_ray_weight",
+                    r.shown("min_ray_weight"),
+                    "prunes the whitted integrator's rays, and the integrator is path (its paths end by Russian roulette)",
+                ));
+            }
             Integrator::Path { .. } => {
                 let kind = r
                     .named("material", v.material.as_ref(), MaterialKind::from_name)?

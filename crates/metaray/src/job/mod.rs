@@ -137,6 +137,8 @@ pub struct Look {
     pub ao_distance: Option<f32>,
     /// The path integrator's clamp of indirect light.
     pub indirect_clamp: Option<f32>,
+    /// The least weight of a traced whitted ray (`None`: [`crate::scene::MIN_RAY_WEIGHT`]).
+    pub min_ray_weight: Option<f32>,
 }
 
 /// The material settings of the path integrator.
@@ -337,6 +339,7 @@ impl RenderJob {
         scene.lens = look.lens;
         scene.ao_distance = look.ao_distance;
         scene.indirect_clamp = look.indirect_clamp;
+        scene.min_ray_weight = look.min_ray_weight.unwrap_or(crate::scene::MIN_RAY_WEIGHT);
         scene.material.kind = look.material.kind;
         scene.material.absorption = look.material.absorption;
         scene.material.roughness = look.material.roughness;

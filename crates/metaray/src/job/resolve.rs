@@ -678,6 +678,7 @@ impl RenderJob {
             lens: Self::resolve_lens(r, integrator)?,
             ao_distance: Self::resolve_ao_distance(r)?,
             indirect_clamp: v.clamp,
+            min_ray_weight: v.min_ray_weight,
         })
     }
 

@@ -425,6 +425,15 @@ settings_table! {
         value_name: "N", kind: Kind::Count,
         default: "the demo's; 3 for files; 8 with the `path` integrator",
     }
+    /// The whitted integrator traces a mirror or refraction ray only where its weight in the
+    /// pixel (the product of the mirror, Fresnel and transparency factors on its way) reaches
+    /// this, as POV-Ray's `adc_bailout` does: the deep bounces inside water that add less than
+    /// a level of an 8-bit pixel are skipped. 0 traces every ray to `max_depth`
+    min_ray_weight: f32 {
+        section: "render", key: "min_ray_weight", flag: "--min-ray-weight",
+        keyword: "min_ray_weight", value_name: "W", check: Check::Between(0.0, 1.0),
+        default: "1/255",
+    }
     /// How light is simulated: `whitted` (the paper's look: point lights, hard shadows, mirrors
     /// and refraction) or `path` (path tracing: light from the sky and between surfaces, soft
     /// and indirect; `material` decides how the balls scatter, and the Whitted material keys do
