@@ -173,7 +173,7 @@ pub fn radiance(
     *rays += 1;
     // The radiance along a secondary ray of this weight in the pixel, or none where that is
     // below the context's least.
-    let mut traced = |ray: &Ray, starts_inside: bool, child: f32, rays: &mut u64| {
+    let traced = |ray: &Ray, starts_inside: bool, child: f32, rays: &mut u64| {
         if child >= ctx.min_ray_weight {
             radiance(ctx, ray, depth + 1, starts_inside, child, rays)
         } else {
