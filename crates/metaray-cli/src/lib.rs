@@ -7,6 +7,7 @@ mod output;
 
 use anyhow::Context as _;
 use clap::{Args, Parser, Subcommand};
+use indicatif::ProgressBar;
 use metaray::error::SettingOrigin;
 use metaray::job::RenderJob;
 use metaray::scene_file::SceneFile;
@@ -16,6 +17,7 @@ use metaray_gpu::BackendChoice;
 use output::{progress_bar, FileSink};
 use std::io::IsTerminal;
 use std::path::PathBuf;
+use std::sync::Arc;
 
 #[derive(Parser)]
 #[command(
@@ -335,6 +337,44 @@ fn print_settings(table: &str, section: Option<&str>) -> Result<(), Failure> {
     Ok(())
 }
 
+/// `metaray_gpu::open_backend_building` on its own thread, so that what does not need its
+/// answer (reading the scene, the particles) runs meanwhile. Dropped unopened (bad input found
+/// first), it still waits for the thread: a driver must not be loading while the process exits.
+struct BackendProbe(Option<std::thread::JoinHandle<metaray::Result<OpenedWithReason>>>);
+
+type OpenedWithReason = (metaray_gpu::OpenedBackend, Option<metaray::Error>);
+
+impl BackendProbe {
+    fn start(
+        choice: BackendChoice,
+        build: metaray_gpu::BuildChoice,
+        notice: Box<dyn Fn(&metaray::Error) + Send + Sync>,
+    ) -> BackendProbe {
+        BackendProbe(Some(std::thread::spawn(move || {
+            metaray_gpu::open_backend_building(choice, build, notice)
+        })))
+    }
+
+    /// The backend, and under `auto` why it is the CPU.
+    fn opened(mut self) -> Result<OpenedWithReason, Failure> {
+        match self.0.take().map(|t| t.join()) {
+            Some(Ok(opened)) => Ok(opened?),
+            _ => Err(Failure {
+                code: 1,
+                message: "the backend probe panicked".into(),
+            }),
+        }
+    }
+}
+
+impl Drop for BackendProbe {
+    fn drop(&mut self) {
+        if let Some(thread) = self.0.take() {
+            let _ = thread.join();
+        }
+    }
+}
+
 /// `metaray render`: resolves the job from the scene file and flags, checks the outputs, and runs
 /// the job's frame loop on the chosen backend into the file sink.
 fn render(args: RenderArgs) -> Result<(), Failure> {
@@ -363,6 +403,23 @@ fn render(args: RenderArgs) -> Result<(), Failure> {
     }
     let pattern = OutputPattern::parse(&output)?;
     output::check_video(given, &pattern)?;
+    // The device probe (tens of milliseconds where a GPU driver loads) runs while the job
+    // reads its input; the bar is made once the frame count is known.
+    let bar_cell = Arc::new(std::sync::OnceLock::<ProgressBar>::new());
+    let notice_bar = Arc::clone(&bar_cell);
+    let probe = BackendProbe::start(
+        choice,
+        args.build_choice()?,
+        Box::new(move |e: &metaray::Error| {
+            if !quiet {
+                let line = || eprintln!("backend auto: {e}; rendering on the CPU instead");
+                match notice_bar.get() {
+                    Some(bar) => bar.suspend(line),
+                    None => line(),
+                }
+            }
+        }),
+    );
     let mut job = RenderJob::resolve(file.as_ref(), given)?;
     let many = job.is_series();
     if given.video.is_some() && !many {
@@ -404,16 +461,8 @@ fn render(args: RenderArgs) -> Result<(), Failure> {
     } else {
         progress_bar(job.settings.height as u64, "rows", show_progress)
     };
-    let notice_bar = bar.clone();
-    let (backend, why_cpu) = metaray_gpu::open_backend_building(
-        choice,
-        args.build_choice()?,
-        Box::new(move |e: &metaray::Error| {
-            if !quiet {
-                notice_bar.suspend(|| eprintln!("backend auto: {e}; rendering on the CPU instead"));
-            }
-        }),
-    )?;
+    let _ = bar_cell.set(bar.clone());
+    let (backend, why_cpu) = probe.opened()?;
     let announce = (!quiet).then(|| {
         let why = why_cpu.map_or(String::new(), |e| {
             format!("backend auto: {e}; using the CPU\n")
