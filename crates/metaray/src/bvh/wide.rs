@@ -261,8 +261,8 @@ impl EllipsoidLanes4 {
     }
 }
 
-/// The square roots of four lanes, correctly rounded as `f32::sqrt` is (glam has no lane root;
-/// this compiles to one SIMD root).
+/// The square roots of four lanes, correctly rounded as `f32::sqrt` is: the optimiser makes it
+/// one `sqrtps` (glam has no lane-wise root, and the crate takes no `unsafe` for the intrinsic).
 #[inline]
 pub fn sqrt4(v: Vec4) -> Vec4 {
     Vec4::from_array(v.to_array().map(f32::sqrt))

@@ -8,6 +8,7 @@
 //! hold a neutral ball: zero strength and no event.
 
 use super::RayBall;
+use crate::bvh::wide::sqrt4;
 use crate::kernel::Kernel;
 use glam::{BVec4A, Vec4};
 
@@ -234,13 +235,13 @@ impl Lanes {
                         + q * (Vec4::splat(17.0 / 9.0) - q * Vec4::splat(4.0 / 9.0)))
             }
             Kernel::Wendland => {
-                let x = sqrt(q.min(Vec4::ONE));
+                let x = sqrt4(q.min(Vec4::ONE));
                 let u = Vec4::ONE - x;
                 let u3 = u * u * u;
                 u3 * u * (Vec4::splat(4.0) * x + Vec4::ONE)
             }
             Kernel::Cubic => {
-                let x = sqrt(q.min(Vec4::ONE));
+                let x = sqrt4(q.min(Vec4::ONE));
                 let inner = Vec4::ONE - Vec4::splat(6.0) * q + Vec4::splat(6.0) * q * x;
                 let u = Vec4::ONE - x;
                 let outer = Vec4::splat(2.0) * u * u * u;
@@ -249,13 +250,6 @@ impl Lanes {
         };
         Vec4::select(q.cmplt(Vec4::ONE), value, Vec4::ZERO)
     }
-}
-
-/// The square root of each lane (the optimiser makes it one `sqrtps`; glam has no lane-wise
-/// root, and the crate takes no `unsafe` for the intrinsic).
-#[inline]
-fn sqrt(v: Vec4) -> Vec4 {
-    Vec4::from_array(v.to_array().map(f32::sqrt))
 }
 
 #[cfg(test)]
