@@ -338,7 +338,8 @@ fn print_settings(table: &str, section: Option<&str>) -> Result<(), Failure> {
 }
 
 /// `metaray_gpu::open_backend_building` on its own thread, so that what does not need its
-/// answer (reading the scene, the particles) runs meanwhile. Dropped unopened (bad input found
+/// answer (reading the scene, the particles) runs meanwhile: for `metaray render` and
+/// `metaray view`. Dropped unopened (bad input found
 /// first), it still waits for the thread: a driver must not be loading while the process exits.
 struct BackendProbe(Option<std::thread::JoinHandle<metaray::Result<OpenedWithReason>>>);
 
@@ -605,12 +606,8 @@ fn view(args: ViewArgs) -> Result<(), Failure> {
     let file = render.scene.as_deref().map(SceneFile::read).transpose()?;
     set_threads(given.threads)?;
     let choice = render.backend_choice()?;
-    let mut overrides = given.clone();
-    overrides.frames = None;
-    let job = RenderJob::resolve(file.as_ref(), &overrides)?;
-    let template = job.first_template()?;
     let quiet = render.is_on(given.quiet);
-    let (backend, why_cpu) = metaray_gpu::open_backend_building(
+    let probe = BackendProbe::start(
         choice,
         render.build_choice()?,
         Box::new(move |e: &metaray::Error| {
@@ -618,7 +615,12 @@ fn view(args: ViewArgs) -> Result<(), Failure> {
                 eprintln!("backend auto: {e}; rendering on the CPU instead");
             }
         }),
-    )?;
+    );
+    let mut overrides = given.clone();
+    overrides.frames = None;
+    let job = RenderJob::resolve(file.as_ref(), &overrides)?;
+    let template = job.first_template()?;
+    let (backend, why_cpu) = probe.opened()?;
     let cpu = choice == BackendChoice::Cpu || why_cpu.is_some();
     if !quiet {
         let why = why_cpu.map_or(String::new(), |e| {

@@ -161,7 +161,8 @@ fn direct_light(
     color
 }
 
-/// Radiance arriving along `ray`, `depth` bounces after the primary ray.
+/// Radiance arriving along `ray`, `depth` bounces after the primary ray, whose weight in the
+/// pixel is `weight` (1 for a camera ray; see [`ShadeContext::min_ray_weight`]).
 pub fn radiance(
     ctx: &ShadeContext,
     ray: &Ray,
