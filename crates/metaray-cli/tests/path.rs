@@ -153,6 +153,14 @@ fn lights_environments_lenses_and_buffers_are_checked() {
             "--clamp 2: clamps the path integrator's indirect light",
         ),
         (&["--clamp", "0", "-o", "x.png"], "--clamp"),
+        (
+            &["--min-ray-weight", "0.1", "-o", "x.png"],
+            "--min-ray-weight 0.1: prunes the whitted integrator's rays",
+        ),
+        (
+            &["render", "--min-ray-weight", "2", "-o", "x.png"],
+            "--min-ray-weight 2: must be between 0 and 1",
+        ),
     ];
     for (args, message) in refused {
         let args: Vec<&str> = if args[0] == "render" {
