@@ -628,6 +628,9 @@ fn sweep_hit_with<const K: usize>(
     leaf_visits: &mut u64,
 ) -> Option<f32> {
     let root = bvh.nodes.first()?;
+    // A ray that misses the box of every support needs no sweep (most shadow rays of a sparse
+    // scene's ground).
+    let root_entry = root.ray_entry(ray, t_min, t_max)?;
     let threshold = bvh.threshold;
     let tolerance = bvh.scene_scale() * RELATIVE_TOLERANCE;
     SWEEP.with_borrow_mut(|scratch| {
@@ -650,9 +653,7 @@ fn sweep_hit_with<const K: usize>(
                 ..SweepWork::default()
             },
         };
-        if let Some(entry) = root.ray_entry(ray, t_min, t_max) {
-            window.queue(entry, Slot::ROOT);
-        }
+        window.queue(root_entry, Slot::ROOT);
         // The last event while the sweep is inside some support, with the field − threshold
         // there when it was sampled. The balls whose supports hold t_min are known once the
         // nodes before the first event are open.
