@@ -24,7 +24,7 @@
 //! O(N log N) rather than a bound per event. It walks a 4-wide tree derived from the flat one
 //! ([`crate::bvh::wide`]) and keeps its active balls in blocks of four SIMD lanes.
 
-use crate::bvh::wide::{EllipsoidLanes4, Lanes4, RayLanes, Slot, WideNode};
+use crate::bvh::wide::{Lanes4, RayLanes, Slot, WideNode};
 use crate::bvh::Bvh;
 use crate::geometry::Ray;
 use crate::kernel::Kernel;
@@ -434,32 +434,26 @@ impl Window<'_> {
         if self.bvh.shapes.is_empty() {
             for four in balls.chunks(4) {
                 let lanes = Lanes4::chords(four, &self.lanes);
-                self.file_crossed(four, lanes.crossed, |j| lanes.along(j), te);
+                self.file_crossed(four, &lanes, te);
             }
         } else {
             let shapes = &self.bvh.shapes[first..first + balls.len()];
             for (four, shapes) in balls.chunks(4).zip(shapes.chunks(4)) {
-                let lanes = EllipsoidLanes4::chords(four, shapes, &self.lanes);
-                self.file_crossed(four, lanes.crossed, |j| lanes.along(j), te);
+                let lanes = Lanes4::ellipsoid_chords(four, shapes, &self.lanes);
+                self.file_crossed(four, &lanes, te);
             }
         }
     }
 
-    /// Files the balls of `four` whose bits `crossed` holds, each given by `along` as
-    /// `(center_t, miss_sq, inv_r2, half chord)`: nothing when its chord lies outside the window
-    /// or behind the position.
+    /// Files the balls of `four` that `lanes` says the ray crosses: nothing when a chord lies
+    /// outside the window or behind the position.
     #[inline]
-    fn file_crossed(
-        &mut self,
-        four: &[Ball],
-        mut crossed: u32,
-        along: impl Fn(usize) -> (f32, f32, f32, f32),
-        te: &mut f32,
-    ) {
+    fn file_crossed(&mut self, four: &[Ball], lanes: &Lanes4, te: &mut f32) {
+        let mut crossed = lanes.crossed;
         while crossed != 0 {
             let j = crossed.trailing_zeros() as usize;
             crossed &= crossed - 1;
-            let (center_t, miss_sq, inv_r2, half_chord) = along(j);
+            let (center_t, miss_sq, inv_r2, half_chord) = lanes.along(j);
             let (enter, exit) = (center_t - half_chord, center_t + half_chord);
             if self.holds_chord(enter, exit) {
                 let ball = RayBall {

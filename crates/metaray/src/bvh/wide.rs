@@ -137,23 +137,26 @@ impl RayLanes {
     }
 }
 
-/// Four balls' passages along one ray, lane j for ball j: what [`crate::trace`]'s scalar chord
-/// computes for one ball, in the same order of operations, so the results are the same bits.
+/// Four balls' passages along one ray, lane j for ball j, spheres or ellipsoids alike: what
+/// [`crate::trace`]'s scalar chord, or [`Ellipsoid::along`], computes for one ball, in the same
+/// order of operations, so the results are the same bits.
 pub struct Lanes4 {
     /// Bit j set when the ray passes inside ball j's support.
     pub crossed: u32,
-    /// The parameter of each center's projection.
+    /// The parameter of each center's projection (for an ellipsoid: where its squared local
+    /// distance is least).
     pub center_t: [f32; 4],
-    /// The squared distance from each center to the ray.
+    /// The squared distance from each center to the ray (for an ellipsoid: the least squared
+    /// local distance over `inv_r2`).
     pub miss_sq: [f32; 4],
-    /// One over each support radius squared.
+    /// One over each support radius squared (for an ellipsoid: `|M·d|²`).
     pub inv_r2: [f32; 4],
     /// Half of each chord (of a lane not crossed: 0).
     pub half_chord: [f32; 4],
 }
 
 impl Lanes4 {
-    /// The passages of `balls` (1 to 4) along `ray`.
+    /// The passages of the spheres `balls` (1 to 4) along `ray`.
     #[inline]
     pub fn chords(balls: &[Ball], ray: &RayLanes) -> Lanes4 {
         debug_assert!((1..=4).contains(&balls.len()));
@@ -189,38 +192,9 @@ impl Lanes4 {
         }
     }
 
-    /// Ball `j`, which the ray crosses, as the sweep files it: `(center_t, miss_sq, 1/R²,
-    /// half its chord)`, as [`EllipsoidLanes4::along`] gives it for an ellipsoid.
-    #[inline]
-    pub fn along(&self, j: usize) -> (f32, f32, f32, f32) {
-        (
-            self.center_t[j],
-            self.miss_sq[j],
-            self.inv_r2[j],
-            self.half_chord[j],
-        )
-    }
-}
-
-/// Four ellipsoidal balls' supports along one ray, lane j for ball j: what
-/// [`Ellipsoid::along`] computes for one ball, in the same order of operations.
-pub struct EllipsoidLanes4 {
-    /// Bit j set when the ray passes inside ball j's support.
-    pub crossed: u32,
-    /// Where each ball's squared local distance is least.
-    pub center_t: [f32; 4],
-    /// That least squared local distance over `inv_r2`.
-    pub miss_sq: [f32; 4],
-    /// `|M·d|²` of each ball.
-    pub inv_r2: [f32; 4],
-    /// Half of each chord (of a lane not crossed: 0).
-    pub half_chord: [f32; 4],
-}
-
-impl EllipsoidLanes4 {
     /// The supports of `balls` (1 to 4) with their maps `shapes` along `ray`.
     #[inline]
-    pub fn chords(balls: &[Ball], shapes: &[Ellipsoid], ray: &RayLanes) -> EllipsoidLanes4 {
+    pub fn ellipsoid_chords(balls: &[Ball], shapes: &[Ellipsoid], ray: &RayLanes) -> Lanes4 {
         debug_assert!((1..=4).contains(&balls.len()) && shapes.len() == balls.len());
         let n = balls.len();
         let offset = |axis: usize| ray.origin[axis] - gather(n, |j| balls[j].center[axis]);
@@ -239,7 +213,7 @@ impl EllipsoidLanes4 {
         let w = [0, 1, 2].map(|row| u[row] + v[row] * center_t);
         let least = w[0] * w[0] + w[1] * w[1] + w[2] * w[2];
         let crossed = least.cmplt(Vec4::ONE).bitmask() & ((1u32 << n) - 1);
-        EllipsoidLanes4 {
+        Lanes4 {
             crossed,
             center_t: center_t.to_array(),
             miss_sq: (least / inv_r2).to_array(),
@@ -515,7 +489,7 @@ mod tests {
             );
             let towards = balls[0].center() + Vec3::splat(rng.range(-0.5, 0.5)) - origin;
             let ray = Ray::new(origin, towards);
-            let lanes = EllipsoidLanes4::chords(&balls, &shapes, &RayLanes::new(&ray));
+            let lanes = Lanes4::ellipsoid_chords(&balls, &shapes, &RayLanes::new(&ray));
             for (j, (ball, shape)) in balls.iter().zip(&shapes).enumerate() {
                 let along = shape.along(ball.center(), ray.origin, ray.direction);
                 let hit = along.half_chord > 0.0;
