@@ -209,7 +209,7 @@ const COLUMNS_PER_RADIUS: i64 = 3;
 
 /// One column's window of candidates for the particles of another column.
 struct Window {
-    /// The column's sorted positions.
+    /// One past the column's last sorted position.
     end: usize,
     /// The window's first and one-past-last sorted positions.
     first: usize,
@@ -360,8 +360,10 @@ impl NeighbourGrid {
         };
         let center = [&self.xs, &self.ys, &self.zs].map(|coords| lanes(&|at| coords[at]));
         // (1/r² as the brute-force twin takes it, so that a neighbour at the radius falls alike.)
-        let inv_r2 =
-            lanes(&|at| 1.0 / (radii[self.order[at] as usize] * radii[self.order[at] as usize]));
+        let inv_r2 = lanes(&|at| {
+            let r = radii[self.order[at] as usize];
+            1.0 / (r * r)
+        });
         let (lowest, highest) = (self.xs[lane_at(0)], self.xs[lane_at(LANES - 1)]);
         let mut sums = GroupSums::ZERO;
         for w in windows.iter_mut() {
