@@ -156,6 +156,16 @@ pub struct Lanes4 {
 }
 
 impl Lanes4 {
+    /// No ball crossed: every lane zero. Ellipsoids that all miss skip their last two divisions
+    /// and the root (5 % of an anisotropic frame); spheres lost more to the branch than it saved.
+    const MISSED: Lanes4 = Lanes4 {
+        crossed: 0,
+        center_t: [0.0; 4],
+        miss_sq: [0.0; 4],
+        inv_r2: [0.0; 4],
+        half_chord: [0.0; 4],
+    };
+
     /// The passages of the spheres `balls` (1 to 4) along `ray`.
     #[inline]
     pub fn chords(balls: &[Ball], ray: &RayLanes) -> Lanes4 {
@@ -197,22 +207,43 @@ impl Lanes4 {
     pub fn ellipsoid_chords(balls: &[Ball], shapes: &[Ellipsoid], ray: &RayLanes) -> Lanes4 {
         debug_assert!((1..=4).contains(&balls.len()) && shapes.len() == balls.len());
         let n = balls.len();
-        let offset = |axis: usize| ray.origin[axis] - gather(n, |j| balls[j].center[axis]);
-        let (ox, oy, oz) = (offset(0), offset(1), offset(2));
+        // A missing ball repeats the last and is masked off.
+        let lane = |j: usize| j.min(n - 1);
+        // The centers as in `chords`: each ball's first 16 bytes, four loads and a transpose.
+        let center = |j: usize| -> Vec4 {
+            let halves: &[Vec4; 2] = bytemuck::cast_ref(&balls[lane(j)]);
+            halves[0]
+        };
+        let centers = Mat4::from_cols(center(0), center(1), center(2), center(3)).transpose();
+        let ox = ray.origin[0] - centers.x_axis;
+        let oy = ray.origin[1] - centers.y_axis;
+        let oz = ray.origin[2] - centers.z_axis;
+        // A map's nine entries in lanes: its first eight as two loads of four per ball and two
+        // transposes, the ninth gathered. Gathered element by element (36 loads and inserts),
+        // the anisotropic SPlisHSPlasH frame traced in 387 ms rather than 282.
+        let entries = |j: usize| -> &[f32; 9] { bytemuck::cast_ref(&shapes[lane(j)].to_unit) };
+        let quad = |j: usize, from: usize| Vec4::from_slice(&entries(j)[from..from + 4]);
+        let transposed = |from: usize| {
+            Mat4::from_cols(quad(0, from), quad(1, from), quad(2, from), quad(3, from)).transpose()
+        };
+        let (low, high) = (transposed(0), transposed(4));
+        let last = Vec4::new(entries(0)[8], entries(1)[8], entries(2)[8], entries(3)[8]);
+        let rows = [
+            [low.x_axis, low.y_axis, low.z_axis],
+            [low.w_axis, high.x_axis, high.y_axis],
+            [high.z_axis, high.w_axis, last],
+        ];
         let [dx, dy, dz] = ray.direction;
-        let mut u = [Vec4::ZERO; 3];
-        let mut v = [Vec4::ZERO; 3];
-        for row in 0..3 {
-            let m = |col: usize| gather(n, |j| shapes[j].to_unit[row][col]);
-            let (m0, m1, m2) = (m(0), m(1), m(2));
-            u[row] = m0 * ox + m1 * oy + m2 * oz;
-            v[row] = m0 * dx + m1 * dy + m2 * dz;
-        }
+        let u = rows.map(|[m0, m1, m2]| m0 * ox + m1 * oy + m2 * oz);
+        let v = rows.map(|[m0, m1, m2]| m0 * dx + m1 * dy + m2 * dz);
         let inv_r2 = v[0] * v[0] + v[1] * v[1] + v[2] * v[2];
         let center_t = -(u[0] * v[0] + u[1] * v[1] + u[2] * v[2]) / inv_r2;
         let w = [0, 1, 2].map(|row| u[row] + v[row] * center_t);
         let least = w[0] * w[0] + w[1] * w[1] + w[2] * w[2];
         let crossed = least.cmplt(Vec4::ONE).bitmask() & ((1u32 << n) - 1);
+        if crossed == 0 {
+            return Lanes4::MISSED;
+        }
         Lanes4 {
             crossed,
             center_t: center_t.to_array(),
@@ -240,13 +271,6 @@ impl Lanes4 {
 #[inline]
 pub fn sqrt4(v: Vec4) -> Vec4 {
     Vec4::from_array(v.to_array().map(f32::sqrt))
-}
-
-/// `f` of lanes 0 to 3, gathered one by one, where a lane past `n` repeats the last (its ball is
-/// masked off).
-#[inline]
-fn gather(n: usize, f: impl Fn(usize) -> f32) -> Vec4 {
-    Vec4::new(f(0), f(1.min(n - 1)), f(2.min(n - 1)), f(3.min(n - 1)))
 }
 
 /// The wide tree of a [`super::Bvh`], collapsed once: by the CPU build (and timed there), or on
