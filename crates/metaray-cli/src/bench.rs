@@ -257,36 +257,68 @@ fn workload_table(
 }
 
 /// Yu & Turk's pass on fluid workloads: its time, and the anisotropic frame (the pass, the
-/// ellipsoids' build and trace) against the isotropic one, measured side by side.
-fn anisotropy_table(workloads: &[Workload]) -> Result<(), Failure> {
+/// ellipsoids' build and trace) against the isotropic one, measured side by side: each the
+/// fastest of `repeats` runs, the two kinds alternating. The pairs and leaf visits per ray of
+/// both (counted in a frame of their own) split the ratio into more work and dearer work.
+fn anisotropy_table(workloads: &[Workload], repeats: usize) -> Result<(), Failure> {
     use metaray::anisotropy::{anisotropic_kernels, AnisotropyParams};
     let settings = RenderSettings::new(480, 360);
-    println!("## Anisotropic kernels (Yu & Turk, default parameters; 480×360 shaded, CPU backend)");
+    println!("## Anisotropic kernels (Yu & Turk, default parameters; 480×360 shaded, CPU backend; fastest of {repeats}, alternating)");
     println!();
-    println!("| scene | balls | pass ms | isotropic frame ms (build + trace) | anisotropic frame ms (pass + build + trace) | pass / isotropic trace | anisotropic / isotropic frame |");
-    println!("|---|---:|---:|---:|---:|---:|---:|");
+    println!("| scene | balls | pass ms | isotropic frame ms (build + trace) | anisotropic frame ms (pass + build + trace) | pass / isotropic trace | anisotropic / isotropic frame | pairs / ray, isotropic → anisotropic | leaf visits / ray, isotropic → anisotropic | trace per pair, anisotropic / isotropic |");
+    println!("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
     for &workload in workloads {
         let scene = workload.scene(settings.width as f32 / settings.height as f32);
-        let start = Instant::now();
-        let bvh = build_demo(&scene)?;
-        let frame = CpuBackend.render_frame(&scene, &bvh, &settings, &|_| {})?;
-        let iso_ms = start.elapsed().as_secs_f64() * 1e3;
-        let start = Instant::now();
-        let (balls, shapes) = anisotropic_kernels(&scene.balls, &AnisotropyParams::default())?;
-        let pass_ms = start.elapsed().as_secs_f64() * 1e3;
-        let stretched = Scene {
-            balls,
-            shapes,
-            ..scene.clone()
+        let (mut iso_ms, mut aniso_ms, mut pass_ms, mut iso_trace_ms, mut aniso_trace_ms) = (
+            f64::INFINITY,
+            f64::INFINITY,
+            f64::INFINITY,
+            f64::INFINITY,
+            f64::INFINITY,
+        );
+        let mut stretched = None;
+        for _ in 0..repeats.max(1) {
+            let start = Instant::now();
+            let bvh = build_demo(&scene)?;
+            let frame = CpuBackend.render_frame(&scene, &bvh, &settings, &|_| {})?;
+            iso_ms = iso_ms.min(start.elapsed().as_secs_f64() * 1e3);
+            iso_trace_ms = iso_trace_ms.min(frame.trace_ms);
+            let start = Instant::now();
+            let (balls, shapes) = anisotropic_kernels(&scene.balls, &AnisotropyParams::default())?;
+            pass_ms = pass_ms.min(start.elapsed().as_secs_f64() * 1e3);
+            let ellipsoids = Scene {
+                balls,
+                shapes,
+                ..scene.clone()
+            };
+            let aniso_bvh = build_demo(&ellipsoids)?;
+            let frame = CpuBackend.render_frame(&ellipsoids, &aniso_bvh, &settings, &|_| {})?;
+            aniso_ms = aniso_ms.min(start.elapsed().as_secs_f64() * 1e3);
+            aniso_trace_ms = aniso_trace_ms.min(frame.trace_ms);
+            stretched = Some(ellipsoids);
+        }
+        let stretched = stretched.expect("at least one run");
+        let counted = |scene: &Scene| -> Result<(f64, f64, f64), Failure> {
+            let bvh = build_demo(scene)?;
+            metaray::trace::start_counting();
+            let frame = CpuBackend.render_frame(scene, &bvh, &settings, &|_| {})?;
+            let counts = metaray::trace::stop_counting();
+            let rays = frame.rays.max(1) as f64;
+            Ok((
+                counts.ray_ball_pairs as f64,
+                counts.ray_ball_pairs as f64 / rays,
+                counts.leaf_visits as f64 / rays,
+            ))
         };
-        let aniso_bvh = build_demo(&stretched)?;
-        CpuBackend.render_frame(&stretched, &aniso_bvh, &settings, &|_| {})?;
-        let aniso_ms = start.elapsed().as_secs_f64() * 1e3;
+        let (iso_pairs, iso_pairs_per_ray, iso_visits) = counted(&scene)?;
+        let (aniso_pairs, aniso_pairs_per_ray, aniso_visits) = counted(&stretched)?;
+        let per_pair =
+            (aniso_trace_ms / aniso_pairs.max(1.0)) / (iso_trace_ms / iso_pairs.max(1.0));
         println!(
-            "| {} | {} | {pass_ms:.1} | {iso_ms:.0} | {aniso_ms:.0} | {:.2} | {:.2}× |",
+            "| {} | {} | {pass_ms:.1} | {iso_ms:.0} | {aniso_ms:.0} | {:.2} | {:.2}× | {iso_pairs_per_ray:.1} → {aniso_pairs_per_ray:.1} | {iso_visits:.2} → {aniso_visits:.2} | {per_pair:.2}× |",
             workload.name(),
             scene.balls.len(),
-            pass_ms / frame.trace_ms,
+            pass_ms / iso_trace_ms,
             aniso_ms / iso_ms
         );
     }
@@ -437,7 +469,7 @@ pub fn run(args: BenchArgs) -> Result<(), Failure> {
         }
     }
     workload_table(&args, &workload_rows, &povray_workloads)?;
-    anisotropy_table(&anisotropy)?;
+    anisotropy_table(&anisotropy, args.repeats)?;
     path_table(&path_workloads)?;
     let agreement = intersector_agreement(args.agreement_scenes);
     println!("## Intersector against the dense-stepping reference");
