@@ -26,8 +26,14 @@ fn fast_intersector_agrees_with_reference_on_random_scenes() {
         let tally = compare_with_reference(&bvh, &rays, 0.004, 2e-3 * bvh.scene_scale());
         total.add(tally);
     }
+    assert_agrees("intersector", &total);
+}
+
+/// Reports the tally of `what` and fails where more than 0.5 % of its rays disagree with the
+/// reference, or where too few hit anything for the comparison to mean much.
+fn assert_agrees(what: &str, total: &Agreement) {
     println!(
-        "intersector disagreement: {} of {} rays ({:.3} %): {} hit/miss, {} distance; reference hits {}",
+        "{what} disagreement: {} of {} rays ({:.3} %): {} hit/miss, {} distance; reference hits {}",
         total.hit_mismatches + total.distance_mismatches,
         total.rays,
         100.0 * total.disagreement_rate(),
@@ -37,11 +43,11 @@ fn fast_intersector_agrees_with_reference_on_random_scenes() {
     );
     assert!(
         total.reference_hits > total.rays / 5,
-        "scenes too sparse to test anything"
+        "{what}: scenes too sparse to test anything"
     );
     assert!(
         total.disagreement_rate() <= 0.005,
-        "disagreement {:.3} % > 0.5 %",
+        "{what}: disagreement {:.3} % > 0.5 %",
         100.0 * total.disagreement_rate()
     );
 }
@@ -67,21 +73,7 @@ fn galloping_sweep_agrees_with_reference_where_many_supports_overlap() {
             2e-3 * bvh.scene_scale(),
         ));
     }
-    println!(
-        "galloping disagreement: {} of {} rays; reference hits {}",
-        total.hit_mismatches + total.distance_mismatches,
-        total.rays,
-        total.reference_hits
-    );
-    assert!(
-        total.reference_hits > total.rays / 5,
-        "scenes too sparse to test anything"
-    );
-    assert!(
-        total.disagreement_rate() <= 0.005,
-        "disagreement {:.3} % > 0.5 %",
-        100.0 * total.disagreement_rate()
-    );
+    assert_agrees("galloping", &total);
 }
 
 #[test]
