@@ -14,7 +14,7 @@
 //! fewer than N_ε neighbours stays isotropic. Its centre moves to (1 − λ)·xᵢ + λ·x̄ᵢ.
 //!
 //! The neighbours are found in columns along x of a uniform grid over y and z, the particles
-//! sorted by column and x ([`NeighbourGrid`]), column by column in parallel. A BVH point query, the
+//! sorted by column and x (`NeighbourGrid`), column by column in parallel. A BVH point query, the
 //! first way, finds the supports that hold a particle rather than the particles within its own
 //! radius (the same only where all radii are equal) and took twice as long on a million
 //! particles. The tests compare the grid with a brute-force twin.

@@ -1,6 +1,6 @@
 //! Reading an input file: once, as a stream, within the memory budget.
 //!
-//! Every reader takes its bytes from [`read_input`]. A regular file is read whole after its size
+//! Every reader takes its bytes from `read_input`. A regular file is read whole after its size
 //! is checked against the budget. Anything else (a FIFO, `/dev/stdin`, a process substitution,
 //! a character device) is read once to its end and kept for the process, so that a second look
 //! at the same path (the frame scan, then the frame) sees the same bytes rather than an emptied

@@ -1,4 +1,4 @@
-//! Every setting of a render, declared once ([`table`]): its name, scene-file section and key,
+//! Every setting of a render, declared once (`table`): its name, scene-file section and key,
 //! command-line flag, Python keyword, type, check, default and doc. The front ends read the
 //! table instead of listing settings themselves:
 //!
