@@ -182,6 +182,18 @@ fn kernel_floor_ns_per_pair(kernel: Kernel) -> f64 {
     ns
 }
 
+/// A frame of `scene` rendered again with the tracer's work counted: its rays and the counts.
+fn counted_frame(
+    scene: &Scene,
+    bvh: &Bvh,
+    settings: &RenderSettings,
+) -> Result<(u64, metaray::trace::TraceCounts), Failure> {
+    metaray::trace::start_counting();
+    let frame = CpuBackend.render_frame(scene, bvh, settings, &|_| {});
+    let counts = metaray::trace::stop_counting();
+    Ok((frame?.rays, counts))
+}
+
 /// Peak resident memory of this process so far (VmHWM), in bytes.
 fn peak_resident_bytes() -> Option<u64> {
     let status = std::fs::read_to_string("/proc/self/status").ok()?;
@@ -212,9 +224,7 @@ fn workload_table(
         let bvh = build_demo(&scene)?;
         let frame = CpuBackend.render_frame(&scene, &bvh, &settings, &|_| {})?;
         let ours_ms = start.elapsed().as_secs_f64() * 1e3;
-        metaray::trace::start_counting();
-        let counted = CpuBackend.render_frame(&scene, &bvh, &settings, &|_| {})?;
-        let counts = metaray::trace::stop_counting();
+        let (counted_rays, counts) = counted_frame(&scene, &bvh, &settings)?;
         let floor_ms = counts.ray_ball_pairs as f64 * kernel_floor_ns_per_pair(scene.kernel) * 1e-6
             / rayon::current_num_threads() as f64;
         let balls = scene.balls.len() as f64;
@@ -233,8 +243,8 @@ fn workload_table(
             frame.trace_ms,
             frame.rays as f64 / (frame.trace_ms * 1e3),
             bvh.stats.bytes as f64 / balls,
-            counts.leaf_visits as f64 / counted.rays as f64,
-            counts.ray_ball_pairs as f64 / counted.rays as f64,
+            counts.leaf_visits as f64 / counted_rays as f64,
+            counts.ray_ball_pairs as f64 / counted_rays as f64,
             frame.trace_ms / floor_ms.max(1e-9),
         );
     }
@@ -269,14 +279,10 @@ fn anisotropy_table(workloads: &[Workload], repeats: usize) -> Result<(), Failur
     println!("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
     for &workload in workloads {
         let scene = workload.scene(settings.width as f32 / settings.height as f32);
-        let (mut iso_ms, mut aniso_ms, mut pass_ms, mut iso_trace_ms, mut aniso_trace_ms) = (
-            f64::INFINITY,
-            f64::INFINITY,
-            f64::INFINITY,
-            f64::INFINITY,
-            f64::INFINITY,
-        );
-        let mut stretched = None;
+        let [mut iso_ms, mut aniso_ms, mut pass_ms, mut iso_trace_ms, mut aniso_trace_ms] =
+            [f64::INFINITY; 5];
+        // The last run's trees, for the counted frames.
+        let mut last = None;
         for _ in 0..repeats.max(1) {
             let start = Instant::now();
             let bvh = build_demo(&scene)?;
@@ -295,23 +301,22 @@ fn anisotropy_table(workloads: &[Workload], repeats: usize) -> Result<(), Failur
             let frame = CpuBackend.render_frame(&ellipsoids, &aniso_bvh, &settings, &|_| {})?;
             aniso_ms = aniso_ms.min(start.elapsed().as_secs_f64() * 1e3);
             aniso_trace_ms = aniso_trace_ms.min(frame.trace_ms);
-            stretched = Some(ellipsoids);
+            last = Some((bvh, ellipsoids, aniso_bvh));
         }
-        let stretched = stretched.expect("at least one run");
-        let counted = |scene: &Scene| -> Result<(f64, f64, f64), Failure> {
-            let bvh = build_demo(scene)?;
-            metaray::trace::start_counting();
-            let frame = CpuBackend.render_frame(scene, &bvh, &settings, &|_| {})?;
-            let counts = metaray::trace::stop_counting();
-            let rays = frame.rays.max(1) as f64;
-            Ok((
+        let (bvh, ellipsoids, aniso_bvh) = last.expect("at least one run");
+        // Pairs, pairs per ray and leaf visits per ray.
+        let work = |(rays, counts): (u64, metaray::trace::TraceCounts)| {
+            let rays = rays.max(1) as f64;
+            (
                 counts.ray_ball_pairs as f64,
                 counts.ray_ball_pairs as f64 / rays,
                 counts.leaf_visits as f64 / rays,
-            ))
+            )
         };
-        let (iso_pairs, iso_pairs_per_ray, iso_visits) = counted(&scene)?;
-        let (aniso_pairs, aniso_pairs_per_ray, aniso_visits) = counted(&stretched)?;
+        let (iso_pairs, iso_pairs_per_ray, iso_visits) =
+            work(counted_frame(&scene, &bvh, &settings)?);
+        let (aniso_pairs, aniso_pairs_per_ray, aniso_visits) =
+            work(counted_frame(&ellipsoids, &aniso_bvh, &settings)?);
         let per_pair =
             (aniso_trace_ms / aniso_pairs.max(1.0)) / (iso_trace_ms / iso_pairs.max(1.0));
         println!(

@@ -171,13 +171,7 @@ impl Lanes4 {
     pub fn chords(balls: &[Ball], ray: &RayLanes) -> Lanes4 {
         debug_assert!((1..=4).contains(&balls.len()));
         let n = balls.len();
-        // Each ball's first 16 bytes are (center, support radius): four aligned loads and a
-        // transpose give the lanes (a missing ball repeats the last and is masked off).
-        let column = |j: usize| -> Vec4 {
-            let halves: &[Vec4; 2] = bytemuck::cast_ref(&balls[j.min(n - 1)]);
-            halves[0]
-        };
-        let rows = Mat4::from_cols(column(0), column(1), column(2), column(3)).transpose();
+        let rows = center_lanes(balls);
         let to_x = rows.x_axis - ray.origin[0];
         let to_y = rows.y_axis - ray.origin[1];
         let to_z = rows.z_axis - ray.origin[2];
@@ -209,12 +203,7 @@ impl Lanes4 {
         let n = balls.len();
         // A missing ball repeats the last and is masked off.
         let lane = |j: usize| j.min(n - 1);
-        // The centers as in `chords`: each ball's first 16 bytes, four loads and a transpose.
-        let center = |j: usize| -> Vec4 {
-            let halves: &[Vec4; 2] = bytemuck::cast_ref(&balls[lane(j)]);
-            halves[0]
-        };
-        let centers = Mat4::from_cols(center(0), center(1), center(2), center(3)).transpose();
+        let centers = center_lanes(balls);
         let ox = ray.origin[0] - centers.x_axis;
         let oy = ray.origin[1] - centers.y_axis;
         let oz = ray.origin[2] - centers.z_axis;
@@ -264,6 +253,19 @@ impl Lanes4 {
             self.half_chord[j],
         )
     }
+}
+
+/// The centers and support radii of `balls` (1 to 4) in lanes: rows x, y, z and radius. Each
+/// ball's first 16 bytes are (center, support radius): four aligned loads and a transpose (a
+/// missing ball repeats the last, for the caller to mask off).
+#[inline]
+fn center_lanes(balls: &[Ball]) -> Mat4 {
+    let n = balls.len();
+    let column = |j: usize| -> Vec4 {
+        let halves: &[Vec4; 2] = bytemuck::cast_ref(&balls[j.min(n - 1)]);
+        halves[0]
+    };
+    Mat4::from_cols(column(0), column(1), column(2), column(3)).transpose()
 }
 
 /// The square roots of four lanes, correctly rounded as `f32::sqrt` is: the optimiser makes it
