@@ -42,7 +42,15 @@ cargo test --workspace --release --locked -- --show-output
 find "${CARGO_HOME:-$HOME/.cargo}/registry/src" -mindepth 2 -maxdepth 2 -path '*/-*/metaray*' \
   -exec rm -rf {} +
 rm -rf target/publish-check/debug/.fingerprint/metaray* target/publish-check/debug/deps/*metaray*
-CARGO_TARGET_DIR=target/publish-check cargo publish --workspace --dry-run --locked --allow-dirty
+# Without debug information or incremental state this build takes 1.6 GB, not 3.5 GB; the disks
+# of CI machines can be nearly full, so where less than 16 GiB is left it is not kept either.
+CARGO_PROFILE_DEV_DEBUG=0 CARGO_INCREMENTAL=0 CARGO_TARGET_DIR=target/publish-check \
+  cargo publish --workspace --dry-run --locked --allow-dirty
+free_kib=$(df -Pk target | awk 'NR == 2 { print $4 }')
+if [ "$free_kib" -lt $((16 * 1024 * 1024)) ]; then
+  echo "test.sh: $((free_kib / 1024)) MiB free: removing target/publish-check (a cache for the next run)"
+  rm -rf target/publish-check
+fi
 
 # The Python package: built into a virtual environment of its own (maturin, with the
 # workspace's cargo and target folder), then its tests, which compare it with the CLI and run
