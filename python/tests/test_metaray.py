@@ -250,11 +250,17 @@ def test_ctrl_c_stops_a_render_soon():
     def interrupt():
         time.sleep(0.5)
         signal.pthread_kill(main, signal.SIGINT)
-    threading.Thread(target=interrupt, daemon=True).start()
-    start = time.monotonic()
-    with pytest.raises(KeyboardInterrupt):
-        metaray.render(positions, radii, width=1600, height=1200, **kwargs)
-    after_interrupt = time.monotonic() - start - 0.5
+    # Python's own handler, whatever this process inherited: a shell that starts a job in the
+    # background (`cmd &`) has it ignore SIGINT, and Python then never raises KeyboardInterrupt.
+    inherited = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        threading.Thread(target=interrupt, daemon=True).start()
+        start = time.monotonic()
+        with pytest.raises(KeyboardInterrupt):
+            metaray.render(positions, radii, width=1600, height=1200, **kwargs)
+        after_interrupt = time.monotonic() - start - 0.5
+    finally:
+        signal.signal(signal.SIGINT, inherited)
     # Uncancelled, the render would take about 100 yardsticks after the interrupt; cancelled, it
     # stops within a row of each thread.
     assert after_interrupt < 0.5 + 10 * hundredth, (

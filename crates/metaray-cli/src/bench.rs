@@ -267,28 +267,32 @@ fn workload_table(
 }
 
 /// Yu & Turk's pass on fluid workloads: its time, and the anisotropic frame (the pass, the
-/// ellipsoids' build and trace) against the isotropic one, measured side by side: each the
-/// fastest of `repeats` runs, the two kinds alternating. The pairs and leaf visits per ray of
-/// both (counted in a frame of their own) split the ratio into more work and dearer work.
+/// ellipsoids' build and trace) against the isotropic one, measured side by side: the times the
+/// fastest of `repeats` runs, the two kinds alternating, and the ratios the median of the
+/// `repeats` ratios of a run's two frames, which a slow spell of a shared machine slows alike
+/// (the ratio of the fastest frames swung from 1.50× to 1.75× between runs of one binary). The
+/// pairs and leaf visits per ray of both (counted in a frame of their own) split the ratio into
+/// more work and dearer work.
 fn anisotropy_table(workloads: &[Workload], repeats: usize) -> Result<(), Failure> {
     use metaray::anisotropy::{anisotropic_kernels, AnisotropyParams};
     let settings = RenderSettings::new(480, 360);
-    println!("## Anisotropic kernels (Yu & Turk, default parameters; 480×360 shaded, CPU backend; fastest of {repeats}, alternating)");
+    println!("## Anisotropic kernels (Yu & Turk, default parameters; 480×360 shaded, CPU backend; times the fastest of {repeats}, alternating; ratios the median of the {repeats} runs' own)");
     println!();
     println!("| scene | balls | pass ms | isotropic frame ms (build + trace) | anisotropic frame ms (pass + build + trace) | pass / isotropic trace | anisotropic / isotropic frame | pairs / ray, isotropic → anisotropic | leaf visits / ray, isotropic → anisotropic | trace per pair, anisotropic / isotropic |");
     println!("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
     for &workload in workloads {
         let scene = workload.scene(settings.width as f32 / settings.height as f32);
-        let [mut iso_ms, mut aniso_ms, mut pass_ms, mut iso_trace_ms, mut aniso_trace_ms] =
-            [f64::INFINITY; 5];
-        // The last run's trees, for the counted frames.
+        let [mut iso_ms, mut aniso_ms, mut pass_ms, mut iso_trace_ms] = [f64::INFINITY; 4];
+        // Each run's frame and trace ratios; the last run's trees, for the counted frames.
+        let (mut frame_ratios, mut trace_ratios) = (Vec::new(), Vec::new());
         let mut last = None;
         for _ in 0..repeats.max(1) {
             let start = Instant::now();
             let bvh = build_demo(&scene)?;
-            let frame = CpuBackend.render_frame(&scene, &bvh, &settings, &|_| {})?;
-            iso_ms = iso_ms.min(start.elapsed().as_secs_f64() * 1e3);
-            iso_trace_ms = iso_trace_ms.min(frame.trace_ms);
+            let iso_frame = CpuBackend.render_frame(&scene, &bvh, &settings, &|_| {})?;
+            let iso_run_ms = start.elapsed().as_secs_f64() * 1e3;
+            iso_ms = iso_ms.min(iso_run_ms);
+            iso_trace_ms = iso_trace_ms.min(iso_frame.trace_ms);
             let start = Instant::now();
             let (balls, shapes) = anisotropic_kernels(&scene.balls, &AnisotropyParams::default())?;
             pass_ms = pass_ms.min(start.elapsed().as_secs_f64() * 1e3);
@@ -299,8 +303,10 @@ fn anisotropy_table(workloads: &[Workload], repeats: usize) -> Result<(), Failur
             };
             let aniso_bvh = build_demo(&ellipsoids)?;
             let frame = CpuBackend.render_frame(&ellipsoids, &aniso_bvh, &settings, &|_| {})?;
-            aniso_ms = aniso_ms.min(start.elapsed().as_secs_f64() * 1e3);
-            aniso_trace_ms = aniso_trace_ms.min(frame.trace_ms);
+            let aniso_run_ms = start.elapsed().as_secs_f64() * 1e3;
+            aniso_ms = aniso_ms.min(aniso_run_ms);
+            frame_ratios.push(aniso_run_ms / iso_run_ms);
+            trace_ratios.push(frame.trace_ms / iso_frame.trace_ms);
             last = Some((bvh, ellipsoids, aniso_bvh));
         }
         let (bvh, ellipsoids, aniso_bvh) = last.expect("at least one run");
@@ -317,14 +323,13 @@ fn anisotropy_table(workloads: &[Workload], repeats: usize) -> Result<(), Failur
             work(counted_frame(&scene, &bvh, &settings)?);
         let (aniso_pairs, aniso_pairs_per_ray, aniso_visits) =
             work(counted_frame(&ellipsoids, &aniso_bvh, &settings)?);
-        let per_pair =
-            (aniso_trace_ms / aniso_pairs.max(1.0)) / (iso_trace_ms / iso_pairs.max(1.0));
+        let per_pair = median(trace_ratios) * iso_pairs.max(1.0) / aniso_pairs.max(1.0);
         println!(
             "| {} | {} | {pass_ms:.1} | {iso_ms:.0} | {aniso_ms:.0} | {:.2} | {:.2}× | {iso_pairs_per_ray:.1} → {aniso_pairs_per_ray:.1} | {iso_visits:.2} → {aniso_visits:.2} | {per_pair:.2}× |",
             workload.name(),
             scene.balls.len(),
             pass_ms / iso_trace_ms,
-            aniso_ms / iso_ms
+            median(frame_ratios)
         );
     }
     println!();

@@ -46,13 +46,15 @@ fn ball_chord(index: u32, ray: Ray) -> Chord {
         let u = to_unit(index, ray.origin - ball.center);
         let v = to_unit(index, ray.direction);
         let inv_r2 = dot(v, v);
-        let center_t = -dot(u, v) / inv_r2;
+        // One reciprocal for the three quotients, as Ellipsoid::along takes them.
+        let r = 1.0 / inv_r2;
+        let center_t = -dot(u, v) * r;
         // The least squared local distance, from the offset at center_t (no cancellation).
         let at_center = u + v * center_t;
         let least = dot(at_center, at_center);
         if least < 1.0 {
-            let half = sqrt((1.0 - least) / inv_r2);
-            result = Chord(RayBall(center_t, least / inv_r2, inv_r2, ball.strength), half, half > 0.0);
+            let half = sqrt((1.0 - least) * r);
+            result = Chord(RayBall(center_t, least * r, inv_r2, ball.strength), half, half > 0.0);
         }
         return result;
     }

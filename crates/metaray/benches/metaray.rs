@@ -1,5 +1,5 @@
 //! Criterion benchmarks: BVH build by ball count, tracing of the paper-1k demo, and users' dense
-//! data (SPH fluid, molecule): build and shaded trace.
+//! data (SPH fluid, molecule): build and shaded trace; the anisotropy pass.
 //! `metaray bench` prints the fuller table recorded in docs/performance.md.
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
@@ -71,6 +71,21 @@ fn dense(c: &mut Criterion) {
             })
         });
     }
+    group.finish();
+}
+
+/// Yu & Turk's anisotropy pass alone (neighbour sums, eigen-decompositions, stretches) on the
+/// dense fluid, the part of the anisotropic frame that the isotropic one does not have.
+fn anisotropy(c: &mut Criterion) {
+    use metaray::anisotropy::{anisotropic_kernels, AnisotropyParams};
+    let mut group = c.benchmark_group("anisotropy");
+    group.sample_size(20);
+    let workload = Workload::DenseFluid(20_000);
+    let scene = workload.scene(4.0 / 3.0);
+    group.throughput(Throughput::Elements(scene.balls.len() as u64));
+    group.bench_function(format!("pass/{}", workload.name()), |b| {
+        b.iter(|| anisotropic_kernels(&scene.balls, &AnisotropyParams::default()).unwrap())
+    });
     group.finish();
 }
 
@@ -147,5 +162,5 @@ fn load(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, build, trace, dense, load);
+criterion_group!(benches, build, trace, dense, anisotropy, load);
 criterion_main!(benches);

@@ -4,7 +4,7 @@
 //! centre is smoothed towards theirs.
 //!
 //! For particle i with neighbourhood radius rᵢ (twice its support radius unless given), the
-//! neighbours j within rᵢ weigh
+//! neighbours j ≠ i within rᵢ (a duplicate of i at its place among them) weigh
 //! wᵢⱼ = 1 − (|xⱼ − xᵢ|/rᵢ)³. Their weighted mean x̄ᵢ and weighted covariance Cᵢ give, by an
 //! eigen-decomposition Cᵢ = R·diag(σ₁ ≥ σ₂ ≥ σ₃)·Rᵀ, the kernel's axes R. The paper's stretches
 //! σ̃ = (σ₁, max(σ₂, σ₁/k_r), max(σ₃, σ₁/k_r)) are normalised to a product of one, s = σ̃/∛(σ̃₁σ̃₂σ̃₃),
@@ -348,6 +348,12 @@ impl NeighbourGrid {
     /// consecutive ones of one column, so in x order), one particle per lane: every candidate
     /// of the windows, moved forward to the group's x, is weighed against all of them at once
     /// (this loop vectorises). Lanes past the group repeat its last particle.
+    ///
+    /// Not inlined: inlined into its caller, which reads the sums lane by lane at a run-time
+    /// index, all eleven accumulators stayed in memory, a load and a store each per candidate;
+    /// on its own nine of them stay in registers, and the pass took 20.3 ms instead of 22.4
+    /// (fluid-20k, min of 180 runs each, alternating).
+    #[inline(never)]
     fn group_sums(
         &self,
         windows: &mut [Window],
@@ -375,8 +381,13 @@ impl NeighbourGrid {
             while w.last < w.end && self.xs[w.last] <= to {
                 w.last += 1;
             }
-            let candidates = (w.first..w.last).map(|c| [self.xs[c], self.ys[c], self.zs[c]]);
-            for [x, y, z] in candidates {
+            // Slices, so that the loop checks no index.
+            let (xs, ys, zs) = (
+                &self.xs[w.first..w.last],
+                &self.ys[w.first..w.last],
+                &self.zs[w.first..w.last],
+            );
+            for ((&x, &y), &z) in xs.iter().zip(ys).zip(zs) {
                 let offset = [
                     Vec4::splat(x) - center[0],
                     Vec4::splat(y) - center[1],
@@ -391,7 +402,7 @@ impl NeighbourGrid {
 
 /// The sums of LANES particles' neighbourhoods, one particle per lane: the weights, the
 /// weighted offsets, and the weighted products of offsets (xx, yy, zz, xy, xz, yz), and the
-/// neighbours counted (exactly, in f32, below 2²⁴).
+/// neighbours counted, the particle itself among them (exactly, in f32, below 2²⁴).
 struct GroupSums {
     weight: Vec4,
     first: [Vec4; 3],
@@ -414,8 +425,9 @@ impl GroupSums {
         let d2 = (x * x + y * y + z * z) * inv_r2;
         let within = d2.cmplt(Vec4::ONE);
         let w = Vec4::select(within, Vec4::ONE - d2 * sqrt4(d2), Vec4::ZERO);
-        let counted = within & d2.cmpgt(Vec4::ZERO);
-        self.neighbours += Vec4::select(counted, Vec4::ONE, Vec4::ZERO);
+        // The particle itself is counted too (its own column's window holds it), and taken off
+        // in `neighbourhood`.
+        self.neighbours += Vec4::select(within, Vec4::ONE, Vec4::ZERO);
         self.weight += w;
         let (wx, wy, wz) = (w * x, w * y, w * z);
         self.first[0] += wx;
@@ -440,7 +452,7 @@ impl GroupSums {
                 lane(self.first[2]),
             ),
             self.second.map(lane),
-            lane(self.neighbours) as usize,
+            lane(self.neighbours) as usize - 1,
         )
     }
 }
@@ -472,11 +484,16 @@ mod tests {
                 Ball::new(p, 0.1 * rng.range(1.0, spread), 1.0)
             })
             .collect();
+        // Some particles twice at one place, as simulations write them: neighbours too.
+        let mut balls = balls;
+        let twins: Vec<Ball> = balls.iter().step_by(97).copied().collect();
+        balls.extend(twins);
         let radii = balls.iter().map(|b| 2.0 * b.support_radius).collect();
         (balls, radii)
     }
 
-    /// The slow, obvious twin: every other particle tested, in input order.
+    /// The slow, obvious twin: every particle tested, in input order (a duplicate at the same
+    /// place is a neighbour).
     fn brute_force_neighbourhood(balls: &[Ball], center: Vec3, radius: f32) -> Neighbourhood {
         let inv_r2 = 1.0 / (radius * radius);
         let (mut weight, mut first, mut neighbours) = (0.0f32, Vec3::ZERO, 0);
@@ -487,7 +504,7 @@ mod tests {
             if d2 >= 1.0 {
                 continue;
             }
-            neighbours += (d2 > 0.0) as usize;
+            neighbours += 1;
             let w = 1.0 - d2 * d2.sqrt();
             weight += w;
             first += offset * w;
@@ -503,7 +520,8 @@ mod tests {
                 *sum += w * product;
             }
         }
-        moments_to_neighbourhood(weight, first, second, neighbours)
+        // All but the particle itself, which lies at `center` among `balls`.
+        moments_to_neighbourhood(weight, first, second, neighbours - 1)
     }
 
     /// The grid's neighbourhoods equal the brute-force ones up to the rounding of sums taken in

@@ -434,21 +434,21 @@ impl Window<'_> {
         if self.bvh.shapes.is_empty() {
             for four in balls.chunks(4) {
                 let lanes = Lanes4::chords(four, &self.lanes);
-                self.file_crossed(four, &lanes, te);
+                self.file_crossed(|j| four[j].strength, &lanes, te);
             }
         } else {
-            let shapes = &self.bvh.shapes[first..first + balls.len()];
-            for (four, shapes) in balls.chunks(4).zip(shapes.chunks(4)) {
-                let lanes = Lanes4::ellipsoid_chords(four, shapes, &self.lanes);
-                self.file_crossed(four, &lanes, te);
+            // The chunks alone: the balls' own memory is not read.
+            for (_, n, chunk) in self.bvh.ellipsoid_lanes().leaf(first, balls.len()) {
+                let lanes = Lanes4::ellipsoid_chords(chunk, n, &self.lanes);
+                self.file_crossed(|j| chunk.strength(j), &lanes, te);
             }
         }
     }
 
-    /// Files the balls of `four` that `lanes` says the ray crosses: nothing when a chord lies
-    /// outside the window or behind the position.
+    /// Files the balls that `lanes` says the ray crosses, with their strengths from
+    /// `strength`: nothing when a chord lies outside the window or behind the position.
     #[inline]
-    fn file_crossed(&mut self, four: &[Ball], lanes: &Lanes4, te: &mut f32) {
+    fn file_crossed(&mut self, strength: impl Fn(usize) -> f32, lanes: &Lanes4, te: &mut f32) {
         let mut crossed = lanes.crossed;
         while crossed != 0 {
             let j = crossed.trailing_zeros() as usize;
@@ -460,7 +460,7 @@ impl Window<'_> {
                     center_t,
                     miss_sq,
                     inv_r2,
-                    strength: four[j].strength,
+                    strength: strength(j),
                 };
                 self.file_chord(enter, exit, ball, te);
             }

@@ -117,6 +117,45 @@ fn the_trees_boxes_are_the_ellipsoids_exact_boxes() {
     }
 }
 
+/// The tree's point query (four of a leaf's ellipsoids at a time, from their lanes) finds at
+/// points in and around every support exactly the balls whose maps put the point inside, as a
+/// loop over every ball finds them; leaves of every size, partial chunks of four included.
+#[test]
+fn the_point_query_finds_the_ellipsoids_holding_a_point() {
+    let mut rng = SplitMix64(12);
+    for max_leaf in [1, 3, 5, 12] {
+        let set = random_ellipsoids(&mut rng, 300, 6.0, 0.4, 1.2, 0.0);
+        let params = BuildParams {
+            max_leaf_size: max_leaf,
+            ..BuildParams::fast()
+        };
+        let bvh = bvh::build_shaped(set.balls, set.shapes, Kernel::Wyvill, 0.5, &params).unwrap();
+        let mut held = 0;
+        for ball in &bvh.balls {
+            for _ in 0..8 {
+                let direction = metaray::testing::check::random_direction(&mut rng);
+                let reach = ball.support_radius * rng.next_f32().cbrt() * 1.1;
+                let p = ball.center() + direction * reach;
+                let mut found = Vec::new();
+                bvh.for_each_ball_at(p, |i| found.push(i));
+                found.sort_unstable();
+                let expected: Vec<u32> = (0..bvh.balls.len() as u32)
+                    .filter(|&i| {
+                        let b = &bvh.balls[i as usize];
+                        bvh.shapes[i as usize].q(p - b.center()) < 1.0
+                    })
+                    .collect();
+                assert_eq!(found, expected, "leaves of up to {max_leaf}: at {p}");
+                held += found.len();
+            }
+        }
+        assert!(
+            held > 1000,
+            "leaves of up to {max_leaf}: {held} balls held points"
+        );
+    }
+}
+
 #[test]
 fn a_unit_map_traces_as_the_sphere_it_is() {
     let mut rng = SplitMix64(9);

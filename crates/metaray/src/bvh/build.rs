@@ -135,6 +135,9 @@ pub fn build_shaped(
     // The CPU tracer's wide tree is part of the build's time and memory.
     let collapse_start = Instant::now();
     bvh.wide.get(&bvh.nodes);
+    if !bvh.shapes.is_empty() {
+        bvh.ellipsoid_lanes();
+    }
     bvh.stats.collapse_ms = ms_since(collapse_start);
     bvh.stats.bytes += bvh.wide.bytes();
     Ok(bvh)

@@ -257,6 +257,13 @@ impl Bvh {
         &self.balls[first..first + leaf.ball_count()]
     }
 
+    /// The leaves' ellipsoids in lanes for the CPU's tests, laid out on first use (by the CPU
+    /// build, which times it).
+    #[inline]
+    pub fn ellipsoid_lanes(&self) -> &wide::EllipsoidLanes {
+        self.wide.ellipsoids(&self.nodes, &self.balls, &self.shapes)
+    }
+
     /// A scale for tolerances: the diagonal of the scene's box (at least 1e-3).
     pub fn scene_scale(&self) -> f32 {
         self.bounds.diagonal().max(1e-3)
@@ -286,16 +293,23 @@ impl Bvh {
                     size += 1;
                     continue;
                 }
-                for index in slot.first..slot.first + slot.count {
-                    let b = &self.balls[index as usize];
-                    let inside = match self.shapes.get(index as usize) {
-                        Some(shape) => shape.q(p - b.center()) < 1.0,
-                        None => {
-                            (p - b.center()).length_squared() < b.support_radius * b.support_radius
+                if self.shapes.is_empty() {
+                    for index in slot.first..slot.first + slot.count {
+                        let b = &self.balls[index as usize];
+                        if (p - b.center()).length_squared() < b.support_radius * b.support_radius {
+                            f(index);
                         }
-                    };
-                    if inside {
-                        f(index);
+                    }
+                    continue;
+                }
+                let leaf = self
+                    .ellipsoid_lanes()
+                    .leaf(slot.first as usize, slot.count as usize);
+                for (at, n, chunk) in leaf {
+                    let mut holding = chunk.holding(p, n);
+                    while holding != 0 {
+                        f(slot.first + at as u32 + holding.trailing_zeros());
+                        holding &= holding - 1;
                     }
                 }
             }

@@ -156,8 +156,9 @@ pub struct Lanes4 {
 }
 
 impl Lanes4 {
-    /// No ball crossed: every lane zero. Ellipsoids that all miss skip their last two divisions
-    /// and the root (5 % of an anisotropic frame); spheres lost more to the branch than it saved.
+    /// No ball crossed: every lane zero. Ellipsoids that all miss skip their last products and
+    /// the root (5 % of an anisotropic frame, when they were divisions); spheres lost more to
+    /// the branch than it saved.
     const MISSED: Lanes4 = Lanes4 {
         crossed: 0,
         center_t: [0.0; 4],
@@ -196,37 +197,22 @@ impl Lanes4 {
         }
     }
 
-    /// The supports of `balls` (1 to 4) with their maps `shapes` along `ray`.
+    /// The supports of the `n` (1 to 4) ellipsoids of `chunk` along `ray`.
     #[inline]
-    pub fn ellipsoid_chords(balls: &[Ball], shapes: &[Ellipsoid], ray: &RayLanes) -> Lanes4 {
-        debug_assert!((1..=4).contains(&balls.len()) && shapes.len() == balls.len());
-        let n = balls.len();
-        // A missing ball repeats the last and is masked off.
-        let lane = |j: usize| j.min(n - 1);
-        let centers = center_lanes(balls);
-        let ox = ray.origin[0] - centers.x_axis;
-        let oy = ray.origin[1] - centers.y_axis;
-        let oz = ray.origin[2] - centers.z_axis;
-        // A map's nine entries in lanes: its first eight as two loads of four per ball and two
-        // transposes, the ninth gathered. Gathered element by element (36 loads and inserts),
-        // the anisotropic SPlisHSPlasH frame traced in 387 ms rather than 282.
-        let entries = |j: usize| -> &[f32; 9] { bytemuck::cast_ref(&shapes[lane(j)].to_unit) };
-        let quad = |j: usize, from: usize| Vec4::from_slice(&entries(j)[from..from + 4]);
-        let transposed = |from: usize| {
-            Mat4::from_cols(quad(0, from), quad(1, from), quad(2, from), quad(3, from)).transpose()
-        };
-        let (low, high) = (transposed(0), transposed(4));
-        let last = Vec4::new(entries(0)[8], entries(1)[8], entries(2)[8], entries(3)[8]);
-        let rows = [
-            [low.x_axis, low.y_axis, low.z_axis],
-            [low.w_axis, high.x_axis, high.y_axis],
-            [high.z_axis, high.w_axis, last],
-        ];
+    pub fn ellipsoid_chords(chunk: &EllipsoidChunk, n: usize, ray: &RayLanes) -> Lanes4 {
+        debug_assert!((1..=4).contains(&n));
+        let [cx, cy, cz] = chunk.center;
+        let ox = ray.origin[0] - cx;
+        let oy = ray.origin[1] - cy;
+        let oz = ray.origin[2] - cz;
+        let m = &chunk.to_unit;
+        let rows = [[m[0], m[1], m[2]], [m[3], m[4], m[5]], [m[6], m[7], m[8]]];
         let [dx, dy, dz] = ray.direction;
         let u = rows.map(|[m0, m1, m2]| m0 * ox + m1 * oy + m2 * oz);
         let v = rows.map(|[m0, m1, m2]| m0 * dx + m1 * dy + m2 * dz);
         let inv_r2 = v[0] * v[0] + v[1] * v[1] + v[2] * v[2];
-        let center_t = -(u[0] * v[0] + u[1] * v[1] + u[2] * v[2]) / inv_r2;
+        let r = Vec4::ONE / inv_r2;
+        let center_t = -(u[0] * v[0] + u[1] * v[1] + u[2] * v[2]) * r;
         let w = [0, 1, 2].map(|row| u[row] + v[row] * center_t);
         let least = w[0] * w[0] + w[1] * w[1] + w[2] * w[2];
         let crossed = least.cmplt(Vec4::ONE).bitmask() & ((1u32 << n) - 1);
@@ -236,9 +222,9 @@ impl Lanes4 {
         Lanes4 {
             crossed,
             center_t: center_t.to_array(),
-            miss_sq: (least / inv_r2).to_array(),
+            miss_sq: (least * r).to_array(),
             inv_r2: inv_r2.to_array(),
-            half_chord: sqrt4((Vec4::ONE - least).max(Vec4::ZERO) / inv_r2).to_array(),
+            half_chord: sqrt4((Vec4::ONE - least).max(Vec4::ZERO) * r).to_array(),
         }
     }
 
@@ -268,6 +254,114 @@ fn center_lanes(balls: &[Ball]) -> Mat4 {
     Mat4::from_cols(column(0), column(1), column(2), column(3)).transpose()
 }
 
+/// Four of a leaf's ellipsoids as the CPU's leaf test reads them, lane j for ball j: the
+/// centers' coordinates, the maps' nine entries, one vector each, and the strengths. Laid out
+/// once a frame, with the wide tree, so the test loads twelve vectors and never reads the balls.
+/// Transposed from the balls and maps at every leaf visit (three 4×4 transposes and four
+/// gathered entries), a leaf visit cost 1.44× a sphere leaf's, and the leaves were a third of
+/// the anisotropic fluid-20k trace (perf); laid out, that trace took 4–5 % less, and the
+/// strengths here saved 3 % more. A chunk of fewer than four balls repeats its last one.
+#[derive(Clone, Copy, Debug)]
+#[repr(C, align(16))]
+pub struct EllipsoidChunk {
+    center: [Vec4; 3],
+    to_unit: [Vec4; 9],
+    strength: [f32; 4],
+}
+
+// The size that docs/design.md and [`EllipsoidLanes`] state.
+const _: () = assert!(std::mem::size_of::<EllipsoidChunk>() == 208);
+
+impl EllipsoidChunk {
+    /// The chunk of `balls` (1 to 4) and their maps `shapes`.
+    pub fn new(balls: &[Ball], shapes: &[Ellipsoid]) -> EllipsoidChunk {
+        debug_assert!((1..=4).contains(&balls.len()) && shapes.len() == balls.len());
+        let lane = |j: usize| j.min(balls.len() - 1);
+        let rows = center_lanes(balls);
+        let center = [rows.x_axis, rows.y_axis, rows.z_axis];
+        let entries = |j: usize| -> [f32; 9] { bytemuck::cast(shapes[lane(j)].to_unit) };
+        let to_unit = [0, 1, 2, 3, 4, 5, 6, 7, 8]
+            .map(|e| Vec4::from_array([0, 1, 2, 3].map(|j| entries(j)[e])));
+        let strength = [0, 1, 2, 3].map(|j| balls[lane(j)].strength);
+        EllipsoidChunk {
+            center,
+            to_unit,
+            strength,
+        }
+    }
+
+    /// Ball `j`'s strength.
+    #[inline]
+    pub fn strength(&self, j: usize) -> f32 {
+        self.strength[j]
+    }
+
+    /// The lanes among the first `n` whose supports hold `p` (bit j for ball j): the scalar
+    /// [`Ellipsoid::q`] below one, in the same order of operations.
+    #[inline]
+    pub fn holding(&self, p: Vec3, n: usize) -> u32 {
+        let [cx, cy, cz] = self.center;
+        let (ox, oy, oz) = (
+            Vec4::splat(p.x) - cx,
+            Vec4::splat(p.y) - cy,
+            Vec4::splat(p.z) - cz,
+        );
+        let m = &self.to_unit;
+        let row = |k: usize| m[3 * k] * ox + m[3 * k + 1] * oy + m[3 * k + 2] * oz;
+        let (a, b, c) = (row(0), row(1), row(2));
+        let q = a * a + b * b + c * c;
+        q.cmplt(Vec4::ONE).bitmask() & ((1u32 << n) - 1)
+    }
+}
+
+/// Every leaf's ellipsoids in chunks of four ([`EllipsoidChunk`]), leaf after leaf: 208 bytes a
+/// chunk and 4 bytes a ball.
+#[derive(Clone, Debug, Default)]
+pub struct EllipsoidLanes {
+    /// At a leaf's first ball: the leaf's first chunk (elsewhere unused).
+    first_chunk: Vec<u32>,
+    chunks: Vec<EllipsoidChunk>,
+}
+
+impl EllipsoidLanes {
+    /// The chunks of the leaves of `nodes` over `balls` with their maps `shapes`.
+    pub fn new(nodes: &[BvhNode], balls: &[Ball], shapes: &[Ellipsoid]) -> EllipsoidLanes {
+        let mut lanes = EllipsoidLanes {
+            first_chunk: vec![0; balls.len()],
+            chunks: Vec::with_capacity(balls.len() / 3 + 1),
+        };
+        for leaf in nodes.iter().filter(|node| node.is_leaf()) {
+            let (first, count) = (leaf.first as usize, leaf.ball_count());
+            lanes.first_chunk[first] = lanes.chunks.len() as u32;
+            let (balls, shapes) = (&balls[first..first + count], &shapes[first..first + count]);
+            for (four, maps) in balls.chunks(4).zip(shapes.chunks(4)) {
+                lanes.chunks.push(EllipsoidChunk::new(four, maps));
+            }
+        }
+        lanes
+    }
+
+    /// The chunks of the leaf of the `count` balls from `first`, each with its first ball's
+    /// place in the leaf and its number of balls (1 to 4).
+    #[inline]
+    pub fn leaf(
+        &self,
+        first: usize,
+        count: usize,
+    ) -> impl Iterator<Item = (usize, usize, &EllipsoidChunk)> {
+        let chunks = &self.chunks[self.first_chunk[first] as usize..];
+        (0..count)
+            .step_by(4)
+            .zip(chunks)
+            .map(move |(at, chunk)| (at, (count - at).min(4), chunk))
+    }
+
+    fn bytes(&self) -> usize {
+        std::mem::size_of_val(self.first_chunk.as_slice())
+            + std::mem::size_of_val(self.chunks.as_slice())
+    }
+}
+
 /// The square roots of four lanes, correctly rounded as `f32::sqrt` is: the optimiser makes it
 /// one `sqrtps` (glam has no lane-wise root, and the crate takes no `unsafe` for the intrinsic).
 #[inline]
@@ -279,7 +373,10 @@ pub fn sqrt4(v: Vec4) -> Vec4 {
 /// first use for a tree that came from elsewhere (the GPU's build), so that a tree only the GPU
 /// traces never pays for it.
 #[derive(Clone, Debug, Default)]
-pub struct WideTree(std::sync::OnceLock<Vec<WideNode>>);
+pub struct WideTree(
+    std::sync::OnceLock<Vec<WideNode>>,
+    std::sync::OnceLock<EllipsoidLanes>,
+);
 
 impl WideTree {
     /// The wide nodes of the binary tree `nodes`, collapsing them on the first call.
@@ -288,11 +385,24 @@ impl WideTree {
         self.0.get_or_init(|| collapse(nodes))
     }
 
-    /// Bytes of the wide nodes, once collapsed.
+    /// The leaves' ellipsoids in lanes, laid out on the first call.
+    #[inline]
+    pub fn ellipsoids(
+        &self,
+        nodes: &[BvhNode],
+        balls: &[Ball],
+        shapes: &[Ellipsoid],
+    ) -> &EllipsoidLanes {
+        self.1
+            .get_or_init(|| EllipsoidLanes::new(nodes, balls, shapes))
+    }
+
+    /// Bytes of the wide nodes and the ellipsoids' lanes, once laid out.
     pub fn bytes(&self) -> usize {
         self.0
             .get()
             .map_or(0, |w| std::mem::size_of_val(w.as_slice()))
+            + self.1.get().map_or(0, EllipsoidLanes::bytes)
     }
 }
 
@@ -515,7 +625,8 @@ mod tests {
             );
             let towards = balls[0].center() + Vec3::splat(rng.range(-0.5, 0.5)) - origin;
             let ray = Ray::new(origin, towards);
-            let lanes = Lanes4::ellipsoid_chords(&balls, &shapes, &RayLanes::new(&ray));
+            let chunk = EllipsoidChunk::new(&balls, &shapes);
+            let lanes = Lanes4::ellipsoid_chords(&chunk, balls.len(), &RayLanes::new(&ray));
             for (j, (ball, shape)) in balls.iter().zip(&shapes).enumerate() {
                 let along = shape.along(ball.center(), ray.origin, ray.direction);
                 let hit = along.half_chord > 0.0;

@@ -6,7 +6,7 @@
 
 use crate::error::{Error, Result};
 use bytemuck::{Pod, Zeroable};
-use glam::{Mat3, Quat, Vec3};
+use glam::{DMat3, DVec3, Mat3, Quat, Vec3};
 
 /// The map of an ellipsoidal ball (see the module's text): 36 bytes, beside the ball's 32.
 #[derive(Clone, Copy, Debug, PartialEq, Pod, Zeroable)]
@@ -123,17 +123,21 @@ impl Ellipsoid {
         let u = self.local(origin - center);
         let v = self.local(direction);
         let inv_r2 = v.length_squared();
-        let center_t = -u.dot(v) / inv_r2;
+        // One division, for the three quotients: it depends on `v` alone, so in the tracer's
+        // lanes it runs while `u` is computed rather than after (an ellipsoid's leaf test took
+        // 1.3 % less of the anisotropic frame, 4 % less of unit ellipsoids').
+        let r = 1.0 / inv_r2;
+        let center_t = -u.dot(v) * r;
         // The least squared local distance, from the offset at `center_t` (no cancellation).
         let least = (u + v * center_t).length_squared();
         let half_chord = if least < 1.0 {
-            ((1.0 - least) / inv_r2).sqrt()
+            ((1.0 - least) * r).sqrt()
         } else {
             0.0
         };
         AlongRay {
             center_t,
-            miss_sq: least / inv_r2,
+            miss_sq: least * r,
             inv_r2,
             half_chord,
         }
@@ -141,58 +145,90 @@ impl Ellipsoid {
 }
 
 /// Eigenvalues and unit eigenvectors (the columns, in the same order) of a symmetric 3×3 matrix,
-/// by cyclic Jacobi rotations in f64: each rotation zeroes one off-diagonal entry, and a few
-/// sweeps bring them all below the rounding of the diagonal. Unsorted.
+/// in closed form in f64 (the trigonometric roots of the characteristic cubic, and the vectors
+/// as in Eberly's "A Robust Eigensolver for 3×3 Symmetric Matrices"): the vector of the
+/// eigenvalue farthest from the other two is the longest cross product of two rows of A − λI,
+/// and the second is the null vector of A − λI restricted to the plane normal to it, so that
+/// repeated and nearly repeated eigenvalues still give an orthonormal basis. Unsorted. The
+/// cyclic Jacobi rotations of the tests, the slow twin, took 1.8× as long (438 against 247 ns a
+/// matrix), a fifth of the anisotropy pass.
 pub fn symmetric_eigen(matrix: Mat3) -> (Vec3, Mat3) {
-    let mut a = [[0.0f64; 3]; 3];
-    for (i, row) in a.iter_mut().enumerate() {
-        for (j, entry) in row.iter_mut().enumerate() {
-            // Symmetrised, so that rounding in the input cannot break the method.
-            *entry = 0.5 * (matrix.col(j)[i] as f64 + matrix.col(i)[j] as f64);
-        }
+    // Symmetrised, so that rounding in the input cannot break the method, and scaled to entries
+    // of at most one, so that no product below over- or underflows.
+    let m = matrix.as_dmat3();
+    let symmetric = (m + m.transpose()) * 0.5;
+    let scale = symmetric
+        .to_cols_array()
+        .iter()
+        .fold(0.0f64, |most, v| most.max(v.abs()));
+    if !(scale > 0.0 && scale.is_finite()) {
+        let value = if scale == 0.0 { 0.0 } else { f32::NAN };
+        return (Vec3::splat(value), Mat3::IDENTITY);
     }
-    let mut v = [[1.0f64, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
-    for _sweep in 0..32 {
-        let off = a[0][1].abs() + a[0][2].abs() + a[1][2].abs();
-        let diagonal = a[0][0].abs() + a[1][1].abs() + a[2][2].abs();
-        if off <= 1e-15 * diagonal || off == 0.0 {
-            break;
-        }
-        for (p, q) in [(0, 1), (0, 2), (1, 2)] {
-            if a[p][q] == 0.0 {
-                continue;
-            }
-            // J is the identity but for J[p][p] = J[q][q] = c, J[p][q] = s, J[q][p] = −s, with
-            // the angle that zeroes the (p, q) entry of Jᵀ·A·J.
-            let theta = (a[q][q] - a[p][p]) / (2.0 * a[p][q]);
-            // (√(θ² + 1) rather than hypot, a libm call that took half the decomposition's time;
-            // where θ² overflows, t is 0 instead of below 1e−154, the same rotation.)
-            let t = if theta >= 0.0 { 1.0 } else { -1.0 }
-                / (theta.abs() + (theta * theta + 1.0).sqrt());
-            let c = 1.0 / (t * t + 1.0).sqrt();
-            let s = t * c;
-            for row in a.iter_mut() {
-                let (kp, kq) = (row[p], row[q]);
-                row[p] = c * kp - s * kq;
-                row[q] = s * kp + c * kq;
-            }
-            let (row_p, row_q) = (a[p], a[q]);
-            for k in 0..3 {
-                a[p][k] = c * row_p[k] - s * row_q[k];
-                a[q][k] = s * row_p[k] + c * row_q[k];
-            }
-            for row in v.iter_mut() {
-                let (kp, kq) = (row[p], row[q]);
-                row[p] = c * kp - s * kq;
-                row[q] = s * kp + c * kq;
-            }
-        }
+    let a = symmetric * (1.0 / scale);
+    let minus = |value: f64| a - DMat3::from_diagonal(DVec3::splat(value));
+    let mean = (a.x_axis.x + a.y_axis.y + a.z_axis.z) / 3.0;
+    let shifted = minus(mean);
+    let spread2 = shifted.to_cols_array().iter().map(|v| v * v).sum::<f64>() / 6.0;
+    if spread2 <= 1e-30 {
+        // A multiple of the identity: every basis is an eigenbasis.
+        return (Vec3::splat((mean * scale) as f32), Mat3::IDENTITY);
     }
-    let column = |j: usize| Vec3::new(v[0][j] as f32, v[1][j] as f32, v[2][j] as f32);
+    let spread = spread2.sqrt();
+    // The roots of det(B − βI) = 0 for B = (A − mean·I)/spread are 2·cos(φ + 2πk/3).
+    let half_det = (shifted.determinant() / (spread2 * spread) * 0.5).clamp(-1.0, 1.0);
+    let phi = half_det.acos() / 3.0;
+    let largest = mean + 2.0 * spread * phi.cos();
+    let smallest = mean + 2.0 * spread * (phi + 2.0 * std::f64::consts::FRAC_PI_3).cos();
+    let middle = 3.0 * mean - largest - smallest;
+    // cos(3φ) ≥ 0: the largest is at least as far from the middle as the smallest is.
+    let (apart, near, other) = if half_det >= 0.0 {
+        (largest, middle, smallest)
+    } else {
+        (smallest, middle, largest)
+    };
+    let first = null_vector(minus(apart));
+    let second = null_vector_normal_to(minus(near), first);
+    let third = first.cross(second);
     (
-        Vec3::new(a[0][0] as f32, a[1][1] as f32, a[2][2] as f32),
-        Mat3::from_cols(column(0), column(1), column(2)),
+        Vec3::new(
+            (apart * scale) as f32,
+            (near * scale) as f32,
+            (other * scale) as f32,
+        ),
+        Mat3::from_cols(first.as_vec3(), second.as_vec3(), third.as_vec3()),
     )
+}
+
+/// A unit vector of the null space of the singular symmetric `matrix`: the longest cross
+/// product of two of its rows (its columns), normal to both, where the eigenvalue is simple.
+fn null_vector(matrix: DMat3) -> DVec3 {
+    let [r0, r1, r2] = [matrix.x_axis, matrix.y_axis, matrix.z_axis];
+    let longest = [r0.cross(r1), r0.cross(r2), r1.cross(r2)]
+        .into_iter()
+        .max_by(|a, b| a.length_squared().total_cmp(&b.length_squared()))
+        .expect("three products");
+    longest.try_normalize().unwrap_or(DVec3::X)
+}
+
+/// A unit vector normal to `axis` (unit) that the symmetric `matrix` maps to (nearly) zero: the
+/// null vector of its 2×2 restriction to the plane normal to `axis`.
+fn null_vector_normal_to(matrix: DMat3, axis: DVec3) -> DVec3 {
+    let (u, v) = axis.any_orthonormal_pair();
+    let (m00, m01, m11) = (u.dot(matrix * u), u.dot(matrix * v), v.dot(matrix * v));
+    // The null vector of [[m00, m01], [m01, m11]] from its larger row; none when both are zero
+    // (a repeated eigenvalue: every vector of the plane).
+    let (x, y) = if m00.abs().max(m01.abs()) >= m11.abs().max(m01.abs()) {
+        (-m01, m00)
+    } else {
+        (-m11, m01)
+    };
+    let length = (x * x + y * y).sqrt();
+    if length > 0.0 {
+        u * (x / length) + v * (y / length)
+    } else {
+        u
+    }
 }
 
 #[cfg(test)]
@@ -205,42 +241,135 @@ mod tests {
         Quat::from_xyzw(q(), q(), q(), q()).normalize()
     }
 
-    #[test]
-    fn jacobi_diagonalises_random_symmetric_matrices() {
-        let mut rng = SplitMix64(7);
-        for case in 0..500 {
-            let rotation = Mat3::from_quat(random_rotation(&mut rng));
+    /// The slow, obvious twin of [`symmetric_eigen`]: eigenvalues and unit eigenvectors
+    /// by cyclic Jacobi rotations in f64: each rotation zeroes one off-diagonal entry, and a few
+    /// sweeps bring them all below the rounding of the diagonal. Unsorted.
+    fn jacobi_eigen(matrix: Mat3) -> (Vec3, Mat3) {
+        let mut a = [[0.0f64; 3]; 3];
+        for (i, row) in a.iter_mut().enumerate() {
+            for (j, entry) in row.iter_mut().enumerate() {
+                // Symmetrised, so that rounding in the input cannot break the method.
+                *entry = 0.5 * (matrix.col(j)[i] as f64 + matrix.col(i)[j] as f64);
+            }
+        }
+        let mut v = [[1.0f64, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
+        for _sweep in 0..32 {
+            let off = a[0][1].abs() + a[0][2].abs() + a[1][2].abs();
+            let diagonal = a[0][0].abs() + a[1][1].abs() + a[2][2].abs();
+            if off <= 1e-15 * diagonal || off == 0.0 {
+                break;
+            }
+            for (p, q) in [(0, 1), (0, 2), (1, 2)] {
+                if a[p][q] == 0.0 {
+                    continue;
+                }
+                // J is the identity but for J[p][p] = J[q][q] = c, J[p][q] = s, J[q][p] = −s, with
+                // the angle that zeroes the (p, q) entry of Jᵀ·A·J.
+                let theta = (a[q][q] - a[p][p]) / (2.0 * a[p][q]);
+                // (√(θ² + 1) rather than hypot, a libm call that took half the decomposition's time;
+                // where θ² overflows, t is 0 instead of below 1e−154, the same rotation.)
+                let t = if theta >= 0.0 { 1.0 } else { -1.0 }
+                    / (theta.abs() + (theta * theta + 1.0).sqrt());
+                let c = 1.0 / (t * t + 1.0).sqrt();
+                let s = t * c;
+                for row in a.iter_mut() {
+                    let (kp, kq) = (row[p], row[q]);
+                    row[p] = c * kp - s * kq;
+                    row[q] = s * kp + c * kq;
+                }
+                let (row_p, row_q) = (a[p], a[q]);
+                for k in 0..3 {
+                    a[p][k] = c * row_p[k] - s * row_q[k];
+                    a[q][k] = s * row_p[k] + c * row_q[k];
+                }
+                for row in v.iter_mut() {
+                    let (kp, kq) = (row[p], row[q]);
+                    row[p] = c * kp - s * kq;
+                    row[q] = s * kp + c * kq;
+                }
+            }
+        }
+        let column = |j: usize| Vec3::new(v[0][j] as f32, v[1][j] as f32, v[2][j] as f32);
+        (
+            Vec3::new(a[0][0] as f32, a[1][1] as f32, a[2][2] as f32),
+            Mat3::from_cols(column(0), column(1), column(2)),
+        )
+    }
+
+    /// Symmetric matrices with every kind of spectrum a covariance has: distinct, repeated
+    /// (a pair or all three), nearly repeated, of rank one (neighbours on a line) or two (in a
+    /// plane), and scaled from 1e−12 to 1e6 (covariances are squared lengths).
+    fn spectra(rng: &mut SplitMix64) -> Vec<Mat3> {
+        let mut cases = Vec::new();
+        for case in 0..600 {
+            let rotation = Mat3::from_quat(random_rotation(rng));
             let mut value = || 10.0 * rng.next_f32() - 2.0;
             let mut values = Vec3::new(value(), value(), value());
-            if case % 5 == 0 {
-                values.y = values.x; // repeated eigenvalues
+            match case % 8 {
+                1 => values.y = values.x,
+                2 => values = Vec3::splat(values.x),
+                3 => values.y = values.x * (1.0 + 1e-5),
+                4 => values = Vec3::new(values.x.abs() + 0.1, 0.0, 0.0),
+                5 => values.z = 0.0,
+                6 => values.z = values.y * (1.0 - 1e-6),
+                _ => {}
             }
-            let a = rotation * Mat3::from_diagonal(values) * rotation.transpose();
-            let (found, vectors) = symmetric_eigen(a);
-            let back = vectors * Mat3::from_diagonal(found) * vectors.transpose();
-            let orthonormal = vectors.transpose() * vectors;
-            for j in 0..3 {
-                let (err, unit) = (
-                    back.col(j) - a.col(j),
-                    orthonormal.col(j) - Mat3::IDENTITY.col(j),
-                );
+            let scale = 10f32.powi(case % 19 - 12);
+            cases.push(rotation * Mat3::from_diagonal(values * scale) * rotation.transpose());
+        }
+        cases.push(Mat3::ZERO);
+        cases.push(Mat3::from_diagonal(Vec3::new(3.0, 1.0, 2.0)));
+        cases.push(Mat3::from_diagonal(Vec3::new(1e-7, 1.0, 1e-7)));
+        cases
+    }
+
+    /// `vectors` are orthonormal and `vectors·diag(values)·vectorsᵀ` gives `a` back.
+    fn assert_eigenbasis(a: Mat3, (values, vectors): (Vec3, Mat3), what: &str) {
+        let size = a.to_cols_array().iter().fold(0.0f32, |m, v| m.max(v.abs()));
+        let back = vectors * Mat3::from_diagonal(values) * vectors.transpose();
+        let orthonormal = vectors.transpose() * vectors;
+        for j in 0..3 {
+            let err = back.col(j) - a.col(j);
+            let unit = orthonormal.col(j) - Mat3::IDENTITY.col(j);
+            assert!(
+                err.abs().max_element() <= 2e-5 * size,
+                "{what}: {a:?} came back as {back:?}"
+            );
+            assert!(unit.abs().max_element() < 1e-5, "{what}: {vectors:?}");
+        }
+    }
+
+    #[test]
+    fn the_closed_form_diagonalises_every_kind_of_spectrum_as_jacobi_does() {
+        let mut rng = SplitMix64(7);
+        for (case, a) in spectra(&mut rng).into_iter().enumerate() {
+            let fast = symmetric_eigen(a);
+            let slow = jacobi_eigen(a);
+            assert_eigenbasis(a, fast, &format!("closed form, case {case}"));
+            assert_eigenbasis(a, slow, &format!("Jacobi, case {case}"));
+            let sorted = |v: Vec3| {
+                let mut v = v.to_array();
+                v.sort_by(f32::total_cmp);
+                v
+            };
+            let size = a.to_cols_array().iter().fold(0.0f32, |m, v| m.max(v.abs()));
+            for (f, s) in sorted(fast.0).into_iter().zip(sorted(slow.0)) {
                 assert!(
-                    err.abs().max_element() < 1e-4 * (1.0 + values.abs().max_element()),
-                    "{a:?}: {back:?}"
-                );
-                assert!(unit.abs().max_element() < 1e-5, "{vectors:?}");
-            }
-            let mut sorted = found.to_array();
-            sorted.sort_by(f32::total_cmp);
-            let mut expected = values.to_array();
-            expected.sort_by(f32::total_cmp);
-            for (f, e) in sorted.iter().zip(expected) {
-                assert!(
-                    (f - e).abs() < 1e-4 * (1.0 + e.abs()),
-                    "{found} against {values}"
+                    (f - s).abs() <= 1e-5 * size,
+                    "case {case}: {} against {}",
+                    fast.0,
+                    slow.0
                 );
             }
         }
+    }
+
+    #[test]
+    fn a_matrix_that_is_not_finite_has_no_eigenvalues() {
+        let a = Mat3::from_diagonal(Vec3::new(1.0, f32::NAN, 2.0));
+        assert!(symmetric_eigen(a).0.is_nan());
+        let b = Mat3::from_diagonal(Vec3::new(1.0, f32::INFINITY, 2.0));
+        assert!(symmetric_eigen(b).0.is_nan());
     }
 
     #[test]
