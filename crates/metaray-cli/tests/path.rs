@@ -22,34 +22,49 @@ fn a_path_traced_frame_renders_and_its_seed_decides_it() {
     assert_ne!(read("a.png"), read("c.png"), "two seeds, one image");
 }
 
+/// Glass through the binary: the material and its absorption reach the path tracer. Clear
+/// glass and glass that absorbs red alone, from the same seed: over the balls red drops, green
+/// and blue stay nearly as they were.
 #[test]
-fn glass_renders_under_path() {
+fn glass_renders_under_path_and_absorbs_by_channel() {
     let dir = tempfile::tempdir().unwrap();
-    let glass = [
-        "render",
-        "--integrator",
-        "path",
-        "--material",
-        "glass",
-        "--ior",
-        "1.33",
-        "--absorption",
-        "0.5,0.2,0.1",
-        "--width",
-        "48",
-        "--height",
-        "36",
-        "-o",
-        "g.png",
-    ];
-    metaray_ok(&glass, &[], dir.path());
-    metaray_ok(
-        &glass[..3],
-        &["--width", "48", "--height", "36", "-o", "d.png"],
-        dir.path(),
+    let glass = |absorption: &str, name: &str| {
+        metaray_ok(
+            &[
+                "render",
+                "--integrator",
+                "path",
+                "--material",
+                "glass",
+                "--ior",
+                "1.33",
+                "--absorption",
+                absorption,
+                "-o",
+                name,
+            ],
+            &["--width", "48", "--height", "36", "--spp", "4"],
+            dir.path(),
+        );
+        image::open(dir.path().join(name)).unwrap().to_rgb8()
+    };
+    let clear = glass("0,0,0", "clear.png");
+    let red_absorbed = glass("3,0,0", "red.png");
+    let mean = |img: &image::RgbImage, c: usize| {
+        img.pixels().map(|p| p[c] as f64).sum::<f64>() / (img.width() * img.height()) as f64
+    };
+    let (red_before, red_after) = (mean(&clear, 0), mean(&red_absorbed, 0));
+    assert!(
+        red_after < 0.9 * red_before,
+        "red absorption did not darken red: {red_before} -> {red_after}"
     );
-    let read = |name: &str| std::fs::read(dir.path().join(name)).unwrap();
-    assert_ne!(read("g.png"), read("d.png"), "glass looks diffuse");
+    for c in [1, 2] {
+        let (before, after) = (mean(&clear, c), mean(&red_absorbed, c));
+        assert!(
+            (after - before).abs() < 0.05 * before,
+            "channel {c} changed from {before} to {after} under red absorption alone"
+        );
+    }
 }
 
 #[test]
@@ -210,13 +225,10 @@ fn a_scene_with_every_new_light_renders_and_writes_its_exr_layers() {
         d,
         "s.toml",
         "[render]\nintegrator = \"path\"\n[environment]\nmap = \"sky.exr\"\n[camera]\naperture = 0.05\n\
-         [material]\ntype = \"plastic\"\nroughness = 0.3\n[[lights]]\nposition = [0, 6, 2]\nradius = 1\nradiance = [4, 4, 4]\n",
+         [material]\ntype = \"plastic\"\nroughness = 0.3\n[[lights]]\nposition = [0, 6, 2]\nradius = 1\nradiance = [40, 40, 40]\n",
     );
-    metaray_ok(
-        &["render", "s.toml", "-o", "f.exr"],
-        &["--width", "32", "--height", "24", "--spp", "2"],
-        d,
-    );
+    let size = ["--width", "32", "--height", "24", "--spp", "4"];
+    metaray_ok(&["render", "s.toml", "-o", "f.exr"], &size, d);
     let channels = metaray::image::read_exr_channels(&d.join("f.exr")).unwrap();
     let names: Vec<&str> = channels.iter().map(|(n, _)| n.as_str()).collect();
     for wanted in [
@@ -227,4 +239,42 @@ fn a_scene_with_every_new_light_renders_and_writes_its_exr_layers() {
     let ao = &channels.iter().find(|(n, _)| n == "AO").unwrap().1;
     assert!(ao.iter().all(|a| (0.0..=1.0).contains(a)));
     assert!(ao.iter().any(|&a| a < 1.0), "nothing is occluded");
+    // The map and the sphere light each add light: the same scene with a black background
+    // instead of the map, or without the sphere light, is darker.
+    let mean_of = |file: &str, channel: &str| {
+        let channels = metaray::image::read_exr_channels(&d.join(file)).unwrap();
+        let values = &channels.iter().find(|(n, _)| n == channel).unwrap().1;
+        values.iter().map(|&v| v as f64).sum::<f64>() / values.len() as f64
+    };
+    let scene = std::fs::read_to_string(d.join("s.toml")).unwrap();
+    write(
+        d,
+        "no_map.toml",
+        &scene.replace("map = \"sky.exr\"", "background = [0, 0, 0]"),
+    );
+    write(
+        d,
+        "no_light.toml",
+        &scene.replace(
+            "[[lights]]\nposition = [0, 6, 2]\nradius = 1\nradiance = [40, 40, 40]\n",
+            "",
+        ),
+    );
+    metaray_ok(&["render", "no_map.toml", "-o", "no_map.exr"], &size, d);
+    metaray_ok(&["render", "no_light.toml", "-o", "no_light.exr"], &size, d);
+    for channel in ["R", "G", "B"] {
+        let full = mean_of("f.exr", channel);
+        let without_map = mean_of("no_map.exr", channel);
+        let without_light = mean_of("no_light.exr", channel);
+        assert!(
+            full > 1.5 * without_map,
+            "{channel}: the map adds nothing ({without_map} -> {full})"
+        );
+        assert!(
+            full > 1.05 * without_light,
+            "{channel}: the sphere light adds nothing ({without_light} -> {full})"
+        );
+    }
+    // The map is blue: where it lights the scene, blue leads red.
+    assert!(mean_of("f.exr", "B") > 1.2 * mean_of("f.exr", "R"));
 }

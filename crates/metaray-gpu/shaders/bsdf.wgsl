@@ -9,6 +9,37 @@ const BSDF_DIELECTRIC: u32 = 3u;
 const SMOOTH_ALPHA: f32 = 1e-3;
 const INV_PI: f32 = 0.31830988;
 
+fn any_orthonormal(n: vec3<f32>) -> mat2x3<f32> {
+    // glam's any_orthonormal_pair (Duff et al.).
+    let sign = select(-1.0, 1.0, n.z >= 0.0);
+    let a = -1.0 / (sign + n.z);
+    let b = n.x * n.y * a;
+    return mat2x3<f32>(
+        vec3<f32>(1.0 + sign * n.x * n.x * a, sign * b, -sign * n.x),
+        vec3<f32>(b, sign + n.y * n.y * a, -n.y),
+    );
+}
+
+fn cosine_direction(n: vec3<f32>, u: f32, v: f32) -> vec3<f32> {
+    let r = sqrt(u);
+    let phi = 6.2831855 * v;
+    let frame = any_orthonormal(n);
+    let z = sqrt(max(1.0 - u, 0.0));
+    return normalize(frame[0] * (r * cos(phi)) + frame[1] * (r * sin(phi)) + n * z);
+}
+
+fn fresnel_dielectric(cos_i_in: f32, eta: f32) -> f32 {
+    let cos_i = clamp(cos_i_in, 0.0, 1.0);
+    let sin2_t = eta * eta * (1.0 - cos_i * cos_i);
+    if sin2_t >= 1.0 {
+        return 1.0;
+    }
+    let cos_t = sqrt(1.0 - sin2_t);
+    let s = (eta * cos_i - cos_t) / (eta * cos_i + cos_t);
+    let p = (cos_i - eta * cos_t) / (cos_i + eta * cos_t);
+    return 0.5 * (s * s + p * p);
+}
+
 struct Bsdf {
     kind: u32,
     // The albedo (diffuse, plastic) or the normal-incidence reflectance (metal).
@@ -103,10 +134,18 @@ fn ggx_visible_normal(n: vec3<f32>, wo: vec3<f32>, alpha: f32, u0: f32, u1: f32)
     return normalize(frame[0] * h.x + frame[1] * h.y + n * h.z);
 }
 
-fn plastic_coat_probability(b: Bsdf, cos_o: f32) -> f32 {
-    let f = fresnel_dielectric(cos_o, 1.0 / b.eta);
-    let base = (1.0 - f) * max(max(b.color.x, b.color.y), b.color.z);
+// The chance of drawing the plastic's coat lobe: its Fresnel share against the base's albedo,
+// kept away from 0 and 1 so that neither lobe starves.
+fn plastic_coat_probability(albedo: vec3<f32>, ior: f32, cos_o: f32) -> f32 {
+    let f = fresnel_dielectric(cos_o, 1.0 / ior);
+    let base = (1.0 - f) * max(max(albedo.x, albedo.y), albedo.z);
     return clamp(f / max(f + base, 1e-6), 0.1, 0.9);
+}
+
+// The plastic's base term f (without the cosine).
+fn plastic_base(albedo: vec3<f32>, ior: f32, cos_o: f32, cos_i: f32) -> vec3<f32> {
+    let through = (1.0 - fresnel_dielectric(cos_o, 1.0 / ior)) * (1.0 - fresnel_dielectric(cos_i, 1.0 / ior));
+    return albedo * (through * INV_PI);
 }
 
 // A rough dielectric's (f·|cos|, pdf), reflection or transmission.
@@ -161,9 +200,8 @@ fn bsdf_eval(b: Bsdf, n: vec3<f32>, wo: vec3<f32>, wi: vec3<f32>) -> vec4<f32> {
         if cos_i <= 0.0 {
             return vec4<f32>(0.0);
         }
-        let p_coat = plastic_coat_probability(b, cos_o);
-        let through = (1.0 - fresnel_dielectric(cos_o, 1.0 / b.eta)) * (1.0 - fresnel_dielectric(cos_i, 1.0 / b.eta));
-        var value = b.color * (through * INV_PI * cos_i);
+        let p_coat = plastic_coat_probability(b.color, b.eta, cos_o);
+        var value = plastic_base(b.color, b.eta, cos_o, cos_i) * cos_i;
         var pdf = (1.0 - p_coat) * cos_i * INV_PI;
         if b.alpha >= SMOOTH_ALPHA {
             let h = normalize(wo + wi);
@@ -202,7 +240,7 @@ fn bsdf_sample(b: Bsdf, n: vec3<f32>, wo: vec3<f32>, u_lobe: f32, u0: f32, u1: f
         return BsdfSample(true, wi, b.color, pdf, false, false);
     }
     if b.kind == BSDF_PLASTIC {
-        let p_coat = plastic_coat_probability(b, cos_o);
+        let p_coat = plastic_coat_probability(b.color, b.eta, cos_o);
         var wi: vec3<f32>;
         if u_lobe < p_coat {
             if b.alpha < SMOOTH_ALPHA {

@@ -177,6 +177,11 @@ fn report_loop_iterations() {
 }
 
 // Stands in for f32::INFINITY: WGSL has no infinity literal.
+// `FrameParams::background_kind` (layout.rs: BACKGROUND_*).
+const BACKGROUND_SKY: u32 = 0u;
+const BACKGROUND_CONSTANT: u32 = 1u;
+const BACKGROUND_MAP: u32 = 2u;
+
 const T_INFINITY: f32 = 3.0e38;
 
 fn report_overflow(flag: u32) {

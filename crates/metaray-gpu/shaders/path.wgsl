@@ -15,35 +15,31 @@ fn rng_next() -> f32 {
     return f32((word >> 22u) ^ word) * (1.0 / 4294967296.0);
 }
 
-fn any_orthonormal(n: vec3<f32>) -> mat2x3<f32> {
-    // glam's any_orthonormal_pair (Duff et al.).
-    let sign = select(-1.0, 1.0, n.z >= 0.0);
-    let a = -1.0 / (sign + n.z);
-    let b = n.x * n.y * a;
-    return mat2x3<f32>(
-        vec3<f32>(1.0 + sign * n.x * n.x * a, sign * b, -sign * n.x),
-        vec3<f32>(b, sign + n.y * n.y * a, -n.y),
-    );
-}
+// `MaterialKind` as `FrameParams::path_material` carries it (checked against the Rust enum).
+const MATERIAL_DIFFUSE: u32 = 0u;
+const MATERIAL_GLASS: u32 = 1u;
+const MATERIAL_PLASTIC: u32 = 2u;
+const MATERIAL_METAL: u32 = 3u;
 
-fn cosine_direction(n: vec3<f32>, u: f32, v: f32) -> vec3<f32> {
-    let r = sqrt(u);
-    let phi = 6.2831855 * v;
-    let frame = any_orthonormal(n);
-    let z = sqrt(max(1.0 - u, 0.0));
-    return normalize(frame[0] * (r * cos(phi)) + frame[1] * (r * sin(phi)) + n * z);
-}
+// Russian roulette (path.rs): after ROULETTE_AFTER bounces, kept with a probability of at least
+// ROULETTE_FLOOR.
+const ROULETTE_AFTER: u32 = 3u;
+const ROULETTE_FLOOR: f32 = 0.05;
 
-fn fresnel_dielectric(cos_i_in: f32, eta: f32) -> f32 {
-    let cos_i = clamp(cos_i_in, 0.0, 1.0);
-    let sin2_t = eta * eta * (1.0 - cos_i * cos_i);
-    if sin2_t >= 1.0 {
-        return 1.0;
+// Russian roulette after ROULETTE_AFTER bounces, by the throughput without its η² factors:
+// false when the path ends, else the survivor's throughput is divided by its probability of
+// surviving.
+fn roulette_survives(throughput: ptr<function, vec3<f32>>, eta_scale: f32, bounces: u32) -> bool {
+    if bounces <= ROULETTE_AFTER {
+        return true;
     }
-    let cos_t = sqrt(1.0 - sin2_t);
-    let s = (eta * cos_i - cos_t) / (eta * cos_i + cos_t);
-    let p = (cos_i - eta * cos_t) / (cos_i + eta * cos_t);
-    return 0.5 * (s * s + p * p);
+    let t = *throughput;
+    let keep = clamp(max(max(t.x, t.y), t.z) * eta_scale, ROULETTE_FLOOR, 1.0);
+    if rng_next() >= keep {
+        return false;
+    }
+    *throughput = t / keep;
+    return true;
 }
 
 fn power_heuristic(pdf: f32, other: f32) -> f32 {
@@ -198,7 +194,7 @@ fn sample_light(vertex: Vertex, i: u32) -> LightSample {
     return shadow;
 }
 
-fn path_sample(camera: Ray, camera_inside: bool) -> vec3<f32> {
+fn path_radiance(camera: Ray, camera_inside: bool) -> vec3<f32> {
     var radiance = vec3<f32>(0.0);
     var throughput = vec3<f32>(1.0);
     var eta_scale = 1.0;
@@ -301,7 +297,7 @@ fn path_sample(camera: Ray, camera_inside: bool) -> vec3<f32> {
                 t = ground.y;
                 kind = 2u;
             }
-            if starts_inside && params.path_material == 1u && t < T_INFINITY {
+            if starts_inside && params.path_material == MATERIAL_GLASS && t < T_INFINITY {
                 throughput *= exp(-params.absorption * t);
             }
             if kind == 0u {
@@ -326,12 +322,8 @@ fn path_sample(camera: Ray, camera_inside: bool) -> vec3<f32> {
             var vertex_inside = starts_inside;
             var bsdf: Bsdf;
             if kind == 2u {
-                n = vec3<f32>(0.0, -1.0, 0.0);
-                if ray.origin.y >= params.ground_height {
-                    n = vec3<f32>(0.0, 1.0, 0.0);
-                }
-                let cell = (i32(floor(p.x / params.ground_check_size)) & 1) ^ (i32(floor(p.z / params.ground_check_size)) & 1);
-                bsdf = Bsdf(BSDF_DIFFUSE, select(params.ground_color0, params.ground_color1, cell == 1), 1.0, 0.0);
+                n = ground_normal_towards(ray.origin);
+                bsdf = Bsdf(BSDF_DIFFUSE, ground_color_at(p), 1.0, 0.0);
                 if params.ground_mirror > 0.0 && rng_next() < params.ground_mirror {
                     // The mirror lobe: a white conductor, smooth or rough; no light samples.
                     bsdf = Bsdf(BSDF_METAL, vec3<f32>(1.0), 1.0, max(params.ground_alpha, 0.0));
@@ -347,6 +339,9 @@ fn path_sample(camera: Ray, camera_inside: bool) -> vec3<f32> {
                     last_point = p;
                     last_pdf = 0.0;
                     bounces += 1u;
+                    if !roulette_survives(&throughput, eta_scale, bounces) {
+                        break;
+                    }
                     continue;
                 }
             } else {
@@ -354,11 +349,11 @@ fn path_sample(camera: Ray, camera_inside: bool) -> vec3<f32> {
                 vertex_inside = dot(outward, wo) < 0.0;
                 n = select(outward, -outward, vertex_inside);
                 let material = params.path_material;
-                if material == 1u {
+                if material == MATERIAL_GLASS {
                     bsdf = Bsdf(BSDF_DIELECTRIC, vec3<f32>(1.0), select(params.ior, 1.0 / params.ior, vertex_inside), params.path_alpha);
-                } else if material == 2u {
+                } else if material == MATERIAL_PLASTIC {
                     bsdf = Bsdf(BSDF_PLASTIC, sample.color, params.ior, params.path_alpha);
-                } else if material == 3u {
+                } else if material == MATERIAL_METAL {
                     bsdf = Bsdf(BSDF_METAL, sample.color, 1.0, params.path_alpha);
                 } else {
                     bsdf = Bsdf(BSDF_DIFFUSE, sample.color, 1.0, 0.0);
@@ -389,19 +384,13 @@ fn path_sample(camera: Ray, camera_inside: bool) -> vec3<f32> {
                     next_inside = vertex_inside;
                 }
                 last_point = p;
-                last_pdf = select(s.pdf, 0.0, s.delta || s.transmitted);
+                last_pdf = select(s.pdf, 0.0, s.delta);
                 bounces += 1u;
             }
-            if alive && bounces > 3u {
-                // Russian roulette after three bounces (the η² of crossings undone).
-                let keep = clamp(max(max(throughput.x, throughput.y), throughput.z) * eta_scale, 0.05, 1.0);
-                if rng_next() >= keep {
-                    alive = false;
-                } else {
-                    throughput /= keep;
-                }
-            }
             if alive && all(throughput == vec3<f32>(0.0)) {
+                alive = false;
+            }
+            if alive && !roulette_survives(&throughput, eta_scale, bounces) {
                 alive = false;
             }
             if !lighting {
@@ -452,7 +441,7 @@ fn path_pixels(@builtin(global_invocation_id) id: vec3<u32>) {
             let origin = params.camera_origin + (params.camera_right * cos(phi) + params.camera_up * sin(phi)) * (r * params.aperture);
             ray = make_ray(origin, focus - origin);
         }
-        sum += path_sample(ray, camera_inside);
+        sum += path_radiance(ray, camera_inside);
     }
     var prior = vec4<f32>(0.0);
     if params.sample_first > 0u {
@@ -462,119 +451,12 @@ fn path_pixels(@builtin(global_invocation_id) id: vec3<u32>) {
     report_loop_iterations();
 }
 
-// The environment map (`EnvironmentMap::packed`): width, height, 1 when it can be sampled;
-// then the texels' RGB, the rows' CDF, each row's CDF and each texel's density in (u, v).
-// With no map it holds one unused entry.
-@group(0) @binding(10) var<storage, read> environment: array<f32>;
-
-const BACKGROUND_MAP: u32 = 2u;
-
-fn env_size() -> vec2<u32> {
-    return vec2<u32>(u32(environment[0]), u32(environment[1]));
-}
-
-fn env_texel(i: u32, j: u32) -> vec3<f32> {
-    let k = 4u + 3u * (j * env_size().x + i);
-    return vec3<f32>(environment[k], environment[k + 1u], environment[k + 2u]);
-}
-
-fn direction_to_uv(d: vec3<f32>) -> vec2<f32> {
-    return vec2<f32>(0.5 + atan2(d.x, -d.z) / 6.2831855, acos(clamp(d.y, -1.0, 1.0)) / 3.14159265);
-}
-
-fn uv_to_direction(uv: vec2<f32>) -> vec3<f32> {
-    let phi = (uv.x - 0.5) * 6.2831855;
-    let theta = uv.y * 3.14159265;
-    return vec3<f32>(sin(theta) * sin(phi), cos(theta), -sin(theta) * cos(phi));
-}
-
-// The map's radiance along `d`, bilinear between texel centres, wrapping in u.
-fn env_radiance(d: vec3<f32>) -> vec3<f32> {
-    let size = env_size();
-    let uv = direction_to_uv(d);
-    let x = uv.x * f32(size.x) - 0.5;
-    let y = clamp(uv.y * f32(size.y) - 0.5, 0.0, f32(size.y - 1u));
-    let x0 = floor(x);
-    let y0 = floor(y);
-    let fx = x - x0;
-    let fy = y - y0;
-    let w = i32(size.x);
-    let i0 = u32(((i32(x0) % w) + w) % w);
-    let i1 = u32(((i32(x0) + 1) % w + w) % w);
-    let j0 = u32(y0);
-    let j1 = min(j0 + 1u, size.y - 1u);
-    let top = mix(env_texel(i0, j0), env_texel(i1, j0), fx);
-    let bottom = mix(env_texel(i0, j1), env_texel(i1, j1), fx);
-    return mix(top, bottom, fy);
-}
-
-fn env_cdf_start() -> u32 {
-    let size = env_size();
-    return 4u + 3u * size.x * size.y;
-}
-
-// The density in solid angle of drawing `d` by luminance.
-fn env_pdf(d: vec3<f32>) -> f32 {
-    if environment[2] == 0.0 {
-        return 0.0;
-    }
-    let size = env_size();
-    let uv = direction_to_uv(d);
-    let sin_theta = sin(uv.y * 3.14159265);
-    if sin_theta <= 0.0 {
-        return 0.0;
-    }
-    let i = min(u32(uv.x * f32(size.x)), size.x - 1u);
-    let j = min(u32(uv.y * f32(size.y)), size.y - 1u);
-    let densities = env_cdf_start() + (size.y + 1u) + size.y * (size.x + 1u);
-    return environment[densities + j * size.x + i] / (2.0 * 3.14159265 * 3.14159265 * sin_theta);
-}
-
-// The last k in [0, n) with cdf[k] ≤ u, the CDF at `start`, and where u falls within it.
-fn cdf_sample(start: u32, n: u32, u: f32) -> f32 {
-    var lo = 0u;
-    var hi = n;
-    loop {
-        loop_iterations += 1u;
-        if hi - lo <= 1u {
-            break;
-        }
-        let mid = (lo + hi) / 2u;
-        if environment[start + mid] <= u {
-            lo = mid;
-        } else {
-            hi = mid;
-        }
-    }
-    let a = environment[start + lo];
-    let b = environment[start + lo + 1u];
-    var within = 0.5;
-    if b > a {
-        within = clamp((u - a) / (b - a), 0.0, 1.0);
-    }
-    return min((f32(lo) + within) / f32(n), 0.99999994);
-}
-
-// A direction drawn by luminance and its density (w = 0: none).
-fn env_sample(u: f32, v: f32) -> vec4<f32> {
-    if environment[2] == 0.0 {
-        return vec4<f32>(0.0);
-    }
-    let size = env_size();
-    let rows = env_cdf_start();
-    let y = cdf_sample(rows, size.y, v);
-    let j = min(u32(y * f32(size.y)), size.y - 1u);
-    let x = cdf_sample(rows + (size.y + 1u) + j * (size.x + 1u), size.x, u);
-    let d = uv_to_direction(vec2<f32>(x, y));
-    return vec4<f32>(d, env_pdf(d));
-}
-
 // The map's light sample for `vertex`, weighed against the BSDF's.
 fn sample_map(vertex: Vertex) -> LightSample {
     let u = rng_next();
     let v = rng_next();
     let none = LightSample(vertex.p, vertex.n, 0.0, vertex.inside, vec3<f32>(0.0));
-    let s = env_sample(u, v);
+    let s = environment_sample(u, v);
     if s.w <= 0.0 {
         return none;
     }
@@ -582,7 +464,7 @@ fn sample_map(vertex: Vertex) -> LightSample {
     if all(e.xyz == vec3<f32>(0.0)) {
         return none;
     }
-    let value = vertex.weight * e.xyz * env_radiance(s.xyz) * (power_heuristic(s.w, e.w) / s.w);
+    let value = vertex.weight * e.xyz * environment_radiance(s.xyz) * (power_heuristic(s.w, e.w) / s.w);
     return leaving(vertex, s.xyz, T_INFINITY, value);
 }
 
@@ -594,7 +476,7 @@ fn escape_radiance(direction: vec3<f32>, last_pdf: f32) -> vec3<f32> {
     }
     var weight = 1.0;
     if last_pdf > 0.0 {
-        weight = power_heuristic(last_pdf, env_pdf(direction));
+        weight = power_heuristic(last_pdf, environment_pdf(direction));
     }
-    return env_radiance(direction) * weight;
+    return environment_radiance(direction) * weight;
 }

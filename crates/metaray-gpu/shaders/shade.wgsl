@@ -28,6 +28,21 @@ fn ground_hit(ray: Ray, t_min: f32) -> vec2<f32> {
     return vec2<f32>(0.0, 0.0);
 }
 
+// The ground's checker colour at `p` (`Ground::color_at`): rem_euclid(floor(x) + floor(z), 2)
+// as the parity of the two cells.
+fn ground_color_at(p: vec3<f32>) -> vec3<f32> {
+    let cell = (i32(floor(p.x / params.ground_check_size)) & 1) ^ (i32(floor(p.z / params.ground_check_size)) & 1);
+    return select(params.ground_color0, params.ground_color1, cell == 1);
+}
+
+// The ground's normal on the side of `origin` (`Ground::normal_towards`).
+fn ground_normal_towards(origin: vec3<f32>) -> vec3<f32> {
+    if origin.y >= params.ground_height {
+        return vec3<f32>(0.0, 1.0, 0.0);
+    }
+    return vec3<f32>(0.0, -1.0, 0.0);
+}
+
 fn schlick(cos_incident: f32, ior: f32) -> f32 {
     let r = (1.0 - ior) / (1.0 + ior);
     let r0 = r * r;
@@ -49,7 +64,7 @@ fn refract_direction(d: vec3<f32>, n: vec3<f32>, eta: f32) -> vec4<f32> {
 }
 
 fn background_radiance(direction: vec3<f32>) -> vec3<f32> {
-    if params.background_kind == 1u {
+    if params.background_kind == BACKGROUND_CONSTANT {
         return params.sky_horizon;
     }
     return mix(params.sky_horizon, params.sky_zenith, clamp(direction.y, 0.0, 1.0));
@@ -189,13 +204,8 @@ fn shade_pending(next: PendingRay, hit: SurfaceHit, sample: FieldSample, pending
     let view = -ray.direction;
     let can_bounce = depth < params.max_depth;
     if hit.kind == SURFACE_GROUND {
-        var n = vec3<f32>(0.0, -1.0, 0.0);
-        if ray.origin.y >= params.ground_height {
-            n = vec3<f32>(0.0, 1.0, 0.0);
-        }
-        // rem_euclid(floor(x) + floor(z), 2) as the parity of the two cells.
-        let cell = (i32(floor(p.x / params.ground_check_size)) & 1) ^ (i32(floor(p.z / params.ground_check_size)) & 1);
-        let albedo = select(params.ground_color0, params.ground_color1, cell == 1);
+        let n = ground_normal_towards(ray.origin);
+        let albedo = ground_color_at(p);
         if can_bounce && params.ground_mirror > 0.0 {
             push_ray(pending, p + n * epsilon, reflect_direction(ray.direction, n), weight * params.ground_mirror, depth + 1u, false);
             return shaded_later(lit_point(p, n, view, albedo, false, weight, 1.0 - params.ground_mirror));

@@ -20,6 +20,7 @@ pub const PATH_SHADER: &str = concat!(
     include_str!("../shaders/shade.wgsl"),
     include_str!("../shaders/render.wgsl"),
     include_str!("../shaders/bsdf.wgsl"),
+    include_str!("../shaders/environment.wgsl"),
     include_str!("../shaders/path.wgsl"),
 );
 

@@ -244,15 +244,22 @@ impl TreeState {
     }
 }
 
+/// `FrameParams::background_kind` of a sky gradient (`BACKGROUND_SKY` in common.wgsl).
+pub const BACKGROUND_SKY: u32 = 0;
+/// `FrameParams::background_kind` of a constant background.
+pub const BACKGROUND_CONSTANT: u32 = 1;
+/// `FrameParams::background_kind` of an environment map (the path integrator's).
+pub const BACKGROUND_MAP: u32 = 2;
+
 impl FrameParams {
     /// The parameters of one frame whose field is `kernel` at `threshold`.
     pub fn new(scene: &Scene, kernel: Kernel, threshold: f32, settings: &RenderSettings) -> Self {
         let frame = scene.camera.frame(settings.width, settings.height);
         let (sky_horizon, sky_zenith, background_kind) = match &scene.background {
-            Background::Sky { horizon, zenith } => (*horizon, *zenith, 0),
-            Background::Constant(c) => (*c, *c, 1),
+            Background::Sky { horizon, zenith } => (*horizon, *zenith, BACKGROUND_SKY),
+            Background::Constant(c) => (*c, *c, BACKGROUND_CONSTANT),
             // The path integrator's map, in the environment buffer (Whitted's are refused).
-            Background::Map(_) => (glam::Vec3::ZERO, glam::Vec3::ZERO, 2),
+            Background::Map(_) => (glam::Vec3::ZERO, glam::Vec3::ZERO, BACKGROUND_MAP),
         };
         let ground = scene.ground.unwrap_or(metaray::scene::Ground::at(0.0, 1.0));
         let material = scene.material;

@@ -197,6 +197,23 @@ fn shared_constants_match_wgsl() {
         trace["GAP_STACK"] >= (GAP_DEPTH + 1) as f64,
         "GAP_STACK too small"
     );
+    let path = wgsl_constants(PATH_SHADER);
+    use metaray::scene::MaterialKind;
+    let expected: Vec<(&str, f64)> = vec![
+        ("MATERIAL_DIFFUSE", MaterialKind::Diffuse as u32 as f64),
+        ("MATERIAL_GLASS", MaterialKind::Glass as u32 as f64),
+        ("MATERIAL_PLASTIC", MaterialKind::Plastic as u32 as f64),
+        ("MATERIAL_METAL", MaterialKind::Metal as u32 as f64),
+        ("ROULETTE_AFTER", metaray::path::ROULETTE_AFTER as f64),
+        ("ROULETTE_FLOOR", metaray::path::ROULETTE_FLOOR as f64),
+        ("SMOOTH_ALPHA", metaray::bsdf::SMOOTH_ALPHA as f64),
+        ("BACKGROUND_SKY", BACKGROUND_SKY as f64),
+        ("BACKGROUND_CONSTANT", BACKGROUND_CONSTANT as f64),
+        ("BACKGROUND_MAP", BACKGROUND_MAP as f64),
+    ];
+    for (name, value) in expected {
+        assert_eq!(path.get(name), Some(&value), "{name} in the path shader");
+    }
     let animate = wgsl_constants(ANIMATE_SHADER);
     assert_eq!(
         animate.get("DRIFT_AMPLITUDE"),

@@ -468,136 +468,219 @@ fn buffers_over_the_devices_limits_are_refused_with_the_limit() {
     render(gpu, &scene, &bvh, settings(Some(Aov::Mask), 1, 0));
 }
 
-/// The path integrator on both backends: different samples (Sobol points on the CPU, PCG
-/// hashes on the device), the same estimator, so the same picture within the noise. Each
-/// image's mean, and the means of 12×12 tiles, against the tiles' own sampling noise: a few
-/// balls over a floor with a mirror lobe, under a sky, a point light and a sphere light, in
-/// each material (diffuse, smooth and rough glass absorbing inside, rough plastic and metal),
-/// the last with a thin lens, the clamp and a glossy floor.
-#[test]
-fn backends_agree_in_mean_on_path_traced_scenes() {
-    use metaray::scene::{Background, Integrator, MaterialKind, SphereLight};
-    let Some(gpu) = gpu() else { return };
+/// What lights a path-traced parity scene besides its point light.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum PathLighting {
+    /// A sky gradient and a sphere light.
+    SphereLight,
+    /// An environment map with a small, bright sun, and no sphere light.
+    MapWithSun,
+    /// A sphere light alone under a dim constant sky: most of what reaches the camera came
+    /// from the sphere light.
+    SphereLightAlone,
+}
+
+/// One path-traced parity scene: twelve balls of one material over a floor with a mirror lobe.
+#[derive(Clone, Copy, Debug)]
+struct PathCase {
+    kind: metaray::scene::MaterialKind,
+    roughness: f32,
+    /// A thin lens, the clamp and a glossy floor.
+    extras: bool,
+    lighting: PathLighting,
+    spp: u32,
+}
+
+/// The mean of a path-traced image on both backends, and the worst 12×12 tile, against the
+/// tiles' own sampling noise: returns the means' relative difference and the worst tile in
+/// noise units.
+fn path_parity(gpu: &GpuBackend, case: PathCase) -> (f32, f32) {
+    use metaray::scene::{Background, Integrator, SphereLight};
     let mut rng = SplitMix64(21);
     let balls = random_balls(&mut rng, 12, 6.0, 1.5, 2.5, 0.0);
-    // (material, roughness, and for the last a lens, a clamp and a glossy ground)
-    // (and, for the last two, an environment map with a small sun instead of the sky)
-    for (kind, roughness, extras, map) in [
-        (MaterialKind::Diffuse, 0.0, false, false),
-        (MaterialKind::Glass, 0.0, false, false),
-        (MaterialKind::Plastic, 0.3, false, false),
-        (MaterialKind::Metal, 0.25, false, false),
-        (MaterialKind::Glass, 0.2, true, false),
-        (MaterialKind::Diffuse, 0.0, false, true),
-        (MaterialKind::Plastic, 0.2, false, true),
-    ] {
-        let mut scene = scene_of(balls.clone(), Kernel::Povray);
-        scene.integrator = Integrator::Path { seed: 3 };
-        scene.material.kind = kind;
-        scene.material.roughness = roughness;
-        scene.material.ior = kind.default_ior();
-        if extras {
-            scene.lens = metaray::camera::Lens {
-                aperture: 0.4,
-                focus_distance: None,
-            };
-            scene.indirect_clamp = Some(3.0);
-        }
-        scene.material.absorption = Vec3::new(0.3, 0.1, 0.05);
-        scene.background = Background::Sky {
-            horizon: Vec3::new(0.6, 0.65, 0.7),
-            zenith: Vec3::new(0.2, 0.3, 0.6),
+    let mut scene = scene_of(balls, Kernel::Povray);
+    scene.integrator = Integrator::Path { seed: 3 };
+    scene.material.kind = case.kind;
+    scene.material.roughness = case.roughness;
+    scene.material.ior = case.kind.default_ior();
+    if case.extras {
+        scene.lens = metaray::camera::Lens {
+            aperture: 0.4,
+            focus_distance: None,
         };
-        if map {
-            let (width, height) = (48, 24);
-            let texels = (0..width * height)
-                .map(|k| {
-                    let (i, j) = (k % width, k / width);
-                    if (30..32).contains(&i) && (7..9).contains(&j) {
-                        Vec3::new(300.0, 280.0, 250.0)
-                    } else {
-                        Vec3::new(0.3, 0.4, 0.6) * (1.0 - j as f32 / height as f32)
-                    }
-                })
-                .collect();
-            let sky = metaray::environment::EnvironmentMap::new(
-                width,
-                height,
-                texels,
-                "sky.exr".as_ref(),
-            );
-            scene.background = Background::Map(std::sync::Arc::new(sky.unwrap()));
-        }
-        let bounds = support_bounds(&scene.balls);
-        // Close enough that the balls fill most of the picture.
-        scene.camera.position = bounds.center() + Vec3::new(5.0, 3.5, 8.0);
-        scene.lights.truncate(1);
-        scene.sphere_lights = if map {
-            Vec::new()
-        } else {
-            vec![SphereLight {
-                center: bounds.center() + Vec3::new(-6.0, 12.0, 4.0),
-                radius: 2.0,
-                radiance: Vec3::new(6.0, 5.5, 5.0),
-            }]
-        };
-        if let Some(ground) = scene.ground.as_mut() {
-            ground.mirror = 0.2;
-            ground.roughness = if extras { 0.4 } else { 0.0 };
-        }
-        let bvh = scene.build_bvh(&BuildParams::fast()).unwrap();
-        let spp = 64;
-        let pixels = |frame: Frame| match frame.image {
-            FrameImage::Shaded(p) => p,
-            _ => panic!("a shaded frame"),
-        };
-        let cpu = pixels(render(&CpuBackend, &scene, &bvh, settings(None, spp, 8)));
-        let device = pixels(render_gpu(gpu, &scene, &bvh, settings(None, spp, 8)));
-        let mean = |p: &[Vec3]| p.iter().copied().sum::<Vec3>() / p.len() as f32;
-        let (a, b) = (mean(&cpu), mean(&device));
-        let off = ((a - b) / a).abs().max_element();
-        // Tiles: their difference against the spread of the pixels inside them (the noise of
-        // a tile's mean is the pixels' standard deviation over √n, twice over for two images).
-        let tile = 12usize;
-        let mut worst = 0.0f32;
-        for ty in (0..H as usize).step_by(tile) {
-            for tx in (0..W as usize).step_by(tile) {
-                let at = |y: usize, x: usize| y * W as usize + x;
-                let members: Vec<usize> = (ty..ty + tile)
-                    .flat_map(|y| (tx..tx + tile).map(move |x| at(y, x)))
-                    .collect();
-                let luminance = |p: Vec3| p.dot(Vec3::new(0.2126, 0.7152, 0.0722));
-                let tile_mean = |image: &[Vec3]| {
-                    members.iter().map(|&k| luminance(image[k])).sum::<f32>() / members.len() as f32
-                };
-                let spread = {
-                    let m = tile_mean(&cpu);
-                    let var = members
-                        .iter()
-                        .map(|&k| (luminance(cpu[k]) - m).powi(2))
-                        .sum::<f32>()
-                        / members.len() as f32;
-                    var.sqrt()
-                };
-                let noise = (2.0f32).sqrt() * spread / (members.len() as f32).sqrt()
-                    + 0.01 * tile_mean(&cpu)
-                    + 1e-4;
-                worst = worst.max((tile_mean(&cpu) - tile_mean(&device)).abs() / noise);
-            }
-        }
-        println!(
-            "path {kind:?} {roughness} (map {map}): image means {a} (CPU) and {b} (GPU), {:.2} % apart; worst tile {worst:.2} noise units; {} loop iterations per invocation at most",
-            off * 100.0,
-            gpu.max_loop_iterations()
-        );
-        assert!(
-            off < 0.02,
-            "{kind:?}: the means differ by {:.2} %",
-            off * 100.0
-        );
-        assert!(
-            worst < 4.0,
-            "{kind:?}: a tile differs by {worst:.2} noise units"
-        );
+        scene.indirect_clamp = Some(3.0);
     }
+    scene.material.absorption = Vec3::new(0.3, 0.1, 0.05);
+    scene.background = Background::Sky {
+        horizon: Vec3::new(0.6, 0.65, 0.7),
+        zenith: Vec3::new(0.2, 0.3, 0.6),
+    };
+    if case.lighting == PathLighting::SphereLightAlone {
+        scene.background = Background::Constant(Vec3::splat(0.05));
+    }
+    let map = case.lighting == PathLighting::MapWithSun;
+    if map {
+        let (width, height) = (48, 24);
+        let texels = (0..width * height)
+            .map(|k| {
+                let (i, j) = (k % width, k / width);
+                if (30..32).contains(&i) && (7..9).contains(&j) {
+                    Vec3::new(300.0, 280.0, 250.0)
+                } else {
+                    Vec3::new(0.3, 0.4, 0.6) * (1.0 - j as f32 / height as f32)
+                }
+            })
+            .collect();
+        let sky =
+            metaray::environment::EnvironmentMap::new(width, height, texels, "sky.exr".as_ref());
+        scene.background = Background::Map(std::sync::Arc::new(sky.unwrap()));
+    }
+    let bounds = support_bounds(&scene.balls);
+    // Close enough that the balls fill most of the picture.
+    scene.camera.position = bounds.center() + Vec3::new(5.0, 3.5, 8.0);
+    scene.lights.truncate(match case.lighting {
+        PathLighting::SphereLightAlone => 0,
+        _ => 1,
+    });
+    scene.sphere_lights = if map {
+        Vec::new()
+    } else {
+        vec![SphereLight {
+            center: bounds.center() + Vec3::new(-6.0, 12.0, 4.0),
+            radius: 2.0,
+            radiance: Vec3::new(6.0, 5.5, 5.0),
+        }]
+    };
+    if let Some(ground) = scene.ground.as_mut() {
+        ground.mirror = 0.2;
+        ground.roughness = if case.extras { 0.4 } else { 0.0 };
+    }
+    let bvh = scene.build_bvh(&BuildParams::fast()).unwrap();
+    let pixels = |frame: Frame| match frame.image {
+        FrameImage::Shaded(p) => p,
+        _ => panic!("a shaded frame"),
+    };
+    let cpu = pixels(render(
+        &CpuBackend,
+        &scene,
+        &bvh,
+        settings(None, case.spp, 8),
+    ));
+    let device = pixels(render_gpu(gpu, &scene, &bvh, settings(None, case.spp, 8)));
+    let mean = |p: &[Vec3]| p.iter().copied().sum::<Vec3>() / p.len() as f32;
+    let (a, b) = (mean(&cpu), mean(&device));
+    let off = ((a - b) / a).abs().max_element();
+    // Tiles: their difference against the spread of the pixels inside them (the noise of a
+    // tile's mean is the pixels' standard deviation over √n, twice over for two images).
+    let tile = 12usize;
+    let mut worst = 0.0f32;
+    for ty in (0..H as usize).step_by(tile) {
+        for tx in (0..W as usize).step_by(tile) {
+            let at = |y: usize, x: usize| y * W as usize + x;
+            let members: Vec<usize> = (ty..ty + tile)
+                .flat_map(|y| (tx..tx + tile).map(move |x| at(y, x)))
+                .collect();
+            let luminance = |p: Vec3| p.dot(Vec3::new(0.2126, 0.7152, 0.0722));
+            let tile_mean = |image: &[Vec3]| {
+                members.iter().map(|&k| luminance(image[k])).sum::<f32>() / members.len() as f32
+            };
+            let spread = {
+                let m = tile_mean(&cpu);
+                let var = members
+                    .iter()
+                    .map(|&k| (luminance(cpu[k]) - m).powi(2))
+                    .sum::<f32>()
+                    / members.len() as f32;
+                var.sqrt()
+            };
+            let noise = (2.0f32).sqrt() * spread / (members.len() as f32).sqrt()
+                + 0.01 * tile_mean(&cpu)
+                + 1e-4;
+            worst = worst.max((tile_mean(&cpu) - tile_mean(&device)).abs() / noise);
+        }
+    }
+    println!(
+        "path {case:?}: image means {a} (CPU) and {b} (GPU), {:.2} % apart; worst tile {worst:.2} noise units; {} loop iterations per invocation at most",
+        off * 100.0,
+        gpu.max_loop_iterations()
+    );
+    (off, worst)
+}
+
+/// The bars every path-traced parity scene must pass: the means within 2 %, no tile more than
+/// four noise units apart. `None` when it passes, else what failed.
+fn path_parity_failure(gpu: &GpuBackend, case: PathCase) -> Option<String> {
+    let (off, worst) = path_parity(gpu, case);
+    if off >= 0.02 {
+        return Some(format!(
+            "{case:?}: the means differ by {:.2} %",
+            off * 100.0
+        ));
+    }
+    if worst >= 4.0 {
+        return Some(format!(
+            "{case:?}: a tile differs by {worst:.2} noise units"
+        ));
+    }
+    None
+}
+
+/// Runs every case and fails with all that failed.
+fn assert_path_parity(gpu: &GpuBackend, cases: &[PathCase]) {
+    let failures: Vec<String> = cases
+        .iter()
+        .filter_map(|&case| path_parity_failure(gpu, case))
+        .collect();
+    assert!(failures.is_empty(), "{failures:#?}");
+}
+
+/// The path integrator on both backends: different samples (Sobol points on the CPU, PCG
+/// hashes on the device), the same estimator, so the same picture within the noise: a few
+/// balls over a floor with a mirror lobe, under a sky, a point light and a sphere light, in
+/// each material (diffuse, smooth and rough glass absorbing inside, rough plastic and metal),
+/// one with a thin lens, the clamp and a glossy floor, and two under a map with a sun.
+#[test]
+fn backends_agree_in_mean_on_path_traced_scenes() {
+    use metaray::scene::MaterialKind;
+    let Some(gpu) = gpu() else { return };
+    let cases = [
+        (MaterialKind::Diffuse, 0.0, false, PathLighting::SphereLight),
+        (MaterialKind::Glass, 0.0, false, PathLighting::SphereLight),
+        (MaterialKind::Plastic, 0.3, false, PathLighting::SphereLight),
+        (MaterialKind::Metal, 0.25, false, PathLighting::SphereLight),
+        (MaterialKind::Glass, 0.2, true, PathLighting::SphereLight),
+        (MaterialKind::Diffuse, 0.0, false, PathLighting::MapWithSun),
+        (MaterialKind::Plastic, 0.2, false, PathLighting::MapWithSun),
+    ]
+    .map(|(kind, roughness, extras, lighting)| PathCase {
+        kind,
+        roughness,
+        extras,
+        lighting,
+        spp: 64,
+    });
+    assert_path_parity(gpu, &cases);
+}
+
+/// Rough glass, whose light samples leave through the far side of the surface: a BSDF sample
+/// that then meets the same light must be weighed against them (multiple importance sampling),
+/// or light through the glass is counted twice. Under a sphere light alone and under a map with
+/// a small sun, at two roughnesses.
+#[test]
+fn backends_agree_in_mean_through_rough_glass() {
+    use metaray::scene::MaterialKind;
+    let Some(gpu) = gpu() else { return };
+    let mut cases = Vec::new();
+    for lighting in [PathLighting::SphereLightAlone, PathLighting::MapWithSun] {
+        for roughness in [0.5, 0.7] {
+            cases.push(PathCase {
+                kind: MaterialKind::Glass,
+                roughness,
+                extras: false,
+                lighting,
+                spp: 64,
+            });
+        }
+    }
+    assert_path_parity(gpu, &cases);
 }

@@ -121,7 +121,7 @@ impl Bsdf {
                 }
                 let h = (wo + wi).normalize();
                 let (spec, pdf) = ggx_reflection(n, wo, wi, h, alpha);
-                (schlick(f0, wo.dot(h)) * spec, pdf)
+                (schlick_conductor(f0, wo.dot(h)) * spec, pdf)
             }
             Bsdf::Dielectric { eta, alpha } => {
                 if alpha < SMOOTH_ALPHA || cos_i == 0.0 {
@@ -157,11 +157,11 @@ impl Bsdf {
                 if u_lobe < p_coat {
                     if smooth {
                         let f = fresnel_dielectric(cos_o, 1.0 / ior);
-                        let wi = mirror(wo, n);
+                        let wi = mirror_about(wo, n);
                         return Some(reflected(Vec3::splat(f / p_coat), p_coat, wi, true));
                     }
                     let h = ggx_visible_normal(n, wo, alpha, u);
-                    let wi = mirror(wo, h);
+                    let wi = mirror_about(wo, h);
                     if n.dot(wi) <= 0.0 {
                         return None;
                     }
@@ -174,10 +174,15 @@ impl Bsdf {
             }
             Bsdf::Metal { f0, alpha } => {
                 if alpha < SMOOTH_ALPHA {
-                    return Some(reflected(schlick(f0, cos_o), 1.0, mirror(wo, n), true));
+                    return Some(reflected(
+                        schlick_conductor(f0, cos_o),
+                        1.0,
+                        mirror_about(wo, n),
+                        true,
+                    ));
                 }
                 let h = ggx_visible_normal(n, wo, alpha, u);
-                let wi = mirror(wo, h);
+                let wi = mirror_about(wo, h);
                 let cos_i = n.dot(wi);
                 if cos_i <= 0.0 {
                     return None;
@@ -187,7 +192,7 @@ impl Bsdf {
                 let g2 = smith_g2(cos_o, cos_i, alpha);
                 let (_, pdf) = ggx_reflection(n, wo, wi, h, alpha);
                 Some(reflected(
-                    schlick(f0, wo.dot(h)) * (g2 / g1),
+                    schlick_conductor(f0, wo.dot(h)) * (g2 / g1),
                     pdf,
                     wi,
                     false,
@@ -208,7 +213,7 @@ impl Bsdf {
                 let refracted = refract_about(wo, h, eta).filter(|_| u_lobe >= reflectance);
                 let (wi, transmitted) = match refracted {
                     Some(wi) => (wi, true),
-                    None => (mirror(wo, h), false),
+                    None => (mirror_about(wo, h), false),
                 };
                 // Reflection stays on wo's side, refraction crosses to the other.
                 if (n.dot(wi) > 0.0) == transmitted {
@@ -244,27 +249,27 @@ impl Bsdf {
 
 /// The chance of drawing the coat's lobe: its Fresnel share against the base's albedo, kept
 /// away from 0 and 1 so that neither lobe starves.
-fn plastic_coat_probability(albedo: Vec3, ior: f32, cos_o: f32) -> f32 {
+pub fn plastic_coat_probability(albedo: Vec3, ior: f32, cos_o: f32) -> f32 {
     let f = fresnel_dielectric(cos_o, 1.0 / ior);
     let base = (1.0 - f) * albedo.max_element();
     (f / (f + base).max(1e-6)).clamp(0.1, 0.9)
 }
 
 /// The plastic's base term f (without the cosine).
-fn plastic_base(albedo: Vec3, ior: f32, cos_o: f32, cos_i: f32) -> Vec3 {
+pub fn plastic_base(albedo: Vec3, ior: f32, cos_o: f32, cos_i: f32) -> Vec3 {
     let through =
         (1.0 - fresnel_dielectric(cos_o, 1.0 / ior)) * (1.0 - fresnel_dielectric(cos_i, 1.0 / ior));
     albedo * (through * FRAC_1_PI)
 }
 
 /// `wo` mirrored about `h`.
-fn mirror(wo: Vec3, h: Vec3) -> Vec3 {
+pub fn mirror_about(wo: Vec3, h: Vec3) -> Vec3 {
     2.0 * wo.dot(h) * h - wo
 }
 
 /// `wo` refracted through a surface of normal `h` (on wo's side) into a medium `eta` times
 /// denser; `None` under total internal reflection.
-fn refract_about(wo: Vec3, h: Vec3, eta: f32) -> Option<Vec3> {
+pub fn refract_about(wo: Vec3, h: Vec3, eta: f32) -> Option<Vec3> {
     let cos_o = wo.dot(h);
     let sin2_t = (1.0 - cos_o * cos_o).max(0.0) / (eta * eta);
     if sin2_t >= 1.0 {
@@ -298,13 +303,13 @@ pub fn fresnel_dielectric(cos_i: f32, eta: f32) -> f32 {
 }
 
 /// Schlick's Fresnel for a conductor of normal-incidence reflectance `f0`.
-fn schlick(f0: Vec3, cos: f32) -> Vec3 {
+pub fn schlick_conductor(f0: Vec3, cos: f32) -> Vec3 {
     let m = (1.0 - cos.clamp(0.0, 1.0)).powi(5);
     f0 + (Vec3::ONE - f0) * m
 }
 
 /// GGX's normal distribution D(h) for cos θ_h = `cos_h`.
-fn ggx_d(cos_h: f32, alpha: f32) -> f32 {
+pub fn ggx_d(cos_h: f32, alpha: f32) -> f32 {
     if cos_h <= 0.0 {
         return 0.0;
     }
@@ -314,24 +319,25 @@ fn ggx_d(cos_h: f32, alpha: f32) -> f32 {
 }
 
 /// Smith's Λ for GGX at a direction of cosine `cos` to the normal.
-fn smith_lambda(cos: f32, alpha: f32) -> f32 {
+pub fn smith_lambda(cos: f32, alpha: f32) -> f32 {
     let cos2 = (cos * cos).max(1e-12);
     let tan2 = ((1.0 - cos2) / cos2).max(0.0);
     0.5 * ((1.0 + alpha * alpha * tan2).sqrt() - 1.0)
 }
 
-fn smith_g1(cos: f32, alpha: f32) -> f32 {
+/// Smith's masking G₁ for GGX at a direction of cosine `cos` to the normal.
+pub fn smith_g1(cos: f32, alpha: f32) -> f32 {
     1.0 / (1.0 + smith_lambda(cos, alpha))
 }
 
 /// Height-correlated masking–shadowing.
-fn smith_g2(cos_o: f32, cos_i: f32, alpha: f32) -> f32 {
+pub fn smith_g2(cos_o: f32, cos_i: f32, alpha: f32) -> f32 {
     1.0 / (1.0 + smith_lambda(cos_o, alpha) + smith_lambda(cos_i, alpha))
 }
 
 /// A GGX reflection lobe without Fresnel: f·cos θᵢ = D·G₂/(4 cos θₒ), and the density of
 /// drawing `wi` through a visible normal: G₁(wo)·D/(4 cos θₒ).
-fn ggx_reflection(n: Vec3, wo: Vec3, wi: Vec3, h: Vec3, alpha: f32) -> (f32, f32) {
+pub fn ggx_reflection(n: Vec3, wo: Vec3, wi: Vec3, h: Vec3, alpha: f32) -> (f32, f32) {
     let (cos_o, cos_i) = (n.dot(wo), n.dot(wi));
     if cos_o <= 0.0 || cos_i <= 0.0 || wo.dot(h) <= 0.0 {
         return (0.0, 0.0);
@@ -343,7 +349,7 @@ fn ggx_reflection(n: Vec3, wo: Vec3, wi: Vec3, h: Vec3, alpha: f32) -> (f32, f32
 }
 
 /// A microfacet normal drawn from those visible from `wo` (Dupuy & Benyoub 2023).
-fn ggx_visible_normal(n: Vec3, wo: Vec3, alpha: f32, u: (f32, f32)) -> Vec3 {
+pub fn ggx_visible_normal(n: Vec3, wo: Vec3, alpha: f32, u: (f32, f32)) -> Vec3 {
     let (t, b) = n.any_orthonormal_pair();
     let local = Vec3::new(wo.dot(t), wo.dot(b), wo.dot(n));
     // Stretch to the unit-roughness configuration, sample a spherical cap, unstretch.
@@ -359,7 +365,7 @@ fn ggx_visible_normal(n: Vec3, wo: Vec3, alpha: f32, u: (f32, f32)) -> Vec3 {
 
 /// A rough dielectric (Walter et al. 2007, as pbrt-v4 writes it): f·|cos θᵢ| and the density
 /// of [`Bsdf::sample`], for reflection (`wi` on wo's side) and transmission.
-fn rough_dielectric_eval(n: Vec3, wo: Vec3, wi: Vec3, eta: f32, alpha: f32) -> (Vec3, f32) {
+pub fn rough_dielectric_eval(n: Vec3, wo: Vec3, wi: Vec3, eta: f32, alpha: f32) -> (Vec3, f32) {
     let (cos_o, cos_i) = (n.dot(wo), n.dot(wi));
     let reflection = cos_i > 0.0;
     let etap = if reflection { 1.0 } else { eta };

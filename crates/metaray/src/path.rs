@@ -31,7 +31,7 @@ use std::f32::consts::TAU;
 pub const ROULETTE_AFTER: u32 = 3;
 
 /// The least probability with which roulette keeps a path (bounds the weight of a survivor).
-const ROULETTE_FLOOR: f32 = 0.05;
+pub const ROULETTE_FLOOR: f32 = 0.05;
 
 /// The Sobol dimensions a sample draws, one after another: two for the pixel, then per bounce
 /// those of its lights, its lobe, its direction and roulette. They come four at a time
@@ -570,11 +570,20 @@ fn direct_light(
     for light in &scene.sphere_lights {
         // (Always two numbers per light, so that later dimensions do not shift.)
         let u = sampler.next_2d();
-        let Some((wi, distance, pdf)) = sample_sphere_light(light, origin, u) else {
+        let Some((wi, mut distance, pdf)) = sample_sphere_light(light, origin, u) else {
             continue;
         };
         let (f, bsdf_pdf) = bsdf.eval(n, wo, wi);
-        if f == Vec3::ZERO || !visible(wi, distance, rays) {
+        if f == Vec3::ZERO {
+            continue;
+        }
+        if n.dot(wi) < 0.0 {
+            // Through the surface the shadow ray starts on the far side, nearer the light:
+            // measured from the near side, the light's own surface would shadow it.
+            let far_side = Ray::new(p - n * ctx.epsilon, wi);
+            distance = sphere_entry(light, &far_side).unwrap_or(distance);
+        }
+        if !visible(wi, distance, rays) {
             continue;
         }
         sum += f * light.radiance * (power_heuristic(pdf, bsdf_pdf) / pdf);

@@ -615,8 +615,10 @@ fn the_clamp_spares_direct_light_and_caps_the_rest() {
     clear.indirect_clamp = Some(0.1);
     let pixels = render(&clear, 4, 16);
     let centre = pixels[((H / 2) * W + W / 2) as usize];
-    // Straight through: reflection F₀ = 4 % of 0.5 directly, the rest capped.
-    assert!(centre.x < 0.2, "{centre}");
+    // Straight through: reflection F₀ = 4 % of 0.5 directly (0.02), and what crosses twice
+    // (about 92 %) capped at 0.1 from the sky's 0.5: about 0.11, where no clamp gives about 0.5
+    // and a black pixel 0.
+    assert!(centre.x > 0.08 && centre.x < 0.2, "{centre}");
 }
 
 #[test]
@@ -635,4 +637,36 @@ fn rough_glass_under_a_map_matches_it_under_a_constant_sky() {
         |pixels: Vec<Vec3>| pixels.iter().map(|p| p.x as f64).sum::<f64>() / pixels.len() as f64;
     let (a, b) = (mean(render(&sky, 32, 32)), mean(render(&map, 32, 32)));
     assert!((a - b).abs() < 3e-3, "constant sky {a}, constant map {b}");
+}
+
+/// Light through rough glass from a small sphere light equals that from a point light of the
+/// same power (intensity = radiance · π r²): the light's own sphere must not shadow the shadow
+/// rays that leave through the far side of the surface, whatever the shading offset.
+#[test]
+fn a_small_sphere_light_through_rough_glass_matches_a_point_light() {
+    use metaray::scene::{MaterialKind, SphereLight};
+    let mut point = scene(vec![white(Vec3::ZERO, 2.0)], 0.0, 5);
+    material(&mut point, MaterialKind::Glass, 0.5);
+    point.material.ior = 1.5;
+    point.material.absorption = Vec3::ZERO;
+    let position = Vec3::new(-1.0, 6.0, 1.0);
+    let (radius, radiance) = (0.02f32, 2000.0f32);
+    let mut sphere = point.clone();
+    point.lights = vec![PointLight {
+        position,
+        intensity: Vec3::splat(radiance * std::f32::consts::PI * radius * radius),
+    }];
+    sphere.sphere_lights = vec![SphereLight {
+        center: position,
+        radius,
+        radiance: Vec3::splat(radiance),
+    }];
+    let mean = |p: Vec<Vec3>| p.iter().map(|c| c.x as f64).sum::<f64>() / p.len() as f64;
+    let (a, b) = (mean(render(&point, 256, 6)), mean(render(&sphere, 256, 6)));
+    assert!(a > 0.0, "the point light lit nothing");
+    assert!(
+        (b / a - 1.0).abs() < 0.03,
+        "point light {a}, sphere light {b}: {:.1} % apart",
+        (b / a - 1.0) * 100.0
+    );
 }

@@ -1,0 +1,467 @@
+//! The path tracer's materials and environment map in WGSL against their Rust twins, one
+//! function at a time: every evaluation and sampling function of `shaders/bsdf.wgsl` (twin of
+//! `metaray::bsdf`) and `shaders/environment.wgsl` (twin of `metaray::environment`) run at
+//! seeded normals, directions, roughnesses and uniform numbers, in every material, through the
+//! entry points of `shaders/bsdf_twins.wgsl`. Runs on whatever adapter there is (llvmpipe in
+//! CI); skipped only when there is none, unless METARAY_REQUIRE_GPU is set.
+
+use bytemuck::{Pod, Zeroable};
+use glam::Vec3;
+use metaray::bsdf::{self, Bsdf};
+use metaray::environment::{direction_to_uv, uv_to_direction, EnvironmentMap};
+use metaray::random::SplitMix64;
+use metaray_gpu::{AdapterChoice, GpuContext};
+use wgpu::util::DeviceExt;
+
+const SHADER: &str = concat!(
+    include_str!("../shaders/bsdf.wgsl"),
+    include_str!("../shaders/environment.wgsl"),
+    include_str!("../shaders/bsdf_twins.wgsl"),
+);
+
+/// `BsdfCase` of `shaders/bsdf_twins.wgsl`.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+struct BsdfCase {
+    n: [f32; 3],
+    kind: u32,
+    wo: [f32; 3],
+    eta: f32,
+    wi: [f32; 3],
+    alpha: f32,
+    color: [f32; 3],
+    u_lobe: f32,
+    u0: f32,
+    u1: f32,
+    pad: [f32; 2],
+}
+
+/// `EnvironmentCase` of `shaders/bsdf_twins.wgsl`.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+struct EnvironmentCase {
+    direction: [f32; 3],
+    u: f32,
+    v: f32,
+    pad: [f32; 3],
+}
+
+const BSDF_OUTPUTS: usize = 10;
+const ENVIRONMENT_OUTPUTS: usize = 4;
+
+/// The WGSL material codes (`BSDF_*` in bsdf.wgsl) and the Rust variant they stand for.
+fn rust_bsdf(case: &BsdfCase) -> Bsdf {
+    let color = Vec3::from(case.color);
+    match case.kind {
+        0 => Bsdf::Diffuse { albedo: color },
+        1 => Bsdf::Plastic {
+            albedo: color,
+            ior: case.eta,
+            alpha: case.alpha,
+        },
+        2 => Bsdf::Metal {
+            f0: color,
+            alpha: case.alpha,
+        },
+        _ => Bsdf::Dielectric {
+            eta: case.eta,
+            alpha: case.alpha,
+        },
+    }
+}
+
+fn unit(rng: &mut SplitMix64) -> Vec3 {
+    let z = rng.range(-1.0, 1.0);
+    let phi = rng.range(0.0, std::f32::consts::TAU);
+    let r = (1.0 - z * z).max(0.0).sqrt();
+    Vec3::new(r * phi.cos(), r * phi.sin(), z)
+}
+
+/// Seeded cases: every material, smooth, sharp (roughness 0.05), medium and broad lobes, glass
+/// seen from outside and from inside.
+fn bsdf_cases(seed: u64, count: usize) -> Vec<BsdfCase> {
+    let mut rng = SplitMix64(seed);
+    (0..count)
+        .map(|k| {
+            let n = unit(&mut rng);
+            let mut wo = unit(&mut rng);
+            if wo.dot(n) < 0.0 {
+                wo = -wo;
+            }
+            let roughness = [0.0, 0.05, 0.3, 0.5, 0.7][k % 5];
+            let kind = ((k / 5) % 4) as u32;
+            let eta = match kind {
+                3 if k % 2 == 0 => 1.0 / 1.33,
+                _ => 1.5,
+            };
+            BsdfCase {
+                n: n.to_array(),
+                kind,
+                wo: wo.to_array(),
+                eta,
+                wi: unit(&mut rng).to_array(),
+                alpha: bsdf::alpha_of(roughness),
+                color: [rng.next_f32(), rng.next_f32(), rng.next_f32()],
+                u_lobe: rng.next_f32(),
+                u0: rng.next_f32(),
+                u1: rng.next_f32(),
+                pad: [0.0; 2],
+            }
+        })
+        .collect()
+}
+
+/// Runs `entry_point` of the harness with `group0` (the environment buffer, or nothing) and
+/// `group1`; returns `outputs` vec4s a case.
+fn run_on_device(
+    ctx: &GpuContext,
+    entry_point: &str,
+    group0: &[&wgpu::Buffer],
+    cases: &wgpu::Buffer,
+    case_binding: u32,
+    count: usize,
+    outputs: usize,
+) -> Vec<[f32; 4]> {
+    let device = ctx.device();
+    let bytes = (count * outputs * 16) as u64;
+    let out = device.create_buffer(&wgpu::BufferDescriptor {
+        label: Some("bsdf twin out"),
+        size: bytes,
+        usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
+        mapped_at_creation: false,
+    });
+    let readback = device.create_buffer(&wgpu::BufferDescriptor {
+        label: Some("bsdf twin readback"),
+        size: bytes,
+        usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+        mapped_at_creation: false,
+    });
+    let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+        label: Some("bsdf twins"),
+        source: wgpu::ShaderSource::Wgsl(SHADER.into()),
+    });
+    let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+        label: Some(entry_point),
+        layout: None,
+        module: &module,
+        entry_point: Some(entry_point),
+        compilation_options: Default::default(),
+        cache: None,
+    });
+    let group = |index: u32, entries: &[(u32, &wgpu::Buffer)]| {
+        device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("bsdf twin group"),
+            layout: &pipeline.get_bind_group_layout(index),
+            entries: &entries
+                .iter()
+                .map(|&(binding, buffer)| wgpu::BindGroupEntry {
+                    binding,
+                    resource: buffer.as_entire_binding(),
+                })
+                .collect::<Vec<_>>(),
+        })
+    };
+    // The environment is binding 10 of group 0, as in the path shader.
+    let frame: Vec<(u32, &wgpu::Buffer)> = group0.iter().map(|b| (10, *b)).collect();
+    let frame_group = group(0, &frame);
+    let twin_group = group(1, &[(case_binding, cases), (1, &out)]);
+    let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
+        label: Some("bsdf twins"),
+    });
+    {
+        let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+            label: Some("bsdf twins pass"),
+            timestamp_writes: None,
+        });
+        pass.set_pipeline(&pipeline);
+        pass.set_bind_group(0, &frame_group, &[]);
+        pass.set_bind_group(1, &twin_group, &[]);
+        pass.dispatch_workgroups((count as u32).div_ceil(64), 1, 1);
+    }
+    encoder.copy_buffer_to_buffer(&out, 0, &readback, 0, bytes);
+    let submission = ctx.queue().submit([encoder.finish()]);
+    let slice = readback.slice(..);
+    metaray_gpu::animate::map_and_wait(ctx, &slice, submission).unwrap();
+    let values = bytemuck::cast_slice::<u8, [f32; 4]>(&slice.get_mapped_range().unwrap()).to_vec();
+    readback.unmap();
+    ctx.check().unwrap();
+    values
+}
+
+fn storage(ctx: &GpuContext, label: &str, contents: &[u8]) -> wgpu::Buffer {
+    ctx.device()
+        .create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some(label),
+            contents,
+            usage: wgpu::BufferUsages::STORAGE,
+        })
+}
+
+/// The device, or `None` (skipped) when this machine has no adapter at all.
+fn context() -> Option<GpuContext> {
+    match GpuContext::new(AdapterChoice::Any) {
+        Ok(ctx) => Some(ctx),
+        Err(e) if std::env::var_os("METARAY_REQUIRE_GPU").is_none() => {
+            eprintln!("skipped: {e}");
+            None
+        }
+        Err(e) => panic!("METARAY_REQUIRE_GPU is set but {e}"),
+    }
+}
+
+/// Whether `a` and `b` agree to `relative` of their size (or `absolute` near zero).
+fn close(a: f32, b: f32, relative: f32, absolute: f32) -> bool {
+    (a - b).abs() <= absolute + relative * a.abs().max(b.abs())
+}
+
+/// Compares named values of one case, collecting the misfits.
+struct Misfits(Vec<String>);
+
+impl Misfits {
+    fn check(&mut self, case: usize, what: &str, cpu: &[f32], gpu: &[f32], relative: f32) {
+        let agree = cpu
+            .iter()
+            .zip(gpu)
+            .all(|(&a, &b)| close(a, b, relative, 2e-5) || (a.is_nan() && b.is_nan()));
+        if !agree {
+            self.0
+                .push(format!("case {case}: {what}: cpu {cpu:?}, gpu {gpu:?}"));
+        }
+    }
+}
+
+#[test]
+fn bsdf_functions_match_their_rust_twins() {
+    let Some(ctx) = context() else { return };
+    let cases = bsdf_cases(11, 4000);
+    let buffer = storage(&ctx, "bsdf cases", bytemuck::cast_slice(&cases));
+    let out = run_on_device(
+        &ctx,
+        "twin_bsdf",
+        &[],
+        &buffer,
+        0,
+        cases.len(),
+        BSDF_OUTPUTS,
+    );
+    let mut misfits = Misfits(Vec::new());
+    let mut sampled = [0usize; 4];
+    for (k, case) in cases.iter().enumerate() {
+        let gpu = &out[k * BSDF_OUTPUTS..(k + 1) * BSDF_OUTPUTS];
+        let b = rust_bsdf(case);
+        let (n, wo, wi) = (Vec3::from(case.n), Vec3::from(case.wo), Vec3::from(case.wi));
+        let (cos_o, cos_i) = (n.dot(wo), n.dot(wi).abs());
+        let h = (wo + wi).normalize();
+        // A sharp lobe's density at its peak turns the last bit of a direction into percents
+        // (D ∝ 1/(α² + tan²θ)² at α = 0.0025): a sampled direction's pdf and weight there
+        // agree to 10 %, its other values as closely as the broad lobes'.
+        let sharp = case.alpha > 0.0 && case.alpha < 0.01;
+        let rel = 1e-4;
+        let sampled_rel = if sharp { 0.1 } else { rel };
+        let (f, pdf) = b.eval(n, wo, wi);
+        misfits.check(k, "eval", &[f.x, f.y, f.z, pdf], &gpu[0], rel);
+        match b.sample(n, wo, case.u_lobe, (case.u0, case.u1)) {
+            Some(s) => {
+                sampled[case.kind as usize] += 1;
+                let flags = 1.0
+                    + 2.0 * f32::from(u8::from(s.delta))
+                    + 4.0 * f32::from(u8::from(s.transmitted));
+                misfits.check(k, "sample wi", &s.wi.to_array(), &gpu[1][..3], rel);
+                misfits.check(k, "sample pdf", &[s.pdf], &gpu[1][3..], sampled_rel);
+                misfits.check(
+                    k,
+                    "sample weight",
+                    &s.weight.to_array(),
+                    &gpu[2][..3],
+                    sampled_rel,
+                );
+                misfits.check(k, "sample flags", &[flags], &gpu[2][3..], 0.0);
+            }
+            None => misfits.check(k, "sample (none)", &[0.0], &gpu[2][3..], 0.0),
+        }
+        misfits.check(
+            k,
+            "fresnel_dielectric, ggx_d, smith_g1, smith_g2",
+            &[
+                bsdf::fresnel_dielectric(cos_o, case.eta),
+                bsdf::ggx_d(n.dot(h), case.alpha),
+                bsdf::smith_g1(cos_o, case.alpha),
+                bsdf::smith_g2(cos_o, cos_i, case.alpha),
+            ],
+            &gpu[3],
+            rel,
+        );
+        let color = Vec3::from(case.color);
+        let m = bsdf::ggx_visible_normal(n, wo, case.alpha, (case.u0, case.u1));
+        misfits.check(
+            k,
+            "ggx_visible_normal, plastic_coat_probability",
+            &[
+                m.x,
+                m.y,
+                m.z,
+                bsdf::plastic_coat_probability(color, case.eta, cos_o),
+            ],
+            &gpu[4],
+            rel,
+        );
+        let c = bsdf::cosine_direction(n, case.u0, case.u1);
+        misfits.check(
+            k,
+            "cosine_direction, smith_lambda",
+            &[c.x, c.y, c.z, bsdf::smith_lambda(cos_o, case.alpha)],
+            &gpu[5],
+            rel,
+        );
+        let s = bsdf::schlick_conductor(color, cos_o);
+        misfits.check(
+            k,
+            "schlick_conductor, is_delta",
+            &[s.x, s.y, s.z, f32::from(u8::from(b.is_delta()))],
+            &gpu[6],
+            rel,
+        );
+        let base = bsdf::plastic_base(color, case.eta, cos_o, cos_i);
+        let (value, reflection_pdf) = bsdf::ggx_reflection(n, wo, wi, h, case.alpha);
+        misfits.check(
+            k,
+            "plastic_base, ggx_reflection pdf",
+            &[base.x, base.y, base.z, reflection_pdf],
+            &gpu[7],
+            rel,
+        );
+        let refracted =
+            bsdf::refract_about(wo, n, case.eta).map_or([0.0; 4], |r| [r.x, r.y, r.z, 1.0]);
+        misfits.check(k, "refract_about", &refracted, &gpu[8], rel);
+        let r = bsdf::mirror_about(wo, n);
+        misfits.check(
+            k,
+            "mirror_about, ggx_reflection value",
+            &[r.x, r.y, r.z, value],
+            &gpu[9],
+            rel,
+        );
+    }
+    println!(
+        "bsdf twins: {} cases ({sampled:?} sampled per material), {} misfits",
+        cases.len(),
+        misfits.0.len()
+    );
+    for m in &misfits.0 {
+        println!("{m}");
+    }
+    assert!(
+        sampled.iter().all(|&s| s > 300),
+        "too few samples: {sampled:?}"
+    );
+    assert!(
+        misfits.0.is_empty(),
+        "{} misfits, the first: {:#?}",
+        misfits.0.len(),
+        &misfits.0[..misfits.0.len().min(8)]
+    );
+}
+
+/// A map with a bright sun and a gradient, odd sizes so that rows and columns differ.
+fn test_map() -> EnvironmentMap {
+    let (width, height) = (37, 19);
+    let texels = (0..width * height)
+        .map(|k| {
+            let (i, j) = (k % width, k / width);
+            if (22..24).contains(&i) && (5..7).contains(&j) {
+                Vec3::new(300.0, 280.0, 250.0)
+            } else {
+                Vec3::new(0.3 + 0.01 * i as f32, 0.4, 0.6) * (1.0 - j as f32 / height as f32)
+            }
+        })
+        .collect();
+    EnvironmentMap::new(width, height, texels, "twin.exr".as_ref()).unwrap()
+}
+
+#[test]
+fn environment_functions_match_their_rust_twins() {
+    let Some(ctx) = context() else { return };
+    let map = test_map();
+    let mut rng = SplitMix64(12);
+    let cases: Vec<EnvironmentCase> = (0..4000)
+        .map(|_| EnvironmentCase {
+            direction: unit(&mut rng).to_array(),
+            u: rng.next_f32(),
+            v: rng.next_f32(),
+            pad: [0.0; 3],
+        })
+        .collect();
+    let packed = map.packed();
+    let environment = storage(&ctx, "environment", bytemuck::cast_slice(&packed));
+    let buffer = storage(&ctx, "environment cases", bytemuck::cast_slice(&cases));
+    let out = run_on_device(
+        &ctx,
+        "twin_environment",
+        &[&environment],
+        &buffer,
+        2,
+        cases.len(),
+        ENVIRONMENT_OUTPUTS,
+    );
+    let mut misfits = Misfits(Vec::new());
+    for (k, case) in cases.iter().enumerate() {
+        let gpu = &out[k * ENVIRONMENT_OUTPUTS..(k + 1) * ENVIRONMENT_OUTPUTS];
+        let d = Vec3::from(case.direction);
+        let radiance = map.radiance(d);
+        misfits.check(
+            k,
+            "radiance, pdf",
+            &[radiance.x, radiance.y, radiance.z, map.pdf(d)],
+            &gpu[0],
+            5e-3,
+        );
+        match map.sample(case.u, case.v) {
+            Some(s) => misfits.check(
+                k,
+                "sample",
+                &[s.direction.x, s.direction.y, s.direction.z, s.pdf],
+                &gpu[1],
+                1e-3,
+            ),
+            None => misfits.check(k, "sample (none)", &[0.0], &gpu[1][3..], 0.0),
+        }
+        let (u, v) = direction_to_uv(d);
+        let back = uv_to_direction(case.u, case.v);
+        misfits.check(
+            k,
+            "direction_to_uv, uv_to_direction",
+            &[u, v, back.x, back.y, back.z],
+            &[gpu[2][0], gpu[2][1], gpu[2][2], gpu[2][3], gpu[3][0]],
+            1e-4,
+        );
+    }
+    // A direction on a texel's edge may round into the neighbour on one side only: a few such
+    // cases are allowed, not more.
+    println!(
+        "environment twins: {} cases, {} misfits",
+        cases.len(),
+        misfits.0.len()
+    );
+    for m in &misfits.0 {
+        println!("{m}");
+    }
+    assert!(
+        misfits.0.len() <= cases.len() / 500,
+        "{} misfits, the first: {:#?}",
+        misfits.0.len(),
+        &misfits.0[..misfits.0.len().min(8)]
+    );
+}
+
+/// The harness is WGSL the validator accepts (checked without a device).
+#[test]
+fn the_bsdf_twins_harness_validates() {
+    let module = naga::front::wgsl::parse_str(SHADER)
+        .unwrap_or_else(|e| panic!("{}", e.emit_to_string(SHADER)));
+    naga::valid::Validator::new(
+        naga::valid::ValidationFlags::all(),
+        naga::valid::Capabilities::default(),
+    )
+    .validate(&module)
+    .unwrap_or_else(|e| panic!("{e:?}"));
+}
