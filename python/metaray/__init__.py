@@ -57,15 +57,22 @@ def read_particles(
     radius_attr: Optional[str] = None,
     radius_scale: Optional[float] = None,
 ) -> Particles:
-    """Reads a particle file in any format the CLI reads (CSV, PLY, VTK legacy/XML, BGEO, PDB/mmCIF).
-
-    Raises FileNotFoundError for a missing file and ValueError (naming the file and line) for a
-    malformed one.
-    """
     positions, radii, colors, attributes = _metaray.read_particles(
         os.fspath(path), format, radius, radius_attr, radius_scale
     )
     return Particles(positions, radii, colors, dict(attributes))
+
+
+# The docstring lists the formats the library registers, so that it never falls behind them.
+read_particles.__doc__ = (
+    "Reads a particle file in any format the CLI reads, chosen by its extension or `format`:\n\n"
+    + "\n".join(
+        f"- ``{name}`` ({', '.join('.' + e for e in extensions)}): {description}"
+        for name, extensions, description in _metaray.particle_formats()
+    )
+    + "\n\nRaises FileNotFoundError for a missing file and ValueError (naming the file and line)"
+    " for a malformed one."
+)
 
 
 def _floats(name: str, value: Any, ndim: int) -> np.ndarray:

@@ -511,6 +511,15 @@ fn render_to_files(
     Ok(sink.written)
 }
 
+/// The particle formats as the library registers them: (name, extensions, what it reads).
+#[pyfunction]
+fn particle_formats() -> Vec<(&'static str, Vec<&'static str>, &'static str)> {
+    metaray::particles::FORMATS
+        .iter()
+        .map(|f| (f.name, f.extensions.to_vec(), f.description))
+        .collect()
+}
+
 /// Reads a particle file: (positions (N, 3), radii (N,), colors (N, 3) or None, attributes).
 #[pyfunction]
 #[pyo3(signature = (path, format=None, radius=None, radius_attr=None, radius_scale=None))]
@@ -522,13 +531,13 @@ fn read_particles<'py>(
     radius_attr: Option<String>,
     radius_scale: Option<f32>,
 ) -> PyResult<Bound<'py, PyTuple>> {
-    use metaray::particles::{to_balls, BallOptions, Format};
+    use metaray::particles::{format_named, to_balls, BallOptions, FORMAT_NAMES};
     let format = format
         .map(|name| {
-            Format::from_name(&name).ok_or_else(|| {
+            format_named(&name).ok_or_else(|| {
                 bad(format!(
                     "format = {name}: unknown format (expected {})",
-                    metaray::one_of(&Format::NAMES)
+                    metaray::one_of(&FORMAT_NAMES)
                 ))
             })
         })
@@ -748,6 +757,7 @@ fn _metaray(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(job_frames, m)?)?;
     m.add_function(wrap_pyfunction!(render_to_files, m)?)?;
     m.add_function(wrap_pyfunction!(settings_table, m)?)?;
+    m.add_function(wrap_pyfunction!(particle_formats, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

@@ -153,6 +153,26 @@ def test_read_particles_matches_the_rust_readers(tmp_path, name):
     assert np.abs(metaray.to_srgb8(image)[..., :3].astype(int) - png(tmp_path / "cli.png").astype(int)).max() <= 1
 
 
+def test_read_particles_documents_and_accepts_every_registered_format(tmp_path):
+    """The docstring and `format=` come from the library's one registry of formats."""
+    formats = metaray._metaray.particle_formats()
+    assert {name for name, _, _ in formats} >= {"csv", "ply", "vtk", "bgeo", "pdb", "lammps", "xyz"}
+    for name, extensions, _ in formats:
+        assert f"``{name}``" in metaray.read_particles.__doc__, name
+        for extension in extensions:
+            assert f".{extension}" in metaray.read_particles.__doc__, extension
+    # A CSV read under each other format's name is that format's error, not the CSV reader's
+    # success: the name reaches the registry.
+    csv = EXAMPLES / "droplets.csv"
+    assert len(metaray.read_particles(csv, format="csv")) > 0
+    for name, _, _ in formats:
+        if name != "csv":
+            with pytest.raises(ValueError):
+                metaray.read_particles(csv, format=name, radius=0.5)
+    with pytest.raises(ValueError, match=r"format = nope: unknown format \(expected .*csv"):
+        metaray.read_particles(csv, format="nope")
+
+
 def test_read_particles_values_match_the_csv_text():
     rows = [line.split(",") for line in (EXAMPLES / "droplets.csv").read_text().splitlines()
             if line.strip() and not line.startswith("#")]

@@ -1,7 +1,8 @@
 //! Seeded mutations of every committed fixture and real file through every reader, in process:
 //! truncations at many offsets, byte flips, huge counts spliced into headers, and gzip'd
 //! variants. Each must give a valid result or a bad-input error naming the file; never a panic.
-//! A budget of seconds per file keeps the suite short; the seeds make failures reproducible.
+//! A fixed number of seeded cases per file (`METARAY_FUZZ_CASES`, 160 by default), so that every
+//! machine runs the same cases and a failure names one that reproduces.
 
 use metaray::particles::read_particles;
 use metaray::random::SplitMix64;
@@ -74,12 +75,10 @@ fn gzip(bytes: &[u8]) -> Vec<u8> {
 #[test]
 fn mutated_files_are_read_or_refused_never_a_panic() {
     let dir = tempfile::tempdir().unwrap();
-    let budget = Duration::from_secs(
-        std::env::var("METARAY_FUZZ_SECONDS")
-            .ok()
-            .and_then(|s| s.parse().ok())
-            .unwrap_or(3),
-    );
+    let cases_per_file: usize = std::env::var("METARAY_FUZZ_CASES")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(160);
     let mut tried = 0usize;
     let mut refused = 0usize;
     for original in fixtures() {
@@ -91,10 +90,8 @@ fn mutated_files_are_read_or_refused_never_a_panic() {
         };
         let name = mutated_name(&original);
         let path = dir.path().join(&name);
-        let start = Instant::now();
         let mut rng = SplitMix64(0x6675_7a7a ^ plain.len() as u64);
-        let mut case = 0usize;
-        while start.elapsed() < budget {
+        for case in 0..cases_per_file {
             let mut bytes = plain.clone();
             let what = match case % 4 {
                 0 => {
@@ -130,11 +127,10 @@ fn mutated_files_are_read_or_refused_never_a_panic() {
             };
             let written = if compressed { gzip(&bytes) } else { bytes };
             std::fs::write(&path, &written).unwrap();
-            let hook = std::panic::take_hook();
-            std::panic::set_hook(Box::new(|_| {}));
+            // (A panic prints its message through the default hook, then fails here with the
+            // case that caused it.)
             let outcome =
                 std::panic::catch_unwind(|| read_particles(&path, None).map(|p| p.positions.len()));
-            std::panic::set_hook(hook);
             match outcome {
                 Err(_) => panic!("{name}, case {case} ({what}): the reader panicked"),
                 Ok(Err(e)) => {
@@ -151,11 +147,9 @@ fn mutated_files_are_read_or_refused_never_a_panic() {
                 Ok(Ok(_)) => {}
             }
             tried += 1;
-            case += 1;
         }
     }
     println!("fuzz: {tried} mutated files, {refused} refused, none panicked");
-    assert!(tried > 100, "the budget allowed only {tried} cases");
 }
 
 /// Ends the writer of `fifo` that [`fifo_with`] started: the reader may have refused the file
@@ -274,7 +268,7 @@ fn the_hostile_corpus_is_refused_from_files_and_fifos() {
 #[test]
 fn every_reader_on_a_fifo_and_on_dev_zero_under_a_memory_cap() {
     use metaray::particles::input::with_memory_budget;
-    use metaray::particles::Format;
+    use metaray::particles::{format_named, FORMAT_NAMES};
     let dir = tempfile::tempdir().unwrap();
     for (k, original) in fixtures().into_iter().enumerate() {
         let name = original.file_name().unwrap().to_string_lossy().into_owned();
@@ -289,8 +283,8 @@ fn every_reader_on_a_fifo_and_on_dev_zero_under_a_memory_cap() {
             (a, b) => panic!("{name}: file {:?}, FIFO {:?}", a.err(), b.err()),
         }
     }
-    for name in Format::NAMES {
-        let format = Format::from_name(name);
+    for name in FORMAT_NAMES {
+        let format = format_named(name);
         let zero = with_memory_budget(CAP, || read_particles(Path::new("/dev/zero"), format));
         let e = zero.expect_err(name);
         assert!(

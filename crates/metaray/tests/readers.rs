@@ -3,7 +3,8 @@
 
 use glam::Vec3;
 use metaray::particles::{
-    bgeo, colormap::Colormap, read_particles, to_balls, Attribute, BallOptions, Format, Particles,
+    bgeo, colormap::Colormap, format_of_path, read_particles, to_balls, Attribute, BallOptions,
+    Particles,
 };
 use metaray::Error;
 use std::io::Write;
@@ -204,7 +205,7 @@ fn bgeo_plain_and_gzip_as_splishsplash_writes_them() {
     for path in [&plain, &zipped] {
         assert_eq!(read(path), particles);
     }
-    assert_eq!(Format::from_path(&zipped), Some(Format::Bgeo));
+    assert_eq!(format_of_path(&zipped).map(|f| f.name), Some("bgeo"));
     assert_fails(
         &write(dir.path(), "cut.bgeo", &bytes[..bytes.len() / 2]),
         "truncated",
@@ -473,7 +474,7 @@ fn paraview_vtu_reads_as_vtkio_reads_it() {
 
 /// `ours` holds the points and every point-data array vtkio reads from `path`.
 fn assert_same_as_vtkio(ours: &Particles, path: &Path) {
-    let theirs = metaray::particles::vtk::read(path).unwrap();
+    let theirs = metaray::particles::vtkio_reference::read(path).unwrap();
     assert_eq!(ours.positions, theirs.positions, "{}", path.display());
     for a in &theirs.attributes {
         let b = ours
@@ -505,7 +506,7 @@ fn raw_appended_vtu_as_vtk_9_writes_it_reads() {
         let path = dir.path().join(name);
         std::fs::write(&path, vtk_xml::write(&particles, "raw", block)).unwrap();
         assert!(
-            metaray::particles::vtk::read(&path).is_err() || block.is_some(),
+            metaray::particles::vtkio_reference::read(&path).is_err() || block.is_some(),
             "vtkio reads raw now?"
         );
         let read = read_particles(&path, None).unwrap();
@@ -518,7 +519,7 @@ fn raw_appended_vtu_as_vtk_9_writes_it_reads() {
 /// the committed ASCII fixture; and the cases vtkio could not read or aborted on.
 #[test]
 fn legacy_vtk_reads_as_vtkio_and_past_it() {
-    use metaray::particles::{vtk, vtk_legacy};
+    use metaray::particles::{vtk_legacy, vtkio_reference as vtk};
     let data = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
     for path in [
         data.join("tests/data/ParticleData_Fluid_5.vtk"),

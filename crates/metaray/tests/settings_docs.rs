@@ -46,11 +46,18 @@ fn root() -> &'static Path {
 fn readme_flag_table_is_the_settings_table() {
     check_blocks(
         &root().join("README.md"),
-        &[(
-            "<!-- settings: flags -->\n".into(),
-            "<!-- end settings -->",
-            settings::flag_table(),
-        )],
+        &[
+            (
+                "<!-- settings: flags -->\n".into(),
+                "<!-- end settings -->",
+                settings::flag_table(),
+            ),
+            (
+                "<!-- particle formats -->\n".into(),
+                "<!-- end particle formats -->",
+                metaray::particles::formats_table(),
+            ),
+        ],
     );
 }
 

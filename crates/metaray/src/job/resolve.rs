@@ -11,7 +11,7 @@ use crate::frame::{Aov, RenderSettings};
 use crate::kernel::Kernel;
 use crate::model::BallSet;
 use crate::particles::input::with_memory_budget;
-use crate::particles::{colormap::Colormap, BallOptions, Format};
+use crate::particles::{colormap::Colormap, format_named, BallOptions, Format};
 use crate::scene::Demo;
 use crate::scene::MaterialKind;
 use crate::scene_file::SceneFile;
@@ -257,7 +257,7 @@ impl RenderJob {
         {
             return Err(r.bad("particles", "''", "an empty file name"));
         }
-        let format = r.named("format", v.format.as_ref(), Format::from_name)?;
+        let format = r.named("format", v.format.as_ref(), format_named)?;
         let colormap = r.named("colormap", v.colormap.as_ref(), Colormap::from_name)?;
         let range = v.range.map(|[a, b]| (a, b));
         if let Some((a, b)) = range {

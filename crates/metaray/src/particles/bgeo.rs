@@ -31,6 +31,16 @@ const TYPE_VECTOR: i32 = 5;
 /// Decompressed bytes read first from a `.bgeo.gz`: enough for any header we accept.
 const HEADER_PREFIX: u64 = 1 << 20;
 
+/// The registration of BGEO files (`.bgeo` and `.bgeo.gz`: the `.gz` is dropped before the
+/// extension is looked up).
+pub const FORMAT: super::FormatSpec = super::FormatSpec {
+    name: "bgeo",
+    extensions: &["bgeo"],
+    description: "partio BGEO (`BGEOV`, plain or gzip: `.bgeo.gz`), as SPlisHSPlasH writes it",
+    read,
+    frames: None,
+};
+
 /// Reads a BGEO file (gzip-compressed or not).
 ///
 /// Compressed data is decompressed in two steps so that its size is bounded by what its header

@@ -5,6 +5,15 @@ use crate::error::{Error, Result};
 use crate::model::Ball;
 use std::path::Path;
 
+/// The registration of CSV files.
+pub const FORMAT: super::FormatSpec = super::FormatSpec {
+    name: "csv",
+    extensions: &["csv"],
+    description: "CSV: `x,y,z`, `radius` unless `--radius` or `--particle-radius` gives it, optional `strength`, `r,g,b`; other numeric columns kept by name",
+    read: read_csv_particles,
+    frames: None,
+};
+
 /// Reads balls from a CSV file.
 pub fn read_csv(path: &Path) -> Result<Vec<Ball>> {
     read_text(path).and_then(|text| parse_csv(&text, path))

@@ -10,6 +10,19 @@ use crate::error::{Error, Result};
 use glam::Vec3;
 use std::path::Path;
 
+/// The registration of LAMMPS dumps; a dump of several timesteps is a trajectory.
+pub const FORMAT: super::FormatSpec = super::FormatSpec {
+    name: "lammps",
+    extensions: &["lammpstrj", "dump"],
+    description:
+        "LAMMPS text dumps: `x y z`, `xu`, scaled `xs`; several timesteps make a trajectory",
+    read,
+    frames: Some(super::Frames {
+        scan: |_, text| (0, timesteps(text), text.len()),
+        read_part: |path, text, part| parse_from(text, path, part.first_line),
+    }),
+};
+
 /// Reads a LAMMPS dump's first timestep.
 pub fn read(path: &Path) -> Result<Particles> {
     let bytes = super::read_bytes(path, super::input::Expect::Text)?;

@@ -1,16 +1,9 @@
-//! Particle data in: one module per file format, all producing [`Particles`] (positions plus
-//! named per-particle attributes), which [`to_balls`] turns into metaballs by radius, strength
-//! and color rules shared by every format.
-//!
-//! | format | extensions | module |
-//! |---|---|---|
-//! | CSV | `.csv` | [`csv`] (balls, plus any other numeric column by name) |
-//! | PLY, ASCII and binary | `.ply` | [`ply`] (ply-rs-bw) |
-//! | VTK legacy and XML (PolyData, UnstructuredGrid) | `.vtk`, `.vtp`, `.vtu` | [`vtk`] (vtkio) |
-//! | partio BGEO (`BGEOV`, plain or gzip), as SPlisHSPlasH writes it | `.bgeo`, `.bgeo.gz` | [`bgeo`] |
-//! | PDB and mmCIF (a PDB of several models: one frame each) | `.pdb`, `.ent`, `.cif`, `.mmcif` | [`pdb`] (pdbtbx) |
-//! | LAMMPS text dumps (a trajectory when several timesteps) | `.lammpstrj`, `.dump` | [`lammps`] |
-//! | XYZ and extended XYZ (a trajectory when several frames) | `.xyz`, `.extxyz` | [`xyz`] |
+//! Particle data in: one module per file format, each registered once in [`FORMATS`] (its
+//! `--format` name, extensions, reader and, for trajectories, how to find its frames), all
+//! producing [`Particles`] (positions plus named per-particle attributes), which [`to_balls`]
+//! turns into metaballs by radius, strength and color rules shared by every format. The names,
+//! the extension map, the docs of `--format` and Python's `read_particles` docstring all come from
+//! [`FORMATS`]; a new format is its module and one line there.
 
 pub mod bgeo;
 pub mod colormap;
@@ -23,7 +16,85 @@ pub mod pvd;
 pub mod vtk;
 pub mod vtk_legacy;
 pub mod vtk_xml;
+pub mod vtkio_reference;
 pub mod xyz;
+
+/// Every particle format, in the order the docs list them.
+pub const FORMATS: [FormatSpec; 7] = [
+    csv::FORMAT,
+    ply::FORMAT,
+    vtk::FORMAT,
+    bgeo::FORMAT,
+    pdb::FORMAT,
+    lammps::FORMAT,
+    xyz::FORMAT,
+];
+
+/// The `--format` names of [`FORMATS`], in order.
+pub const FORMAT_NAMES: [&str; FORMATS.len()] = {
+    let mut names = [""; FORMATS.len()];
+    let mut i = 0;
+    while i < FORMATS.len() {
+        names[i] = FORMATS[i].name;
+        i += 1;
+    }
+    names
+};
+
+/// A particle file format's registration: what names it, how a file is read, and, for formats
+/// that can hold several frames in one file, how those frames are found and read.
+#[derive(Clone, Copy)]
+pub struct FormatSpec {
+    /// Its `--format` name.
+    pub name: &'static str,
+    /// The file extensions (lower case, without the dot) that name it; `--format` takes them
+    /// too. A `.gz` after them is dropped first.
+    pub extensions: &'static [&'static str],
+    /// One line for the docs: which files it reads.
+    pub description: &'static str,
+    /// Reads a whole file (a trajectory's first frame).
+    pub read: fn(&Path) -> Result<Particles>,
+    /// How to read a file of several frames frame by frame; `None` for one frame a file.
+    pub frames: Option<Frames>,
+}
+
+/// The frames of one file: a trajectory's layout and the reader of one frame.
+#[derive(Clone, Copy)]
+pub struct Frames {
+    /// Where the frames lie in the file's text ([`FrameLayout`]); the path tells dialects apart.
+    pub scan: fn(&Path, &str) -> FrameLayout,
+    /// Reads one frame from its bytes (the frame's own, after the header it shares).
+    pub read_part: fn(&Path, &str, &FilePart) -> Result<Particles>,
+}
+
+impl std::fmt::Debug for FormatSpec {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name)
+    }
+}
+
+impl PartialEq for FormatSpec {
+    fn eq(&self, other: &Self) -> bool {
+        self.name == other.name
+    }
+}
+
+impl Eq for FormatSpec {}
+
+/// The formats as a Markdown table (name, extensions, what it reads), for the docs.
+pub fn formats_table() -> String {
+    let mut out = String::from("| format | extensions | reads |\n|---|---|---|\n");
+    for spec in &FORMATS {
+        let extensions: Vec<String> = spec.extensions.iter().map(|e| format!("`.{e}`")).collect();
+        out += &format!(
+            "| `{}` | {} | {} |\n",
+            spec.name,
+            extensions.join(", "),
+            spec.description
+        );
+    }
+    out
+}
 
 pub use csv::{parse_csv, read_csv, to_csv};
 
@@ -100,49 +171,22 @@ impl Particles {
     }
 }
 
-/// A file format, chosen by extension or `--format`.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Format {
-    /// Comma-separated values with a header row.
-    Csv,
-    /// Stanford PLY.
-    Ply,
-    /// VTK, legacy (`.vtk`) or XML (`.vtp`, `.vtu`).
-    Vtk,
-    /// partio BGEO.
-    Bgeo,
-    /// Protein Data Bank or mmCIF.
-    Pdb,
-    /// LAMMPS text dump (one timestep, or each timestep a frame).
-    Lammps,
-    /// XYZ or extended XYZ (one frame, or a trajectory).
-    Xyz,
+/// A file format, chosen by extension or `--format`: one entry of [`FORMATS`].
+pub type Format = &'static FormatSpec;
+
+/// The format named `name` (`--format`): its name or one of its extensions, in any case.
+pub fn format_named(name: &str) -> Option<Format> {
+    let name = name.to_ascii_lowercase();
+    FORMATS
+        .iter()
+        .find(|spec| spec.name == name || spec.extensions.contains(&name.as_str()))
 }
 
-impl Format {
-    /// Names accepted by `--format`.
-    pub const NAMES: [&'static str; 7] = ["csv", "ply", "vtk", "bgeo", "pdb", "lammps", "xyz"];
-
-    /// The format named `name` (`--format`); mmcif and cif read as pdb, vtp and vtu as vtk.
-    pub fn from_name(name: &str) -> Option<Format> {
-        match name.to_ascii_lowercase().as_str() {
-            "csv" => Some(Format::Csv),
-            "ply" => Some(Format::Ply),
-            "vtk" | "vtp" | "vtu" => Some(Format::Vtk),
-            "bgeo" => Some(Format::Bgeo),
-            "pdb" | "cif" | "mmcif" | "ent" => Some(Format::Pdb),
-            "lammps" | "lammpstrj" | "dump" => Some(Format::Lammps),
-            "xyz" | "extxyz" => Some(Format::Xyz),
-            _ => None,
-        }
-    }
-
-    /// The format a file's extension names (`.bgeo.gz` is BGEO).
-    pub fn from_path(path: &Path) -> Option<Format> {
-        let name = path.file_name()?.to_str()?.to_ascii_lowercase();
-        let name = name.strip_suffix(".gz").unwrap_or(&name);
-        Format::from_name(name.rsplit_once('.')?.1)
-    }
+/// The format a file's extension names (`.bgeo.gz` is BGEO).
+pub fn format_of_path(path: &Path) -> Option<Format> {
+    let name = path.file_name()?.to_str()?.to_ascii_lowercase();
+    let name = name.strip_suffix(".gz").unwrap_or(&name);
+    format_named(name.rsplit_once('.')?.1)
 }
 
 /// Reads a particle file in `format` (or the one its extension names).
@@ -150,29 +194,19 @@ pub fn read_particles(path: &Path, format: Option<Format>) -> Result<Particles> 
     if path.is_dir() {
         return Err(bad_file(path, "is a directory, not a particle file"));
     }
-    let format = match format.or_else(|| Format::from_path(path)) {
+    let format = match format.or_else(|| format_of_path(path)) {
         Some(f) => f,
         None => {
             return Err(Error::Particles {
                 path: path.to_path_buf(),
                 reason: format!(
                     "unknown particle format (give --format {} or use a known extension)",
-                    crate::one_of(&Format::NAMES)
+                    crate::one_of(&FORMAT_NAMES)
                 ),
             })
         }
     };
-    let particles = match format {
-        Format::Csv => csv::read_csv_particles(path)?,
-        Format::Ply => ply::read(path)?,
-        // Our readers: vtkio cannot read raw appended XML data (VTK's default) nor legacy 5.1,
-        // and aborts on huge legacy counts; it stays as the tests' independent reference.
-        Format::Vtk => read_vtk(path)?,
-        Format::Bgeo => bgeo::read(path)?,
-        Format::Pdb => pdb::read(path)?,
-        Format::Lammps => lammps::read(path)?,
-        Format::Xyz => xyz::read(path)?,
-    };
+    let particles = (format.read)(path)?;
     check_finite(path, &particles)?;
     Ok(particles)
 }
@@ -195,32 +229,24 @@ pub struct FilePart {
 
 /// Where the frames of a text lie: the end of the header they share, each frame's `(byte offset,
 /// line number, time)`, and the end of the last frame.
-type FrameLayout = (usize, Vec<(usize, usize, f32)>, usize);
+pub type FrameLayout = (usize, Vec<(usize, usize, f32)>, usize);
 
 /// The frames of a LAMMPS dump, XYZ file, PDB or mmCIF file when it holds more than one; empty
 /// otherwise (and for every other format, whose files hold one frame). Compressed structure
 /// files are read whole, first model only.
 pub fn file_parts(path: &Path, format: Option<Format>) -> Result<Vec<FilePart>> {
-    let format = format.or_else(|| Format::from_path(path));
-    let name = path.to_string_lossy().to_ascii_lowercase();
-    let plain_pdb = name.ends_with(".pdb") || name.ends_with(".ent");
-    let plain_cif = name.ends_with(".cif") || name.ends_with(".mmcif");
-    let scan: fn(&str) -> FrameLayout = match format {
-        Some(Format::Lammps) => |text| (0, lammps::timesteps(text), text.len()),
-        Some(Format::Xyz) => |text| (0, xyz::frames(text), text.len()),
-        Some(Format::Pdb) if plain_pdb => |text| (0, pdb::models(text), text.len()),
-        Some(Format::Pdb) if plain_cif => |text| match pdb::mmcif_models(text) {
-            Some(models) => (models.rows_start, models.starts, models.rows_end),
-            None => (0, Vec::new(), text.len()),
-        },
-        _ => return Ok(Vec::new()),
+    let Some(frames) = format
+        .or_else(|| format_of_path(path))
+        .and_then(|f| f.frames)
+    else {
+        return Ok(Vec::new());
     };
     if path.is_dir() {
         return Err(bad_file(path, "is a directory, not a particle file"));
     }
     let bytes = read_bytes(path, input::Expect::Text)?;
     let text = std::str::from_utf8(&bytes).map_err(|e| bad_file(path, format!("not text: {e}")))?;
-    let (header_end, starts, end) = scan(text);
+    let (header_end, starts, end) = (frames.scan)(path, text);
     if starts.len() < 2 {
         return Ok(Vec::new());
     }
@@ -272,15 +298,13 @@ pub fn read_particles_part(
         }
     }
     let text = std::str::from_utf8(&bytes).map_err(|e| bad_file(path, format!("not text: {e}")))?;
-    let particles = match format.or_else(|| Format::from_path(path)) {
-        Some(Format::Lammps) => lammps::parse_from(text, path, part.first_line)?,
-        Some(Format::Xyz) => xyz::parse_from(text, path, part.first_line)?,
-        Some(Format::Pdb) if !part.header.is_empty() => {
-            pdb::parse_mmcif_model(path, text.as_bytes())?
-        }
-        Some(Format::Pdb) => pdb::parse_model(path, text.as_bytes())?,
-        _ => return Err(bad_file(path, "holds one frame; it has no parts")),
+    let Some(frames) = format
+        .or_else(|| format_of_path(path))
+        .and_then(|f| f.frames)
+    else {
+        return Err(bad_file(path, "holds one frame; it has no parts"));
     };
+    let particles = (frames.read_part)(path, text, part)?;
     check_finite(path, &particles)?;
     Ok(particles)
 }
@@ -627,20 +651,6 @@ pub(crate) fn bad_file(path: &Path, reason: impl Into<String>) -> Error {
     Error::Particles {
         path: PathBuf::from(path),
         reason: reason.into(),
-    }
-}
-
-/// Reads a VTK file, XML (`<?xml` or `<VTKFile` at the start) or legacy, whatever the
-/// extension says.
-fn read_vtk(path: &Path) -> Result<Particles> {
-    let bytes = read_bytes(path, input::ANY_VTK)?;
-    let start = bytes.strip_prefix("\u{feff}".as_bytes()).unwrap_or(&bytes);
-    let blank = start.iter().take_while(|b| b.is_ascii_whitespace()).count();
-    let start = &start[blank..];
-    if start.starts_with(b"<?xml") || start.starts_with(b"<VTKFile") {
-        vtk_xml::parse_bytes(path, &bytes)
-    } else {
-        vtk_legacy::parse_bytes(path, &bytes)
     }
 }
 

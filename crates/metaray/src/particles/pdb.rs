@@ -31,6 +31,39 @@ pub(crate) fn cpk(symbol: &str) -> [f32; 3] {
 /// Most decompressed bytes per compressed byte of a `.pdb.gz` / `.cif.gz`.
 const MAX_TEXT_RATIO: u64 = 100;
 
+/// The registration of PDB and mmCIF files; a file of several models is a trajectory.
+pub const FORMAT: super::FormatSpec = super::FormatSpec {
+    name: "pdb",
+    extensions: &["pdb", "ent", "cif", "mmcif"],
+    description: "PDB/mmCIF: atoms, van der Waals radii, CPK colors; several models make a trajectory; `.gz` structures give their first model",
+    read,
+    frames: Some(super::Frames {
+        scan: scan_models,
+        read_part: |path, text, part| {
+            if part.header.is_empty() {
+                parse_model(path, text.as_bytes())
+            } else {
+                parse_mmcif_model(path, text.as_bytes())
+            }
+        },
+    }),
+};
+
+/// The models of a PDB or mmCIF text (a gzip'd file is read whole, as one frame).
+fn scan_models(path: &Path, text: &str) -> super::FrameLayout {
+    let name = path.to_string_lossy().to_ascii_lowercase();
+    if name.ends_with(".pdb") || name.ends_with(".ent") {
+        (0, models(text), text.len())
+    } else if name.ends_with(".cif") || name.ends_with(".mmcif") {
+        match mmcif_models(text) {
+            Some(models) => (models.rows_start, models.starts, models.rows_end),
+            None => (0, Vec::new(), text.len()),
+        }
+    } else {
+        (0, Vec::new(), text.len())
+    }
+}
+
 /// Reads the first model's atoms.
 pub fn read(path: &Path) -> Result<Particles> {
     let name = path.to_string_lossy().to_ascii_lowercase();

@@ -122,6 +122,15 @@ fn check_counts(path: &Path, header: &ply_rs_bw::ply::Header, file_bytes: u64) -
     Ok(())
 }
 
+/// The registration of PLY files.
+pub const FORMAT: super::FormatSpec = super::FormatSpec {
+    name: "ply",
+    extensions: &["ply"],
+    description: "PLY, ASCII or binary: `x,y,z`, any scalars, `red,green,blue`",
+    read,
+    frames: None,
+};
+
 /// Reads a PLY file's vertices as particles.
 pub fn read(path: &Path) -> Result<Particles> {
     let bytes = super::read_bytes(path, super::input::PLY)?;

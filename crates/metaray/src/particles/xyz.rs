@@ -17,6 +17,18 @@ struct Property {
     width: usize,
 }
 
+/// The registration of XYZ files; a file of several frames is a trajectory.
+pub const FORMAT: super::FormatSpec = super::FormatSpec {
+    name: "xyz",
+    extensions: &["xyz", "extxyz"],
+    description: "XYZ / extended XYZ: `Properties=` columns; several frames make a trajectory",
+    read,
+    frames: Some(super::Frames {
+        scan: |_, text| (0, frames(text), text.len()),
+        read_part: |path, text, part| parse_from(text, path, part.first_line),
+    }),
+};
+
 /// Reads an XYZ file's first frame.
 pub fn read(path: &Path) -> Result<Particles> {
     let bytes = super::read_bytes(path, super::input::Expect::Text)?;

@@ -9,7 +9,7 @@ use super::{CameraKeyframe, Check, Kind, LightEntry, Spec};
 use crate::frame::Aov;
 use crate::kernel::Kernel;
 use crate::model::BallSet;
-use crate::particles::{colormap::Colormap, Format};
+use crate::particles::{colormap::Colormap, FORMAT_NAMES};
 use crate::scene::{Demo, Integrator, MaterialKind, Scene};
 use std::path::PathBuf;
 
@@ -120,28 +120,19 @@ settings_table! {
         flag: "--time", keyword: "time", value_name: "SECONDS", check: Check::Finite,
         default: "0", conflicts: &["frames"],
     }
-    /// Particles: a file, or a FIFO, `/dev/stdin` or `<(…)`, read once. CSV (`x,y,z`, `radius`
-    /// unless `--radius` or `--particle-radius` gives it, optional `strength`, `r,g,b`; other
-    /// numeric columns kept by name), PLY (ASCII/binary; `x,y,z`, any scalars,
-    /// `red,green,blue`), VTK legacy 2–5.1 (ASCII or binary) or XML `.vtu`/`.vtp`
-    /// PolyData/UnstructuredGrid (inline or appended, raw or base64, zlib/LZ4/LZMA, as VTK 9 and
-    /// ParaView write them), partio BGEO (`BGEOV`, plain or gzip, as SPlisHSPlasH writes it),
-    /// PDB/mmCIF (atoms, van der Waals radii, CPK colors; several models make a trajectory; `.gz`
-    /// structures give their first model), LAMMPS text dumps (`.lammpstrj`/`.dump`; `x y z`,
-    /// `xu`, scaled `xs`; several timesteps make a trajectory) or XYZ / extended XYZ
-    /// (`.xyz`/`.extxyz`; `Properties=` columns; several frames make a trajectory). A name with
-    /// `{}` is a sequence: every file with a number there is a frame, in numeric order; a
-    /// ParaView `.pvd` collection is a sequence of its datasets in timestep order (frames 0, 1,
-    /// …). In a scene file the path is relative to the scene file
+    /// Particles: a file in one of the particle formats (README's format table), or a FIFO,
+    /// `/dev/stdin` or `<(…)`, read once. A name with `{}` is a sequence: every file with a
+    /// number there is a frame, in numeric order; a ParaView `.pvd` collection is a sequence of
+    /// its datasets in timestep order (frames 0, 1, …). In a scene file the path is relative to
+    /// the scene file
     particles: PathBuf {
         section: "particles", key: "file", flag: "--particles", keyword: "particles",
         value_name: "FILE", kind: Kind::Path,
     }
-    /// The particle format when the extension does not say: `csv`, `ply`, `vtk`, `bgeo`, `pdb`,
-    /// `lammps` or `xyz`
+    /// The particle format when the extension does not say (README's format table)
     format: String {
         section: "particles", key: "format", flag: "--format", keyword: "format",
-        value_name: "NAME", kind: Kind::Choice(&Format::NAMES), requires: &["particles"],
+        value_name: "NAME", kind: Kind::Choice(&FORMAT_NAMES), requires: &["particles"],
     }
     /// The radius of particles whose file carries none
     radius: f32 {
