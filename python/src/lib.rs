@@ -369,7 +369,10 @@ fn shapes_from_arrays(
 /// Renders balls given as arrays with the keywords of `metaray.render`.
 #[pyfunction]
 #[pyo3(signature = (positions, radii, strength, colors, scales, rotations, keywords, backend, threads))]
-#[allow(clippy::too_many_arguments)]
+#[expect(
+    clippy::too_many_arguments,
+    reason = "one argument per array and option of metaray.render, as Python calls it"
+)]
 fn render_arrays<'py>(
     py: Python<'py>,
     positions: PyReadonlyArray2<'py, f32>,
@@ -488,7 +491,10 @@ impl FrameSink for DirectFileSink {
 /// frames a task renders). Returns the frames written.
 #[pyfunction]
 #[pyo3(signature = (path, numbers, output, keywords, backend, threads, skip_existing))]
-#[allow(clippy::too_many_arguments)]
+#[expect(
+    clippy::too_many_arguments,
+    reason = "one argument per option of metaray.render_sequence, as Python calls it"
+)]
 fn render_to_files(
     py: Python<'_>,
     path: PathBuf,
@@ -628,7 +634,10 @@ fn to_srgb8<'py>(
 /// ao (H, W) to PNG, normals or albedo (H, W, 3) to PNG with `aov="normal"` or `"albedo"`.
 #[pyfunction]
 #[pyo3(signature = (path, image, aov=None, depth=None, normal=None, ao=None, albedo=None))]
-#[allow(clippy::too_many_arguments)]
+#[expect(
+    clippy::too_many_arguments,
+    reason = "one argument per layer of metaray.write_image, as Python calls it"
+)]
 fn write_image(
     py: Python<'_>,
     path: PathBuf,

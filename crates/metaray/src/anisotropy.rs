@@ -19,8 +19,8 @@
 //! radius (the same only where all radii are equal) and took twice as long on a million
 //! particles. The tests compare the grid with a brute-force twin.
 
-use crate::bvh::wide::sqrt4;
 use crate::error::{Error, Result};
+use crate::geometry::sqrt4;
 use crate::model::{symmetric_eigen, Ball, Ellipsoid};
 use glam::{Mat3, Vec3, Vec4};
 use rayon::prelude::*;

@@ -1,6 +1,6 @@
 //! Rays and axis-aligned boxes.
 
-use glam::{Vec3, Vec3A};
+use glam::{Vec3, Vec3A, Vec4};
 
 /// An axis-aligned bounding box. An empty box has `min > max`. The corners are SIMD vectors:
 /// the builder unions millions of boxes and traversal slab-tests them.
@@ -178,6 +178,13 @@ impl Ray {
     pub fn at(&self, t: f32) -> Vec3 {
         self.origin + self.direction * t
     }
+}
+
+/// The square roots of four lanes, correctly rounded as `f32::sqrt` is: the optimiser makes it
+/// one `sqrtps` (glam has no lane-wise root, and the crate takes no `unsafe` for the intrinsic).
+#[inline]
+pub fn sqrt4(v: Vec4) -> Vec4 {
+    Vec4::from_array(v.to_array().map(f32::sqrt))
 }
 
 #[cfg(test)]

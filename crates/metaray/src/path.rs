@@ -530,7 +530,10 @@ fn unoccluded(
 /// position, sphere lights by a direction in their cone, an environment map by a direction
 /// drawn by its luminance, the last two weighted against the BSDF's own samples. A direction
 /// through the surface (rough glass) leaves from its far side.
-#[allow(clippy::too_many_arguments)]
+#[expect(
+    clippy::too_many_arguments,
+    reason = "the vertex (point, normal, side, outgoing direction, BSDF) and the sampler and counter it draws on"
+)]
 fn direct_light(
     ctx: &ShadeContext,
     bsdf: &Bsdf,

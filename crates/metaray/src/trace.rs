@@ -24,7 +24,7 @@
 //! O(N log N) rather than a bound per event. It walks a 4-wide tree derived from the flat one
 //! ([`crate::bvh::wide`]) and keeps its active balls in blocks of four SIMD lanes.
 
-use crate::bvh::wide::{Lanes4, RayLanes, Slot, WideNode};
+use crate::bvh::wide::{RayLanes, Slot, WideNode};
 use crate::bvh::Bvh;
 use crate::geometry::Ray;
 use crate::kernel::Kernel;
@@ -34,6 +34,7 @@ use glam::Vec3;
 mod active;
 mod counts;
 mod events;
+mod lanes;
 mod queue;
 mod reference;
 
@@ -43,6 +44,7 @@ pub use counts::{
     ray_ball_pairs, reference_ray_ball_pairs, start_counting, stop_counting, TraceCounts,
 };
 pub use events::sweep_events;
+use lanes::Lanes4;
 use queue::{add_work, Queue};
 pub use queue::{take_sweep_work, SweepWork};
 pub use reference::{ray_field, reference_closest_hit};

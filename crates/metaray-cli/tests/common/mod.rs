@@ -1,7 +1,6 @@
 //! What the binary's integration tests share.
 
-// Each test binary uses some of these helpers.
-#![allow(dead_code)]
+#![allow(dead_code, reason = "each test binary uses some of these helpers")]
 
 use std::path::Path;
 use std::process::{Command, Output};

@@ -7,7 +7,7 @@
 //! leaves becomes about n/3 wide nodes, so a ray takes about half as many steps from the root to
 //! a leaf, and each step is one 4-lane test instead of two scalar ones. Leaves are the binary
 //! tree's leaves, unchanged: a slot names its first ball and its count in [`super::Bvh::balls`].
-//! The same lanes test four of a leaf's balls at once ([`Lanes4`]).
+//! The same lanes test four of a leaf's balls at once (`trace::lanes`).
 
 use super::BvhNode;
 use crate::geometry::{Aabb, Ray};
@@ -119,9 +119,9 @@ impl WideNode {
 /// A ray's origin and reciprocal direction, each component splat over four lanes.
 #[derive(Clone, Copy, Debug)]
 pub struct RayLanes {
-    origin: [Vec4; 3],
-    inv_direction: [Vec4; 3],
-    direction: [Vec4; 3],
+    pub(crate) origin: [Vec4; 3],
+    pub(crate) inv_direction: [Vec4; 3],
+    pub(crate) direction: [Vec4; 3],
 }
 
 impl RayLanes {
@@ -137,115 +137,11 @@ impl RayLanes {
     }
 }
 
-/// Four balls' passages along one ray, lane j for ball j, spheres or ellipsoids alike: what
-/// [`crate::trace`]'s scalar chord, or [`Ellipsoid::along`], computes for one ball, in the same
-/// order of operations, so the results are the same bits.
-pub struct Lanes4 {
-    /// Bit j set when the ray passes inside ball j's support.
-    pub crossed: u32,
-    /// The parameter of each center's projection (for an ellipsoid: where its squared local
-    /// distance is least).
-    pub center_t: [f32; 4],
-    /// The squared distance from each center to the ray (for an ellipsoid: the least squared
-    /// local distance over `inv_r2`).
-    pub miss_sq: [f32; 4],
-    /// One over each support radius squared (for an ellipsoid: `|M·d|²`).
-    pub inv_r2: [f32; 4],
-    /// Half of each chord (of a lane not crossed: 0).
-    pub half_chord: [f32; 4],
-}
-
-impl Lanes4 {
-    /// No ball crossed: every lane zero. Ellipsoids that all miss skip their last products and
-    /// the root (5 % of an anisotropic frame, when they were divisions); spheres lost more to
-    /// the branch than it saved.
-    const MISSED: Lanes4 = Lanes4 {
-        crossed: 0,
-        center_t: [0.0; 4],
-        miss_sq: [0.0; 4],
-        inv_r2: [0.0; 4],
-        half_chord: [0.0; 4],
-    };
-
-    /// The passages of the spheres `balls` (1 to 4) along `ray`.
-    #[inline]
-    pub fn chords(balls: &[Ball], ray: &RayLanes) -> Lanes4 {
-        debug_assert!((1..=4).contains(&balls.len()));
-        let n = balls.len();
-        let rows = center_lanes(balls);
-        let to_x = rows.x_axis - ray.origin[0];
-        let to_y = rows.y_axis - ray.origin[1];
-        let to_z = rows.z_axis - ray.origin[2];
-        let [dx, dy, dz] = ray.direction;
-        let center_t = to_x * dx + to_y * dy + to_z * dz;
-        let px = to_x - dx * center_t;
-        let py = to_y - dy * center_t;
-        let pz = to_z - dz * center_t;
-        let miss_sq = px * px + py * py + pz * pz;
-        let r_sq = rows.w_axis * rows.w_axis;
-        let lanes = (1u32 << n) - 1;
-        let crossed = miss_sq.cmplt(r_sq).bitmask() & lanes;
-        // Arrays, not vectors, for the per-lane reads: glam's lane index is a jump table. The
-        // division and the root in lanes (correctly rounded, so the scalar code's bits): one by
-        // one, their latency was a sixth of the leaves' time.
-        Lanes4 {
-            crossed,
-            center_t: center_t.to_array(),
-            miss_sq: miss_sq.to_array(),
-            inv_r2: (Vec4::ONE / r_sq).to_array(),
-            half_chord: sqrt4((r_sq - miss_sq).max(Vec4::ZERO)).to_array(),
-        }
-    }
-
-    /// The supports of the `n` (1 to 4) ellipsoids of `chunk` along `ray`.
-    #[inline]
-    pub fn ellipsoid_chords(chunk: &EllipsoidChunk, n: usize, ray: &RayLanes) -> Lanes4 {
-        debug_assert!((1..=4).contains(&n));
-        let [cx, cy, cz] = chunk.center;
-        let ox = ray.origin[0] - cx;
-        let oy = ray.origin[1] - cy;
-        let oz = ray.origin[2] - cz;
-        let m = &chunk.to_unit;
-        let rows = [[m[0], m[1], m[2]], [m[3], m[4], m[5]], [m[6], m[7], m[8]]];
-        let [dx, dy, dz] = ray.direction;
-        let u = rows.map(|[m0, m1, m2]| m0 * ox + m1 * oy + m2 * oz);
-        let v = rows.map(|[m0, m1, m2]| m0 * dx + m1 * dy + m2 * dz);
-        let inv_r2 = v[0] * v[0] + v[1] * v[1] + v[2] * v[2];
-        let r = Vec4::ONE / inv_r2;
-        let center_t = -(u[0] * v[0] + u[1] * v[1] + u[2] * v[2]) * r;
-        let w = [0, 1, 2].map(|row| u[row] + v[row] * center_t);
-        let least = w[0] * w[0] + w[1] * w[1] + w[2] * w[2];
-        let crossed = least.cmplt(Vec4::ONE).bitmask() & ((1u32 << n) - 1);
-        if crossed == 0 {
-            return Lanes4::MISSED;
-        }
-        Lanes4 {
-            crossed,
-            center_t: center_t.to_array(),
-            miss_sq: (least * r).to_array(),
-            inv_r2: inv_r2.to_array(),
-            half_chord: sqrt4((Vec4::ONE - least).max(Vec4::ZERO) * r).to_array(),
-        }
-    }
-
-    /// Ball `j`, which the ray crosses, as the sweep files it: `(center_t, miss_sq, inv_r2,
-    /// half its chord)`.
-    #[inline]
-    pub fn along(&self, j: usize) -> (f32, f32, f32, f32) {
-        (
-            self.center_t[j],
-            self.miss_sq[j],
-            self.inv_r2[j],
-            self.half_chord[j],
-        )
-    }
-}
-
 /// The centers and support radii of `balls` (1 to 4) in lanes: rows x, y, z and radius. Each
 /// ball's first 16 bytes are (center, support radius): four aligned loads and a transpose (a
 /// missing ball repeats the last, for the caller to mask off).
 #[inline]
-fn center_lanes(balls: &[Ball]) -> Mat4 {
+pub(crate) fn center_lanes(balls: &[Ball]) -> Mat4 {
     let n = balls.len();
     let column = |j: usize| -> Vec4 {
         let halves: &[Vec4; 2] = bytemuck::cast_ref(&balls[j.min(n - 1)]);
@@ -256,16 +152,16 @@ fn center_lanes(balls: &[Ball]) -> Mat4 {
 
 /// Four of a leaf's ellipsoids as the CPU's leaf test reads them, lane j for ball j: the
 /// centers' coordinates, the maps' nine entries, one vector each, and the strengths. Laid out
-/// once a frame, with the wide tree, so the test loads twelve vectors and never reads the balls.
-/// Transposed from the balls and maps at every leaf visit (three 4×4 transposes and four
-/// gathered entries), a leaf visit cost 1.44× a sphere leaf's, and the leaves were a third of
-/// the anisotropic fluid-20k trace (perf); laid out, that trace took 4–5 % less, and the
-/// strengths here saved 3 % more. A chunk of fewer than four balls repeats its last one.
+/// once a frame, with the wide tree, so the test loads twelve vectors and never reads the balls
+/// or transposes at a leaf visit (docs/performance.md gives what that saves). A chunk of fewer
+/// than four balls repeats its last one.
 #[derive(Clone, Copy, Debug)]
 #[repr(C, align(16))]
 pub struct EllipsoidChunk {
-    center: [Vec4; 3],
-    to_unit: [Vec4; 9],
+    /// The centers' x, y and z, one vector each.
+    pub(crate) center: [Vec4; 3],
+    /// The maps' nine entries, row after row, one vector each.
+    pub(crate) to_unit: [Vec4; 9],
     strength: [f32; 4],
 }
 
@@ -360,13 +256,6 @@ impl EllipsoidLanes {
         std::mem::size_of_val(self.first_chunk.as_slice())
             + std::mem::size_of_val(self.chunks.as_slice())
     }
-}
-
-/// The square roots of four lanes, correctly rounded as `f32::sqrt` is: the optimiser makes it
-/// one `sqrtps` (glam has no lane-wise root, and the crate takes no `unsafe` for the intrinsic).
-#[inline]
-pub fn sqrt4(v: Vec4) -> Vec4 {
-    Vec4::from_array(v.to_array().map(f32::sqrt))
 }
 
 /// The wide tree of a [`super::Bvh`], collapsed once: by the CPU build (and timed there), or on
@@ -588,91 +477,6 @@ mod tests {
                     assert_eq!(holds, valid && node.bounds(k).contains(p));
                 }
             }
-        }
-    }
-
-    /// Four ellipsoids' lanes give `Ellipsoid::along`'s numbers to the bit.
-    #[test]
-    fn the_ellipsoid_lanes_equal_the_scalar_supports() {
-        let mut rng = SplitMix64(12);
-        let mut crossed = 0;
-        for round in 0..2000 {
-            let balls = random_balls(&mut rng, 1 + round % 4);
-            let shapes: Vec<Ellipsoid> = balls
-                .iter()
-                .map(|ball| {
-                    let axis = Vec3::new(
-                        rng.range(-1.0, 1.0),
-                        rng.range(-1.0, 1.0),
-                        rng.range(-1.0, 1.0),
-                    );
-                    let rotation = glam::Quat::from_axis_angle(
-                        axis.try_normalize().unwrap_or(Vec3::X),
-                        rng.range(0.0, 6.0),
-                    );
-                    let scales = Vec3::new(
-                        rng.range(0.3, 2.0),
-                        rng.range(0.3, 2.0),
-                        rng.range(0.3, 2.0),
-                    );
-                    Ellipsoid::new(ball.support_radius, scales, rotation)
-                })
-                .collect();
-            let origin = Vec3::new(
-                rng.range(-5.0, 5.0),
-                rng.range(-5.0, 5.0),
-                rng.range(-5.0, 5.0),
-            );
-            let towards = balls[0].center() + Vec3::splat(rng.range(-0.5, 0.5)) - origin;
-            let ray = Ray::new(origin, towards);
-            let chunk = EllipsoidChunk::new(&balls, &shapes);
-            let lanes = Lanes4::ellipsoid_chords(&chunk, balls.len(), &RayLanes::new(&ray));
-            for (j, (ball, shape)) in balls.iter().zip(&shapes).enumerate() {
-                let along = shape.along(ball.center(), ray.origin, ray.direction);
-                let hit = along.half_chord > 0.0;
-                assert_eq!(lanes.crossed & (1 << j) != 0, hit, "round {round} ball {j}");
-                if hit {
-                    crossed += 1;
-                    let (center_t, miss_sq, inv_r2, half) = lanes.along(j);
-                    assert_eq!(center_t.to_bits(), along.center_t.to_bits());
-                    assert_eq!(miss_sq.to_bits(), along.miss_sq.to_bits());
-                    assert_eq!(inv_r2.to_bits(), along.inv_r2.to_bits());
-                    assert_eq!(half.to_bits(), along.half_chord.to_bits());
-                }
-            }
-        }
-        assert!(crossed > 1000, "{crossed} crossings");
-    }
-
-    /// Four balls' lanes give the scalar chord's numbers to the bit.
-    #[test]
-    fn the_ball_lanes_equal_the_scalar_chords() {
-        let mut rng = SplitMix64(8);
-        for round in 0..500 {
-            let balls = random_balls(&mut rng, 1 + round % 4);
-            let origin = Vec3::new(
-                rng.range(-5.0, 5.0),
-                rng.range(-5.0, 5.0),
-                rng.range(-5.0, 5.0),
-            );
-            let ray = Ray::new(origin, -origin + Vec3::splat(rng.range(-1.0, 1.0)));
-            let lanes = Lanes4::chords(&balls, &RayLanes::new(&ray));
-            for (j, ball) in balls.iter().enumerate() {
-                let to_center = glam::Vec3A::from_array(ball.center) - ray.origin_simd;
-                let center_t = to_center.dot(ray.direction_simd);
-                let miss_sq = (to_center - ray.direction_simd * center_t).length_squared();
-                let r_sq = ball.support_radius * ball.support_radius;
-                assert_eq!(lanes.crossed & (1 << j) != 0, miss_sq < r_sq);
-                assert_eq!(lanes.center_t[j].to_bits(), center_t.to_bits());
-                assert_eq!(lanes.miss_sq[j].to_bits(), miss_sq.to_bits());
-                if miss_sq < r_sq {
-                    let half = (r_sq - miss_sq).sqrt();
-                    let (_, _, inv_r2, half_chord) = lanes.along(j);
-                    assert_eq!(half_chord.to_bits(), half.to_bits());
-                    assert_eq!(inv_r2.to_bits(), (1.0 / r_sq).to_bits());
-                }
-            }
-            assert_eq!(lanes.crossed >> balls.len(), 0);
         }
     }
 }

@@ -124,8 +124,7 @@ impl Ellipsoid {
         let v = self.local(direction);
         let inv_r2 = v.length_squared();
         // One division, for the three quotients: it depends on `v` alone, so in the tracer's
-        // lanes it runs while `u` is computed rather than after (an ellipsoid's leaf test took
-        // 1.3 % less of the anisotropic frame, 4 % less of unit ellipsoids').
+        // lanes it runs while `u` is computed rather than after.
         let r = 1.0 / inv_r2;
         let center_t = -u.dot(v) * r;
         // The least squared local distance, from the offset at `center_t` (no cancellation).

@@ -8,7 +8,7 @@
 //! hold a neutral ball: zero strength and no event.
 
 use super::RayBall;
-use crate::bvh::wide::sqrt4;
+use crate::geometry::sqrt4;
 use crate::kernel::Kernel;
 use glam::{BVec4A, Vec4};
 

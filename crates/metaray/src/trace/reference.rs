@@ -23,7 +23,10 @@ pub fn ray_field(kernel: Kernel, balls: &[RayBall], t: f32) -> f32 {
 /// Slow, obvious twin of [`super::closest_hit`] for tests: the brute-force field over all balls (with
 /// their maps, when `shapes` holds them) sampled at uniform steps of `step`, then bisection.
 /// Returns the first crossing in either direction.
-#[allow(clippy::too_many_arguments)]
+#[expect(
+    clippy::too_many_arguments,
+    reason = "the reference takes what closest_hit takes, spelled out so that it shares no state with it"
+)]
 pub fn reference_closest_hit(
     balls: &[Ball],
     shapes: &[Ellipsoid],
