@@ -43,6 +43,7 @@ pub mod scene_file;
 pub mod sequence;
 pub mod settings;
 pub mod shade;
+#[cfg(feature = "testing")]
 pub mod testing;
 pub mod trace;
 

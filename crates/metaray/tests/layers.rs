@@ -23,12 +23,14 @@ const LAYERS: &[&str] = &[
     "particles",
     "shade",
     "path",
-    "testing",
     "render",
     "settings",
     "scene_file",
     "job",
     "backend",
+    // The tests' and benches' helpers (the `testing` feature): above everything, and used by
+    // no module of the renderer.
+    "testing",
 ];
 
 /// The top-level module of a source file (`bvh/build.rs` is `bvh`).
@@ -38,22 +40,67 @@ fn module_of(relative: &Path) -> String {
     name.trim_end_matches(".rs").to_string()
 }
 
-/// The `crate::name` references of `text` outside comments and `#[cfg(test)]` code.
+/// The `crate::name` references of `text` outside comments and `#[cfg(test)]` code, with the
+/// line each is on: a path (`crate::job::X`) names one module, a group (`crate::{job, backend::Y}`,
+/// over several lines too) each of its members.
 fn references(text: &str) -> Vec<(usize, String)> {
-    let mut out = Vec::new();
+    // The code, comments cut, up to the unit tests.
+    let mut code = String::new();
+    let mut line_of = Vec::new();
     for (number, line) in text.lines().enumerate() {
         if line.trim_start().starts_with("#[cfg(test)]") {
             break;
         }
-        let code = line.split("//").next().unwrap_or("");
-        let mut rest = code;
-        while let Some(at) = rest.find("crate::") {
-            rest = &rest[at + "crate::".len()..];
-            let name: String = rest
-                .chars()
-                .take_while(|c| c.is_ascii_alphanumeric() || *c == '_')
-                .collect();
-            out.push((number + 1, name));
+        let kept = line.split("//").next().unwrap_or("");
+        line_of.extend(std::iter::repeat_n(number + 1, kept.len() + 1));
+        code.push_str(kept);
+        code.push('\n');
+    }
+    let identifier = |from: &str| -> String {
+        from.chars()
+            .take_while(|c| c.is_ascii_alphanumeric() || *c == '_')
+            .collect()
+    };
+    let mut out = Vec::new();
+    let mut at = 0;
+    while let Some(found) = code[at..].find("crate::") {
+        let start = at + found + "crate::".len();
+        at = start;
+        let rest = &code[start..];
+        if !rest.starts_with('{') {
+            out.push((line_of[start], identifier(rest)));
+            continue;
+        }
+        // A group: the first name of each member at depth one.
+        let mut depth = 0;
+        let mut member_start = true;
+        for (offset, c) in rest.char_indices() {
+            match c {
+                '{' => {
+                    depth += 1;
+                    member_start = depth == 1;
+                    continue;
+                }
+                '}' => {
+                    depth -= 1;
+                    if depth == 0 {
+                        break;
+                    }
+                }
+                ',' if depth == 1 => {
+                    member_start = true;
+                    continue;
+                }
+                c if c.is_whitespace() => continue,
+                _ => {}
+            }
+            if member_start && depth == 1 {
+                let name = identifier(&rest[offset..]);
+                if !name.is_empty() {
+                    out.push((line_of[start + offset], name));
+                }
+                member_start = false;
+            }
         }
     }
     out
@@ -87,7 +134,12 @@ fn modules_use_only_the_layers_below_them() {
         for (line, used) in references(&std::fs::read_to_string(file).unwrap()) {
             // Items of the crate root (`one_of`, `Error`) sit under every module.
             let Some(theirs) = rank(&used) else { continue };
-            if theirs > own {
+            if used == "testing" && module != "testing" {
+                wrong.push(format!(
+                    "{}:{line}: {module} uses the tests' helpers",
+                    relative.display()
+                ));
+            } else if theirs > own {
                 wrong.push(format!(
                     "{}:{line}: {module} uses {used}",
                     relative.display()
@@ -103,12 +155,26 @@ fn modules_use_only_the_layers_below_them() {
     let declared: Vec<String> = std::fs::read_to_string(root.join("lib.rs"))
         .unwrap()
         .lines()
-        .filter_map(|l| l.strip_prefix("pub mod "))
+        .filter_map(|l| l.trim().strip_prefix("pub mod "))
         .map(|l| l.trim_end_matches(';').to_string())
         .collect();
     for module in &declared {
         assert!(rank(module).is_some(), "{module} is not in LAYERS");
     }
+}
+
+#[test]
+fn the_reader_sees_groups_over_several_lines() {
+    let text = "use crate::{\n    job::{X, Y},\n    backend,\n};\nuse crate::trace::{a, b};\n";
+    let found: Vec<(usize, String)> = references(text);
+    assert_eq!(
+        found,
+        [
+            (2, "job".to_string()),
+            (3, "backend".to_string()),
+            (5, "trace".to_string())
+        ]
+    );
 }
 
 #[test]
