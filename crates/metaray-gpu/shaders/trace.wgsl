@@ -209,7 +209,7 @@ fn next_event() -> f32 {
 
 // Window::open_leaf: files the leaf's balls the ray crosses in the window.
 fn open_leaf(node: BvhNode, te_in: f32) -> f32 {
-    var te = te_in;
+    var event_t = te_in;
     for (var k = 0u; k < node.count; k += 1u) {
         loop_iterations += 1u;
         let c = ball_chord(node.first + k, ray_of_sweep);
@@ -221,9 +221,9 @@ fn open_leaf(node: BvhNode, te_in: f32) -> f32 {
         if !holds_chord(enter, exit) {
             continue;
         }
-        te = file_chord(enter, exit, c.ball, te);
+        event_t = file_chord(enter, exit, c.ball, event_t);
     }
-    return te;
+    return event_t;
 }
 
 // Window::holds_chord: the chord reaches past the position and into the window.
@@ -232,27 +232,27 @@ fn holds_chord(enter: f32, exit: f32) -> bool {
 }
 
 // Window::file_chord: active when the position is inside the chord, else pending until its
-// entry; returns `te` lowered to the ball's next event.
-fn file_chord(enter: f32, exit: f32, rb: RayBall, te: f32) -> f32 {
+// entry; returns `event_t` lowered to the ball's next event.
+fn file_chord(enter: f32, exit: f32, rb: RayBall, event_t: f32) -> f32 {
     if enter <= window.position {
-        return min(te, activate(rb, window.position, exit));
+        return min(event_t, activate(rb, window.position, exit));
     }
     queue_pending(enter, exit, rb);
-    return min(te, enter);
+    return min(event_t, enter);
 }
 
 var<private> ray_of_sweep: Ray;
 
 // Window::open_until_next_event.
 fn open_until_next_event() -> f32 {
-    var te = next_event();
+    var event_t = next_event();
     loop {
         loop_iterations += 1u;
         if node_len == 0u {
             break;
         }
         let entry = node_entry[node_len - 1u];
-        if entry > te || entry >= window.w1 {
+        if entry > event_t || entry >= window.w1 {
             break;
         }
         node_len -= 1u;
@@ -261,7 +261,7 @@ fn open_until_next_event() -> f32 {
             loop_iterations += 1u;
             let node = nodes[index];
             if node.count != 0u {
-                te = open_leaf(node, te);
+                event_t = open_leaf(node, event_t);
                 break;
             }
             // queue_children: the farther child the ray enters is queued, the nearer returned.
@@ -302,7 +302,7 @@ fn open_until_next_event() -> f32 {
             }
             // The farther child is queued, then the nearer one unless it is due: through one
             // call of `queue` (llvmpipe inlines each call site).
-            let descend = near_entry <= te && near_entry < window.w1;
+            let descend = near_entry <= event_t && near_entry < window.w1;
             var queued_entry = array<f32, 2>(far_entry, near_entry);
             var queued_index = array<u32, 2>(far, near);
             let first = select(1u, 0u, has_far);
@@ -318,7 +318,7 @@ fn open_until_next_event() -> f32 {
             }
         }
     }
-    return te;
+    return event_t;
 }
 
 // Window::advance_to: the events at t.
@@ -578,22 +578,22 @@ fn sweep_hit(ray: Ray, t_min: f32, t_max: f32, starts_inside: bool, refine: bool
         // One call of open_until_next_event, at the top of the loop (llvmpipe inlines each
         // call site): the first turn opens the window's start, each later one first applies
         // the events at the last stop.
-        var te = w0;
+        var event_t = w0;
         var started = false;
         var found = Hit(false, 0.0);
         loop {
             loop_iterations += 1u;
             if started {
-                advance_to(te);
+                advance_to(event_t);
                 if active_len == 0u {
                     has_previous = false;
                 } else if !has_previous {
                     has_previous = true;
-                    previous_t = te;
+                    previous_t = event_t;
                     previous_sampled = false;
                 }
             }
-            te = open_until_next_event();
+            event_t = open_until_next_event();
             if !started {
                 started = true;
                 if window.w1 <= w0 {
@@ -613,18 +613,18 @@ fn sweep_hit(ray: Ray, t_min: f32, t_max: f32, starts_inside: bool, refine: bool
                 report_overflow(STATUS_ACTIVE_OVERFLOW);
                 return Hit(false, 0.0);
             }
-            let at_end = te >= window.w1;
+            let at_end = event_t >= window.w1;
             if at_end {
-                te = window.w1;
+                event_t = window.w1;
             }
-            if te >= T_INFINITY {
+            if event_t >= T_INFINITY {
                 break;
             }
             if active_len > 0u {
                 var sampled = false;
                 var g = 0.0;
                 if has_previous {
-                    let part = segment(s, previous_t, previous_sampled, previous_g, te);
+                    let part = segment(s, previous_t, previous_sampled, previous_g, event_t);
                     if part.hit.found {
                         found = part.hit;
                         break;
@@ -633,7 +633,7 @@ fn sweep_hit(ray: Ray, t_min: f32, t_max: f32, starts_inside: bool, refine: bool
                     g = part.gb;
                 }
                 has_previous = true;
-                previous_t = te;
+                previous_t = event_t;
                 previous_sampled = sampled;
                 previous_g = g;
             }
@@ -641,7 +641,7 @@ fn sweep_hit(ray: Ray, t_min: f32, t_max: f32, starts_inside: bool, refine: bool
                 break;
             }
         }
-        if found.found || window.w1 >= t_max || te >= T_INFINITY {
+        if found.found || window.w1 >= t_max || event_t >= T_INFINITY {
             return found;
         }
         w0 = window.w1;

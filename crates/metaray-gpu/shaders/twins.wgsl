@@ -81,14 +81,14 @@ fn twin_sweep_events(@builtin(global_invocation_id) id: vec3<u32>) {
     let c = twin_cases[i];
     clear_sweep();
     window = Window(c.a, T_INFINITY, c.a);
-    var te = T_INFINITY;
+    var event_t = T_INFINITY;
     for (var k = c.first; k < c.first + c.count; k += 1u) {
         let ball = twin_balls[k];
         let half_chord = sqrt(max(1.0 / ball.inv_r2 - ball.miss_sq, 0.0));
         let enter = ball.center_t - half_chord;
         let exit = ball.center_t + half_chord;
         if holds_chord(enter, exit) {
-            te = file_chord(enter, exit, ball, te);
+            event_t = file_chord(enter, exit, ball, event_t);
         }
     }
     var events = array<f32, 8>(T_INFINITY, T_INFINITY, T_INFINITY, T_INFINITY,

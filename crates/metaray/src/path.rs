@@ -395,32 +395,58 @@ pub fn path_radiance(
     radiance
 }
 
-/// The first surface along `ray`: where, its normal on the ray's side, and which side of the
-/// blobs that is; `Err` with the sphere light's index, or `Err(None)` for a miss.
-fn first_surface(
-    ctx: &ShadeContext,
-    ray: &Ray,
-    starts_inside: bool,
-) -> Result<(Vec3, Vec3, bool, Option<Vec3>), Option<usize>> {
+/// The first surface a ray meets.
+struct SurfacePoint {
+    /// Where.
+    point: Vec3,
+    /// The normal on the ray's side.
+    normal: Vec3,
+    /// Whether that side is inside the blobs.
+    inside: bool,
+    /// The blobs' colour there; `None` on the ground.
+    blob_color: Option<Vec3>,
+}
+
+/// What a ray of the AOVs meets first.
+enum FirstHit {
+    /// A blob or the ground.
+    Surface(SurfacePoint),
+    /// A sphere light.
+    Light,
+    /// Nothing: the ray leaves the scene.
+    Miss,
+}
+
+/// The first surface along `ray`, or the light it meets, or nothing.
+fn first_surface(ctx: &ShadeContext, ray: &Ray, starts_inside: bool) -> FirstHit {
     match path_hit(ctx, ray, starts_inside) {
-        None => Err(None),
-        Some(PathHit::Light(_, k)) => Err(Some(k)),
+        None => FirstHit::Miss,
+        Some(PathHit::Light(..)) => FirstHit::Light,
         Some(PathHit::Blob(t)) => {
-            let p = ray.at(t);
-            let sample = surface_sample(ctx.bvh, p);
+            let point = ray.at(t);
+            let sample = surface_sample(ctx.bvh, point);
             let outward = (-sample.gradient).try_normalize().unwrap_or(-ray.direction);
             let inside = outward.dot(ray.direction) > 0.0;
-            let n = if inside { -outward } else { outward };
-            Ok((p, n, inside, Some(sample.color)))
+            FirstHit::Surface(SurfacePoint {
+                point,
+                normal: if inside { -outward } else { outward },
+                inside,
+                blob_color: Some(sample.color),
+            })
         }
         Some(PathHit::Ground(t)) => {
-            let p = ray.at(t);
+            let point = ray.at(t);
             let ground = ctx
                 .scene
                 .ground
                 .as_ref()
                 .expect("a ground hit implies a ground");
-            Ok((p, ground.normal_towards(ray.origin), starts_inside, None))
+            FirstHit::Surface(SurfacePoint {
+                point,
+                normal: ground.normal_towards(ray.origin),
+                inside: starts_inside,
+                blob_color: None,
+            })
         }
     }
 }
@@ -436,17 +462,17 @@ pub fn ambient_occlusion(
     rays: &mut u64,
 ) -> f32 {
     *rays += 1;
-    let Ok((p, n, inside, _)) = first_surface(ctx, ray, camera_inside) else {
+    let FirstHit::Surface(surface) = first_surface(ctx, ray, camera_inside) else {
         return 1.0;
     };
     let (u, v) = sampler.next_2d();
-    let direction = crate::bsdf::cosine_direction(n, u, v);
+    let direction = crate::bsdf::cosine_direction(surface.normal, u, v);
     f32::from(u8::from(unoccluded(
         ctx,
-        p + n * ctx.epsilon,
+        surface.point + surface.normal * ctx.epsilon,
         direction,
         distance,
-        inside,
+        surface.inside,
         rays,
     )))
 }
@@ -457,14 +483,16 @@ pub fn ambient_occlusion(
 pub fn first_albedo(ctx: &ShadeContext, ray: &Ray, camera_inside: bool, rays: &mut u64) -> Vec3 {
     *rays += 1;
     match first_surface(ctx, ray, camera_inside) {
-        Err(_) => Vec3::ZERO,
-        Ok((_, _, _, Some(_))) if ctx.scene.material.kind == MaterialKind::Glass => Vec3::ONE,
-        Ok((_, _, _, Some(color))) => color,
-        Ok((p, _, _, None)) => ctx
-            .scene
-            .ground
-            .as_ref()
-            .map_or(Vec3::ZERO, |g| g.color_at(p)),
+        FirstHit::Miss | FirstHit::Light => Vec3::ZERO,
+        FirstHit::Surface(surface) => match surface.blob_color {
+            Some(_) if ctx.scene.material.kind == MaterialKind::Glass => Vec3::ONE,
+            Some(color) => color,
+            None => ctx
+                .scene
+                .ground
+                .as_ref()
+                .map_or(Vec3::ZERO, |g| g.color_at(surface.point)),
+        },
     }
 }
 

@@ -331,16 +331,16 @@ impl Window<'_> {
     /// Opens every node the ray enters before the next event and returns that event: then every
     /// ball whose support holds it is known.
     fn open_until_next_event(&mut self) -> f32 {
-        let te = self.next_event();
-        self.open_nodes(te, None)
+        let event_t = self.next_event();
+        self.open_nodes(event_t, None)
     }
 
-    /// Opens the nodes the ray enters before `te` (lowered as balls are filed), or before
-    /// `until` when given; returns `te` as lowered.
-    fn open_nodes(&mut self, mut te: f32, until: Option<f32>) -> f32 {
-        let limit = |te: f32| until.unwrap_or(te);
+    /// Opens the nodes the ray enters before `event_t` (lowered as balls are filed), or before
+    /// `until` when given; returns `event_t` as lowered.
+    fn open_nodes(&mut self, mut event_t: f32, until: Option<f32>) -> f32 {
+        let limit = |event_t: f32| until.unwrap_or(event_t);
         while let Some((entry, slot)) = self.nodes.nearest() {
-            if entry > limit(te) || entry >= self.w1 {
+            if entry > limit(event_t) || entry >= self.w1 {
                 break;
             }
             self.work.queue_steps += self.nodes.pop().map_or(0, |(_, levels)| levels);
@@ -349,11 +349,13 @@ impl Window<'_> {
             let mut slot = slot;
             loop {
                 if slot.is_leaf() {
-                    self.open_leaf(slot, &mut te);
+                    self.open_leaf(slot, &mut event_t);
                     break;
                 }
-                match self.queue_children(slot.first, &mut te, until) {
-                    Some((entry, near)) if entry <= limit(te) && entry < self.w1 => slot = near,
+                match self.queue_children(slot.first, &mut event_t, until) {
+                    Some((entry, near)) if entry <= limit(event_t) && entry < self.w1 => {
+                        slot = near
+                    }
                     Some((entry, near)) => {
                         self.queue(entry, near);
                         break;
@@ -362,7 +364,7 @@ impl Window<'_> {
                 }
             }
         }
-        te
+        event_t
     }
 
     /// Makes active, from the position on, every ball whose support the ray enters before `b`:
@@ -379,13 +381,13 @@ impl Window<'_> {
     }
 
     /// Tests the ray against the wide node's children at once, opens the leaves among them
-    /// that are due (entered before `te`, or `until`), queues the others it enters but the
+    /// that are due (entered before `event_t`, or `until`), queues the others it enters but the
     /// nearest, and returns that one.
     #[inline]
     fn queue_children(
         &mut self,
         index: u32,
-        te: &mut f32,
+        event_t: &mut f32,
         until: Option<f32>,
     ) -> Option<(f32, Slot)> {
         let wide = self.wide;
@@ -393,13 +395,13 @@ impl Window<'_> {
         let (mut entered, enter) = node.entries(&self.lanes, self.w0, self.w1);
         let enter = enter.to_array();
         // A due leaf is opened at once rather than queued and popped: filing its balls early
-        // is harmless (the pending queue orders them), and it lowers `te` for the rest.
+        // is harmless (the pending queue orders them), and it lowers `event_t` for the rest.
         let mut leaves = entered & node.leaves;
         while leaves != 0 {
             let k = leaves.trailing_zeros() as usize;
             leaves &= leaves - 1;
-            if enter[k] <= until.unwrap_or(*te) && enter[k] < self.w1 {
-                self.open_leaf(node.slot(k), te);
+            if enter[k] <= until.unwrap_or(*event_t) && enter[k] < self.w1 {
+                self.open_leaf(node.slot(k), event_t);
                 entered &= !(1 << k);
             }
         }
@@ -429,20 +431,20 @@ impl Window<'_> {
 
     /// Files the leaf's balls that the ray crosses in the window: active when the sweep is
     /// already inside their support, pending otherwise. Spheres are tested four at a time.
-    fn open_leaf(&mut self, leaf: Slot, te: &mut f32) {
+    fn open_leaf(&mut self, leaf: Slot, event_t: &mut f32) {
         self.leaf_visits += 1;
         let first = leaf.first as usize;
         let balls = &self.bvh.balls[first..first + leaf.count as usize];
         if self.bvh.shapes.is_empty() {
             for four in balls.chunks(4) {
                 let lanes = Lanes4::chords(four, &self.lanes);
-                self.file_crossed(|j| four[j].strength, &lanes, te);
+                self.file_crossed(|j| four[j].strength, &lanes, event_t);
             }
         } else {
             // The chunks alone: the balls' own memory is not read.
             for (_, n, chunk) in self.bvh.ellipsoid_lanes().leaf(first, balls.len()) {
                 let lanes = Lanes4::ellipsoid_chords(chunk, n, &self.lanes);
-                self.file_crossed(|j| chunk.strength(j), &lanes, te);
+                self.file_crossed(|j| chunk.strength(j), &lanes, event_t);
             }
         }
     }
@@ -450,7 +452,7 @@ impl Window<'_> {
     /// Files the balls that `lanes` says the ray crosses, with their strengths from
     /// `strength`: nothing when a chord lies outside the window or behind the position.
     #[inline]
-    fn file_crossed(&mut self, strength: impl Fn(usize) -> f32, lanes: &Lanes4, te: &mut f32) {
+    fn file_crossed(&mut self, strength: impl Fn(usize) -> f32, lanes: &Lanes4, event_t: &mut f32) {
         let mut crossed = lanes.crossed;
         while crossed != 0 {
             let j = crossed.trailing_zeros() as usize;
@@ -464,7 +466,7 @@ impl Window<'_> {
                     inv_r2,
                     strength: strength(j),
                 };
-                self.file_chord(enter, exit, ball, te);
+                self.file_chord(enter, exit, ball, event_t);
             }
         }
     }
@@ -476,17 +478,17 @@ impl Window<'_> {
     }
 
     /// Files a ball whose chord the window holds: active when the position is inside it, else
-    /// pending until its entry; `te` is lowered to its next event.
+    /// pending until its entry; `event_t` is lowered to its next event.
     #[inline]
-    fn file_chord(&mut self, enter: f32, exit: f32, ball: RayBall, te: &mut f32) {
+    fn file_chord(&mut self, enter: f32, exit: f32, ball: RayBall, event_t: &mut f32) {
         self.work.balls_filed += 1;
         if enter <= self.position {
             let next = first_event(&ball, self.position, exit);
-            *te = te.min(next);
+            *event_t = event_t.min(next);
             self.active.push(ball, exit, next);
         } else {
             self.work.queue_steps += self.pending.push(enter, Chord { enter, exit, ball });
-            *te = te.min(enter);
+            *event_t = event_t.min(enter);
         }
     }
 
@@ -593,6 +595,21 @@ impl<const K: usize> Sweep<'_, K> {
     }
 }
 
+/// The last event while the sweep is inside some support: where, and the field − threshold
+/// there when it was sampled.
+#[derive(Clone, Copy)]
+struct LastEvent {
+    t: f32,
+    excess: Option<f32>,
+}
+
+impl LastEvent {
+    /// An event at `t` whose field was not sampled.
+    fn unsampled(t: f32) -> LastEvent {
+        LastEvent { t, excess: None }
+    }
+}
+
 /// The first crossing along `ray` in `(t_min, t_max)`, found by sweeping every ball the ray
 /// crosses in the order it enters them.
 fn sweep_hit(
@@ -650,12 +667,10 @@ fn sweep_hit_with<const K: usize>(
             },
         };
         window.queue(root_entry, Slot::ROOT);
-        // The last event while the sweep is inside some support, with the field − threshold
-        // there when it was sampled. The balls whose supports hold t_min are known once the
-        // nodes before the first event are open.
-        let mut te = window.open_until_next_event();
-        let mut previous: Option<(f32, Option<f32>)> =
-            (!window.active.is_empty()).then_some((t_min, None));
+        // The balls whose supports hold t_min are known once the nodes before the first event
+        // are open.
+        let mut event_t = window.open_until_next_event();
+        let mut previous = (!window.active.is_empty()).then_some(LastEvent::unsampled(t_min));
         // The length a galloping step tries next, and whether the last try failed.
         let mut gallop: Option<f32> = None;
         let mut gallop_failed = false;
@@ -670,11 +685,11 @@ fn sweep_hit_with<const K: usize>(
             active: &ActiveSet::EMPTY,
         };
         let found = loop {
-            let at_end = te >= window.w1;
+            let at_end = event_t >= window.w1;
             if at_end {
-                te = window.w1;
+                event_t = window.w1;
             }
-            if te == f32::INFINITY {
+            if event_t == f32::INFINITY {
                 break None;
             }
             // A step spans as many events as one bound can clear: the reach doubles while the
@@ -683,10 +698,10 @@ fn sweep_hit_with<const K: usize>(
             // After a failed try the next step goes event by event, so that the sweep advances
             // even where events lie closer together than the shortest reach.
             if !window.active.is_empty() && !at_end && !gallop_failed {
-                if let Some((a, _)) = previous {
-                    let reach = *gallop.get_or_insert((te - a).max(tolerance));
+                if let Some(LastEvent { t: a, .. }) = previous {
+                    let reach = *gallop.get_or_insert((event_t - a).max(tolerance));
                     let b = (a + reach).min(window.w1);
-                    if b > te {
+                    if b > event_t {
                         window.activate_until(b);
                         let sweep = Sweep {
                             active: window.active,
@@ -695,14 +710,15 @@ fn sweep_hit_with<const K: usize>(
                         window.work.active_reads += window.active.len() as u64;
                         if !sweep.segment_may_cross(a, b) {
                             window.advance_to(b);
-                            previous = (!window.active.is_empty()).then_some((b, None));
+                            previous =
+                                (!window.active.is_empty()).then_some(LastEvent::unsampled(b));
                             gallop = Some(2.0 * reach);
-                            te = window.open_until_next_event();
+                            event_t = window.open_until_next_event();
                             continue;
                         }
                         gallop = Some((0.25 * reach).max(tolerance));
                         gallop_failed = true;
-                        te = window.open_until_next_event();
+                        event_t = window.open_until_next_event();
                         continue;
                     }
                 }
@@ -714,25 +730,28 @@ fn sweep_hit_with<const K: usize>(
                     ..settings
                 };
                 let mut sampled = None;
-                if let Some((a, ga)) = previous {
-                    let (crossing, gb) = sweep.segment(a, ga, te);
+                if let Some(LastEvent { t: a, excess: ga }) = previous {
+                    let (crossing, gb) = sweep.segment(a, ga, event_t);
                     if crossing.is_some() {
                         break crossing;
                     }
                     sampled = gb;
                 }
-                previous = Some((te, sampled));
+                previous = Some(LastEvent {
+                    t: event_t,
+                    excess: sampled,
+                });
             }
             if at_end {
                 break None;
             }
-            window.advance_to(te);
+            window.advance_to(event_t);
             if window.active.is_empty() {
                 previous = None;
             } else if previous.is_none() {
-                previous = Some((te, None));
+                previous = Some(LastEvent::unsampled(event_t));
             }
-            te = window.open_until_next_event();
+            event_t = window.open_until_next_event();
         };
         *leaf_visits += window.leaf_visits;
         add_work(window.work);

@@ -262,16 +262,18 @@ impl EllipsoidLanes {
 /// first use for a tree that came from elsewhere (the GPU's build), so that a tree only the GPU
 /// traces never pays for it.
 #[derive(Clone, Debug, Default)]
-pub struct WideTree(
-    std::sync::OnceLock<Vec<WideNode>>,
-    std::sync::OnceLock<EllipsoidLanes>,
-);
+pub struct WideTree {
+    /// The wide nodes, collapsed from the binary ones.
+    nodes: std::sync::OnceLock<Vec<WideNode>>,
+    /// The leaves' ellipsoids in chunks (frames with ellipsoids only).
+    ellipsoids: std::sync::OnceLock<EllipsoidLanes>,
+}
 
 impl WideTree {
     /// The wide nodes of the binary tree `nodes`, collapsing them on the first call.
     #[inline]
     pub fn get(&self, nodes: &[BvhNode]) -> &[WideNode] {
-        self.0.get_or_init(|| collapse(nodes))
+        self.nodes.get_or_init(|| collapse(nodes))
     }
 
     /// The leaves' ellipsoids in lanes, laid out on the first call.
@@ -282,16 +284,16 @@ impl WideTree {
         balls: &[Ball],
         shapes: &[Ellipsoid],
     ) -> &EllipsoidLanes {
-        self.1
+        self.ellipsoids
             .get_or_init(|| EllipsoidLanes::new(nodes, balls, shapes))
     }
 
     /// Bytes of the wide nodes and the ellipsoids' lanes, once laid out.
     pub fn bytes(&self) -> usize {
-        self.0
+        self.nodes
             .get()
             .map_or(0, |w| std::mem::size_of_val(w.as_slice()))
-            + self.1.get().map_or(0, EllipsoidLanes::bytes)
+            + self.ellipsoids.get().map_or(0, EllipsoidLanes::bytes)
     }
 }
 

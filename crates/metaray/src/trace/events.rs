@@ -39,10 +39,10 @@ pub fn sweep_events(position: f32, chords: &[(f32, f32, RayBall)], count: usize)
         leaf_visits: 0,
         work: Default::default(),
     };
-    let mut te = f32::INFINITY;
+    let mut event_t = f32::INFINITY;
     for &(enter, exit, ball) in chords {
         if window.holds_chord(enter, exit) {
-            window.file_chord(enter, exit, ball, &mut te);
+            window.file_chord(enter, exit, ball, &mut event_t);
         }
     }
     let mut events = Vec::with_capacity(count);
