@@ -310,9 +310,9 @@ impl FrameParams {
                 metaray::scene::Integrator::Whitted => 0,
             },
             path_material: material.kind as u32,
-            path_alpha: metaray::bsdf::alpha_of(material.roughness),
+            path_alpha: material.alpha(),
             path_clamp: scene.indirect_clamp.unwrap_or(0.0),
-            ground_alpha: metaray::bsdf::alpha_of(ground.roughness),
+            ground_alpha: ground.mirror_alpha(),
             min_ray_weight: scene.min_ray_weight,
             pad_end: [0; 3],
         }

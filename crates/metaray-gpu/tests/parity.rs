@@ -553,7 +553,7 @@ fn path_parity(gpu: &GpuBackend, case: PathCase) -> (f32, f32) {
     };
     if let Some(ground) = scene.ground.as_mut() {
         ground.mirror = 0.2;
-        ground.roughness = if case.extras { 0.4 } else { 0.0 };
+        ground.mirror_roughness = if case.extras { 0.4 } else { 0.0 };
     }
     let bvh = scene.build_bvh(&BuildParams::fast()).unwrap();
     let pixels = |frame: Frame| match frame.image {

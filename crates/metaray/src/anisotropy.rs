@@ -52,7 +52,8 @@ impl Default for AnisotropyParams {
 }
 
 impl AnisotropyParams {
-    /// Checks the numbers; the error names the one that is wrong.
+    /// Checks the numbers; the error names the field that is wrong (a job's settings were
+    /// checked by the settings table before they got here).
     pub fn validate(&self) -> Result<()> {
         let bad = |name: &str, value: String, reason: &str| {
             Err(Error::InvalidParameter {
@@ -63,19 +64,19 @@ impl AnisotropyParams {
         };
         if let Some(r) = self.radius {
             if !(r.is_finite() && r > 0.0) {
-                return bad("aniso_radius", r.to_string(), "must be a finite number > 0");
+                return bad("radius", r.to_string(), "must be a finite number > 0");
             }
         }
         if !(self.max_ratio.is_finite() && self.max_ratio >= 1.0) {
             return bad(
-                "aniso_max_ratio",
+                "max_ratio",
                 self.max_ratio.to_string(),
                 "must be a finite number ≥ 1",
             );
         }
         if !(0.0..=1.0).contains(&self.smoothing) {
             return bad(
-                "aniso_smoothing",
+                "smoothing",
                 self.smoothing.to_string(),
                 "must be between 0 and 1",
             );

@@ -509,7 +509,7 @@ mod tests {
         }
     }
 
-    /// Without absorption a dielectric loses nothing, rough or smooth, whichever side: its
+    /// A dielectric that absorbs nothing loses nothing, rough or smooth, whichever side: its
     /// sampled weights (without the 1/η² of radiance) average to one but for the energy GGX's
     /// single scattering leaves out at high roughness.
     #[test]

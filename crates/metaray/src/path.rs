@@ -20,7 +20,7 @@
 //! the scene's `seed`: an image depends on the seed alone, not on the thread count or the order
 //! of rows. The Whitted tracer's shading ([`crate::shade`]) is the default and the paper's look.
 
-use crate::bsdf::{alpha_of, Bsdf};
+use crate::bsdf::Bsdf;
 use crate::geometry::Ray;
 use crate::scene::{Background, MaterialKind, SphereLight};
 use crate::shade::{ground_hit, ShadeContext};
@@ -297,7 +297,7 @@ pub fn path_radiance(
             // Seen from inside (a refracted ray, a camera in a blob): the inner wall.
             let inside = outward.dot(wo) < 0.0;
             let n = if inside { -outward } else { outward };
-            let alpha = alpha_of(material.roughness);
+            let alpha = material.alpha();
             let bsdf = match material.kind {
                 MaterialKind::Diffuse => Bsdf::Diffuse {
                     albedo: sample.color,
@@ -334,7 +334,7 @@ pub fn path_radiance(
                 // (The medium stays the same: under water the ground stays under water.)
                 let glossy = Bsdf::Metal {
                     f0: Vec3::ONE,
-                    alpha: alpha_of(ground.roughness),
+                    alpha: ground.mirror_alpha(),
                 };
                 let u_lobe = sampler.next_1d();
                 let u = sampler.next_2d();

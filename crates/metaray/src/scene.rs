@@ -71,6 +71,13 @@ pub enum MaterialKind {
     Metal,
 }
 
+impl Material {
+    /// The GGX α of its microfacets under the path integrator (`roughness`²).
+    pub fn alpha(&self) -> f32 {
+        crate::bsdf::alpha_of(self.roughness)
+    }
+}
+
 impl MaterialKind {
     /// The names of the `material` setting, in the order of the variants.
     pub const NAMES: [&'static str; 4] = ["diffuse", "glass", "plastic", "metal"];
@@ -125,10 +132,15 @@ pub struct Ground {
     pub mirror: f32,
     /// Under the path integrator, the roughness of the ground's mirror lobe (GGX α =
     /// roughness²; 0 is a perfect mirror).
-    pub roughness: f32,
+    pub mirror_roughness: f32,
 }
 
 impl Ground {
+    /// The GGX α of its mirror lobe (`mirror_roughness`²).
+    pub fn mirror_alpha(&self) -> f32 {
+        crate::bsdf::alpha_of(self.mirror_roughness)
+    }
+
     /// Checks scaled to the scene's size.
     pub fn at(height: f32, scene_size: f32) -> Ground {
         Ground {
@@ -136,7 +148,7 @@ impl Ground {
             check_size: (scene_size / 6.0).max(1e-3),
             colors: [Vec3::new(0.75, 0.75, 0.72), Vec3::new(0.25, 0.27, 0.3)],
             mirror: 0.15,
-            roughness: 0.0,
+            mirror_roughness: 0.0,
         }
     }
 
@@ -220,6 +232,14 @@ impl Integrator {
             "whitted" => Some(Integrator::Whitted),
             "path" => Some(Integrator::Path { seed }),
             _ => None,
+        }
+    }
+
+    /// Its name in [`Integrator::NAMES`].
+    pub fn name(self) -> &'static str {
+        match self {
+            Integrator::Whitted => Integrator::NAMES[0],
+            Integrator::Path { .. } => Integrator::NAMES[1],
         }
     }
 }

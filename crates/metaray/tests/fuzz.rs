@@ -1,7 +1,7 @@
 //! Seeded mutations of every committed fixture and real file through every reader, in process:
 //! truncations at many offsets, byte flips, huge counts spliced into headers, and gzip'd
 //! variants. Each must give a valid result or a bad-input error naming the file; never a panic.
-//! A fixed number of seeded cases per file (`METARAY_FUZZ_CASES`, 160 by default), so that every
+//! A fixed number of seeded cases per file (`METARAY_FUZZ_CASES`, 400 by default), so that every
 //! machine runs the same cases and a failure names one that reproduces.
 
 use metaray::particles::read_particles;
@@ -78,7 +78,7 @@ fn mutated_files_are_read_or_refused_never_a_panic() {
     let cases_per_file: usize = std::env::var("METARAY_FUZZ_CASES")
         .ok()
         .and_then(|s| s.parse().ok())
-        .unwrap_or(160);
+        .unwrap_or(400);
     let mut tried = 0usize;
     let mut refused = 0usize;
     for original in fixtures() {

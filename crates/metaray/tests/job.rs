@@ -590,3 +590,23 @@ fn the_loop_drives_the_stages_in_order_and_overlapped_stages_one_frame_behind() 
          prepare 4, starting 4, submit 4 next None, finish 3, frame 3, finish 4, frame 4"
     );
 }
+
+/// The table's documented defaults of the anisotropy settings are the values the pass uses.
+#[test]
+fn the_anisotropy_defaults_are_the_tables() {
+    use metaray::anisotropy::AnisotropyParams;
+    let documented = |name: &str| -> f32 {
+        metaray::settings::spec(name)
+            .unwrap_or_else(|| panic!("no setting {name}"))
+            .default
+            .parse()
+            .unwrap_or_else(|_| panic!("{name}'s default is not a number"))
+    };
+    let used = AnisotropyParams::default();
+    assert_eq!(documented("aniso_max_ratio"), used.max_ratio);
+    assert_eq!(
+        documented("aniso_min_neighbors"),
+        used.min_neighbours as f32
+    );
+    assert_eq!(documented("aniso_smoothing"), used.smoothing);
+}

@@ -261,7 +261,7 @@ fn floor(albedo: f32) -> metaray::scene::Ground {
         check_size: 1.0,
         colors: [Vec3::splat(albedo); 2],
         mirror: 0.0,
-        roughness: 0.0,
+        mirror_roughness: 0.0,
     }
 }
 
@@ -588,7 +588,7 @@ fn a_glossy_floor_reflects_no_more_than_arrives() {
     for (roughness, least) in [(0.0, 0.9999), (0.5, 0.9)] {
         let ground = scene.ground.as_mut().unwrap();
         ground.mirror = 0.5;
-        ground.roughness = roughness;
+        ground.mirror_roughness = roughness;
         let pixels = render(&scene, 32, 16);
         let mean = pixels.iter().map(|p| p.x).sum::<f32>() / pixels.len() as f32;
         assert!(

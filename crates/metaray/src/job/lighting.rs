@@ -6,12 +6,9 @@ use super::resolve::Resolver;
 use super::RenderJob;
 use crate::error::{Error, Result};
 use crate::scene::{Background, Integrator, MaterialKind, PointLight, SphereLight};
-use crate::settings::LightEntry;
+use crate::settings::{self, LightEntry};
 use glam::Vec3;
 use std::path::Path;
-
-/// The material settings of Whitted shading alone, refused under the path integrator.
-const WHITTED_ONLY: [&str; 5] = ["specular", "shininess", "ambient", "mirror", "transparency"];
 
 impl RenderJob {
     /// The `ao` buffer's reach, for the `ao` AOV or an EXR output (whose `AO` layer uses it).
@@ -224,96 +221,45 @@ impl RenderJob {
         }
     }
 
-    /// The integrator, refusing the settings that do not apply to it: the Whitted material
-    /// keys under `path`, a seed under `whitted`.
+    /// The integrator, refusing the settings that do not apply to it or to the material, as
+    /// the settings table's entries say ([`crate::settings::Spec::integrators`] and
+    /// [`crate::settings::Spec::materials`]).
     pub(super) fn resolve_integrator(r: &Resolver) -> Result<Integrator> {
         let v = &r.values;
-        let seed = v.seed.unwrap_or(0);
         let integrator = r
             .named("integrator", v.integrator.as_ref(), |name| {
-                Integrator::from_name(name, seed)
+                Integrator::from_name(name, v.seed.unwrap_or(0))
             })?
             .unwrap_or_default();
-        match integrator {
-            Integrator::Path { .. } if r.is_set("min_ray_weight") => {
-                return Err(r.bad(
-                    "min_ray_weight",
-                    r.shown("min_ray_weight"),
-                    "prunes the whitted integrator's rays, and the integrator is path (its paths end by Russian roulette)",
-                ));
-            }
-            Integrator::Path { .. } => {
-                let kind = r
-                    .named("material", v.material.as_ref(), MaterialKind::from_name)?
-                    .unwrap_or_default();
-                let applies = |name: &str| match name {
-                    "ior" => [MaterialKind::Glass, MaterialKind::Plastic].contains(&kind),
-                    "absorption" => kind == MaterialKind::Glass,
-                    _ => kind != MaterialKind::Diffuse,
-                };
-                for (name, materials) in [
-                    ("ior", "glass and plastic"),
-                    ("absorption", "glass"),
-                    ("roughness", "plastic, metal and glass"),
-                ] {
-                    if r.is_set(name) && !applies(name) {
-                        return Err(r.bad(
-                            name,
-                            r.shown(name),
-                            format!(
-                                "applies to {materials} only (the material is {})",
-                                MaterialKind::NAMES[kind as usize]
-                            ),
-                        ));
-                    }
-                }
-                if let Some(name) = WHITTED_ONLY.iter().find(|name| r.is_set(name)) {
-                    let value = r.shown(name);
-                    return Err(r.bad(
-                        name,
-                        value,
-                        "is a Whitted shading setting: with the path integrator the material's type decides how the balls scatter",
-                    ));
-                }
-            }
-            Integrator::Whitted
-                if ["material", "absorption", "roughness"]
-                    .iter()
-                    .any(|name| r.is_set(name)) =>
+        let path = matches!(integrator, Integrator::Path { .. });
+        let material = r
+            .named("material", v.material.as_ref(), MaterialKind::from_name)?
+            .unwrap_or_default();
+        let material = MaterialKind::NAMES[material as usize];
+        for spec in settings::all().iter().filter(|spec| r.is_set(spec.name)) {
+            let reason = if !spec.integrators.is_empty()
+                && !spec.integrators.contains(&integrator.name())
             {
-                let name = ["material", "absorption", "roughness"]
-                    .into_iter()
-                    .find(|name| r.is_set(name))
-                    .expect("one is set");
-                return Err(r.bad(
-                    name,
-                    r.shown(name),
-                    "applies to the path integrator (Whitted shading takes transparency and ior)",
-                ));
-            }
-            Integrator::Whitted if r.is_set("clamp") => {
-                return Err(r.bad(
-                    "clamp",
-                    r.shown("clamp"),
-                    "clamps the path integrator's indirect light, and the integrator is whitted",
-                ));
-            }
-            Integrator::Whitted if r.is_set("ground_roughness") => {
-                return Err(r.bad(
-                    "ground_roughness",
-                    r.shown("ground_roughness"),
-                    "applies to the path integrator (Whitted's ground is a perfect mirror by its mirror)",
-                ));
-            }
-            Integrator::Whitted if r.is_set("seed") => {
-                return Err(r.bad(
-                    "seed",
-                    seed,
-                    "seeds the path integrator's samples, and the integrator is whitted",
-                ));
-            }
-            Integrator::Whitted => {}
+                spec.otherwise.replace("{integrator}", integrator.name())
+            } else if path && !spec.materials.is_empty() && !spec.materials.contains(&material) {
+                format!(
+                    "applies to {} only (the material is {material})",
+                    and_list(spec.materials)
+                )
+            } else {
+                continue;
+            };
+            return Err(r.bad(spec.name, r.shown(spec.name), reason));
         }
         Ok(integrator)
+    }
+}
+
+/// `a`, `a and b`, `a, b and c`.
+fn and_list(names: &[&str]) -> String {
+    match names {
+        [] => String::new(),
+        [one] => one.to_string(),
+        [rest @ .., last] => format!("{} and {last}", rest.join(", ")),
     }
 }

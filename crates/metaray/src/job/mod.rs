@@ -120,17 +120,16 @@ pub struct Look {
     pub horizon: Option<Vec3>,
     /// Sky color at the zenith.
     pub zenith: Option<Vec3>,
-    /// The scene's numbers the job sets as they are (the threshold, the material's), by
-    /// setting name: each entry's [`crate::settings::Spec::scene`] says which field.
-    pub scene_numbers: Vec<(&'static str, f32)>,
+    /// The scene's values the job sets as they are (the threshold, the material's), by setting
+    /// name: each entry's [`crate::settings::Spec::scene`] (a number) or
+    /// [`crate::settings::Spec::sets`] (another type) says which field.
+    pub scene_values: Vec<(&'static str, toml::Value)>,
     /// One color for every ball.
     pub ball_color: Option<[f32; 3]>,
     /// Yu & Turk's anisotropic kernels, made each frame for spherical balls.
     pub anisotropy: Option<crate::anisotropy::AnisotropyParams>,
     /// How light is simulated.
     pub integrator: crate::scene::Integrator,
-    /// How the balls scatter under the path integrator.
-    pub material: PathMaterial,
     /// The thin lens (depth of field under the path integrator).
     pub lens: crate::camera::Lens,
     /// How far the `ao` buffer looks for occluders (`None`: the scene's default).
@@ -141,24 +140,14 @@ pub struct Look {
     pub min_ray_weight: Option<f32>,
 }
 
-/// The material settings of the path integrator.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct PathMaterial {
-    /// How the balls scatter.
-    pub kind: crate::scene::MaterialKind,
-    /// Beer–Lambert absorption inside glass.
-    pub absorption: Vec3,
-    /// Microfacet roughness.
-    pub roughness: f32,
-}
-
 impl Look {
     /// The number the job sets for setting `name` in the scene (`None`: the source's).
     pub fn number(&self, name: &str) -> Option<f32> {
-        self.scene_numbers
-            .iter()
-            .find(|(n, _)| *n == name)
-            .map(|&(_, v)| v)
+        let (_, value) = self.scene_values.iter().find(|(n, _)| *n == name)?;
+        value
+            .as_float()
+            .or(value.as_integer().map(|i| i as f64))
+            .map(|v| v as f32)
     }
 }
 
@@ -331,7 +320,7 @@ impl RenderJob {
                 ground.check_size = check_size.unwrap_or(ground.check_size);
                 ground.colors = colors.unwrap_or(ground.colors);
                 ground.mirror = mirror.unwrap_or(ground.mirror);
-                ground.roughness = roughness.unwrap_or(ground.roughness);
+                ground.mirror_roughness = roughness.unwrap_or(ground.mirror_roughness);
                 scene.ground = Some(ground);
             }
         }
@@ -340,11 +329,22 @@ impl RenderJob {
         scene.ao_distance = look.ao_distance;
         scene.indirect_clamp = look.indirect_clamp;
         scene.min_ray_weight = look.min_ray_weight.unwrap_or(crate::scene::MIN_RAY_WEIGHT);
-        scene.material.kind = look.material.kind;
-        scene.material.absorption = look.material.absorption;
-        scene.material.roughness = look.material.roughness;
+        for (name, value) in &look.scene_values {
+            let Some(spec) = crate::settings::spec(name) else {
+                continue;
+            };
+            if let Some(field) = spec.scene {
+                if let Some(number) = value.as_float().or(value.as_integer().map(|i| i as f64)) {
+                    *field(&mut scene) = number as f32;
+                }
+            } else if let Some(set) = spec.sets {
+                set(&mut scene, value);
+            }
+        }
         if path {
-            scene.material.ior = look.material.kind.default_ior();
+            if look.number("ior").is_none() {
+                scene.material.ior = scene.material.kind.default_ior();
+            }
             // Under path the ground is diffuse unless the settings give it a mirror (a demo's
             // mirror floor is the Whitted look).
             // A roughness alone asks for a glossy floor: half of it mirrors.
@@ -367,11 +367,6 @@ impl RenderJob {
                 horizon: look.horizon.unwrap_or(horizon),
                 zenith: look.zenith.unwrap_or(zenith),
             };
-        }
-        for &(name, value) in &look.scene_numbers {
-            if let Some(field) = crate::settings::spec(name).and_then(|s| s.scene) {
-                *field(&mut scene) = value;
-            }
         }
         scene.balls = Vec::new();
         let checked = Scene {

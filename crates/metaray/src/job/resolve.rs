@@ -3,7 +3,6 @@
 //! name the setting and where it came from ([`Error::Setting`]).
 
 use super::sph::SphUnits;
-use super::PathMaterial;
 use super::{CameraTrack, GroundChoice, JobFrame, Look, OnError, RenderJob, Source};
 use crate::bvh::BuildParams;
 use crate::error::{Error, Result, SettingOrigin};
@@ -13,7 +12,6 @@ use crate::model::BallSet;
 use crate::particles::input::with_memory_budget;
 use crate::particles::{colormap::Colormap, format_named, BallOptions, Format};
 use crate::scene::Demo;
-use crate::scene::MaterialKind;
 use crate::scene_file::SceneFile;
 use crate::sequence::{FrameRange, InputSequence};
 use crate::settings::{self, Kind, Settings};
@@ -148,6 +146,11 @@ impl Resolver {
 
     /// True when `name` was set (by the caller or the file).
     pub(super) fn is_set(&self, name: &str) -> bool {
+        // A misspelt name would read as never set: every name asked about is the table's.
+        assert!(
+            settings::spec(name).is_some(),
+            "no setting is called {name}"
+        );
         self.origins.contains_key(name)
     }
 
@@ -643,17 +646,15 @@ impl RenderJob {
             GroundChoice::Source
         };
         let color3 = |c: Option<[f32; 3]>| c.map(Vec3::from_array);
-        let mut scene_numbers: Vec<(&'static str, f32)> = settings::all()
+        let mut scene_values: Vec<(&'static str, toml::Value)> = settings::all()
             .iter()
-            .filter(|spec| spec.scene.is_some() && spec.name != "threshold")
-            .filter_map(|spec| {
-                let value = r.values.value(spec.name)?;
-                let number = value.as_float().or(value.as_integer().map(|i| i as f64))?;
-                Some((spec.name, number as f32))
+            .filter(|spec| {
+                (spec.scene.is_some() || spec.sets.is_some()) && spec.name != "threshold"
             })
+            .filter_map(|spec| Some((spec.name, r.values.value(spec.name)?)))
             .collect();
         if let Some(t) = threshold {
-            scene_numbers.push(("threshold", t));
+            scene_values.push(("threshold", toml::Value::Float(f64::from(t))));
         }
         Ok(Look {
             kernel,
@@ -663,18 +664,11 @@ impl RenderJob {
             background: color3(v.background),
             horizon: color3(v.horizon),
             zenith: color3(v.zenith),
-            scene_numbers,
+            scene_values,
             // `color_by` colors each ball; a single material color would hide it.
             ball_color: v.color.filter(|_| v.color_by.is_none()),
             anisotropy: Self::resolve_anisotropy(r)?,
             integrator,
-            material: PathMaterial {
-                kind: r
-                    .named("material", v.material.as_ref(), MaterialKind::from_name)?
-                    .unwrap_or_default(),
-                absorption: v.absorption.map_or(Vec3::ZERO, Vec3::from_array),
-                roughness: v.roughness.unwrap_or(0.0),
-            },
             lens: Self::resolve_lens(r, integrator)?,
             ao_distance: Self::resolve_ao_distance(r)?,
             indirect_clamp: v.clamp,
@@ -696,7 +690,6 @@ impl RenderJob {
                 .map_or(defaults.min_neighbours, |n| n as usize),
             smoothing: v.aniso_smoothing.unwrap_or(defaults.smoothing),
         };
-        params.validate()?;
         Ok(Some(params))
     }
 

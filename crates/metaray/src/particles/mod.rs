@@ -241,6 +241,10 @@ pub fn file_parts(path: &Path, format: Option<Format>) -> Result<Vec<FilePart>> 
     else {
         return Ok(Vec::new());
     };
+    // A compressed file is read whole, as one frame (a `.pdb.gz` gives its first model).
+    if path.to_string_lossy().to_ascii_lowercase().ends_with(".gz") {
+        return Ok(Vec::new());
+    }
     if path.is_dir() {
         return Err(bad_file(path, "is a directory, not a particle file"));
     }

@@ -149,8 +149,19 @@ pub struct Spec {
     /// The scene field it sets, for a number the job copies into the scene as it is (and the
     /// viewer's panel changes).
     pub scene: Option<fn(&mut Scene) -> &mut f32>,
+    /// The scene field it sets, for a value of another type (a colour, a name): sets it from a
+    /// value of the setting's type, already checked.
+    pub sets: Option<fn(&mut Scene, &toml::Value)>,
     /// The viewer's Scene panel shows it, from the first to the second.
     pub panel: Option<(f32, f32)>,
+    /// The integrators it applies to, by name (empty: every one); given under another, the job
+    /// is refused with [`Spec::otherwise`].
+    pub integrators: &'static [&'static str],
+    /// What the refusal says when the job's integrator is not among [`Spec::integrators`]
+    /// (`{integrator}` stands for the job's).
+    pub otherwise: &'static str,
+    /// Under the path integrator, the materials it applies to, by name (empty: every one).
+    pub materials: &'static [&'static str],
     /// Whether a value has the setting's type (the error says why not).
     pub accepts: fn(&toml::Value) -> Result<(), String>,
 }
@@ -173,7 +184,11 @@ impl Spec {
         requires: &[],
         conflicts: &[],
         scene: None,
+        sets: None,
         panel: None,
+        integrators: &[],
+        otherwise: "",
+        materials: &[],
         accepts: |_| Ok(()),
     };
 

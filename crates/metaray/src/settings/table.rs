@@ -23,6 +23,19 @@ macro_rules! scene_field {
     }};
 }
 
+/// The setter of a scene field of another type than a number, for [`Spec::sets`]: the value in
+/// the setting's type `$ty`, turned into the field's by `$convert`.
+macro_rules! scene_value {
+    ($($path:ident).+ : $ty:ty => $convert:expr) => {{
+        fn set(scene: &mut Scene, value: &toml::Value) {
+            if let Ok(v) = <$ty as serde::Deserialize>::deserialize(value.clone()) {
+                scene.$($path).+ = $convert(v);
+            }
+        }
+        Some(set as fn(&mut Scene, &toml::Value))
+    }};
+}
+
 macro_rules! settings_table {
     ($( $(#[doc = $doc:literal])+ $name:ident : $ty:ty { $($field:ident : $value:expr),* $(,)? } )*) => {
         /// Every setting's value as a caller gives it or a scene file reads it; `None` leaves the
@@ -292,6 +305,7 @@ settings_table! {
     /// `mirror`, default 0.5 without)
     ground_roughness: f32 {
         section: "ground", key: "roughness", check: Check::Between(0.0, 1.0), default: "0",
+        integrators: &["path"], otherwise: "applies to the path integrator (Whitted's ground is a perfect mirror by its mirror)",
     }
     /// One linear-RGB color for every ball, instead of the file's
     color: [f32; 3] {
@@ -318,28 +332,33 @@ settings_table! {
     specular: f32 {
         section: "material", key: "specular", check: Check::Between(0.0, 10.0),
         scene: scene_field!(material.specular),
+        integrators: &["whitted"], otherwise: "is a Whitted shading setting: with the path integrator the material's type decides how the balls scatter",
     }
     /// Blinn–Phong exponent (0–10 000)
     shininess: f32 {
         section: "material", key: "shininess", check: Check::Between(0.0, 10_000.0),
         scene: scene_field!(material.shininess),
+        integrators: &["whitted"], otherwise: "is a Whitted shading setting: with the path integrator the material's type decides how the balls scatter",
     }
     /// Mirror reflectance of the metaballs (0–1)
     mirror: f32 {
         section: "material", key: "mirror", flag: "--mirror", keyword: "mirror",
         value_name: "F", check: Check::Between(0.0, 1.0),
         scene: scene_field!(material.mirror), panel: Some((0.0, 1.0)),
+        integrators: &["whitted"], otherwise: "is a Whitted shading setting: with the path integrator the material's type decides how the balls scatter",
     }
     /// Fraction of light refracted through the metaballs (0–1); 0 disables refraction
     transparency: f32 {
         section: "material", key: "transparency", flag: "--transparency",
         keyword: "transparency", value_name: "F", check: Check::Between(0.0, 1.0),
         scene: scene_field!(material.transparency), panel: Some((0.0, 1.0)),
+        integrators: &["whitted"], otherwise: "is a Whitted shading setting: with the path integrator the material's type decides how the balls scatter",
     }
     /// Index of refraction: of refracted light (whitted), of `glass` (path) (1–4)
     ior: f32 {
         section: "material", key: "ior", flag: "--ior", keyword: "ior", value_name: "ETA",
         check: Check::Between(1.0, 4.0), scene: scene_field!(material.ior),
+        materials: &["glass", "plastic"],
     }
     /// How the balls scatter under the path integrator: `diffuse` (Lambert, their colours as
     /// albedo), `plastic` (their colours under a dielectric coat of index `ior`, default 1.5),
@@ -348,23 +367,34 @@ settings_table! {
     material: String {
         section: "material", key: "type", flag: "--material", keyword: "material",
         value_name: "TYPE", kind: Kind::Choice(&MaterialKind::NAMES), default: "`diffuse`",
+        sets: scene_value!(material.kind: String => |name: String| {
+            MaterialKind::from_name(&name).unwrap_or_default()
+        }),
+        integrators: &["path"], otherwise: "applies to the path integrator (Whitted shading takes transparency and ior)",
     }
     /// Beer–Lambert absorption per unit length inside `glass` (linear RGB): deep water blue,
     /// shallow water clear
     absorption: [f32; 3] {
         section: "material", key: "absorption", flag: "--absorption", keyword: "absorption",
         value_name: "R,G,B", kind: Kind::Color, default: "0,0,0",
+        sets: scene_value!(material.absorption: [f32; 3] => glam::Vec3::from_array),
+        integrators: &["path"], otherwise: "applies to the path integrator (Whitted shading takes transparency and ior)",
+        materials: &["glass"],
     }
     /// Microfacet roughness of `plastic`, `metal` and `glass` (0–1; GGX α = roughness², 0 is
     /// smooth)
     roughness: f32 {
         section: "material", key: "roughness", flag: "--roughness", keyword: "roughness",
         value_name: "R", check: Check::Between(0.0, 1.0), default: "0",
+        scene: scene_field!(material.roughness),
+        integrators: &["path"], otherwise: "applies to the path integrator (Whitted shading takes transparency and ior)",
+        materials: &["plastic", "metal", "glass"],
     }
     /// Ambient term, so that shadowed parts are not black (0–1)
     ambient: f32 {
         section: "material", key: "ambient", check: Check::Between(0.0, 1.0),
         scene: scene_field!(material.ambient),
+        integrators: &["whitted"], otherwise: "is a Whitted shading setting: with the path integrator the material's type decides how the balls scatter",
     }
     /// A constant background color (linear RGB) instead of the sky gradient
     background: [f32; 3] {
@@ -424,6 +454,7 @@ settings_table! {
         section: "render", key: "min_ray_weight", flag: "--min-ray-weight",
         keyword: "min_ray_weight", value_name: "W", check: Check::Between(0.0, 1.0),
         default: "1/255",
+        integrators: &["whitted"], otherwise: "prunes the whitted integrator's rays, and the integrator is {integrator} (its paths end by Russian roulette)",
     }
     /// How light is simulated: `whitted` (the paper's look: point lights, hard shadows, mirrors
     /// and refraction) or `path` (path tracing: light from the sky and between surfaces, soft
@@ -439,11 +470,13 @@ settings_table! {
     clamp: f32 {
         section: "render", key: "clamp", flag: "--clamp", keyword: "clamp", value_name: "MAX",
         check: Check::Positive,
+        integrators: &["path"], otherwise: "clamps the path integrator's indirect light, and the integrator is {integrator}",
     }
     /// Seed of the path tracer's samples: an image depends on it alone, not on the thread count
     seed: u32 {
         section: "render", key: "seed", flag: "--seed", keyword: "seed", value_name: "N",
         kind: Kind::Count, default: "0",
+        integrators: &["path"], otherwise: "seeds the path integrator's samples, and the integrator is {integrator}",
     }
     /// Write an auxiliary buffer instead of the shaded image, from one ray per pixel center:
     /// `mask` (8-bit PNG, 255 on metaballs), `depth` (PFM of float32 distance along the ray, +inf
