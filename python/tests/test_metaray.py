@@ -318,22 +318,34 @@ def _rest_field_cubic(support, spacing):
     return total
 
 
-def test_keywords_are_the_settings_table():
+def test_keywords_are_the_settings_table(tmp_path):
     table = metaray.settings()
-    # Every flag of the CLI that has a keyword is one, with its doc and default.
-    for keyword in ["kernel", "threshold", "transparency", "particle_radius", "lights", "memory_budget"]:
-        assert keyword in table and table[keyword]["doc"], keyword
+    keywords = [name for name, entry in table.items()]
+    assert len(keywords) > 40
+    # Every keyword of the table reaches the table's type check: a value of no type it takes is
+    # refused naming that keyword, never as an unknown keyword.
+    for keyword in keywords:
+        if keyword in ("particles",):
+            continue
+        keywords_given = dict(width=8, height=6, backend="cpu")
+        keywords_given[keyword] = {"a": 1}
+        with pytest.raises((ValueError, TypeError), match=rf"^{keyword}\b"):
+            metaray.render(np.zeros((1, 3)), 1.0, **keywords_given)
     assert table["smoothing_length"]["default"] == "2"
     # A value of the wrong type is refused in the table's words, naming the keyword.
     with pytest.raises(ValueError, match=r"^width = 1\.5: invalid type: floating point `1\.5`, expected u32"):
         metaray.render(np.zeros((1, 3)), 1.0, width=1.5)
     with pytest.raises(ValueError, match=r"transparency = 2: must be between 0 and 1"):
         metaray.render(np.zeros((1, 3)), 1.0, transparency=2.0)
-    # A number the job copies into the scene reaches the picture: glass lets the floor through.
+    # A number the job copies into the scene reaches it as the CLI's flag does: the same bytes.
+    write_csv(tmp_path / "one.csv", np.zeros((1, 3)), np.ones(1))
+    out = cli("render", "--particles", tmp_path / "one.csv", "--transparency", "0.9", "--backend", "cpu",
+              "--width", 24, "--height", 18, "-o", "glass.png", cwd=tmp_path)
+    assert out.returncode == 0, out.stderr
+    glass = metaray.render(np.zeros((1, 3)), 1.0, width=24, height=18, backend="cpu", transparency=0.9)
     opaque = metaray.render(np.zeros((1, 3)), 1.0, width=24, height=18, backend="cpu")
-    glass = metaray.render(np.zeros((1, 3)), 1.0, width=24, height=18, backend="cpu",
-                           transparency=0.9)
-    assert np.abs(opaque - glass).max() > 0.05
+    np.testing.assert_array_equal(metaray.to_srgb8(glass)[..., :3], png(tmp_path / "glass.png"))
+    assert not np.array_equal(metaray.to_srgb8(opaque)[..., :3], png(tmp_path / "glass.png"))
 
 
 def test_scales_and_rotations_make_ellipsoids_as_the_clis_csv_columns(tmp_path):
