@@ -51,26 +51,6 @@ fn power_heuristic(pdf: f32, other: f32) -> f32 {
     return 0.0;
 }
 
-// The first distance > 0 at which `ray` meets sphere light `i`, or T_INFINITY.
-fn sphere_entry(i: u32, ray: Ray) -> f32 {
-    let light = lights[i];
-    let oc = ray.origin - light.position;
-    let b = dot(oc, ray.direction);
-    let c = dot(oc, oc) - light._pad0 * light._pad0;
-    let discriminant = b * b - c;
-    if discriminant < 0.0 {
-        return T_INFINITY;
-    }
-    let root = sqrt(discriminant);
-    if -b - root > 0.0 {
-        return -b - root;
-    }
-    if -b + root > 0.0 {
-        return -b + root;
-    }
-    return T_INFINITY;
-}
-
 // The nearest sphere light along `ray` before `t_max`: (t, index) or (T_INFINITY, count).
 fn nearest_sphere_light(ray: Ray, t_max: f32) -> vec2<f32> {
     var best = vec2<f32>(T_INFINITY, f32(params.light_count));
@@ -84,28 +64,6 @@ fn nearest_sphere_light(ray: Ray, t_max: f32) -> vec2<f32> {
         }
     }
     return best;
-}
-
-// 1 − cos θ_max of sphere light `i` seen from `p` (0 from inside it).
-fn light_cone(i: u32, p: vec3<f32>) -> f32 {
-    let light = lights[i];
-    let to_center = light.position - p;
-    let distance_sq = dot(to_center, to_center);
-    let r2 = light._pad0 * light._pad0;
-    if distance_sq <= r2 {
-        return 0.0;
-    }
-    let sin2_max = r2 / distance_sq;
-    let cos_max = sqrt(max(1.0 - sin2_max, 0.0));
-    return sin2_max / (1.0 + cos_max);
-}
-
-fn sphere_light_pdf(i: u32, p: vec3<f32>) -> f32 {
-    let one_minus_cos = light_cone(i, p);
-    if one_minus_cos <= 0.0 {
-        return 0.0;
-    }
-    return 1.0 / (6.2831855 * one_minus_cos);
 }
 
 // What a path found after `bounces` scattering events, clamped from the second on
@@ -167,29 +125,22 @@ fn sample_light(vertex: Vertex, i: u32) -> LightSample {
     // (Two numbers per sphere light whether or not it is visible.)
     let u0 = rng_next();
     let u1 = rng_next();
-    let one_minus_cos = light_cone(i, vertex.p);
-    if one_minus_cos <= 0.0 {
+    let sample = sample_sphere_light(i, vertex.p, u0, u1);
+    if !sample.found {
         return none;
     }
-    let to_center = light.position - vertex.p;
-    let distance = length(to_center);
-    let axis = to_center / distance;
-    let cos_theta = 1.0 - u0 * one_minus_cos;
-    let sin_theta = sqrt(max(1.0 - cos_theta * cos_theta, 0.0));
-    let phi = 6.2831855 * u1;
-    let frame = any_orthonormal(axis);
-    let wi = normalize(axis * cos_theta + frame[0] * (sin_theta * cos(phi)) + frame[1] * (sin_theta * sin(phi)));
+    let wi = sample.direction;
     let e = bsdf_eval(vertex.bsdf, vertex.n, vertex.wo, wi);
     if all(e.xyz == vec3<f32>(0.0)) {
         return none;
     }
-    let pdf = 1.0 / (6.2831855 * one_minus_cos);
+    let pdf = sample.pdf;
     var shadow = leaving(vertex, wi, 0.0, vertex.weight * e.xyz * light.intensity * (power_heuristic(pdf, e.w) / pdf));
     // The distance to the light from where the shadow ray starts, so that the light does not
     // shadow itself.
     shadow.distance = sphere_entry(i, make_ray(shadow.origin, wi));
     if shadow.distance >= T_INFINITY {
-        shadow.distance = sqrt(max(distance * distance - light._pad0 * light._pad0, 0.0));
+        shadow.distance = sample.tangent_distance;
     }
     return shadow;
 }

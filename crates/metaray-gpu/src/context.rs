@@ -21,6 +21,7 @@ pub const PATH_SHADER: &str = concat!(
     include_str!("../shaders/render.wgsl"),
     include_str!("../shaders/bsdf.wgsl"),
     include_str!("../shaders/environment.wgsl"),
+    include_str!("../shaders/light.wgsl"),
     include_str!("../shaders/path.wgsl"),
 );
 

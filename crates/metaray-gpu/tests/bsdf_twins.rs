@@ -1,8 +1,9 @@
-//! The path tracer's materials and environment map in WGSL against their Rust twins, one
-//! function at a time: every evaluation and sampling function of `shaders/bsdf.wgsl` (twin of
-//! `metaray::bsdf`) and `shaders/environment.wgsl` (twin of `metaray::environment`) run at
-//! seeded normals, directions, roughnesses and uniform numbers, in every material, through the
-//! entry points of `shaders/bsdf_twins.wgsl`. Runs on whatever adapter there is (llvmpipe in
+//! The path tracer's materials, environment map and sphere lights in WGSL against their Rust
+//! twins, one function at a time: every evaluation and sampling function of `shaders/bsdf.wgsl`
+//! (twin of `metaray::bsdf`), `shaders/environment.wgsl` (twin of `metaray::environment`) and
+//! `shaders/light.wgsl` (twin of `metaray::light`) run at seeded normals, directions,
+//! roughnesses, points and uniform numbers, in every material, through the entry points of
+//! `shaders/bsdf_twins.wgsl` and `shaders/light_twins.wgsl`. Runs on whatever adapter there is (llvmpipe in
 //! CI); skipped only when there is none, unless METARAY_REQUIRE_GPU is set.
 
 use bytemuck::{Pod, Zeroable};
@@ -18,6 +19,26 @@ const SHADER: &str = concat!(
     include_str!("../shaders/environment.wgsl"),
     include_str!("../shaders/bsdf_twins.wgsl"),
 );
+
+/// The harness of the sphere lights: light.wgsl reads the lights buffer and rays of common.wgsl.
+const LIGHT_SHADER: &str = concat!(
+    include_str!("../shaders/common.wgsl"),
+    include_str!("../shaders/bsdf.wgsl"),
+    include_str!("../shaders/light.wgsl"),
+    include_str!("../shaders/light_twins.wgsl"),
+);
+
+/// `LightCase` of `shaders/light_twins.wgsl`.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+struct LightCase {
+    p: [f32; 3],
+    light: u32,
+    origin: [f32; 3],
+    u0: f32,
+    direction: [f32; 3],
+    u1: f32,
+}
 
 /// `BsdfCase` of `shaders/bsdf_twins.wgsl`.
 #[repr(C)]
@@ -48,6 +69,7 @@ struct EnvironmentCase {
 
 const BSDF_OUTPUTS: usize = 10;
 const ENVIRONMENT_OUTPUTS: usize = 4;
+const LIGHT_OUTPUTS: usize = 3;
 
 /// The WGSL material codes (`BSDF_*` in bsdf.wgsl) and the Rust variant they stand for.
 fn rust_bsdf(case: &BsdfCase) -> Bsdf {
@@ -111,12 +133,18 @@ fn bsdf_cases(seed: u64, count: usize) -> Vec<BsdfCase> {
         .collect()
 }
 
-/// Runs `entry_point` of the harness with `group0` (the environment buffer, or nothing) and
-/// `group1`; returns `outputs` vec4s a case.
+/// Runs `entry_point` of `shader` with `group0` (the environment or lights buffer at its
+/// binding, or nothing) and the cases at `case_binding` of group 1; returns `outputs` vec4s a
+/// case.
+#[expect(
+    clippy::too_many_arguments,
+    reason = "the harness, its entry point, its bindings and the shape of its output"
+)]
 fn run_on_device(
     ctx: &GpuContext,
+    shader: &str,
     entry_point: &str,
-    group0: &[&wgpu::Buffer],
+    group0: &[(u32, &wgpu::Buffer)],
     cases: &wgpu::Buffer,
     case_binding: u32,
     count: usize,
@@ -138,7 +166,7 @@ fn run_on_device(
     });
     let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
         label: Some("bsdf twins"),
-        source: wgpu::ShaderSource::Wgsl(SHADER.into()),
+        source: wgpu::ShaderSource::Wgsl(shader.into()),
     });
     let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
         label: Some(entry_point),
@@ -161,9 +189,7 @@ fn run_on_device(
                 .collect::<Vec<_>>(),
         })
     };
-    // The environment is binding 10 of group 0, as in the path shader.
-    let frame: Vec<(u32, &wgpu::Buffer)> = group0.iter().map(|b| (10, *b)).collect();
-    let frame_group = group(0, &frame);
+    let frame_group = group(0, group0);
     let twin_group = group(1, &[(case_binding, cases), (1, &out)]);
     let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
         label: Some("bsdf twins"),
@@ -237,6 +263,7 @@ fn bsdf_functions_match_their_rust_twins() {
     let buffer = storage(&ctx, "bsdf cases", bytemuck::cast_slice(&cases));
     let out = run_on_device(
         &ctx,
+        SHADER,
         "twin_bsdf",
         &[],
         &buffer,
@@ -394,10 +421,12 @@ fn environment_functions_match_their_rust_twins() {
     let packed = map.packed();
     let environment = storage(&ctx, "environment", bytemuck::cast_slice(&packed));
     let buffer = storage(&ctx, "environment cases", bytemuck::cast_slice(&cases));
+    // The environment is binding 10 of group 0, as in the path shader.
     let out = run_on_device(
         &ctx,
+        SHADER,
         "twin_environment",
-        &[&environment],
+        &[(10, &environment)],
         &buffer,
         2,
         cases.len(),
@@ -453,15 +482,121 @@ fn environment_functions_match_their_rust_twins() {
     );
 }
 
-/// The harness is WGSL the validator accepts (checked without a device).
 #[test]
-fn the_bsdf_twins_harness_validates() {
-    let module = naga::front::wgsl::parse_str(SHADER)
-        .unwrap_or_else(|e| panic!("{}", e.emit_to_string(SHADER)));
-    naga::valid::Validator::new(
-        naga::valid::ValidationFlags::all(),
-        naga::valid::Capabilities::default(),
-    )
-    .validate(&module)
-    .unwrap_or_else(|e| panic!("{e:?}"));
+fn sphere_light_functions_match_their_rust_twins() {
+    use metaray::light::{light_cone, sample_sphere_light, sphere_entry, sphere_light_pdf};
+    use metaray::scene::SphereLight;
+    use metaray_gpu::layout::GpuLight;
+    let Some(ctx) = context() else { return };
+    let mut rng = SplitMix64(13);
+    // Near and far, small and large lights (a point may lie inside one).
+    let lights: Vec<SphereLight> = (0..8)
+        .map(|k| SphereLight {
+            center: unit(&mut rng) * rng.range(0.0, 20.0),
+            radius: [0.01, 0.3, 1.0, 4.0][k % 4],
+            radiance: Vec3::ONE,
+        })
+        .collect();
+    let gpu_lights: Vec<GpuLight> = lights
+        .iter()
+        .map(|l| GpuLight {
+            position: l.center.to_array(),
+            pad0: l.radius,
+            intensity: l.radiance.to_array(),
+            pad1: 0.0,
+        })
+        .collect();
+    let cases: Vec<LightCase> = (0..4000)
+        .map(|k| {
+            let light = (k % lights.len()) as u32;
+            let center = lights[light as usize].center;
+            let origin = unit(&mut rng) * rng.range(0.0, 25.0);
+            // Rays aimed near the light, so that most meet it.
+            let direction = center + unit(&mut rng) * rng.range(0.0, 5.0) - origin;
+            LightCase {
+                p: (unit(&mut rng) * rng.range(0.0, 25.0)).to_array(),
+                light,
+                origin: origin.to_array(),
+                u0: rng.next_f32(),
+                direction: direction.to_array(),
+                u1: rng.next_f32(),
+            }
+        })
+        .collect();
+    let lights_buffer = storage(&ctx, "lights", bytemuck::cast_slice(&gpu_lights));
+    let buffer = storage(&ctx, "light cases", bytemuck::cast_slice(&cases));
+    // The lights are binding 5 of group 0, as in the path shader.
+    let out = run_on_device(
+        &ctx,
+        LIGHT_SHADER,
+        "twin_light",
+        &[(5, &lights_buffer)],
+        &buffer,
+        0,
+        cases.len(),
+        LIGHT_OUTPUTS,
+    );
+    let mut misfits = Misfits(Vec::new());
+    let mut sampled = 0;
+    for (k, case) in cases.iter().enumerate() {
+        let gpu = &out[k * LIGHT_OUTPUTS..(k + 1) * LIGHT_OUTPUTS];
+        let light = &lights[case.light as usize];
+        let p = Vec3::from(case.p);
+        let ray = metaray::geometry::Ray::new(Vec3::from(case.origin), Vec3::from(case.direction));
+        // (WGSL's "none" is T_INFINITY for a distance, 0 for a cone.)
+        let entry = sphere_entry(light, &ray).unwrap_or(3.0e38);
+        let cone = light_cone(light, p).map_or(0.0, |(_, _, one_minus_cos)| one_minus_cos);
+        misfits.check(
+            k,
+            "sphere_entry, light_cone, sphere_light_pdf",
+            &[entry, cone, sphere_light_pdf(light, p)],
+            &gpu[0][..3],
+            1e-4,
+        );
+        match sample_sphere_light(light, p, (case.u0, case.u1)) {
+            Some((direction, distance, pdf)) => {
+                sampled += 1;
+                misfits.check(
+                    k,
+                    "sample_sphere_light",
+                    &[direction.x, direction.y, direction.z, pdf, distance, 1.0],
+                    &[
+                        gpu[1][0], gpu[1][1], gpu[1][2], gpu[1][3], gpu[2][0], gpu[2][1],
+                    ],
+                    1e-3,
+                );
+            }
+            None => misfits.check(k, "sample_sphere_light (none)", &[0.0], &gpu[2][1..2], 0.0),
+        }
+    }
+    println!(
+        "light twins: {} cases ({sampled} sampled), {} misfits",
+        cases.len(),
+        misfits.0.len()
+    );
+    for m in &misfits.0 {
+        println!("{m}");
+    }
+    assert!(sampled > 2000, "too few samples: {sampled}");
+    assert!(
+        misfits.0.is_empty(),
+        "{} misfits, the first: {:#?}",
+        misfits.0.len(),
+        &misfits.0[..misfits.0.len().min(8)]
+    );
+}
+
+/// The harnesses are WGSL the validator accepts (checked without a device).
+#[test]
+fn the_bsdf_and_light_twins_harnesses_validate() {
+    for source in [SHADER, LIGHT_SHADER] {
+        let module = naga::front::wgsl::parse_str(source)
+            .unwrap_or_else(|e| panic!("{}", e.emit_to_string(source)));
+        naga::valid::Validator::new(
+            naga::valid::ValidationFlags::all(),
+            naga::valid::Capabilities::default(),
+        )
+        .validate(&module)
+        .unwrap_or_else(|e| panic!("{e:?}"));
+    }
 }

@@ -33,6 +33,7 @@ pub mod geometry;
 pub mod image;
 pub mod job;
 pub mod kernel;
+pub mod light;
 pub mod model;
 pub mod particles;
 pub mod path;

@@ -20,6 +20,7 @@ const LAYERS: &[&str] = &[
     "trace",
     "image",
     "scene",
+    "light",
     "particles",
     "shade",
     "path",
