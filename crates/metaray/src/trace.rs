@@ -38,7 +38,7 @@ mod lanes;
 mod queue;
 mod reference;
 
-use active::ActiveSet;
+use active::{ActiveSet, Cubic, KernelLanes, Povray, Wendland, Wyvill};
 use counts::count_ray;
 pub use counts::{
     ray_ball_pairs, reference_ray_ball_pairs, start_counting, stop_counting, TraceCounts,
@@ -506,7 +506,8 @@ impl Window<'_> {
     }
 }
 
-struct Sweep<'a, const K: usize> {
+struct Sweep<'a, L: KernelLanes> {
+    kernel: std::marker::PhantomData<L>,
     threshold: f32,
     starts_inside: bool,
     tolerance: f32,
@@ -517,10 +518,10 @@ struct Sweep<'a, const K: usize> {
     active: &'a ActiveSet,
 }
 
-impl<const K: usize> Sweep<'_, K> {
+impl<L: KernelLanes> Sweep<'_, L> {
     #[inline]
     fn excess(&self, t: f32) -> f32 {
-        self.active.field::<K>(t) - self.threshold
+        self.active.field::<L>(t) - self.threshold
     }
 
     #[inline]
@@ -529,7 +530,7 @@ impl<const K: usize> Sweep<'_, K> {
     }
 
     fn segment_may_cross(&self, a: f32, b: f32) -> bool {
-        let bound = self.active.bound::<K>(a, b, self.starts_inside);
+        let bound = self.active.bound::<L>(a, b, self.starts_inside);
         if self.starts_inside {
             bound <= self.threshold
         } else {
@@ -622,16 +623,16 @@ fn sweep_hit(
     visits: &mut u64,
 ) -> Option<f32> {
     let sweep = match bvh.kernel {
-        Kernel::Povray => sweep_hit_with::<0>,
-        Kernel::Wyvill => sweep_hit_with::<1>,
-        Kernel::Wendland => sweep_hit_with::<2>,
-        Kernel::Cubic => sweep_hit_with::<3>,
+        Kernel::Povray => sweep_hit_with::<Povray>,
+        Kernel::Wyvill => sweep_hit_with::<Wyvill>,
+        Kernel::Wendland => sweep_hit_with::<Wendland>,
+        Kernel::Cubic => sweep_hit_with::<Cubic>,
     };
     sweep(bvh, ray, t_min, t_max, starts_inside, refine, visits)
 }
 
-/// [`sweep_hit`] for the kernel `Kernel::ALL[K]`.
-fn sweep_hit_with<const K: usize>(
+/// [`sweep_hit`] for the kernel `L`.
+fn sweep_hit_with<L: KernelLanes>(
     bvh: &Bvh,
     ray: &Ray,
     t_min: f32,
@@ -640,6 +641,7 @@ fn sweep_hit_with<const K: usize>(
     refine: Refine,
     leaf_visits: &mut u64,
 ) -> Option<f32> {
+    debug_assert_eq!(L::KERNEL, bvh.kernel, "the sweep's kernel is the tree's");
     let root = bvh.nodes.first()?;
     // A ray that misses the box of every support needs no sweep (most shadow rays of a sparse
     // scene's ground).
@@ -675,7 +677,8 @@ fn sweep_hit_with<const K: usize>(
         let mut gallop: Option<f32> = None;
         let mut gallop_failed = false;
         // The sweep's settings; each segment takes the active balls of its moment.
-        let settings = Sweep::<K> {
+        let settings = Sweep::<L> {
+            kernel: std::marker::PhantomData,
             threshold,
             starts_inside,
             tolerance,

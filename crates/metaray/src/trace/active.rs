@@ -4,7 +4,7 @@
 //! each bound over a segment, and to find the next event; in a dense fluid about 40 are active,
 //! so these loops are most of a ray's cost. Stored as blocks of four lanes per field (an
 //! array of structures of arrays), each loop runs a quarter of the iterations with one kernel
-//! evaluation for four balls ([`Lanes`]). The lanes of the last block past the set's length
+//! evaluation for four balls ([`KernelLanes`]). The lanes of the last block past the set's length
 //! hold a neutral ball: zero strength and no event.
 
 use super::RayBall;
@@ -180,15 +180,15 @@ impl ActiveSet {
         }
     }
 
-    /// The field at `t` from the active balls, for the kernel `Kernel::ALL[K]`.
+    /// The field at `t` from the active balls, for the kernel `L`.
     #[inline]
-    pub(super) fn field<const K: usize>(&self, t: f32) -> f32 {
+    pub(super) fn field<L: KernelLanes>(&self, t: f32) -> f32 {
         let t4 = Vec4::splat(t);
         let mut sum = Vec4::ZERO;
         for block in &self.blocks {
             let dt = t4 - Vec4::from_array(block.center_t);
             let q = (dt * dt + Vec4::from_array(block.miss_sq)) * Vec4::from_array(block.inv_r2);
-            sum += Vec4::from_array(block.strength) * Lanes::value::<K>(q);
+            sum += Vec4::from_array(block.strength) * L::value4(q);
         }
         sum.element_sum()
     }
@@ -196,7 +196,7 @@ impl ActiveSet {
     /// The field's bound over `[a, b]` from the active balls, as [`super::segment_bound`] computes
     /// it ball by ball: from outside the most it can be, from inside the least.
     #[inline]
-    pub(super) fn bound<const K: usize>(&self, a: f32, b: f32, starts_inside: bool) -> f32 {
+    pub(super) fn bound<L: KernelLanes>(&self, a: f32, b: f32, starts_inside: bool) -> f32 {
         let (a4, b4) = (Vec4::splat(a), Vec4::splat(b));
         let inside = BVec4A::splat(starts_inside);
         let mut sum = Vec4::ZERO;
@@ -211,44 +211,83 @@ impl ActiveSet {
             let farthest = (a4 - c).abs().max((b4 - c).abs());
             let dt = Vec4::select(towards_max, nearest, farthest);
             let q = (dt * dt + Vec4::from_array(block.miss_sq)) * Vec4::from_array(block.inv_r2);
-            sum += strength * Lanes::value::<K>(q);
+            sum += strength * L::value4(q);
         }
         sum.element_sum()
     }
 }
 
-/// Kernels evaluated on four values of `q` at once.
-pub struct Lanes;
+/// A kernel as a type, so that the sweep is compiled once per kernel with its polynomial inlined
+/// in four lanes ([`Povray`], [`Wyvill`], [`Wendland`], [`Cubic`]).
+pub trait KernelLanes: Copy {
+    /// The kernel it evaluates.
+    const KERNEL: Kernel;
+    /// `KERNEL.value` of each lane: the same polynomial, zero where `q ≥ 1`.
+    fn value4(q: Vec4) -> Vec4;
+}
 
-impl Lanes {
-    /// `Kernel::ALL[K].value` of each lane: the same polynomials, zero where `q ≥ 1`.
+/// Where `q < 1`, `value`; beyond the support, zero.
+#[inline]
+fn within_support(q: Vec4, value: Vec4) -> Vec4 {
+    Vec4::select(q.cmplt(Vec4::ONE), value, Vec4::ZERO)
+}
+
+/// [`Kernel::Povray`] in lanes.
+#[derive(Clone, Copy, Debug)]
+pub struct Povray;
+
+impl KernelLanes for Povray {
+    const KERNEL: Kernel = Kernel::Povray;
     #[inline]
-    pub fn value<const K: usize>(q: Vec4) -> Vec4 {
-        let value = match Kernel::ALL[K] {
-            Kernel::Povray => {
-                let u = Vec4::ONE - q;
-                u * u
-            }
-            Kernel::Wyvill => {
-                Vec4::ONE
-                    + q * (Vec4::splat(-22.0 / 9.0)
-                        + q * (Vec4::splat(17.0 / 9.0) - q * Vec4::splat(4.0 / 9.0)))
-            }
-            Kernel::Wendland => {
-                let x = sqrt4(q.min(Vec4::ONE));
-                let u = Vec4::ONE - x;
-                let u3 = u * u * u;
-                u3 * u * (Vec4::splat(4.0) * x + Vec4::ONE)
-            }
-            Kernel::Cubic => {
-                let x = sqrt4(q.min(Vec4::ONE));
-                let inner = Vec4::ONE - Vec4::splat(6.0) * q + Vec4::splat(6.0) * q * x;
-                let u = Vec4::ONE - x;
-                let outer = Vec4::splat(2.0) * u * u * u;
-                Vec4::select(x.cmplt(Vec4::splat(0.5)), inner, outer)
-            }
-        };
-        Vec4::select(q.cmplt(Vec4::ONE), value, Vec4::ZERO)
+    fn value4(q: Vec4) -> Vec4 {
+        let u = Vec4::ONE - q;
+        within_support(q, u * u)
+    }
+}
+
+/// [`Kernel::Wyvill`] in lanes.
+#[derive(Clone, Copy, Debug)]
+pub struct Wyvill;
+
+impl KernelLanes for Wyvill {
+    const KERNEL: Kernel = Kernel::Wyvill;
+    #[inline]
+    fn value4(q: Vec4) -> Vec4 {
+        let value = Vec4::ONE
+            + q * (Vec4::splat(-22.0 / 9.0)
+                + q * (Vec4::splat(17.0 / 9.0) - q * Vec4::splat(4.0 / 9.0)));
+        within_support(q, value)
+    }
+}
+
+/// [`Kernel::Wendland`] in lanes.
+#[derive(Clone, Copy, Debug)]
+pub struct Wendland;
+
+impl KernelLanes for Wendland {
+    const KERNEL: Kernel = Kernel::Wendland;
+    #[inline]
+    fn value4(q: Vec4) -> Vec4 {
+        let x = sqrt4(q.min(Vec4::ONE));
+        let u = Vec4::ONE - x;
+        let u3 = u * u * u;
+        within_support(q, u3 * u * (Vec4::splat(4.0) * x + Vec4::ONE))
+    }
+}
+
+/// [`Kernel::Cubic`] in lanes.
+#[derive(Clone, Copy, Debug)]
+pub struct Cubic;
+
+impl KernelLanes for Cubic {
+    const KERNEL: Kernel = Kernel::Cubic;
+    #[inline]
+    fn value4(q: Vec4) -> Vec4 {
+        let x = sqrt4(q.min(Vec4::ONE));
+        let inner = Vec4::ONE - Vec4::splat(6.0) * q + Vec4::splat(6.0) * q * x;
+        let u = Vec4::ONE - x;
+        let outer = Vec4::splat(2.0) * u * u * u;
+        within_support(q, Vec4::select(x.cmplt(Vec4::splat(0.5)), inner, outer))
     }
 }
 
@@ -260,11 +299,11 @@ mod tests {
     /// The lanes give each kernel's scalar value, over and past the support.
     #[test]
     fn lane_kernels_equal_the_scalar_kernels() {
-        fn check<const K: usize>(rng: &mut SplitMix64) {
-            let kernel = Kernel::ALL[K];
+        fn check<L: KernelLanes>(rng: &mut SplitMix64) {
+            let kernel = L::KERNEL;
             for _ in 0..5000 {
                 let q = Vec4::from_array([(); 4].map(|_| rng.range(0.0, 1.3)));
-                let lanes = Lanes::value::<K>(q);
+                let lanes = L::value4(q);
                 for j in 0..4 {
                     let scalar = kernel.value(q[j]);
                     assert!(
@@ -275,14 +314,14 @@ mod tests {
                     );
                 }
             }
-            assert_eq!(Lanes::value::<K>(Vec4::ONE), Vec4::ZERO);
-            assert_eq!(Lanes::value::<K>(Vec4::ZERO), Vec4::ONE);
+            assert_eq!(L::value4(Vec4::ONE), Vec4::ZERO);
+            assert_eq!(L::value4(Vec4::ZERO), Vec4::ONE);
         }
         let mut rng = SplitMix64(21);
-        check::<0>(&mut rng);
-        check::<1>(&mut rng);
-        check::<2>(&mut rng);
-        check::<3>(&mut rng);
+        check::<Povray>(&mut rng);
+        check::<Wyvill>(&mut rng);
+        check::<Wendland>(&mut rng);
+        check::<Cubic>(&mut rng);
     }
 
     /// Pushes and removals keep the set equal to a plain list under the same events.
@@ -335,7 +374,7 @@ mod tests {
             let expected: Vec<(f32, f32)> =
                 list.iter().map(|e| (e.0.center_t, e.0.strength)).collect();
             assert_eq!(balls, expected, "round {round}");
-            let field = set.field::<0>(t + 0.1);
+            let field = set.field::<Povray>(t + 0.1);
             let slow: f32 = list
                 .iter()
                 .map(|e| {

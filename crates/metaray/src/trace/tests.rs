@@ -25,14 +25,14 @@ fn random_active(rng: &mut SplitMix64, count: usize) -> (Vec<RayBall>, ActiveSet
 /// same balls, in every kernel.
 #[test]
 fn active_sums_match_the_ball_by_ball_field() {
-    fn check<const K: usize>(rng: &mut SplitMix64) {
-        let kernel = Kernel::ALL[K];
+    fn check<L: KernelLanes>(rng: &mut SplitMix64) {
+        let kernel = L::KERNEL;
         for count in [0usize, 1, 3, 7, 33] {
             let (balls, active) = random_active(rng, count);
             for _ in 0..50 {
                 let t = rng.range(-0.5, 4.5);
                 let slow = ray_field(kernel, &balls, t);
-                let fast = active.field::<K>(t);
+                let fast = active.field::<L>(t);
                 assert!((slow - fast).abs() <= 1e-5, "{kernel:?}: {slow} vs {fast}");
                 let (a, b) = (t, t + rng.range(0.0, 1.0));
                 for starts_inside in [false, true] {
@@ -50,7 +50,7 @@ fn active_sums_match_the_ball_by_ball_field() {
                         .sum();
                     let cpu = segment_bound(kernel, balls.iter(), a, b, starts_inside);
                     assert!((bound - cpu).abs() <= 1e-6, "{kernel:?}: {bound} vs {cpu}");
-                    let lanes = active.bound::<K>(a, b, starts_inside);
+                    let lanes = active.bound::<L>(a, b, starts_inside);
                     assert!(
                         (bound - lanes).abs() <= 1e-5,
                         "{kernel:?}: {bound} vs {lanes}"
@@ -61,7 +61,8 @@ fn active_sums_match_the_ball_by_ball_field() {
                         (bound - margin, !starts_inside),
                         (bound + margin, starts_inside),
                     ] {
-                        let sweep = Sweep::<K> {
+                        let sweep = Sweep::<L> {
+                            kernel: std::marker::PhantomData,
                             threshold,
                             starts_inside,
                             tolerance: 1e-6,
@@ -77,10 +78,10 @@ fn active_sums_match_the_ball_by_ball_field() {
         }
     }
     let mut rng = SplitMix64(3);
-    check::<0>(&mut rng);
-    check::<1>(&mut rng);
-    check::<2>(&mut rng);
-    check::<3>(&mut rng);
+    check::<Povray>(&mut rng);
+    check::<Wyvill>(&mut rng);
+    check::<Wendland>(&mut rng);
+    check::<Cubic>(&mut rng);
 }
 
 /// `Sweep::segment` against its slow twin, the field sampled densely over the segment: where
@@ -88,8 +89,8 @@ fn active_sums_match_the_ball_by_ball_field() {
 /// where the dense samples cross, it must find a crossing; in every kernel, from both sides.
 #[test]
 fn segments_skipped_by_their_bound_hold_no_crossing() {
-    fn check<const K: usize>(rng: &mut SplitMix64) -> (usize, usize) {
-        let kernel = Kernel::ALL[K];
+    fn check<L: KernelLanes>(rng: &mut SplitMix64) -> (usize, usize) {
+        let kernel = L::KERNEL;
         let (mut skipped, mut crossed) = (0, 0);
         for _ in 0..400 {
             let count = 1 + (rng.next_u64() % 12) as usize;
@@ -100,7 +101,8 @@ fn segments_skipped_by_their_bound_hold_no_crossing() {
             };
             let threshold = rng.range(0.05, 1.5);
             for starts_inside in [false, true] {
-                let sweep = Sweep::<K> {
+                let sweep = Sweep::<L> {
+                    kernel: std::marker::PhantomData,
                     threshold,
                     starts_inside,
                     tolerance: 1e-6,
@@ -143,10 +145,10 @@ fn segments_skipped_by_their_bound_hold_no_crossing() {
     }
     let mut rng = SplitMix64(11);
     for (k, counts) in [
-        check::<0>(&mut rng),
-        check::<1>(&mut rng),
-        check::<2>(&mut rng),
-        check::<3>(&mut rng),
+        check::<Povray>(&mut rng),
+        check::<Wyvill>(&mut rng),
+        check::<Wendland>(&mut rng),
+        check::<Cubic>(&mut rng),
     ]
     .into_iter()
     .enumerate()
