@@ -54,7 +54,7 @@ struct FrameParams {
     view_distance: f32,
     threshold: f32,
     kernel: u32,
-    // shade.rs's EPSILON_FRACTION and trace.rs's RELATIVE_TOLERANCE, for `frame_state`.
+    // integrator/mod.rs's EPSILON_FRACTION and trace.rs's RELATIVE_TOLERANCE, for `frame_state`.
     epsilon_fraction: f32,
     relative_tolerance: f32,
     max_depth: u32,

@@ -1,4 +1,4 @@
-// The path integrator: the twin of crates/metaray/src/path.rs (every material of bsdf.wgsl,
+// The path integrator: the twin of crates/metaray/src/integrator/path.rs (every material of bsdf.wgsl,
 // point and sphere lights and environment maps with MIS, the sky or a constant environment,
 // the ground with its mirror lobe, the thin lens and the clamp). The samples are PCG hashes,
 // not the CPU's Sobol points: the two agree in mean, within the noise, not pixel by pixel.
@@ -21,7 +21,7 @@ const MATERIAL_GLASS: u32 = 1u;
 const MATERIAL_PLASTIC: u32 = 2u;
 const MATERIAL_METAL: u32 = 3u;
 
-// Russian roulette (path.rs): after ROULETTE_AFTER bounces, kept with a probability of at least
+// Russian roulette (integrator/path.rs): after ROULETTE_AFTER bounces, kept with a probability of at least
 // ROULETTE_FLOOR.
 const ROULETTE_AFTER: u32 = 3u;
 const ROULETTE_FLOOR: f32 = 0.05;

@@ -1,4 +1,4 @@
-// Whitted shading: the twin of crates/metaray/src/shade.rs. The CPU recursion becomes a loop
+// Whitted shading: the twin of crates/metaray/src/integrator/whitted.rs. The CPU recursion becomes a loop
 // over a small stack of pending rays, each carrying the weight it contributes to the pixel.
 
 // With transparency a bounce can spawn two rays; a depth-first stack then holds at most

@@ -3,7 +3,7 @@
 use metaray::{Error, Result};
 use std::sync::{Arc, Mutex};
 
-/// The trace shader: the shared declarations, then the twins of trace.rs, shade.rs and render.rs.
+/// The trace shader: the shared declarations, then the twins of trace.rs, integrator/whitted.rs and render.rs.
 pub const TRACE_SHADER: &str = concat!(
     include_str!("../shaders/common.wgsl"),
     include_str!("../shaders/trace.wgsl"),

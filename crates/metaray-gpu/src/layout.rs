@@ -72,7 +72,7 @@ pub struct FrameParams {
     pub threshold: f32,
     /// `Kernel as u32`.
     pub kernel: u32,
-    /// `metaray::shade::EPSILON_FRACTION`, for a tree built on the device.
+    /// `metaray::integrator::EPSILON_FRACTION`, for a tree built on the device.
     pub epsilon_fraction: f32,
     /// `metaray::trace::RELATIVE_TOLERANCE`, for a tree built on the device.
     pub relative_tolerance: f32,
@@ -218,7 +218,7 @@ pub struct TreeState {
     pub radix_depth: u32,
     /// Padding.
     pub pad0: u32,
-    /// Offset of secondary ray origins ([`metaray::shade::shading_epsilon`]).
+    /// Offset of secondary ray origins ([`metaray::integrator::shading_epsilon`]).
     pub epsilon: f32,
     /// Root tolerance (`RELATIVE_TOLERANCE` of the scene diagonal).
     pub tolerance: f32,
@@ -236,7 +236,7 @@ impl TreeState {
             node_count: bvh.nodes.len() as u32,
             radix_depth: 0,
             pad0: 0,
-            epsilon: metaray::shade::shading_epsilon(scene, bvh),
+            epsilon: metaray::integrator::shading_epsilon(scene, bvh),
             tolerance: bvh.scene_scale() * metaray::trace::RELATIVE_TOLERANCE,
             camera_inside: metaray::trace::is_inside(bvh, scene.camera.position) as u32,
             pad1: 0,
@@ -286,7 +286,7 @@ impl FrameParams {
             view_distance: (scene.camera.look_at - scene.camera.position).length(),
             threshold,
             kernel: kernel as u32,
-            epsilon_fraction: metaray::shade::EPSILON_FRACTION,
+            epsilon_fraction: metaray::integrator::EPSILON_FRACTION,
             relative_tolerance: metaray::trace::RELATIVE_TOLERANCE,
             max_depth: settings.max_depth,
             output_mode: settings.aov.is_some() as u32,

@@ -204,8 +204,14 @@ fn shared_constants_match_wgsl() {
         ("MATERIAL_GLASS", MaterialKind::Glass as u32 as f64),
         ("MATERIAL_PLASTIC", MaterialKind::Plastic as u32 as f64),
         ("MATERIAL_METAL", MaterialKind::Metal as u32 as f64),
-        ("ROULETTE_AFTER", metaray::path::ROULETTE_AFTER as f64),
-        ("ROULETTE_FLOOR", metaray::path::ROULETTE_FLOOR as f64),
+        (
+            "ROULETTE_AFTER",
+            metaray::integrator::path::ROULETTE_AFTER as f64,
+        ),
+        (
+            "ROULETTE_FLOOR",
+            metaray::integrator::path::ROULETTE_FLOOR as f64,
+        ),
         ("SMOOTH_ALPHA", metaray::bsdf::SMOOTH_ALPHA as f64),
         ("BACKGROUND_SKY", BACKGROUND_SKY as f64),
         ("BACKGROUND_CONSTANT", BACKGROUND_CONSTANT as f64),

@@ -3,9 +3,10 @@
 use crate::bvh::Bvh;
 use crate::error::Result;
 use crate::frame::{Aov, Frame, FrameImage, RenderSettings};
-use crate::path::{ambient_occlusion, first_albedo, path_radiance, Sampler};
+use crate::integrator::aov::{ambient_occlusion, first_albedo};
+use crate::integrator::path::{path_radiance, Sampler};
+use crate::integrator::{whitted::radiance, ShadeContext};
 use crate::scene::{Integrator, Scene};
-use crate::shade::{radiance, ShadeContext};
 use crate::trace::{closest_hit, is_inside, surface_sample};
 use glam::Vec3;
 use rayon::prelude::*;

@@ -210,11 +210,11 @@ impl Background {
 /// How a frame's light is simulated.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum Integrator {
-    /// Whitted ray tracing ([`crate::shade`]): point lights, hard shadows, mirrors, refraction;
+    /// Whitted ray tracing ([`crate::integrator::whitted`]): point lights, hard shadows, mirrors, refraction;
     /// the paper's look.
     #[default]
     Whitted,
-    /// Path tracing ([`crate::path`]): light from the environment and between surfaces, with
+    /// Path tracing ([`crate::integrator::path`]): light from the environment and between surfaces, with
     /// next-event estimation from the lights; its samples come from `seed`.
     Path {
         /// Seed of the sample sequence.

@@ -119,7 +119,7 @@ fn a_point_light_gives_lamberts_law() {
     // The pixel at the image's centre sees the sphere's point on the +z axis.
     let frame = scene.camera.frame(W, H);
     let (x, y) = (W / 2, H / 2);
-    let mut sampler = metaray::path::Sampler::new(x, y, 0, 0);
+    let mut sampler = metaray::integrator::path::Sampler::new(x, y, 0, 0);
     let (dx, dy) = sampler.next_2d();
     let ray = frame.ray(x as f32 + dx, y as f32 + dy);
     // The ray meets the sphere of the surface radius about the centre.
@@ -235,14 +235,14 @@ fn absorbing_glass_along_a_diameter_follows_beer_and_fresnel() {
     let mut scene = scene(vec![white(Vec3::ZERO, r)], 1.0, 0);
     glass(&mut scene, ior, sigma);
     let bvh = scene.build_bvh(&BuildParams::fast()).unwrap();
-    let ctx = metaray::shade::ShadeContext::new(&scene, &bvh, 64);
+    let ctx = metaray::integrator::ShadeContext::new(&scene, &bvh, 64);
     let ray = metaray::geometry::Ray::new(Vec3::new(0.0, 0.0, 10.0), Vec3::NEG_Z);
     let samples = 16_384;
     let mut sum = Vec3::ZERO;
     let mut rays = 0;
     for s in 0..samples {
-        let mut sampler = metaray::path::Sampler::new(0, 0, s, 11);
-        sum += metaray::path::path_radiance(&ctx, &ray, false, &mut sampler, &mut rays);
+        let mut sampler = metaray::integrator::path::Sampler::new(0, 0, s, 11);
+        sum += metaray::integrator::path::path_radiance(&ctx, &ray, false, &mut sampler, &mut rays);
     }
     let mean = sum / samples as f32;
     let f0 = ((ior - 1.0) / (ior + 1.0)).powi(2);

@@ -18,13 +18,13 @@
 //!
 //! Samples are Owen-scrambled Sobol points (`sobol_burley`), seeded per pixel from the pixel and
 //! the scene's `seed`: an image depends on the seed alone, not on the thread count or the order
-//! of rows. The Whitted tracer's shading ([`crate::shade`]) is the default and the paper's look.
+//! of rows. The Whitted tracer's shading ([`super::whitted`]) is the default and the paper's look.
 
+use super::{ground_hit, ShadeContext};
 use crate::bsdf::Bsdf;
 use crate::geometry::Ray;
 use crate::light::{nearest_sphere_light, sample_sphere_light, sphere_entry, sphere_light_pdf};
 use crate::scene::{Background, MaterialKind};
-use crate::shade::{ground_hit, ShadeContext};
 use crate::trace::{any_hit, closest_hit, surface_sample};
 use glam::Vec3;
 /// Bounces after which Russian roulette may end a path.
@@ -95,7 +95,7 @@ fn mix(mut v: u32) -> u32 {
 }
 
 /// What a ray of the path meets first.
-enum PathHit {
+pub(super) enum PathHit {
     /// The metaballs' surface at this distance.
     Blob(f32),
     /// The ground at this distance.
@@ -106,7 +106,7 @@ enum PathHit {
 
 /// The nearest blob, ground or sphere light along `ray`. Unlike Whitted's, a ray inside the
 /// blobs meets the ground too (water on a floor that cuts its supports).
-fn path_hit(ctx: &ShadeContext, ray: &Ray, starts_inside: bool) -> Option<PathHit> {
+pub(super) fn path_hit(ctx: &ShadeContext, ray: &Ray, starts_inside: bool) -> Option<PathHit> {
     let scene = ctx.scene;
     let ground = scene.ground.as_ref().and_then(|g| ground_hit(g, ray, 0.0));
     let light = nearest_sphere_light(&scene.sphere_lights, ray, f32::INFINITY);
@@ -318,107 +318,6 @@ pub fn path_radiance(
     radiance
 }
 
-/// The first surface a ray meets.
-struct SurfacePoint {
-    /// Where.
-    point: Vec3,
-    /// The normal on the ray's side.
-    normal: Vec3,
-    /// Whether that side is inside the blobs.
-    inside: bool,
-    /// The blobs' colour there; `None` on the ground.
-    blob_color: Option<Vec3>,
-}
-
-/// What a ray of the AOVs meets first.
-enum FirstHit {
-    /// A blob or the ground.
-    Surface(SurfacePoint),
-    /// A sphere light.
-    Light,
-    /// Nothing: the ray leaves the scene.
-    Miss,
-}
-
-/// The first surface along `ray`, or the light it meets, or nothing.
-fn first_surface(ctx: &ShadeContext, ray: &Ray, starts_inside: bool) -> FirstHit {
-    match path_hit(ctx, ray, starts_inside) {
-        None => FirstHit::Miss,
-        Some(PathHit::Light(..)) => FirstHit::Light,
-        Some(PathHit::Blob(t)) => {
-            let point = ray.at(t);
-            let sample = surface_sample(ctx.bvh, point);
-            let outward = (-sample.gradient).try_normalize().unwrap_or(-ray.direction);
-            let inside = outward.dot(ray.direction) > 0.0;
-            FirstHit::Surface(SurfacePoint {
-                point,
-                normal: if inside { -outward } else { outward },
-                inside,
-                blob_color: Some(sample.color),
-            })
-        }
-        Some(PathHit::Ground(t)) => {
-            let point = ray.at(t);
-            let ground = ctx
-                .scene
-                .ground
-                .as_ref()
-                .expect("a ground hit implies a ground");
-            FirstHit::Surface(SurfacePoint {
-                point,
-                normal: ground.normal_towards(ray.origin),
-                inside: starts_inside,
-                blob_color: None,
-            })
-        }
-    }
-}
-
-/// Ambient occlusion along `ray` (the `ao` buffer): 1 when a cosine-weighted direction from
-/// its first hit meets nothing within `distance`, else 0; 1 where it misses or meets a light.
-pub fn ambient_occlusion(
-    ctx: &ShadeContext,
-    ray: &Ray,
-    camera_inside: bool,
-    distance: f32,
-    sampler: &mut Sampler,
-    rays: &mut u64,
-) -> f32 {
-    *rays += 1;
-    let FirstHit::Surface(surface) = first_surface(ctx, ray, camera_inside) else {
-        return 1.0;
-    };
-    let (u, v) = sampler.next_2d();
-    let direction = crate::bsdf::cosine_direction(surface.normal, u, v);
-    f32::from(u8::from(unoccluded(
-        ctx,
-        surface.point + surface.normal * ctx.epsilon,
-        direction,
-        distance,
-        surface.inside,
-        rays,
-    )))
-}
-
-/// The albedo of `ray`'s first hit (the `albedo` buffer): the balls' colour (white for glass,
-/// whose colour is its absorption's), the ground's checker; black where it misses or meets a
-/// light.
-pub fn first_albedo(ctx: &ShadeContext, ray: &Ray, camera_inside: bool, rays: &mut u64) -> Vec3 {
-    *rays += 1;
-    match first_surface(ctx, ray, camera_inside) {
-        FirstHit::Miss | FirstHit::Light => Vec3::ZERO,
-        FirstHit::Surface(surface) => match surface.blob_color {
-            Some(_) if ctx.scene.material.kind == MaterialKind::Glass => Vec3::ONE,
-            Some(color) => color,
-            None => ctx
-                .scene
-                .ground
-                .as_ref()
-                .map_or(Vec3::ZERO, |g| g.color_at(surface.point)),
-        },
-    }
-}
-
 /// Light a path found after `bounces` scattering events, clamped by the scene's
 /// [`crate::scene::Scene::indirect_clamp`] from the second on.
 fn clamped(scene: &crate::scene::Scene, found: Vec3, bounces: u32) -> Vec3 {
@@ -446,7 +345,7 @@ fn roulette(throughput: &mut Vec3, eta_scale: f32, bounces: u32, sampler: &mut S
 /// Whether `origin` (just off a surface, inside the blobs when `inside`) sees along unit
 /// `direction` as far as `distance`: no ground, no blob surface (from inside: no exit) and no
 /// other sphere light before it.
-fn unoccluded(
+pub(super) fn unoccluded(
     ctx: &ShadeContext,
     origin: Vec3,
     direction: Vec3,
