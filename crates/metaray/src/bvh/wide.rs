@@ -355,13 +355,14 @@ fn collapse_into(nodes: &[BvhNode], index: u32, wide: &mut Vec<WideNode>) -> u32
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::bvh::{build, BuildParams};
     use crate::kernel::Kernel;
     use crate::random::SplitMix64;
 
-    fn random_balls(rng: &mut SplitMix64, n: usize) -> Vec<Ball> {
+    /// `n` seeded spheres in a 6-unit cube, supports 0.05 to 0.6 (the lanes' tests share them).
+    pub(crate) fn random_balls(rng: &mut SplitMix64, n: usize) -> Vec<Ball> {
         (0..n)
             .map(|_| {
                 let c = Vec3::new(

@@ -117,23 +117,11 @@ impl Lanes4 {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::bvh::wide::tests::random_balls;
     use crate::geometry::Ray;
     use crate::model::Ellipsoid;
     use crate::random::SplitMix64;
     use glam::Vec3;
-
-    fn random_balls(rng: &mut SplitMix64, n: usize) -> Vec<Ball> {
-        (0..n)
-            .map(|_| {
-                let c = Vec3::new(
-                    rng.range(-3.0, 3.0),
-                    rng.range(-3.0, 3.0),
-                    rng.range(-3.0, 3.0),
-                );
-                Ball::new(c, rng.range(0.05, 0.6), 1.0)
-            })
-            .collect()
-    }
 
     /// Four ellipsoids' lanes give `Ellipsoid::along`'s numbers to the bit.
     #[test]
