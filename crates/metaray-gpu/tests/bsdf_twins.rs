@@ -12,7 +12,9 @@ use metaray::bsdf::{self, Bsdf};
 use metaray::environment::{direction_to_uv, uv_to_direction, EnvironmentMap};
 use metaray::random::SplitMix64;
 use metaray_gpu::{AdapterChoice, GpuContext};
-use wgpu::util::DeviceExt;
+
+mod common;
+use common::storage;
 
 const SHADER: &str = concat!(
     include_str!("../shaders/bsdf.wgsl"),
@@ -134,8 +136,8 @@ fn bsdf_cases(seed: u64, count: usize) -> Vec<BsdfCase> {
 }
 
 /// Runs `entry_point` of `shader` with `group0` (the environment or lights buffer at its
-/// binding, or nothing) and the cases at `case_binding` of group 1; returns `outputs` vec4s a
-/// case.
+/// binding, or nothing) and the cases at `case_binding` of group 1 (the output at binding 1);
+/// returns `outputs` vec4s a case.
 #[expect(
     clippy::too_many_arguments,
     reason = "the harness, its entry point, its bindings and the shape of its output"
@@ -150,77 +152,15 @@ fn run_on_device(
     count: usize,
     outputs: usize,
 ) -> Vec<[f32; 4]> {
-    let device = ctx.device();
-    let bytes = (count * outputs * 16) as u64;
-    let out = device.create_buffer(&wgpu::BufferDescriptor {
-        label: Some("bsdf twin out"),
-        size: bytes,
-        usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
-        mapped_at_creation: false,
-    });
-    let readback = device.create_buffer(&wgpu::BufferDescriptor {
-        label: Some("bsdf twin readback"),
-        size: bytes,
-        usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-        mapped_at_creation: false,
-    });
-    let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
-        label: Some("bsdf twins"),
-        source: wgpu::ShaderSource::Wgsl(shader.into()),
-    });
-    let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-        label: Some(entry_point),
-        layout: None,
-        module: &module,
-        entry_point: Some(entry_point),
-        compilation_options: Default::default(),
-        cache: None,
-    });
-    let group = |index: u32, entries: &[(u32, &wgpu::Buffer)]| {
-        device.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("bsdf twin group"),
-            layout: &pipeline.get_bind_group_layout(index),
-            entries: &entries
-                .iter()
-                .map(|&(binding, buffer)| wgpu::BindGroupEntry {
-                    binding,
-                    resource: buffer.as_entire_binding(),
-                })
-                .collect::<Vec<_>>(),
-        })
-    };
-    let frame_group = group(0, group0);
-    let twin_group = group(1, &[(case_binding, cases), (1, &out)]);
-    let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
-        label: Some("bsdf twins"),
-    });
-    {
-        let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
-            label: Some("bsdf twins pass"),
-            timestamp_writes: None,
-        });
-        pass.set_pipeline(&pipeline);
-        pass.set_bind_group(0, &frame_group, &[]);
-        pass.set_bind_group(1, &twin_group, &[]);
-        pass.dispatch_workgroups((count as u32).div_ceil(64), 1, 1);
-    }
-    encoder.copy_buffer_to_buffer(&out, 0, &readback, 0, bytes);
-    let submission = ctx.queue().submit([encoder.finish()]);
-    let slice = readback.slice(..);
-    metaray_gpu::animate::map_and_wait(ctx, &slice, submission).unwrap();
-    let values = bytemuck::cast_slice::<u8, [f32; 4]>(&slice.get_mapped_range().unwrap()).to_vec();
-    readback.unmap();
-    ctx.check().unwrap();
-    values
-}
-
-fn storage(ctx: &GpuContext, label: &str, contents: &[u8]) -> wgpu::Buffer {
-    ctx.device()
-        .create_buffer_init(&wgpu::util::BufferInitDescriptor {
-            label: Some(label),
-            contents,
-            usage: wgpu::BufferUsages::STORAGE,
-        })
+    common::run_entry_point(
+        ctx,
+        shader,
+        entry_point,
+        group0,
+        &[(case_binding, cases)],
+        (1, count * outputs),
+        count,
+    )
 }
 
 /// The device, or `None` (skipped) when this machine has no adapter at all.

@@ -13,7 +13,8 @@ use metaray::random::SplitMix64;
 use metaray::trace::{ray_field, refine_root, segment_bound, sweep_events, RayBall};
 use metaray_gpu::layout::FrameParams;
 use metaray_gpu::{AdapterChoice, GpuContext};
-use wgpu::util::DeviceExt;
+
+mod common;
 
 const SHADER: &str = concat!(
     include_str!("../shaders/common.wgsl"),
@@ -115,91 +116,29 @@ fn run_on_device(
     balls: &[RayBall],
     per_case: usize,
 ) -> Vec<[f32; 4]> {
-    let device = ctx.device();
     let params = FrameParams {
         threshold: THRESHOLD,
         kernel: kernel as u32,
         ..FrameParams::zeroed()
     };
-    let storage = |label: &str, contents: &[u8], usage| {
-        device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-            label: Some(label),
-            contents,
-            usage,
-        })
-    };
-    let read = wgpu::BufferUsages::STORAGE;
-    let params_buffer = storage("twin params", bytemuck::bytes_of(&params), read);
-    let cases_buffer = storage("twin cases", bytemuck::cast_slice(cases), read);
+    let params_buffer = common::storage(ctx, "twin params", bytemuck::bytes_of(&params));
+    let cases_buffer = common::storage(ctx, "twin cases", bytemuck::cast_slice(cases));
     let packed: Vec<[f32; 4]> = balls
         .iter()
         .map(|b| [b.center_t, b.miss_sq, b.inv_r2, b.strength])
         .collect();
-    let balls_buffer = storage("twin balls", bytemuck::cast_slice(&packed), read);
-    let bytes = (cases.len() * per_case * 16) as u64;
-    let out = device.create_buffer(&wgpu::BufferDescriptor {
-        label: Some("twin out"),
-        size: bytes,
-        usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
-        mapped_at_creation: false,
-    });
-    let readback = device.create_buffer(&wgpu::BufferDescriptor {
-        label: Some("twin readback"),
-        size: bytes,
-        usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-        mapped_at_creation: false,
-    });
-    let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
-        label: Some("twins"),
-        source: wgpu::ShaderSource::Wgsl(SHADER.into()),
-    });
-    let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-        label: Some(entry_point),
-        layout: None,
-        module: &module,
-        entry_point: Some(entry_point),
-        compilation_options: Default::default(),
-        cache: None,
-    });
-    let group = |index: u32, buffers: &[&wgpu::Buffer]| {
-        device.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("twin group"),
-            layout: &pipeline.get_bind_group_layout(index),
-            entries: &buffers
-                .iter()
-                .enumerate()
-                .map(|(binding, buffer)| wgpu::BindGroupEntry {
-                    binding: binding as u32,
-                    resource: buffer.as_entire_binding(),
-                })
-                .collect::<Vec<_>>(),
-        })
-    };
+    let balls_buffer = common::storage(ctx, "twin balls", bytemuck::cast_slice(&packed));
     let reads_params = entry_point != "twin_sweep_events";
-    let frame_buffers = [&params_buffer];
-    let frame_group = group(0, &frame_buffers[..usize::from(reads_params)]);
-    let twin_group = group(1, &[&cases_buffer, &balls_buffer, &out]);
-    let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
-        label: Some("twins"),
-    });
-    {
-        let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
-            label: Some("twins pass"),
-            timestamp_writes: None,
-        });
-        pass.set_pipeline(&pipeline);
-        pass.set_bind_group(0, &frame_group, &[]);
-        pass.set_bind_group(1, &twin_group, &[]);
-        pass.dispatch_workgroups((cases.len() as u32).div_ceil(64), 1, 1);
-    }
-    encoder.copy_buffer_to_buffer(&out, 0, &readback, 0, bytes);
-    let submission = ctx.queue().submit([encoder.finish()]);
-    let slice = readback.slice(..);
-    metaray_gpu::animate::map_and_wait(ctx, &slice, submission).unwrap();
-    let values = bytemuck::cast_slice::<u8, [f32; 4]>(&slice.get_mapped_range().unwrap()).to_vec();
-    readback.unmap();
-    ctx.check().unwrap();
-    values
+    let frame_buffers = [(0, &params_buffer)];
+    common::run_entry_point(
+        ctx,
+        SHADER,
+        entry_point,
+        &frame_buffers[..usize::from(reads_params)],
+        &[(0, &cases_buffer), (1, &balls_buffer)],
+        (2, cases.len() * per_case),
+        cases.len(),
+    )
 }
 
 /// The device, or `None` (skipped) when this machine has no adapter at all.
