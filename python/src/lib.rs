@@ -685,6 +685,7 @@ fn write_image(
         height: h as u32,
         image,
         rays: 0,
+        counts: Default::default(),
         trace_ms: 0.0,
         layers: None,
     };

@@ -187,11 +187,11 @@ fn counted_frame(
     scene: &Scene,
     bvh: &Bvh,
     settings: &RenderSettings,
-) -> Result<(u64, metaray::trace::TraceCounts), Failure> {
-    metaray::trace::start_counting();
-    let frame = CpuBackend.render_frame(scene, bvh, settings, &|_| {});
-    let counts = metaray::trace::stop_counting();
-    Ok((frame?.rays, counts))
+) -> Result<(u64, metaray::counts::TraceCounts), Failure> {
+    let frame = metaray::counts::with_pair_counting(true, || {
+        CpuBackend.render_frame(scene, bvh, settings, &|_| {})
+    })?;
+    Ok((frame.rays, frame.counts))
 }
 
 /// Peak resident memory of this process so far (VmHWM), in bytes.
@@ -311,7 +311,7 @@ fn anisotropy_table(workloads: &[Workload], repeats: usize) -> Result<(), Failur
         }
         let (bvh, ellipsoids, aniso_bvh) = last.expect("at least one run");
         // Pairs, pairs per ray and leaf visits per ray.
-        let work = |(rays, counts): (u64, metaray::trace::TraceCounts)| {
+        let work = |(rays, counts): (u64, metaray::counts::TraceCounts)| {
             let rays = rays.max(1) as f64;
             (
                 counts.ray_ball_pairs as f64,
@@ -339,7 +339,6 @@ fn anisotropy_table(workloads: &[Workload], repeats: usize) -> Result<(), Failur
 /// The path integrator on workloads: pixel samples per second and rays per second, with the
 /// Whitted frame of the same scene and size beside it.
 fn path_table(workloads: &[Workload]) -> Result<(), Failure> {
-    use metaray::scene::Integrator;
     let whitted = RenderSettings::new(320, 240);
     let path = RenderSettings {
         spp: 4,
@@ -355,7 +354,7 @@ fn path_table(workloads: &[Workload]) -> Result<(), Failure> {
         let bvh = build_demo(&scene)?;
         let w = CpuBackend.render_frame(&scene, &bvh, &whitted, &|_| {})?;
         let mut traced = scene.clone();
-        traced.integrator = Integrator::Path { seed: 0 };
+        traced.integrator = metaray::integrator::path::INTEGRATOR.seeded(0);
         if let Some(ground) = traced.ground.as_mut() {
             ground.mirror = 0.0;
         }

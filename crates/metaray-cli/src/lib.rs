@@ -477,11 +477,8 @@ fn render(args: RenderArgs) -> Result<(), Failure> {
         many,
         announce,
     );
-    if stats {
-        metaray::trace::start_counting();
-    }
-    let result = backend.render_frames(&job, &mut sink);
-    let counts = stats.then(metaray::trace::stop_counting);
+    let result =
+        metaray::counts::with_pair_counting(stats, || backend.render_frames(&job, &mut sink));
     // Frames already handed over are written even when a later one failed.
     let written = sink.finish();
     bar.finish_and_clear();
@@ -502,13 +499,15 @@ fn render(args: RenderArgs) -> Result<(), Failure> {
     };
     let written = written?;
     if !many {
-        let stats = report.last_bvh.clone().unwrap_or_default();
-        let counted = counts.map_or(String::new(), |c| {
+        let counted = if stats {
             format!(
                 " leaf_visits={} ray_ball_pairs={}",
-                c.leaf_visits, c.ray_ball_pairs
+                report.counts.leaf_visits, report.counts.ray_ball_pairs
             )
-        });
+        } else {
+            String::new()
+        };
+        let stats = report.last_bvh.clone().unwrap_or_default();
         eprintln!(
             "summary: balls={} nodes={} depth={} build={} build_ms={:.2} trace_ms={:.2} rays={} mrays_per_s={:.3}{counted}",
             stats.balls,

@@ -52,13 +52,14 @@ pub struct GpuContext {
     pub(crate) info: wgpu::AdapterInfo,
     pub(crate) limits: wgpu::Limits,
     pub(crate) trace_layout: wgpu::BindGroupLayout,
-    pub(crate) trace_pipeline: wgpu::ComputePipeline,
     /// `frame_state` of the trace shader: the tree state of a tree built on the device.
     pub(crate) frame_state_pipeline: wgpu::ComputePipeline,
     pub(crate) animate_layout: wgpu::BindGroupLayout,
     pub(crate) animate_pipeline: wgpu::ComputePipeline,
-    /// `path_pixels`, compiled on first use.
-    path_pipeline: std::sync::OnceLock<wgpu::ComputePipeline>,
+    /// The entry points of [`crate::integrators::DEVICE_INTEGRATORS`], each compiled on its
+    /// first frame.
+    integrator_pipelines:
+        [std::sync::OnceLock<wgpu::ComputePipeline>; crate::integrators::DEVICE_INTEGRATORS.len()],
     errors: Arc<Mutex<Vec<String>>>,
     lost: Arc<Mutex<Option<String>>>,
 }
@@ -209,13 +210,6 @@ impl GpuContext {
                 storage(10, true),
             ],
         });
-        let trace_pipeline = compute_pipeline(
-            &device,
-            "metaray trace",
-            TRACE_SHADER,
-            "render_pixels",
-            &trace_layout,
-        );
         let frame_state_pipeline = compute_pipeline(
             &device,
             "metaray frame state",
@@ -246,25 +240,25 @@ impl GpuContext {
             info,
             limits,
             trace_layout,
-            trace_pipeline,
             frame_state_pipeline,
             animate_layout,
             animate_pipeline,
-            path_pipeline: std::sync::OnceLock::new(),
+            integrator_pipelines: Default::default(),
             errors,
             lost,
         })
     }
 
-    /// The path integrator's pipeline, compiled on its first call (validation errors surface
-    /// through the frame's error scope like any other).
-    pub(crate) fn path_pipeline(&self) -> &wgpu::ComputePipeline {
-        self.path_pipeline.get_or_init(|| {
+    /// The pipeline of [`crate::integrators::DEVICE_INTEGRATORS`]`[index]`, compiled on its
+    /// first call (validation errors surface through the frame's error scope like any other).
+    pub(crate) fn integrator_pipeline(&self, index: usize) -> &wgpu::ComputePipeline {
+        self.integrator_pipelines[index].get_or_init(|| {
+            let twin = &crate::integrators::DEVICE_INTEGRATORS[index];
             compute_pipeline(
                 &self.device,
-                "metaray path",
-                PATH_SHADER,
-                "path_pixels",
+                &format!("metaray {}", twin.name),
+                twin.shader,
+                twin.entry_point,
                 &self.trace_layout,
             )
         })

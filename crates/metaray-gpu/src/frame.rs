@@ -137,8 +137,9 @@ pub struct FrameBuffers {
     /// Per band, the sample ranges dispatched one after another: (first, count).
     sample_ranges: Vec<(u32, u32)>,
     settings: RenderSettings,
-    /// The uploaded frame is path-traced (`path_pixels`) rather than Whitted-shaded.
-    path: bool,
+    /// The pipeline that traces the uploaded frame
+    /// ([`crate::integrators::pixel_pipeline`]).
+    pixel_pipeline: usize,
     output_bytes: u64,
     loop_iterations: std::cell::Cell<u32>,
 }
@@ -201,7 +202,7 @@ impl FrameBuffers {
             bands: Vec::new(),
             sample_ranges: Vec::new(),
             settings: RenderSettings::new(1, 1),
-            path: false,
+            pixel_pipeline: 0,
             output_bytes: 0,
             loop_iterations: std::cell::Cell::new(0),
         }
@@ -343,8 +344,7 @@ impl FrameBuffers {
         }
         queue.write_buffer(&self.params, 0, &params);
         self.settings = *settings;
-        self.path = matches!(scene.integrator, metaray::scene::Integrator::Path { .. })
-            && settings.aov.is_none();
+        self.pixel_pipeline = crate::integrators::pixel_pipeline(scene.integrator, settings.aov);
         self.output_bytes = output_bytes;
         Ok(replaced)
     }
@@ -423,11 +423,7 @@ impl FrameBuffers {
                 pass.set_bind_group(0, bind_group, &[0]);
                 pass.dispatch_workgroups(1, 1, 1);
             }
-            pass.set_pipeline(if self.path {
-                ctx.path_pipeline()
-            } else {
-                &ctx.trace_pipeline
-            });
+            pass.set_pipeline(ctx.integrator_pipeline(self.pixel_pipeline));
             for band in range.clone() {
                 let (_, rows) = self.bands[band];
                 for r in 0..self.sample_ranges.len() {
@@ -592,6 +588,7 @@ fn frame_from_pixels(settings: &RenderSettings, pixels: &[[f32; 4]]) -> Frame {
         height: settings.height,
         image,
         rays,
+        counts: Default::default(),
         trace_ms: 0.0,
         layers: None,
     }

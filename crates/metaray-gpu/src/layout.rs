@@ -305,10 +305,7 @@ impl FrameParams {
             loop_budget: u32::MAX,
             focus_distance: scene.focus_distance(),
             absorption: material.absorption.to_array(),
-            path_seed: match scene.integrator {
-                metaray::scene::Integrator::Path { seed } => seed,
-                metaray::scene::Integrator::Whitted => 0,
-            },
+            path_seed: scene.integrator.seed,
             path_material: material.kind as u32,
             path_alpha: material.alpha(),
             path_clamp: scene.indirect_clamp.unwrap_or(0.0),

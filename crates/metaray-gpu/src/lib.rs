@@ -26,6 +26,7 @@ pub mod animate;
 pub mod build;
 pub mod context;
 pub mod frame;
+pub mod integrators;
 pub mod layout;
 pub mod morton;
 pub mod pipeline;
@@ -211,16 +212,22 @@ impl GpuBackend {
     }
 
     /// What the WGSL tracer cannot render yet is refused as a device failure, so that
-    /// `--backend auto` traces it on the CPU: environment maps under Whitted shading, the ao
-    /// and albedo buffers.
+    /// `--backend auto` traces it on the CPU: an integrator without a twin, an environment map
+    /// under a twin that does not shade one ([`integrators::DeviceIntegrator`]), the ao and
+    /// albedo buffers.
     fn check_integrator(&self, scene: &Scene, settings: &RenderSettings) -> Result<()> {
         use metaray::frame::Aov;
-        let path = matches!(scene.integrator, metaray::scene::Integrator::Path { .. });
         let map = matches!(scene.background, metaray::scene::Background::Map(_));
-        let unsupported = if map && !path {
-            "environment maps under Whitted shading are shaded"
+        let twin = integrators::device_integrator(scene.integrator);
+        let unsupported = if twin.is_none() {
+            format!("the {} integrator runs", scene.integrator.name())
+        } else if map && twin.is_some_and(|(_, twin)| !twin.environment_map) {
+            format!(
+                "environment maps under the {} integrator are shaded",
+                scene.integrator.name()
+            )
         } else if matches!(settings.aov, Some(Aov::Ao | Aov::Albedo)) {
-            "the ao and albedo buffers are rendered"
+            "the ao and albedo buffers are rendered".to_string()
         } else {
             return Ok(());
         };
@@ -375,7 +382,8 @@ impl Backend for GpuBackend {
             Source::Demo(demo)
                 if job.frames.len() > 1
                     && !job.exr_layers
-                    && job.look.integrator == metaray::scene::Integrator::Whitted =>
+                    && integrators::device_integrator(job.look.integrator)
+                        .is_some_and(|(_, twin)| twin.device_stages) =>
             {
                 if self.device_build {
                     run_frames_with(job, sink, || DeviceStages::new(self, job, demo))

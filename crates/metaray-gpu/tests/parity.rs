@@ -495,11 +495,11 @@ struct PathCase {
 /// tiles' own sampling noise: returns the means' relative difference and the worst tile in
 /// noise units.
 fn path_parity(gpu: &GpuBackend, case: PathCase) -> (f32, f32) {
-    use metaray::scene::{Background, Integrator, SphereLight};
+    use metaray::scene::{Background, SphereLight};
     let mut rng = SplitMix64(21);
     let balls = random_balls(&mut rng, 12, 6.0, 1.5, 2.5, 0.0);
     let mut scene = scene_of(balls, Kernel::Povray);
-    scene.integrator = Integrator::Path { seed: 3 };
+    scene.integrator = metaray::integrator::path::INTEGRATOR.seeded(3);
     scene.material.kind = case.kind;
     scene.material.roughness = case.roughness;
     scene.material.ior = case.kind.default_ior();

@@ -412,14 +412,11 @@ impl App {
         }
     }
 
-    /// True when a still view accumulates samples: under the path integrator, interactively
+    /// True when a still view accumulates samples: under an integrator of random samples (path),
+    /// interactively
     /// (a script or a recording takes each frame's final picture as `metaray render` makes it).
     fn accumulates(&self) -> bool {
-        matches!(
-            self.job.look.integrator,
-            metaray::scene::Integrator::Path { .. }
-        ) && self.recording.is_none()
-            && !self.playing
+        self.job.look.integrator.spec().random_samples && self.recording.is_none() && !self.playing
     }
 
     /// The picture to show for `rendered`, with its RGBA: under accumulation, the mean of the

@@ -9,7 +9,7 @@ use metaray::frame::{Frame, FrameImage};
 use metaray::job::{JobFrame, RenderJob, Source};
 use metaray::kernel::Kernel;
 use metaray::model::BallSet;
-use metaray::scene::{Ground, Integrator, Scene};
+use metaray::scene::{Ground, Scene};
 use std::collections::HashMap;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::{channel, Receiver, Sender};
@@ -441,12 +441,15 @@ impl RenderState {
         }
         let built = self.bvh.as_ref().expect("built above");
         let mut scene = self.scene(request, &built.bvh);
-        if let (Stage::Refine(pass), Integrator::Path { seed }) = (request.stage, scene.integrator)
-        {
-            // Another seed: independent samples of the same estimator, so the mean converges.
-            scene.integrator = Integrator::Path {
-                seed: seed.wrapping_add(pass.wrapping_mul(0x9E37_79B9)),
-            };
+        if let Stage::Refine(pass) = request.stage {
+            if scene.integrator.spec().random_samples {
+                // Another seed: independent samples of the same estimator, so the mean
+                // converges.
+                let seed = scene.integrator.seed;
+                scene.integrator = scene
+                    .integrator
+                    .with_seed(seed.wrapping_add(pass.wrapping_mul(0x9E37_79B9)));
+            }
         }
         let mut settings = self.job.settings;
         settings.width = request.width.max(1);

@@ -259,6 +259,8 @@ pub struct JobReport {
     pub stages: StageTimes,
     /// Rays traced over all frames.
     pub rays: u64,
+    /// What the CPU's tracer did over all frames ([`crate::frame::Frame::counts`]).
+    pub counts: crate::counts::TraceCounts,
     /// Whether the stages overlapped (GPU pipeline).
     pub pipelined: bool,
     /// Whether motion, build and trace all ran on the device (nothing but the image came back).
@@ -442,6 +444,7 @@ fn deliver(
     report: &mut JobReport,
 ) -> Result<()> {
     report.rays += frame.rays;
+    report.counts += frame.counts;
     let t = Instant::now();
     sink.frame(number, frame)?;
     report.stages.output_ms += ms_since(t);

@@ -129,6 +129,9 @@ pub struct Frame {
     pub image: FrameImage,
     /// Rays traced (primary, secondary and shadow).
     pub rays: u64,
+    /// What the CPU's tracer did for it, merged from its rows' threads ([`crate::counts`]); zero
+    /// from a device.
+    pub counts: crate::counts::TraceCounts,
     /// Milliseconds spent tracing.
     pub trace_ms: f64,
     /// The passes of the same frame for OpenEXR output, in the order of [`EXR_LAYERS`] (see

@@ -26,6 +26,7 @@ pub mod backend;
 pub mod bsdf;
 pub mod bvh;
 pub mod camera;
+pub mod counts;
 pub mod environment;
 pub mod error;
 pub mod frame;

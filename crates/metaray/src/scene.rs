@@ -54,7 +54,7 @@ pub struct Material {
     pub roughness: f32,
 }
 
-/// How the balls scatter under [`Integrator::Path`] (Whitted shading uses the numbers of
+/// How the balls scatter under the path integrator (Whitted shading uses the numbers of
 /// [`Material`] instead).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum MaterialKind {
@@ -180,7 +180,7 @@ pub enum Background {
     },
     /// One color everywhere.
     Constant(Vec3),
-    /// An equirectangular image, y up (under [`Integrator::Path`] it is sampled by its
+    /// An equirectangular image, y up (under the path integrator it is sampled by its
     /// luminance).
     Map(std::sync::Arc<crate::environment::EnvironmentMap>),
 }
@@ -207,41 +207,16 @@ impl Background {
     }
 }
 
-/// How a frame's light is simulated.
+/// Which integrator renders the scene, and the seed of its samples: an entry of the
+/// registry, [`crate::integrator::INTEGRATORS`], which also gives its name, its estimator and
+/// what it renders ([`crate::integrator::IntegratorSpec`]). The default is the registry's first,
+/// Whitted ray tracing (the paper's look).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub enum Integrator {
-    /// Whitted ray tracing ([`crate::integrator::whitted`]): point lights, hard shadows, mirrors, refraction;
-    /// the paper's look.
-    #[default]
-    Whitted,
-    /// Path tracing ([`crate::integrator::path`]): light from the environment and between surfaces, with
-    /// next-event estimation from the lights; its samples come from `seed`.
-    Path {
-        /// Seed of the sample sequence.
-        seed: u32,
-    },
-}
-
-impl Integrator {
-    /// The names of the `integrator` setting, in the order of the variants.
-    pub const NAMES: [&'static str; 2] = ["whitted", "path"];
-
-    /// The integrator of a name, with `seed` for `path`.
-    pub fn from_name(name: &str, seed: u32) -> Option<Integrator> {
-        match name {
-            "whitted" => Some(Integrator::Whitted),
-            "path" => Some(Integrator::Path { seed }),
-            _ => None,
-        }
-    }
-
-    /// Its name in [`Integrator::NAMES`].
-    pub fn name(self) -> &'static str {
-        match self {
-            Integrator::Whitted => Integrator::NAMES[0],
-            Integrator::Path { .. } => Integrator::NAMES[1],
-        }
-    }
+pub struct Integrator {
+    /// Its place in the registry.
+    pub(crate) index: usize,
+    /// Seed of the sample sequence (under integrators whose samples are random).
+    pub seed: u32,
 }
 
 /// A complete scene.
@@ -278,7 +253,7 @@ pub struct Scene {
     pub material: Material,
     /// Optional ground plane.
     pub ground: Option<Ground>,
-    /// What rays escaping the scene see (under [`Integrator::Path`], the environment's
+    /// What rays escaping the scene see (under the path integrator, the environment's
     /// radiance).
     pub background: Background,
     /// How light is simulated.

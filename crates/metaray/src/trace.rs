@@ -38,15 +38,12 @@ mod lanes;
 mod queue;
 mod reference;
 
+use crate::counts::{add_counts, counting_pairs, TraceCounts};
 use active::{ActiveSet, Cubic, KernelLanes, Povray, Wendland, Wyvill};
-use counts::count_ray;
-pub use counts::{
-    ray_ball_pairs, reference_ray_ball_pairs, start_counting, stop_counting, TraceCounts,
-};
+pub use counts::{ray_ball_pairs, reference_ray_ball_pairs};
 pub use events::sweep_events;
 use lanes::Lanes4;
-use queue::{add_work, Queue};
-pub use queue::{take_sweep_work, SweepWork};
+use queue::Queue;
 pub use reference::{ray_field, reference_closest_hit};
 
 /// Most secant steps per root; Illinois converges well before on smooth kernels.
@@ -92,27 +89,13 @@ pub fn closest_hit(
     t_max: f32,
     starts_inside: bool,
 ) -> Option<Hit> {
-    let mut visits = 0;
-    let t = sweep_hit(
-        bvh,
-        ray,
-        t_min,
-        t_max,
-        starts_inside,
-        Refine::Yes,
-        &mut visits,
-    );
-    count_ray(bvh, ray, t_min, t.unwrap_or(t_max), visits);
-    t.map(|t| Hit { t })
+    sweep_hit(bvh, ray, t_min, t_max, starts_inside, Refine::Yes).map(|t| Hit { t })
 }
 
 /// True when the ray (starting outside) enters the surface anywhere in `(t_min, t_max)`: the
 /// shadow-ray query, which stops at the first proven crossing.
 pub fn any_hit(bvh: &Bvh, ray: &Ray, t_min: f32, t_max: f32) -> bool {
-    let mut visits = 0;
-    let t = sweep_hit(bvh, ray, t_min, t_max, false, Refine::No, &mut visits);
-    count_ray(bvh, ray, t_min, t.unwrap_or(t_max), visits);
-    t.is_some()
+    sweep_hit(bvh, ray, t_min, t_max, false, Refine::No).is_some()
 }
 
 /// A ball as seen along one ray: its contribution at `t` is
@@ -300,60 +283,146 @@ thread_local! {
     static SWEEP: std::cell::RefCell<SweepScratch> = std::cell::RefCell::new(SweepScratch::default());
 }
 
-/// What the sweep knows of the ray: the nodes entered but not opened, the balls seen but not
-/// entered, and the active balls.
-struct Window<'a> {
+/// The tree's side of the sweep: the nodes the ray has entered but not opened, by entry, and the
+/// tests that open them and file their balls into the [`Events`].
+struct Traversal<'a> {
     bvh: &'a Bvh,
     /// The tree the sweep walks: the CPU's wide layout of `bvh`.
     wide: &'a [WideNode],
     /// The ray in four lanes, for the wide nodes' and the leaves' tests.
     lanes: RayLanes,
-    w0: f32,
+    /// Where the sweep starts.
+    start: f32,
     /// Where the sweep ends.
-    w1: f32,
-    /// The sweep's position: every event before it has been applied.
-    position: f32,
+    end: f32,
     nodes: &'a mut Queue<Slot>,
-    pending: &'a mut Queue<Chord>,
-    active: &'a mut ActiveSet,
-    leaf_visits: u64,
-    work: SweepWork,
+    /// Its work: node queue steps and leaf visits.
+    counts: TraceCounts,
 }
 
-impl Window<'_> {
+/// The balls the sweep has seen, by where the ray meets them: those not yet entered (pending,
+/// by entry) and those whose supports hold the position (active).
+struct Events<'a> {
+    /// The sweep's position: every event before it has been applied.
+    position: f32,
+    /// Where the sweep ends.
+    end: f32,
+    pending: &'a mut Queue<Chord>,
+    active: &'a mut ActiveSet,
+    /// Its work: pending queue steps, balls filed, active reads.
+    counts: TraceCounts,
+}
+
+impl Events<'_> {
     /// The next event: the nearest pending entry, center or exit.
     #[inline]
-    fn next_event(&mut self) -> f32 {
+    fn next_event(&self) -> f32 {
         let t = self.pending.nearest().map_or(f32::INFINITY, |p| p.0);
         t.min(self.active.next_event())
     }
 
+    /// Whether a chord reaches past the position and into the sweep.
+    #[inline]
+    fn holds_chord(&self, enter: f32, exit: f32) -> bool {
+        exit > self.position && enter < self.end
+    }
+
+    /// Files a ball whose chord the sweep holds: active when the position is inside it, else
+    /// pending until its entry; `event_t` is lowered to its next event.
+    #[inline]
+    fn file_chord(&mut self, enter: f32, exit: f32, ball: RayBall, event_t: &mut f32) {
+        self.counts.balls_filed += 1;
+        if enter <= self.position {
+            let next = first_event(&ball, self.position, exit);
+            *event_t = event_t.min(next);
+            self.active.push(ball, exit, next);
+        } else {
+            self.counts.queue_steps += self.pending.push(enter, Chord { enter, exit, ball });
+            *event_t = event_t.min(enter);
+        }
+    }
+
+    /// Files the balls that `lanes` says the ray crosses, with their strengths from
+    /// `strength`: nothing when a chord lies outside the sweep or behind the position.
+    #[inline]
+    fn file_crossed(&mut self, strength: impl Fn(usize) -> f32, lanes: &Lanes4, event_t: &mut f32) {
+        let mut crossed = lanes.crossed;
+        while crossed != 0 {
+            let j = crossed.trailing_zeros() as usize;
+            crossed &= crossed - 1;
+            let (center_t, miss_sq, inv_r2, half_chord) = lanes.along(j);
+            let (enter, exit) = (center_t - half_chord, center_t + half_chord);
+            if self.holds_chord(enter, exit) {
+                let ball = RayBall {
+                    center_t,
+                    miss_sq,
+                    inv_r2,
+                    strength: strength(j),
+                };
+                self.file_chord(enter, exit, ball, event_t);
+            }
+        }
+    }
+
+    /// Makes active, from the position on, the pending balls entered before `b`.
+    fn activate_pending_until(&mut self, b: f32) {
+        while self.pending.nearest().is_some_and(|p| p.0 <= b) {
+            let ((_, c), levels) = self.pending.pop().expect("checked");
+            self.counts.queue_steps += levels;
+            let next = first_event(&c.ball, self.position, c.exit);
+            self.active.push(c.ball, c.exit, next);
+        }
+    }
+
+    /// Applies the events at `t`: balls entered, centers passed, balls left.
+    fn advance_to(&mut self, t: f32) {
+        while self.pending.nearest().is_some_and(|p| p.0 <= t) {
+            let ((_, c), levels) = self.pending.pop().expect("checked");
+            self.counts.queue_steps += levels;
+            let next = first_event(&c.ball, c.enter, c.exit);
+            self.active.push(c.ball, c.exit, next);
+        }
+        self.counts.active_reads += self.active.len() as u64;
+        self.active.advance(t);
+        self.position = t;
+    }
+}
+
+impl Traversal<'_> {
     /// Opens every node the ray enters before the next event and returns that event: then every
     /// ball whose support holds it is known.
-    fn open_until_next_event(&mut self) -> f32 {
-        let event_t = self.next_event();
-        self.open_nodes(event_t, None)
+    fn open_until_next_event(&mut self, events: &mut Events) -> f32 {
+        let event_t = events.next_event();
+        self.open_nodes(events, event_t, None)
+    }
+
+    /// Makes active, from the position on, every ball whose support the ray enters before `b`:
+    /// then the active balls are all that can contribute over `[position, b]` (those whose
+    /// chords end or start inside it add zero outside them).
+    fn activate_until(&mut self, events: &mut Events, b: f32) {
+        self.open_nodes(events, f32::INFINITY, Some(b));
+        events.activate_pending_until(b);
     }
 
     /// Opens the nodes the ray enters before `event_t` (lowered as balls are filed), or before
     /// `until` when given; returns `event_t` as lowered.
-    fn open_nodes(&mut self, mut event_t: f32, until: Option<f32>) -> f32 {
+    fn open_nodes(&mut self, events: &mut Events, mut event_t: f32, until: Option<f32>) -> f32 {
         let limit = |event_t: f32| until.unwrap_or(event_t);
         while let Some((entry, slot)) = self.nodes.nearest() {
-            if entry > limit(event_t) || entry >= self.w1 {
+            if entry > limit(event_t) || entry >= self.end {
                 break;
             }
-            self.work.queue_steps += self.nodes.pop().map_or(0, |(_, levels)| levels);
+            self.counts.queue_steps += self.nodes.pop().map_or(0, |(_, levels)| levels);
             // Descend into the nearest child directly while it is due, as a depth-first
             // traversal would, instead of queueing it.
             let mut slot = slot;
             loop {
                 if slot.is_leaf() {
-                    self.open_leaf(slot, &mut event_t);
+                    self.open_leaf(events, slot, &mut event_t);
                     break;
                 }
-                match self.queue_children(slot.first, &mut event_t, until) {
-                    Some((entry, near)) if entry <= limit(event_t) && entry < self.w1 => {
+                match self.queue_children(events, slot.first, &mut event_t, until) {
+                    Some((entry, near)) if entry <= limit(event_t) && entry < self.end => {
                         slot = near
                     }
                     Some((entry, near)) => {
@@ -367,32 +436,20 @@ impl Window<'_> {
         event_t
     }
 
-    /// Makes active, from the position on, every ball whose support the ray enters before `b`:
-    /// then the active balls are all that can contribute over `[position, b]` (those whose
-    /// chords end or start inside it add zero outside them).
-    fn activate_until(&mut self, b: f32) {
-        self.open_nodes(f32::INFINITY, Some(b));
-        while self.pending.nearest().is_some_and(|p| p.0 <= b) {
-            let ((_, c), levels) = self.pending.pop().expect("checked");
-            self.work.queue_steps += levels;
-            let next = first_event(&c.ball, self.position, c.exit);
-            self.active.push(c.ball, c.exit, next);
-        }
-    }
-
     /// Tests the ray against the wide node's children at once, opens the leaves among them
     /// that are due (entered before `event_t`, or `until`), queues the others it enters but the
     /// nearest, and returns that one.
     #[inline]
     fn queue_children(
         &mut self,
+        events: &mut Events,
         index: u32,
         event_t: &mut f32,
         until: Option<f32>,
     ) -> Option<(f32, Slot)> {
         let wide = self.wide;
         let node = &wide[index as usize];
-        let (mut entered, enter) = node.entries(&self.lanes, self.w0, self.w1);
+        let (mut entered, enter) = node.entries(&self.lanes, self.start, self.end);
         let enter = enter.to_array();
         // A due leaf is opened at once rather than queued and popped: filing its balls early
         // is harmless (the pending queue orders them), and it lowers `event_t` for the rest.
@@ -400,8 +457,8 @@ impl Window<'_> {
         while leaves != 0 {
             let k = leaves.trailing_zeros() as usize;
             leaves &= leaves - 1;
-            if enter[k] <= until.unwrap_or(*event_t) && enter[k] < self.w1 {
-                self.open_leaf(node.slot(k), event_t);
+            if enter[k] <= until.unwrap_or(*event_t) && enter[k] < self.end {
+                self.open_leaf(events, node.slot(k), event_t);
                 entered &= !(1 << k);
             }
         }
@@ -426,83 +483,27 @@ impl Window<'_> {
 
     #[inline]
     fn queue(&mut self, entry: f32, slot: Slot) {
-        self.work.queue_steps += self.nodes.push(entry, slot);
+        self.counts.queue_steps += self.nodes.push(entry, slot);
     }
 
-    /// Files the leaf's balls that the ray crosses in the window: active when the sweep is
+    /// Files the leaf's balls that the ray crosses in the sweep: active when the sweep is
     /// already inside their support, pending otherwise. Spheres are tested four at a time.
-    fn open_leaf(&mut self, leaf: Slot, event_t: &mut f32) {
-        self.leaf_visits += 1;
+    fn open_leaf(&mut self, events: &mut Events, leaf: Slot, event_t: &mut f32) {
+        self.counts.leaf_visits += 1;
         let first = leaf.first as usize;
         let balls = &self.bvh.balls[first..first + leaf.count as usize];
         if self.bvh.shapes.is_empty() {
             for four in balls.chunks(4) {
                 let lanes = Lanes4::chords(four, &self.lanes);
-                self.file_crossed(|j| four[j].strength, &lanes, event_t);
+                events.file_crossed(|j| four[j].strength, &lanes, event_t);
             }
         } else {
             // The chunks alone: the balls' own memory is not read.
             for (_, n, chunk) in self.bvh.ellipsoid_lanes().leaf(first, balls.len()) {
                 let lanes = Lanes4::ellipsoid_chords(chunk, n, &self.lanes);
-                self.file_crossed(|j| chunk.strength(j), &lanes, event_t);
+                events.file_crossed(|j| chunk.strength(j), &lanes, event_t);
             }
         }
-    }
-
-    /// Files the balls that `lanes` says the ray crosses, with their strengths from
-    /// `strength`: nothing when a chord lies outside the window or behind the position.
-    #[inline]
-    fn file_crossed(&mut self, strength: impl Fn(usize) -> f32, lanes: &Lanes4, event_t: &mut f32) {
-        let mut crossed = lanes.crossed;
-        while crossed != 0 {
-            let j = crossed.trailing_zeros() as usize;
-            crossed &= crossed - 1;
-            let (center_t, miss_sq, inv_r2, half_chord) = lanes.along(j);
-            let (enter, exit) = (center_t - half_chord, center_t + half_chord);
-            if self.holds_chord(enter, exit) {
-                let ball = RayBall {
-                    center_t,
-                    miss_sq,
-                    inv_r2,
-                    strength: strength(j),
-                };
-                self.file_chord(enter, exit, ball, event_t);
-            }
-        }
-    }
-
-    /// Whether a chord reaches past the position and into the window.
-    #[inline]
-    fn holds_chord(&self, enter: f32, exit: f32) -> bool {
-        exit > self.position && enter < self.w1
-    }
-
-    /// Files a ball whose chord the window holds: active when the position is inside it, else
-    /// pending until its entry; `event_t` is lowered to its next event.
-    #[inline]
-    fn file_chord(&mut self, enter: f32, exit: f32, ball: RayBall, event_t: &mut f32) {
-        self.work.balls_filed += 1;
-        if enter <= self.position {
-            let next = first_event(&ball, self.position, exit);
-            *event_t = event_t.min(next);
-            self.active.push(ball, exit, next);
-        } else {
-            self.work.queue_steps += self.pending.push(enter, Chord { enter, exit, ball });
-            *event_t = event_t.min(enter);
-        }
-    }
-
-    /// Applies the events at `t`: balls entered, centers passed, balls left.
-    fn advance_to(&mut self, t: f32) {
-        while self.pending.nearest().is_some_and(|p| p.0 <= t) {
-            let ((_, c), levels) = self.pending.pop().expect("checked");
-            self.work.queue_steps += levels;
-            let next = first_event(&c.ball, c.enter, c.exit);
-            self.active.push(c.ball, c.exit, next);
-        }
-        self.work.active_reads += self.active.len() as u64;
-        self.active.advance(t);
-        self.position = t;
     }
 }
 
@@ -620,7 +621,6 @@ fn sweep_hit(
     t_max: f32,
     starts_inside: bool,
     refine: Refine,
-    visits: &mut u64,
 ) -> Option<f32> {
     let sweep = match bvh.kernel {
         Kernel::Povray => sweep_hit_with::<Povray>,
@@ -628,7 +628,7 @@ fn sweep_hit(
         Kernel::Wendland => sweep_hit_with::<Wendland>,
         Kernel::Cubic => sweep_hit_with::<Cubic>,
     };
-    sweep(bvh, ray, t_min, t_max, starts_inside, refine, visits)
+    sweep(bvh, ray, t_min, t_max, starts_inside, refine)
 }
 
 /// [`sweep_hit`] for the kernel `L`.
@@ -639,7 +639,6 @@ fn sweep_hit_with<L: KernelLanes>(
     t_max: f32,
     starts_inside: bool,
     refine: Refine,
-    leaf_visits: &mut u64,
 ) -> Option<f32> {
     debug_assert_eq!(L::KERNEL, bvh.kernel, "the sweep's kernel is the tree's");
     let root = bvh.nodes.first()?;
@@ -652,27 +651,30 @@ fn sweep_hit_with<L: KernelLanes>(
         scratch.nodes.clear();
         scratch.pending.clear();
         scratch.active.clear();
-        let mut window = Window {
+        let mut traversal = Traversal {
             bvh,
             wide: bvh.wide.get(&bvh.nodes),
             lanes: RayLanes::new(ray),
-            w0: t_min,
-            w1: t_max,
-            position: t_min,
+            start: t_min,
+            end: t_max,
             nodes: &mut scratch.nodes,
-            pending: &mut scratch.pending,
-            active: &mut scratch.active,
-            leaf_visits: 0,
-            work: SweepWork {
-                rays: 1,
-                ..SweepWork::default()
+            counts: TraceCounts {
+                sweeps: 1,
+                ..TraceCounts::default()
             },
         };
-        window.queue(root_entry, Slot::ROOT);
+        let mut events = Events {
+            position: t_min,
+            end: t_max,
+            pending: &mut scratch.pending,
+            active: &mut scratch.active,
+            counts: TraceCounts::default(),
+        };
+        traversal.queue(root_entry, Slot::ROOT);
         // The balls whose supports hold t_min are known once the nodes before the first event
         // are open.
-        let mut event_t = window.open_until_next_event();
-        let mut previous = (!window.active.is_empty()).then_some(LastEvent::unsampled(t_min));
+        let mut event_t = traversal.open_until_next_event(&mut events);
+        let mut previous = (!events.active.is_empty()).then_some(LastEvent::unsampled(t_min));
         // The length a galloping step tries next, and whether the last try failed.
         let mut gallop: Option<f32> = None;
         let mut gallop_failed = false;
@@ -688,9 +690,9 @@ fn sweep_hit_with<L: KernelLanes>(
             active: &ActiveSet::EMPTY,
         };
         let found = loop {
-            let at_end = event_t >= window.w1;
+            let at_end = event_t >= t_max;
             if at_end {
-                event_t = window.w1;
+                event_t = t_max;
             }
             if event_t == f32::INFINITY {
                 break None;
@@ -700,36 +702,36 @@ fn sweep_hit_with<L: KernelLanes>(
             // O(N log N) samples of the bound rather than one per event.
             // After a failed try the next step goes event by event, so that the sweep advances
             // even where events lie closer together than the shortest reach.
-            if !window.active.is_empty() && !at_end && !gallop_failed {
+            if !events.active.is_empty() && !at_end && !gallop_failed {
                 if let Some(LastEvent { t: a, .. }) = previous {
                     let reach = *gallop.get_or_insert((event_t - a).max(tolerance));
-                    let b = (a + reach).min(window.w1);
+                    let b = (a + reach).min(t_max);
                     if b > event_t {
-                        window.activate_until(b);
+                        traversal.activate_until(&mut events, b);
                         let sweep = Sweep {
-                            active: window.active,
+                            active: events.active,
                             ..settings
                         };
-                        window.work.active_reads += window.active.len() as u64;
+                        events.counts.active_reads += events.active.len() as u64;
                         if !sweep.segment_may_cross(a, b) {
-                            window.advance_to(b);
+                            events.advance_to(b);
                             previous =
-                                (!window.active.is_empty()).then_some(LastEvent::unsampled(b));
+                                (!events.active.is_empty()).then_some(LastEvent::unsampled(b));
                             gallop = Some(2.0 * reach);
-                            event_t = window.open_until_next_event();
+                            event_t = traversal.open_until_next_event(&mut events);
                             continue;
                         }
                         gallop = Some((0.25 * reach).max(tolerance));
                         gallop_failed = true;
-                        event_t = window.open_until_next_event();
+                        event_t = traversal.open_until_next_event(&mut events);
                         continue;
                     }
                 }
             }
             gallop_failed = false;
-            if !window.active.is_empty() {
+            if !events.active.is_empty() {
                 let sweep = Sweep {
-                    active: window.active,
+                    active: events.active,
                     ..settings
                 };
                 let mut sampled = None;
@@ -748,16 +750,20 @@ fn sweep_hit_with<L: KernelLanes>(
             if at_end {
                 break None;
             }
-            window.advance_to(event_t);
-            if window.active.is_empty() {
+            events.advance_to(event_t);
+            if events.active.is_empty() {
                 previous = None;
             } else if previous.is_none() {
                 previous = Some(LastEvent::unsampled(event_t));
             }
-            event_t = window.open_until_next_event();
+            event_t = traversal.open_until_next_event(&mut events);
         };
-        *leaf_visits += window.leaf_visits;
-        add_work(window.work);
+        let mut counts = traversal.counts;
+        counts += events.counts;
+        if counting_pairs() {
+            counts.ray_ball_pairs = ray_ball_pairs(bvh, ray, t_min, found.unwrap_or(t_max));
+        }
+        add_counts(counts);
         found
     })
 }

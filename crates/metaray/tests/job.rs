@@ -523,6 +523,7 @@ impl metaray::backend::FrameStages for LoggedStages<'_> {
             height: 1,
             image: FrameImage::Shaded(vec![Vec3::ZERO]),
             rays: 1,
+            counts: Default::default(),
             trace_ms: 0.0,
             layers: None,
         })

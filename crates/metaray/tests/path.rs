@@ -11,7 +11,7 @@ use metaray::frame::{Frame, FrameImage, RenderSettings};
 use metaray::kernel::Kernel;
 use metaray::model::Ball;
 use metaray::render::CpuBackend;
-use metaray::scene::{Background, Integrator, PointLight, Scene};
+use metaray::scene::{Background, PointLight, Scene};
 
 const W: u32 = 48;
 const H: u32 = 36;
@@ -23,7 +23,7 @@ fn scene(balls: Vec<Ball>, environment: f32, seed: u32) -> Scene {
     scene.ground = None;
     scene.lights = Vec::new();
     scene.background = Background::Constant(Vec3::splat(environment));
-    scene.integrator = Integrator::Path { seed };
+    scene.integrator = metaray::integrator::path::INTEGRATOR.seeded(seed);
     scene.camera = Camera {
         position: Vec3::new(0.0, 0.0, 6.0),
         look_at: Vec3::ZERO,
@@ -239,10 +239,9 @@ fn absorbing_glass_along_a_diameter_follows_beer_and_fresnel() {
     let ray = metaray::geometry::Ray::new(Vec3::new(0.0, 0.0, 10.0), Vec3::NEG_Z);
     let samples = 16_384;
     let mut sum = Vec3::ZERO;
-    let mut rays = 0;
     for s in 0..samples {
         let mut sampler = metaray::integrator::path::Sampler::new(0, 0, s, 11);
-        sum += metaray::integrator::path::path_radiance(&ctx, &ray, false, &mut sampler, &mut rays);
+        sum += metaray::integrator::path::path_radiance(&ctx, &ray, false, &mut sampler);
     }
     let mean = sum / samples as f32;
     let f0 = ((ior - 1.0) / (ior + 1.0)).powi(2);

@@ -72,9 +72,8 @@ pub fn ambient_occlusion(
     camera_inside: bool,
     distance: f32,
     sampler: &mut Sampler,
-    rays: &mut u64,
 ) -> f32 {
-    *rays += 1;
+    crate::counts::count_ray();
     let FirstHit::Surface(surface) = first_surface(ctx, ray, camera_inside) else {
         return 1.0;
     };
@@ -86,15 +85,14 @@ pub fn ambient_occlusion(
         direction,
         distance,
         surface.inside,
-        rays,
     )))
 }
 
 /// The albedo of `ray`'s first hit (the `albedo` buffer): the balls' colour (white for glass,
 /// whose colour is its absorption's), the ground's checker; black where it misses or meets a
 /// light.
-pub fn first_albedo(ctx: &ShadeContext, ray: &Ray, camera_inside: bool, rays: &mut u64) -> Vec3 {
-    *rays += 1;
+pub fn first_albedo(ctx: &ShadeContext, ray: &Ray, camera_inside: bool) -> Vec3 {
+    crate::counts::count_ray();
     match first_surface(ctx, ray, camera_inside) {
         FirstHit::Miss | FirstHit::Light => Vec3::ZERO,
         FirstHit::Surface(surface) => match surface.blob_color {

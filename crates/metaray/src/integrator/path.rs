@@ -20,7 +20,7 @@
 //! the scene's `seed`: an image depends on the seed alone, not on the thread count or the order
 //! of rows. The Whitted tracer's shading ([`super::whitted`]) is the default and the paper's look.
 
-use super::{ground_hit, ShadeContext};
+use super::{ground_hit, CameraRays, IntegratorSpec, PixelEstimator, ShadeContext};
 use crate::bsdf::Bsdf;
 use crate::geometry::Ray;
 use crate::light::{nearest_sphere_light, sample_sphere_light, sphere_entry, sphere_light_pdf};
@@ -149,6 +149,27 @@ struct LastBounce {
     pdf: Option<f32>,
 }
 
+/// The registration of the path tracer: random samples through the lens, lit by the
+/// environment and by sphere lights too.
+pub const INTEGRATOR: IntegratorSpec = IntegratorSpec {
+    name: "path",
+    random_samples: true,
+    lit_by_environment: true,
+    sphere_lights: true,
+    material_types: true,
+    estimator: &PathTracer,
+};
+
+/// The path tracer's estimator: [`path_radiance`] along the pixel's sampled camera rays.
+pub struct PathTracer;
+
+impl PixelEstimator for PathTracer {
+    fn radiance(&self, ctx: &ShadeContext, camera: &CameraRays, pixel: (u32, u32), s: u32) -> Vec3 {
+        let (ray, mut sampler) = camera.sampled(pixel, s);
+        path_radiance(ctx, &ray, camera.inside, &mut sampler)
+    }
+}
+
 /// Radiance along `camera_ray` by path tracing (see the module's text); `rays` counts the rays
 /// traced.
 pub fn path_radiance(
@@ -156,7 +177,6 @@ pub fn path_radiance(
     camera_ray: &Ray,
     camera_inside: bool,
     sampler: &mut Sampler,
-    rays: &mut u64,
 ) -> Vec3 {
     let scene = ctx.scene;
     let material = &scene.material;
@@ -174,7 +194,7 @@ pub fn path_radiance(
     // Scattering events so far: the vertex at the end of `ray` is bounce `bounces + 1`.
     let mut bounces = 0;
     loop {
-        *rays += 1;
+        crate::counts::count_ray();
         let hit = path_hit(ctx, &ray, starts_inside);
         let t = match hit {
             Some(PathHit::Blob(t) | PathHit::Ground(t) | PathHit::Light(t, _)) => t,
@@ -286,7 +306,7 @@ pub fn path_radiance(
         }
         let origin = p + n * ctx.epsilon;
         if !bsdf.is_delta() {
-            let found = throughput * direct_light(ctx, &bsdf, p, n, wo, inside, sampler, rays);
+            let found = throughput * direct_light(ctx, &bsdf, p, n, wo, inside, sampler);
             radiance += clamped(scene, found, bounces + 1);
         }
         let u_lobe = sampler.next_1d();
@@ -351,9 +371,8 @@ pub(super) fn unoccluded(
     direction: Vec3,
     distance: f32,
     inside: bool,
-    rays: &mut u64,
 ) -> bool {
-    *rays += 1;
+    crate::counts::count_ray();
     let shadow = Ray::new(origin, direction);
     let scene = ctx.scene;
     if scene
@@ -380,10 +399,6 @@ pub(super) fn unoccluded(
 /// position, sphere lights by a direction in their cone, an environment map by a direction
 /// drawn by its luminance, the last two weighted against the BSDF's own samples. A direction
 /// through the surface (rough glass) leaves from its far side.
-#[expect(
-    clippy::too_many_arguments,
-    reason = "the vertex (point, normal, side, outgoing direction, BSDF) and the sampler and counter it draws on"
-)]
 fn direct_light(
     ctx: &ShadeContext,
     bsdf: &Bsdf,
@@ -392,17 +407,16 @@ fn direct_light(
     wo: Vec3,
     inside: bool,
     sampler: &mut Sampler,
-    rays: &mut u64,
 ) -> Vec3 {
     let scene = ctx.scene;
     let mut sum = Vec3::ZERO;
     let origin = p + n * ctx.epsilon;
     // Whether `p` sees along `wi` as far as `distance`, from the side `wi` leaves by.
-    let visible = |wi: Vec3, distance: f32, rays: &mut u64| {
+    let visible = |wi: Vec3, distance: f32| {
         if n.dot(wi) >= 0.0 {
-            unoccluded(ctx, origin, wi, distance, inside, rays)
+            unoccluded(ctx, origin, wi, distance, inside)
         } else {
-            unoccluded(ctx, p - n * ctx.epsilon, wi, distance, !inside, rays)
+            unoccluded(ctx, p - n * ctx.epsilon, wi, distance, !inside)
         }
     };
     for light in &scene.lights {
@@ -415,7 +429,7 @@ fn direct_light(
         }
         let wi = to_light / distance;
         let (f, _) = bsdf.eval(n, wo, wi);
-        if f == Vec3::ZERO || !visible(wi, distance, rays) {
+        if f == Vec3::ZERO || !visible(wi, distance) {
             continue;
         }
         sum += f * light.intensity / distance_sq;
@@ -436,7 +450,7 @@ fn direct_light(
             let far_side = Ray::new(p - n * ctx.epsilon, wi);
             distance = sphere_entry(light, &far_side).unwrap_or(distance);
         }
-        if !visible(wi, distance, rays) {
+        if !visible(wi, distance) {
             continue;
         }
         sum += f * light.radiance * (power_heuristic(pdf, bsdf_pdf) / pdf);
@@ -445,7 +459,7 @@ fn direct_light(
         let (u, v) = sampler.next_2d();
         if let Some(s) = map.sample(u, v) {
             let (f, bsdf_pdf) = bsdf.eval(n, wo, s.direction);
-            if f != Vec3::ZERO && visible(s.direction, f32::INFINITY, rays) {
+            if f != Vec3::ZERO && visible(s.direction, f32::INFINITY) {
                 sum += f * s.radiance * (power_heuristic(s.pdf, bsdf_pdf) / s.pdf);
             }
         }

@@ -1,7 +1,7 @@
 //! Whitted ray tracing: Blinn–Phong with hard shadows from point lights, mirror reflection and
 //! Fresnel-weighted refraction to a fixed depth, a checkered ground plane and a sky.
 
-use super::{ground_hit, ShadeContext};
+use super::{ground_hit, CameraRays, IntegratorSpec, PixelEstimator, ShadeContext};
 use crate::geometry::Ray;
 use crate::trace::{any_hit, closest_hit, surface_sample};
 use glam::Vec3;
@@ -73,7 +73,6 @@ fn direct_light(
     view: Vec3,
     albedo: Vec3,
     highlight: bool,
-    rays: &mut u64,
 ) -> Vec3 {
     let material = &ctx.scene.material;
     let mut color = albedo * material.ambient;
@@ -92,7 +91,7 @@ fn direct_light(
                 continue;
             }
         }
-        *rays += 1;
+        crate::counts::count_ray();
         if any_hit(ctx.bvh, &Ray::new(origin, l), 0.0, distance) {
             continue;
         }
@@ -106,6 +105,26 @@ fn direct_light(
     color
 }
 
+/// The registration of Whitted ray tracing: stratified pinhole samples, point lights only, and
+/// an environment map seen but not lighting.
+pub const INTEGRATOR: IntegratorSpec = IntegratorSpec {
+    name: "whitted",
+    random_samples: false,
+    lit_by_environment: false,
+    sphere_lights: false,
+    material_types: false,
+    estimator: &Whitted,
+};
+
+/// Whitted ray tracing's estimator: [`radiance`] along the pixel's stratified camera rays.
+pub struct Whitted;
+
+impl PixelEstimator for Whitted {
+    fn radiance(&self, ctx: &ShadeContext, camera: &CameraRays, pixel: (u32, u32), s: u32) -> Vec3 {
+        radiance(ctx, &camera.stratified(pixel, s), 0, camera.inside, 1.0)
+    }
+}
+
 /// Radiance arriving along `ray`, `depth` bounces after the primary ray, whose weight in the
 /// pixel is `weight` (1 for a camera ray; see [`ShadeContext::min_ray_weight`]).
 pub fn radiance(
@@ -114,14 +133,13 @@ pub fn radiance(
     depth: u32,
     starts_inside: bool,
     weight: f32,
-    rays: &mut u64,
 ) -> Vec3 {
-    *rays += 1;
+    crate::counts::count_ray();
     // The radiance along a secondary ray of this weight in the pixel, or none where that is
     // below the context's least.
-    let traced = |ray: &Ray, starts_inside: bool, child: f32, rays: &mut u64| {
+    let traced = |ray: &Ray, starts_inside: bool, child: f32| {
         if child >= ctx.min_ray_weight {
-            radiance(ctx, ray, depth + 1, starts_inside, child, rays)
+            radiance(ctx, ray, depth + 1, starts_inside, child)
         } else {
             Vec3::ZERO
         }
@@ -141,11 +159,11 @@ pub fn radiance(
                 .expect("a ground hit implies a ground");
             let n = ground.normal_towards(ray.origin);
             let albedo = ground.color_at(p);
-            let local = direct_light(ctx, p, n, view, albedo, false, rays);
+            let local = direct_light(ctx, p, n, view, albedo, false);
             if can_bounce && ground.mirror > 0.0 {
                 let mirrored = Ray::new(p + n * ctx.epsilon, reflect(ray.direction, n));
                 local * (1.0 - ground.mirror)
-                    + traced(&mirrored, false, weight * ground.mirror, rays) * ground.mirror
+                    + traced(&mirrored, false, weight * ground.mirror) * ground.mirror
             } else {
                 local
             }
@@ -178,13 +196,13 @@ pub fn radiance(
                         // Schlick's formula takes the cosine on the optically thinner side.
                         let f = schlick(exit_dir.dot(-n), material.ior);
                         let exit = Ray::new(p - n * ctx.epsilon, exit_dir);
-                        traced(&exit, false, weight * (1.0 - f), rays) * (1.0 - f)
-                            + traced(&inner, true, weight * f, rays) * f
+                        traced(&exit, false, weight * (1.0 - f)) * (1.0 - f)
+                            + traced(&inner, true, weight * f) * f
                     }
-                    None => traced(&inner, true, weight, rays),
+                    None => traced(&inner, true, weight),
                 };
             }
-            let local = direct_light(ctx, p, n, view, sample.color, true, rays);
+            let local = direct_light(ctx, p, n, view, sample.color, true);
             let transparent = material.transparency > 0.0 && can_bounce;
             let mirrored = can_bounce && material.mirror > 0.0;
             // The mirror ray serves both the mirror term and the Fresnel reflection: traced once.
@@ -199,7 +217,7 @@ pub fn radiance(
                 } else {
                     mirror
                 };
-                traced(&r, false, weight * share, rays)
+                traced(&r, false, weight * share)
             } else {
                 Vec3::ZERO
             };
@@ -214,12 +232,7 @@ pub fn radiance(
             let transmitted = refract(ray.direction, n, 1.0 / material.ior)
                 .map(|d| {
                     let share = (1.0 - f) * material.transparency;
-                    traced(
-                        &Ray::new(p - n * ctx.epsilon, d),
-                        true,
-                        weight * share,
-                        rays,
-                    )
+                    traced(&Ray::new(p - n * ctx.epsilon, d), true, weight * share)
                 })
                 .unwrap_or(Vec3::ZERO);
             let through = reflected * f + transmitted * (1.0 - f);

@@ -29,21 +29,11 @@ impl RenderJob {
         Ok(v.ao_distance)
     }
 
-    /// The thin lens: an aperture under the path integrator alone, a focus distance with an
-    /// aperture alone.
-    pub(super) fn resolve_lens(
-        r: &Resolver,
-        integrator: Integrator,
-    ) -> Result<crate::camera::Lens> {
+    /// The thin lens: a focus distance with an aperture alone (the aperture's integrators are
+    /// the table's).
+    pub(super) fn resolve_lens(r: &Resolver) -> Result<crate::camera::Lens> {
         let v = &r.values;
         let aperture = v.aperture.unwrap_or(0.0);
-        if aperture > 0.0 && !matches!(integrator, Integrator::Path { .. }) {
-            return Err(r.bad(
-                "aperture",
-                r.shown("aperture"),
-                "depth of field is the path integrator's (give integrator = \"path\")",
-            ));
-        }
         if aperture == 0.0 && r.is_set("focus_distance") {
             return Err(r.bad(
                 "focus_distance",
@@ -139,7 +129,7 @@ impl RenderJob {
                 "a sphere light needs a finite centre, a radius > 0 and a radiance ≥ 0",
             ));
         }
-        if !spheres.is_empty() && !matches!(integrator, Integrator::Path { .. }) {
+        if !spheres.is_empty() && !integrator.spec().sphere_lights {
             return Err(r.bad(
                 name,
                 format!("{} radius {}", spheres[0].center, spheres[0].radius),
@@ -228,27 +218,29 @@ impl RenderJob {
         let v = &r.values;
         let integrator = r
             .named("integrator", v.integrator.as_ref(), |name| {
-                Integrator::from_name(name, v.seed.unwrap_or(0))
+                Integrator::named(name, v.seed.unwrap_or(0))
             })?
             .unwrap_or_default();
-        let path = matches!(integrator, Integrator::Path { .. });
+        let material_types = integrator.spec().material_types;
         let material = r
             .named("material", v.material.as_ref(), MaterialKind::from_name)?
             .unwrap_or_default();
         let material = MaterialKind::NAMES[material as usize];
         for spec in settings::all().iter().filter(|spec| r.is_set(spec.name)) {
-            let reason = if !spec.integrators.is_empty()
-                && !spec.integrators.contains(&integrator.name())
-            {
-                spec.otherwise.replace("{integrator}", integrator.name())
-            } else if path && !spec.materials.is_empty() && !spec.materials.contains(&material) {
-                format!(
-                    "applies to {} only (the material is {material})",
-                    and_list(spec.materials)
-                )
-            } else {
-                continue;
-            };
+            let reason =
+                if !spec.integrators.is_empty() && !spec.integrators.contains(&integrator.name()) {
+                    spec.otherwise.replace("{integrator}", integrator.name())
+                } else if material_types
+                    && !spec.materials.is_empty()
+                    && !spec.materials.contains(&material)
+                {
+                    format!(
+                        "applies to {} only (the material is {material})",
+                        and_list(spec.materials)
+                    )
+                } else {
+                    continue;
+                };
             return Err(r.bad(spec.name, r.shown(spec.name), reason));
         }
         Ok(integrator)

@@ -293,12 +293,11 @@ impl RenderJob {
             scene.kernel = kernel;
         }
         scene.camera = self.camera.fixed(scene.camera);
-        let path = matches!(look.integrator, crate::scene::Integrator::Path { .. });
         if let Some((points, spheres)) = &look.lights {
             scene.lights = points.clone();
             scene.sphere_lights = spheres.clone();
-        } else if path && look.environment.is_some() {
-            // Under path an environment lights the scene; the default lights come only
+        } else if look.integrator.spec().lit_by_environment && look.environment.is_some() {
+            // An environment lights the scene (under path); the default lights come only
             // without one.
             scene.lights.clear();
         }
@@ -341,12 +340,13 @@ impl RenderJob {
                 set(&mut scene, value);
             }
         }
-        if path {
+        if look.integrator.spec().material_types {
+            // The balls and the ground scatter by their materials' types (under path): the ior
+            // is the type's unless given, and the ground is diffuse unless the settings give it
+            // a mirror (a demo's mirror floor is the Whitted look).
             if look.number("ior").is_none() {
                 scene.material.ior = scene.material.kind.default_ior();
             }
-            // Under path the ground is diffuse unless the settings give it a mirror (a demo's
-            // mirror floor is the Whitted look).
             // A roughness alone asks for a glossy floor: half of it mirrors.
             let (mirror, roughness) = match look.ground {
                 GroundChoice::Plane {

@@ -669,7 +669,7 @@ impl RenderJob {
             ball_color: v.color.filter(|_| v.color_by.is_none()),
             anisotropy: Self::resolve_anisotropy(r)?,
             integrator,
-            lens: Self::resolve_lens(r, integrator)?,
+            lens: Self::resolve_lens(r)?,
             ao_distance: Self::resolve_ao_distance(r)?,
             indirect_clamp: v.clamp,
             min_ray_weight: v.min_ray_weight,

@@ -10,7 +10,7 @@ use crate::frame::Aov;
 use crate::kernel::Kernel;
 use crate::model::BallSet;
 use crate::particles::{colormap::Colormap, FORMAT_NAMES};
-use crate::scene::{Demo, Integrator, MaterialKind, Scene};
+use crate::scene::{Demo, MaterialKind, Scene};
 use std::path::PathBuf;
 
 /// The accessor of a scene's number field, for [`Spec::scene`].
@@ -251,6 +251,7 @@ settings_table! {
     aperture: f32 {
         section: "camera", key: "aperture", flag: "--aperture", keyword: "aperture",
         value_name: "RADIUS", check: Check::Between(0.0, 1e9), default: "0",
+        integrators: &["path"], otherwise: "depth of field is the path integrator's (give integrator = \"path\")",
     }
     /// The distance to the plane in focus, along the view direction (with `aperture`)
     focus_distance: f32 {
@@ -462,7 +463,7 @@ settings_table! {
     /// not apply)
     integrator: String {
         section: "render", key: "integrator", flag: "--integrator", keyword: "integrator",
-        value_name: "NAME", kind: Kind::Choice(&Integrator::NAMES), default: "`whitted`",
+        value_name: "NAME", kind: Kind::Choice(&crate::integrator::NAMES), default: "`whitted`",
     }
     /// The most light found after two or more scattering events may add to a path sample, per
     /// channel (biased: quiets the sparkles of caustics, such as sunlight through water onto

@@ -1,4 +1,4 @@
-//! The sweep's queues (nearest first, ties in the order queued) and the count of its work.
+//! The sweep's queues: nearest first, ties in the order queued.
 
 /// An entry of the sweep's queues, packed in 8 bytes so that one integer comparison orders two
 /// entries and the heap's sifts move little: the key's bits in an order-keeping form above the
@@ -123,46 +123,6 @@ impl<T: Copy> Queue<T> {
         };
         Some(((entry.key(), self.items[entry.order()]), levels))
     }
-}
-
-/// The sweep's work, counted per thread for the tests of its cost.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub struct SweepWork {
-    /// Steps of the node and pending queues: each push or pop of a heap of n entries counts
-    /// its ⌈log2(n + 1)⌉ levels, an insertion into the short sorted list the entries it moves.
-    pub queue_steps: u64,
-    /// Balls filed: each a (ray, ball) pair read.
-    pub balls_filed: u64,
-    /// Active balls read to apply an event (one each per event) and by galloping bounds (the
-    /// nearest event of the active set is kept, not searched).
-    pub active_reads: u64,
-    /// Rays swept.
-    pub rays: u64,
-}
-
-thread_local! {
-    static WORK: std::cell::Cell<SweepWork> = const {
-        std::cell::Cell::new(SweepWork {
-            queue_steps: 0,
-            balls_filed: 0,
-            active_reads: 0,
-            rays: 0,
-        })
-    };
-}
-
-/// The sweep's work on this thread since the last call (see [`SweepWork`]).
-pub fn take_sweep_work() -> SweepWork {
-    WORK.take()
-}
-
-pub(super) fn add_work(work: SweepWork) {
-    let mut total = WORK.get();
-    total.queue_steps += work.queue_steps;
-    total.balls_filed += work.balls_filed;
-    total.active_reads += work.active_reads;
-    total.rays += work.rays;
-    WORK.set(total);
 }
 
 #[cfg(test)]
