@@ -274,7 +274,7 @@ fn workload_table(
 /// pairs and leaf visits per ray of both (counted in a frame of their own) split the ratio into
 /// more work and dearer work.
 fn anisotropy_table(workloads: &[Workload], repeats: usize) -> Result<(), Failure> {
-    use metaray::anisotropy::{anisotropic_kernels, AnisotropyParams};
+    use metaray::model::anisotropy::{anisotropic_kernels, AnisotropyParams};
     let settings = RenderSettings::new(480, 360);
     println!("## Anisotropic kernels (Yu & Turk, default parameters; 480×360 shaded, CPU backend; times the fastest of {repeats}, alternating; ratios the median of the {repeats} runs' own)");
     println!();

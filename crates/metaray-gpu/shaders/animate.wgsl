@@ -1,7 +1,7 @@
-// The demos' motion on the GPU: the twin of `swirl_ball_at` in crates/metaray/src/scene.rs.
+// The demos' motion on the GPU: the twin of `swirl_ball_at` in crates/metaray/src/scene/demo.rs.
 // Writes balls in the layout of crates/metaray/src/model.rs (Ball).
 
-// Keep in sync with crates/metaray/src/scene.rs (SwirlBall).
+// Keep in sync with crates/metaray/src/scene/demo.rs (SwirlBall).
 struct SwirlBall {
     base: vec3<f32>,
     support_radius: f32,

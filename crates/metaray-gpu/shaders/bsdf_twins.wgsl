@@ -1,7 +1,7 @@
-// Test entry points: each function of bsdf.wgsl and environment.wgsl run on given inputs, so
-// that crates/metaray-gpu/tests/bsdf_twins.rs compares each with its Rust twin in
-// crates/metaray/src/bsdf.rs and environment.rs one by one. Appended to bsdf.wgsl and
-// environment.wgsl in tests only.
+// Test entry points: each function of fresnel.wgsl, microfacet.wgsl, bsdf.wgsl and
+// environment.wgsl run on given inputs, so that crates/metaray-gpu/tests/bsdf_twins.rs compares
+// each with its Rust twin in crates/metaray/src/shading/ and light/environment.rs one by one. Appended
+// to those shaders in tests only.
 
 // The trace shader's loop counter, which environment.wgsl's searches count into.
 var<private> loop_iterations: u32;
@@ -35,9 +35,9 @@ fn flag(b: bool) -> f32 {
 
 // Per case, BSDF_TWIN_OUTPUTS vec4s:
 // 0 bsdf_eval; 1 bsdf_sample's wi and pdf; 2 its weight and flags (found + 2 delta +
-// 4 transmitted); 3 fresnel_dielectric(cos_o, eta), ggx_d(n·h), smith_g1(cos_o),
-// smith_g2(cos_o, |cos_i|); 4 ggx_visible_normal and plastic_coat_probability;
-// 5 cosine_direction and smith_lambda(cos_o); 6 schlick_conductor(color, cos_o) and
+// 4 transmitted); 3 fresnel_dielectric(cos_o, eta), ggx_d(n·h), ggx_g1(cos_o),
+// ggx_g2(cos_o, |cos_i|); 4 ggx_visible_normal and plastic_coat_probability;
+// 5 cosine_direction and ggx_lambda(cos_o); 6 schlick_conductor(color, cos_o) and
 // bsdf_is_delta; 7 plastic_base(color, eta, cos_o, |cos_i|) and ggx_reflection's pdf;
 // 8 refract_about(wo, n, eta); 9 mirror_about(wo, n), ggx_reflection's value;
 // rough_dielectric_eval is compared through bsdf_eval.
@@ -52,6 +52,7 @@ fn twin_bsdf(@builtin(global_invocation_id) id: vec3<u32>) {
     let cos_o = dot(c.n, c.wo);
     let cos_i = abs(dot(c.n, c.wi));
     let h = normalize(c.wo + c.wi);
+    let g = Ggx(c.alpha);
     let at = i * BSDF_TWIN_OUTPUTS;
     twin_out[at] = bsdf_eval(b, c.n, c.wo, c.wi);
     let s = bsdf_sample(b, c.n, c.wo, c.u_lobe, c.u0, c.u1);
@@ -59,14 +60,14 @@ fn twin_bsdf(@builtin(global_invocation_id) id: vec3<u32>) {
     twin_out[at + 2u] = vec4<f32>(s.weight, flag(s.found) + 2.0 * flag(s.delta) + 4.0 * flag(s.transmitted));
     twin_out[at + 3u] = vec4<f32>(
         fresnel_dielectric(cos_o, c.eta),
-        ggx_d(dot(c.n, h), c.alpha),
-        smith_g1(cos_o, c.alpha),
-        smith_g2(cos_o, cos_i, c.alpha),
+        ggx_d(g, dot(c.n, h)),
+        ggx_g1(g, cos_o),
+        ggx_g2(g, cos_o, cos_i),
     );
-    twin_out[at + 4u] = vec4<f32>(ggx_visible_normal(c.n, c.wo, c.alpha, c.u0, c.u1), plastic_coat_probability(c.color, c.eta, cos_o));
-    twin_out[at + 5u] = vec4<f32>(cosine_direction(c.n, c.u0, c.u1), smith_lambda(cos_o, c.alpha));
+    twin_out[at + 4u] = vec4<f32>(ggx_visible_normal(g, c.n, c.wo, c.u0, c.u1), plastic_coat_probability(c.color, c.eta, cos_o));
+    twin_out[at + 5u] = vec4<f32>(cosine_direction(c.n, c.u0, c.u1), ggx_lambda(g, cos_o));
     twin_out[at + 6u] = vec4<f32>(schlick_conductor(c.color, cos_o), flag(bsdf_is_delta(b)));
-    let reflection = ggx_reflection(c.n, c.wo, c.wi, h, c.alpha);
+    let reflection = ggx_reflection(g, c.n, c.wo, c.wi, h);
     twin_out[at + 7u] = vec4<f32>(plastic_base(c.color, c.eta, cos_o, cos_i), reflection.y);
     twin_out[at + 8u] = refract_about(c.wo, c.n, c.eta);
     twin_out[at + 9u] = vec4<f32>(mirror_about(c.wo, c.n), reflection.x);

@@ -1,4 +1,4 @@
-// The path integrator's environment map: the twin of crates/metaray/src/environment.rs
+// The path integrator's environment map: the twin of crates/metaray/src/light/environment.rs
 // (`EnvironmentMap::radiance`, `pdf` and `sample`, `direction_to_uv`, `uv_to_direction`, and
 // the distributions' `sample`). Directions are unit vectors, y up.
 

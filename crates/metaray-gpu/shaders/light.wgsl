@@ -1,5 +1,5 @@
 // Sphere lights as the path integrator meets and samples them: the twin of
-// crates/metaray/src/light.rs (compared function by function in tests/bsdf_twins.rs). A light is
+// crates/metaray/src/light/sphere.rs (compared function by function in tests/bsdf_twins.rs). A light is
 // its index in the lights buffer; a sphere light keeps its radius in `_pad0`.
 
 // The first distance > 0 at which `ray` meets sphere light `i`, or T_INFINITY.
@@ -56,7 +56,7 @@ struct SphereLightSample {
 }
 
 // A direction from `p` inside the light's cone, uniform in solid angle, its distance to the
-// light's surface and its density (`sample_sphere_light` in light.rs).
+// light's surface and its density (`sample_sphere_light` in light/sphere.rs).
 fn sample_sphere_light(i: u32, p: vec3<f32>, u0: f32, u1: f32) -> SphereLightSample {
     let light = lights[i];
     let one_minus_cos = light_cone(i, p);

@@ -1,6 +1,6 @@
 // Test entry point: the sphere-light functions of light.wgsl run on given inputs, so that
 // crates/metaray-gpu/tests/bsdf_twins.rs compares each with its Rust twin in
-// crates/metaray/src/light.rs. Appended to common.wgsl, bsdf.wgsl and light.wgsl in tests only.
+// crates/metaray/src/light/sphere.rs. Appended to common.wgsl, bsdf.wgsl and light.wgsl in tests only.
 
 // One case: a light, a point to see it from, a ray, and two uniform numbers. Keep in sync with
 // `LightCase` in tests/bsdf_twins.rs.

@@ -19,6 +19,8 @@ pub const PATH_SHADER: &str = concat!(
     include_str!("../shaders/trace.wgsl"),
     include_str!("../shaders/shade.wgsl"),
     include_str!("../shaders/render.wgsl"),
+    include_str!("../shaders/fresnel.wgsl"),
+    include_str!("../shaders/microfacet.wgsl"),
     include_str!("../shaders/bsdf.wgsl"),
     include_str!("../shaders/environment.wgsl"),
     include_str!("../shaders/light.wgsl"),

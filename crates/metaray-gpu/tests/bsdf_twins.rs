@@ -1,6 +1,6 @@
 //! The path tracer's materials, environment map and sphere lights in WGSL against their Rust
 //! twins, one function at a time: every evaluation and sampling function of `shaders/bsdf.wgsl`
-//! (twin of `metaray::bsdf`), `shaders/environment.wgsl` (twin of `metaray::environment`) and
+//! (twin of `metaray::bsdf`), `shaders/environment.wgsl` (twin of `metaray::light::environment`) and
 //! `shaders/light.wgsl` (twin of `metaray::light`) run at seeded normals, directions,
 //! roughnesses, points and uniform numbers, in every material, through the entry points of
 //! `shaders/bsdf_twins.wgsl` and `shaders/light_twins.wgsl`. Runs on whatever adapter there is (llvmpipe in
@@ -8,15 +8,19 @@
 
 use bytemuck::{Pod, Zeroable};
 use glam::Vec3;
-use metaray::bsdf::{self, Bsdf};
-use metaray::environment::{direction_to_uv, uv_to_direction, EnvironmentMap};
+use metaray::light::environment::{direction_to_uv, uv_to_direction, EnvironmentMap};
 use metaray::random::SplitMix64;
+use metaray::shading::bsdf::{self, Bsdf};
+use metaray::shading::fresnel;
+use metaray::shading::microfacet::Ggx;
 use metaray_gpu::{AdapterChoice, GpuContext};
 
 mod common;
 use common::storage;
 
 const SHADER: &str = concat!(
+    include_str!("../shaders/fresnel.wgsl"),
+    include_str!("../shaders/microfacet.wgsl"),
     include_str!("../shaders/bsdf.wgsl"),
     include_str!("../shaders/environment.wgsl"),
     include_str!("../shaders/bsdf_twins.wgsl"),
@@ -25,6 +29,8 @@ const SHADER: &str = concat!(
 /// The harness of the sphere lights: light.wgsl reads the lights buffer and rays of common.wgsl.
 const LIGHT_SHADER: &str = concat!(
     include_str!("../shaders/common.wgsl"),
+    include_str!("../shaders/fresnel.wgsl"),
+    include_str!("../shaders/microfacet.wgsl"),
     include_str!("../shaders/bsdf.wgsl"),
     include_str!("../shaders/light.wgsl"),
     include_str!("../shaders/light_twins.wgsl"),
@@ -219,6 +225,7 @@ fn bsdf_functions_match_their_rust_twins() {
         let (n, wo, wi) = (Vec3::from(case.n), Vec3::from(case.wo), Vec3::from(case.wi));
         let (cos_o, cos_i) = (n.dot(wo), n.dot(wi).abs());
         let h = (wo + wi).normalize();
+        let ggx = Ggx { alpha: case.alpha };
         // A sharp lobe's density at its peak turns the last bit of a direction into percents
         // (D ∝ 1/(α² + tan²θ)² at α = 0.0025): a sampled direction's pdf and weight there
         // agree to 10 %, its other values as closely as the broad lobes'.
@@ -248,18 +255,18 @@ fn bsdf_functions_match_their_rust_twins() {
         }
         misfits.check(
             k,
-            "fresnel_dielectric, ggx_d, smith_g1, smith_g2",
+            "fresnel_dielectric, ggx_d, ggx_g1, ggx_g2",
             &[
-                bsdf::fresnel_dielectric(cos_o, case.eta),
-                bsdf::ggx_d(n.dot(h), case.alpha),
-                bsdf::smith_g1(cos_o, case.alpha),
-                bsdf::smith_g2(cos_o, cos_i, case.alpha),
+                fresnel::fresnel_dielectric(cos_o, case.eta),
+                ggx.d(n.dot(h)),
+                ggx.g1(cos_o),
+                ggx.g2(cos_o, cos_i),
             ],
             &gpu[3],
             rel,
         );
         let color = Vec3::from(case.color);
-        let m = bsdf::ggx_visible_normal(n, wo, case.alpha, (case.u0, case.u1));
+        let m = ggx.visible_normal(n, wo, (case.u0, case.u1));
         misfits.check(
             k,
             "ggx_visible_normal, plastic_coat_probability",
@@ -275,12 +282,12 @@ fn bsdf_functions_match_their_rust_twins() {
         let c = bsdf::cosine_direction(n, case.u0, case.u1);
         misfits.check(
             k,
-            "cosine_direction, smith_lambda",
-            &[c.x, c.y, c.z, bsdf::smith_lambda(cos_o, case.alpha)],
+            "cosine_direction, ggx_lambda",
+            &[c.x, c.y, c.z, ggx.lambda(cos_o)],
             &gpu[5],
             rel,
         );
-        let s = bsdf::schlick_conductor(color, cos_o);
+        let s = fresnel::schlick_conductor(color, cos_o);
         misfits.check(
             k,
             "schlick_conductor, is_delta",
@@ -289,7 +296,7 @@ fn bsdf_functions_match_their_rust_twins() {
             rel,
         );
         let base = bsdf::plastic_base(color, case.eta, cos_o, cos_i);
-        let (value, reflection_pdf) = bsdf::ggx_reflection(n, wo, wi, h, case.alpha);
+        let (value, reflection_pdf) = ggx.reflection(n, wo, wi, h);
         misfits.check(
             k,
             "plastic_base, ggx_reflection pdf",
@@ -298,9 +305,9 @@ fn bsdf_functions_match_their_rust_twins() {
             rel,
         );
         let refracted =
-            bsdf::refract_about(wo, n, case.eta).map_or([0.0; 4], |r| [r.x, r.y, r.z, 1.0]);
+            fresnel::refract_about(wo, n, case.eta).map_or([0.0; 4], |r| [r.x, r.y, r.z, 1.0]);
         misfits.check(k, "refract_about", &refracted, &gpu[8], rel);
-        let r = bsdf::mirror_about(wo, n);
+        let r = fresnel::mirror_about(wo, n);
         misfits.check(
             k,
             "mirror_about, ggx_reflection value",
@@ -424,7 +431,7 @@ fn environment_functions_match_their_rust_twins() {
 
 #[test]
 fn sphere_light_functions_match_their_rust_twins() {
-    use metaray::light::{light_cone, sample_sphere_light, sphere_entry, sphere_light_pdf};
+    use metaray::light::sphere::{light_cone, sample_sphere_light, sphere_entry, sphere_light_pdf};
     use metaray::scene::SphereLight;
     use metaray_gpu::layout::GpuLight;
     let Some(ctx) = context() else { return };

@@ -228,7 +228,7 @@ fn backends_agree_on_rotated_ellipsoids_in_every_kernel() {
 /// rotated ellipsoids above are compared shaded).
 #[test]
 fn backends_agree_on_an_anisotropic_fluid() {
-    use metaray::anisotropy::{anisotropic_kernels, AnisotropyParams};
+    use metaray::model::anisotropy::{anisotropic_kernels, AnisotropyParams};
     let Some(gpu) = gpu() else { return };
     let (r, n) = (0.05f32, [6, 2, 6]);
     let mut rng = SplitMix64(77);
@@ -531,8 +531,12 @@ fn path_parity(gpu: &GpuBackend, case: PathCase) -> (f32, f32) {
                 }
             })
             .collect();
-        let sky =
-            metaray::environment::EnvironmentMap::new(width, height, texels, "sky.exr".as_ref());
+        let sky = metaray::light::environment::EnvironmentMap::new(
+            width,
+            height,
+            texels,
+            "sky.exr".as_ref(),
+        );
         scene.background = Background::Map(std::sync::Arc::new(sky.unwrap()));
     }
     let bounds = support_bounds(&scene.balls);

@@ -376,7 +376,9 @@ impl RenderState {
             })
         };
         let look = &request.look;
-        let threshold = look.number("threshold").unwrap_or(self.template.threshold);
+        let threshold = look
+            .number(metaray::settings::name::threshold.as_str())
+            .unwrap_or(self.template.threshold);
         let reuse = self.bvh.as_ref().is_some_and(|b| {
             b.frame == request.frame && b.kernel == look.kernel && b.threshold == threshold
         });

@@ -77,7 +77,7 @@ fn dense(c: &mut Criterion) {
 /// Yu & Turk's anisotropy pass alone (neighbour sums, eigen-decompositions, stretches) on the
 /// dense fluid, the part of the anisotropic frame that the isotropic one does not have.
 fn anisotropy(c: &mut Criterion) {
-    use metaray::anisotropy::{anisotropic_kernels, AnisotropyParams};
+    use metaray::model::anisotropy::{anisotropic_kernels, AnisotropyParams};
     let mut group = c.benchmark_group("anisotropy");
     group.sample_size(20);
     let workload = Workload::DenseFluid(20_000);

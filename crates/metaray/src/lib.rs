@@ -21,13 +21,10 @@
 
 #![warn(missing_docs)]
 
-pub mod anisotropy;
 pub mod backend;
-pub mod bsdf;
 pub mod bvh;
 pub mod camera;
 pub mod counts;
-pub mod environment;
 pub mod error;
 pub mod frame;
 pub mod geometry;
@@ -44,6 +41,7 @@ pub mod scene;
 pub mod scene_file;
 pub mod sequence;
 pub mod settings;
+pub mod shading;
 #[cfg(feature = "testing")]
 pub mod testing;
 pub mod trace;

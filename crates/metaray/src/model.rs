@@ -5,6 +5,7 @@ use crate::kernel::Kernel;
 use bytemuck::{Pod, Zeroable};
 use glam::Vec3;
 
+pub mod anisotropy;
 mod ellipsoid;
 pub use ellipsoid::{symmetric_eigen, AlongRay, Ellipsoid};
 

@@ -3,7 +3,7 @@
 //! sections and keys, and values of the wrong type, are errors naming the key and its line.
 
 use crate::error::{Error, Result};
-use crate::settings::{self, Settings};
+use crate::settings::{self, name, Name, Settings};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use toml::de::{DeTable, DeValue, ValueDeserializer};
@@ -71,13 +71,15 @@ impl SceneFile {
                     }
                 }
                 // `ground = false`: no plane; `ground = true`: the default one.
-                DeValue::Boolean(shown) if name == "ground" => {
+                DeValue::Boolean(shown) if name == settings::name::ground.as_str() => {
                     if !shown {
                         scene.values.no_ground = Some(true);
-                        scene.lines.insert("no_ground", line);
+                        scene.lines.insert(settings::name::no_ground.as_str(), line);
                     }
                 }
-                _ if settings::by_key("", name).is_some_and(|s| s.name != "no_ground") => {
+                _ if settings::by_key("", name)
+                    .is_some_and(|s| s.setting() != settings::name::no_ground) =>
+                {
                     scene.set(text, "", key, value)?;
                 }
                 _ => {
@@ -141,14 +143,14 @@ impl SceneFile {
 
     /// The checks across keys: a file or a demo, keyframes on distinct frames and finite.
     fn check(&self, text: &str) -> Result<()> {
-        let error = |name: &str, reason: String| Error::Parse {
+        let error = |name: Name, reason: String| Error::Parse {
             path: self.path.clone(),
-            line: self.lines.get(name).copied().unwrap_or(1),
+            line: self.lines.get(name.as_str()).copied().unwrap_or(1),
             reason,
         };
         if self.values.particles.is_some() && self.values.demo.is_some() {
             return Err(error(
-                "demo",
+                name::demo,
                 "[particles] takes either file or demo, not both".into(),
             ));
         }
@@ -157,7 +159,7 @@ impl SceneFile {
         frames.sort_unstable();
         if frames.windows(2).any(|w| w[0] == w[1]) {
             return Err(error(
-                "keyframes",
+                name::keyframes,
                 "two camera keyframes have the same frame".into(),
             ));
         }

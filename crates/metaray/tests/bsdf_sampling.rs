@@ -8,8 +8,8 @@
 //! continuous lobes only, and integrates to the probability of drawing one of them.
 
 use glam::Vec3;
-use metaray::bsdf::{alpha_of, Bsdf};
 use metaray::random::SplitMix64;
+use metaray::shading::bsdf::{alpha_of, Bsdf};
 use std::f64::consts::PI;
 
 const THETA_CELLS: usize = 48;

@@ -58,7 +58,10 @@ fn given_values_beat_the_scene_file_which_beats_the_defaults() {
         }),
     )
     .unwrap();
-    assert_eq!(job.look.number("threshold"), Some(0.7));
+    assert_eq!(
+        job.look.number(metaray::settings::name::threshold),
+        Some(0.7)
+    );
     assert_eq!(job.origins["threshold"], SettingOrigin::Caller);
     assert_eq!(job.look.kernel, Some(metaray::kernel::Kernel::Wyvill));
     assert_eq!(
@@ -69,9 +72,9 @@ fn given_values_beat_the_scene_file_which_beats_the_defaults() {
         }
     );
     assert_eq!(job.settings.spp, 2);
-    assert_eq!(job.look.number("mirror"), Some(0.2));
+    assert_eq!(job.look.number(metaray::settings::name::mirror), Some(0.2));
     assert!(!job.origins.contains_key("ior"));
-    assert_eq!(job.look.number("ior"), None);
+    assert_eq!(job.look.number(metaray::settings::name::ior), None);
     let scene = job.template_scene(&[]).unwrap();
     assert_eq!(scene.threshold, 0.7);
     assert_eq!(scene.material.mirror, 0.2);
@@ -429,7 +432,9 @@ fn sph_units_follow_splashsurf() {
     )
     .unwrap();
     assert_eq!(job.look.kernel, Some(Kernel::Cubic));
-    assert!((job.look.number("threshold").unwrap() - 0.6 * rest).abs() < 1e-6);
+    assert!(
+        (job.look.number(metaray::settings::name::threshold).unwrap() - 0.6 * rest).abs() < 1e-6
+    );
     match &job.source {
         Source::Balls(b) => assert_eq!(b.balls[0].support_radius, support),
         other => panic!("{other:?}"),
@@ -595,7 +600,7 @@ fn the_loop_drives_the_stages_in_order_and_overlapped_stages_one_frame_behind() 
 /// The table's documented defaults of the anisotropy settings are the values the pass uses.
 #[test]
 fn the_anisotropy_defaults_are_the_tables() {
-    use metaray::anisotropy::AnisotropyParams;
+    use metaray::model::anisotropy::AnisotropyParams;
     let documented = |name: &str| -> f32 {
         metaray::settings::spec(name)
             .unwrap_or_else(|| panic!("no setting {name}"))
@@ -610,4 +615,32 @@ fn the_anisotropy_defaults_are_the_tables() {
         used.min_neighbours as f32
     );
     assert_eq!(documented("aniso_smoothing"), used.smoothing);
+}
+
+/// Where the scene's own field is what a setting leaves when it is not given, that field is the
+/// table's documented default: for a demo and for a particle file.
+#[test]
+fn unset_scene_settings_take_the_documented_defaults() {
+    let files = Overrides {
+        particles: Some("../../examples/droplets.csv".into()),
+        ..Overrides::default()
+    };
+    for given in [Overrides::default(), files] {
+        let job = RenderJob::resolve(None, &given).unwrap();
+        let balls = [Ball::new(Vec3::ZERO, 1.0, 1.0)];
+        let mut scene = job.template_scene(&balls).unwrap();
+        let mut checked = 0;
+        for spec in metaray::settings::all() {
+            let Some(field) = spec.scene else { continue };
+            let Ok(documented) = spec.default.trim_matches('`').parse::<f32>() else {
+                continue;
+            };
+            assert_eq!(*field(&mut scene), documented, "{}", spec.name);
+            checked += 1;
+        }
+        assert!(
+            checked >= 2,
+            "only {checked} scene fields have numeric defaults"
+        );
+    }
 }

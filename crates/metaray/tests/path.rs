@@ -341,7 +341,7 @@ fn a_sphere_light_lights_a_floor_by_its_solid_angle() {
 
 /// An environment with a small, bright sun and a dim sky that grows bluer upwards: most of its
 /// light comes from a few texels, which only luminance sampling finds at low sample counts.
-fn sunny_sky() -> metaray::environment::EnvironmentMap {
+fn sunny_sky() -> metaray::light::environment::EnvironmentMap {
     let (width, height) = (64, 32);
     let texels = (0..width * height)
         .map(|k| {
@@ -353,7 +353,8 @@ fn sunny_sky() -> metaray::environment::EnvironmentMap {
             }
         })
         .collect();
-    metaray::environment::EnvironmentMap::new(width, height, texels, "sunny.exr".as_ref()).unwrap()
+    metaray::light::environment::EnvironmentMap::new(width, height, texels, "sunny.exr".as_ref())
+        .unwrap()
 }
 
 #[test]
@@ -368,7 +369,7 @@ fn an_environment_map_lights_a_floor_by_its_integral() {
         for b in 0..2 * n {
             let v = (a as f32 + 0.5) / n as f32;
             let u = (b as f32 + 0.5) / (2 * n) as f32;
-            let d = metaray::environment::uv_to_direction(u, v);
+            let d = metaray::light::environment::uv_to_direction(u, v);
             let dw = (std::f32::consts::PI / n as f32)
                 * (std::f32::consts::TAU / (2 * n) as f32)
                 * (v * std::f32::consts::PI).sin();
@@ -394,7 +395,7 @@ fn a_constant_map_is_a_furnace() {
     ];
     let mut scene = scene(balls, 0.0, 9);
     let texels = vec![Vec3::splat(0.5); 32 * 16];
-    let map = metaray::environment::EnvironmentMap::new(32, 16, texels, "grey.exr".as_ref());
+    let map = metaray::light::environment::EnvironmentMap::new(32, 16, texels, "grey.exr".as_ref());
     scene.background = Background::Map(std::sync::Arc::new(map.unwrap()));
     let pixels = render(&scene, 16, 64);
     let mean = pixels.iter().map(|p| p.x as f64).sum::<f64>() / pixels.len() as f64;
@@ -630,7 +631,8 @@ fn rough_glass_under_a_map_matches_it_under_a_constant_sky() {
     material(&mut sky, metaray::scene::MaterialKind::Glass, 0.4);
     let mut map = sky.clone();
     let texels = vec![Vec3::splat(0.5); 32 * 16];
-    let grey = metaray::environment::EnvironmentMap::new(32, 16, texels, "grey.exr".as_ref());
+    let grey =
+        metaray::light::environment::EnvironmentMap::new(32, 16, texels, "grey.exr".as_ref());
     map.background = Background::Map(std::sync::Arc::new(grey.unwrap()));
     let mean =
         |pixels: Vec<Vec3>| pixels.iter().map(|p| p.x as f64).sum::<f64>() / pixels.len() as f64;

@@ -163,6 +163,9 @@ pub struct BuildParams {
     pub memory_budget_bytes: u64,
 }
 
+/// The most balls a leaf holds by default (the `leaf_size` setting's default).
+pub const DEFAULT_MAX_LEAF_SIZE: usize = 12;
+
 impl BuildParams {
     /// Refuses a build of `balls` balls whose estimate ([`BUILD_BYTES_PER_BALL`]) exceeds the
     /// memory budget, before anything is allocated (every builder checks it).
@@ -188,7 +191,7 @@ impl BuildParams {
     /// 16 bins along the widest axis: the per-frame default.
     pub fn fast() -> BuildParams {
         BuildParams {
-            max_leaf_size: 12,
+            max_leaf_size: DEFAULT_MAX_LEAF_SIZE,
             bins: 16,
             all_axes: false,
             parallel_cutoff: 2048,

@@ -78,7 +78,7 @@ pub fn ambient_occlusion(
         return 1.0;
     };
     let (u, v) = sampler.next_2d();
-    let direction = crate::bsdf::cosine_direction(surface.normal, u, v);
+    let direction = crate::shading::bsdf::cosine_direction(surface.normal, u, v);
     f32::from(u8::from(unoccluded(
         ctx,
         surface.point + surface.normal * ctx.epsilon,

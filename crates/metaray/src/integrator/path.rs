@@ -2,7 +2,7 @@
 //! a perfect mirror or refraction adds next-event estimation from every light: point lights
 //! (radiant intensity, 1/d² falloff), sphere lights (their cone of directions, sampled
 //! uniformly) and an environment map (sampled by luminance); then it continues along a
-//! direction drawn from its BSDF ([`crate::bsdf`]). A BSDF sample that finds a sphere light or
+//! direction drawn from its BSDF ([`crate::shading::bsdf`]). A BSDF sample that finds a sphere light or
 //! the map is weighted against that light's own sample by the power heuristic (multiple
 //! importance sampling), so that neither a small bright light nor a sharp lobe is noisy.
 //! A constant or sky-gradient environment is found by BSDF samples alone: it varies too slowly
@@ -21,10 +21,12 @@
 //! of rows. The Whitted tracer's shading ([`super::whitted`]) is the default and the paper's look.
 
 use super::{ground_hit, CameraRays, IntegratorSpec, PixelEstimator, ShadeContext};
-use crate::bsdf::Bsdf;
 use crate::geometry::Ray;
-use crate::light::{nearest_sphere_light, sample_sphere_light, sphere_entry, sphere_light_pdf};
+use crate::light::sphere::{
+    nearest_sphere_light, sample_sphere_light, sphere_entry, sphere_light_pdf,
+};
 use crate::scene::{Background, MaterialKind};
+use crate::shading::bsdf::Bsdf;
 use crate::trace::{any_hit, closest_hit, surface_sample};
 use glam::Vec3;
 /// Bounces after which Russian roulette may end a path.

@@ -6,7 +6,7 @@ use super::resolve::Resolver;
 use super::RenderJob;
 use crate::error::{Error, Result};
 use crate::scene::{Background, Integrator, MaterialKind, PointLight, SphereLight};
-use crate::settings::{self, LightEntry};
+use crate::settings::{self, default, name, LightEntry, Name};
 use glam::Vec3;
 use std::path::Path;
 
@@ -19,10 +19,10 @@ impl RenderJob {
                 .extension()
                 .is_some_and(|e| e.eq_ignore_ascii_case("exr"))
         });
-        if r.is_set("ao_distance") && v.aov.as_deref() != Some("ao") && !exr {
+        if r.is_set(name::ao_distance) && v.aov.as_deref() != Some("ao") && !exr {
             return Err(r.bad(
-                "ao_distance",
-                r.shown("ao_distance"),
+                name::ao_distance,
+                r.shown(name::ao_distance),
                 "applies to the ao buffer (--aov ao) and an EXR output's AO layer",
             ));
         }
@@ -33,11 +33,11 @@ impl RenderJob {
     /// the table's).
     pub(super) fn resolve_lens(r: &Resolver) -> Result<crate::camera::Lens> {
         let v = &r.values;
-        let aperture = v.aperture.unwrap_or(0.0);
-        if aperture == 0.0 && r.is_set("focus_distance") {
+        let aperture = v.aperture.unwrap_or(default::aperture);
+        if aperture == 0.0 && r.is_set(name::focus_distance) {
             return Err(r.bad(
-                "focus_distance",
-                r.shown("focus_distance"),
+                name::focus_distance,
+                r.shown(name::focus_distance),
                 "focuses a lens: give an aperture above 0 too",
             ));
         }
@@ -73,14 +73,14 @@ impl RenderJob {
                 LightEntry::Table(t) if is_sphere(entry) => {
                     let (Some(radius), Some(radiance)) = (t.radius, t.radiance) else {
                         return Err(r.bad(
-                            "lights",
+                            name::lights,
                             Vec3::from_array(t.position),
                             "a sphere light gives both radius and radiance",
                         ));
                     };
                     if t.intensity.is_some() {
                         return Err(r.bad(
-                            "lights",
+                            name::lights,
                             Vec3::from_array(t.position),
                             "a light gives intensity (a point) or radius and radiance (a sphere), not both",
                         ));
@@ -108,15 +108,15 @@ impl RenderJob {
             !(l.position.is_finite() && l.intensity.is_finite()) || l.intensity.min_element() < 0.0
         }) {
             return Err(r.bad(
-                "lights",
+                name::lights,
                 l.position,
                 "positions and intensities must be finite, intensities ≥ 0",
             ));
         }
         let name = if flags.is_empty() {
-            "lights"
+            name::lights
         } else {
-            "sphere_lights"
+            name::sphere_lights
         };
         if let Some(l) = spheres.iter().find(|l| {
             !(l.center.is_finite() && l.radius.is_finite() && l.radiance.is_finite())
@@ -143,9 +143,9 @@ impl RenderJob {
     /// leaves the background (the sky gradient or `background`).
     pub(super) fn resolve_environment(r: &Resolver) -> Result<Option<Background>> {
         let v = &r.values;
-        let given: Vec<&str> = ["environment", "radiance", "environment_map"]
+        let given: Vec<Name> = [name::environment, name::radiance, name::environment_map]
             .into_iter()
-            .filter(|name| r.is_set(name))
+            .filter(|&name| r.is_set(name))
             .collect();
         if given.len() > 1 {
             return Err(r.bad(
@@ -158,7 +158,7 @@ impl RenderJob {
             ));
         }
         if let Some(&name) = given.first() {
-            for other in ["background", "horizon", "zenith"] {
+            for other in [name::background, name::horizon, name::zenith] {
                 if r.is_set(other) {
                     return Err(r.bad(
                         other,
@@ -172,8 +172,8 @@ impl RenderJob {
             }
         }
         // A map that cannot be read is bad input, named by its setting.
-        let map = |name: &str, path: &Path| -> Result<Option<Background>> {
-            let map = crate::environment::EnvironmentMap::read(path).map_err(|e| {
+        let map = |name: Name, path: &Path| -> Result<Option<Background>> {
+            let map = crate::light::environment::EnvironmentMap::read(path).map_err(|e| {
                 let reason = match e {
                     Error::Image { reason, .. } => reason,
                     Error::Io { source, .. } => source.to_string(),
@@ -188,14 +188,14 @@ impl RenderJob {
             let looks_numeric = numbers.iter().all(|n| n.parse::<f32>().is_ok());
             if !looks_numeric {
                 if text.is_empty() {
-                    return Err(r.bad("environment", "''", "give r,g,b or a map's file name"));
+                    return Err(r.bad(name::environment, "''", "give r,g,b or a map's file name"));
                 }
-                return map("environment", Path::new(text));
+                return map(name::environment, Path::new(text));
             }
             let c: Vec<f32> = numbers.iter().filter_map(|n| n.parse().ok()).collect();
             if c.len() != 3 || c.iter().any(|x| !x.is_finite() || *x < 0.0) {
                 return Err(r.bad(
-                    "environment",
+                    name::environment,
                     text,
                     "a radiance is three finite numbers ≥ 0",
                 ));
@@ -206,7 +206,7 @@ impl RenderJob {
             return Ok(Some(Background::Constant(Vec3::from_array(c))));
         }
         match &v.environment_map {
-            Some(path) => map("environment_map", path),
+            Some(path) => map(name::environment_map, path),
             None => Ok(None),
         }
     }
@@ -217,16 +217,19 @@ impl RenderJob {
     pub(super) fn resolve_integrator(r: &Resolver) -> Result<Integrator> {
         let v = &r.values;
         let integrator = r
-            .named("integrator", v.integrator.as_ref(), |name| {
-                Integrator::named(name, v.seed.unwrap_or(0))
+            .named(name::integrator, v.integrator.as_ref(), |name| {
+                Integrator::named(name, v.seed.unwrap_or(default::seed))
             })?
             .unwrap_or_default();
         let material_types = integrator.spec().material_types;
         let material = r
-            .named("material", v.material.as_ref(), MaterialKind::from_name)?
+            .named(name::material, v.material.as_ref(), MaterialKind::from_name)?
             .unwrap_or_default();
         let material = MaterialKind::NAMES[material as usize];
-        for spec in settings::all().iter().filter(|spec| r.is_set(spec.name)) {
+        for spec in settings::all()
+            .iter()
+            .filter(|spec| r.is_set(spec.setting()))
+        {
             let reason =
                 if !spec.integrators.is_empty() && !spec.integrators.contains(&integrator.name()) {
                     spec.otherwise.replace("{integrator}", integrator.name())
@@ -241,7 +244,7 @@ impl RenderJob {
                 } else {
                     continue;
                 };
-            return Err(r.bad(spec.name, r.shown(spec.name), reason));
+            return Err(r.bad(spec.setting(), r.shown(spec.setting()), reason));
         }
         Ok(integrator)
     }

@@ -123,11 +123,11 @@ pub struct Look {
     /// The scene's values the job sets as they are (the threshold, the material's), by setting
     /// name: each entry's [`crate::settings::Spec::scene`] (a number) or
     /// [`crate::settings::Spec::sets`] (another type) says which field.
-    pub scene_values: Vec<(&'static str, toml::Value)>,
+    pub scene_values: Vec<(crate::settings::Name, toml::Value)>,
     /// One color for every ball.
     pub ball_color: Option<[f32; 3]>,
     /// Yu & Turk's anisotropic kernels, made each frame for spherical balls.
-    pub anisotropy: Option<crate::anisotropy::AnisotropyParams>,
+    pub anisotropy: Option<crate::model::anisotropy::AnisotropyParams>,
     /// How light is simulated.
     pub integrator: crate::scene::Integrator,
     /// The thin lens (depth of field under the path integrator).
@@ -136,13 +136,13 @@ pub struct Look {
     pub ao_distance: Option<f32>,
     /// The path integrator's clamp of indirect light.
     pub indirect_clamp: Option<f32>,
-    /// The least weight of a traced whitted ray (`None`: [`crate::scene::MIN_RAY_WEIGHT`]).
-    pub min_ray_weight: Option<f32>,
+    /// The least weight of a traced whitted ray.
+    pub min_ray_weight: f32,
 }
 
 impl Look {
     /// The number the job sets for setting `name` in the scene (`None`: the source's).
-    pub fn number(&self, name: &str) -> Option<f32> {
+    pub fn number(&self, name: crate::settings::Name) -> Option<f32> {
         let (_, value) = self.scene_values.iter().find(|(n, _)| *n == name)?;
         value
             .as_float()
@@ -327,9 +327,9 @@ impl RenderJob {
         scene.lens = look.lens;
         scene.ao_distance = look.ao_distance;
         scene.indirect_clamp = look.indirect_clamp;
-        scene.min_ray_weight = look.min_ray_weight.unwrap_or(crate::scene::MIN_RAY_WEIGHT);
+        scene.min_ray_weight = look.min_ray_weight;
         for (name, value) in &look.scene_values {
-            let Some(spec) = crate::settings::spec(name) else {
+            let Some(spec) = crate::settings::spec(name.as_str()) else {
                 continue;
             };
             if let Some(field) = spec.scene {
@@ -344,7 +344,7 @@ impl RenderJob {
             // The balls and the ground scatter by their materials' types (under path): the ior
             // is the type's unless given, and the ground is diffuse unless the settings give it
             // a mirror (a demo's mirror floor is the Whitted look).
-            if look.number("ior").is_none() {
+            if look.number(crate::settings::name::ior).is_none() {
                 scene.material.ior = scene.material.kind.default_ior();
             }
             // A roughness alone asks for a glossy floor: half of it mirrors.
@@ -385,10 +385,10 @@ impl RenderJob {
             for frame in &self.frames {
                 let camera = self.camera.at(frame.camera_frame, scene.camera);
                 camera.validate().map_err(|e| Error::Setting {
-                    name: "keyframes".into(),
+                    name: crate::settings::name::keyframes.to_string(),
                     origin: self
                         .origins
-                        .get("keyframes")
+                        .get(crate::settings::name::keyframes.as_str())
                         .cloned()
                         .unwrap_or(SettingOrigin::Caller),
                     value: format!("frame {}", frame.number),
@@ -421,7 +421,7 @@ impl RenderJob {
             }
         }
         Err(first_error.unwrap_or_else(|| Error::InvalidParameter {
-            name: "frames".into(),
+            name: crate::settings::name::frames.to_string(),
             value: "none".into(),
             reason: "the job has no frames".into(),
         }))
@@ -453,7 +453,8 @@ impl RenderJob {
         self.paint_balls(&mut balls.balls);
         match &self.look.anisotropy {
             Some(params) if balls.shapes.is_empty() && !balls.balls.is_empty() => {
-                let (balls, shapes) = crate::anisotropy::anisotropic_kernels(&balls.balls, params)?;
+                let (balls, shapes) =
+                    crate::model::anisotropy::anisotropic_kernels(&balls.balls, params)?;
                 Ok(BallSet { balls, shapes })
             }
             _ => Ok(balls),

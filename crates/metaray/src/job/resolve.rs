@@ -7,6 +7,7 @@ use super::{CameraTrack, GroundChoice, JobFrame, Look, OnError, RenderJob, Sourc
 use crate::bvh::BuildParams;
 use crate::error::{Error, Result, SettingOrigin};
 use crate::frame::{Aov, RenderSettings};
+use crate::integrator::path;
 use crate::kernel::Kernel;
 use crate::model::BallSet;
 use crate::particles::input::with_memory_budget;
@@ -14,7 +15,7 @@ use crate::particles::{colormap::Colormap, format_named, BallOptions, Format};
 use crate::scene::Demo;
 use crate::scene_file::SceneFile;
 use crate::sequence::{FrameRange, InputSequence};
-use crate::settings::{self, Kind, Settings};
+use crate::settings::{self, default, name, Kind, Name, Settings};
 use glam::Vec3;
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -66,12 +67,12 @@ impl Resolver {
     fn new(file: Option<&SceneFile>, given: &Settings) -> Result<Resolver> {
         let mut from_file = file.map(|f| f.values.clone()).unwrap_or_default();
         if given.balls.is_some() || given.particles.is_some() || given.demo.is_some() {
-            from_file.clear("particles");
-            from_file.clear("demo");
+            from_file.clear(name::particles);
+            from_file.clear(name::demo);
         }
         // A ground height the caller gives brings back a plane the file turned off.
         if given.ground.is_some() {
-            from_file.clear("no_ground");
+            from_file.clear(name::no_ground);
         }
         let mut origins = BTreeMap::new();
         for name in given.names_set() {
@@ -98,7 +99,7 @@ impl Resolver {
     /// Every number against its entry's check, every color's components finite and ≥ 0.
     fn check_values(&self) -> Result<()> {
         for spec in settings::all() {
-            let Some(value) = self.values.value(spec.name) else {
+            let Some(value) = self.values.value(spec.setting()) else {
                 continue;
             };
             let number = match &value {
@@ -107,7 +108,7 @@ impl Resolver {
                 _ => None,
             };
             if let Some(problem) = number.and_then(|v| spec.check.problem(v)) {
-                return Err(self.bad(spec.name, shown_value(&value), problem));
+                return Err(self.bad(spec.setting(), shown_value(&value), problem));
             }
             let components = |v: &toml::Value| -> Vec<f64> {
                 fn walk(v: &toml::Value, out: &mut Vec<f64>) {
@@ -128,7 +129,7 @@ impl Resolver {
                     .any(|c| !(c.is_finite() && *c >= 0.0))
             {
                 return Err(self.bad(
-                    spec.name,
+                    spec.setting(),
                     shown_value(&value),
                     "color components must be finite and ≥ 0",
                 ));
@@ -137,25 +138,20 @@ impl Resolver {
         Ok(())
     }
 
-    pub(super) fn origin(&self, name: &str) -> SettingOrigin {
+    pub(super) fn origin(&self, name: Name) -> SettingOrigin {
         self.origins
-            .get(name)
+            .get(name.as_str())
             .cloned()
             .unwrap_or(SettingOrigin::Caller)
     }
 
     /// True when `name` was set (by the caller or the file).
-    pub(super) fn is_set(&self, name: &str) -> bool {
-        // A misspelt name would read as never set: every name asked about is the table's.
-        assert!(
-            settings::spec(name).is_some(),
-            "no setting is called {name}"
-        );
-        self.origins.contains_key(name)
+    pub(super) fn is_set(&self, name: Name) -> bool {
+        self.origins.contains_key(name.as_str())
     }
 
     /// How an error's reason names another setting: by its key when a scene file gave it.
-    pub(super) fn called(&self, name: &str) -> String {
+    pub(super) fn called(&self, name: Name) -> String {
         match self.origin(name) {
             SettingOrigin::SceneFile { key, .. } => key,
             SettingOrigin::Caller => name.to_string(),
@@ -163,7 +159,7 @@ impl Resolver {
     }
 
     /// The value of `name` as an error shows it (empty when unset).
-    pub(super) fn shown(&self, name: &str) -> String {
+    pub(super) fn shown(&self, name: Name) -> String {
         self.values
             .value(name)
             .as_ref()
@@ -172,12 +168,12 @@ impl Resolver {
 
     pub(super) fn bad(
         &self,
-        name: &str,
+        name: Name,
         value: impl std::fmt::Display,
         reason: impl Into<String>,
     ) -> Error {
         Error::Setting {
-            name: name.into(),
+            name: name.to_string(),
             origin: self.origin(name),
             value: value.to_string(),
             reason: reason.into(),
@@ -187,11 +183,11 @@ impl Resolver {
     /// A named value: `lookup` of the name, or an error listing the known names.
     pub(super) fn named<T>(
         &self,
-        name: &'static str,
+        name: Name,
         value: Option<&String>,
         lookup: impl Fn(&str) -> Option<T>,
     ) -> Result<Option<T>> {
-        let known = match settings::spec(name).map(|s| s.kind) {
+        let known = match settings::spec(name.as_str()).map(|s| s.kind) {
             Some(Kind::Choice(names)) => names,
             _ => &[],
         };
@@ -203,7 +199,7 @@ impl Resolver {
                         v,
                         format!(
                             "unknown {} (expected {})",
-                            name.replace('_', " "),
+                            name.as_str().replace('_', " "),
                             crate::one_of(known)
                         ),
                     )
@@ -258,14 +254,14 @@ impl RenderJob {
             .as_ref()
             .is_some_and(|p| p.as_os_str().is_empty())
         {
-            return Err(r.bad("particles", "''", "an empty file name"));
+            return Err(r.bad(name::particles, "''", "an empty file name"));
         }
-        let format = r.named("format", v.format.as_ref(), format_named)?;
-        let colormap = r.named("colormap", v.colormap.as_ref(), Colormap::from_name)?;
+        let format = r.named(name::format, v.format.as_ref(), format_named)?;
+        let colormap = r.named(name::colormap, v.colormap.as_ref(), Colormap::from_name)?;
         let range = v.range.map(|[a, b]| (a, b));
         if let Some((a, b)) = range {
             if !(a.is_finite() && b.is_finite() && a < b) {
-                return Err(r.bad("range", format!("{a},{b}"), "needs finite A < B"));
+                return Err(r.bad(name::range, format!("{a},{b}"), "needs finite A < B"));
             }
         }
         let sph = SphUnits::resolve(r)?;
@@ -279,7 +275,7 @@ impl RenderJob {
                             .contains(&radius) =>
                     {
                         return Err(r.bad(
-                            "radius",
+                            name::radius,
                             shown(radius),
                             format!(
                                 "must be from {:e} to {:e}",
@@ -298,15 +294,15 @@ impl RenderJob {
             range,
         };
 
-        let fps = v.fps.unwrap_or(24.0);
+        let fps = v.fps.unwrap_or(default::fps);
         if !(fps.is_finite() && (MIN_FPS..=MAX_FPS).contains(&fps)) {
             return Err(r.bad(
-                "fps",
+                name::fps,
                 shown(fps),
                 format!("must be a number from {MIN_FPS} to {MAX_FPS}"),
             ));
         }
-        let time = v.time.unwrap_or(0.0);
+        let time = v.time.unwrap_or(default::time);
         // Finding a file's frames reads it (a trajectory's timesteps, a stream kept for the
         // process): within the job's budget, as its frames are read later.
         let budget = v
@@ -319,16 +315,16 @@ impl RenderJob {
             frames,
             template_from,
         } = with_memory_budget(budget, || Self::resolve_frames(r, sph, fps, time, format))?;
-        if r.is_set("time") && v.frames.is_some() {
+        if r.is_set(name::time) && v.frames.is_some() {
             return Err(r.bad(
-                "time",
+                name::time,
                 time,
                 "a single frame's time; frames have theirs (n / fps)",
             ));
         }
         let (settings, build) = Self::resolve_image(r, &source)?;
         let on_error = r
-            .named("on_error", v.on_error.as_ref(), OnError::from_name)?
+            .named(name::on_error, v.on_error.as_ref(), OnError::from_name)?
             .unwrap_or(OnError::Stop);
         let mut source = source;
         if let (Source::Balls(balls), Some(path)) = (&mut source, &frames[0].file) {
@@ -380,7 +376,7 @@ impl RenderJob {
             let range = FrameRange::parse(text)?;
             if range.count() > crate::sequence::MAX_FRAMES {
                 return Err(Error::InvalidParameter {
-                    name: "frames".into(),
+                    name: name::frames.to_string(),
                     value: text.clone(),
                     reason: format!(
                         "{} frames; one job renders at most {} (split the range)",
@@ -419,14 +415,14 @@ impl RenderJob {
         };
         if let Some(balls) = &v.balls {
             if let Some(text) = frames_text {
-                return Err(r.bad("frames", text, "given balls make one frame"));
+                return Err(r.bad(name::frames, text, "given balls make one frame"));
             }
             balls.validate()?;
             let mut balls = balls.clone();
             if let Some(sph) = sph {
                 if !balls.shapes.is_empty() {
                     return Err(r.bad(
-                        "particle_radius",
+                        name::particle_radius,
                         sph.support,
                         "sets the radius of spherical balls; given ellipsoids carry their own",
                     ));
@@ -440,7 +436,7 @@ impl RenderJob {
         let Some(path) = v.particles.clone() else {
             let name = v.demo.clone().unwrap_or_else(|| "paper-1k".into());
             let demo = r
-                .named("demo", Some(&name), Demo::from_name)?
+                .named(name::demo, Some(&name), Demo::from_name)?
                 .expect("a name was given");
             let frames = match &frames_text {
                 Some(text) => range_of(text)?.frames().into_iter().map(numbered).collect(),
@@ -477,7 +473,7 @@ impl RenderJob {
                 let wanted = range_of(text)?.frames();
                 if !found.iter().any(|(n, _)| wanted.binary_search(n).is_ok()) {
                     return Err(r.bad(
-                        "frames",
+                        name::frames,
                         text,
                         format!(
                             "no file of {} has a number in that range",
@@ -510,7 +506,7 @@ impl RenderJob {
         }
         if let Some(text) = frames_text {
             return Err(r.bad(
-                "frames",
+                name::frames,
                 text,
                 "frames of a particle file need a sequence: put {} where the file names number the frames",
             ));
@@ -535,30 +531,28 @@ impl RenderJob {
             width: v.width.unwrap_or(defaults.width),
             height: v.height.unwrap_or(defaults.height),
             spp: v.spp.unwrap_or(defaults.spp),
-            max_depth: v
-                .max_depth
-                .unwrap_or(if v.integrator.as_deref() == Some("path") {
+            max_depth: v.max_depth.unwrap_or(
+                if v.integrator.as_deref() == Some(path::INTEGRATOR.name) {
                     PATH_MAX_DEPTH
                 } else {
                     defaults.max_depth
-                }),
-            aov: r.named("aov", v.aov.as_ref(), Aov::from_name)?,
+                },
+            ),
+            aov: r.named(name::aov, v.aov.as_ref(), Aov::from_name)?,
         };
         settings.validate()?;
         let mut build = BuildParams::fast();
-        if let Some(n) = v.leaf_size {
-            build.max_leaf_size = n;
-        }
+        build.max_leaf_size = v.leaf_size.unwrap_or(default::leaf_size);
         if let Some(mib) = v.memory_budget {
             build.memory_budget_bytes = mib.saturating_mul(1 << 20);
         }
         // The image's buffers are allocated whatever the scene: refused up front when they
         // alone pass the budget (each frame then checks them with its BVH's).
         if settings.image_bytes() > build.memory_budget_bytes {
-            let (name, size) = if r.is_set("width") {
-                ("width", settings.width)
+            let (name, size) = if r.is_set(name::width) {
+                (name::width, settings.width)
             } else {
-                ("height", settings.height)
+                (name::height, settings.height)
             };
             return Err(r.bad(
                 name,
@@ -595,7 +589,7 @@ impl RenderJob {
         if let Some((text, wanted)) = wanted {
             frames.retain(|f| wanted.binary_search(&f.number).is_ok());
             if frames.is_empty() {
-                return Err(r.bad("frames", text, none_left(count)));
+                return Err(r.bad(name::frames, text, none_left(count)));
             }
         }
         Ok((frames, first))
@@ -603,12 +597,12 @@ impl RenderJob {
 
     fn resolve_look(r: &Resolver, sph: Option<SphUnits>) -> Result<Look> {
         let v = &r.values;
-        let mut kernel = r.named("kernel", v.kernel.as_ref(), Kernel::from_name)?;
+        let mut kernel = r.named(name::kernel, v.kernel.as_ref(), Kernel::from_name)?;
         let mut threshold = v.threshold;
         if let Some(sph) = sph {
             if let Some(t) = threshold {
                 return Err(r.bad(
-                    "threshold",
+                    name::threshold,
                     t,
                     "with particle_radius the threshold is surface_threshold × the rest field; give surface_threshold",
                 ));
@@ -624,13 +618,13 @@ impl RenderJob {
         let ground = if v.no_ground == Some(true) {
             GroundChoice::Off
         } else if [
-            "ground",
-            "check_size",
-            "ground_colors",
-            "ground_mirror",
-            "ground_roughness",
+            name::ground,
+            name::check_size,
+            name::ground_colors,
+            name::ground_mirror,
+            name::ground_roughness,
         ]
-        .iter()
+        .into_iter()
         .any(|name| r.is_set(name))
         {
             GroundChoice::Plane {
@@ -646,15 +640,15 @@ impl RenderJob {
             GroundChoice::Source
         };
         let color3 = |c: Option<[f32; 3]>| c.map(Vec3::from_array);
-        let mut scene_values: Vec<(&'static str, toml::Value)> = settings::all()
+        let mut scene_values: Vec<(Name, toml::Value)> = settings::all()
             .iter()
             .filter(|spec| {
-                (spec.scene.is_some() || spec.sets.is_some()) && spec.name != "threshold"
+                (spec.scene.is_some() || spec.sets.is_some()) && spec.setting() != name::threshold
             })
-            .filter_map(|spec| Some((spec.name, r.values.value(spec.name)?)))
+            .filter_map(|spec| Some((spec.setting(), r.values.value(spec.setting())?)))
             .collect();
         if let Some(t) = threshold {
-            scene_values.push(("threshold", toml::Value::Float(f64::from(t))));
+            scene_values.push((name::threshold, toml::Value::Float(f64::from(t))));
         }
         Ok(Look {
             kernel,
@@ -672,23 +666,24 @@ impl RenderJob {
             lens: Self::resolve_lens(r)?,
             ao_distance: Self::resolve_ao_distance(r)?,
             indirect_clamp: v.clamp,
-            min_ray_weight: v.min_ray_weight,
+            min_ray_weight: v.min_ray_weight.unwrap_or(default::min_ray_weight),
         })
     }
 
-    fn resolve_anisotropy(r: &Resolver) -> Result<Option<crate::anisotropy::AnisotropyParams>> {
+    fn resolve_anisotropy(
+        r: &Resolver,
+    ) -> Result<Option<crate::model::anisotropy::AnisotropyParams>> {
         let v = &r.values;
         if v.anisotropic != Some(true) {
             return Ok(None);
         }
-        let defaults = crate::anisotropy::AnisotropyParams::default();
-        let params = crate::anisotropy::AnisotropyParams {
+        let params = crate::model::anisotropy::AnisotropyParams {
             radius: v.aniso_radius,
-            max_ratio: v.aniso_max_ratio.unwrap_or(defaults.max_ratio),
+            max_ratio: v.aniso_max_ratio.unwrap_or(default::aniso_max_ratio),
             min_neighbours: v
                 .aniso_min_neighbors
-                .map_or(defaults.min_neighbours, |n| n as usize),
-            smoothing: v.aniso_smoothing.unwrap_or(defaults.smoothing),
+                .unwrap_or(default::aniso_min_neighbors) as usize,
+            smoothing: v.aniso_smoothing.unwrap_or(default::aniso_smoothing),
         };
         Ok(Some(params))
     }

@@ -4,6 +4,7 @@
 use super::resolve::{shown, Resolver};
 use crate::error::Result;
 use crate::kernel::Kernel;
+use crate::settings::{default, name};
 
 /// splashsurf's units, resolved: every ball's support, the rest spacing, the threshold in units
 /// of the rest field.
@@ -58,8 +59,8 @@ impl SphUnits {
         let (smoothing, surface) = (v.smoothing_length, v.surface_threshold);
         let Some(particle_radius) = v.particle_radius else {
             for (name, v) in [
-                ("smoothing_length", smoothing),
-                ("surface_threshold", surface),
+                (name::smoothing_length, smoothing),
+                (name::surface_threshold, surface),
             ] {
                 if let Some(v) = v {
                     return Err(r.bad(name, v, "is an SPH setting: give particle_radius too"));
@@ -69,15 +70,15 @@ impl SphUnits {
         };
         if v.radius.is_some() {
             return Err(r.bad(
-                "particle_radius",
+                name::particle_radius,
                 particle_radius,
                 "give either particle_radius (SPH: the support is 2 × smoothing_length × it) or radius (the support itself), not both",
             ));
         }
-        let smoothing = smoothing.unwrap_or(2.0);
+        let smoothing = smoothing.unwrap_or(default::smoothing_length);
         if smoothing > MAX_SMOOTHING_LENGTH {
             return Err(r.bad(
-                "smoothing_length",
+                name::smoothing_length,
                 shown(smoothing),
                 format!(
                     "at most {MAX_SMOOTHING_LENGTH} particle radii (splashsurf's are 1.2 to 4)"
@@ -87,7 +88,7 @@ impl SphUnits {
         let support = 2.0 * smoothing * particle_radius;
         if !(crate::model::MIN_RADIUS..=crate::model::MAX_MAGNITUDE).contains(&support) {
             return Err(r.bad(
-                "particle_radius",
+                name::particle_radius,
                 shown(particle_radius),
                 format!(
                     "the support (2 × smoothing_length × it, {}) must be from {:e} to {:e}",
@@ -97,7 +98,7 @@ impl SphUnits {
                 ),
             ));
         }
-        let surface = surface.unwrap_or(0.6);
+        let surface = surface.unwrap_or(default::surface_threshold);
         Ok(Some(SphUnits {
             support: 2.0 * smoothing * particle_radius,
             spacing: 2.0 * particle_radius,

@@ -19,7 +19,7 @@
 
 mod table;
 
-pub use table::Settings;
+pub use table::{default, name, Settings};
 /// A setting's value in TOML's data model, as every front end gives it to [`Settings::set_from`].
 pub use toml::Value;
 
@@ -166,7 +166,30 @@ pub struct Spec {
     pub accepts: fn(&toml::Value) -> Result<(), String>,
 }
 
+/// A setting's name. Only the table's exist ([`name`]: `name::ior`), so code cannot ask about
+/// a setting that is not there.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub struct Name(&'static str);
+
+impl Name {
+    /// The name as the table spells it.
+    pub fn as_str(self) -> &'static str {
+        self.0
+    }
+}
+
+impl std::fmt::Display for Name {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.0)
+    }
+}
+
 impl Spec {
+    /// Its name as a [`Name`].
+    pub fn setting(&self) -> Name {
+        Name(self.name)
+    }
+
     /// An entry with nothing but a name: every table entry starts from it.
     pub const BLANK: Spec = Spec {
         name: "",
@@ -483,6 +506,52 @@ fn escape(text: &str) -> String {
 mod tests {
     use super::*;
 
+    /// A docs default as a number, if it is one: `0`, `24`, `1/255`.
+    fn documented_number(text: &str) -> Option<f64> {
+        let text = text.trim_matches('`');
+        match text.split_once('/') {
+            Some((a, b)) => Some(a.trim().parse::<f64>().ok()? / b.trim().parse::<f64>().ok()?),
+            None => text.parse().ok(),
+        }
+    }
+
+    /// The values the job uses when a setting is not given (`default`) are what the docs
+    /// say, and every entry whose docs give a plain number declares its value.
+    #[test]
+    fn the_declared_values_are_the_documented_defaults() {
+        let declared = default::all();
+        for (name, value) in &declared {
+            let spec = spec(name.as_str()).unwrap();
+            let used = value
+                .as_float()
+                .or(value.as_integer().map(|i| i as f64))
+                .unwrap();
+            let documented = documented_number(spec.default).unwrap_or_else(|| {
+                panic!("{name}: its docs default {:?} is no number", spec.default)
+            });
+            assert!(
+                (used - documented).abs() <= 1e-6 * documented.abs().max(1.0),
+                "{name}: the job uses {used}, the docs say {}",
+                spec.default
+            );
+        }
+        // Entries whose default is a plain number either declare it or leave it to the scene
+        // (whose fields a job test checks against the docs).
+        for spec in all() {
+            if documented_number(spec.default).is_some()
+                && spec.scene.is_none()
+                && spec.sets.is_none()
+            {
+                assert!(
+                    declared.iter().any(|(name, _)| name.as_str() == spec.name),
+                    "{}: the docs give {} but the table declares no value",
+                    spec.name,
+                    spec.default
+                );
+            }
+        }
+    }
+
     #[test]
     fn names_flags_keys_and_keywords_are_unique() {
         let mut seen = std::collections::BTreeSet::new();
@@ -543,7 +612,7 @@ mod tests {
             .set_from("nonsense", toml::Value::Integer(1))
             .unwrap());
         assert_eq!(settings.width, Some(64));
-        assert_eq!(settings.value("width"), Some(toml::Value::Integer(64)));
+        assert_eq!(settings.value(name::width), Some(toml::Value::Integer(64)));
     }
 
     #[test]

@@ -5,7 +5,7 @@
 //! macro makes from it the [`Settings`] struct (one `Option<Type>` field per entry), the table
 //! [`SPECS`], and [`Settings::set_from`], which deserializes a value into the entry's type.
 
-use super::{CameraKeyframe, Check, Kind, LightEntry, Spec};
+use super::{CameraKeyframe, Check, Kind, LightEntry, Name, Spec};
 use crate::frame::Aov;
 use crate::kernel::Kernel;
 use crate::model::BallSet;
@@ -37,7 +37,8 @@ macro_rules! scene_value {
 }
 
 macro_rules! settings_table {
-    ($( $(#[doc = $doc:literal])+ $name:ident : $ty:ty { $($field:ident : $value:expr),* $(,)? } )*) => {
+    ($( $(#[doc = $doc:literal])+ $(#[value = $default:expr])?
+        $name:ident : $ty:ty { $($field:ident : $value:expr),* $(,)? } )*) => {
         /// Every setting's value as a caller gives it or a scene file reads it; `None` leaves the
         /// scene file's value or the default. The fields are the table's entries.
         #[derive(Clone, Debug, Default, PartialEq)]
@@ -46,6 +47,43 @@ macro_rules! settings_table {
             /// Balls given directly by a host program (arrays), instead of a demo or a file; no
             /// flag, key or keyword sets it.
             pub balls: Option<BallSet>,
+        }
+
+        /// Every setting's name as a constant spelt as the setting (its field, key and keyword):
+        /// code names a setting through these, so a misspelt one does not compile.
+        pub mod name {
+            #![expect(
+                non_upper_case_globals,
+                reason = "each constant is spelt as its setting, so `name::ior` reads as `ior`"
+            )]
+            use super::super::Name;
+            $( $(#[doc = $doc])+ pub const $name: Name = Name(stringify!($name)); )*
+        }
+
+        /// The value used when a setting is not given, for the entries that declare one
+        /// (`#[value = …]`): the job reads these, and a test checks each against its docs' default.
+        pub mod default {
+            #![expect(
+                non_upper_case_globals,
+                reason = "each constant is spelt as its setting, so `default::fps` reads as `fps`"
+            )]
+            $( $(
+                #[doc = concat!("The value of `", stringify!($name), "` when it is not given.")]
+                pub const $name: $ty = $default;
+            )? )*
+
+            /// Each declared value in TOML's data model, by name.
+            pub fn all() -> Vec<(super::super::Name, toml::Value)> {
+                let mut values = Vec::new();
+                $( $(
+                    let value: $ty = $default;
+                    values.push((
+                        super::name::$name,
+                        toml::Value::try_from(value).expect("a table value is TOML data"),
+                    ));
+                )? )*
+                values
+            }
         }
 
         /// The table: one entry per setting, in the docs' order.
@@ -81,8 +119,8 @@ macro_rules! settings_table {
             }
 
             /// The value of `name`, in TOML's data model (`None` when unset).
-            pub fn value(&self, name: &str) -> Option<toml::Value> {
-                match name {
+            pub fn value(&self, name: Name) -> Option<toml::Value> {
+                match name.as_str() {
                     $( stringify!($name) => {
                         self.$name.as_ref().and_then(|v| toml::Value::try_from(v).ok())
                     } )*
@@ -106,8 +144,8 @@ macro_rules! settings_table {
             }
 
             /// Clears `name`.
-            pub fn clear(&mut self, name: &str) {
-                match name {
+            pub fn clear(&mut self, name: Name) {
+                match name.as_str() {
                     $( stringify!($name) => self.$name = None, )*
                     _ => {}
                 }
@@ -129,6 +167,7 @@ settings_table! {
     }
     /// Animation time of a demo's single frame in seconds; a frame is reproducible from its
     /// time
+    #[value = 0.0]
     time: f32 {
         flag: "--time", keyword: "time", value_name: "SECONDS", check: Check::Finite,
         default: "0", conflicts: &["frames"],
@@ -174,6 +213,7 @@ settings_table! {
         conflicts: &["radius", "threshold"],
     }
     /// With the particle radius: the SPH smoothing length S in particle radii (at most 32)
+    #[value = 2.0]
     smoothing_length: f32 {
         section: "particles", key: "smoothing_length", flag: "--smoothing-length",
         keyword: "smoothing_length", value_name: "S", check: Check::Positive, default: "2",
@@ -193,6 +233,7 @@ settings_table! {
     }
     /// With the particle radius: the surface's threshold in units of the field of a particle in
     /// the bulk at rest spacing 2r (not with `threshold`)
+    #[value = 0.6]
     surface_threshold: f32 {
         section: "surface", key: "surface_threshold", flag: "--surface-threshold",
         keyword: "surface_threshold", value_name: "T", check: Check::Positive, default: "0.6",
@@ -211,18 +252,21 @@ settings_table! {
         requires: &["anisotropic"],
     }
     /// With anisotropic: the most one axis of a kernel may be longer than another (k_r, ≥ 1)
+    #[value = crate::model::anisotropy::AnisotropyParams::DEFAULT.max_ratio]
     aniso_max_ratio: f32 {
         section: "surface", key: "aniso_max_ratio", flag: "--aniso-max-ratio",
         keyword: "aniso_max_ratio", value_name: "K", check: Check::Between(1.0, 1e6),
         default: "4", requires: &["anisotropic"],
     }
     /// With anisotropic: a particle with fewer neighbours stays isotropic (N_ε)
+    #[value = crate::model::anisotropy::AnisotropyParams::DEFAULT.min_neighbours as u32]
     aniso_min_neighbors: u32 {
         section: "surface", key: "aniso_min_neighbors", flag: "--aniso-min-neighbors",
         keyword: "aniso_min_neighbors", value_name: "N", kind: Kind::Count, default: "25",
         requires: &["anisotropic"],
     }
     /// With anisotropic: how far each centre moves towards its neighbours' weighted mean (λ, 0 to 1)
+    #[value = crate::model::anisotropy::AnisotropyParams::DEFAULT.smoothing]
     aniso_smoothing: f32 {
         section: "surface", key: "aniso_smoothing", flag: "--aniso-smoothing",
         keyword: "aniso_smoothing", value_name: "L", check: Check::Between(0.0, 1.0),
@@ -248,6 +292,7 @@ settings_table! {
         section: "camera", key: "fov", flag: "--fov", keyword: "fov", value_name: "DEGREES",
     }
     /// The thin lens's radius for depth of field under `path` (world units; 0 is a pinhole)
+    #[value = 0.0]
     aperture: f32 {
         section: "camera", key: "aperture", flag: "--aperture", keyword: "aperture",
         value_name: "RADIUS", check: Check::Between(0.0, 1e9), default: "0",
@@ -451,6 +496,7 @@ settings_table! {
     /// pixel (the product of the mirror, Fresnel and transparency factors on its way) reaches
     /// this, as POV-Ray's `adc_bailout` does: the deep bounces inside water that add less than
     /// a level of an 8-bit pixel are skipped. 0 traces every ray to `max_depth`
+    #[value = crate::scene::MIN_RAY_WEIGHT]
     min_ray_weight: f32 {
         section: "render", key: "min_ray_weight", flag: "--min-ray-weight",
         keyword: "min_ray_weight", value_name: "W", check: Check::Between(0.0, 1.0),
@@ -474,6 +520,7 @@ settings_table! {
         integrators: &["path"], otherwise: "clamps the path integrator's indirect light, and the integrator is {integrator}",
     }
     /// Seed of the path tracer's samples: an image depends on it alone, not on the thread count
+    #[value = 0]
     seed: u32 {
         section: "render", key: "seed", flag: "--seed", keyword: "seed", value_name: "N",
         kind: Kind::Count, default: "0",
@@ -507,6 +554,7 @@ settings_table! {
         value_name: "A..B[:STEP]", kind: Kind::Text,
     }
     /// Frames per second of the animation clock and of `--video`
+    #[value = 24.0]
     fps: f32 {
         section: "output", key: "fps", flag: "--fps", keyword: "fps", value_name: "FPS",
         default: "24",
@@ -528,6 +576,7 @@ settings_table! {
         flag: "--video", value_name: "FILE", kind: Kind::Path,
     }
     /// Most balls per BVH leaf (1–16)
+    #[value = crate::bvh::DEFAULT_MAX_LEAF_SIZE]
     leaf_size: usize {
         flag: "--leaf-size", keyword: "leaf_size", value_name: "N", kind: Kind::Count,
         default: "12",

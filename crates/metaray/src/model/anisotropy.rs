@@ -19,9 +19,9 @@
 //! radius (the same only where all radii are equal) and took twice as long on a million
 //! particles. The tests compare the grid with a brute-force twin.
 
+use super::{symmetric_eigen, Ball, Ellipsoid};
 use crate::error::{Error, Result};
 use crate::geometry::sqrt4;
-use crate::model::{symmetric_eigen, Ball, Ellipsoid};
 use glam::{Mat3, Vec3, Vec4};
 use rayon::prelude::*;
 
@@ -42,16 +42,20 @@ pub struct AnisotropyParams {
 
 impl Default for AnisotropyParams {
     fn default() -> Self {
-        AnisotropyParams {
-            radius: None,
-            max_ratio: 4.0,
-            min_neighbours: 25,
-            smoothing: 0.9,
-        }
+        AnisotropyParams::DEFAULT
     }
 }
 
 impl AnisotropyParams {
+    /// The defaults (the settings table's `aniso_*` values): twice the support, at most 4:1,
+    /// 25 neighbours, smoothing 0.9.
+    pub const DEFAULT: AnisotropyParams = AnisotropyParams {
+        radius: None,
+        max_ratio: 4.0,
+        min_neighbours: 25,
+        smoothing: 0.9,
+    };
+
     /// Checks the numbers; the error names the field that is wrong (a job's settings were
     /// checked by the settings table before they got here).
     pub fn validate(&self) -> Result<()> {

@@ -12,8 +12,10 @@
 //! [`Bsdf::sample`] would draw `wi` with, so that the integrator can weight light samples and
 //! BSDF samples against each other (multiple importance sampling).
 
+use super::fresnel::{fresnel_dielectric, mirror_about, refract_about, schlick_conductor};
+use super::microfacet::Ggx;
 use glam::Vec3;
-use std::f32::consts::{FRAC_1_PI, PI, TAU};
+use std::f32::consts::{FRAC_1_PI, TAU};
 
 /// Below this α a microfacet lobe is a perfect mirror or refraction.
 pub const SMOOTH_ALPHA: f32 = 1e-3;
@@ -109,7 +111,7 @@ impl Bsdf {
                 if alpha >= SMOOTH_ALPHA {
                     let h = (wo + wi).normalize();
                     let fresnel = fresnel_dielectric(wo.dot(h), 1.0 / ior);
-                    let (spec, spec_pdf) = ggx_reflection(n, wo, wi, h, alpha);
+                    let (spec, spec_pdf) = Ggx { alpha }.reflection(n, wo, wi, h);
                     value += Vec3::splat(spec * fresnel);
                     pdf += p_coat * spec_pdf;
                 }
@@ -120,7 +122,7 @@ impl Bsdf {
                     return (Vec3::ZERO, 0.0);
                 }
                 let h = (wo + wi).normalize();
-                let (spec, pdf) = ggx_reflection(n, wo, wi, h, alpha);
+                let (spec, pdf) = Ggx { alpha }.reflection(n, wo, wi, h);
                 (schlick_conductor(f0, wo.dot(h)) * spec, pdf)
             }
             Bsdf::Dielectric { eta, alpha } => {
@@ -160,7 +162,7 @@ impl Bsdf {
                         let wi = mirror_about(wo, n);
                         return Some(reflected(Vec3::splat(f / p_coat), p_coat, wi, true));
                     }
-                    let h = ggx_visible_normal(n, wo, alpha, u);
+                    let h = Ggx { alpha }.visible_normal(n, wo, u);
                     let wi = mirror_about(wo, h);
                     if n.dot(wi) <= 0.0 {
                         return None;
@@ -181,16 +183,17 @@ impl Bsdf {
                         true,
                     ));
                 }
-                let h = ggx_visible_normal(n, wo, alpha, u);
+                let h = Ggx { alpha }.visible_normal(n, wo, u);
                 let wi = mirror_about(wo, h);
                 let cos_i = n.dot(wi);
                 if cos_i <= 0.0 {
                     return None;
                 }
                 // f·cos/pdf of visible-normal sampling: F·G₂/G₁(wo).
-                let g1 = smith_g1(cos_o, alpha);
-                let g2 = smith_g2(cos_o, cos_i, alpha);
-                let (_, pdf) = ggx_reflection(n, wo, wi, h, alpha);
+                let ggx = Ggx { alpha };
+                let g1 = ggx.g1(cos_o);
+                let g2 = ggx.g2(cos_o, cos_i);
+                let (_, pdf) = ggx.reflection(n, wo, wi, h);
                 Some(reflected(
                     schlick_conductor(f0, wo.dot(h)) * (g2 / g1),
                     pdf,
@@ -203,7 +206,7 @@ impl Bsdf {
                 let h = if smooth {
                     n
                 } else {
-                    ggx_visible_normal(n, wo, alpha, u)
+                    Ggx { alpha }.visible_normal(n, wo, u)
                 };
                 let cos_oh = wo.dot(h);
                 if cos_oh <= 0.0 {
@@ -262,23 +265,6 @@ pub fn plastic_base(albedo: Vec3, ior: f32, cos_o: f32, cos_i: f32) -> Vec3 {
     albedo * (through * FRAC_1_PI)
 }
 
-/// `wo` mirrored about `h`.
-pub fn mirror_about(wo: Vec3, h: Vec3) -> Vec3 {
-    2.0 * wo.dot(h) * h - wo
-}
-
-/// `wo` refracted through a surface of normal `h` (on wo's side) into a medium `eta` times
-/// denser; `None` under total internal reflection.
-pub fn refract_about(wo: Vec3, h: Vec3, eta: f32) -> Option<Vec3> {
-    let cos_o = wo.dot(h);
-    let sin2_t = (1.0 - cos_o * cos_o).max(0.0) / (eta * eta);
-    if sin2_t >= 1.0 {
-        return None;
-    }
-    let cos_t = (1.0 - sin2_t).sqrt();
-    Some((-wo / eta + h * (cos_o / eta - cos_t)).normalize())
-}
-
 /// A direction about `n`, cosine-weighted from two uniform numbers.
 pub fn cosine_direction(n: Vec3, u: f32, v: f32) -> Vec3 {
     let r = u.sqrt();
@@ -286,81 +272,6 @@ pub fn cosine_direction(n: Vec3, u: f32, v: f32) -> Vec3 {
     let (tangent, bitangent) = n.any_orthonormal_pair();
     let z = (1.0 - u).max(0.0).sqrt();
     (tangent * (r * phi.cos()) + bitangent * (r * phi.sin()) + n * z).normalize()
-}
-
-/// The unpolarised Fresnel reflectance of a dielectric interface for the cosine `cos_i` on the
-/// incoming side and `eta` = n_incoming / n_transmitted (1 under total internal reflection).
-pub fn fresnel_dielectric(cos_i: f32, eta: f32) -> f32 {
-    let cos_i = cos_i.clamp(0.0, 1.0);
-    let sin2_t = eta * eta * (1.0 - cos_i * cos_i);
-    if sin2_t >= 1.0 {
-        return 1.0;
-    }
-    let cos_t = (1.0 - sin2_t).sqrt();
-    let s = (eta * cos_i - cos_t) / (eta * cos_i + cos_t);
-    let p = (cos_i - eta * cos_t) / (cos_i + eta * cos_t);
-    0.5 * (s * s + p * p)
-}
-
-/// Schlick's Fresnel for a conductor of normal-incidence reflectance `f0`.
-pub fn schlick_conductor(f0: Vec3, cos: f32) -> Vec3 {
-    let m = (1.0 - cos.clamp(0.0, 1.0)).powi(5);
-    f0 + (Vec3::ONE - f0) * m
-}
-
-/// GGX's normal distribution D(h) for cos θ_h = `cos_h`.
-pub fn ggx_d(cos_h: f32, alpha: f32) -> f32 {
-    if cos_h <= 0.0 {
-        return 0.0;
-    }
-    let a2 = alpha * alpha;
-    let t = cos_h * cos_h * (a2 - 1.0) + 1.0;
-    a2 / (PI * t * t)
-}
-
-/// Smith's Λ for GGX at a direction of cosine `cos` to the normal.
-pub fn smith_lambda(cos: f32, alpha: f32) -> f32 {
-    let cos2 = (cos * cos).max(1e-12);
-    let tan2 = ((1.0 - cos2) / cos2).max(0.0);
-    0.5 * ((1.0 + alpha * alpha * tan2).sqrt() - 1.0)
-}
-
-/// Smith's masking G₁ for GGX at a direction of cosine `cos` to the normal.
-pub fn smith_g1(cos: f32, alpha: f32) -> f32 {
-    1.0 / (1.0 + smith_lambda(cos, alpha))
-}
-
-/// Height-correlated masking–shadowing.
-pub fn smith_g2(cos_o: f32, cos_i: f32, alpha: f32) -> f32 {
-    1.0 / (1.0 + smith_lambda(cos_o, alpha) + smith_lambda(cos_i, alpha))
-}
-
-/// A GGX reflection lobe without Fresnel: f·cos θᵢ = D·G₂/(4 cos θₒ), and the density of
-/// drawing `wi` through a visible normal: G₁(wo)·D/(4 cos θₒ).
-pub fn ggx_reflection(n: Vec3, wo: Vec3, wi: Vec3, h: Vec3, alpha: f32) -> (f32, f32) {
-    let (cos_o, cos_i) = (n.dot(wo), n.dot(wi));
-    if cos_o <= 0.0 || cos_i <= 0.0 || wo.dot(h) <= 0.0 {
-        return (0.0, 0.0);
-    }
-    let d = ggx_d(n.dot(h), alpha);
-    let value = d * smith_g2(cos_o, cos_i, alpha) / (4.0 * cos_o);
-    let pdf = smith_g1(cos_o, alpha) * d / (4.0 * cos_o);
-    (value, pdf)
-}
-
-/// A microfacet normal drawn from those visible from `wo` (Dupuy & Benyoub 2023).
-pub fn ggx_visible_normal(n: Vec3, wo: Vec3, alpha: f32, u: (f32, f32)) -> Vec3 {
-    let (t, b) = n.any_orthonormal_pair();
-    let local = Vec3::new(wo.dot(t), wo.dot(b), wo.dot(n));
-    // Stretch to the unit-roughness configuration, sample a spherical cap, unstretch.
-    let stretched = Vec3::new(local.x * alpha, local.y * alpha, local.z).normalize();
-    let phi = TAU * u.0;
-    let z = (1.0 - u.1) * (1.0 + stretched.z) - stretched.z;
-    let sin_theta = (1.0 - z * z).clamp(0.0, 1.0).sqrt();
-    let cap = Vec3::new(sin_theta * phi.cos(), sin_theta * phi.sin(), z);
-    let h = cap + stretched;
-    let h = Vec3::new(h.x * alpha, h.y * alpha, h.z.max(0.0)).normalize();
-    (t * h.x + b * h.y + n * h.z).normalize()
 }
 
 /// A rough dielectric (Walter et al. 2007, as pbrt-v4 writes it): f·|cos θᵢ| and the density
@@ -385,9 +296,10 @@ pub fn rough_dielectric_eval(n: Vec3, wo: Vec3, wi: Vec3, eta: f32, alpha: f32) 
     let cos_oh = wo.dot(h);
     let cos_ih = wi.dot(h);
     let fresnel = fresnel_dielectric(cos_oh, 1.0 / eta);
-    let d = ggx_d(h.dot(n), alpha);
-    let g2 = smith_g2(cos_o, cos_i.abs(), alpha);
-    let g1 = smith_g1(cos_o, alpha);
+    let ggx = Ggx { alpha };
+    let d = ggx.d(h.dot(n));
+    let g2 = ggx.g2(cos_o, cos_i.abs());
+    let g1 = ggx.g1(cos_o);
     let visible = g1 * cos_oh.max(0.0) * d / cos_o;
     if reflection {
         let value = d * fresnel * g2 / (4.0 * cos_o);
@@ -410,6 +322,7 @@ pub fn rough_dielectric_eval(n: Vec3, wo: Vec3, wi: Vec3, eta: f32, alpha: f32) 
 mod tests {
     use super::*;
     use crate::random::SplitMix64;
+    use std::f32::consts::PI;
 
     fn random_direction(rng: &mut SplitMix64, n: Vec3) -> Vec3 {
         loop {

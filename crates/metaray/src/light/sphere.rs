@@ -3,8 +3,8 @@
 //! twin of `shaders/light.wgsl` (compared function by function in
 //! `crates/metaray-gpu/tests/bsdf_twins.rs`), where a light is its index in the lights buffer.
 
+use super::SphereLight;
 use crate::geometry::Ray;
-use crate::scene::SphereLight;
 use glam::Vec3;
 use std::f32::consts::TAU;
 
