@@ -46,10 +46,12 @@ fn main() {
         if packed.is_file() {
             println!("cargo:rerun-if-changed={}", packed.display());
         }
+        // The branch's ref may be packed now and written loose by the next commit: watch the
+        // folder it will be written in (cargo scans a folder for any change), not just the file.
         if let Some(branch) = git(crate_dir, &["symbolic-ref", "-q", "HEAD"]) {
             let branch = git_dir.join(branch);
-            if branch.is_file() {
-                println!("cargo:rerun-if-changed={}", branch.display());
+            if let Some(folder) = branch.parent().filter(|folder| folder.is_dir()) {
+                println!("cargo:rerun-if-changed={}", folder.display());
             }
         }
     }

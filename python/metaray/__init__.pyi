@@ -49,6 +49,7 @@ def render(
     kernel: Optional[str] = ...,
     threshold: Optional[float] = ...,
     surface_threshold: Optional[float] = ...,
+    sph_weights: Optional[str] = ...,
     anisotropic: Optional[bool] = ...,
     aniso_radius: Optional[float] = ...,
     aniso_max_ratio: Optional[float] = ...,

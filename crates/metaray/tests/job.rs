@@ -442,6 +442,7 @@ fn sph_units_follow_splashsurf() {
     for (overrides, needle) in [
         (
             Overrides {
+                particles: Some("../../examples/droplets.csv".into()),
                 particle_radius: Some(r),
                 radius: Some(0.1),
                 ..Overrides::default()
@@ -453,7 +454,7 @@ fn sph_units_follow_splashsurf() {
                 smoothing_length: Some(3.0),
                 ..Overrides::default()
             },
-            "smoothing_length = 3: is an SPH setting",
+            "smoothing_length = 3: applies with particle_radius",
         ),
         (
             Overrides {
@@ -643,4 +644,95 @@ fn unset_scene_settings_take_the_documented_defaults() {
             "only {checked} scene fields have numeric defaults"
         );
     }
+}
+
+/// Under SPH units the field is splashsurf's level set: at random points it equals the
+/// brute-force Σᵢ (m/ρᵢ) W(x − xᵢ) in units of the rest field, ρᵢ summed by brute force over
+/// every particle; `sph_weights = "equal"` keeps every strength 1.
+#[test]
+fn sph_particles_weigh_by_their_volume() {
+    use metaray::kernel::Kernel;
+    use metaray::random::SplitMix64;
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("sph.csv");
+    let mut rng = SplitMix64(9);
+    let mut text = String::from("x,y,z\n");
+    let mut centers = Vec::new();
+    // A block at rest spacing, a sparse sheet beside it and lone droplets.
+    for i in 0..6 {
+        for j in 0..6 {
+            for k in 0..6 {
+                centers.push(Vec3::new(i as f32, j as f32, k as f32) * 0.05);
+            }
+        }
+    }
+    for _ in 0..40 {
+        centers.push(Vec3::new(rng.range(0.4, 0.9), 0.0, rng.range(0.0, 0.5)));
+    }
+    centers.push(Vec3::new(2.0, 2.0, 2.0));
+    for c in &centers {
+        text.push_str(&format!("{},{},{}\n", c.x, c.y, c.z));
+    }
+    std::fs::write(&path, text).unwrap();
+    let given = |weights: Option<&str>| Overrides {
+        particles: Some(path.clone()),
+        particle_radius: Some(0.025),
+        sph_weights: weights.map(String::from),
+        ..Overrides::default()
+    };
+    let job = RenderJob::resolve(None, &given(None)).unwrap();
+    let balls = job.balls_of(&job.frames[0], &[]).unwrap();
+    let shaped = job.shaped(balls.clone()).unwrap();
+    let support = 2.0 * 2.0 * 0.025;
+    let rest = metaray::job::rest_field(Kernel::Cubic, support, 0.05);
+    let kernel = |d2: f32| Kernel::Cubic.value(d2 / (support * support));
+    let density: Vec<f32> = centers
+        .iter()
+        .map(|c| {
+            centers
+                .iter()
+                .map(|o| kernel((*o - *c).length_squared()))
+                .sum()
+        })
+        .collect();
+    assert!(shaped.shapes.is_empty());
+    for _ in 0..300 {
+        let p = Vec3::new(
+            rng.range(-0.1, 1.0),
+            rng.range(-0.1, 0.35),
+            rng.range(-0.1, 0.6),
+        );
+        let expected: f32 = centers
+            .iter()
+            .zip(&density)
+            .map(|(c, rho)| rest / rho * kernel((p - *c).length_squared()))
+            .sum();
+        let got: f32 = shaped
+            .balls
+            .iter()
+            .map(|b| b.field_at(Kernel::Cubic, p))
+            .sum();
+        assert!(
+            (got - expected).abs() <= 1e-4 * expected.max(1.0),
+            "at {p}: {got} against {expected}"
+        );
+    }
+    // The lone droplet weighs a whole bulk particle's field; the bulk's middle about one.
+    let lone = shaped.balls.last().unwrap().strength;
+    assert!((lone - rest).abs() <= 1e-4 * rest, "{lone} against {rest}");
+    let equal = RenderJob::resolve(None, &given(Some("equal"))).unwrap();
+    let kept = equal.shaped(balls).unwrap();
+    assert!(kept.balls.iter().all(|b| b.strength == 1.0));
+    // Without particle_radius the choice does not apply.
+    let err = RenderJob::resolve(
+        None,
+        &Overrides {
+            particle_radius: None,
+            radius: Some(0.1),
+            ..given(Some("equal"))
+        },
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(err.contains("applies with particle_radius"), "{err}");
 }

@@ -89,7 +89,7 @@ pub fn ambient_occlusion(
 }
 
 /// The albedo of `ray`'s first hit (the `albedo` buffer): the balls' colour (white for glass,
-/// whose colour is its absorption's), the ground's checker; black where it misses or meets a
+/// which colours by attenuation inside), the ground's checker; black where it misses or meets a
 /// light.
 pub fn first_albedo(ctx: &ShadeContext, ray: &Ray, camera_inside: bool) -> Vec3 {
     crate::counts::count_ray();

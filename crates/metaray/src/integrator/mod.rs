@@ -164,8 +164,7 @@ pub struct ShadeContext<'a> {
     /// Offset that moves secondary ray origins off the surface, relative to the scene size.
     pub epsilon: f32,
     /// A secondary ray is traced only where its weight in the pixel (the product of the
-    /// mirror, Fresnel and transparency factors above it) reaches this: POV-Ray's
-    /// `adc_bailout`.
+    /// weights of the bounces above it) reaches this: POV-Ray's `adc_bailout`.
     pub min_ray_weight: f32,
 }
 

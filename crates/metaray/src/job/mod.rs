@@ -126,6 +126,9 @@ pub struct Look {
     pub scene_values: Vec<(crate::settings::Name, toml::Value)>,
     /// One color for every ball.
     pub ball_color: Option<[f32; 3]>,
+    /// Under SPH units with volume weights: each frame's balls weighed by their volumes
+    /// ([`SphVolume`]).
+    pub sph_volume: Option<SphVolume>,
     /// Yu & Turk's anisotropic kernels, made each frame for spherical balls.
     pub anisotropy: Option<crate::model::anisotropy::AnisotropyParams>,
     /// How light is simulated.
@@ -138,6 +141,28 @@ pub struct Look {
     pub indirect_clamp: Option<f32>,
     /// The least weight of a traced whitted ray.
     pub min_ray_weight: f32,
+}
+
+/// splashsurf's level set on the job's kernel: particle i weighs m/ρᵢ, with ρᵢ its SPH density
+/// from the particles within its support (itself included), so that the field is
+/// Σᵢ W(x − xᵢ) / Σⱼ W(xᵢ − xⱼ), the mass and the kernel's normalisation cancelling. In units of
+/// the rest field, as the threshold is: a particle in the bulk at rest keeps its strength.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SphVolume {
+    /// The kernel the densities are summed with (the surface's).
+    pub kernel: Kernel,
+    /// The kernel sum of a particle in the bulk at rest ([`rest_field`]).
+    pub rest_field: f32,
+}
+
+impl SphVolume {
+    /// Scales each ball's strength by rest_field / Σⱼ K(|xᵢ − xⱼ|²/R²).
+    pub fn weigh(&self, balls: &mut [Ball]) {
+        let sums = crate::model::anisotropy::kernel_sums(balls, self.kernel);
+        for (ball, sum) in balls.iter_mut().zip(sums) {
+            ball.strength *= self.rest_field / sum;
+        }
+    }
 }
 
 impl Look {
@@ -319,7 +344,8 @@ impl RenderJob {
                 ground.check_size = check_size.unwrap_or(ground.check_size);
                 ground.colors = colors.unwrap_or(ground.colors);
                 ground.mirror = mirror.unwrap_or(ground.mirror);
-                ground.mirror_roughness = roughness.unwrap_or(ground.mirror_roughness);
+                ground.mirror_roughness =
+                    roughness.unwrap_or(crate::settings::default::ground_roughness);
                 scene.ground = Some(ground);
             }
         }
@@ -447,10 +473,13 @@ impl RenderJob {
         Ok(scene)
     }
 
-    /// A frame's balls as the job draws them: painted, and with anisotropic kernels made
-    /// for spherical balls when the job asks for them.
+    /// A frame's balls as the job draws them: painted, weighed by their SPH volumes, and with
+    /// anisotropic kernels made for spherical balls, when the job asks for them.
     pub fn shaped(&self, mut balls: BallSet) -> Result<BallSet> {
         self.paint_balls(&mut balls.balls);
+        if let Some(volume) = &self.look.sph_volume {
+            volume.weigh(&mut balls.balls);
+        }
         match &self.look.anisotropy {
             Some(params) if balls.shapes.is_empty() && !balls.balls.is_empty() => {
                 let (balls, shapes) =

@@ -158,6 +158,11 @@ impl Resolver {
         }
     }
 
+    /// [`Resolver::called`] of a name from the table's data (`requires`, `conflicts`).
+    pub(super) fn called_str(&self, name: &str) -> String {
+        settings::spec(name).map_or(name.to_string(), |spec| self.called(spec.setting()))
+    }
+
     /// The value of `name` as an error shows it (empty when unset).
     pub(super) fn shown(&self, name: Name) -> String {
         self.values
@@ -250,6 +255,7 @@ impl RenderJob {
 
     fn resolve_with(r: &Resolver) -> Result<RenderJob> {
         let v = &r.values;
+        Self::check_requirements(r)?;
         if v.particles
             .as_ref()
             .is_some_and(|p| p.as_os_str().is_empty())
@@ -595,10 +601,34 @@ impl RenderJob {
         Ok((frames, first))
     }
 
+    /// A setting given without one it requires (the table's `requires`, which the CLI's
+    /// parser checks too) is refused, whoever gave it: a scene file and Python as the CLI. Balls
+    /// given as arrays are particles.
+    fn check_requirements(r: &Resolver) -> Result<()> {
+        let given = |name: &str| {
+            settings::spec(name).is_some_and(|spec| r.is_set(spec.setting()))
+                || (name == name::particles.as_str() && r.values.balls.is_some())
+        };
+        for spec in settings::all()
+            .iter()
+            .filter(|spec| r.is_set(spec.setting()))
+        {
+            if let Some(missing) = spec.requires.iter().find(|&&other| !given(other)) {
+                return Err(r.bad(
+                    spec.setting(),
+                    r.shown(spec.setting()),
+                    format!("applies with {}: give it too", r.called_str(missing)),
+                ));
+            }
+        }
+        Ok(())
+    }
+
     fn resolve_look(r: &Resolver, sph: Option<SphUnits>) -> Result<Look> {
         let v = &r.values;
         let mut kernel = r.named(name::kernel, v.kernel.as_ref(), Kernel::from_name)?;
         let mut threshold = v.threshold;
+        let mut sph_volume = None;
         if let Some(sph) = sph {
             if let Some(t) = threshold {
                 return Err(r.bad(
@@ -609,8 +639,19 @@ impl RenderJob {
             }
             // SPH data: the SPH cubic spline unless another kernel is asked for.
             let k = *kernel.get_or_insert(Kernel::Cubic);
-            threshold =
-                Some(sph.surface_threshold * super::rest_field(k, sph.support, sph.spacing));
+            let rest_field = super::rest_field(k, sph.support, sph.spacing);
+            threshold = Some(sph.surface_threshold * rest_field);
+            let weights = r
+                .named(name::sph_weights, v.sph_weights.as_ref(), |w| {
+                    settings::SPH_WEIGHTS.iter().position(|&n| n == w)
+                })?
+                .unwrap_or(0);
+            if settings::SPH_WEIGHTS[weights] == "volume" {
+                sph_volume = Some(super::SphVolume {
+                    kernel: k,
+                    rest_field,
+                });
+            }
         }
         let integrator = Self::resolve_integrator(r)?;
         let lights = Self::resolve_lights(r, integrator)?;
@@ -662,6 +703,7 @@ impl RenderJob {
             // `color_by` colors each ball; a single material color would hide it.
             ball_color: v.color.filter(|_| v.color_by.is_none()),
             anisotropy: Self::resolve_anisotropy(r)?,
+            sph_volume,
             integrator,
             lens: Self::resolve_lens(r)?,
             ao_distance: Self::resolve_ao_distance(r)?,

@@ -57,15 +57,9 @@ impl SphUnits {
     pub(super) fn resolve(r: &Resolver) -> Result<Option<SphUnits>> {
         let v = &r.values;
         let (smoothing, surface) = (v.smoothing_length, v.surface_threshold);
+        // (`smoothing_length` and `surface_threshold` without it are refused by the table's
+        // `requires`.)
         let Some(particle_radius) = v.particle_radius else {
-            for (name, v) in [
-                (name::smoothing_length, smoothing),
-                (name::surface_threshold, surface),
-            ] {
-                if let Some(v) = v {
-                    return Err(r.bad(name, v, "is an SPH setting: give particle_radius too"));
-                }
-            }
             return Ok(None);
         };
         if v.radius.is_some() {

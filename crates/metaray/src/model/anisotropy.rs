@@ -168,6 +168,43 @@ pub fn anisotropic_kernels(
     Ok((balls, shapes))
 }
 
+/// Each particle's kernel sum over the particles within its support, itself included:
+/// Σⱼ K(|xᵢ − xⱼ|²/Rᵢ²) for `kernel` and the ball's support radius Rᵢ. It is the SPH density
+/// ρᵢ/m up to the kernel's normalisation, from which splashsurf's level set weighs particle i
+/// by its volume m/ρᵢ. Found on the same grid as the neighbourhoods, with a window of one
+/// support (an eighth of the anisotropic pass's candidates at its default radius).
+pub fn kernel_sums(balls: &[Ball], kernel: crate::kernel::Kernel) -> Vec<f32> {
+    if balls.is_empty() {
+        return Vec::new();
+    }
+    let radii: Vec<f32> = balls.iter().map(|b| b.support_radius).collect();
+    let most = radii.iter().fold(0.0f32, |most, &r| most.max(r));
+    let centers: Vec<Vec3> = balls.iter().map(Ball::center).collect();
+    NeighbourGrid::new(&centers, most).per_particle(
+        &radii,
+        || KernelSums {
+            kernel,
+            sum: Vec4::ZERO,
+        },
+        |sums, l| sums.sum.to_array()[l],
+    )
+}
+
+/// The kernel sums of LANES particles, one per lane.
+struct KernelSums {
+    kernel: crate::kernel::Kernel,
+    sum: Vec4,
+}
+
+impl LaneSums for KernelSums {
+    #[inline(always)]
+    fn add(&mut self, [x, y, z]: [Vec4; 3], inv_r2: Vec4) {
+        let q = (x * x + y * y + z * z) * inv_r2;
+        let value = q.to_array().map(|q| self.kernel.value(q));
+        self.sum += Vec4::from_array(value);
+    }
+}
+
 /// Every particle's neighbourhood within its radius, found on a [`NeighbourGrid`].
 fn neighbourhoods(balls: &[Ball], radii: &[f32]) -> Vec<Neighbourhood> {
     if balls.is_empty() {
@@ -287,9 +324,21 @@ impl NeighbourGrid {
         self.keys.partition_point(|&k| k < key)..self.keys.partition_point(|&k| k <= key)
     }
 
-    /// Every particle's neighbourhood within its radius, in input order: column by column, in
-    /// parallel, with the windows of a column's neighbours found once for all its particles.
+    /// Every particle's neighbourhood within its radius, in input order.
     fn neighbourhoods(&self, radii: &[f32]) -> Vec<Neighbourhood> {
+        self.per_particle(radii, || GroupSums::ZERO, GroupSums::neighbourhood)
+    }
+
+    /// `read` of each particle's lane of the sums over its neighbours within its radius, in
+    /// input order: column by column, in parallel, with the windows of a column's neighbours
+    /// found once for all its particles, and LANES particles summed at once (`zero()` starts
+    /// their sums).
+    fn per_particle<S: LaneSums, T: Send>(
+        &self,
+        radii: &[f32],
+        zero: impl Fn() -> S + Sync,
+        read: impl Fn(&S, usize) -> T + Sync,
+    ) -> Vec<T> {
         let mut columns: Vec<std::ops::Range<usize>> = Vec::new();
         let mut start = 0;
         while start < self.keys.len() {
@@ -297,22 +346,22 @@ impl NeighbourGrid {
             columns.push(start..end);
             start = end;
         }
-        let per_column: Vec<Vec<(u32, Neighbourhood)>> = columns
+        let per_column: Vec<Vec<(u32, T)>> = columns
             .par_iter()
             .map(|members| {
                 let mut windows = self.windows_around(self.keys[members.start]);
                 let mut found = Vec::with_capacity(members.len());
                 for group in members.clone().step_by(LANES) {
                     let group = group..(group + LANES).min(members.end);
-                    let sums = self.group_sums(&mut windows, group.clone(), radii);
+                    let sums = self.group_sums(&mut windows, group.clone(), radii, zero());
                     for (l, at) in group.enumerate() {
-                        found.push((self.order[at], sums.neighbourhood(l)));
+                        found.push((self.order[at], read(&sums, l)));
                     }
                 }
                 found
             })
             .collect();
-        let mut out: Vec<Option<Neighbourhood>> = (0..radii.len()).map(|_| None).collect();
+        let mut out: Vec<Option<T>> = (0..radii.len()).map(|_| None).collect();
         for (i, n) in per_column.into_iter().flatten() {
             out[i as usize] = Some(n);
         }
@@ -359,12 +408,13 @@ impl NeighbourGrid {
     /// on its own nine of them stay in registers, and the pass took 20.3 ms instead of 22.4
     /// (fluid-20k, min of 180 runs each, alternating).
     #[inline(never)]
-    fn group_sums(
+    fn group_sums<S: LaneSums>(
         &self,
         windows: &mut [Window],
         group: std::ops::Range<usize>,
         radii: &[f32],
-    ) -> GroupSums {
+        mut sums: S,
+    ) -> S {
         let lane_at = |l: usize| (group.start + l).min(group.end - 1);
         let lanes = |value: &dyn Fn(usize) -> f32| {
             Vec4::from_array(std::array::from_fn(|l| value(lane_at(l))))
@@ -376,7 +426,6 @@ impl NeighbourGrid {
             1.0 / (r * r)
         });
         let (lowest, highest) = (self.xs[lane_at(0)], self.xs[lane_at(LANES - 1)]);
-        let mut sums = GroupSums::ZERO;
         for w in windows.iter_mut() {
             let (from, to) = (lowest - w.half_width, highest + w.half_width);
             while w.first < w.end && self.xs[w.first] < from {
@@ -405,6 +454,13 @@ impl NeighbourGrid {
     }
 }
 
+/// What a pass sums over each particle's neighbours, LANES particles at once.
+trait LaneSums: Send {
+    /// One candidate at `offset` from each lane's particle, added where it lies within that
+    /// particle's radius (its squared distance times `inv_r2` below one).
+    fn add(&mut self, offset: [Vec4; 3], inv_r2: Vec4);
+}
+
 /// The sums of LANES particles' neighbourhoods, one particle per lane: the weights, the
 /// weighted offsets, and the weighted products of offsets (xx, yy, zz, xy, xz, yz), and the
 /// neighbours counted, the particle itself among them (exactly, in f32, below 2²⁴).
@@ -423,8 +479,23 @@ impl GroupSums {
         neighbours: Vec4::ZERO,
     };
 
-    /// One candidate at `offset` from each lane's particle, weighed where it lies within that
-    /// particle's radius (its squared distance times `inv_r2` below one).
+    /// Lane `l`'s neighbourhood.
+    fn neighbourhood(&self, l: usize) -> Neighbourhood {
+        let lane = |v: Vec4| v.to_array()[l];
+        moments_to_neighbourhood(
+            lane(self.weight),
+            Vec3::new(
+                lane(self.first[0]),
+                lane(self.first[1]),
+                lane(self.first[2]),
+            ),
+            self.second.map(lane),
+            lane(self.neighbours) as usize - 1,
+        )
+    }
+}
+
+impl LaneSums for GroupSums {
     #[inline(always)]
     fn add(&mut self, [x, y, z]: [Vec4; 3], inv_r2: Vec4) {
         let d2 = (x * x + y * y + z * z) * inv_r2;
@@ -444,21 +515,6 @@ impl GroupSums {
         self.second[3] += wx * y;
         self.second[4] += wx * z;
         self.second[5] += wy * z;
-    }
-
-    /// Lane `l`'s neighbourhood.
-    fn neighbourhood(&self, l: usize) -> Neighbourhood {
-        let lane = |v: Vec4| v.to_array()[l];
-        moments_to_neighbourhood(
-            lane(self.weight),
-            Vec3::new(
-                lane(self.first[0]),
-                lane(self.first[1]),
-                lane(self.first[2]),
-            ),
-            self.second.map(lane),
-            lane(self.neighbours) as usize - 1,
-        )
     }
 }
 
@@ -495,6 +551,33 @@ mod tests {
         balls.extend(twins);
         let radii = balls.iter().map(|b| 2.0 * b.support_radius).collect();
         (balls, radii)
+    }
+
+    /// The grid's kernel sums (SPH densities) equal the brute-force sums over every particle,
+    /// itself included, with equal and with spread radii.
+    #[test]
+    fn kernel_sums_equal_the_brute_force_sums() {
+        use crate::kernel::Kernel;
+        for (seed, spread) in [(3, 1.0), (4, 3.0)] {
+            let (balls, _) = cloud(seed, 1500, spread);
+            for kernel in [Kernel::Cubic, Kernel::Wendland] {
+                let sums = kernel_sums(&balls, kernel);
+                for (i, ball) in balls.iter().enumerate() {
+                    let r2 = ball.support_radius * ball.support_radius;
+                    let expected: f32 = balls
+                        .iter()
+                        .map(|o| kernel.value((o.center() - ball.center()).length_squared() / r2))
+                        .sum();
+                    assert!(expected >= 1.0, "the particle itself is counted");
+                    assert!(
+                        (sums[i] - expected).abs() <= 1e-4 * expected,
+                        "seed {seed}, {kernel:?}, particle {i}: {} against {expected}",
+                        sums[i]
+                    );
+                }
+            }
+        }
+        assert!(kernel_sums(&[], Kernel::Cubic).is_empty());
     }
 
     /// The slow, obvious twin: every particle tested, in input order (a duplicate at the same

@@ -19,7 +19,7 @@
 
 mod table;
 
-pub use table::{default, name, Settings};
+pub use table::{default, name, Settings, SPH_WEIGHTS};
 /// A setting's value in TOML's data model, as every front end gives it to [`Settings::set_from`].
 pub use toml::Value;
 

@@ -154,6 +154,9 @@ macro_rules! settings_table {
     };
 }
 
+/// The `sph_weights` choices; the first is the default.
+pub const SPH_WEIGHTS: [&str; 2] = ["volume", "equal"];
+
 /// Demo names, for the `demo` entry.
 const DEMOS: &[&str] = &Demo::NAMES;
 
@@ -237,6 +240,15 @@ settings_table! {
     surface_threshold: f32 {
         section: "surface", key: "surface_threshold", flag: "--surface-threshold",
         keyword: "surface_threshold", value_name: "T", check: Check::Positive, default: "0.6",
+        requires: &["particle_radius"],
+    }
+    /// With the particle radius: how each particle weighs in the field. `volume` (splashsurf's
+    /// and Yu & Turk's level set): by its volume m/ρ, ρ its SPH density from its neighbours, so
+    /// that spray and thin sheets keep their surface; `equal`: every particle alike, so that
+    /// sparse particles fall below the threshold
+    sph_weights: String {
+        section: "surface", key: "sph_weights", flag: "--sph-weights", keyword: "sph_weights",
+        value_name: "WEIGHTS", kind: Kind::Choice(&SPH_WEIGHTS), default: "`volume`",
         requires: &["particle_radius"],
     }
     /// Yu & Turk's anisotropic kernels for SPH data: each kernel stretched along its neighbours
@@ -349,6 +361,7 @@ settings_table! {
     }
     /// Under `path`, the roughness of the ground's mirror (0–1; GGX α = roughness²; with
     /// `mirror`, default 0.5 without)
+    #[value = 0.0]
     ground_roughness: f32 {
         section: "ground", key: "roughness", check: Check::Between(0.0, 1.0), default: "0",
         integrators: &["path"], otherwise: "applies to the path integrator (Whitted's ground is a perfect mirror by its mirror)",
