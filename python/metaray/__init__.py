@@ -127,6 +127,11 @@ def render(
         if strength is None:
             # As the CLI: a `strength` attribute weights each ball (negative ones carve).
             strength = particles.attributes.get("strength")
+        # As the CLI: `sx, sy, sz` and `qw, qx, qy, qz` columns make the balls ellipsoids.
+        if scales is None:
+            scales = _columns(particles, ("sx", "sy", "sz"))
+        if rotations is None:
+            rotations = _columns(particles, ("qw", "qx", "qy", "qz"))
     if radii is None:
         if keywords.get("particle_radius") is None:
             raise TypeError("render() needs radii (an array or one number) or particle_radius")
@@ -144,6 +149,19 @@ def render(
     return _metaray.render_arrays(
         points, sizes, strengths, rgb, axes, turns, keywords, backend, threads
     )
+
+
+def _columns(particles: Particles, names: "tuple[str, ...]") -> Optional[np.ndarray]:
+    """The attributes `names` side by side, None when the particles have none of them."""
+    found = [particles.attributes.get(name) for name in names]
+    if all(column is None for column in found):
+        return None
+    if any(column is None for column in found):
+        raise ValueError(
+            f"ellipsoids need all of {', '.join(names)} or none "
+            f"(attributes: {', '.join(particles.attributes)})"
+        )
+    return np.stack([np.asarray(column, dtype=np.float32) for column in found], axis=1)
 
 
 def settings() -> Dict[str, Dict[str, str]]:

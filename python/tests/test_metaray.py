@@ -372,3 +372,10 @@ def test_scales_and_rotations_make_ellipsoids_as_the_clis_csv_columns(tmp_path):
         metaray.render(positions, radii, scales=np.array([[1, 1, 1], [1, -1, 1]], dtype=np.float32))
     with pytest.raises(ValueError, match=r"rotations\[0\]"):
         metaray.render(positions, radii, rotations=np.zeros((2, 4), dtype=np.float32))
+    # The file read back draws the same ellipsoids: its columns are the ellipsoids' too.
+    read = metaray.render(metaray.read_particles(tmp_path / "e.csv"), backend="cpu", **look)
+    np.testing.assert_array_equal(metaray.to_srgb8(read), metaray.to_srgb8(ours))
+    partial = metaray.read_particles(tmp_path / "e.csv")
+    del partial.attributes["sz"]
+    with pytest.raises(ValueError, match="sx, sy, sz"):
+        metaray.render(partial, backend="cpu", **look)

@@ -155,6 +155,9 @@ fn arg_of(spec: &'static Spec) -> clap::Arg {
         kind => arg
             .value_name(spec.value_name)
             .allow_negative_numbers(true)
+            // A list of numbers may start with a negative one (`--camera-pos -3,2,5`), which
+            // clap would otherwise read as an unknown flag.
+            .allow_hyphen_values(spec.value_name.contains(','))
             .value_parser(clap::builder::ValueParser::new(move |text: &str| {
                 settings::parse_flag(spec, text)
             }))

@@ -38,6 +38,16 @@ impl FileSink {
         let writer_bar = bar.clone();
         let thread = std::thread::spawn(move || {
             for (path, frame) in receiver {
+                // A pattern may number the folder (`run_{:02}/frame.png`): each frame's folder
+                // is made as the first one was ([`create_output_folder`]).
+                if let Some(folder) = path.parent().filter(|f| !f.as_os_str().is_empty()) {
+                    if !folder.is_dir() {
+                        std::fs::create_dir_all(folder).map_err(|source| metaray::Error::Io {
+                            path: folder.to_path_buf(),
+                            source,
+                        })?;
+                    }
+                }
                 metaray::image::write_frame(&path, &frame)?;
                 if counts_frames {
                     writer_bar.inc(1);

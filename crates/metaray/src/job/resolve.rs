@@ -31,15 +31,7 @@ pub const MIN_FPS: f32 = 1e-3;
 /// The most frames per second a job takes.
 pub const MAX_FPS: f32 = 1e6;
 
-/// A number as an error shows it: plainly, or in exponent form when it is very large or small
-/// (`1e-40`, not forty zeros).
-pub fn shown(value: f32) -> String {
-    if value == 0.0 || (1e-4..1e7).contains(&value.abs()) || !value.is_finite() {
-        value.to_string()
-    } else {
-        format!("{value:e}")
-    }
-}
+pub use crate::settings::shown;
 
 /// A setting's value as an error shows it.
 fn shown_value(value: &toml::Value) -> String {
@@ -343,7 +335,8 @@ impl RenderJob {
             source,
             ball_options,
             format,
-            look: Self::resolve_look(r, sph)?,
+            // An environment map is read within the budget too.
+            look: with_memory_budget(build.memory_budget_bytes, || Self::resolve_look(r, sph))?,
             camera: Self::resolve_camera(r),
             settings,
             build,

@@ -170,12 +170,29 @@ impl EnvironmentMap {
         })
     }
 
-    /// Reads an equirectangular map from OpenEXR (its first RGB layer) or Radiance `.hdr`.
+    /// Reads an equirectangular map from OpenEXR (its first RGB layer) or Radiance `.hdr`,
+    /// within the thread's memory budget ([`crate::particles::input::memory_budget`]): the
+    /// file's size and then the size its header declares are checked before anything is
+    /// decoded or allocated.
     pub fn read(path: &Path) -> Result<EnvironmentMap> {
         let extension = path
             .extension()
             .and_then(|e| e.to_str())
             .map(str::to_ascii_lowercase);
+        let budget = crate::particles::input::memory_budget();
+        let metadata = std::fs::metadata(path).map_err(|source| Error::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        if !metadata.is_file() {
+            return Err(Error::Image {
+                path: path.to_path_buf(),
+                reason: "an environment map is read from a regular file".into(),
+            });
+        }
+        if metadata.len() > budget {
+            return Err(over_budget(path, budget, "holds", metadata.len()));
+        }
         let (width, height, texels) = match extension.as_deref() {
             Some("exr") => read_exr(path)?,
             Some("hdr") => read_hdr(path)?,
@@ -285,8 +302,47 @@ pub fn uv_to_direction(u: f32, v: f32) -> Vec3 {
     Vec3::new(sin_theta * phi.sin(), theta.cos(), -sin_theta * phi.cos())
 }
 
+/// Bytes a map costs per texel at most while it is read and made samplable: the decoder's
+/// pixels (up to 16), the texels (12), the sampling tables (8) and the GPU's copy (12).
+pub const BYTES_PER_TEXEL: u64 = 48;
+
+/// The error of a map whose file or declared size passes the memory budget.
+fn over_budget(path: &Path, budget: u64, what: &str, bytes: u64) -> Error {
+    Error::Image {
+        path: path.to_path_buf(),
+        reason: format!(
+            "{what} {bytes} bytes, more than the memory budget of {budget} bytes (--memory-budget MIB raises it)"
+        ),
+    }
+}
+
+/// Refuses a map of `width` × `height` texels that the memory budget cannot hold.
+fn check_declared_size(path: &Path, width: u64, height: u64) -> Result<()> {
+    let budget = crate::particles::input::memory_budget();
+    let bytes = width.saturating_mul(height).saturating_mul(BYTES_PER_TEXEL);
+    if bytes > budget {
+        return Err(over_budget(
+            path,
+            budget,
+            &format!("declares {width}×{height} texels, about"),
+            bytes,
+        ));
+    }
+    Ok(())
+}
+
 fn read_exr(path: &Path) -> Result<(usize, usize, Vec<Vec3>)> {
     use exr::prelude::*;
+    let failed = |e: exr::error::Error| crate::error::Error::Image {
+        path: path.to_path_buf(),
+        reason: format!("reading OpenEXR failed: {e}"),
+    };
+    // The header first: its data windows bound what the layers allocate.
+    let meta = exr::meta::MetaData::read_from_file(path, false).map_err(failed)?;
+    for header in &meta.headers {
+        let size = header.layer_size;
+        check_declared_size(path, size.width() as u64, size.height() as u64)?;
+    }
     let image = read_first_rgba_layer_from_file(
         path,
         |resolution, _| {
@@ -319,8 +375,11 @@ fn read_hdr(path: &Path) -> Result<(usize, usize, Vec<Vec3>)> {
         path: path.to_path_buf(),
         reason: format!("reading Radiance HDR failed: {e}"),
     };
+    // The file's size is within the budget (checked by `read`), so its header lines are too.
     let decoder =
         image::codecs::hdr::HdrDecoder::new(std::io::BufReader::new(file)).map_err(bad)?;
+    let (width, height) = image::ImageDecoder::dimensions(&decoder);
+    check_declared_size(path, u64::from(width), u64::from(height))?;
     let image = image::DynamicImage::from_decoder(decoder).map_err(bad)?;
     let rgb = image.into_rgb32f();
     let (width, height) = (rgb.width() as usize, rgb.height() as usize);

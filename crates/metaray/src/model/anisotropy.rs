@@ -67,8 +67,17 @@ impl AnisotropyParams {
             })
         };
         if let Some(r) = self.radius {
-            if !(r.is_finite() && r > 0.0) {
-                return bad("radius", r.to_string(), "must be a finite number > 0");
+            // (Below the least radius the grid's columns round to no width.)
+            if !(super::MIN_RADIUS..=super::MAX_MAGNITUDE).contains(&r) {
+                return bad(
+                    "radius",
+                    r.to_string(),
+                    &format!(
+                        "must be between {:e} and {:e}",
+                        super::MIN_RADIUS,
+                        super::MAX_MAGNITUDE
+                    ),
+                );
             }
         }
         if !(self.max_ratio.is_finite() && self.max_ratio >= 1.0) {
@@ -134,7 +143,15 @@ fn stretched(n: &Neighbourhood, radius: f32, params: &AnisotropyParams) -> (Elli
         return round;
     }
     let clamped = values.max(Vec3::splat(largest / params.max_ratio));
-    let scales = clamped / (clamped.x * clamped.y * clamped.z).cbrt();
+    let product = clamped.x * clamped.y * clamped.z;
+    let scales = if product.is_normal() {
+        clamped / product.cbrt()
+    } else {
+        // The product of three variances over- or underflows f32 for supports beyond about
+        // 1e6 or below 1e-7: in units of the largest, it lies between 1/k_r³ and 1.
+        let relative = clamped / largest;
+        relative / (relative.x * relative.y * relative.z).cbrt()
+    };
     (
         Ellipsoid::from_axes(radius, scales, vectors),
         radius * scales.max_element(),
@@ -274,7 +291,8 @@ impl NeighbourGrid {
         // away whatever the rounding of its column's coordinates; wider still (the windows then
         // hold more than they must, never less) where the keys of a scene spread far beyond its
         // radii would not fit in 64 bits.
-        let mut width = reach * 1.001 / COLUMNS_PER_RADIUS as f32;
+        // (At least the least normal float, so that the doubling below ends.)
+        let mut width = (reach * 1.001 / COLUMNS_PER_RADIUS as f32).max(f32::MIN_POSITIVE);
         while ((hi.y - lo.y) as f64 / width as f64 + 16.0)
             * ((hi.z - lo.z) as f64 / width as f64 + 16.0)
             > 1e18
@@ -551,6 +569,50 @@ mod tests {
         balls.extend(twins);
         let radii = balls.iter().map(|b| 2.0 * b.support_radius).collect();
         (balls, radii)
+    }
+
+    /// The kernels do not depend on the data's unit: a lattice slab at 1e-9 and at 1e9 times
+    /// its size gets the kernels of the unit slab, scaled (the variances' product over- and
+    /// underflowed f32 there).
+    #[test]
+    fn kernels_are_the_same_at_any_scale() {
+        let slab = |scale: f32| -> Vec<Ball> {
+            let mut balls = Vec::new();
+            for i in 0..8 {
+                for j in 0..2 {
+                    for k in 0..8 {
+                        let p = Vec3::new(i as f32, j as f32, k as f32) * 0.5 * scale;
+                        balls.push(Ball::new(p, 1.0 * scale, 1.0));
+                    }
+                }
+            }
+            balls
+        };
+        let params = AnisotropyParams {
+            min_neighbours: 5,
+            ..AnisotropyParams::DEFAULT
+        };
+        let (unit_balls, unit_shapes) = anisotropic_kernels(&slab(1.0), &params).unwrap();
+        for scale in [1e-9f32, 1e9] {
+            let (balls, shapes) = anisotropic_kernels(&slab(scale), &params).unwrap();
+            for (k, (ball, unit)) in balls.iter().zip(&unit_balls).enumerate() {
+                let reach = ball.support_radius / scale;
+                assert!(
+                    (reach - unit.support_radius).abs() <= 1e-3 * unit.support_radius,
+                    "scale {scale}, ball {k}: reach {reach} against {}",
+                    unit.support_radius
+                );
+            }
+            // The same stretch: an offset has the unit kernel's q at `scale` times the offset.
+            for (k, (shape, unit)) in shapes.iter().zip(&unit_shapes).enumerate() {
+                let p = Vec3::new(0.3, 0.2, -0.4);
+                let (a, b) = (unit.q(p), shape.q(p * scale));
+                assert!(
+                    (a - b).abs() <= 1e-3 * a,
+                    "scale {scale}, ball {k}: q {a} against {b}"
+                );
+            }
+        }
     }
 
     /// The grid's kernel sums (SPH densities) equal the brute-force sums over every particle,

@@ -82,6 +82,16 @@ impl Kind {
     }
 }
 
+/// A number as an error shows it: plainly, or in exponent form when it is very large or small
+/// (`1e-40`, not forty zeros).
+pub fn shown(value: f32) -> String {
+    if value == 0.0 || (1e-4..1e7).contains(&value.abs()) || !value.is_finite() {
+        value.to_string()
+    } else {
+        format!("{value:e}")
+    }
+}
+
 /// The values a number setting accepts; the job's resolution refuses others with these words.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Check {
@@ -107,7 +117,7 @@ impl Check {
             Check::Between(lo, hi)
                 if !(value.is_finite() && (f64::from(lo)..=f64::from(hi)).contains(&value)) =>
             {
-                Some(format!("must be between {lo} and {hi}"))
+                Some(format!("must be between {} and {}", shown(lo), shown(hi)))
             }
             _ => None,
         }

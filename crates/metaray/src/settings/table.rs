@@ -260,8 +260,8 @@ settings_table! {
     /// With anisotropic: the neighbourhood radius of the covariance
     aniso_radius: f32 {
         section: "surface", key: "aniso_radius", flag: "--aniso-radius", keyword: "aniso_radius",
-        value_name: "R", check: Check::Positive, default: "twice each ball's support radius",
-        requires: &["anisotropic"],
+        value_name: "R", check: Check::Between(crate::model::MIN_RADIUS, crate::model::MAX_MAGNITUDE),
+        default: "twice each ball's support radius", requires: &["anisotropic"],
     }
     /// With anisotropic: the most one axis of a kernel may be longer than another (k_r, ≥ 1)
     #[value = crate::model::anisotropy::AnisotropyParams::DEFAULT.max_ratio]
