@@ -42,7 +42,18 @@ fn roulette_survives(throughput: ptr<function, vec3<f32>>, eta_scale: f32, bounc
     return true;
 }
 
+const POWER_HEURISTIC_RATIO_FROM: f32 = 1e18;
+
 fn power_heuristic(pdf: f32, other: f32) -> f32 {
+    // Past 1e18 the squares overflow: the same weight from the densities' ratio.
+    if max(pdf, other) >= POWER_HEURISTIC_RATIO_FROM {
+        if pdf >= other {
+            let r = other / pdf;
+            return 1.0 / (1.0 + r * r);
+        }
+        let r = pdf / other;
+        return r * r / (1.0 + r * r);
+    }
     let a = pdf * pdf;
     let b = other * other;
     if a + b > 0.0 {

@@ -212,6 +212,10 @@ fn shared_constants_match_wgsl() {
             "ROULETTE_FLOOR",
             metaray::integrator::path::ROULETTE_FLOOR as f64,
         ),
+        (
+            "POWER_HEURISTIC_RATIO_FROM",
+            metaray::integrator::path::POWER_HEURISTIC_RATIO_FROM as f64,
+        ),
         ("SMOOTH_ALPHA", metaray::shading::bsdf::SMOOTH_ALPHA as f64),
         ("BACKGROUND_SKY", BACKGROUND_SKY as f64),
         ("BACKGROUND_CONSTANT", BACKGROUND_CONSTANT as f64),

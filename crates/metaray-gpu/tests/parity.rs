@@ -688,3 +688,42 @@ fn backends_agree_in_mean_through_rough_glass() {
     }
     assert_path_parity(gpu, &cases);
 }
+
+/// A sphere light too small or too far for its density's square in f32 gives the GPU no NaN
+/// pixels either, and the mean of the CPU's picture (the twin's MIS weights from the densities'
+/// ratio).
+#[test]
+fn tiny_and_far_sphere_lights_give_no_nan_on_the_gpu() {
+    use metaray::scene::{Background, SphereLight};
+    let Some(gpu) = gpu() else { return };
+    let mut rng = SplitMix64(21);
+    let mut scene = scene_of(
+        random_balls(&mut rng, 12, 6.0, 1.5, 2.5, 0.0),
+        Kernel::Povray,
+    );
+    scene.integrator = metaray::integrator::path::INTEGRATOR.seeded(3);
+    scene.background = Background::Constant(Vec3::splat(0.05));
+    let bvh = scene.build_bvh(&BuildParams::fast()).unwrap();
+    let top = scene.camera.look_at + Vec3::new(0.0, 12.0, 0.0);
+    for (center, radius, radiance) in [(top, 1e-9f32, 1e16f32), (top * 1e9, 1e9, 1.0)] {
+        scene.sphere_lights = vec![SphereLight {
+            center,
+            radius,
+            radiance: Vec3::splat(radiance),
+        }];
+        let mean = |frame: &Frame| match &frame.image {
+            FrameImage::Shaded(p) => {
+                let bad = p.iter().filter(|c| !c.is_finite()).count();
+                assert_eq!(bad, 0, "radius {radius}: {bad} pixels not finite");
+                p.iter().map(|c| c.x).sum::<f32>() / p.len() as f32
+            }
+            _ => panic!("a shaded frame"),
+        };
+        let cpu = mean(&render(&CpuBackend, &scene, &bvh, settings(None, 4, 3)));
+        let on_gpu = mean(&render_gpu(gpu, &scene, &bvh, settings(None, 4, 3)));
+        assert!(
+            (cpu - on_gpu).abs() <= 0.05 * cpu,
+            "radius {radius}: GPU mean {on_gpu}, CPU {cpu}"
+        );
+    }
+}

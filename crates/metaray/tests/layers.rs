@@ -6,6 +6,7 @@ use std::path::Path;
 /// The library's top-level modules, lowest first; docs/design.md draws the same order.
 const LAYERS: &[&str] = &[
     "error",
+    "budget",
     "counts",
     "geometry",
     "kernel",

@@ -671,3 +671,41 @@ fn a_small_sphere_light_through_rough_glass_matches_a_point_light() {
         (b / a - 1.0) * 100.0
     );
 }
+
+/// A sphere light too small or too far for its density's square in f32 (1e19 and more) gives no
+/// NaN pixels, and the picture it lights is the one a reasonable light of the same power
+/// gives: the MIS weights are formed from the densities' ratio there.
+#[test]
+fn tiny_and_far_sphere_lights_give_no_nan() {
+    use metaray::scene::SphereLight;
+    let base = scene(vec![white(Vec3::ZERO, 1.5)], 0.1, 5);
+    let lit = |center: Vec3, radius: f32, radiance: f32| {
+        let mut scene = base.clone();
+        scene.sphere_lights = vec![SphereLight {
+            center,
+            radius,
+            radiance: Vec3::splat(radiance),
+        }];
+        render(&scene, 4, 3)
+    };
+    // The same power seen from the balls: radiance × radius² fixed.
+    let reference = lit(Vec3::new(0.0, 8.0, 0.0), 0.1, 1.0);
+    for (center, radius, radiance) in [
+        (Vec3::new(0.0, 8.0, 0.0), 1e-9, 1e16),
+        (Vec3::new(0.0, 8.0, 0.0), 1e-8, 1e14),
+        (Vec3::new(0.0, 8e9, 0.0), 1e8, 1.0),
+    ] {
+        let pixels = lit(center, radius, radiance);
+        let bad = pixels.iter().filter(|p| !p.is_finite()).count();
+        assert_eq!(
+            bad, 0,
+            "radius {radius} at {center}: {bad} pixels not finite"
+        );
+        let mean = |p: &[Vec3]| p.iter().map(|c| c.x).sum::<f32>() / p.len() as f32;
+        let (got, expected) = (mean(&pixels), mean(&reference));
+        assert!(
+            (got - expected).abs() <= 0.05 * expected,
+            "radius {radius} at {center}: mean {got} against {expected}"
+        );
+    }
+}

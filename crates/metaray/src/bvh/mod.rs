@@ -215,18 +215,7 @@ impl Default for BuildParams {
     }
 }
 
-/// A quarter of physical memory (from `/proc/meminfo`), or 4 GiB where that cannot be read.
-pub fn default_memory_budget() -> u64 {
-    let total_kib = std::fs::read_to_string("/proc/meminfo")
-        .ok()
-        .and_then(|text| {
-            text.lines()
-                .find(|l| l.starts_with("MemTotal:"))
-                .and_then(|l| l.split_whitespace().nth(1))
-                .and_then(|v| v.parse::<u64>().ok())
-        });
-    total_kib.map(|kib| kib * 1024 / 4).unwrap_or(4 << 30)
-}
+pub use crate::budget::default_memory_budget;
 
 /// A built BVH: flat arrays plus what the tracer needs to interpret them.
 #[derive(Clone, Debug)]

@@ -133,6 +133,17 @@ pub(super) fn path_hit(ctx: &ShadeContext, ray: &Ray, starts_inside: bool) -> Op
 /// The power heuristic's weight of a sample drawn with density `pdf` against another strategy
 /// of density `other`.
 fn power_heuristic(pdf: f32, other: f32) -> f32 {
+    // A tiny or far sphere light's density passes 1e19, whose square overflows f32 (inf / inf
+    // made NaN pixels): past POWER_HEURISTIC_RATIO_FROM, the same weight from the ratio.
+    if pdf.max(other) >= POWER_HEURISTIC_RATIO_FROM {
+        return if pdf >= other {
+            let r = other / pdf;
+            1.0 / (1.0 + r * r)
+        } else {
+            let r = pdf / other;
+            r * r / (1.0 + r * r)
+        };
+    }
     let (a, b) = (pdf * pdf, other * other);
     if a + b > 0.0 {
         a / (a + b)
@@ -140,6 +151,10 @@ fn power_heuristic(pdf: f32, other: f32) -> f32 {
         0.0
     }
 }
+
+/// The density from which [`power_heuristic`] weighs by the densities' ratio: their squares
+/// stay below 1e36 under it. Shared with the WGSL twin.
+pub const POWER_HEURISTIC_RATIO_FROM: f32 = 1e18;
 
 /// What the path remembers of its last scattering, to weigh what a BSDF sample finds.
 #[derive(Clone, Copy)]

@@ -171,7 +171,7 @@ impl EnvironmentMap {
     }
 
     /// Reads an equirectangular map from OpenEXR (its first RGB layer) or Radiance `.hdr`,
-    /// within the thread's memory budget ([`crate::particles::input::memory_budget`]): the
+    /// within the thread's memory budget ([`crate::budget::memory_budget`]): the
     /// file's size and then the size its header declares are checked before anything is
     /// decoded or allocated.
     pub fn read(path: &Path) -> Result<EnvironmentMap> {
@@ -179,7 +179,7 @@ impl EnvironmentMap {
             .extension()
             .and_then(|e| e.to_str())
             .map(str::to_ascii_lowercase);
-        let budget = crate::particles::input::memory_budget();
+        let budget = crate::budget::memory_budget();
         let metadata = std::fs::metadata(path).map_err(|source| Error::Io {
             path: path.to_path_buf(),
             source,
@@ -318,7 +318,7 @@ fn over_budget(path: &Path, budget: u64, what: &str, bytes: u64) -> Error {
 
 /// Refuses a map of `width` × `height` texels that the memory budget cannot hold.
 fn check_declared_size(path: &Path, width: u64, height: u64) -> Result<()> {
-    let budget = crate::particles::input::memory_budget();
+    let budget = crate::budget::memory_budget();
     let bytes = width.saturating_mul(height).saturating_mul(BYTES_PER_TEXEL);
     if bytes > budget {
         return Err(over_budget(

@@ -11,7 +11,6 @@
 
 use super::bad_file;
 use crate::error::{Error, Result};
-use std::cell::Cell;
 use std::collections::HashMap;
 use std::io::Read;
 use std::path::{Path, PathBuf};
@@ -70,25 +69,7 @@ pub(crate) const PLY: Expect = Expect::Prefix {
     format: "PLY",
 };
 
-thread_local! {
-    static BUDGET: Cell<Option<u64>> = const { Cell::new(None) };
-}
-
-/// Runs `read` with `bytes` as the memory budget of every input read on this thread (a render
-/// job's `--memory-budget`); outside it the budget is [`crate::bvh::default_memory_budget`].
-pub fn with_memory_budget<T>(bytes: u64, read: impl FnOnce() -> T) -> T {
-    let before = BUDGET.replace(Some(bytes));
-    let result = read();
-    BUDGET.set(before);
-    result
-}
-
-/// The memory budget for reading on this thread.
-pub fn memory_budget() -> u64 {
-    BUDGET
-        .get()
-        .unwrap_or_else(crate::bvh::default_memory_budget)
-}
+pub use crate::budget::{memory_budget, with_memory_budget};
 
 /// Bytes a particle costs from its file to its ball, whatever the format: its position (12), its
 /// ball (32) and an attribute or two (8). A declared count is checked against the budget with
