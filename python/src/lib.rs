@@ -341,25 +341,30 @@ fn shapes_from_arrays(
         let scale = s
             .as_ref()
             .map_or(Vec3::ONE, |s| Vec3::new(s[[i, 0]], s[[i, 1]], s[[i, 2]]));
-        if !(scale.is_finite() && scale.min_element() > 0.0) {
-            return Err(bad(format!(
-                "scales[{i}] = {scale}: each must be a finite number > 0"
-            )));
-        }
         let (w, x, y, z) = q.as_ref().map_or((1.0, 0.0, 0.0, 0.0), |q| {
             (q[[i, 0]], q[[i, 1]], q[[i, 2]], q[[i, 3]])
         });
-        let quaternion = glam::Vec4::new(x, y, z, w);
-        if !quaternion.is_finite() || quaternion.length_squared() < 1e-20 {
-            return Err(bad(format!(
-                "rotations[{i}] = ({w}, {x}, {y}, {z}): a quaternion must be finite and not zero"
-            )));
-        }
-        set.shapes.push(Ellipsoid::new(
-            ball.support_radius,
-            scale,
-            glam::Quat::from_vec4(quaternion),
-        ));
+        let shown = metaray::error::shown;
+        let shape = Ellipsoid::checked(ball.support_radius, scale, [w, x, y, z]).map_err(
+            |(part, why)| {
+                bad(match part {
+                    metaray::model::ShapePart::Scales => format!(
+                        "scales[{i}] = ({}, {}, {}): {why}",
+                        shown(scale.x),
+                        shown(scale.y),
+                        shown(scale.z)
+                    ),
+                    metaray::model::ShapePart::Rotation => format!(
+                        "rotations[{i}] = ({}, {}, {}, {}): {why}",
+                        shown(w),
+                        shown(x),
+                        shown(y),
+                        shown(z)
+                    ),
+                })
+            },
+        )?;
+        set.shapes.push(shape);
         ball.support_radius *= scale.max_element();
     }
     set.validate().map_err(to_py_err)?;

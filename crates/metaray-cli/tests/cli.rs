@@ -473,11 +473,15 @@ fn sph_flags_render_a_splishsplash_frame_as_its_units_say() {
     let run = |extra: &[&str]| {
         metaray_ok(&common, extra, d);
     };
+    // (Equal weights: the plain flags below have no SPH volumes; tests/sph_surface.rs checks
+    // those.)
     run(&[
         "--particle-radius",
         "0.025",
         "--surface-threshold",
         "0.5",
+        "--sph-weights",
+        "equal",
         "-o",
         "sph.png",
     ]);

@@ -130,3 +130,37 @@ fn a_vanishing_neighbourhood_radius_is_refused() {
         );
     }
 }
+
+/// A Whitted ray tree that doubles each bounce is refused with an estimate when no bailout
+/// prunes it (it traced 19.7 M rays in 29 s at 32×24); the default bailout bounds it.
+#[test]
+fn an_unbounded_whitted_ray_tree_is_refused_with_an_estimate() {
+    let glass = [
+        "render",
+        "-o",
+        "a.png",
+        "--width",
+        "32",
+        "--height",
+        "24",
+        "--transparency",
+        "0.9",
+        "--mirror",
+        "0.9",
+        "--max-depth",
+        "36",
+    ];
+    let mut pruned_none = glass.to_vec();
+    pruned_none.extend(["--min-ray-weight", "0"]);
+    assert_bad_input(
+        &pruned_none,
+        "--max-depth 36: with transparency the ray tree",
+        none,
+    );
+    // The default bailout (1/255) bounds it: it renders, by llvmpipe or the CPU.
+    let dir = tempfile::tempdir().unwrap();
+    let mut bounded = glass.to_vec();
+    bounded.extend(["--backend", "cpu"]);
+    let output = metaray(&bounded, dir.path());
+    assert!(output.status.success(), "{}", stderr(&output));
+}

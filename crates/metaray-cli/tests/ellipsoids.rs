@@ -1,7 +1,7 @@
 //! Ellipsoids from particle files and Yu & Turk's anisotropic kernels, through the binary.
 
 mod common;
-use common::{assert_bad_input, mean_difference, metaray_ok, write};
+use common::{assert_bad_input, mean_difference, metaray, metaray_ok, stderr, write};
 
 const ELLIPSOIDS: &str = "x,y,z,radius,sx,sy,sz,qw,qx,qy,qz\n\
     0,0,0,1,2.0,0.5,0.7,0.9,0.3,0.2,0.1\n\
@@ -56,13 +56,24 @@ fn bad_axes_are_refused_with_the_file_and_particle() {
     let cases = [
         (
             "x,y,z,radius,sx,sy,sz\n0,0,0,1,1,1,1\n0,1,0,1,1,-2,1\n",
-            "sy = -2",
+            "sx, sy, sz = (1, -2, 1): each must be a finite number > 0",
         ),
         (
             "x,y,z,radius,sx,sy,sz\n0,0,0,1,1,nan,1\n",
             "bad.csv:2: column 'sy'",
         ),
-        ("x,y,z,radius,sx,sy,sz\n0,0,0,1,0,1,1\n", "sx = 0"),
+        (
+            "x,y,z,radius,sx,sy,sz\n0,0,0,1,0,1,1\n",
+            "sx, sy, sz = (0, 1, 1)",
+        ),
+        (
+            "x,y,z,radius,sx,sy,sz\n0,0,0,1,1e30,1,1\n",
+            "sx, sy, sz = (1e30, 1, 1): the longest is more than 10000 times the shortest",
+        ),
+        (
+            "x,y,z,radius,sx,sy,sz\n0,0,0,1,1e-40,1,1\n",
+            "more than 10000 times",
+        ),
         ("x,y,z,radius,qw,qx,qy,qz\n0,0,0,1,0,0,0,0\n", "quaternion"),
         ("x,y,z,radius,sx,sy\n0,0,0,1,1,1\n", "sx, sy, sz"),
     ];
@@ -78,6 +89,28 @@ fn bad_axes_are_refused_with_the_file_and_particle() {
             |d| write(d, "bad.csv", text),
         );
     }
+    // A quaternion past f32's square root is a rotation as any other: normalised in f64.
+    let dir = tempfile::tempdir().unwrap();
+    for (name, q) in [
+        ("big", "3e38,3e38,0,0"),
+        ("unit", "0.70710677,0.70710677,0,0"),
+    ] {
+        let text = format!("x,y,z,radius,sx,sy,sz,qw,qx,qy,qz\n0,0,0,1,2,1,0.5,{q}\n");
+        write(dir.path(), &format!("{name}.csv"), &text);
+        let args = [
+            "render",
+            "--particles",
+            &format!("{name}.csv"),
+            "-o",
+            &format!("{name}.png"),
+        ];
+        let output = metaray(&args, dir.path());
+        assert!(output.status.success(), "{}", stderr(&output));
+    }
+    assert_eq!(
+        std::fs::read(dir.path().join("big.png")).unwrap(),
+        std::fs::read(dir.path().join("unit.png")).unwrap()
+    );
     // The particle's index: the second row.
     assert_bad_input(
         &["render", "--particles", "bad.csv", "-o", "x.png"],

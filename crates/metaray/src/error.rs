@@ -220,6 +220,16 @@ fn cut_and_escape(text: &str, most: usize) -> String {
     out
 }
 
+/// A number as an error shows it: plainly, or in exponent form when it is very large or small
+/// (`1e-40`, not forty zeros).
+pub fn shown(value: f32) -> String {
+    if value == 0.0 || (1e-4..1e7).contains(&value.abs()) || !value.is_finite() {
+        value.to_string()
+    } else {
+        format!("{value:e}")
+    }
+}
+
 #[cfg(test)]
 mod tests {
     #[test]

@@ -7,7 +7,7 @@ use glam::Vec3;
 
 pub mod anisotropy;
 mod ellipsoid;
-pub use ellipsoid::{symmetric_eigen, AlongRay, Ellipsoid};
+pub use ellipsoid::{symmetric_eigen, AlongRay, Ellipsoid, ShapePart, MAX_AXIS_RATIO};
 
 /// One metaball, exactly as the BVH stores it and the GPU reads it.
 ///

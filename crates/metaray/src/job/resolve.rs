@@ -33,6 +33,9 @@ pub const MAX_FPS: f32 = 1e6;
 
 pub use crate::settings::shown;
 
+/// The most rays a Whitted frame's ray tree may reach (about an hour on two cores).
+pub const MAX_WHITTED_RAYS: f64 = 1e10;
+
 /// A setting's value as an error shows it.
 fn shown_value(value: &toml::Value) -> String {
     match value {
@@ -357,7 +360,51 @@ impl RenderJob {
             Source::Balls(balls) => job.template_scene(&balls.balls).map(drop)?,
             Source::Sequence(_) | Source::Collection(_) | Source::Trajectory(..) => {}
         }
+        Self::check_ray_tree(r, &job)?;
         Ok(job)
+    }
+
+    /// Refuses a Whitted frame whose ray tree can pass [`MAX_WHITTED_RAYS`]: with transparency
+    /// every bounce on a blob can spawn two rays, so depth d reaches 2^d rays a sample unless
+    /// the weight bailout prunes them. A ray's children weigh no more than it in all (the
+    /// mirror's and Fresnel's shares of it), so at most 1/w of the rays k bounces deep keep a
+    /// weight of w or more: min(2^k, 1/w) rays at each depth.
+    fn check_ray_tree(r: &Resolver, job: &RenderJob) -> Result<()> {
+        let v = &r.values;
+        let transparency = v
+            .transparency
+            .unwrap_or(crate::scene::Material::default().transparency);
+        if job.look.integrator.spec().random_samples || transparency <= 0.0 {
+            return Ok(());
+        }
+        let weight = f64::from(job.look.min_ray_weight);
+        let depth = job.settings.max_depth;
+        let per_sample: f64 = (0..=depth)
+            .map(|k| {
+                let all = 2f64.powi(k as i32);
+                if weight > 0.0 {
+                    all.min(1.0 / weight)
+                } else {
+                    all
+                }
+            })
+            .sum();
+        let samples = f64::from(job.settings.width)
+            * f64::from(job.settings.height)
+            * f64::from(job.settings.spp);
+        let rays = per_sample * samples;
+        if rays > MAX_WHITTED_RAYS {
+            return Err(r.bad(
+                name::max_depth,
+                depth,
+                format!(
+                    "with transparency the ray tree can reach {rays:.1e} rays a frame (a weight \
+                     bailout of {} prunes too little); lower max_depth or raise min_ray_weight",
+                    shown(weight as f32),
+                ),
+            ));
+        }
+        Ok(())
     }
 
     /// The source and its frames: the caller's balls, a collection, a sequence, a trajectory,

@@ -30,7 +30,51 @@ pub struct AlongRay {
     pub half_chord: f32,
 }
 
+/// The most one semi-axis of a ball may be longer than another: past it f32 cannot follow the
+/// thin axis along a ray (a ratio of 1e6 showed a disc with holes, 1e7 nothing).
+pub const MAX_AXIS_RATIO: f32 = 1e4;
+
+/// Which of a ball's shape values [`Ellipsoid::checked`] refused.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ShapePart {
+    /// The scales (the semi-axes in radii).
+    Scales,
+    /// The quaternion.
+    Rotation,
+}
+
 impl Ellipsoid {
+    /// The ellipsoid of a ball of support radius `radius` from a file's or an array's values:
+    /// `scales`, the semi-axes in radii, each finite and above zero and at most
+    /// [`MAX_AXIS_RATIO`] times another; and the quaternion `(w, x, y, z)`, finite and not zero,
+    /// normalised in f64 (in f32 the square of 3e38 is infinite, and 1e-20 underflows). The error
+    /// says which values and why, for the caller to name them.
+    pub fn checked(
+        radius: f32,
+        scales: Vec3,
+        [w, x, y, z]: [f32; 4],
+    ) -> std::result::Result<Ellipsoid, (ShapePart, &'static str)> {
+        if !(scales.is_finite() && scales.min_element() > 0.0) {
+            return Err((ShapePart::Scales, "each must be a finite number > 0"));
+        }
+        if scales.max_element() > MAX_AXIS_RATIO * scales.min_element() {
+            return Err((
+                ShapePart::Scales,
+                "the longest is more than 10000 times the shortest (too thin to trace in f32)",
+            ));
+        }
+        let q = glam::DVec4::new(f64::from(x), f64::from(y), f64::from(z), f64::from(w));
+        let length = q.length();
+        if !(q.is_finite() && length > 0.0) {
+            return Err((
+                ShapePart::Rotation,
+                "a quaternion must be finite and not zero",
+            ));
+        }
+        let unit = (q / length).as_vec4();
+        Ok(Ellipsoid::new(radius, scales, Quat::from_vec4(unit)))
+    }
+
     /// The support with semi-axes `radius·scales` along the ball's own x, y and z, turned into the
     /// world by `rotation` (normalised here). Scales and radius must be finite and above zero.
     pub fn new(radius: f32, scales: Vec3, rotation: Quat) -> Ellipsoid {

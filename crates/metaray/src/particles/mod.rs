@@ -98,8 +98,8 @@ pub fn formats_table() -> String {
 
 pub use csv::{parse_csv, read_csv, to_csv};
 
-use crate::error::{Error, Result};
-use crate::model::{Ball, BallSet, Ellipsoid};
+use crate::error::{shown, Error, Result};
+use crate::model::{Ball, BallSet, Ellipsoid, ShapePart};
 use colormap::Colormap;
 use glam::Vec3;
 use std::path::{Path, PathBuf};
@@ -537,28 +537,27 @@ pub fn to_ball_set(path: &Path, particles: &Particles, options: &BallOptions) ->
             value(&scales[1], i, 1.0),
             value(&scales[2], i, 1.0),
         );
-        for (name, v) in ["sx", "sy", "sz"].iter().zip(s.to_array()) {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(bad(format!("{name} = {v} must be a finite number > 0")));
-            }
-        }
-        let q = glam::Vec4::new(
-            value(&quaternion[1], i, 0.0),
-            value(&quaternion[2], i, 0.0),
-            value(&quaternion[3], i, 0.0),
-            value(&quaternion[0], i, 1.0),
-        );
-        if !q.is_finite() || q.length_squared() < 1e-20 {
-            return Err(bad(format!(
-                "quaternion (qw, qx, qy, qz) = ({}, {}, {}, {}) must be finite and not zero",
-                q.w, q.x, q.y, q.z
-            )));
-        }
-        let shape = Ellipsoid::new(ball.support_radius, s, glam::Quat::from_vec4(q));
+        let q = [0, 1, 2, 3].map(|k| value(&quaternion[k], i, if k == 0 { 1.0 } else { 0.0 }));
+        let shape = Ellipsoid::checked(ball.support_radius, s, q).map_err(|(part, why)| {
+            bad(match part {
+                ShapePart::Scales => format!(
+                    "sx, sy, sz = ({}, {}, {}): {why}",
+                    shown(s.x),
+                    shown(s.y),
+                    shown(s.z)
+                ),
+                ShapePart::Rotation => format!(
+                    "qw, qx, qy, qz = ({}, {}, {}, {}): {why}",
+                    shown(q[0]),
+                    shown(q[1]),
+                    shown(q[2]),
+                    shown(q[3])
+                ),
+            })
+        })?;
         ball.support_radius *= s.max_element();
-        shape
-            .validate(i)
-            .and_then(|()| ball.validate(i))
+        ball.validate(i)
+            .and_then(|()| shape.validate(i))
             .map_err(|e| bad(e.to_string()))?;
         shapes.push(shape);
     }

@@ -82,15 +82,7 @@ impl Kind {
     }
 }
 
-/// A number as an error shows it: plainly, or in exponent form when it is very large or small
-/// (`1e-40`, not forty zeros).
-pub fn shown(value: f32) -> String {
-    if value == 0.0 || (1e-4..1e7).contains(&value.abs()) || !value.is_finite() {
-        value.to_string()
-    } else {
-        format!("{value:e}")
-    }
-}
+pub use crate::error::shown;
 
 /// The values a number setting accepts; the job's resolution refuses others with these words.
 #[derive(Clone, Copy, Debug, PartialEq)]
