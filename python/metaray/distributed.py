@@ -23,9 +23,6 @@ class FramesFailed(RuntimeError):
         super().__init__(f"{len(self.failures)} frames failed: {lines}")
 
 
-def _output_path(output_pattern: str, number: int) -> str:
-    # The same placeholders as the CLI's -o: {} or {:0N}.
-    return output_pattern.format(number)
 
 
 def _render_chunk(
@@ -76,8 +73,12 @@ def render_sequence(
     keywords = dict(render_kwargs)
     if frames is not None:
         keywords["frames"] = frames
+    # The pattern as the CLI's -o reads it ({} or {:0N}), checked before any work.
+    if not isinstance(output_pattern, str):
+        raise ValueError(f"output_pattern = {output_pattern!r}: must be a string")
+    _metaray.output_paths(output_pattern, [])
     numbers = _metaray.job_frames(source, keywords)
-    paths = {n: _output_path(output_pattern, n) for n in numbers}
+    paths = dict(zip(numbers, _metaray.output_paths(output_pattern, numbers)))
     if len(set(paths.values())) != len(paths):
         raise ValueError(f"output_pattern = {output_pattern}: needs {{}} or {{:04}} for the frame number")
     for folder in sorted({os.path.dirname(p) for p in paths.values()}):

@@ -105,6 +105,15 @@ fn overrides_from(keywords: Option<&Bound<'_, PyDict>>) -> PyResult<Settings> {
         if value.is_none() {
             continue;
         }
+        // A constant environment as a triple, as `background` takes one (the setting itself is
+        // text: a colour or a map's path).
+        if spec.name == "environment" {
+            if let Ok([r, g, b]) = value.extract::<[f32; 3]>() {
+                o.set_from(spec.name, Value::String(format!("{r},{g},{b}")))
+                    .map_err(|e| bad(format!("{key}: {}", e.message().trim())))?;
+                continue;
+            }
+        }
         let converted = to_value(&key, &value)?;
         o.set_from(spec.name, converted)
             .map_err(|e| bad(format!("{key} = {}: {}", repr(&value), e.message().trim())))?;
@@ -151,10 +160,14 @@ fn run_job_into(
     py: Python<'_>,
     job: &RenderJob,
     backend_name: &str,
-    threads: Option<usize>,
+    threads: Option<i64>,
     sink: &mut (dyn FrameSink + Send),
 ) -> PyResult<()> {
     let backend = backend(backend_name)?;
+    // (A Python int: a negative count is this keyword's ValueError, not an OverflowError.)
+    let threads = threads
+        .map(|n| usize::try_from(n).map_err(|_| bad(format!("threads = {n}: must be at least 1"))))
+        .transpose()?;
     let pool = match threads {
         Some(n) if metaray::threads_problem(n).is_some() => {
             let problem = metaray::threads_problem(n).unwrap_or_default();
@@ -205,7 +218,7 @@ fn run_job(
     py: Python<'_>,
     job: RenderJob,
     backend_name: &str,
-    threads: Option<usize>,
+    threads: Option<i64>,
 ) -> PyResult<Vec<(u32, Frame)>> {
     let frames = Mutex::new(Vec::new());
     let mut sink = FnSink(|n, f| {
@@ -388,7 +401,7 @@ fn render_arrays<'py>(
     rotations: Option<PyReadonlyArray2<'py, f32>>,
     keywords: Option<&Bound<'py, PyDict>>,
     backend: &str,
-    threads: Option<usize>,
+    threads: Option<i64>,
 ) -> PyResult<Bound<'py, PyAny>> {
     let balls = balls_from_arrays(positions, radii, strength, colors)?;
     let balls = shapes_from_arrays(balls, scales, rotations)?;
@@ -413,7 +426,7 @@ fn render_file<'py>(
     path: PathBuf,
     keywords: Option<&Bound<'py, PyDict>>,
     backend: &str,
-    threads: Option<usize>,
+    threads: Option<i64>,
 ) -> PyResult<Bound<'py, PyAny>> {
     let job = job_of_path(path, keywords)?;
     let many = job.is_series();
@@ -507,7 +520,7 @@ fn render_to_files(
     output: String,
     keywords: Option<&Bound<'_, PyDict>>,
     backend: &str,
-    threads: Option<usize>,
+    threads: Option<i64>,
     skip_existing: bool,
 ) -> PyResult<Vec<u32>> {
     let pattern = metaray::sequence::OutputPattern::parse(&output).map_err(to_py_err)?;
@@ -520,6 +533,30 @@ fn render_to_files(
     };
     run_job_into(py, &job, backend, threads, &mut sink)?;
     Ok(sink.written)
+}
+
+/// The paths of frames `numbers` under `output_pattern`, as the CLI's `-o` numbers them;
+/// ValueError naming the keyword for a pattern the CLI refuses, before any work.
+#[pyfunction]
+fn output_paths(output_pattern: &str, numbers: Vec<u32>) -> PyResult<Vec<String>> {
+    let pattern = metaray::sequence::OutputPattern::parse(output_pattern).map_err(|e| {
+        bad(format!(
+            "output_pattern = {output_pattern}: {}",
+            reason_of(&e)
+        ))
+    })?;
+    Ok(numbers
+        .into_iter()
+        .map(|n| pattern.path(n).to_string_lossy().into_owned())
+        .collect())
+}
+
+/// What an error says is wrong, without the name and value it repeats.
+fn reason_of(e: &Error) -> String {
+    match e {
+        Error::InvalidParameter { reason, .. } => reason.clone(),
+        other => other.to_string(),
+    }
 }
 
 /// The particle formats as the library registers them: (name, extensions, what it reads).
@@ -771,6 +808,7 @@ fn _metaray(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(cli_main, m)?)?;
     m.add_function(wrap_pyfunction!(job_frames, m)?)?;
     m.add_function(wrap_pyfunction!(render_to_files, m)?)?;
+    m.add_function(wrap_pyfunction!(output_paths, m)?)?;
     m.add_function(wrap_pyfunction!(settings_table, m)?)?;
     m.add_function(wrap_pyfunction!(particle_formats, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;

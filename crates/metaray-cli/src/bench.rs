@@ -274,7 +274,7 @@ fn workload_table(
 /// pairs and leaf visits per ray of both (counted in a frame of their own) split the ratio into
 /// more work and dearer work.
 fn anisotropy_table(workloads: &[Workload], repeats: usize) -> Result<(), Failure> {
-    use metaray::model::anisotropy::{anisotropic_kernels, AnisotropyParams};
+    use metaray::model::anisotropy::{anisotropic_kernels, AnisotropyParams, Watch};
     let settings = RenderSettings::new(480, 360);
     println!("## Anisotropic kernels (Yu & Turk, default parameters; 480×360 shaded, CPU backend; times the fastest of {repeats}, alternating; ratios the median of the {repeats} runs' own)");
     println!();
@@ -294,7 +294,8 @@ fn anisotropy_table(workloads: &[Workload], repeats: usize) -> Result<(), Failur
             iso_ms = iso_ms.min(iso_run_ms);
             iso_trace_ms = iso_trace_ms.min(iso_frame.trace_ms);
             let start = Instant::now();
-            let (balls, shapes) = anisotropic_kernels(&scene.balls, &AnisotropyParams::default())?;
+            let (balls, shapes) =
+                anisotropic_kernels(&scene.balls, &AnisotropyParams::default(), Watch::none())?;
             pass_ms = pass_ms.min(start.elapsed().as_secs_f64() * 1e3);
             let ellipsoids = Scene {
                 balls,

@@ -16,7 +16,7 @@ use metaray::settings::{self, Kind, Settings, Spec, Value};
 use metaray_gpu::BackendChoice;
 use output::{progress_bar, FileSink};
 use std::io::IsTerminal;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 #[derive(Parser)]
@@ -379,11 +379,26 @@ impl Drop for BackendProbe {
     }
 }
 
+/// A scene file, read within `--memory-budget` when the flag gives one (the file's own
+/// `[render] memory_budget` is known only once it is read).
+fn read_scene_file(path: &Path, given: &Settings) -> metaray::Result<SceneFile> {
+    match given.memory_budget {
+        Some(mib) => metaray::input::with_memory_budget(mib.saturating_mul(1 << 20), || {
+            SceneFile::read(path)
+        }),
+        None => SceneFile::read(path),
+    }
+}
+
 /// `metaray render`: resolves the job from the scene file and flags, checks the outputs, and runs
 /// the job's frame loop on the chosen backend into the file sink.
 fn render(args: RenderArgs) -> Result<(), Failure> {
-    let file = args.scene.as_deref().map(SceneFile::read).transpose()?;
     let given = args.given();
+    let file = args
+        .scene
+        .as_deref()
+        .map(|path| read_scene_file(path, given))
+        .transpose()?;
     let from_file = file.as_ref().and_then(|f| f.values.output.clone());
     let output = match (&given.output, from_file) {
         (Some(given), _) if !given.is_empty() => given.clone(),
@@ -480,8 +495,12 @@ fn render(args: RenderArgs) -> Result<(), Failure> {
         many,
         announce,
     );
+    // A frame's neighbour pass (SPH volumes, anisotropic kernels) can take seconds on millions
+    // of particles before its first row: the bar's message shows how far it has come.
+    let watcher = output::watch_pass(Arc::clone(&job.pass_progress), bar.clone());
     let result =
         metaray::counts::with_pair_counting(stats, || backend.render_frames(&job, &mut sink));
+    drop(watcher);
     // Frames already handed over are written even when a later one failed.
     let written = sink.finish();
     bar.finish_and_clear();
@@ -605,7 +624,11 @@ fn view(args: ViewArgs) -> Result<(), Failure> {
     for path in args.screenshot.iter().chain(&args.screenshot_window) {
         output::check_output(path, None, "--screenshot")?;
     }
-    let file = render.scene.as_deref().map(SceneFile::read).transpose()?;
+    let file = render
+        .scene
+        .as_deref()
+        .map(|path| read_scene_file(path, given))
+        .transpose()?;
     set_threads(given.threads)?;
     let choice = render.backend_choice()?;
     let quiet = render.is_on(given.quiet);

@@ -9,6 +9,7 @@ use metaray::frame::{Aov, Frame};
 use metaray::sequence::OutputPattern;
 use metaray::settings::Settings;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 /// Frames go to a writer thread through a short queue, so that encoding and writing overlap the
 /// next frame's work; each file is written to a temporary name and renamed. With
@@ -181,12 +182,51 @@ pub fn progress_bar(len: u64, unit: &str, visible: bool) -> ProgressBar {
     );
     bar.set_style(
         ProgressStyle::with_template(&format!(
-            "{{elapsed_precise}} [{{bar:40}}] {{pos}}/{{len}} {unit}, {{eta}} left"
+            "{{elapsed_precise}} [{{bar:40}}] {{pos}}/{{len}} {unit}, {{eta}} left{{msg}}"
         ))
         .expect("static template")
         .progress_chars("=> "),
     );
     bar
+}
+
+/// Shows a running neighbour pass's progress in the bar's message until dropped.
+pub struct PassWatcher {
+    stop: Arc<std::sync::atomic::AtomicBool>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+impl Drop for PassWatcher {
+    fn drop(&mut self) {
+        self.stop.store(true, std::sync::atomic::Ordering::Relaxed);
+        if let Some(thread) = self.thread.take() {
+            let _ = thread.join();
+        }
+    }
+}
+
+/// Polls `progress` a few times a second into `bar`'s message ("; neighbours 40 %").
+pub fn watch_pass(
+    progress: Arc<metaray::model::anisotropy::PassProgress>,
+    bar: ProgressBar,
+) -> PassWatcher {
+    let stop = Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let stopped = Arc::clone(&stop);
+    let thread = std::thread::spawn(move || {
+        let mut shown = None;
+        while !stopped.load(std::sync::atomic::Ordering::Relaxed) {
+            let now = progress.fraction().map(|f| (f * 100.0) as u32);
+            if now != shown {
+                bar.set_message(now.map_or(String::new(), |p| format!("; neighbours {p} %")));
+                shown = now;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(100));
+        }
+    });
+    PassWatcher {
+        stop,
+        thread: Some(thread),
+    }
 }
 
 /// Refuses `--video` before any rendering when ffmpeg is missing or the outputs are not PNG.

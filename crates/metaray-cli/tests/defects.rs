@@ -164,3 +164,103 @@ fn an_unbounded_whitted_ray_tree_is_refused_with_an_estimate() {
     let output = metaray(&bounded, dir.path());
     assert!(output.status.success(), "{}", stderr(&output));
 }
+
+/// Scene files are read once and bounded, like particle files: a file larger than its share of
+/// the budget (parsed, TOML takes about 50 times its size: a 50 MB array took 2.6 GB) and
+/// /dev/zero are refused naming the file.
+#[test]
+fn scene_files_are_read_within_the_memory_budget() {
+    let lights = "  [1.0, 2.0, 3.0],\n".repeat(10_000);
+    assert_bad_input(
+        &["render", "big.toml", "--memory-budget", "1", "-o", "a.png"],
+        "the share of the memory budget a scene file may have",
+        |dir| write(dir, "big.toml", &format!("lights = [\n{lights}]\n")),
+    );
+    assert_bad_input(&["render", "/dev/zero", "-o", "a.png"], "/dev/zero", none);
+}
+
+/// What cannot be rendered in f32 is refused naming its flag: radiance past 1e20 (3e38 gave inf
+/// and black pixels) and a focus distance whose square overflows (1e20 gave a white image).
+#[test]
+fn radiance_and_focus_beyond_f32_are_refused() {
+    let path = ["render", "-o", "a.png", "--integrator", "path"];
+    let with = |extra: &[&'static str]| {
+        let mut args = path.to_vec();
+        args.extend(extra);
+        args
+    };
+    assert_bad_input(
+        &with(&["--environment", "3e38,3e38,3e38"]),
+        "from 0 to 1e20",
+        none,
+    );
+    assert_bad_input(
+        &with(&["--sphere-light", "0,8,0,1,3e38,1,1"]),
+        "radiance from 0 to 1e20",
+        none,
+    );
+    assert_bad_input(
+        &with(&["--aperture", "1", "--focus-distance", "1e20"]),
+        "--focus-distance",
+        none,
+    );
+}
+
+/// A scene file's setting that would be ignored is refused: extra array elements, anisotropic
+/// kernels for balls that are ellipsoids already.
+#[test]
+fn ignored_scene_file_values_are_refused() {
+    let cases = [
+        (
+            "[camera]\nposition = [0, 14, 40, 7]\n",
+            "an array of 4 elements where 3 are expected",
+        ),
+        (
+            "[ground]\ncolors = [[1, 1, 1], [0, 0, 0], [1, 0, 0]]\n",
+            "where 2 are expected",
+        ),
+        (
+            "[[lights]]\nposition = [0, 9, 0]\nintensity = [1, 0, 0, 5]\n",
+            "where 3 are expected",
+        ),
+    ];
+    for (text, needle) in cases {
+        assert_bad_input(&["render", "s.toml", "-o", "a.png"], needle, |dir| {
+            write(dir, "s.toml", text)
+        });
+    }
+    let ellipsoids = concat!(env!("CARGO_MANIFEST_DIR"), "/../../examples/ellipsoids.csv");
+    assert_bad_input(
+        &[
+            "render",
+            "--particles",
+            ellipsoids,
+            "--anisotropic",
+            "-o",
+            "a.png",
+        ],
+        "ellipsoids already",
+        none,
+    );
+}
+
+/// Scene-file messages: a `[[lights]]` typo names the field, a keyframe's bad camera names the
+/// file, and the list of sections names `ground` once.
+#[test]
+fn scene_file_messages_name_what_is_wrong() {
+    assert_bad_input(
+        &["render", "s.toml", "-o", "a.png"],
+        "unknown field `positon`",
+        |dir| write(dir, "s.toml", "[[lights]]\npositon = [0, 9, 0]\n"),
+    );
+    let keyframe = "[[camera.keyframes]]\nframe = 0\nposition = [1, 2, 3]\nlook_at = [1, 2, 3]\n";
+    assert_bad_input(&["render", "k.toml", "-o", "a.png"], "k.toml", |dir| {
+        write(dir, "k.toml", keyframe)
+    });
+    let dir = tempfile::tempdir().unwrap();
+    write(dir.path(), "u.toml", "[grund]\nheight = 0\n");
+    let output = metaray(&["render", "u.toml", "-o", "a.png"], dir.path());
+    let err = stderr(&output);
+    assert_eq!(output.status.code(), Some(2), "{err}");
+    assert_eq!(err.matches("`ground`").count(), 1, "{err}");
+}

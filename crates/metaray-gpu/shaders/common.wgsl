@@ -25,7 +25,8 @@ struct GpuLight {
     position: vec3<f32>,
     _pad0: f32,
     intensity: vec3<f32>,
-    _pad1: f32,
+    // A sphere light's probability of being drawn for a light sample (0 for a point light).
+    pick: f32,
 }
 
 struct FrameParams {
@@ -91,7 +92,9 @@ struct FrameParams {
     path_clamp: f32,
     ground_alpha: f32,
     min_ray_weight: f32,
-    pad_end: array<u32, 3>,
+    // The first sphere light in the lights buffer (the point lights come first).
+    sphere_light_first: u32,
+    pad_end: array<u32, 2>,
 }
 
 @group(0) @binding(0) var<storage, read> params: FrameParams;

@@ -78,3 +78,30 @@ fn sample_sphere_light(i: u32, p: vec3<f32>, u0: f32, u1: f32) -> SphereLightSam
     }
     return SphereLightSample(true, wi, t_hit, tangent, 1.0 / (6.2831855 * one_minus_cos));
 }
+
+// The sphere light among lights[first..end] that `u` in [0, 1) draws by their `pick`
+// probabilities: the first whose running sum passes `u` (by rounding, the last with a share),
+// and its probability; found = false when none has a share (`pick_sphere_light` in
+// light/sphere.rs).
+struct LightPick {
+    found: bool,
+    index: u32,
+    probability: f32,
+}
+
+fn pick_sphere_light(first: u32, end: u32, u: f32) -> LightPick {
+    var sum = 0.0;
+    var pick = LightPick(false, 0u, 0.0);
+    for (var i = first; i < end; i += 1u) {
+        loop_iterations += 1u;
+        let p = lights[i].pick;
+        if p > 0.0 {
+            sum += p;
+            pick = LightPick(true, i, p);
+            if u < sum {
+                break;
+            }
+        }
+    }
+    return pick;
+}

@@ -20,7 +20,8 @@ const LIGHT_TWIN_OUTPUTS: u32 = 3u;
 
 // Per case, LIGHT_TWIN_OUTPUTS vec4s: 0 sphere_entry along the ray, light_cone and
 // sphere_light_pdf from p; 1 sample_sphere_light's direction and pdf; 2 its distance and whether
-// it found one.
+// it found one, and the light pick_sphere_light draws among all lights with u0 and its
+// probability.
 @compute @workgroup_size(64)
 fn twin_light(@builtin(global_invocation_id) id: vec3<u32>) {
     let i = id.x;
@@ -37,5 +38,6 @@ fn twin_light(@builtin(global_invocation_id) id: vec3<u32>) {
     );
     let s = sample_sphere_light(c.light, c.p, c.u0, c.u1);
     twin_out[at + 1u] = vec4<f32>(s.direction, s.pdf);
-    twin_out[at + 2u] = vec4<f32>(s.distance, select(0.0, 1.0, s.found), 0.0, 0.0);
+    let pick = pick_sphere_light(0u, arrayLength(&lights), c.u0);
+    twin_out[at + 2u] = vec4<f32>(s.distance, select(0.0, 1.0, s.found), f32(pick.index), pick.probability);
 }

@@ -116,10 +116,12 @@ fn leaving(vertex: Vertex, wi: vec3<f32>, distance: f32, value: vec3<f32>) -> Li
     return LightSample(vertex.p - vertex.n * epsilon, wi, distance, !vertex.inside, value);
 }
 
-fn sample_light(vertex: Vertex, i: u32) -> LightSample {
-    let light = lights[i];
+// The sample of light slot `slot`: a point light (slots below params.sphere_light_first), or
+// one sphere light drawn by power for all of them (slot sphere_light_first).
+fn sample_light(vertex: Vertex, slot: u32) -> LightSample {
     let none = LightSample(vertex.p, vertex.n, 0.0, vertex.inside, vec3<f32>(0.0));
-    if light._pad0 <= 0.0 {
+    if slot < params.sphere_light_first {
+        let light = lights[slot];
         let to_light = light.position - (vertex.p + vertex.n * epsilon);
         let distance_sq = dot(to_light, to_light);
         let distance = sqrt(distance_sq);
@@ -133,9 +135,20 @@ fn sample_light(vertex: Vertex, i: u32) -> LightSample {
         }
         return leaving(vertex, wi, distance, vertex.weight * f * light.intensity / distance_sq);
     }
-    // (Two numbers per sphere light whether or not it is visible.)
+    // (Three numbers whether or not it is visible; with one light nothing is drawn, and its
+    // two numbers are those it always had.)
+    var u_pick = 0.0;
+    if params.light_count - params.sphere_light_first > 1u {
+        u_pick = rng_next();
+    }
     let u0 = rng_next();
     let u1 = rng_next();
+    let pick = pick_sphere_light(params.sphere_light_first, params.light_count, u_pick);
+    if !pick.found {
+        return none;
+    }
+    let i = pick.index;
+    let light = lights[i];
     let sample = sample_sphere_light(i, vertex.p, u0, u1);
     if !sample.found {
         return none;
@@ -145,7 +158,7 @@ fn sample_light(vertex: Vertex, i: u32) -> LightSample {
     if all(e.xyz == vec3<f32>(0.0)) {
         return none;
     }
-    let pdf = sample.pdf;
+    let pdf = sample.pdf * pick.probability;
     var shadow = leaving(vertex, wi, 0.0, vertex.weight * e.xyz * light.intensity * (power_heuristic(pdf, e.w) / pdf));
     // The distance to the light from where the shadow ray starts, so that the light does not
     // shadow itself.
@@ -177,15 +190,17 @@ fn path_radiance(camera: Ray, camera_inside: bool) -> vec3<f32> {
     loop {
         loop_iterations += 1u;
         if lighting {
-            // The next light with something to add, its sample drawn (the map after the
-            // lights).
-            let light_total = params.light_count + u32(params.background_kind == BACKGROUND_MAP);
+            // The next light with something to add, its sample drawn: the point lights, one
+            // sphere light for all, then the map.
+            let sphere_slot = u32(params.light_count > params.sphere_light_first);
+            let light_slots = params.sphere_light_first + sphere_slot;
+            let light_total = light_slots + u32(params.background_kind == BACKGROUND_MAP);
             loop {
                 loop_iterations += 1u;
                 if light >= light_total {
                     break;
                 }
-                if light < params.light_count {
+                if light < light_slots {
                     shadow = sample_light(vertex, light);
                 } else {
                     shadow = sample_map(vertex);
@@ -270,7 +285,7 @@ fn path_radiance(camera: Ray, camera_inside: bool) -> vec3<f32> {
                 let i = u32(sphere.y);
                 var weight = 1.0;
                 if last_pdf > 0.0 {
-                    weight = power_heuristic(last_pdf, sphere_light_pdf(i, last_point));
+                    weight = power_heuristic(last_pdf, sphere_light_pdf(i, last_point) * lights[i].pick);
                 }
                 radiance += clamped(throughput * lights[i].intensity * weight, bounces);
                 break;

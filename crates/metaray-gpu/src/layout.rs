@@ -19,8 +19,9 @@ pub struct GpuLight {
     pub pad0: f32,
     /// Linear RGB intensity.
     pub intensity: [f32; 3],
-    /// Padding.
-    pub pad1: f32,
+    /// A sphere light's probability of being drawn for a light sample
+    /// (`metaray::light::sphere::pick_probabilities`); 0 for a point light.
+    pub pick: f32,
 }
 
 /// Everything a frame's trace needs besides the arrays: camera, shading, ground, sky, and the band
@@ -124,8 +125,10 @@ pub struct FrameParams {
     pub ground_alpha: f32,
     /// Whitted: the least weight of a traced secondary ray.
     pub min_ray_weight: f32,
+    /// Path integrator: the first sphere light in the lights buffer (the point lights first).
+    pub sphere_light_first: u32,
     /// To a whole number of 16 bytes.
-    pub pad_end: [u32; 3],
+    pub pad_end: [u32; 2],
 }
 
 /// Loop iterations one invocation may run on llvmpipe. Mesa's gallivm ends a shader's loops,
@@ -311,7 +314,8 @@ impl FrameParams {
             path_clamp: scene.indirect_clamp.unwrap_or(0.0),
             ground_alpha: ground.mirror_alpha(),
             min_ray_weight: scene.min_ray_weight,
-            pad_end: [0; 3],
+            sphere_light_first: scene.lights.len() as u32,
+            pad_end: [0; 2],
         }
     }
 }
@@ -324,14 +328,19 @@ pub fn gpu_lights(scene: &Scene) -> Vec<GpuLight> {
         position: l.position.to_array(),
         pad0: 0.0,
         intensity: l.intensity.to_array(),
-        pad1: 0.0,
+        pick: 0.0,
     });
-    let spheres = scene.sphere_lights.iter().map(|l| GpuLight {
-        position: l.center.to_array(),
-        pad0: l.radius,
-        intensity: l.radiance.to_array(),
-        pad1: 0.0,
-    });
+    let picks = metaray::light::sphere::pick_probabilities(&scene.sphere_lights);
+    let spheres = scene
+        .sphere_lights
+        .iter()
+        .zip(picks)
+        .map(|(l, pick)| GpuLight {
+            position: l.center.to_array(),
+            pad0: l.radius,
+            intensity: l.radiance.to_array(),
+            pick,
+        });
     let mut lights: Vec<GpuLight> = points.chain(spheres).collect();
     if lights.is_empty() {
         lights.push(GpuLight::zeroed());

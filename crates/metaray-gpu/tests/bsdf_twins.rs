@@ -431,7 +431,10 @@ fn environment_functions_match_their_rust_twins() {
 
 #[test]
 fn sphere_light_functions_match_their_rust_twins() {
-    use metaray::light::sphere::{light_cone, sample_sphere_light, sphere_entry, sphere_light_pdf};
+    use metaray::light::sphere::{
+        light_cone, pick_probabilities, pick_sphere_light, sample_sphere_light, sphere_entry,
+        sphere_light_pdf,
+    };
     use metaray::scene::SphereLight;
     use metaray_gpu::layout::GpuLight;
     let Some(ctx) = context() else { return };
@@ -441,16 +444,19 @@ fn sphere_light_functions_match_their_rust_twins() {
         .map(|k| SphereLight {
             center: unit(&mut rng) * rng.range(0.0, 20.0),
             radius: [0.01, 0.3, 1.0, 4.0][k % 4],
-            radiance: Vec3::ONE,
+            // One black light, never drawn.
+            radiance: [Vec3::ONE, Vec3::new(5.0, 0.1, 0.0), Vec3::ZERO][k % 3],
         })
         .collect();
+    let picks = pick_probabilities(&lights);
     let gpu_lights: Vec<GpuLight> = lights
         .iter()
-        .map(|l| GpuLight {
+        .zip(&picks)
+        .map(|(l, &pick)| GpuLight {
             position: l.center.to_array(),
             pad0: l.radius,
             intensity: l.radiance.to_array(),
-            pad1: 0.0,
+            pick,
         })
         .collect();
     let cases: Vec<LightCase> = (0..4000)
@@ -515,6 +521,15 @@ fn sphere_light_functions_match_their_rust_twins() {
             }
             None => misfits.check(k, "sample_sphere_light (none)", &[0.0], &gpu[2][1..2], 0.0),
         }
+        // The same light, by the same sums.
+        let (index, probability) = pick_sphere_light(&picks, case.u0).unwrap();
+        misfits.check(
+            k,
+            "pick_sphere_light",
+            &[index as f32, probability],
+            &gpu[2][2..4],
+            0.0,
+        );
     }
     println!(
         "light twins: {} cases ({sampled} sampled), {} misfits",

@@ -59,7 +59,7 @@ fn layouts_match_wgsl() {
         ]);
     }
     check_layout!(TRACE_SHADER, "GpuLight", GpuLight, [
-        "position" => position, "_pad0" => pad0, "intensity" => intensity, "_pad1" => pad1,
+        "position" => position, "_pad0" => pad0, "intensity" => intensity, "pick" => pick,
     ]);
     check_layout!(TRACE_SHADER, "FrameParams", FrameParams, [
         "camera_origin" => camera_origin, "width" => width,
@@ -82,7 +82,8 @@ fn layouts_match_wgsl() {
         "sample_first" => sample_first, "sample_count" => sample_count, "loop_budget" => loop_budget, "focus_distance" => focus_distance,
         "absorption" => absorption, "path_seed" => path_seed, "path_material" => path_material,
         "path_alpha" => path_alpha, "path_clamp" => path_clamp, "ground_alpha" => ground_alpha,
-        "min_ray_weight" => min_ray_weight, "pad_end" => pad_end,
+        "min_ray_weight" => min_ray_weight, "sphere_light_first" => sphere_light_first,
+        "pad_end" => pad_end,
 
     ]);
     check_layout!(TRACE_SHADER, "TreeState", TreeState, [

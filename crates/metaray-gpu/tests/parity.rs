@@ -228,7 +228,7 @@ fn backends_agree_on_rotated_ellipsoids_in_every_kernel() {
 /// rotated ellipsoids above are compared shaded).
 #[test]
 fn backends_agree_on_an_anisotropic_fluid() {
-    use metaray::model::anisotropy::{anisotropic_kernels, AnisotropyParams};
+    use metaray::model::anisotropy::{anisotropic_kernels, AnisotropyParams, Watch};
     let Some(gpu) = gpu() else { return };
     let (r, n) = (0.05f32, [6, 2, 6]);
     let mut rng = SplitMix64(77);
@@ -243,7 +243,8 @@ fn backends_agree_on_an_anisotropic_fluid() {
         }
     }
     let threshold = 0.6 * metaray::job::rest_field(Kernel::Cubic, 4.0 * r, 2.0 * r);
-    let (balls, shapes) = anisotropic_kernels(&balls, &AnisotropyParams::default()).unwrap();
+    let (balls, shapes) =
+        anisotropic_kernels(&balls, &AnisotropyParams::default(), Watch::none()).unwrap();
     let mut scene = Scene::around(balls, Kernel::Cubic, threshold, W as f32 / H as f32);
     scene.shapes = shapes;
     let bvh = scene.build_bvh(&BuildParams::fast()).unwrap();
@@ -478,6 +479,9 @@ enum PathLighting {
     /// A sphere light alone under a dim constant sky: most of what reaches the camera came
     /// from the sphere light.
     SphereLightAlone,
+    /// Five sphere lights of different powers (one black) and a point light under the sky: one
+    /// is drawn per vertex by its power, by the same numbers on both backends.
+    ManySphereLights,
 }
 
 /// One path-traced parity scene: twelve balls of one material over a floor with a mirror lobe.
@@ -548,6 +552,20 @@ fn path_parity(gpu: &GpuBackend, case: PathCase) -> (f32, f32) {
     });
     scene.sphere_lights = if map {
         Vec::new()
+    } else if matches!(case.lighting, PathLighting::ManySphereLights) {
+        (0..5)
+            .map(|k| SphereLight {
+                center: bounds.center() + Vec3::new(-8.0 + 4.0 * k as f32, 10.0, 3.0 - k as f32),
+                radius: [1.0, 0.5, 1.5, 0.8, 1.2][k],
+                radiance: [
+                    Vec3::new(6.0, 5.5, 5.0),
+                    Vec3::new(30.0, 8.0, 2.0),
+                    Vec3::ZERO,
+                    Vec3::new(2.0, 6.0, 12.0),
+                    Vec3::splat(3.0),
+                ][k],
+            })
+            .collect()
     } else {
         vec![SphereLight {
             center: bounds.center() + Vec3::new(-6.0, 12.0, 4.0),
@@ -655,6 +673,18 @@ fn backends_agree_in_mean_on_path_traced_scenes() {
         (MaterialKind::Glass, 0.2, true, PathLighting::SphereLight),
         (MaterialKind::Diffuse, 0.0, false, PathLighting::MapWithSun),
         (MaterialKind::Plastic, 0.2, false, PathLighting::MapWithSun),
+        (
+            MaterialKind::Diffuse,
+            0.0,
+            false,
+            PathLighting::ManySphereLights,
+        ),
+        (
+            MaterialKind::Plastic,
+            0.3,
+            false,
+            PathLighting::ManySphereLights,
+        ),
     ]
     .map(|(kind, roughness, extras, lighting)| PathCase {
         kind,

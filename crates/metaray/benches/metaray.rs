@@ -77,14 +77,16 @@ fn dense(c: &mut Criterion) {
 /// Yu & Turk's anisotropy pass alone (neighbour sums, eigen-decompositions, stretches) on the
 /// dense fluid, the part of the anisotropic frame that the isotropic one does not have.
 fn anisotropy(c: &mut Criterion) {
-    use metaray::model::anisotropy::{anisotropic_kernels, AnisotropyParams};
+    use metaray::model::anisotropy::{anisotropic_kernels, AnisotropyParams, Watch};
     let mut group = c.benchmark_group("anisotropy");
     group.sample_size(20);
     let workload = Workload::DenseFluid(20_000);
     let scene = workload.scene(4.0 / 3.0);
     group.throughput(Throughput::Elements(scene.balls.len() as u64));
     group.bench_function(format!("pass/{}", workload.name()), |b| {
-        b.iter(|| anisotropic_kernels(&scene.balls, &AnisotropyParams::default()).unwrap())
+        b.iter(|| {
+            anisotropic_kernels(&scene.balls, &AnisotropyParams::default(), Watch::none()).unwrap()
+        })
     });
     group.finish();
 }

@@ -4,6 +4,10 @@ use crate::error::{Error, Result};
 use crate::geometry::{Aabb, Ray};
 use glam::Vec3;
 
+/// The farthest a camera's position, target or focus may lie from the origin: their squared
+/// lengths stay inside f32 (a focus distance of 1e20 gave a white image).
+pub const MAX_COORDINATE: f32 = 1e15;
+
 /// A pinhole camera looking from `position` towards `look_at`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Camera {
@@ -62,7 +66,7 @@ impl Camera {
             }
             // Beyond this, squared lengths overflow f32 and the view direction is lost (1e30
             // was reported as "up is parallel").
-            if v.abs().max_element() > 1e15 {
+            if v.abs().max_element() > MAX_COORDINATE {
                 return bad(
                     name,
                     format!("{v}"),

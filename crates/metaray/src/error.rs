@@ -82,6 +82,15 @@ pub enum Error {
         /// What is wrong.
         reason: String,
     },
+    /// An input file other than particles (an environment map, a scene file) that cannot be
+    /// read as a whole: unreadable, over the budget, not its format, corrupt.
+    #[error("{}: {}", path.display(), printable(reason))]
+    Input {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        reason: String,
+    },
     /// One particle of a file is unusable (NaN position, radius ≤ 0, …).
     #[error("{}: particle {index}: {}", path.display(), printable(reason))]
     Particle {
@@ -102,7 +111,8 @@ pub enum Error {
     /// A buffer of the scene exceeds what the device can bind.
     #[error(
         "GPU: the scene's {buffer} needs {bytes} bytes but {adapter} binds at most {limit} bytes \
-         per storage buffer; use the CPU backend or fewer balls"
+         per storage buffer; use the CPU backend or {}",
+        device_limit_remedy(buffer)
     )]
     DeviceLimit {
         /// Which array (nodes, balls, image).
@@ -125,6 +135,17 @@ pub enum Error {
         /// What went wrong.
         reason: String,
     },
+}
+
+/// What makes a buffer too big for the device smaller: its own remedy, not always "fewer balls".
+fn device_limit_remedy(buffer: &str) -> &'static str {
+    if buffer.contains("environment") {
+        "a smaller map"
+    } else if buffer.contains("image") {
+        "a smaller image"
+    } else {
+        "fewer balls"
+    }
 }
 
 /// The library's result type.
@@ -174,6 +195,7 @@ impl Error {
                 | Error::MissingFrame { .. }
                 | Error::Parse { .. }
                 | Error::Particles { .. }
+                | Error::Input { .. }
                 | Error::Particle { .. }
                 | Error::MemoryBudget { .. }
                 | Error::DeviceLimit { .. }
@@ -230,6 +252,15 @@ pub fn shown(value: f32) -> String {
     }
 }
 
+/// `Err(Cancelled)` once `cancel` is set.
+pub fn check_cancel(cancel: &std::sync::atomic::AtomicBool) -> Result<()> {
+    if cancel.load(std::sync::atomic::Ordering::Relaxed) {
+        Err(Error::Cancelled)
+    } else {
+        Ok(())
+    }
+}
+
 #[cfg(test)]
 mod tests {
     #[test]
@@ -238,5 +269,22 @@ mod tests {
         assert_eq!(super::quoted(&long).chars().count(), super::QUOTE_CHARS + 1);
         assert_eq!(super::quoted("a\0b\n"), "a\\u{0}b\\n");
         assert_eq!(super::quoted("1.5e3"), "1.5e3");
+    }
+
+    /// A buffer too big for the device is told its own remedy.
+    #[test]
+    fn device_limits_name_their_remedy() {
+        let limit = |buffer: &str| {
+            super::Error::DeviceLimit {
+                buffer: buffer.into(),
+                bytes: 2,
+                limit: 1,
+                adapter: "llvmpipe".into(),
+            }
+            .to_string()
+        };
+        assert!(limit("environment map").ends_with("or a smaller map"));
+        assert!(limit("image").ends_with("or a smaller image"));
+        assert!(limit("balls").ends_with("or fewer balls"));
     }
 }

@@ -30,6 +30,7 @@ pub mod error;
 pub mod frame;
 pub mod geometry;
 pub mod image;
+pub mod input;
 pub mod integrator;
 pub mod job;
 pub mod kernel;

@@ -14,14 +14,7 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Mutex;
 use std::time::Instant;
 
-/// `Err(Cancelled)` once `cancel` is set.
-pub fn check_cancel(cancel: &AtomicBool) -> Result<()> {
-    if cancel.load(Ordering::Relaxed) {
-        Err(crate::Error::Cancelled)
-    } else {
-        Ok(())
-    }
-}
+pub use crate::error::check_cancel;
 
 /// The CPU backend: rayon over image rows.
 #[derive(Clone, Copy, Debug, Default)]

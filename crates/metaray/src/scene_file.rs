@@ -20,15 +20,30 @@ pub struct SceneFile {
     pub lines: BTreeMap<&'static str, usize>,
 }
 
+/// How many bytes parsing a scene file's byte may take at most (measured: about 52 for an array
+/// of numbers, the densest TOML).
+pub const PARSED_BYTES_PER_BYTE: u64 = 64;
+
 impl SceneFile {
     /// Reads and checks a scene file; a relative particle or environment-map path is taken from
     /// the scene file's folder (the output path, like `-o`, from the working directory).
     pub fn read(path: &Path) -> Result<SceneFile> {
-        let text = std::fs::read_to_string(path).map_err(|source| Error::Io {
-            path: path.to_path_buf(),
-            source,
+        // Once and bounded, like a particle file: a FIFO or /dev/zero ends at the budget or its
+        // first NUL byte, never at the machine's memory.
+        let kind = crate::input::InputKind::SceneFile;
+        // Parsed, a TOML file takes up to about 50 times its size (a 50 MB array of numbers
+        // took 2.6 GB): the file may have a 64th of the budget.
+        let budget = crate::budget::memory_budget();
+        let bytes = crate::budget::with_memory_budget(budget / PARSED_BYTES_PER_BYTE, || {
+            crate::input::read_input(path, crate::input::Expect::Text, kind)
         })?;
-        let mut scene = SceneFile::parse(&text, path)?;
+        let text = std::str::from_utf8(&bytes).map_err(|e| {
+            kind.error(
+                path,
+                format!("not UTF-8 text (at byte {})", e.valid_up_to()),
+            )
+        })?;
+        let mut scene = SceneFile::parse(text, path)?;
         let base = path.parent().filter(|p| !p.as_os_str().is_empty());
         let files = [
             scene.values.particles.as_mut(),
@@ -85,12 +100,16 @@ impl SceneFile {
                 _ => {
                     let mut expected: Vec<String> =
                         sections.iter().map(|s| format!("`{s}`")).collect();
-                    expected.extend(
-                        settings::all()
-                            .iter()
-                            .filter(|s| s.in_scene_file() && s.section.is_empty())
-                            .map(|s| format!("`{}`", s.key)),
-                    );
+                    // (`ground` is a section and a key: named once.)
+                    for key in settings::all()
+                        .iter()
+                        .filter(|s| s.in_scene_file() && s.section.is_empty())
+                        .map(|s| format!("`{}`", s.key))
+                    {
+                        if !expected.contains(&key) {
+                            expected.push(key);
+                        }
+                    }
                     return Err(parse_error(
                         line,
                         format!(
@@ -137,6 +156,22 @@ impl SceneFile {
                 line: line_at(e.span().unwrap_or(value.span()).start),
                 reason: format!("{}: {}", spec.key, e.message().trim().replace('\n', " ")),
             })?;
+        // A fixed-size value reads as many elements as it holds and ignores the rest: refuse
+        // them, as the CLI and Python do (`position = [0, 14, 40, 7]`, three ground colours).
+        if let Some((span, given, kept)) = self
+            .values
+            .value(spec.setting())
+            .and_then(|kept| extra_elements(value, &kept))
+        {
+            return Err(Error::Parse {
+                path: self.path.clone(),
+                line: line_at(span.start),
+                reason: format!(
+                    "{}: an array of {given} elements where {kept} are expected",
+                    spec.key
+                ),
+            });
+        }
         self.lines.insert(spec.name, line_at(key.span().start));
         Ok(())
     }
@@ -187,6 +222,30 @@ impl SceneFile {
             }
         }
         Ok(())
+    }
+}
+
+/// Where `given` holds an array longer than what was kept of it: the array's span, its length
+/// and the kept length.
+fn extra_elements(
+    given: &Spanned<DeValue<'_>>,
+    kept: &toml::Value,
+) -> Option<(std::ops::Range<usize>, usize, usize)> {
+    match (given.get_ref(), kept) {
+        (DeValue::Array(items), toml::Value::Array(kept)) => {
+            if items.len() > kept.len() {
+                return Some((given.span(), items.len(), kept.len()));
+            }
+            items
+                .iter()
+                .zip(kept)
+                .find_map(|(g, k)| extra_elements(g, k))
+        }
+        (DeValue::Table(table), toml::Value::Table(kept)) => table.iter().find_map(|(key, g)| {
+            kept.get(key.get_ref().as_ref())
+                .and_then(|k| extra_elements(g, k))
+        }),
+        _ => None,
     }
 }
 

@@ -240,7 +240,7 @@ fn ball_sets_reject_bad_maps() {
 /// least 3× smaller with Yu & Turk's kernels than with isotropic ones.
 #[test]
 fn anisotropic_kernels_flatten_the_top_of_a_fluid_at_rest() {
-    use metaray::model::anisotropy::{anisotropic_kernels, AnisotropyParams};
+    use metaray::model::anisotropy::{anisotropic_kernels, AnisotropyParams, Watch};
     let r = 0.05f32;
     let spacing = 2.0 * r;
     let support = 4.0 * r;
@@ -264,7 +264,8 @@ fn anisotropic_kernels_flatten_the_top_of_a_fluid_at_rest() {
         &BuildParams::fast(),
     )
     .unwrap();
-    let (stretched, shapes) = anisotropic_kernels(&balls, &AnisotropyParams::default()).unwrap();
+    let (stretched, shapes) =
+        anisotropic_kernels(&balls, &AnisotropyParams::default(), Watch::none()).unwrap();
     let aniso = bvh::build_shaped(
         stretched,
         shapes,

@@ -1,6 +1,7 @@
 //! Seeded mutations of every committed fixture and real file through every reader, in process:
 //! truncations at many offsets, byte flips, huge counts spliced into headers, and gzip'd
 //! variants. Each must give a valid result or a bad-input error naming the file; never a panic.
+//! The readers are the particle formats', the environment maps' (HDR, EXR) and the scene files'.
 //! A fixed number of seeded cases per file (`METARAY_FUZZ_CASES`, 400 by default), so that every
 //! machine runs the same cases and a failure names one that reproduces.
 
@@ -16,13 +17,34 @@ fn fixtures() -> Vec<PathBuf> {
         for entry in std::fs::read_dir(root.join(folder)).unwrap() {
             let path = entry.unwrap().path();
             let name = path.file_name().unwrap().to_string_lossy().into_owned();
-            if !(name.ends_with(".toml") || name.ends_with(".md")) {
+            if !name.ends_with(".md") {
                 files.push(path);
             }
         }
     }
     files.sort();
     files
+}
+
+/// What a file's reader makes of it, by its extension: an environment map's size, a scene
+/// file's settings, or a particle file's particle count, each as text to compare.
+fn read_any(path: &Path) -> metaray::Result<String> {
+    let name = path.to_string_lossy();
+    if name.ends_with(".hdr") || name.ends_with(".exr") {
+        let map = metaray::light::environment::EnvironmentMap::read(path)?;
+        let packed = map.packed();
+        Ok(format!(
+            "{:?} {:?}",
+            map.size(),
+            &packed[..packed.len().min(64)]
+        ))
+    } else if name.ends_with(".toml") {
+        metaray::scene_file::SceneFile::read(path).map(|s| format!("{:?}", s.values.names_set()))
+    } else if name.ends_with(".pvd") {
+        metaray::particles::pvd::read(path).map(|e| e.len().to_string())
+    } else {
+        read_particles(path, None).map(|p| format!("{:?}", p))
+    }
 }
 
 /// The file name a mutation is written under: the fixture's own (so that the extension picks
@@ -129,8 +151,7 @@ fn mutated_files_are_read_or_refused_never_a_panic() {
             std::fs::write(&path, &written).unwrap();
             // (A panic prints its message through the default hook, then fails here with the
             // case that caused it.)
-            let outcome =
-                std::panic::catch_unwind(|| read_particles(&path, None).map(|p| p.positions.len()));
+            let outcome = std::panic::catch_unwind(|| read_any(&path));
             match outcome {
                 Err(_) => panic!("{name}, case {case} ({what}): the reader panicked"),
                 Ok(Err(e)) => {
@@ -245,13 +266,17 @@ fn the_hostile_corpus_is_refused_from_files_and_fifos() {
         let fifo = dir.path().join(format!("fifo-{name}"));
         let writer = fifo_with(&fifo, bytes);
         for path in [&file, &fifo] {
-            let read = if name.ends_with(".pvd") {
-                metaray::particles::pvd::read(path).map(|e| e.len())
-            } else {
-                with_memory_budget(CAP, || {
-                    read_particles(path, None).map(|p| p.positions.len())
-                })
-            };
+            // A scene file's reproducer is refused when its job is resolved.
+            let read = with_memory_budget(CAP, || {
+                if name.ends_with(".toml") {
+                    metaray::scene_file::SceneFile::read(path).and_then(|scene| {
+                        metaray::job::RenderJob::resolve(Some(&scene), &Default::default())
+                            .map(|job| job.frames.len().to_string())
+                    })
+                } else {
+                    read_any(path)
+                }
+            });
             let e = read.expect_err(&name);
             assert!(e.is_bad_input(), "{name}: {e}");
             let shown = e.to_string();
@@ -272,16 +297,26 @@ fn every_reader_on_a_fifo_and_on_dev_zero_under_a_memory_cap() {
     let dir = tempfile::tempdir().unwrap();
     for (k, original) in fixtures().into_iter().enumerate() {
         let name = original.file_name().unwrap().to_string_lossy().into_owned();
-        let from_file = read_particles(&original, None);
+        let from_file = read_any(&original);
         let fifo = dir.path().join(format!("{k}-{name}"));
         let writer = fifo_with(&fifo, std::fs::read(&original).unwrap());
-        let from_fifo = with_memory_budget(CAP, || read_particles(&fifo, None));
+        let from_fifo = with_memory_budget(CAP, || read_any(&fifo));
         finish(&fifo, writer);
         match (from_file, from_fifo) {
-            (Ok(a), Ok(b)) => assert_eq!(a, b, "{name}: the FIFO read differs"),
+            (Ok(a), Ok(b)) => assert!(a == b, "{name}: the FIFO read differs"),
             (Err(_), Err(e)) => assert!(e.is_bad_input(), "{name}: {e}"),
             (a, b) => panic!("{name}: file {:?}, FIFO {:?}", a.err(), b.err()),
         }
+    }
+    // /dev/zero as a map and as a scene file: refused after its first bytes.
+    for name in ["zero.hdr", "zero.exr", "zero.toml"] {
+        let link = dir.path().join(name);
+        std::os::unix::fs::symlink("/dev/zero", &link).unwrap();
+        let e = with_memory_budget(CAP, || read_any(&link)).expect_err(name);
+        assert!(
+            e.is_bad_input() && e.to_string().contains(name),
+            "{name}: {e}"
+        );
     }
     for name in FORMAT_NAMES {
         let format = format_named(name);

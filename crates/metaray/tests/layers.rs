@@ -7,6 +7,7 @@ use std::path::Path;
 const LAYERS: &[&str] = &[
     "error",
     "budget",
+    "input",
     "counts",
     "geometry",
     "kernel",

@@ -709,3 +709,66 @@ fn tiny_and_far_sphere_lights_give_no_nan() {
         );
     }
 }
+
+/// Many sphere lights: one is drawn per vertex by its power, so the rays a frame traces do not
+/// grow with their number (each light's own shadow ray, the first way, made 300 lights take
+/// 0.3 s and 10 000 more than a minute at 32×24), and the floor they light is the sum of what
+/// each lights alone (the draw is unbiased, the black light never drawn).
+#[test]
+fn many_sphere_lights_cost_one_sample_a_vertex_and_add_up() {
+    use metaray::scene::SphereLight;
+    // Above the camera, out of its sight, small and a metre apart: no light hides the floor
+    // from the camera or another light from the floor, so the lights' sum is exact.
+    let lights: Vec<SphereLight> = (0..6)
+        .map(|k| SphereLight {
+            center: Vec3::new(-2.5 + k as f32, 7.0, -0.4 + 0.3 * k as f32),
+            radius: [0.1, 0.15, 0.2][k % 3],
+            radiance: [
+                Vec3::splat(300.0),
+                Vec3::new(400.0, 150.0, 60.0),
+                Vec3::ZERO,
+            ][k % 3],
+        })
+        .collect();
+    let lit = |lights: Vec<SphereLight>, spp: u32| {
+        let mut scene = floor_scene(0.6, 9);
+        scene.sphere_lights = lights;
+        let bvh = scene.build_bvh(&BuildParams::fast()).unwrap();
+        let settings = RenderSettings {
+            width: W,
+            height: H,
+            spp,
+            max_depth: 1,
+            aov: None,
+        };
+        let frame = CpuBackend
+            .render_frame(&scene, &bvh, &settings, &|_| {})
+            .unwrap();
+        let FrameImage::Shaded(pixels) = frame.image else {
+            panic!("a shaded frame")
+        };
+        (pixels, frame.counts.rays)
+    };
+    let (together, rays_together) = lit(lights.clone(), 512);
+    let mut sum = vec![Vec3::ZERO; together.len()];
+    let mut rays_alone = Vec::new();
+    for light in &lights {
+        let (alone, rays) = lit(vec![*light], 512);
+        rays_alone.push(rays);
+        for (s, a) in sum.iter_mut().zip(alone) {
+            *s += a;
+        }
+    }
+    let most_alone = *rays_alone.iter().max().unwrap();
+    assert!(
+        rays_together <= most_alone + most_alone / 10,
+        "{rays_together} rays for six lights, at most {most_alone} for one"
+    );
+    let mean = |p: &[Vec3]| p.iter().map(|c| c.x + c.y + c.z).sum::<f32>() / p.len() as f32;
+    let (got, expected) = (mean(&together), mean(&sum));
+    assert!(
+        (got - expected).abs() <= 0.02 * expected,
+        "six lights give {got}, the sum of each alone {expected}"
+    );
+    assert!(together.iter().all(|p| p.is_finite()));
+}

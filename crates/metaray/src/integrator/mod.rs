@@ -166,6 +166,9 @@ pub struct ShadeContext<'a> {
     /// A secondary ray is traced only where its weight in the pixel (the product of the
     /// weights of the bounces above it) reaches this: POV-Ray's `adc_bailout`.
     pub min_ray_weight: f32,
+    /// The probability of each sphere light's being drawn for a light sample
+    /// ([`crate::light::sphere::pick_probabilities`]).
+    pub sphere_light_picks: Vec<f32>,
 }
 
 impl<'a> ShadeContext<'a> {
@@ -177,6 +180,7 @@ impl<'a> ShadeContext<'a> {
             max_depth,
             epsilon: shading_epsilon(scene, bvh),
             min_ray_weight: scene.min_ray_weight,
+            sphere_light_picks: crate::light::sphere::pick_probabilities(&scene.sphere_lights),
         }
     }
 }

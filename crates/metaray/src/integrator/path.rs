@@ -23,7 +23,7 @@
 use super::{ground_hit, CameraRays, IntegratorSpec, PixelEstimator, ShadeContext};
 use crate::geometry::Ray;
 use crate::light::sphere::{
-    nearest_sphere_light, sample_sphere_light, sphere_entry, sphere_light_pdf,
+    nearest_sphere_light, pick_sphere_light, sample_sphere_light, sphere_entry, sphere_light_pdf,
 };
 use crate::scene::{Background, MaterialKind};
 use crate::shading::bsdf::Bsdf;
@@ -236,7 +236,8 @@ pub fn path_radiance(
             Some(PathHit::Light(_, k)) => {
                 let light = &scene.sphere_lights[k];
                 let weight = last.pdf.map_or(1.0, |pdf| {
-                    power_heuristic(pdf, sphere_light_pdf(light, last.point))
+                    let picked = ctx.sphere_light_picks[k];
+                    power_heuristic(pdf, sphere_light_pdf(light, last.point) * picked)
                 });
                 radiance += clamped(scene, throughput * light.radiance * weight, bounces);
                 break;
@@ -451,26 +452,20 @@ fn direct_light(
         }
         sum += f * light.intensity / distance_sq;
     }
-    for light in &scene.sphere_lights {
-        // (Always two numbers per light, so that later dimensions do not shift.)
-        let u = sampler.next_2d();
-        let Some((wi, mut distance, pdf)) = sample_sphere_light(light, origin, u) else {
-            continue;
+    // One sphere light, drawn by power: a sample of each would cost a shadow ray per light,
+    // and each shadow ray a test of every light (O(L²) a vertex).
+    if !scene.sphere_lights.is_empty() {
+        // (Three numbers whether or not it is visible; with one light nothing is drawn, and its
+        // two numbers are those it always had.)
+        let u_pick = if scene.sphere_lights.len() > 1 {
+            sampler.next_1d()
+        } else {
+            0.0
         };
-        let (f, bsdf_pdf) = bsdf.eval(n, wo, wi);
-        if f == Vec3::ZERO {
-            continue;
+        let u = sampler.next_2d();
+        if let Some(contribution) = sphere_light_sample(ctx, bsdf, p, n, wo, u_pick, u, &visible) {
+            sum += contribution;
         }
-        if n.dot(wi) < 0.0 {
-            // Through the surface the shadow ray starts on the far side, nearer the light:
-            // measured from the near side, the light's own surface would shadow it.
-            let far_side = Ray::new(p - n * ctx.epsilon, wi);
-            distance = sphere_entry(light, &far_side).unwrap_or(distance);
-        }
-        if !visible(wi, distance) {
-            continue;
-        }
-        sum += f * light.radiance * (power_heuristic(pdf, bsdf_pdf) / pdf);
     }
     if let Background::Map(map) = &scene.background {
         let (u, v) = sampler.next_2d();
@@ -482,4 +477,39 @@ fn direct_light(
         }
     }
     sum
+}
+
+/// Light from the sphere light that `u_pick` draws, by a direction `u` in its cone, scattered
+/// towards `wo` and weighed against the BSDF's samples (`visible`: whether the shadow ray
+/// arrives, as `direct_light` traces it).
+#[allow(clippy::too_many_arguments)]
+fn sphere_light_sample(
+    ctx: &ShadeContext,
+    bsdf: &Bsdf,
+    p: Vec3,
+    n: Vec3,
+    wo: Vec3,
+    u_pick: f32,
+    u: (f32, f32),
+    visible: &dyn Fn(Vec3, f32) -> bool,
+) -> Option<Vec3> {
+    let (k, picked) = pick_sphere_light(&ctx.sphere_light_picks, u_pick)?;
+    let light = &ctx.scene.sphere_lights[k];
+    let origin = p + n * ctx.epsilon;
+    let (wi, mut distance, cone_pdf) = sample_sphere_light(light, origin, u)?;
+    let pdf = cone_pdf * picked;
+    let (f, bsdf_pdf) = bsdf.eval(n, wo, wi);
+    if f == Vec3::ZERO {
+        return None;
+    }
+    if n.dot(wi) < 0.0 {
+        // Through the surface the shadow ray starts on the far side, nearer the light:
+        // measured from the near side, the light's own surface would shadow it.
+        let far_side = Ray::new(p - n * ctx.epsilon, wi);
+        distance = sphere_entry(light, &far_side).unwrap_or(distance);
+    }
+    if !visible(wi, distance) {
+        return None;
+    }
+    Some(f * light.radiance * (power_heuristic(pdf, bsdf_pdf) / pdf))
 }

@@ -5,6 +5,7 @@
 use super::resolve::Resolver;
 use super::RenderJob;
 use crate::error::{Error, Result};
+use crate::light::MAX_RADIANCE;
 use crate::scene::{Background, Integrator, MaterialKind, PointLight, SphereLight};
 use crate::settings::{self, default, name, LightEntry, Name};
 use glam::Vec3;
@@ -104,13 +105,16 @@ impl RenderJob {
                 radiance: Vec3::new(red, green, blue),
             });
         }
-        if let Some(l) = points.iter().find(|l| {
-            !(l.position.is_finite() && l.intensity.is_finite()) || l.intensity.min_element() < 0.0
-        }) {
+        let bright =
+            |c: Vec3| !(c.is_finite() && c.min_element() >= 0.0 && c.max_element() <= MAX_RADIANCE);
+        if let Some(l) = points
+            .iter()
+            .find(|l| !l.position.is_finite() || bright(l.intensity))
+        {
             return Err(r.bad(
                 name::lights,
                 l.position,
-                "positions and intensities must be finite, intensities ≥ 0",
+                "positions must be finite, intensities between 0 and 1e20",
             ));
         }
         let name = if flags.is_empty() {
@@ -119,14 +123,12 @@ impl RenderJob {
             name::sphere_lights
         };
         if let Some(l) = spheres.iter().find(|l| {
-            !(l.center.is_finite() && l.radius.is_finite() && l.radiance.is_finite())
-                || l.radius <= 0.0
-                || l.radiance.min_element() < 0.0
+            !(l.center.is_finite() && l.radius.is_finite()) || l.radius <= 0.0 || bright(l.radiance)
         }) {
             return Err(r.bad(
                 name,
                 format!("{} radius {}", l.center, l.radius),
-                "a sphere light needs a finite centre, a radius > 0 and a radiance ≥ 0",
+                "a sphere light needs a finite centre, a radius > 0 and a radiance from 0 to 1e20",
             ));
         }
         if !spheres.is_empty() && !integrator.spec().sphere_lights {
@@ -175,7 +177,7 @@ impl RenderJob {
         let map = |name: Name, path: &Path| -> Result<Option<Background>> {
             let map = crate::light::environment::EnvironmentMap::read(path).map_err(|e| {
                 let reason = match e {
-                    Error::Image { reason, .. } => reason,
+                    Error::Input { reason, .. } => reason,
                     Error::Io { source, .. } => source.to_string(),
                     other => other.to_string(),
                 };
@@ -193,11 +195,11 @@ impl RenderJob {
                 return map(name::environment, Path::new(text));
             }
             let c: Vec<f32> = numbers.iter().filter_map(|n| n.parse().ok()).collect();
-            if c.len() != 3 || c.iter().any(|x| !x.is_finite() || *x < 0.0) {
+            if c.len() != 3 || c.iter().any(|x| !(0.0..=MAX_RADIANCE).contains(x)) {
                 return Err(r.bad(
                     name::environment,
                     text,
-                    "a radiance is three finite numbers ≥ 0",
+                    "a radiance is three numbers from 0 to 1e20",
                 ));
             }
             return Ok(Some(Background::Constant(Vec3::new(c[0], c[1], c[2]))));

@@ -26,9 +26,10 @@ pub use sph::{rest_field, MAX_SMOOTHING_LENGTH};
 use crate::bvh::BuildParams;
 use crate::error::{Error, Result, SettingOrigin};
 use crate::frame::RenderSettings;
+use crate::input::with_memory_budget;
 use crate::kernel::Kernel;
+use crate::model::anisotropy::{PassProgress, Watch};
 use crate::model::{Ball, BallSet};
-use crate::particles::input::with_memory_budget;
 use crate::particles::{BallOptions, Format};
 use crate::scene::{
     animate_swirl, support_bounds, Background, Demo, Ground, PointLight, Scene, SphereLight,
@@ -157,11 +158,14 @@ pub struct SphVolume {
 
 impl SphVolume {
     /// Scales each ball's strength by rest_field / Σⱼ K(|xᵢ − xⱼ|²/R²).
-    pub fn weigh(&self, balls: &mut [Ball]) {
-        let sums = crate::model::anisotropy::kernel_sums(balls, self.kernel);
+    pub fn weigh(&self, balls: &mut [Ball], watch: Watch) -> Result<()> {
+        let sums = crate::model::anisotropy::kernel_sums(balls, self.kernel, watch)?;
+        // A particle's own term bounds its sum from below (a crowd's sample may miss it).
+        let own = self.kernel.value(0.0);
         for (ball, sum) in balls.iter_mut().zip(sums) {
-            ball.strength *= self.rest_field / sum;
+            ball.strength *= self.rest_field / sum.max(own);
         }
+        Ok(())
     }
 }
 
@@ -226,6 +230,9 @@ pub struct RenderJob {
     /// Set it to stop the job soon (within a row on the CPU); the loop then fails with
     /// [`Error::Cancelled`]. Shared by clones of the job.
     pub cancel: Arc<AtomicBool>,
+    /// How far a frame's neighbour pass (SPH volumes, anisotropic kernels) has come, for a
+    /// front end to show while it runs. Shared by clones of the job.
+    pub pass_progress: Arc<PassProgress>,
 }
 
 impl RenderJob {
@@ -402,11 +409,9 @@ impl RenderJob {
             ),
             ..scene.clone()
         };
-        checked
-            .validate()
-            .map_err(|e| resolve::attribute(&self.origins, e))?;
-        // Every frame's keyframed camera is checked before any frame is rendered: an
-        // interpolated field of view can leave the valid range between two valid keyframes.
+        // Every frame's keyframed camera is checked before any frame is rendered (an
+        // interpolated field of view can leave the valid range between two valid keyframes),
+        // and first, so that a keyframe's error names the keyframes' file.
         if !self.camera.keyframes.is_empty() {
             for frame in &self.frames {
                 let camera = self.camera.at(frame.camera_frame, scene.camera);
@@ -422,6 +427,9 @@ impl RenderJob {
                 })?;
             }
         }
+        checked
+            .validate()
+            .map_err(|e| resolve::attribute(&self.origins, e))?;
         Ok(scene)
     }
 
@@ -477,13 +485,31 @@ impl RenderJob {
     /// anisotropic kernels made for spherical balls, when the job asks for them.
     pub fn shaped(&self, mut balls: BallSet) -> Result<BallSet> {
         self.paint_balls(&mut balls.balls);
+        let watch = Watch {
+            cancel: &self.cancel,
+            progress: &self.pass_progress,
+        };
         if let Some(volume) = &self.look.sph_volume {
-            volume.weigh(&mut balls.balls);
+            volume.weigh(&mut balls.balls, watch)?;
         }
         match &self.look.anisotropy {
-            Some(params) if balls.shapes.is_empty() && !balls.balls.is_empty() => {
+            // (It did nothing here, silently.)
+            Some(_) if !balls.shapes.is_empty() => Err(Error::Setting {
+                name: crate::settings::name::anisotropic.to_string(),
+                origin: self
+                    .origins
+                    .get(crate::settings::name::anisotropic.as_str())
+                    .cloned()
+                    .unwrap_or(SettingOrigin::Caller),
+                value: "true".into(),
+                reason: "the balls are ellipsoids already (a file's sx, sy, sz or qw, qx, qy, qz \
+                         columns, Python's scales or rotations): anisotropic kernels are made \
+                         for spherical particles"
+                    .into(),
+            }),
+            Some(params) if !balls.balls.is_empty() => {
                 let (balls, shapes) =
-                    crate::model::anisotropy::anisotropic_kernels(&balls.balls, params)?;
+                    crate::model::anisotropy::anisotropic_kernels(&balls.balls, params, watch)?;
                 Ok(BallSet { balls, shapes })
             }
             _ => Ok(balls),

@@ -7,10 +7,10 @@ use super::{CameraTrack, GroundChoice, JobFrame, Look, OnError, RenderJob, Sourc
 use crate::bvh::BuildParams;
 use crate::error::{Error, Result, SettingOrigin};
 use crate::frame::{Aov, RenderSettings};
+use crate::input::with_memory_budget;
 use crate::integrator::path;
 use crate::kernel::Kernel;
 use crate::model::BallSet;
-use crate::particles::input::with_memory_budget;
 use crate::particles::{colormap::Colormap, format_named, BallOptions, Format};
 use crate::scene::Demo;
 use crate::scene_file::SceneFile;
@@ -91,7 +91,8 @@ impl Resolver {
         Ok(r)
     }
 
-    /// Every number against its entry's check, every color's components finite and ≥ 0.
+    /// Every number against its entry's check, every color's components from 0 to
+    /// [`crate::light::MAX_RADIANCE`].
     fn check_values(&self) -> Result<()> {
         for spec in settings::all() {
             let Some(value) = self.values.value(spec.setting()) else {
@@ -118,15 +119,16 @@ impl Resolver {
                 walk(v, &mut out);
                 out
             };
+            let most = f64::from(crate::light::MAX_RADIANCE);
             if matches!(spec.kind, Kind::Color | Kind::ColorPair)
                 && components(&value)
                     .iter()
-                    .any(|c| !(c.is_finite() && *c >= 0.0))
+                    .any(|c| !(c.is_finite() && (0.0..=most).contains(c)))
             {
                 return Err(self.bad(
                     spec.setting(),
                     shown_value(&value),
-                    "color components must be finite and ≥ 0",
+                    "color components must be between 0 and 1e20",
                 ));
             }
         }
@@ -351,6 +353,7 @@ impl RenderJob {
             pipeline: true,
             origins: r.origins.clone(),
             cancel: Arc::new(AtomicBool::new(false)),
+            pass_progress: Default::default(),
             template_from,
         };
         // Demos and given balls make their template now, so that a camera or light that cannot

@@ -10,6 +10,7 @@
 //! Σ w · sin θ over its solid angle, where w is the brightest luminance of the texel and its
 //! neighbours.
 
+use super::luminance;
 use crate::error::{Error, Result};
 use glam::Vec3;
 use std::f32::consts::{PI, TAU};
@@ -110,15 +111,11 @@ pub struct EnvironmentSample {
     pub pdf: f32,
 }
 
-fn luminance(c: Vec3) -> f32 {
-    c.dot(Vec3::new(0.2126, 0.7152, 0.0722))
-}
-
 impl EnvironmentMap {
     /// A map of `width × height` texels, the top row first; refuses negative or non-finite
     /// texels, naming the first, as from `source`.
     pub fn new(width: usize, height: usize, texels: Vec<Vec3>, source: &Path) -> Result<Self> {
-        let bad = |reason: String| Error::Image {
+        let bad = |reason: String| Error::Input {
             path: source.to_path_buf(),
             reason,
         };
@@ -127,12 +124,11 @@ impl EnvironmentMap {
                 "an environment map needs texels; it is {width}×{height}"
             )));
         }
-        if let Some(k) = texels
-            .iter()
-            .position(|t| !t.is_finite() || t.min_element() < 0.0)
-        {
+        if let Some(k) = texels.iter().position(|t| {
+            !(t.is_finite() && t.min_element() >= 0.0 && t.max_element() <= super::MAX_RADIANCE)
+        }) {
             return Err(bad(format!(
-                "texel ({}, {}) is {}: radiance must be finite and ≥ 0",
+                "texel ({}, {}) is {}: radiance must be from 0 to 1e20",
                 k % width,
                 k / width,
                 texels[k]
@@ -179,30 +175,20 @@ impl EnvironmentMap {
             .extension()
             .and_then(|e| e.to_str())
             .map(str::to_ascii_lowercase);
-        let budget = crate::budget::memory_budget();
-        let metadata = std::fs::metadata(path).map_err(|source| Error::Io {
-            path: path.to_path_buf(),
-            source,
-        })?;
-        if !metadata.is_file() {
-            return Err(Error::Image {
+        // The format comes first: a map named wrongly is refused for that, present or not.
+        if !matches!(extension.as_deref(), Some("exr" | "hdr")) {
+            return Err(Error::Input {
                 path: path.to_path_buf(),
-                reason: "an environment map is read from a regular file".into(),
+                reason: "an environment map is an OpenEXR (.exr) or Radiance (.hdr) image".into(),
             });
         }
-        if metadata.len() > budget {
-            return Err(over_budget(path, budget, "holds", metadata.len()));
-        }
+        let kind = crate::input::InputKind::EnvironmentMap;
+        let exr = extension.as_deref() == Some("exr");
+        let expect = if exr { OPEN_EXR } else { RADIANCE_HDR };
+        let bytes = crate::input::read_input(path, expect, kind)?;
         let (width, height, texels) = match extension.as_deref() {
-            Some("exr") => read_exr(path)?,
-            Some("hdr") => read_hdr(path)?,
-            _ => {
-                return Err(Error::Image {
-                    path: path.to_path_buf(),
-                    reason: "an environment map is an OpenEXR (.exr) or Radiance (.hdr) image"
-                        .into(),
-                })
-            }
+            Some("exr") => read_exr(path, &bytes)?,
+            _ => read_hdr(path, &bytes)?,
         };
         EnvironmentMap::new(width, height, texels, path)
     }
@@ -308,7 +294,7 @@ pub const BYTES_PER_TEXEL: u64 = 48;
 
 /// The error of a map whose file or declared size passes the memory budget.
 fn over_budget(path: &Path, budget: u64, what: &str, bytes: u64) -> Error {
-    Error::Image {
+    Error::Input {
         path: path.to_path_buf(),
         reason: format!(
             "{what} {bytes} bytes, more than the memory budget of {budget} bytes (--memory-budget MIB raises it)"
@@ -331,53 +317,63 @@ fn check_declared_size(path: &Path, width: u64, height: u64) -> Result<()> {
     Ok(())
 }
 
-fn read_exr(path: &Path) -> Result<(usize, usize, Vec<Vec3>)> {
+/// An OpenEXR file starts with its magic number.
+const OPEN_EXR: crate::input::Expect = crate::input::Expect::Prefix {
+    starts: &[&[0x76, 0x2f, 0x31, 0x01]],
+    trim: false,
+    format: "OpenEXR",
+};
+/// A Radiance file starts `#?RADIANCE` (or `#?RGBE`, as some writers spell it).
+const RADIANCE_HDR: crate::input::Expect = crate::input::Expect::Prefix {
+    starts: &[b"#?"],
+    trim: false,
+    format: "Radiance HDR",
+};
+
+fn read_exr(path: &Path, bytes: &[u8]) -> Result<(usize, usize, Vec<Vec3>)> {
     use exr::prelude::*;
-    let failed = |e: exr::error::Error| crate::error::Error::Image {
+    let failed = |e: exr::error::Error| crate::error::Error::Input {
         path: path.to_path_buf(),
         reason: format!("reading OpenEXR failed: {e}"),
     };
     // The header first: its data windows bound what the layers allocate.
-    let meta = exr::meta::MetaData::read_from_file(path, false).map_err(failed)?;
+    let meta = exr::meta::MetaData::read_from_buffered(bytes, false).map_err(failed)?;
     for header in &meta.headers {
         let size = header.layer_size;
         check_declared_size(path, size.width() as u64, size.height() as u64)?;
     }
-    let image = read_first_rgba_layer_from_file(
-        path,
-        |resolution, _| {
-            (
-                resolution.width(),
-                vec![Vec3::ZERO; resolution.width() * resolution.height()],
-            )
-        },
-        |(width, texels): &mut (usize, Vec<Vec3>),
-         position,
-         (r, g, b, _a): (f32, f32, f32, f32)| {
-            texels[position.y() * *width + position.x()] = Vec3::new(r, g, b);
-        },
-    )
-    .map_err(|e| crate::error::Error::Image {
-        path: path.to_path_buf(),
-        reason: format!("reading OpenEXR failed: {e}"),
-    })?;
+    let image = read()
+        .no_deep_data()
+        .largest_resolution_level()
+        .rgba_channels(
+            |resolution, _| {
+                (
+                    resolution.width(),
+                    vec![Vec3::ZERO; resolution.width() * resolution.height()],
+                )
+            },
+            |(width, texels): &mut (usize, Vec<Vec3>),
+             position,
+             (r, g, b, _a): (f32, f32, f32, f32)| {
+                texels[position.y() * *width + position.x()] = Vec3::new(r, g, b);
+            },
+        )
+        .first_valid_layer()
+        .all_attributes()
+        .from_buffered(std::io::Cursor::new(bytes))
+        .map_err(failed)?;
     let (width, texels) = image.layer_data.channel_data.pixels;
     let height = texels.len() / width.max(1);
     Ok((width, height, texels))
 }
 
-fn read_hdr(path: &Path) -> Result<(usize, usize, Vec<Vec3>)> {
-    let file = std::fs::File::open(path).map_err(|source| Error::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
-    let bad = |e: image::ImageError| Error::Image {
+fn read_hdr(path: &Path, bytes: &[u8]) -> Result<(usize, usize, Vec<Vec3>)> {
+    let bad = |e: image::ImageError| Error::Input {
         path: path.to_path_buf(),
         reason: format!("reading Radiance HDR failed: {e}"),
     };
-    // The file's size is within the budget (checked by `read`), so its header lines are too.
-    let decoder =
-        image::codecs::hdr::HdrDecoder::new(std::io::BufReader::new(file)).map_err(bad)?;
+    // The bytes are within the budget (`read_input`), so the header's lines are too.
+    let decoder = image::codecs::hdr::HdrDecoder::new(bytes).map_err(bad)?;
     let (width, height) = image::ImageDecoder::dimensions(&decoder);
     check_declared_size(path, u64::from(width), u64::from(height))?;
     let image = image::DynamicImage::from_decoder(decoder).map_err(bad)?;

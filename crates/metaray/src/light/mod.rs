@@ -27,3 +27,13 @@ pub struct SphereLight {
     /// Linear RGB radiance leaving its surface.
     pub radiance: Vec3,
 }
+
+/// The most radiance (and point-light intensity, and colour component) a scene may give: a
+/// path's sums over samples and bounces stay far inside f32 (an environment of 3e38 gave inf
+/// and black pixels).
+pub const MAX_RADIANCE: f32 = 1e20;
+
+/// Rec. 709 luminance: what a light sample's or a map texel's share is drawn by.
+pub(crate) fn luminance(c: glam::Vec3) -> f32 {
+    c.dot(glam::Vec3::new(0.2126, 0.7152, 0.0722))
+}

@@ -8,6 +8,39 @@ use crate::geometry::Ray;
 use glam::Vec3;
 use std::f32::consts::TAU;
 
+/// The probability of drawing each light for a light sample: its power (Φ = 4π²r²·L, by the
+/// luminance of its radiance L) over their sum, in f64 so that no sum overflows; equal shares
+/// when no light gives any. The path tracer draws one light per vertex (pbrt-v4's
+/// `PowerLightSampler`), as the GPU does from the same numbers in the lights buffer.
+pub fn pick_probabilities(lights: &[SphereLight]) -> Vec<f32> {
+    let power = |l: &SphereLight| {
+        let r = f64::from(l.radius);
+        f64::from(super::luminance(l.radiance)).max(0.0) * r * r
+    };
+    let total: f64 = lights.iter().map(power).sum();
+    if !(total > 0.0 && total.is_finite()) {
+        return vec![1.0 / lights.len() as f32; lights.len()];
+    }
+    lights.iter().map(|l| (power(l) / total) as f32).collect()
+}
+
+/// The light that `u` in [0, 1) draws from `picks` ([`pick_probabilities`]), and its
+/// probability: the first whose running sum passes `u` (by rounding, the last with a share).
+pub fn pick_sphere_light(picks: &[f32], u: f32) -> Option<(usize, f32)> {
+    let mut sum = 0.0f32;
+    let mut last = None;
+    for (k, &p) in picks.iter().enumerate() {
+        if p > 0.0 {
+            sum += p;
+            last = Some((k, p));
+            if u < sum {
+                break;
+            }
+        }
+    }
+    last
+}
+
 /// The nearest sphere light `ray` meets before `t_max`, and its index.
 pub fn nearest_sphere_light(lights: &[SphereLight], ray: &Ray, t_max: f32) -> Option<(f32, usize)> {
     let mut best: Option<(f32, usize)> = None;

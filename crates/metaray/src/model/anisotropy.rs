@@ -24,6 +24,56 @@ use crate::error::{Error, Result};
 use crate::geometry::sqrt4;
 use glam::{Mat3, Vec3, Vec4};
 use rayon::prelude::*;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+
+/// The most candidates the windows of one group of particles are read for (a particle of a
+/// dense fluid at the default radius has about 700 in its windows; a group of four shares most
+/// of them). Past it, in a crowded neighbourhood (a support that holds thousands of
+/// particles), every k-th candidate is read and weighs k times: the mean, the covariance and the
+/// density are estimated from the sample, and the pass costs at most this much per group rather
+/// than growing with the square of the crowd.
+pub const MAX_CANDIDATES_PER_GROUP: usize = 16_384;
+
+/// How far a neighbour pass has come: read by a front end while the pass runs (a progress
+/// bar's message), reset when it ends.
+#[derive(Debug, Default)]
+pub struct PassProgress {
+    done: AtomicU64,
+    total: AtomicU64,
+}
+
+impl PassProgress {
+    /// The share of the running pass's particles done, or `None` when no pass runs.
+    pub fn fraction(&self) -> Option<f32> {
+        let total = self.total.load(Ordering::Relaxed);
+        (total > 0).then(|| self.done.load(Ordering::Relaxed) as f32 / total as f32)
+    }
+}
+
+/// What a neighbour pass reports to and obeys: the flag that stops it (the job's cancel flag:
+/// Ctrl-C in Python) and where it counts the particles done.
+#[derive(Clone, Copy, Debug)]
+pub struct Watch<'a> {
+    /// Set: the pass stops within a column and fails with [`Error::Cancelled`].
+    pub cancel: &'a AtomicBool,
+    /// Where the pass counts its progress.
+    pub progress: &'a PassProgress,
+}
+
+impl Watch<'static> {
+    /// A pass that nobody stops or watches.
+    pub fn none() -> Watch<'static> {
+        static NEVER: AtomicBool = AtomicBool::new(false);
+        static UNSEEN: PassProgress = PassProgress {
+            done: AtomicU64::new(0),
+            total: AtomicU64::new(0),
+        };
+        Watch {
+            cancel: &NEVER,
+            progress: &UNSEEN,
+        }
+    }
+}
 
 /// How the kernels are stretched; the defaults are Yu & Turk's.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -163,11 +213,12 @@ fn stretched(n: &Neighbourhood, radius: f32, params: &AnisotropyParams) -> (Elli
 pub fn anisotropic_kernels(
     balls: &[Ball],
     params: &AnisotropyParams,
+    watch: Watch,
 ) -> Result<(Vec<Ball>, Vec<Ellipsoid>)> {
     params.validate()?;
     let radius_of = |b: &Ball| params.radius.unwrap_or(2.0 * b.support_radius);
     let radii: Vec<f32> = balls.iter().map(radius_of).collect();
-    let neighbourhoods = neighbourhoods(balls, &radii);
+    let neighbourhoods = neighbourhoods(balls, &radii, watch)?;
     let (balls, shapes) = balls
         .par_iter()
         .zip(&neighbourhoods)
@@ -190,9 +241,13 @@ pub fn anisotropic_kernels(
 /// ρᵢ/m up to the kernel's normalisation, from which splashsurf's level set weighs particle i
 /// by its volume m/ρᵢ. Found on the same grid as the neighbourhoods, with a window of one
 /// support (an eighth of the anisotropic pass's candidates at its default radius).
-pub fn kernel_sums(balls: &[Ball], kernel: crate::kernel::Kernel) -> Vec<f32> {
+pub fn kernel_sums(
+    balls: &[Ball],
+    kernel: crate::kernel::Kernel,
+    watch: Watch,
+) -> Result<Vec<f32>> {
     if balls.is_empty() {
-        return Vec::new();
+        return Ok(Vec::new());
     }
     let radii: Vec<f32> = balls.iter().map(|b| b.support_radius).collect();
     let most = radii.iter().fold(0.0f32, |most, &r| most.max(r));
@@ -204,6 +259,7 @@ pub fn kernel_sums(balls: &[Ball], kernel: crate::kernel::Kernel) -> Vec<f32> {
             sum: Vec4::ZERO,
         },
         |sums, l| sums.sum.to_array()[l],
+        watch,
     )
 }
 
@@ -220,16 +276,20 @@ impl LaneSums for KernelSums {
         let value = q.to_array().map(|q| self.kernel.value(q));
         self.sum += Vec4::from_array(value);
     }
+
+    fn scale(&mut self, k: f32) {
+        self.sum *= k;
+    }
 }
 
 /// Every particle's neighbourhood within its radius, found on a [`NeighbourGrid`].
-fn neighbourhoods(balls: &[Ball], radii: &[f32]) -> Vec<Neighbourhood> {
+fn neighbourhoods(balls: &[Ball], radii: &[f32], watch: Watch) -> Result<Vec<Neighbourhood>> {
     if balls.is_empty() {
-        return Vec::new();
+        return Ok(Vec::new());
     }
     let most = radii.iter().fold(0.0f32, |most, &r| most.max(r));
     let centers: Vec<Vec3> = balls.iter().map(Ball::center).collect();
-    NeighbourGrid::new(&centers, most).neighbourhoods(radii)
+    NeighbourGrid::new(&centers, most).neighbourhoods(radii, watch)
 }
 
 /// The particles in columns along x, a uniform grid over y and z of cells
@@ -343,20 +403,21 @@ impl NeighbourGrid {
     }
 
     /// Every particle's neighbourhood within its radius, in input order.
-    fn neighbourhoods(&self, radii: &[f32]) -> Vec<Neighbourhood> {
-        self.per_particle(radii, || GroupSums::ZERO, GroupSums::neighbourhood)
+    fn neighbourhoods(&self, radii: &[f32], watch: Watch) -> Result<Vec<Neighbourhood>> {
+        self.per_particle(radii, || GroupSums::ZERO, GroupSums::neighbourhood, watch)
     }
 
     /// `read` of each particle's lane of the sums over its neighbours within its radius, in
     /// input order: column by column, in parallel, with the windows of a column's neighbours
     /// found once for all its particles, and LANES particles summed at once (`zero()` starts
-    /// their sums).
+    /// their sums). `watch` counts the particles done and stops the pass when cancelled.
     fn per_particle<S: LaneSums, T: Send>(
         &self,
         radii: &[f32],
         zero: impl Fn() -> S + Sync,
         read: impl Fn(&S, usize) -> T + Sync,
-    ) -> Vec<T> {
+        watch: Watch,
+    ) -> Result<Vec<T>> {
         let mut columns: Vec<std::ops::Range<usize>> = Vec::new();
         let mut start = 0;
         while start < self.keys.len() {
@@ -364,9 +425,17 @@ impl NeighbourGrid {
             columns.push(start..end);
             start = end;
         }
+        watch.progress.done.store(0, Ordering::Relaxed);
+        watch
+            .progress
+            .total
+            .store(radii.len() as u64, Ordering::Relaxed);
         let per_column: Vec<Vec<(u32, T)>> = columns
             .par_iter()
             .map(|members| {
+                if watch.cancel.load(Ordering::Relaxed) {
+                    return Vec::new();
+                }
                 let mut windows = self.windows_around(self.keys[members.start]);
                 let mut found = Vec::with_capacity(members.len());
                 for group in members.clone().step_by(LANES) {
@@ -376,16 +445,21 @@ impl NeighbourGrid {
                         found.push((self.order[at], read(&sums, l)));
                     }
                 }
+                let done = members.len() as u64;
+                watch.progress.done.fetch_add(done, Ordering::Relaxed);
                 found
             })
             .collect();
+        watch.progress.total.store(0, Ordering::Relaxed);
+        crate::error::check_cancel(watch.cancel)?;
         let mut out: Vec<Option<T>> = (0..radii.len()).map(|_| None).collect();
         for (i, n) in per_column.into_iter().flatten() {
             out[i as usize] = Some(n);
         }
-        out.into_iter()
+        Ok(out
+            .into_iter()
             .map(|n| n.expect("every particle is in a column"))
-            .collect()
+            .collect())
     }
 
     /// The windows of the columns around the column with this key that can hold neighbours,
@@ -444,6 +518,7 @@ impl NeighbourGrid {
             1.0 / (r * r)
         });
         let (lowest, highest) = (self.xs[lane_at(0)], self.xs[lane_at(LANES - 1)]);
+        let mut candidates = 0;
         for w in windows.iter_mut() {
             let (from, to) = (lowest - w.half_width, highest + w.half_width);
             while w.first < w.end && self.xs[w.first] < from {
@@ -453,20 +528,41 @@ impl NeighbourGrid {
             while w.last < w.end && self.xs[w.last] <= to {
                 w.last += 1;
             }
+            candidates += w.last - w.first;
+        }
+        // A crowd: every k-th candidate of the windows, one after the other, weighs k times.
+        let stride = candidates.div_ceil(MAX_CANDIDATES_PER_GROUP).max(1);
+        let mut read = 0;
+        for w in windows.iter() {
+            let skip = (stride - read % stride) % stride;
+            read += w.last - w.first;
+            let first = (w.first + skip).min(w.last);
             // Slices, so that the loop checks no index.
             let (xs, ys, zs) = (
-                &self.xs[w.first..w.last],
-                &self.ys[w.first..w.last],
-                &self.zs[w.first..w.last],
+                &self.xs[first..w.last],
+                &self.ys[first..w.last],
+                &self.zs[first..w.last],
             );
-            for ((&x, &y), &z) in xs.iter().zip(ys).zip(zs) {
+            let mut add = |(&x, &y), &z| {
                 let offset = [
                     Vec4::splat(x) - center[0],
                     Vec4::splat(y) - center[1],
                     Vec4::splat(z) - center[2],
                 ];
                 sums.add(offset, inv_r2);
+            };
+            if stride == 1 {
+                for (xy, z) in xs.iter().zip(ys).zip(zs) {
+                    add(xy, z);
+                }
+            } else {
+                for (xy, z) in xs.iter().zip(ys).zip(zs).step_by(stride) {
+                    add(xy, z);
+                }
             }
+        }
+        if stride > 1 {
+            sums.scale(stride as f32);
         }
         sums
     }
@@ -477,6 +573,9 @@ trait LaneSums: Send {
     /// One candidate at `offset` from each lane's particle, added where it lies within that
     /// particle's radius (its squared distance times `inv_r2` below one).
     fn add(&mut self, offset: [Vec4; 3], inv_r2: Vec4);
+
+    /// Every sum times `k`: a sample of every k-th candidate stands for them all.
+    fn scale(&mut self, k: f32);
 }
 
 /// The sums of LANES particles' neighbourhoods, one particle per lane: the weights, the
@@ -508,7 +607,8 @@ impl GroupSums {
                 lane(self.first[2]),
             ),
             self.second.map(lane),
-            lane(self.neighbours) as usize - 1,
+            // (A crowd's sample may have missed the particle itself.)
+            (lane(self.neighbours) as usize).saturating_sub(1),
         )
     }
 }
@@ -533,6 +633,13 @@ impl LaneSums for GroupSums {
         self.second[3] += wx * y;
         self.second[4] += wx * z;
         self.second[5] += wy * z;
+    }
+
+    fn scale(&mut self, k: f32) {
+        self.weight *= k;
+        self.first = self.first.map(|v| v * k);
+        self.second = self.second.map(|v| v * k);
+        self.neighbours *= k;
     }
 }
 
@@ -592,9 +699,11 @@ mod tests {
             min_neighbours: 5,
             ..AnisotropyParams::DEFAULT
         };
-        let (unit_balls, unit_shapes) = anisotropic_kernels(&slab(1.0), &params).unwrap();
+        let (unit_balls, unit_shapes) =
+            anisotropic_kernels(&slab(1.0), &params, Watch::none()).unwrap();
         for scale in [1e-9f32, 1e9] {
-            let (balls, shapes) = anisotropic_kernels(&slab(scale), &params).unwrap();
+            let (balls, shapes) =
+                anisotropic_kernels(&slab(scale), &params, Watch::none()).unwrap();
             for (k, (ball, unit)) in balls.iter().zip(&unit_balls).enumerate() {
                 let reach = ball.support_radius / scale;
                 assert!(
@@ -623,7 +732,7 @@ mod tests {
         for (seed, spread) in [(3, 1.0), (4, 3.0)] {
             let (balls, _) = cloud(seed, 1500, spread);
             for kernel in [Kernel::Cubic, Kernel::Wendland] {
-                let sums = kernel_sums(&balls, kernel);
+                let sums = kernel_sums(&balls, kernel, Watch::none()).unwrap();
                 for (i, ball) in balls.iter().enumerate() {
                     let r2 = ball.support_radius * ball.support_radius;
                     let expected: f32 = balls
@@ -639,7 +748,9 @@ mod tests {
                 }
             }
         }
-        assert!(kernel_sums(&[], Kernel::Cubic).is_empty());
+        assert!(kernel_sums(&[], Kernel::Cubic, Watch::none())
+            .unwrap()
+            .is_empty());
     }
 
     /// The slow, obvious twin: every particle tested, in input order (a duplicate at the same
@@ -674,6 +785,113 @@ mod tests {
         moments_to_neighbourhood(weight, first, second, neighbours - 1)
     }
 
+    /// A crowd: 20 000 particles in a box a tenth of their radius wide, each the neighbour of
+    /// all (the pass read 20 000 candidates per particle, 4·10⁸ in all, and grew with the
+    /// square of the count). The pass reads at most its bound per group, and the sample's
+    /// neighbourhoods, kernel sums and counts agree with the brute-force ones.
+    #[test]
+    fn a_crowd_is_sampled_within_the_bound() {
+        use crate::kernel::Kernel;
+        let mut rng = SplitMix64(11);
+        let balls: Vec<Ball> = (0..20_000)
+            .map(|_| {
+                let p = Vec3::new(
+                    rng.range(0.0, 1e-3),
+                    rng.range(0.0, 1e-3),
+                    rng.range(0.0, 1e-3),
+                );
+                Ball::new(p, 5e-3, 1.0)
+            })
+            .collect();
+        let radii: Vec<f32> = balls.iter().map(|b| 2.0 * b.support_radius).collect();
+        let centers: Vec<Vec3> = balls.iter().map(Ball::center).collect();
+        let grid = NeighbourGrid::new(&centers, radii[0]);
+
+        /// Counts the candidates a group reads (each lane of a group counts the same).
+        struct Reads(f32, bool);
+        impl LaneSums for Reads {
+            fn add(&mut self, _: [Vec4; 3], _: Vec4) {
+                self.0 += 1.0;
+            }
+            fn scale(&mut self, _: f32) {
+                self.1 = true;
+            }
+        }
+        let reads = grid
+            .per_particle(
+                &radii,
+                || Reads(0.0, false),
+                |r, _| (r.0, r.1),
+                Watch::none(),
+            )
+            .unwrap();
+        assert!(reads
+            .iter()
+            .all(|&(n, sampled)| n as usize <= MAX_CANDIDATES_PER_GROUP && sampled));
+
+        let fast = grid.neighbourhoods(&radii, Watch::none()).unwrap();
+        let sums = kernel_sums(&balls, Kernel::Cubic, Watch::none()).unwrap();
+        for i in (0..balls.len()).step_by(997) {
+            let slow = brute_force_neighbourhood(&balls, centers[i], radii[i]);
+            let n = &fast[i];
+            let near = |a: f32, b: f32| (a - b).abs() <= 0.03 * b.abs().max(1e-30);
+            assert!(
+                near(n.neighbours as f32, slow.neighbours as f32),
+                "particle {i}"
+            );
+            let scale =
+                slow.covariance.col(0).x + slow.covariance.col(1).y + slow.covariance.col(2).z;
+            assert!(
+                (n.covariance - slow.covariance).abs_diff_eq(Mat3::ZERO, 0.05 * scale),
+                "particle {i}: {:?} against {:?}",
+                n.covariance,
+                slow.covariance
+            );
+            assert!(
+                (n.mean - slow.mean).length() <= 0.05 * scale.sqrt(),
+                "particle {i}"
+            );
+            let brute: f32 = balls
+                .iter()
+                .map(|b| {
+                    let q = (b.center() - centers[i]).length_squared() / (5e-3f32 * 5e-3);
+                    Kernel::Cubic.value(q)
+                })
+                .sum();
+            assert!(
+                near(sums[i], brute),
+                "particle {i}: {} against {brute}",
+                sums[i]
+            );
+        }
+    }
+
+    /// A cancelled pass stops with `Cancelled`, and a finished one leaves no progress behind.
+    #[test]
+    fn a_pass_can_be_cancelled_and_reports_progress() {
+        use crate::kernel::Kernel;
+        let (balls, _) = cloud(5, 2000, 1.0);
+        let cancel = AtomicBool::new(true);
+        let progress = PassProgress::default();
+        let watch = Watch {
+            cancel: &cancel,
+            progress: &progress,
+        };
+        let params = AnisotropyParams::DEFAULT;
+        assert!(matches!(
+            anisotropic_kernels(&balls, &params, watch),
+            Err(Error::Cancelled)
+        ));
+        assert!(matches!(
+            kernel_sums(&balls, Kernel::Cubic, watch),
+            Err(Error::Cancelled)
+        ));
+        cancel.store(false, Ordering::Relaxed);
+        assert!(anisotropic_kernels(&balls, &params, watch).is_ok());
+        assert_eq!(progress.fraction(), None);
+        assert_eq!(progress.done.load(Ordering::Relaxed), balls.len() as u64);
+    }
+
     /// The grid's neighbourhoods equal the brute-force ones up to the rounding of sums taken in
     /// another order, with equal radii and with radii that differ (each particle's own radius
     /// decides its neighbours).
@@ -681,7 +899,7 @@ mod tests {
     fn the_grid_finds_every_neighbour_within_each_radius() {
         for (seed, spread) in [(1, 1.0), (2, 3.0), (3, 1.5)] {
             let (balls, radii) = cloud(seed, 3000, spread);
-            let fast = neighbourhoods(&balls, &radii);
+            let fast = neighbourhoods(&balls, &radii, Watch::none()).unwrap();
             let mut crowded = 0;
             for (i, (ball, n)) in balls.iter().zip(&fast).enumerate() {
                 let slow = brute_force_neighbourhood(&balls, ball.center(), radii[i]);
@@ -724,7 +942,7 @@ mod tests {
             })
             .collect();
         let radii: Vec<f32> = balls.iter().map(|b| 2.0 * b.support_radius).collect();
-        let fast = neighbourhoods(&balls, &radii);
+        let fast = neighbourhoods(&balls, &radii, Watch::none()).unwrap();
         for (i, (ball, n)) in balls.iter().zip(&fast).enumerate() {
             let slow = brute_force_neighbourhood(&balls, ball.center(), radii[i]);
             assert_eq!(n.neighbours, slow.neighbours, "particle {i}");

@@ -169,7 +169,18 @@ fn parse_header(bytes: &[u8]) -> Result<Header, String> {
     for k in 0..point_attributes {
         let what = format!("point attribute {k}'s definition");
         let name_length = c.u16(&what)? as usize;
-        let name = String::from_utf8_lossy(c.take(name_length, &what)?).into_owned();
+        let name_bytes = c.take(name_length, &what)?.to_vec();
+        let name = String::from_utf8_lossy(&name_bytes).into_owned();
+        // An error quotes a name briefly: a corrupt file's "name" can be 64 KiB of binary.
+        let shown = || {
+            let printable = name_bytes.iter().all(|b| b.is_ascii_graphic());
+            if printable && name_bytes.len() <= 64 {
+                format!("'{name}'")
+            } else {
+                let start = crate::input::quote_bytes(&name_bytes);
+                format!("named {start} ({} bytes)", name_bytes.len())
+            }
+        };
         let components = c.u16(&what)? as usize;
         let kind = c.i32(&what)?;
         match kind {
@@ -183,10 +194,10 @@ fn parse_header(bytes: &[u8]) -> Result<Header, String> {
                     c.take(length, &what)?;
                 }
             }
-            other => return Err(format!("attribute '{name}' has unknown type {other}")),
+            other => return Err(format!("attribute {} has unknown type {other}", shown())),
         }
         if components == 0 {
-            return Err(format!("attribute '{name}' has no components"));
+            return Err(format!("attribute {} has no components", shown()));
         }
         definitions.push(AttributeDefinition {
             name,
@@ -356,6 +367,34 @@ mod tests {
             ],
             default_radius_scale: 1.0,
         }
+    }
+
+    /// An attribute whose name is 1 000 bytes of binary and whose type is unknown: the error
+    /// quotes the name's start in hex and its length (it echoed the whole name, escaped).
+    #[test]
+    fn a_binary_attribute_name_is_quoted_briefly() {
+        let name: String = (0..1000)
+            .map(|i| char::from(b"\x01\x7f\x02"[i % 3]))
+            .collect();
+        let particles = Particles {
+            attributes: vec![Attribute::scalar(&name, vec![0.5, 0.75])],
+            ..sample()
+        };
+        let mut bytes = write(&particles);
+        let at = bytes
+            .windows(name.len())
+            .position(|w| w == name.as_bytes())
+            .unwrap();
+        // After the name: its components (u16), then its type (i32), made unknown.
+        let kind = at + name.len() + 2;
+        bytes[kind..kind + 4].copy_from_slice(&77i32.to_be_bytes());
+        let err = parse(&bytes).unwrap_err();
+        assert!(err.contains("unknown type 77"), "{err}");
+        assert!(
+            err.contains("(1000 bytes)") && err.contains("01 7f 02"),
+            "{err}"
+        );
+        assert!(err.len() < 120, "{} bytes: {err}", err.len());
     }
 
     #[test]

@@ -8,7 +8,7 @@
 pub mod bgeo;
 pub mod colormap;
 pub mod csv;
-pub mod input;
+pub use crate::input;
 pub mod lammps;
 pub mod pdb;
 pub mod ply;
@@ -609,10 +609,7 @@ pub(crate) fn lines_with_offsets(text: &str) -> impl Iterator<Item = (usize, usi
         })
 }
 
-/// True when `bytes` start like gzip data.
-pub(crate) fn is_gzip(bytes: &[u8]) -> bool {
-    bytes.starts_with(&[0x1f, 0x8b])
-}
+pub(crate) use crate::input::is_gzip;
 
 /// Most bytes any compressed particle file may decompress to: the memory budget (by default a
 /// quarter of physical memory), whatever its header says.
@@ -671,20 +668,5 @@ pub(crate) fn without_panics<T>(path: &Path, reason: &str, parse: impl FnOnce() 
 
 /// Reads a whole file once, within the memory budget, checked as `expect` says (see [`input`]).
 pub(crate) fn read_bytes(path: &Path, expect: input::Expect) -> Result<std::sync::Arc<[u8]>> {
-    input::read_input(path, expect)
-}
-
-/// The start of a file as an error shows it: its first characters, quoted, when they are text;
-/// else its first bytes in hex (`00 00 00 00 …`), so that a binary file gives a short line.
-pub(crate) fn quote_bytes(bytes: &[u8]) -> String {
-    let start = &bytes[..bytes.len().min(16)];
-    if !start.is_empty() && start.iter().all(|b| b.is_ascii_graphic() || *b == b' ') {
-        format!(
-            "'{}'",
-            crate::error::quoted(&String::from_utf8_lossy(start))
-        )
-    } else {
-        let hex: Vec<String> = start.iter().take(8).map(|b| format!("{b:02x}")).collect();
-        format!("with the bytes {} …", hex.join(" "))
-    }
+    input::read_input(path, expect, input::InputKind::Particles)
 }

@@ -219,6 +219,14 @@ pub fn parse(bytes: &[u8]) -> std::result::Result<Particles, String> {
         }
         None => None,
     };
+    // The pieces' declared points against the budget before any array is decoded or
+    // decompressed (a bomb's arrays can each fit the budget while its points do not).
+    let declared = pieces
+        .iter()
+        .fold(0u64, |sum, piece| sum.saturating_add(piece.points as u64));
+    if let Some(reason) = super::input::over_declared_count(declared, "points in its pieces") {
+        return Err(reason);
+    }
     let mut positions = Vec::new();
     let mut attributes: Vec<Attribute> = Vec::new();
     for (k, piece) in pieces.iter().enumerate() {

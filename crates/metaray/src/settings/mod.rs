@@ -309,13 +309,41 @@ pub fn keyword_of(name: &str) -> &str {
 
 /// A light as the settings give it: a position (a `--light` flag, a Python triple), or a
 /// `[[lights]]` table.
-#[derive(Clone, Debug, PartialEq, Deserialize, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize)]
 #[serde(untagged)]
 pub enum LightEntry {
     /// A position; its intensity is 1/√n for n lights.
     Position([f32; 3]),
     /// A `[[lights]]` table.
     Table(LightTable),
+}
+
+/// By the value's shape, so that a table's error is the table's own (`unknown field
+/// `radus``), not serde's "did not match any variant" of an untagged enum.
+impl<'de> Deserialize<'de> for LightEntry {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        use serde::de::value::{MapAccessDeserializer, SeqAccessDeserializer};
+        struct Entry;
+        impl<'de> serde::de::Visitor<'de> for Entry {
+            type Value = LightEntry;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("a position [x, y, z] or a light's table")
+            }
+            fn visit_seq<A: serde::de::SeqAccess<'de>>(
+                self,
+                seq: A,
+            ) -> Result<LightEntry, A::Error> {
+                <[f32; 3]>::deserialize(SeqAccessDeserializer::new(seq)).map(LightEntry::Position)
+            }
+            fn visit_map<A: serde::de::MapAccess<'de>>(
+                self,
+                map: A,
+            ) -> Result<LightEntry, A::Error> {
+                LightTable::deserialize(MapAccessDeserializer::new(map)).map(LightEntry::Table)
+            }
+        }
+        d.deserialize_any(Entry)
+    }
 }
 
 /// `[[lights]]`.

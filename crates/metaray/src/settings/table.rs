@@ -313,7 +313,8 @@ settings_table! {
     /// The distance to the plane in focus, along the view direction (with `aperture`)
     focus_distance: f32 {
         section: "camera", key: "focus_distance", flag: "--focus-distance",
-        keyword: "focus_distance", value_name: "DISTANCE", check: Check::Positive,
+        keyword: "focus_distance", value_name: "DISTANCE",
+        check: Check::Between(1e-30, crate::camera::MAX_COORDINATE),
         default: "the distance to `look_at`",
     }
     /// Keyframes (`frame`, `position`, `look_at`, optional `up` and `fov`): the camera of frame

@@ -1,4 +1,5 @@
-//! Reading an input file: once, as a stream, within the memory budget.
+//! Reading an input file (particles, an environment map, a scene file): once, as a stream,
+//! within the memory budget.
 //!
 //! Every reader takes its bytes from `read_input`. A regular file is read whole after its size
 //! is checked against the budget. Anything else (a FIFO, `/dev/stdin`, a process substitution,
@@ -9,7 +10,6 @@
 //! format: `/dev/zero` and `/dev/urandom` are refused after their first bytes, and an endless
 //! FIFO after the budget, never after the machine's memory.
 
-use super::bad_file;
 use crate::error::{Error, Result};
 use std::collections::HashMap;
 use std::io::Read;
@@ -19,6 +19,37 @@ use std::sync::{Arc, Mutex, OnceLock};
 /// The longest line a text format may have (PDB lines are 80 bytes, CSV and XYZ rows rarely
 /// 200; an extended XYZ comment line with a long `Properties=` list stays far below this).
 pub const MAX_LINE_BYTES: usize = 1 << 20;
+
+/// What kind of file is read: it names the file in errors and picks the error's kind.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum InputKind {
+    /// A particle file (any of the readers in `particles`).
+    Particles,
+    /// An environment map (OpenEXR or Radiance HDR).
+    EnvironmentMap,
+    /// A TOML scene file.
+    SceneFile,
+}
+
+impl InputKind {
+    /// What the file is called in a message ("is a directory, not a particle file").
+    fn noun(self) -> &'static str {
+        match self {
+            InputKind::Particles => "particle file",
+            InputKind::EnvironmentMap => "environment map",
+            InputKind::SceneFile => "scene file",
+        }
+    }
+
+    /// The error for the whole file `path`.
+    pub(crate) fn error(self, path: &Path, reason: impl Into<String>) -> Error {
+        let (path, reason) = (path.to_path_buf(), reason.into());
+        match self {
+            InputKind::Particles => Error::Particles { path, reason },
+            InputKind::EnvironmentMap | InputKind::SceneFile => Error::Input { path, reason },
+        }
+    }
+}
 
 /// What the first bytes of a file must be for its format.
 #[derive(Clone, Copy, Debug)]
@@ -79,18 +110,23 @@ pub const BYTES_PER_PARTICLE: u64 = 52;
 /// Refuses a file that declares more particles than the memory budget can read and turn into
 /// balls, before anything is allocated for them.
 pub(crate) fn check_declared_count(path: &Path, count: u64, what: &str) -> Result<()> {
+    match over_declared_count(count, what) {
+        Some(reason) => Err(InputKind::Particles.error(path, reason)),
+        None => Ok(()),
+    }
+}
+
+/// Why `count` declared `what` pass the memory budget, if they do (see
+/// [`check_declared_count`]).
+pub(crate) fn over_declared_count(count: u64, what: &str) -> Option<String> {
     let needed = count.saturating_mul(BYTES_PER_PARTICLE);
     let budget = memory_budget();
-    if needed > budget {
-        return Err(bad_file(
-            path,
-            format!(
-                "declares {count} {what}, about {needed} bytes to read and make balls of, more than \
-                 the memory budget of {budget} bytes (--memory-budget MIB raises it)"
-            ),
-        ));
-    }
-    Ok(())
+    (needed > budget).then(|| {
+        format!(
+            "declares {count} {what}, about {needed} bytes to read and make balls of, more than \
+             the memory budget of {budget} bytes (--memory-budget MIB raises it)"
+        )
+    })
 }
 
 fn streams() -> &'static Mutex<HashMap<PathBuf, Arc<[u8]>>> {
@@ -98,33 +134,37 @@ fn streams() -> &'static Mutex<HashMap<PathBuf, Arc<[u8]>>> {
     STREAMS.get_or_init(Default::default)
 }
 
-/// The bytes of `path`, read once (see the module's doc), checked as `expect` says.
-pub(crate) fn read_input(path: &Path, expect: Expect) -> Result<Arc<[u8]>> {
+/// The bytes of `path`, a file of this `kind`, read once (see the module's doc), checked as
+/// `expect` says.
+pub(crate) fn read_input(path: &Path, expect: Expect, kind: InputKind) -> Result<Arc<[u8]>> {
     let io = |source| Error::Io {
         path: path.to_path_buf(),
         source,
     };
     if path.as_os_str().is_empty() {
-        return Err(bad_file(path, "an empty file name"));
+        return Err(kind.error(path, "an empty file name"));
     }
     let metadata = std::fs::metadata(path).map_err(io)?;
     if metadata.is_dir() {
-        return Err(bad_file(path, "is a directory, not a particle file"));
+        return Err(kind.error(
+            path,
+            format!("is a directory, not {}", with_article(kind.noun())),
+        ));
     }
     let budget = memory_budget();
     if metadata.is_file() {
         if metadata.len() > budget {
-            return Err(over_budget(path, budget, metadata.len()));
+            return Err(over_budget(path, budget, metadata.len(), kind));
         }
         let file = std::fs::File::open(path).map_err(io)?;
-        return read_checked(path, file, budget, expect).map(Arc::from);
+        return read_checked(path, file, budget, expect, kind).map(Arc::from);
     }
     let key = std::fs::canonicalize(path).unwrap_or_else(|_| path.to_path_buf());
     if let Some(bytes) = streams().lock().expect("not poisoned").get(&key) {
         return Ok(bytes.clone());
     }
     let file = std::fs::File::open(path).map_err(io)?;
-    let bytes: Arc<[u8]> = read_checked(path, file, budget, expect)?.into();
+    let bytes: Arc<[u8]> = read_checked(path, file, budget, expect, kind)?.into();
     streams()
         .lock()
         .expect("not poisoned")
@@ -132,17 +172,33 @@ pub(crate) fn read_input(path: &Path, expect: Expect) -> Result<Arc<[u8]>> {
     Ok(bytes)
 }
 
-fn over_budget(path: &Path, budget: u64, size: u64) -> Error {
-    bad_file(
-        path,
-        format!(
-            "holds more than the memory budget of {budget} bytes{} (--memory-budget MIB raises it)",
-            if size < u64::MAX {
-                format!(" ({size} bytes)")
-            } else {
-                String::new()
-            }
+/// "a particle file", "an environment map".
+fn with_article(noun: &str) -> String {
+    let article = if noun.starts_with(['a', 'e', 'i', 'o', 'u']) {
+        "an"
+    } else {
+        "a"
+    };
+    format!("{article} {noun}")
+}
+
+fn over_budget(path: &Path, budget: u64, size: u64, kind: InputKind) -> Error {
+    let size = if size < u64::MAX {
+        format!(" ({size} bytes)")
+    } else {
+        String::new()
+    };
+    // A scene file is read under a share of the budget (its parse takes many times its size).
+    let limit = match kind {
+        InputKind::SceneFile => format!(
+            "{budget} bytes, the share of the memory budget a scene file may have (parsed, it \
+             takes many times its size)"
         ),
+        _ => format!("the memory budget of {budget} bytes"),
+    };
+    kind.error(
+        path,
+        format!("holds more than {limit}{size} (--memory-budget MIB raises it)"),
     )
 }
 
@@ -152,6 +208,7 @@ fn read_checked(
     mut source: impl Read,
     budget: u64,
     expect: Expect,
+    kind: InputKind,
 ) -> Result<Vec<u8>> {
     const CHUNK: usize = 1 << 16;
     let mut out = Vec::new();
@@ -176,13 +233,13 @@ fn read_checked(
         };
         out.truncate(at + n);
         if out.len() as u64 > budget {
-            return Err(over_budget(path, budget, u64::MAX));
+            return Err(over_budget(path, budget, u64::MAX, kind));
         }
         if !checked_start && (out.len() >= 1024 || n == 0) {
             checked_start = true;
             match expect {
                 Expect::Text => {}
-                Expect::TextOrGzip => is_text = !super::is_gzip(&out),
+                Expect::TextOrGzip => is_text = !is_gzip(&out),
                 Expect::Prefix {
                     starts,
                     trim,
@@ -195,12 +252,9 @@ fn read_checked(
                         start = &start[blank..];
                     }
                     if !starts.iter().any(|s| start.starts_with(s)) {
-                        return Err(bad_file(
+                        return Err(kind.error(
                             path,
-                            format!(
-                                "not a {format} file: it starts {}",
-                                super::quote_bytes(start)
-                            ),
+                            format!("not a {format} file: it starts {}", quote_bytes(start)),
                         ));
                     }
                 }
@@ -237,6 +291,26 @@ fn read_checked(
     }
 }
 
+/// True when `bytes` start like gzip data.
+pub(crate) fn is_gzip(bytes: &[u8]) -> bool {
+    bytes.starts_with(&[0x1f, 0x8b])
+}
+
+/// The start of a file as an error shows it: its first characters, quoted, when they are text;
+/// else its first bytes in hex (`00 00 00 00 …`), so that a binary file gives a short line.
+pub(crate) fn quote_bytes(bytes: &[u8]) -> String {
+    let start = &bytes[..bytes.len().min(16)];
+    if !start.is_empty() && start.iter().all(|b| b.is_ascii_graphic() || *b == b' ') {
+        format!(
+            "'{}'",
+            crate::error::quoted(&String::from_utf8_lossy(start))
+        )
+    } else {
+        let hex: Vec<String> = start.iter().take(8).map(|b| format!("{b:02x}")).collect();
+        format!("with the bytes {} …", hex.join(" "))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -256,20 +330,24 @@ mod tests {
     fn streams_stop_at_their_first_bad_bytes() {
         let path = Path::new("/dev/zero");
         let endless = std::io::repeat(0);
-        let err = read_checked(path, endless, 1 << 30, Expect::Text).unwrap_err();
+        let err =
+            read_checked(path, endless, 1 << 30, Expect::Text, InputKind::Particles).unwrap_err();
         assert!(err.to_string().contains("NUL"), "{err}");
         let long_line = std::io::repeat(b'x');
-        let err = read_checked(path, long_line, 1 << 30, Expect::Text).unwrap_err();
+        let err =
+            read_checked(path, long_line, 1 << 30, Expect::Text, InputKind::Particles).unwrap_err();
         assert!(err.to_string().contains("longer than"), "{err}");
         let ply = Expect::Prefix {
             starts: &[b"ply"],
             trim: false,
             format: "PLY",
         };
-        let err = read_checked(path, std::io::repeat(0), 1 << 30, ply).unwrap_err();
+        let err =
+            read_checked(path, std::io::repeat(0), 1 << 30, ply, InputKind::Particles).unwrap_err();
         assert!(err.to_string().contains("not a PLY file"), "{err}");
         let lines = std::io::repeat(b'\n');
-        let err = read_checked(path, lines, 1 << 20, Expect::Text).unwrap_err();
+        let err =
+            read_checked(path, lines, 1 << 20, Expect::Text, InputKind::Particles).unwrap_err();
         assert!(err.to_string().contains("memory budget"), "{err}");
     }
 }
