@@ -119,3 +119,15 @@ def test_skip_existing_leaves_frames_alone_and_failures_are_listed(tmp_path, clu
     assert "f_4.csv" in str(failed.value)
     written = sorted(p.name for p in tmp_path.glob("again_*.png"))
     assert written == [f"again_{n}.png" for n in range(FRAMES) if n != 4]
+
+
+@pytest.mark.parametrize("pattern", ["f_{n}.png", "f_{.png", "f_{}_{}.png", "f_{:x}.png"])
+def test_a_bad_output_pattern_is_a_value_error_before_any_work(tmp_path, pattern):
+    """A pattern the CLI's -o refuses is refused here, naming the keyword, before any folder is
+    made or any worker starts (they gave KeyError, IndexError, a bare message, or failed on
+    every worker)."""
+    write_sequence(tmp_path / "seq")
+    out = tmp_path / "out"
+    with pytest.raises(ValueError, match="output_pattern"):
+        render_sequence(tmp_path / "seq" / "f_{}.csv", str(out / pattern), **FLAGS)
+    assert not out.exists()

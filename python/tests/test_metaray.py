@@ -296,8 +296,12 @@ def test_the_console_script_is_the_cli(tmp_path):
 
 def test_sph_units_as_splashsurf_gives_them():
     fluid = metaray.read_particles(ROOT / "tests" / "data" / "ParticleData_Fluid_50.bgeo", radius=1.0)
-    sph = metaray.render(fluid.positions, particle_radius=0.025, backend="cpu", **SIZE)
-    # The same picture in plain units: support 2 × 2 × 0.025, cubic kernel, 0.6 of the rest field.
+    # Equal weights: the same picture in plain units, support 2 × 2 × 0.025, cubic kernel, 0.6 of
+    # the rest field. (By default each particle weighs by its volume, as splashsurf's level set.)
+    sph = metaray.render(fluid.positions, particle_radius=0.025, sph_weights="equal",
+                         backend="cpu", **SIZE)
+    volume = metaray.render(fluid.positions, particle_radius=0.025, backend="cpu", **SIZE)
+    assert np.abs(volume - sph).mean() > 0.005
     plain = metaray.render(fluid.positions, 0.1, kernel="cubic", backend="cpu",
                            threshold=0.6 * _rest_field_cubic(0.1, 0.05), **SIZE)
     assert np.abs(metaray.to_srgb8(sph).astype(int) - metaray.to_srgb8(plain).astype(int)).max() <= 1
@@ -379,3 +383,27 @@ def test_scales_and_rotations_make_ellipsoids_as_the_clis_csv_columns(tmp_path):
     del partial.attributes["sz"]
     with pytest.raises(ValueError, match="sx, sy, sz"):
         metaray.render(partial, backend="cpu", **look)
+
+
+def test_keyword_errors_are_value_errors_naming_the_keyword():
+    """Bad keywords are ValueErrors naming them, not OverflowError or a silent no-op; a constant
+    environment may be a triple, as ``background`` is."""
+    positions = np.array([[0, 0, 0], [1.2, 0.3, 0]], dtype=np.float32)
+    radii = np.array([1.0, 1.0], dtype=np.float32)
+    tiny = dict(width=16, height=12, backend="cpu")
+    with pytest.raises(ValueError, match=r"threads = -1"):
+        metaray.render(positions, radii, threads=-1, **tiny)
+    # Anisotropic kernels are for spherical particles: with scales they did nothing.
+    with pytest.raises(ValueError, match="ellipsoids already"):
+        metaray.render(positions, radii, scales=np.ones((2, 3), dtype=np.float32),
+                       anisotropic=True, **tiny)
+    with pytest.raises(ValueError, match=r"particle_radius = 0\.1:"):
+        metaray.render(positions, scales=np.ones((2, 3), dtype=np.float32), particle_radius=0.1,
+                       **tiny)
+    triple = metaray.render(positions, radii, integrator="path", environment=(0.5, 0.5, 0.5),
+                            spp=2, **tiny)
+    text = metaray.render(positions, radii, integrator="path", environment="0.5,0.5,0.5",
+                          spp=2, **tiny)
+    assert np.array_equal(triple, text)
+    with pytest.raises(ValueError, match="from 0 to 1e20"):
+        metaray.render(positions, radii, integrator="path", environment=(3e38, 1, 1), **tiny)

@@ -470,9 +470,10 @@ impl RenderJob {
             let mut balls = balls.clone();
             if let Some(sph) = sph {
                 if !balls.shapes.is_empty() {
+                    // (The value as given, not the support it makes.)
                     return Err(r.bad(
                         name::particle_radius,
-                        sph.support,
+                        r.shown(name::particle_radius),
                         "sets the radius of spherical balls; given ellipsoids carry their own",
                     ));
                 }
