@@ -523,8 +523,8 @@ fn render(args: RenderArgs) -> Result<(), Failure> {
     if !many {
         let counted = if stats {
             format!(
-                " leaf_visits={} ray_ball_pairs={}",
-                report.counts.leaf_visits, report.counts.ray_ball_pairs
+                " leaf_visits={} ray_ball_pairs={} proven_runs={}",
+                report.counts.leaf_visits, report.counts.ray_ball_pairs, report.counts.proven_runs
             )
         } else {
             String::new()

@@ -326,6 +326,7 @@ impl GpuBuilder {
                     ..BuildStats::default()
                 },
                 wide: Default::default(),
+                proven: Default::default(),
             });
         }
         let mut tree = DeviceTree::new(ctx, n);
@@ -359,6 +360,7 @@ impl GpuBuilder {
             bounds,
             stats,
             wide: Default::default(),
+            proven: Default::default(),
         })
     }
 }

@@ -31,6 +31,9 @@ pub struct TraceCounts {
     /// Active balls read to apply an event (one each per event) and by galloping bounds (the
     /// nearest event of the active set is kept, not searched).
     pub active_reads: u64,
+    /// Runs of cells proven inside that inside rays crossed without sweeping
+    /// ([`crate::bvh::proven`]).
+    pub proven_runs: u64,
 }
 
 impl AddAssign for TraceCounts {
@@ -42,6 +45,7 @@ impl AddAssign for TraceCounts {
         self.queue_steps += other.queue_steps;
         self.balls_filed += other.balls_filed;
         self.active_reads += other.active_reads;
+        self.proven_runs += other.proven_runs;
     }
 }
 
@@ -53,6 +57,7 @@ const ZERO: TraceCounts = TraceCounts {
     queue_steps: 0,
     balls_filed: 0,
     active_reads: 0,
+    proven_runs: 0,
 };
 
 thread_local! {

@@ -91,6 +91,37 @@ impl Kernel {
         self.value_and_slope(q).0
     }
 
+    /// The kernel's largest curvature at distance `x` in its unit support: the larger of the
+    /// radial second derivative |k″(x)| and the tangential one |k′(x)/x| of k(x) = K(x²), the
+    /// eigenvalues of its Hessian. So the Hessian of `s·K(|M·(p − c)|²)` has a norm of at most
+    /// `|s|·‖M‖²·curvature(x)` ([`crate::bvh::proven`]). Zero outside the support; every kernel
+    /// is C¹ at its edge, so the bound holds across it too.
+    pub fn curvature(self, x: f64) -> f64 {
+        if x >= 1.0 {
+            return 0.0;
+        }
+        let (tangential, radial) = match self {
+            Kernel::Povray => (-4.0 * (1.0 - x * x), -4.0 + 12.0 * x * x),
+            Kernel::Wyvill => {
+                let q = x * x;
+                (
+                    -44.0 / 9.0 + q * (68.0 / 9.0 - q * (24.0 / 9.0)),
+                    -44.0 / 9.0 + q * (204.0 / 9.0 - q * (120.0 / 9.0)),
+                )
+            }
+            Kernel::Wendland => {
+                let u = 1.0 - x;
+                (-20.0 * u * u * u, u * u * (80.0 * x - 20.0))
+            }
+            Kernel::Cubic if x < 0.5 => (-12.0 + 18.0 * x, -12.0 + 36.0 * x),
+            Kernel::Cubic => {
+                let u = 1.0 - x;
+                (-6.0 * u * u / x, 12.0 * u)
+            }
+        };
+        tangential.abs().max(radial.abs())
+    }
+
     /// The distance x (in units of the support radius) at which the kernel falls to `level`,
     /// K(x²) = level, for 0 < level < 1: a lone ball of strength s at threshold T is an exact
     /// sphere of radius R·x at level T/s (`None` when the ball never reaches the threshold).
@@ -203,6 +234,30 @@ mod tests {
                     "{kernel:?} slope at x={x}: {slope} vs {numeric}"
                 );
             }
+        }
+    }
+
+    #[test]
+    fn curvatures_match_finite_differences() {
+        for kernel in Kernel::ALL {
+            for i in 1..1000 {
+                let x = i as f64 / 1000.0;
+                let h = 1e-4;
+                let (below, at, above) = (
+                    reference(kernel, x - h),
+                    reference(kernel, x),
+                    reference(kernel, x + h),
+                );
+                let radial = (above - 2.0 * at + below) / (h * h);
+                let tangential = (above - below) / (2.0 * h) / x;
+                let numeric = radial.abs().max(tangential.abs());
+                let got = kernel.curvature(x);
+                assert!(
+                    (got - numeric).abs() < 1e-3 * (1.0 + numeric),
+                    "{kernel:?} curvature at x={x}: {got} vs {numeric}"
+                );
+            }
+            assert_eq!(kernel.curvature(1.0), 0.0);
         }
     }
 

@@ -1,5 +1,6 @@
 //! Frames: the image settings, the pixel sampler, and the CPU's frame (rayon over rows).
 
+use crate::bvh::proven::SAMPLES_PER_BALL;
 use crate::bvh::Bvh;
 use crate::counts::{add_counts, counting_pairs, take_counts, with_pair_counting, TraceCounts};
 use crate::error::Result;
@@ -34,6 +35,13 @@ pub fn render_on_cpu(
     let start = Instant::now();
     let (width, height) = (settings.width, settings.height);
     let camera = CameraRays::new(scene, bvh, width, height, settings.spp);
+    // Inside rays cross the space proven inside without sweeping it; a frame of few samples a
+    // ball goes without its grid, which would cost more than it saves.
+    let samples = u64::from(width) * u64::from(height) * u64::from(settings.spp);
+    let worth_a_grid = samples >= SAMPLES_PER_BALL * bvh.balls.len() as u64;
+    if (scene.material.refracts() || camera.inside) && worth_a_grid {
+        bvh.prepare_proven_grid();
+    }
     let ctx = ShadeContext::new(scene, bvh, settings.max_depth);
     let rows_done = AtomicU64::new(0);
     let counts = Mutex::new(TraceCounts::default());

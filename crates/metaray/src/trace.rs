@@ -24,6 +24,7 @@
 //! O(N log N) rather than a bound per event. It walks a 4-wide tree derived from the flat one
 //! ([`crate::bvh::wide`]) and keeps its active balls in blocks of four SIMD lanes.
 
+use crate::bvh::proven::ProvenGrid;
 use crate::bvh::wide::{RayLanes, Slot, WideNode};
 use crate::bvh::Bvh;
 use crate::geometry::Ray;
@@ -81,7 +82,8 @@ pub fn is_inside(bvh: &Bvh, p: Vec3) -> bool {
 /// The nearest crossing of the surface along `ray` in `(t_min, t_max)`.
 ///
 /// `starts_inside` says on which side the ray starts (a refracted ray, or a camera inside a
-/// blob): the crossing searched for is then the exit.
+/// blob): the crossing searched for is then the exit. Where the frame has a grid of cells proven
+/// inside ([`Bvh::prepare_proven_grid`]), such a ray crosses their runs without sweeping them.
 pub fn closest_hit(
     bvh: &Bvh,
     ray: &Ray,
@@ -89,7 +91,40 @@ pub fn closest_hit(
     t_max: f32,
     starts_inside: bool,
 ) -> Option<Hit> {
-    sweep_hit(bvh, ray, t_min, t_max, starts_inside, Refine::Yes).map(|t| Hit { t })
+    let found = match bvh.proven_grid() {
+        Some(grid) if starts_inside => exit_between_proven_runs(bvh, grid, ray, t_min, t_max),
+        _ => sweep_hit(bvh, ray, t_min, t_max, starts_inside, Refine::Yes),
+    };
+    found.map(|t| Hit { t })
+}
+
+/// An inside ray's first exit, swept exactly only between the runs of proven cells it crosses:
+/// no crossing lies in a run (the field stays above the threshold there), and the ray is inside
+/// where each run ends, so a sweep from there starts on the right side.
+fn exit_between_proven_runs(
+    bvh: &Bvh,
+    grid: &ProvenGrid,
+    ray: &Ray,
+    t_min: f32,
+    t_max: f32,
+) -> Option<f32> {
+    let mut start = t_min;
+    while let Some((enter, leave)) = grid.next_run(ray, start, t_max) {
+        if enter > start {
+            if let Some(t) = sweep_hit(bvh, ray, start, enter, true, Refine::Yes) {
+                return Some(t);
+            }
+        }
+        crate::counts::add_counts(TraceCounts {
+            proven_runs: 1,
+            ..TraceCounts::default()
+        });
+        start = start.max(leave);
+        if start >= t_max {
+            return None;
+        }
+    }
+    sweep_hit(bvh, ray, start, t_max, true, Refine::Yes)
 }
 
 /// True when the ray (starting outside) enters the surface anywhere in `(t_min, t_max)`: the

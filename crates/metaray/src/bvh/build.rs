@@ -131,6 +131,7 @@ pub fn build_shaped(
         bounds,
         stats,
         wide: Default::default(),
+        proven: Default::default(),
     };
     // The CPU tracer's wide tree is part of the build's time and memory.
     let collapse_start = Instant::now();

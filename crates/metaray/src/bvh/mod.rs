@@ -16,6 +16,7 @@
 //! - `input_index`: for each stored ball, its index in the input.
 
 mod build;
+pub mod proven;
 mod stats;
 mod validate;
 pub mod wide;
@@ -239,6 +240,8 @@ pub struct Bvh {
     pub stats: BuildStats,
     /// The CPU tracer's 4-wide tree, derived from `nodes` ([`wide`]).
     pub wide: wide::WideTree,
+    /// The cells proven inside the surface ([`proven`]), once a render that refracts asks.
+    pub proven: std::sync::OnceLock<proven::ProvenGrid>,
 }
 
 impl Bvh {
@@ -254,6 +257,19 @@ impl Bvh {
     #[inline]
     pub fn ellipsoid_lanes(&self) -> &wide::EllipsoidLanes {
         self.wide.ellipsoids(&self.nodes, &self.balls, &self.shapes)
+    }
+
+    /// Builds the grid of cells proven inside the surface, which inside rays then cross
+    /// without sweeping ([`crate::trace::closest_hit`]): for frames whose rays run inside the
+    /// blobs, before they are traced (the build runs in parallel, so not from a tracing task).
+    pub fn prepare_proven_grid(&self) -> &proven::ProvenGrid {
+        self.proven.get_or_init(|| proven::ProvenGrid::build(self))
+    }
+
+    /// The grid of cells proven inside, where one was prepared and proves some.
+    #[inline]
+    pub fn proven_grid(&self) -> Option<&proven::ProvenGrid> {
+        self.proven.get().filter(|grid| !grid.is_empty())
     }
 
     /// A scale for tolerances: the diagonal of the scene's box (at least 1e-3).

@@ -152,8 +152,8 @@ fn power_heuristic(pdf: f32, other: f32) -> f32 {
     }
 }
 
-/// The density from which [`power_heuristic`] weighs by the densities' ratio: their squares
-/// stay below 1e36 under it. Shared with the WGSL twin.
+/// The density from which the power heuristic (`power_heuristic`) weighs by the densities'
+/// ratio: their squares stay below 1e36 under it. Shared with the WGSL twin.
 pub const POWER_HEURISTIC_RATIO_FROM: f32 = 1e18;
 
 /// What the path remembers of its last scattering, to weigh what a BSDF sample finds.

@@ -63,6 +63,14 @@ impl Material {
     }
 }
 
+impl Material {
+    /// Whether rays refract into the blobs and run inside them: Whitted's transparency or the
+    /// path tracer's glass.
+    pub fn refracts(&self) -> bool {
+        self.transparency > 0.0 || self.kind == MaterialKind::Glass
+    }
+}
+
 impl MaterialKind {
     /// The names of the `material` setting, in the order of the variants.
     pub const NAMES: [&'static str; 4] = ["diffuse", "glass", "plastic", "metal"];

@@ -161,3 +161,111 @@ fn segments_skipped_by_their_bound_hold_no_crossing() {
         );
     }
 }
+
+/// Inside rays that cross runs of proven cells find the exit the plain sweep finds, and the
+/// dense-stepping reference: in a dense SPH-like pool (POV-Ray's kernel, and the cubic spline at
+/// SPH's threshold of 0.6 of the bulk), spheres and ellipsoids.
+#[test]
+fn inside_rays_across_proven_runs_find_the_sweeps_exit() {
+    use crate::testing::workload::{dense_fluid, FLUID_THRESHOLD};
+    for (kernel, ellipsoids) in [
+        (Kernel::Povray, false),
+        (Kernel::Cubic, false),
+        (Kernel::Cubic, true),
+    ] {
+        let mut rng = SplitMix64(41);
+        let mut balls = dense_fluid(4000, 9);
+        let shapes: Vec<Ellipsoid> = if ellipsoids {
+            balls
+                .iter()
+                .map(|b| {
+                    let scales = Vec3::new(
+                        rng.range(0.8, 1.25),
+                        rng.range(0.8, 1.25),
+                        rng.range(0.8, 1.25),
+                    );
+                    let scales = scales / (scales.x * scales.y * scales.z).cbrt();
+                    Ellipsoid::new(
+                        b.support_radius,
+                        scales,
+                        crate::testing::check::random_rotation(&mut rng),
+                    )
+                })
+                .collect()
+        } else {
+            Vec::new()
+        };
+        // An ellipsoidal ball's support radius is its largest semi-axis.
+        for (ball, shape) in balls.iter_mut().zip(&shapes) {
+            ball.support_radius = shape.largest_semi_axis();
+        }
+        let threshold = match kernel {
+            Kernel::Povray => FLUID_THRESHOLD,
+            _ => {
+                // 0.6 of the field at the pool's middle, as SPH's surface threshold.
+                let bulk = crate::model::brute_force_field(
+                    &balls,
+                    &shapes,
+                    kernel,
+                    balls[balls.len() * 3 / 8].center(),
+                );
+                0.6 * bulk
+            }
+        };
+        let bvh = crate::bvh::build_shaped(
+            balls.clone(),
+            shapes.clone(),
+            kernel,
+            threshold,
+            &crate::bvh::BuildParams::default(),
+        )
+        .unwrap();
+        let grid = bvh.prepare_proven_grid();
+        assert!(
+            grid.proven_cells > 1000,
+            "{kernel:?}: {} cells",
+            grid.proven_cells
+        );
+        let tolerance = bvh.scene_scale() * 1e-4;
+        let (lower, extent) = (bvh.bounds.lower(), bvh.bounds.extent());
+        crate::counts::take_counts();
+        let (mut rays, mut hits) = (0, 0);
+        while rays < 400 {
+            let p = lower + extent * Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32());
+            if !is_inside(&bvh, p) {
+                continue;
+            }
+            rays += 1;
+            let ray = Ray::new(p, crate::testing::check::random_direction(&mut rng));
+            let fast = closest_hit(&bvh, &ray, 0.0, f32::INFINITY, true).map(|h| h.t);
+            let plain = sweep_hit(&bvh, &ray, 0.0, f32::INFINITY, true, Refine::Yes);
+            let far = bvh.scene_scale() * 2.0;
+            let step = balls[0].support_radius * 0.02;
+            let reference = reference_closest_hit(
+                &bvh.balls,
+                &bvh.shapes,
+                kernel,
+                threshold,
+                &ray,
+                0.0,
+                far,
+                step,
+            );
+            match (fast, plain, reference) {
+                (Some(a), Some(b), Some(c)) => {
+                    hits += 1;
+                    assert!(
+                        (a - b).abs() <= tolerance && (a - c).abs() <= tolerance,
+                        "{kernel:?} {ellipsoids}: exits {a} (proven runs), {b} (sweep), {c} (reference)"
+                    );
+                }
+                (a, b, c) => panic!("{kernel:?} {ellipsoids}: exits {a:?}, {b:?}, {c:?}"),
+            }
+        }
+        let skipped = crate::counts::take_counts().proven_runs;
+        assert!(
+            hits == rays && skipped > 50,
+            "{kernel:?}: {skipped} runs skipped"
+        );
+    }
+}
