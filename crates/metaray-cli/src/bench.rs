@@ -346,10 +346,10 @@ fn path_table(workloads: &[Workload]) -> Result<(), Failure> {
         max_depth: metaray::job::PATH_MAX_DEPTH,
         ..whitted
     };
-    println!("## Path tracer (CPU backend; 320×240, diffuse balls, sky and two point lights)");
+    println!("## Path tracer (CPU backend; 320×240, diffuse balls, sky and two point lights; then the same balls as glass)");
     println!();
-    println!("| scene | balls | path spp | path frame ms | samples / s | path Mrays/s | Whitted frame ms (1 spp, depth 3) | Whitted Mrays/s | path / Whitted per sample |");
-    println!("|---|---:|---:|---:|---:|---:|---:|---:|---:|");
+    println!("| scene | balls | path spp | path frame ms | samples / s | path Mrays/s | Whitted frame ms (1 spp, depth 3) | Whitted Mrays/s | path / Whitted per sample | glass frame ms | glass samples / s |");
+    println!("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
     for &workload in workloads {
         let scene = workload.scene(whitted.width as f32 / whitted.height as f32);
         let bvh = build_demo(&scene)?;
@@ -360,10 +360,16 @@ fn path_table(workloads: &[Workload]) -> Result<(), Failure> {
             ground.mirror = 0.0;
         }
         let p = CpuBackend.render_frame(&traced, &bvh, &path, &|_| {})?;
+        // Glass water: refracted rays run through the bulk (and cross the cells proven
+        // inside, `metaray::bvh::proven`, whose build the frame's time includes). A fresh tree,
+        // so that each frame builds its own grid.
+        traced.material.kind = metaray::scene::MaterialKind::Glass;
+        let glass_bvh = build_demo(&traced)?;
+        let g = CpuBackend.render_frame(&traced, &glass_bvh, &path, &|_| {})?;
         let samples = (path.width * path.height * path.spp) as f64;
         let per_sample = (p.trace_ms / path.spp as f64) / w.trace_ms;
         println!(
-            "| {} | {} | {} | {:.0} | {:.0} | {:.2} | {:.0} | {:.2} | {per_sample:.2}× |",
+            "| {} | {} | {} | {:.0} | {:.0} | {:.2} | {:.0} | {:.2} | {per_sample:.2}× | {:.0} | {:.0} |",
             workload.name(),
             scene.balls.len(),
             path.spp,
@@ -372,6 +378,8 @@ fn path_table(workloads: &[Workload]) -> Result<(), Failure> {
             p.rays as f64 / (p.trace_ms * 1e3),
             w.trace_ms,
             w.rays as f64 / (w.trace_ms * 1e3),
+            g.trace_ms,
+            samples / (g.trace_ms / 1e3),
         );
     }
     println!();

@@ -130,6 +130,12 @@ fn exit_between_proven_runs(
 /// True when the ray (starting outside) enters the surface anywhere in `(t_min, t_max)`: the
 /// shadow-ray query, which stops at the first proven crossing.
 pub fn any_hit(bvh: &Bvh, ray: &Ray, t_min: f32, t_max: f32) -> bool {
+    // A ray from outside that reaches a cell proven inside has crossed the surface on its way.
+    if let Some(grid) = bvh.proven_grid() {
+        if grid.first_marked(ray, t_min, t_max).is_some() {
+            return true;
+        }
+    }
     sweep_hit(bvh, ray, t_min, t_max, false, Refine::No).is_some()
 }
 

@@ -62,8 +62,8 @@ const SLAB_LAYERS: usize = 4;
 /// read crossing a support's length of bulk.
 pub const MIN_RUN_SUPPORTS: f32 = 1.0;
 
-/// Tabulation of each kernel's curvature envelope, `max over x' ≥ x of C(x')`.
-const ENVELOPE_STEPS: usize = 64;
+/// Tabulation of each kernel's curvature envelope, `max over x' ≥ x of C(x')`, in steps of x².
+const ENVELOPE_STEPS: usize = 256;
 
 /// The grid of cells proven inside (see the module's text).
 #[derive(Clone, Debug, Default)]
@@ -78,6 +78,8 @@ pub struct ProvenGrid {
     bits: Vec<u64>,
     /// How many cells are marked.
     pub proven_cells: usize,
+    /// The box of the marked cells: rays walk only there.
+    marked: Aabb,
     /// Runs shorter than this are swept ([`MIN_RUN_SUPPORTS`]).
     pub min_run: f32,
     /// The build's wall time.
@@ -227,6 +229,7 @@ impl Slab {
             let Some([(ia, ib), (ja, jb), (ka, kb)]) = self.span(b, false) else {
                 continue;
             };
+            let inv_reach2 = 1.0 / (b.reach * b.reach);
             for k in ka..=kb {
                 let low_z = k as f32 * h;
                 let dz = b.center.z - b.center.z.clamp(low_z, low_z + h);
@@ -248,9 +251,9 @@ impl Slab {
                         }
                         let low_x = x as f32 * h;
                         let dx = b.center.x - b.center.x.clamp(low_x, low_x + h);
-                        let distance = (dx * dx + dy * dy + dz * dz).sqrt() / b.reach;
-                        if distance < 1.0 {
-                            curvature[row + x] += b.stretch * envelope.at(distance);
+                        let q = (dx * dx + dy * dy + dz * dz) * inv_reach2;
+                        if q < 1.0 {
+                            curvature[row + x] += b.stretch * envelope.at(q);
                         }
                     }
                 }
@@ -346,6 +349,7 @@ impl ProvenGrid {
             dims,
             bits: vec![0; total.div_ceil(64)],
             proven_cells: 0,
+            marked: Aabb::default(),
             min_run: typical * MIN_RUN_SUPPORTS,
             build_ms: 0.0,
         })
@@ -405,22 +409,27 @@ impl ProvenGrid {
             })
             .collect();
         let mut cell = 0usize;
+        let (mut lowest, mut highest) = ([usize::MAX; 3], [0usize; 3]);
         for slab in marked {
             for m in slab {
                 if m {
                     self.bits[cell / 64] |= 1 << (cell % 64);
                     self.proven_cells += 1;
+                    let index = [cell % nx, (cell / nx) % ny, cell / (nx * ny)];
+                    for axis in 0..3 {
+                        lowest[axis] = lowest[axis].min(index[axis]);
+                        highest[axis] = highest[axis].max(index[axis] + 1);
+                    }
                 }
                 cell += 1;
             }
         }
-    }
-
-    /// The box of the grid's cells.
-    fn bounds(&self) -> Aabb {
-        let [nx, ny, nz] = self.dims;
-        let size = Vec3::new(nx as f32, ny as f32, nz as f32) * self.cell;
-        Aabb::new(self.origin, self.origin + size)
+        if self.proven_cells > 0 {
+            let corner = |index: [usize; 3]| {
+                self.origin + Vec3::from_array(index.map(|i| i as f32)) * self.cell
+            };
+            self.marked = Aabb::new(corner(lowest), corner(highest));
+        }
     }
 
     /// Whether cell (x, y, z) is marked.
@@ -443,91 +452,145 @@ impl ProvenGrid {
 
     /// The first run of marked cells along `ray` within `[from, to]` at least
     /// [`ProvenGrid::min_run`] long: where the ray enters it and where it leaves it (or `to`).
-    /// A 3-D DDA over the cells the ray crosses (Amanatides and Woo), at most one step a cell
-    /// plane.
     pub fn next_run(&self, ray: &Ray, from: f32, to: f32) -> Option<(f32, f32)> {
+        let mut run: Option<f32> = None;
+        for (enter, leave, marked) in self.walk(ray, from, to)? {
+            if marked {
+                let start = *run.get_or_insert(enter);
+                if leave >= to && to - start >= self.min_run {
+                    return Some((start, to));
+                }
+            } else if let Some(start) = run.take() {
+                if enter - start >= self.min_run {
+                    return Some((start, enter));
+                }
+            }
+        }
+        None
+    }
+
+    /// Where `ray` first enters a marked cell within `[from, to]`: a ray that starts outside
+    /// the surface and gets there has crossed it.
+    pub fn first_marked(&self, ray: &Ray, from: f32, to: f32) -> Option<f32> {
+        self.walk(ray, from, to)?
+            .find(|&(_, _, marked)| marked)
+            .map(|(enter, _, _)| enter)
+    }
+
+    /// The cells `ray` crosses within `[from, to]`, in order (`None` where it misses the grid).
+    fn walk(&self, ray: &Ray, from: f32, to: f32) -> Option<CellWalk<'_>> {
         if self.is_empty() {
             return None;
         }
-        let (t0, t1) = self.bounds().ray_interval(ray, from, to)?;
+        let (t0, t1) = self.marked.ray_interval(ray, from, to)?;
         let local = (ray.at(t0) - self.origin) / self.cell;
-        let direction = ray.direction;
-        let mut index = [0usize; 3];
-        let mut next = [f32::INFINITY; 3];
-        let mut delta = [f32::INFINITY; 3];
+        let mut walk = CellWalk {
+            grid: self,
+            index: [0; 3],
+            step: [0; 3],
+            next: [f32::INFINITY; 3],
+            delta: [f32::INFINITY; 3],
+            t: t0,
+            end: t1,
+            done: false,
+        };
         for axis in 0..3 {
             let n = self.dims[axis];
             let i = (local[axis].floor().max(0.0) as usize).min(n - 1);
-            index[axis] = i;
-            let d = direction[axis];
+            walk.index[axis] = i;
+            let d = ray.direction[axis];
             if d != 0.0 {
                 let plane = if d > 0.0 { i + 1 } else { i } as f32;
-                next[axis] = (self.origin[axis] + plane * self.cell - ray.origin[axis]) / d;
-                delta[axis] = self.cell / d.abs();
+                walk.next[axis] = (self.origin[axis] + plane * self.cell - ray.origin[axis]) / d;
+                walk.delta[axis] = self.cell / d.abs();
+                walk.step[axis] = if d > 0.0 { 1 } else { -1 };
             }
         }
-        let mut t = t0;
-        let mut run: Option<f32> = None;
-        loop {
-            if self.is_marked(index) {
-                run.get_or_insert(t);
-            } else if let Some(enter) = run.take() {
-                if t - enter >= self.min_run {
-                    return Some((enter, t));
-                }
-            }
-            let axis = if next[0] <= next[1] && next[0] <= next[2] {
-                0
-            } else if next[1] <= next[2] {
-                1
-            } else {
-                2
-            };
-            let leave = next[axis].max(t);
-            let stepped = if direction[axis] > 0.0 {
-                index[axis] + 1 < self.dims[axis]
-            } else {
-                index[axis] > 0
-            };
-            if leave >= t1 || !stepped {
-                return run
-                    .filter(|&enter| t1 - enter >= self.min_run)
-                    .map(|e| (e, t1));
-            }
-            t = leave;
-            if direction[axis] > 0.0 {
-                index[axis] += 1;
-            } else {
-                index[axis] -= 1;
-            }
-            next[axis] += delta[axis];
-        }
+        Some(walk)
     }
 }
 
-/// A kernel's curvature envelope `E(x) = max over x' ≥ x of C(x')` in steps of
-/// 1/[`ENVELOPE_STEPS`]: step j holds the envelope at its lower end, so it bounds every x in it.
+/// A 3-D DDA over a grid's cells along a ray (Amanatides and Woo): each cell crossed, with
+/// where the ray enters and leaves it and whether it is marked; one step a cell plane.
+struct CellWalk<'a> {
+    grid: &'a ProvenGrid,
+    index: [usize; 3],
+    step: [i8; 3],
+    /// Where the ray meets the next cell plane along each axis.
+    next: [f32; 3],
+    /// The distance between two planes along each axis.
+    delta: [f32; 3],
+    /// Where the ray entered the current cell.
+    t: f32,
+    end: f32,
+    done: bool,
+}
+
+impl Iterator for CellWalk<'_> {
+    type Item = (f32, f32, bool);
+
+    #[inline]
+    fn next(&mut self) -> Option<(f32, f32, bool)> {
+        if self.done {
+            return None;
+        }
+        let marked = self.grid.is_marked(self.index);
+        let next = self.next;
+        let axis = if next[0] <= next[1] && next[0] <= next[2] {
+            0
+        } else if next[1] <= next[2] {
+            1
+        } else {
+            2
+        };
+        let enter = self.t;
+        let leave = next[axis].max(enter).min(self.end);
+        let i = self.index[axis];
+        let inside = match self.step[axis] {
+            1 => i + 1 < self.grid.dims[axis],
+            -1 => i > 0,
+            _ => false,
+        };
+        if leave >= self.end || !inside {
+            self.done = true;
+            return Some((enter, self.end, marked));
+        }
+        self.index[axis] = if self.step[axis] > 0 { i + 1 } else { i - 1 };
+        self.next[axis] += self.delta[axis];
+        self.t = leave;
+        Some((enter, leave, marked))
+    }
+}
+
+/// A kernel's curvature envelope `E(x) = max over x' ≥ x of C(x')`, looked up by `q = x²` in
+/// steps of 1/[`ENVELOPE_STEPS`] (no square root in the build's inner loop): step j holds the
+/// envelope at its lower end, x = √(j/N), so it bounds every x in it.
 struct Envelope([f32; ENVELOPE_STEPS + 1]);
 
 impl Envelope {
     #[inline]
-    fn at(&self, x: f32) -> f32 {
-        self.0[((x * ENVELOPE_STEPS as f32) as usize).min(ENVELOPE_STEPS)]
+    fn at(&self, q: f32) -> f32 {
+        self.0[((q * ENVELOPE_STEPS as f32) as usize).min(ENVELOPE_STEPS)]
     }
 }
 
-/// The envelope of `kernel`'s curvature, sampled 64 times finer than its steps and padded by
-/// 0.05: the curvatures' slopes stay under 120 on [0, 1], so between samples 1/4096 apart they
-/// rise by under 0.015.
+/// The envelope of `kernel`'s curvature from 16 384 samples in x, padded by 0.05: the
+/// curvatures' slopes stay under 120 on [0, 1], so between samples they rise by under 0.01.
 fn curvature_envelope(kernel: Kernel) -> Envelope {
-    const FINE: usize = 64 * ENVELOPE_STEPS;
-    let mut table = [0f32; ENVELOPE_STEPS + 1];
+    const FINE: usize = 1 << 14;
+    // The most at or beyond each sample.
+    let mut beyond = vec![0f64; FINE + 1];
     let mut most = 0f64;
     for i in (0..=FINE).rev() {
         most = most.max(kernel.curvature(i as f64 / FINE as f64));
-        if i % 64 == 0 {
-            table[i / 64] = (most + 0.05) as f32;
-        }
+        beyond[i] = most;
+    }
+    let mut table = [0f32; ENVELOPE_STEPS + 1];
+    for (j, entry) in table.iter_mut().enumerate() {
+        // The last sample at or below the step's lower end.
+        let x = (j as f64 / ENVELOPE_STEPS as f64).sqrt();
+        let sample = ((x * FINE as f64).floor() as usize).min(FINE);
+        *entry = (beyond[sample] + 0.05) as f32;
     }
     Envelope(table)
 }
@@ -643,7 +706,7 @@ mod tests {
                 let x = i as f64 / 10_000.0;
                 for later in [x, (x + 0.01).min(1.0), (x + 0.3).min(1.0)] {
                     assert!(
-                        f64::from(envelope.at(x as f32)) >= kernel.curvature(later),
+                        f64::from(envelope.at((x * x) as f32)) >= kernel.curvature(later),
                         "{kernel:?}: envelope at {x} under the curvature at {later}"
                     );
                 }

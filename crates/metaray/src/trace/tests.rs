@@ -267,5 +267,28 @@ fn inside_rays_across_proven_runs_find_the_sweeps_exit() {
             hits == rays && skipped > 50,
             "{kernel:?}: {skipped} runs skipped"
         );
+        // Shadow rays from outside: those that reach a proven cell are occluded at once; every
+        // answer is the sweep's.
+        let (mut shadows, mut occluded) = (0, 0);
+        while shadows < 400 {
+            let p = lower + extent * Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32());
+            if is_inside(&bvh, p) {
+                continue;
+            }
+            shadows += 1;
+            let ray = Ray::new(p, crate::testing::check::random_direction(&mut rng));
+            let far = rng.range(0.0, 2.0 * bvh.scene_scale());
+            let fast = any_hit(&bvh, &ray, 0.0, far);
+            let plain = sweep_hit(&bvh, &ray, 0.0, far, false, Refine::No).is_some();
+            assert_eq!(
+                fast, plain,
+                "{kernel:?} {ellipsoids}: any_hit from {p} to {far}"
+            );
+            occluded += usize::from(grid.first_marked(&ray, 0.0, far).is_some());
+        }
+        assert!(
+            occluded > 20,
+            "{kernel:?}: {occluded} shadow rays met a proven cell"
+        );
     }
 }
