@@ -80,6 +80,8 @@ pub struct ProvenGrid {
     pub proven_cells: usize,
     /// The box of the marked cells: rays walk only there.
     marked: Aabb,
+    /// Each brick of [`BRICK`]³ cells: none, all or some marked.
+    bricks: Vec<Brick>,
     /// Runs shorter than this are swept ([`MIN_RUN_SUPPORTS`]).
     pub min_run: f32,
     /// The build's wall time.
@@ -350,6 +352,7 @@ impl ProvenGrid {
             bits: vec![0; total.div_ceil(64)],
             proven_cells: 0,
             marked: Aabb::default(),
+            bricks: Vec::new(),
             min_run: typical * MIN_RUN_SUPPORTS,
             build_ms: 0.0,
         })
@@ -429,6 +432,7 @@ impl ProvenGrid {
                 self.origin + Vec3::from_array(index.map(|i| i as f32)) * self.cell
             };
             self.marked = Aabb::new(corner(lowest), corner(highest));
+            self.summarise_bricks();
         }
     }
 
@@ -477,15 +481,98 @@ impl ProvenGrid {
             .map(|(enter, _, _)| enter)
     }
 
-    /// The cells `ray` crosses within `[from, to]`, in order (`None` where it misses the grid).
+    /// The stretches of `ray` within `[from, to]` in marked and unmarked cells, in order
+    /// (`None` where it misses the marked cells' box): a brick wholly marked or wholly not is
+    /// one stretch; a mixed brick is walked cell by cell.
     fn walk(&self, ray: &Ray, from: f32, to: f32) -> Option<CellWalk<'_>> {
         if self.is_empty() {
             return None;
         }
         let (t0, t1) = self.marked.ray_interval(ray, from, to)?;
-        let local = (ray.at(t0) - self.origin) / self.cell;
-        let mut walk = CellWalk {
+        let brick = self.cell * BRICK as f32;
+        let brick_dims = self.dims.map(|n| n.div_ceil(BRICK));
+        Some(CellWalk {
             grid: self,
+            ray: *ray,
+            bricks: Dda::new(self.origin, brick, brick_dims, ray, t0, t1),
+            cells: None,
+        })
+    }
+
+    /// The state of brick (x, y, z): none, all or some of its cells marked.
+    #[inline]
+    fn brick(&self, [x, y, z]: [usize; 3]) -> Brick {
+        let [nx, ny, _] = self.dims.map(|n| n.div_ceil(BRICK));
+        self.bricks[(z * ny + y) * nx + x]
+    }
+
+    /// Sums the marked cells up by brick.
+    fn summarise_bricks(&mut self) {
+        let [nx, ny, nz] = self.dims;
+        let [bx, by, bz] = self.dims.map(|n| n.div_ceil(BRICK));
+        let mut marked = vec![0u32; bx * by * bz];
+        for z in 0..nz {
+            for y in 0..ny {
+                for x in 0..nx {
+                    if self.is_marked([x, y, z]) {
+                        marked[((z / BRICK) * by + y / BRICK) * bx + x / BRICK] += 1;
+                    }
+                }
+            }
+        }
+        let side = |i: usize, n: usize| (BRICK.min(n - i * BRICK)) as u32;
+        self.bricks = vec![Brick::None; bx * by * bz];
+        for z in 0..bz {
+            for y in 0..by {
+                for x in 0..bx {
+                    let at = (z * by + y) * bx + x;
+                    let cells = side(x, nx) * side(y, ny) * side(z, nz);
+                    self.bricks[at] = match marked[at] {
+                        0 => Brick::None,
+                        m if m == cells => Brick::All,
+                        _ => Brick::Some,
+                    };
+                }
+            }
+        }
+    }
+}
+
+/// Cells along a side of the bricks a walk crosses whole where they are uniform.
+const BRICK: usize = 4;
+
+/// How many of a brick's cells are marked.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Brick {
+    None,
+    All,
+    Some,
+}
+
+/// A 3-D DDA over a grid of boxes along a ray (Amanatides and Woo): each box crossed, with
+/// where the ray enters and leaves it; one step a plane.
+#[derive(Clone, Debug)]
+struct Dda {
+    dims: [usize; 3],
+    index: [usize; 3],
+    step: [i8; 3],
+    /// Where the ray meets the next plane along each axis.
+    next: [f32; 3],
+    /// The distance between two planes along each axis.
+    delta: [f32; 3],
+    /// Where the ray entered the current box.
+    t: f32,
+    end: f32,
+    done: bool,
+}
+
+impl Dda {
+    /// The walk over boxes of side `side` from `origin`, `dims` of them, along `ray` over
+    /// `[t0, t1]` (which lies in the grid).
+    fn new(origin: Vec3, side: f32, dims: [usize; 3], ray: &Ray, t0: f32, t1: f32) -> Dda {
+        let local = (ray.at(t0) - origin) / side;
+        let mut dda = Dda {
+            dims,
             index: [0; 3],
             step: [0; 3],
             next: [f32::INFINITY; 3],
@@ -495,46 +582,26 @@ impl ProvenGrid {
             done: false,
         };
         for axis in 0..3 {
-            let n = self.dims[axis];
-            let i = (local[axis].floor().max(0.0) as usize).min(n - 1);
-            walk.index[axis] = i;
+            let i = (local[axis].floor().max(0.0) as usize).min(dims[axis] - 1);
+            dda.index[axis] = i;
             let d = ray.direction[axis];
             if d != 0.0 {
                 let plane = if d > 0.0 { i + 1 } else { i } as f32;
-                walk.next[axis] = (self.origin[axis] + plane * self.cell - ray.origin[axis]) / d;
-                walk.delta[axis] = self.cell / d.abs();
-                walk.step[axis] = if d > 0.0 { 1 } else { -1 };
+                dda.next[axis] = (origin[axis] + plane * side - ray.origin[axis]) / d;
+                dda.delta[axis] = side / d.abs();
+                dda.step[axis] = if d > 0.0 { 1 } else { -1 };
             }
         }
-        Some(walk)
+        dda
     }
-}
 
-/// A 3-D DDA over a grid's cells along a ray (Amanatides and Woo): each cell crossed, with
-/// where the ray enters and leaves it and whether it is marked; one step a cell plane.
-struct CellWalk<'a> {
-    grid: &'a ProvenGrid,
-    index: [usize; 3],
-    step: [i8; 3],
-    /// Where the ray meets the next cell plane along each axis.
-    next: [f32; 3],
-    /// The distance between two planes along each axis.
-    delta: [f32; 3],
-    /// Where the ray entered the current cell.
-    t: f32,
-    end: f32,
-    done: bool,
-}
-
-impl Iterator for CellWalk<'_> {
-    type Item = (f32, f32, bool);
-
+    /// The next box: its index, where the ray enters it and where it leaves it.
     #[inline]
-    fn next(&mut self) -> Option<(f32, f32, bool)> {
+    fn step(&mut self) -> Option<([usize; 3], f32, f32)> {
         if self.done {
             return None;
         }
-        let marked = self.grid.is_marked(self.index);
+        let at = self.index;
         let next = self.next;
         let axis = if next[0] <= next[1] && next[0] <= next[2] {
             0
@@ -547,18 +614,59 @@ impl Iterator for CellWalk<'_> {
         let leave = next[axis].max(enter).min(self.end);
         let i = self.index[axis];
         let inside = match self.step[axis] {
-            1 => i + 1 < self.grid.dims[axis],
+            1 => i + 1 < self.dims[axis],
             -1 => i > 0,
             _ => false,
         };
         if leave >= self.end || !inside {
             self.done = true;
-            return Some((enter, self.end, marked));
+            return Some((at, enter, self.end));
         }
         self.index[axis] = if self.step[axis] > 0 { i + 1 } else { i - 1 };
         self.next[axis] += self.delta[axis];
         self.t = leave;
-        Some((enter, leave, marked))
+        Some((at, enter, leave))
+    }
+}
+
+/// The stretches of a ray in marked and unmarked cells ([`ProvenGrid::walk`]).
+struct CellWalk<'a> {
+    grid: &'a ProvenGrid,
+    ray: Ray,
+    bricks: Dda,
+    /// The cells of the mixed brick at hand.
+    cells: Option<Dda>,
+}
+
+impl Iterator for CellWalk<'_> {
+    type Item = (f32, f32, bool);
+
+    #[inline]
+    fn next(&mut self) -> Option<(f32, f32, bool)> {
+        loop {
+            if let Some(cells) = &mut self.cells {
+                if let Some((index, enter, leave)) = cells.step() {
+                    return Some((enter, leave, self.grid.is_marked(index)));
+                }
+                self.cells = None;
+            }
+            let (brick, enter, leave) = self.bricks.step()?;
+            match self.grid.brick(brick) {
+                Brick::None => return Some((enter, leave, false)),
+                Brick::All => return Some((enter, leave, true)),
+                Brick::Some => {
+                    let grid = self.grid;
+                    self.cells = Some(Dda::new(
+                        grid.origin,
+                        grid.cell,
+                        grid.dims,
+                        &self.ray,
+                        enter,
+                        leave,
+                    ));
+                }
+            }
+        }
     }
 }
 
@@ -684,6 +792,46 @@ mod tests {
             }
         }
         assert!(runs > 100, "{runs} runs");
+    }
+
+    #[test]
+    fn walks_cover_the_ray_in_order_with_each_cells_mark() {
+        let bvh = bulk(Kernel::Cubic, 4);
+        let grid = ProvenGrid::build(&bvh);
+        assert!(grid.bricks.contains(&Brick::All) && grid.bricks.contains(&Brick::Some));
+        let mut rng = SplitMix64(6);
+        let center = bvh.bounds.center();
+        let (mut checked, mut uniform) = (0, 0);
+        for _ in 0..300 {
+            let direction = crate::testing::check::random_direction(&mut rng);
+            let ray = Ray::new(center - direction * 2.0, direction);
+            let Some(walk) = grid.walk(&ray, 0.0, 10.0) else {
+                continue;
+            };
+            let mut previous: Option<f32> = None;
+            for (enter, leave, marked) in walk {
+                assert!(leave >= enter);
+                if let Some(p) = previous {
+                    assert!((enter - p).abs() <= 1e-5, "a gap from {p} to {enter}");
+                }
+                previous = Some(leave);
+                uniform += usize::from(leave - enter > 1.5 * grid.cell);
+                // Points well inside the stretch lie in cells of its mark.
+                for s in 1..8 {
+                    let p = ray.at(enter + (leave - enter) * s as f32 / 8.0);
+                    let local = (p - grid.origin) / grid.cell;
+                    let fraction = local - local.floor();
+                    if fraction.min_element() > 1e-3 && fraction.max_element() < 1.0 - 1e-3 {
+                        assert_eq!(grid.proves_inside(p), marked, "at {p}");
+                        checked += 1;
+                    }
+                }
+            }
+        }
+        assert!(
+            checked > 1000 && uniform > 100,
+            "{checked} points, {uniform} whole bricks"
+        );
     }
 
     #[test]
