@@ -24,7 +24,6 @@
 //! O(N log N) rather than a bound per event. It walks a 4-wide tree derived from the flat one
 //! ([`crate::bvh::wide`]) and keeps its active balls in blocks of four SIMD lanes.
 
-use crate::bvh::proven::ProvenGrid;
 use crate::bvh::wide::{RayLanes, Slot, WideNode};
 use crate::bvh::Bvh;
 use crate::geometry::Ray;
@@ -36,6 +35,7 @@ mod active;
 mod counts;
 mod events;
 mod lanes;
+mod proven_runs;
 mod queue;
 mod reference;
 
@@ -44,6 +44,7 @@ use active::{ActiveSet, Cubic, KernelLanes, Povray, Wendland, Wyvill};
 pub use counts::{ray_ball_pairs, reference_ray_ball_pairs};
 pub use events::sweep_events;
 use lanes::Lanes4;
+use proven_runs::exit_between_proven_runs;
 use queue::Queue;
 pub use reference::{ray_field, reference_closest_hit};
 
@@ -96,35 +97,6 @@ pub fn closest_hit(
         _ => sweep_hit(bvh, ray, t_min, t_max, starts_inside, Refine::Yes),
     };
     found.map(|t| Hit { t })
-}
-
-/// An inside ray's first exit, swept exactly only between the runs of proven cells it crosses:
-/// no crossing lies in a run (the field stays above the threshold there), and the ray is inside
-/// where each run ends, so a sweep from there starts on the right side.
-fn exit_between_proven_runs(
-    bvh: &Bvh,
-    grid: &ProvenGrid,
-    ray: &Ray,
-    t_min: f32,
-    t_max: f32,
-) -> Option<f32> {
-    let mut start = t_min;
-    while let Some((enter, leave)) = grid.next_run(ray, start, t_max) {
-        if enter > start {
-            if let Some(t) = sweep_hit(bvh, ray, start, enter, true, Refine::Yes) {
-                return Some(t);
-            }
-        }
-        crate::counts::add_counts(TraceCounts {
-            proven_runs: 1,
-            ..TraceCounts::default()
-        });
-        start = start.max(leave);
-        if start >= t_max {
-            return None;
-        }
-    }
-    sweep_hit(bvh, ray, start, t_max, true, Refine::Yes)
 }
 
 /// True when the ray (starting outside) enters the surface anywhere in `(t_min, t_max)`: the
