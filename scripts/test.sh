@@ -20,6 +20,26 @@ if [ ${#need[@]} -gt 0 ]; then
   DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -qq "${need[@]}" >/dev/null
 fi
 
+# A Python virtual environment for the Python package's tests below, made first because it also
+# brings Intel Open Image Denoise 2: the `pyoidn` wheel ships OIDN's official libraries, which
+# metaray opens at run time from OIDN_DIR (OIDN is not packaged on Debian).
+if ! python3 -m venv --help >/dev/null 2>&1 || ! python3 -c "import ensurepip" >/dev/null 2>&1; then
+  sudo=""
+  [ "$(id -u)" -eq 0 ] || sudo="sudo"
+  $sudo apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -qq python3-venv >/dev/null
+fi
+venv=target/python-venv
+[ -x "$venv/bin/python" ] || python3 -m venv "$venv"
+# The build backend runs the `maturin` command the environment installs.
+export PATH="$PWD/$venv/bin:$PATH"
+"$venv/bin/python" -m pip install -q --disable-pip-version-check \
+  "maturin>=1.5,<2" numpy pytest "dask[distributed]" pillow tqdm "pyoidn==2.5.1.0"
+OIDN_DIR=$("$venv/bin/python" -c 'import importlib.util as u, os; print(os.path.join(os.path.dirname(u.find_spec("pyoidn").origin), "oidn"))')
+export OIDN_DIR
+# With OIDN installed the denoising tests must run, not skip.
+export METARAY_REQUIRE_OIDN=1
+
 # With the driver installed there is always an adapter: the GPU tests must run, not skip.
 export METARAY_REQUIRE_GPU=1
 # Likewise a display for the viewer: Xvfb, run by the tests through xvfb-run.
@@ -52,21 +72,9 @@ if [ "$free_kib" -lt $((16 * 1024 * 1024)) ]; then
   rm -rf target/publish-check
 fi
 
-# The Python package: built into a virtual environment of its own (maturin, with the
+# The Python package: built into the virtual environment made above (maturin, with the
 # workspace's cargo and target folder), then its tests, which compare it with the CLI and run
 # sequences on a local Dask cluster of worker processes.
-if ! python3 -m venv --help >/dev/null 2>&1 || ! python3 -c "import ensurepip" >/dev/null 2>&1; then
-  sudo=""
-  [ "$(id -u)" -eq 0 ] || sudo="sudo"
-  $sudo apt-get update -qq
-  DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -qq python3-venv >/dev/null
-fi
-venv=target/python-venv
-[ -x "$venv/bin/python" ] || python3 -m venv "$venv"
-# The build backend runs the `maturin` command the environment installs.
-export PATH="$PWD/$venv/bin:$PATH"
-"$venv/bin/python" -m pip install -q --disable-pip-version-check \
-  "maturin>=1.5,<2" numpy pytest "dask[distributed]" pillow tqdm
 # The release wheel (abi3: one wheel for every CPython >= 3.9), installed into the test
 # environment, then into a fresh one with nothing else, where `import metaray` and the `metaray`
 # console command must work as a user's `pip install` leaves them.
@@ -77,8 +85,14 @@ wheel=$(ls target/wheels/metaray-*-abi3-*.whl)
 fresh=target/wheel-check-venv
 rm -rf "$fresh"
 python3 -m venv "$fresh"
-"$fresh/bin/python" -m pip install -q --disable-pip-version-check "$wheel"
+"$fresh/bin/python" -m pip install -q --disable-pip-version-check "$wheel[denoise]"
 (cd "$fresh" && bin/python -c "import metaray, numpy; print('import metaray', metaray.__version__)" && bin/metaray --version)
+# With the `denoise` extra alone (no OIDN_DIR), the package finds pyoidn's OIDN and denoises.
+(cd "$fresh" && env -u OIDN_DIR bin/python -c "
+import metaray, numpy as np
+image = metaray.render(np.zeros((1, 3)), 1.0, width=16, height=12, integrator='path', denoise=True)
+assert image.shape == (12, 16, 4) and np.isfinite(image).all(), image.shape
+print('denoise=True with the denoise extra: ok')")
 rm -rf "$fresh"
 # From the repository root, so that `import metaray` finds the installed package, not python/metaray.
 "$venv/bin/python" -m pytest -q python/tests

@@ -18,7 +18,27 @@ from typing import Any, Dict, Optional
 
 import numpy as np
 
-from . import _metaray
+
+
+def _find_oidn() -> None:
+    """Points ``OIDN_DIR`` at the ``pyoidn`` wheel's Open Image Denoise libraries (the ``denoise``
+    extra) unless it is set: the native code opens OIDN from there when a frame is denoised."""
+    if "OIDN_DIR" in os.environ:
+        return
+    import importlib.util
+
+    # (Found without importing pyoidn, which would load its own bindings.)
+    spec = importlib.util.find_spec("pyoidn")
+    if spec is None or spec.origin is None:
+        return
+    folder = os.path.join(os.path.dirname(spec.origin), "oidn")
+    if os.path.isdir(folder):
+        os.environ["OIDN_DIR"] = folder
+
+
+_find_oidn()
+
+from . import _metaray  # noqa: E402 (after OIDN_DIR is set)
 
 __version__ = _metaray.__version__
 

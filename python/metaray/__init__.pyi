@@ -83,6 +83,7 @@ def render(
     integrator: Optional[str] = ...,
     clamp: Optional[float] = ...,
     seed: Optional[int] = ...,
+    denoise: Optional[bool] = ...,
     aov: Optional[str] = ...,
     ao_distance: Optional[float] = ...,
     frames: Optional[str] = ...,

@@ -730,6 +730,7 @@ fn write_image(
         counts: Default::default(),
         trace_ms: 0.0,
         layers: None,
+        noisy: None,
     };
     let mut frame = frame_of(kind);
     let exr = path

@@ -72,6 +72,9 @@ def test_render_equals_the_clis_png_for_the_same_flags(tmp_path):
         (["--integrator", "path", "--seed", "9", "--spp", "2"], dict(integrator="path", seed=9, spp=2)),
         (["--integrator", "path", "--material", "glass", "--ior", "1.4", "--absorption", "0.3,0.1,0.05"],
          dict(integrator="path", material="glass", ior=1.4, absorption=(0.3, 0.1, 0.05))),
+        # Denoised by OIDN, which the test environment has (scripts/test.sh sets OIDN_DIR).
+        (["--integrator", "path", "--material", "glass", "--spp", "2", "--denoise"],
+         dict(integrator="path", material="glass", spp=2, denoise=True)),
         (["--integrator", "path", "--material", "plastic", "--roughness", "0.3", "--environment", "0.4,0.5,0.6",
           "--sphere-light", "3,8,4,1.5,6,6,5", "--aperture", "0.05", "--focus-distance", "6", "--spp", "2"],
          dict(integrator="path", material="plastic", roughness=0.3, environment="0.4,0.5,0.6",

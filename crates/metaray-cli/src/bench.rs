@@ -457,6 +457,7 @@ pub fn run(args: BenchArgs) -> Result<(), Failure> {
             spp: 1,
             max_depth: 0,
             aov: Some(Aov::Mask),
+            denoise: false,
         };
         let shaded = RenderSettings {
             width,
@@ -464,6 +465,7 @@ pub fn run(args: BenchArgs) -> Result<(), Failure> {
             spp: s.spp,
             max_depth: s.max_depth,
             aov: None,
+            denoise: false,
         };
         let p = CpuBackend.render_frame(&scene, &bvh, &primary, &|_| {})?;
         let f = CpuBackend.render_frame(&scene, &bvh, &shaded, &|_| {})?;

@@ -530,8 +530,9 @@ fn render(args: RenderArgs) -> Result<(), Failure> {
             String::new()
         };
         let stats = report.last_bvh.clone().unwrap_or_default();
+        let denoised = denoise_field(&report);
         eprintln!(
-            "summary: balls={} nodes={} depth={} build={} build_ms={:.2} trace_ms={:.2} rays={} mrays_per_s={:.3}{counted}",
+            "summary: balls={} nodes={} depth={} build={} build_ms={:.2} trace_ms={:.2} rays={} mrays_per_s={:.3}{denoised}{counted}",
             stats.balls,
             stats.nodes,
             stats.depth,
@@ -551,7 +552,7 @@ fn render(args: RenderArgs) -> Result<(), Failure> {
     eprintln!(
         "summary: frames={} existing={} skipped={} seconds={:.2} fps={:.3} animate_ms={:.3} build_ms={:.3} \
          upload_ms={:.3} trace_ms={:.3} readback_ms={:.3} output_ms={:.3} rays={} mrays_per_s={:.3} pipelined={} \
-         build={}",
+         build={}{}",
         written.len(),
         report.existing.len(),
         report.skipped.len(),
@@ -570,7 +571,8 @@ fn render(args: RenderArgs) -> Result<(), Failure> {
             Some(b) if b.on_device && report.device_resident => "gpu-resident",
             Some(b) if b.on_device => "gpu",
             _ => "cpu",
-        }
+        },
+        denoise_field(&report),
     );
     if !report.skipped.is_empty() {
         let numbers: Vec<String> = report.skipped.iter().map(|(n, _)| n.to_string()).collect();
@@ -673,4 +675,15 @@ fn view(args: ViewArgs) -> Result<(), Failure> {
     })?;
     eprintln!("{}", summary.line());
     Ok(())
+}
+
+/// ` denoise_ms=…` (per frame) for the summary line of a job whose frames were denoised.
+fn denoise_field(report: &metaray::backend::JobReport) -> String {
+    let st = &report.stages;
+    if st.denoise_ms > 0.0 {
+        let n = report.rendered.len().max(1) as f64;
+        format!(" denoise_ms={:.2}", st.denoise_ms / n)
+    } else {
+        String::new()
+    }
 }

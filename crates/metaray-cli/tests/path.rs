@@ -218,6 +218,7 @@ fn a_scene_with_every_new_light_renders_and_writes_its_exr_layers() {
             normal: &[glam::Vec3::ZERO; 32],
             ao: &[1.0; 32],
             albedo: &[glam::Vec3::ZERO; 32],
+            noisy: None,
         },
     )
     .unwrap();

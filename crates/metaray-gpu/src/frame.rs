@@ -591,5 +591,6 @@ fn frame_from_pixels(settings: &RenderSettings, pixels: &[[f32; 4]]) -> Frame {
         counts: Default::default(),
         trace_ms: 0.0,
         layers: None,
+        noisy: None,
     }
 }

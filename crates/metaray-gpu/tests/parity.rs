@@ -48,6 +48,7 @@ fn settings(aov: Option<Aov>, spp: u32, max_depth: u32) -> RenderSettings {
         spp,
         max_depth,
         aov,
+        denoise: false,
     }
 }
 

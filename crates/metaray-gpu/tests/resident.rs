@@ -48,6 +48,7 @@ fn settings(aov: Option<Aov>, max_depth: u32) -> RenderSettings {
         spp: 1,
         max_depth,
         aov,
+        denoise: false,
     }
 }
 

@@ -443,6 +443,7 @@ impl App {
         let frame = Frame {
             image: FrameImage::Shaded(mean.clone()),
             layers: None,
+            noisy: None,
             ..(*rendered.image).clone()
         };
         let rgba = worker::rgba8(&frame);

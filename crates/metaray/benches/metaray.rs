@@ -36,6 +36,7 @@ fn trace(c: &mut Criterion) {
             spp: 1,
             max_depth: depth,
             aov,
+            denoise: false,
         };
         group.throughput(Throughput::Elements(320 * 240));
         group.bench_function(name, |b| {

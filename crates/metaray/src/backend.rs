@@ -240,6 +240,8 @@ pub struct StageTimes {
     pub trace_ms: f64,
     /// Copying the image back (0 on the CPU).
     pub readback_ms: f64,
+    /// Denoising (0 when frames are not denoised; not in `trace_ms`).
+    pub denoise_ms: f64,
     /// Handing frames to the sink (encoding and writing files).
     pub output_ms: f64,
 }
@@ -288,7 +290,7 @@ impl JobReport {
         let s = &self.stages;
         format!(
             "{} frames in {:.2} s: {:.2} fps, {:.1} Mrays/s; per frame: animate {:.2} ms, build {:.2} ms, \
-             upload {:.2} ms, trace {:.2} ms{}, readback {:.2} ms, output {:.2} ms ({})",
+             upload {:.2} ms, trace {:.2} ms{}, readback {:.2} ms, {}output {:.2} ms ({})",
             self.rendered.len(),
             self.wall_ms / 1e3,
             self.fps(),
@@ -299,6 +301,11 @@ impl JobReport {
             s.trace_ms / n,
             if self.pipelined { " (waited)" } else { "" },
             s.readback_ms / n,
+            if s.denoise_ms > 0.0 {
+                format!("denoise {:.2} ms, ", s.denoise_ms / n)
+            } else {
+                String::new()
+            },
             s.output_ms / n,
             match (self.device_resident, self.pipelined) {
                 (true, true) => {
@@ -445,6 +452,11 @@ fn deliver(
 ) -> Result<()> {
     report.rays += frame.rays;
     report.counts += frame.counts;
+    if let Some(noisy) = &frame.noisy {
+        // (Timed inside the frame's render, which the trace stage's clock spans.)
+        report.stages.denoise_ms += noisy.denoise_ms;
+        report.stages.trace_ms = (report.stages.trace_ms - noisy.denoise_ms).max(0.0);
+    }
     let t = Instant::now();
     sink.frame(number, frame)?;
     report.stages.output_ms += ms_since(t);

@@ -124,6 +124,14 @@ pub enum Error {
         /// The adapter's name.
         adapter: String,
     },
+    /// Denoising failed, or OIDN is missing (`missing`: bad input, as an unknown flag is).
+    #[error("denoise: {reason}")]
+    Denoiser {
+        /// What went wrong, and for a missing OIDN how to get it.
+        reason: String,
+        /// OIDN could not be opened.
+        missing: bool,
+    },
     /// The caller asked the render to stop (Ctrl-C in Python).
     #[error("cancelled")]
     Cancelled,
@@ -200,6 +208,7 @@ impl Error {
                 | Error::MemoryBudget { .. }
                 | Error::DeviceLimit { .. }
                 | Error::Io { .. }
+                | Error::Denoiser { missing: true, .. }
         )
     }
 }

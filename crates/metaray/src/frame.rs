@@ -53,6 +53,9 @@ pub struct RenderSettings {
     pub max_depth: u32,
     /// Write this buffer instead of the shaded image.
     pub aov: Option<Aov>,
+    /// Denoise the shaded image ([`crate::denoise`]); the raw one is kept beside it
+    /// ([`Frame::noisy`]).
+    pub denoise: bool,
 }
 
 impl RenderSettings {
@@ -64,6 +67,7 @@ impl RenderSettings {
             spp: 1,
             max_depth: 3,
             aov: None,
+            denoise: false,
         }
     }
 
@@ -137,6 +141,17 @@ pub struct Frame {
     /// The passes of the same frame for OpenEXR output, in the order of [`EXR_LAYERS`] (see
     /// [`with_exr_layers`]).
     pub layers: Option<Box<[Frame; 4]>>,
+    /// A denoised frame's raw radiance, and what denoising cost.
+    pub noisy: Option<Noisy>,
+}
+
+/// What a denoised frame keeps of its raw self.
+#[derive(Clone, Debug)]
+pub struct Noisy {
+    /// The radiance before denoising (linear RGB).
+    pub radiance: Vec<Vec3>,
+    /// Milliseconds in the denoiser (its prefilters included).
+    pub denoise_ms: f64,
 }
 
 /// The AOVs an OpenEXR frame carries beside its colour: `Z`, `N.X/N.Y/N.Z`, `AO` and

@@ -333,11 +333,13 @@ pub struct ExrLayers<'a> {
     pub ao: &'a [f32],
     /// The first hits' albedo (linear RGB).
     pub albedo: &'a [Vec3],
+    /// A denoised frame's raw radiance (`color` is then the denoised one), as `noisy.R/G/B`.
+    pub noisy: Option<&'a [Vec3]>,
 }
 
 /// Writes linear float RGBA (A = 1) with a `Z` depth channel, `N.X`, `N.Y`, `N.Z` normal
-/// channels, an `AO` channel and `albedo.R/G/B` as one OpenEXR file (zip-compressed), through
-/// a temporary file.
+/// channels, an `AO` channel, `albedo.R/G/B` and, for a denoised frame, its raw radiance as
+/// `noisy.R/G/B`, as one OpenEXR file (zip-compressed), through a temporary file.
 pub fn write_exr(path: &Path, layers: &ExrLayers) -> crate::error::Result<()> {
     use exr::prelude::*;
     let n = layers.width as usize * layers.height as usize;
@@ -346,6 +348,7 @@ pub fn write_exr(path: &Path, layers: &ExrLayers) -> crate::error::Result<()> {
         || layers.normal.len() != n
         || layers.ao.len() != n
         || layers.albedo.len() != n
+        || layers.noisy.is_some_and(|noisy| noisy.len() != n)
     {
         return Err(crate::error::Error::Image {
             path: path.to_path_buf(),
@@ -354,7 +357,7 @@ pub fn write_exr(path: &Path, layers: &ExrLayers) -> crate::error::Result<()> {
     }
     let channel = |name: &str, values: Vec<f32>| AnyChannel::new(name, FlatSamples::F32(values));
     let component = |v: &[Vec3], k: usize| v.iter().map(|c| c[k]).collect::<Vec<f32>>();
-    let channels = AnyChannels::sort(SmallVec::from_vec(vec![
+    let mut list = vec![
         channel("R", component(layers.color, 0)),
         channel("G", component(layers.color, 1)),
         channel("B", component(layers.color, 2)),
@@ -367,7 +370,13 @@ pub fn write_exr(path: &Path, layers: &ExrLayers) -> crate::error::Result<()> {
         channel("albedo.R", component(layers.albedo, 0)),
         channel("albedo.G", component(layers.albedo, 1)),
         channel("albedo.B", component(layers.albedo, 2)),
-    ]));
+    ];
+    if let Some(noisy) = layers.noisy {
+        for (k, name) in ["noisy.R", "noisy.G", "noisy.B"].into_iter().enumerate() {
+            list.push(channel(name, component(noisy, k)));
+        }
+    }
+    let channels = AnyChannels::sort(SmallVec::from_vec(list));
     let layer = Layer::new(
         (layers.width as usize, layers.height as usize),
         LayerAttributes::named("metaray"),
@@ -451,6 +460,7 @@ pub fn write_frame(path: &Path, frame: &Frame) -> Result<()> {
                 normal,
                 ao,
                 albedo,
+                noisy: frame.noisy.as_ref().map(|n| n.radiance.as_slice()),
             },
         );
     }

@@ -26,6 +26,7 @@ pub mod budget;
 pub mod bvh;
 pub mod camera;
 pub mod counts;
+pub mod denoise;
 pub mod error;
 pub mod frame;
 pub mod geometry;

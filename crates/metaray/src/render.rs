@@ -32,6 +32,9 @@ pub fn render_on_cpu(
 ) -> Result<Frame> {
     settings.validate()?;
     scene.validate()?;
+    if settings.denoise {
+        check_denoisable(scene, settings)?;
+    }
     let start = Instant::now();
     let (width, height) = (settings.width, settings.height);
     let camera = CameraRays::new(scene, bvh, width, height, settings.spp);
@@ -56,7 +59,34 @@ pub fn render_on_cpu(
             progress(rows_done.fetch_add(1, Ordering::Relaxed) as u32 + 1);
         },
     };
+    // A denoised frame's guides, beside its radiance.
+    let mut guides: Option<(Vec<Vec3>, Vec<Vec3>)> = None;
     let image = match settings.aov {
+        None if settings.denoise => {
+            let estimator = scene.integrator.spec().estimator;
+            let spp = settings.spp;
+            let pixels = rows.render(&|x, y| {
+                let mut sums = [Vec3::ZERO; 3];
+                for s in 0..spp {
+                    let (radiance, g) = estimator
+                        .radiance_and_guides(&ctx, &camera, (x, y), s)
+                        .unwrap_or_default();
+                    sums[0] += radiance;
+                    sums[1] += g.albedo;
+                    sums[2] += g.normal;
+                }
+                sums.map(|sum| sum / spp as f32)
+            });
+            let mut radiance = Vec::with_capacity(pixels.len());
+            let (mut albedo, mut normal) = (radiance.clone(), radiance.clone());
+            for [r, a, n] in pixels {
+                radiance.push(r);
+                albedo.push(a);
+                normal.push(n);
+            }
+            guides = Some((albedo, normal));
+            FrameImage::Shaded(radiance)
+        }
         None => {
             let estimator = scene.integrator.spec().estimator;
             FrameImage::Shaded(rows.render(&|x, y| {
@@ -122,7 +152,7 @@ pub fn render_on_cpu(
     // Rows after a cancel were left black: the frame is not handed out.
     check_cancel(cancel)?;
     let counts = counts.into_inner().unwrap_or_else(|e| e.into_inner());
-    Ok(Frame {
+    let mut frame = Frame {
         width,
         height,
         image,
@@ -130,7 +160,28 @@ pub fn render_on_cpu(
         counts,
         trace_ms: start.elapsed().as_secs_f64() * 1e3,
         layers: None,
-    })
+        noisy: None,
+    };
+    if let Some((albedo, normal)) = guides {
+        crate::denoise::denoise_frame(&mut frame, &albedo, &normal)?;
+    }
+    Ok(frame)
+}
+
+/// Refuses denoising before anything renders where it cannot be done: under an integrator
+/// that makes no guides, or where OIDN cannot be opened.
+pub fn check_denoisable(scene: &Scene, settings: &RenderSettings) -> Result<()> {
+    let spec = scene.integrator.spec();
+    if settings.aov.is_none() && !spec.guides {
+        return Err(crate::error::Error::Denoiser {
+            reason: format!(
+                "the {} integrator makes no denoising guides (`path` does)",
+                spec.name
+            ),
+            missing: true,
+        });
+    }
+    crate::denoise::check_available()
 }
 
 /// The rows of a CPU frame, rendered in parallel.

@@ -532,6 +532,7 @@ impl metaray::backend::FrameStages for LoggedStages<'_> {
             counts: Default::default(),
             trace_ms: 0.0,
             layers: None,
+            noisy: None,
         })
     }
 }

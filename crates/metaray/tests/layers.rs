@@ -18,6 +18,7 @@ const LAYERS: &[&str] = &[
     "shading",
     "sequence",
     "frame",
+    "denoise",
     "bvh",
     "trace",
     "image",

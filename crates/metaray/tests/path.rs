@@ -41,6 +41,7 @@ fn render(scene: &Scene, spp: u32, max_depth: u32) -> Vec<Vec3> {
         spp,
         max_depth,
         aov: None,
+        denoise: false,
     };
     let Frame {
         image: FrameImage::Shaded(pixels),
@@ -253,6 +254,70 @@ fn absorbing_glass_along_a_diameter_follows_beer_and_fresnel() {
     );
 }
 
+#[test]
+fn denoising_guides_through_clear_glass_are_the_fresnel_blend_of_what_lies_beyond() {
+    // Straight down through a glass ball's centre onto a floor, at normal incidence: a path
+    // reflects off the top (F₀, to the sky) or enters; inside it leaves by the bottom wall
+    // onto the floor or reflects up, to leave by the top to the sky or go down again. The
+    // guides follow those delta lobes to the first diffuse vertex (OIDN's manual): their mean
+    // is the Fresnel blend of the sky's albedo (its radiance, normal zero) and the floor's.
+    let (ior, sky, floor_albedo) = (1.5, 0.5, 0.6);
+    let mut scene = scene(vec![white(Vec3::new(0.0, 3.0, 0.0), 2.0)], sky, 0);
+    glass(&mut scene, ior, Vec3::ZERO);
+    scene.ground = Some(floor(floor_albedo));
+    let bvh = scene.build_bvh(&BuildParams::fast()).unwrap();
+    let ctx = metaray::integrator::ShadeContext::new(&scene, &bvh, 64);
+    let ray = metaray::geometry::Ray::new(Vec3::new(0.0, 10.0, 0.0), Vec3::NEG_Y);
+    let samples = 16_384;
+    let (mut albedo, mut normal) = (Vec3::ZERO, Vec3::ZERO);
+    for s in 0..samples {
+        let (radiance, guides) = {
+            let mut sampler = metaray::integrator::path::Sampler::new(0, 0, s, 5);
+            metaray::integrator::path::path_radiance_and_guides(&ctx, &ray, false, &mut sampler)
+        };
+        // The guides take nothing from the radiance's samples.
+        let mut sampler = metaray::integrator::path::Sampler::new(0, 0, s, 5);
+        let alone = metaray::integrator::path::path_radiance(&ctx, &ray, false, &mut sampler);
+        assert_eq!(radiance.to_array(), alone.to_array());
+        albedo += guides.albedo;
+        normal += guides.normal;
+    }
+    let (albedo, normal) = (albedo / samples as f32, normal / samples as f32);
+    let f = ((ior - 1.0) / (ior + 1.0)).powi(2);
+    // Inside, going down (d) or up (u): d = (1 − F)·floor + F·u, u = (1 − F)·sky + F·d.
+    let inside_down =
+        |floor: f32, sky: f32| ((1.0 - f) * floor + f * (1.0 - f) * sky) / (1.0 - f * f);
+    let expected_albedo = f * sky + (1.0 - f) * inside_down(floor_albedo, sky);
+    let expected_normal_y = (1.0 - f) * inside_down(1.0, 0.0);
+    assert!(
+        (albedo - Vec3::splat(expected_albedo)).abs().max_element() < 3e-3,
+        "albedo {albedo} against {expected_albedo}"
+    );
+    assert!(
+        (normal - Vec3::new(0.0, expected_normal_y, 0.0))
+            .abs()
+            .max_element()
+            < 3e-3,
+        "normal {normal} against (0, {expected_normal_y}, 0)"
+    );
+    // A diffuse ball stops the guides at its own surface: its colour, its normal.
+    let mut diffuse = scene.clone();
+    diffuse.material.kind = metaray::scene::MaterialKind::Diffuse;
+    let bvh = diffuse.build_bvh(&BuildParams::fast()).unwrap();
+    let ctx = metaray::integrator::ShadeContext::new(&diffuse, &bvh, 64);
+    let mut sampler = metaray::integrator::path::Sampler::new(0, 0, 0, 5);
+    let (_, guides) =
+        metaray::integrator::path::path_radiance_and_guides(&ctx, &ray, false, &mut sampler);
+    assert!(
+        (guides.albedo - Vec3::ONE).abs().max_element() < 1e-6,
+        "{guides:?}"
+    );
+    assert!(
+        (guides.normal - Vec3::Y).abs().max_element() < 1e-3,
+        "{guides:?}"
+    );
+}
+
 /// A floor of albedo `albedo` at y = 0, one colour, no mirror.
 fn floor(albedo: f32) -> metaray::scene::Ground {
     metaray::scene::Ground {
@@ -424,6 +489,7 @@ fn plastic_and_metal_never_return_more_than_they_receive() {
             spp: 1,
             max_depth: 1,
             aov: Some(metaray::frame::Aov::Mask),
+            denoise: false,
         };
         let frame = CpuBackend.render_frame(&scene, &bvh, &settings, &|_| {});
         let FrameImage::Mask(mask) = frame.unwrap().image else {
@@ -506,6 +572,7 @@ fn render_aov(scene: &Scene, spp: u32, aov: metaray::frame::Aov) -> FrameImage {
         spp,
         max_depth: 1,
         aov: Some(aov),
+        denoise: false,
     };
     CpuBackend
         .render_frame(scene, &bvh, &settings, &|_| {})
@@ -740,6 +807,7 @@ fn many_sphere_lights_cost_one_sample_a_vertex_and_add_up() {
             spp,
             max_depth: 1,
             aov: None,
+            denoise: false,
         };
         let frame = CpuBackend
             .render_frame(&scene, &bvh, &settings, &|_| {})

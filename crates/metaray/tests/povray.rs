@@ -59,6 +59,7 @@ fn masks_and_depths_match_povray() {
             spp: 1,
             max_depth: 0,
             aov: Some(aov),
+            denoise: false,
         };
         let ours_mask = match CpuBackend
             .render_frame(&scene, &bvh, &settings(Aov::Mask), &|_| {})
@@ -171,6 +172,7 @@ fn rotated_ellipsoids_match_povray() {
             spp: 1,
             max_depth: 0,
             aov: Some(Aov::Mask),
+            denoise: false,
         };
         let ours = match CpuBackend
             .render_frame(&scene, &bvh, &settings, &|_| {})

@@ -31,6 +31,19 @@ pub const NAMES: [&str; INTEGRATORS.len()] = [whitted::INTEGRATOR.name, path::IN
 pub trait PixelEstimator: Sync {
     /// The radiance of camera sample `s` of pixel `(x, y)`; `rays` counts the rays traced.
     fn radiance(&self, ctx: &ShadeContext, camera: &CameraRays, pixel: (u32, u32), s: u32) -> Vec3;
+
+    /// The same radiance, with the denoiser's guides of that sample
+    /// ([`path::Guides`]); `None` from an integrator that makes none (its frames are not
+    /// denoised).
+    fn radiance_and_guides(
+        &self,
+        _ctx: &ShadeContext,
+        _camera: &CameraRays,
+        _pixel: (u32, u32),
+        _s: u32,
+    ) -> Option<(Vec3, path::Guides)> {
+        None
+    }
 }
 
 /// An integrator's registration: its name, its estimator, and what it renders, from which the
@@ -48,6 +61,8 @@ pub struct IntegratorSpec {
     /// Its balls scatter by the material's type (diffuse, glass, plastic, metal), so a setting
     /// of some types only ([`crate::settings::Spec::materials`]) is refused under the others.
     pub material_types: bool,
+    /// Its estimator makes the denoiser's guides ([`PixelEstimator::radiance_and_guides`]).
+    pub guides: bool,
     /// The CPU's estimator.
     pub estimator: &'static dyn PixelEstimator,
 }

@@ -174,6 +174,7 @@ pub const INTEGRATOR: IntegratorSpec = IntegratorSpec {
     lit_by_environment: true,
     sphere_lights: true,
     material_types: true,
+    guides: true,
     estimator: &PathTracer,
 };
 
@@ -185,6 +186,71 @@ impl PixelEstimator for PathTracer {
         let (ray, mut sampler) = camera.sampled(pixel, s);
         path_radiance(ctx, &ray, camera.inside, &mut sampler)
     }
+
+    fn radiance_and_guides(
+        &self,
+        ctx: &ShadeContext,
+        camera: &CameraRays,
+        pixel: (u32, u32),
+        s: u32,
+    ) -> Option<(Vec3, Guides)> {
+        let (ray, mut sampler) = camera.sampled(pixel, s);
+        Some(path_radiance_and_guides(
+            ctx,
+            &ray,
+            camera.inside,
+            &mut sampler,
+        ))
+    }
+}
+
+/// A denoiser's guides from one camera sample, as OIDN's manual makes them: the albedo and the
+/// normal of the path's first vertex that is not a perfect mirror or refraction (followed
+/// through those, tinted by their colour and by the absorption inside glass). Clear glass
+/// reflects or refracts by Fresnel, so the guides averaged over a pixel's samples are the
+/// Fresnel blend of what its reflection and its refraction find. Where the path leaves the
+/// scene the albedo is the background's radiance (clamped to 1) and the normal zero.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Guides {
+    /// Linear RGB in [0, 1].
+    pub albedo: Vec3,
+    /// World-space unit normal on the side the path arrived from (zero where none).
+    pub normal: Vec3,
+}
+
+/// The guides of a path being traced: the tint of its perfect-specular vertices so far, until
+/// the first other vertex (or the background, or a light) sets them.
+struct GuideTrace {
+    tint: Vec3,
+    found: Option<Guides>,
+}
+
+impl Default for GuideTrace {
+    fn default() -> GuideTrace {
+        GuideTrace {
+            tint: Vec3::ONE,
+            found: None,
+        }
+    }
+}
+
+impl GuideTrace {
+    /// Tints what is found later (a delta lobe's colour, absorption inside glass).
+    fn tint(&mut self, factor: Vec3) {
+        if self.found.is_none() {
+            self.tint *= factor;
+        }
+    }
+
+    /// Sets the guides where none are yet.
+    fn find(&mut self, albedo: Vec3, normal: Vec3) {
+        if self.found.is_none() {
+            self.found = Some(Guides {
+                albedo: self.tint * albedo.clamp(Vec3::ZERO, Vec3::ONE),
+                normal,
+            });
+        }
+    }
 }
 
 /// Radiance along `camera_ray` by path tracing (see the module's text); `rays` counts the rays
@@ -194,6 +260,36 @@ pub fn path_radiance(
     camera_ray: &Ray,
     camera_inside: bool,
     sampler: &mut Sampler,
+) -> Vec3 {
+    traced_path(
+        ctx,
+        camera_ray,
+        camera_inside,
+        sampler,
+        &mut GuideTrace::default(),
+    )
+}
+
+/// [`path_radiance`] and the path's denoising guides. The guides draw no numbers from the
+/// sampler: the radiance is the same as without them, bit for bit.
+pub fn path_radiance_and_guides(
+    ctx: &ShadeContext,
+    camera_ray: &Ray,
+    camera_inside: bool,
+    sampler: &mut Sampler,
+) -> (Vec3, Guides) {
+    let mut guides = GuideTrace::default();
+    let radiance = traced_path(ctx, camera_ray, camera_inside, sampler, &mut guides);
+    (radiance, guides.found.unwrap_or_default())
+}
+
+/// [`path_radiance`], and the path's denoising guides into `guides`.
+fn traced_path(
+    ctx: &ShadeContext,
+    camera_ray: &Ray,
+    camera_inside: bool,
+    sampler: &mut Sampler,
+    guides: &mut GuideTrace,
 ) -> Vec3 {
     let scene = ctx.scene;
     let material = &scene.material;
@@ -219,7 +315,9 @@ pub fn path_radiance(
         };
         if starts_inside && material.kind == MaterialKind::Glass && t.is_finite() {
             // Beer–Lambert along the stretch inside the glass.
-            throughput *= (-material.absorption * t).exp();
+            let absorbed = (-material.absorption * t).exp();
+            throughput *= absorbed;
+            guides.tint(absorbed);
         }
         let (t, on_blob) = match hit {
             None => {
@@ -229,12 +327,15 @@ pub fn path_radiance(
                     }
                     _ => 1.0,
                 };
-                let found = throughput * scene.background.radiance(ray.direction) * weight;
+                let background = scene.background.radiance(ray.direction);
+                guides.find(background, Vec3::ZERO);
+                let found = throughput * background * weight;
                 radiance += clamped(scene, found, bounces);
                 break;
             }
             Some(PathHit::Light(_, k)) => {
                 let light = &scene.sphere_lights[k];
+                guides.find(light.radiance, Vec3::ZERO);
                 let weight = last.pdf.map_or(1.0, |pdf| {
                     let picked = ctx.sphere_light_picks[k];
                     power_heuristic(pdf, sphere_light_pdf(light, last.point) * picked)
@@ -302,6 +403,11 @@ pub fn path_radiance(
                 let Some(sample) = glossy.sample(n, wo, u_lobe, u) else {
                     break;
                 };
+                if glossy.is_delta() {
+                    guides.tint(sample.weight);
+                } else {
+                    guides.find(glossy.guide_albedo(), n);
+                }
                 throughput *= sample.weight;
                 ray = Ray::new(p + n * ctx.epsilon, sample.wi);
                 last = LastBounce {
@@ -324,6 +430,7 @@ pub fn path_radiance(
         }
         let origin = p + n * ctx.epsilon;
         if !bsdf.is_delta() {
+            guides.find(bsdf.guide_albedo(), n);
             let found = throughput * direct_light(ctx, &bsdf, p, n, wo, inside, sampler);
             radiance += clamped(scene, found, bounces + 1);
         }
@@ -337,10 +444,13 @@ pub fn path_radiance(
             let Bsdf::Dielectric { eta, .. } = bsdf else {
                 unreachable!("only dielectrics transmit")
             };
+            // (The guides follow a delta lobe by its weight without radiance's 1/η².)
+            guides.tint(sample.weight * (eta * eta));
             eta_scale *= eta * eta;
             ray = Ray::new(p - n * ctx.epsilon, sample.wi);
             starts_inside = !inside;
         } else {
+            guides.tint(sample.weight);
             ray = Ray::new(origin, sample.wi);
             starts_inside = inside;
         }

@@ -113,6 +113,7 @@ pub const INTEGRATOR: IntegratorSpec = IntegratorSpec {
     lit_by_environment: false,
     sphere_lights: false,
     material_types: false,
+    guides: false,
     estimator: &Whitted,
 };
 

@@ -589,8 +589,13 @@ impl RenderJob {
                 },
             ),
             aov: r.named(name::aov, v.aov.as_ref(), Aov::from_name)?,
+            denoise: v.denoise.unwrap_or(false),
         };
         settings.validate()?;
+        if settings.denoise {
+            // Refused before any frame renders: where OIDN was looked for and how to get it.
+            crate::denoise::check_available()?;
+        }
         let mut build = BuildParams::fast();
         build.max_leaf_size = v.leaf_size.unwrap_or(default::leaf_size);
         if let Some(mib) = v.memory_budget {

@@ -68,6 +68,7 @@ impl Demo {
             spp,
             max_depth,
             aov: None,
+            denoise: false,
         }
     }
 

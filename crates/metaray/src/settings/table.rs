@@ -540,6 +540,16 @@ settings_table! {
         kind: Kind::Count, default: "0",
         integrators: &["path"], otherwise: "seeds the path integrator's samples, and the integrator is {integrator}",
     }
+    /// Denoise the path-traced frame with Intel Open Image Denoise 2 (its `RT` filter, guided
+    /// by albedo and normal buffers made through glass and mirrors, prefiltered): `-o x.png` is
+    /// the denoised frame, and an EXR carries the raw one too (`noisy.R/G/B`). OIDN is loaded
+    /// when a job asks for it, from `$OIDN_DIR/lib` or the system's library path
+    /// (`pip install pyoidn` has it)
+    denoise: bool {
+        section: "render", key: "denoise", flag: "--denoise", keyword: "denoise",
+        kind: Kind::Switch,
+        integrators: &["path"], otherwise: "denoises the path integrator's frames, and the integrator is {integrator}",
+    }
     /// Write an auxiliary buffer instead of the shaded image, from one ray per pixel center:
     /// `mask` (8-bit PNG, 255 on metaballs), `depth` (PFM of float32 distance along the ray, +inf
     /// on a miss; with `-o x.png` a 16-bit PNG to look at), `normal` (PNG of (n + 1)/2); or over

@@ -86,6 +86,17 @@ impl Bsdf {
         }
     }
 
+    /// The colour a denoiser's albedo guide takes here (OIDN's manual): the base's
+    /// reflectance, a conductor's colour, white for a dielectric (which tints by absorption
+    /// inside, taken on the way).
+    pub fn guide_albedo(&self) -> Vec3 {
+        match *self {
+            Bsdf::Diffuse { albedo } | Bsdf::Plastic { albedo, .. } => albedo,
+            Bsdf::Metal { f0, .. } => f0,
+            Bsdf::Dielectric { .. } => Vec3::ONE,
+        }
+    }
+
     /// f(wo, wi)·|n·wi| and the density with which [`Bsdf::sample`] draws `wi` (delta lobes
     /// excluded from both).
     pub fn eval(&self, n: Vec3, wo: Vec3, wi: Vec3) -> (Vec3, f32) {

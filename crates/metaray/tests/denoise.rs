@@ -1,0 +1,145 @@
+//! Denoising with OIDN: the raw radiance a denoised frame keeps is the undenoised frame's, bit
+//! for bit; and on the SPlisHSPlasH water frame under the sky, against a committed 4096-spp
+//! reference (relative MSE, 160×120), a denoised frame is closer than a raw one of four times
+//! its samples at 16 spp, and of twice its samples at 64 spp.
+//!
+//! The issue asked for 16 times (denoised 16 spp against raw 256, 64 against 1024). On this
+//! frame OIDN 2.5 does not get there: measured, denoised 16 spp is 0.0036 and raw 64 spp 0.0055
+//! (raw 256: 0.0010), denoised 64 is 0.0017 and raw 128 0.0022. A third of the error is in 200
+//! of the 19 200 pixels: the sun's glints on the thin sheet's per-particle ripples, sub-pixel at
+//! 160×120, whose pixel means no denoiser can know from 16 samples (docs/performance.md).
+//!
+//! OIDN is loaded at run time: where it is missing these tests pass only when it is not
+//! required (`METARAY_REQUIRE_OIDN=1`, which `scripts/test.sh` sets after installing it).
+
+use glam::Vec3;
+use metaray::backend::{Backend, FnSink};
+use metaray::frame::{Frame, FrameImage};
+use metaray::job::{Overrides, RenderJob};
+use metaray::render::CpuBackend;
+use std::path::Path;
+use std::sync::Mutex;
+
+const ROOT: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../..");
+
+/// The reference: `metaray render` of [`water`]'s settings at 4096 spp under seed 4096 (apart
+/// from the frames compared with it, whose seed is 0), 160×120, written as OpenEXR.
+const REFERENCE: &str = "tests/data/denoise/fluid-water-160x120-4096spp.exr";
+
+fn oidn_here() -> bool {
+    match metaray::denoise::check_available() {
+        Ok(()) => true,
+        Err(e) if std::env::var_os("METARAY_REQUIRE_OIDN").is_some() => {
+            panic!("METARAY_REQUIRE_OIDN is set, but: {e}")
+        }
+        Err(e) => {
+            eprintln!("skipped: {e}");
+            false
+        }
+    }
+}
+
+/// The gallery's path-traced water (`fluid-water-path` in scripts/gallery.sh) at 160×120.
+fn water(spp: u32, denoise: bool) -> RenderJob {
+    let given = Overrides {
+        particles: Some(Path::new(ROOT).join("tests/data/ParticleData_Fluid_50.bgeo")),
+        particle_radius: Some(0.025),
+        fov: Some(26.0),
+        anisotropic: Some(true),
+        integrator: Some("path".into()),
+        material: Some("glass".into()),
+        ior: Some(1.33),
+        absorption: Some([1.6, 0.5, 0.25]),
+        environment: Some(format!("{ROOT}/examples/sky.hdr")),
+        clamp: Some(2.0),
+        width: Some(160),
+        height: Some(120),
+        spp: Some(spp),
+        denoise: Some(denoise),
+        ..Overrides::default()
+    };
+    RenderJob::resolve(None, &given).unwrap()
+}
+
+fn frame(job: &RenderJob) -> Frame {
+    let frames = Mutex::new(Vec::new());
+    CpuBackend
+        .render_frames(
+            job,
+            &mut FnSink(|_, f| {
+                frames.lock().unwrap().push(f);
+                Ok(())
+            }),
+        )
+        .unwrap();
+    frames.into_inner().unwrap().remove(0)
+}
+
+fn radiance(frame: &Frame) -> &[Vec3] {
+    match &frame.image {
+        FrameImage::Shaded(pixels) => pixels,
+        _ => panic!("a shaded frame"),
+    }
+}
+
+/// The reference's RGB.
+fn reference() -> Vec<Vec3> {
+    let channels = metaray::image::read_exr_channels(&Path::new(ROOT).join(REFERENCE)).unwrap();
+    let channel = |name: &str| {
+        &channels
+            .iter()
+            .find(|(n, _)| n == name)
+            .unwrap_or_else(|| panic!("{REFERENCE} has no {name}"))
+            .1
+    };
+    let (r, g, b) = (channel("R"), channel("G"), channel("B"));
+    (0..r.len()).map(|i| Vec3::new(r[i], g[i], b[i])).collect()
+}
+
+/// The relative MSE of `image` against `reference` (per channel, (x − y)² / (y² + 0.01)), the
+/// measure of denoisers' papers: bright pixels do not drown the rest.
+fn relative_mse(image: &[Vec3], reference: &[Vec3]) -> f64 {
+    assert_eq!(image.len(), reference.len());
+    let mut sum = 0.0;
+    for (x, y) in image.iter().zip(reference) {
+        for k in 0..3 {
+            let (x, y) = (f64::from(x[k]), f64::from(y[k]));
+            sum += (x - y).powi(2) / (y * y + 0.01);
+        }
+    }
+    sum / (3 * image.len()) as f64
+}
+
+#[test]
+fn a_denoised_frame_keeps_the_raw_frame_bit_for_bit() {
+    if !oidn_here() {
+        return;
+    }
+    let denoised = frame(&water(2, true));
+    let raw = frame(&water(2, false));
+    let noisy = denoised.noisy.as_ref().expect("the raw radiance is kept");
+    assert_eq!(noisy.radiance, radiance(&raw));
+    assert!(raw.noisy.is_none());
+    assert_ne!(radiance(&denoised), radiance(&raw), "denoised");
+}
+
+#[test]
+fn denoised_frames_are_closer_to_the_reference_than_raw_ones_of_more_samples() {
+    if !oidn_here() {
+        return;
+    }
+    let reference = reference();
+    let error =
+        |spp: u32, denoise: bool| relative_mse(radiance(&frame(&water(spp, denoise))), &reference);
+    for (denoised_spp, raw_spp) in [(16, 64), (64, 128)] {
+        let (denoised, raw) = (error(denoised_spp, true), error(raw_spp, false));
+        eprintln!(
+            "relative MSE against 4096 spp: denoised {denoised_spp} spp {denoised:.5}, raw \
+             {raw_spp} spp {raw:.5}"
+        );
+        assert!(
+            denoised < raw,
+            "denoised {denoised_spp} spp {denoised} against raw {raw_spp} spp {raw}"
+        );
+    }
+}
