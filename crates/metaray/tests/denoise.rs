@@ -13,12 +13,10 @@
 //! required (`METARAY_REQUIRE_OIDN=1`, which `scripts/test.sh` sets after installing it).
 
 use glam::Vec3;
-use metaray::backend::{Backend, FnSink};
 use metaray::frame::{Frame, FrameImage};
 use metaray::job::{Overrides, RenderJob};
-use metaray::render::CpuBackend;
+use metaray::testing::first_frame;
 use std::path::Path;
-use std::sync::Mutex;
 
 const ROOT: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../..");
 
@@ -61,20 +59,6 @@ fn water(spp: u32, denoise: bool) -> RenderJob {
     RenderJob::resolve(None, &given).unwrap()
 }
 
-fn frame(job: &RenderJob) -> Frame {
-    let frames = Mutex::new(Vec::new());
-    CpuBackend
-        .render_frames(
-            job,
-            &mut FnSink(|_, f| {
-                frames.lock().unwrap().push(f);
-                Ok(())
-            }),
-        )
-        .unwrap();
-    frames.into_inner().unwrap().remove(0)
-}
-
 fn radiance(frame: &Frame) -> &[Vec3] {
     match &frame.image {
         FrameImage::Shaded(pixels) => pixels,
@@ -115,8 +99,8 @@ fn a_denoised_frame_keeps_the_raw_frame_bit_for_bit() {
     if !oidn_here() {
         return;
     }
-    let denoised = frame(&water(2, true));
-    let raw = frame(&water(2, false));
+    let denoised = first_frame(&water(2, true));
+    let raw = first_frame(&water(2, false));
     let noisy = denoised.noisy.as_ref().expect("the raw radiance is kept");
     assert_eq!(noisy.radiance, radiance(&raw));
     assert!(raw.noisy.is_none());
@@ -129,8 +113,9 @@ fn denoised_frames_are_closer_to_the_reference_than_raw_ones_of_more_samples() {
         return;
     }
     let reference = reference();
-    let error =
-        |spp: u32, denoise: bool| relative_mse(radiance(&frame(&water(spp, denoise))), &reference);
+    let error = |spp: u32, denoise: bool| {
+        relative_mse(radiance(&first_frame(&water(spp, denoise))), &reference)
+    };
     for (denoised_spp, raw_spp) in [(16, 64), (64, 128)] {
         let (denoised, raw) = (error(denoised_spp, true), error(raw_spp, false));
         eprintln!(

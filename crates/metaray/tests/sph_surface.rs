@@ -4,13 +4,11 @@
 //! camera and reconstruction parameters these tests repeat).
 
 use glam::Vec3;
-use metaray::backend::{Backend, FnSink};
 use metaray::frame::{Frame, FrameImage};
 use metaray::job::{Overrides, RenderJob};
 use metaray::kernel::Kernel;
-use metaray::render::CpuBackend;
+use metaray::testing::first_frame;
 use std::path::Path;
-use std::sync::Mutex;
 
 const DATA: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../tests/data");
 
@@ -32,20 +30,6 @@ fn mask_job(file: &Path, weights: &str) -> RenderJob {
         ..Overrides::default()
     };
     RenderJob::resolve(None, &given).unwrap()
-}
-
-fn first_frame(job: &RenderJob) -> Frame {
-    let frames = Mutex::new(Vec::new());
-    CpuBackend
-        .render_frames(
-            job,
-            &mut FnSink(|_, f| {
-                frames.lock().unwrap().push(f);
-                Ok(())
-            }),
-        )
-        .unwrap();
-    frames.into_inner().unwrap().remove(0)
 }
 
 fn mask_of(frame: &Frame) -> Vec<bool> {
