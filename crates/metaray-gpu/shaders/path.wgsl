@@ -9,6 +9,28 @@
 
 var<private> rng_state: u32;
 
+// The denoiser's guides of the sample being traced (`output_mode` 2): the twin of `GuideTrace`
+// in integrator/path.rs. The tint of the perfect-specular vertices so far, until the first other
+// vertex (or the background, or a light) sets the albedo and the normal.
+var<private> guide_tint: vec3<f32>;
+var<private> guide_found: bool;
+var<private> guide_albedo: vec3<f32>;
+var<private> guide_normal: vec3<f32>;
+
+fn guide_tint_by(factor: vec3<f32>) {
+    if !guide_found {
+        guide_tint *= factor;
+    }
+}
+
+fn guide_find(albedo: vec3<f32>, normal: vec3<f32>) {
+    if !guide_found {
+        guide_found = true;
+        guide_albedo = guide_tint * clamp(albedo, vec3<f32>(0.0), vec3<f32>(1.0));
+        guide_normal = normal;
+    }
+}
+
 fn rng_next() -> f32 {
     rng_state = rng_state * 747796405u + 2891336453u;
     let word = ((rng_state >> ((rng_state >> 28u) + 4u)) ^ rng_state) * 277803737u;
@@ -20,6 +42,9 @@ const MATERIAL_DIFFUSE: u32 = 0u;
 const MATERIAL_GLASS: u32 = 1u;
 const MATERIAL_PLASTIC: u32 = 2u;
 const MATERIAL_METAL: u32 = 3u;
+
+// `FrameParams::output_mode` of a shaded frame followed by its denoising guides.
+const OUTPUT_SHADED_AND_GUIDES: u32 = 2u;
 
 // Russian roulette (integrator/path.rs): after ROULETTE_AFTER bounces, kept with a probability of at least
 // ROULETTE_FLOOR.
@@ -187,6 +212,10 @@ fn path_radiance(camera: Ray, camera_inside: bool) -> vec3<f32> {
     var next_ray = camera;
     var next_inside = camera_inside;
     var alive = true;
+    guide_tint = vec3<f32>(1.0);
+    guide_found = false;
+    guide_albedo = vec3<f32>(0.0);
+    guide_normal = vec3<f32>(0.0);
     loop {
         loop_iterations += 1u;
         if lighting {
@@ -275,14 +304,22 @@ fn path_radiance(camera: Ray, camera_inside: bool) -> vec3<f32> {
                 kind = 2u;
             }
             if starts_inside && params.path_material == MATERIAL_GLASS && t < T_INFINITY {
-                throughput *= exp(-params.absorption * t);
+                let absorbed = exp(-params.absorption * t);
+                throughput *= absorbed;
+                guide_tint_by(absorbed);
             }
             if kind == 0u {
+                if params.background_kind == BACKGROUND_MAP {
+                    guide_find(environment_radiance(ray.direction), vec3<f32>(0.0));
+                } else {
+                    guide_find(background_radiance(ray.direction), vec3<f32>(0.0));
+                }
                 radiance += clamped(throughput * escape_radiance(ray.direction, last_pdf), bounces);
                 break;
             }
             if kind == 3u {
                 let i = u32(sphere.y);
+                guide_find(lights[i].intensity, vec3<f32>(0.0));
                 var weight = 1.0;
                 if last_pdf > 0.0 {
                     weight = power_heuristic(last_pdf, sphere_light_pdf(i, last_point) * lights[i].pick);
@@ -310,6 +347,11 @@ fn path_radiance(camera: Ray, camera_inside: bool) -> vec3<f32> {
                     let s = bsdf_sample(bsdf, n, wo, u_lobe, u0, u1);
                     if !s.found {
                         break;
+                    }
+                    if bsdf_is_delta(bsdf) {
+                        guide_tint_by(s.weight);
+                    } else {
+                        guide_find(bsdf.color, n);
                     }
                     throughput *= s.weight;
                     ray = make_ray(p + n * epsilon, s.wi);
@@ -340,6 +382,8 @@ fn path_radiance(camera: Ray, camera_inside: bool) -> vec3<f32> {
                 break;
             }
             if !bsdf_is_delta(bsdf) {
+                // (The albedo of every material is its `color`: white for a dielectric.)
+                guide_find(bsdf.color, n);
                 vertex = Vertex(p, n, wo, vertex_inside, throughput, bsdf, bounces + 1u);
                 lighting = params.light_count > 0u || params.background_kind == BACKGROUND_MAP;
                 light = 0u;
@@ -353,10 +397,13 @@ fn path_radiance(camera: Ray, camera_inside: bool) -> vec3<f32> {
             } else {
                 throughput *= s.weight;
                 if s.transmitted {
+                    // (The guides follow a delta lobe by its weight without radiance's 1/η².)
+                    guide_tint_by(s.weight * (bsdf.eta * bsdf.eta));
                     eta_scale *= bsdf.eta * bsdf.eta;
                     next_ray = make_ray(p - n * epsilon, s.wi);
                     next_inside = !vertex_inside;
                 } else {
+                    guide_tint_by(s.weight);
                     next_ray = make_ray(p + n * epsilon, s.wi);
                     next_inside = vertex_inside;
                 }
@@ -394,6 +441,8 @@ fn path_pixels(@builtin(global_invocation_id) id: vec3<u32>) {
     let camera_inside = tree.camera_inside != 0u;
     rays_traced = 0u;
     var sum = vec3<f32>(0.0);
+    var albedo_sum = vec3<f32>(0.0);
+    var normal_sum = vec3<f32>(0.0);
     let last = min(params.sample_first + params.sample_count, params.spp);
     for (var s = params.sample_first; s < last; s += 1u) {
         loop_iterations += 1u;
@@ -419,12 +468,26 @@ fn path_pixels(@builtin(global_invocation_id) id: vec3<u32>) {
             ray = make_ray(origin, focus - origin);
         }
         sum += path_radiance(ray, camera_inside);
+        albedo_sum += guide_albedo;
+        normal_sum += guide_normal;
     }
     var prior = vec4<f32>(0.0);
     if params.sample_first > 0u {
         prior = output[pixel];
     }
     output[pixel] = prior + vec4<f32>(sum, f32(rays_traced));
+    if params.output_mode == OUTPUT_SHADED_AND_GUIDES {
+        // The guides' sums follow the image: albedo, then normal, one image each.
+        let pixels = params.width * params.height;
+        var prior_albedo = vec4<f32>(0.0);
+        var prior_normal = vec4<f32>(0.0);
+        if params.sample_first > 0u {
+            prior_albedo = output[pixels + pixel];
+            prior_normal = output[2u * pixels + pixel];
+        }
+        output[pixels + pixel] = prior_albedo + vec4<f32>(albedo_sum, 0.0);
+        output[2u * pixels + pixel] = prior_normal + vec4<f32>(normal_sum, 0.0);
+    }
     report_loop_iterations();
 }
 

@@ -5,7 +5,7 @@ use crate::animate::map_and_wait;
 use crate::build::DeviceTree;
 use crate::context::GpuContext;
 use crate::context::{STORAGE_BUFFER, TREE_STATE_BYTES};
-use crate::layout::{gpu_lights, FrameParams, TreeState};
+use crate::layout::{gpu_lights, FrameParams, TreeState, OUTPUT_SHADED_AND_GUIDES};
 use bytemuck::Zeroable;
 use glam::Vec3;
 use metaray::bvh::Bvh;
@@ -298,7 +298,13 @@ impl FrameBuffers {
         }
         let lights = gpu_lights(scene);
         let lights: &[u8] = bytemuck::cast_slice(&lights);
-        let output_bytes = settings.width as u64 * settings.height as u64 * 16;
+        // A denoised frame's guides follow its image in the output (two more images).
+        let images = if crate::layout::output_mode(settings) == OUTPUT_SHADED_AND_GUIDES {
+            3
+        } else {
+            1
+        };
+        let output_bytes = settings.width as u64 * settings.height as u64 * 16 * images;
         check_binding(ctx, "image", output_bytes)?;
         let mut replaced = self.bind_group.is_none();
         // A binding cannot be empty: spheres bind one unused map.
@@ -508,7 +514,23 @@ impl FrameBuffers {
                 ),
             });
         }
-        Ok(frame_from_pixels(&self.settings, &pixels))
+        let n = self.settings.width as usize * self.settings.height as usize;
+        let mut frame = frame_from_pixels(&self.settings, &pixels[..n]);
+        if pixels.len() >= 3 * n
+            && crate::layout::output_mode(&self.settings) == OUTPUT_SHADED_AND_GUIDES
+        {
+            // The guides' sums over the samples, as the CPU's means; then OIDN on the CPU.
+            let mean = |image: &[[f32; 4]]| -> Vec<Vec3> {
+                let spp = self.settings.spp as f32;
+                image
+                    .iter()
+                    .map(|p| Vec3::new(p[0], p[1], p[2]) / spp)
+                    .collect()
+            };
+            let (albedo, normal) = (mean(&pixels[n..2 * n]), mean(&pixels[2 * n..3 * n]));
+            metaray::denoise::denoise_frame(&mut frame, albedo, normal)?;
+        }
+        Ok(frame)
     }
 }
 

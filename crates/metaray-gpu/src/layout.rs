@@ -79,7 +79,8 @@ pub struct FrameParams {
     pub relative_tolerance: f32,
     /// Bounces.
     pub max_depth: u32,
-    /// 0: shaded, 1: first hit (AOVs).
+    /// 0: shaded, 1: first hit (AOVs), 2 ([`OUTPUT_SHADED_AND_GUIDES`]): shaded, followed
+    /// in the output by the sums of the denoiser's guides (albedo, then normal: an image each).
     pub output_mode: u32,
     /// 1 when every ball carries an ellipsoid map in the shapes buffer, 0 for spheres (set by
     /// the upload, from the tree it binds).
@@ -292,7 +293,7 @@ impl FrameParams {
             epsilon_fraction: metaray::integrator::EPSILON_FRACTION,
             relative_tolerance: metaray::trace::RELATIVE_TOLERANCE,
             max_depth: settings.max_depth,
-            output_mode: settings.aov.is_some() as u32,
+            output_mode: output_mode(settings),
             ellipsoids: 0,
             band_first_row: 0,
             specular: material.specular,
@@ -346,4 +347,18 @@ pub fn gpu_lights(scene: &Scene) -> Vec<GpuLight> {
         lights.push(GpuLight::zeroed());
     }
     lights
+}
+
+/// [`FrameParams::output_mode`] of a shaded frame followed by its denoising guides (the path
+/// shader's `OUTPUT_SHADED_AND_GUIDES`).
+pub const OUTPUT_SHADED_AND_GUIDES: u32 = 2;
+
+/// What a frame's dispatches write: shaded pixels, first hits (an AOV), or shaded pixels and
+/// the denoiser's guides.
+pub fn output_mode(settings: &RenderSettings) -> u32 {
+    match (settings.aov, settings.denoise) {
+        (Some(_), _) => 1,
+        (None, true) => OUTPUT_SHADED_AND_GUIDES,
+        (None, false) => 0,
+    }
 }

@@ -214,7 +214,8 @@ impl GpuBackend {
     /// What the WGSL tracer cannot render yet is refused as a device failure, so that
     /// `--backend auto` traces it on the CPU: an integrator without a twin, an environment map
     /// under a twin that does not shade one ([`integrators::DeviceIntegrator`]), the ao and
-    /// albedo buffers, denoised frames (whose guides the WGSL path tracer does not make yet).
+    /// albedo buffers. A frame to denoise is refused as the CPU refuses it (an integrator
+    /// without guides, OIDN missing), before anything is uploaded.
     fn check_integrator(&self, scene: &Scene, settings: &RenderSettings) -> Result<()> {
         use metaray::frame::Aov;
         let map = matches!(scene.background, metaray::scene::Background::Map(_));
@@ -228,9 +229,10 @@ impl GpuBackend {
             )
         } else if matches!(settings.aov, Some(Aov::Ao | Aov::Albedo)) {
             "the ao and albedo buffers are rendered".to_string()
-        } else if settings.denoise && settings.aov.is_none() {
-            "denoised frames (their albedo and normal guides) are rendered".to_string()
         } else {
+            if settings.denoise {
+                metaray::render::check_denoisable(scene, settings)?;
+            }
             return Ok(());
         };
         Err(metaray::Error::Device {

@@ -221,6 +221,10 @@ fn shared_constants_match_wgsl() {
         ("BACKGROUND_SKY", BACKGROUND_SKY as f64),
         ("BACKGROUND_CONSTANT", BACKGROUND_CONSTANT as f64),
         ("BACKGROUND_MAP", BACKGROUND_MAP as f64),
+        (
+            "OUTPUT_SHADED_AND_GUIDES",
+            metaray_gpu::layout::OUTPUT_SHADED_AND_GUIDES as f64,
+        ),
     ];
     for (name, value) in expected {
         assert_eq!(path.get(name), Some(&value), "{name} in the path shader");

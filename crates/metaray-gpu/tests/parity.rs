@@ -500,6 +500,30 @@ struct PathCase {
 /// tiles' own sampling noise: returns the means' relative difference and the worst tile in
 /// noise units.
 fn path_parity(gpu: &GpuBackend, case: PathCase) -> (f32, f32) {
+    let scene = path_scene(case);
+    let bvh = scene.build_bvh(&BuildParams::fast()).unwrap();
+    let pixels = |frame: Frame| match frame.image {
+        FrameImage::Shaded(p) => p,
+        _ => panic!("a shaded frame"),
+    };
+    let cpu = pixels(render(
+        &CpuBackend,
+        &scene,
+        &bvh,
+        settings(None, case.spp, 8),
+    ));
+    let device = pixels(render_gpu(gpu, &scene, &bvh, settings(None, case.spp, 8)));
+    let (a, b, off, worst) = compare_in_noise(&cpu, &device);
+    println!(
+        "path {case:?}: image means {a} (CPU) and {b} (GPU), {:.2} % apart; worst tile {worst:.2} noise units; {} loop iterations per invocation at most",
+        off * 100.0,
+        gpu.max_loop_iterations()
+    );
+    (off, worst)
+}
+
+/// The scene of a path-traced parity case.
+fn path_scene(case: PathCase) -> Scene {
     use metaray::scene::{Background, SphereLight};
     let mut rng = SplitMix64(21);
     let balls = random_balls(&mut rng, 12, 6.0, 1.5, 2.5, 0.0);
@@ -578,20 +602,14 @@ fn path_parity(gpu: &GpuBackend, case: PathCase) -> (f32, f32) {
         ground.mirror = 0.2;
         ground.mirror_roughness = if case.extras { 0.4 } else { 0.0 };
     }
-    let bvh = scene.build_bvh(&BuildParams::fast()).unwrap();
-    let pixels = |frame: Frame| match frame.image {
-        FrameImage::Shaded(p) => p,
-        _ => panic!("a shaded frame"),
-    };
-    let cpu = pixels(render(
-        &CpuBackend,
-        &scene,
-        &bvh,
-        settings(None, case.spp, 8),
-    ));
-    let device = pixels(render_gpu(gpu, &scene, &bvh, settings(None, case.spp, 8)));
+    scene
+}
+
+/// Two images of one estimator from different samples: their means, the means' relative
+/// difference, and the worst 12×12 tile's difference in units of the tiles' own sampling noise.
+fn compare_in_noise(cpu: &[Vec3], device: &[Vec3]) -> (Vec3, Vec3, f32, f32) {
     let mean = |p: &[Vec3]| p.iter().copied().sum::<Vec3>() / p.len() as f32;
-    let (a, b) = (mean(&cpu), mean(&device));
+    let (a, b) = (mean(cpu), mean(device));
     let off = ((a - b) / a).abs().max_element();
     // Tiles: their difference against the spread of the pixels inside them (the noise of a
     // tile's mean is the pixels' standard deviation over √n, twice over for two images).
@@ -608,7 +626,7 @@ fn path_parity(gpu: &GpuBackend, case: PathCase) -> (f32, f32) {
                 members.iter().map(|&k| luminance(image[k])).sum::<f32>() / members.len() as f32
             };
             let spread = {
-                let m = tile_mean(&cpu);
+                let m = tile_mean(cpu);
                 let var = members
                     .iter()
                     .map(|&k| (luminance(cpu[k]) - m).powi(2))
@@ -617,17 +635,12 @@ fn path_parity(gpu: &GpuBackend, case: PathCase) -> (f32, f32) {
                 var.sqrt()
             };
             let noise = (2.0f32).sqrt() * spread / (members.len() as f32).sqrt()
-                + 0.01 * tile_mean(&cpu)
+                + 0.01 * tile_mean(cpu)
                 + 1e-4;
-            worst = worst.max((tile_mean(&cpu) - tile_mean(&device)).abs() / noise);
+            worst = worst.max((tile_mean(cpu) - tile_mean(device)).abs() / noise);
         }
     }
-    println!(
-        "path {case:?}: image means {a} (CPU) and {b} (GPU), {:.2} % apart; worst tile {worst:.2} noise units; {} loop iterations per invocation at most",
-        off * 100.0,
-        gpu.max_loop_iterations()
-    );
-    (off, worst)
+    (a, b, off, worst)
 }
 
 /// The bars every path-traced parity scene must pass: the means within 2 %, no tile more than
@@ -718,6 +731,62 @@ fn backends_agree_in_mean_through_rough_glass() {
         }
     }
     assert_path_parity(gpu, &cases);
+}
+
+/// The denoiser's guides on both backends, through smooth and rough glass under a map with a
+/// sun and under a sphere light: the albedo and normal a denoised frame keeps agree in mean and
+/// per tile within their noise (the GPU then denoises on OIDN's CPU device, as the CPU does).
+#[test]
+fn backends_agree_on_the_denoisers_guides() {
+    use metaray::scene::MaterialKind;
+    let Some(gpu) = gpu() else { return };
+    if let Err(e) = metaray::denoise::check_available() {
+        assert!(
+            std::env::var_os("METARAY_REQUIRE_OIDN").is_none(),
+            "METARAY_REQUIRE_OIDN is set, but: {e}"
+        );
+        eprintln!("skipped: {e}");
+        return;
+    }
+    let mut failures = Vec::new();
+    for (roughness, lighting) in [
+        (0.0, PathLighting::MapWithSun),
+        (0.3, PathLighting::SphereLight),
+    ] {
+        let case = PathCase {
+            kind: MaterialKind::Glass,
+            roughness,
+            extras: false,
+            lighting,
+            spp: 32,
+        };
+        let scene = path_scene(case);
+        let bvh = scene.build_bvh(&BuildParams::fast()).unwrap();
+        let denoised = RenderSettings {
+            denoise: true,
+            ..settings(None, case.spp, 8)
+        };
+        let cpu = render(&CpuBackend, &scene, &bvh, denoised);
+        let device = render_gpu(gpu, &scene, &bvh, denoised);
+        let (cpu, device) = (cpu.noisy.unwrap(), device.noisy.unwrap());
+        // Normals shifted into [0, 2], so that the means' relative difference has no zero below.
+        let shifted = |n: &[Vec3]| n.iter().map(|v| *v + Vec3::ONE).collect::<Vec<_>>();
+        for (name, a, b) in [
+            ("albedo", cpu.albedo.clone(), device.albedo.clone()),
+            ("normal", shifted(&cpu.normal), shifted(&device.normal)),
+        ] {
+            let (ma, mb, off, worst) = compare_in_noise(&a, &b);
+            println!(
+                "guides {name}, glass of roughness {roughness} under {lighting:?}: means {ma} (CPU) \
+                 and {mb} (GPU), {:.2} % apart; worst tile {worst:.2} noise units",
+                off * 100.0
+            );
+            if off >= 0.02 || worst >= 4.0 {
+                failures.push(format!("{name} {roughness} {lighting:?}: {off} {worst}"));
+            }
+        }
+    }
+    assert!(failures.is_empty(), "{failures:#?}");
 }
 
 /// A sphere light too small or too far for its density's square in f32 gives the GPU no NaN

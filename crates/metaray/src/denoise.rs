@@ -61,9 +61,9 @@ pub fn denoise(
         .collect())
 }
 
-/// Replaces a shaded frame's radiance by its denoised self, keeping the raw radiance in
-/// [`Frame::noisy`].
-pub fn denoise_frame(frame: &mut Frame, albedo: &[Vec3], normal: &[Vec3]) -> Result<()> {
+/// Replaces a shaded frame's radiance by its denoised self, keeping the raw radiance and the
+/// guides in [`Frame::noisy`].
+pub fn denoise_frame(frame: &mut Frame, albedo: Vec<Vec3>, normal: Vec<Vec3>) -> Result<()> {
     let FrameImage::Shaded(radiance) = &mut frame.image else {
         return Err(Error::Denoiser {
             reason: "only a shaded frame is denoised, not an AOV".into(),
@@ -71,10 +71,12 @@ pub fn denoise_frame(frame: &mut Frame, albedo: &[Vec3], normal: &[Vec3]) -> Res
         });
     };
     let start = Instant::now();
-    let denoised = denoise(frame.width, frame.height, radiance, albedo, normal)?;
+    let denoised = denoise(frame.width, frame.height, radiance, &albedo, &normal)?;
     let raw = std::mem::replace(radiance, denoised);
     frame.noisy = Some(Noisy {
         radiance: raw,
+        albedo,
+        normal,
         denoise_ms: start.elapsed().as_secs_f64() * 1e3,
     });
     Ok(())

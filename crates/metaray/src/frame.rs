@@ -150,6 +150,10 @@ pub struct Frame {
 pub struct Noisy {
     /// The radiance before denoising (linear RGB).
     pub radiance: Vec<Vec3>,
+    /// The denoiser's albedo guide (means over the pixel's samples).
+    pub albedo: Vec<Vec3>,
+    /// The denoiser's normal guide (means over the pixel's samples).
+    pub normal: Vec<Vec3>,
     /// Milliseconds in the denoiser (its prefilters included).
     pub denoise_ms: f64,
 }

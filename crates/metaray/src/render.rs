@@ -163,7 +163,7 @@ pub fn render_on_cpu(
         noisy: None,
     };
     if let Some((albedo, normal)) = guides {
-        crate::denoise::denoise_frame(&mut frame, &albedo, &normal)?;
+        crate::denoise::denoise_frame(&mut frame, albedo, normal)?;
     }
     Ok(frame)
 }
