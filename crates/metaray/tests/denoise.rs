@@ -21,8 +21,16 @@ use std::path::Path;
 const ROOT: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../..");
 
 /// The reference: `metaray render` of [`water`]'s settings at 4096 spp under seed 4096 (apart
-/// from the frames compared with it, whose seed is 0), 160×120, written as OpenEXR.
-const REFERENCE: &str = "tests/data/denoise/fluid-water-160x120-4096spp.exr";
+/// from the frames compared with it, whose seed is 0), 160×120, written as OpenEXR (12 minutes
+/// on 2 cores):
+///
+/// ```text
+/// metaray render --particles tests/data/ParticleData_Fluid_50.bgeo --particle-radius 0.025 \
+///   --fov 26 --anisotropic --integrator path --material glass --ior 1.33 \
+///   --absorption 1.6,0.5,0.25 --environment examples/sky.hdr --clamp 2 --spp 4096 --seed 4096 \
+///   --width 160 --height 120 -o crates/metaray/tests/denoise/fluid-water-160x120-4096spp.exr
+/// ```
+const REFERENCE: &str = "crates/metaray/tests/denoise/fluid-water-160x120-4096spp.exr";
 
 fn oidn_here() -> bool {
     match metaray::denoise::check_available() {
