@@ -85,4 +85,12 @@ fn a_denoised_exr_carries_the_raw_frame_beside_the_denoised_one() {
     }
     let channel = |name: &str| &channels.iter().find(|(n, _)| n == name).unwrap().1;
     assert_ne!(channel("R"), channel("noisy.R"), "the colour is denoised");
+    // The denoiser's guides are there too: albedos in [0, 1], and the floor's upward normal.
+    assert!(channel("guide.albedo.G")
+        .iter()
+        .all(|a| (0.0..=1.0).contains(a)));
+    assert!(
+        channel("guide.normal.Y").iter().any(|&y| y > 0.5),
+        "the floor's normal"
+    );
 }

@@ -333,13 +333,16 @@ pub struct ExrLayers<'a> {
     pub ao: &'a [f32],
     /// The first hits' albedo (linear RGB).
     pub albedo: &'a [Vec3],
-    /// A denoised frame's raw radiance (`color` is then the denoised one), as `noisy.R/G/B`.
-    pub noisy: Option<&'a [Vec3]>,
+    /// A denoised frame's raw radiance (`color` is then the denoised one), as `noisy.R/G/B`,
+    /// and the denoiser's guides it was denoised with, as `guide.albedo.R/G/B` and
+    /// `guide.normal.X/Y/Z` (for denoising again in a compositor).
+    pub noisy: Option<&'a crate::frame::Noisy>,
 }
 
 /// Writes linear float RGBA (A = 1) with a `Z` depth channel, `N.X`, `N.Y`, `N.Z` normal
 /// channels, an `AO` channel, `albedo.R/G/B` and, for a denoised frame, its raw radiance as
-/// `noisy.R/G/B`, as one OpenEXR file (zip-compressed), through a temporary file.
+/// `noisy.R/G/B` and its guides as `guide.albedo.R/G/B` and `guide.normal.X/Y/Z`, as one
+/// OpenEXR file (zip-compressed), through a temporary file.
 pub fn write_exr(path: &Path, layers: &ExrLayers) -> crate::error::Result<()> {
     use exr::prelude::*;
     let n = layers.width as usize * layers.height as usize;
@@ -348,7 +351,9 @@ pub fn write_exr(path: &Path, layers: &ExrLayers) -> crate::error::Result<()> {
         || layers.normal.len() != n
         || layers.ao.len() != n
         || layers.albedo.len() != n
-        || layers.noisy.is_some_and(|noisy| noisy.len() != n)
+        || layers.noisy.is_some_and(|noisy| {
+            noisy.radiance.len() != n || noisy.albedo.len() != n || noisy.normal.len() != n
+        })
     {
         return Err(crate::error::Error::Image {
             path: path.to_path_buf(),
@@ -372,8 +377,20 @@ pub fn write_exr(path: &Path, layers: &ExrLayers) -> crate::error::Result<()> {
         channel("albedo.B", component(layers.albedo, 2)),
     ];
     if let Some(noisy) = layers.noisy {
-        for (k, name) in ["noisy.R", "noisy.G", "noisy.B"].into_iter().enumerate() {
-            list.push(channel(name, component(noisy, k)));
+        for (image, names) in [
+            (&noisy.radiance, ["noisy.R", "noisy.G", "noisy.B"]),
+            (
+                &noisy.albedo,
+                ["guide.albedo.R", "guide.albedo.G", "guide.albedo.B"],
+            ),
+            (
+                &noisy.normal,
+                ["guide.normal.X", "guide.normal.Y", "guide.normal.Z"],
+            ),
+        ] {
+            for (k, name) in names.into_iter().enumerate() {
+                list.push(channel(name, component(image, k)));
+            }
         }
     }
     let channels = AnyChannels::sort(SmallVec::from_vec(list));
@@ -460,7 +477,7 @@ pub fn write_frame(path: &Path, frame: &Frame) -> Result<()> {
                 normal,
                 ao,
                 albedo,
-                noisy: frame.noisy.as_ref().map(|n| n.radiance.as_slice()),
+                noisy: frame.noisy.as_ref(),
             },
         );
     }

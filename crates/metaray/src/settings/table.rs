@@ -542,7 +542,8 @@ settings_table! {
     }
     /// Denoise the path-traced frame with Intel Open Image Denoise 2 (its `RT` filter, guided
     /// by albedo and normal buffers made through glass and mirrors, prefiltered): `-o x.png` is
-    /// the denoised frame, and an EXR carries the raw one too (`noisy.R/G/B`). OIDN is loaded
+    /// the denoised frame, and an EXR carries the raw one too (`noisy.R/G/B`, with the guides as
+    /// `guide.albedo.R/G/B` and `guide.normal.X/Y/Z`). OIDN is loaded
     /// when a job asks for it, from `$OIDN_DIR/lib` or the system's library path
     /// (`pip install pyoidn` has it)
     denoise: bool {
