@@ -3,11 +3,13 @@
 //! them; the frame loop runs with the GIL released, on the backend `backend` names. The Python
 //! half (`python/metaray/__init__.py`) turns array-likes into contiguous float32 arrays.
 
+mod arrays;
+
+use arrays::{balls_from_arrays, shapes_from_arrays};
 use glam::Vec3;
 use metaray::backend::{FnSink, FrameSink};
 use metaray::frame::{Frame, FrameImage};
 use metaray::job::RenderJob;
-use metaray::model::{Ball, BallSet, Ellipsoid};
 use metaray::settings::{self, Settings, Value};
 use metaray::Error;
 use metaray_gpu::{BackendChoice, OpenedBackend};
@@ -252,136 +254,6 @@ fn frame_to_numpy<'py>(py: Python<'py>, frame: Frame) -> PyResult<Bound<'py, PyA
         }
         FrameImage::Ao(ao) => PyArray1::from_vec(py, ao).reshape([h, w])?.into_any(),
     })
-}
-
-/// Balls from the arrays: `positions` (N, 3), `radii` (N,) support radii, optional `strength`
-/// (N,) and `colors` (N, 3) linear RGB.
-fn balls_from_arrays(
-    positions: PyReadonlyArray2<'_, f32>,
-    radii: PyReadonlyArray1<'_, f32>,
-    strength: Option<PyReadonlyArray1<'_, f32>>,
-    colors: Option<PyReadonlyArray2<'_, f32>>,
-) -> PyResult<Vec<Ball>> {
-    let shape = positions.shape();
-    if shape[1] != 3 {
-        return Err(bad(format!(
-            "positions: expected shape (N, 3), got ({}, {})",
-            shape[0], shape[1]
-        )));
-    }
-    let n = shape[0];
-    let check_len = |name: &str, len: usize| {
-        if len == n {
-            Ok(())
-        } else {
-            Err(bad(format!(
-                "{name}: {len} values for {n} positions (expected one per position)"
-            )))
-        }
-    };
-    check_len("radii", radii.len())?;
-    let p = positions.as_array();
-    let r = radii.as_array();
-    let s = strength.as_ref().map(|s| s.as_array());
-    if let Some(s) = &s {
-        check_len("strength", s.len())?;
-    }
-    let c = colors.as_ref().map(|c| c.as_array());
-    if let Some(c) = &c {
-        if c.shape() != [n, 3] {
-            return Err(bad(format!(
-                "colors: expected shape ({n}, 3), got {:?}",
-                c.shape()
-            )));
-        }
-    }
-    let balls: Vec<Ball> = (0..n)
-        .map(|i| {
-            let ball = Ball::new(
-                Vec3::new(p[[i, 0]], p[[i, 1]], p[[i, 2]]),
-                r[i],
-                s.as_ref().map_or(1.0, |s| s[i]),
-            );
-            match &c {
-                Some(c) => ball.with_color([c[[i, 0]], c[[i, 1]], c[[i, 2]]]),
-                None => ball,
-            }
-        })
-        .collect();
-    for (i, ball) in balls.iter().enumerate() {
-        ball.validate(i).map_err(|e| match e {
-            Error::InvalidBall { index, reason } => bad(format!("ball {index}: {reason}")),
-            other => to_py_err(other),
-        })?;
-    }
-    Ok(balls)
-}
-
-/// The balls' ellipsoids from `scales` (N, 3), the semi-axes in radii, and `rotations` (N, 4),
-/// unit quaternions w, x, y, z (normalised) turning each ball's frame into the world: the meaning
-/// of a particle file's `sx, sy, sz` and `qw, qx, qy, qz`. Neither: spheres.
-fn shapes_from_arrays(
-    balls: Vec<Ball>,
-    scales: Option<PyReadonlyArray2<'_, f32>>,
-    rotations: Option<PyReadonlyArray2<'_, f32>>,
-) -> PyResult<BallSet> {
-    if scales.is_none() && rotations.is_none() {
-        return Ok(BallSet::spheres(balls));
-    }
-    let n = balls.len();
-    fn view<'a>(
-        name: &str,
-        a: &'a Option<PyReadonlyArray2<'_, f32>>,
-        shape: [usize; 2],
-    ) -> PyResult<Option<numpy::ndarray::ArrayView2<'a, f32>>> {
-        match a {
-            Some(a) if a.shape() != shape => Err(bad(format!(
-                "{name}: expected shape ({}, {}), got {:?}",
-                shape[0],
-                shape[1],
-                a.shape()
-            ))),
-            _ => Ok(a.as_ref().map(|a| a.as_array())),
-        }
-    }
-    let s = view("scales", &scales, [n, 3])?;
-    let q = view("rotations", &rotations, [n, 4])?;
-    let mut set = BallSet {
-        balls,
-        shapes: Vec::with_capacity(n),
-    };
-    for (i, ball) in set.balls.iter_mut().enumerate() {
-        let scale = s
-            .as_ref()
-            .map_or(Vec3::ONE, |s| Vec3::new(s[[i, 0]], s[[i, 1]], s[[i, 2]]));
-        let (w, x, y, z) = q.as_ref().map_or((1.0, 0.0, 0.0, 0.0), |q| {
-            (q[[i, 0]], q[[i, 1]], q[[i, 2]], q[[i, 3]])
-        });
-        let shown = metaray::error::shown;
-        let shape = Ellipsoid::checked(ball.support_radius, scale, [w, x, y, z]).map_err(
-            |(part, why)| {
-                bad(match part {
-                    metaray::model::ShapePart::Scales => format!(
-                        "scales[{i}] = ({}, {}, {}): {why}",
-                        shown(scale.x),
-                        shown(scale.y),
-                        shown(scale.z)
-                    ),
-                    metaray::model::ShapePart::Rotation => format!(
-                        "rotations[{i}] = ({}, {}, {}, {}): {why}",
-                        shown(w),
-                        shown(x),
-                        shown(y),
-                        shown(z)
-                    ),
-                })
-            },
-        )?;
-        set.shapes.push(shape);
-        ball.support_radius *= scale.max_element();
-    }
-    set.validate().map_err(to_py_err)?;
-    Ok(set)
 }
 
 /// Renders balls given as arrays with the keywords of `metaray.render`.

@@ -132,11 +132,6 @@ pub fn load() -> Result<&'static Oidn, Error> {
     }
 }
 
-/// Whether OIDN can be opened here (for front ends that offer denoising only then).
-pub fn available() -> bool {
-    load().is_ok()
-}
-
 /// The library files tried, in order: under `$OIDN_DIR` when it is set (and only there, so
 /// that a user who names a folder gets that one), else by name on the library path.
 fn candidates() -> Vec<PathBuf> {

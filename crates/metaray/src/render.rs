@@ -77,8 +77,9 @@ pub fn render_on_cpu(
                 }
                 sums.map(|sum| sum / spp as f32)
             });
-            let mut radiance = Vec::with_capacity(pixels.len());
-            let (mut albedo, mut normal) = (radiance.clone(), radiance.clone());
+            let n = pixels.len();
+            let mut radiance = Vec::with_capacity(n);
+            let (mut albedo, mut normal) = (Vec::with_capacity(n), Vec::with_capacity(n));
             for [r, a, n] in pixels {
                 radiance.push(r);
                 albedo.push(a);
