@@ -103,6 +103,7 @@ pub(crate) fn shapes_from_arrays(
     let mut set = BallSet {
         balls,
         shapes: Vec::with_capacity(n),
+        velocities: Vec::new(),
     };
     for (i, ball) in set.balls.iter_mut().enumerate() {
         let scale = s

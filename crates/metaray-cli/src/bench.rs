@@ -90,6 +90,14 @@ pub struct BenchArgs {
     /// samples per pixel, depth 8, against the Whitted frame at 1 (the same run).
     #[arg(long, value_delimiter = ',', default_value = "fluid-20k,molecule-20k")]
     path_workloads: Vec<String>,
+    /// Fluid workloads for the motion blur table: a 320×240 frame blurred at shutter 0.5 (the
+    /// fastest particle moving two particle radii while it is open) against the still frame,
+    /// Whitted at 4 spp and path at 16 (the same run).
+    #[arg(long, value_delimiter = ',', default_value = "fluid-20k")]
+    motion: Vec<String>,
+    /// Print the motion blur table only.
+    #[arg(long)]
+    motion_only: bool,
     /// Skip the POV-Ray comparison.
     #[arg(long)]
     no_povray: bool,
@@ -386,6 +394,73 @@ fn path_table(workloads: &[Workload]) -> Result<(), Failure> {
     Ok(())
 }
 
+/// The motion blur table: what a blurred frame costs against the still one, under both
+/// integrators, with the generator's velocities scaled so that the fastest particle moves two
+/// particle radii over the shutter.
+fn motion_table(workloads: &[Workload]) -> Result<(), Failure> {
+    let whitted = RenderSettings {
+        spp: 4,
+        ..RenderSettings::new(320, 240)
+    };
+    let path = RenderSettings {
+        spp: 16,
+        max_depth: metaray::job::PATH_MAX_DEPTH,
+        ..whitted
+    };
+    println!("## Motion blur (CPU backend; 320×240; the fastest particle moves two particle radii while the shutter is open; still and blurred in the same run)");
+    println!();
+    println!("| scene | balls | build ms still / moving | Whitted 4 spp ms still / blurred | Whitted blurred / still | path 16 spp ms still / blurred | path blurred / still |");
+    println!("|---|---:|---|---|---:|---|---:|");
+    for &workload in workloads {
+        let scene = workload.scene(whitted.width as f32 / whitted.height as f32);
+        let velocities = workload.velocities(&scene);
+        let fastest = velocities.iter().map(|v| v.length()).fold(0.0f32, f32::max);
+        if fastest <= 0.0 {
+            return Err(bad_input(format!(
+                "--motion {}: its balls stand still (give fluid-N)",
+                workload.name()
+            )));
+        }
+        let scale = 2.0 * metaray::testing::workload::FLUID_PARTICLE_RADIUS / fastest;
+        let mut moving = scene.clone();
+        moving.motion = velocities.iter().map(|v| *v * scale).collect();
+        let still_bvh = build_demo(&scene)?;
+        let moving_bvh = build_demo(&moving)?;
+        let frame_ms = |scene: &Scene, bvh: &Bvh, settings: &RenderSettings| {
+            CpuBackend
+                .render_frame(scene, bvh, settings, &|_| {})
+                .map(|f| f.trace_ms)
+        };
+        let (ws, wm) = (
+            frame_ms(&scene, &still_bvh, &whitted)?,
+            frame_ms(&moving, &moving_bvh, &whitted)?,
+        );
+        let as_path = |scene: &Scene| {
+            let mut traced = scene.clone();
+            traced.integrator = metaray::integrator::path::INTEGRATOR.seeded(0);
+            if let Some(ground) = traced.ground.as_mut() {
+                ground.mirror = 0.0;
+            }
+            traced
+        };
+        let (ps, pm) = (
+            frame_ms(&as_path(&scene), &still_bvh, &path)?,
+            frame_ms(&as_path(&moving), &moving_bvh, &path)?,
+        );
+        println!(
+            "| {} | {} | {:.1} / {:.1} | {ws:.0} / {wm:.0} | {:.2}× | {ps:.0} / {pm:.0} | {:.2}× |",
+            workload.name(),
+            scene.balls.len(),
+            still_bvh.stats.total_ms(),
+            moving_bvh.stats.total_ms(),
+            wm / ws,
+            pm / ps,
+        );
+    }
+    println!();
+    Ok(())
+}
+
 pub fn run(args: BenchArgs) -> Result<(), Failure> {
     let demos = args.demo.resolve()?;
     if args.repeats == 0 {
@@ -402,6 +477,10 @@ pub fn run(args: BenchArgs) -> Result<(), Failure> {
         CpuBackend.name()
     );
     println!();
+    let motion = parse_all(&args.motion, workload_named)?;
+    if args.motion_only {
+        return motion_table(&motion);
+    }
     println!(
         "## BVH build (swirling-cluster demo scenes, BuildParams::fast, median of {})",
         args.repeats
@@ -491,6 +570,7 @@ pub fn run(args: BenchArgs) -> Result<(), Failure> {
     workload_table(&args, &workload_rows, &povray_workloads)?;
     anisotropy_table(&anisotropy, args.repeats)?;
     path_table(&path_workloads)?;
+    motion_table(&motion)?;
     let agreement = intersector_agreement(args.agreement_scenes);
     println!("## Intersector against the dense-stepping reference");
     println!();

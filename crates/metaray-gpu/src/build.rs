@@ -327,6 +327,7 @@ impl GpuBuilder {
                 },
                 wide: Default::default(),
                 proven: Default::default(),
+                motion: None,
             });
         }
         let mut tree = DeviceTree::new(ctx, n);
@@ -361,6 +362,7 @@ impl GpuBuilder {
             stats,
             wide: Default::default(),
             proven: Default::default(),
+            motion: None,
         })
     }
 }

@@ -229,6 +229,8 @@ impl GpuBackend {
             )
         } else if matches!(settings.aov, Some(Aov::Ao | Aov::Albedo)) {
             "the ao and albedo buffers are rendered".to_string()
+        } else if !scene.motion.is_empty() {
+            "motion blur (--shutter) is rendered".to_string()
         } else {
             if settings.denoise {
                 metaray::render::check_denoisable(scene, settings)?;

@@ -157,6 +157,10 @@ pub struct Ray {
     pub origin_simd: Vec3A,
     /// The direction as a SIMD vector, for the per-ball chord tests.
     pub direction_simd: Vec3A,
+    /// When in the shutter the ray sees the balls, in `[-0.5, 0.5]` of the shutter (0, its
+    /// centre, is the still frame's instant): a moving ball is at `center + time·displacement`
+    /// ([`crate::bvh::Motion`]). Rays a sample spawns keep its time ([`Ray::spawn`]).
+    pub time: f32,
 }
 
 impl Ray {
@@ -170,7 +174,21 @@ impl Ray {
             inv_direction: Vec3A::from(direction).recip(),
             origin_simd: origin.into(),
             direction_simd: direction.into(),
+            time: 0.0,
         }
+    }
+
+    /// This ray at shutter time `time` (see [`Ray::time`]).
+    #[inline]
+    pub fn at_time(self, time: f32) -> Ray {
+        Ray { time, ..self }
+    }
+
+    /// A ray from `origin` along `direction` at this ray's time: the shadow, reflected and
+    /// refracted rays of a sample see the balls where its camera ray did.
+    #[inline]
+    pub fn spawn(&self, origin: Vec3, direction: Vec3) -> Ray {
+        Ray::new(origin, direction).at_time(self.time)
     }
 
     /// The point at parameter `t`.

@@ -112,6 +112,8 @@ pub struct BallSet {
     pub balls: Vec<Ball>,
     /// Empty, or the map of each ball.
     pub shapes: Vec<Ellipsoid>,
+    /// Empty, or each ball's velocity in units per second (for motion blur).
+    pub velocities: Vec<Vec3>,
 }
 
 impl BallSet {
@@ -120,6 +122,7 @@ impl BallSet {
         BallSet {
             balls,
             shapes: Vec::new(),
+            velocities: Vec::new(),
         }
     }
 
@@ -234,13 +237,26 @@ pub fn field_sample<'a>(
     kernel: Kernel,
     p: Vec3,
 ) -> FieldSample {
+    field_sample_with(balls, shapes, indices, kernel, p, |i| balls[i].center())
+}
+
+/// [`field_sample`] with ball `i` centred at `center(i)` (a moving ball where it is at a ray's
+/// time, [`crate::bvh::Bvh::center_at`]).
+pub fn field_sample_with<'a>(
+    balls: &'a [Ball],
+    shapes: &[Ellipsoid],
+    indices: impl IntoIterator<Item = &'a u32>,
+    kernel: Kernel,
+    p: Vec3,
+    center: impl Fn(usize) -> Vec3,
+) -> FieldSample {
     let mut value = 0.0;
     let mut gradient = Vec3::ZERO;
     let mut color = Vec3::ZERO;
     let mut weight = 0.0;
     for &i in indices {
         let ball = &balls[i as usize];
-        let offset = p - ball.center();
+        let offset = p - center(i as usize);
         // q and ∇q = 2·offset/R² for a sphere, 2·MᵀM·offset through a map (the sphere's
         // factors multiplied in the order the spherical path always used).
         let (q, q_gradient, factor) = match shapes.get(i as usize) {

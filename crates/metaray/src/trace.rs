@@ -24,11 +24,11 @@
 //! O(N log N) rather than a bound per event. It walks a 4-wide tree derived from the flat one
 //! ([`crate::bvh::wide`]) and keeps its active balls in blocks of four SIMD lanes.
 
-use crate::bvh::wide::{RayLanes, Slot, WideNode};
-use crate::bvh::Bvh;
+use crate::bvh::wide::{shift_lanes, RayLanes, Slot, WideNode};
+use crate::bvh::{Bvh, Motion};
 use crate::geometry::Ray;
 use crate::kernel::Kernel;
-use crate::model::{field_sample, Ball, Ellipsoid, FieldSample};
+use crate::model::{field_sample, field_sample_with, Ball, Ellipsoid, FieldSample};
 use glam::Vec3;
 
 mod active;
@@ -64,10 +64,23 @@ pub struct Hit {
 /// Value, gradient and blended color at `p`, from the balls whose supports hold it (found in the
 /// tree: every leaf whose box holds `p`).
 pub fn surface_sample(bvh: &Bvh, p: Vec3) -> FieldSample {
+    surface_sample_at(bvh, p, 0.0)
+}
+
+/// [`surface_sample`] with the balls where they are at shutter time `time` (a hit's ray's
+/// [`Ray::time`]).
+pub fn surface_sample_at(bvh: &Bvh, p: Vec3, time: f32) -> FieldSample {
     POINT_BALLS.with_borrow_mut(|found| {
         found.clear();
-        bvh.for_each_ball_at(p, |i| found.push(i));
-        field_sample(&bvh.balls, &bvh.shapes, found.iter(), bvh.kernel, p)
+        bvh.for_each_ball_at_time(p, time, |i| found.push(i));
+        match &bvh.motion {
+            None => field_sample(&bvh.balls, &bvh.shapes, found.iter(), bvh.kernel, p),
+            Some(_) => {
+                field_sample_with(&bvh.balls, &bvh.shapes, found.iter(), bvh.kernel, p, |i| {
+                    bvh.center_at(i, time)
+                })
+            }
+        }
     })
 }
 
@@ -78,6 +91,11 @@ thread_local! {
 /// True when `p` is inside the surface (field above the threshold).
 pub fn is_inside(bvh: &Bvh, p: Vec3) -> bool {
     surface_sample(bvh, p).value > bvh.threshold
+}
+
+/// [`is_inside`] at shutter time `time`.
+pub fn is_inside_at(bvh: &Bvh, p: Vec3, time: f32) -> bool {
+    surface_sample_at(bvh, p, time).value > bvh.threshold
 }
 
 /// The nearest crossing of the surface along `ray` in `(t_min, t_max)`.
@@ -308,6 +326,9 @@ struct Traversal<'a> {
     start: f32,
     /// Where the sweep ends.
     end: f32,
+    /// The balls' motion and the ray's time in the shutter, in a moving frame: the boxes and
+    /// the balls are taken there.
+    moving: Option<(&'a Motion, f32)>,
     nodes: &'a mut Queue<Slot>,
     /// Its work: node queue steps and leaf visits.
     counts: TraceCounts,
@@ -462,7 +483,16 @@ impl Traversal<'_> {
     ) -> Option<(f32, Slot)> {
         let wide = self.wide;
         let node = &wide[index as usize];
-        let (mut entered, enter) = node.entries(&self.lanes, self.start, self.end);
+        let (mut entered, enter) = match self.moving {
+            Some((motion, time)) => motion.wide[index as usize].entries(
+                node.valid,
+                &self.lanes,
+                time,
+                self.start,
+                self.end,
+            ),
+            None => node.entries(&self.lanes, self.start, self.end),
+        };
         let enter = enter.to_array();
         // A due leaf is opened at once rather than queued and popped: filing its balls early
         // is harmless (the pending queue orders them), and it lowers `event_t` for the rest.
@@ -505,15 +535,33 @@ impl Traversal<'_> {
         self.counts.leaf_visits += 1;
         let first = leaf.first as usize;
         let balls = &self.bvh.balls[first..first + leaf.count as usize];
+        let shift = |motion: &Motion, at: usize, n: usize, time: f32| {
+            shift_lanes(&motion.displacement[first + at..first + at + n], time)
+        };
         if self.bvh.shapes.is_empty() {
-            for four in balls.chunks(4) {
-                let lanes = Lanes4::chords(four, &self.lanes);
+            for (c, four) in balls.chunks(4).enumerate() {
+                let lanes = match self.moving {
+                    Some((motion, time)) => Lanes4::chords_shifted(
+                        four,
+                        shift(motion, 4 * c, four.len(), time),
+                        &self.lanes,
+                    ),
+                    None => Lanes4::chords(four, &self.lanes),
+                };
                 events.file_crossed(|j| four[j].strength, &lanes, event_t);
             }
         } else {
             // The chunks alone: the balls' own memory is not read.
-            for (_, n, chunk) in self.bvh.ellipsoid_lanes().leaf(first, balls.len()) {
-                let lanes = Lanes4::ellipsoid_chords(chunk, n, &self.lanes);
+            for (at, n, chunk) in self.bvh.ellipsoid_lanes().leaf(first, balls.len()) {
+                let lanes = match self.moving {
+                    Some((motion, time)) => Lanes4::ellipsoid_chords_shifted(
+                        chunk,
+                        shift(motion, at, n, time),
+                        n,
+                        &self.lanes,
+                    ),
+                    None => Lanes4::ellipsoid_chords(chunk, n, &self.lanes),
+                };
                 events.file_crossed(|j| chunk.strength(j), &lanes, event_t);
             }
         }
@@ -670,6 +718,7 @@ fn sweep_hit_with<L: KernelLanes>(
             lanes: RayLanes::new(ray),
             start: t_min,
             end: t_max,
+            moving: bvh.motion.as_ref().map(|motion| (motion, ray.time)),
             nodes: &mut scratch.nodes,
             counts: TraceCounts {
                 sweeps: 1,

@@ -222,6 +222,7 @@ fn ball_sets_reject_bad_maps() {
     let set = BallSet {
         balls: vec![ball, ball],
         shapes: vec![Ellipsoid::new(1.0, Vec3::ONE, Quat::IDENTITY)],
+        velocities: Vec::new(),
     };
     let e = set.validate().unwrap_err().to_string();
     assert!(e.contains("2 balls") && e.contains("not 1"), "{e}");
@@ -230,6 +231,7 @@ fn ball_sets_reject_bad_maps() {
     let set = BallSet {
         balls: vec![ball],
         shapes: vec![bad],
+        velocities: Vec::new(),
     };
     assert!(set.validate().unwrap_err().to_string().contains("ball 0"));
 }

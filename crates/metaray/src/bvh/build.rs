@@ -132,6 +132,7 @@ pub fn build_shaped(
         stats,
         wide: Default::default(),
         proven: Default::default(),
+        motion: None,
     };
     // The CPU tracer's wide tree is part of the build's time and memory.
     let collapse_start = Instant::now();

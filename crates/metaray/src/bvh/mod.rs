@@ -16,6 +16,7 @@
 //! - `input_index`: for each stored ball, its index in the input.
 
 mod build;
+pub mod motion;
 pub mod proven;
 mod stats;
 mod validate;
@@ -23,6 +24,7 @@ pub mod wide;
 
 pub use build::{build, build_shaped};
 pub use build::{BUILD_BYTES_PER_BALL, MAX_BINS};
+pub use motion::{build_moving, Motion};
 pub use stats::BuildStats;
 pub use validate::validate;
 
@@ -242,6 +244,8 @@ pub struct Bvh {
     pub wide: wide::WideTree,
     /// The cells proven inside the surface ([`proven`]), once a render that refracts asks.
     pub proven: std::sync::OnceLock<proven::ProvenGrid>,
+    /// How the balls move over the shutter (`None`: a still frame; [`motion`]).
+    pub motion: Option<Motion>,
 }
 
 impl Bvh {
@@ -262,14 +266,29 @@ impl Bvh {
     /// Builds the grid of cells proven inside the surface, which inside rays then cross
     /// without sweeping ([`crate::trace::closest_hit`]): for frames whose rays run inside the
     /// blobs, before they are traced (the build runs in parallel, so not from a tracing task).
-    pub fn prepare_proven_grid(&self) -> &proven::ProvenGrid {
-        self.proven.get_or_init(|| proven::ProvenGrid::build(self))
+    ///
+    /// A moving frame has none: a cell inside at one time of the shutter need not be at another.
+    pub fn prepare_proven_grid(&self) -> Option<&proven::ProvenGrid> {
+        if self.motion.is_some() {
+            return None;
+        }
+        Some(self.proven.get_or_init(|| proven::ProvenGrid::build(self)))
     }
 
     /// The grid of cells proven inside, where one was prepared and proves some.
     #[inline]
     pub fn proven_grid(&self) -> Option<&proven::ProvenGrid> {
         self.proven.get().filter(|grid| !grid.is_empty())
+    }
+
+    /// Ball `index`'s center at shutter time `time` ([`crate::geometry::Ray::time`]).
+    #[inline]
+    pub fn center_at(&self, index: usize, time: f32) -> Vec3 {
+        let center = self.balls[index].center();
+        match &self.motion {
+            Some(motion) => center + motion.displacement(index) * time,
+            None => center,
+        }
     }
 
     /// A scale for tolerances: the diagonal of the scene's box (at least 1e-3).
@@ -279,19 +298,29 @@ impl Bvh {
 
     /// Calls `f` with the index in `balls` of every ball whose support holds `p` (each once:
     /// every ball is in one leaf). The walk is on the wide tree, four boxes per test.
-    pub fn for_each_ball_at(&self, p: Vec3, mut f: impl FnMut(u32)) {
+    pub fn for_each_ball_at(&self, p: Vec3, f: impl FnMut(u32)) {
+        self.for_each_ball_at_time(p, 0.0, f)
+    }
+
+    /// [`Bvh::for_each_ball_at`] with the balls where they are at shutter time `time`.
+    pub fn for_each_ball_at_time(&self, p: Vec3, time: f32, mut f: impl FnMut(u32)) {
         let wide = self.wide.get(&self.nodes);
         if wide.is_empty() {
             return;
         }
+        let moving = self.motion.as_ref().filter(|_| time != 0.0);
         // At most three children queued per level, and the collapse keeps the binary depth's
         // bound on its levels.
         let mut stack = [0u32; 3 * MAX_DEPTH + 1];
         let mut size = 1;
         while size > 0 {
             size -= 1;
-            let node = &wide[stack[size] as usize];
-            let mut holding = node.holding(p);
+            let at = stack[size] as usize;
+            let node = &wide[at];
+            let mut holding = match moving {
+                Some(motion) => motion.wide[at].holding(node.valid, p, time),
+                None => node.holding(p),
+            };
             while holding != 0 {
                 let k = holding.trailing_zeros() as usize;
                 holding &= holding - 1;
@@ -304,7 +333,8 @@ impl Bvh {
                 if self.shapes.is_empty() {
                     for index in slot.first..slot.first + slot.count {
                         let b = &self.balls[index as usize];
-                        if (p - b.center()).length_squared() < b.support_radius * b.support_radius {
+                        let center = self.center_at(index as usize, time);
+                        if (p - center).length_squared() < b.support_radius * b.support_radius {
                             f(index);
                         }
                     }
@@ -314,9 +344,17 @@ impl Bvh {
                     .ellipsoid_lanes()
                     .leaf(slot.first as usize, slot.count as usize);
                 for (at, n, chunk) in leaf {
-                    let mut holding = chunk.holding(p, n);
+                    let first = slot.first as usize + at;
+                    let mut holding = match moving {
+                        Some(motion) => chunk.holding_shifted(
+                            p,
+                            n,
+                            wide::shift_lanes(&motion.displacement[first..first + n], time),
+                        ),
+                        None => chunk.holding(p, n),
+                    };
                     while holding != 0 {
-                        f(slot.first + at as u32 + holding.trailing_zeros());
+                        f(first as u32 + holding.trailing_zeros());
                         holding &= holding - 1;
                     }
                 }

@@ -86,23 +86,8 @@ impl WideNode {
     /// each: the slab test of [`Aabb::ray_interval`] in four lanes, the same arithmetic per lane.
     #[inline]
     pub fn entries(&self, ray: &RayLanes, t_min: f32, t_max: f32) -> (u32, Vec4) {
-        let t0x = (self.lower[0] - ray.origin[0]) * ray.inv_direction[0];
-        let t1x = (self.upper[0] - ray.origin[0]) * ray.inv_direction[0];
-        let t0y = (self.lower[1] - ray.origin[1]) * ray.inv_direction[1];
-        let t1y = (self.upper[1] - ray.origin[1]) * ray.inv_direction[1];
-        let t0z = (self.lower[2] - ray.origin[2]) * ray.inv_direction[2];
-        let t1z = (self.upper[2] - ray.origin[2]) * ray.inv_direction[2];
-        let enter = t0x
-            .min(t1x)
-            .max(t0y.min(t1y))
-            .max(t0z.min(t1z))
-            .max(Vec4::splat(t_min));
-        let exit = t0x
-            .max(t1x)
-            .min(t0y.max(t1y))
-            .min(t0z.max(t1z))
-            .min(Vec4::splat(t_max));
-        (enter.cmple(exit).bitmask() & self.valid, enter)
+        let (entered, enter) = slab_entries(&self.lower, &self.upper, ray, t_min, t_max);
+        (entered & self.valid, enter)
     }
 
     /// The children whose boxes hold `p` (bit k for child k).
@@ -114,6 +99,35 @@ impl WideNode {
         };
         (inside(0, p.x) & inside(1, p.y) & inside(2, p.z)).bitmask() & self.valid
     }
+}
+
+/// The slab test of [`Aabb::ray_interval`] in four lanes on the boxes with corners `lower` and
+/// `upper` (per axis): the lanes `ray` enters inside `[t_min, t_max]` and where it enters each.
+#[inline]
+pub(crate) fn slab_entries(
+    lower: &[Vec4; 3],
+    upper: &[Vec4; 3],
+    ray: &RayLanes,
+    t_min: f32,
+    t_max: f32,
+) -> (u32, Vec4) {
+    let t0x = (lower[0] - ray.origin[0]) * ray.inv_direction[0];
+    let t1x = (upper[0] - ray.origin[0]) * ray.inv_direction[0];
+    let t0y = (lower[1] - ray.origin[1]) * ray.inv_direction[1];
+    let t1y = (upper[1] - ray.origin[1]) * ray.inv_direction[1];
+    let t0z = (lower[2] - ray.origin[2]) * ray.inv_direction[2];
+    let t1z = (upper[2] - ray.origin[2]) * ray.inv_direction[2];
+    let enter = t0x
+        .min(t1x)
+        .max(t0y.min(t1y))
+        .max(t0z.min(t1z))
+        .max(Vec4::splat(t_min));
+    let exit = t0x
+        .max(t1x)
+        .min(t0y.max(t1y))
+        .min(t0z.max(t1z))
+        .min(Vec4::splat(t_max));
+    (enter.cmple(exit).bitmask(), enter)
 }
 
 /// A ray's origin and reciprocal direction, each component splat over four lanes.
@@ -196,7 +210,24 @@ impl EllipsoidChunk {
     /// [`Ellipsoid::q`] below one, in the same order of operations.
     #[inline]
     pub fn holding(&self, p: Vec3, n: usize) -> u32 {
-        let [cx, cy, cz] = self.center;
+        self.holding_around(p, n, &self.center)
+    }
+
+    /// [`EllipsoidChunk::holding`] with the centers moved by `shift` ([`shift_lanes`]).
+    #[inline]
+    pub fn holding_shifted(&self, p: Vec3, n: usize, shift: [Vec4; 3]) -> u32 {
+        self.holding_around(p, n, &self.centers_shifted(shift))
+    }
+
+    /// The centers moved by `shift`, per axis.
+    #[inline]
+    pub(crate) fn centers_shifted(&self, shift: [Vec4; 3]) -> [Vec4; 3] {
+        [0, 1, 2].map(|axis| self.center[axis] + shift[axis])
+    }
+
+    #[inline]
+    fn holding_around(&self, p: Vec3, n: usize, center: &[Vec4; 3]) -> u32 {
+        let [cx, cy, cz] = *center;
         let (ox, oy, oz) = (
             Vec4::splat(p.x) - cx,
             Vec4::splat(p.y) - cy,
@@ -208,6 +239,18 @@ impl EllipsoidChunk {
         let q = a * a + b * b + c * c;
         q.cmplt(Vec4::ONE).bitmask() & ((1u32 << n) - 1)
     }
+}
+
+/// How far 1 to 4 balls of displacements `displacement` ([`super::Motion`]) have moved at
+/// shutter time `time`, per axis in lanes (a missing ball repeats the last): the lanes' twin of
+/// [`super::Bvh::center_at`], the same product and sum per lane.
+#[inline]
+pub(crate) fn shift_lanes(displacement: &[[f32; 4]], time: f32) -> [Vec4; 3] {
+    let n = displacement.len();
+    let d = |j: usize| Vec4::from_array(displacement[j.min(n - 1)]);
+    let rows = Mat4::from_cols(d(0), d(1), d(2), d(3)).transpose();
+    let time = Vec4::splat(time);
+    [rows.x_axis * time, rows.y_axis * time, rows.z_axis * time]
 }
 
 /// Every leaf's ellipsoids in chunks of four ([`EllipsoidChunk`]), leaf after leaf: 208 bytes a
@@ -270,6 +313,14 @@ pub struct WideTree {
 }
 
 impl WideTree {
+    /// The tree of wide nodes collapsed already.
+    pub(crate) fn collapsed(nodes: Vec<WideNode>) -> WideTree {
+        WideTree {
+            nodes: std::sync::OnceLock::from(nodes),
+            ellipsoids: Default::default(),
+        }
+    }
+
     /// The wide nodes of the binary tree `nodes`, collapsing them on the first call.
     #[inline]
     pub fn get(&self, nodes: &[BvhNode]) -> &[WideNode] {
@@ -304,15 +355,35 @@ impl WideTree {
 pub fn collapse(nodes: &[BvhNode]) -> Vec<WideNode> {
     let mut wide = Vec::with_capacity(nodes.len() / 3 + 1);
     if !nodes.is_empty() {
-        collapse_into(nodes, 0, &mut wide);
+        collapse_into(nodes, 0, &mut wide, None);
     }
     wide
 }
 
-/// Appends the wide node of binary node `index` and its subtree; returns its index.
-fn collapse_into(nodes: &[BvhNode], index: u32, wide: &mut Vec<WideNode>) -> u32 {
+/// [`collapse`], and for each wide node the binary nodes that are its children (lane k for
+/// child k), so that the motion's boxes can be laid out beside it ([`super::motion`]).
+pub(crate) fn collapse_recording(nodes: &[BvhNode]) -> (Vec<WideNode>, Vec<[u32; WIDTH]>) {
+    let mut wide = Vec::with_capacity(nodes.len() / 3 + 1);
+    let mut children = Vec::with_capacity(nodes.len() / 3 + 1);
+    if !nodes.is_empty() {
+        collapse_into(nodes, 0, &mut wide, Some(&mut children));
+    }
+    (wide, children)
+}
+
+/// Appends the wide node of binary node `index` and its subtree (and its children to
+/// `record`); returns its index.
+fn collapse_into(
+    nodes: &[BvhNode],
+    index: u32,
+    wide: &mut Vec<WideNode>,
+    mut record: Option<&mut Vec<[u32; WIDTH]>>,
+) -> u32 {
     let at = wide.len();
     wide.push(WideNode::EMPTY);
+    if let Some(record) = record.as_deref_mut() {
+        record.push([0; WIDTH]);
+    }
     let node = &nodes[index as usize];
     let mut children = [index; WIDTH];
     let mut n = 1;
@@ -334,6 +405,9 @@ fn collapse_into(nodes: &[BvhNode], index: u32, wide: &mut Vec<WideNode>) -> u32
             n += 1;
         }
     }
+    if let Some(record) = record.as_deref_mut() {
+        record[at] = children;
+    }
     let mut built = WideNode::EMPTY;
     for (k, &child) in children[..n].iter().enumerate() {
         let c = &nodes[child as usize];
@@ -346,7 +420,7 @@ fn collapse_into(nodes: &[BvhNode], index: u32, wide: &mut Vec<WideNode>) -> u32
             built.count[k] = c.count as u16;
             built.leaves |= 1 << k;
         } else {
-            built.first[k] = collapse_into(nodes, child, wide);
+            built.first[k] = collapse_into(nodes, child, wide, record.as_deref_mut());
         }
         built.valid |= 1 << k;
     }

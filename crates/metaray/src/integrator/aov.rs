@@ -5,7 +5,7 @@ use super::path::{path_hit, unoccluded, PathHit, Sampler};
 use super::ShadeContext;
 use crate::geometry::Ray;
 use crate::scene::MaterialKind;
-use crate::trace::surface_sample;
+use crate::trace::surface_sample_at;
 use glam::Vec3;
 
 /// The first surface a ray meets.
@@ -37,7 +37,7 @@ fn first_surface(ctx: &ShadeContext, ray: &Ray, starts_inside: bool) -> FirstHit
         Some(PathHit::Light(..)) => FirstHit::Light,
         Some(PathHit::Blob(t)) => {
             let point = ray.at(t);
-            let sample = surface_sample(ctx.bvh, point);
+            let sample = surface_sample_at(ctx.bvh, point, ray.time);
             let outward = (-sample.gradient).try_normalize().unwrap_or(-ray.direction);
             let inside = outward.dot(ray.direction) > 0.0;
             FirstHit::Surface(SurfacePoint {
@@ -81,7 +81,7 @@ pub fn ambient_occlusion(
     let direction = crate::shading::bsdf::cosine_direction(surface.normal, u, v);
     f32::from(u8::from(unoccluded(
         ctx,
-        surface.point + surface.normal * ctx.epsilon,
+        (surface.point + surface.normal * ctx.epsilon, ray.time),
         direction,
         distance,
         surface.inside,

@@ -111,6 +111,8 @@ pub struct CameraRays {
     pub spp: u32,
     /// The seed of random samples ([`Integrator::seed`]).
     pub seed: u32,
+    /// The balls move over the shutter ([`crate::bvh::Motion`]): each sample takes a time.
+    pub moving: bool,
 }
 
 impl CameraRays {
@@ -124,7 +126,33 @@ impl CameraRays {
             focus_distance: scene.focus_distance(),
             spp,
             seed: scene.integrator.seed,
+            moving: bvh.motion.is_some(),
         }
+    }
+
+    /// The shutter time of sample `s` of pixel `(x, y)` ([`Ray::time`]): 0 in a still frame,
+    /// else [`sample_time`].
+    #[inline]
+    pub fn time(&self, (x, y): (u32, u32), s: u32) -> f32 {
+        if self.moving {
+            sample_time(x, y, s, self.spp, self.seed)
+        } else {
+            0.0
+        }
+    }
+
+    /// Sample `s` of pixel `(x, y)`'s camera ray at its time, and whether it starts inside
+    /// the surface there (the camera's side of a moving surface can change over the shutter).
+    #[inline]
+    pub fn at_sample_time(&self, bvh: &Bvh, ray: Ray, pixel: (u32, u32), s: u32) -> (Ray, bool) {
+        if !self.moving {
+            return (ray, self.inside);
+        }
+        let time = self.time(pixel, s);
+        (
+            ray.at_time(time),
+            crate::trace::is_inside_at(bvh, self.frame.origin(), time),
+        )
     }
 
     /// Sample `s` of pixel `(x, y)` on the stratified grid of [`pixel_sample`], through the
@@ -227,7 +255,55 @@ pub fn pixel_sample(x: u32, y: u32, index: u32, spp: u32) -> (f32, f32) {
     )
 }
 
-/// A 32-bit integer hash of three values (a PCG output permutation over a combined seed).
+/// The shutter time of sample `index` of `spp` in pixel `(x, y)` under `seed`, in
+/// `[-0.5, 0.5)`: the pixel's samples take one stratum of the shutter each, in an order drawn
+/// per pixel ([`permuted`]: a time tied to the sample's place in the pixel would blur by a
+/// fixed pattern that no number of samples removes), with a hashed jitter inside the stratum;
+/// another seed gives other times, as a viewer's passes need.
+pub fn sample_time(x: u32, y: u32, index: u32, spp: u32, seed: u32) -> f32 {
+    let spp = spp.max(1);
+    let key = hash3(x, y, seed ^ 0x5bd1_e995);
+    let stratum = permuted(index % spp, spp, key);
+    let jitter = (hash3(x ^ 0x68e3_1da4, y ^ seed, index) >> 8) as f32 / 16_777_216.0;
+    (stratum as f32 + jitter) / spp as f32 - 0.5
+}
+
+/// Element `i` of a permutation of `0..n` chosen by `key`: Kensler's hashed permutation
+/// ("Correlated Multi-Jittered Sampling", 2013), walking the cycle of a bijection on the next
+/// power of two until it lands below `n` (fewer than two steps on average).
+pub fn permuted(mut i: u32, n: u32, key: u32) -> u32 {
+    let mut w = n.max(1) - 1;
+    w |= w >> 1;
+    w |= w >> 2;
+    w |= w >> 4;
+    w |= w >> 8;
+    w |= w >> 16;
+    loop {
+        i ^= key;
+        i = i.wrapping_mul(0xe170_893d);
+        i ^= key >> 16;
+        i ^= (i & w) >> 4;
+        i ^= key >> 8;
+        i = i.wrapping_mul(0x0929_eb3f);
+        i ^= key >> 23;
+        i ^= (i & w) >> 1;
+        i = i.wrapping_mul(1 | key >> 27);
+        i = i.wrapping_mul(0x6935_fa69);
+        i ^= (i & w) >> 11;
+        i = i.wrapping_mul(0x74dc_b303);
+        i ^= (i & w) >> 2;
+        i = i.wrapping_mul(0x9e50_1cc3);
+        i ^= (i & w) >> 2;
+        i = i.wrapping_mul(0xc860_a3df);
+        i &= w;
+        i ^= i >> 5;
+        if i < n.max(1) {
+            break;
+        }
+    }
+    (i.wrapping_add(key)) % n.max(1)
+}
+
 /// Columns of the sample grid: the smallest c with c² ≥ spp (an integer search, not a float
 /// square root, so that the GPU twin gets the same grid).
 pub fn sample_columns(spp: u32) -> u32 {
@@ -238,6 +314,7 @@ pub fn sample_columns(spp: u32) -> u32 {
     columns
 }
 
+/// A 32-bit integer hash of three values (a PCG output permutation over a combined seed).
 fn hash3(x: u32, y: u32, z: u32) -> u32 {
     let mut v =
         x.wrapping_mul(0x8da6_b343) ^ y.wrapping_mul(0xd816_3841) ^ z.wrapping_mul(0xcb1a_b31f);
@@ -263,5 +340,26 @@ mod tests {
             }
         }
         assert_eq!(pixel_sample(0, 0, 0, 1), (0.5, 0.5));
+    }
+
+    #[test]
+    fn sample_times_take_every_stratum_of_the_shutter_once() {
+        for spp in [1u32, 3, 16, 64, 100] {
+            for (x, y, seed) in [(0, 0, 0), (5, 9, 1), (63, 2, 7)] {
+                let mut strata = std::collections::HashSet::new();
+                for s in 0..spp {
+                    let t = sample_time(x, y, s, spp, seed);
+                    assert!((-0.5..0.5).contains(&t), "{t}");
+                    assert!(strata.insert(((t + 0.5) * spp as f32) as u32));
+                }
+            }
+        }
+        // Not the sample's order: the pixels' orders differ.
+        let order = |x| {
+            (0..16)
+                .map(|s| permuted(s, 16, hash3(x, 0, 1)))
+                .collect::<Vec<_>>()
+        };
+        assert_ne!(order(0), order(1));
     }
 }

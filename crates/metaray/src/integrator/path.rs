@@ -27,7 +27,7 @@ use crate::light::sphere::{
 };
 use crate::scene::{Background, MaterialKind};
 use crate::shading::bsdf::Bsdf;
-use crate::trace::{any_hit, closest_hit, surface_sample};
+use crate::trace::{any_hit, closest_hit, surface_sample_at};
 use glam::Vec3;
 /// Bounces after which Russian roulette may end a path.
 pub const ROULETTE_AFTER: u32 = 3;
@@ -184,7 +184,8 @@ pub struct PathTracer;
 impl PixelEstimator for PathTracer {
     fn radiance(&self, ctx: &ShadeContext, camera: &CameraRays, pixel: (u32, u32), s: u32) -> Vec3 {
         let (ray, mut sampler) = camera.sampled(pixel, s);
-        path_radiance(ctx, &ray, camera.inside, &mut sampler)
+        let (ray, inside) = camera.at_sample_time(ctx.bvh, ray, pixel, s);
+        path_radiance(ctx, &ray, inside, &mut sampler)
     }
 
     fn radiance_and_guides(
@@ -195,12 +196,8 @@ impl PixelEstimator for PathTracer {
         s: u32,
     ) -> Option<(Vec3, Guides)> {
         let (ray, mut sampler) = camera.sampled(pixel, s);
-        Some(path_radiance_and_guides(
-            ctx,
-            &ray,
-            camera.inside,
-            &mut sampler,
-        ))
+        let (ray, inside) = camera.at_sample_time(ctx.bvh, ray, pixel, s);
+        Some(path_radiance_and_guides(ctx, &ray, inside, &mut sampler))
     }
 }
 
@@ -354,7 +351,7 @@ fn traced_path(
         // The surface's normal on the side of wo, which side of the blobs that is, and its
         // scattering.
         let (n, inside, bsdf) = if on_blob {
-            let sample = surface_sample(ctx.bvh, p);
+            let sample = surface_sample_at(ctx.bvh, p, ray.time);
             let outward = (-sample.gradient).try_normalize().unwrap_or(wo);
             // Seen from inside (a refracted ray, a camera in a blob): the inner wall.
             let inside = outward.dot(wo) < 0.0;
@@ -409,7 +406,7 @@ fn traced_path(
                     guides.find(glossy.guide_albedo(), n);
                 }
                 throughput *= sample.weight;
-                ray = Ray::new(p + n * ctx.epsilon, sample.wi);
+                ray = ray.spawn(p + n * ctx.epsilon, sample.wi);
                 last = LastBounce {
                     point: p,
                     pdf: None,
@@ -431,7 +428,8 @@ fn traced_path(
         let origin = p + n * ctx.epsilon;
         if !bsdf.is_delta() {
             guides.find(bsdf.guide_albedo(), n);
-            let found = throughput * direct_light(ctx, &bsdf, p, n, wo, inside, sampler);
+            let found =
+                throughput * direct_light(ctx, &bsdf, (p, ray.time), n, wo, inside, sampler);
             radiance += clamped(scene, found, bounces + 1);
         }
         let u_lobe = sampler.next_1d();
@@ -447,11 +445,11 @@ fn traced_path(
             // (The guides follow a delta lobe by its weight without radiance's 1/η².)
             guides.tint(sample.weight * (eta * eta));
             eta_scale *= eta * eta;
-            ray = Ray::new(p - n * ctx.epsilon, sample.wi);
+            ray = ray.spawn(p - n * ctx.epsilon, sample.wi);
             starts_inside = !inside;
         } else {
             guides.tint(sample.weight);
-            ray = Ray::new(origin, sample.wi);
+            ray = ray.spawn(origin, sample.wi);
             starts_inside = inside;
         }
         last = LastBounce {
@@ -491,17 +489,17 @@ fn roulette(throughput: &mut Vec3, eta_scale: f32, bounces: u32, sampler: &mut S
 }
 
 /// Whether `origin` (just off a surface, inside the blobs when `inside`) sees along unit
-/// `direction` as far as `distance`: no ground, no blob surface (from inside: no exit) and no
-/// other sphere light before it.
+/// `direction` as far as `distance` at shutter time `time`: no ground, no blob surface (from
+/// inside: no exit) and no other sphere light before it.
 pub(super) fn unoccluded(
     ctx: &ShadeContext,
-    origin: Vec3,
+    (origin, time): (Vec3, f32),
     direction: Vec3,
     distance: f32,
     inside: bool,
 ) -> bool {
     crate::counts::count_ray();
-    let shadow = Ray::new(origin, direction);
+    let shadow = Ray::new(origin, direction).at_time(time);
     let scene = ctx.scene;
     if scene
         .ground
@@ -526,11 +524,12 @@ pub(super) fn unoccluded(
 /// (`n` on wo's side, which is inside the blobs when `inside`): point lights by their
 /// position, sphere lights by a direction in their cone, an environment map by a direction
 /// drawn by its luminance, the last two weighted against the BSDF's own samples. A direction
-/// through the surface (rough glass) leaves from its far side.
+/// through the surface (rough glass) leaves from its far side. Its shadow rays see the balls at
+/// the path's shutter time.
 fn direct_light(
     ctx: &ShadeContext,
     bsdf: &Bsdf,
-    p: Vec3,
+    (p, time): (Vec3, f32),
     n: Vec3,
     wo: Vec3,
     inside: bool,
@@ -542,9 +541,9 @@ fn direct_light(
     // Whether `p` sees along `wi` as far as `distance`, from the side `wi` leaves by.
     let visible = |wi: Vec3, distance: f32| {
         if n.dot(wi) >= 0.0 {
-            unoccluded(ctx, origin, wi, distance, inside)
+            unoccluded(ctx, (origin, time), wi, distance, inside)
         } else {
-            unoccluded(ctx, p - n * ctx.epsilon, wi, distance, !inside)
+            unoccluded(ctx, (p - n * ctx.epsilon, time), wi, distance, !inside)
         }
     };
     for light in &scene.lights {

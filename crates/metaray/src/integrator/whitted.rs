@@ -3,7 +3,7 @@
 
 use super::{ground_hit, CameraRays, IntegratorSpec, PixelEstimator, ShadeContext};
 use crate::geometry::Ray;
-use crate::trace::{any_hit, closest_hit, surface_sample};
+use crate::trace::{any_hit, closest_hit, surface_sample_at};
 use glam::Vec3;
 
 /// The nearest thing a ray meets.
@@ -68,7 +68,7 @@ pub fn refract(d: Vec3, n: Vec3, eta: f32) -> Option<Vec3> {
 /// Direct light at a point with normal `n` (already facing the viewer) and base color `albedo`.
 fn direct_light(
     ctx: &ShadeContext,
-    p: Vec3,
+    (p, time): (Vec3, f32),
     n: Vec3,
     view: Vec3,
     albedo: Vec3,
@@ -92,7 +92,7 @@ fn direct_light(
             }
         }
         crate::counts::count_ray();
-        if any_hit(ctx.bvh, &Ray::new(origin, l), 0.0, distance) {
+        if any_hit(ctx.bvh, &Ray::new(origin, l).at_time(time), 0.0, distance) {
             continue;
         }
         color += albedo * light.intensity * cos_light;
@@ -122,7 +122,8 @@ pub struct Whitted;
 
 impl PixelEstimator for Whitted {
     fn radiance(&self, ctx: &ShadeContext, camera: &CameraRays, pixel: (u32, u32), s: u32) -> Vec3 {
-        radiance(ctx, &camera.stratified(pixel, s), 0, camera.inside, 1.0)
+        let (ray, inside) = camera.at_sample_time(ctx.bvh, camera.stratified(pixel, s), pixel, s);
+        radiance(ctx, &ray, 0, inside, 1.0)
     }
 }
 
@@ -160,9 +161,9 @@ pub fn radiance(
                 .expect("a ground hit implies a ground");
             let n = ground.normal_towards(ray.origin);
             let albedo = ground.color_at(p);
-            let local = direct_light(ctx, p, n, view, albedo, false);
+            let local = direct_light(ctx, (p, ray.time), n, view, albedo, false);
             if can_bounce && ground.mirror > 0.0 {
-                let mirrored = Ray::new(p + n * ctx.epsilon, reflect(ray.direction, n));
+                let mirrored = ray.spawn(p + n * ctx.epsilon, reflect(ray.direction, n));
                 local * (1.0 - ground.mirror)
                     + traced(&mirrored, false, weight * ground.mirror) * ground.mirror
             } else {
@@ -170,7 +171,7 @@ pub fn radiance(
             }
         }
         SurfaceHit::Blob(_) => {
-            let sample = surface_sample(ctx.bvh, p);
+            let sample = surface_sample_at(ctx.bvh, p, ray.time);
             let outward = (-sample.gradient).try_normalize().unwrap_or(view);
             let material = &ctx.scene.material;
             let from_outside = outward.dot(view) >= 0.0;
@@ -191,25 +192,25 @@ pub fn radiance(
                 if !can_bounce {
                     return Vec3::ZERO;
                 }
-                let inner = Ray::new(p + n * ctx.epsilon, reflect(ray.direction, n));
+                let inner = ray.spawn(p + n * ctx.epsilon, reflect(ray.direction, n));
                 return match refract(ray.direction, n, material.ior) {
                     Some(exit_dir) => {
                         // Schlick's formula takes the cosine on the optically thinner side.
                         let f = schlick(exit_dir.dot(-n), material.ior);
-                        let exit = Ray::new(p - n * ctx.epsilon, exit_dir);
+                        let exit = ray.spawn(p - n * ctx.epsilon, exit_dir);
                         traced(&exit, false, weight * (1.0 - f)) * (1.0 - f)
                             + traced(&inner, true, weight * f) * f
                     }
                     None => traced(&inner, true, weight),
                 };
             }
-            let local = direct_light(ctx, p, n, view, sample.color, true);
+            let local = direct_light(ctx, (p, ray.time), n, view, sample.color, true);
             let transparent = material.transparency > 0.0 && can_bounce;
             let mirrored = can_bounce && material.mirror > 0.0;
             // The mirror ray serves both the mirror term and the Fresnel reflection: traced once.
             let f = schlick(n.dot(view), material.ior);
             let reflected = if mirrored || transparent {
-                let r = Ray::new(p + n * ctx.epsilon, reflect(ray.direction, n));
+                let r = ray.spawn(p + n * ctx.epsilon, reflect(ray.direction, n));
                 // Its weight: the mirror's share of the opaque part and the Fresnel share of
                 // the transparent one (in the WGSL twin's order of operations).
                 let mirror = if mirrored { material.mirror } else { 0.0 };
@@ -233,7 +234,7 @@ pub fn radiance(
             let transmitted = refract(ray.direction, n, 1.0 / material.ior)
                 .map(|d| {
                     let share = (1.0 - f) * material.transparency;
-                    traced(&Ray::new(p - n * ctx.epsilon, d), true, weight * share)
+                    traced(&ray.spawn(p - n * ctx.epsilon, d), true, weight * share)
                 })
                 .unwrap_or(Vec3::ZERO);
             let through = reflected * f + transmitted * (1.0 - f);

@@ -16,11 +16,13 @@
 mod camera_track;
 mod lighting;
 mod resolve;
+mod shutter;
 mod sph;
 
 pub use camera_track::CameraTrack;
 pub use resolve::shown;
 pub use resolve::{MAX_FPS, MIN_FPS, PATH_MAX_DEPTH};
+pub use shutter::{Shutter, ShutterPosition};
 pub use sph::{rest_field, MAX_SMOOTHING_LENGTH};
 
 use crate::bvh::BuildParams;
@@ -218,6 +220,8 @@ pub struct RenderJob {
     pub fps: f32,
     /// What a missing or corrupt input frame does.
     pub on_error: OnError,
+    /// Motion blur's shutter (`None`: every frame is an instant).
+    pub shutter: Option<Shutter>,
     /// Also render each frame's depth and normal passes (OpenEXR output).
     pub exr_layers: bool,
     /// Let a GPU build frame N+1 while it traces frame N (false: stages one after another).
@@ -279,7 +283,14 @@ impl RenderJob {
         swirl: &[crate::scene::SwirlBall],
     ) -> Result<BallSet> {
         match &self.source {
-            Source::Demo(_) => Ok(BallSet::spheres(animate_swirl(swirl, frame.time))),
+            Source::Demo(_) => {
+                let mut balls = BallSet::spheres(animate_swirl(swirl, frame.time));
+                if let Some(shutter) = &self.shutter {
+                    balls.velocities =
+                        shutter.chord_velocities(frame.time, |t| animate_swirl(swirl, t));
+                }
+                Ok(balls)
+            }
             Source::Balls(balls) => Ok(balls.clone()),
             Source::Trajectory(path, parts) => {
                 let part = &parts[frame.number as usize];
@@ -477,6 +488,12 @@ impl RenderJob {
         let mut scene = template.clone();
         scene.balls = balls.balls;
         scene.shapes = balls.shapes;
+        scene.motion = match &self.shutter {
+            Some(shutter) if !scene.balls.is_empty() => {
+                shutter.motion(&mut scene.balls, &balls.velocities)?
+            }
+            _ => Vec::new(),
+        };
         scene.camera = self.camera.at(self.frames[k].camera_frame, template.camera);
         Ok(scene)
     }
@@ -508,9 +525,13 @@ impl RenderJob {
                     .into(),
             }),
             Some(params) if !balls.balls.is_empty() => {
-                let (balls, shapes) =
+                let (anisotropic, shapes) =
                     crate::model::anisotropy::anisotropic_kernels(&balls.balls, params, watch)?;
-                Ok(BallSet { balls, shapes })
+                Ok(BallSet {
+                    balls: anisotropic,
+                    shapes,
+                    velocities: balls.velocities,
+                })
             }
             _ => Ok(balls),
         }

@@ -2,6 +2,7 @@
 //! table entry, then the source, frames, image, look and camera, each from its settings. Errors
 //! name the setting and where it came from ([`Error::Setting`]).
 
+use super::shutter::{Shutter, ShutterPosition};
 use super::sph::SphUnits;
 use super::{CameraTrack, GroundChoice, JobFrame, Look, OnError, RenderJob, Source};
 use crate::bvh::BuildParams;
@@ -295,6 +296,11 @@ impl RenderJob {
             color_by: v.color_by.clone(),
             colormap: colormap.unwrap_or(Colormap::Viridis),
             range,
+            // Read only for motion blur: a still frame needs none, and many files have none.
+            velocities: v
+                .shutter
+                .is_some_and(|s| s > 0.0)
+                .then(|| v.velocity_attr.clone()),
         };
 
         let fps = v.fps.unwrap_or(default::fps);
@@ -305,6 +311,7 @@ impl RenderJob {
                 format!("must be a number from {MIN_FPS} to {MAX_FPS}"),
             ));
         }
+        let shutter = Self::resolve_shutter(r, fps)?;
         let time = v.time.unwrap_or(default::time);
         // Finding a file's frames reads it (a trajectory's timesteps, a stream kept for the
         // process): within the job's budget, as its frames are read later.
@@ -349,6 +356,7 @@ impl RenderJob {
             animated: v.frames.is_some(),
             fps,
             on_error,
+            shutter,
             exr_layers: false,
             pipeline: true,
             origins: r.origins.clone(),
@@ -365,6 +373,33 @@ impl RenderJob {
         }
         Self::check_ray_tree(r, &job)?;
         Ok(job)
+    }
+
+    /// Motion blur's shutter: `None` when it is closed (0, the default).
+    fn resolve_shutter(r: &Resolver, fps: f32) -> Result<Option<Shutter>> {
+        let v = &r.values;
+        let position = r
+            .named(
+                name::shutter_position,
+                v.shutter_position.as_ref(),
+                ShutterPosition::from_name,
+            )?
+            .unwrap_or_default();
+        let fraction = v.shutter.unwrap_or(default::shutter);
+        if fraction <= 0.0 {
+            for unused in [name::shutter_position, name::frame_interval] {
+                if r.is_set(unused) {
+                    return Err(r.bad(
+                        unused,
+                        r.shown(unused),
+                        "applies to motion blur, and --shutter is 0 (off)",
+                    ));
+                }
+            }
+            return Ok(None);
+        }
+        let interval = v.frame_interval.unwrap_or(1.0 / fps);
+        Ok(Some(Shutter::new(fraction, interval, position)))
     }
 
     /// Refuses a Whitted frame whose ray tree can pass [`MAX_WHITTED_RAYS`]: with transparency

@@ -372,6 +372,67 @@ pub struct BallOptions {
     pub colormap: Colormap,
     /// The attribute values mapped to the colormap's ends (default: the data's range).
     pub range: Option<(f32, f32)>,
+    /// Read each particle's velocity (for motion blur), from this vector attribute (default:
+    /// [`VELOCITY_ATTRIBUTES`]); `None`: velocities are not read.
+    pub velocities: Option<Option<String>>,
+}
+
+/// The vector attributes that hold velocities, in the order they are looked for: SPlisHSPlasH's
+/// VTK and BGEO name it `velocity`, partio and Houdini `v`.
+pub const VELOCITY_ATTRIBUTES: [&str; 3] = ["velocity", "v", "vel"];
+
+/// Each particle's velocity from the vector attribute `name` (default: the first of
+/// [`VELOCITY_ATTRIBUTES`] the file has), refused with the file and the particle named where it
+/// is missing, not a vector or not finite.
+pub fn velocities(path: &Path, particles: &Particles, name: Option<&str>) -> Result<Vec<Vec3>> {
+    let bad = |reason: String| Error::Particles {
+        path: path.to_path_buf(),
+        reason,
+    };
+    let attribute = match name {
+        Some(name) => particles.attribute(name).ok_or_else(|| {
+            bad(format!(
+                "--velocity-attr {name}: no such attribute (attributes: {})",
+                particles.attribute_names()
+            ))
+        })?,
+        None => VELOCITY_ATTRIBUTES
+            .iter()
+            .find_map(|n| particles.attribute(n))
+            .ok_or_else(|| {
+                bad(format!(
+                    "motion blur needs velocities: no 'velocity', 'v' or 'vel' attribute; \
+                     give --velocity-attr NAME (attributes: {})",
+                    particles.attribute_names()
+                ))
+            })?,
+    };
+    if attribute.components != 3 {
+        return Err(bad(format!(
+            "velocity attribute '{}' has {} components, not 3",
+            attribute.name, attribute.components
+        )));
+    }
+    let velocities: Vec<Vec3> = attribute
+        .values
+        .chunks_exact(3)
+        .map(Vec3::from_slice)
+        .collect();
+    if let Some(index) = velocities.iter().position(|v| !v.is_finite()) {
+        let v = velocities[index];
+        return Err(Error::Particle {
+            path: path.to_path_buf(),
+            index,
+            reason: format!(
+                "velocity '{}' = ({}, {}, {}) is not finite",
+                attribute.name,
+                shown(v.x),
+                shown(v.y),
+                shown(v.z)
+            ),
+        });
+    }
+    Ok(velocities)
 }
 
 impl Default for BallOptions {
@@ -384,6 +445,7 @@ impl Default for BallOptions {
             color_by: None,
             colormap: Colormap::Viridis,
             range: None,
+            velocities: None,
         }
     }
 }
@@ -502,6 +564,15 @@ pub fn to_balls(path: &Path, particles: &Particles, options: &BallOptions) -> Re
 /// not a finite number > 0, or a quaternion that is zero or not finite, is refused with the file
 /// and the particle named.
 pub fn to_ball_set(path: &Path, particles: &Particles, options: &BallOptions) -> Result<BallSet> {
+    let mut set = to_shaped_balls(path, particles, options)?;
+    if let Some(name) = &options.velocities {
+        set.velocities = velocities(path, particles, name.as_deref())?;
+    }
+    Ok(set)
+}
+
+/// [`to_ball_set`] without the velocities.
+fn to_shaped_balls(path: &Path, particles: &Particles, options: &BallOptions) -> Result<BallSet> {
     let mut balls = to_balls(path, particles, options)?;
     let column = |name: &str| particles.attribute(name).filter(|a| a.components == 1);
     let scales = ["sx", "sy", "sz"].map(column);
@@ -561,7 +632,11 @@ pub fn to_ball_set(path: &Path, particles: &Particles, options: &BallOptions) ->
             .map_err(|e| bad(e.to_string()))?;
         shapes.push(shape);
     }
-    Ok(BallSet { balls, shapes })
+    Ok(BallSet {
+        balls,
+        shapes,
+        velocities: Vec::new(),
+    })
 }
 
 /// The median distance from a sample of particles to their nearest neighbour (for the hint of a

@@ -220,6 +220,10 @@ pub struct Scene {
     /// Empty when every ball is a sphere; else each ball's ellipsoid map
     /// ([`crate::model::BallSet`]).
     pub shapes: Vec<crate::model::Ellipsoid>,
+    /// Empty for a still frame; else each ball's displacement over the open shutter (motion
+    /// blur), the ball's center being where it is at the shutter's centre
+    /// ([`crate::bvh::motion`]).
+    pub motion: Vec<Vec3>,
     /// Their falloff function.
     pub kernel: Kernel,
     /// Iso-value of the surface (> 0).
@@ -283,6 +287,7 @@ impl Scene {
             ground: Some(Ground::at(bounds.min.y, size)),
             balls,
             shapes: Vec::new(),
+            motion: Vec::new(),
             kernel,
             threshold,
             material: Material::default(),
@@ -313,6 +318,16 @@ impl Scene {
 
     /// Builds this frame's BVH over the scene's balls, kernel and threshold.
     pub fn build_bvh(&self, params: &crate::bvh::BuildParams) -> Result<crate::bvh::Bvh> {
+        if !self.motion.is_empty() {
+            return crate::bvh::build_moving(
+                self.balls.clone(),
+                self.shapes.clone(),
+                self.motion.clone(),
+                self.kernel,
+                self.threshold,
+                params,
+            );
+        }
         crate::bvh::build_shaped(
             self.balls.clone(),
             self.shapes.clone(),

@@ -551,6 +551,35 @@ settings_table! {
         kind: Kind::Switch,
         integrators: &["path"], otherwise: "denoises the path integrator's frames, and the integrator is {integrator}",
     }
+    /// Motion blur: the fraction of the frame interval the shutter stays open, 0 to 1 (0.5 is a
+    /// film camera's 180° shutter). Each camera sample takes a time in it, and every ray of the
+    /// sample sees the balls there, each moved along its velocity (a file's `--velocity-attr`,
+    /// a demo's motion). 0 renders the frame's instant
+    #[value = 0.0]
+    shutter: f32 {
+        section: "render", key: "shutter", flag: "--shutter", keyword: "shutter",
+        value_name: "FRACTION", check: Check::Between(0.0, 1.0), default: "0",
+    }
+    /// Where the open shutter lies around the frame's time: `center`, `start` (opening at it)
+    /// or `end` (closing at it)
+    shutter_position: String {
+        section: "render", key: "shutter_position", flag: "--shutter-position",
+        keyword: "shutter_position", value_name: "WHERE",
+        kind: Kind::Choice(&["center", "start", "end"]), default: "`center`",
+    }
+    /// The simulated time between two frames, in seconds, over which `--shutter` is a
+    /// fraction (a simulator's export interval)
+    frame_interval: f32 {
+        section: "render", key: "frame_interval", flag: "--frame-interval",
+        keyword: "frame_interval", value_name: "SECONDS", check: Check::Positive,
+        default: "1 / fps",
+    }
+    /// The per-particle vector attribute that holds the velocities, for motion blur
+    velocity_attr: String {
+        section: "particles", key: "velocity_attr", flag: "--velocity-attr",
+        keyword: "velocity_attr", value_name: "NAME", kind: Kind::Text,
+        default: "`velocity`, then `v`, then `vel`", requires: &["particles"],
+    }
     /// Write an auxiliary buffer instead of the shaded image, from one ray per pixel center:
     /// `mask` (8-bit PNG, 255 on metaballs), `depth` (PFM of float32 distance along the ray, +inf
     /// on a miss; with `-o x.png` a 16-bit PNG to look at), `normal` (PNG of (n + 1)/2); or over

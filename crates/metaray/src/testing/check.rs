@@ -61,7 +61,11 @@ pub fn random_ellipsoids(
             shape
         })
         .collect();
-    BallSet { balls, shapes }
+    BallSet {
+        balls,
+        shapes,
+        velocities: Vec::new(),
+    }
 }
 
 /// A uniformly random rotation.

@@ -104,6 +104,47 @@ pub fn dense_fluid(count: usize, seed: u64) -> Vec<Ball> {
     balls
 }
 
+/// The velocities (units per second) of [`dense_fluid`]'s particles, in its order: the pool
+/// sloshing slowly, the drop falling at 2.5 units/s with a little spin, the crown's droplets
+/// thrown up and out from the impact at 1–2 units/s, each with a little jitter. They are a
+/// plausible splash to blur, not a simulation.
+pub fn dense_fluid_velocities(balls: &[Ball], seed: u64) -> Vec<Vec3> {
+    let mut rng = SplitMix64(seed ^ 0x7E10_C17E);
+    let count = balls.len();
+    let (pool, drop) = (count * 3 / 4, count / 5);
+    let bounds = crate::scene::support_bounds(&balls[..pool.max(1).min(count)]);
+    let impact = Vec3::new(bounds.center().x, bounds.upper().y, bounds.center().z);
+    let drop_center = balls[pool..(pool + drop).min(count)]
+        .iter()
+        .map(Ball::center)
+        .sum::<Vec3>()
+        / drop.max(1) as f32;
+    let mut jitter = |scale: f32| {
+        Vec3::new(
+            rng.range(-scale, scale),
+            rng.range(-scale, scale),
+            rng.range(-scale, scale),
+        )
+    };
+    balls
+        .iter()
+        .enumerate()
+        .map(|(i, ball)| {
+            let p = ball.center();
+            if i < pool {
+                let swirl = Vec3::new(-(p.z - impact.z), 0.0, p.x - impact.x) * 0.3;
+                swirl + jitter(0.02)
+            } else if i < pool + drop {
+                let spin = Vec3::new(p.z - drop_center.z, 0.0, -(p.x - drop_center.x)) * 2.0;
+                Vec3::new(0.0, -2.5, 0.0) + spin + jitter(0.05)
+            } else {
+                let out = Vec3::new(p.x - impact.x, 0.0, p.z - impact.z).normalize_or_zero();
+                out * 1.2 + Vec3::Y * 1.5 + jitter(0.3)
+            }
+        })
+        .collect()
+}
+
 /// A globular molecule of `count` heavy atoms: a self-avoiding-ish random walk with a bond
 /// length of 1.5 Å folded into a sphere of protein density (≈ 17 Å³ per heavy atom), elements
 /// in protein proportions with their van der Waals radii × [`MOLECULE_RADIUS_SCALE`] and CPK
@@ -203,6 +244,15 @@ impl Workload {
             "molecule" => Some(Workload::Molecule(count)),
             "sparse" => Some(Workload::Sparse(count)),
             _ => None,
+        }
+    }
+
+    /// The velocities of the scene's balls, in their order: [`dense_fluid_velocities`] for a
+    /// fluid; others stand still.
+    pub fn velocities(self, scene: &Scene) -> Vec<Vec3> {
+        match self {
+            Workload::DenseFluid(n) => dense_fluid_velocities(&scene.balls, 0xF1D0 + n as u64),
+            _ => vec![Vec3::ZERO; scene.balls.len()],
         }
     }
 

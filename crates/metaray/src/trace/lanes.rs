@@ -44,8 +44,23 @@ impl Lanes4 {
     #[inline]
     pub fn chords(balls: &[Ball], ray: &RayLanes) -> Lanes4 {
         debug_assert!((1..=4).contains(&balls.len()));
-        let n = balls.len();
-        let rows = center_lanes(balls);
+        Lanes4::chords_of(center_lanes(balls), balls.len(), ray)
+    }
+
+    /// [`Lanes4::chords`] of the spheres moved by `shift` ([`crate::bvh::wide::shift_lanes`]).
+    #[inline]
+    pub fn chords_shifted(balls: &[Ball], shift: [Vec4; 3], ray: &RayLanes) -> Lanes4 {
+        debug_assert!((1..=4).contains(&balls.len()));
+        let mut rows = center_lanes(balls);
+        rows.x_axis += shift[0];
+        rows.y_axis += shift[1];
+        rows.z_axis += shift[2];
+        Lanes4::chords_of(rows, balls.len(), ray)
+    }
+
+    /// The passages of the `n` spheres whose centers and radii are the rows of `rows`.
+    #[inline]
+    fn chords_of(rows: glam::Mat4, n: usize, ray: &RayLanes) -> Lanes4 {
         let to_x = rows.x_axis - ray.origin[0];
         let to_y = rows.y_axis - ray.origin[1];
         let to_z = rows.z_axis - ray.origin[2];
@@ -73,8 +88,30 @@ impl Lanes4 {
     /// The supports of the `n` (1 to 4) ellipsoids of `chunk` along `ray`.
     #[inline]
     pub fn ellipsoid_chords(chunk: &EllipsoidChunk, n: usize, ray: &RayLanes) -> Lanes4 {
+        Lanes4::ellipsoid_chords_around(chunk, &chunk.center, n, ray)
+    }
+
+    /// [`Lanes4::ellipsoid_chords`] of the ellipsoids moved by `shift`.
+    #[inline]
+    pub fn ellipsoid_chords_shifted(
+        chunk: &EllipsoidChunk,
+        shift: [Vec4; 3],
+        n: usize,
+        ray: &RayLanes,
+    ) -> Lanes4 {
+        Lanes4::ellipsoid_chords_around(chunk, &chunk.centers_shifted(shift), n, ray)
+    }
+
+    /// The ellipsoids' passages with their centers at `center` (per axis).
+    #[inline]
+    fn ellipsoid_chords_around(
+        chunk: &EllipsoidChunk,
+        center: &[Vec4; 3],
+        n: usize,
+        ray: &RayLanes,
+    ) -> Lanes4 {
         debug_assert!((1..=4).contains(&n));
-        let [cx, cy, cz] = chunk.center;
+        let [cx, cy, cz] = *center;
         let ox = ray.origin[0] - cx;
         let oy = ray.origin[1] - cy;
         let oz = ray.origin[2] - cz;

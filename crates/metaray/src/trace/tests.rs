@@ -220,7 +220,7 @@ fn inside_rays_across_proven_runs_find_the_sweeps_exit() {
             &crate::bvh::BuildParams::default(),
         )
         .unwrap();
-        let grid = bvh.prepare_proven_grid();
+        let grid = bvh.prepare_proven_grid().expect("a still frame");
         assert!(
             grid.proven_cells > 1000,
             "{kernel:?}: {} cells",
