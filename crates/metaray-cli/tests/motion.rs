@@ -126,3 +126,160 @@ fn velocities_that_are_missing_not_vectors_or_not_finite_are_refused() {
     ];
     assert_bad_input(&args, "--velocity-attr", still);
 }
+
+/// An extended XYZ frame of hydrogen atoms at `positions`, with `ids` and, when given,
+/// `velocities`.
+fn xyz_frame(
+    positions: &[[f32; 3]],
+    ids: Option<&[i64]>,
+    velocities: Option<&[[f32; 3]]>,
+) -> String {
+    let mut properties = "species:S:1:pos:R:3".to_string();
+    if ids.is_some() {
+        properties += ":id:I:1";
+    }
+    if velocities.is_some() {
+        properties += ":velocity:R:3";
+    }
+    let mut text = format!("{}\nProperties={properties}\n", positions.len());
+    for (i, p) in positions.iter().enumerate() {
+        text += &format!("H {} {} {}", p[0], p[1], p[2]);
+        if let Some(ids) = ids {
+            text += &format!(" {}", ids[i]);
+        }
+        if let Some(v) = velocities {
+            text += &format!(" {} {} {}", v[i][0], v[i][1], v[i][2]);
+        }
+        text += "\n";
+    }
+    text
+}
+
+#[test]
+fn velocities_from_the_next_frame_by_id_agree_with_the_files_own() {
+    let dir = tempfile::tempdir().unwrap();
+    let positions: Vec<[f32; 3]> = (0..24)
+        .map(|i| {
+            let a = i as f32 * 0.7;
+            [3.0 * a.cos(), 0.4 * i as f32 - 4.0, 3.0 * a.sin()]
+        })
+        .collect();
+    let velocities: Vec<[f32; 3]> = (0..24)
+        .map(|i| [if i % 2 == 0 { 1.5 } else { -1.0 }, 0.5, 0.0])
+        .collect();
+    let ids: Vec<i64> = (0..24).map(|i| 100 + i).collect();
+    // The next frame lists its particles in another order: matched by id, not by index.
+    let moved: Vec<([f32; 3], i64)> = positions
+        .iter()
+        .zip(&velocities)
+        .zip(&ids)
+        .map(|((p, v), id)| ([p[0] + v[0], p[1] + v[1], p[2] + v[2]], *id))
+        .rev()
+        .collect();
+    let (next_positions, next_ids): (Vec<_>, Vec<_>) = moved.into_iter().unzip();
+    write(
+        dir.path(),
+        "seq_1.extxyz",
+        &xyz_frame(&positions, Some(&ids), None),
+    );
+    write(
+        dir.path(),
+        "seq_2.extxyz",
+        &xyz_frame(&next_positions, Some(&next_ids), None),
+    );
+    write(
+        dir.path(),
+        "own_1.extxyz",
+        &xyz_frame(&positions, None, Some(&velocities)),
+    );
+    let blur = [
+        "--shutter",
+        "1",
+        "--frame-interval",
+        "1",
+        "--width",
+        "64",
+        "--height",
+        "48",
+    ];
+    let by_id = [
+        "render",
+        "--particles",
+        "seq_{}.extxyz",
+        "--frames",
+        "1..2",
+        "-o",
+        "id_{}.png",
+    ];
+    metaray_ok(&by_id, &blur, dir.path());
+    metaray_ok(
+        &["render", "--particles", "own_1.extxyz", "-o", "own.png"],
+        &blur,
+        dir.path(),
+    );
+    metaray_ok(
+        &[
+            "render",
+            "--particles",
+            "own_1.extxyz",
+            "-o",
+            "still.png",
+            "--width",
+            "64",
+            "--height",
+            "48",
+        ],
+        &[],
+        dir.path(),
+    );
+    let at = |name: &str| dir.path().join(name);
+    let apart = mean_difference(&at("id_1.png"), &at("own.png"));
+    let moved = mean_difference(&at("still.png"), &at("own.png"));
+    assert!(
+        apart < 0.2 && moved > 2.0,
+        "by id vs own {apart}, blurred vs still {moved}"
+    );
+    // Without ids, or with one the next frame lacks, nothing is guessed.
+    let no_ids = |dir: &Path| {
+        write(dir, "bare_1.extxyz", &xyz_frame(&positions, None, None));
+        write(dir, "bare_2.extxyz", &xyz_frame(&positions, None, None));
+    };
+    let bare = [
+        "render",
+        "--particles",
+        "bare_{}.extxyz",
+        "--frames",
+        "1..2",
+        "--shutter",
+        "0.5",
+        "-o",
+        "b_{}.png",
+    ];
+    assert_bad_input(&bare, "'id'", no_ids);
+    let lost = |dir: &Path| {
+        let mut fewer = next_ids.clone();
+        fewer[0] = 7;
+        write(
+            dir,
+            "lost_1.extxyz",
+            &xyz_frame(&positions, Some(&ids), None),
+        );
+        write(
+            dir,
+            "lost_2.extxyz",
+            &xyz_frame(&next_positions, Some(&fewer), None),
+        );
+    };
+    let lost_args = [
+        "render",
+        "--particles",
+        "lost_{}.extxyz",
+        "--frames",
+        "1..2",
+        "--shutter",
+        "0.5",
+        "-o",
+        "l_{}.png",
+    ];
+    assert_bad_input(&lost_args, "is not in", lost);
+}

@@ -213,7 +213,7 @@ impl EllipsoidChunk {
         self.holding_around(p, n, &self.center)
     }
 
-    /// [`EllipsoidChunk::holding`] with the centers moved by `shift` ([`shift_lanes`]).
+    /// [`EllipsoidChunk::holding`] with the centers moved by `shift` (per axis).
     #[inline]
     pub fn holding_shifted(&self, p: Vec3, n: usize, shift: [Vec4; 3]) -> u32 {
         self.holding_around(p, n, &self.centers_shifted(shift))

@@ -309,9 +309,57 @@ impl RenderJob {
                     });
                 };
                 let particles = crate::particles::read_particles(path, self.format)?;
-                crate::particles::to_ball_set(path, &particles, &self.ball_options)
+                match (&self.source, &self.shutter) {
+                    (Source::Sequence(sequence), Some(shutter))
+                        if self.ball_options.velocities == Some(None)
+                            && !crate::particles::has_velocities(&particles) =>
+                    {
+                        self.balls_with_velocities_by_id(sequence, shutter, frame, path, &particles)
+                    }
+                    _ => crate::particles::to_ball_set(path, &particles, &self.ball_options),
+                }
             }
         }
+    }
+
+    /// The balls of a sequence's frame whose file has no velocities, with velocities from the
+    /// next file (the previous one for the last) by particle id, one frame interval per frame
+    /// number apart.
+    fn balls_with_velocities_by_id(
+        &self,
+        sequence: &InputSequence,
+        shutter: &Shutter,
+        frame: &JobFrame,
+        path: &std::path::Path,
+        particles: &crate::particles::Particles,
+    ) -> Result<BallSet> {
+        let files = sequence.find()?;
+        let neighbour = files
+            .iter()
+            .find(|(n, _)| *n > frame.number)
+            .or_else(|| files.iter().rev().find(|(n, _)| *n < frame.number));
+        let Some((number, neighbour_path)) = neighbour else {
+            return Err(Error::Particles {
+                path: path.to_path_buf(),
+                reason: "motion blur needs velocities: no 'velocity', 'v' or 'vel' attribute, \
+                         and no other frame of the sequence to take them from"
+                    .into(),
+            });
+        };
+        let seconds = (*number as f32 - frame.number as f32) * shutter.frame_interval;
+        let next = crate::particles::read_particles(neighbour_path, self.format)?;
+        let velocities = crate::particles::velocities_by_id(
+            (path, particles),
+            (neighbour_path, &next),
+            seconds,
+        )?;
+        let still = BallOptions {
+            velocities: None,
+            ..self.ball_options.clone()
+        };
+        let mut set = crate::particles::to_ball_set(path, particles, &still)?;
+        set.velocities = velocities;
+        Ok(set)
     }
 
     /// The demo's motion parameters (empty for other sources).

@@ -37,6 +37,8 @@ pub struct Shutter {
     pub open_seconds: f32,
     /// From a frame's time to the open shutter's centre.
     pub centre_offset: f32,
+    /// The simulated seconds between two frames.
+    pub frame_interval: f32,
 }
 
 impl Shutter {
@@ -51,6 +53,7 @@ impl Shutter {
         Shutter {
             open_seconds,
             centre_offset,
+            frame_interval,
         }
     }
 

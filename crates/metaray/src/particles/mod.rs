@@ -571,6 +571,60 @@ pub fn to_ball_set(path: &Path, particles: &Particles, options: &BallOptions) ->
     Ok(set)
 }
 
+/// Whether the file has one of [`VELOCITY_ATTRIBUTES`].
+pub fn has_velocities(particles: &Particles) -> bool {
+    VELOCITY_ATTRIBUTES
+        .iter()
+        .any(|n| particles.attribute(n).is_some())
+}
+
+/// Velocities taken from a neighbouring frame by particle `id` (SPlisHSPlasH writes it), for a
+/// sequence whose files carry none: `(x_neighbour − x) / seconds` for each particle of `path`,
+/// where `seconds` is signed (negative for the previous frame). Particles are matched by id and
+/// never by index: a file without ids, or a particle whose id the neighbour lacks, is refused.
+pub fn velocities_by_id(
+    (path, particles): (&Path, &Particles),
+    (neighbour_path, neighbour): (&Path, &Particles),
+    seconds: f32,
+) -> Result<Vec<Vec3>> {
+    let ids = |path: &Path, particles: &Particles| -> Result<Vec<i64>> {
+        let id = particles
+            .attribute("id")
+            .filter(|a| a.components == 1)
+            .ok_or_else(|| Error::Particles {
+                path: path.to_path_buf(),
+                reason: format!(
+                    "motion blur needs velocities: no 'velocity', 'v' or 'vel' attribute, and no \
+                     'id' to take them from the neighbouring frame by; give --velocity-attr NAME \
+                     (attributes: {})",
+                    particles.attribute_names()
+                ),
+            })?;
+        Ok(id.values.iter().map(|&v| v as i64).collect())
+    };
+    let (own, theirs) = (ids(path, particles)?, ids(neighbour_path, neighbour)?);
+    let at: std::collections::HashMap<i64, Vec3> = theirs
+        .iter()
+        .copied()
+        .zip(neighbour.positions.iter().copied())
+        .collect();
+    own.iter()
+        .zip(&particles.positions)
+        .enumerate()
+        .map(|(index, (id, p))| match at.get(id) {
+            Some(q) => Ok((*q - *p) / seconds),
+            None => Err(Error::Particle {
+                path: path.to_path_buf(),
+                index,
+                reason: format!(
+                    "id {id} is not in {}, whose positions give the velocities",
+                    neighbour_path.display()
+                ),
+            }),
+        })
+        .collect()
+}
+
 /// [`to_ball_set`] without the velocities.
 fn to_shaped_balls(path: &Path, particles: &Particles, options: &BallOptions) -> Result<BallSet> {
     let mut balls = to_balls(path, particles, options)?;
