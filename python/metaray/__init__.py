@@ -113,6 +113,7 @@ def render(
     colors: Optional[np.ndarray] = None,
     scales: Optional[np.ndarray] = None,
     rotations: Optional[np.ndarray] = None,
+    velocities: Optional[np.ndarray] = None,
     backend: str = "auto",
     threads: Optional[int] = None,
     **keywords: Any,
@@ -130,6 +131,10 @@ def render(
     ``scales`` (N, 3) and ``rotations`` (N, 4) make the balls ellipsoids: the semi-axes in radii
     along each ball's own x, y and z, and unit quaternions w, x, y, z (normalised) turning the
     ball's frame into the world, as a particle file's ``sx, sy, sz`` and ``qw, qx, qy, qz``.
+
+    ``velocities`` (N, 3), in units per second, move the balls for motion blur under
+    ``shutter=`` (the fraction of ``frame_interval``, by default 1/fps, the shutter stays open),
+    as a particle file's ``velocity`` attribute does.
 
     Returns (H, W, 4) float32 linear RGBA; with ``aov="depth"`` (H, W) float32 (+inf on a miss),
     ``"mask"`` (H, W) bool, ``"normal"`` (H, W, 3) float32, ``"ao"`` (H, W) float32 in [0, 1],
@@ -152,6 +157,19 @@ def render(
             scales = _columns(particles, ("sx", "sy", "sz"))
         if rotations is None:
             rotations = _columns(particles, ("qw", "qx", "qy", "qz"))
+        # As the CLI: under a shutter, the velocities are the attribute `velocity_attr` names,
+        # else the first of velocity, v, vel that is a vector.
+        velocity_attr = keywords.pop("velocity_attr", None)
+        if velocities is None and keywords.get("shutter"):
+            names = (velocity_attr,) if velocity_attr else ("velocity", "v", "vel")
+            velocities = next(
+                (
+                    particles.attributes[name]
+                    for name in names
+                    if np.ndim(particles.attributes.get(name)) == 2
+                ),
+                None,
+            )
     if radii is None:
         if keywords.get("particle_radius") is None:
             raise TypeError("render() needs radii (an array or one number) or particle_radius")
@@ -166,8 +184,9 @@ def render(
     rgb = None if colors is None else _floats("colors", colors, 2)
     axes = None if scales is None else _floats("scales", scales, 2)
     turns = None if rotations is None else _floats("rotations", rotations, 2)
+    moving = None if velocities is None else _floats("velocities", velocities, 2)
     return _metaray.render_arrays(
-        points, sizes, strengths, rgb, axes, turns, keywords, backend, threads
+        points, sizes, strengths, rgb, axes, turns, moving, keywords, backend, threads
     )
 
 

@@ -36,6 +36,7 @@ def render(
     colors: Optional[npt.ArrayLike] = ...,
     scales: Optional[npt.ArrayLike] = ...,
     rotations: Optional[npt.ArrayLike] = ...,
+    velocities: Optional[npt.ArrayLike] = ...,
     # settings: the lines below are the settings table's (`metaray settings pyi`)
     demo: Optional[str] = ...,
     time: Optional[float] = ...,

@@ -138,3 +138,34 @@ pub(crate) fn shapes_from_arrays(
     set.validate().map_err(to_py_err)?;
     Ok(set)
 }
+
+/// The balls' velocities (units per second, for motion blur) from `velocities` (N, 3), each
+/// finite.
+pub(crate) fn velocities_from_array(
+    velocities: PyReadonlyArray2<'_, f32>,
+    n: usize,
+) -> PyResult<Vec<Vec3>> {
+    if velocities.shape() != [n, 3] {
+        return Err(bad(format!(
+            "velocities: expected shape ({n}, 3), got {:?}",
+            velocities.shape()
+        )));
+    }
+    let v = velocities.as_array();
+    (0..n)
+        .map(|i| {
+            let velocity = Vec3::new(v[[i, 0]], v[[i, 1]], v[[i, 2]]);
+            if velocity.is_finite() {
+                Ok(velocity)
+            } else {
+                let shown = metaray::error::shown;
+                Err(bad(format!(
+                    "velocities[{i}] = ({}, {}, {}): not finite",
+                    shown(velocity.x),
+                    shown(velocity.y),
+                    shown(velocity.z)
+                )))
+            }
+        })
+        .collect()
+}

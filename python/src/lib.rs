@@ -258,7 +258,7 @@ fn frame_to_numpy<'py>(py: Python<'py>, frame: Frame) -> PyResult<Bound<'py, PyA
 
 /// Renders balls given as arrays with the keywords of `metaray.render`.
 #[pyfunction]
-#[pyo3(signature = (positions, radii, strength, colors, scales, rotations, keywords, backend, threads))]
+#[pyo3(signature = (positions, radii, strength, colors, scales, rotations, velocities, keywords, backend, threads))]
 #[expect(
     clippy::too_many_arguments,
     reason = "one argument per array and option of metaray.render, as Python calls it"
@@ -271,12 +271,16 @@ fn render_arrays<'py>(
     colors: Option<PyReadonlyArray2<'py, f32>>,
     scales: Option<PyReadonlyArray2<'py, f32>>,
     rotations: Option<PyReadonlyArray2<'py, f32>>,
+    velocities: Option<PyReadonlyArray2<'py, f32>>,
     keywords: Option<&Bound<'py, PyDict>>,
     backend: &str,
     threads: Option<i64>,
 ) -> PyResult<Bound<'py, PyAny>> {
     let balls = balls_from_arrays(positions, radii, strength, colors)?;
-    let balls = shapes_from_arrays(balls, scales, rotations)?;
+    let mut balls = shapes_from_arrays(balls, scales, rotations)?;
+    if let Some(velocities) = velocities {
+        balls.velocities = arrays::velocities_from_array(velocities, balls.balls.len())?;
+    }
     let overrides = Settings {
         balls: Some(balls),
         ..overrides_from(keywords)?

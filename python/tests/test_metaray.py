@@ -410,3 +410,27 @@ def test_keyword_errors_are_value_errors_naming_the_keyword():
     assert np.array_equal(triple, text)
     with pytest.raises(ValueError, match="from 0 to 1e20"):
         metaray.render(positions, radii, integrator="path", environment=(3e38, 1, 1), **tiny)
+
+
+def test_velocities_blur_as_a_files_velocity_attribute(tmp_path):
+    """render(velocities=, shutter=) blurs the balls as the CLI blurs a file's `velocity`: the
+    arrays, the particles read from the file and the file rendered by path agree bit for bit."""
+    fluid = ROOT / "tests" / "data" / "ParticleData_Fluid_5.vtk"
+    look = dict(particle_radius=0.025, width=48, height=36, backend="cpu")
+    blur = dict(shutter=1.0, frame_interval=0.5)
+    particles = metaray.read_particles(fluid)
+    by_file = metaray.render_file(fluid, **look, **blur)
+    by_particles = metaray.render(particles, **look, **blur)
+    by_arrays = metaray.render(
+        particles.positions, velocities=particles.attributes["velocity"], **look, **blur
+    )
+    still = metaray.render(particles, **look)
+    assert np.array_equal(by_file, by_particles)
+    assert np.array_equal(by_file, by_arrays)
+    assert np.abs(by_file - still).mean() > 1e-3
+    bad = np.array(particles.attributes["velocity"], dtype=np.float32)
+    bad[3, 1] = np.nan
+    with pytest.raises(ValueError, match=r"velocities\[3\]"):
+        metaray.render(particles.positions, velocities=bad, **look, **blur)
+    with pytest.raises(ValueError, match="velocit"):
+        metaray.render(particles.positions, **look, **blur)
