@@ -418,7 +418,8 @@ def test_velocities_blur_as_a_files_velocity_attribute(tmp_path):
     fluid = ROOT / "tests" / "data" / "ParticleData_Fluid_5.vtk"
     look = dict(particle_radius=0.025, width=48, height=36, backend="cpu")
     blur = dict(shutter=1.0, frame_interval=0.5)
-    particles = metaray.read_particles(fluid)
+    # (SPH units: particle_radius sets every support, whatever radius the file is read with.)
+    particles = metaray.read_particles(fluid, radius=0.1)
     by_file = metaray.render_file(fluid, **look, **blur)
     by_particles = metaray.render(particles, **look, **blur)
     by_arrays = metaray.render(
