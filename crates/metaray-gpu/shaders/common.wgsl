@@ -94,7 +94,9 @@ struct FrameParams {
     min_ray_weight: f32,
     // The first sphere light in the lights buffer (the point lights come first).
     sphere_light_first: u32,
-    pad_end: array<u32, 2>,
+    // 1 when the balls move over the shutter (`motion` below, bvh/motion.rs).
+    moving: u32,
+    pad_end: u32,
 }
 
 @group(0) @binding(0) var<storage, read> params: FrameParams;
@@ -133,6 +135,42 @@ struct TreeState {
 @group(0) @binding(9) var<storage, read> shapes: array<f32>;
 
 const ELLIPSOID_FLOATS: u32 = 9u;
+
+// A moving frame's motion (bvh::Motion), with `params.moving` 1: for each node its box at the
+// shutter's opening (lower, upper) and closing (lower, upper), four vectors (NodeEnds), then
+// for each ball of the leaf order its displacement over the shutter. A still frame binds one
+// unused vector.
+@group(0) @binding(11) var<storage, read> motion: array<vec4<f32>>;
+
+// The shutter time of the sample being traced, in [-0.5, 0.5] (Ray::time): every ray of the
+// sample sees the balls there. 0 in a still frame.
+var<private> ray_time: f32 = 0.0;
+
+// Ball `index`'s center at the sample's time (Bvh::center_at).
+fn ball_center(index: u32, ball: Ball) -> vec3<f32> {
+    if params.moving != 0u {
+        return ball.center + motion[4u * node_count + index].xyz * ray_time;
+    }
+    return ball.center;
+}
+
+// Node `index`'s box at the sample's time (NodeEnds::at), or its own box in a still frame.
+struct NodeBox {
+    lower: vec3<f32>,
+    upper: vec3<f32>,
+}
+
+fn node_box(index: u32, node: BvhNode) -> NodeBox {
+    if params.moving != 0u {
+        let s = ray_time + 0.5;
+        let open_lower = motion[4u * index].xyz;
+        let open_upper = motion[4u * index + 1u].xyz;
+        let close_lower = motion[4u * index + 2u].xyz;
+        let close_upper = motion[4u * index + 3u].xyz;
+        return NodeBox(open_lower + (close_lower - open_lower) * s, open_upper + (close_upper - open_upper) * s);
+    }
+    return NodeBox(node.bounds_min, node.bounds_max);
+}
 
 // Ellipsoid::local: M·offset for ball `index`.
 fn to_unit(index: u32, offset: vec3<f32>) -> vec3<f32> {

@@ -446,6 +446,7 @@ fn path_pixels(@builtin(global_invocation_id) id: vec3<u32>) {
     let last = min(params.sample_first + params.sample_count, params.spp);
     for (var s = params.sample_first; s < last; s += 1u) {
         loop_iterations += 1u;
+        let inside = begin_sample(x, y, s, camera_inside);
         rng_state = hash3(pixel, s, params.path_seed);
         let dx = rng_next();
         let dy = rng_next();
@@ -467,7 +468,7 @@ fn path_pixels(@builtin(global_invocation_id) id: vec3<u32>) {
             let origin = params.camera_origin + (params.camera_right * cos(phi) + params.camera_up * sin(phi)) * (r * params.aperture);
             ray = make_ray(origin, focus - origin);
         }
-        sum += path_radiance(ray, camera_inside);
+        sum += path_radiance(ray, inside);
         albedo_sum += guide_albedo;
         normal_sum += guide_normal;
     }

@@ -34,6 +34,64 @@ fn pixel_sample(x: u32, y: u32, index: u32, spp: u32) -> vec2<f32> {
     return vec2<f32>((f32(cx) + jx) / f32(columns), (f32(cy) + jy) / f32(rows));
 }
 
+// Element i of a permutation of 0..n chosen by key (integrator::permuted, Kensler's hashed
+// permutation): the same steps, and the same bound on the cycle walk.
+fn permuted(index: u32, n_in: u32, key: u32) -> u32 {
+    let n = max(n_in, 1u);
+    var w = n - 1u;
+    w |= w >> 1u;
+    w |= w >> 2u;
+    w |= w >> 4u;
+    w |= w >> 8u;
+    w |= w >> 16u;
+    var i = index;
+    for (var walk = 0u; walk < PERMUTE_MAX_WALK; walk += 1u) {
+        i ^= key;
+        i *= 0xe170893du;
+        i ^= key >> 16u;
+        i ^= (i & w) >> 4u;
+        i ^= key >> 8u;
+        i *= 0x0929eb3fu;
+        i ^= key >> 23u;
+        i ^= (i & w) >> 1u;
+        i *= 1u | (key >> 27u);
+        i *= 0x6935fa69u;
+        i ^= (i & w) >> 11u;
+        i *= 0x74dcb303u;
+        i ^= (i & w) >> 2u;
+        i *= 0x9e501cc3u;
+        i ^= (i & w) >> 2u;
+        i *= 0xc860a3dfu;
+        i &= w;
+        i ^= i >> 5u;
+        if i < n {
+            break;
+        }
+    }
+    return (i + key) % n;
+}
+
+const PERMUTE_MAX_WALK: u32 = 64u;
+
+// The shutter time of sample `index` of pixel (x, y) (integrator::sample_time).
+fn sample_time(x: u32, y: u32, index: u32, spp_in: u32, seed: u32) -> f32 {
+    let spp = max(spp_in, 1u);
+    let key = hash3(x, y, seed ^ 0x5bd1e995u);
+    let stratum = permuted(index % spp, spp, key);
+    let jitter = f32(hash3(x ^ 0x68e31da4u, y ^ seed, index) >> 8u) / 16777216.0;
+    return (f32(stratum) + jitter) / f32(spp) - 0.5;
+}
+
+// Takes sample s's shutter time (CameraRays::at_sample_time) and returns whether the camera
+// is inside the surface then.
+fn begin_sample(x: u32, y: u32, s: u32, camera_inside: bool) -> bool {
+    if params.moving == 0u {
+        return camera_inside;
+    }
+    ray_time = sample_time(x, y, s, params.spp, params.path_seed);
+    return surface_sample(params.camera_origin).value > params.threshold;
+}
+
 fn camera_ray(x: f32, y: f32) -> Ray {
     let u = (2.0 * x / f32(params.width) - 1.0) * params.half_width;
     let v = (1.0 - 2.0 * y / f32(params.height)) * params.half_height;
@@ -60,8 +118,9 @@ fn render_pixels(@builtin(global_invocation_id) id: vec3<u32>) {
     let last = min(params.sample_first + params.sample_count, params.spp);
     for (var s = params.sample_first; s < last; s += 1u) {
         loop_iterations += 1u;
+        let inside = begin_sample(x, y, s, camera_inside);
         let offset = pixel_sample(x, y, s, params.spp);
-        sum += trace_sample(camera_ray(f32(x) + offset.x, f32(y) + offset.y), camera_inside, false).xyz;
+        sum += trace_sample(camera_ray(f32(x) + offset.x, f32(y) + offset.y), inside, false).xyz;
     }
     var prior = vec4<f32>(0.0);
     if params.sample_first > 0u {

@@ -41,9 +41,10 @@ struct Chord {
 // (Ellipsoid::along) the same quadratic in t with inv_r2 = |M·d|².
 fn ball_chord(index: u32, ray: Ray) -> Chord {
     let ball = balls[index];
+    let center = ball_center(index, ball);
     var result = Chord(RayBall(0.0, 0.0, 0.0, ball.strength), 0.0, false);
     if params.ellipsoids != 0u {
-        let u = to_unit(index, ray.origin - ball.center);
+        let u = to_unit(index, ray.origin - center);
         let v = to_unit(index, ray.direction);
         let inv_r2 = dot(v, v);
         // One reciprocal for the three quotients, as Ellipsoid::along takes them.
@@ -58,7 +59,7 @@ fn ball_chord(index: u32, ray: Ray) -> Chord {
         }
         return result;
     }
-    let to_center = ball.center - ray.origin;
+    let to_center = center - ray.origin;
     let center_t = dot(to_center, ray.direction);
     let perpendicular = to_center - ray.direction * center_t;
     let miss_sq = dot(perpendicular, perpendicular);
@@ -269,8 +270,10 @@ fn open_until_next_event() -> f32 {
             let right = node.first;
             let left_node = nodes[left];
             let right_node = nodes[right];
-            let l = ray_interval(left_node.bounds_min, left_node.bounds_max, ray_of_sweep, window.w0, window.w1);
-            let r = ray_interval(right_node.bounds_min, right_node.bounds_max, ray_of_sweep, window.w0, window.w1);
+            let left_box = node_box(left, left_node);
+            let right_box = node_box(right, right_node);
+            let l = ray_interval(left_box.lower, left_box.upper, ray_of_sweep, window.w0, window.w1);
+            let r = ray_interval(right_box.lower, right_box.upper, ray_of_sweep, window.w0, window.w1);
             let left_hit = l.x <= l.y;
             let right_hit = r.x <= r.y;
             var near_entry = 0.0;
@@ -682,7 +685,8 @@ fn surface_sample(p: vec3<f32>) -> FieldSample {
         size -= 1u;
         let index = stack[size];
         let node = nodes[index];
-        if any(p < node.bounds_min) || any(p > node.bounds_max) {
+        let bounds = node_box(index, node);
+        if any(p < bounds.lower) || any(p > bounds.upper) {
             continue;
         }
         if node.count != 0u {
@@ -690,7 +694,7 @@ fn surface_sample(p: vec3<f32>) -> FieldSample {
                 loop_iterations += 1u;
                 let index = node.first + k;
                 let ball = balls[index];
-                let offset = p - ball.center;
+                let offset = p - ball_center(index, ball);
                 // q and ∇q: 2·offset/R² for a sphere, 2·MᵀM·offset through a map.
                 var q = 0.0;
                 var q_gradient = offset;

@@ -210,6 +210,8 @@ impl GpuContext {
                 storage(9, true),
                 // The path integrator's environment map (path.wgsl).
                 storage(10, true),
+                // A moving frame's boxes and displacements (common.wgsl).
+                storage(11, true),
             ],
         });
         let frame_state_pipeline = compute_pipeline(

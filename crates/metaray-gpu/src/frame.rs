@@ -115,6 +115,8 @@ pub struct FrameBuffers {
     balls: GrowableBuffer,
     /// The balls' ellipsoid maps (`Bvh::shapes`), or one unused map for spheres.
     shapes: GrowableBuffer,
+    /// A moving frame's node ends and displacements (`Bvh::motion`), or one unused vector.
+    motion: GrowableBuffer,
     /// The path integrator's environment map (`EnvironmentMap::packed`), one unused entry
     /// without one.
     environment: GrowableBuffer,
@@ -174,6 +176,7 @@ impl FrameBuffers {
             nodes: GrowableBuffer::new(ctx, "metaray nodes", storage),
             balls: GrowableBuffer::new(ctx, "metaray balls", storage),
             shapes: GrowableBuffer::new(ctx, "metaray ellipsoid maps", storage),
+            motion: GrowableBuffer::new(ctx, "metaray motion", storage),
             lights: GrowableBuffer::new(ctx, "metaray lights", storage),
             environment: GrowableBuffer::new(ctx, "metaray environment map", storage),
             output: GrowableBuffer::new(ctx, "metaray output", U::STORAGE | U::COPY_SRC),
@@ -224,8 +227,21 @@ impl FrameBuffers {
         check_binding(ctx, "balls", balls.len() as u64)?;
         check_binding(ctx, "ellipsoid maps", shapes.len() as u64)?;
         let ellipsoids = !bvh.shapes.is_empty();
-        let mut replaced =
-            self.prepare(ctx, scene, bvh.kernel, bvh.threshold, ellipsoids, settings)?;
+        let motion = bvh.motion.as_ref().map(|m| {
+            let mut bytes: Vec<u8> = bytemuck::cast_slice(&m.ends).to_vec();
+            bytes.extend_from_slice(bytemuck::cast_slice(&m.displacement));
+            bytes
+        });
+        if let Some(motion) = &motion {
+            check_binding(ctx, "motion", motion.len() as u64)?;
+        }
+        let mut replaced = self.prepare(
+            ctx,
+            scene,
+            (bvh.kernel, bvh.threshold),
+            (ellipsoids, motion.is_some()),
+            settings,
+        )?;
         replaced |= self.bound_tree.is_some();
         replaced |= self.nodes.reserve(ctx, nodes.len() as u64);
         replaced |= self.balls.reserve(ctx, balls.len() as u64);
@@ -235,6 +251,10 @@ impl FrameBuffers {
         if ellipsoids {
             replaced |= self.shapes.reserve(ctx, shapes.len() as u64);
             queue.write_buffer(&self.shapes.buffer, 0, shapes);
+        }
+        if let Some(motion) = &motion {
+            replaced |= self.motion.reserve(ctx, motion.len() as u64);
+            queue.write_buffer(&self.motion.buffer, 0, motion);
         }
         queue.write_buffer(
             &self.tree_state,
@@ -265,7 +285,14 @@ impl FrameBuffers {
         settings: &RenderSettings,
     ) -> Result<()> {
         // The device builds spheres only (ellipsoids build on the CPU).
-        let replaced = self.prepare(ctx, scene, scene.kernel, scene.threshold, false, settings)?;
+        // (A moving frame builds on the CPU.)
+        let replaced = self.prepare(
+            ctx,
+            scene,
+            (scene.kernel, scene.threshold),
+            (false, false),
+            settings,
+        )?;
         if replaced || self.bound_tree != Some(tree.generation) {
             self.bind_group = Some(self.bind(ctx, &tree.nodes, &tree.balls, &tree.state));
             self.bound_tree = Some(tree.generation);
@@ -280,9 +307,8 @@ impl FrameBuffers {
         &mut self,
         ctx: &GpuContext,
         scene: &Scene,
-        kernel: Kernel,
-        threshold: f32,
-        ellipsoids: bool,
+        (kernel, threshold): (Kernel, f32),
+        (ellipsoids, moving): (bool, bool),
         settings: &RenderSettings,
     ) -> Result<bool> {
         settings.validate()?;
@@ -311,6 +337,7 @@ impl FrameBuffers {
         replaced |= self
             .shapes
             .reserve(ctx, size_of::<metaray::model::Ellipsoid>() as u64);
+        replaced |= self.motion.reserve(ctx, 16);
         replaced |= self.lights.reserve(ctx, lights.len() as u64);
         let environment = match &scene.background {
             metaray::scene::Background::Map(map) => map.packed(),
@@ -327,6 +354,7 @@ impl FrameBuffers {
         queue.write_buffer(&self.status, 0, &[0u8; STATUS_BYTES as usize]);
         let mut base = FrameParams::new(scene, kernel, threshold, settings);
         base.ellipsoids = ellipsoids as u32;
+        base.moving = moving as u32;
         if ctx.is_software() {
             base.loop_budget = crate::layout::SOFTWARE_LOOP_BUDGET;
         }
@@ -388,6 +416,7 @@ impl FrameBuffers {
                 entry(8, tree_state),
                 entry(9, &self.shapes.buffer),
                 entry(10, &self.environment.buffer),
+                entry(11, &self.motion.buffer),
             ],
         })
     }

@@ -128,8 +128,12 @@ pub struct FrameParams {
     pub min_ray_weight: f32,
     /// Path integrator: the first sphere light in the lights buffer (the point lights first).
     pub sphere_light_first: u32,
+    /// 1 when the balls move over the shutter: the motion buffer holds each node's boxes at
+    /// the shutter's opening and closing, then each ball's displacement, and every sample
+    /// takes a time ([`metaray::bvh::Motion`], [`metaray::integrator::sample_time`]).
+    pub moving: u32,
     /// To a whole number of 16 bytes.
-    pub pad_end: [u32; 2],
+    pub pad_end: u32,
 }
 
 /// Loop iterations one invocation may run on llvmpipe. Mesa's gallivm ends a shader's loops,
@@ -316,7 +320,8 @@ impl FrameParams {
             ground_alpha: ground.mirror_alpha(),
             min_ray_weight: scene.min_ray_weight,
             sphere_light_first: scene.lights.len() as u32,
-            pad_end: [0; 2],
+            moving: 0,
+            pad_end: 0,
         }
     }
 }

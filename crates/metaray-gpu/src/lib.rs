@@ -229,8 +229,6 @@ impl GpuBackend {
             )
         } else if matches!(settings.aov, Some(Aov::Ao | Aov::Albedo)) {
             "the ao and albedo buffers are rendered".to_string()
-        } else if !scene.motion.is_empty() {
-            "motion blur (--shutter) is rendered".to_string()
         } else {
             if settings.denoise {
                 metaray::render::check_denoisable(scene, settings)?;
@@ -337,7 +335,12 @@ impl Backend for GpuBackend {
         progress: &(dyn Fn(u32) + Sync),
         cancel: &AtomicBool,
     ) -> Result<(Frame, BuildStats)> {
-        if !self.device_build || scene.balls.is_empty() || !scene.shapes.is_empty() {
+        // Ellipsoids and moving balls build on the CPU (the device builds still spheres).
+        if !self.device_build
+            || scene.balls.is_empty()
+            || !scene.shapes.is_empty()
+            || !scene.motion.is_empty()
+        {
             let bvh = self.build_bvh(scene, params)?;
             let frame = self.render_frame_until(scene, &bvh, settings, progress, cancel)?;
             return Ok((frame, bvh.stats));
@@ -367,8 +370,9 @@ impl Backend for GpuBackend {
     }
 
     fn build_bvh(&self, scene: &Scene, params: &BuildParams) -> Result<Bvh> {
-        // The device's build has spheres only; ellipsoids build on the CPU.
-        if !self.device_build || !scene.shapes.is_empty() {
+        // The device's build has still spheres only; ellipsoids and moving balls build on the
+        // CPU.
+        if !self.device_build || !scene.shapes.is_empty() || !scene.motion.is_empty() {
             return scene.build_bvh(params);
         }
         params.check_budget(scene.balls.len())?;
@@ -385,9 +389,11 @@ impl Backend for GpuBackend {
     /// stages ([`pipeline`]); the rest with the serial ones, traced here.
     fn render_frames(&self, job: &RenderJob, sink: &mut dyn FrameSink) -> Result<JobReport> {
         match job.source {
+            // (A blurred animation's balls move over each shutter: the CPU builds its trees.)
             Source::Demo(demo)
                 if job.frames.len() > 1
                     && !job.exr_layers
+                    && job.shutter.is_none()
                     && integrators::device_integrator(job.look.integrator)
                         .is_some_and(|(_, twin)| twin.device_stages) =>
             {

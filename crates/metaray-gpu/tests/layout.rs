@@ -83,7 +83,7 @@ fn layouts_match_wgsl() {
         "absorption" => absorption, "path_seed" => path_seed, "path_material" => path_material,
         "path_alpha" => path_alpha, "path_clamp" => path_clamp, "ground_alpha" => ground_alpha,
         "min_ray_weight" => min_ray_weight, "sphere_light_first" => sphere_light_first,
-        "pad_end" => pad_end,
+        "moving" => moving, "pad_end" => pad_end,
 
     ]);
     check_layout!(TRACE_SHADER, "TreeState", TreeState, [
@@ -224,6 +224,10 @@ fn shared_constants_match_wgsl() {
         (
             "OUTPUT_SHADED_AND_GUIDES",
             metaray_gpu::layout::OUTPUT_SHADED_AND_GUIDES as f64,
+        ),
+        (
+            "PERMUTE_MAX_WALK",
+            metaray::integrator::PERMUTE_MAX_WALK as f64,
         ),
     ];
     for (name, value) in expected {

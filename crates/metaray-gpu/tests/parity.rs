@@ -500,7 +500,12 @@ struct PathCase {
 /// tiles' own sampling noise: returns the means' relative difference and the worst tile in
 /// noise units.
 fn path_parity(gpu: &GpuBackend, case: PathCase) -> (f32, f32) {
-    let scene = path_scene(case);
+    path_parity_of(gpu, &path_scene(case), case)
+}
+
+/// [`path_parity`] of `scene` (a case's scene, changed) at the case's samples.
+fn path_parity_of(gpu: &GpuBackend, scene: &Scene, case: PathCase) -> (f32, f32) {
+    let scene = scene.clone();
     let bvh = scene.build_bvh(&BuildParams::fast()).unwrap();
     let pixels = |frame: Frame| match frame.image {
         FrameImage::Shaded(p) => p,
@@ -826,4 +831,55 @@ fn tiny_and_far_sphere_lights_give_no_nan_on_the_gpu() {
             "radius {radius}: GPU mean {on_gpu}, CPU {cpu}"
         );
     }
+}
+
+/// Each ball's displacement over the shutter: up to `most` along a random direction.
+fn displacements(seed: u64, count: usize, most: f32) -> Vec<Vec3> {
+    let mut rng = SplitMix64(seed);
+    (0..count)
+        .map(|_| {
+            Vec3::new(
+                rng.range(-1.0, 1.0),
+                rng.range(-1.0, 1.0),
+                rng.range(-1.0, 1.0),
+            ) * most
+        })
+        .collect()
+}
+
+/// Motion blur on both backends: the moving tree's boxes at each sample's time, the balls
+/// moved there, the same stratified times (the WGSL `sample_time` and `permuted` twins), and
+/// shadow and mirror rays at their sample's time. Whitted's samples are the same numbers on
+/// both, so the blurred pictures match as the still ones do, spheres and ellipsoids; the first
+/// hits (at the shutter's centre) too.
+#[test]
+fn backends_agree_on_motion_blur() {
+    let Some(gpu) = gpu() else { return };
+    let mut spheres = random_scene(61, Kernel::Wyvill, 60, 0.15);
+    spheres.motion = displacements(62, spheres.balls.len(), 3.0);
+    compare(gpu, "moving spheres", &spheres, 4, 3);
+    let mut rng = SplitMix64(63);
+    let set = random_ellipsoids(&mut rng, 50, 10.0, 1.0, 2.5, 0.1);
+    let mut ellipsoids = scene_of(set.balls, Kernel::Povray);
+    ellipsoids.shapes = set.shapes;
+    ellipsoids.motion = displacements(64, ellipsoids.balls.len(), 3.0);
+    compare(gpu, "moving ellipsoids", &ellipsoids, 4, 3);
+}
+
+/// The path integrator's blurred glass on both backends, within its noise.
+#[test]
+fn backends_agree_in_mean_on_blurred_path_traced_glass() {
+    use metaray::scene::MaterialKind;
+    let Some(gpu) = gpu() else { return };
+    let case = PathCase {
+        kind: MaterialKind::Glass,
+        roughness: 0.0,
+        extras: false,
+        lighting: PathLighting::SphereLight,
+        spp: 64,
+    };
+    let mut scene = path_scene(case);
+    scene.motion = displacements(65, scene.balls.len(), 2.0);
+    let (off, worst) = path_parity_of(gpu, &scene, case);
+    assert!(off < 0.02 && worst < 4.0, "means {off}, worst tile {worst}");
 }
