@@ -39,7 +39,7 @@ entries=(
   "paper-1k-frame-0060|One frame of the demo's animation: frame 60 of 24 fps, with a frame-number pattern as sequences use.|--demo paper-1k --frames 60..61 --fps 24"
   "fluid-water|A SPlisHSPlasH fluid frame (4 732 particles, BGEO) as a fluid: splashsurf's particle radius convention, glassy water.|$fluid --transparency 0.85 --ior 1.33 --mirror 0.05 --spp 4 --max-depth 6"
   "fluid-water-anisotropic|The same water with --anisotropic: Yu & Turk's kernels, stretched along each particle's neighbours, make the free surface flat instead of one bump per particle (traced exactly, as ellipsoids).|$fluid --anisotropic --transparency 0.85 --ior 1.33 --mirror 0.05 --spp 4 --max-depth 6"
-  "fluid-water-path|The same anisotropic water path-traced (--integrator path): glass of index 1.33 that absorbs red most (Beer–Lambert), lit by an HDR sky (examples/sky.hdr, made by scripts/make_sky.py) whose 8° sun gives soft shadows, so the checks show through the water, tinted blue where it is deepest; --clamp 2 quiets the sparkles of sunlight refracted onto the floor (light that only BSDF samples find), at the cost of some of its energy. 48 samples a pixel, denoised (--denoise: Open Image Denoise 2, guided by the albedo and normal found through the water).|$fluid --anisotropic --integrator path --material glass --ior 1.33 --absorption 1.6,0.5,0.25 --environment examples/sky.hdr --clamp 2 --spp 48 --denoise"
+  "fluid-water-path|The same anisotropic water path-traced (--integrator path): glass of index 1.33 that absorbs red most (Beer–Lambert), lit by an HDR sky (examples/sky.hdr, made by scripts/make_sky.py) whose 8° sun gives soft shadows, so the checks show through the water, tinted blue where it is deepest; --clamp 2 quiets the sparkles of sunlight refracted onto the floor (light that only BSDF samples find), at the cost of some of its energy. 48 samples a pixel, denoised (--denoise: Open Image Denoise 2, guided by the albedo and normal found through the water), and blurred by the particles' own velocities over half of a 1/24 s frame (--shutter 0.5).|$fluid --anisotropic --integrator path --material glass --ior 1.33 --absorption 1.6,0.5,0.25 --environment examples/sky.hdr --clamp 2 --spp 48 --denoise --shutter 0.5"
   "fluid-velocity|The same frame colored by its velocity attribute (viridis).|$fluid --color-by velocity --colormap viridis --spp 4"
   "fluid-depth|Depth AOV of the frame as a 16-bit PNG (nearest white; --aov depth -o x.pfm keeps the distances).|$fluid --aov depth"
   "fluid-normal|Normal AOV of the frame, (n + 1) / 2.|$fluid --aov normal"
@@ -104,4 +104,30 @@ for entry in "${entries[@]}"; do
     echo
   } >>"$page.partial"
 done
+# The film clip: the benchmark's film workload (a generated splash written as SPlisHSPlasH's
+# files, rendered as the water above with motion blur), its frames made into a GIF.
+film="bench --film --film-size 480x270 --film-frames 12 --film-particles 20000 --no-reference"
+if [ $small -eq 1 ]; then
+  # The same command, smaller, without the GIF (ImageMagick's convert need not be installed).
+  "$metaray" bench --film --film-size 48x27 --film-frames 2 --film-particles 2000 --no-reference --film-keep "$out/film" >/dev/null
+else
+  echo "metaray $film --film-keep target/film" >&2
+  # shellcheck disable=SC2086 # the arguments are words on purpose
+  "$metaray" $film --film-keep target/film
+  # (CONVERT names ImageMagick's convert where another command of that name comes first.)
+  "${CONVERT:-convert}" -delay 8 -loop 0 target/film/film_*.png -fuzz 2% -layers Optimize "$out/film.gif"
+fi
+{
+  echo "## film"
+  echo
+  echo "A short clip of the film workload (\`metaray bench --film\`): a generated splash of 20 000 particles written as SPlisHSPlasH writes its frames (VTK with ids and velocities), anisotropic glass water under the HDR sky, 16 samples a pixel, denoised, motion-blurred over half of each 1/24 s frame (--shutter 0.5, the velocities from the files), 12 frames at 480×270 made into a GIF."
+  echo
+  echo "![film](gallery/film.gif)"
+  echo
+  echo '```sh'
+  echo "metaray $film --film-keep target/film"
+  echo "convert -delay 8 -loop 0 target/film/film_*.png -fuzz 2% -layers Optimize docs/gallery/film.gif"
+  echo '```'
+  echo
+} >>"$page.partial"
 mv "$page.partial" "$page"

@@ -4,16 +4,19 @@
 
 use crate::{bad_input, set_threads, Failure};
 use clap::Args;
-use metaray::backend::Backend;
+use metaray::backend::{Backend, FnSink};
 use metaray::bvh::{self, BuildParams, Bvh};
 use metaray::frame::{Aov, RenderSettings};
+use metaray::job::RenderJob;
 use metaray::kernel::Kernel;
 use metaray::random::SplitMix64;
 use metaray::render::CpuBackend;
 use metaray::scene::{demo_seed, swirling_clusters, Demo, Scene};
+use metaray::settings::Settings;
 use metaray::testing::check::{compare_with_reference, random_balls, random_rays, Agreement};
 use metaray::testing::povray::{povray_available, run_povray, scene_to_pov, PovMode};
 use metaray::testing::workload::Workload;
+use std::path::PathBuf;
 use std::time::Instant;
 
 /// What `bench` and `bench-gpu` share: which demos, at what size, on how many threads.
@@ -98,6 +101,30 @@ pub struct BenchArgs {
     /// Print the motion blur table only.
     #[arg(long)]
     motion_only: bool,
+    /// Render the film workload only: a generated splash written as SPlisHSPlasH's files
+    /// (`--film-particles`, `--film-frames`), anisotropic glass with absorption under the HDR
+    /// sky, 16 spp path traced, denoised, shutter 0.5, at `--film-size`; prints the time per
+    /// frame by stage and frames per hour, then the samples a raw frame needs to reach the
+    /// denoised frame's error against the committed 4096-spp reference (needs OIDN and the
+    /// source tree's files).
+    #[arg(long)]
+    film: bool,
+    /// Frames of the film workload.
+    #[arg(long, default_value_t = 3)]
+    film_frames: u32,
+    /// Particles of the film workload.
+    #[arg(long, default_value_t = 20_000)]
+    film_particles: usize,
+    /// Image size of the film workload, WIDTHxHEIGHT.
+    #[arg(long, default_value = "1280x720")]
+    film_size: String,
+    /// Keep the film workload's particle files and rendered frames (`film_0001.png`, …) in
+    /// this folder (created) instead of a temporary one: the gallery's clip.
+    #[arg(long)]
+    film_keep: Option<PathBuf>,
+    /// Skip the film table's comparison with the 4096-spp reference.
+    #[arg(long)]
+    no_reference: bool,
     /// Skip the POV-Ray comparison.
     #[arg(long)]
     no_povray: bool,
@@ -461,6 +488,157 @@ fn motion_table(workloads: &[Workload]) -> Result<(), Failure> {
     Ok(())
 }
 
+/// The source tree's files the film bench reads: the HDR sky and the denoising reference.
+const SOURCE_ROOT: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../..");
+
+/// The film workload's settings over `particles` (a file or a `{}` sequence): the gallery's
+/// glass water, at `spp` samples, denoised or not, blurred or not.
+fn film_settings(particles: PathBuf, (width, height): (u32, u32), spp: u32) -> Settings {
+    Settings {
+        particles: Some(particles),
+        particle_radius: Some(metaray::testing::workload::FLUID_PARTICLE_RADIUS),
+        fov: Some(26.0),
+        anisotropic: Some(true),
+        integrator: Some("path".into()),
+        material: Some("glass".into()),
+        ior: Some(1.33),
+        absorption: Some([1.6, 0.5, 0.25]),
+        environment: Some(format!("{SOURCE_ROOT}/examples/sky.hdr")),
+        clamp: Some(2.0),
+        width: Some(width),
+        height: Some(height),
+        spp: Some(spp),
+        ..Settings::default()
+    }
+}
+
+/// The film table: the film workload's frames rendered and written as the CLI does, timed by
+/// stage; then the denoiser's worth in samples on the SPlisHSPlasH water frame.
+fn film_table(args: &BenchArgs) -> Result<(), Failure> {
+    let size = args
+        .film_size
+        .split_once('x')
+        .and_then(|(w, h)| Some((w.parse::<u32>().ok()?, h.parse::<u32>().ok()?)))
+        .filter(|&(w, h)| w > 0 && h > 0)
+        .ok_or_else(|| bad_input(format!("--film-size {}: give WIDTHxHEIGHT", args.film_size)))?;
+    if args.film_frames == 0 || args.film_particles == 0 {
+        return Err(bad_input(
+            "--film-frames and --film-particles must be at least 1",
+        ));
+    }
+    let dir = match &args.film_keep {
+        Some(dir) => {
+            std::fs::create_dir_all(dir)
+                .map_err(|e| bad_input(format!("--film-keep {}: {e}", dir.display())))?;
+            dir.clone()
+        }
+        None => tempfile_dir()?,
+    };
+    let interval = 1.0 / 24.0;
+    let pattern = metaray::testing::workload::write_splash_sequence(
+        &dir,
+        args.film_particles,
+        args.film_frames,
+        interval,
+    )
+    .map_err(|e| bad_input(format!("{}: {e}", dir.display())))?;
+    let given = Settings {
+        denoise: Some(true),
+        shutter: Some(0.5),
+        frames: Some(format!("1..{}", args.film_frames + 1)),
+        ..film_settings(pattern, size, 16)
+    };
+    let job = RenderJob::resolve(None, &given)?;
+    let mut written = 0;
+    let report = CpuBackend.render_frames(
+        &job,
+        &mut FnSink(|number, frame| {
+            written += 1;
+            metaray::image::write_frame(&dir.join(format!("film_{number:04}.png")), &frame)
+        }),
+    )?;
+    let n = written.max(1) as f64;
+    let s = &report.stages;
+    let frame_ms = report.wall_ms / n;
+    println!(
+        "## Film workload (CPU backend; {}×{}; a generated splash of {} particles, {} frames written as SPlisHSPlasH's VTK files; anisotropic glass with absorption under the HDR sky, 16 spp path traced, denoised, shutter 0.5 of 1/24 s)",
+        size.0, size.1, args.film_particles, written
+    );
+    println!();
+    println!("| read ms | anisotropy and motion ms | build ms | trace ms | denoise ms | write ms | frame ms | frames per hour |");
+    println!("|---:|---:|---:|---:|---:|---:|---:|---:|");
+    println!(
+        "| {:.0} | {:.0} | {:.0} | {:.0} | {:.0} | {:.0} | {frame_ms:.0} | {:.0} |",
+        s.animate_ms / n,
+        s.shape_ms / n,
+        s.build_ms / n,
+        s.trace_ms / n,
+        s.denoise_ms / n,
+        s.output_ms / n,
+        3.6e6 / frame_ms
+    );
+    println!();
+    if args.film_keep.is_none() {
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+    if args.no_reference {
+        return Ok(());
+    }
+    denoised_worth()
+}
+
+/// The samples a raw frame of the SPlisHSPlasH water (160×120) needs to be as close to its
+/// 4096-spp reference as the denoised 16-spp frame (relative MSE).
+fn denoised_worth() -> Result<(), Failure> {
+    let water = PathBuf::from(format!(
+        "{SOURCE_ROOT}/tests/data/ParticleData_Fluid_50.bgeo"
+    ));
+    let reference = metaray::testing::exr_rgb(std::path::Path::new(&format!(
+        "{SOURCE_ROOT}/crates/metaray/tests/denoise/fluid-water-160x120-4096spp.exr"
+    )))?;
+    let error = |spp: u32, denoise: bool| -> Result<f64, Failure> {
+        let given = Settings {
+            denoise: Some(denoise),
+            ..film_settings(water.clone(), (160, 120), spp)
+        };
+        let frame = metaray::testing::first_frame(&RenderJob::resolve(None, &given)?);
+        match &frame.image {
+            metaray::frame::FrameImage::Shaded(pixels) => {
+                Ok(metaray::testing::relative_mse(pixels, &reference))
+            }
+            _ => Err(bad_input("the water frame is not shaded")),
+        }
+    };
+    let denoised = error(16, true)?;
+    println!("## Denoised against raw samples (ParticleData_Fluid_50 as glass water, 160×120, relative MSE against the committed 4096-spp reference)");
+    println!();
+    println!("| frame | relative MSE |");
+    println!("|---|---:|");
+    println!("| denoised, 16 spp | {denoised:.5} |");
+    let mut spp = 16;
+    let reached = loop {
+        let raw = error(spp, false)?;
+        println!("| raw, {spp} spp | {raw:.5} |");
+        if raw <= denoised {
+            break Some(spp);
+        }
+        if spp >= 1024 {
+            break None;
+        }
+        spp *= 2;
+    };
+    println!();
+    match reached {
+        Some(spp) => println!(
+            "The raw frame reaches the denoised 16-spp frame's error at {spp} spp ({}× the samples).",
+            spp / 16
+        ),
+        None => println!("The raw frame does not reach the denoised 16-spp frame's error by 1024 spp."),
+    }
+    println!();
+    Ok(())
+}
+
 pub fn run(args: BenchArgs) -> Result<(), Failure> {
     let demos = args.demo.resolve()?;
     if args.repeats == 0 {
@@ -480,6 +658,9 @@ pub fn run(args: BenchArgs) -> Result<(), Failure> {
     let motion = parse_all(&args.motion, workload_named)?;
     if args.motion_only {
         return motion_table(&motion);
+    }
+    if args.film {
+        return film_table(&args);
     }
     println!(
         "## BVH build (swirling-cluster demo scenes, BuildParams::fast, median of {})",

@@ -39,7 +39,7 @@ enum Command {
     /// Measure BVH builds and tracing, and compare with POV-Ray; prints a table.
     // A value such as -1 is the flag's value, refused by its parser with the flag named.
     #[command(allow_negative_numbers = true)]
-    Bench(bench::BenchArgs),
+    Bench(Box<bench::BenchArgs>),
     /// Animate the paper's demos on the GPU for a fixed number of frames; prints a table.
     // A value such as -1 is the flag's value, refused by its parser with the flag named.
     #[command(allow_negative_numbers = true)]
@@ -254,7 +254,7 @@ where
     };
     let result = match cli.command {
         Command::Render(args) => render(*args),
-        Command::Bench(args) => bench::run(args),
+        Command::Bench(args) => bench::run(*args),
         Command::BenchGpu(args) => gpu_bench::run(args),
         Command::View(args) => view(*args),
         Command::Settings { table, section } => print_settings(&table, section.as_deref()),

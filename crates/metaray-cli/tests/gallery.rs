@@ -50,6 +50,26 @@ fn the_gallery_commands_render_and_match_the_page() {
         .collect();
     assert!(pictures.len() >= 9, "{pictures:?}");
     for picture in pictures {
+        if picture.ends_with(".gif") {
+            // The film clip: its frames rendered small (the GIF is made at full size only).
+            let frames = std::fs::read_dir(dir.path().join("film"))
+                .unwrap()
+                .filter(|e| {
+                    e.as_ref()
+                        .unwrap()
+                        .file_name()
+                        .to_string_lossy()
+                        .ends_with(".png")
+                })
+                .count();
+            assert_eq!(frames, 2, "the film's frames");
+            let gif = std::fs::read(root.join("docs/gallery").join(picture)).unwrap();
+            assert!(
+                gif.starts_with(b"GIF89a"),
+                "docs/gallery/{picture} is no GIF"
+            );
+            continue;
+        }
         let small = image::open(dir.path().join(picture)).unwrap();
         assert_eq!((small.width(), small.height()), (96, 72), "{picture}");
         let full = image::image_dimensions(root.join("docs/gallery").join(picture))

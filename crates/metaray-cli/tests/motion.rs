@@ -283,3 +283,58 @@ fn velocities_from_the_next_frame_by_id_agree_with_the_files_own() {
     ];
     assert_bad_input(&lost_args, "is not in", lost);
 }
+
+/// A keyframed camera blurs over the shutter: the frame differs from its instant, and a
+/// keyframe whose field of view leaves the valid range within the shutter is refused.
+#[test]
+fn a_keyframed_camera_blurs_over_the_shutter() {
+    let dir = tempfile::tempdir().unwrap();
+    write(
+        dir.path(),
+        "orbit.toml",
+        "[particles]\ndemo = \"paper-1k\"\n[[camera.keyframes]]\nframe = 0\nposition = [0, 14, 40]\n\
+         look_at = [0, 8, 0]\n[[camera.keyframes]]\nframe = 2\nposition = [40, 18, 0]\nlook_at = [0, 8, 0]\n",
+    );
+    let base = [
+        "render",
+        "orbit.toml",
+        "--frames",
+        "1..2",
+        "--width",
+        "48",
+        "--height",
+        "36",
+        "--backend",
+        "cpu",
+    ];
+    metaray_ok(&base, &["-o", "still_{}.png"], dir.path());
+    metaray_ok(&base, &["--shutter", "1", "-o", "blur_{}.png"], dir.path());
+    let at = |name: &str| dir.path().join(name);
+    let moved = mean_difference(&at("still_1.png"), &at("blur_1.png"));
+    assert!(moved > 1.0, "the blurred frame moved by {moved} levels");
+    // The eye passes through the target half a frame later: the shutter's closing camera
+    // has no view.
+    let through = |dir: &Path| {
+        write(
+            dir,
+            "through.toml",
+            "[particles]\ndemo = \"paper-1k\"\n[[camera.keyframes]]\nframe = 1\nposition = [0, 8, -10]\n\
+             look_at = [0, 8, 0]\n[[camera.keyframes]]\nframe = 2\nposition = [0, 8, 10]\nlook_at = [0, 8, 0]\n",
+        )
+    };
+    let args = [
+        "render",
+        "through.toml",
+        "--frames",
+        "1..2",
+        "--shutter",
+        "1",
+        "--width",
+        "48",
+        "--height",
+        "36",
+        "-o",
+        "t_{}.png",
+    ];
+    assert_bad_input(&args, "under the shutter", through);
+}

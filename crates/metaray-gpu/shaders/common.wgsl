@@ -96,7 +96,23 @@ struct FrameParams {
     sphere_light_first: u32,
     // 1 when the balls move over the shutter (`motion` below, bvh/motion.rs).
     moving: u32,
-    pad_end: u32,
+    // 1 when the camera moves over the shutter: a sample's camera blends the two below
+    // (CameraFrame::lerp).
+    camera_moving: u32,
+    camera_open: GpuCamera,
+    camera_close: GpuCamera,
+}
+
+// A camera frame (layout.rs GpuCamera).
+struct GpuCamera {
+    origin: vec3<f32>,
+    _pad0: f32,
+    forward: vec3<f32>,
+    _pad1: f32,
+    right: vec3<f32>,
+    half_width: f32,
+    up: vec3<f32>,
+    half_height: f32,
 }
 
 @group(0) @binding(0) var<storage, read> params: FrameParams;
@@ -145,6 +161,27 @@ const ELLIPSOID_FLOATS: u32 = 9u;
 // The shutter time of the sample being traced, in [-0.5, 0.5] (Ray::time): every ray of the
 // sample sees the balls there. 0 in a still frame.
 var<private> ray_time: f32 = 0.0;
+
+// The camera of the sample being traced: the frame's, or under a moving camera the blend at
+// the sample's time (begin_sample).
+var<private> camera: GpuCamera;
+
+// The frame's own camera, at the shutter's centre.
+fn frame_camera() -> GpuCamera {
+    return GpuCamera(params.camera_origin, 0.0, params.camera_forward, 0.0, params.camera_right, params.half_width, params.camera_up, params.half_height);
+}
+
+// CameraFrame::lerp of the shutter's cameras, at the fraction s of the shutter.
+fn camera_at(s: f32) -> GpuCamera {
+    let a = params.camera_open;
+    let b = params.camera_close;
+    return GpuCamera(
+        mix(a.origin, b.origin, s), 0.0,
+        mix(a.forward, b.forward, s), 0.0,
+        mix(a.right, b.right, s), a.half_width + (b.half_width - a.half_width) * s,
+        mix(a.up, b.up, s), a.half_height + (b.half_height - a.half_height) * s,
+    );
+}
 
 // Ball `index`'s center at the sample's time (Bvh::center_at).
 fn ball_center(index: u32, ball: Ball) -> vec3<f32> {

@@ -453,7 +453,7 @@ fn path_pixels(@builtin(global_invocation_id) id: vec3<u32>) {
         var ray = camera_ray(f32(x) + dx, f32(y) + dy);
         if params.aperture > 0.0 {
             // A thin lens: concentric disc samples, meeting on the plane of focus.
-            let focus = ray_at(ray, params.focus_distance / dot(ray.direction, params.camera_forward));
+            let focus = ray_at(ray, params.focus_distance / dot(ray.direction, camera.forward));
             let a = 2.0 * rng_next() - 1.0;
             let b = 2.0 * rng_next() - 1.0;
             var r = 0.0;
@@ -465,7 +465,7 @@ fn path_pixels(@builtin(global_invocation_id) id: vec3<u32>) {
                 r = b;
                 phi = 1.5707964 - 0.7853982 * (a / b);
             }
-            let origin = params.camera_origin + (params.camera_right * cos(phi) + params.camera_up * sin(phi)) * (r * params.aperture);
+            let origin = camera.origin + (camera.right * cos(phi) + camera.up * sin(phi)) * (r * params.aperture);
             ray = make_ray(origin, focus - origin);
         }
         sum += path_radiance(ray, inside);

@@ -85,17 +85,21 @@ fn sample_time(x: u32, y: u32, index: u32, spp_in: u32, seed: u32) -> f32 {
 // Takes sample s's shutter time (CameraRays::at_sample_time) and returns whether the camera
 // is inside the surface then.
 fn begin_sample(x: u32, y: u32, s: u32, camera_inside: bool) -> bool {
+    camera = frame_camera();
     if params.moving == 0u {
         return camera_inside;
     }
     ray_time = sample_time(x, y, s, params.spp, params.path_seed);
-    return surface_sample(params.camera_origin).value > params.threshold;
+    if params.camera_moving != 0u {
+        camera = camera_at(ray_time + 0.5);
+    }
+    return surface_sample(camera.origin).value > params.threshold;
 }
 
 fn camera_ray(x: f32, y: f32) -> Ray {
-    let u = (2.0 * x / f32(params.width) - 1.0) * params.half_width;
-    let v = (1.0 - 2.0 * y / f32(params.height)) * params.half_height;
-    return make_ray(params.camera_origin, params.camera_forward + params.camera_right * u + params.camera_up * v);
+    let u = (2.0 * x / f32(params.width) - 1.0) * camera.half_width;
+    let v = (1.0 - 2.0 * y / f32(params.height)) * camera.half_height;
+    return make_ray(camera.origin, camera.forward + camera.right * u + camera.up * v);
 }
 
 @compute @workgroup_size(8, 8, 1)
@@ -109,6 +113,7 @@ fn render_pixels(@builtin(global_invocation_id) id: vec3<u32>) {
     load_tree_state();
     let camera_inside = tree.camera_inside != 0u;
     if params.output_mode == 1u {
+        camera = frame_camera();
         output[pixel] = trace_sample(camera_ray(f32(x) + 0.5, f32(y) + 0.5), camera_inside, true);
         report_loop_iterations();
         return;

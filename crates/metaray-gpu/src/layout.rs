@@ -132,8 +132,51 @@ pub struct FrameParams {
     /// the shutter's opening and closing, then each ball's displacement, and every sample
     /// takes a time ([`metaray::bvh::Motion`], [`metaray::integrator::sample_time`]).
     pub moving: u32,
-    /// To a whole number of 16 bytes.
-    pub pad_end: u32,
+    /// 1 when the camera moves over the shutter: each sample's camera blends `camera_open`
+    /// and `camera_close` ([`metaray::scene::Scene::camera_shutter`]).
+    pub camera_moving: u32,
+    /// The camera's frame when the shutter opens.
+    pub camera_open: GpuCamera,
+    /// The camera's frame when the shutter closes.
+    pub camera_close: GpuCamera,
+}
+
+/// A camera frame as the shaders blend it (`GpuCamera` in `shaders/common.wgsl`).
+#[derive(Clone, Copy, Debug, PartialEq, Pod, Zeroable)]
+#[repr(C, align(16))]
+pub struct GpuCamera {
+    /// The eye.
+    pub origin: [f32; 3],
+    /// Padding.
+    pub pad0: f32,
+    /// The view direction.
+    pub forward: [f32; 3],
+    /// Padding.
+    pub pad1: f32,
+    /// The image plane's right.
+    pub right: [f32; 3],
+    /// Its half width at unit distance.
+    pub half_width: f32,
+    /// Its up.
+    pub up: [f32; 3],
+    /// Its half height at unit distance.
+    pub half_height: f32,
+}
+
+impl GpuCamera {
+    /// The frame as the shaders read it.
+    pub fn of(frame: &metaray::camera::CameraFrame) -> GpuCamera {
+        GpuCamera {
+            origin: frame.origin().to_array(),
+            pad0: 0.0,
+            forward: frame.forward().to_array(),
+            pad1: 0.0,
+            right: frame.right().to_array(),
+            half_width: frame.half_width(),
+            up: frame.up().to_array(),
+            half_height: frame.half_height(),
+        }
+    }
 }
 
 /// Loop iterations one invocation may run on llvmpipe. Mesa's gallivm ends a shader's loops,
@@ -263,6 +306,9 @@ impl FrameParams {
     /// The parameters of one frame whose field is `kernel` at `threshold`.
     pub fn new(scene: &Scene, kernel: Kernel, threshold: f32, settings: &RenderSettings) -> Self {
         let frame = scene.camera.frame(settings.width, settings.height);
+        let [open, close] = scene.camera_shutter.map_or([frame, frame], |cameras| {
+            cameras.map(|camera| camera.frame(settings.width, settings.height))
+        });
         let (sky_horizon, sky_zenith, background_kind) = match &scene.background {
             Background::Sky { horizon, zenith } => (*horizon, *zenith, BACKGROUND_SKY),
             Background::Constant(c) => (*c, *c, BACKGROUND_CONSTANT),
@@ -321,7 +367,9 @@ impl FrameParams {
             min_ray_weight: scene.min_ray_weight,
             sphere_light_first: scene.lights.len() as u32,
             moving: 0,
-            pad_end: 0,
+            camera_moving: scene.camera_shutter.is_some() as u32,
+            camera_open: GpuCamera::of(&open),
+            camera_close: GpuCamera::of(&close),
         }
     }
 }

@@ -7,7 +7,8 @@ use metaray::scene::SwirlBall;
 use metaray_gpu::build::LBVH_SHADER;
 use metaray_gpu::context::{ANIMATE_SHADER, PATH_SHADER, TRACE_SHADER};
 use metaray_gpu::layout::{
-    AnimateParams, FrameParams, GpuLight, LbvhParams, MortonParams, SortParams, TreeState,
+    AnimateParams, FrameParams, GpuCamera, GpuLight, LbvhParams, MortonParams, SortParams,
+    TreeState,
 };
 use metaray_gpu::morton::MORTON_SHADER;
 use metaray_gpu::sort::SORT_SHADER;
@@ -58,6 +59,10 @@ fn layouts_match_wgsl() {
             "center" => center, "support_radius" => support_radius, "color" => color, "strength" => strength,
         ]);
     }
+    check_layout!(TRACE_SHADER, "GpuCamera", GpuCamera, [
+        "origin" => origin, "_pad0" => pad0, "forward" => forward, "_pad1" => pad1,
+        "right" => right, "half_width" => half_width, "up" => up, "half_height" => half_height,
+    ]);
     check_layout!(TRACE_SHADER, "GpuLight", GpuLight, [
         "position" => position, "_pad0" => pad0, "intensity" => intensity, "pick" => pick,
     ]);
@@ -83,7 +88,8 @@ fn layouts_match_wgsl() {
         "absorption" => absorption, "path_seed" => path_seed, "path_material" => path_material,
         "path_alpha" => path_alpha, "path_clamp" => path_clamp, "ground_alpha" => ground_alpha,
         "min_ray_weight" => min_ray_weight, "sphere_light_first" => sphere_light_first,
-        "moving" => moving, "pad_end" => pad_end,
+        "moving" => moving, "camera_moving" => camera_moving,
+        "camera_open" => camera_open, "camera_close" => camera_close,
 
     ]);
     check_layout!(TRACE_SHADER, "TreeState", TreeState, [

@@ -864,6 +864,23 @@ fn backends_agree_on_motion_blur() {
     ellipsoids.shapes = set.shapes;
     ellipsoids.motion = displacements(64, ellipsoids.balls.len(), 3.0);
     compare(gpu, "moving ellipsoids", &ellipsoids, 4, 3);
+    // A camera turning and travelling over the shutter, around moving balls.
+    let mut camera = spheres.clone();
+    let (c, shift) = (spheres.camera, Vec3::new(2.0, -1.0, 1.5));
+    camera.camera_shutter = Some([
+        Camera {
+            position: c.position - shift,
+            fov_y_degrees: c.fov_y_degrees - 3.0,
+            ..c
+        },
+        Camera {
+            position: c.position + shift,
+            look_at: c.look_at + 0.3 * shift,
+            fov_y_degrees: c.fov_y_degrees + 3.0,
+            ..c
+        },
+    ]);
+    compare(gpu, "moving camera", &camera, 4, 3);
 }
 
 /// The path integrator's blurred glass on both backends, within its noise.

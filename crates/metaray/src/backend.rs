@@ -231,6 +231,9 @@ impl<F: FnMut(u32, Frame) -> Result<()> + Sync> FrameSink for FnSink<F> {
 pub struct StageTimes {
     /// Computing the demo's motion or reading the particle files.
     pub animate_ms: f64,
+    /// Making the frame's balls from what was read: SPH volumes, anisotropic kernels, the
+    /// motion over the shutter (0 when there is nothing to make).
+    pub shape_ms: f64,
     /// Building the BVH on the CPU.
     pub build_ms: f64,
     /// Copying the arrays to the device (0 on the CPU).
@@ -546,7 +549,9 @@ impl<B: Backend + ?Sized> FrameStages for SerialStages<'_, B> {
             Some(template) => template,
             None => self.template.insert(job.template_scene(&balls.balls)?),
         };
+        let t = Instant::now();
         let scene = job.frame_scene(template, k, balls)?;
+        report.stages.shape_ms += ms_since(t);
         // Refused input gets its one line before the sink announces the frame.
         job.build
             .check_budget_with(scene.balls.len(), job.settings.image_bytes())?;

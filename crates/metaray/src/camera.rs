@@ -175,6 +175,22 @@ impl CameraFrame {
         Ray::new(origin, focus - origin)
     }
 
+    /// The frame a fraction `s` of the way from `self` to `other` (the camera's motion over a
+    /// shutter, short enough for each vector to move linearly): every vector and the image
+    /// plane's half sizes blended.
+    pub fn lerp(&self, other: &CameraFrame, s: f32) -> CameraFrame {
+        CameraFrame {
+            origin: self.origin.lerp(other.origin, s),
+            forward: self.forward.lerp(other.forward, s),
+            right: self.right.lerp(other.right, s),
+            up: self.up.lerp(other.up, s),
+            half_height: self.half_height + (other.half_height - self.half_height) * s,
+            half_width: self.half_width + (other.half_width - self.half_width) * s,
+            width: self.width,
+            height: self.height,
+        }
+    }
+
     /// The eye point.
     pub fn origin(&self) -> Vec3 {
         self.origin

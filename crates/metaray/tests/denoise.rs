@@ -76,31 +76,10 @@ fn radiance(frame: &Frame) -> &[Vec3] {
 
 /// The reference's RGB.
 fn reference() -> Vec<Vec3> {
-    let channels = metaray::image::read_exr_channels(&Path::new(ROOT).join(REFERENCE)).unwrap();
-    let channel = |name: &str| {
-        &channels
-            .iter()
-            .find(|(n, _)| n == name)
-            .unwrap_or_else(|| panic!("{REFERENCE} has no {name}"))
-            .1
-    };
-    let (r, g, b) = (channel("R"), channel("G"), channel("B"));
-    (0..r.len()).map(|i| Vec3::new(r[i], g[i], b[i])).collect()
+    metaray::testing::exr_rgb(&Path::new(ROOT).join(REFERENCE)).unwrap()
 }
 
-/// The relative MSE of `image` against `reference` (per channel, (x − y)² / (y² + 0.01)), the
-/// measure of denoisers' papers: bright pixels do not drown the rest.
-fn relative_mse(image: &[Vec3], reference: &[Vec3]) -> f64 {
-    assert_eq!(image.len(), reference.len());
-    let mut sum = 0.0;
-    for (x, y) in image.iter().zip(reference) {
-        for k in 0..3 {
-            let (x, y) = (f64::from(x[k]), f64::from(y[k]));
-            sum += (x - y).powi(2) / (y * y + 0.01);
-        }
-    }
-    sum / (3 * image.len()) as f64
-}
+use metaray::testing::relative_mse;
 
 #[test]
 fn a_denoised_frame_keeps_the_raw_frame_bit_for_bit() {

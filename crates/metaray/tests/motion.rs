@@ -260,3 +260,49 @@ fn zero_motion_through_the_moving_tree_renders_the_still_frame() {
     // the same picture, bit for bit.
     assert_eq!(a, b);
 }
+
+/// The still scene's camera moved by `by` (a translation: the same view direction).
+fn camera_moved(scene: &Scene, by: Vec3) -> metaray::camera::Camera {
+    metaray::camera::Camera {
+        position: scene.camera.position + by,
+        look_at: scene.camera.look_at + by,
+        ..scene.camera
+    }
+}
+
+/// A camera that moves over the shutter blurs as the mean of still frames from where it is at
+/// the stratified times, as moving balls do (here over still balls).
+#[test]
+fn a_moving_camera_blurs_as_the_mean_of_its_still_views() {
+    const SPP: u32 = 64;
+    const STILLS: usize = 32;
+    let (scene, _) = moving_scene(0.0);
+    let travel = Vec3::new(1.5, 0.5, 0.0);
+    let stills: Vec<Vec<Vec3>> = (0..STILLS)
+        .map(|k| {
+            let time = (k as f32 + 0.5) / STILLS as f32 - 0.5;
+            let mut still = scene.clone();
+            still.camera = camera_moved(&scene, travel * time);
+            tile_means(&shaded(&still, SPP))
+        })
+        .collect();
+    let mean: Vec<Vec3> = (0..stills[0].len())
+        .map(|t| stills.iter().map(|s| s[t]).sum::<Vec3>() / STILLS as f32)
+        .collect();
+    let mut blurred = scene.clone();
+    blurred.camera_shutter = Some([
+        camera_moved(&scene, -0.5 * travel),
+        camera_moved(&scene, 0.5 * travel),
+    ]);
+    let worst = |a: &[Vec3], b: &[Vec3]| {
+        a.iter()
+            .zip(b)
+            .map(|(x, y)| (*x - *y).abs().max_element())
+            .fold(0.0f32, f32::max)
+    };
+    let blur_error = worst(&tile_means(&shaded(&blurred, SPP)), &mean);
+    let still_error = worst(&tile_means(&shaded(&scene, SPP)), &mean);
+    eprintln!("worst tile: blurred {blur_error}, still {still_error}");
+    assert!(blur_error < 0.008, "blurred tiles differ by {blur_error}");
+    assert!(still_error > 4.0 * blur_error, "still {still_error}");
+}

@@ -113,6 +113,9 @@ pub struct CameraRays {
     pub seed: u32,
     /// The balls move over the shutter ([`crate::bvh::Motion`]): each sample takes a time.
     pub moving: bool,
+    /// The camera's frames when the shutter opens and closes ([`Scene::camera_shutter`]);
+    /// `None` when it holds still.
+    pub shutter_frames: Option<[CameraFrame; 2]>,
 }
 
 impl CameraRays {
@@ -126,7 +129,20 @@ impl CameraRays {
             focus_distance: scene.focus_distance(),
             spp,
             seed: scene.integrator.seed,
-            moving: bvh.motion.is_some(),
+            moving: bvh.motion.is_some() || scene.camera_shutter.is_some(),
+            shutter_frames: scene
+                .camera_shutter
+                .map(|cameras| cameras.map(|camera| camera.frame(width, height))),
+        }
+    }
+
+    /// The camera's frame at shutter time `time`: the frame's own in the shutter's centre or
+    /// when the camera holds still.
+    #[inline]
+    pub fn frame_at(&self, time: f32) -> CameraFrame {
+        match &self.shutter_frames {
+            Some([open, close]) => open.lerp(close, time + 0.5),
+            None => self.frame,
         }
     }
 
@@ -141,40 +157,67 @@ impl CameraRays {
         }
     }
 
-    /// Sample `s` of pixel `(x, y)`'s camera ray at its time, and whether it starts inside
-    /// the surface there (the camera's side of a moving surface can change over the shutter).
-    #[inline]
-    pub fn at_sample_time(&self, bvh: &Bvh, ray: Ray, pixel: (u32, u32), s: u32) -> (Ray, bool) {
-        if !self.moving {
-            return (ray, self.inside);
-        }
-        let time = self.time(pixel, s);
-        (
-            ray.at_time(time),
-            crate::trace::is_inside_at(bvh, self.frame.origin(), time),
-        )
-    }
-
     /// Sample `s` of pixel `(x, y)` on the stratified grid of [`pixel_sample`], through the
     /// pinhole.
     pub fn stratified(&self, (x, y): (u32, u32), s: u32) -> Ray {
-        let (dx, dy) = pixel_sample(x, y, s, self.spp);
-        self.frame.ray(x as f32 + dx, y as f32 + dy)
+        Self::stratified_through(&self.frame, (x, y), s, self.spp)
+    }
+
+    fn stratified_through(frame: &CameraFrame, (x, y): (u32, u32), s: u32, spp: u32) -> Ray {
+        let (dx, dy) = pixel_sample(x, y, s, spp);
+        frame.ray(x as f32 + dx, y as f32 + dy)
+    }
+
+    /// [`CameraRays::stratified`] at the sample's shutter time: through the camera there, and
+    /// whether it starts inside the surface then (Whitted's camera rays).
+    pub fn stratified_at_time(&self, bvh: &Bvh, pixel: (u32, u32), s: u32) -> (Ray, bool) {
+        if !self.moving {
+            return (self.stratified(pixel, s), self.inside);
+        }
+        let time = self.time(pixel, s);
+        let frame = self.frame_at(time);
+        let ray = Self::stratified_through(&frame, pixel, s, self.spp);
+        self.timed(bvh, ray, &frame, time)
+    }
+
+    /// [`CameraRays::sampled`] at the sample's shutter time (the path integrator's camera
+    /// rays): the ray, its sampler and whether it starts inside the surface.
+    pub fn sampled_at_time(&self, bvh: &Bvh, pixel: (u32, u32), s: u32) -> (Ray, Sampler, bool) {
+        if !self.moving {
+            let (ray, sampler) = self.sampled(pixel, s);
+            return (ray, sampler, self.inside);
+        }
+        let time = self.time(pixel, s);
+        let frame = self.frame_at(time);
+        let (ray, sampler) = self.sampled_through(&frame, pixel, s);
+        let (ray, inside) = self.timed(bvh, ray, &frame, time);
+        (ray, sampler, inside)
+    }
+
+    /// `ray` at `time`, and whether `frame`'s eye is inside the surface then.
+    fn timed(&self, bvh: &Bvh, ray: Ray, frame: &CameraFrame, time: f32) -> (Ray, bool) {
+        (
+            ray.at_time(time),
+            crate::trace::is_inside_at(bvh, frame.origin(), time),
+        )
     }
 
     /// Sample `s` of pixel `(x, y)` under the random sampler: its jitter and its point on the
     /// lens, and the sampler drawn that far (the path integrator's and the ao and albedo
     /// buffers' rays).
-    pub fn sampled(&self, (x, y): (u32, u32), s: u32) -> (Ray, Sampler) {
+    pub fn sampled(&self, pixel: (u32, u32), s: u32) -> (Ray, Sampler) {
+        self.sampled_through(&self.frame, pixel, s)
+    }
+
+    fn sampled_through(&self, frame: &CameraFrame, (x, y): (u32, u32), s: u32) -> (Ray, Sampler) {
         let mut sampler = Sampler::new(x, y, s, self.seed);
         let (dx, dy) = sampler.next_2d();
         let (px, py) = (x as f32 + dx, y as f32 + dy);
         let ray = if self.aperture > 0.0 {
             let u = sampler.next_2d();
-            self.frame
-                .lens_ray(px, py, self.aperture, self.focus_distance, u)
+            frame.lens_ray(px, py, self.aperture, self.focus_distance, u)
         } else {
-            self.frame.ray(px, py)
+            frame.ray(px, py)
         };
         (ray, sampler)
     }
@@ -270,7 +313,8 @@ pub fn sample_time(x: u32, y: u32, index: u32, spp: u32, seed: u32) -> f32 {
 
 /// Element `i` of a permutation of `0..n` chosen by `key`: Kensler's hashed permutation
 /// ("Correlated Multi-Jittered Sampling", 2013), walking the cycle of a bijection on the next
-/// power of two until it lands below `n` (fewer than two steps on average).
+/// power of two until it lands below `n` (fewer than two steps on average; the walk is bounded
+/// by [`PERMUTE_MAX_WALK`] steps, as the WGSL twin's loop must be).
 pub fn permuted(mut i: u32, n: u32, key: u32) -> u32 {
     let mut w = n.max(1) - 1;
     w |= w >> 1;
@@ -278,7 +322,7 @@ pub fn permuted(mut i: u32, n: u32, key: u32) -> u32 {
     w |= w >> 4;
     w |= w >> 8;
     w |= w >> 16;
-    loop {
+    for _ in 0..PERMUTE_MAX_WALK {
         i ^= key;
         i = i.wrapping_mul(0xe170_893d);
         i ^= key >> 16;
@@ -303,6 +347,10 @@ pub fn permuted(mut i: u32, n: u32, key: u32) -> u32 {
     }
     (i.wrapping_add(key)) % n.max(1)
 }
+
+/// The most steps [`permuted`]'s cycle walk takes (each lands below n with probability above
+/// one half, so the bound is never met in practice; past it the result is still below n).
+pub const PERMUTE_MAX_WALK: u32 = 64;
 
 /// Columns of the sample grid: the smallest c with c² ≥ spp (an integer search, not a float
 /// square root, so that the GPU twin gets the same grid).

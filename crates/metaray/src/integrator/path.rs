@@ -183,8 +183,7 @@ pub struct PathTracer;
 
 impl PixelEstimator for PathTracer {
     fn radiance(&self, ctx: &ShadeContext, camera: &CameraRays, pixel: (u32, u32), s: u32) -> Vec3 {
-        let (ray, mut sampler) = camera.sampled(pixel, s);
-        let (ray, inside) = camera.at_sample_time(ctx.bvh, ray, pixel, s);
+        let (ray, mut sampler, inside) = camera.sampled_at_time(ctx.bvh, pixel, s);
         path_radiance(ctx, &ray, inside, &mut sampler)
     }
 
@@ -195,8 +194,7 @@ impl PixelEstimator for PathTracer {
         pixel: (u32, u32),
         s: u32,
     ) -> Option<(Vec3, Guides)> {
-        let (ray, mut sampler) = camera.sampled(pixel, s);
-        let (ray, inside) = camera.at_sample_time(ctx.bvh, ray, pixel, s);
+        let (ray, mut sampler, inside) = camera.sampled_at_time(ctx.bvh, pixel, s);
         Some(path_radiance_and_guides(ctx, &ray, inside, &mut sampler))
     }
 }

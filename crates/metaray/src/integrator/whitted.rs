@@ -122,7 +122,7 @@ pub struct Whitted;
 
 impl PixelEstimator for Whitted {
     fn radiance(&self, ctx: &ShadeContext, camera: &CameraRays, pixel: (u32, u32), s: u32) -> Vec3 {
-        let (ray, inside) = camera.at_sample_time(ctx.bvh, camera.stratified(pixel, s), pixel, s);
+        let (ray, inside) = camera.stratified_at_time(ctx.bvh, pixel, s);
         radiance(ctx, &ray, 0, inside, 1.0)
     }
 }

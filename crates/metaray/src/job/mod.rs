@@ -543,7 +543,46 @@ impl RenderJob {
             _ => Vec::new(),
         };
         scene.camera = self.camera.at(self.frames[k].camera_frame, template.camera);
+        scene.camera_shutter = match &self.shutter {
+            Some(shutter) if !self.camera.keyframes.is_empty() => {
+                Some(self.shutter_cameras(shutter, k, template.camera)?)
+            }
+            _ => None,
+        };
         Ok(scene)
+    }
+
+    /// The keyframed camera of frame `k` when its shutter opens and when it closes (one frame
+    /// interval is one frame of the keyframes), each checked: an interpolated field of view can
+    /// leave the valid range between two valid keyframes.
+    fn shutter_cameras(
+        &self,
+        shutter: &Shutter,
+        k: usize,
+        fixed: crate::camera::Camera,
+    ) -> Result<[crate::camera::Camera; 2]> {
+        let frame = &self.frames[k];
+        let at = |offset: f32| {
+            let camera = self
+                .camera
+                .at(frame.camera_frame + offset / shutter.frame_interval, fixed);
+            camera.validate().map_err(|e| Error::Setting {
+                name: crate::settings::name::keyframes.to_string(),
+                origin: self
+                    .origins
+                    .get(crate::settings::name::keyframes.as_str())
+                    .cloned()
+                    .unwrap_or(SettingOrigin::Caller),
+                value: format!("frame {} under the shutter", frame.number),
+                reason: format!("its camera cannot be used: {e}"),
+            })?;
+            Ok(camera)
+        };
+        let half = 0.5 * shutter.open_seconds;
+        Ok([
+            at(shutter.centre_offset - half)?,
+            at(shutter.centre_offset + half)?,
+        ])
     }
 
     /// A frame's balls as the job draws them: painted, weighed by their SPH volumes, and with

@@ -230,6 +230,9 @@ pub struct Scene {
     pub threshold: f32,
     /// The view.
     pub camera: Camera,
+    /// Under a shutter, the camera when it opens and when it closes (a keyframed camera's
+    /// motion, which the samples' times blur between); `None`: the camera holds still.
+    pub camera_shutter: Option<[Camera; 2]>,
     /// A thin lens before the camera's pinhole (the path integrator's depth of field).
     pub lens: crate::camera::Lens,
     /// Under the path integrator, the most any channel of light found after two or more
@@ -280,6 +283,7 @@ impl Scene {
             lights: default_lights(&bounds),
             sphere_lights: Vec::new(),
             camera,
+            camera_shutter: None,
             lens: crate::camera::Lens::default(),
             ao_distance: None,
             indirect_clamp: None,
@@ -343,6 +347,9 @@ impl Scene {
         crate::model::validate_balls(&self.balls)?;
         crate::model::validate_shapes(&self.balls, &self.shapes)?;
         self.camera.validate()?;
+        for camera in self.camera_shutter.iter().flatten() {
+            camera.validate()?;
+        }
         for light in &self.lights {
             if !light.position.is_finite() || !light.intensity.is_finite() {
                 return Err(Error::InvalidParameter {

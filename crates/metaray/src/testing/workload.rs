@@ -145,6 +145,69 @@ pub fn dense_fluid_velocities(balls: &[Ball], seed: u64) -> Vec<Vec3> {
         .collect()
 }
 
+/// Writes `frames` consecutive frames of [`dense_fluid`]'s splash of `count` particles into
+/// `folder` as SPlisHSPlasH writes them (`ParticleData_Fluid_{n}.vtk`, n from 1: legacy binary
+/// VTK, an unstructured grid of vertices with an `id` scalar and a `velocity` field), the
+/// particles moving along [`dense_fluid_velocities`] for `interval` seconds a frame. Returns
+/// the sequence's pattern (`folder/ParticleData_Fluid_{}.vtk`): the film workload.
+pub fn write_splash_sequence(
+    folder: &std::path::Path,
+    count: usize,
+    frames: u32,
+    interval: f32,
+) -> std::io::Result<std::path::PathBuf> {
+    let seed = 0xF1D0 + count as u64;
+    let balls = dense_fluid(count, seed);
+    let velocities = dense_fluid_velocities(&balls, seed);
+    for frame in 1..=frames {
+        let t = (frame - 1) as f32 * interval;
+        let positions: Vec<Vec3> = balls
+            .iter()
+            .zip(&velocities)
+            .map(|(b, v)| b.center() + *v * t)
+            .collect();
+        let path = folder.join(format!("ParticleData_Fluid_{frame}.vtk"));
+        std::fs::write(path, splishsplash_vtk(&positions, &velocities))?;
+    }
+    Ok(folder.join("ParticleData_Fluid_{}.vtk"))
+}
+
+/// A SPlisHSPlasH particle frame: legacy VTK, binary (big-endian), with ids 0.. and velocities.
+fn splishsplash_vtk(positions: &[Vec3], velocities: &[Vec3]) -> Vec<u8> {
+    let n = positions.len();
+    let mut out = format!(
+        "# vtk DataFile Version 4.1\nSPlisHSPlasH particle data\nBINARY\nDATASET UNSTRUCTURED_GRID\nPOINTS {n} float\n"
+    )
+    .into_bytes();
+    let floats = |out: &mut Vec<u8>, vectors: &[Vec3]| {
+        for v in vectors {
+            for c in v.to_array() {
+                out.extend_from_slice(&c.to_be_bytes());
+            }
+        }
+        out.push(b'\n');
+    };
+    floats(&mut out, positions);
+    out.extend_from_slice(format!("CELLS {n} {}\n", 2 * n).as_bytes());
+    for i in 0..n as i32 {
+        out.extend_from_slice(&1i32.to_be_bytes());
+        out.extend_from_slice(&i.to_be_bytes());
+    }
+    out.extend_from_slice(format!("\nCELL_TYPES {n}\n").as_bytes());
+    for _ in 0..n {
+        out.extend_from_slice(&1i32.to_be_bytes());
+    }
+    out.extend_from_slice(
+        format!("\nPOINT_DATA {n}\nSCALARS id unsigned_int 1\nLOOKUP_TABLE id_table\n").as_bytes(),
+    );
+    for i in 0..n as u32 {
+        out.extend_from_slice(&i.to_be_bytes());
+    }
+    out.extend_from_slice(format!("\nFIELD FieldData 1\nvelocity 3 {n} float\n").as_bytes());
+    floats(&mut out, velocities);
+    out
+}
+
 /// A globular molecule of `count` heavy atoms: a self-avoiding-ish random walk with a bond
 /// length of 1.5 Å folded into a sphere of protein density (≈ 17 Å³ per heavy atom), elements
 /// in protein proportions with their van der Waals radii × [`MOLECULE_RADIUS_SCALE`] and CPK
@@ -286,6 +349,29 @@ impl Workload {
 mod tests {
     use super::*;
     use crate::model::mean_neighbours;
+
+    /// The film sequence reads back as SPlisHSPlasH's files do: its positions, ids and
+    /// velocities, and each frame is the last moved by its velocities over the interval.
+    #[test]
+    fn the_splash_sequence_reads_back_with_its_ids_and_velocities() {
+        let dir = tempfile::tempdir().unwrap();
+        let pattern = write_splash_sequence(dir.path(), 500, 2, 0.1).unwrap();
+        let frame = |n: u32| {
+            let path = pattern.to_string_lossy().replace("{}", &n.to_string());
+            crate::particles::read_particles(std::path::Path::new(&path), None).unwrap()
+        };
+        let (first, second) = (frame(1), frame(2));
+        assert_eq!(first.positions.len(), 500);
+        let v = crate::particles::velocities(dir.path(), &first, None).unwrap();
+        let by_id =
+            crate::particles::velocities_by_id((dir.path(), &first), (dir.path(), &second), 0.1)
+                .unwrap();
+        for (a, b) in v.iter().zip(&by_id) {
+            assert!((*a - *b).length() < 1e-3, "{a} vs {b}");
+        }
+        let ids = first.attribute("id").unwrap();
+        assert_eq!(ids.values[..3], [0.0, 1.0, 2.0]);
+    }
 
     #[test]
     fn neighbours_match_a_brute_force_count() {
