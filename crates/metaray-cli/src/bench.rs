@@ -718,6 +718,7 @@ pub fn run(args: BenchArgs) -> Result<(), Failure> {
             max_depth: 0,
             aov: Some(Aov::Mask),
             denoise: false,
+            guides: false,
         };
         let shaded = RenderSettings {
             width,
@@ -726,6 +727,7 @@ pub fn run(args: BenchArgs) -> Result<(), Failure> {
             max_depth: s.max_depth,
             aov: None,
             denoise: false,
+            guides: false,
         };
         let p = CpuBackend.render_frame(&scene, &bvh, &primary, &|_| {})?;
         let f = CpuBackend.render_frame(&scene, &bvh, &shaded, &|_| {})?;

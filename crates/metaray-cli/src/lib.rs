@@ -46,7 +46,7 @@ enum Command {
     BenchGpu(gpu_bench::GpuBenchArgs),
     /// Open a window to fly around a demo, a particle file or a sequence: left drag orbits,
     /// right/middle drag pans, the wheel zooms, F frames all, space plays, ←/→ step, S saves a
-    /// screenshot, Esc/Q quit. Takes render's scene flags.
+    /// screenshot, D denoises the path-traced view, Esc/Q quit. Takes render's scene flags.
     // A value such as -1 is the flag's value, refused by its parser with the flag named.
     #[command(allow_negative_numbers = true)]
     View(Box<ViewArgs>),

@@ -261,3 +261,51 @@ fn without_a_display_view_exits_2_and_says_so() {
         stderr(&output)
     );
 }
+
+/// The `D` key denoises the path-traced view from its passes' own guides: the scripted final
+/// picture denoised is what `metaray render --denoise` makes (where OIDN is; required by
+/// METARAY_REQUIRE_OIDN).
+#[test]
+fn the_d_key_denoises_the_path_traced_view() {
+    if metaray::denoise::check_available().is_err() {
+        assert!(
+            std::env::var_os("METARAY_REQUIRE_OIDN").is_none(),
+            "OIDN is missing"
+        );
+        eprintln!("skipped: no OIDN");
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    std::fs::write(d.join("denoise.txt"), "key d\n").unwrap();
+    let args = [
+        &["--demo", "paper-1k", "--integrator", "path", "--spp", "8"][..],
+        &SIZE,
+    ]
+    .concat();
+    let Some(shown) = view(
+        &[
+            &args[..],
+            &["--script", "denoise.txt", "--screenshot", "view.png"],
+        ]
+        .concat(),
+        d,
+    ) else {
+        return;
+    };
+    assert!(shown.status.success(), "{}", stderr(&shown));
+    assert_eq!(summary(&shown)["denoised"], "true");
+    for (name, extra) in [("denoised.png", &["--denoise"][..]), ("raw.png", &[][..])] {
+        let rendered = metaray(
+            &[&["render"][..], &args, extra, &["-o", name, "-q"]].concat(),
+            d,
+        );
+        assert!(rendered.status.success(), "{}", stderr(&rendered));
+    }
+    let denoised = mean_difference(&d.join("view.png"), &d.join("denoised.png"));
+    let raw = mean_difference(&d.join("view.png"), &d.join("raw.png"));
+    assert!(
+        denoised <= 1.0 && raw > 2.0 * denoised,
+        "denoised {denoised}, raw {raw}"
+    );
+}

@@ -557,7 +557,11 @@ impl FrameBuffers {
                     .collect()
             };
             let (albedo, normal) = (mean(&pixels[n..2 * n]), mean(&pixels[2 * n..3 * n]));
-            metaray::denoise::denoise_frame(&mut frame, albedo, normal)?;
+            if self.settings.denoise {
+                metaray::denoise::denoise_frame(&mut frame, albedo, normal)?;
+            } else {
+                metaray::denoise::keep_guides(&mut frame, albedo, normal);
+            }
         }
         Ok(frame)
     }

@@ -409,7 +409,7 @@ pub const OUTPUT_SHADED_AND_GUIDES: u32 = 2;
 /// What a frame's dispatches write: shaded pixels, first hits (an AOV), or shaded pixels and
 /// the denoiser's guides.
 pub fn output_mode(settings: &RenderSettings) -> u32 {
-    match (settings.aov, settings.denoise) {
+    match (settings.aov, settings.denoise || settings.guides) {
         (Some(_), _) => 1,
         (None, true) => OUTPUT_SHADED_AND_GUIDES,
         (None, false) => 0,

@@ -49,6 +49,7 @@ fn settings(aov: Option<Aov>, spp: u32, max_depth: u32) -> RenderSettings {
         max_depth,
         aov,
         denoise: false,
+        guides: false,
     }
 }
 
@@ -769,6 +770,7 @@ fn backends_agree_on_the_denoisers_guides() {
         let bvh = scene.build_bvh(&BuildParams::fast()).unwrap();
         let denoised = RenderSettings {
             denoise: true,
+            guides: false,
             ..settings(None, case.spp, 8)
         };
         let cpu = render(&CpuBackend, &scene, &bvh, denoised);

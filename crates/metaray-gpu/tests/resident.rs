@@ -49,6 +49,7 @@ fn settings(aov: Option<Aov>, max_depth: u32) -> RenderSettings {
         max_depth,
         aov,
         denoise: false,
+        guides: false,
     }
 }
 

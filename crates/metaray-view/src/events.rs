@@ -52,6 +52,13 @@ impl App {
                     self.step_script(event_loop);
                 }
             }
+            Key::D => {
+                self.toggle_denoised();
+                // The script goes on with the next event.
+                if self.settled() {
+                    self.step_script(event_loop);
+                }
+            }
             Key::Q | Key::Escape => event_loop.exit(),
         }
     }
@@ -156,6 +163,7 @@ impl ApplicationHandler<Box<Reply>> for App {
                     WinitKey::Character(c) => match c.to_ascii_lowercase().as_str() {
                         "f" => Some(Key::F),
                         "s" => Some(Key::S),
+                        "d" => Some(Key::D),
                         "q" => Some(Key::Q),
                         _ => None,
                     },

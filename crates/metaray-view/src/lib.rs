@@ -83,7 +83,7 @@ impl ViewSummary {
         let c = &self.camera;
         let v = |v: glam::Vec3| format!("{},{},{}", v.x, v.y, v.z);
         format!(
-            "view: frame={} time={} pictures={} failed_frames={} balls={} camera-pos={} look-at={} up={} fov={}",
+            "view: frame={} time={} pictures={} failed_frames={} balls={} camera-pos={} look-at={} up={} fov={} denoised={}",
             self.frame.number,
             self.frame.time,
             self.pictures,
@@ -92,7 +92,8 @@ impl ViewSummary {
             v(c.position),
             v(c.look_at),
             v(c.up),
-            c.fov_y_degrees
+            c.fov_y_degrees,
+            self.frame.denoised
         )
     }
 }
@@ -181,6 +182,11 @@ struct App {
     /// Under the path integrator: the mean of the passes shown of the current generation, and
     /// its samples per pixel.
     accumulated: Option<(Vec<glam::Vec3>, u32)>,
+    /// The means of the same passes' denoising guides (albedo, normal), when they came with
+    /// them (the path integrator's).
+    accumulated_guides: Option<(Vec<glam::Vec3>, Vec<glam::Vec3>)>,
+    /// Show the accumulated view denoised (the `D` key; on from the start under `--denoise`).
+    denoised: bool,
     info: FrameInfo,
     message: Option<String>,
     failures: Vec<(u32, String)>,
@@ -227,6 +233,8 @@ impl App {
             cancel: Arc::new(AtomicBool::new(false)),
             picture: None,
             accumulated: None,
+            accumulated_guides: None,
+            denoised: options.job.settings.denoise,
             info: FrameInfo::default(),
             message: None,
             failures: Vec::new(),
@@ -321,16 +329,7 @@ impl App {
                     },
                     |(_, n)| *n,
                 );
-                if let Some(g) = &mut self.graphics {
-                    let size = [image.width as usize, image.height as usize];
-                    let image = egui::ColorImage::from_rgba_unmultiplied(size, &rgba);
-                    let options = egui::TextureOptions::LINEAR;
-                    match &mut g.texture {
-                        Some(texture) => texture.set(image, options),
-                        None => g.texture = Some(self.egui.load_texture("picture", image, options)),
-                    }
-                    g.window.request_redraw();
-                }
+                self.show(&image, &rgba);
                 self.shown_times.push_back(Instant::now());
                 while self.shown_times.len() > 30 {
                     self.shown_times.pop_front();
@@ -419,35 +418,113 @@ impl App {
         self.job.look.integrator.spec().random_samples && self.recording.is_none() && !self.playing
     }
 
+    /// Puts `image` (its RGBA `rgba`) on the screen.
+    fn show(&mut self, image: &Frame, rgba: &[u8]) {
+        if let Some(g) = &mut self.graphics {
+            let size = [image.width as usize, image.height as usize];
+            let image = egui::ColorImage::from_rgba_unmultiplied(size, rgba);
+            let options = egui::TextureOptions::LINEAR;
+            match &mut g.texture {
+                Some(texture) => texture.set(image, options),
+                None => g.texture = Some(self.egui.load_texture("picture", image, options)),
+            }
+            g.window.request_redraw();
+        }
+    }
+
     /// The picture to show for `rendered`, with its RGBA: under accumulation, the mean of the
-    /// generation's final picture and its refinements so far (a final picture starts over).
+    /// generation's final picture and its refinements so far (a final picture starts over),
+    /// denoised when the view asks for it.
     fn accumulate(&mut self, rendered: &Rendered) -> (Arc<Frame>, Vec<u8>) {
         let FrameImage::Shaded(pixels) = &rendered.image.image else {
             return (rendered.image.clone(), rendered.rgba.clone());
         };
         let spp = self.job.settings.spp;
+        let guides = rendered
+            .image
+            .noisy
+            .as_ref()
+            .map(|noisy| (noisy.albedo.clone(), noisy.normal.clone()));
         match rendered.stage {
             Stage::Preview => {
                 self.accumulated = None;
+                self.accumulated_guides = None;
                 return (rendered.image.clone(), rendered.rgba.clone());
             }
-            Stage::Final => self.accumulated = Some((pixels.clone(), spp)),
+            Stage::Final => {
+                self.accumulated = Some((pixels.clone(), spp));
+                self.accumulated_guides = guides;
+            }
             Stage::Refine(_) => match &mut self.accumulated {
                 Some((mean, n)) if mean.len() == pixels.len() => {
+                    match (&mut self.accumulated_guides, guides) {
+                        (Some((albedo, normal)), Some((pass_albedo, pass_normal))) => {
+                            // The guides' means over the same samples as the radiance's.
+                            let (mut a, mut b) = (*n, *n);
+                            session::add_pass(albedo, &mut a, &pass_albedo, spp);
+                            session::add_pass(normal, &mut b, &pass_normal, spp);
+                        }
+                        _ => self.accumulated_guides = None,
+                    }
                     session::add_pass(mean, n, pixels, spp)
                 }
-                _ => self.accumulated = Some((pixels.clone(), spp)),
+                _ => {
+                    self.accumulated = Some((pixels.clone(), spp));
+                    self.accumulated_guides = guides;
+                }
             },
         }
-        let (mean, _) = self.accumulated.as_ref().expect("set above");
+        self.accumulated_picture(rendered.image.as_ref())
+    }
+
+    /// The accumulated mean as a picture like `like` (its size and counts), denoised when the
+    /// view asks for it and the passes brought their guides.
+    fn accumulated_picture(&mut self, like: &Frame) -> (Arc<Frame>, Vec<u8>) {
+        let (mean, _) = self.accumulated.as_ref().expect("an accumulated view");
+        let mut pixels = mean.clone();
+        self.info.denoised = false;
+        if self.denoised {
+            match &self.accumulated_guides {
+                Some((albedo, normal)) => {
+                    match metaray::denoise::denoise(like.width, like.height, mean, albedo, normal) {
+                        Ok(denoised) => {
+                            pixels = denoised;
+                            self.info.denoised = true;
+                        }
+                        Err(e) => {
+                            self.message = Some(e.to_string());
+                            self.denoised = false;
+                        }
+                    }
+                }
+                None => {
+                    self.message = Some("denoise: the path integrator's pictures only".to_string());
+                    self.denoised = false;
+                }
+            }
+        }
         let frame = Frame {
-            image: FrameImage::Shaded(mean.clone()),
+            image: FrameImage::Shaded(pixels),
             layers: None,
             noisy: None,
-            ..(*rendered.image).clone()
+            ..like.clone()
         };
         let rgba = worker::rgba8(&frame);
         (Arc::new(frame), rgba)
+    }
+
+    /// The `D` key: shows the accumulated view denoised, or raw again.
+    fn toggle_denoised(&mut self) {
+        self.denoised = !self.denoised;
+        let Some(shown) = self.picture.clone() else {
+            return;
+        };
+        if self.accumulated.is_none() {
+            return;
+        }
+        let (image, rgba) = self.accumulated_picture(&shown);
+        self.show(&image, &rgba);
+        self.picture = Some(image);
     }
 
     /// Applies the script's next event; at its end a screenshot run starts recording.

@@ -56,7 +56,11 @@ impl App {
                             match stage {
                                 Some(Stage::Preview) => "preview".to_string(),
                                 Some(Stage::Final | Stage::Refine(_)) if accumulating => {
-                                    format!("{} samples per pixel", info.samples)
+                                    format!(
+                                        "{} samples per pixel{}",
+                                        info.samples,
+                                        if info.denoised { ", denoised" } else { "" }
+                                    )
                                 }
                                 Some(Stage::Final | Stage::Refine(_)) => "final".to_string(),
                                 None => "rendering".to_string(),

@@ -7,7 +7,7 @@
 //! drag left 120 0      # a drag of (dx, dy) pixels with the left button: orbit
 //! drag right 30 -10    # right or middle button: pan
 //! wheel 2              # wheel lines: zoom in (negative: out)
-//! key space            # space, left, right, f, s, q, escape
+//! key space            # space, left, right, f, s, d, q, escape
 //! wait 3               # while playing: three frames further; paused: nothing
 //! ```
 
@@ -37,6 +37,8 @@ pub enum Key {
     F,
     /// Save a screenshot.
     S,
+    /// Denoise the accumulated path-traced view, or show it raw again.
+    D,
     /// Quit.
     Q,
     /// Quit.
@@ -45,7 +47,7 @@ pub enum Key {
 
 impl Key {
     /// Names, as a script writes them.
-    pub const NAMES: [&'static str; 7] = ["space", "left", "right", "f", "s", "q", "escape"];
+    pub const NAMES: [&'static str; 8] = ["space", "left", "right", "f", "s", "d", "q", "escape"];
 
     fn from_name(name: &str) -> Option<Key> {
         Some(match name {
@@ -54,6 +56,7 @@ impl Key {
             "right" => Key::Right,
             "f" => Key::F,
             "s" => Key::S,
+            "d" => Key::D,
             "q" => Key::Q,
             "escape" | "esc" => Key::Escape,
             _ => return None,

@@ -139,6 +139,8 @@ pub struct FrameInfo {
     pub samples: u32,
     /// A camera that frames the whole frame (the `F` key).
     pub framing: Option<Camera>,
+    /// The picture shown is the accumulated view denoised (the `D` key).
+    pub denoised: bool,
 }
 
 /// A finished picture.
@@ -413,6 +415,10 @@ impl RenderState {
             let mut scene = self.template.clone();
             scene.balls = balls.balls;
             scene.shapes = balls.shapes;
+            // Under a shutter the still view accumulates blurred samples.
+            if let Err(e) = self.job.move_over_shutter(&mut scene, &balls.velocities) {
+                return failed(e.to_string());
+            }
             look.apply(&mut scene);
             let bvh = match self.backend.build_bvh(&scene, &self.job.build) {
                 Ok(bvh) => bvh,
@@ -432,6 +438,7 @@ impl RenderState {
                 trace_ms: 0.0,
                 samples: 0,
                 framing,
+                denoised: false,
             };
             self.bvh = Some(BuiltFrame {
                 frame: request.frame,
@@ -454,6 +461,10 @@ impl RenderState {
             }
         }
         let mut settings = self.job.settings;
+        // The denoiser's guides beside every path-traced picture, so that the accumulated view
+        // can be denoised on a key (the view denoises the mean itself, not each pass).
+        settings.guides = settings.aov.is_none() && scene.integrator.spec().guides;
+        settings.denoise = false;
         settings.width = request.width.max(1);
         settings.height = request.height.max(1);
         if request.stage == Stage::Preview {

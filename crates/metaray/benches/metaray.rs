@@ -37,6 +37,7 @@ fn trace(c: &mut Criterion) {
             max_depth: depth,
             aov,
             denoise: false,
+            guides: false,
         };
         group.throughput(Throughput::Elements(320 * 240));
         group.bench_function(name, |b| {

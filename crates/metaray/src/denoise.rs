@@ -81,3 +81,18 @@ pub fn denoise_frame(frame: &mut Frame, albedo: Vec<Vec3>, normal: Vec<Vec3>) ->
     });
     Ok(())
 }
+
+/// Keeps a shaded frame's guides beside it, undenoised ([`RenderSettings::guides`]): `noisy`
+/// holds the image as it is and the guides, for a caller that denoises later.
+///
+/// [`RenderSettings::guides`]: crate::frame::RenderSettings::guides
+pub fn keep_guides(frame: &mut Frame, albedo: Vec<Vec3>, normal: Vec<Vec3>) {
+    if let FrameImage::Shaded(radiance) = &frame.image {
+        frame.noisy = Some(Noisy {
+            radiance: radiance.clone(),
+            albedo,
+            normal,
+            denoise_ms: 0.0,
+        });
+    }
+}

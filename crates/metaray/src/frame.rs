@@ -56,6 +56,10 @@ pub struct RenderSettings {
     /// Denoise the shaded image ([`crate::denoise`]); the raw one is kept beside it
     /// ([`Frame::noisy`]).
     pub denoise: bool,
+    /// Make the denoiser's guides beside the shaded image without denoising it: `Frame::noisy`
+    /// then carries the raw image and its guides, for a caller that denoises later (a viewer
+    /// that accumulates passes). The path integrator's frames only.
+    pub guides: bool,
 }
 
 impl RenderSettings {
@@ -68,6 +72,7 @@ impl RenderSettings {
             max_depth: 3,
             aov: None,
             denoise: false,
+            guides: false,
         }
     }
 

@@ -59,10 +59,11 @@ pub fn render_on_cpu(
             progress(rows_done.fetch_add(1, Ordering::Relaxed) as u32 + 1);
         },
     };
-    // A denoised frame's guides, beside its radiance.
+    // A denoised frame's guides (or a guided one's), beside its radiance.
     let mut guides: Option<(Vec<Vec3>, Vec<Vec3>)> = None;
+    let guided = settings.denoise || (settings.guides && scene.integrator.spec().guides);
     let image = match settings.aov {
-        None if settings.denoise => {
+        None if guided => {
             let estimator = scene.integrator.spec().estimator;
             let spp = settings.spp;
             let pixels = rows.render(&|x, y| {
@@ -163,8 +164,12 @@ pub fn render_on_cpu(
         layers: None,
         noisy: None,
     };
-    if let Some((albedo, normal)) = guides {
-        crate::denoise::denoise_frame(&mut frame, albedo, normal)?;
+    match guides {
+        Some((albedo, normal)) if settings.denoise => {
+            crate::denoise::denoise_frame(&mut frame, albedo, normal)?
+        }
+        Some((albedo, normal)) => crate::denoise::keep_guides(&mut frame, albedo, normal),
+        None => {}
     }
     Ok(frame)
 }

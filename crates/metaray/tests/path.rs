@@ -42,6 +42,7 @@ fn render(scene: &Scene, spp: u32, max_depth: u32) -> Vec<Vec3> {
         max_depth,
         aov: None,
         denoise: false,
+        guides: false,
     };
     let Frame {
         image: FrameImage::Shaded(pixels),
@@ -490,6 +491,7 @@ fn plastic_and_metal_never_return_more_than_they_receive() {
             max_depth: 1,
             aov: Some(metaray::frame::Aov::Mask),
             denoise: false,
+            guides: false,
         };
         let frame = CpuBackend.render_frame(&scene, &bvh, &settings, &|_| {});
         let FrameImage::Mask(mask) = frame.unwrap().image else {
@@ -573,6 +575,7 @@ fn render_aov(scene: &Scene, spp: u32, aov: metaray::frame::Aov) -> FrameImage {
         max_depth: 1,
         aov: Some(aov),
         denoise: false,
+        guides: false,
     };
     CpuBackend
         .render_frame(scene, &bvh, &settings, &|_| {})
@@ -808,6 +811,7 @@ fn many_sphere_lights_cost_one_sample_a_vertex_and_add_up() {
             max_depth: 1,
             aov: None,
             denoise: false,
+            guides: false,
         };
         let frame = CpuBackend
             .render_frame(&scene, &bvh, &settings, &|_| {})

@@ -60,6 +60,7 @@ fn masks_and_depths_match_povray() {
             max_depth: 0,
             aov: Some(aov),
             denoise: false,
+            guides: false,
         };
         let ours_mask = match CpuBackend
             .render_frame(&scene, &bvh, &settings(Aov::Mask), &|_| {})
@@ -173,6 +174,7 @@ fn rotated_ellipsoids_match_povray() {
             max_depth: 0,
             aov: Some(Aov::Mask),
             denoise: false,
+            guides: false,
         };
         let ours = match CpuBackend
             .render_frame(&scene, &bvh, &settings, &|_| {})

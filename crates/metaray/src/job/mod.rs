@@ -536,12 +536,7 @@ impl RenderJob {
         let mut scene = template.clone();
         scene.balls = balls.balls;
         scene.shapes = balls.shapes;
-        scene.motion = match &self.shutter {
-            Some(shutter) if !scene.balls.is_empty() => {
-                shutter.motion(&mut scene.balls, &balls.velocities)?
-            }
-            _ => Vec::new(),
-        };
+        self.move_over_shutter(&mut scene, &balls.velocities)?;
         scene.camera = self.camera.at(self.frames[k].camera_frame, template.camera);
         scene.camera_shutter = match &self.shutter {
             Some(shutter) if !self.camera.keyframes.is_empty() => {
@@ -550,6 +545,18 @@ impl RenderJob {
             _ => None,
         };
         Ok(scene)
+    }
+
+    /// Under the job's shutter, moves `scene`'s balls (moving at `velocities`) to the shutter's
+    /// centre and sets their motion over it ([`Scene::motion`]); without one, nothing.
+    pub fn move_over_shutter(&self, scene: &mut Scene, velocities: &[Vec3]) -> Result<()> {
+        scene.motion = match &self.shutter {
+            Some(shutter) if !scene.balls.is_empty() => {
+                shutter.motion(&mut scene.balls, velocities)?
+            }
+            _ => Vec::new(),
+        };
+        Ok(())
     }
 
     /// The keyframed camera of frame `k` when its shutter opens and when it closes (one frame

@@ -625,6 +625,7 @@ impl RenderJob {
             ),
             aov: r.named(name::aov, v.aov.as_ref(), Aov::from_name)?,
             denoise: v.denoise.unwrap_or(false),
+            guides: false,
         };
         settings.validate()?;
         if settings.denoise {

@@ -69,6 +69,7 @@ impl Demo {
             max_depth,
             aov: None,
             denoise: false,
+            guides: false,
         }
     }
 
