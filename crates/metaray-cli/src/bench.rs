@@ -93,9 +93,9 @@ pub struct BenchArgs {
     /// samples per pixel, depth 8, against the Whitted frame at 1 (the same run).
     #[arg(long, value_delimiter = ',', default_value = "fluid-20k,molecule-20k")]
     path_workloads: Vec<String>,
-    /// Fluid workloads for the motion blur table: a 320×240 frame blurred at shutter 0.5 (the
-    /// fastest particle moving two particle radii while it is open) against the still frame,
-    /// Whitted at 4 spp and path at 16 (the same run).
+    /// Fluid workloads for the motion blur table: a 320×240 frame blurred (the fastest
+    /// particle moving 2, then 8 particle radii while the shutter is open) against the still
+    /// frame and against swept boxes, Whitted at 4 spp and path at 16, in turn (the same run).
     #[arg(long, value_delimiter = ',', default_value = "fluid-20k")]
     motion: Vec<String>,
     /// Print the motion blur table only.
@@ -421,6 +421,31 @@ fn path_table(workloads: &[Workload]) -> Result<(), Failure> {
     Ok(())
 }
 
+/// Frames of each variant the motion table times (their median is reported).
+const MOTION_REPEATS: usize = 3;
+
+/// The median trace milliseconds of each of `variants` (scene, tree, settings), rendered
+/// `repeats` times in turn, after one untimed frame: side by side in one run, so that the
+/// machine's drift falls on all alike.
+fn medians_of_alternating_frames<const N: usize>(
+    variants: [(&Scene, &Bvh, RenderSettings); N],
+    repeats: usize,
+) -> Result<[f64; N], Failure> {
+    let (scene, bvh, settings) = variants[0];
+    CpuBackend.render_frame(scene, bvh, &settings, &|_| {})?;
+    let mut times: [Vec<f64>; N] = std::array::from_fn(|_| Vec::with_capacity(repeats));
+    for _ in 0..repeats {
+        for (k, (scene, bvh, settings)) in variants.iter().enumerate() {
+            times[k].push(
+                CpuBackend
+                    .render_frame(scene, bvh, settings, &|_| {})?
+                    .trace_ms,
+            );
+        }
+    }
+    Ok(times.map(median))
+}
+
 /// The motion blur table: what a blurred frame costs against the still one, under both
 /// integrators, with the generator's velocities scaled so that the fastest particle moves two
 /// particle radii over the shutter.
@@ -434,10 +459,10 @@ fn motion_table(workloads: &[Workload]) -> Result<(), Failure> {
         max_depth: metaray::job::PATH_MAX_DEPTH,
         ..whitted
     };
-    println!("## Motion blur (CPU backend; 320×240; the fastest particle moves two particle radii while the shutter is open; still and blurred in the same run)");
+    println!("## Motion blur (CPU backend; 320×240; the fastest particle moves 2 or 8 particle radii while the shutter is open; still, blurred and blurred with swept boxes in turn, the median of 3 frames each)");
     println!();
-    println!("| scene | balls | build ms still / moving | Whitted 4 spp ms still / blurred | Whitted blurred / still | path 16 spp ms still / blurred | path blurred / still |");
-    println!("|---|---:|---|---|---:|---|---:|");
+    println!("| scene | fastest moves (radii) | balls | build ms still / moving | Whitted 4 spp ms still / blurred / swept boxes | Whitted blurred / still (swept) | path 16 spp ms still / blurred / swept boxes | path blurred / still (swept) |");
+    println!("|---|---:|---:|---|---|---:|---|---:|");
     for &workload in workloads {
         let scene = workload.scene(whitted.width as f32 / whitted.height as f32);
         let velocities = workload.velocities(&scene);
@@ -448,41 +473,47 @@ fn motion_table(workloads: &[Workload]) -> Result<(), Failure> {
                 workload.name()
             )));
         }
-        let scale = 2.0 * metaray::testing::workload::FLUID_PARTICLE_RADIUS / fastest;
-        let mut moving = scene.clone();
-        moving.motion = velocities.iter().map(|v| *v * scale).collect();
-        let still_bvh = build_demo(&scene)?;
-        let moving_bvh = build_demo(&moving)?;
-        let frame_ms = |scene: &Scene, bvh: &Bvh, settings: &RenderSettings| {
-            CpuBackend
-                .render_frame(scene, bvh, settings, &|_| {})
-                .map(|f| f.trace_ms)
-        };
-        let (ws, wm) = (
-            frame_ms(&scene, &still_bvh, &whitted)?,
-            frame_ms(&moving, &moving_bvh, &whitted)?,
-        );
-        let as_path = |scene: &Scene| {
-            let mut traced = scene.clone();
-            traced.integrator = metaray::integrator::path::INTEGRATOR.seeded(0);
-            if let Some(ground) = traced.ground.as_mut() {
-                ground.mirror = 0.0;
-            }
-            traced
-        };
-        let (ps, pm) = (
-            frame_ms(&as_path(&scene), &still_bvh, &path)?,
-            frame_ms(&as_path(&moving), &moving_bvh, &path)?,
-        );
-        println!(
-            "| {} | {} | {:.1} / {:.1} | {ws:.0} / {wm:.0} | {:.2}× | {ps:.0} / {pm:.0} | {:.2}× |",
-            workload.name(),
-            scene.balls.len(),
-            still_bvh.stats.total_ms(),
-            moving_bvh.stats.total_ms(),
-            wm / ws,
-            pm / ps,
-        );
+        for radii in [2.0, 8.0] {
+            let scale = radii * metaray::testing::workload::FLUID_PARTICLE_RADIUS / fastest;
+            let mut moving = scene.clone();
+            moving.motion = velocities.iter().map(|v| *v * scale).collect();
+            let still_bvh = build_demo(&scene)?;
+            let moving_bvh = build_demo(&moving)?;
+            // The baseline: the same tree with each box over its balls' whole paths.
+            let mut swept_bvh = moving_bvh.clone();
+            swept_bvh.motion = moving_bvh.motion.as_ref().map(bvh::Motion::swept);
+            let as_path = |scene: &Scene| {
+                let mut traced = scene.clone();
+                traced.integrator = metaray::integrator::path::INTEGRATOR.seeded(0);
+                if let Some(ground) = traced.ground.as_mut() {
+                    ground.mirror = 0.0;
+                }
+                traced
+            };
+            let variants = |settings: RenderSettings, scene: &Scene, moving: &Scene| {
+                medians_of_alternating_frames(
+                    [
+                        (scene, &still_bvh, settings),
+                        (moving, &moving_bvh, settings),
+                        (moving, &swept_bvh, settings),
+                    ],
+                    MOTION_REPEATS,
+                )
+            };
+            let [ws, wm, wx] = variants(whitted, &scene, &moving)?;
+            let [ps, pm, px] = variants(path, &as_path(&scene), &as_path(&moving))?;
+            println!(
+                "| {} | {radii} | {} | {:.1} / {:.1} | {ws:.0} / {wm:.0} / {wx:.0} | {:.2}× ({:.2}×) | {ps:.0} / {pm:.0} / {px:.0} | {:.2}× ({:.2}×) |",
+                workload.name(),
+                scene.balls.len(),
+                still_bvh.stats.total_ms(),
+                moving_bvh.stats.total_ms(),
+                wm / ws,
+                wx / ws,
+                pm / ps,
+                px / ps,
+            );
+        }
     }
     println!();
     Ok(())

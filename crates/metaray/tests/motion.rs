@@ -306,3 +306,23 @@ fn a_moving_camera_blurs_as_the_mean_of_its_still_views() {
     assert!(blur_error < 0.008, "blurred tiles differ by {blur_error}");
     assert!(still_error > 4.0 * blur_error, "still {still_error}");
 }
+
+/// The swept-box baseline (`Motion::swept`) finds the same hits: only its boxes are looser.
+#[test]
+fn swept_boxes_find_the_same_hits() {
+    for (k, (set, displacement, kernel)) in moving_scenes(74).into_iter().enumerate() {
+        let bvh = moving_tree(&set, &displacement, kernel);
+        let mut swept = bvh.clone();
+        swept.motion = bvh.motion.as_ref().map(metaray::bvh::Motion::swept);
+        let mut rng = SplitMix64(950 + k as u64);
+        for ray in random_rays(&mut rng, &bvh.bounds, 100) {
+            let ray = ray.at_time(rng.range(-0.5, 0.5));
+            let a = closest_hit(&bvh, &ray, 0.0, f32::INFINITY, false).map(|h| h.t);
+            let b = closest_hit(&swept, &ray, 0.0, f32::INFINITY, false).map(|h| h.t);
+            match (a, b) {
+                (Some(a), Some(b)) => assert!((a - b).abs() <= 1e-4, "{a} vs {b}"),
+                (a, b) => assert_eq!(a.is_some(), b.is_some(), "scene {k}"),
+            }
+        }
+    }
+}

@@ -138,6 +138,37 @@ impl Motion {
         NodeEnds::corner(self.displacement[index])
     }
 
+    /// The same motion with every box over its balls' whole swept paths at every time: the
+    /// boxes a tree without linear bounds has, the baseline the interpolated boxes improve on
+    /// (for benchmarks; the hits are the same).
+    pub fn swept(&self) -> Motion {
+        let union = |e: &NodeEnds| {
+            let swept = e.open().union(&e.close());
+            NodeEnds::new(swept, swept)
+        };
+        let wide = self
+            .wide
+            .iter()
+            .map(|w| {
+                let (lower_open, upper_open) = w.corners_at(-0.5);
+                let (lower_close, upper_close) = w.corners_at(0.5);
+                let lower = [0, 1, 2].map(|axis| lower_open[axis].min(lower_close[axis]));
+                let upper = [0, 1, 2].map(|axis| upper_open[axis].max(upper_close[axis]));
+                WideEnds {
+                    lower,
+                    upper,
+                    lower_change: [Vec4::ZERO; 3],
+                    upper_change: [Vec4::ZERO; 3],
+                }
+            })
+            .collect();
+        Motion {
+            displacement: self.displacement.clone(),
+            ends: self.ends.iter().map(union).collect(),
+            wide,
+        }
+    }
+
     /// Bytes of its arrays.
     pub fn bytes(&self) -> usize {
         std::mem::size_of_val(self.displacement.as_slice())
