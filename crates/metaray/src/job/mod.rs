@@ -473,17 +473,10 @@ impl RenderJob {
         // and first, so that a keyframe's error names the keyframes' file.
         if !self.camera.keyframes.is_empty() {
             for frame in &self.frames {
-                let camera = self.camera.at(frame.camera_frame, scene.camera);
-                camera.validate().map_err(|e| Error::Setting {
-                    name: crate::settings::name::keyframes.to_string(),
-                    origin: self
-                        .origins
-                        .get(crate::settings::name::keyframes.as_str())
-                        .cloned()
-                        .unwrap_or(SettingOrigin::Caller),
-                    value: format!("frame {}", frame.number),
-                    reason: format!("its camera cannot be used: {e}"),
-                })?;
+                self.checked_keyframe(
+                    self.camera.at(frame.camera_frame, scene.camera),
+                    format!("frame {}", frame.number),
+                )?;
             }
         }
         checked
@@ -547,6 +540,25 @@ impl RenderJob {
         Ok(scene)
     }
 
+    /// `camera`, a keyframed one, when it can be used; else the keyframes' error naming `which`.
+    fn checked_keyframe(
+        &self,
+        camera: crate::camera::Camera,
+        which: String,
+    ) -> Result<crate::camera::Camera> {
+        camera.validate().map_err(|e| Error::Setting {
+            name: crate::settings::name::keyframes.to_string(),
+            origin: self
+                .origins
+                .get(crate::settings::name::keyframes.as_str())
+                .cloned()
+                .unwrap_or(SettingOrigin::Caller),
+            value: which,
+            reason: format!("its camera cannot be used: {e}"),
+        })?;
+        Ok(camera)
+    }
+
     /// Under the job's shutter, moves `scene`'s balls (moving at `velocities`) to the shutter's
     /// centre and sets their motion over it ([`Scene::motion`]); without one, nothing.
     pub fn move_over_shutter(&self, scene: &mut Scene, velocities: &[Vec3]) -> Result<()> {
@@ -570,20 +582,11 @@ impl RenderJob {
     ) -> Result<[crate::camera::Camera; 2]> {
         let frame = &self.frames[k];
         let at = |offset: f32| {
-            let camera = self
-                .camera
-                .at(frame.camera_frame + offset / shutter.frame_interval, fixed);
-            camera.validate().map_err(|e| Error::Setting {
-                name: crate::settings::name::keyframes.to_string(),
-                origin: self
-                    .origins
-                    .get(crate::settings::name::keyframes.as_str())
-                    .cloned()
-                    .unwrap_or(SettingOrigin::Caller),
-                value: format!("frame {} under the shutter", frame.number),
-                reason: format!("its camera cannot be used: {e}"),
-            })?;
-            Ok(camera)
+            self.checked_keyframe(
+                self.camera
+                    .at(frame.camera_frame + offset / shutter.frame_interval, fixed),
+                format!("frame {} under the shutter", frame.number),
+            )
         };
         let half = 0.5 * shutter.open_seconds;
         Ok([
